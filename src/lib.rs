@@ -1,0 +1,9 @@
+//! mpsdf: the MPS-DF debris-flow particle model and its campaign engine.
+//!
+//! Modules in reading order, lowest layer first: `sim` (the pure solver),
+//! `scene` (scene files → initial particles and solver parameters),
+//! `output` (HDF5 results), `engine` (runs one case: step loop, output
+//! cadence, divergence policy), `validate` (verification cases), `bench`,
+//! and `cli` (the command line). See ARCHITECTURE.md.
+
+pub mod sim;

@@ -1,0 +1,95 @@
+//! The MPS weight function and the reference constants of a perfect lattice
+//! (MODEL.md §1.1–1.2, after Koshizuka & Oka 1996).
+//!
+//! Invariant: `weight` is zero at and beyond `re` and for r ≤ 0, positive and
+//! strictly decreasing on (0, re).
+
+/// MPS weight w(r) = re/r − 1 for 0 < r < re, else 0. `r` and `re` in metres.
+#[inline(always)]
+pub fn weight(r: f64, re: f64) -> f64 {
+    if r > 0.0 && r < re {
+        re / r - 1.0
+    } else {
+        0.0
+    }
+}
+
+/// Number density and Laplacian constants of a 2D square lattice, all
+/// computed around one central particle that is itself excluded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LatticeConstants {
+    /// Reference number density n0 (dimensionless).
+    pub n0: f64,
+    /// Laplacian constant λ = Σ w r² / Σ w, in m².
+    pub lambda: f64,
+    /// Σ w (Δy/r)², the vertical share of n0 (used by concentration transfer).
+    pub n0_z: f64,
+    /// Number of lattice neighbours strictly inside `re`.
+    pub neighbours: usize,
+}
+
+/// Sums the weight over a square lattice of spacing `l0` (m) with influence
+/// radius `re` (m). The loop bound m = ⌈re/l0⌉ + 1 covers every point with r < re.
+pub fn lattice_constants(re: f64, l0: f64) -> LatticeConstants {
+    let m = (re / l0).ceil() as i64 + 1;
+    let (mut n0, mut wr2, mut n0_z, mut neighbours) = (0.0, 0.0, 0.0, 0usize);
+    for i in -m..=m {
+        for j in -m..=m {
+            if i == 0 && j == 0 {
+                continue;
+            }
+            let (dx, dy) = (i as f64 * l0, j as f64 * l0);
+            let r = (dx * dx + dy * dy).sqrt();
+            let w = weight(r, re);
+            if w > 0.0 {
+                n0 += w;
+                wr2 += w * r * r;
+                n0_z += w * (dy / r) * (dy / r);
+                neighbours += 1;
+            }
+        }
+    }
+    LatticeConstants { n0, lambda: wr2 / n0, n0_z, neighbours }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rel(a: f64, b: f64) -> f64 {
+        ((a - b) / b).abs()
+    }
+
+    #[test]
+    fn weight_vanishes_outside_support_and_decreases_inside() {
+        let re = 2.1;
+        assert_eq!(weight(0.0, re), 0.0);
+        assert_eq!(weight(re, re), 0.0);
+        assert_eq!(weight(3.0, re), 0.0);
+        assert_eq!(weight(-1.0, re), 0.0);
+        let mut last = f64::INFINITY;
+        for k in 1..200 {
+            let w = weight(k as f64 * re / 200.0, re);
+            assert!(w > 0.0 && w < last);
+            last = w;
+        }
+    }
+
+    #[test]
+    fn lattice_constants_match_model_table() {
+        // MODEL.md §1.2 table; the spacing must not matter once λ is scaled by l0².
+        for l0 in [1.0, 0.0025, 0.00365] {
+            for (re, n0, lam, count, n0_z) in [
+                (2.1, 6.539697, 1.388351, 12, 3.269848),
+                (3.1, 18.976417, 2.448472, 28, 9.488208),
+                (4.0, 35.609223, 3.707100, 44, 17.804611),
+            ] {
+                let c = lattice_constants(re * l0, l0);
+                assert!(rel(c.n0, n0) < 1e-6, "n0 {} vs {}", c.n0, n0);
+                assert!(rel(c.lambda / (l0 * l0), lam) < 1e-6, "λ {}", c.lambda);
+                assert!(rel(c.n0_z, n0_z) < 1e-6);
+                assert_eq!(c.neighbours, count);
+            }
+        }
+    }
+}

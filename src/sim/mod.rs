@@ -1,0 +1,268 @@
+//! The explicit MPS solver core: pure computation, no I/O.
+//!
+//! [`Simulation::step`] advances the state by one adaptive time step and
+//! reads as the stage list of MODEL.md §2.2.
+//!
+//! Invariant: the result of a step depends only on [`State`] and
+//! [`SolverParams`], never on the thread count, the neighbour search method
+//! or when neighbour lists were last rebuilt.
+
+pub mod diagnostics;
+pub mod geometry;
+pub mod kernel;
+pub mod neighbors;
+pub mod params;
+pub mod particles;
+pub mod reduce;
+pub mod stages;
+
+use std::time::{Duration, Instant};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use diagnostics::Divergence;
+use geometry::Polyline;
+use neighbors::NeighborLists;
+use params::SolverParams;
+use particles::{Kind, Particles};
+use stages::gradient::GradientForm;
+use stages::integrate::Motion;
+use stages::timestep::{Limit, StepSize};
+use stages::viscosity::Cloud;
+
+/// What evolves: the particles, the clock, and the one quantity carried from
+/// step to step (the previous step's largest acceleration).
+#[derive(Clone, Debug, PartialEq)]
+pub struct State {
+    pub particles: Particles,
+    /// Simulated time (s).
+    pub time: f64,
+    pub step: u64,
+    /// Largest fluid acceleration of the previous step (m/s²), for the body-force limit.
+    pub accel_max: f64,
+}
+
+/// Wall-clock time spent in each group of stages.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct StageTimes {
+    pub neighbours: Duration,
+    pub density: Duration,
+    /// Equation of state and CMPS gradient.
+    pub pressure: Duration,
+    /// Viscosity, collisions.
+    pub forces: Duration,
+    /// Time step choice, predictor, corrector.
+    pub integrate: Duration,
+    /// Divergence checks.
+    pub checks: Duration,
+}
+
+impl StageTimes {
+    pub fn total(&self) -> Duration {
+        self.neighbours + self.density + self.pressure + self.forces + self.integrate + self.checks
+    }
+}
+
+/// Scratch space: never part of the state, rebuilt freely.
+#[derive(Clone, Debug, Default)]
+struct Workspace {
+    lists: NeighborLists,
+    visc_x: Vec<f64>,
+    visc_y: Vec<f64>,
+    press_x: Vec<f64>,
+    press_y: Vec<f64>,
+    dvx: Vec<f64>,
+    dvy: Vec<f64>,
+    rho: Vec<f64>,
+    times: StageTimes,
+}
+
+impl Workspace {
+    fn resize(&mut self, n: usize) {
+        for v in [&mut self.visc_x, &mut self.visc_y, &mut self.press_x, &mut self.press_y, &mut self.dvx, &mut self.dvy, &mut self.rho] {
+            v.resize(n, 0.0);
+        }
+    }
+}
+
+/// Summary of one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepReport {
+    pub size: StepSize,
+    /// Largest fluid speed at the start of the step (m/s).
+    pub u_max: f64,
+}
+
+/// A running simulation: parameters, wall geometry (for checks), state, scratch.
+#[derive(Clone, Debug)]
+pub struct Simulation {
+    pub params: SolverParams,
+    pub walls: Vec<Polyline>,
+    pub state: State,
+    work: Workspace,
+}
+
+fn timed<T>(slot: &mut Duration, f: impl FnOnce() -> T) -> T {
+    let t0 = Instant::now();
+    let out = f();
+    *slot += t0.elapsed();
+    out
+}
+
+impl Simulation {
+    pub fn new(params: SolverParams, walls: Vec<Polyline>, particles: Particles) -> Self {
+        assert!(particles.is_consistent(), "particle fields differ in length");
+        let g = params.gravity[0].hypot(params.gravity[1]);
+        let work = Workspace {
+            lists: NeighborLists::new(params.re_lap, params.re_n.max(params.collision_distance), params.skin),
+            ..Default::default()
+        };
+        Simulation { params, walls, state: State { particles, time: 0.0, step: 0, accel_max: g }, work }
+    }
+
+    pub fn stage_times(&self) -> StageTimes {
+        self.work.times
+    }
+
+    pub fn reset_stage_times(&mut self) {
+        self.work.times = StageTimes::default();
+    }
+
+    /// Neighbour list entries per gathering particle (diagnostics).
+    pub fn list_entries(&self) -> usize {
+        self.work.lists.total_entries()
+    }
+
+    /// Largest fluid speed (m/s).
+    pub fn u_max(&self) -> f64 {
+        let p = &self.state.particles;
+        reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy)
+    }
+
+    /// Advances one time step (MODEL.md §2.2 steps 1, 3–7 for water).
+    pub fn step(&mut self) -> Result<StepReport, Divergence> {
+        let params = &self.params;
+        let state = &mut self.state;
+        let work = &mut self.work;
+        let p = &mut state.particles;
+        work.resize(p.len());
+        let mut times = work.times;
+
+        // 1. Δt and c_s from state n.
+        let (u_max, size) = timed(&mut times.integrate, || {
+            let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
+            (u_max, stages::timestep::choose(params, u_max, state.accel_max))
+        });
+        let dt = size.dt;
+
+        // Mixture density ρ_i = ρ + (σ − ρ) c_i (ρ for water).
+        let rho_sed = params.rho_sediment;
+        p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
+
+        let rebuilt = timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y));
+
+        // 3. Viscous acceleration at r^n.
+        timed(&mut times.forces, || {
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+            stages::viscosity::viscous_acceleration(params, size.viscosity, cloud, &p.vx, &p.vy, &mut work.visc_x, &mut work.visc_y);
+        });
+
+        // 4. Predictor: u*, r*.
+        timed(&mut times.integrate, || {
+            let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
+            stages::integrate::predict(m, dt, params.gravity, &work.visc_x, &work.visc_y);
+        });
+        let rebuilt = rebuilt | timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y));
+
+        // 5. Collisions on u*.
+        if params.collision {
+            timed(&mut times.forces, || {
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+                stages::collision::collision_impulses(params, cloud, &p.vx, &p.vy, &work.rho, &mut work.dvx, &mut work.dvy);
+                stages::integrate::add_velocity(&p.kind, &mut p.vx, &mut p.vy, &work.dvx, &work.dvy);
+            });
+        }
+
+        // 6. Number density and pressure at r*.
+        timed(&mut times.density, || {
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+            stages::density::number_density(params.re_n, cloud, &mut p.n);
+        });
+        timed(&mut times.pressure, || {
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+            stages::pressure::pressure(params, size.sound_speed, cloud, &p.n, &work.rho, &mut p.p);
+            stages::gradient::pressure_acceleration(params, GradientForm::Cmps, cloud, &p.p, &work.rho, &mut work.press_x, &mut work.press_y);
+        });
+
+        // 7. Corrector.
+        let damping = if state.time < params.settle_time { params.settle_damping } else { 1.0 };
+        timed(&mut times.integrate, || {
+            let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
+            stages::integrate::correct(m, dt, &work.press_x, &work.press_y, damping);
+            let g = params.gravity;
+            let (vx, vy, px, py) = (&work.visc_x, &work.visc_y, &work.press_x, &work.press_y);
+            state.accel_max = (0..p.len())
+                .into_par_iter()
+                .with_min_len(4096)
+                .filter(|&i| p.kind[i] == Kind::Fluid)
+                .map(|i| (vx[i] + g[0] + px[i]).hypot(vy[i] + g[1] + py[i]))
+                .reduce(|| 0.0, f64::max);
+        });
+
+        state.time += dt;
+        state.step += 1;
+
+        // Through-wall tests cost a distance to every wall segment, so they run
+        // when the lists were rebuilt (every few steps); the speed limit bounds
+        // what a particle can travel in between.
+        let result = timed(&mut times.checks, || {
+            let walls = if rebuilt { Some(self.walls.as_slice()) } else { None };
+            diagnostics::check(params, p, walls, state.step, state.time)
+        });
+        work.times = times;
+        result.map(|()| StepReport { size, u_max })
+    }
+
+    /// Full divergence check at the current state, walls included.
+    pub fn check(&self) -> Result<(), Divergence> {
+        diagnostics::check(&self.params, &self.state.particles, Some(&self.walls), self.state.step, self.state.time)
+    }
+
+    /// Recomputes number density and pressure at the current positions for
+    /// output (MODEL.md §2.2 step 11), with the sound speed of the next step.
+    pub fn refresh_pressure(&mut self) {
+        let params = &self.params;
+        let p = &mut self.state.particles;
+        let work = &mut self.work;
+        work.resize(p.len());
+        let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
+        let size = stages::timestep::choose(params, u_max, self.state.accel_max);
+        let rho_sed = params.rho_sediment;
+        p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
+        work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
+        let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+        stages::density::number_density(params.re_n, cloud, &mut p.n);
+        stages::pressure::pressure(params, size.sound_speed, cloud, &p.n, &work.rho, &mut p.p);
+    }
+
+    /// Counts fluid neighbours of particle `i` within r_e^n at the current
+    /// positions (used by the surge-front filter). Needs fresh lists.
+    pub fn fluid_neighbours_within(&self, i: usize, radius: f64) -> usize {
+        let p = &self.state.particles;
+        let r2 = radius * radius;
+        (0..p.len())
+            .filter(|&j| j != i && p.kind[j] == Kind::Fluid)
+            .filter(|&j| {
+                let dx = p.x[j] - p.x[i];
+                let dy = p.y[j] - p.y[i];
+                dx * dx + dy * dy < r2
+            })
+            .count()
+    }
+
+    /// Which limit names exist, for output metadata.
+    pub fn limit_names() -> Vec<&'static str> {
+        Limit::ALL.iter().map(|l| l.name()).collect()
+    }
+}

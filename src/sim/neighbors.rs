@@ -1,0 +1,357 @@
+//! Neighbour lists: a cell-linked list and the brute-force O(N²) oracle.
+//!
+//! Both methods produce, for every particle that gathers (fluid and wall),
+//! the indices of all other particles closer than `radius + skin` at the
+//! positions of the last build, as `[short part | long part]`, each part in
+//! ascending index order. The short part holds the pairs within
+//! `short_radius + skin`. Stages re-test the exact distance at the positions
+//! they use, so a list stays valid while no particle has moved more than
+//! `skin / 2` since the build (a Verlet list). Because the order is canonical
+//! and the distance is re-tested, the results do not depend on the method, on
+//! when the lists were rebuilt, or on the thread count.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::particles::Kind;
+
+/// How neighbour lists are built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SearchMethod {
+    /// Cell-linked list with cells at least one search radius wide.
+    #[default]
+    Cells,
+    /// Every pair: the test oracle and benchmark baseline.
+    Brute,
+}
+
+impl SearchMethod {
+    pub fn name(self) -> &'static str {
+        match self {
+            SearchMethod::Cells => "cells",
+            SearchMethod::Brute => "brute",
+        }
+    }
+}
+
+/// Whether a particle of this kind needs its own neighbour list.
+#[inline]
+pub fn gathers(kind: Kind) -> bool {
+    matches!(kind, Kind::Fluid | Kind::Wall)
+}
+
+/// Verlet neighbour lists in compressed rows.
+#[derive(Clone, Debug, Default)]
+pub struct NeighborLists {
+    start: Vec<usize>,
+    short_end: Vec<usize>,
+    idx: Vec<u32>,
+    built_x: Vec<f64>,
+    built_y: Vec<f64>,
+    radius: f64,
+    short_radius: f64,
+    skin: f64,
+    valid: bool,
+    /// Number of builds so far (diagnostics only).
+    pub builds: u64,
+}
+
+const CHUNK: usize = 256;
+
+impl NeighborLists {
+    /// `radius` (m): the largest influence radius; `short_radius` (m): the
+    /// radius of the short part; `skin` (m): extra distance that lets a list
+    /// be reused while particles move less than skin/2.
+    pub fn new(radius: f64, short_radius: f64, skin: f64) -> Self {
+        assert!(short_radius <= radius && skin >= 0.0);
+        NeighborLists { radius, short_radius, skin, ..Default::default() }
+    }
+
+    /// Neighbours within `short_radius + skin` at the last build.
+    #[inline]
+    pub fn short(&self, i: usize) -> &[u32] {
+        &self.idx[self.start[i]..self.short_end[i]]
+    }
+
+    /// All neighbours within `radius + skin` at the last build (short part first).
+    #[inline]
+    pub fn all(&self, i: usize) -> &[u32] {
+        &self.idx[self.start[i]..self.start[i + 1]]
+    }
+
+    /// Forces a rebuild at the next [`NeighborLists::ensure`] (after particles
+    /// were added or removed).
+    pub fn invalidate(&mut self) {
+        self.valid = false;
+    }
+
+    /// Mean list length over gathering particles (diagnostics only).
+    pub fn total_entries(&self) -> usize {
+        self.idx.len()
+    }
+
+    /// Rebuilds the lists if any particle moved more than skin/2 since the
+    /// last build or the particle set changed. Returns true if it rebuilt.
+    pub fn ensure(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64]) -> bool {
+        if self.valid && self.built_x.len() == x.len() && !self.moved_too_far(x, y) {
+            return false;
+        }
+        self.build(method, kind, x, y);
+        true
+    }
+
+    fn moved_too_far(&self, x: &[f64], y: &[f64]) -> bool {
+        let limit = 0.25 * self.skin * self.skin;
+        (0..x.len()).into_par_iter().with_min_len(4096).any(|i| {
+            let dx = x[i] - self.built_x[i];
+            let dy = y[i] - self.built_y[i];
+            // A NaN displacement also forces a rebuild (the checks then stop the run).
+            !(dx * dx + dy * dy <= limit)
+        })
+    }
+
+    /// Builds the lists from scratch at the given positions.
+    pub fn build(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64]) {
+        let n = x.len();
+        let r_all = self.radius + self.skin;
+        let r_short = self.short_radius + self.skin;
+        let grid = match method {
+            SearchMethod::Cells => Some(CellGrid::new(x, y, r_all)),
+            SearchMethod::Brute => None,
+        };
+        let (r2_all, r2_short) = (r_all * r_all, r_short * r_short);
+        let chunks: Vec<(Vec<u32>, Vec<(u32, u32)>)> = (0..n)
+            .into_par_iter()
+            .step_by(CHUNK)
+            .map(|first| {
+                let last = (first + CHUNK).min(n);
+                let mut out = Vec::with_capacity((last - first) * 64);
+                let mut lens = Vec::with_capacity(last - first);
+                let (mut near, mut far) = (Vec::with_capacity(32), Vec::with_capacity(64));
+                for i in first..last {
+                    near.clear();
+                    far.clear();
+                    if gathers(kind[i]) {
+                        let mut visit = |j: usize| {
+                            if j == i {
+                                return;
+                            }
+                            let dx = x[j] - x[i];
+                            let dy = y[j] - y[i];
+                            let r2 = dx * dx + dy * dy;
+                            if r2 < r2_short {
+                                near.push(j as u32);
+                            } else if r2 < r2_all {
+                                far.push(j as u32);
+                            }
+                        };
+                        match &grid {
+                            Some(g) => {
+                                g.for_each_candidate(x[i], y[i], &mut visit);
+                                near.sort_unstable();
+                                far.sort_unstable();
+                            }
+                            None => (0..n).for_each(visit),
+                        }
+                    }
+                    out.extend_from_slice(&near);
+                    out.extend_from_slice(&far);
+                    lens.push((near.len() as u32, (near.len() + far.len()) as u32));
+                }
+                (out, lens)
+            })
+            .collect();
+
+        self.start.clear();
+        self.short_end.clear();
+        self.idx.clear();
+        self.start.reserve(n + 1);
+        self.short_end.reserve(n);
+        let mut offset = 0usize;
+        for (out, lens) in &chunks {
+            for &(short_len, len) in lens {
+                self.start.push(offset);
+                self.short_end.push(offset + short_len as usize);
+                offset += len as usize;
+            }
+            self.idx.extend_from_slice(out);
+        }
+        self.start.push(self.idx.len());
+        debug_assert_eq!(self.start.len(), n + 1);
+        self.built_x.clear();
+        self.built_x.extend_from_slice(x);
+        self.built_y.clear();
+        self.built_y.extend_from_slice(y);
+        self.valid = true;
+        self.builds += 1;
+    }
+}
+
+/// A uniform grid of square cells over the particles' bounding box, with
+/// particle indices sorted by cell (and by index within a cell).
+struct CellGrid {
+    x0: f64,
+    y0: f64,
+    inv_size: f64,
+    nx: usize,
+    ny: usize,
+    cell_start: Vec<u32>,
+    sorted: Vec<u32>,
+}
+
+impl CellGrid {
+    fn new(x: &[f64], y: &[f64], radius: f64) -> Self {
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for i in 0..x.len() {
+            if x[i].is_finite() && y[i].is_finite() {
+                x0 = x0.min(x[i]);
+                x1 = x1.max(x[i]);
+                y0 = y0.min(y[i]);
+                y1 = y1.max(y[i]);
+            }
+        }
+        if x0 > x1 {
+            (x0, y0, x1, y1) = (0.0, 0.0, 0.0, 0.0);
+        }
+        // Cells at least one radius wide, so the 3×3 block around a particle
+        // holds every neighbour. Widen them if a stray particle would make the
+        // grid much larger than the particle count: still correct, only slower.
+        let mut size = radius;
+        let budget = 4 * x.len() + 64;
+        loop {
+            let nx = ((x1 - x0) / size) as usize + 1;
+            let ny = ((y1 - y0) / size) as usize + 1;
+            if nx.saturating_mul(ny) <= budget {
+                break;
+            }
+            size *= 2.0;
+        }
+        let inv_size = 1.0 / size;
+        let nx = ((x1 - x0) * inv_size) as usize + 1;
+        let ny = ((y1 - y0) * inv_size) as usize + 1;
+        let mut grid = CellGrid { x0, y0, inv_size, nx, ny, cell_start: vec![0; nx * ny + 1], sorted: vec![0; x.len()] };
+        let cells: Vec<u32> = (0..x.len()).map(|i| grid.cell_of(x[i], y[i]) as u32).collect();
+        for &c in &cells {
+            grid.cell_start[c as usize + 1] += 1;
+        }
+        for c in 0..nx * ny {
+            grid.cell_start[c + 1] += grid.cell_start[c];
+        }
+        let mut fill = grid.cell_start.clone();
+        for (i, &c) in cells.iter().enumerate() {
+            grid.sorted[fill[c as usize] as usize] = i as u32;
+            fill[c as usize] += 1;
+        }
+        grid
+    }
+
+    #[inline]
+    fn coords(&self, x: f64, y: f64) -> (usize, usize) {
+        // NaN casts to 0 and out-of-box values clamp to the edge cells.
+        let cx = (((x - self.x0) * self.inv_size) as usize).min(self.nx - 1);
+        let cy = (((y - self.y0) * self.inv_size) as usize).min(self.ny - 1);
+        (cx, cy)
+    }
+
+    #[inline]
+    fn cell_of(&self, x: f64, y: f64) -> usize {
+        let (cx, cy) = self.coords(x, y);
+        cy * self.nx + cx
+    }
+
+    #[inline]
+    fn for_each_candidate(&self, x: f64, y: f64, visit: &mut impl FnMut(usize)) {
+        let (cx, cy) = self.coords(x, y);
+        for gy in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
+            let row = gy * self.nx;
+            let first = row + cx.saturating_sub(1);
+            let last = row + (cx + 1).min(self.nx - 1);
+            // Cells of one row are contiguous in `sorted`.
+            let (a, b) = (self.cell_start[first] as usize, self.cell_start[last + 1] as usize);
+            for &j in &self.sorted[a..b] {
+                visit(j as usize);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random cloud (no dependency on an RNG crate).
+    fn cloud(n: usize, seed: u64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
+        let mut s = seed;
+        let mut next = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut kind, mut x, mut y) = (vec![], vec![], vec![]);
+        for i in 0..n {
+            kind.push(match i % 7 {
+                0 => Kind::Wall,
+                1 => Kind::Dummy,
+                _ => Kind::Fluid,
+            });
+            x.push(next() * 0.3 - 0.1);
+            y.push(next() * 0.1);
+        }
+        (kind, x, y)
+    }
+
+    #[test]
+    fn cells_match_brute_force_on_random_clouds() {
+        for (n, seed) in [(50, 1), (700, 2), (2500, 3)] {
+            let (kind, x, y) = cloud(n, seed);
+            let mut a = NeighborLists::new(0.02, 0.0105, 0.002);
+            let mut b = a.clone();
+            a.build(SearchMethod::Cells, &kind, &x, &y);
+            b.build(SearchMethod::Brute, &kind, &x, &y);
+            for i in 0..n {
+                assert_eq!(a.all(i), b.all(i), "particle {i}");
+                assert_eq!(a.short(i), b.short(i), "particle {i}");
+                if !gathers(kind[i]) {
+                    assert!(a.all(i).is_empty());
+                }
+            }
+            // The oracle itself: every listed pair is within the radius and none is missed.
+            for i in (0..n).filter(|&i| gathers(kind[i])) {
+                let listed: Vec<usize> = b.all(i).iter().map(|&j| j as usize).collect();
+                let expect: Vec<usize> = (0..n)
+                    .filter(|&j| j != i && (x[j] - x[i]).hypot(y[j] - y[i]) < 0.022 * (1.0 - 1e-12))
+                    .collect();
+                for j in &expect {
+                    assert!(listed.contains(j));
+                }
+                for &j in b.short(i) {
+                    assert!((x[j as usize] - x[i]).hypot(y[j as usize] - y[i]) < 0.0125 + 1e-12);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lists_are_reused_until_a_particle_moves_half_the_skin() {
+        let (kind, mut x, y) = cloud(300, 9);
+        let mut lists = NeighborLists::new(0.02, 0.01, 0.004);
+        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y));
+        x[5] += 0.0019;
+        assert!(!lists.ensure(SearchMethod::Cells, &kind, &x, &y));
+        x[5] += 0.0002;
+        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y));
+    }
+
+    #[test]
+    fn a_far_stray_particle_does_not_blow_up_the_grid() {
+        let (kind, mut x, y) = cloud(400, 4);
+        x[3] = 1.0e9;
+        let mut a = NeighborLists::new(0.02, 0.01, 0.0);
+        let mut b = a.clone();
+        a.build(SearchMethod::Cells, &kind, &x, &y);
+        b.build(SearchMethod::Brute, &kind, &x, &y);
+        for i in 0..400 {
+            assert_eq!(a.all(i), b.all(i));
+        }
+    }
+}

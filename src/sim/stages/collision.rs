@@ -1,0 +1,62 @@
+//! Particle collision model (MODEL.md §1.4): fluid pairs closer than
+//! `collision_distance` that approach each other get equal and opposite
+//! impulses that leave a normal relative velocity −ε v_n. Positions do not
+//! change.
+//!
+//! Gather form: every particle sums the impulses of all its colliding pairs,
+//! evaluated with the velocities before any collision, so the result is
+//! independent of visiting order and each pair's impulses are exactly opposite.
+
+use rayon::prelude::*;
+
+use super::viscosity::Cloud;
+use super::MIN_LEN;
+use crate::sim::params::SolverParams;
+use crate::sim::particles::Kind;
+
+/// Velocity changes (m/s) from collisions, given velocities `vx, vy` (m/s)
+/// and densities `rho` (kg/m³; mass m = ρ V0).
+#[allow(clippy::too_many_arguments)]
+pub fn collision_impulses(
+    params: &SolverParams,
+    cloud: Cloud,
+    vx: &[f64],
+    vy: &[f64],
+    rho: &[f64],
+    dvx: &mut [f64],
+    dvy: &mut [f64],
+) {
+    let d2 = params.collision_distance * params.collision_distance;
+    let k = 1.0 + params.collision_restitution;
+    dvx.par_iter_mut().zip(dvy.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (dx_i, dy_i))| {
+        *dx_i = 0.0;
+        *dy_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for &j in cloud.lists.short(i) {
+            let j = j as usize;
+            if cloud.kind[j] != Kind::Fluid {
+                continue;
+            }
+            let dx = cloud.x[j] - cloud.x[i];
+            let dy = cloud.y[j] - cloud.y[i];
+            let r2 = dx * dx + dy * dy;
+            if r2 >= d2 || r2 == 0.0 {
+                continue;
+            }
+            let r = r2.sqrt();
+            let (ex, ey) = (dx / r, dy / r);
+            // Closing speed along the line of centres (> 0: approaching).
+            let vn = (vx[i] - vx[j]) * ex + (vy[i] - vy[j]) * ey;
+            if vn > 0.0 {
+                let share = k * rho[j] / (rho[i] + rho[j]) * vn;
+                sx -= share * ex;
+                sy -= share * ey;
+            }
+        }
+        *dx_i = sx;
+        *dy_i = sy;
+    });
+}

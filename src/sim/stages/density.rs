@@ -1,0 +1,31 @@
+//! Particle number density n_i = Σ_j w(r_ij, r_e^n) over all kinds
+//! (MODEL.md §1.2), for particles that gather (fluid and wall).
+
+use rayon::prelude::*;
+
+use super::viscosity::Cloud;
+use super::MIN_LEN;
+use crate::sim::neighbors::gathers;
+
+/// Writes n_i for fluid and wall particles, 0 for dummies. `re` in m.
+pub fn number_density(re: f64, cloud: Cloud, n: &mut [f64]) {
+    let re2 = re * re;
+    n.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, n_i)| {
+        *n_i = 0.0;
+        if !gathers(cloud.kind[i]) {
+            return;
+        }
+        let (xi, yi) = (cloud.x[i], cloud.y[i]);
+        let mut sum = 0.0;
+        for &j in cloud.lists.short(i) {
+            let j = j as usize;
+            let dx = cloud.x[j] - xi;
+            let dy = cloud.y[j] - yi;
+            let r2 = dx * dx + dy * dy;
+            if r2 < re2 {
+                sum += re / r2.sqrt() - 1.0;
+            }
+        }
+        *n_i = sum;
+    });
+}

@@ -1,0 +1,100 @@
+//! Pressure gradient: the CMPS momentum-conserving form of Khayyer & Gotoh
+//! (2008) with pair factor (P_i + P_j) (MODEL.md §3, as revised), and the
+//! plain MPS gradient of a scalar (MODEL.md §1.3).
+//!
+//! The CMPS pair force −V0 dim/n0 (P_i+P_j)/r² r_ij w_ij is symmetric in
+//! magnitude and central, so the pressure forces of fluid pairs cancel
+//! exactly (Newton's third law): only walls exchange momentum with the fluid.
+
+use rayon::prelude::*;
+
+use super::viscosity::Cloud;
+use super::MIN_LEN;
+use crate::sim::params::SolverParams;
+use crate::sim::particles::Kind;
+
+/// Pair factor of the pressure gradient.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GradientForm {
+    /// (P_i + P_j): conserves linear and angular momentum (the default).
+    Cmps,
+    /// (P_j − P_i): the standard form, kept as the control that shows the drift.
+    Standard,
+}
+
+/// Pressure acceleration a_i = −⟨∇P⟩_i / ρ_i (m/s²) of fluid particles, over
+/// fluid and wall neighbours within r_e^n (dummies have no pressure).
+#[allow(clippy::too_many_arguments)]
+pub fn pressure_acceleration(
+    params: &SolverParams,
+    form: GradientForm,
+    cloud: Cloud,
+    p: &[f64],
+    rho: &[f64],
+    ax: &mut [f64],
+    ay: &mut [f64],
+) {
+    let re = params.re_n;
+    let re2 = re * re;
+    let coef = params.gradient_coefficient();
+    ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
+        *ax_i = 0.0;
+        *ay_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (xi, yi, pi) = (cloud.x[i], cloud.y[i], p[i]);
+        let (mut gx, mut gy) = (0.0, 0.0);
+        for &j in cloud.lists.short(i) {
+            let j = j as usize;
+            if cloud.kind[j] == Kind::Dummy {
+                continue;
+            }
+            let dx = cloud.x[j] - xi;
+            let dy = cloud.y[j] - yi;
+            let r2 = dx * dx + dy * dy;
+            if r2 < re2 {
+                let w = re / r2.sqrt() - 1.0;
+                let pair = match form {
+                    GradientForm::Cmps => pi + p[j],
+                    GradientForm::Standard => p[j] - pi,
+                };
+                let f = pair * w / r2;
+                gx += f * dx;
+                gy += f * dy;
+            }
+        }
+        let scale = -coef / rho[i];
+        *ax_i = scale * gx;
+        *ay_i = scale * gy;
+    });
+}
+
+/// Plain MPS gradient ⟨∇φ⟩_i = dim/n0 Σ_j (φ_j − φ_i) r_ij w / r² for fluid
+/// particles, over all neighbours within r_e^n.
+pub fn scalar_gradient(params: &SolverParams, cloud: Cloud, phi: &[f64], gx: &mut [f64], gy: &mut [f64]) {
+    let re = params.re_n;
+    let re2 = re * re;
+    let coef = params.gradient_coefficient();
+    gx.par_iter_mut().zip(gy.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (gx_i, gy_i))| {
+        *gx_i = 0.0;
+        *gy_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for &j in cloud.lists.short(i) {
+            let j = j as usize;
+            let dx = cloud.x[j] - cloud.x[i];
+            let dy = cloud.y[j] - cloud.y[i];
+            let r2 = dx * dx + dy * dy;
+            if r2 < re2 {
+                let f = (phi[j] - phi[i]) * (re / r2.sqrt() - 1.0) / r2;
+                sx += f * dx;
+                sy += f * dy;
+            }
+        }
+        *gx_i = coef * sx;
+        *gy_i = coef * sy;
+    });
+}

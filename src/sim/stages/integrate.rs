@@ -1,0 +1,58 @@
+//! Predictor and corrector of the explicit MPS step (MODEL.md §2.2 items 4
+//! and 7). Only fluid particles move.
+
+use rayon::prelude::*;
+
+use super::MIN_LEN;
+use crate::sim::particles::Kind;
+
+/// Mutable kinematic state: positions (m) and velocities (m/s).
+pub struct Motion<'a> {
+    pub kind: &'a [Kind],
+    pub x: &'a mut [f64],
+    pub y: &'a mut [f64],
+    pub vx: &'a mut [f64],
+    pub vy: &'a mut [f64],
+}
+
+/// u* = u + Δt (a + g), r* = r + Δt u*.
+pub fn predict(m: Motion, dt: f64, gravity: [f64; 2], ax: &[f64], ay: &[f64]) {
+    let kind = m.kind;
+    (m.x, m.y, m.vx, m.vy).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(|(i, (x, y, vx, vy))| {
+        if kind[i] == Kind::Fluid {
+            *vx += dt * (ax[i] + gravity[0]);
+            *vy += dt * (ay[i] + gravity[1]);
+            *x += dt * *vx;
+            *y += dt * *vy;
+        }
+    });
+}
+
+/// Adds velocity increments (m/s) to fluid particles.
+pub fn add_velocity(kind: &[Kind], vx: &mut [f64], vy: &mut [f64], dvx: &[f64], dvy: &[f64]) {
+    (vx, vy).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(|(i, (vx, vy))| {
+        if kind[i] == Kind::Fluid {
+            *vx += dvx[i];
+            *vy += dvy[i];
+        }
+    });
+}
+
+/// u = u* + Δt a, r = r* + Δt² a; then u ← damping·u. Returns nothing: the
+/// caller reduces accelerations separately.
+pub fn correct(m: Motion, dt: f64, ax: &[f64], ay: &[f64], damping: f64) {
+    let kind = m.kind;
+    let dt2 = dt * dt;
+    (m.x, m.y, m.vx, m.vy).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(|(i, (x, y, vx, vy))| {
+        if kind[i] == Kind::Fluid {
+            *vx += dt * ax[i];
+            *vy += dt * ay[i];
+            *x += dt2 * ax[i];
+            *y += dt2 * ay[i];
+            if damping != 1.0 {
+                *vx *= damping;
+                *vy *= damping;
+            }
+        }
+    });
+}

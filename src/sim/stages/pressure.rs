@@ -1,0 +1,53 @@
+//! Explicit (weakly compressible) pressure, seed eq. S1 (MODEL.md §2.3):
+//! P_i = max(0, c_s² ρ_i / n0 · (n_i − n0)), and P_i = 0 at the free surface
+//! (n_i < β n0). Wall particles use the mean density of their fluid
+//! neighbours; dummies carry no pressure.
+
+use rayon::prelude::*;
+
+use super::viscosity::Cloud;
+use super::MIN_LEN;
+use crate::sim::params::SolverParams;
+use crate::sim::particles::Kind;
+
+/// Writes P (Pa) from the number density `n`, the particle densities `rho`
+/// (kg/m³) and the sound speed `sound_speed` (m/s).
+pub fn pressure(params: &SolverParams, sound_speed: f64, cloud: Cloud, n: &[f64], rho: &[f64], p: &mut [f64]) {
+    let n0 = params.n0();
+    let stiffness = sound_speed * sound_speed / n0;
+    let surface = params.beta * n0;
+    let re2 = params.re_n * params.re_n;
+    p.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, p_i)| {
+        *p_i = 0.0;
+        let density = match cloud.kind[i] {
+            Kind::Dummy => return,
+            Kind::Fluid => rho[i],
+            Kind::Wall => {
+                let (mut sum, mut count) = (0.0, 0u32);
+                for &j in cloud.lists.short(i) {
+                    let j = j as usize;
+                    if cloud.kind[j] == Kind::Fluid {
+                        let dx = cloud.x[j] - cloud.x[i];
+                        let dy = cloud.y[j] - cloud.y[i];
+                        if dx * dx + dy * dy < re2 {
+                            sum += rho[j];
+                            count += 1;
+                        }
+                    }
+                }
+                if count == 0 {
+                    return;
+                }
+                sum / count as f64
+            }
+        };
+        if n[i] >= surface {
+            *p_i = (stiffness * density * (n[i] - n0)).max(0.0);
+        }
+    });
+}
+
+/// Marks fluid particles at the free surface (n_i < β n0).
+pub fn is_surface(params: &SolverParams, kind: Kind, n: f64) -> bool {
+    kind == Kind::Fluid && n < params.beta * params.n0()
+}

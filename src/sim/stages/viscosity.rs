@@ -1,0 +1,80 @@
+//! Newtonian viscous acceleration ν ∇²u with the MPS Laplacian
+//! (MODEL.md §1.3, Koshizuka & Oka 1996), and the same operator on any scalar.
+//!
+//! Wall and dummy particles have zero velocity, so they enter the sum as a
+//! no-slip boundary.
+
+use rayon::prelude::*;
+
+use super::MIN_LEN;
+use crate::sim::kernel::weight;
+use crate::sim::neighbors::NeighborLists;
+use crate::sim::params::SolverParams;
+use crate::sim::particles::Kind;
+
+/// Inputs common to the pair loops: kinds, positions (m), and the lists.
+#[derive(Clone, Copy)]
+pub struct Cloud<'a> {
+    pub kind: &'a [Kind],
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub lists: &'a NeighborLists,
+}
+
+/// ⟨∇²φ⟩_i = 2·dim/(λ n0_L) Σ_j (φ_j − φ_i) w(r_ij, r_e^L) for every fluid
+/// particle (0 elsewhere), summed over the full lists.
+pub fn laplacian(params: &SolverParams, cloud: Cloud, phi: &[f64], out: &mut [f64]) {
+    let re = params.re_lap;
+    let coef = params.laplacian_coefficient();
+    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
+        *o = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let mut sum = 0.0;
+        for &j in cloud.lists.all(i) {
+            let j = j as usize;
+            let r = (cloud.x[j] - cloud.x[i]).hypot(cloud.y[j] - cloud.y[i]);
+            sum += (phi[j] - phi[i]) * weight(r, re);
+        }
+        *o = coef * sum;
+    });
+}
+
+/// Viscous acceleration a = ν ∇²u of fluid particles (m/s²), with `nu` the
+/// kinematic viscosity (m²/s). Non-fluid entries are set to 0.
+pub fn viscous_acceleration(
+    params: &SolverParams,
+    nu: f64,
+    cloud: Cloud,
+    vx: &[f64],
+    vy: &[f64],
+    ax: &mut [f64],
+    ay: &mut [f64],
+) {
+    let re = params.re_lap;
+    let re2 = re * re;
+    let coef = nu * params.laplacian_coefficient();
+    ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
+        *ax_i = 0.0;
+        *ay_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for &j in cloud.lists.all(i) {
+            let j = j as usize;
+            let dx = cloud.x[j] - xi;
+            let dy = cloud.y[j] - yi;
+            let r2 = dx * dx + dy * dy;
+            if r2 < re2 {
+                let w = re / r2.sqrt() - 1.0;
+                sx += (vx[j] - ui) * w;
+                sy += (vy[j] - vi) * w;
+            }
+        }
+        *ax_i = coef * sx;
+        *ay_i = coef * sy;
+    });
+}
