@@ -6,4 +6,10 @@
 //! cadence, divergence policy), `validate` (verification cases), `bench`,
 //! and `cli` (the command line). See ARCHITECTURE.md.
 
+pub mod bench;
+pub mod cli;
+pub mod engine;
+pub mod output;
+pub mod scene;
 pub mod sim;
+pub mod validate;

@@ -129,6 +129,11 @@ impl Simulation {
         self.work.times = StageTimes::default();
     }
 
+    /// Neighbour-list builds so far.
+    pub fn list_builds(&self) -> u64 {
+        self.work.lists.builds
+    }
+
     /// Neighbour list entries per gathering particle (diagnostics).
     pub fn list_entries(&self) -> usize {
         self.work.lists.total_entries()
@@ -259,6 +264,25 @@ impl Simulation {
                 dx * dx + dy * dy < r2
             })
             .count()
+    }
+
+    /// Mean number of neighbours of fluid particles within `radius` (m) at
+    /// the current positions, from the lists (call after a step or
+    /// [`Simulation::refresh_pressure`] so they are valid).
+    pub fn mean_fluid_neighbours(&self, radius: f64) -> f64 {
+        let p = &self.state.particles;
+        let r2 = radius * radius;
+        let (mut pairs, mut count) = (0usize, 0usize);
+        for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
+            count += 1;
+            pairs += self.work.lists.all(i).iter().filter(|&&j| {
+                let j = j as usize;
+                let dx = p.x[j] - p.x[i];
+                let dy = p.y[j] - p.y[i];
+                dx * dx + dy * dy < r2
+            }).count();
+        }
+        if count == 0 { 0.0 } else { pairs as f64 / count as f64 }
     }
 
     /// Which limit names exist, for output metadata.

@@ -1,0 +1,57 @@
+//! `mpsdf bench`: solver throughput on a scene.
+
+use clap::Args;
+
+use super::{load_scene, with_threads, SearchArg};
+use crate::bench;
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Built-in scene name or scene file.
+    #[arg(long, default_value = "dam-break")]
+    scene: String,
+    /// Rescale l0 so the fluid blocks hold about this many fluid particles.
+    #[arg(long)]
+    particles: Option<usize>,
+    /// Timed steps.
+    #[arg(long, default_value_t = 100)]
+    steps: u64,
+    /// Untimed warm-up steps.
+    #[arg(long, default_value_t = 20)]
+    warmup: u64,
+    /// Threads (default: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    #[arg(long, value_enum, default_value_t = SearchArg::Cells)]
+    neighbor_search: SearchArg,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
+    let mut case = load_scene(&a.scene, &[])?;
+    if let Some(n) = a.particles {
+        let l0 = bench::spacing_for(&case, n);
+        case = load_scene(&a.scene, &[("scene.spacing".into(), format!("{l0:e}"))])?;
+    }
+    let (report, _) = with_threads(a.threads, || bench::bench(&case, a.steps, a.warmup, a.neighbor_search.into()))?;
+    let r = report.map_err(|d| anyhow::anyhow!("benchmark scene {d}"))?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+        return Ok(0);
+    }
+    let s = &r.stage_seconds;
+    let total = s.neighbours + s.density + s.pressure + s.forces + s.integrate + s.checks;
+    let pct = |x: f64| 100.0 * x / total.max(1e-12);
+    println!(
+        "{}: {} fluid particles ({} in all, l0 = {:.3e} m), {} steps, {} threads, {} search",
+        r.scene, r.particles, r.total_particles, r.spacing, r.steps, r.threads, r.neighbor_search
+    );
+    println!("  {:.3} M fluid particle-steps/s ({:.3} s), {:.1} neighbours per particle, {:.2} list builds per step", r.particle_steps_per_second / 1e6, r.seconds, r.neighbors_per_particle, r.list_builds_per_step);
+    println!(
+        "  stages: neighbours {:.1} %, density {:.1} %, pressure {:.1} %, forces {:.1} %, integrate {:.1} %, checks {:.1} %",
+        pct(s.neighbours), pct(s.density), pct(s.pressure), pct(s.forces), pct(s.integrate), pct(s.checks)
+    );
+    Ok(0)
+}

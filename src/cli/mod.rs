@@ -1,0 +1,124 @@
+//! The command line: argument types, subcommands and exit codes. No physics.
+//!
+//! Exit codes: 0 success, 1 runtime failure (I/O), 2 invalid input (scene
+//! file, arguments), 4 the run diverged (its output is kept).
+
+mod bench_cmd;
+mod plot;
+mod run_cmd;
+mod validate_cmd;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use crate::scene::Case;
+use crate::sim::neighbors::SearchMethod;
+
+/// Exit code of a run that diverged.
+pub const EXIT_DIVERGED: u8 = 4;
+/// Exit code of invalid input.
+pub const EXIT_INVALID: u8 = 2;
+
+#[derive(Parser, Debug)]
+#[command(name = "mpsdf", version = concat!(env!("CARGO_PKG_VERSION"), " (", env!("MPSDF_GIT_COMMIT"), ")"), about = "MPS-DF debris-flow particle simulations")]
+pub struct Cli {
+    /// Log filter (error, warn, info, debug), also from MPSDF_LOG.
+    #[arg(long, global = true, env = "MPSDF_LOG", default_value = "warn")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run one scene and write DIR/results.h5.
+    Run(run_cmd::RunArgs),
+    /// Time the solver on a scene and print particle-steps per second and the stage profile.
+    Bench(bench_cmd::BenchArgs),
+    /// Run a verification case (still water, dam break) and print its figures.
+    Validate(validate_cmd::ValidateArgs),
+    /// Plot series of a results file in the terminal (or list them).
+    Plot(plot::PlotArgs),
+}
+
+/// `--neighbor-search` values.
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum SearchArg {
+    Cells,
+    Brute,
+}
+
+impl From<SearchArg> for SearchMethod {
+    fn from(a: SearchArg) -> Self {
+        match a {
+            SearchArg::Cells => SearchMethod::Cells,
+            SearchArg::Brute => SearchMethod::Brute,
+        }
+    }
+}
+
+/// An error that decides the exit code.
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct Exit {
+    pub code: u8,
+    pub message: String,
+}
+
+pub(crate) fn invalid(message: impl Into<String>) -> anyhow::Error {
+    Exit { code: EXIT_INVALID, message: message.into() }.into()
+}
+
+/// `key=value` of `--set`.
+pub(crate) fn parse_set(s: &str) -> Result<(String, String), String> {
+    let (k, v) = s.split_once('=').ok_or_else(|| format!("`{s}` is not key=value"))?;
+    if k.trim().is_empty() {
+        return Err(format!("`{s}` has an empty key"));
+    }
+    Ok((k.trim().to_string(), v.trim().to_string()))
+}
+
+/// Scenes shipped in `campaigns/`, embedded so `--scene NAME` works anywhere.
+pub const BUILTIN_SCENES: [(&str, &str); 2] = [
+    ("still-water", include_str!("../../campaigns/still-water.toml")),
+    ("dam-break", include_str!("../../campaigns/dam-break.toml")),
+];
+
+/// Loads a scene by built-in name or path.
+pub(crate) fn load_scene(name_or_path: &str, overrides: &[(String, String)]) -> anyhow::Result<Case> {
+    let loaded = match BUILTIN_SCENES.iter().find(|(n, _)| *n == name_or_path) {
+        Some((n, text)) if !std::path::Path::new(name_or_path).exists() => Case::from_text(text, &format!("{n} (built in)"), overrides),
+        _ => Case::load(&PathBuf::from(name_or_path), overrides),
+    };
+    loaded.map_err(|e| invalid(e.to_string()))
+}
+
+/// Runs `f` inside a rayon pool of `threads` threads (0: one per core).
+pub(crate) fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> anyhow::Result<(T, usize)> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let n = pool.current_num_threads();
+    Ok((pool.install(f), n))
+}
+
+/// Entry point of the binary.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log).unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+    let result = match cli.command {
+        Command::Run(a) => run_cmd::run(a),
+        Command::Bench(a) => bench_cmd::run(a),
+        Command::Validate(a) => validate_cmd::run(a),
+        Command::Plot(a) => plot::run(a),
+    };
+    match result {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            let code = e.downcast_ref::<Exit>().map_or(1, |x| x.code);
+            eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
+            ExitCode::from(code)
+        }
+    }
+}

@@ -1,0 +1,76 @@
+//! `mpsdf validate still-water|dam-break`: runs a verification case and
+//! prints its figures (MODEL.md §10.3–10.4).
+
+use clap::{Args, ValueEnum};
+
+use super::{load_scene, parse_set, with_threads, SearchArg};
+use crate::validate;
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Which {
+    StillWater,
+    DamBreak,
+}
+
+#[derive(Args, Debug)]
+pub struct ValidateArgs {
+    #[arg(value_enum)]
+    case: Which,
+    /// Scene file (default: the shipped scene of that name).
+    #[arg(long)]
+    scene: Option<String>,
+    /// Override fields, as for `mpsdf run`.
+    #[arg(long = "set", value_parser = parse_set, value_name = "KEY=VALUE")]
+    set: Vec<(String, String)>,
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    #[arg(long, value_enum, default_value_t = SearchArg::Cells)]
+    neighbor_search: SearchArg,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
+    let default = match a.case {
+        Which::StillWater => "still-water",
+        Which::DamBreak => "dam-break",
+    };
+    let case = load_scene(a.scene.as_deref().unwrap_or(default), &a.set)?;
+    let search = a.neighbor_search.into();
+    let (json, text) = match a.case {
+        Which::StillWater => {
+            let (r, _) = with_threads(a.threads, || validate::still_water::run(&case, search))?;
+            let r = r.map_err(|d| anyhow::anyhow!("still water {d}"))?;
+            let text = format!(
+                "still water, l0 = {} m, {} fluid particles, window {:.2}–{:.2} s\n  pressure slope {:.4} ρg, zero level {:+.2} l0 from the surface\n  |P̄ − ρg·depth|/ρg·depth below the top two rows: max {:.2} %, rms {:.2} %, row averages within {:.2} %\n  surface drop {:.2} % of H, rms speed {:.4} √(gH)\n  drift of mean positions: max {:.4} l0/s, below the top two rows {:.4} l0/s; max displacement {:.3} l0\n  floor force / weight {:.4}",
+                r.spacing, r.fluid_particles, r.window.0, r.window.1, r.slope_ratio, r.zero_level_offset_l0,
+                100.0 * r.max_rel_error, 100.0 * r.rms_rel_error, 100.0 * r.row_max_rel_error, 100.0 * r.surface_drop, r.rms_speed,
+                r.max_drift_l0_per_s, r.max_drift_interior_l0_per_s, r.max_displacement_l0, r.floor_force_ratio
+            );
+            (serde_json::to_value(&r)?, text)
+        }
+        Which::DamBreak => {
+            let (r, _) = with_threads(a.threads, || validate::dam_break::run(&case, search))?;
+            let r = r?;
+            let m = &r.metrics;
+            let mut text = format!(
+                "dam break, L/l0 = {:.1}, {} fluid particles, α = {}, {} steps in {:.1} s\n  raw max error {:.2} %; best shift ΔT = {:+.3}, then max error {:.2} %\n  front speed {:.4} (data {:.3}, error {:.2} %); below 1 + 2T: {}\n  against Koshizuka & Oka's MPS curve: max error {:.2} %\n  T      Z data  Z sim",
+                r.columns_across, r.fluid_particles, r.artificial_viscosity, r.steps, r.wall_seconds,
+                100.0 * m.raw_max_rel_error, m.best_shift, 100.0 * m.shifted_max_rel_error,
+                m.front_speed, validate::dam_break::DATA_FRONT_SPEED, 100.0 * m.front_speed_rel_error,
+                m.below_shallow_water_bound, 100.0 * m.koshizuka_oka_max_rel_error
+            );
+            for (t, zd, zs) in &m.points {
+                text.push_str(&format!("\n  {t:.3}  {zd:.3}   {zs:.3}"));
+            }
+            (serde_json::to_value(&r)?, text)
+        }
+    };
+    if a.json {
+        println!("{json}");
+    } else {
+        println!("{text}");
+    }
+    Ok(0)
+}

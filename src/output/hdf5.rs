@@ -1,0 +1,144 @@
+//! The results file `results.h5` (layout in schemas/results-hdf5.md):
+//! `/series` (one growable 1-D dataset per column, each with `units` and
+//! `long_name`), `/case` (resolved parameters and provenance as attributes),
+//! `/run` (outcome) and `/particles/final` (the last state). Only gzip and
+//! shuffle filters, so h5py and h5dump read it without plugins. Samples are
+//! written and flushed as they come, so a run that stops keeps them.
+
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use hdf5::types::VarLenUnicode;
+use hdf5::{Dataset, Extent, File, Group, Location};
+
+use super::series::{AttrValue, Column, Sink};
+use super::OutputError;
+use crate::sim::particles::Particles;
+
+const CHUNK: usize = 1024;
+
+/// Writes one case's results file.
+pub struct Hdf5Sink {
+    path: PathBuf,
+    file: Option<File>,
+    series: Vec<(Dataset, bool)>,
+    len: usize,
+}
+
+impl Hdf5Sink {
+    /// Creates (or truncates) the file at `path`.
+    pub fn create(path: &Path) -> Result<Self, OutputError> {
+        let file = File::create(path).map_err(|source| OutputError::Hdf5 { path: path.to_path_buf(), source })?;
+        Ok(Hdf5Sink { path: path.to_path_buf(), file: Some(file), series: Vec::new(), len: 0 })
+    }
+
+    fn err(&self) -> impl Fn(hdf5::Error) -> OutputError {
+        let path = self.path.clone();
+        move |source| OutputError::Hdf5 { path: path.clone(), source }
+    }
+
+    fn file(&self) -> &File {
+        self.file.as_ref().expect("results file is open until dropped")
+    }
+}
+
+fn text(s: &str) -> VarLenUnicode {
+    // Interior NULs cannot be stored in an HDF5 string; nothing we write has them.
+    VarLenUnicode::from_str(&s.replace('\0', " ")).unwrap_or_default()
+}
+
+/// Writes a scalar or 1-D attribute.
+pub fn write_attr(loc: &Location, name: &str, value: &AttrValue) -> hdf5::Result<()> {
+    match value {
+        AttrValue::Real(v) => loc.new_attr::<f64>().create(name)?.write_scalar(v),
+        AttrValue::Int(v) => loc.new_attr::<i64>().create(name)?.write_scalar(v),
+        AttrValue::Text(s) => loc.new_attr::<VarLenUnicode>().create(name)?.write_scalar(&text(s)),
+        AttrValue::Reals(v) => loc.new_attr::<f64>().shape(v.len()).create(name)?.write(v.as_slice()),
+    }
+}
+
+fn array<T: hdf5::H5Type>(group: &Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<()> {
+    let ds = group.new_dataset_builder().deflate(4).with_data(data).create(name)?;
+    write_attr(&ds, "units", &AttrValue::Text(units.into()))
+}
+
+impl Sink for Hdf5Sink {
+    fn begin(&mut self, columns: &[Column], case: &[(String, AttrValue)]) -> Result<(), OutputError> {
+        let err = self.err();
+        let file = self.file();
+        let g = file.create_group("case").map_err(&err)?;
+        for (k, v) in case {
+            write_attr(&g, k, v).map_err(&err)?;
+        }
+        let s = file.create_group("series").map_err(&err)?;
+        let mut series = Vec::new();
+        for c in columns {
+            let b = s.new_dataset_builder().chunk(CHUNK).shuffle().deflate(4);
+            let ds = if c.integer {
+                b.empty::<i64>().shape(Extent::resizable(0)).create(c.name.as_str())
+            } else {
+                b.empty::<f64>().shape(Extent::resizable(0)).create(c.name.as_str())
+            }
+            .map_err(&err)?;
+            write_attr(&ds, "units", &AttrValue::Text(c.units.into())).map_err(&err)?;
+            write_attr(&ds, "long_name", &AttrValue::Text(c.long_name.clone())).map_err(&err)?;
+            series.push((ds, c.integer));
+        }
+        file.flush().map_err(&err)?;
+        self.series = series;
+        Ok(())
+    }
+
+    fn sample(&mut self, values: &[f64]) -> Result<(), OutputError> {
+        let err = self.err();
+        let n = self.len;
+        for ((ds, integer), &v) in self.series.iter().zip(values) {
+            ds.resize(n + 1).map_err(&err)?;
+            if *integer {
+                ds.write_slice(&[v as i64], n..n + 1).map_err(&err)?;
+            } else {
+                ds.write_slice(&[v], n..n + 1).map_err(&err)?;
+            }
+        }
+        self.file().flush().map_err(&err)?;
+        self.len = n + 1;
+        Ok(())
+    }
+
+    fn finish(&mut self, run: &[(String, AttrValue)], p: &Particles) -> Result<(), OutputError> {
+        let err = self.err();
+        let file = self.file();
+        let g = file.create_group("run").map_err(&err)?;
+        for (k, v) in run {
+            write_attr(&g, k, v).map_err(&err)?;
+        }
+        let fin = file.create_group("particles").and_then(|g| g.create_group("final")).map_err(&err)?;
+        let kind: Vec<u8> = p.kind.iter().map(|k| k.code()).collect();
+        array(&fin, "x", "m", &p.x).map_err(&err)?;
+        array(&fin, "y", "m", &p.y).map_err(&err)?;
+        array(&fin, "vx", "m/s", &p.vx).map_err(&err)?;
+        array(&fin, "vy", "m/s", &p.vy).map_err(&err)?;
+        array(&fin, "p", "Pa", &p.p).map_err(&err)?;
+        array(&fin, "n", "1", &p.n).map_err(&err)?;
+        array(&fin, "c", "1", &p.c).map_err(&err)?;
+        array(&fin, "kind", "0 fluid, 1 wall, 2 dummy", &kind).map_err(&err)?;
+        file.flush().map_err(&err)?;
+        Ok(())
+    }
+}
+
+/// Reads one series back (for `mpsdf plot`, tests and validation).
+pub fn read_series(path: &Path, name: &str) -> Result<Vec<f64>, OutputError> {
+    let err = |source| OutputError::Hdf5 { path: path.to_path_buf(), source };
+    let file = File::open(path).map_err(err)?;
+    let ds = file.dataset(&format!("series/{name}")).map_err(err)?;
+    let v: Vec<f64> = ds.read_raw::<f64>().map_err(err)?;
+    Ok(v)
+}
+
+/// Names of all series in a results file.
+pub fn series_names(path: &Path) -> Result<Vec<String>, OutputError> {
+    let err = |source| OutputError::Hdf5 { path: path.to_path_buf(), source };
+    let file = File::open(path).map_err(err)?;
+    file.group("series").and_then(|g| g.member_names()).map_err(err)
+}

@@ -1,0 +1,136 @@
+//! Scene → initial particles and solver parameters. No time stepping here.
+//!
+//! Every particle sits on one square lattice of spacing l0, so fluid, wall and
+//! dummy particles are continuous with each other. Lattice points are
+//! classified by their signed distance s to the wall surfaces (positive on
+//! the fluid side, MODEL.md §1.4):
+//! - wall: −0.75 l0 < s ≤ 0.25 l0 (the layer half a spacing behind the surface),
+//! - dummy: −(layers + 0.75) l0 < s ≤ −0.75 l0,
+//! - fluid: inside a fluid block and s > 0.25 l0 (or no wall nearby).
+
+use std::collections::BTreeSet;
+
+use super::config::SceneFile;
+use crate::sim::geometry::{signed_distance, Polyline};
+use crate::sim::kernel::lattice_constants;
+use crate::sim::neighbors::SearchMethod;
+use crate::sim::params::SolverParams;
+use crate::sim::particles::{Kind, Particles};
+
+/// Wall polylines of a scene.
+pub fn walls(file: &SceneFile) -> Vec<Polyline> {
+    file.scene.walls.iter().map(|w| Polyline { points: w.points.clone(), fluid_side: w.fluid_side }).collect()
+}
+
+/// Depth H_ref (m) of the sound-speed floor: as configured, else the tallest fluid block.
+pub fn reference_depth(file: &SceneFile) -> f64 {
+    file.solver
+        .reference_depth
+        .unwrap_or_else(|| file.scene.fluid.iter().map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max))
+}
+
+/// Resolves solver parameters in SI units.
+pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
+    let s = &file.scene;
+    let v = &file.solver;
+    let l0 = s.spacing;
+    let g = s.gravity[0].hypot(s.gravity[1]);
+    let u_floor = (2.0 * g * reference_depth(file)).sqrt();
+    let re_n = v.radius_density * l0;
+    let re_lap = v.radius_laplacian * l0;
+    SolverParams {
+        l0,
+        re_n,
+        re_lap,
+        lattice_n: lattice_constants(re_n, l0),
+        lattice_lap: lattice_constants(re_lap, l0),
+        gravity: s.gravity,
+        rho: s.material.density,
+        rho_sediment: 2650.0,
+        nu: s.material.viscosity,
+        courant: v.courant,
+        mach: v.sound_speed_ratio,
+        u_floor,
+        acoustic_courant: v.acoustic_courant,
+        viscous_number: v.viscous_number,
+        body_force_number: v.body_force_number,
+        dt_max: v.max_dt,
+        beta: v.free_surface_beta,
+        artificial_viscosity: v.artificial_viscosity,
+        collision: v.collision,
+        collision_distance: v.collision_distance * l0,
+        collision_restitution: v.collision_restitution,
+        skin: v.neighbor_skin * l0,
+        search,
+        settle_time: v.settle_time,
+        settle_damping: v.settle_damping,
+        max_speed: v.max_speed.unwrap_or(10.0 * u_floor.max(1e-3)),
+        domain_min: s.domain.min,
+        domain_max: s.domain.max,
+    }
+}
+
+/// Lattice index range of points origin + (k + ½) l0 strictly inside (lo, hi).
+fn inside(lo: f64, hi: f64, origin: f64, l0: f64) -> impl Iterator<Item = i64> {
+    let first = ((lo - origin) / l0 - 0.5).floor() as i64 - 1;
+    let last = ((hi - origin) / l0 - 0.5).ceil() as i64 + 1;
+    (first..=last).filter(move |&k| {
+        let c = origin + (k as f64 + 0.5) * l0;
+        c > lo && c < hi
+    })
+}
+
+/// Builds the initial particles: solid (wall, dummy) first, then fluid, each
+/// in row-major lattice order.
+pub fn particles(file: &SceneFile) -> Particles {
+    let s = &file.scene;
+    let l0 = s.spacing;
+    let [ox, oy] = s.lattice_origin;
+    let walls = walls(file);
+    let point = |i: i64, j: i64| [ox + (i as f64 + 0.5) * l0, oy + (j as f64 + 0.5) * l0];
+    let mut p = Particles::default();
+
+    // Candidate solid points: the lattice around every segment, deduplicated
+    // and sorted (row, column) so the order is fixed.
+    let reach = (s.dummy_layers as f64 + 1.0) * l0;
+    let mut solid = BTreeSet::new();
+    for w in &s.walls {
+        for seg in w.points.windows(2) {
+            let (x0, x1) = (seg[0][0].min(seg[1][0]) - reach, seg[0][0].max(seg[1][0]) + reach);
+            let (y0, y1) = (seg[0][1].min(seg[1][1]) - reach, seg[0][1].max(seg[1][1]) + reach);
+            for j in inside(y0, y1, oy, l0) {
+                for i in inside(x0, x1, ox, l0) {
+                    solid.insert((j, i));
+                }
+            }
+        }
+    }
+    let deepest = -(s.dummy_layers as f64 + 0.75) * l0;
+    for &(j, i) in &solid {
+        let q = point(i, j);
+        if let Some(d) = signed_distance(&walls, q) {
+            if d > -0.75 * l0 && d <= 0.25 * l0 {
+                p.push(Kind::Wall, q[0], q[1]);
+            } else if d > deepest && d <= -0.75 * l0 {
+                p.push(Kind::Dummy, q[0], q[1]);
+            }
+        }
+    }
+
+    let mut taken = BTreeSet::new();
+    for b in &s.fluid {
+        for j in inside(b.min[1], b.max[1], oy, l0) {
+            for i in inside(b.min[0], b.max[0], ox, l0) {
+                let q = point(i, j);
+                let clear = signed_distance(&walls, q).is_none_or(|d| d > 0.25 * l0);
+                if clear && taken.insert((j, i)) {
+                    p.push(Kind::Fluid, q[0], q[1]);
+                    let k = p.len() - 1;
+                    p.vx[k] = b.velocity[0];
+                    p.vy[k] = b.velocity[1];
+                }
+            }
+        }
+    }
+    p
+}

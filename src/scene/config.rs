@@ -1,0 +1,236 @@
+//! The scene file as written: what is simulated (`[scene]`) and how
+//! (`[solver]`). All values in SI units. Every field is reachable by a dotted
+//! path (`scene.spacing`, `solver.courant`, `scene.walls.0.points`) for
+//! `mpsdf run --set` and campaign sweeps.
+
+use serde::{Deserialize, Serialize};
+
+use crate::sim::geometry::Side;
+
+/// A whole scene file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    pub scene: Scene,
+    pub solver: SolverConfig,
+}
+
+/// Geometry, material and initial fluid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Short name, used in labels and output metadata.
+    pub name: String,
+    /// Particle spacing l0 (m).
+    pub spacing: f64,
+    /// Gravity vector (m/s²).
+    #[serde(default = "default_gravity")]
+    pub gravity: [f64; 2],
+    /// A point of the particle lattice is `lattice_origin + (i + ½, j + ½)·l0` (m).
+    #[serde(default)]
+    pub lattice_origin: [f64; 2],
+    /// Box that fluid particles must stay in (m); leaving it stops the run.
+    pub domain: Domain,
+    /// Layers of dummy particles behind the wall particle layer.
+    #[serde(default = "default_dummy_layers")]
+    pub dummy_layers: u32,
+    pub material: Material,
+    /// Wall surfaces as polylines.
+    #[serde(default)]
+    pub walls: Vec<Wall>,
+    /// Rectangular blocks filled with fluid particles at t = 0.
+    #[serde(default)]
+    pub fluid: Vec<FluidBlock>,
+    #[serde(default)]
+    pub gauges: Gauges,
+}
+
+/// An axis-aligned box (m).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+}
+
+/// Fluid material.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Water density ρ (kg/m³).
+    #[serde(default = "default_density")]
+    pub density: f64,
+    /// Water kinematic viscosity ν (m²/s).
+    #[serde(default = "default_viscosity")]
+    pub viscosity: f64,
+}
+
+/// One wall surface. The wall particle layer lies half a spacing behind the
+/// surface, so fluid volume (l0² per particle) fills exactly up to it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Wall {
+    /// Vertices (m); a bed with slope breaks is one polyline.
+    pub points: Vec<[f64; 2]>,
+    /// Side of the walking direction (first → last vertex) where the fluid is.
+    #[serde(default)]
+    pub fluid_side: Side,
+}
+
+/// A rectangle of fluid (m), filled with lattice points strictly inside it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidBlock {
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+    /// Initial velocity (m/s).
+    #[serde(default)]
+    pub velocity: [f64; 2],
+}
+
+/// Measurements declared by the scene.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gauges {
+    pub front: Option<FrontGauge>,
+}
+
+/// Surge-front position: the largest x − origin_x (m) of the outer edge of
+/// fluid particles within `band` of the floor that have at least
+/// `min_fluid_neighbours` fluid neighbours within r_e^n (MODEL.md §10.4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrontGauge {
+    /// x of the upstream inner wall surface (m).
+    pub origin_x: f64,
+    /// y of the floor surface (m).
+    pub floor_y: f64,
+    /// Height of the band above the floor, in multiples of l0.
+    #[serde(default = "default_front_band")]
+    pub band: f64,
+    #[serde(default = "default_front_neighbours")]
+    pub min_fluid_neighbours: usize,
+}
+
+/// How the scene is simulated (MODEL.md §2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverConfig {
+    /// Courant number C_u = u_max Δt / l0 (seed eq. S2), in (0, 1].
+    pub courant: f64,
+    /// Simulated end time (s).
+    pub end_time: f64,
+    /// Interval between output samples (s).
+    pub output_interval: f64,
+    /// u_max / c_s (seed eq. S3).
+    #[serde(default = "default_mach")]
+    pub sound_speed_ratio: f64,
+    /// H_ref (m) of the sound-speed floor √(2 g H_ref); default: the tallest fluid block.
+    #[serde(default)]
+    pub reference_depth: Option<f64>,
+    /// C_ac of the acoustic limit Δt ≤ C_ac l0 / c_s.
+    #[serde(default = "default_acoustic")]
+    pub acoustic_courant: f64,
+    /// α_v of the viscous limit Δt ≤ α_v l0² / ν.
+    #[serde(default = "default_viscous")]
+    pub viscous_number: f64,
+    /// C_a of the body-force limit Δt ≤ C_a √(l0 / a_max).
+    #[serde(default = "default_body_force")]
+    pub body_force_number: f64,
+    /// Ceiling on Δt (s).
+    #[serde(default = "default_dt_max")]
+    pub max_dt: f64,
+    /// Free-surface threshold β on n / n0.
+    #[serde(default = "default_beta")]
+    pub free_surface_beta: f64,
+    /// α of the artificial viscosity ν_art = α c_s l0 (MODEL.md §2.1); 0 turns it off.
+    #[serde(default = "default_artificial_viscosity")]
+    pub artificial_viscosity: f64,
+    /// Influence radius of number density and gradient, in l0.
+    #[serde(default = "default_re_n")]
+    pub radius_density: f64,
+    /// Influence radius of the Laplacian, in l0.
+    #[serde(default = "default_re_lap")]
+    pub radius_laplacian: f64,
+    /// Particle collision model (MODEL.md §1.4).
+    #[serde(default = "default_true")]
+    pub collision: bool,
+    /// Collision distance, in l0.
+    #[serde(default = "default_collision_distance")]
+    pub collision_distance: f64,
+    /// Collision restitution coefficient.
+    #[serde(default = "default_collision_restitution")]
+    pub collision_restitution: f64,
+    /// Verlet skin of the neighbour lists, in l0 (speed only; results do not depend on it).
+    #[serde(default = "default_skin")]
+    pub neighbor_skin: f64,
+    /// Velocity damping u ← f·u per step while t < settle_time (s).
+    #[serde(default)]
+    pub settle_time: f64,
+    #[serde(default = "default_settle_damping")]
+    pub settle_damping: f64,
+    /// Speed (m/s) above which the run is declared diverged; default 10·√(2 g H_ref).
+    #[serde(default)]
+    pub max_speed: Option<f64>,
+}
+
+fn default_gravity() -> [f64; 2] {
+    [0.0, -9.81]
+}
+fn default_dummy_layers() -> u32 {
+    2
+}
+fn default_density() -> f64 {
+    1000.0
+}
+fn default_viscosity() -> f64 {
+    1.0e-6
+}
+fn default_front_band() -> f64 {
+    2.0
+}
+fn default_front_neighbours() -> usize {
+    3
+}
+fn default_mach() -> f64 {
+    0.2
+}
+fn default_acoustic() -> f64 {
+    0.4
+}
+fn default_viscous() -> f64 {
+    0.2
+}
+fn default_body_force() -> f64 {
+    0.25
+}
+fn default_dt_max() -> f64 {
+    1.0e-3
+}
+fn default_beta() -> f64 {
+    0.97
+}
+fn default_artificial_viscosity() -> f64 {
+    0.01
+}
+fn default_re_n() -> f64 {
+    2.1
+}
+fn default_re_lap() -> f64 {
+    4.0
+}
+fn default_true() -> bool {
+    true
+}
+fn default_collision_distance() -> f64 {
+    0.85
+}
+fn default_collision_restitution() -> f64 {
+    0.2
+}
+fn default_skin() -> f64 {
+    0.4
+}
+fn default_settle_damping() -> f64 {
+    0.99
+}

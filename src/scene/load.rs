@@ -1,0 +1,153 @@
+//! Reading a scene file: TOML text → [`SceneFile`], with `--set` overrides
+//! by dotted path and validation that names the offending field.
+
+use std::path::{Path, PathBuf};
+
+use super::config::SceneFile;
+
+/// Why a scene could not be loaded. Each message is one line that names the
+/// file and the field.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("cannot read scene file {}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{file}:{line}:{column}: {message}")]
+    Syntax { file: String, line: usize, column: usize, message: String },
+    #[error("{file}{}: field `{field}`: {message}", location(*line, *column))]
+    Field { file: String, field: String, line: usize, column: usize, message: String },
+    #[error("--set {key}: {message}")]
+    Override { key: String, message: String },
+    #[error("{file}: field `{field}`: {message}")]
+    Invalid { file: String, field: String, message: String },
+}
+
+fn location(line: usize, column: usize) -> String {
+    if line == 0 {
+        String::new()
+    } else {
+        format!(":{line}:{column}")
+    }
+}
+
+/// 1-based line and column of a byte offset.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+/// Reads and validates a scene file, then applies `overrides` (dotted path, value).
+pub fn load(path: &Path, overrides: &[(String, String)]) -> Result<(SceneFile, String), SceneError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+    let scene = parse(&text, &path.display().to_string(), overrides)?;
+    Ok((scene, text))
+}
+
+/// Parses scene text; `file` names it in error messages.
+pub fn parse(text: &str, file: &str, overrides: &[(String, String)]) -> Result<SceneFile, SceneError> {
+    let de = toml::de::Deserializer::parse(text).map_err(|e| syntax(text, file, &e))?;
+    let scene: SceneFile = serde_path_to_error::deserialize(de).map_err(|e| {
+        let field = e.path().to_string();
+        let inner = e.into_inner();
+        let (line, column) = inner.span().map_or((0, 0), |s| line_column(text, s.start));
+        SceneError::Field { file: file.to_string(), field, line, column, message: one_line(inner.message()) }
+    })?;
+    let scene = if overrides.is_empty() {
+        scene
+    } else {
+        let mut value = toml::Value::try_from(&scene).map_err(|e| SceneError::Override { key: String::new(), message: e.to_string() })?;
+        for (key, raw) in overrides {
+            set_path(&mut value, key, parse_value(raw)).map_err(|message| SceneError::Override { key: key.clone(), message })?;
+        }
+        let joined = overrides.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(", ");
+        serde_path_to_error::deserialize(value).map_err(|e| {
+            let field = e.path().to_string();
+            SceneError::Override { key: joined, message: format!("field `{field}`: {}", one_line(&e.into_inner().to_string())) }
+        })?
+    };
+    super::validate::validate(&scene).map_err(|(field, message)| SceneError::Invalid { file: file.to_string(), field, message })?;
+    Ok(scene)
+}
+
+fn syntax(text: &str, file: &str, e: &toml::de::Error) -> SceneError {
+    let (line, column) = e.span().map_or((0, 0), |s| line_column(text, s.start));
+    SceneError::Syntax { file: file.to_string(), line, column, message: one_line(e.message()) }
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// A `--set` value: any TOML value (`0.05`, `true`, `[1, 2]`, `"text"`), or
+/// else the raw text as a string.
+pub fn parse_value(raw: &str) -> toml::Value {
+    toml::from_str::<toml::Table>(&format!("v = {raw}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(raw.to_string()))
+}
+
+/// Sets `value` at a dotted path (`solver.courant`, `scene.walls.0.points`),
+/// creating missing tables. Integer segments index arrays.
+pub fn set_path(root: &mut toml::Value, key: &str, value: toml::Value) -> Result<(), String> {
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err("empty segment in dotted path".into());
+    }
+    let mut node = root;
+    for (k, part) in parts.iter().enumerate() {
+        let last = k + 1 == parts.len();
+        node = match node {
+            toml::Value::Table(t) => {
+                if last {
+                    // An integer where the file has a float (or the reverse) is what the user meant.
+                    let value = match (t.get(*part), value) {
+                        (Some(toml::Value::Float(_)), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+                        (_, v) => v,
+                    };
+                    t.insert(part.to_string(), value);
+                    return Ok(());
+                }
+                t.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            }
+            toml::Value::Array(a) => {
+                let index: usize = part.parse().map_err(|_| format!("`{part}` is not an array index"))?;
+                let len = a.len();
+                let slot = a.get_mut(index).ok_or_else(|| format!("index {index} out of range (length {len})"))?;
+                if last {
+                    *slot = value;
+                    return Ok(());
+                }
+                slot
+            }
+            _ => return Err(format!("`{}` is not a table", parts[..k].join("."))),
+        };
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_path_creates_tables_and_indexes_arrays() {
+        let mut v: toml::Value = toml::from_str("[a]\nx = 1.5\nlist = [[1, 2], [3, 4]]").unwrap();
+        set_path(&mut v, "a.x", parse_value("2")).unwrap();
+        set_path(&mut v, "a.list.1.0", parse_value("9")).unwrap();
+        set_path(&mut v, "b.c", parse_value("\"s\"")).unwrap();
+        assert_eq!(v["a"]["x"], toml::Value::Float(2.0));
+        assert_eq!(v["a"]["list"][1][0], toml::Value::Integer(9));
+        assert_eq!(v["b"]["c"], toml::Value::String("s".into()));
+        assert!(set_path(&mut v, "a.x.y", parse_value("1")).is_err());
+        assert!(set_path(&mut v, "a.list.7", parse_value("1")).is_err());
+        assert_eq!(parse_value("cells"), toml::Value::String("cells".into()));
+    }
+
+    #[test]
+    fn line_column_counts_from_one() {
+        assert_eq!(line_column("ab\ncd", 0), (1, 1));
+        assert_eq!(line_column("ab\ncd", 4), (2, 2));
+    }
+}

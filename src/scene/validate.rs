@@ -1,0 +1,129 @@
+//! Semantic checks on a parsed scene: each failure names its dotted field.
+
+use super::config::SceneFile;
+
+type Invalid = (String, String);
+
+fn positive(field: &str, v: f64) -> Result<(), Invalid> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err((field.to_string(), format!("must be a positive number (got {v})")))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), Invalid> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err((field.to_string(), format!("must be zero or positive (got {v})")))
+    }
+}
+
+fn finite(field: &str, v: &[f64]) -> Result<(), Invalid> {
+    match v.iter().find(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(x) => Err((field.to_string(), format!("must be finite (got {x})"))),
+    }
+}
+
+fn ordered_box(field: &str, min: [f64; 2], max: [f64; 2]) -> Result<(), Invalid> {
+    finite(&format!("{field}.min"), &min)?;
+    finite(&format!("{field}.max"), &max)?;
+    if min[0] < max[0] && min[1] < max[1] {
+        Ok(())
+    } else {
+        Err((field.to_string(), format!("min {min:?} must be below max {max:?} in both coordinates")))
+    }
+}
+
+/// Returns the first invalid field and why.
+pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
+    let s = &f.scene;
+    if s.name.trim().is_empty() {
+        return Err(("scene.name".into(), "must not be empty".into()));
+    }
+    positive("scene.spacing", s.spacing)?;
+    finite("scene.gravity", &s.gravity)?;
+    finite("scene.lattice_origin", &s.lattice_origin)?;
+    ordered_box("scene.domain", s.domain.min, s.domain.max)?;
+    positive("scene.material.density", s.material.density)?;
+    non_negative("scene.material.viscosity", s.material.viscosity)?;
+    if s.dummy_layers > 8 {
+        return Err(("scene.dummy_layers".into(), format!("must be at most 8 (got {})", s.dummy_layers)));
+    }
+    for (k, w) in s.walls.iter().enumerate() {
+        let field = format!("scene.walls.{k}.points");
+        if w.points.len() < 2 {
+            return Err((field, "a wall needs at least two points".into()));
+        }
+        for p in &w.points {
+            finite(&field, p)?;
+        }
+        if w.points.windows(2).any(|p| p[0] == p[1]) {
+            return Err((field, "two consecutive points coincide".into()));
+        }
+    }
+    if s.fluid.is_empty() {
+        return Err(("scene.fluid".into(), "the scene has no fluid block".into()));
+    }
+    for (k, b) in s.fluid.iter().enumerate() {
+        let field = format!("scene.fluid.{k}");
+        ordered_box(&field, b.min, b.max)?;
+        finite(&format!("{field}.velocity"), &b.velocity)?;
+        let d = &s.domain;
+        if b.min[0] < d.min[0] || b.min[1] < d.min[1] || b.max[0] > d.max[0] || b.max[1] > d.max[1] {
+            return Err((field, "the block must lie inside scene.domain".into()));
+        }
+    }
+    if let Some(g) = &s.gauges.front {
+        finite("scene.gauges.front.origin_x", &[g.origin_x])?;
+        finite("scene.gauges.front.floor_y", &[g.floor_y])?;
+        positive("scene.gauges.front.band", g.band)?;
+    }
+
+    let v = &f.solver;
+    if !(v.courant > 0.0 && v.courant <= 1.0) {
+        return Err(("solver.courant".into(), format!("must be in (0, 1] (got {})", v.courant)));
+    }
+    positive("solver.end_time", v.end_time)?;
+    positive("solver.output_interval", v.output_interval)?;
+    if !(v.sound_speed_ratio > 0.0 && v.sound_speed_ratio < 1.0) {
+        return Err(("solver.sound_speed_ratio".into(), format!("must be in (0, 1) (got {})", v.sound_speed_ratio)));
+    }
+    if let Some(h) = v.reference_depth {
+        positive("solver.reference_depth", h)?;
+    }
+    positive("solver.acoustic_courant", v.acoustic_courant)?;
+    positive("solver.viscous_number", v.viscous_number)?;
+    positive("solver.body_force_number", v.body_force_number)?;
+    positive("solver.max_dt", v.max_dt)?;
+    if !(v.free_surface_beta > 0.0 && v.free_surface_beta <= 1.0) {
+        return Err(("solver.free_surface_beta".into(), format!("must be in (0, 1] (got {})", v.free_surface_beta)));
+    }
+    non_negative("solver.artificial_viscosity", v.artificial_viscosity)?;
+    if !(v.radius_density >= 1.0 && v.radius_density <= v.radius_laplacian) {
+        return Err(("solver.radius_density".into(), format!("must be at least 1 and at most solver.radius_laplacian (got {})", v.radius_density)));
+    }
+    if v.radius_laplacian > 8.0 {
+        return Err(("solver.radius_laplacian".into(), format!("must be at most 8 (got {})", v.radius_laplacian)));
+    }
+    if !(v.collision_distance > 0.0 && v.collision_distance <= v.radius_density) {
+        return Err(("solver.collision_distance".into(), format!("must be in (0, solver.radius_density] (got {})", v.collision_distance)));
+    }
+    if !(0.0..=1.0).contains(&v.collision_restitution) {
+        return Err(("solver.collision_restitution".into(), format!("must be in [0, 1] (got {})", v.collision_restitution)));
+    }
+    non_negative("solver.neighbor_skin", v.neighbor_skin)?;
+    if v.neighbor_skin > 2.0 {
+        return Err(("solver.neighbor_skin".into(), format!("must be at most 2 (got {})", v.neighbor_skin)));
+    }
+    non_negative("solver.settle_time", v.settle_time)?;
+    if !(v.settle_damping > 0.0 && v.settle_damping <= 1.0) {
+        return Err(("solver.settle_damping".into(), format!("must be in (0, 1] (got {})", v.settle_damping)));
+    }
+    if let Some(u) = v.max_speed {
+        positive("solver.max_speed", u)?;
+    }
+    Ok(())
+}
