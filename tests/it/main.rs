@@ -1,0 +1,5 @@
+//! Integration tests: one binary, themed modules.
+
+mod cli;
+mod determinism;
+mod verification;
