@@ -121,7 +121,7 @@ pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut
         match sim.step() {
             Ok(report) => recorder.note_step(&report),
             Err(d) => {
-                tracing::warn!("{d}");
+                tracing::info!("{d}");
                 outcome = Outcome::Diverged(d);
                 break;
             }

@@ -290,3 +290,48 @@ impl Simulation {
         Limit::ALL.iter().map(|l| l.name()).collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// MODEL.md §10.6: zero gravity, no walls, a 30 × 30 water patch with a
+    /// random velocity field and 2 % jitter, viscosity and collisions on:
+    /// total momentum is conserved to round-off over 1000 steps.
+    #[test]
+    fn a_free_patch_conserves_momentum_over_1000_steps() {
+        let l0 = 0.01;
+        let mut s: u64 = 42;
+        let mut u = move || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut p = Particles::default();
+        for j in 0..30 {
+            for i in 0..30 {
+                p.push(Kind::Fluid, (i as f64 + 0.02 * (2.0 * u() - 1.0)) * l0, (j as f64 + 0.02 * (2.0 * u() - 1.0)) * l0);
+                let k = p.len() - 1;
+                p.vx[k] = 0.1 * (2.0 * u() - 1.0);
+                p.vy[k] = 0.1 * (2.0 * u() - 1.0);
+            }
+        }
+        let mut params = SolverParams::water(l0, 0.3);
+        params.gravity = [0.0, 0.0];
+        let momentum = |p: &Particles| {
+            let m = params.rho * l0 * l0;
+            let mx: f64 = p.vx.iter().map(|v| m * v).sum();
+            let my: f64 = p.vy.iter().map(|v| m * v).sum();
+            let scale: f64 = p.vx.iter().zip(&p.vy).map(|(a, b)| m * a.hypot(*b)).sum();
+            (mx, my, scale)
+        };
+        let (mx0, my0, scale) = momentum(&p);
+        let mut sim = Simulation::new(params.clone(), vec![], p);
+        for _ in 0..1000 {
+            sim.step().unwrap();
+        }
+        let (mx, my, _) = momentum(&sim.state.particles);
+        let drift = (mx - mx0).hypot(my - my0);
+        assert!(drift <= 1e-12 * scale, "momentum drift {drift:e} of {scale:e}");
+        assert!(sim.list_builds() > 1, "lists were never rebuilt");
+    }
+}

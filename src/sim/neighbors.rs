@@ -2,9 +2,11 @@
 //!
 //! Both methods produce, for every particle that gathers (fluid and wall),
 //! the indices of all other particles closer than `radius + skin` at the
-//! positions of the last build, as `[short part | long part]`, each part in
-//! ascending index order. The short part holds the pairs within
-//! `short_radius + skin`. Stages re-test the exact distance at the positions
+//! positions of the last build, in ascending index order, and a second list
+//! of those within `short_radius + skin`, also ascending. Both orders are
+//! canonical: they do not depend on the build positions' history, so a sum
+//! over the pairs inside a radius visits them in index order whatever list
+//! holds them. Stages re-test the exact distance at the positions
 //! they use, so a list stays valid while no particle has moved more than
 //! `skin / 2` since the build (a Verlet list). Because the order is canonical
 //! and the distance is re-tested, the results do not depend on the method, on
@@ -45,8 +47,9 @@ pub fn gathers(kind: Kind) -> bool {
 #[derive(Clone, Debug, Default)]
 pub struct NeighborLists {
     start: Vec<usize>,
-    short_end: Vec<usize>,
     idx: Vec<u32>,
+    short_start: Vec<usize>,
+    short_idx: Vec<u32>,
     built_x: Vec<f64>,
     built_y: Vec<f64>,
     radius: f64,
@@ -71,10 +74,10 @@ impl NeighborLists {
     /// Neighbours within `short_radius + skin` at the last build.
     #[inline]
     pub fn short(&self, i: usize) -> &[u32] {
-        &self.idx[self.start[i]..self.short_end[i]]
+        &self.short_idx[self.short_start[i]..self.short_start[i + 1]]
     }
 
-    /// All neighbours within `radius + skin` at the last build (short part first).
+    /// All neighbours within `radius + skin` at the last build.
     #[inline]
     pub fn all(&self, i: usize) -> &[u32] {
         &self.idx[self.start[i]..self.start[i + 1]]
@@ -121,17 +124,16 @@ impl NeighborLists {
             SearchMethod::Brute => None,
         };
         let (r2_all, r2_short) = (r_all * r_all, r_short * r_short);
-        let chunks: Vec<(Vec<u32>, Vec<(u32, u32)>)> = (0..n)
+        let chunks: Vec<Chunk> = (0..n)
             .into_par_iter()
             .step_by(CHUNK)
             .map(|first| {
                 let last = (first + CHUNK).min(n);
-                let mut out = Vec::with_capacity((last - first) * 64);
-                let mut lens = Vec::with_capacity(last - first);
-                let (mut near, mut far) = (Vec::with_capacity(32), Vec::with_capacity(64));
+                let mut c = Chunk::default();
+                let mut near = Vec::with_capacity(64);
                 for i in first..last {
                     near.clear();
-                    far.clear();
+                    let begin = c.all.len();
                     if gathers(kind[i]) {
                         let mut visit = |j: usize| {
                             if j == i {
@@ -140,45 +142,44 @@ impl NeighborLists {
                             let dx = x[j] - x[i];
                             let dy = y[j] - y[i];
                             let r2 = dx * dx + dy * dy;
-                            if r2 < r2_short {
-                                near.push(j as u32);
-                            } else if r2 < r2_all {
-                                far.push(j as u32);
+                            if r2 < r2_all {
+                                near.push((j as u32, r2 < r2_short));
                             }
                         };
                         match &grid {
                             Some(g) => {
                                 g.for_each_candidate(x[i], y[i], &mut visit);
-                                near.sort_unstable();
-                                far.sort_unstable();
+                                near.sort_unstable_by_key(|e| e.0);
                             }
                             None => (0..n).for_each(visit),
                         }
                     }
-                    out.extend_from_slice(&near);
-                    out.extend_from_slice(&far);
-                    lens.push((near.len() as u32, (near.len() + far.len()) as u32));
+                    c.all.extend(near.iter().map(|e| e.0));
+                    let short_begin = c.short.len();
+                    c.short.extend(near.iter().filter(|e| e.1).map(|e| e.0));
+                    c.lens.push(((c.all.len() - begin) as u32, (c.short.len() - short_begin) as u32));
                 }
-                (out, lens)
+                c
             })
             .collect();
 
-        self.start.clear();
-        self.short_end.clear();
-        self.idx.clear();
-        self.start.reserve(n + 1);
-        self.short_end.reserve(n);
-        let mut offset = 0usize;
-        for (out, lens) in &chunks {
-            for &(short_len, len) in lens {
-                self.start.push(offset);
-                self.short_end.push(offset + short_len as usize);
-                offset += len as usize;
-            }
-            self.idx.extend_from_slice(out);
+        for v in [&mut self.start, &mut self.short_start] {
+            v.clear();
+            v.reserve(n + 1);
+            v.push(0);
         }
-        self.start.push(self.idx.len());
+        self.idx.clear();
+        self.short_idx.clear();
+        for c in &chunks {
+            for &(len, short_len) in &c.lens {
+                self.start.push(self.start[self.start.len() - 1] + len as usize);
+                self.short_start.push(self.short_start[self.short_start.len() - 1] + short_len as usize);
+            }
+            self.idx.extend_from_slice(&c.all);
+            self.short_idx.extend_from_slice(&c.short);
+        }
         debug_assert_eq!(self.start.len(), n + 1);
+        debug_assert_eq!(*self.start.last().unwrap_or(&0), self.idx.len());
         self.built_x.clear();
         self.built_x.extend_from_slice(x);
         self.built_y.clear();
@@ -186,6 +187,14 @@ impl NeighborLists {
         self.valid = true;
         self.builds += 1;
     }
+}
+
+/// Lists of one block of particles, built in parallel and joined in order.
+#[derive(Default)]
+struct Chunk {
+    all: Vec<u32>,
+    short: Vec<u32>,
+    lens: Vec<(u32, u32)>,
 }
 
 /// A uniform grid of square cells over the particles' bounding box, with

@@ -14,3 +14,6 @@ pub mod viscosity;
 /// Minimum number of particles per rayon task: large enough that scheduling
 /// overhead stays small next to the pair sums.
 pub(crate) const MIN_LEN: usize = 512;
+
+#[cfg(test)]
+mod tests;

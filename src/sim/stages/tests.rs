@@ -1,0 +1,196 @@
+//! Operator tests against analytic values (MODEL.md §1.3, §3, §10.6): exact
+//! gradients of linear fields and Laplacians of quadratic fields on a perfect
+//! lattice, and the momentum property of the CMPS gradient on a random cloud.
+
+use super::collision::collision_impulses;
+use super::density::number_density;
+use super::gradient::{pressure_acceleration, scalar_gradient, GradientForm};
+use super::viscosity::{laplacian, viscous_acceleration, Cloud};
+use crate::sim::neighbors::{NeighborLists, SearchMethod};
+use crate::sim::params::SolverParams;
+use crate::sim::particles::Kind;
+
+const L0: f64 = 0.01;
+
+/// A (2m+1)² square lattice of fluid particles centred on the origin.
+fn lattice(m: i64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
+    let (mut k, mut x, mut y) = (vec![], vec![], vec![]);
+    for j in -m..=m {
+        for i in -m..=m {
+            k.push(Kind::Fluid);
+            x.push(i as f64 * L0);
+            y.push(j as f64 * L0);
+        }
+    }
+    (k, x, y)
+}
+
+/// Deterministic uniform numbers in [0, 1).
+fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn lists(params: &SolverParams, k: &[Kind], x: &[f64], y: &[f64]) -> NeighborLists {
+    let mut l = NeighborLists::new(params.re_lap, params.re_n, params.skin);
+    l.build(SearchMethod::Cells, k, x, y);
+    l
+}
+
+/// Interior particles: at least `margin` from the lattice edge.
+fn interior(x: &[f64], y: &[f64], m: i64, margin: f64) -> Vec<usize> {
+    let edge = m as f64 * L0 - margin;
+    (0..x.len()).filter(|&i| x[i].abs() <= edge + 1e-12 && y[i].abs() <= edge + 1e-12).collect()
+}
+
+#[test]
+fn number_density_on_a_lattice_is_n0() {
+    let p = SolverParams::water(L0, 0.1);
+    let (k, x, y) = lattice(6);
+    let l = lists(&p, &k, &x, &y);
+    let mut n = vec![0.0; x.len()];
+    number_density(p.re_n, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &mut n);
+    for i in interior(&x, &y, 6, p.re_n) {
+        assert!((n[i] - p.n0()).abs() < 1e-12 * p.n0());
+    }
+}
+
+#[test]
+fn gradient_of_a_linear_field_is_exact_on_a_lattice() {
+    let p = SolverParams::water(L0, 0.1);
+    let (k, x, y) = lattice(6);
+    let l = lists(&p, &k, &x, &y);
+    let phi: Vec<f64> = (0..x.len()).map(|i| 3.0 * x[i] - 7.5 * y[i] + 2.0).collect();
+    let (mut gx, mut gy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    scalar_gradient(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &phi, &mut gx, &mut gy);
+    for i in interior(&x, &y, 6, p.re_n) {
+        assert!((gx[i] - 3.0).abs() < 1e-10 && (gy[i] + 7.5).abs() < 1e-10, "({}, {})", gx[i], gy[i]);
+    }
+}
+
+#[test]
+fn cmps_gradient_of_a_hydrostatic_field_is_exact_on_a_lattice() {
+    // P = ρ g (H − y) > 0: the (P_i + P_j) form must return a = (0, g)·… = −∇P/ρ = (0, g).
+    let p = SolverParams::water(L0, 0.1);
+    let (k, x, y) = lattice(6);
+    let l = lists(&p, &k, &x, &y);
+    let g = 9.81;
+    let pr: Vec<f64> = y.iter().map(|y| p.rho * g * (0.2 - y)).collect();
+    let rho = vec![p.rho; x.len()];
+    let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    pressure_acceleration(&p, GradientForm::Cmps, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &pr, &rho, &mut ax, &mut ay);
+    for i in interior(&x, &y, 6, p.re_n) {
+        assert!(ax[i].abs() < 1e-9 && (ay[i] - g).abs() < 1e-9, "({}, {})", ax[i], ay[i]);
+    }
+}
+
+#[test]
+fn laplacian_of_quadratic_fields_is_exact_on_a_lattice() {
+    let p = SolverParams::water(L0, 0.1);
+    let (k, x, y) = lattice(8);
+    let l = lists(&p, &k, &x, &y);
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l };
+    let mut out = vec![0.0; x.len()];
+    // ∇²(x² + y²) = 4, ∇²(x²) = 2, ∇²(xy) = 0, ∇²(linear) = 0.
+    for (f, expect) in [
+        (&(|x: f64, y: f64| x * x + y * y) as &dyn Fn(f64, f64) -> f64, 4.0),
+        (&|x: f64, _y: f64| x * x, 2.0),
+        (&|x: f64, y: f64| x * y, 0.0),
+        (&|x: f64, y: f64| 2.0 * x - y, 0.0),
+    ] {
+        let phi: Vec<f64> = (0..x.len()).map(|i| f(x[i], y[i])).collect();
+        laplacian(&p, cloud, &phi, &mut out);
+        for i in interior(&x, &y, 8, p.re_lap) {
+            assert!((out[i] - expect).abs() < 1e-9, "{} vs {expect}", out[i]);
+        }
+    }
+    // The viscous stage is the same operator on each velocity component.
+    let vx: Vec<f64> = (0..x.len()).map(|i| x[i] * x[i]).collect();
+    let vy: Vec<f64> = (0..x.len()).map(|i| x[i] * x[i] + y[i] * y[i]).collect();
+    let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    viscous_acceleration(&p, 0.5, cloud, &vx, &vy, &mut ax, &mut ay);
+    for i in interior(&x, &y, 8, p.re_lap) {
+        assert!((ax[i] - 1.0).abs() < 1e-9 && (ay[i] - 2.0).abs() < 1e-9);
+    }
+}
+
+/// A 30 × 30 water patch with 2 % position jitter and random pressures.
+fn random_cloud(seed: u64) -> (Vec<Kind>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut u = uniform(seed);
+    let (mut k, mut x, mut y, mut pr) = (vec![], vec![], vec![], vec![]);
+    for j in 0..30 {
+        for i in 0..30 {
+            k.push(Kind::Fluid);
+            x.push((i as f64 + 0.02 * (2.0 * u() - 1.0)) * L0);
+            y.push((j as f64 + 0.02 * (2.0 * u() - 1.0)) * L0);
+            pr.push(1000.0 * u());
+        }
+    }
+    (k, x, y, pr)
+}
+
+/// (|Σ F|, Σ |F|, |Σ r × F|, Σ |r × F|) of the pressure forces m a.
+fn pressure_force_sums(form: GradientForm, seed: u64) -> (f64, f64, f64, f64) {
+    let p = SolverParams::water(L0, 0.1);
+    let (k, x, y, pr) = random_cloud(seed);
+    let l = lists(&p, &k, &x, &y);
+    // Mixture densities vary per particle: they cancel in m a.
+    let mut u = uniform(seed + 1);
+    let rho: Vec<f64> = (0..x.len()).map(|_| 1000.0 + 1650.0 * 0.6 * u()).collect();
+    let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    pressure_acceleration(&p, form, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &pr, &rho, &mut ax, &mut ay);
+    let v0 = L0 * L0;
+    let (cx, cy) = (x.iter().sum::<f64>() / x.len() as f64, y.iter().sum::<f64>() / y.len() as f64);
+    let (mut fx, mut fy, mut fabs, mut tq, mut tabs) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..x.len() {
+        let (mx, my) = (rho[i] * v0 * ax[i], rho[i] * v0 * ay[i]);
+        fx += mx;
+        fy += my;
+        fabs += mx.hypot(my);
+        let t = (x[i] - cx) * my - (y[i] - cy) * mx;
+        tq += t;
+        tabs += t.abs();
+    }
+    (fx.hypot(fy), fabs, tq.abs(), tabs)
+}
+
+#[test]
+fn cmps_pressure_forces_conserve_momentum_on_a_random_cloud() {
+    for seed in [1, 2, 3] {
+        let (net, total, torque, torque_total) = pressure_force_sums(GradientForm::Cmps, seed);
+        assert!(net < 1e-13 * total, "net force {net:e} of {total:e}");
+        assert!(torque < 1e-12 * torque_total, "net torque {torque:e} of {torque_total:e}");
+        // Control: the standard (P_j − P_i) form does not conserve momentum.
+        let (net_std, total_std, _, _) = pressure_force_sums(GradientForm::Standard, seed);
+        assert!(net_std > 1e-3 * total_std, "standard form net {net_std:e} of {total_std:e}");
+        assert!(net_std / total_std > 1e8 * (net / total).max(1e-300));
+    }
+}
+
+#[test]
+fn collisions_and_viscosity_conserve_momentum() {
+    let p = SolverParams::water(L0, 0.1);
+    let (k, mut x, y, _) = random_cloud(7);
+    // Squeeze some pairs inside the collision distance.
+    for i in (0..x.len()).step_by(5) {
+        x[i] += 0.3 * L0;
+    }
+    let l = lists(&p, &k, &x, &y);
+    let mut u = uniform(9);
+    let vx: Vec<f64> = (0..x.len()).map(|_| 0.1 * (2.0 * u() - 1.0)).collect();
+    let vy: Vec<f64> = (0..x.len()).map(|_| 0.1 * (2.0 * u() - 1.0)).collect();
+    let rho = vec![p.rho; x.len()];
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l };
+    let (mut dx, mut dy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    collision_impulses(&p, cloud, &vx, &vy, &rho, &mut dx, &mut dy);
+    let hits = dx.iter().filter(|v| **v != 0.0).count();
+    assert!(hits > 50, "only {hits} particles collided");
+    let (sx, sy, sabs) = (dx.iter().sum::<f64>(), dy.iter().sum::<f64>(), dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>());
+    assert!(sx.hypot(sy) < 1e-13 * sabs);
+    viscous_acceleration(&p, 1e-3, cloud, &vx, &vy, &mut dx, &mut dy);
+    let (sx, sy, sabs) = (dx.iter().sum::<f64>(), dy.iter().sum::<f64>(), dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>());
+    assert!(sx.hypot(sy) < 1e-13 * sabs);
+}

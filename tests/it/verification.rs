@@ -1,0 +1,57 @@
+//! The two scene verifications of MODEL.md §10.3–10.4 at small resolution,
+//! and conservation on the shipped scenes. The full-resolution figures come
+//! from `mpsdf validate` (see the README).
+
+use mpsdf::engine::{self, Outcome, RunOptions};
+use mpsdf::output::MemorySink;
+use mpsdf::scene::Case;
+use mpsdf::sim::neighbors::SearchMethod;
+use mpsdf::validate;
+
+const STILL_WATER: &str = include_str!("../../campaigns/still-water.toml");
+const DAM_BREAK: &str = include_str!("../../campaigns/dam-break.toml");
+
+fn set(pairs: &[(&str, &str)]) -> Vec<(String, String)> {
+    pairs.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect()
+}
+
+#[test]
+fn still_water_is_hydrostatic_and_at_rest() {
+    // l0 = 1 cm: 20 × 20 fluid particles.
+    let case = Case::from_text(STILL_WATER, "still-water.toml", &set(&[("scene.spacing", "0.01")])).unwrap();
+    let r = validate::still_water::run(&case, SearchMethod::Cells).unwrap();
+    assert_eq!(r.fluid_particles, 400);
+    assert!((r.slope_ratio - 1.0).abs() < 0.05, "pressure slope {} ρg", r.slope_ratio);
+    assert!(r.zero_level_offset_l0.abs() < 2.0, "zero-pressure level {} l0 from the surface", r.zero_level_offset_l0);
+    assert!((r.floor_force_ratio - 1.0).abs() < 0.03, "floor force {} × weight", r.floor_force_ratio);
+    assert!(r.rms_speed < 0.02, "rms speed {} √(gH)", r.rms_speed);
+    assert!(r.surface_drop.abs() < 0.03, "surface drop {}", r.surface_drop);
+    assert!(r.max_displacement_l0 < 3.0, "a particle moved {} l0", r.max_displacement_l0);
+}
+
+#[test]
+fn dam_break_front_follows_martin_and_moyce() {
+    // L/20: 800 fluid particles, to T ≈ 3.5.
+    let case = Case::from_text(DAM_BREAK, "dam-break.toml", &set(&[("scene.spacing", "0.0073"), ("solver.end_time", "0.3")])).unwrap();
+    let r = validate::dam_break::run(&case, SearchMethod::Cells).unwrap();
+    let m = &r.metrics;
+    assert!(m.shifted_max_rel_error < 0.05, "shifted error {}", m.shifted_max_rel_error);
+    assert!((-0.4..=0.0).contains(&m.best_shift));
+    assert!(m.front_speed_rel_error < 0.10, "front speed {}", m.front_speed);
+    assert!(m.below_shallow_water_bound);
+    assert!(m.raw_max_rel_error < 0.25, "raw error {}", m.raw_max_rel_error);
+}
+
+#[test]
+fn volume_and_particle_count_are_conserved_exactly() {
+    let case = Case::from_text(DAM_BREAK, "dam-break.toml", &set(&[("scene.spacing", "0.0073"), ("solver.end_time", "0.1")])).unwrap();
+    let mut sink = MemorySink::default();
+    let s = engine::run(&case, RunOptions { search: SearchMethod::Cells, threads: 0 }, &mut sink, &mut |_| {}).unwrap();
+    assert_eq!(s.outcome, Outcome::Completed);
+    let n = sink.series("n_particles").unwrap();
+    let v = sink.series("total_fluid_volume").unwrap();
+    assert_eq!(n[0], 800.0);
+    assert!(n.iter().all(|&x| x == n[0]));
+    assert!(v.iter().all(|&x| x.to_bits() == v[0].to_bits()));
+    assert!((v[0] - 0.146 * 0.292).abs() < 1e-12, "volume {} m²", v[0]);
+}
