@@ -47,13 +47,26 @@ pub struct StageSeconds {
     pub checks: f64,
 }
 
-/// Runs `warmup` untimed steps, then `steps` timed ones. Stops early (and
-/// says so in the error) if the scene diverges.
-pub fn bench(case: &Case, steps: u64, warmup: u64, search: SearchMethod) -> Result<BenchReport, crate::sim::diagnostics::Divergence> {
-    let mut sim = case.simulation(search);
-    for _ in 0..warmup {
+/// Untimed warm-up: until `time` simulated seconds, then at least `steps` more.
+#[derive(Clone, Copy, Debug)]
+pub struct Warmup {
+    pub time: f64,
+    pub steps: u64,
+}
+
+/// Warms up with the cell list (results are the same with either method, and
+/// a flowing state is what a benchmark should time), then times `steps`
+/// steps with `search`. Stops with the divergence if the scene diverges.
+pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod) -> Result<BenchReport, crate::sim::diagnostics::Divergence> {
+    let mut sim = case.simulation(SearchMethod::Cells);
+    while sim.state.time < warmup.time {
         sim.step()?;
     }
+    for _ in 0..warmup.steps {
+        sim.step()?;
+    }
+    let warmup_steps = sim.state.step;
+    sim.params.search = search;
     sim.reset_stage_times();
     let builds0 = sim.list_builds();
     let t0 = Instant::now();
@@ -70,7 +83,7 @@ pub fn bench(case: &Case, steps: u64, warmup: u64, search: SearchMethod) -> Resu
         total_particles: p.len(),
         spacing: sim.params.l0,
         steps,
-        warmup_steps: warmup,
+        warmup_steps,
         threads: rayon::current_num_threads(),
         neighbor_search: search.name(),
         seconds,

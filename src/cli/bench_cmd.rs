@@ -2,7 +2,7 @@
 
 use clap::Args;
 
-use super::{load_scene, with_threads, SearchArg};
+use super::{load_scene, parse_set, with_threads, SearchArg};
 use crate::bench;
 
 #[derive(Args, Debug)]
@@ -10,15 +10,21 @@ pub struct BenchArgs {
     /// Built-in scene name or scene file.
     #[arg(long, default_value = "dam-break")]
     scene: String,
+    /// Override fields, as for `mpsdf run`.
+    #[arg(long = "set", value_parser = parse_set, value_name = "KEY=VALUE")]
+    set: Vec<(String, String)>,
     /// Rescale l0 so the fluid blocks hold about this many fluid particles.
     #[arg(long)]
     particles: Option<usize>,
     /// Timed steps.
     #[arg(long, default_value_t = 100)]
     steps: u64,
-    /// Untimed warm-up steps.
+    /// Untimed warm-up steps (after --warmup-time).
     #[arg(long, default_value_t = 20)]
     warmup: u64,
+    /// Untimed warm-up in simulated seconds, so the timed steps see a flowing state.
+    #[arg(long, default_value_t = 0.05)]
+    warmup_time: f64,
     /// Threads (default: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -30,12 +36,13 @@ pub struct BenchArgs {
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
-    let mut case = load_scene(&a.scene, &[])?;
+    let mut case = load_scene(&a.scene, &a.set)?;
     if let Some(n) = a.particles {
-        let l0 = bench::spacing_for(&case, n);
-        case = load_scene(&a.scene, &[("scene.spacing".into(), format!("{l0:e}"))])?;
+        let mut set = a.set.clone();
+        set.push(("scene.spacing".into(), format!("{:e}", bench::spacing_for(&case, n))));
+        case = load_scene(&a.scene, &set)?;
     }
-    let (report, _) = with_threads(a.threads, || bench::bench(&case, a.steps, a.warmup, a.neighbor_search.into()))?;
+    let (report, _) = with_threads(a.threads, || bench::bench(&case, a.steps, bench::Warmup { time: a.warmup_time, steps: a.warmup }, a.neighbor_search.into()))?;
     let r = report.map_err(|d| anyhow::anyhow!("benchmark scene {d}"))?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);

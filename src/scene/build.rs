@@ -62,6 +62,7 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         collision_restitution: v.collision_restitution,
         skin: v.neighbor_skin * l0,
         search,
+        reorder_interval: v.reorder_interval,
         settle_time: v.settle_time,
         settle_damping: v.settle_damping,
         max_speed: v.max_speed.unwrap_or(10.0 * u_floor.max(1e-3)),

@@ -164,6 +164,10 @@ pub struct SolverConfig {
     /// Verlet skin of the neighbour lists, in l0 (speed only; results do not depend on it).
     #[serde(default = "default_skin")]
     pub neighbor_skin: f64,
+    /// Steps between spatial reorderings of the particle arrays, for memory
+    /// locality (0: never). Changes the summation order, so results depend on it bitwise.
+    #[serde(default = "default_reorder")]
+    pub reorder_interval: u64,
     /// Velocity damping u ← f·u per step while t < settle_time (s).
     #[serde(default)]
     pub settle_time: f64,
@@ -233,4 +237,7 @@ fn default_skin() -> f64 {
 }
 fn default_settle_damping() -> f64 {
     0.99
+}
+fn default_reorder() -> u64 {
+    100
 }

@@ -93,3 +93,50 @@ mod tests {
         }
     }
 }
+
+/// Neighbours are processed in blocks of this many, so that the square roots
+/// and divisions of a block run as SIMD instructions.
+pub const LANES: usize = 8;
+
+/// Offsets, squared distances and weights of up to [`LANES`] neighbours of
+/// one particle. Entries at or beyond `re` (and padding) have weight exactly 0,
+/// so adding their terms leaves a sum's bits unchanged.
+pub struct PairBlock {
+    pub len: usize,
+    pub dx: [f64; LANES],
+    pub dy: [f64; LANES],
+    pub r2: [f64; LANES],
+    /// 1 / r² (1/m²).
+    pub inv_r2: [f64; LANES],
+    pub w: [f64; LANES],
+}
+
+/// Fills a [`PairBlock`] for particle at (xi, yi) and neighbours `js`
+/// (at most [`LANES`]); positions in m, `re` in m.
+#[inline(always)]
+pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64) -> PairBlock {
+    let re2 = re * re;
+    let mut b = PairBlock {
+        len: js.len(),
+        dx: [0.0; LANES],
+        dy: [0.0; LANES],
+        r2: [4.0 * re2; LANES],
+        inv_r2: [0.0; LANES],
+        w: [0.0; LANES],
+    };
+    for (k, &j) in js.iter().enumerate() {
+        let dx = x[j as usize] - xi;
+        let dy = y[j as usize] - yi;
+        b.dx[k] = dx;
+        b.dy[k] = dy;
+        b.r2[k] = dx * dx + dy * dy;
+    }
+    // One square root and one division per pair.
+    for k in 0..LANES {
+        let inv_r = 1.0 / b.r2[k].sqrt();
+        let inside = b.r2[k] < re2;
+        b.w[k] = if inside { re * inv_r - 1.0 } else { 0.0 };
+        b.inv_r2[k] = inv_r * inv_r;
+    }
+    b
+}

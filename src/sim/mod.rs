@@ -154,6 +154,17 @@ impl Simulation {
         work.resize(p.len());
         let mut times = work.times;
 
+        // Keep neighbours close in memory. On a fixed step schedule and from
+        // positions alone, so the order never depends on the search method,
+        // the thread count or when lists were rebuilt.
+        if params.reorder_interval > 0 && state.step % params.reorder_interval == 0 {
+            timed(&mut times.neighbours, || {
+                let order = p.spatial_order([0.0, 0.0], work.lists.cell_size());
+                p.permute(&order);
+                work.lists.invalidate();
+            });
+        }
+
         // 1. Δt and c_s from state n.
         let (u_max, size) = timed(&mut times.integrate, || {
             let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
@@ -211,7 +222,10 @@ impl Simulation {
                 .into_par_iter()
                 .with_min_len(4096)
                 .filter(|&i| p.kind[i] == Kind::Fluid)
-                .map(|i| (vx[i] + g[0] + px[i]).hypot(vy[i] + g[1] + py[i]))
+                .map(|i| {
+                    let (ax, ay) = (vx[i] + g[0] + px[i], vy[i] + g[1] + py[i]);
+                    (ax * ax + ay * ay).sqrt()
+                })
                 .reduce(|| 0.0, f64::max);
         });
 

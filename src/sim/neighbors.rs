@@ -89,6 +89,11 @@ impl NeighborLists {
         self.valid = false;
     }
 
+    /// Width (m) of the cells of the global grid the lists are built on.
+    pub fn cell_size(&self) -> f64 {
+        self.radius + self.skin
+    }
+
     /// Mean list length over gathering particles (diagnostics only).
     pub fn total_entries(&self) -> usize {
         self.idx.len()
@@ -149,7 +154,9 @@ impl NeighborLists {
                         match &grid {
                             Some(g) => {
                                 g.for_each_candidate(x[i], y[i], &mut visit);
-                                near.sort_unstable_by_key(|e| e.0);
+                                // Particles are kept in spatial order, so the
+                                // candidates arrive nearly sorted: insertion sort is linear then.
+                                insertion_sort(&mut near);
                             }
                             None => (0..n).for_each(visit),
                         }
@@ -186,6 +193,18 @@ impl NeighborLists {
         self.built_y.extend_from_slice(y);
         self.valid = true;
         self.builds += 1;
+    }
+}
+
+fn insertion_sort(v: &mut [(u32, bool)]) {
+    for k in 1..v.len() {
+        let item = v[k];
+        let mut m = k;
+        while m > 0 && v[m - 1].0 > item.0 {
+            v[m] = v[m - 1];
+            m -= 1;
+        }
+        v[m] = item;
     }
 }
 
@@ -236,7 +255,11 @@ impl CellGrid {
             }
             size *= 2.0;
         }
+        // Cells sit on a global grid (multiples of the cell size), the same
+        // grid by which the particles are kept in spatial order, so the
+        // candidates of a particle arrive nearly in index order.
         let inv_size = 1.0 / size;
+        let (x0, y0) = ((x0 * inv_size).floor() * size, (y0 * inv_size).floor() * size);
         let nx = ((x1 - x0) * inv_size) as usize + 1;
         let ny = ((y1 - y0) * inv_size) as usize + 1;
         let mut grid = CellGrid { x0, y0, inv_size, nx, ny, cell_start: vec![0; nx * ny + 1], sorted: vec![0; x.len()] };

@@ -49,6 +49,8 @@ pub struct SolverParams {
     /// Verlet skin of the neighbour lists (m).
     pub skin: f64,
     pub search: SearchMethod,
+    /// Steps between spatial reorderings of the particle arrays (0: never).
+    pub reorder_interval: u64,
     /// Velocity damping factor per step applied while t < settle_time (s).
     pub settle_time: f64,
     pub settle_damping: f64,
@@ -106,10 +108,11 @@ impl SolverParams {
             collision_restitution: 0.2,
             skin: 0.4 * l0,
             search: SearchMethod::Cells,
+            reorder_interval: 100,
             settle_time: 0.0,
             settle_damping: 1.0,
             max_speed: 20.0 * u_floor,
-            domain_min: [f64::MIN, f64::MIN],
+            domain_min: [-1.0e3, -1.0e3],
             domain_max: [f64::MAX, f64::MAX],
         }
     }

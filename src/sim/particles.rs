@@ -38,6 +38,10 @@ pub struct Particles {
     pub n: Vec<f64>,
     /// Sediment volume concentration c (–); 0 for water.
     pub c: Vec<f64>,
+    /// Stable identity: unique, kept through reordering and removal.
+    pub id: Vec<u64>,
+    /// The id the next pushed particle gets.
+    pub next_id: u64,
 }
 
 impl Particles {
@@ -59,14 +63,14 @@ impl Particles {
         self.p.push(0.0);
         self.n.push(0.0);
         self.c.push(0.0);
+        self.id.push(self.next_id);
+        self.next_id += 1;
     }
 
     /// True when every field has the same length.
     pub fn is_consistent(&self) -> bool {
         let n = self.kind.len();
-        [&self.x, &self.y, &self.vx, &self.vy, &self.p, &self.n, &self.c]
-            .iter()
-            .all(|v| v.len() == n)
+        [&self.x, &self.y, &self.vx, &self.vy, &self.p, &self.n, &self.c].iter().all(|v| v.len() == n) && self.id.len() == n
     }
 
     pub fn count(&self, kind: Kind) -> usize {
@@ -88,7 +92,43 @@ impl Particles {
         compact(&mut self.p, keep);
         compact(&mut self.n, keep);
         compact(&mut self.c, keep);
+        compact(&mut self.id, keep);
         debug_assert!(self.is_consistent());
+    }
+
+    /// Reorders the particles: new index k holds old particle `order[k]`.
+    /// `order` must be a permutation of 0..len.
+    pub fn permute(&mut self, order: &[usize]) {
+        assert_eq!(order.len(), self.len(), "permutation length");
+        fn gather<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+            *v = order.iter().map(|&k| v[k]).collect();
+        }
+        gather(&mut self.kind, order);
+        gather(&mut self.x, order);
+        gather(&mut self.y, order);
+        gather(&mut self.vx, order);
+        gather(&mut self.vy, order);
+        gather(&mut self.p, order);
+        gather(&mut self.n, order);
+        gather(&mut self.c, order);
+        gather(&mut self.id, order);
+    }
+
+    /// Spatial order: particles sorted by the cell (row, then column) of a
+    /// grid of `cell` metres anchored at `origin`, ties by current index. Used
+    /// to keep neighbours close in memory; depends only on positions.
+    pub fn spatial_order(&self, origin: [f64; 2], cell: f64) -> Vec<usize> {
+        let key = |i: usize| -> u64 {
+            let c = |v: f64, o: f64| {
+                let k = ((v - o) / cell).floor() + 2147483648.0;
+                // NaN sorts last; positions that far away stop the run anyway.
+                if k.is_nan() { u32::MAX as u64 } else { k.clamp(0.0, (u32::MAX - 1) as f64) as u64 }
+            };
+            (c(self.y[i], origin[1]) << 32) | c(self.x[i], origin[0])
+        };
+        let mut keyed: Vec<(u64, usize)> = (0..self.len()).map(|i| (key(i), i)).collect();
+        keyed.sort_unstable();
+        keyed.into_iter().map(|(_, i)| i).collect()
     }
 }
 
@@ -106,10 +146,30 @@ mod tests {
         }
         p.retain(&[true, false, true, true, false, true]);
         assert!(p.is_consistent());
+        assert_eq!(p.id, vec![0, 2, 3, 5]);
         assert_eq!(p.x, vec![0.0, 2.0, 3.0, 5.0]);
         assert_eq!(p.y, vec![0.0, -2.0, -3.0, -5.0]);
         assert_eq!(p.vx, vec![10.0, 12.0, 13.0, 15.0]);
         assert_eq!(p.kind, vec![Kind::Fluid, Kind::Fluid, Kind::Wall, Kind::Wall]);
         assert_eq!(p.c[3], 0.5);
+        p.push(Kind::Dummy, 9.0, 9.0);
+        assert_eq!(p.id[4], 6, "ids are never reused");
+    }
+
+    #[test]
+    fn spatial_order_sorts_by_row_then_column_and_permute_keeps_ids() {
+        let mut p = Particles::default();
+        for (x, y) in [(0.35, 0.05), (0.05, 0.15), (0.15, 0.05), (0.05, 0.05), (0.07, 0.02)] {
+            p.push(Kind::Fluid, x, y);
+        }
+        let order = p.spatial_order([0.0, 0.0], 0.1);
+        assert_eq!(order, vec![3, 4, 2, 0, 1]);
+        let mut q = p.clone();
+        q.x.iter_mut().for_each(|x| *x -= 1.0);
+        assert_eq!(q.spatial_order([0.0, 0.0], 0.1), order, "negative coordinates keep the order");
+        p.permute(&order);
+        assert!(p.is_consistent());
+        assert_eq!(p.id, vec![3, 4, 2, 0, 1]);
+        assert_eq!(p.x, vec![0.05, 0.07, 0.15, 0.35, 0.05]);
     }
 }

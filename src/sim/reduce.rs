@@ -11,7 +11,7 @@ pub fn fluid_max_norm(kind: &[Kind], ax: &[f64], ay: &[f64]) -> f64 {
         .into_par_iter()
         .with_min_len(4096)
         .filter(|&i| kind[i] == Kind::Fluid)
-        .map(|i| ax[i].hypot(ay[i]))
+        .map(|i| (ax[i] * ax[i] + ay[i] * ay[i]).sqrt())
         .reduce(|| 0.0, f64::max)
 }
 

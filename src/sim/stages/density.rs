@@ -5,11 +5,11 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
+use crate::sim::kernel::{pair_block, LANES};
 use crate::sim::neighbors::gathers;
 
 /// Writes n_i for fluid and wall particles, 0 for dummies. `re` in m.
 pub fn number_density(re: f64, cloud: Cloud, n: &mut [f64]) {
-    let re2 = re * re;
     n.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, n_i)| {
         *n_i = 0.0;
         if !gathers(cloud.kind[i]) {
@@ -17,13 +17,10 @@ pub fn number_density(re: f64, cloud: Cloud, n: &mut [f64]) {
         }
         let (xi, yi) = (cloud.x[i], cloud.y[i]);
         let mut sum = 0.0;
-        for &j in cloud.lists.short(i) {
-            let j = j as usize;
-            let dx = cloud.x[j] - xi;
-            let dy = cloud.y[j] - yi;
-            let r2 = dx * dx + dy * dy;
-            if r2 < re2 {
-                sum += re / r2.sqrt() - 1.0;
+        for js in cloud.lists.short(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re);
+            for w in &b.w[..b.len] {
+                sum += w;
             }
         }
         *n_i = sum;

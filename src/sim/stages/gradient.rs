@@ -10,6 +10,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
+use crate::sim::kernel::{pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -35,7 +36,6 @@ pub fn pressure_acceleration(
     ay: &mut [f64],
 ) {
     let re = params.re_n;
-    let re2 = re * re;
     let coef = params.gradient_coefficient();
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
         *ax_i = 0.0;
@@ -45,23 +45,21 @@ pub fn pressure_acceleration(
         }
         let (xi, yi, pi) = (cloud.x[i], cloud.y[i], p[i]);
         let (mut gx, mut gy) = (0.0, 0.0);
-        for &j in cloud.lists.short(i) {
-            let j = j as usize;
-            if cloud.kind[j] == Kind::Dummy {
-                continue;
-            }
-            let dx = cloud.x[j] - xi;
-            let dy = cloud.y[j] - yi;
-            let r2 = dx * dx + dy * dy;
-            if r2 < re2 {
-                let w = re / r2.sqrt() - 1.0;
+        for js in cloud.lists.short(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re);
+            for (k, &j) in js.iter().enumerate() {
+                let j = j as usize;
+                // Dummies carry no pressure; entries outside r_e have w = 0.
+                if cloud.kind[j] == Kind::Dummy || b.w[k] == 0.0 {
+                    continue;
+                }
                 let pair = match form {
                     GradientForm::Cmps => pi + p[j],
                     GradientForm::Standard => p[j] - pi,
                 };
-                let f = pair * w / r2;
-                gx += f * dx;
-                gy += f * dy;
+                let f = pair * b.w[k] * b.inv_r2[k];
+                gx += f * b.dx[k];
+                gy += f * b.dy[k];
             }
         }
         let scale = -coef / rho[i];

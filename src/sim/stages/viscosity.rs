@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 
 use super::MIN_LEN;
-use crate::sim::kernel::weight;
+use crate::sim::kernel::{pair_block, weight, LANES};
 use crate::sim::neighbors::NeighborLists;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
@@ -53,7 +53,6 @@ pub fn viscous_acceleration(
     ay: &mut [f64],
 ) {
     let re = params.re_lap;
-    let re2 = re * re;
     let coef = nu * params.laplacian_coefficient();
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
         *ax_i = 0.0;
@@ -63,15 +62,12 @@ pub fn viscous_acceleration(
         }
         let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
         let (mut sx, mut sy) = (0.0, 0.0);
-        for &j in cloud.lists.all(i) {
-            let j = j as usize;
-            let dx = cloud.x[j] - xi;
-            let dy = cloud.y[j] - yi;
-            let r2 = dx * dx + dy * dy;
-            if r2 < re2 {
-                let w = re / r2.sqrt() - 1.0;
-                sx += (vx[j] - ui) * w;
-                sy += (vy[j] - vi) * w;
+        for js in cloud.lists.all(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re);
+            for (k, &j) in js.iter().enumerate() {
+                let j = j as usize;
+                sx += (vx[j] - ui) * b.w[k];
+                sy += (vy[j] - vi) * b.w[k];
             }
         }
         *ax_i = coef * sx;

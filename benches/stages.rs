@@ -1,0 +1,72 @@
+//! `cargo bench`: per-stage timings on a perfect lattice of water particles
+//! (no file I/O, no scene): ns per particle and per neighbour entry for each
+//! stage, on the current rayon pool (RAYON_NUM_THREADS sets its size).
+
+use std::time::Instant;
+
+use mpsdf::sim::neighbors::{NeighborLists, SearchMethod};
+use mpsdf::sim::params::SolverParams;
+use mpsdf::sim::particles::{Kind, Particles};
+use mpsdf::sim::stages::collision::collision_impulses;
+use mpsdf::sim::stages::density::number_density;
+use mpsdf::sim::stages::gradient::{pressure_acceleration, GradientForm};
+use mpsdf::sim::stages::viscosity::{viscous_acceleration, Cloud};
+
+fn time(name: &str, reps: usize, per: f64, unit: &str, mut f: impl FnMut()) {
+    f();
+    let t = Instant::now();
+    for _ in 0..reps {
+        f();
+    }
+    let s = t.elapsed().as_secs_f64() / reps as f64;
+    println!("{name:<22} {:>9.3} ms  {:>7.2} ns/{unit}", s * 1e3, s * 1e9 / per);
+}
+
+fn main() {
+    let side: usize = std::env::var("SIDE").ok().and_then(|s| s.parse().ok()).unwrap_or(274);
+    let l0 = 0.001;
+    let mut p = Particles::default();
+    let mut s: u64 = 1;
+    for j in 0..side {
+        for i in 0..side {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let jitter = ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * std::env::var("JITTER").ok().and_then(|s| s.parse().ok()).unwrap_or(0.1) * l0;
+            p.push(Kind::Fluid, i as f64 * l0 + jitter, j as f64 * l0 - jitter);
+        }
+    }
+    let n = p.len();
+    let params0 = SolverParams::water(l0, 0.3);
+    let order = p.spatial_order([0.0, 0.0], params0.re_lap + params0.skin);
+    p.permute(&order);
+    let params = SolverParams::water(l0, 0.3);
+    let mut lists = NeighborLists::new(params.re_lap, params.re_n, params.skin);
+    println!("{n} particles, {} threads", rayon::current_num_threads());
+    time("neighbour build", 5, n as f64, "particle", || lists.build(SearchMethod::Cells, &p.kind, &p.x, &p.y));
+    let entries = lists.total_entries() as f64;
+    let short: usize = (0..n).map(|i| lists.short(i).len()).sum();
+    println!("{:.1} entries per particle in the full lists, {:.1} in the short", entries / n as f64, short as f64 / n as f64);
+    let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &lists };
+    let (mut ax, mut ay, mut nd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let rho = vec![1000.0; n];
+    let pr: Vec<f64> = p.y.iter().map(|y| 1000.0 * 9.81 * (0.3 - y)).collect();
+    time("viscosity", 20, entries, "entry", || viscous_acceleration(&params, 1e-6, cloud, &p.vx, &p.vy, &mut ax, &mut ay));
+    time("viscosity, plain loop", 20, entries, "entry", || {
+        let (re, re2) = (params.re_lap, params.re_lap * params.re_lap);
+        for i in 0..n {
+            let (xi, yi, ui) = (p.x[i], p.y[i], p.vx[i]);
+            let mut s = 0.0;
+            for &j in lists.all(i) {
+                let j = j as usize;
+                let (dx, dy) = (p.x[j] - xi, p.y[j] - yi);
+                let r2 = dx * dx + dy * dy;
+                if r2 < re2 {
+                    s += (p.vx[j] - ui) * (re / r2.sqrt() - 1.0);
+                }
+            }
+            ax[i] = s;
+        }
+    });
+    time("number density", 20, short as f64, "entry", || number_density(params.re_n, cloud, &mut nd));
+    time("collisions", 20, short as f64, "entry", || collision_impulses(&params, cloud, &p.vx, &p.vy, &rho, &mut ax, &mut ay));
+    time("cmps gradient", 20, short as f64, "entry", || pressure_acceleration(&params, GradientForm::Cmps, cloud, &pr, &rho, &mut ax, &mut ay));
+}
