@@ -155,11 +155,12 @@ impl Simulation {
         let mut times = work.times;
 
         // Keep neighbours close in memory. On a fixed step schedule and from
-        // positions alone, so the order never depends on the search method,
-        // the thread count or when lists were rebuilt.
+        // positions alone (cells of r_e^L on a global grid), so the order never
+        // depends on the search method, the thread count, the Verlet skin or
+        // when lists were rebuilt.
         if params.reorder_interval > 0 && state.step % params.reorder_interval == 0 {
             timed(&mut times.neighbours, || {
-                let order = p.spatial_order([0.0, 0.0], work.lists.cell_size());
+                let order = p.spatial_order([0.0, 0.0], params.re_lap);
                 p.permute(&order);
                 work.lists.invalidate();
             });

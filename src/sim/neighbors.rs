@@ -89,11 +89,6 @@ impl NeighborLists {
         self.valid = false;
     }
 
-    /// Width (m) of the cells of the global grid the lists are built on.
-    pub fn cell_size(&self) -> f64 {
-        self.radius + self.skin
-    }
-
     /// Mean list length over gathering particles (diagnostics only).
     pub fn total_entries(&self) -> usize {
         self.idx.len()
@@ -255,8 +250,8 @@ impl CellGrid {
             }
             size *= 2.0;
         }
-        // Cells sit on a global grid (multiples of the cell size), the same
-        // grid by which the particles are kept in spatial order, so the
+        // Cells sit on a global grid (multiples of the cell size), close to
+        // the grid by which the particles are kept in spatial order, so the
         // candidates of a particle arrive nearly in index order.
         let inv_size = 1.0 / size;
         let (x0, y0) = ((x0 * inv_size).floor() * size, (y0 * inv_size).floor() * size);

@@ -88,7 +88,19 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
     while sim.state.time < settle {
         sim.step()?;
     }
-    let fluid: Vec<usize> = (0..sim.state.particles.len()).filter(|&i| sim.state.particles.kind[i] == Kind::Fluid).collect();
+    // Track particles by id: the solver reorders its arrays for locality.
+    let fluid_ids: Vec<u64> = {
+        let p = &sim.state.particles;
+        (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).map(|i| p.id[i]).collect()
+    };
+    let slots = |p: &crate::sim::particles::Particles| -> Vec<usize> {
+        let mut index = std::collections::HashMap::with_capacity(p.len());
+        for (i, id) in p.id.iter().enumerate() {
+            index.insert(*id, i);
+        }
+        fluid_ids.iter().map(|id| index[id]).collect()
+    };
+    let mut fluid = slots(&sim.state.particles);
     let n = fluid.len();
     let start: Vec<(f64, f64)> = fluid.iter().map(|&i| (sim.state.particles.x[i], sim.state.particles.y[i])).collect();
     let (mut p_sum, mut y_sum) = (vec![0.0; n], vec![0.0; n]);
@@ -100,6 +112,9 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
     let t0 = sim.state.time;
     while sim.state.time < end {
         sim.step()?;
+        if fluid.iter().zip(&fluid_ids).any(|(&i, &id)| sim.state.particles.id[i] != id) {
+            fluid = slots(&sim.state.particles);
+        }
         let t = sim.state.time;
         let p = &sim.state.particles;
         let mut top = f64::MIN;
