@@ -244,6 +244,13 @@ impl Simulation {
         result.map(|()| StepReport { size, u_max })
     }
 
+    /// Removes the particles whose `keep` entry is false. This is the one
+    /// place particles leave a simulation; call it between steps.
+    pub fn remove(&mut self, keep: &[bool]) {
+        self.state.particles.retain(keep);
+        self.work.lists.invalidate();
+    }
+
     /// Full divergence check at the current state, walls included.
     pub fn check(&self) -> Result<(), Divergence> {
         diagnostics::check(&self.params, &self.state.particles, Some(&self.walls), self.state.step, self.state.time)
@@ -309,6 +316,30 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn removing_particles_between_steps_keeps_the_simulation_consistent() {
+        let l0 = 0.01;
+        let mut p = Particles::default();
+        for j in 0..12 {
+            for i in 0..12 {
+                p.push(Kind::Fluid, i as f64 * l0, j as f64 * l0);
+            }
+        }
+        let mut sim = Simulation::new(SolverParams::water(l0, 0.12), vec![], p);
+        for _ in 0..5 {
+            sim.step().unwrap();
+        }
+        let keep: Vec<bool> = (0..sim.state.particles.len()).map(|i| i % 3 != 0).collect();
+        let ids: Vec<u64> = sim.state.particles.id.iter().zip(&keep).filter(|(_, k)| **k).map(|(id, _)| *id).collect();
+        sim.remove(&keep);
+        assert_eq!(sim.state.particles.len(), 96);
+        assert_eq!(sim.state.particles.id, ids);
+        for _ in 0..5 {
+            sim.step().unwrap();
+        }
+        assert!(sim.state.particles.is_consistent());
+    }
 
     /// MODEL.md §10.6: zero gravity, no walls, a 30 × 30 water patch with a
     /// random velocity field and 2 % jitter, viscosity and collisions on:
