@@ -43,7 +43,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
         case = load_scene(&a.scene, &set)?;
     }
     let (report, _) = with_threads(a.threads, || bench::bench(&case, a.steps, bench::Warmup { time: a.warmup_time, steps: a.warmup }, a.neighbor_search.into()))?;
-    let r = report.map_err(|d| anyhow::anyhow!("benchmark scene {d}"))?;
+    let r = report.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("benchmark scene {d}") })?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
         return Ok(0);

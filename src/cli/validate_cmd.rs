@@ -41,7 +41,7 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
     let (json, text) = match a.case {
         Which::StillWater => {
             let (r, _) = with_threads(a.threads, || validate::still_water::run(&case, search))?;
-            let r = r.map_err(|d| anyhow::anyhow!("still water {d}"))?;
+            let r = r.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("still water {d}") })?;
             let text = format!(
                 "still water, l0 = {} m, {} fluid particles, window {:.2}–{:.2} s\n  pressure slope {:.4} ρg, zero level {:+.2} l0 from the surface\n  |P̄ − ρg·depth|/ρg·depth below the top two rows: max {:.2} %, rms {:.2} %, row averages within {:.2} %\n  surface drop {:.2} % of H, rms speed {:.4} √(gH)\n  drift of mean positions: max {:.4} l0/s, below the top two rows {:.4} l0/s; max displacement {:.3} l0\n  floor force / weight {:.4}",
                 r.spacing, r.fluid_particles, r.window.0, r.window.1, r.slope_ratio, r.zero_level_offset_l0,
@@ -52,7 +52,10 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
         }
         Which::DamBreak => {
             let (r, _) = with_threads(a.threads, || validate::dam_break::run(&case, search))?;
-            let r = r?;
+            let r = r.map_err(|e| match e {
+                validate::dam_break::DamBreakError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("dam break {d}") }.into(),
+                other => anyhow::Error::from(other),
+            })?;
             let m = &r.metrics;
             let mut text = format!(
                 "dam break, L/l0 = {:.1}, {} fluid particles, α = {}, {} steps in {:.1} s\n  raw max error {:.2} %; best shift ΔT = {:+.3}, then max error {:.2} %\n  front speed {:.4} (data {:.3}, error {:.2} %); below 1 + 2T: {}\n  against Koshizuka & Oka's MPS curve: max error {:.2} %\n  T      Z data  Z sim",

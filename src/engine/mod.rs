@@ -90,7 +90,16 @@ pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
     a.push(("scene_file".into(), AttrValue::Text(case.source_path.clone())));
     a.push(("scene_toml".into(), AttrValue::Text(case.source_text.clone())));
     let set: Vec<String> = case.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
-    a.push(("overrides".into(), AttrValue::Text(set.join(" "))));
+    a.push(("overrides".into(), AttrValue::Text(serde_json::to_string(&set).unwrap_or_default())));
+    // Values the solver derives from the scene, so the file says what ran.
+    let p = crate::scene::build::solver_params(&case.file, SearchMethod::Cells);
+    a.push(("resolved.reference_depth".into(), AttrValue::Real(crate::scene::build::reference_depth(&case.file))));
+    a.push(("resolved.u_floor".into(), AttrValue::Real(p.u_floor)));
+    a.push(("resolved.max_speed".into(), AttrValue::Real(p.max_speed)));
+    a.push(("resolved.n0".into(), AttrValue::Real(p.lattice_n.n0)));
+    a.push(("resolved.n0_laplacian".into(), AttrValue::Real(p.lattice_lap.n0)));
+    a.push(("resolved.lambda".into(), AttrValue::Real(p.lattice_lap.lambda)));
+    a.push(("resolved.rho_sediment".into(), AttrValue::Real(p.rho_sediment)));
     a.push(("program_version".into(), AttrValue::Text(VERSION.into())));
     a.push(("git_commit".into(), AttrValue::Text(GIT_COMMIT.into())));
     a
@@ -100,6 +109,12 @@ pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
 pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut dyn FnMut(Progress)) -> Result<RunSummary, EngineError> {
     let started = Instant::now();
     let mut sim = case.simulation(options.search);
+    let h_ref = crate::scene::build::reference_depth(&case.file);
+    let tallest = case.file.scene.fluid.iter().map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
+    if tallest > h_ref * (1.0 + 1e-9) {
+        // MODEL.md §2.4: the sound-speed floor no longer bounds their compression.
+        tracing::warn!("fluid {tallest} m deep lies deeper than solver.reference_depth = {h_ref} m: compression there exceeds 1/50");
+    }
     let end_time = case.file.solver.end_time;
     let interval = case.file.solver.output_interval;
     let columns = columns(case);
@@ -149,7 +164,9 @@ pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut
     ];
     if let Outcome::Diverged(d) = &outcome {
         run.push(("message".into(), AttrValue::Text(d.to_string())));
-        run.push(("diverged_check".into(), AttrValue::Text(d.check.name().into())));
+        run.push(("diverged_check".into(), AttrValue::Text(d.check.code().into())));
+        run.push(("diverged_step".into(), AttrValue::Int(d.step as i64)));
+        run.push(("diverged_time".into(), AttrValue::Real(d.time)));
         run.push(("diverged_particle".into(), AttrValue::Int(d.particle as i64)));
     }
     sink.finish(&run, &sim.state.particles)?;

@@ -19,6 +19,16 @@ pub enum Check {
 }
 
 impl Check {
+    /// Stable machine-readable name.
+    pub fn code(self) -> &'static str {
+        match self {
+            Check::NonFinite => "non_finite",
+            Check::OutOfDomain => "out_of_domain",
+            Check::ThroughWall => "through_wall",
+            Check::SpeedLimit => "speed_limit",
+        }
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Check::NonFinite => "non-finite position or velocity",

@@ -31,6 +31,9 @@ use stages::integrate::Motion;
 use stages::timestep::{Limit, StepSize};
 use stages::viscosity::Cloud;
 
+/// Steps between the through-wall checks.
+pub const WALL_CHECK_INTERVAL: u64 = 8;
+
 /// What evolves: the particles, the clock, and the one quantity carried from
 /// step to step (the previous step's largest acceleration).
 #[derive(Clone, Debug, PartialEq)]
@@ -234,10 +237,12 @@ impl Simulation {
         state.step += 1;
 
         // Through-wall tests cost a distance to every wall segment, so they run
-        // when the lists were rebuilt (every few steps); the speed limit bounds
-        // what a particle can travel in between.
+        // every WALL_CHECK_INTERVAL steps (by step number, so the step that
+        // reports a divergence never depends on list rebuilds); the speed
+        // limit bounds how far a particle travels in between.
+        let _ = rebuilt;
         let result = timed(&mut times.checks, || {
-            let walls = if rebuilt { Some(self.walls.as_slice()) } else { None };
+            let walls = if state.step % WALL_CHECK_INTERVAL == 0 { Some(self.walls.as_slice()) } else { None };
             diagnostics::check(params, p, walls, state.step, state.time)
         });
         work.times = times;

@@ -1,7 +1,8 @@
 //! Particle state as struct-of-arrays (one `Vec` per field).
 //!
 //! Invariant: every field vector has the same length. Removal happens only
-//! through [`Particles::retain`], which the step calls at one point.
+//! through [`Particles::retain`], called from one place
+//! (`Simulation::remove`, between steps); ids stay unique.
 
 use serde::{Deserialize, Serialize};
 

@@ -10,6 +10,7 @@ use serde::Serialize;
 use crate::engine::{self, Outcome, RunOptions};
 use crate::output::MemorySink;
 use crate::scene::Case;
+use crate::sim::diagnostics::Divergence;
 use crate::sim::neighbors::SearchMethod;
 
 /// Martin & Moyce (1952) data as shipped in campaigns/data (series, T, Z).
@@ -120,18 +121,30 @@ pub struct DamBreakReport {
     pub metrics: FrontMetrics,
 }
 
+/// Why a dam-break validation could not produce figures.
+#[derive(Debug, thiserror::Error)]
+pub enum DamBreakError {
+    #[error("dam break {0}")]
+    Diverged(Divergence),
+    #[error(transparent)]
+    Engine(#[from] engine::EngineError),
+    #[error("the scene has no [scene.gauges.front]")]
+    NoFrontGauge,
+}
+
 /// Runs the dam-break case (it must have a front gauge) and analyses it.
-pub fn run(case: &Case, search: SearchMethod) -> anyhow::Result<DamBreakReport> {
-    let block = case.file.scene.fluid.first().ok_or_else(|| anyhow::anyhow!("the scene has no fluid block"))?;
+pub fn run(case: &Case, search: SearchMethod) -> Result<DamBreakReport, DamBreakError> {
+    // Validation guarantees at least one fluid block.
+    let block = &case.file.scene.fluid[0];
     let width = block.max[0] - block.min[0];
     let g = case.file.scene.gravity[0].hypot(case.file.scene.gravity[1]);
     let mut sink = MemorySink::default();
     let summary = engine::run(case, RunOptions { search, threads: rayon::current_num_threads() }, &mut sink, &mut |_| {})?;
     if let Outcome::Diverged(d) = summary.outcome {
-        anyhow::bail!("dam break {d}");
+        return Err(DamBreakError::Diverged(d));
     }
     let t = sink.series("t").unwrap_or_default();
-    let front = sink.series("front_x").ok_or_else(|| anyhow::anyhow!("the scene has no [scene.gauges.front]"))?;
+    let front = sink.series("front_x").ok_or(DamBreakError::NoFrontGauge)?;
     let tt: Vec<f64> = t.iter().map(|t| t * (2.0 * g / width).sqrt()).collect();
     let zz: Vec<f64> = front.iter().map(|x| x / width).collect();
     let fluid = sink.series("n_particles").and_then(|v| v.first().copied()).unwrap_or(0.0) as usize;
