@@ -67,6 +67,7 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod) -> R
     }
     let warmup_steps = sim.state.step;
     sim.params.search = search;
+    sim.invalidate_lists();
     sim.reset_stage_times();
     let builds0 = sim.list_builds();
     let t0 = Instant::now();

@@ -22,6 +22,9 @@ pub struct PlotArgs {
 }
 
 pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
+    if !a.file.is_file() {
+        return Err(super::invalid(format!("no results file at {}", a.file.display())));
+    }
     let Some(name) = a.series else {
         for n in series_names(&a.file)? {
             println!("{n}");

@@ -43,9 +43,9 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
             let (r, _) = with_threads(a.threads, || validate::still_water::run(&case, search))?;
             let r = r.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("still water {d}") })?;
             let text = format!(
-                "still water, l0 = {} m, {} fluid particles, window {:.2}–{:.2} s\n  pressure slope {:.4} ρg, zero level {:+.2} l0 from the surface\n  |P̄ − ρg·depth|/ρg·depth below the top two rows: max {:.2} %, rms {:.2} %, row averages within {:.2} %\n  surface drop {:.2} % of H, rms speed {:.4} √(gH)\n  drift of mean positions: max {:.4} l0/s, below the top two rows {:.4} l0/s; max displacement {:.3} l0\n  floor force / weight {:.4}",
+                "still water, l0 = {} m, {} fluid particles, window {:.2}–{:.2} s\n  pressure slope {:.4} ρg, zero level {:+.2} l0 from the surface\n  |P̄ − ρg·depth|/ρg·depth below the top two rows: max {:.2} %, rms {:.2} %, row averages within {:.2} %\n  surface drop {:.2} % of H, rms speed {:.4} √(gH) (first fifth {:.4}, last fifth {:.4}), particles behind a wall: {}\n  drift of mean positions: max {:.4} l0/s, below the top two rows {:.4} l0/s; max displacement {:.3} l0\n  floor force / weight {:.4}",
                 r.spacing, r.fluid_particles, r.window.0, r.window.1, r.slope_ratio, r.zero_level_offset_l0,
-                100.0 * r.max_rel_error, 100.0 * r.rms_rel_error, 100.0 * r.row_max_rel_error, 100.0 * r.surface_drop, r.rms_speed,
+                100.0 * r.max_rel_error, 100.0 * r.rms_rel_error, 100.0 * r.row_max_rel_error, 100.0 * r.surface_drop, r.rms_speed, r.rms_speed_first_fifth, r.rms_speed_last_fifth, r.max_behind_wall,
                 r.max_drift_l0_per_s, r.max_drift_interior_l0_per_s, r.max_displacement_l0, r.floor_force_ratio
             );
             (serde_json::to_value(&r)?, text)
@@ -58,10 +58,10 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
             })?;
             let m = &r.metrics;
             let mut text = format!(
-                "dam break, L/l0 = {:.1}, {} fluid particles, α = {}, {} steps in {:.1} s\n  raw max error {:.2} %; best shift ΔT = {:+.3}, then max error {:.2} %\n  front speed {:.4} (data {:.3}, error {:.2} %); below 1 + 2T: {}\n  against Koshizuka & Oka's MPS curve: max error {:.2} %\n  T      Z data  Z sim",
+                "dam break, L/l0 = {:.1}, {} fluid particles, α = {}, {} steps in {:.1} s\n  raw max error {:.2} %; best shift ΔT = {:+.3}, then max error {:.2} %\n  front speed {:.4} (data {:.3}, error {:.2} %; {:.4} after the shift); below 1 + 2T: {}\n  against Koshizuka & Oka's MPS curve: max error {:.2} %\n  T      Z data  Z sim",
                 r.columns_across, r.fluid_particles, r.artificial_viscosity, r.steps, r.wall_seconds,
                 100.0 * m.raw_max_rel_error, m.best_shift, 100.0 * m.shifted_max_rel_error,
-                m.front_speed, validate::dam_break::DATA_FRONT_SPEED, 100.0 * m.front_speed_rel_error,
+                m.front_speed, validate::dam_break::DATA_FRONT_SPEED, 100.0 * m.front_speed_rel_error, m.front_speed_shifted,
                 m.below_shallow_water_bound, 100.0 * m.koshizuka_oka_max_rel_error
             );
             for (t, zd, zs) in &m.points {

@@ -68,9 +68,9 @@ impl Recorder {
     }
 }
 
-/// Surge-front position (m) per MODEL.md §10.4: the outer edge (centre + l0/2)
-/// of the foremost fluid particle within the floor band that has enough
-/// fluid neighbours within r_e^n (splashes do not count).
+/// Surge-front position (m) per MODEL.md §10.4: the x of the foremost fluid
+/// particle (its centre) within the floor band that has enough fluid
+/// neighbours within r_e^n (splashes do not count).
 pub fn front_position(sim: &Simulation, g: &FrontGauge) -> f64 {
     let p = &sim.state.particles;
     let l0 = sim.params.l0;
@@ -80,5 +80,5 @@ pub fn front_position(sim: &Simulation, g: &FrontGauge) -> f64 {
     near_floor
         .into_iter()
         .find(|&i| sim.fluid_neighbours_within(i, sim.params.re_n) >= g.min_fluid_neighbours)
-        .map_or(f64::NAN, |i| p.x[i] + 0.5 * l0 - g.origin_x)
+        .map_or(f64::NAN, |i| p.x[i] - g.origin_x)
 }

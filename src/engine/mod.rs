@@ -143,6 +143,12 @@ pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut
         }
         let t = sim.state.time;
         if due(t, next_output) || due(t, end_time) {
+            // Every sampled state passes every check, walls included.
+            if let Err(d) = sim.check() {
+                tracing::info!("{d}");
+                outcome = Outcome::Diverged(d);
+                break;
+            }
             sim.refresh_pressure();
             sink.sample(&recorder.sample(&sim))?;
             samples += 1;
@@ -153,6 +159,12 @@ pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut
         }
     }
 
+    if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 {
+        // The failed state as a last row, so the series show how it went.
+        sim.refresh_pressure();
+        sink.sample(&recorder.sample(&sim))?;
+        samples += 1;
+    }
     let wall_seconds = started.elapsed().as_secs_f64();
     let mut run = vec![
         ("status".to_string(), AttrValue::Text(match &outcome { Outcome::Completed => "completed".into(), Outcome::Diverged(_) => "diverged".into() })),
@@ -168,6 +180,7 @@ pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut
         run.push(("diverged_step".into(), AttrValue::Int(d.step as i64)));
         run.push(("diverged_time".into(), AttrValue::Real(d.time)));
         run.push(("diverged_particle".into(), AttrValue::Int(d.particle as i64)));
+        run.push(("diverged_particle_id".into(), AttrValue::Int(d.id as i64)));
     }
     sink.finish(&run, &sim.state.particles)?;
     Ok(RunSummary { outcome, steps: sim.state.step, time: sim.state.time, wall_seconds, samples })

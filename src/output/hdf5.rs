@@ -28,13 +28,13 @@ pub struct Hdf5Sink {
 impl Hdf5Sink {
     /// Creates (or truncates) the file at `path`.
     pub fn create(path: &Path) -> Result<Self, OutputError> {
-        let file = File::create(path).map_err(|source| OutputError::Hdf5 { path: path.to_path_buf(), source })?;
+        let file = File::create(path).map_err(|source| OutputError::Hdf5 { path: path.to_path_buf(), cause: source })?;
         Ok(Hdf5Sink { path: path.to_path_buf(), file: Some(file), series: Vec::new(), len: 0 })
     }
 
     fn err(&self) -> impl Fn(hdf5::Error) -> OutputError {
         let path = self.path.clone();
-        move |source| OutputError::Hdf5 { path: path.clone(), source }
+        move |cause| OutputError::Hdf5 { path: path.clone(), cause }
     }
 
     fn file(&self) -> &File {
@@ -92,8 +92,12 @@ impl Sink for Hdf5Sink {
     fn sample(&mut self, values: &[f64]) -> Result<(), OutputError> {
         let err = self.err();
         let n = self.len;
-        for ((ds, integer), &v) in self.series.iter().zip(values) {
+        assert_eq!(values.len(), self.series.len(), "one value per series column");
+        // Grow every dataset first, so a failed write leaves equal lengths.
+        for (ds, _) in &self.series {
             ds.resize(n + 1).map_err(&err)?;
+        }
+        for ((ds, integer), &v) in self.series.iter().zip(values) {
             if *integer {
                 ds.write_slice(&[v as i64], n..n + 1).map_err(&err)?;
             } else {
@@ -130,7 +134,7 @@ impl Sink for Hdf5Sink {
 
 /// Reads one series back (for `mpsdf plot`, tests and validation).
 pub fn read_series(path: &Path, name: &str) -> Result<Vec<f64>, OutputError> {
-    let err = |source| OutputError::Hdf5 { path: path.to_path_buf(), source };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
     let ds = file.dataset(&format!("series/{name}")).map_err(err)?;
     let v: Vec<f64> = ds.read_raw::<f64>().map_err(err)?;
@@ -139,7 +143,7 @@ pub fn read_series(path: &Path, name: &str) -> Result<Vec<f64>, OutputError> {
 
 /// Names of all series in a results file.
 pub fn series_names(path: &Path) -> Result<Vec<String>, OutputError> {
-    let err = |source| OutputError::Hdf5 { path: path.to_path_buf(), source };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
     file.group("series").and_then(|g| g.member_names()).map_err(err)
 }

@@ -9,8 +9,8 @@ pub use series::{AttrValue, Column, MemorySink, Sink};
 /// Why output could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
-    #[error("cannot write {}: {source}", path.display())]
-    Hdf5 { path: std::path::PathBuf, source: ::hdf5::Error },
-    #[error("cannot write {}: {source}", path.display())]
-    Io { path: std::path::PathBuf, source: std::io::Error },
+    #[error("cannot write {}: {cause}", path.display())]
+    Hdf5 { path: std::path::PathBuf, cause: ::hdf5::Error },
+    #[error("cannot read {}: {cause}", path.display())]
+    Read { path: std::path::PathBuf, cause: ::hdf5::Error },
 }

@@ -4,14 +4,16 @@
 //! dummy particles are continuous with each other. Lattice points are
 //! classified by their signed distance s to the wall surfaces (positive on
 //! the fluid side, MODEL.md §1.4):
-//! - wall: −0.75 l0 < s ≤ 0.25 l0 (the layer half a spacing behind the surface),
-//! - dummy: −(layers + 0.75) l0 < s ≤ −0.75 l0,
+//! - wall: −0.75 l0 < s ≤ 0.25 l0 and within 0.75 l0 of the surface (the
+//!   layer half a spacing behind it),
+//! - dummy: any other point with −(layers + 0.75) l0 < s ≤ 0.25 l0, where s
+//!   has square corners behind convex solid vertices, so corners have no holes,
 //! - fluid: inside a fluid block and s > 0.25 l0 (or no wall nearby).
 
 use std::collections::BTreeSet;
 
 use super::config::SceneFile;
-use crate::sim::geometry::{signed_distance, Polyline};
+use crate::sim::geometry::{distance, signed_distance, Polyline};
 use crate::sim::kernel::lattice_constants;
 use crate::sim::neighbors::SearchMethod;
 use crate::sim::params::SolverParams;
@@ -65,9 +67,21 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         reorder_interval: v.reorder_interval,
         settle_time: v.settle_time,
         settle_damping: v.settle_damping,
-        max_speed: v.max_speed.unwrap_or(10.0 * u_floor.max(1e-3)),
+        max_speed: v.max_speed.unwrap_or_else(|| default_max_speed(file, u_floor)),
         domain_min: s.domain.min,
         domain_max: s.domain.max,
+    }
+}
+
+/// Default divergence speed (m/s): 10 × the larger of √(2 g H_ref) and the
+/// fastest initial block velocity; unlimited when both are zero.
+pub fn default_max_speed(file: &SceneFile, u_floor: f64) -> f64 {
+    let initial = file.scene.fluid.iter().map(|b| b.velocity[0].hypot(b.velocity[1])).fold(0.0, f64::max);
+    let u = u_floor.max(initial);
+    if u > 0.0 {
+        10.0 * u
+    } else {
+        f64::INFINITY
     }
 }
 
@@ -110,9 +124,12 @@ pub fn particles(file: &SceneFile) -> Particles {
     for &(j, i) in &solid {
         let q = point(i, j);
         if let Some(d) = signed_distance(&walls, q) {
-            if d > -0.75 * l0 && d <= 0.25 * l0 {
+            if d > 0.25 * l0 || d <= deepest {
+                continue;
+            }
+            if d > -0.75 * l0 && distance(&walls, q) < 0.75 * l0 {
                 p.push(Kind::Wall, q[0], q[1]);
-            } else if d > deepest && d <= -0.75 * l0 {
+            } else {
                 p.push(Kind::Dummy, q[0], q[1]);
             }
         }
@@ -134,4 +151,50 @@ pub fn particles(file: &SceneFile) -> Particles {
         }
     }
     p
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TANK: &str = r#"
+[scene]
+name = "tank"
+spacing = 0.01
+domain = { min = [-0.1, -0.1], max = [0.3, 0.3] }
+[scene.material]
+[[scene.walls]]
+points = [[0.0, 0.2], [0.0, 0.0], [0.2, 0.0], [0.2, 0.2]]
+[[scene.fluid]]
+min = [0.0, 0.0]
+max = [0.2, 0.1]
+[solver]
+courant = 0.05
+end_time = 0.1
+output_interval = 0.01
+"#;
+
+    #[test]
+    fn tank_lattice_has_full_wall_and_dummy_layers_without_corner_holes() {
+        let file = crate::scene::load::parse(TANK, "tank", &[]).unwrap();
+        let p = particles(&file);
+        let at = |x: f64, y: f64| (0..p.len()).find(|&i| (p.x[i] - x).abs() < 1e-9 && (p.y[i] - y).abs() < 1e-9).map(|i| p.kind[i]);
+        assert_eq!(p.count(Kind::Fluid), 20 * 10);
+        // Floor: wall layer at y = −l0/2, dummies at −3/2 l0 and −5/2 l0.
+        assert_eq!(at(0.105, -0.005), Some(Kind::Wall));
+        assert_eq!(at(0.105, -0.015), Some(Kind::Dummy));
+        assert_eq!(at(0.105, -0.025), Some(Kind::Dummy));
+        assert_eq!(at(0.105, -0.035), None);
+        // The outer corner block behind (0, 0) is filled: one wall particle, the rest dummies.
+        assert_eq!(at(-0.005, -0.005), Some(Kind::Wall));
+        for (x, y) in [(-0.015, -0.005), (-0.005, -0.015), (-0.015, -0.015), (-0.025, -0.025), (-0.025, -0.005), (-0.005, -0.025)] {
+            assert_eq!(at(x, y), Some(Kind::Dummy), "({x}, {y})");
+        }
+        // No two particles closer than l0/2.
+        for i in 0..p.len() {
+            for j in 0..i {
+                assert!((p.x[i] - p.x[j]).hypot(p.y[i] - p.y[j]) > 0.005, "particles {i} and {j} overlap");
+            }
+        }
+    }
 }

@@ -25,9 +25,11 @@ pub struct Scene {
     pub spacing: f64,
     /// Gravity vector (m/s²).
     #[serde(default = "default_gravity")]
+    #[serde(deserialize_with = "exact_pair")]
     pub gravity: [f64; 2],
     /// A point of the particle lattice is `lattice_origin + (i + ½, j + ½)·l0` (m).
     #[serde(default)]
+    #[serde(deserialize_with = "exact_pair")]
     pub lattice_origin: [f64; 2],
     /// Box that fluid particles must stay in (m); leaving it stops the run.
     pub domain: Domain,
@@ -49,7 +51,9 @@ pub struct Scene {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Domain {
+    #[serde(deserialize_with = "exact_pair")]
     pub min: [f64; 2],
+    #[serde(deserialize_with = "exact_pair")]
     pub max: [f64; 2],
 }
 
@@ -71,6 +75,7 @@ pub struct Material {
 #[serde(deny_unknown_fields)]
 pub struct Wall {
     /// Vertices (m); a bed with slope breaks is one polyline.
+    #[serde(deserialize_with = "exact_pairs")]
     pub points: Vec<[f64; 2]>,
     /// Side of the walking direction (first → last vertex) where the fluid is.
     #[serde(default)]
@@ -81,10 +86,13 @@ pub struct Wall {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FluidBlock {
+    #[serde(deserialize_with = "exact_pair")]
     pub min: [f64; 2],
+    #[serde(deserialize_with = "exact_pair")]
     pub max: [f64; 2],
     /// Initial velocity (m/s).
     #[serde(default)]
+    #[serde(deserialize_with = "exact_pair")]
     pub velocity: [f64; 2],
 }
 
@@ -95,7 +103,7 @@ pub struct Gauges {
     pub front: Option<FrontGauge>,
 }
 
-/// Surge-front position: the largest x − origin_x (m) of the outer edge of
+/// Surge-front position: the largest x − origin_x (m) of the centres of
 /// fluid particles within `band` of the floor that have at least
 /// `min_fluid_neighbours` fluid neighbours within r_e^n (MODEL.md §10.4).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -176,6 +184,24 @@ pub struct SolverConfig {
     /// Speed (m/s) above which the run is declared diverged; default 10·√(2 g H_ref).
     #[serde(default)]
     pub max_speed: Option<f64>,
+}
+
+/// A point or vector: exactly two numbers (a third is an error, not dropped).
+fn exact_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    let v = Vec::<f64>::deserialize(d)?;
+    <[f64; 2]>::try_from(v.as_slice())
+        .map_err(|_| serde::de::Error::custom(format!("expected two numbers [x, y], got {}", v.len())))
+}
+
+fn exact_pairs<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, D::Error> {
+    let v = Vec::<Vec<f64>>::deserialize(d)?;
+    v.iter()
+        .enumerate()
+        .map(|(k, p)| {
+            <[f64; 2]>::try_from(p.as_slice())
+                .map_err(|_| serde::de::Error::custom(format!("point {k}: expected two numbers [x, y], got {}", p.len())))
+        })
+        .collect()
 }
 
 fn default_gravity() -> [f64; 2] {

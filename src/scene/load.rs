@@ -9,8 +9,8 @@ use super::config::SceneFile;
 /// file and the field.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    #[error("cannot read scene file {}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    #[error("cannot read scene file {}: {cause}", path.display())]
+    Io { path: PathBuf, cause: std::io::Error },
     #[error("{file}:{line}:{column}: {message}")]
     Syntax { file: String, line: usize, column: usize, message: String },
     #[error("{file}{}: field `{field}`: {message}", location(*line, *column))]
@@ -39,7 +39,7 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
 
 /// Reads and validates a scene file, then applies `overrides` (dotted path, value).
 pub fn load(path: &Path, overrides: &[(String, String)]) -> Result<(SceneFile, String), SceneError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|cause| SceneError::Io { path: path.to_path_buf(), cause })?;
     let scene = parse(&text, &path.display().to_string(), overrides)?;
     Ok((scene, text))
 }
@@ -60,14 +60,36 @@ pub fn parse(text: &str, file: &str, overrides: &[(String, String)]) -> Result<S
         for (key, raw) in overrides {
             set_path(&mut value, key, parse_value(raw)).map_err(|message| SceneError::Override { key: key.clone(), message })?;
         }
-        let joined = overrides.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(", ");
         serde_path_to_error::deserialize(value).map_err(|e| {
             let field = e.path().to_string();
-            SceneError::Override { key: joined, message: format!("field `{field}`: {}", one_line(&e.into_inner().to_string())) }
+            SceneError::Override {
+                key: blame(overrides, &field),
+                message: format!("{file}: field `{field}`: {}", one_line(e.into_inner().message())),
+            }
         })?
     };
-    super::validate::validate(&scene).map_err(|(field, message)| SceneError::Invalid { file: file.to_string(), field, message })?;
+    super::validate::validate(&scene).map_err(|(field, message)| {
+        if overrides.iter().any(|(k, _)| k == &field || field.starts_with(&format!("{k}."))) {
+            SceneError::Override { key: blame(overrides, &field), message: format!("{file}: field `{field}`: {message}") }
+        } else {
+            SceneError::Invalid { file: file.to_string(), field, message }
+        }
+    })?;
     Ok(scene)
+}
+
+/// The `--set` keys that touch `field` (all of them if none does).
+fn blame(overrides: &[(String, String)], field: &str) -> String {
+    let touching: Vec<&str> = overrides
+        .iter()
+        .map(|(k, _)| k.as_str())
+        .filter(|k| *k == field || field.starts_with(&format!("{k}.")) || k.starts_with(&format!("{field}.")) || field.is_empty() || *field == **k)
+        .collect();
+    if touching.is_empty() {
+        overrides.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(", ")
+    } else {
+        touching.join(", ")
+    }
 }
 
 fn syntax(text: &str, file: &str, e: &toml::de::Error) -> SceneError {

@@ -49,8 +49,14 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
     ordered_box("scene.domain", s.domain.min, s.domain.max)?;
     positive("scene.material.density", s.material.density)?;
     non_negative("scene.material.viscosity", s.material.viscosity)?;
-    if s.dummy_layers > 8 {
-        return Err(("scene.dummy_layers".into(), format!("must be at most 8 (got {})", s.dummy_layers)));
+    // With the strict cut-off r < r_e^L the first fluid row sees ⌈r_e^L/l0⌉ − 1
+    // rows below it: the wall row and this many dummy rows (MODEL.md §1.4).
+    let needed = (f.solver.radius_laplacian.ceil() as u32).saturating_sub(2);
+    if s.dummy_layers < needed || s.dummy_layers > 8 {
+        return Err((
+            "scene.dummy_layers".into(),
+            format!("must be in [{needed}, 8] for solver.radius_laplacian = {} (got {})", f.solver.radius_laplacian, s.dummy_layers),
+        ));
     }
     for (k, w) in s.walls.iter().enumerate() {
         let field = format!("scene.walls.{k}.points");

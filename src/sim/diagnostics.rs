@@ -41,12 +41,15 @@ impl Check {
 
 /// A stopped run: where and why.
 #[derive(Clone, Debug, PartialEq, Serialize, thiserror::Error)]
-#[error("diverged at step {step}, t = {time:.6} s: {} (particle {particle} at ({x:.6}, {y:.6}) m, speed {speed:.4} m/s)", check.name())]
+#[error("diverged at step {step}, t = {time:.6} s: {} (particle id {id} at ({x:.6}, {y:.6}) m, speed {speed:.4} m/s)", check.name())]
 pub struct Divergence {
     pub step: u64,
     /// Simulated time (s).
     pub time: f64,
+    /// Array index of the particle at that step.
     pub particle: usize,
+    /// Stable particle id.
+    pub id: u64,
     pub check: Check,
     pub x: f64,
     pub y: f64,
@@ -86,6 +89,7 @@ pub fn check(params: &SolverParams, p: &Particles, walls: Option<&[Polyline]>, s
             step,
             time,
             particle: i,
+            id: p.id[i],
             check: failed(i).unwrap_or(Check::NonFinite),
             x: p.x[i],
             y: p.y[i],

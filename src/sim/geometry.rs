@@ -48,6 +48,13 @@ impl Polyline {
         }
     }
 
+    /// Signed distance of `p` from the infinite line through segment k (positive on the fluid side).
+    fn line_distance(&self, k: usize, p: [f64; 2]) -> f64 {
+        let n = self.normal(k);
+        let a = self.points[k];
+        (p[0] - a[0]) * n[0] + (p[1] - a[1]) * n[1]
+    }
+
     fn nearest(&self, p: [f64; 2]) -> Nearest {
         let segments = self.points.len() - 1;
         let mut best = (f64::INFINITY, 0usize, 0.0f64);
@@ -72,30 +79,40 @@ impl Polyline {
         let closed = self.closed();
         // Pseudo-normal: a segment's normal inside it, the sum of the two
         // adjacent normals at a shared vertex.
-        let (vertex, normal) = if t <= 0.0 {
+        let (vertex, normal, pair) = if t <= 0.0 {
             if k == 0 && !closed {
                 return Nearest { distance, signed: None };
             }
             let prev = if k == 0 { segments - 1 } else { k - 1 };
             let (a, b) = (self.normal(prev), self.normal(k));
-            (self.points[k], [a[0] + b[0], a[1] + b[1]])
+            (self.points[k], [a[0] + b[0], a[1] + b[1]], Some((prev, k)))
         } else if t >= 1.0 {
             if k + 1 == segments && !closed {
                 return Nearest { distance, signed: None };
             }
             let next = if k + 1 == segments { 0 } else { k + 1 };
             let (a, b) = (self.normal(k), self.normal(next));
-            (self.points[k + 1], [a[0] + b[0], a[1] + b[1]])
+            (self.points[k + 1], [a[0] + b[0], a[1] + b[1]], Some((k, next)))
         } else {
-            (self.points[k], self.normal(k))
+            (self.points[k], self.normal(k), None)
         };
         let side = (p[0] - vertex[0]) * normal[0] + (p[1] - vertex[1]) * normal[1];
-        Nearest { distance, signed: Some(if side >= 0.0 { distance } else { -distance }) }
+        if side >= 0.0 {
+            return Nearest { distance, signed: Some(distance) };
+        }
+        // Behind a vertex on the solid side, measure with square (mitred)
+        // corners: the solid layers then fill the corner without holes.
+        let signed = match pair {
+            Some((a, b)) => self.line_distance(a, p).max(self.line_distance(b, p)).min(0.0),
+            None => -distance,
+        };
+        Nearest { distance, signed: Some(signed) }
     }
 }
 
 /// Signed distance (m) from `p` to the nearest of `walls`: positive on the
-/// fluid side, negative inside the solid, `None` where the nearest point is
+/// fluid side (Euclidean), negative inside the solid (with square corners
+/// behind convex solid vertices), `None` where the nearest point is
 /// an open end (no side defined) or there are no walls.
 pub fn signed_distance(walls: &[Polyline], p: [f64; 2]) -> Option<f64> {
     let mut best: Option<Nearest> = None;
@@ -106,6 +123,11 @@ pub fn signed_distance(walls: &[Polyline], p: [f64; 2]) -> Option<f64> {
         }
     }
     best.and_then(|b| b.signed)
+}
+
+/// Euclidean distance (m) from `p` to the nearest wall surface (infinite if none).
+pub fn distance(walls: &[Polyline], p: [f64; 2]) -> f64 {
+    walls.iter().filter(|w| w.points.len() >= 2).map(|w| w.nearest(p).distance).fold(f64::INFINITY, f64::min)
 }
 
 #[cfg(test)]
@@ -123,9 +145,10 @@ mod tests {
         assert_eq!(signed_distance(&w, [0.1, 0.5]), Some(0.1));
         assert_eq!(signed_distance(&w, [1.0, -0.3]), Some(-0.3));
         assert_eq!(signed_distance(&w, [2.2, 0.5]).map(|d| (d * 1e9).round()), Some(-0.2e9));
-        // Behind the corner: nearest is the vertex, the pseudo-normal decides.
-        let d = signed_distance(&w, [-0.1, -0.1]).unwrap();
-        assert!(d < 0.0 && (d + 0.1f64.hypot(0.1)).abs() < 1e-12);
+        // Behind the corner: nearest is the vertex, the pseudo-normal decides
+        // the side, and the distance is mitred (square corners).
+        assert_eq!(signed_distance(&w, [-0.1, -0.1]), Some(-0.1));
+        assert_eq!(signed_distance(&w, [-0.1, -0.3]), Some(-0.1));
         // Above the open top ends the side is undefined.
         assert_eq!(signed_distance(&w, [-0.1, 1.2]), None);
     }

@@ -134,7 +134,7 @@ pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64) -
     // One square root and one division per pair.
     for k in 0..LANES {
         let inv_r = 1.0 / b.r2[k].sqrt();
-        let inside = b.r2[k] < re2;
+        let inside = b.r2[k] > 0.0 && b.r2[k] < re2;
         b.w[k] = if inside { re * inv_r - 1.0 } else { 0.0 };
         b.inv_r2[k] = inv_r * inv_r;
     }

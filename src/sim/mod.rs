@@ -31,8 +31,12 @@ use stages::integrate::Motion;
 use stages::timestep::{Limit, StepSize};
 use stages::viscosity::Cloud;
 
-/// Steps between the through-wall checks.
-pub const WALL_CHECK_INTERVAL: u64 = 8;
+/// Steps between the through-wall checks: a particle moves at most about
+/// C_u l0 per step (the acoustic limit caps C_u at 0.08), so this lets it
+/// travel at most about a quarter spacing unchecked.
+pub fn wall_check_interval(courant: f64) -> u64 {
+    ((0.25 / courant).floor() as u64).max(1)
+}
 
 /// What evolves: the particles, the clock, and the one quantity carried from
 /// step to step (the previous step's largest acceleration).
@@ -237,16 +241,20 @@ impl Simulation {
         state.step += 1;
 
         // Through-wall tests cost a distance to every wall segment, so they run
-        // every WALL_CHECK_INTERVAL steps (by step number, so the step that
-        // reports a divergence never depends on list rebuilds); the speed
-        // limit bounds how far a particle travels in between.
+        // on a fixed schedule of step numbers (never tied to list rebuilds, so
+        // the step that reports a divergence is deterministic).
         let _ = rebuilt;
         let result = timed(&mut times.checks, || {
-            let walls = if state.step % WALL_CHECK_INTERVAL == 0 { Some(self.walls.as_slice()) } else { None };
+            let walls = if state.step % wall_check_interval(params.courant) == 0 { Some(self.walls.as_slice()) } else { None };
             diagnostics::check(params, p, walls, state.step, state.time)
         });
         work.times = times;
         result.map(|()| StepReport { size, u_max })
+    }
+
+    /// Forces the neighbour lists to be rebuilt at the next use.
+    pub fn invalidate_lists(&mut self) {
+        self.work.lists.invalidate();
     }
 
     /// Removes the particles whose `keep` entry is false. This is the one

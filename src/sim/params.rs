@@ -111,7 +111,7 @@ impl SolverParams {
             reorder_interval: 100,
             settle_time: 0.0,
             settle_damping: 1.0,
-            max_speed: 20.0 * u_floor,
+            max_speed: 10.0 * u_floor,
             domain_min: [-1.0e3, -1.0e3],
             domain_max: [f64::MAX, f64::MAX],
         }

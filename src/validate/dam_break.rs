@@ -18,7 +18,7 @@ pub const MARTIN_MOYCE_CSV: &str = include_str!("../../campaigns/data/martin-moy
 /// Koshizuka & Oka (1996) MPS front (T, Z).
 pub const KOSHIZUKA_OKA_CSV: &str = include_str!("../../campaigns/data/koshizuka-oka-1996-mps-front.csv");
 
-/// Front speed of the a = 2.25 in data between T = 1.219 and 2.547.
+/// Front speed of the a = 2.25 in data between T = 1.219 and 2.547 (MODEL.md §10.4).
 pub const DATA_FRONT_SPEED: f64 = 1.145;
 
 /// Rows (T, Z) of one series of a reference CSV (`series` None: two columns).
@@ -63,9 +63,11 @@ pub struct FrontMetrics {
     pub best_shift: f64,
     /// max |Z_sim(T + ΔT) − Z| / Z at the best ΔT.
     pub shifted_max_rel_error: f64,
-    /// Least-squares dZ/dT of the simulation over 1.2 ≤ T ≤ 2.5.
+    /// Mean dZ/dT of the simulation over the data's window T = 1.219 … 2.547
+    /// (the secant, as the data's 1.145 is), and the same after the best shift.
     pub front_speed: f64,
     pub front_speed_rel_error: f64,
+    pub front_speed_shifted: f64,
     /// Z ≤ 1 + 2T at every sample (shallow-water bound).
     pub below_shallow_water_bound: bool,
     /// max |Z_sim − Z_KO| / Z_KO against Koshizuka & Oka's MPS curve, T ≤ 3.
@@ -90,10 +92,9 @@ pub fn analyse(t: &[f64], z: &[f64]) -> FrontMetrics {
             (best_shift, best) = (shift, e);
         }
     }
-    let window: Vec<(f64, f64)> = t.iter().zip(z).filter(|(a, b)| (1.2..=2.5).contains(*a) && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
-    let n = window.len() as f64;
-    let (mt, mz) = (window.iter().map(|p| p.0).sum::<f64>() / n, window.iter().map(|p| p.1).sum::<f64>() / n);
-    let slope = window.iter().map(|p| (p.0 - mt) * (p.1 - mz)).sum::<f64>() / window.iter().map(|p| (p.0 - mt).powi(2)).sum::<f64>();
+    let (t0, t1) = (1.219, 2.547);
+    let secant = |shift: f64| (interpolate(t, z, t1 + shift) - interpolate(t, z, t0 + shift)) / (t1 - t0);
+    let slope = secant(0.0);
     let ko: Vec<(f64, f64)> = reference(KOSHIZUKA_OKA_CSV, None).into_iter().filter(|p| p.0 > 0.0 && p.0 <= 3.0).collect();
     FrontMetrics {
         raw_max_rel_error: raw,
@@ -101,6 +102,7 @@ pub fn analyse(t: &[f64], z: &[f64]) -> FrontMetrics {
         shifted_max_rel_error: best,
         front_speed: slope,
         front_speed_rel_error: (slope - DATA_FRONT_SPEED).abs() / DATA_FRONT_SPEED,
+        front_speed_shifted: secant(best_shift),
         below_shallow_water_bound: t.iter().zip(z).all(|(a, b)| !b.is_finite() || *b <= 1.0 + 2.0 * a + 1e-9),
         koshizuka_oka_max_rel_error: max_rel_error(t, z, &ko, 0.0),
         points: data.iter().map(|&(tk, zk)| (tk, zk, interpolate(t, z, tk))).collect(),
@@ -182,6 +184,8 @@ mod tests {
         assert!((m.best_shift + 0.2).abs() < 1e-9, "{}", m.best_shift);
         assert!(m.shifted_max_rel_error < 1e-9);
         assert!(m.raw_max_rel_error > 0.05);
+        assert!((m.front_speed_shifted - DATA_FRONT_SPEED).abs() < 1e-3, "{}", m.front_speed_shifted);
+        assert!((m.front_speed - DATA_FRONT_SPEED).abs() > 1e-3);
         // A straight line Z = 0.5 + 1.1 T has front speed 1.1.
         let t: Vec<f64> = (0..400).map(|k| k as f64 * 0.01).collect();
         let z: Vec<f64> = t.iter().map(|t| 0.5 + 1.1 * t).collect();

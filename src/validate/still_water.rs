@@ -33,8 +33,13 @@ pub struct StillWaterReport {
     pub row_ratios: Vec<f64>,
     /// (H − surface) / H.
     pub surface_drop: f64,
-    /// RMS fluid speed over √(gH), averaged over the measuring window.
+    /// RMS fluid speed over √(gH), averaged over the measuring window, and
+    /// the same over its first and last fifth (no growth: last ≤ first).
     pub rms_speed: f64,
+    pub rms_speed_first_fifth: f64,
+    pub rms_speed_last_fifth: f64,
+    /// Largest number of fluid particles behind a wall surface (signed distance < 0) at any step.
+    pub max_behind_wall: usize,
     /// Largest change of a particle's time-averaged position between the first
     /// and last fifth of the window, per second, in l0/s: all particles, and
     /// those below the top two rows.
@@ -109,6 +114,7 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
     let (mut n_early, mut n_late) = (0usize, 0usize);
     let (mut samples, mut speed2, mut surface_sum, mut force_sum, mut force_samples) = (0usize, 0.0, 0.0, 0.0, 0usize);
     let mut max_disp: f64 = 0.0;
+    let (mut speed2_early, mut speed2_late, mut max_behind_wall) = (0.0, 0.0, 0usize);
     let t0 = sim.state.time;
     while sim.state.time < end {
         sim.step()?;
@@ -132,15 +138,24 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
                 late[k].1 += p.y[i];
             }
         }
+        let step_speed2: f64 = fluid.iter().map(|&i| p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i]).sum();
         if t - t0 <= fifth {
             n_early += 1;
+            speed2_early += step_speed2;
         } else if end - t < fifth {
             n_late += 1;
+            speed2_late += step_speed2;
         }
+        let behind = fluid
+            .iter()
+            .filter(|&&i| crate::sim::geometry::signed_distance(&sim.walls, [p.x[i], p.y[i]]).is_some_and(|d| d < 0.0))
+            .count();
+        max_behind_wall = max_behind_wall.max(behind);
         surface_sum += top + 0.5 * l0;
         samples += 1;
         if sim.state.step % 10 == 0 {
-            // Pressures from the step just taken sit at r*, close enough to r for a force average.
+            // Pressure at the current positions (output-only recomputation).
+            sim.refresh_pressure();
             force_sum += floor_force(&sim, floor_y);
             force_samples += 1;
         }
@@ -199,6 +214,9 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
         row_ratios,
         surface_drop: (depth - (surface - floor_y)) / depth,
         rms_speed: (speed2 / (ns * n as f64)).sqrt() / (g * depth).sqrt(),
+        rms_speed_first_fifth: (speed2_early / (n_early as f64 * n as f64)).sqrt() / (g * depth).sqrt(),
+        rms_speed_last_fifth: (speed2_late / (n_late as f64 * n as f64)).sqrt() / (g * depth).sqrt(),
+        max_behind_wall,
         max_drift_l0_per_s: max_drift,
         max_drift_interior_l0_per_s: max_drift_interior,
         max_displacement_l0: max_disp / l0,

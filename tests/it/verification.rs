@@ -27,6 +27,8 @@ fn still_water_is_hydrostatic_and_at_rest() {
     assert!(r.rms_speed < 0.02, "rms speed {} √(gH)", r.rms_speed);
     assert!(r.surface_drop.abs() < 0.03, "surface drop {}", r.surface_drop);
     assert!(r.max_displacement_l0 < 3.0, "a particle moved {} l0", r.max_displacement_l0);
+    assert_eq!(r.max_behind_wall, 0, "fluid particles behind a wall");
+    assert!(r.rms_speed_last_fifth < 1.5 * r.rms_speed_first_fifth + 1e-3, "rms speed grows: {} → {}", r.rms_speed_first_fifth, r.rms_speed_last_fifth);
 }
 
 #[test]

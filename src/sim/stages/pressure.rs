@@ -36,9 +36,10 @@ pub fn pressure(params: &SolverParams, sound_speed: f64, cloud: Cloud, n: &[f64]
                     }
                 }
                 if count == 0 {
-                    return;
+                    params.rho
+                } else {
+                    sum / count as f64
                 }
-                sum / count as f64
             }
         };
         if n[i] >= surface {
