@@ -2,7 +2,7 @@
 
 use clap::Args;
 
-use super::{load_scene, parse_set, with_threads, SearchArg};
+use super::{load_scene, with_threads, SolverArgs};
 use crate::bench;
 
 #[derive(Args, Debug)]
@@ -10,9 +10,8 @@ pub struct BenchArgs {
     /// Built-in scene name or scene file.
     #[arg(long, default_value = "dam-break")]
     scene: String,
-    /// Override fields, as for `mpsdf run`.
-    #[arg(long = "set", value_parser = parse_set, value_name = "KEY=VALUE")]
-    set: Vec<(String, String)>,
+    #[command(flatten)]
+    solver: SolverArgs,
     /// Rescale l0 so the fluid blocks hold about this many fluid particles.
     #[arg(long)]
     particles: Option<usize>,
@@ -25,24 +24,19 @@ pub struct BenchArgs {
     /// Untimed warm-up in simulated seconds, so the timed steps see a flowing state.
     #[arg(long, default_value_t = 0.05)]
     warmup_time: f64,
-    /// Threads (default: one per core).
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
-    #[arg(long, value_enum, default_value_t = SearchArg::Cells)]
-    neighbor_search: SearchArg,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
-    let mut case = load_scene(&a.scene, &a.set)?;
+    let mut case = load_scene(&a.scene, &a.solver.set)?;
     if let Some(n) = a.particles {
-        let mut set = a.set.clone();
+        let mut set = a.solver.set.clone();
         set.push(("scene.spacing".into(), format!("{:e}", bench::spacing_for(&case, n))));
         case = load_scene(&a.scene, &set)?;
     }
-    let (report, _) = with_threads(a.threads, || bench::bench(&case, a.steps, bench::Warmup { time: a.warmup_time, steps: a.warmup }, a.neighbor_search.into()))?;
+    let (report, _) = with_threads(a.solver.threads, || bench::bench(&case, a.steps, bench::Warmup { time: a.warmup_time, steps: a.warmup }, a.solver.neighbor_search.into()))?;
     let r = report.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("benchmark scene {d}") })?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);

@@ -11,7 +11,7 @@ mod validate_cmd;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::scene::Case;
 use crate::sim::neighbors::SearchMethod;
@@ -57,6 +57,20 @@ impl From<SearchArg> for SearchMethod {
             SearchArg::Brute => SearchMethod::Brute,
         }
     }
+}
+
+/// Options shared by the commands that run the solver.
+#[derive(Args, Debug, Clone)]
+pub struct SolverArgs {
+    /// Override a scene or solver field by dotted path, e.g. solver.courant=0.02 or scene.spacing=0.005.
+    #[arg(long = "set", value_parser = parse_set, value_name = "KEY=VALUE")]
+    pub set: Vec<(String, String)>,
+    /// Worker threads (default: one per core).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Neighbour search: the cell-linked list, or the O(N²) oracle (same results, slower).
+    #[arg(long, value_enum, default_value_t = SearchArg::Cells)]
+    pub neighbor_search: SearchArg,
 }
 
 /// An error that decides the exit code.

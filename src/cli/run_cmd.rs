@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use super::{load_scene, parse_set, with_threads, SearchArg, EXIT_DIVERGED};
+use super::{load_scene, with_threads, SolverArgs, EXIT_DIVERGED};
 use crate::engine::{self, Outcome, RunOptions};
 use crate::output::hdf5::Hdf5Sink;
 
@@ -18,14 +18,8 @@ pub struct RunArgs {
     /// Output directory; results go to DIR/results.h5.
     #[arg(long)]
     out: PathBuf,
-    /// Override a scene or solver field by dotted path, e.g. solver.courant=0.02 or scene.spacing=0.005.
-    #[arg(long = "set", value_parser = parse_set, value_name = "KEY=VALUE")]
-    set: Vec<(String, String)>,
-    /// Worker threads (default: one per core).
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
-    #[arg(long, value_enum, default_value_t = SearchArg::Cells)]
-    neighbor_search: SearchArg,
+    #[command(flatten)]
+    solver: SolverArgs,
     /// Print a JSON summary on stdout instead of a text line.
     #[arg(long)]
     json: bool,
@@ -33,7 +27,7 @@ pub struct RunArgs {
 
 pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     // Validate everything before touching the output directory.
-    let case = load_scene(&a.scene, &a.set)?;
+    let case = load_scene(&a.scene, &a.solver.set)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create output directory {}", a.out.display()))?;
     let path = a.out.join("results.h5");
     let mut sink = Hdf5Sink::create(&path)?;
@@ -55,8 +49,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             last_log = Instant::now();
         }
     };
-    let search = a.neighbor_search.into();
-    let (summary, threads) = with_threads(a.threads, || {
+    let search = a.solver.neighbor_search.into();
+    let (summary, threads) = with_threads(a.solver.threads, || {
         let threads = rayon::current_num_threads();
         engine::run(&case, RunOptions { search, threads }, &mut sink, &mut progress)
     })?;

@@ -3,7 +3,7 @@
 
 use clap::{Args, ValueEnum};
 
-use super::{load_scene, parse_set, with_threads, SearchArg};
+use super::{load_scene, with_threads, SolverArgs};
 use crate::validate;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -19,13 +19,8 @@ pub struct ValidateArgs {
     /// Scene file (default: the shipped scene of that name).
     #[arg(long)]
     scene: Option<String>,
-    /// Override fields, as for `mpsdf run`.
-    #[arg(long = "set", value_parser = parse_set, value_name = "KEY=VALUE")]
-    set: Vec<(String, String)>,
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
-    #[arg(long, value_enum, default_value_t = SearchArg::Cells)]
-    neighbor_search: SearchArg,
+    #[command(flatten)]
+    solver: SolverArgs,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -36,11 +31,11 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
         Which::StillWater => "still-water",
         Which::DamBreak => "dam-break",
     };
-    let case = load_scene(a.scene.as_deref().unwrap_or(default), &a.set)?;
-    let search = a.neighbor_search.into();
+    let case = load_scene(a.scene.as_deref().unwrap_or(default), &a.solver.set)?;
+    let search = a.solver.neighbor_search.into();
     let (json, text) = match a.case {
         Which::StillWater => {
-            let (r, _) = with_threads(a.threads, || validate::still_water::run(&case, search))?;
+            let (r, _) = with_threads(a.solver.threads, || validate::still_water::run(&case, search))?;
             let r = r.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("still water {d}") })?;
             let text = format!(
                 "still water, l0 = {} m, {} fluid particles, window {:.2}–{:.2} s\n  pressure slope {:.4} ρg, zero level {:+.2} l0 from the surface\n  |P̄ − ρg·depth|/ρg·depth below the top two rows: max {:.2} %, rms {:.2} %, row averages within {:.2} %\n  surface drop {:.2} % of H, rms speed {:.4} √(gH) (first fifth {:.4}, last fifth {:.4}), particles behind a wall: {}\n  drift of mean positions: max {:.4} l0/s, below the top two rows {:.4} l0/s; max displacement {:.3} l0\n  floor force / weight {:.4}",
@@ -51,7 +46,7 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
             (serde_json::to_value(&r)?, text)
         }
         Which::DamBreak => {
-            let (r, _) = with_threads(a.threads, || validate::dam_break::run(&case, search))?;
+            let (r, _) = with_threads(a.solver.threads, || validate::dam_break::run(&case, search))?;
             let r = r.map_err(|e| match e {
                 validate::dam_break::DamBreakError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("dam break {d}") }.into(),
                 other => anyhow::Error::from(other),

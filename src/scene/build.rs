@@ -40,15 +40,14 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
     let u_floor = (2.0 * g * reference_depth(file)).sqrt();
     let re_n = v.radius_density * l0;
     let re_lap = v.radius_laplacian * l0;
+    let base = SolverParams::water(l0, reference_depth(file));
     SolverParams {
-        l0,
         re_n,
         re_lap,
         lattice_n: lattice_constants(re_n, l0),
         lattice_lap: lattice_constants(re_lap, l0),
         gravity: s.gravity,
         rho: s.material.density,
-        rho_sediment: 2650.0,
         nu: s.material.viscosity,
         courant: v.courant,
         mach: v.sound_speed_ratio,
@@ -70,6 +69,7 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         max_speed: v.max_speed.unwrap_or_else(|| default_max_speed(file, u_floor)),
         domain_min: s.domain.min,
         domain_max: s.domain.max,
+        ..base
     }
 }
 
