@@ -1,0 +1,326 @@
+//! Checkpoints of a simulation's [`State`]: a versioned, checksummed
+//! container (layout and failure cases in schemas/checkpoint.md). All of the
+//! codec lives here, behind [`FORMAT_VERSION`], so it can change.
+//!
+//! Layout: preamble (magic, format version, header length), a bincode
+//! header, one zstd section per particle array (raw little-endian, bytes
+//! shuffled so that byte k of every value sits together), and a trailer
+//! (CRC-32 of everything before it, total length, end magic).
+//!
+//! Invariant: `decode(encode(s)) == s` bit for bit, and resuming from a
+//! checkpoint continues exactly as the uninterrupted run (the per-step
+//! scratch, neighbour lists included, is rebuilt and changes no bits).
+
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::sim::particles::{Kind, Particles};
+use crate::sim::State;
+
+const MAGIC: &[u8; 8] = b"MPSDFCKP";
+const END_MAGIC: &[u8; 8] = b"MPSDFEND";
+/// Version of the container; a reader refuses any other major version.
+pub const FORMAT_VERSION: u16 = 1;
+const ZSTD_LEVEL: i32 = 3;
+
+/// Why a checkpoint could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("checkpoint {}: {cause}", path.display())]
+    Io { path: PathBuf, cause: std::io::Error },
+    #[error("checkpoint {}: not a checkpoint (bad magic)", path.display())]
+    BadMagic { path: PathBuf },
+    #[error("checkpoint {}: format version {found}, this program reads {supported}", path.display())]
+    UnsupportedVersion { path: PathBuf, found: u16, supported: u16 },
+    #[error("checkpoint {}: truncated ({len} bytes)", path.display())]
+    Truncated { path: PathBuf, len: usize },
+    #[error("checkpoint {}: checksum mismatch{}", path.display(), section.as_ref().map(|s| format!(" in section {s}")).unwrap_or_default())]
+    ChecksumMismatch { path: PathBuf, section: Option<String> },
+    #[error("checkpoint {}: cannot decode: {message}", path.display())]
+    Decode { path: PathBuf, message: String },
+}
+
+/// One compressed array.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Section {
+    name: String,
+    /// Bytes per element (1 or 8).
+    width: u8,
+    raw_len: u64,
+    stored_len: u64,
+    crc32: u32,
+}
+
+/// The small metadata of a checkpoint (bincode).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    pub case_id: String,
+    pub step: u64,
+    /// Simulated time (s).
+    pub time: f64,
+    /// Largest fluid acceleration of the last step (m/s²).
+    pub accel_max: f64,
+    pub next_id: u64,
+    pub particles: u64,
+    pub program_version: String,
+    pub git_commit: String,
+    sections: Vec<Section>,
+}
+
+fn shuffle(bytes: &[u8], width: usize) -> Vec<u8> {
+    let n = bytes.len() / width;
+    let mut out = vec![0u8; bytes.len()];
+    for (i, chunk) in bytes.chunks_exact(width).enumerate() {
+        for (k, b) in chunk.iter().enumerate() {
+            out[k * n + i] = *b;
+        }
+    }
+    out
+}
+
+fn unshuffle(bytes: &[u8], width: usize) -> Vec<u8> {
+    let n = bytes.len() / width;
+    let mut out = vec![0u8; bytes.len()];
+    for i in 0..n {
+        for k in 0..width {
+            out[i * width + k] = bytes[k * n + i];
+        }
+    }
+    out
+}
+
+fn f64_bytes(v: &[f64]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+fn u64_bytes(v: &[u64]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Encodes a state into checkpoint bytes.
+pub fn encode(state: &State, case_id: &str) -> Vec<u8> {
+    let p = &state.particles;
+    let arrays: Vec<(&str, u8, Vec<u8>)> = vec![
+        ("kind", 1, p.kind.iter().map(|k| k.code()).collect()),
+        ("x", 8, f64_bytes(&p.x)),
+        ("y", 8, f64_bytes(&p.y)),
+        ("vx", 8, f64_bytes(&p.vx)),
+        ("vy", 8, f64_bytes(&p.vy)),
+        ("c", 8, f64_bytes(&p.c)),
+        ("id", 8, u64_bytes(&p.id)),
+    ];
+    let mut sections = Vec::new();
+    let mut payload = Vec::new();
+    for (name, width, raw) in &arrays {
+        // zstd into a Vec cannot fail short of memory exhaustion.
+        let stored = zstd::bulk::compress(&shuffle(raw, *width as usize), ZSTD_LEVEL).unwrap_or_else(|e| panic!("zstd: {e}"));
+        sections.push(Section {
+            name: name.to_string(),
+            width: *width,
+            raw_len: raw.len() as u64,
+            stored_len: stored.len() as u64,
+            crc32: crc32fast::hash(&stored),
+        });
+        payload.extend_from_slice(&stored);
+    }
+    let header = Header {
+        case_id: case_id.to_string(),
+        step: state.step,
+        time: state.time,
+        accel_max: state.accel_max,
+        next_id: p.next_id,
+        particles: p.len() as u64,
+        program_version: env!("CARGO_PKG_VERSION").into(),
+        git_commit: env!("MPSDF_GIT_COMMIT").into(),
+        sections,
+    };
+    let header_bytes = bincode::serde::encode_to_vec(&header, bincode::config::standard()).unwrap_or_else(|e| panic!("bincode: {e}"));
+    let mut out = Vec::with_capacity(payload.len() + header_bytes.len() + 40);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&0u16.to_le_bytes());
+    out.extend_from_slice(&(header_bytes.len() as u32).to_le_bytes());
+    out.extend_from_slice(&header_bytes);
+    out.extend_from_slice(&payload);
+    let crc = crc32fast::hash(&out);
+    let total = out.len() as u64 + 20;
+    out.extend_from_slice(&crc.to_le_bytes());
+    out.extend_from_slice(&total.to_le_bytes());
+    out.extend_from_slice(END_MAGIC);
+    out
+}
+
+/// Decodes and validates checkpoint bytes (`path` names them in errors).
+pub fn decode(bytes: &[u8], path: &Path) -> Result<(Header, State), CheckpointError> {
+    let path_buf = || path.to_path_buf();
+    let len = bytes.len();
+    if len < 8 || &bytes[..8] != MAGIC {
+        return Err(if len < 8 { CheckpointError::Truncated { path: path_buf(), len } } else { CheckpointError::BadMagic { path: path_buf() } });
+    }
+    if len < 16 + 20 {
+        return Err(CheckpointError::Truncated { path: path_buf(), len });
+    }
+    let version = u16::from_le_bytes([bytes[8], bytes[9]]);
+    if version != FORMAT_VERSION {
+        return Err(CheckpointError::UnsupportedVersion { path: path_buf(), found: version, supported: FORMAT_VERSION });
+    }
+    let trailer = &bytes[len - 20..];
+    let total = u64::from_le_bytes(trailer[4..12].try_into().unwrap_or([0; 8]));
+    if &trailer[12..] != END_MAGIC || total != len as u64 {
+        return Err(CheckpointError::Truncated { path: path_buf(), len });
+    }
+    let crc = u32::from_le_bytes(trailer[..4].try_into().unwrap_or([0; 4]));
+    if crc32fast::hash(&bytes[..len - 20]) != crc {
+        return Err(CheckpointError::ChecksumMismatch { path: path_buf(), section: None });
+    }
+    let header_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap_or([0; 4])) as usize;
+    let decode_err = |message: String| CheckpointError::Decode { path: path_buf(), message };
+    let header_bytes = bytes.get(16..16 + header_len).ok_or_else(|| decode_err("header runs past the end".into()))?;
+    let (header, _): (Header, usize) =
+        bincode::serde::decode_from_slice(header_bytes, bincode::config::standard()).map_err(|e| decode_err(e.to_string()))?;
+    let mut offset = 16 + header_len;
+    let n = header.particles as usize;
+    let mut raw = std::collections::HashMap::new();
+    for s in &header.sections {
+        let stored = bytes.get(offset..offset + s.stored_len as usize).ok_or_else(|| decode_err(format!("section {} runs past the end", s.name)))?;
+        if crc32fast::hash(stored) != s.crc32 {
+            return Err(CheckpointError::ChecksumMismatch { path: path_buf(), section: Some(s.name.clone()) });
+        }
+        let shuffled = zstd::bulk::decompress(stored, s.raw_len as usize).map_err(|e| decode_err(format!("section {}: {e}", s.name)))?;
+        if shuffled.len() as u64 != s.raw_len || s.raw_len != n as u64 * s.width as u64 {
+            return Err(decode_err(format!("section {} has {} bytes for {n} particles", s.name, shuffled.len())));
+        }
+        raw.insert(s.name.as_str(), unshuffle(&shuffled, s.width as usize));
+        offset += s.stored_len as usize;
+    }
+    let get = |name: &str| raw.get(name).ok_or_else(|| decode_err(format!("section {name} is missing")));
+    let f64s = |name: &str| -> Result<Vec<f64>, CheckpointError> {
+        Ok(get(name)?.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect())
+    };
+    let kind = get("kind")?
+        .iter()
+        .map(|&k| match k {
+            0 => Ok(Kind::Fluid),
+            1 => Ok(Kind::Wall),
+            2 => Ok(Kind::Dummy),
+            other => Err(decode_err(format!("unknown particle kind {other}"))),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let particles = Particles {
+        kind,
+        x: f64s("x")?,
+        y: f64s("y")?,
+        vx: f64s("vx")?,
+        vy: f64s("vy")?,
+        p: vec![0.0; n],
+        n: vec![0.0; n],
+        c: f64s("c")?,
+        id: get("id")?.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect(),
+        next_id: header.next_id,
+    };
+    let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max };
+    Ok((header, state))
+}
+
+/// Writes a checkpoint crash-safely: a temporary file in the same
+/// directory, fsync, rename, fsync of the directory. Returns the final path
+/// `dir/ckpt-<step:012>.zck`.
+pub fn write(dir: &Path, state: &State, case_id: &str) -> Result<PathBuf, CheckpointError> {
+    let path = dir.join(format!("ckpt-{:012}.zck", state.step));
+    let tmp = dir.join(format!("ckpt-{:012}.tmp", state.step));
+    let io = |cause| CheckpointError::Io { path: path.clone(), cause };
+    let bytes = encode(state, case_id);
+    let mut f = File::create(&tmp).map_err(io)?;
+    f.write_all(&bytes).map_err(io)?;
+    f.sync_all().map_err(io)?;
+    drop(f);
+    fs::rename(&tmp, &path).map_err(io)?;
+    File::open(dir).and_then(|d| d.sync_all()).map_err(io)?;
+    Ok(path)
+}
+
+/// Reads and validates one checkpoint file.
+pub fn read(path: &Path) -> Result<(Header, State), CheckpointError> {
+    let bytes = fs::read(path).map_err(|cause| CheckpointError::Io { path: path.to_path_buf(), cause })?;
+    decode(&bytes, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Case;
+    use crate::sim::neighbors::SearchMethod;
+
+    const DAM_BREAK: &str = include_str!("../../campaigns/dam-break.toml");
+
+    fn case() -> Case {
+        Case::from_text(DAM_BREAK, "dam-break.toml", &[("scene.spacing".into(), "0.0073".into())]).unwrap()
+    }
+
+    fn bits(s: &State) -> Vec<u64> {
+        let p = &s.particles;
+        let mut v: Vec<u64> = [&p.x, &p.y, &p.vx, &p.vy, &p.c].iter().flat_map(|a| a.iter().map(|x| x.to_bits())).collect();
+        v.extend(&p.id);
+        v.extend([s.time.to_bits(), s.step, s.accel_max.to_bits(), p.next_id]);
+        v
+    }
+
+    #[test]
+    fn round_trip_is_bit_exact() {
+        let mut sim = case().simulation(SearchMethod::Cells);
+        for _ in 0..50 {
+            sim.step().unwrap();
+        }
+        let bytes = encode(&sim.state, "abc123");
+        let (h, s) = decode(&bytes, Path::new("mem")).unwrap();
+        assert_eq!(h.case_id, "abc123");
+        assert_eq!(h.step, 50);
+        assert_eq!(bits(&s), bits(&sim.state));
+        assert_eq!(s.particles.kind, sim.state.particles.kind);
+    }
+
+    #[test]
+    fn resume_from_a_checkpoint_matches_the_uninterrupted_run() {
+        let c = case();
+        let mut straight = c.simulation(SearchMethod::Cells);
+        for _ in 0..400 {
+            straight.step().unwrap();
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let mut first = c.simulation(SearchMethod::Cells);
+        for _ in 0..157 {
+            first.step().unwrap();
+        }
+        let path = write(dir.path(), &first.state, "case").unwrap();
+        drop(first);
+        let (_, state) = read(&path).unwrap();
+        let mut resumed = c.simulation(SearchMethod::Brute);
+        resumed.state = state;
+        resumed.params.search = SearchMethod::Cells;
+        for _ in 157..400 {
+            resumed.step().unwrap();
+        }
+        assert_eq!(bits(&resumed.state), bits(&straight.state));
+    }
+
+    #[test]
+    fn damaged_files_are_rejected_with_the_reason() {
+        let sim = case().simulation(SearchMethod::Cells);
+        let bytes = encode(&sim.state, "x");
+        let p = Path::new("f");
+        assert!(matches!(decode(&bytes[..bytes.len() - 7], p), Err(CheckpointError::Truncated { .. })));
+        assert!(matches!(decode(&bytes[..3], p), Err(CheckpointError::Truncated { .. })));
+        let mut flipped = bytes.clone();
+        flipped[bytes.len() / 2] ^= 0x40;
+        assert!(matches!(decode(&flipped, p), Err(CheckpointError::ChecksumMismatch { .. })));
+        let mut other = bytes.clone();
+        other[8] = 9;
+        assert!(matches!(decode(&other, p), Err(CheckpointError::UnsupportedVersion { found: 9, .. })));
+        let mut magic = bytes.clone();
+        magic[0] = b'X';
+        assert!(matches!(decode(&magic, p), Err(CheckpointError::BadMagic { .. })));
+    }
+}
