@@ -194,3 +194,74 @@ fn collisions_and_viscosity_conserve_momentum() {
     let (sx, sy, sabs) = (dx.iter().sum::<f64>(), dy.iter().sum::<f64>(), dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>());
     assert!(sx.hypot(sy) < 1e-13 * sabs);
 }
+
+#[test]
+fn pressure_follows_the_equation_of_state_with_clamp_and_free_surface() {
+    use super::pressure::pressure;
+    let p = SolverParams::water(L0, 0.1);
+    // A lattice compressed by 1 %: interior n > n0, so P = c² ρ / n0 (n − n0).
+    let (k, mut x, mut y) = lattice(6);
+    x.iter_mut().for_each(|v| *v *= 0.99);
+    y.iter_mut().for_each(|v| *v *= 0.99);
+    let l = lists(&p, &k, &x, &y);
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l };
+    let mut n = vec![0.0; x.len()];
+    number_density(p.re_n, cloud, &mut n);
+    let rho = vec![p.rho; x.len()];
+    let mut pr = vec![0.0; x.len()];
+    let cs = 10.0;
+    pressure(&p, cs, cloud, &n, &rho, &mut pr);
+    let n0 = p.n0();
+    for i in 0..x.len() {
+        let expect = if n[i] < p.beta * n0 { 0.0 } else { (cs * cs * p.rho / n0 * (n[i] - n0)).max(0.0) };
+        assert_eq!(pr[i], expect);
+    }
+    let inner = interior(&x, &y, 6, p.re_n + 0.1 * L0);
+    assert!(inner.iter().all(|&i| pr[i] > 0.0));
+    // Corner particles see less than β n0: free surface, P = 0.
+    assert_eq!(pr[0], 0.0);
+}
+
+#[test]
+fn a_head_on_collision_leaves_the_restitution_fraction_of_the_closing_speed() {
+    let p = SolverParams::water(L0, 0.1);
+    let k = vec![Kind::Fluid, Kind::Fluid];
+    let (x, y) = (vec![0.0, 0.8 * L0], vec![0.0, 0.0]);
+    let l = lists(&p, &k, &x, &y);
+    let (vx, vy) = (vec![0.3, -0.1], vec![0.05, 0.0]);
+    // Unequal masses: momentum and the restitution law both hold.
+    let rho = vec![1000.0, 2000.0];
+    let (mut dvx, mut dvy) = (vec![0.0; 2], vec![0.0; 2]);
+    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &vx, &vy, &rho, &mut dvx, &mut dvy);
+    let (u0, u1) = (vx[0] + dvx[0], vx[1] + dvx[1]);
+    assert!(((u1 - u0) - 0.2 * (vx[0] - vx[1])).abs() < 1e-15, "separation speed {}", u1 - u0);
+    assert!((1000.0 * dvx[0] + 2000.0 * dvx[1]).abs() < 1e-12);
+    assert_eq!(dvy, vec![0.0, 0.0], "no tangential impulse");
+    // Moving apart: no impulse.
+    let (vx, mut dvx2) = (vec![-0.3, 0.1], vec![0.0; 2]);
+    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &vx, &vy, &rho, &mut dvx2, &mut dvy);
+    assert_eq!(dvx2, vec![0.0, 0.0]);
+}
+
+#[test]
+fn predictor_and_corrector_integrate_exactly() {
+    use super::integrate::{correct, predict, Motion};
+    let k = vec![Kind::Fluid, Kind::Wall];
+    let (mut x, mut y, mut vx, mut vy) = (vec![1.0, 5.0], vec![2.0, 5.0], vec![0.5, 0.0], vec![0.0, 0.0]);
+    let dt = 1e-3;
+    let g = [0.0, -9.81];
+    predict(Motion { kind: &k, x: &mut x, y: &mut y, vx: &mut vx, vy: &mut vy }, dt, g, &[0.25, 0.0], &[0.0, 0.0]);
+    // u* = u + dt (a + g), r* = r + dt u*.
+    assert_eq!(vx[0], 0.5 + dt * 0.25);
+    assert_eq!(vy[0], dt * -9.81);
+    assert_eq!(x[0], 1.0 + dt * vx[0]);
+    assert_eq!(y[0], 2.0 + dt * vy[0]);
+    let (xs, ys, vys) = (x[0], y[0], vy[0]);
+    correct(Motion { kind: &k, x: &mut x, y: &mut y, vx: &mut vx, vy: &mut vy }, dt, &[0.0, 0.0], &[9.81, 0.0], 1.0);
+    // u = u* + dt a, r = r* + dt² a.
+    assert_eq!(vy[0], vys + dt * 9.81);
+    assert_eq!(y[0], ys + dt * dt * 9.81);
+    assert_eq!(x[0], xs);
+    // Walls never move.
+    assert_eq!((x[1], y[1], vx[1], vy[1]), (5.0, 5.0, 0.0, 0.0));
+}
