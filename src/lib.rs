@@ -7,6 +7,7 @@
 //! and `cli` (the command line). See ARCHITECTURE.md.
 
 pub mod bench;
+pub mod campaign;
 pub mod checkpoint;
 pub mod cli;
 pub mod engine;

@@ -11,6 +11,8 @@
 //! checkpoint continues exactly as the uninterrupted run (the per-step
 //! scratch, neighbour lists included, is rebuilt and changes no bits).
 
+pub mod policy;
+
 use std::fs::{self, File};
 use std::io::Write;
 use std::path::{Path, PathBuf};

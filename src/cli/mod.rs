@@ -6,6 +6,7 @@
 mod bench_cmd;
 mod plot;
 mod run_cmd;
+mod schema_cmd;
 mod validate_cmd;
 
 use std::path::PathBuf;
@@ -41,6 +42,8 @@ enum Command {
     Validate(validate_cmd::ValidateArgs),
     /// Plot series of a results file in the terminal (or list them).
     Plot(plot::PlotArgs),
+    /// Print the JSON Schema of campaign manifests or scene files (generated from the types).
+    Schema(schema_cmd::SchemaArgs),
 }
 
 /// `--neighbor-search` values.
@@ -126,6 +129,7 @@ pub fn main() -> ExitCode {
         Command::Bench(a) => bench_cmd::run(a),
         Command::Validate(a) => validate_cmd::run(a),
         Command::Plot(a) => plot::run(a),
+        Command::Schema(a) => schema_cmd::run(a),
     };
     match result {
         Ok(code) => ExitCode::from(code),
