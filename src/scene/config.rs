@@ -3,12 +3,13 @@
 //! path (`scene.spacing`, `solver.courant`, `scene.walls.0.points`) for
 //! `mpsdf run --set` and campaign sweeps.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::sim::geometry::Side;
 
 /// A whole scene file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SceneFile {
     pub scene: Scene,
@@ -16,12 +17,14 @@ pub struct SceneFile {
 }
 
 /// Geometry, material and initial fluid.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
     /// Short name, used in labels and output metadata.
+    #[schemars(length(min = 1))]
     pub name: String,
     /// Particle spacing l0 (m).
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub spacing: f64,
     /// Gravity vector (m/s²).
     #[serde(default = "default_gravity")]
@@ -35,7 +38,9 @@ pub struct Scene {
     pub domain: Domain,
     /// Layers of dummy particles behind the wall particle layer.
     #[serde(default = "default_dummy_layers")]
+    #[schemars(range(max = 8))]
     pub dummy_layers: u32,
+    #[schemars(description = "Fluid material (the table is required; its fields have defaults).")]
     pub material: Material,
     /// Wall surfaces as polylines.
     #[serde(default)]
@@ -44,21 +49,24 @@ pub struct Scene {
     #[serde(default)]
     pub fluid: Vec<FluidBlock>,
     #[serde(default)]
+    #[schemars(description = "Measurements declared by the scene (optional).")]
     pub gauges: Gauges,
 }
 
 /// An axis-aligned box (m).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Domain {
     #[serde(deserialize_with = "exact_pair")]
+    #[schemars(description = "Lower-left corner [x, y] (m).")]
     pub min: [f64; 2],
     #[serde(deserialize_with = "exact_pair")]
+    #[schemars(description = "Upper-right corner [x, y] (m).")]
     pub max: [f64; 2],
 }
 
 /// Fluid material.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Material {
     /// Water density ρ (kg/m³).
@@ -71,7 +79,7 @@ pub struct Material {
 
 /// One wall surface. The wall particle layer lies half a spacing behind the
 /// surface, so fluid volume (l0² per particle) fills exactly up to it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Wall {
     /// Vertices (m); a bed with slope breaks is one polyline.
@@ -79,16 +87,19 @@ pub struct Wall {
     pub points: Vec<[f64; 2]>,
     /// Side of the walking direction (first → last vertex) where the fluid is.
     #[serde(default)]
+    #[schemars(schema_with = "side_schema")]
     pub fluid_side: Side,
 }
 
 /// A rectangle of fluid (m), filled with lattice points strictly inside it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FluidBlock {
     #[serde(deserialize_with = "exact_pair")]
+    #[schemars(description = "Lower-left corner [x, y] (m).")]
     pub min: [f64; 2],
     #[serde(deserialize_with = "exact_pair")]
+    #[schemars(description = "Upper-right corner [x, y] (m).")]
     pub max: [f64; 2],
     /// Initial velocity (m/s).
     #[serde(default)]
@@ -97,7 +108,7 @@ pub struct FluidBlock {
 }
 
 /// Measurements declared by the scene.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Gauges {
     pub front: Option<FrontGauge>,
@@ -106,7 +117,7 @@ pub struct Gauges {
 /// Surge-front position: the largest x − origin_x (m) of the centres of
 /// fluid particles within `band` of the floor that have at least
 /// `min_fluid_neighbours` fluid neighbours within r_e^n (MODEL.md §10.4).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FrontGauge {
     /// x of the upstream inner wall surface (m).
@@ -117,18 +128,22 @@ pub struct FrontGauge {
     #[serde(default = "default_front_band")]
     pub band: f64,
     #[serde(default = "default_front_neighbours")]
+    #[schemars(description = "Fluid neighbours within r_e^n a particle needs to count (so splashes do not).")]
     pub min_fluid_neighbours: usize,
 }
 
 /// How the scene is simulated (MODEL.md §2).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SolverConfig {
     /// Courant number C_u = u_max Δt / l0 (seed eq. S2), in (0, 1].
+    #[schemars(extend("exclusiveMinimum" = 0), range(max = 1))]
     pub courant: f64,
     /// Simulated end time (s).
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub end_time: f64,
     /// Interval between output samples (s).
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub output_interval: f64,
     /// u_max / c_s (seed eq. S3).
     #[serde(default = "default_mach")]
@@ -180,10 +195,16 @@ pub struct SolverConfig {
     #[serde(default)]
     pub settle_time: f64,
     #[serde(default = "default_settle_damping")]
+    #[schemars(description = "Factor f of the settling damping u ← f·u per step, in (0, 1].")]
     pub settle_damping: f64,
     /// Speed (m/s) above which the run is declared diverged; default 10·√(2 g H_ref).
     #[serde(default)]
     pub max_speed: Option<f64>,
+}
+
+/// `sim::geometry::Side` as written (`sim` stays free of schema derives).
+fn side_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+    schemars::json_schema!({ "type": "string", "enum": ["left", "right"] })
 }
 
 /// A point or vector: exactly two numbers (a third is an error, not dropped).
