@@ -35,6 +35,47 @@ pub struct BenchReport {
     pub stage_seconds: StageSeconds,
     /// Simulated time reached (s).
     pub simulated_time: f64,
+    /// Cost of a checkpoint of the final state, per zstd level asked for.
+    pub checkpoints: Vec<CheckpointCost>,
+}
+
+/// Size and time of one checkpoint write (encode + write + fsync + rename).
+#[derive(Clone, Debug, Serialize)]
+pub struct CheckpointCost {
+    pub zstd_level: i32,
+    pub bytes: u64,
+    /// Bytes of the particle arrays before compression.
+    pub raw_bytes: u64,
+    /// Best of three writes (s).
+    pub seconds: f64,
+    /// Share of wall time at the default cadence (one checkpoint per
+    /// `CheckpointPolicy::default().every_secs`).
+    pub overhead_at_default_cadence: f64,
+}
+
+/// Writes checkpoints of `state` at each zstd level into a temporary
+/// directory and times them.
+pub fn checkpoint_costs(state: &crate::sim::State, levels: &[i32]) -> std::io::Result<Vec<CheckpointCost>> {
+    use crate::checkpoint::{encode, policy::CheckpointPolicy, store::Store, RunPosition};
+    let dir = std::env::temp_dir().join(format!("mpsdf-bench-{}", std::process::id()));
+    let store = Store::open(&dir).map_err(|e| std::io::Error::other(e.to_string()))?;
+    let cadence = CheckpointPolicy::default().every_secs;
+    let raw_bytes = state.particles.len() as u64 * (1 + 8 * 6);
+    let mut out = Vec::new();
+    for &level in levels {
+        let mut best = f64::INFINITY;
+        let mut bytes = 0;
+        for _ in 0..3 {
+            let t0 = Instant::now();
+            let encoded = encode(state, &RunPosition::default(), &[], "bench", level);
+            let w = store.write(state.step, &encoded, 1, t0).map_err(|e| std::io::Error::other(e.to_string()))?;
+            best = best.min(w.seconds);
+            bytes = w.bytes;
+        }
+        out.push(CheckpointCost { zstd_level: level, bytes, raw_bytes, seconds: best, overhead_at_default_cadence: best / cadence });
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(out)
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -57,7 +98,7 @@ pub struct Warmup {
 /// Warms up with the cell list (results are the same with either method, and
 /// a flowing state is what a benchmark should time), then times `steps`
 /// steps with `search`. Stops with the divergence if the scene diverges.
-pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod) -> Result<BenchReport, crate::sim::diagnostics::Divergence> {
+pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, checkpoint_levels: &[i32]) -> Result<BenchReport, crate::sim::diagnostics::Divergence> {
     let mut sim = case.simulation(SearchMethod::Cells);
     while sim.state.time < warmup.time {
         sim.step()?;
@@ -100,6 +141,10 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod) -> R
             checks: times.checks.as_secs_f64(),
         },
         simulated_time: sim.state.time,
+        checkpoints: checkpoint_costs(&sim.state, checkpoint_levels).unwrap_or_else(|e| {
+            tracing::warn!("checkpoint timing failed: {e}");
+            Vec::new()
+        }),
     })
 }
 

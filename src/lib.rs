@@ -12,6 +12,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod engine;
 pub mod output;
+pub mod queue;
 pub mod scene;
 pub mod sim;
 pub mod validate;

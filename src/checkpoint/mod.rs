@@ -1,6 +1,9 @@
-//! Checkpoints of a simulation's [`State`]: a versioned, checksummed
-//! container (layout and failure cases in schemas/checkpoint.md). All of the
-//! codec lives here, behind [`FORMAT_VERSION`], so it can change.
+//! Checkpoints of a run: the simulation's [`State`] plus where the run stood
+//! ([`RunPosition`]: output cadence, recorder accumulators, the series rows
+//! written so far), in a versioned, checksummed container (layout and failure
+//! cases in schemas/checkpoint.md). All of the codec lives here, behind
+//! [`FORMAT_VERSION`], so it can change; [`store`] keeps a case's directory
+//! of checkpoints.
 //!
 //! Layout: preamble (magic, format version, header length), a bincode
 //! header, one zstd section per particle array (raw little-endian, bytes
@@ -12,6 +15,7 @@
 //! scratch, neighbour lists included, is rebuilt and changes no bits).
 
 pub mod policy;
+pub mod store;
 
 use std::fs::{self, File};
 use std::io::Write;
@@ -25,8 +29,7 @@ use crate::sim::State;
 const MAGIC: &[u8; 8] = b"MPSDFCKP";
 const END_MAGIC: &[u8; 8] = b"MPSDFEND";
 /// Version of the container; a reader refuses any other major version.
-pub const FORMAT_VERSION: u16 = 1;
-const ZSTD_LEVEL: i32 = 3;
+pub const FORMAT_VERSION: u16 = 2;
 
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -69,7 +72,41 @@ pub struct Header {
     pub particles: u64,
     pub program_version: String,
     pub git_commit: String,
+    pub run: RunPosition,
     sections: Vec<Section>,
+}
+
+/// Where a run stood when the checkpoint was written, besides the particles.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunPosition {
+    /// Canonical resolved parameters (JSON) the run was started with; a
+    /// resume with other parameters is refused and this says which differ.
+    pub params: String,
+    /// Simulated time of the next output sample (s).
+    pub next_output: f64,
+    /// Rows in `/series` at this point (the `series` section holds them).
+    pub samples: u64,
+    /// Values per row.
+    pub columns: u32,
+    /// Steps per stability limit since the last sample.
+    pub limit_counts: Vec<u64>,
+    /// Δt (s), limit code and sound speed (m/s) of the last step, if any.
+    pub last_step: Option<[f64; 3]>,
+    /// Wall-clock seconds spent on the run before this point, all attempts.
+    pub wall_seconds: f64,
+    /// The run had ended (completed or diverged) when this was written.
+    pub finished: bool,
+    /// How it ended: "completed", or the divergence message.
+    pub end: String,
+}
+
+/// A decoded checkpoint.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Checkpoint {
+    pub header: Header,
+    pub state: State,
+    /// The series rows written so far, row-major (`samples × columns`).
+    pub series: Vec<f64>,
 }
 
 fn shuffle(bytes: &[u8], width: usize) -> Vec<u8> {
@@ -102,8 +139,19 @@ fn u64_bytes(v: &[u64]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
-/// Encodes a state into checkpoint bytes.
-pub fn encode(state: &State, case_id: &str) -> Vec<u8> {
+/// Encodes a run's state into checkpoint bytes (zstd `level`, 1–19).
+pub fn encode(state: &State, run: &RunPosition, series: &[f64], case_id: &str, level: i32) -> Vec<u8> {
+    encode_as(state, run, series, case_id, level, (env!("CARGO_PKG_VERSION"), env!("MPSDF_GIT_COMMIT")))
+}
+
+/// Re-encodes a decoded checkpoint unchanged, keeping the program version and
+/// commit it names (for tools and tests that rewrite checkpoints).
+pub fn reencode(c: &Checkpoint, level: i32) -> Vec<u8> {
+    let h = &c.header;
+    encode_as(&c.state, &h.run, &c.series, &h.case_id, level, (&h.program_version, &h.git_commit))
+}
+
+fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, level: i32, (version, commit): (&str, &str)) -> Vec<u8> {
     let p = &state.particles;
     let arrays: Vec<(&str, u8, Vec<u8>)> = vec![
         ("kind", 1, p.kind.iter().map(|k| k.code()).collect()),
@@ -113,12 +161,13 @@ pub fn encode(state: &State, case_id: &str) -> Vec<u8> {
         ("vy", 8, f64_bytes(&p.vy)),
         ("c", 8, f64_bytes(&p.c)),
         ("id", 8, u64_bytes(&p.id)),
+        ("series", 8, f64_bytes(series)),
     ];
     let mut sections = Vec::new();
     let mut payload = Vec::new();
     for (name, width, raw) in &arrays {
         // zstd into a Vec cannot fail short of memory exhaustion.
-        let stored = zstd::bulk::compress(&shuffle(raw, *width as usize), ZSTD_LEVEL).unwrap_or_else(|e| panic!("zstd: {e}"));
+        let stored = zstd::bulk::compress(&shuffle(raw, *width as usize), level.clamp(1, 19)).unwrap_or_else(|e| panic!("zstd: {e}"));
         sections.push(Section {
             name: name.to_string(),
             width: *width,
@@ -135,8 +184,9 @@ pub fn encode(state: &State, case_id: &str) -> Vec<u8> {
         accel_max: state.accel_max,
         next_id: p.next_id,
         particles: p.len() as u64,
-        program_version: env!("CARGO_PKG_VERSION").into(),
-        git_commit: env!("MPSDF_GIT_COMMIT").into(),
+        program_version: version.into(),
+        git_commit: commit.into(),
+        run: run.clone(),
         sections,
     };
     let header_bytes = bincode::serde::encode_to_vec(&header, bincode::config::standard()).unwrap_or_else(|e| panic!("bincode: {e}"));
@@ -156,7 +206,7 @@ pub fn encode(state: &State, case_id: &str) -> Vec<u8> {
 }
 
 /// Decodes and validates checkpoint bytes (`path` names them in errors).
-pub fn decode(bytes: &[u8], path: &Path) -> Result<(Header, State), CheckpointError> {
+pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> {
     let path_buf = || path.to_path_buf();
     let len = bytes.len();
     if len < 8 || &bytes[..8] != MAGIC {
@@ -192,7 +242,8 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<(Header, State), CheckpointEr
             return Err(CheckpointError::ChecksumMismatch { path: path_buf(), section: Some(s.name.clone()) });
         }
         let shuffled = zstd::bulk::decompress(stored, s.raw_len as usize).map_err(|e| decode_err(format!("section {}: {e}", s.name)))?;
-        if shuffled.len() as u64 != s.raw_len || s.raw_len != n as u64 * s.width as u64 {
+        let expected = if s.name == "series" { header.run.samples * header.run.columns as u64 * 8 } else { n as u64 * s.width as u64 };
+        if shuffled.len() as u64 != s.raw_len || s.raw_len != expected {
             return Err(decode_err(format!("section {} has {} bytes for {n} particles", s.name, shuffled.len())));
         }
         raw.insert(s.name.as_str(), unshuffle(&shuffled, s.width as usize));
@@ -224,19 +275,19 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<(Header, State), CheckpointEr
         next_id: header.next_id,
     };
     let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max };
-    Ok((header, state))
+    let series = f64s("series")?;
+    Ok(Checkpoint { header, state, series })
 }
 
-/// Writes a checkpoint crash-safely: a temporary file in the same
-/// directory, fsync, rename, fsync of the directory. Returns the final path
-/// `dir/ckpt-<step:012>.zck`.
-pub fn write(dir: &Path, state: &State, case_id: &str) -> Result<PathBuf, CheckpointError> {
-    let path = dir.join(format!("ckpt-{:012}.zck", state.step));
-    let tmp = dir.join(format!("ckpt-{:012}.tmp", state.step));
+/// Writes checkpoint bytes crash-safely as `dir/ckpt-<step:012>.zck`: a
+/// temporary file in the same directory, fsync, rename, fsync of the
+/// directory, so a crash leaves either no new file or a complete one.
+pub fn write_bytes(dir: &Path, step: u64, bytes: &[u8]) -> Result<PathBuf, CheckpointError> {
+    let path = dir.join(file_name(step));
+    let tmp = dir.join(format!("ckpt-{step:012}.tmp"));
     let io = |cause| CheckpointError::Io { path: path.clone(), cause };
-    let bytes = encode(state, case_id);
     let mut f = File::create(&tmp).map_err(io)?;
-    f.write_all(&bytes).map_err(io)?;
+    f.write_all(bytes).map_err(io)?;
     f.sync_all().map_err(io)?;
     drop(f);
     fs::rename(&tmp, &path).map_err(io)?;
@@ -244,8 +295,13 @@ pub fn write(dir: &Path, state: &State, case_id: &str) -> Result<PathBuf, Checkp
     Ok(path)
 }
 
+/// The file name of the checkpoint at `step`.
+pub fn file_name(step: u64) -> String {
+    format!("ckpt-{step:012}.zck")
+}
+
 /// Reads and validates one checkpoint file.
-pub fn read(path: &Path) -> Result<(Header, State), CheckpointError> {
+pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
     let bytes = fs::read(path).map_err(|cause| CheckpointError::Io { path: path.to_path_buf(), cause })?;
     decode(&bytes, path)
 }
@@ -276,12 +332,16 @@ mod tests {
         for _ in 0..50 {
             sim.step().unwrap();
         }
-        let bytes = encode(&sim.state, "abc123");
-        let (h, s) = decode(&bytes, Path::new("mem")).unwrap();
-        assert_eq!(h.case_id, "abc123");
-        assert_eq!(h.step, 50);
-        assert_eq!(bits(&s), bits(&sim.state));
-        assert_eq!(s.particles.kind, sim.state.particles.kind);
+        let run = RunPosition { params: "{}".into(), samples: 2, columns: 3, limit_counts: vec![4, 0, 1], last_step: Some([1e-4, 0.0, 2.5]), ..Default::default() };
+        let series = [1.0, 2.0, f64::NAN, -0.0, 5.0, 6.0];
+        let bytes = encode(&sim.state, &run, &series, "abc123", 3);
+        let c = decode(&bytes, Path::new("mem")).unwrap();
+        assert_eq!(c.header.case_id, "abc123");
+        assert_eq!(c.header.step, 50);
+        assert_eq!(c.header.run, run);
+        assert_eq!(c.series.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), series.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        assert_eq!(bits(&c.state), bits(&sim.state));
+        assert_eq!(c.state.particles.kind, sim.state.particles.kind);
     }
 
     #[test]
@@ -296,9 +356,10 @@ mod tests {
         for _ in 0..157 {
             first.step().unwrap();
         }
-        let path = write(dir.path(), &first.state, "case").unwrap();
+        let bytes = encode(&first.state, &RunPosition::default(), &[], "case", 1);
+        let path = write_bytes(dir.path(), first.state.step, &bytes).unwrap();
         drop(first);
-        let (_, state) = read(&path).unwrap();
+        let state = read(&path).unwrap().state;
         let mut resumed = c.simulation(SearchMethod::Brute);
         resumed.state = state;
         resumed.params.search = SearchMethod::Cells;
@@ -311,7 +372,7 @@ mod tests {
     #[test]
     fn damaged_files_are_rejected_with_the_reason() {
         let sim = case().simulation(SearchMethod::Cells);
-        let bytes = encode(&sim.state, "x");
+        let bytes = encode(&sim.state, &RunPosition::default(), &[], "x", 3);
         let p = Path::new("f");
         assert!(matches!(decode(&bytes[..bytes.len() - 7], p), Err(CheckpointError::Truncated { .. })));
         assert!(matches!(decode(&bytes[..3], p), Err(CheckpointError::Truncated { .. })));

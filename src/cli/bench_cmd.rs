@@ -24,6 +24,9 @@ pub struct BenchArgs {
     /// Untimed warm-up in simulated seconds, so the timed steps see a flowing state.
     #[arg(long, default_value_t = 0.05)]
     warmup_time: f64,
+    /// Also time a checkpoint of the final state at these zstd levels (e.g. 1,3,9).
+    #[arg(long, value_delimiter = ',')]
+    checkpoint_levels: Vec<i32>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -36,7 +39,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
         set.push(("scene.spacing".into(), format!("{:e}", bench::spacing_for(&case, n))));
         case = load_scene(&a.scene, &set)?;
     }
-    let (report, _) = with_threads(a.solver.threads, || bench::bench(&case, a.steps, bench::Warmup { time: a.warmup_time, steps: a.warmup }, a.solver.neighbor_search.into()))?;
+    let (report, _) = with_threads(a.solver.threads, || bench::bench(&case, a.steps, bench::Warmup { time: a.warmup_time, steps: a.warmup }, a.solver.neighbor_search.into(), &a.checkpoint_levels))?;
     let r = report.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("benchmark scene {d}") })?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
@@ -54,5 +57,16 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
         "  stages: neighbours {:.1} %, density {:.1} %, pressure {:.1} %, forces {:.1} %, integrate {:.1} %, checks {:.1} %",
         pct(s.neighbours), pct(s.density), pct(s.pressure), pct(s.forces), pct(s.integrate), pct(s.checks)
     );
+    for c in &r.checkpoints {
+        println!(
+            "  checkpoint zstd {}: {:.2} MB ({:.0} % of {:.2} MB raw) in {:.1} ms; {:.4} % of wall time at one per 300 s",
+            c.zstd_level,
+            c.bytes as f64 / 1e6,
+            100.0 * c.bytes as f64 / c.raw_bytes as f64,
+            c.raw_bytes as f64 / 1e6,
+            c.seconds * 1e3,
+            100.0 * c.overhead_at_default_cadence
+        );
+    }
     Ok(0)
 }

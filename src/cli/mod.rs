@@ -1,12 +1,17 @@
 //! The command line: argument types, subcommands and exit codes. No physics.
 //!
 //! Exit codes: 0 success, 1 runtime failure (I/O), 2 invalid input (scene
-//! file, arguments), 4 the run diverged (its output is kept).
+//! file, manifest, arguments), 3 interrupted by SIGINT/SIGTERM after writing a
+//! checkpoint (run again to resume; `work` requeued its cases), 4 the run
+//! diverged (its output is kept), 130 a second signal (immediate exit).
 
 mod bench_cmd;
 mod plot;
+mod progress;
+mod queue_cmd;
 mod run_cmd;
 mod schema_cmd;
+mod signals;
 mod validate_cmd;
 
 use std::path::PathBuf;
@@ -34,8 +39,20 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Run one scene and write DIR/results.h5.
+    /// Run one scene and write DIR/results.h5 (rerun to resume from its checkpoint).
     Run(run_cmd::RunArgs),
+    /// Validate a campaign manifest, expand its sweeps and queue its cases.
+    Submit(queue_cmd::SubmitArgs),
+    /// Claim and run queued cases until none is left.
+    Work(queue_cmd::WorkArgs),
+    /// Counts and a table of every case in the database.
+    Status(queue_cmd::StatusArgs),
+    /// One case: parameters, history, checkpoints, results.
+    Show(queue_cmd::ShowArgs),
+    /// Queue a failed, diverged or cancelled case again.
+    Retry(queue_cmd::RetryArgs),
+    /// Cancel a queued or running case.
+    Cancel(queue_cmd::CancelArgs),
     /// Time the solver on a scene and print particle-steps per second and the stage profile.
     Bench(bench_cmd::BenchArgs),
     /// Run a verification case (still water, dam break) and print its figures.
@@ -74,6 +91,40 @@ pub struct SolverArgs {
     /// Neighbour search: the cell-linked list, or the O(N²) oracle (same results, slower).
     #[arg(long, value_enum, default_value_t = SearchArg::Cells)]
     pub neighbor_search: SearchArg,
+}
+
+/// Checkpoint cadence and resume options of `run` and `work`.
+#[derive(Args, Debug, Clone)]
+pub struct CheckpointArgs {
+    /// Write a checkpoint every N steps (0: not by steps; default: the manifest's, else 0).
+    #[arg(long, value_name = "N")]
+    pub checkpoint_every_steps: Option<u64>,
+    /// Write a checkpoint every S wall-clock seconds (0: not by time; default: the manifest's, else 300).
+    #[arg(long, value_name = "S")]
+    pub checkpoint_every_secs: Option<f64>,
+    /// Resume even from a checkpoint written with other parameters or by another program version.
+    #[arg(long)]
+    pub force: bool,
+    /// Discard existing checkpoints and start over.
+    #[arg(long)]
+    pub fresh: bool,
+}
+
+impl CheckpointArgs {
+    /// `base` (the manifest's policy) with the command-line overrides.
+    pub fn policy(&self, base: &crate::checkpoint::policy::CheckpointPolicy) -> anyhow::Result<crate::checkpoint::policy::CheckpointPolicy> {
+        let mut p = base.clone();
+        if let Some(n) = self.checkpoint_every_steps {
+            p.every_steps = n;
+        }
+        if let Some(s) = self.checkpoint_every_secs {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(invalid(format!("--checkpoint-every-secs must be zero or positive (got {s})")));
+            }
+            p.every_secs = s;
+        }
+        Ok(p)
+    }
 }
 
 /// An error that decides the exit code.
@@ -126,6 +177,12 @@ pub fn main() -> ExitCode {
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
     let result = match cli.command {
         Command::Run(a) => run_cmd::run(a),
+        Command::Submit(a) => queue_cmd::submit(a),
+        Command::Work(a) => queue_cmd::work(a),
+        Command::Status(a) => queue_cmd::status(a),
+        Command::Show(a) => queue_cmd::show(a),
+        Command::Retry(a) => queue_cmd::retry(a),
+        Command::Cancel(a) => queue_cmd::cancel(a),
         Command::Bench(a) => bench_cmd::run(a),
         Command::Validate(a) => validate_cmd::run(a),
         Command::Plot(a) => plot::run(a),

@@ -1,5 +1,6 @@
-//! `mpsdf plot FILE [--series NAME]`: a terminal plot of one series against
-//! time, or the list of series in the file.
+//! `mpsdf plot FILE|CASE_ID [--series NAME]`: a terminal plot of one series
+//! against time, or the list of series in the file. A case id (or unique
+//! prefix) is looked up in the queue database.
 
 use std::path::PathBuf;
 
@@ -9,8 +10,11 @@ use crate::output::hdf5::{read_series, series_names};
 
 #[derive(Args, Debug)]
 pub struct PlotArgs {
-    /// A results.h5 file.
+    /// A results.h5 file, or a case id (unique prefix) in the queue database.
     file: PathBuf,
+    /// Queue database for case ids (default: $MPSDF_DB, else ./mpsdf.db).
+    #[arg(long, env = "MPSDF_DB")]
+    db: Option<PathBuf>,
     /// Series to plot against `t`; without it, list the series.
     #[arg(long)]
     series: Option<String>,
@@ -21,9 +25,21 @@ pub struct PlotArgs {
     height: usize,
 }
 
-pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
+pub fn run(mut a: PlotArgs) -> anyhow::Result<u8> {
     if !a.file.is_file() {
-        return Err(super::invalid(format!("no results file at {}", a.file.display())));
+        let db = a.db.clone().unwrap_or_else(|| PathBuf::from(super::queue_cmd::DB_NAME));
+        let id = a.file.display().to_string();
+        let looks_like_id = !id.is_empty() && id.chars().all(|c| c.is_ascii_hexdigit());
+        if !(looks_like_id && db.is_file()) {
+            return Err(super::invalid(format!("no results file at {} (and not a case id in {})", a.file.display(), db.display())));
+        }
+        let queue = crate::queue::Queue::open(&db, false).map_err(|e| super::invalid(e.to_string()))?;
+        let case = queue.resolve(&id).map_err(|e| super::invalid(e.to_string()))?;
+        a.file = case.results_path();
+        if !a.file.is_file() {
+            return Err(super::invalid(format!("case {} ({}) has no results yet: {}", case.case_id, case.state, a.file.display())));
+        }
+        println!("case {} ({}): {}", case.case_id, case.label, a.file.display());
     }
     let Some(name) = a.series else {
         for n in series_names(&a.file)? {

@@ -1,25 +1,28 @@
-//! `mpsdf run SCENE --out DIR`: one case, progress bar, `DIR/results.h5`.
+//! `mpsdf run SCENE --out DIR`: one case, progress bar, `DIR/results.h5`,
+//! checkpoints in `DIR/checkpoints/`. Running the same command again resumes
+//! from the newest valid checkpoint (or says the run has already ended).
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use super::{load_scene, with_threads, SolverArgs, EXIT_DIVERGED};
-use crate::engine::{self, Outcome, RunOptions};
-use crate::output::hdf5::Hdf5Sink;
+use super::progress::CaseBar;
+use super::signals::{self, EXIT_INTERRUPTED};
+use super::{load_scene, with_threads, CheckpointArgs, SolverArgs, EXIT_DIVERGED};
+use crate::engine::job::{self, Executed, Job};
+use crate::engine::{Control, Outcome, StopReason};
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
     /// Scene file (TOML), or the name of a built-in scene (still-water, dam-break).
     scene: String,
-    /// Output directory; results go to DIR/results.h5.
+    /// Output directory; results go to DIR/results.h5, checkpoints to DIR/checkpoints/.
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]
     solver: SolverArgs,
+    #[command(flatten)]
+    checkpoint: CheckpointArgs,
     /// Print a JSON summary on stdout instead of a text line.
     #[arg(long)]
     json: bool,
@@ -28,63 +31,89 @@ pub struct RunArgs {
 pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     // Validate everything before touching the output directory.
     let case = load_scene(&a.scene, &a.solver.set)?;
-    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create output directory {}", a.out.display()))?;
-    let path = a.out.join("results.h5");
-    let mut sink = Hdf5Sink::create(&path)?;
-
-    let end = case.file.solver.end_time;
-    let bar = ProgressBar::with_draw_target(Some((end * 1e6) as u64), ProgressDrawTarget::stderr_with_hz(4));
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {msg} eta {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let started = Instant::now();
-    let mut last_log = Instant::now();
-    let mut progress = |p: engine::Progress| {
-        let rate = p.steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
-        bar.set_position((p.time * 1e6) as u64);
-        bar.set_message(format!("t = {:.4}/{:.4} s, {:.0} steps/s", p.time, p.end_time, rate));
-        if bar.is_hidden() && last_log.elapsed() > Duration::from_secs(10) {
-            tracing::info!("t = {:.4}/{:.4} s, {} steps, {:.0} steps/s", p.time, p.end_time, p.steps, rate);
-            last_log = Instant::now();
-        }
-    };
+    let policy = a.checkpoint.policy(&Default::default())?;
+    let control = Control::default();
+    signals::install(&control)?;
     let search = a.solver.neighbor_search.into();
-    let (summary, threads) = with_threads(a.solver.threads, || {
-        let threads = rayon::current_num_threads();
-        engine::run(&case, RunOptions { search, threads }, &mut sink, &mut progress)
+    let job = Job {
+        case: &case,
+        case_id: crate::campaign::case_id(&case.file),
+        params: crate::campaign::canonical_params(&case.file).to_string(),
+        dir: a.out.clone(),
+        policy,
+        search,
+        threads: a.solver.threads,
+        force: a.checkpoint.force,
+        fresh: a.checkpoint.fresh,
+        control,
+    };
+    let mut bar = CaseBar::new(None, &case.file.scene.name, case.file.solver.end_time);
+    let (executed, threads) = with_threads(a.solver.threads, || {
+        let job = Job { threads: rayon::current_num_threads(), ..job.clone() };
+        job::execute(&job, &mut |p| bar.update(p))
     })?;
-    bar.finish_and_clear();
-    let summary = summary?;
+    bar.finish();
+    let path = job::results_path(&a.out);
+    let executed = executed.map_err(|e| match e {
+        // A refused resume is the user's call to make, not a crash.
+        e @ crate::engine::EngineError::Mismatch { .. } => super::invalid(e.to_string()),
+        e => e.into(),
+    })?;
+    let summary = match executed {
+        Executed::AlreadyEnded { results, step, time, end } => {
+            if a.json {
+                println!("{}", serde_json::json!({ "status": "already-ended", "end": end, "results": results, "steps": step, "time": time }));
+            } else {
+                println!("already ended ({end}) at step {step}, t = {time:.6} s -> {}; pass --fresh to run again", results.display());
+            }
+            return Ok(0);
+        }
+        Executed::Ran(s) => s,
+    };
     let (status, message) = match &summary.outcome {
         Outcome::Completed => ("completed", String::new()),
         Outcome::Diverged(d) => ("diverged", d.to_string()),
+        Outcome::Stopped(_) => ("interrupted", "stopped by a signal; run the same command again to resume".to_string()),
     };
+    let checkpoint_bytes: u64 = summary.checkpoints.iter().map(|c| c.bytes).sum();
+    let checkpoint_secs: f64 = summary.checkpoints.iter().map(|c| c.seconds).sum();
     if a.json {
         let v = serde_json::json!({
             "status": status,
             "message": message,
+            "case_id": job.case_id,
             "results": path,
             "steps": summary.steps,
             "time": summary.time,
             "samples": summary.samples,
             "wall_seconds": summary.wall_seconds,
+            "total_wall_seconds": summary.total_wall_seconds,
+            "resumed_from_step": summary.resumed_from,
+            "checkpoints_written": summary.checkpoints.len(),
+            "checkpoint_bytes": checkpoint_bytes,
+            "checkpoint_seconds": checkpoint_secs,
             "threads": threads,
             "neighbor_search": search.name(),
         });
         println!("{v}");
     } else {
+        let resumed = summary.resumed_from.map(|s| format!(" (resumed from step {s})")).unwrap_or_default();
         println!(
-            "{status}: {} steps to t = {:.6} s in {:.1} s wall ({} samples) -> {}",
+            "{status}: {} steps to t = {:.6} s in {:.1} s wall{resumed} ({} samples, {} checkpoints) -> {}",
             summary.steps,
             summary.time,
             summary.wall_seconds,
             summary.samples,
+            summary.checkpoints.len(),
             path.display()
         );
     }
     match summary.outcome {
         Outcome::Completed => Ok(0),
+        Outcome::Stopped(StopReason::Interrupt | StopReason::Cancel | StopReason::LeaseLost) => {
+            eprintln!("interrupted at step {}, t = {:.6} s: checkpoint written; run the same command to resume", summary.steps, summary.time);
+            Ok(EXIT_INTERRUPTED)
+        }
         Outcome::Diverged(d) => {
             eprintln!("error: {d}; output so far kept in {}", path.display());
             Ok(EXIT_DIVERGED)

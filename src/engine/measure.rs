@@ -12,12 +12,36 @@ use crate::sim::{Simulation, StepReport};
 pub struct Recorder {
     front: Option<FrontGauge>,
     last: Option<StepReport>,
+    /// The last step's head values restored from a checkpoint, until a step replaces them.
+    last_saved: Option<[f64; 3]>,
     limit_counts: [u64; Limit::ALL.len()],
 }
 
 impl Recorder {
     pub fn new(case: &Case) -> Self {
-        Recorder { front: case.file.scene.gauges.front.clone(), last: None, limit_counts: [0; Limit::ALL.len()] }
+        Recorder { front: case.file.scene.gauges.front.clone(), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()] }
+    }
+
+    /// The accumulators a checkpoint must carry: steps per limit since the
+    /// last sample, and Δt (s), limit code and sound speed (m/s) of the last step.
+    pub fn save(&self) -> (Vec<u64>, Option<[f64; 3]>) {
+        (self.limit_counts.to_vec(), self.last_head())
+    }
+
+    /// Restores what [`Recorder::save`] returned.
+    pub fn restore(&mut self, limit_counts: &[u64], last: Option<[f64; 3]>) {
+        for (slot, &c) in self.limit_counts.iter_mut().zip(limit_counts) {
+            *slot = c;
+        }
+        self.last_saved = last;
+        self.last = None;
+    }
+
+    fn last_head(&self) -> Option<[f64; 3]> {
+        match &self.last {
+            Some(r) => Some([r.size.dt, r.size.limit as u8 as f64, r.size.sound_speed]),
+            None => self.last_saved,
+        }
     }
 
     pub fn note_step(&mut self, r: &StepReport) {
@@ -41,8 +65,8 @@ impl Recorder {
                 p_max = p_max.max(p.p[i]);
             }
         }
-        let (dt, limit, cs) = match &self.last {
-            Some(r) => (r.size.dt, r.size.limit as u8 as f64, r.size.sound_speed),
+        let (dt, limit, cs) = match self.last_head() {
+            Some([dt, limit, cs]) => (dt, limit, cs),
             None => (0.0, f64::NAN, prm.u_floor / prm.mach),
         };
         let mut row = vec![

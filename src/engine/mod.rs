@@ -4,11 +4,23 @@
 //! A diverging run stops at the step that failed; every sample up to there is
 //! already in the sink, and the sink's `finish` records the divergence and the
 //! last particle state.
+//!
+//! Checkpoints (when asked for) are written at step boundaries on the
+//! policy's cadence, on a stop request, and once when the run ends; a run
+//! started from a checkpoint ([`start_point`]) continues bit for bit as the
+//! uninterrupted run would have.
 
+pub mod job;
 pub mod measure;
 
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
+use crate::checkpoint::policy::CheckpointPolicy;
+use crate::checkpoint::store::{Store, Written};
+use crate::checkpoint::{self, Checkpoint, CheckpointError, RunPosition};
 use crate::output::{AttrValue, Column, OutputError, Sink};
 use crate::scene::Case;
 use crate::sim::diagnostics::Divergence;
@@ -24,6 +36,55 @@ pub const GIT_COMMIT: &str = env!("MPSDF_GIT_COMMIT");
 pub enum Outcome {
     Completed,
     Diverged(Divergence),
+    /// Stopped at a step boundary on request; for an interrupt or a cancel a
+    /// checkpoint of that step was written first.
+    Stopped(StopReason),
+}
+
+/// Why a run was asked to stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// SIGINT/SIGTERM: checkpoint, then stop (the case is queued again).
+    Interrupt,
+    /// `mpsdf cancel`: checkpoint, then stop.
+    Cancel,
+    /// The worker lost its lease: stop at once, write nothing more (another
+    /// worker may own the case now).
+    LeaseLost,
+}
+
+/// Stop requests shared between the run and whoever watches it (signal
+/// handlers, the heartbeat thread). Checked once per step.
+#[derive(Clone, Debug, Default)]
+pub struct Control {
+    /// Set by the signal handlers.
+    pub interrupt: Arc<AtomicBool>,
+    other: Arc<AtomicU8>,
+}
+
+impl Control {
+    /// A control whose interrupt flag is shared with others (one signal
+    /// handler stops every case of a worker process).
+    pub fn with_interrupt(interrupt: Arc<AtomicBool>) -> Self {
+        Control { interrupt, other: Arc::default() }
+    }
+
+    pub fn request(&self, reason: StopReason) {
+        match reason {
+            StopReason::Interrupt => self.interrupt.store(true, Ordering::SeqCst),
+            StopReason::Cancel => self.other.store(1, Ordering::SeqCst),
+            StopReason::LeaseLost => self.other.store(2, Ordering::SeqCst),
+        }
+    }
+
+    pub fn requested(&self) -> Option<StopReason> {
+        match self.other.load(Ordering::SeqCst) {
+            2 => Some(StopReason::LeaseLost),
+            1 => Some(StopReason::Cancel),
+            _ if self.interrupt.load(Ordering::SeqCst) => Some(StopReason::Interrupt),
+            _ => None,
+        }
+    }
 }
 
 /// What a finished (or stopped) run reports.
@@ -33,8 +94,15 @@ pub struct RunSummary {
     pub steps: u64,
     /// Simulated time reached (s).
     pub time: f64,
+    /// Wall-clock seconds of this attempt.
     pub wall_seconds: f64,
+    /// Wall-clock seconds of all attempts together (resumes add up).
+    pub total_wall_seconds: f64,
     pub samples: usize,
+    /// The step this attempt resumed from, if it did.
+    pub resumed_from: Option<u64>,
+    /// Checkpoints this attempt wrote.
+    pub checkpoints: Vec<Written>,
 }
 
 /// Progress of a running case, passed to the caller's callback.
@@ -49,14 +117,88 @@ pub struct Progress {
 pub enum EngineError {
     #[error(transparent)]
     Output(#[from] OutputError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error("checkpoint {}: {what}; pass --force to resume anyway or --fresh to start over", path.display())]
+    Mismatch { path: PathBuf, what: String },
+}
+
+/// Periodic checkpoints of one case.
+#[derive(Clone, Debug)]
+pub struct Checkpointing {
+    pub store: Store,
+    pub policy: CheckpointPolicy,
+    pub case_id: String,
+    /// Canonical resolved parameters (JSON), stored to refuse mismatched resumes.
+    pub params: String,
 }
 
 /// Options that change how, not what, is computed.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub struct RunOptions {
     pub search: SearchMethod,
     /// Threads of the rayon pool the caller installed (recorded in `/run`).
     pub threads: usize,
+    pub checkpoints: Option<Checkpointing>,
+    pub control: Control,
+}
+
+/// Where a run starts.
+#[derive(Clone, Debug)]
+pub enum Start {
+    Fresh,
+    /// From a periodic checkpoint.
+    Resume { path: PathBuf, checkpoint: Box<Checkpoint> },
+    /// The newest checkpoint marks the run as ended: nothing to do.
+    Finished { path: PathBuf, checkpoint: Box<Checkpoint> },
+}
+
+/// Picks the start of a run from its checkpoint directory: the newest valid
+/// checkpoint (damaged ones are skipped with a warning), refused if it was
+/// written for other parameters or by another program version unless `force`.
+pub fn start_point(c: &Checkpointing, force: bool) -> Result<Start, EngineError> {
+    let (found, skipped) = c.store.latest_valid();
+    for e in &skipped {
+        tracing::warn!("skipping damaged checkpoint: {e}");
+    }
+    let Some((path, checkpoint)) = found else { return Ok(Start::Fresh) };
+    let h = &checkpoint.header;
+    if !force {
+        if h.case_id != c.case_id || h.run.params != c.params {
+            let what = describe_param_change(&h.run.params, &c.params);
+            return Err(EngineError::Mismatch { path, what: format!("written for case {} with other parameters ({what})", h.case_id) });
+        }
+        if h.program_version != VERSION || h.git_commit != GIT_COMMIT {
+            return Err(EngineError::Mismatch {
+                path,
+                what: format!("written by mpsdf {} ({}), this is {VERSION} ({GIT_COMMIT})", h.program_version, h.git_commit),
+            });
+        }
+    }
+    let checkpoint = Box::new(checkpoint);
+    Ok(if checkpoint.header.run.finished { Start::Finished { path, checkpoint } } else { Start::Resume { path, checkpoint } })
+}
+
+/// "solver.courant: 0.05 → 0.1, …" between two canonical parameter objects.
+pub fn describe_param_change(old: &str, new: &str) -> String {
+    let parse = |s: &str| serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(s).unwrap_or_default();
+    let (old, new) = (parse(old), parse(new));
+    let mut keys: Vec<&String> = old.keys().chain(new.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    let changes: Vec<String> = keys
+        .into_iter()
+        .filter(|k| old.get(*k) != new.get(*k))
+        .map(|k| {
+            let show = |v: Option<&serde_json::Value>| v.map_or("(absent)".to_string(), |v| v.to_string());
+            format!("{k}: {} -> {}", show(old.get(k)), show(new.get(k)))
+        })
+        .collect();
+    match changes.len() {
+        0 => "parameters differ".into(),
+        n if n > 4 => format!("{} and {} more", changes[..4].join(", "), n - 4),
+        _ => changes.join(", "),
+    }
 }
 
 /// The series every run writes, then the scene's gauges.
@@ -105,8 +247,10 @@ pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
     a
 }
 
-/// Runs `case` to its end time (or divergence), writing to `sink`.
-pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut dyn FnMut(Progress)) -> Result<RunSummary, EngineError> {
+/// Runs `case` from `start` to its end time (or divergence, or a stop
+/// request), writing to `sink`. On resume the sink is rebuilt from the
+/// checkpoint's rows, so rows written after that checkpoint are dropped.
+pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink, progress: &mut dyn FnMut(Progress)) -> Result<RunSummary, EngineError> {
     let started = Instant::now();
     let mut sim = case.simulation(options.search);
     let h_ref = crate::scene::build::reference_depth(&case.file);
@@ -121,14 +265,66 @@ pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut
     sink.begin(&columns, &case_attributes(case))?;
 
     let mut recorder = measure::Recorder::new(case);
-    let mut samples = 0usize;
-    let mut outcome = sim.check().err().map(Outcome::Diverged).unwrap_or(Outcome::Completed);
-    if outcome == Outcome::Completed {
-        sim.refresh_pressure();
-        sink.sample(&recorder.sample(&sim))?;
-        samples += 1;
-    }
+    let mut rows: Vec<f64> = Vec::new();
     let mut next_output = interval;
+    let mut wall_before = 0.0;
+    let mut resumed_from = None;
+    let mut outcome = Outcome::Completed;
+    match start {
+        Start::Fresh => {
+            if let Err(d) = sim.check() {
+                outcome = Outcome::Diverged(d);
+            } else {
+                sim.refresh_pressure();
+                let row = recorder.sample(&sim);
+                sink.sample(&row)?;
+                rows.extend(row);
+            }
+        }
+        Start::Resume { path, checkpoint } | Start::Finished { path, checkpoint } => {
+            let Checkpoint { header, state, series } = *checkpoint;
+            if header.run.columns as usize != columns.len() {
+                return Err(EngineError::Mismatch { path, what: format!("holds {} series, this case writes {}", header.run.columns, columns.len()) });
+            }
+            tracing::info!("resuming from {} (step {}, t = {} s)", path.display(), header.step, header.time);
+            for row in series.chunks_exact(columns.len()) {
+                sink.sample(row)?;
+            }
+            rows = series;
+            recorder.restore(&header.run.limit_counts, header.run.last_step);
+            next_output = header.run.next_output;
+            wall_before = header.run.wall_seconds;
+            resumed_from = Some(header.step);
+            sim.state = state;
+        }
+    }
+    let mut checkpoints = Vec::new();
+    let mut last_checkpoint = (Instant::now(), sim.state.step);
+    let save = |sim: &crate::sim::Simulation, recorder: &measure::Recorder, rows: &[f64], next_output: f64, end: Option<&Outcome>| -> Result<Option<Written>, EngineError> {
+        let Some(c) = &options.checkpoints else { return Ok(None) };
+        let t0 = Instant::now();
+        let (limit_counts, last_step) = recorder.save();
+        let position = RunPosition {
+            params: c.params.clone(),
+            next_output,
+            samples: (rows.len() / columns.len()) as u64,
+            columns: columns.len() as u32,
+            limit_counts,
+            last_step,
+            wall_seconds: wall_before + started.elapsed().as_secs_f64(),
+            finished: end.is_some(),
+            end: match end {
+                None => String::new(),
+                Some(Outcome::Diverged(d)) => d.to_string(),
+                Some(_) => "completed".into(),
+            },
+        };
+        let bytes = checkpoint::encode(&sim.state, &position, rows, &c.case_id, c.policy.zstd_level);
+        let written = c.store.write(sim.state.step, &bytes, c.policy.keep, t0)?;
+        tracing::debug!("checkpoint {} ({} bytes, {:.3} s)", written.path.display(), written.bytes, written.seconds);
+        Ok(Some(written))
+    };
+
     // A sample is due when t reaches the next multiple of the interval; the
     // tolerance keeps float round-off from skipping or doubling a sample.
     let due = |t: f64, at: f64| t >= at - 1e-9 * interval;
@@ -150,29 +346,62 @@ pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut
                 break;
             }
             sim.refresh_pressure();
-            sink.sample(&recorder.sample(&sim))?;
-            samples += 1;
+            let row = recorder.sample(&sim);
+            sink.sample(&row)?;
+            rows.extend(row);
             while due(t, next_output) {
                 next_output += interval;
             }
             progress(Progress { time: t, end_time, steps: sim.state.step });
         }
+        if let Some(reason) = options.control.requested() {
+            if reason != StopReason::LeaseLost {
+                checkpoints.extend(save(&sim, &recorder, &rows, next_output, None)?);
+            }
+            outcome = Outcome::Stopped(reason);
+            break;
+        }
+        if let Some(c) = &options.checkpoints {
+            let by_steps = c.policy.every_steps > 0 && sim.state.step - last_checkpoint.1 >= c.policy.every_steps;
+            let by_time = c.policy.every_secs > 0.0 && last_checkpoint.0.elapsed().as_secs_f64() >= c.policy.every_secs;
+            if (by_steps || by_time) && !due(t, end_time) {
+                checkpoints.extend(save(&sim, &recorder, &rows, next_output, None)?);
+                last_checkpoint = (Instant::now(), sim.state.step);
+            }
+        }
     }
 
-    if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 {
+    if let Outcome::Stopped(reason) = outcome {
+        let wall_seconds = started.elapsed().as_secs_f64();
+        if reason != StopReason::LeaseLost {
+            let run = vec![
+                ("status".to_string(), AttrValue::Text("interrupted".into())),
+                ("steps".into(), AttrValue::Int(sim.state.step as i64)),
+                ("time".into(), AttrValue::Real(sim.state.time)),
+            ];
+            sink.finish(&run, &sim.state.particles)?;
+        }
+        let samples = rows.len() / columns.len();
+        return Ok(RunSummary { outcome, steps: sim.state.step, time: sim.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints });
+    }
+    if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 && resumed_from != Some(sim.state.step) {
         // The failed state as a last row, so the series show how it went.
         sim.refresh_pressure();
-        sink.sample(&recorder.sample(&sim))?;
-        samples += 1;
+        let row = recorder.sample(&sim);
+        sink.sample(&row)?;
+        rows.extend(row);
     }
+    // The ended run, so that running it again finds nothing to do.
+    checkpoints.extend(save(&sim, &recorder, &rows, next_output, Some(&outcome))?);
     let wall_seconds = started.elapsed().as_secs_f64();
     let mut run = vec![
-        ("status".to_string(), AttrValue::Text(match &outcome { Outcome::Completed => "completed".into(), Outcome::Diverged(_) => "diverged".into() })),
+        ("status".to_string(), AttrValue::Text(match &outcome { Outcome::Diverged(_) => "diverged".into(), _ => "completed".into() })),
         ("steps".into(), AttrValue::Int(sim.state.step as i64)),
         ("time".into(), AttrValue::Real(sim.state.time)),
-        ("wall_seconds".into(), AttrValue::Real(wall_seconds)),
+        ("wall_seconds".into(), AttrValue::Real(wall_before + wall_seconds)),
         ("threads".into(), AttrValue::Int(options.threads as i64)),
         ("neighbor_search".into(), AttrValue::Text(options.search.name().into())),
+        ("resumed".into(), AttrValue::Int(resumed_from.is_some() as i64)),
     ];
     if let Outcome::Diverged(d) = &outcome {
         run.push(("message".into(), AttrValue::Text(d.to_string())));
@@ -183,5 +412,83 @@ pub fn run(case: &Case, options: RunOptions, sink: &mut dyn Sink, progress: &mut
         run.push(("diverged_particle_id".into(), AttrValue::Int(d.id as i64)));
     }
     sink.finish(&run, &sim.state.particles)?;
-    Ok(RunSummary { outcome, steps: sim.state.step, time: sim.state.time, wall_seconds, samples })
+    let samples = rows.len() / columns.len();
+    Ok(RunSummary { outcome, steps: sim.state.step, time: sim.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::MemorySink;
+
+    fn case(sets: &[(&str, &str)]) -> Case {
+        let sets: Vec<(String, String)> = sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        Case::from_text(include_str!("../../campaigns/dam-break.toml"), "dam-break.toml", &sets).unwrap()
+    }
+
+    fn checkpointing(dir: &std::path::Path, c: &Case, every_steps: u64) -> Checkpointing {
+        Checkpointing {
+            store: Store::open(dir).unwrap(),
+            policy: CheckpointPolicy { every_steps, every_secs: 0.0, ..Default::default() },
+            case_id: crate::campaign::case_id(&c.file),
+            params: crate::campaign::canonical_params(&c.file).to_string(),
+        }
+    }
+
+    #[test]
+    fn resume_refuses_other_parameters_and_other_program_versions_unless_forced() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.02")]);
+        let ck = checkpointing(dir.path(), &c, 30);
+        let options = RunOptions { checkpoints: Some(ck.clone()), ..Default::default() };
+        run(&c, Start::Fresh, &options, &mut MemorySink::default(), &mut |_| {}).unwrap();
+        assert!(matches!(start_point(&ck, false).unwrap(), Start::Finished { .. }));
+
+        // Other parameters: the message names what changed.
+        let other = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.02"), ("solver.courant", "0.04")]);
+        let err = start_point(&checkpointing(dir.path(), &other, 30), false).unwrap_err().to_string();
+        assert!(err.contains("solver.courant: 0.05 -> 0.04"), "{err}");
+        assert!(start_point(&checkpointing(dir.path(), &other, 30), true).is_ok(), "--force");
+
+        // Another program version wrote the newest checkpoint.
+        let newest = ck.store.list().pop().unwrap();
+        let mut old = crate::checkpoint::read(&newest.path).unwrap();
+        old.header.program_version = "0.0.9".into();
+        std::fs::write(&newest.path, crate::checkpoint::reencode(&old, 3)).unwrap();
+        let err = start_point(&ck, false).unwrap_err().to_string();
+        assert!(err.contains("written by mpsdf 0.0.9"), "{err}");
+        assert!(start_point(&ck, true).is_ok());
+    }
+
+    #[test]
+    fn resumed_run_equals_the_straight_run_in_every_row() {
+        let c = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05")]);
+        let mut straight = MemorySink::default();
+        run(&c, Start::Fresh, &RunOptions::default(), &mut straight, &mut |_| {}).unwrap();
+
+        let dir = tempfile::tempdir().unwrap();
+        let ck = checkpointing(dir.path(), &c, 23);
+        // Stop after the first checkpoint via the control, as a signal would.
+        let control = Control::default();
+        let options = RunOptions { checkpoints: Some(ck.clone()), control: control.clone(), ..Default::default() };
+        let mut first = MemorySink::default();
+        let mut samples = 0;
+        let s = run(&c, Start::Fresh, &options, &mut first, &mut |_| {
+            samples += 1;
+            if samples == 3 {
+                control.request(StopReason::Interrupt);
+            }
+        })
+        .unwrap();
+        assert_eq!(s.outcome, Outcome::Stopped(StopReason::Interrupt));
+        let start = start_point(&ck, false).unwrap();
+        assert!(matches!(start, Start::Resume { .. }));
+        let mut resumed = MemorySink::default();
+        let options = RunOptions { checkpoints: Some(ck), ..Default::default() };
+        let s = run(&c, start, &options, &mut resumed, &mut |_| {}).unwrap();
+        assert!(s.resumed_from.is_some());
+        let bits = |rows: &[Vec<f64>]| rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(resumed.rows.len(), straight.rows.len());
+        assert_eq!(bits(&resumed.rows), bits(&straight.rows));
+    }
 }

@@ -165,7 +165,7 @@ impl Simulation {
         // positions alone (cells of r_e^L on a global grid), so the order never
         // depends on the search method, the thread count, the Verlet skin or
         // when lists were rebuilt.
-        if params.reorder_interval > 0 && state.step % params.reorder_interval == 0 {
+        if params.reorder_interval > 0 && state.step.is_multiple_of(params.reorder_interval) {
             timed(&mut times.neighbours, || {
                 let order = p.spatial_order([0.0, 0.0], params.re_lap);
                 p.permute(&order);
@@ -245,7 +245,7 @@ impl Simulation {
         // the step that reports a divergence is deterministic).
         let _ = rebuilt;
         let result = timed(&mut times.checks, || {
-            let walls = if state.step % wall_check_interval(params.courant) == 0 { Some(self.walls.as_slice()) } else { None };
+            let walls = if state.step.is_multiple_of(wall_check_interval(params.courant)) { Some(self.walls.as_slice()) } else { None };
             diagnostics::check(params, p, walls, state.step, state.time)
         });
         work.times = times;

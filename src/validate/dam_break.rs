@@ -141,7 +141,8 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<DamBreakReport, DamBreak
     let width = block.max[0] - block.min[0];
     let g = case.file.scene.gravity[0].hypot(case.file.scene.gravity[1]);
     let mut sink = MemorySink::default();
-    let summary = engine::run(case, RunOptions { search, threads: rayon::current_num_threads() }, &mut sink, &mut |_| {})?;
+    let options = RunOptions { search, threads: rayon::current_num_threads(), ..Default::default() };
+    let summary = engine::run(case, engine::Start::Fresh, &options, &mut sink, &mut |_| {})?;
     if let Outcome::Diverged(d) = summary.outcome {
         return Err(DamBreakError::Diverged(d));
     }

@@ -153,7 +153,7 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
         max_behind_wall = max_behind_wall.max(behind);
         surface_sum += top + 0.5 * l0;
         samples += 1;
-        if sim.state.step % 10 == 0 {
+        if sim.state.step.is_multiple_of(10) {
             // Pressure at the current positions (output-only recomputation).
             sim.refresh_pressure();
             force_sum += floor_force(&sim, floor_y);

@@ -21,7 +21,7 @@ fn case(end: f64, extra: &[(&str, &str)]) -> Case {
 fn run(case: &Case, threads: usize, search: SearchMethod) -> MemorySink {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     let mut sink = MemorySink::default();
-    pool.install(|| engine::run(case, RunOptions { search, threads }, &mut sink, &mut |_| {})).unwrap();
+    pool.install(|| engine::run(case, engine::Start::Fresh, &RunOptions { search, threads, ..Default::default() }, &mut sink, &mut |_| {})).unwrap();
     sink
 }
 
@@ -68,7 +68,7 @@ fn results_files_have_identical_series_on_1_and_2_threads() {
         let path = dir.path().join(format!("t{threads}.h5"));
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         let mut sink = Hdf5Sink::create(&path).unwrap();
-        pool.install(|| engine::run(&c, RunOptions { search: SearchMethod::Cells, threads }, &mut sink, &mut |_| {})).unwrap();
+        pool.install(|| engine::run(&c, engine::Start::Fresh, &RunOptions { search: SearchMethod::Cells, threads, ..Default::default() }, &mut sink, &mut |_| {})).unwrap();
         drop(sink);
         names.push(path);
     }

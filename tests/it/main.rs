@@ -1,5 +1,8 @@
 //! Integration tests: one binary, themed modules.
 
+mod campaigns;
 mod cli;
 mod determinism;
+mod queue;
+mod resume;
 mod verification;

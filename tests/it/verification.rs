@@ -48,7 +48,7 @@ fn dam_break_front_follows_martin_and_moyce() {
 fn volume_and_particle_count_are_conserved_exactly() {
     let case = Case::from_text(DAM_BREAK, "dam-break.toml", &set(&[("scene.spacing", "0.0073"), ("solver.end_time", "0.1")])).unwrap();
     let mut sink = MemorySink::default();
-    let s = engine::run(&case, RunOptions { search: SearchMethod::Cells, threads: 0 }, &mut sink, &mut |_| {}).unwrap();
+    let s = engine::run(&case, engine::Start::Fresh, &RunOptions { search: SearchMethod::Cells, threads: 0, ..Default::default() }, &mut sink, &mut |_| {}).unwrap();
     assert_eq!(s.outcome, Outcome::Completed);
     let n = sink.series("n_particles").unwrap();
     let v = sink.series("total_fluid_volume").unwrap();

@@ -1,0 +1,505 @@
+//! The case queue: a SQLite file holding campaigns, their cases, each case's
+//! state and an append-only event history. Workers claim cases with a lease
+//! they keep alive by heartbeat; every write names the claim's worker and
+//! attempt (fencing), so a worker whose lease expired cannot overwrite the
+//! newer attempt. Semantics are at-least-once; resuming from checkpoints
+//! makes a re-execution a continuation. Design notes: schemas/queue.md.
+//!
+//! States: queued → running → done | failed | diverged, running → queued
+//! (interrupted, or reclaimed after the lease expired), queued | running →
+//! cancelled; `retry` puts failed, diverged and cancelled cases back in the queue.
+
+pub mod db;
+pub mod worker;
+
+use std::path::{Path, PathBuf};
+
+use rusqlite::{params, Connection, OptionalExtension, Row};
+use serde::Serialize;
+
+use crate::campaign::Campaign;
+use crate::checkpoint::policy::CheckpointPolicy;
+use db::{now, write_tx};
+
+/// Why a queue operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum QueueError {
+    #[error("database {}: {cause}", path.display())]
+    Db { path: PathBuf, cause: rusqlite::Error },
+    #[error("{}: {cause}", path.display())]
+    Io { path: PathBuf, cause: std::io::Error },
+    #[error("no database at {} (submit a manifest first, or pass --db; submit puts it beside the manifest)", path.display())]
+    NoDatabase { path: PathBuf },
+    #[error("database {}: schema version {found} is newer than this program's {supported}; upgrade mpsdf", path.display())]
+    NewerSchema { path: PathBuf, found: i64, supported: i64 },
+    #[error("no case id starts with `{prefix}`")]
+    NoSuchCase { prefix: String },
+    #[error("case id prefix `{prefix}` is ambiguous: {}", matches.join(", "))]
+    Ambiguous { prefix: String, matches: Vec<String> },
+    #[error("case {case_id} is {state}: cannot {action}")]
+    BadState { case_id: String, state: String, action: String },
+    #[error("case {case_id}: stored {field} does not parse: {message}")]
+    Corrupt { case_id: String, field: String, message: String },
+}
+
+/// A case's row.
+#[derive(Clone, Debug, Serialize)]
+pub struct CaseRow {
+    #[serde(skip)]
+    pub row: i64,
+    pub case_id: String,
+    pub campaign: String,
+    pub label: String,
+    pub state: String,
+    /// Canonical resolved parameters.
+    pub params: serde_json::Value,
+    pub overrides: Vec<(String, String)>,
+    pub scene_path: String,
+    #[serde(skip)]
+    pub scene_text: String,
+    pub checkpoint: CheckpointPolicy,
+    /// Simulated end time (s).
+    pub end_time: f64,
+    pub out_dir: PathBuf,
+    pub attempts: i64,
+    /// Attempts whose worker died (lease expired).
+    pub crashes: i64,
+    pub max_crashes: i64,
+    pub worker: Option<String>,
+    /// Unix time (s) until which the running worker holds the case.
+    pub lease_until: Option<f64>,
+    pub heartbeat_at: Option<f64>,
+    pub cancel_requested: bool,
+    /// Simulated time reached (s), as of the last heartbeat or end.
+    pub sim_time: f64,
+    pub steps: i64,
+    /// Wall-clock seconds of all finished attempts (s).
+    pub wall_seconds: f64,
+    pub attempt_started_at: Option<f64>,
+    pub attempt_sim_time: Option<f64>,
+    pub reason: Option<String>,
+    pub created_at: f64,
+    pub started_at: Option<f64>,
+    pub ended_at: Option<f64>,
+}
+
+impl CaseRow {
+    pub fn results_path(&self) -> PathBuf {
+        crate::engine::job::results_path(&self.out_dir)
+    }
+
+    /// Estimated wall seconds left for a running case, from this attempt's rate.
+    pub fn eta_seconds(&self, at: f64) -> Option<f64> {
+        let (started, t0) = (self.attempt_started_at?, self.attempt_sim_time?);
+        let rate = (self.sim_time - t0) / (at - started).max(1e-9);
+        (self.state == "running" && rate > 0.0).then(|| (self.end_time - self.sim_time).max(0.0) / rate)
+    }
+}
+
+const CASE_COLUMNS: &str = "c.id, c.case_id, g.name, c.label, c.state, c.params_json, c.overrides_json, c.scene_path, c.scene_text, \
+    c.checkpoint_json, c.end_time, c.out_dir, c.attempts, c.crashes, c.max_crashes, c.worker, c.lease_until, c.heartbeat_at, \
+    c.cancel_requested, c.sim_time, c.steps, c.wall_seconds, c.attempt_started_at, c.attempt_sim_time, c.reason, c.created_at, \
+    c.started_at, c.ended_at";
+
+/// Raw columns of a case row; the JSON fields are parsed by [`CaseRow::from_raw`].
+struct Raw {
+    row: CaseRow,
+    params_json: String,
+    overrides_json: String,
+    checkpoint_json: String,
+}
+
+fn raw_case(r: &Row) -> rusqlite::Result<Raw> {
+    Ok(Raw {
+        params_json: r.get(5)?,
+        overrides_json: r.get(6)?,
+        checkpoint_json: r.get(9)?,
+        row: CaseRow {
+            row: r.get(0)?,
+            case_id: r.get(1)?,
+            campaign: r.get(2)?,
+            label: r.get(3)?,
+            state: r.get(4)?,
+            params: serde_json::Value::Null,
+            overrides: Vec::new(),
+            scene_path: r.get(7)?,
+            scene_text: r.get(8)?,
+            checkpoint: CheckpointPolicy::default(),
+            end_time: r.get(10)?,
+            out_dir: PathBuf::from(r.get::<_, String>(11)?),
+            attempts: r.get(12)?,
+            crashes: r.get(13)?,
+            max_crashes: r.get(14)?,
+            worker: r.get(15)?,
+            lease_until: r.get(16)?,
+            heartbeat_at: r.get(17)?,
+            cancel_requested: r.get::<_, i64>(18)? != 0,
+            sim_time: r.get(19)?,
+            steps: r.get(20)?,
+            wall_seconds: r.get(21)?,
+            attempt_started_at: r.get(22)?,
+            attempt_sim_time: r.get(23)?,
+            reason: r.get(24)?,
+            created_at: r.get(25)?,
+            started_at: r.get(26)?,
+            ended_at: r.get(27)?,
+        },
+    })
+}
+
+impl Raw {
+    fn parse(self) -> Result<CaseRow, QueueError> {
+        let mut row = self.row;
+        let corrupt = |field: &str, e: serde_json::Error| QueueError::Corrupt { case_id: row.case_id.clone(), field: field.into(), message: e.to_string() };
+        row.params = serde_json::from_str(&self.params_json).map_err(|e| corrupt("params_json", e))?;
+        row.overrides = serde_json::from_str(&self.overrides_json).map_err(|e| corrupt("overrides_json", e))?;
+        row.checkpoint = serde_json::from_str(&self.checkpoint_json).map_err(|e| corrupt("checkpoint_json", e))?;
+        Ok(row)
+    }
+}
+
+/// One entry of a case's history.
+#[derive(Clone, Debug, Serialize)]
+pub struct Event {
+    pub attempt: i64,
+    /// Unix time (s).
+    pub at: f64,
+    pub kind: String,
+    pub detail: String,
+}
+
+/// What `submit` did with one case.
+#[derive(Clone, Debug, Serialize)]
+pub struct Submitted {
+    pub case_id: String,
+    pub label: String,
+    /// False when the case was already in the database (nothing added).
+    pub added: bool,
+    pub state: String,
+}
+
+/// A claimed case: the row as claimed and the fencing token.
+#[derive(Clone, Debug)]
+pub struct Claim {
+    pub case: CaseRow,
+    pub worker: String,
+    pub attempt: i64,
+    /// The worker whose lease had expired, when this claim took the case over.
+    pub reclaimed_from: Option<String>,
+}
+
+/// How an attempt ended, as recorded.
+#[derive(Clone, Debug)]
+pub struct Finish {
+    /// done, failed, diverged, cancelled, or queued (interrupted).
+    pub state: &'static str,
+    pub reason: Option<String>,
+    pub sim_time: f64,
+    pub steps: i64,
+    /// Wall seconds of all attempts so far (s).
+    pub wall_seconds: f64,
+}
+
+/// What a heartbeat learned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Beat {
+    Held,
+    CancelRequested,
+    /// The lease is gone (expired and taken, or the row changed): stop.
+    Lost,
+}
+
+/// A connection to the queue database.
+pub struct Queue {
+    conn: Connection,
+    path: PathBuf,
+}
+
+impl Queue {
+    /// Opens the database at `path`; `create` makes it if missing.
+    pub fn open(path: &Path, create: bool) -> Result<Queue, QueueError> {
+        let conn = db::open(path, create)?;
+        Ok(Queue { conn, path: path.to_path_buf() })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn err(&self) -> impl Fn(rusqlite::Error) -> QueueError + '_ {
+        move |cause| QueueError::Db { path: self.path.clone(), cause }
+    }
+
+    /// Directory where a case's results and checkpoints go: `runs/<case id>`
+    /// beside the database.
+    pub fn runs_dir(&self) -> PathBuf {
+        let dir = self.path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf()).join("runs")
+    }
+
+    /// Enqueues every case of `campaign` not already in the database, in one
+    /// transaction (all or nothing).
+    pub fn submit(&self, campaign: &Campaign) -> Result<Vec<Submitted>, QueueError> {
+        let err = self.err();
+        let runs = self.runs_dir();
+        let at = now();
+        write_tx(&self.conn, &self.path, |c| {
+            let manifest_path = campaign.manifest_path.display().to_string();
+            let existing: Option<i64> = c
+                .query_row(
+                    "SELECT id FROM campaigns WHERE name = ?1 AND manifest_path = ?2 AND manifest_text = ?3",
+                    params![campaign.name, manifest_path, campaign.manifest_text],
+                    |r| r.get(0),
+                )
+                .optional()
+                .map_err(&err)?;
+            let campaign_row = match existing {
+                Some(id) => id,
+                None => {
+                    c.execute(
+                        "INSERT INTO campaigns(name, manifest_path, manifest_text, submitted_at) VALUES (?1, ?2, ?3, ?4)",
+                        params![campaign.name, manifest_path, campaign.manifest_text, at],
+                    )
+                    .map_err(&err)?;
+                    c.last_insert_rowid()
+                }
+            };
+            let policy = serde_json::to_string(&campaign.checkpoint).unwrap_or_default();
+            let mut out = Vec::new();
+            for p in &campaign.cases {
+                let params_json = crate::campaign::canonical_params(&p.case.file).to_string();
+                let overrides = serde_json::to_string(&p.overrides).unwrap_or_default();
+                let out_dir = runs.join(&p.case_id).display().to_string();
+                let added = c
+                    .execute(
+                        "INSERT INTO cases(case_id, campaign_id, label, params_json, overrides_json, scene_path, scene_text, checkpoint_json, \
+                         end_time, out_dir, state, created_at, updated_at) \
+                         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, 'queued', ?11, ?11) ON CONFLICT(case_id) DO NOTHING",
+                        params![
+                            p.case_id,
+                            campaign_row,
+                            p.label,
+                            params_json,
+                            overrides,
+                            p.case.source_path,
+                            p.case.source_text,
+                            policy,
+                            p.case.file.solver.end_time,
+                            out_dir,
+                            at
+                        ],
+                    )
+                    .map_err(&err)?
+                    == 1;
+                let (row, state): (i64, String) =
+                    c.query_row("SELECT id, state FROM cases WHERE case_id = ?1", [&p.case_id], |r| Ok((r.get(0)?, r.get(1)?))).map_err(&err)?;
+                c.execute("INSERT OR IGNORE INTO campaign_cases(campaign_id, case_row) VALUES (?1, ?2)", params![campaign_row, row]).map_err(&err)?;
+                if added {
+                    insert_event(c, &self.path, row, 0, "submitted", &format!("campaign {}", campaign.name))?;
+                }
+                out.push(Submitted { case_id: p.case_id.clone(), label: p.label.clone(), added, state });
+            }
+            Ok(out)
+        })
+    }
+
+    /// Claims the oldest queued case, or a running one whose lease expired
+    /// (its worker died): one `UPDATE … RETURNING` inside `BEGIN IMMEDIATE`.
+    /// A case whose workers died `max_crashes` times is failed instead.
+    pub fn claim(&self, worker: &str, lease_secs: f64) -> Result<Option<Claim>, QueueError> {
+        let err = self.err();
+        let at = now();
+        write_tx(&self.conn, &self.path, |c| {
+            let dead: Vec<(i64, i64, Option<String>)> = c
+                .prepare(
+                    "UPDATE cases SET state = 'failed', crashes = crashes + 1, reason = 'worker ' || COALESCE(worker, '?') || \
+                     ' stopped heartbeating; ' || (crashes + 1) || ' attempts lost', worker = NULL, lease_until = NULL, ended_at = ?1, updated_at = ?1 \
+                     WHERE state = 'running' AND lease_until < ?1 AND crashes + 1 >= max_crashes RETURNING id, attempts, reason",
+                )
+                .and_then(|mut s| s.query_map([at], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?.collect())
+                .map_err(&err)?;
+            for (row, attempt, reason) in dead {
+                insert_event(c, &self.path, row, attempt, "failed", reason.as_deref().unwrap_or(""))?;
+            }
+            let claimed: Option<(i64, i64, Option<String>)> = c
+                .query_row(
+                    "UPDATE cases SET crashes = crashes + (state = 'running'), \
+                       reclaimed_from = CASE WHEN state = 'running' THEN worker END, \
+                       state = 'running', worker = ?2, attempts = attempts + 1, lease_until = ?1 + ?3, heartbeat_at = ?1, \
+                       attempt_started_at = ?1, attempt_sim_time = sim_time, started_at = COALESCE(started_at, ?1), updated_at = ?1 \
+                     WHERE id = (SELECT id FROM cases WHERE (state = 'queued' OR (state = 'running' AND lease_until < ?1)) \
+                                 AND cancel_requested = 0 ORDER BY id LIMIT 1) \
+                     RETURNING id, attempts, reclaimed_from",
+                    params![at, worker, lease_secs],
+                    |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)),
+                )
+                .optional()
+                .map_err(&err)?;
+            let Some((row, attempt, reclaimed_from)) = claimed else { return Ok(None) };
+            let detail = match &reclaimed_from {
+                Some(w) => format!("worker {worker}, reclaimed from {w} whose lease expired"),
+                None => format!("worker {worker}"),
+            };
+            insert_event(c, &self.path, row, attempt, "claimed", &detail)?;
+            let case = self.case_by_row(c, row)?;
+            Ok(Some(Claim { case, worker: worker.to_string(), attempt, reclaimed_from }))
+        })
+    }
+
+    /// Extends the lease and records progress; fenced by worker and attempt.
+    pub fn heartbeat(&self, claim: &Claim, lease_secs: f64, sim_time: f64, steps: i64) -> Result<Beat, QueueError> {
+        let err = self.err();
+        let at = now();
+        write_tx(&self.conn, &self.path, |c| {
+            let cancel: Option<i64> = c
+                .query_row(
+                    "UPDATE cases SET lease_until = ?1 + ?2, heartbeat_at = ?1, sim_time = ?3, steps = ?4, updated_at = ?1 \
+                     WHERE id = ?5 AND worker = ?6 AND attempts = ?7 AND state = 'running' RETURNING cancel_requested",
+                    params![at, lease_secs, sim_time, steps, claim.case.row, claim.worker, claim.attempt],
+                    |r| r.get(0),
+                )
+                .optional()
+                .map_err(&err)?;
+            Ok(match cancel {
+                None => Beat::Lost,
+                Some(0) => Beat::Held,
+                Some(_) => Beat::CancelRequested,
+            })
+        })
+    }
+
+    /// Records how the attempt ended; false (and nothing written) when the
+    /// claim is no longer the case's current attempt.
+    pub fn finish(&self, claim: &Claim, f: &Finish) -> Result<bool, QueueError> {
+        let err = self.err();
+        let at = now();
+        write_tx(&self.conn, &self.path, |c| {
+            let ended = if f.state == "queued" { None } else { Some(at) };
+            let n = c
+                .execute(
+                    "UPDATE cases SET state = ?1, reason = ?2, sim_time = ?3, steps = ?4, wall_seconds = ?5, worker = NULL, \
+                     lease_until = NULL, cancel_requested = 0, ended_at = ?6, updated_at = ?7 \
+                     WHERE id = ?8 AND worker = ?9 AND attempts = ?10 AND state = 'running'",
+                    params![f.state, f.reason, f.sim_time, f.steps, f.wall_seconds, ended, at, claim.case.row, claim.worker, claim.attempt],
+                )
+                .map_err(&err)?;
+            if n == 1 {
+                let kind = if f.state == "queued" { "interrupted" } else { f.state };
+                insert_event(c, &self.path, claim.case.row, claim.attempt, kind, f.reason.as_deref().unwrap_or(""))?;
+            }
+            Ok(n == 1)
+        })
+    }
+
+    /// Appends to a case's history.
+    pub fn event(&self, row: i64, attempt: i64, kind: &str, detail: &str) -> Result<(), QueueError> {
+        write_tx(&self.conn, &self.path, |c| insert_event(c, &self.path, row, attempt, kind, detail))
+    }
+
+    fn case_by_row(&self, c: &Connection, row: i64) -> Result<CaseRow, QueueError> {
+        let sql = format!("SELECT {CASE_COLUMNS} FROM cases c JOIN campaigns g ON g.id = c.campaign_id WHERE c.id = ?1");
+        c.query_row(&sql, [row], raw_case).map_err(self.err())?.parse()
+    }
+
+    /// Every case, in submission order.
+    pub fn cases(&self) -> Result<Vec<CaseRow>, QueueError> {
+        let sql = format!("SELECT {CASE_COLUMNS} FROM cases c JOIN campaigns g ON g.id = c.campaign_id ORDER BY c.id");
+        let raws: Vec<Raw> =
+            self.conn.prepare(&sql).and_then(|mut s| s.query_map([], raw_case)?.collect()).map_err(self.err())?;
+        raws.into_iter().map(Raw::parse).collect()
+    }
+
+    /// The case whose id starts with `prefix` (like git's abbreviated hashes).
+    pub fn resolve(&self, prefix: &str) -> Result<CaseRow, QueueError> {
+        let prefix = prefix.trim().to_ascii_lowercase();
+        let sql = format!("SELECT {CASE_COLUMNS} FROM cases c JOIN campaigns g ON g.id = c.campaign_id WHERE substr(c.case_id, 1, ?2) = ?1 ORDER BY c.id");
+        let mut raws: Vec<Raw> = self
+            .conn
+            .prepare(&sql)
+            .and_then(|mut s| s.query_map(params![prefix, prefix.chars().count() as i64], raw_case)?.collect())
+            .map_err(self.err())?;
+        match raws.len() {
+            0 => Err(QueueError::NoSuchCase { prefix }),
+            1 => raws.remove(0).parse(),
+            _ => Err(QueueError::Ambiguous { prefix, matches: raws.iter().map(|r| r.row.case_id.clone()).collect() }),
+        }
+    }
+
+    /// A case's history, oldest first.
+    pub fn events(&self, row: i64) -> Result<Vec<Event>, QueueError> {
+        self.conn
+            .prepare("SELECT attempt, at, kind, detail FROM events WHERE case_row = ?1 ORDER BY id")
+            .and_then(|mut s| s.query_map([row], |r| Ok(Event { attempt: r.get(0)?, at: r.get(1)?, kind: r.get(2)?, detail: r.get(3)? }))?.collect())
+            .map_err(self.err())
+    }
+
+    /// Puts a failed, diverged or cancelled case back in the queue. It
+    /// resumes from its newest periodic checkpoint (the checkpoint marking the
+    /// end is removed by the caller).
+    pub fn retry(&self, case: &CaseRow) -> Result<(), QueueError> {
+        let err = self.err();
+        let at = now();
+        write_tx(&self.conn, &self.path, |c| {
+            let n = c
+                .execute(
+                    "UPDATE cases SET state = 'queued', reason = NULL, crashes = 0, cancel_requested = 0, ended_at = NULL, updated_at = ?1 \
+                     WHERE id = ?2 AND state IN ('failed', 'diverged', 'cancelled')",
+                    params![at, case.row],
+                )
+                .map_err(&err)?;
+            if n == 0 {
+                return Err(QueueError::BadState { case_id: case.case_id.clone(), state: current_state(c, &self.path, case.row)?, action: "retry (only failed, diverged or cancelled cases)".into() });
+            }
+            insert_event(c, &self.path, case.row, case.attempts, "retry", "")
+        })
+    }
+
+    /// Cancels a queued case at once, or asks the worker of a running one to
+    /// checkpoint and stop. Returns the state it left the case in.
+    pub fn cancel(&self, case: &CaseRow) -> Result<&'static str, QueueError> {
+        let err = self.err();
+        let at = now();
+        write_tx(&self.conn, &self.path, |c| {
+            let state = current_state(c, &self.path, case.row)?;
+            match state.as_str() {
+                "queued" => {
+                    c.execute("UPDATE cases SET state = 'cancelled', ended_at = ?1, updated_at = ?1, reason = 'cancelled' WHERE id = ?2", params![at, case.row]).map_err(&err)?;
+                    insert_event(c, &self.path, case.row, case.attempts, "cancelled", "while queued")?;
+                    Ok("cancelled")
+                }
+                "running" => {
+                    c.execute("UPDATE cases SET cancel_requested = 1, updated_at = ?1 WHERE id = ?2", params![at, case.row]).map_err(&err)?;
+                    insert_event(c, &self.path, case.row, case.attempts, "cancel-requested", "")?;
+                    Ok("cancelling")
+                }
+                _ => Err(QueueError::BadState { case_id: case.case_id.clone(), state, action: "cancel".into() }),
+            }
+        })
+    }
+
+    /// Running cases: (case id, lease end in Unix s).
+    pub fn running_elsewhere(&self) -> Result<Vec<(String, f64)>, QueueError> {
+        self.conn
+            .prepare("SELECT case_id, COALESCE(lease_until, 0) FROM cases WHERE state = 'running' ORDER BY id")
+            .and_then(|mut s| s.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect())
+            .map_err(self.err())
+    }
+
+    /// Cases per state.
+    pub fn counts(&self) -> Result<Vec<(String, i64)>, QueueError> {
+        self.conn
+            .prepare("SELECT state, count(*) FROM cases GROUP BY state ORDER BY state")
+            .and_then(|mut s| s.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect())
+            .map_err(self.err())
+    }
+}
+
+fn current_state(c: &Connection, path: &Path, row: i64) -> Result<String, QueueError> {
+    c.query_row("SELECT state FROM cases WHERE id = ?1", [row], |r| r.get(0)).map_err(|cause| QueueError::Db { path: path.to_path_buf(), cause })
+}
+
+fn insert_event(c: &Connection, path: &Path, row: i64, attempt: i64, kind: &str, detail: &str) -> Result<(), QueueError> {
+    c.execute("INSERT INTO events(case_row, attempt, at, kind, detail) VALUES (?1, ?2, ?3, ?4, ?5)", params![row, attempt, now(), kind, detail])
+        .map(|_| ())
+        .map_err(|cause| QueueError::Db { path: path.to_path_buf(), cause })
+}

@@ -1,0 +1,308 @@
+//! Workers: claim a case, run (or resume) it while a heartbeat thread keeps
+//! the lease alive, record how it ended; repeat until nothing is claimable.
+//!
+//! One attempt at a time per case: the claim is fenced in the database, and
+//! the attempt also holds an exclusive lock on `runs/<case>/lock` for as long
+//! as it touches the case directory, so a zombie whose lease expired (a
+//! stopped-not-killed process) cannot write beside its successor.
+
+use std::fs::{File, TryLockError};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread;
+use std::time::{Duration, Instant};
+
+use super::{Beat, CaseRow, Claim, Finish, Queue, QueueError};
+use crate::checkpoint::policy::CheckpointPolicy;
+use crate::engine::job::{self, Executed, Job};
+use crate::engine::{Control, EngineError, Outcome, Progress, StopReason};
+use crate::scene::Case;
+use crate::sim::neighbors::SearchMethod;
+
+/// How `mpsdf work` runs.
+#[derive(Clone, Debug)]
+pub struct WorkOptions {
+    pub db: PathBuf,
+    /// Cases run at once (one thread each).
+    pub workers: usize,
+    /// Rayon threads per case.
+    pub threads_per_worker: usize,
+    /// Lease length (s); the heartbeat renews it every third of that.
+    pub lease_secs: f64,
+    /// Checkpoint cadence overrides of the manifest's policy.
+    pub every_steps: Option<u64>,
+    pub every_secs: Option<f64>,
+    pub force: bool,
+    pub search: SearchMethod,
+    /// Set by SIGINT/SIGTERM: running cases checkpoint and are requeued.
+    pub interrupt: Arc<AtomicBool>,
+    /// When nothing is claimable but cases are running elsewhere, wait: they
+    /// finish, or their lease expires and this worker takes them over.
+    pub wait_for_running: bool,
+}
+
+/// Callbacks for display; the CLI draws progress bars with them.
+pub trait Observer: Sync {
+    fn started(&self, case: &CaseRow, claim_note: &str) -> Box<dyn FnMut(Progress) + Send + '_>;
+    fn ended(&self, case: &CaseRow, state: &str, detail: &str);
+}
+
+/// How many attempts ended in each way.
+#[derive(Clone, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct WorkReport {
+    pub done: usize,
+    pub diverged: usize,
+    pub failed: usize,
+    pub cancelled: usize,
+    pub interrupted: usize,
+    /// Attempts that lost their lease (another worker owns the case now).
+    pub lost: usize,
+}
+
+impl WorkReport {
+    fn add(&mut self, o: &WorkReport) {
+        self.done += o.done;
+        self.diverged += o.diverged;
+        self.failed += o.failed;
+        self.cancelled += o.cancelled;
+        self.interrupted += o.interrupted;
+        self.lost += o.lost;
+    }
+}
+
+fn worker_name(k: usize) -> String {
+    let host = std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "localhost".into());
+    format!("{host}:{}:{k}", std::process::id())
+}
+
+/// Runs workers until no case is claimable or an interrupt arrives.
+pub fn work(opts: &WorkOptions, observer: &dyn Observer) -> Result<WorkReport, QueueError> {
+    // Open once up front so a missing database is one clear error.
+    Queue::open(&opts.db, false)?;
+    let results: Vec<Result<WorkReport, QueueError>> = thread::scope(|s| {
+        let handles: Vec<_> = (0..opts.workers.max(1)).map(|k| s.spawn(move || work_loop(opts, k, observer))).collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Ok(WorkReport { failed: 1, ..Default::default() }))).collect()
+    });
+    let mut total = WorkReport::default();
+    for r in results {
+        total.add(&r?);
+    }
+    Ok(total)
+}
+
+fn work_loop(opts: &WorkOptions, k: usize, observer: &dyn Observer) -> Result<WorkReport, QueueError> {
+    let queue = Queue::open(&opts.db, false)?;
+    let name = worker_name(k);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads_per_worker)
+        .build()
+        .map_err(|e| QueueError::Io { path: opts.db.clone(), cause: std::io::Error::other(e.to_string()) })?;
+    let mut report = WorkReport::default();
+    let mut waiting_noted = false;
+    while !opts.interrupt.load(Ordering::SeqCst) {
+        let Some(claim) = queue.claim(&name, opts.lease_secs)? else {
+            let running = queue.running_elsewhere()?;
+            if !opts.wait_for_running || running.is_empty() {
+                break;
+            }
+            if !waiting_noted && k == 0 {
+                let until = running.iter().map(|r| r.1).fold(0.0, f64::max) - super::db::now();
+                tracing::info!("waiting for {} case(s) running elsewhere (lease ends within {until:.0} s unless renewed)", running.len());
+                waiting_noted = true;
+            }
+            thread::sleep(Duration::from_secs_f64((opts.lease_secs / 4.0).clamp(0.05, 1.0)));
+            continue;
+        };
+        waiting_noted = false;
+        let ended = run_claim(&queue, &claim, opts, &pool, observer)?;
+        match ended {
+            "done" => report.done += 1,
+            "diverged" => report.diverged += 1,
+            "failed" => report.failed += 1,
+            "cancelled" => report.cancelled += 1,
+            "queued" => report.interrupted += 1,
+            _ => report.lost += 1,
+        }
+    }
+    Ok(report)
+}
+
+/// Progress shared with the heartbeat thread.
+#[derive(Default)]
+struct Shared {
+    time_bits: AtomicU64,
+    steps: AtomicU64,
+    stop: AtomicBool,
+}
+
+/// Renews the lease every `lease/3` until `shared.stop`; turns a lost lease
+/// or a cancel request into a stop request for the run.
+fn heartbeat(db: &Path, claim: &Claim, lease_secs: f64, shared: &Shared, control: &Control) {
+    let queue = match Queue::open(db, false) {
+        Ok(q) => q,
+        Err(e) => {
+            tracing::error!("heartbeat cannot open the database: {e}");
+            return;
+        }
+    };
+    let period = Duration::from_secs_f64((lease_secs / 3.0).max(0.05));
+    let mut last = Instant::now();
+    while !shared.stop.load(Ordering::SeqCst) {
+        thread::sleep(Duration::from_millis(50).min(period));
+        if last.elapsed() < period {
+            continue;
+        }
+        last = Instant::now();
+        let t = f64::from_bits(shared.time_bits.load(Ordering::SeqCst));
+        let steps = shared.steps.load(Ordering::SeqCst) as i64;
+        match queue.heartbeat(claim, lease_secs, t, steps) {
+            Ok(Beat::Held) => {}
+            Ok(Beat::CancelRequested) => control.request(StopReason::Cancel),
+            Ok(Beat::Lost) => {
+                tracing::warn!("case {}: lease lost; stopping this attempt", claim.case.case_id);
+                control.request(StopReason::LeaseLost);
+                return;
+            }
+            // A busy or briefly unavailable database is not a lost lease; the
+            // lease is three periods long.
+            Err(e) => tracing::warn!("case {}: heartbeat failed: {e}", claim.case.case_id),
+        }
+    }
+}
+
+/// Waits for the case directory's lock, renewing nothing: the heartbeat is
+/// already running, so a long wait keeps the lease.
+fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File>, std::io::Error> {
+    std::fs::create_dir_all(dir)?;
+    let file = File::options().create(true).truncate(false).write(true).open(dir.join("lock"))?;
+    let mut warned = false;
+    loop {
+        match file.try_lock() {
+            Ok(()) => return Ok(Some(file)),
+            Err(TryLockError::WouldBlock) => {
+                if !warned {
+                    tracing::warn!("{} is locked by another process (a previous attempt still alive?); waiting", dir.display());
+                    warned = true;
+                }
+                if control.requested().is_some() {
+                    return Ok(None);
+                }
+                thread::sleep(Duration::from_millis(100));
+            }
+            Err(TryLockError::Error(e)) => return Err(e),
+        }
+    }
+}
+
+fn policy(opts: &WorkOptions, base: &CheckpointPolicy) -> CheckpointPolicy {
+    let mut p = base.clone();
+    if let Some(n) = opts.every_steps {
+        p.every_steps = n;
+    }
+    if let Some(s) = opts.every_secs {
+        p.every_secs = s;
+    }
+    p
+}
+
+/// Runs one claimed attempt and records its end. Returns the recorded state
+/// ("lost" when the lease was lost and nothing was recorded).
+fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, observer: &dyn Observer) -> Result<&'static str, QueueError> {
+    let row = &claim.case;
+    let control = Control::with_interrupt(opts.interrupt.clone());
+    let shared = Shared { time_bits: AtomicU64::new(row.sim_time.to_bits()), ..Default::default() };
+    let note = claim.reclaimed_from.as_ref().map(|w| format!("reclaimed from {w}")).unwrap_or_default();
+
+    let (state, reason, sim_time, steps, wall) = thread::scope(|s| {
+        s.spawn(|| heartbeat(&opts.db, claim, opts.lease_secs, &shared, &control));
+        let result = attempt(claim, opts, pool, &control, &shared, observer, &note);
+        shared.stop.store(true, Ordering::SeqCst);
+        result
+    });
+    let state: &'static str = match state {
+        Some(s) => s,
+        None => {
+            observer.ended(row, "lost", "lease lost; another worker owns the case");
+            return Ok("lost");
+        }
+    };
+    let finish = Finish { state, reason: reason.clone(), sim_time, steps, wall_seconds: wall };
+    if !queue.finish(claim, &finish)? {
+        observer.ended(row, "lost", "lease lost before the end was recorded");
+        return Ok("lost");
+    }
+    observer.ended(row, state, reason.as_deref().unwrap_or(""));
+    Ok(state)
+}
+
+type Ended = (Option<&'static str>, Option<String>, f64, i64, f64);
+
+fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control: &Control, shared: &Shared, observer: &dyn Observer, note: &str) -> Ended {
+    let row = &claim.case;
+    let failed = |reason: String| (Some("failed"), Some(reason), row.sim_time, row.steps, row.wall_seconds);
+    let case = match Case::from_text(&row.scene_text, &row.scene_path, &row.overrides) {
+        Ok(c) => c,
+        Err(e) => return failed(format!("scene no longer resolves: {e}")),
+    };
+    let id = crate::campaign::case_id(&case.file);
+    if id != row.case_id {
+        return failed(format!("the parameters now resolve to case id {id} (program defaults changed?); resubmit the manifest"));
+    }
+    let _lock = match lock_case_dir(&row.out_dir, control) {
+        Ok(Some(f)) => f,
+        Ok(None) => return (control_state(control), Some("stopped while waiting for the case directory lock".into()), row.sim_time, row.steps, row.wall_seconds),
+        Err(e) => return failed(format!("cannot lock {}: {e}", row.out_dir.display())),
+    };
+    let job = Job {
+        case: &case,
+        case_id: row.case_id.clone(),
+        params: crate::campaign::canonical_params(&case.file).to_string(),
+        dir: row.out_dir.clone(),
+        policy: policy(opts, &row.checkpoint),
+        search: opts.search,
+        threads: opts.threads_per_worker,
+        force: opts.force,
+        fresh: false,
+        control: control.clone(),
+    };
+    let mut display = observer.started(row, note);
+    let mut progress = |p: Progress| {
+        shared.time_bits.store(p.time.to_bits(), Ordering::SeqCst);
+        shared.steps.store(p.steps, Ordering::SeqCst);
+        display(p);
+    };
+    let result = catch_unwind(AssertUnwindSafe(|| pool.install(|| job::execute(&job, &mut progress))));
+    drop(display);
+    match result {
+        Err(panic) => {
+            let msg = panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
+            failed(format!("the solver panicked: {msg}"))
+        }
+        Ok(Err(e @ EngineError::Mismatch { .. })) => failed(format!("{e} (mpsdf work --force, or mpsdf retry --fresh)")),
+        Ok(Err(e)) => failed(e.to_string()),
+        Ok(Ok(Executed::AlreadyEnded { step, time, end, .. })) => {
+            let state = if end == "completed" { "done" } else { "diverged" };
+            (Some(state), (state != "done").then_some(end), time, step as i64, row.wall_seconds)
+        }
+        Ok(Ok(Executed::Ran(s))) => {
+            let (state, reason) = match &s.outcome {
+                Outcome::Completed => (Some("done"), None),
+                Outcome::Diverged(d) => (Some("diverged"), Some(d.to_string())),
+                Outcome::Stopped(StopReason::Interrupt) => (Some("queued"), Some(format!("interrupted at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
+                Outcome::Stopped(StopReason::Cancel) => (Some("cancelled"), Some(format!("cancelled at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
+                Outcome::Stopped(StopReason::LeaseLost) => (None, None),
+            };
+            (state, reason, s.time, s.steps as i64, s.total_wall_seconds)
+        }
+    }
+}
+
+fn control_state(control: &Control) -> Option<&'static str> {
+    match control.requested() {
+        Some(StopReason::Cancel) => Some("cancelled"),
+        Some(StopReason::LeaseLost) => None,
+        _ => Some("queued"),
+    }
+}
