@@ -503,3 +503,91 @@ fn insert_event(c: &Connection, path: &Path, row: i64, attempt: i64, kind: &str,
         .map(|_| ())
         .map_err(|cause| QueueError::Db { path: path.to_path_buf(), cause })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn campaign(n: usize) -> Campaign {
+        let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/dam-break.toml");
+        let values: Vec<String> = (0..n).map(|k| format!("{}", 0.01 + 0.01 * k as f64)).collect();
+        let text = format!(
+            "[campaign]\nname = \"t\"\nscene = {:?}\n[base]\nscene.spacing = 0.0146\n[[sweep]]\nsolver.courant = [{}]\n",
+            scene.display().to_string(),
+            values.join(", ")
+        );
+        crate::campaign::parse(&text, Path::new("t.toml")).unwrap()
+    }
+
+    #[test]
+    fn schema_is_created_migrated_once_and_a_newer_one_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("q.db");
+        assert!(matches!(Queue::open(&path, false), Err(QueueError::NoDatabase { .. })));
+        let q = Queue::open(&path, true).unwrap();
+        let v: i64 = q.conn.query_row("PRAGMA user_version", [], |r| r.get(0)).unwrap();
+        assert_eq!(v, db::SCHEMA_VERSION);
+        let mode: String = q.conn.query_row("PRAGMA journal_mode", [], |r| r.get(0)).unwrap();
+        assert_eq!(mode, "wal");
+        q.submit(&campaign(2)).unwrap();
+        drop(q);
+        let q = Queue::open(&path, false).unwrap();
+        assert_eq!(q.cases().unwrap().len(), 2, "reopening keeps the data");
+        q.conn.execute_batch("PRAGMA user_version = 99").unwrap();
+        drop(q);
+        assert!(matches!(Queue::open(&path, false), Err(QueueError::NewerSchema { found: 99, .. })));
+    }
+
+    #[test]
+    fn an_expired_lease_is_taken_over_and_the_old_attempt_is_fenced_out() {
+        let dir = tempfile::tempdir().unwrap();
+        let q = Queue::open(&dir.path().join("q.db"), true).unwrap();
+        q.submit(&campaign(1)).unwrap();
+        let a = q.claim("A", 0.0).unwrap().unwrap(); // a lease that has already expired
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        let b = q.claim("B", 60.0).unwrap().unwrap();
+        assert_eq!(b.case.case_id, a.case.case_id);
+        assert_eq!(b.reclaimed_from.as_deref(), Some("A"));
+        assert_eq!((a.attempt, b.attempt), (1, 2));
+        assert!(q.claim("C", 60.0).unwrap().is_none(), "a live lease is not taken");
+        assert_eq!(q.heartbeat(&a, 60.0, 0.1, 10).unwrap(), Beat::Lost);
+        let done = Finish { state: "done", reason: None, sim_time: 0.4, steps: 99, wall_seconds: 1.0 };
+        assert!(!q.finish(&a, &done).unwrap(), "the zombie's result is not recorded");
+        assert_eq!(q.heartbeat(&b, 60.0, 0.2, 20).unwrap(), Beat::Held);
+        q.cancel(&b.case).unwrap();
+        assert_eq!(q.heartbeat(&b, 60.0, 0.2, 20).unwrap(), Beat::CancelRequested);
+        assert!(q.finish(&b, &done).unwrap());
+        let row = q.resolve(&b.case.case_id).unwrap();
+        assert_eq!((row.state.as_str(), row.crashes, row.attempts), ("done", 1, 2));
+    }
+
+    #[test]
+    fn a_case_that_keeps_losing_its_worker_fails_after_max_crashes() {
+        let dir = tempfile::tempdir().unwrap();
+        let q = Queue::open(&dir.path().join("q.db"), true).unwrap();
+        q.submit(&campaign(1)).unwrap();
+        for k in 0..3 {
+            let c = q.claim(&format!("w{k}"), 0.0).unwrap();
+            assert!(c.is_some(), "attempt {k}");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert!(q.claim("w3", 60.0).unwrap().is_none());
+        let row = &q.cases().unwrap()[0];
+        assert_eq!(row.state, "failed");
+        assert!(row.reason.as_deref().unwrap().contains("stopped heartbeating"), "{:?}", row.reason);
+        q.retry(row).unwrap();
+        assert!(q.claim("w4", 60.0).unwrap().is_some(), "retry resets the crash count");
+    }
+
+    #[test]
+    fn prefixes_resolve_like_git() {
+        let dir = tempfile::tempdir().unwrap();
+        let q = Queue::open(&dir.path().join("q.db"), true).unwrap();
+        let s = q.submit(&campaign(3)).unwrap();
+        let id = &s[0].case_id;
+        assert_eq!(&q.resolve(&id[..6]).unwrap().case_id, id);
+        assert_eq!(&q.resolve(&id.to_uppercase()).unwrap().case_id, id);
+        assert!(matches!(q.resolve(""), Err(QueueError::Ambiguous { .. })));
+        assert!(matches!(q.resolve("not-hex"), Err(QueueError::NoSuchCase { .. })));
+    }
+}

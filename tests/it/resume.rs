@@ -209,3 +209,30 @@ fn damaged_checkpoints_are_skipped_and_other_parameters_refused() {
     assert!(stderr.contains("skipping damaged checkpoint") && stderr.contains("truncated") && stderr.contains("checksum"), "{stderr}");
     assert_same_results(&reference, &out.join("results.h5"));
 }
+
+#[test]
+fn a_second_signal_exits_at_once_and_the_checkpoints_stay_valid() {
+    let (_ref_dir, reference) = reference();
+    let dir = TempDir::new().unwrap();
+    let out = dir.path().join("run");
+    let child = command(&out, &["--checkpoint-every-steps", "20"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let t0 = Instant::now();
+    while checkpoints(&out).len() < 2 && t0.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let pid = child.id().to_string();
+    // Two signals 1 ms apart (closer ones merge into one pending signal): the
+    // second usually lands before the graceful
+    // stop finishes (exit 130), sometimes after it (exit 3); either way every
+    // checkpoint left behind must be complete.
+    let status = std::process::Command::new("sh").args(["-c", &format!("kill -TERM {pid}; sleep 0.001; kill -TERM {pid}")]).status().unwrap();
+    assert!(status.success());
+    let o = child.wait_with_output().unwrap();
+    assert!(matches!(o.status.code(), Some(130) | Some(3)), "exit {:?}", o.status.code());
+    for c in checkpoints(&out) {
+        mpsdf::checkpoint::read(&c).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let o = run_to_end(&out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_results(&reference, &out.join("results.h5"));
+}
