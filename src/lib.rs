@@ -13,6 +13,7 @@ pub mod cli;
 pub mod engine;
 pub mod output;
 pub mod queue;
+pub mod reference;
 pub mod scene;
 pub mod sim;
 pub mod validate;

@@ -9,6 +9,7 @@ mod bench_cmd;
 mod plot;
 mod progress;
 mod queue_cmd;
+mod reference_cmd;
 mod run_cmd;
 mod schema_cmd;
 mod signals;
@@ -59,6 +60,8 @@ enum Command {
     Validate(validate_cmd::ValidateArgs),
     /// Plot series of a results file in the terminal (or list them).
     Plot(plot::PlotArgs),
+    /// Reference solutions: uniform debris flow on a slope (rigid-bed closed form, erodible-bed ODE profile).
+    Reference(reference_cmd::ReferenceArgs),
     /// Print the JSON Schema of campaign manifests or scene files (generated from the types).
     Schema(schema_cmd::SchemaArgs),
 }
@@ -187,6 +190,7 @@ pub fn main() -> ExitCode {
         Command::Validate(a) => validate_cmd::run(a),
         Command::Plot(a) => plot::run(a),
         Command::Schema(a) => schema_cmd::run(a),
+        Command::Reference(a) => reference_cmd::run(a),
     };
     match result {
         Ok(code) => ExitCode::from(code),

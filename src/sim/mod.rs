@@ -8,6 +8,7 @@
 //! or when neighbour lists were last rebuilt.
 
 pub mod diagnostics;
+pub mod egashira;
 pub mod geometry;
 pub mod kernel;
 pub mod neighbors;

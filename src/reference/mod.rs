@@ -1,0 +1,1 @@
+//! Reference solutions (being built).

@@ -1,0 +1,1 @@
+//! Egashira constitutive functions (being built).
