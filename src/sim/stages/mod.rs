@@ -4,6 +4,7 @@
 //! depend on the thread count.
 
 pub mod collision;
+pub mod column;
 pub mod density;
 pub mod gradient;
 pub mod integrate;

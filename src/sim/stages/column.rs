@@ -1,0 +1,266 @@
+//! Column analysis (MODEL.md §4.5): for every fluid particle, the free
+//! surface above it, the grain overburden P_e and the driving shear stress
+//! τ_drive of the column of particles above it.
+//!
+//! Strips of width b = l0 along the strip axis (x in a vertical frame, the
+//! slope direction in a slope-aligned frame). In each strip the fluid
+//! particles are sorted by height, and running sums from the top give, at
+//! particle j, `above_j = Σ_{k above j} q_k + ½ q_j` for q = c (overburden)
+//! and q = ρ_m (weight). Each particle stands for a thickness l0²/b.
+//!
+//! Smoothing (MODEL.md §4.5, revised): a particle's sums are the average of
+//! its own strip's value and the values of the strips within ±2 b at its
+//! height, weighted 1/3, 2/3, 1, 2/3, 1/3; a strip's profile between its
+//! particles is linear in height, so a linearly varying layer is reproduced
+//! exactly. Cost O(N log N) (one sort per strip); the result depends only on
+//! positions and values, not on the particle order (ties sort by index).
+
+use rayon::prelude::*;
+
+/// Inputs of the column analysis for one step.
+#[derive(Clone, Copy, Debug)]
+pub struct ColumnInput<'a> {
+    /// Coordinate along the strip axis (m): x, or the along-slope coordinate.
+    pub along: &'a [f64],
+    /// Height across the strips (m): z, or the bed-normal coordinate.
+    pub height: &'a [f64],
+    /// Particles that take part (fluid: mobile and static).
+    pub member: &'a [bool],
+    /// Concentration of each particle.
+    pub c: &'a [f64],
+    /// Mixture density of each particle (kg/m³).
+    pub rho_m: &'a [f64],
+    /// Particle spacing l0 (m); the strip width is l0.
+    pub l0: f64,
+    /// Half-width of the smoothing, in strips (0: none; MODEL.md: 2).
+    pub smoothing: usize,
+}
+
+/// Per-particle results, indexed like the input (non-members get zeros).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Columns {
+    /// Σ_{above} c + ½ c_i, smoothed (dimensionless count of particle volumes).
+    pub c_above: Vec<f64>,
+    /// Σ_{above} ρ_m + ½ ρ_m,i, smoothed (kg/m³ × particles).
+    pub rho_above: Vec<f64>,
+    /// Free-surface height above the particle's strip: top particle + l0/2 (m), smoothed.
+    pub surface: Vec<f64>,
+}
+
+impl Columns {
+    /// Grain overburden P_e (Pa) = (σ − ρ) k_n (l0²/b) c_above, with
+    /// k_n = g cos²θ (vertical strips) or g cosθ (slope-aligned strips).
+    pub fn overburden(&self, i: usize, sigma_minus_rho: f64, k_n: f64, l0: f64) -> f64 {
+        sigma_minus_rho * k_n * l0 * self.c_above[i]
+    }
+
+    /// Driving shear τ_drive (Pa) = k_t (l0²/b) ρ_above, with k_t = g sinθ cosθ
+    /// (vertical strips) or g sinθ (slope-aligned strips).
+    pub fn driving_stress(&self, i: usize, k_t: f64, l0: f64) -> f64 {
+        k_t * l0 * self.rho_above[i]
+    }
+}
+
+/// A node of a strip profile: a particle's height, its running sums and its own values.
+#[derive(Clone, Copy)]
+struct Node {
+    z: f64,
+    c_above: f64,
+    rho_above: f64,
+    c: f64,
+    rho_m: f64,
+    index: usize,
+}
+
+/// One strip's profile, ascending height.
+struct Strip {
+    key: i64,
+    nodes: Vec<Node>,
+    top: f64,
+}
+
+impl Strip {
+    /// Running sums at height `z`: linear between nodes, zero at the surface
+    /// (top + l0/2) and above it, and growing below the lowest node at the
+    /// lowest particle's rate (one particle per l0 of height).
+    fn at(&self, z: f64, l0: f64) -> (f64, f64) {
+        let n = &self.nodes;
+        let surface = self.top + 0.5 * l0;
+        if z >= surface {
+            return (0.0, 0.0);
+        }
+        let last = n[n.len() - 1];
+        if z >= last.z {
+            let s = (surface - z) / (surface - last.z);
+            return (last.c_above * s, last.rho_above * s);
+        }
+        let first = n[0];
+        if z <= first.z {
+            let extra = (first.z - z) / l0;
+            return (first.c_above + extra * first.c, first.rho_above + extra * first.rho_m);
+        }
+        let k = n.partition_point(|p| p.z <= z);
+        let (lo, hi) = (n[k - 1], n[k]);
+        let s = (z - lo.z) / (hi.z - lo.z);
+        (lo.c_above + s * (hi.c_above - lo.c_above), lo.rho_above + s * (hi.rho_above - lo.rho_above))
+    }
+}
+
+/// Runs the column analysis.
+pub fn columns(input: &ColumnInput) -> Columns {
+    let n = input.along.len();
+    let l0 = input.l0;
+    // Group members by strip, sorted by (strip, height, index).
+    let mut order: Vec<(i64, f64, usize)> =
+        (0..n).filter(|&i| input.member[i]).map(|i| ((input.along[i] / l0).floor() as i64, input.height[i], i)).collect();
+    order.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+    let mut strips: Vec<Strip> = Vec::new();
+    let mut start = 0;
+    while start < order.len() {
+        let key = order[start].0;
+        let end = start + order[start..].partition_point(|e| e.0 == key);
+        let members = &order[start..end];
+        let mut nodes = Vec::with_capacity(members.len());
+        let (mut sum_c, mut sum_r) = (0.0, 0.0);
+        // Running sums from the top, in a fixed (height) order.
+        for &(_, z, i) in members.iter().rev() {
+            let (c, rho_m) = (input.c[i], input.rho_m[i]);
+            nodes.push(Node { z, c_above: sum_c + 0.5 * c, rho_above: sum_r + 0.5 * rho_m, c, rho_m, index: i });
+            sum_c += c;
+            sum_r += rho_m;
+        }
+        nodes.reverse();
+        strips.push(Strip { key, top: members[members.len() - 1].1, nodes });
+        start = end;
+    }
+
+    let mut out = Columns { c_above: vec![0.0; n], rho_above: vec![0.0; n], surface: vec![0.0; n] };
+    let weight = |d: usize| 1.0 - d as f64 / (input.smoothing as f64 + 1.0);
+    // Gather per strip: each particle reads the strips around its own.
+    let results: Vec<Vec<(usize, f64, f64, f64)>> = (0..strips.len())
+        .into_par_iter()
+        .map(|s| {
+            let strip = &strips[s];
+            let near: Vec<(&Strip, f64)> = (s.saturating_sub(input.smoothing)..(s + input.smoothing + 1).min(strips.len()))
+                .filter_map(|t| {
+                    let d = strips[t].key.abs_diff(strip.key) as usize;
+                    (d <= input.smoothing && t != s).then(|| (&strips[t], weight(d)))
+                })
+                .collect();
+            strip
+                .nodes
+                .iter()
+                .map(|node| {
+                    let (mut wc, mut wr, mut ws, mut wsum) = (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
+                    for (other, w) in &near {
+                        let (c, r) = other.at(node.z, l0);
+                        wc += w * c;
+                        wr += w * r;
+                        ws += w * (other.top + 0.5 * l0);
+                        wsum += w;
+                    }
+                    (node.index, wc / wsum, wr / wsum, ws / wsum)
+                })
+                .collect()
+        })
+        .collect();
+    for strip in results {
+        for (i, c, r, s) in strip {
+            out.c_above[i] = c;
+            out.rho_above[i] = r;
+            out.surface[i] = s;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A lattice layer: columns × rows, bottom row at y = l0/2, surface
+    /// heights given per column.
+    fn layer(l0: f64, rows_per_column: &[usize], c: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let (mut x, mut y, mut cs) = (Vec::new(), Vec::new(), Vec::new());
+        for (col, &rows) in rows_per_column.iter().enumerate() {
+            for r in (0..rows).rev() {
+                x.push((col as f64 + 0.5) * l0);
+                y.push((r as f64 + 0.5) * l0);
+                cs.push(c);
+            }
+        }
+        (x, y, cs)
+    }
+
+    fn run(x: &[f64], y: &[f64], c: &[f64], l0: f64, smoothing: usize) -> Columns {
+        let member = vec![true; x.len()];
+        let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
+        columns(&ColumnInput { along: x, height: y, member: &member, c, rho_m: &rho_m, l0, smoothing })
+    }
+
+    #[test]
+    fn uniform_layer_gives_the_hydrostatic_overburden_exactly() {
+        let l0 = 0.0025;
+        let (x, y, c) = layer(l0, &[8; 12], 0.4);
+        for smoothing in [0, 2] {
+            let col = run(&x, &y, &c, l0, smoothing);
+            for i in 0..x.len() {
+                let depth_rows = (8.0 * l0 - y[i]) / l0; // rows above the centre, + ½ for itself
+                let expect = 0.4 * depth_rows;
+                assert!((col.c_above[i] - expect).abs() < 1e-12, "particle {i}: {} vs {expect}", col.c_above[i]);
+                assert!((col.rho_above[i] - (1000.0 + 1650.0 * 0.4) * depth_rows).abs() < 1e-9);
+                assert!((col.surface[i] - 8.0 * l0).abs() < 1e-15);
+                // P_e = (σ−ρ) g cos²θ ∫ c dz over the depth above the particle centre.
+                let theta = 18f64.to_radians();
+                let k_n = 9.81 * theta.cos().powi(2);
+                let pe = col.overburden(i, 1650.0, k_n, l0);
+                assert!((pe - 1650.0 * k_n * 0.4 * (8.0 * l0 - y[i])).abs() < 1e-9 * pe.max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn smoothing_reproduces_a_linear_surface_and_damps_a_single_notch() {
+        let l0 = 0.01;
+        // Depth grows by one row per strip: linear surface.
+        let rows: Vec<usize> = (4..14).collect();
+        let (x, y, c) = layer(l0, &rows, 0.3);
+        let raw = run(&x, &y, &c, l0, 0);
+        let smooth = run(&x, &y, &c, l0, 2);
+        for i in 0..x.len() {
+            let strip = (x[i] / l0).floor() as usize;
+            if (2..rows.len() - 2).contains(&strip) && y[i] < 3.0 * l0 {
+                assert!((smooth.c_above[i] - raw.c_above[i]).abs() < 1e-12, "interior of a linear layer is unchanged");
+                assert!((smooth.surface[i] - raw.surface[i]).abs() < 1e-12);
+            }
+        }
+        // One strip a row deeper than its neighbours: smoothing spreads the notch.
+        let mut rows = vec![6; 9];
+        rows[4] = 7;
+        let (x, y, c) = layer(l0, &rows, 0.3);
+        let raw = run(&x, &y, &c, l0, 0);
+        let smooth = run(&x, &y, &c, l0, 2);
+        let bottom = |col: &Columns, strip: usize| {
+            let i = (0..x.len()).find(|&i| (x[i] / l0).floor() as usize == strip && y[i] < l0).unwrap();
+            col.c_above[i]
+        };
+        assert!((bottom(&raw, 4) - bottom(&raw, 3) - 0.3).abs() < 1e-12);
+        let jump = bottom(&smooth, 4) - bottom(&smooth, 3);
+        assert!(jump > 0.0 && jump < 0.3 / 2.0, "smoothed jump {jump}");
+    }
+
+    #[test]
+    fn result_does_not_depend_on_particle_order() {
+        let l0 = 0.01;
+        let (x, y, c) = layer(l0, &[5, 6, 7, 6, 5], 0.2);
+        let a = run(&x, &y, &c, l0, 2);
+        let mut idx: Vec<usize> = (0..x.len()).collect();
+        idx.reverse();
+        let (xr, yr, cr): (Vec<f64>, Vec<f64>, Vec<f64>) = (idx.iter().map(|&i| x[i]).collect(), idx.iter().map(|&i| y[i]).collect(), idx.iter().map(|&i| c[i]).collect());
+        let b = run(&xr, &yr, &cr, l0, 2);
+        for (k, &i) in idx.iter().enumerate() {
+            assert_eq!(a.c_above[i].to_bits(), b.c_above[k].to_bits());
+            assert_eq!(a.rho_above[i].to_bits(), b.rho_above[k].to_bits());
+        }
+    }
+}
