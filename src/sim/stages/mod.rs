@@ -9,6 +9,7 @@ pub mod density;
 pub mod gradient;
 pub mod integrate;
 pub mod pressure;
+pub mod rheology;
 pub mod timestep;
 pub mod viscosity;
 
