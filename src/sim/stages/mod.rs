@@ -11,6 +11,7 @@ pub mod integrate;
 pub mod pressure;
 pub mod rheology;
 pub mod timestep;
+pub mod transfer;
 pub mod viscosity;
 
 /// Minimum number of particles per rayon task: large enough that scheduling

@@ -1,0 +1,222 @@
+//! Concentration transfer (MODEL.md §6.2–6.3, seed Fig. 1 and eq. S6): each
+//! pair of participating particles within r_e^n exchanges sediment so that
+//! the bed-normal gradient relaxes toward the local equilibrium gradient
+//! gc_e over the relaxation time T = K Δt.
+//!
+//! For a pair (i, j): Δn = r_ij · n̂ (n̂ the bed normal of ½(θ_i + θ_j)),
+//! D_ij = (c_j − c_i) − ½(gc_e,i + gc_e,j) Δn, W_ij = w (Δn/r)², and the
+//! concentration i gains from j is F_ij = W_ij D_ij / (K n0_z). Every term is
+//! evaluated so that F_ji = −F_ij bit for bit; the FCT-type limiter scales a
+//! pair by a factor both ends agree on, so antisymmetry (and conservation of
+//! sediment volume to round-off) survives, and 0 ≤ c ≤ c* after the update.
+
+use rayon::prelude::*;
+
+use super::viscosity::Cloud;
+use super::MIN_LEN;
+use crate::sim::kernel::weight;
+
+/// Per-step inputs besides the geometry.
+#[derive(Clone, Copy, Debug)]
+pub struct TransferInput<'a> {
+    /// Particles that exchange sediment (mobile and static fluid particles).
+    pub member: &'a [bool],
+    /// Static particles: static–static pairs do not exchange (a packed bed
+    /// has no flowing layer's gradient).
+    pub fixed: &'a [bool],
+    pub c: &'a [f64],
+    /// Local equilibrium gradient gc_e (1/m) per particle.
+    pub gce: &'a [f64],
+    /// Local bed angle θ (rad) per particle; the bed normal is (sin θ, cos θ).
+    pub theta: &'a [f64],
+    /// Relaxation factor K = T/Δt (≥ 2).
+    pub k: f64,
+    /// Σ w (Δn/r)² of the lattice with r_e^n (MODEL.md §1.2).
+    pub n0_z: f64,
+    /// Packed-bed concentration c*.
+    pub c_star: f64,
+    /// Influence radius r_e^n (m).
+    pub re: f64,
+}
+
+fn raw_flux(cloud: &Cloud, t: &TransferInput, i: usize, j: usize) -> f64 {
+    let (dx, dy) = (cloud.x[j] - cloud.x[i], cloud.y[j] - cloud.y[i]);
+    let r = (dx * dx + dy * dy).sqrt();
+    let w = weight(r, t.re);
+    if w == 0.0 {
+        return 0.0;
+    }
+    // Symmetric in (i, j): the sum and the half-angle commute exactly, and
+    // negating (dx, dy) negates Δn exactly.
+    let half = 0.5 * (t.theta[i] + t.theta[j]);
+    let dn = dx * half.sin() + dy * half.cos();
+    let g = 0.5 * (t.gce[i] + t.gce[j]);
+    let d = (t.c[j] - t.c[i]) - g * dn;
+    let cos2 = (dn / r) * (dn / r);
+    w * cos2 * d / (t.k * t.n0_z)
+}
+
+fn pair_active(t: &TransferInput, i: usize, j: usize) -> bool {
+    t.member[j] && !(t.fixed[i] && t.fixed[j])
+}
+
+/// Writes the updated concentrations into `out` (non-members keep theirs).
+pub fn transfer(cloud: Cloud, t: &TransferInput, out: &mut [f64]) {
+    let n = t.c.len();
+    // Pass 1: gains and losses → limiter factors R⁺ (room to c*) and R⁻ (what is there to give).
+    let factors: Vec<(f64, f64)> = (0..n)
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .map(|i| {
+            if !t.member[i] {
+                return (1.0, 1.0);
+            }
+            let (mut gain, mut loss) = (0.0, 0.0);
+            for &j in cloud.lists.short(i) {
+                let j = j as usize;
+                if pair_active(t, i, j) {
+                    let f = raw_flux(&cloud, t, i, j);
+                    if f > 0.0 {
+                        gain += f;
+                    } else {
+                        loss -= f;
+                    }
+                }
+            }
+            let up = if gain > 0.0 { ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
+            let down = if loss > 0.0 { (t.c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
+            (up, down)
+        })
+        .collect();
+    // Pass 2: limited fluxes, each pair scaled by the factor both ends agree on.
+    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
+        *o = t.c[i];
+        if !t.member[i] {
+            return;
+        }
+        let mut sum = 0.0;
+        for &j in cloud.lists.short(i) {
+            let j = j as usize;
+            if pair_active(t, i, j) {
+                let f = raw_flux(&cloud, t, i, j);
+                let limit = if f > 0.0 { factors[i].0.min(factors[j].1) } else { factors[i].1.min(factors[j].0) };
+                sum += f * limit;
+            }
+        }
+        *o = t.c[i] + sum;
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::kernel::lattice_constants;
+    use crate::sim::neighbors::{NeighborLists, SearchMethod};
+    use crate::sim::particles::Kind;
+
+    const L0: f64 = 0.01;
+
+    struct Column {
+        kind: Vec<Kind>,
+        x: Vec<f64>,
+        y: Vec<f64>,
+        lists: NeighborLists,
+    }
+
+    /// A block `cols` wide and `rows` high of fluid particles, periodic in
+    /// nothing (edges are free).
+    fn block(cols: usize, rows: usize, jitter: f64) -> Column {
+        let mut s = 3u64;
+        let mut rnd = move || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (mut kind, mut x, mut y) = (vec![], vec![], vec![]);
+        for r in 0..rows {
+            for c in 0..cols {
+                kind.push(Kind::Fluid);
+                x.push((c as f64 + 0.5) * L0 + jitter * L0 * rnd());
+                y.push((r as f64 + 0.5) * L0 + jitter * L0 * rnd());
+            }
+        }
+        let mut lists = NeighborLists::new(4.0 * L0, 2.1 * L0, 0.4 * L0);
+        lists.build(SearchMethod::Cells, &kind, &x, &y);
+        Column { kind, x, y, lists }
+    }
+
+    fn input<'a>(member: &'a [bool], fixed: &'a [bool], c: &'a [f64], gce: &'a [f64], theta: &'a [f64], k: f64) -> TransferInput<'a> {
+        TransferInput { member, fixed, c, gce, theta, k, n0_z: lattice_constants(2.1 * L0, L0).n0_z, c_star: 0.6, re: 2.1 * L0 }
+    }
+
+    #[test]
+    fn sediment_is_conserved_and_bounded_over_ten_thousand_steps() {
+        let col = block(12, 10, 0.3);
+        let n = col.x.len();
+        let mut s = 17u64;
+        let mut c: Vec<f64> = (0..n)
+            .map(|_| {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                0.6 * ((s >> 11) as f64 / (1u64 << 53) as f64)
+            })
+            .collect();
+        let member = vec![true; n];
+        let fixed: Vec<bool> = (0..n).map(|i| col.y[i] < 1.2 * L0).collect(); // bottom row static
+        let theta = vec![15f64.to_radians(); n];
+        let gce = vec![-20.0; n]; // 1/m: steep, so the limiter works hard
+        let total0: f64 = c.iter().sum();
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists };
+        let mut next = vec![0.0; n];
+        for _ in 0..10_000 {
+            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 2.0), &mut next);
+            std::mem::swap(&mut c, &mut next);
+            assert!(c.iter().all(|&v| (-1e-15..=0.6 + 1e-15).contains(&v)), "bounds");
+        }
+        let total: f64 = c.iter().sum();
+        assert!((total - total0).abs() <= 1e-12 * total0, "{total} vs {total0}");
+    }
+
+    #[test]
+    fn a_column_relaxes_to_the_equilibrium_gradient() {
+        // Tall narrow block, flat bed: the interior gradient dc/dz tends to gc_e.
+        let col = block(8, 16, 0.0);
+        let n = col.x.len();
+        let mut c = vec![0.3; n];
+        let member = vec![true; n];
+        let fixed = vec![false; n];
+        let theta = vec![0.0; n];
+        let gce = vec![-1.0; n]; // 1/m: c drops 0.01 per row of 1 cm
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists };
+        let mut next = vec![0.0; n];
+        for _ in 0..20_000 {
+            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 5.0), &mut next);
+            std::mem::swap(&mut c, &mut next);
+        }
+        // Central column, rows away from the top and bottom (kernel truncation there).
+        let at = |row: usize| c[row * 8 + 4];
+        for row in 3..12 {
+            let grad = (at(row + 1) - at(row)) / L0;
+            assert!((grad - (-1.0)).abs() < 0.02, "row {row}: gradient {grad} 1/m");
+        }
+    }
+
+    #[test]
+    fn the_pair_flux_is_exactly_antisymmetric() {
+        let col = block(6, 6, 0.4);
+        let n = col.x.len();
+        let c: Vec<f64> = (0..n).map(|i| 0.1 + 0.4 * ((i * 7919) % 13) as f64 / 13.0).collect();
+        let gce: Vec<f64> = (0..n).map(|i| -3.0 - (i % 5) as f64).collect();
+        let theta: Vec<f64> = (0..n).map(|i| (4.0 + (i % 3) as f64 * 7.0f64).to_radians()).collect();
+        let member = vec![true; n];
+        let fixed = vec![false; n];
+        let t = input(&member, &fixed, &c, &gce, &theta, 3.0);
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists };
+        for i in 0..n {
+            for &j in col.lists.short(i) {
+                let j = j as usize;
+                // Equal as numbers (a zero flux may come out as −0 one way).
+                let (a, b) = (raw_flux(&cloud, &t, i, j), -raw_flux(&cloud, &t, j, i));
+                assert!(a == b, "{i} {j}: {a:e} vs {b:e}");
+            }
+        }
+    }
+}
