@@ -45,7 +45,7 @@ fn main() {
     let entries = lists.total_entries() as f64;
     let short: usize = (0..n).map(|i| lists.short(i).len()).sum();
     println!("{:.1} entries per particle in the full lists, {:.1} in the short", entries / n as f64, short as f64 / n as f64);
-    let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &lists };
+    let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &lists, period: 0.0 };
     let (mut ax, mut ay, mut nd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let rho = vec![1000.0; n];
     let pr: Vec<f64> = p.y.iter().map(|y| 1000.0 * 9.81 * (0.3 - y)).collect();

@@ -114,7 +114,18 @@ pub struct PairBlock {
 /// Fills a [`PairBlock`] for particle at (xi, yi) and neighbours `js`
 /// (at most [`LANES`]); positions in m, `re` in m.
 #[inline(always)]
-pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64) -> PairBlock {
+/// The x offset of the nearest periodic image (`period` > 0, m), or `dx`
+/// itself in a non-periodic domain (`period` = 0).
+#[inline(always)]
+pub fn min_image(dx: f64, period: f64) -> f64 {
+    if period > 0.0 {
+        dx - period * (dx / period).round()
+    } else {
+        dx
+    }
+}
+
+pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, period: f64) -> PairBlock {
     let re2 = re * re;
     let mut b = PairBlock {
         len: js.len(),
@@ -125,7 +136,7 @@ pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64) -
         w: [0.0; LANES],
     };
     for (k, &j) in js.iter().enumerate() {
-        let dx = x[j as usize] - xi;
+        let dx = min_image(x[j as usize] - xi, period);
         let dy = y[j as usize] - yi;
         b.dx[k] = dx;
         b.dy[k] = dy;

@@ -122,10 +122,11 @@ impl Simulation {
     pub fn new(params: SolverParams, walls: Vec<Polyline>, particles: Particles) -> Self {
         assert!(particles.is_consistent(), "particle fields differ in length");
         let g = params.gravity[0].hypot(params.gravity[1]);
-        let work = Workspace {
-            lists: NeighborLists::new(params.re_lap, params.re_n.max(params.collision_distance), params.skin),
-            ..Default::default()
-        };
+        let mut lists = NeighborLists::new(params.re_lap, params.re_n.max(params.collision_distance), params.skin);
+        if params.period > 0.0 {
+            lists.set_period(params.domain_min[0], params.period);
+        }
+        let work = Workspace { lists, ..Default::default() };
         Simulation { params, walls, state: State { particles, time: 0.0, step: 0, accel_max: g }, work }
     }
 
@@ -189,7 +190,7 @@ impl Simulation {
 
         // 3. Viscous acceleration at r^n.
         timed(&mut times.forces, || {
-            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             stages::viscosity::viscous_acceleration(params, size.viscosity, cloud, &p.vx, &p.vy, &mut work.visc_x, &mut work.visc_y);
         });
 
@@ -203,7 +204,7 @@ impl Simulation {
         // 5. Collisions on u*.
         if params.collision {
             timed(&mut times.forces, || {
-                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
                 stages::collision::collision_impulses(params, cloud, &p.vx, &p.vy, &work.rho, &mut work.dvx, &mut work.dvy);
                 stages::integrate::add_velocity(&p.kind, &mut p.vx, &mut p.vy, &work.dvx, &work.dvy);
             });
@@ -211,11 +212,11 @@ impl Simulation {
 
         // 6. Number density and pressure at r*.
         timed(&mut times.density, || {
-            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             stages::density::number_density(params.re_n, cloud, &mut p.n);
         });
         timed(&mut times.pressure, || {
-            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             stages::pressure::pressure(params, size.sound_speed, cloud, &p.n, &work.rho, &mut p.p);
             stages::gradient::pressure_acceleration(params, GradientForm::Cmps, cloud, &p.p, &work.rho, &mut work.press_x, &mut work.press_y);
         });
@@ -225,6 +226,9 @@ impl Simulation {
         timed(&mut times.integrate, || {
             let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
             stages::integrate::correct(m, dt, &work.press_x, &work.press_y, damping);
+            if params.period > 0.0 {
+                stages::integrate::wrap_periodic(&p.kind, &mut p.x, params.domain_min[0], params.period);
+            }
             let g = params.gravity;
             let (vx, vy, px, py) = (&work.visc_x, &work.visc_y, &work.press_x, &work.press_y);
             state.accel_max = (0..p.len())
@@ -282,7 +286,7 @@ impl Simulation {
         let rho_sed = params.rho_sediment;
         p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
         work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
-        let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists };
+        let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
         stages::density::number_density(params.re_n, cloud, &mut p.n);
         stages::pressure::pressure(params, size.sound_speed, cloud, &p.n, &work.rho, &mut p.p);
     }
@@ -295,7 +299,7 @@ impl Simulation {
         (0..p.len())
             .filter(|&j| j != i && p.kind[j] == Kind::Fluid)
             .filter(|&j| {
-                let dx = p.x[j] - p.x[i];
+                let dx = kernel::min_image(p.x[j] - p.x[i], self.params.period);
                 let dy = p.y[j] - p.y[i];
                 dx * dx + dy * dy < r2
             })
@@ -313,7 +317,7 @@ impl Simulation {
             count += 1;
             pairs += self.work.lists.all(i).iter().filter(|&&j| {
                 let j = j as usize;
-                let dx = p.x[j] - p.x[i];
+                let dx = kernel::min_image(p.x[j] - p.x[i], self.params.period);
                 let dy = p.y[j] - p.y[i];
                 dx * dx + dy * dy < r2
             }).count();

@@ -55,6 +55,9 @@ pub struct NeighborLists {
     radius: f64,
     short_radius: f64,
     skin: f64,
+    /// Periodic x: origin (m) and period (m); period 0 means not periodic.
+    period_origin: f64,
+    period: f64,
     valid: bool,
     /// Number of builds so far (diagnostics only).
     pub builds: u64,
@@ -69,6 +72,16 @@ impl NeighborLists {
     pub fn new(radius: f64, short_radius: f64, skin: f64) -> Self {
         assert!(short_radius <= radius && skin >= 0.0);
         NeighborLists { radius, short_radius, skin, ..Default::default() }
+    }
+
+    /// Makes x periodic with `period` (m) from `origin` (m): distances take
+    /// the nearest image. The period must exceed twice `radius + skin`, so
+    /// that image is unique.
+    pub fn set_period(&mut self, origin: f64, period: f64) {
+        assert!(period == 0.0 || period > 2.0 * (self.radius + self.skin), "period {period} m too short for the search radius");
+        self.period_origin = origin;
+        self.period = period;
+        self.valid = false;
     }
 
     /// Neighbours within `short_radius + skin` at the last build.
@@ -107,7 +120,8 @@ impl NeighborLists {
     fn moved_too_far(&self, x: &[f64], y: &[f64]) -> bool {
         let limit = 0.25 * self.skin * self.skin;
         (0..x.len()).into_par_iter().with_min_len(4096).any(|i| {
-            let dx = x[i] - self.built_x[i];
+            // Wrapping across a periodic end is no displacement.
+            let dx = super::kernel::min_image(x[i] - self.built_x[i], self.period);
             let dy = y[i] - self.built_y[i];
             // A NaN displacement also forces a rebuild (the checks then stop the run).
             !(dx * dx + dy * dy <= limit)
@@ -124,6 +138,7 @@ impl NeighborLists {
             SearchMethod::Brute => None,
         };
         let (r2_all, r2_short) = (r_all * r_all, r_short * r_short);
+        let (period, x_lo) = (self.period, self.period_origin);
         let chunks: Vec<Chunk> = (0..n)
             .into_par_iter()
             .step_by(CHUNK)
@@ -139,7 +154,7 @@ impl NeighborLists {
                             if j == i {
                                 return;
                             }
-                            let dx = x[j] - x[i];
+                            let dx = super::kernel::min_image(x[j] - x[i], period);
                             let dy = y[j] - y[i];
                             let r2 = dx * dx + dy * dy;
                             if r2 < r2_all {
@@ -149,9 +164,22 @@ impl NeighborLists {
                         match &grid {
                             Some(g) => {
                                 g.for_each_candidate(x[i], y[i], &mut visit);
+                                if period > 0.0 {
+                                    // Images across the periodic ends.
+                                    if x[i] - x_lo < r_all {
+                                        g.for_each_candidate(x[i] + period, y[i], &mut visit);
+                                    }
+                                    if x_lo + period - x[i] < r_all {
+                                        g.for_each_candidate(x[i] - period, y[i], &mut visit);
+                                    }
+                                }
                                 // Particles are kept in spatial order, so the
                                 // candidates arrive nearly sorted: insertion sort is linear then.
                                 insertion_sort(&mut near);
+                                if period > 0.0 {
+                                    // A short period can reach a cell both directly and as an image.
+                                    near.dedup_by_key(|e| e.0);
+                                }
                             }
                             None => (0..n).for_each(visit),
                         }
@@ -379,6 +407,39 @@ mod tests {
         b.build(SearchMethod::Brute, &kind, &x, &y);
         for i in 0..400 {
             assert_eq!(a.all(i), b.all(i));
+        }
+    }
+
+    #[test]
+    fn periodic_lists_find_neighbours_across_the_ends_and_match_brute_force() {
+        // x in [-0.1, 0.2): period 0.3 m.
+        for (n, seed, period) in [(700, 5, 0.3), (2500, 6, 0.3)] {
+            let (kind, x, y) = cloud(n, seed);
+            let mut a = NeighborLists::new(0.02, 0.0105, 0.002);
+            a.set_period(-0.1, period);
+            let mut b = a.clone();
+            a.build(SearchMethod::Cells, &kind, &x, &y);
+            b.build(SearchMethod::Brute, &kind, &x, &y);
+            let mut across = 0;
+            for i in 0..n {
+                assert_eq!(a.all(i), b.all(i), "particle {i}");
+                assert_eq!(a.short(i), b.short(i), "particle {i}");
+                if !gathers(kind[i]) {
+                    continue;
+                }
+                // Oracle by explicit images x ± period.
+                let expect: Vec<u32> = (0..n)
+                    .filter(|&j| {
+                        j != i && [-period, 0.0, period].iter().any(|s| (x[j] + s - x[i]).hypot(y[j] - y[i]) < 0.022 * (1.0 - 1e-12))
+                    })
+                    .map(|j| j as u32)
+                    .collect();
+                for j in &expect {
+                    assert!(a.all(i).contains(j), "{i} misses {j}");
+                }
+                across += a.all(i).iter().filter(|&&j| (x[j as usize] - x[i]).abs() > 0.15).count();
+            }
+            assert!(across > 0, "some pairs are neighbours only across the periodic ends");
         }
     }
 }

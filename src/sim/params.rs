@@ -59,6 +59,9 @@ pub struct SolverParams {
     /// Domain box (m): a fluid particle outside it stops the run.
     pub domain_min: [f64; 2],
     pub domain_max: [f64; 2],
+    /// Period of x (m): the domain wraps from domain_max[0] to domain_min[0]
+    /// (0: not periodic).
+    pub period: f64,
 }
 
 impl SolverParams {
@@ -114,6 +117,7 @@ impl SolverParams {
             max_speed: 10.0 * u_floor,
             domain_min: [-1.0e3, -1.0e3],
             domain_max: [f64::MAX, f64::MAX],
+            period: 0.0,
         }
     }
 }

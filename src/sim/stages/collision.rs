@@ -40,7 +40,7 @@ pub fn collision_impulses(
             if cloud.kind[j] != Kind::Fluid {
                 continue;
             }
-            let dx = cloud.x[j] - cloud.x[i];
+            let dx = crate::sim::kernel::min_image(cloud.x[j] - cloud.x[i], cloud.period);
             let dy = cloud.y[j] - cloud.y[i];
             let r2 = dx * dx + dy * dy;
             if r2 >= d2 || r2 == 0.0 {

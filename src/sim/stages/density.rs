@@ -18,7 +18,7 @@ pub fn number_density(re: f64, cloud: Cloud, n: &mut [f64]) {
         let (xi, yi) = (cloud.x[i], cloud.y[i]);
         let mut sum = 0.0;
         for js in cloud.lists.short(i).chunks(LANES) {
-            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re);
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             for w in &b.w[..b.len] {
                 sum += w;
             }

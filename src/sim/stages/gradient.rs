@@ -46,7 +46,7 @@ pub fn pressure_acceleration(
         let (xi, yi, pi) = (cloud.x[i], cloud.y[i], p[i]);
         let (mut gx, mut gy) = (0.0, 0.0);
         for js in cloud.lists.short(i).chunks(LANES) {
-            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re);
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             for (k, &j) in js.iter().enumerate() {
                 let j = j as usize;
                 // Dummies carry no pressure; entries outside r_e have w = 0.
@@ -83,7 +83,7 @@ pub fn scalar_gradient(params: &SolverParams, cloud: Cloud, phi: &[f64], gx: &mu
         let (mut sx, mut sy) = (0.0, 0.0);
         for &j in cloud.lists.short(i) {
             let j = j as usize;
-            let dx = cloud.x[j] - cloud.x[i];
+            let dx = crate::sim::kernel::min_image(cloud.x[j] - cloud.x[i], cloud.period);
             let dy = cloud.y[j] - cloud.y[i];
             let r2 = dx * dx + dy * dy;
             if r2 < re2 {

@@ -56,3 +56,13 @@ pub fn correct(m: Motion, dt: f64, ax: &[f64], ay: &[f64], damping: f64) {
         }
     });
 }
+
+/// Puts fluid particles that left a periodic domain [x0, x0 + period) back
+/// through the other end.
+pub fn wrap_periodic(kind: &[Kind], x: &mut [f64], x0: f64, period: f64) {
+    x.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, x)| {
+        if kind[i] == Kind::Fluid && !(x0..x0 + period).contains(x) && x.is_finite() {
+            *x = x0 + (*x - x0).rem_euclid(period);
+        }
+    });
+}

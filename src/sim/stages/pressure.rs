@@ -27,7 +27,7 @@ pub fn pressure(params: &SolverParams, sound_speed: f64, cloud: Cloud, n: &[f64]
                 for &j in cloud.lists.short(i) {
                     let j = j as usize;
                     if cloud.kind[j] == Kind::Fluid {
-                        let dx = cloud.x[j] - cloud.x[i];
+                        let dx = crate::sim::kernel::min_image(cloud.x[j] - cloud.x[i], cloud.period);
                         let dy = cloud.y[j] - cloud.y[i];
                         if dx * dx + dy * dy < re2 {
                             sum += rho[j];

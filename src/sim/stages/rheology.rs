@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
-use crate::sim::kernel::weight;
+use crate::sim::kernel::{min_image, weight};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -31,7 +31,7 @@ pub fn strain_rate(params: &SolverParams, cloud: Cloud, vx: &[f64], vy: &[f64], 
         let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
         for &j in cloud.lists.short(i) {
             let j = j as usize;
-            let (dx, dy) = (cloud.x[j] - xi, cloud.y[j] - yi);
+            let (dx, dy) = (min_image(cloud.x[j] - xi, cloud.period), cloud.y[j] - yi);
             let r2 = dx * dx + dy * dy;
             let w = weight(r2.sqrt(), re);
             if w == 0.0 {
@@ -75,7 +75,7 @@ pub fn variable_viscous_acceleration(
         let (mut sx, mut sy) = (0.0, 0.0);
         for &j in cloud.lists.all(i) {
             let j = j as usize;
-            let w = weight((cloud.x[j] - xi).hypot(cloud.y[j] - yi), re);
+            let w = weight(min_image(cloud.x[j] - xi, cloud.period).hypot(cloud.y[j] - yi), re);
             if w == 0.0 {
                 continue;
             }
@@ -129,7 +129,7 @@ mod tests {
         let p = SolverParams::water(L0, 0.1);
         let (k, x, y) = lattice(6, 0.0, 1);
         let l = lists(&p, &k, &x, &y);
-        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l };
+        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
         let mut g = vec![0.0; x.len()];
         let interior: Vec<usize> = (0..x.len()).filter(|&i| x[i].abs() < 3.5 * L0 && y[i].abs() < 3.5 * L0).collect();
         // u = (a y, 0): γ̇ = |a|.
@@ -161,7 +161,7 @@ mod tests {
         let p = SolverParams::water(L0, 0.1);
         let (k, x, y) = lattice(5, 0.2, 7);
         let l = lists(&p, &k, &x, &y);
-        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l };
+        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
         let vx: Vec<f64> = x.iter().zip(&y).map(|(x, y)| (30.0 * x).sin() + y * y * 40.0).collect();
         let vy: Vec<f64> = x.iter().map(|x| (20.0 * x).cos()).collect();
         let (eta, rho) = (0.8, 1600.0);
@@ -180,7 +180,7 @@ mod tests {
         let p = SolverParams::water(L0, 0.1);
         let (k, x, y) = lattice(8, 0.3, 11);
         let l = lists(&p, &k, &x, &y);
-        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l };
+        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
         let n = x.len();
         let mut s = 99u64;
         let mut rnd = move || {

@@ -52,7 +52,7 @@ fn number_density_on_a_lattice_is_n0() {
     let (k, x, y) = lattice(6);
     let l = lists(&p, &k, &x, &y);
     let mut n = vec![0.0; x.len()];
-    number_density(p.re_n, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &mut n);
+    number_density(p.re_n, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &mut n);
     for i in interior(&x, &y, 6, p.re_n) {
         assert!((n[i] - p.n0()).abs() < 1e-12 * p.n0());
     }
@@ -65,7 +65,7 @@ fn gradient_of_a_linear_field_is_exact_on_a_lattice() {
     let l = lists(&p, &k, &x, &y);
     let phi: Vec<f64> = (0..x.len()).map(|i| 3.0 * x[i] - 7.5 * y[i] + 2.0).collect();
     let (mut gx, mut gy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    scalar_gradient(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &phi, &mut gx, &mut gy);
+    scalar_gradient(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &phi, &mut gx, &mut gy);
     for i in interior(&x, &y, 6, p.re_n) {
         assert!((gx[i] - 3.0).abs() < 1e-10 && (gy[i] + 7.5).abs() < 1e-10, "({}, {})", gx[i], gy[i]);
     }
@@ -81,7 +81,7 @@ fn cmps_gradient_of_a_hydrostatic_field_is_exact_on_a_lattice() {
     let pr: Vec<f64> = y.iter().map(|y| p.rho * g * (0.2 - y)).collect();
     let rho = vec![p.rho; x.len()];
     let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    pressure_acceleration(&p, GradientForm::Cmps, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &pr, &rho, &mut ax, &mut ay);
+    pressure_acceleration(&p, GradientForm::Cmps, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &pr, &rho, &mut ax, &mut ay);
     for i in interior(&x, &y, 6, p.re_n) {
         assert!(ax[i].abs() < 1e-9 && (ay[i] - g).abs() < 1e-9, "({}, {})", ax[i], ay[i]);
     }
@@ -92,7 +92,7 @@ fn laplacian_of_quadratic_fields_is_exact_on_a_lattice() {
     let p = SolverParams::water(L0, 0.1);
     let (k, x, y) = lattice(8);
     let l = lists(&p, &k, &x, &y);
-    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l };
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let mut out = vec![0.0; x.len()];
     // ∇²(x² + y²) = 4, ∇²(x²) = 2, ∇²(xy) = 0, ∇²(linear) = 0.
     for (f, expect) in [
@@ -141,7 +141,7 @@ fn pressure_force_sums(form: GradientForm, seed: u64) -> (f64, f64, f64, f64) {
     let mut u = uniform(seed + 1);
     let rho: Vec<f64> = (0..x.len()).map(|_| 1000.0 + 1650.0 * 0.6 * u()).collect();
     let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    pressure_acceleration(&p, form, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &pr, &rho, &mut ax, &mut ay);
+    pressure_acceleration(&p, form, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &pr, &rho, &mut ax, &mut ay);
     let v0 = L0 * L0;
     let (cx, cy) = (x.iter().sum::<f64>() / x.len() as f64, y.iter().sum::<f64>() / y.len() as f64);
     let (mut fx, mut fy, mut fabs, mut tq, mut tabs) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -183,7 +183,7 @@ fn collisions_and_viscosity_conserve_momentum() {
     let vx: Vec<f64> = (0..x.len()).map(|_| 0.1 * (2.0 * u() - 1.0)).collect();
     let vy: Vec<f64> = (0..x.len()).map(|_| 0.1 * (2.0 * u() - 1.0)).collect();
     let rho = vec![p.rho; x.len()];
-    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l };
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let (mut dx, mut dy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
     collision_impulses(&p, cloud, &vx, &vy, &rho, &mut dx, &mut dy);
     let hits = dx.iter().filter(|v| **v != 0.0).count();
@@ -204,7 +204,7 @@ fn pressure_follows_the_equation_of_state_with_clamp_and_free_surface() {
     x.iter_mut().for_each(|v| *v *= 0.99);
     y.iter_mut().for_each(|v| *v *= 0.99);
     let l = lists(&p, &k, &x, &y);
-    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l };
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let mut n = vec![0.0; x.len()];
     number_density(p.re_n, cloud, &mut n);
     let rho = vec![p.rho; x.len()];
@@ -232,14 +232,14 @@ fn a_head_on_collision_leaves_the_restitution_fraction_of_the_closing_speed() {
     // Unequal masses: momentum and the restitution law both hold.
     let rho = vec![1000.0, 2000.0];
     let (mut dvx, mut dvy) = (vec![0.0; 2], vec![0.0; 2]);
-    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &vx, &vy, &rho, &mut dvx, &mut dvy);
+    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &vx, &vy, &rho, &mut dvx, &mut dvy);
     let (u0, u1) = (vx[0] + dvx[0], vx[1] + dvx[1]);
     assert!(((u1 - u0) - 0.2 * (vx[0] - vx[1])).abs() < 1e-15, "separation speed {}", u1 - u0);
     assert!((1000.0 * dvx[0] + 2000.0 * dvx[1]).abs() < 1e-12);
     assert_eq!(dvy, vec![0.0, 0.0], "no tangential impulse");
     // Moving apart: no impulse.
     let (vx, mut dvx2) = (vec![-0.3, 0.1], vec![0.0; 2]);
-    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l }, &vx, &vy, &rho, &mut dvx2, &mut dvy);
+    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &vx, &vy, &rho, &mut dvx2, &mut dvy);
     assert_eq!(dvx2, vec![0.0, 0.0]);
 }
 

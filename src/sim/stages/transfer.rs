@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
-use crate::sim::kernel::weight;
+use crate::sim::kernel::{min_image, weight};
 
 /// Per-step inputs besides the geometry.
 #[derive(Clone, Copy, Debug)]
@@ -40,7 +40,7 @@ pub struct TransferInput<'a> {
 }
 
 fn raw_flux(cloud: &Cloud, t: &TransferInput, i: usize, j: usize) -> f64 {
-    let (dx, dy) = (cloud.x[j] - cloud.x[i], cloud.y[j] - cloud.y[i]);
+    let (dx, dy) = (min_image(cloud.x[j] - cloud.x[i], cloud.period), cloud.y[j] - cloud.y[i]);
     let r = (dx * dx + dy * dy).sqrt();
     let w = weight(r, t.re);
     if w == 0.0 {
@@ -164,7 +164,7 @@ mod tests {
         let theta = vec![15f64.to_radians(); n];
         let gce = vec![-20.0; n]; // 1/m: steep, so the limiter works hard
         let total0: f64 = c.iter().sum();
-        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists };
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         let mut next = vec![0.0; n];
         for _ in 0..10_000 {
             transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 2.0), &mut next);
@@ -185,7 +185,7 @@ mod tests {
         let fixed = vec![false; n];
         let theta = vec![0.0; n];
         let gce = vec![-1.0; n]; // 1/m: c drops 0.01 per row of 1 cm
-        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists };
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         let mut next = vec![0.0; n];
         for _ in 0..20_000 {
             transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 5.0), &mut next);
@@ -209,7 +209,7 @@ mod tests {
         let member = vec![true; n];
         let fixed = vec![false; n];
         let t = input(&member, &fixed, &c, &gce, &theta, 3.0);
-        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists };
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         for i in 0..n {
             for &j in col.lists.short(i) {
                 let j = j as usize;

@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 
 use super::MIN_LEN;
-use crate::sim::kernel::{pair_block, weight, LANES};
+use crate::sim::kernel::{min_image, pair_block, weight, LANES};
 use crate::sim::neighbors::NeighborLists;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
@@ -19,6 +19,8 @@ pub struct Cloud<'a> {
     pub x: &'a [f64],
     pub y: &'a [f64],
     pub lists: &'a NeighborLists,
+    /// Period of x (m) in a periodic domain, 0 otherwise: offsets take the nearest image.
+    pub period: f64,
 }
 
 /// ⟨∇²φ⟩_i = 2·dim/(λ n0_L) Σ_j (φ_j − φ_i) w(r_ij, r_e^L) for every fluid
@@ -34,7 +36,7 @@ pub fn laplacian(params: &SolverParams, cloud: Cloud, phi: &[f64], out: &mut [f6
         let mut sum = 0.0;
         for &j in cloud.lists.all(i) {
             let j = j as usize;
-            let r = (cloud.x[j] - cloud.x[i]).hypot(cloud.y[j] - cloud.y[i]);
+            let r = min_image(cloud.x[j] - cloud.x[i], cloud.period).hypot(cloud.y[j] - cloud.y[i]);
             sum += (phi[j] - phi[i]) * weight(r, re);
         }
         *o = coef * sum;
@@ -63,7 +65,7 @@ pub fn viscous_acceleration(
         let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
         let (mut sx, mut sy) = (0.0, 0.0);
         for js in cloud.lists.all(i).chunks(LANES) {
-            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re);
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             for (k, &j) in js.iter().enumerate() {
                 let j = j as usize;
                 sx += (vx[j] - ui) * b.w[k];
