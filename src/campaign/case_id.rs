@@ -9,7 +9,7 @@
 //! Canonical form (`schemas/campaign.md`): the resolved [`SceneFile`], every
 //! field including defaults, flattened to dotted paths (tables nest; arrays
 //! of tables nest by index, `scene.walls.0.points`; other arrays are values),
-//! sorted by path. The hash input is the line `mpsdf-case-v1` and then one
+//! sorted by path. The hash input is the line `mpsdf-case-v2` and then one
 //! line `"PATH"=VALUE` per parameter, VALUE encoded as: a float `f` and the
 //! 16 hex digits of its IEEE-754 bits (−0 as +0, every NaN as the quiet NaN
 //! 0x7ff8000000000000), an integer `i` and its decimal digits,
@@ -28,7 +28,7 @@ use sha2::{Digest, Sha256};
 use crate::scene::SceneFile;
 
 /// First line of the hash input: names the canonical form.
-const VERSION: &str = "mpsdf-case-v1";
+const VERSION: &str = "mpsdf-case-v2";
 
 /// The resolved parameters by sorted dotted path, as stored with a case and
 /// compared at resume. Floats are JSON numbers (non-finite ones, which
@@ -180,12 +180,12 @@ output_interval = 0.01
     /// `VERSION`, say so in the change log) and never a side effect.
     #[test]
     fn pinned_ids() {
-        assert_eq!(case_id(&scene(SCENE, &[])), "48e81b7e09ec");
-        assert_eq!(case_id(&scene(SCENE, &[("solver.courant", "0.05")])), "1db9bd045c7b");
-        assert_eq!(case_id(&scene(SCENE, &[("scene.spacing", "0.005"), ("solver.end_time", "1.0")])), "f18b0d7be0ef");
+        assert_eq!(case_id(&scene(SCENE, &[])), "6b282832a731");
+        assert_eq!(case_id(&scene(SCENE, &[("solver.courant", "0.05")])), "d8973853f256");
+        assert_eq!(case_id(&scene(SCENE, &[("scene.spacing", "0.005"), ("solver.end_time", "1.0")])), "77625e916fa3");
         // The form itself, as documented in schemas/campaign.md.
         let text = canonical_text(&scene(SCENE, &[]));
-        assert!(text.starts_with("mpsdf-case-v1\n\"scene.domain.max\"=[f3ff0000000000000,f3ff0000000000000]\n"), "{text}");
+        assert!(text.starts_with("mpsdf-case-v2\n\"scene.domain.max\"=[f3ff0000000000000,f3ff0000000000000]\n"), "{text}");
         assert!(text.contains("\n\"scene.walls.0.fluid_side\"=\"left\"\n\"scene.walls.0.points\"=[[f0000000000000000,f3fe0000000000000],"), "{text}");
         assert!(text.contains("\n\"solver.courant\"=f3fb999999999999a\n") && text.contains("\n\"solver.reorder_interval\"=i100\n"), "{text}");
     }

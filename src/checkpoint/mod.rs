@@ -29,7 +29,7 @@ use crate::sim::State;
 const MAGIC: &[u8; 8] = b"MPSDFCKP";
 const END_MAGIC: &[u8; 8] = b"MPSDFEND";
 /// Version of the container; a reader refuses any other major version.
-pub const FORMAT_VERSION: u16 = 2;
+pub const FORMAT_VERSION: u16 = 3;
 
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -92,6 +92,8 @@ pub struct RunPosition {
     pub limit_counts: Vec<u64>,
     /// Δt (s), limit code and sound speed (m/s) of the last step, if any.
     pub last_step: Option<[f64; 3]>,
+    /// Observer sums (the profile gauge's bins), opaque to the container.
+    pub accumulators: Vec<f64>,
     /// Wall-clock seconds spent on the run before this point, all attempts.
     pub wall_seconds: f64,
     /// The run had ended (completed or diverged) when this was written.

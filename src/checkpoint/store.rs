@@ -32,7 +32,15 @@ pub struct Store {
 }
 
 impl Store {
-    /// Opens (creating) `dir` and removes temporary files a crash left behind.
+    /// A view of `dir` for reading (listing, `show`): touches nothing, so it
+    /// is safe while a run writes there.
+    pub fn at(dir: &Path) -> Store {
+        Store { dir: dir.to_path_buf() }
+    }
+
+    /// Opens (creating) `dir` for the run that owns it, and removes temporary
+    /// files a crash left behind. Only the owner may call this: a temporary
+    /// file may be a checkpoint being written.
     pub fn open(dir: &Path) -> Result<Store, CheckpointError> {
         fs::create_dir_all(dir).map_err(|cause| CheckpointError::Io { path: dir.to_path_buf(), cause })?;
         if let Ok(entries) = fs::read_dir(dir) {
@@ -129,8 +137,12 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let store = Store::open(dir.path()).unwrap();
         fs::write(dir.path().join("ckpt-000000000099.tmp"), b"half").unwrap();
+        // A reader's view never touches a checkpoint being written (`mpsdf show`
+        // once deleted a worker's temporary file mid-write this way).
+        assert!(Store::at(store.dir()).list().is_empty());
+        assert!(dir.path().join("ckpt-000000000099.tmp").exists(), "readers leave temporaries alone");
         let store = Store::open(store.dir()).unwrap();
-        assert!(!dir.path().join("ckpt-000000000099.tmp").exists(), "stale temporary removed");
+        assert!(!dir.path().join("ckpt-000000000099.tmp").exists(), "the owner removes stale temporaries");
         for _ in 0..4 {
             sim.step().unwrap();
             let bytes = encode(&sim.state, &RunPosition::default(), &[], "id", 1);

@@ -262,9 +262,8 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
     let queue = Queue::open(&a.db.path(), false).map_err(queue_error)?;
     let c = queue.resolve(&a.case).map_err(queue_error)?;
     let events = queue.events(c.row).map_err(queue_error)?;
-    let checkpoints: Vec<serde_json::Value> = Store::open(&checkpoint_dir(&c.out_dir))
-        .map(|s| s.list())
-        .unwrap_or_default()
+    let checkpoints: Vec<serde_json::Value> = Store::at(&checkpoint_dir(&c.out_dir))
+        .list()
         .iter()
         .map(|e| serde_json::json!({ "step": e.step, "path": e.path, "bytes": e.bytes }))
         .collect();
@@ -377,7 +376,8 @@ pub fn retry(a: RetryArgs) -> anyhow::Result<u8> {
     };
     for c in &targets {
         queue.retry(c).map_err(queue_error)?;
-        let store = Store::open(&checkpoint_dir(&c.out_dir))?;
+        // Not running (retry checked the state), so nothing writes there now.
+        let store = Store::at(&checkpoint_dir(&c.out_dir));
         if a.fresh {
             store.clear()?;
         } else {

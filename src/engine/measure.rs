@@ -1,7 +1,8 @@
 //! Per-sample measurements: conservation sums, speeds, the front gauge, and
 //! how often each stability limit bound the step since the last sample.
 
-use crate::scene::config::FrontGauge;
+use crate::output::AttrValue;
+use crate::scene::config::{FrontGauge, ProfileGauge};
 use crate::scene::Case;
 use crate::sim::particles::Kind;
 use crate::sim::stages::timestep::Limit;
@@ -11,6 +12,11 @@ use crate::sim::{Simulation, StepReport};
 /// order of [`super::columns`].
 pub struct Recorder {
     front: Option<FrontGauge>,
+    rheology: bool,
+    sediment: bool,
+    /// (at cap, debris) of the last step.
+    cap: (usize, usize),
+    profile: Option<Profile>,
     last: Option<StepReport>,
     /// The last step's head values restored from a checkpoint, until a step replaces them.
     last_saved: Option<[f64; 3]>,
@@ -19,17 +25,22 @@ pub struct Recorder {
 
 impl Recorder {
     pub fn new(case: &Case) -> Self {
-        Recorder { front: case.file.scene.gauges.front.clone(), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()] }
+        let ph = &case.file.scene.physics;
+        Recorder { front: case.file.scene.gauges.front.clone(), rheology: ph.rheology, sediment: ph.rheology || ph.transfer, cap: (0, 0), profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()] }
     }
 
     /// The accumulators a checkpoint must carry: steps per limit since the
-    /// last sample, and Δt (s), limit code and sound speed (m/s) of the last step.
-    pub fn save(&self) -> (Vec<u64>, Option<[f64; 3]>) {
-        (self.limit_counts.to_vec(), self.last_head())
+    /// last sample, Δt (s), limit code and sound speed (m/s) of the last
+    /// step, and the profile sums.
+    pub fn save(&self) -> (Vec<u64>, Option<[f64; 3]>, Vec<f64>) {
+        (self.limit_counts.to_vec(), self.last_head(), self.profile.as_ref().map(Profile::save).unwrap_or_default())
     }
 
     /// Restores what [`Recorder::save`] returned.
-    pub fn restore(&mut self, limit_counts: &[u64], last: Option<[f64; 3]>) {
+    pub fn restore(&mut self, limit_counts: &[u64], last: Option<[f64; 3]>, accumulators: &[f64]) {
+        if let Some(p) = &mut self.profile {
+            p.restore(accumulators);
+        }
         for (slot, &c) in self.limit_counts.iter_mut().zip(limit_counts) {
             *slot = c;
         }
@@ -45,6 +56,7 @@ impl Recorder {
     }
 
     pub fn note_step(&mut self, r: &StepReport) {
+        self.cap = (r.at_cap, r.debris);
         self.limit_counts[r.size.limit as usize] += 1;
         self.last = Some(*r);
     }
@@ -85,10 +97,131 @@ impl Recorder {
         ];
         row.extend(self.limit_counts.iter().map(|&c| c as f64));
         self.limit_counts = [0; Limit::ALL.len()];
+        if self.rheology {
+            row.push(if self.cap.1 > 0 { self.cap.0 as f64 / self.cap.1 as f64 } else { 0.0 });
+        }
+        if self.sediment {
+            let (mut sum, mut c_max) = (0.0, 0.0f64);
+            for i in 0..p.len() {
+                if p.kind[i] == Kind::Fluid {
+                    sum += p.c[i];
+                    c_max = c_max.max(p.c[i]);
+                }
+            }
+            row.push(sum * v0);
+            row.push(c_max);
+        }
         if let Some(g) = &self.front {
             row.push(front_position(sim, g));
         }
+        if let Some(prof) = &mut self.profile {
+            row.push(mean_velocity(sim));
+            if sim.state.time >= prof.gauge.start_time - 1e-12 {
+                prof.add(sim);
+            }
+        }
         row
+    }
+
+    /// The averaged profile, if the scene declares one and it has samples.
+    pub fn profile_output(&self, sim: &Simulation) -> Option<ProfileOutput> {
+        self.profile.as_ref().filter(|p| p.samples > 0).map(|p| p.output(sim))
+    }
+}
+
+/// Mean x velocity of the fluid particles (m/s): the layer-mean U of a
+/// periodic uniform flow.
+pub fn mean_velocity(sim: &Simulation) -> f64 {
+    let p = &sim.state.particles;
+    let (mut sum, mut n) = (0.0, 0usize);
+    for i in 0..p.len() {
+        if p.kind[i] == Kind::Fluid {
+            sum += p.vx[i];
+            n += 1;
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        sum / n as f64
+    }
+}
+
+/// Sums per height bin above the bed: (Σc, Σu, count).
+#[derive(Clone, Debug)]
+struct Profile {
+    gauge: ProfileGauge,
+    bins: Vec<[f64; 3]>,
+    samples: u64,
+}
+
+/// `/profiles/steady`: attributes and datasets.
+pub type ProfileOutput = (Vec<(String, AttrValue)>, Vec<(String, &'static str, Vec<f64>)>);
+
+impl Profile {
+    fn add(&mut self, sim: &Simulation) {
+        let p = &sim.state.particles;
+        let h = self.gauge.bin * sim.params.l0;
+        for i in 0..p.len() {
+            if p.kind[i] != Kind::Fluid {
+                continue;
+            }
+            let z = p.y[i] - self.gauge.bed;
+            if !(z >= 0.0) {
+                continue;
+            }
+            let k = (z / h) as usize;
+            if k >= self.bins.len() {
+                self.bins.resize(k + 1, [0.0; 3]);
+            }
+            self.bins[k][0] += p.c[i];
+            self.bins[k][1] += p.vx[i];
+            self.bins[k][2] += 1.0;
+        }
+        self.samples += 1;
+    }
+
+    fn save(&self) -> Vec<f64> {
+        let mut v = vec![self.samples as f64];
+        v.extend(self.bins.iter().flatten());
+        v
+    }
+
+    fn restore(&mut self, v: &[f64]) {
+        if let Some((&samples, rest)) = v.split_first() {
+            self.samples = samples as u64;
+            self.bins = rest.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        }
+    }
+
+    fn output(&self, sim: &Simulation) -> ProfileOutput {
+        let prm = &sim.params;
+        let h = self.gauge.bin * prm.l0;
+        let bins: Vec<(usize, &[f64; 3])> = self.bins.iter().enumerate().filter(|(_, b)| b[2] > 0.0).collect();
+        let z: Vec<f64> = bins.iter().map(|(k, _)| (*k as f64 + 0.5) * h).collect();
+        let c: Vec<f64> = bins.iter().map(|(_, b)| b[0] / b[2]).collect();
+        let u: Vec<f64> = bins.iter().map(|(_, b)| b[1] / b[2]).collect();
+        let count: Vec<f64> = bins.iter().map(|(_, b)| b[2] / self.samples as f64).collect();
+        // Depth = fluid volume per unit length of bed: (mobile rows) × l0 on a lattice.
+        let width = if prm.period > 0.0 { prm.period } else { prm.domain_max[0] - prm.domain_min[0] };
+        let fluid = sim.state.particles.count(Kind::Fluid) as f64;
+        let depth = fluid * prm.l0 * prm.l0 / width;
+        let total: f64 = self.bins.iter().map(|b| b[2]).sum();
+        let mean_u = self.bins.iter().map(|b| b[1]).sum::<f64>() / total.max(1.0);
+        let attrs = vec![
+            ("depth".to_string(), AttrValue::Real(depth)),
+            ("mean_velocity".to_string(), AttrValue::Real(mean_u)),
+            ("start_time".to_string(), AttrValue::Real(self.gauge.start_time)),
+            ("samples".to_string(), AttrValue::Int(self.samples as i64)),
+            ("bed".to_string(), AttrValue::Real(self.gauge.bed)),
+        ];
+        let data = vec![
+            ("z".to_string(), "m", z),
+            ("c".to_string(), "1", c),
+            ("u".to_string(), "m/s", u),
+            ("particles_per_sample".to_string(), "1", count),
+        ];
+        (attrs, data)
     }
 }
 

@@ -220,8 +220,19 @@ pub fn columns(case: &Case) -> Vec<Column> {
     for l in Limit::ALL {
         c.push(Column::count(&format!("steps_{}", l.name()), &format!("steps since the previous sample bound by the {} limit", l.name())));
     }
+    let physics = &case.file.scene.physics;
+    if physics.rheology {
+        c.push(Column::real("viscosity_cap_fraction", "1", "share of debris particles (c > 0) whose viscosity hit the cap in the last step"));
+    }
+    if physics.rheology || physics.transfer {
+        c.push(Column::real("sediment_volume", "m^2", "sediment volume per unit width, sum of c l0^2 over fluid particles"));
+        c.push(Column::real("c_max", "1", "largest particle concentration"));
+    }
     if case.file.scene.gauges.front.is_some() {
         c.push(Column::real("front_x", "m", "surge front: leading edge distance from the upstream inner wall"));
+    }
+    if case.file.scene.gauges.profile.is_some() {
+        c.push(Column::real("mean_velocity", "m/s", "mean x velocity of the fluid particles (layer-mean U)"));
     }
     c
 }
@@ -291,7 +302,7 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
                 sink.sample(row)?;
             }
             rows = series;
-            recorder.restore(&header.run.limit_counts, header.run.last_step);
+            recorder.restore(&header.run.limit_counts, header.run.last_step, &header.run.accumulators);
             next_output = header.run.next_output;
             wall_before = header.run.wall_seconds;
             resumed_from = Some(header.step);
@@ -303,7 +314,7 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     let save = |sim: &crate::sim::Simulation, recorder: &measure::Recorder, rows: &[f64], next_output: f64, end: Option<&Outcome>| -> Result<Option<Written>, EngineError> {
         let Some(c) = &options.checkpoints else { return Ok(None) };
         let t0 = Instant::now();
-        let (limit_counts, last_step) = recorder.save();
+        let (limit_counts, last_step, accumulators) = recorder.save();
         let position = RunPosition {
             params: c.params.clone(),
             next_output,
@@ -311,6 +322,7 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
             columns: columns.len() as u32,
             limit_counts,
             last_step,
+            accumulators,
             wall_seconds: wall_before + started.elapsed().as_secs_f64(),
             finished: end.is_some(),
             end: match end {
@@ -410,6 +422,9 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
         run.push(("diverged_time".into(), AttrValue::Real(d.time)));
         run.push(("diverged_particle".into(), AttrValue::Int(d.particle as i64)));
         run.push(("diverged_particle_id".into(), AttrValue::Int(d.id as i64)));
+    }
+    if let Some((attrs, data)) = recorder.profile_output(&sim) {
+        sink.profile("steady", &attrs, &data)?;
     }
     sink.finish(&run, &sim.state.particles)?;
     let samples = rows.len() / columns.len();

@@ -109,6 +109,24 @@ impl Sink for Hdf5Sink {
         Ok(())
     }
 
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[(String, &'static str, Vec<f64>)]) -> Result<(), OutputError> {
+        let err = self.err();
+        let file = self.file();
+        let root = match file.group("profiles") {
+            Ok(g) => g,
+            Err(_) => file.create_group("profiles").map_err(&err)?,
+        };
+        let g = root.create_group(name).map_err(&err)?;
+        for (k, v) in attrs {
+            write_attr(&g, k, v).map_err(&err)?;
+        }
+        for (k, units, values) in data {
+            array(&g, k, units, values).map_err(&err)?;
+        }
+        file.flush().map_err(&err)?;
+        Ok(())
+    }
+
     fn finish(&mut self, run: &[(String, AttrValue)], p: &Particles) -> Result<(), OutputError> {
         let err = self.err();
         let file = self.file();

@@ -57,6 +57,9 @@ pub trait Sink {
     fn begin(&mut self, columns: &[Column], case: &[(String, AttrValue)]) -> Result<(), OutputError>;
     /// One value per column, in column order.
     fn sample(&mut self, values: &[f64]) -> Result<(), OutputError>;
+    /// A named profile (group `/profiles/<name>`): attributes and 1-D datasets
+    /// (name, units, values). Called before `finish`.
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[(String, &'static str, Vec<f64>)]) -> Result<(), OutputError>;
     /// Called once at the end (also after a divergence): run metadata and the last particle state.
     fn finish(&mut self, run: &[(String, AttrValue)], particles: &Particles) -> Result<(), OutputError>;
 }
@@ -69,6 +72,7 @@ pub struct MemorySink {
     pub rows: Vec<Vec<f64>>,
     pub run: Vec<(String, AttrValue)>,
     pub last: Option<Particles>,
+    pub profiles: Vec<(String, Vec<(String, AttrValue)>, Vec<(String, &'static str, Vec<f64>)>)>,
 }
 
 impl MemorySink {
@@ -88,6 +92,11 @@ impl Sink for MemorySink {
 
     fn sample(&mut self, values: &[f64]) -> Result<(), OutputError> {
         self.rows.push(values.to_vec());
+        Ok(())
+    }
+
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[(String, &'static str, Vec<f64>)]) -> Result<(), OutputError> {
+        self.profiles.push((name.to_string(), attrs.to_vec(), data.to_vec()));
         Ok(())
     }
 

@@ -13,6 +13,7 @@
 use std::collections::BTreeSet;
 
 use super::config::SceneFile;
+use crate::sim::egashira::Mixture;
 use crate::sim::geometry::{distance, signed_distance, Polyline};
 use crate::sim::kernel::lattice_constants;
 use crate::sim::neighbors::SearchMethod;
@@ -37,6 +38,24 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
     let v = &file.solver;
     let l0 = s.spacing;
     let g = s.gravity[0].hypot(s.gravity[1]);
+    // A slope-aligned frame turns gravity, keeping its magnitude.
+    let slope = s.slope_deg.unwrap_or(0.0).to_radians();
+    let gravity = match s.slope_deg {
+        Some(_) => [g * slope.sin(), -g * slope.cos()],
+        None => s.gravity,
+    };
+    let m = &s.material;
+    let mixture = Mixture {
+        rho: m.density,
+        sigma: m.sediment_density,
+        tan_phi: m.friction_angle.to_radians().tan(),
+        c_star: m.packed_concentration,
+        e: m.restitution,
+        d: m.grain_diameter,
+        k_g: m.collision_coefficient,
+        k_f: m.turbulence_coefficient,
+        c_min: m.min_concentration,
+    };
     let u_floor = (2.0 * g * reference_depth(file)).sqrt();
     let re_n = v.radius_density * l0;
     let re_lap = v.radius_laplacian * l0;
@@ -46,7 +65,7 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         re_lap,
         lattice_n: lattice_constants(re_n, l0),
         lattice_lap: lattice_constants(re_lap, l0),
-        gravity: s.gravity,
+        gravity,
         rho: s.material.density,
         nu: s.material.viscosity,
         courant: v.courant,
@@ -69,6 +88,14 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         max_speed: v.max_speed.unwrap_or_else(|| default_max_speed(file, u_floor)),
         domain_min: s.domain.min,
         domain_max: s.domain.max,
+        period: if s.periodic { s.domain.max[0] - s.domain.min[0] } else { 0.0 },
+        rho_sediment: m.sediment_density,
+        rheology: s.physics.rheology,
+        transfer: s.physics.transfer,
+        mixture,
+        relaxation_k: v.relaxation_k,
+        nu_max: v.max_viscosity,
+        slope: if s.slope_deg.is_some() { slope } else { 0.0 },
         ..base
     }
 }
@@ -121,8 +148,13 @@ pub fn particles(file: &SceneFile) -> Particles {
         }
     }
     let deepest = -(s.dummy_layers as f64 + 0.75) * l0;
+    // In a periodic domain each lattice column exists once, inside [min, max).
+    let in_period = |q: [f64; 2]| !s.periodic || (s.domain.min[0]..s.domain.max[0]).contains(&q[0]);
     for &(j, i) in &solid {
         let q = point(i, j);
+        if !in_period(q) {
+            continue;
+        }
         if let Some(d) = signed_distance(&walls, q) {
             if d > 0.25 * l0 || d <= deepest {
                 continue;
@@ -141,9 +173,10 @@ pub fn particles(file: &SceneFile) -> Particles {
             for i in inside(b.min[0], b.max[0], ox, l0) {
                 let q = point(i, j);
                 let clear = signed_distance(&walls, q).is_none_or(|d| d > 0.25 * l0);
-                if clear && taken.insert((j, i)) {
+                if clear && in_period(q) && taken.insert((j, i)) {
                     p.push(Kind::Fluid, q[0], q[1]);
                     let k = p.len() - 1;
+                    p.c[k] = b.concentration;
                     p.vx[k] = b.velocity[0];
                     p.vy[k] = b.velocity[1];
                 }

@@ -51,6 +51,29 @@ pub struct Scene {
     #[serde(default)]
     #[schemars(description = "Measurements declared by the scene (optional).")]
     pub gauges: Gauges,
+    /// Which physics the scene needs (MODEL.md §4–7); water-only scenes run none of the debris stages.
+    #[serde(default)]
+    pub physics: Physics,
+    /// Bed slope θ (degrees) of a slope-aligned frame: x runs down the slope,
+    /// y along the bed normal, and gravity becomes |g| (sin θ, −cos θ).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub slope_deg: Option<f64>,
+    /// The domain wraps in x: a particle leaving at domain.max[0] enters at
+    /// domain.min[0] (periodic uniform-flow tests, MODEL.md §10.5).
+    #[serde(default)]
+    pub periodic: bool,
+}
+
+/// The debris-flow stages a scene turns on.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Physics {
+    /// Egashira's constitutive law as a per-particle viscosity (MODEL.md §4).
+    #[serde(default)]
+    pub rheology: bool,
+    /// Concentration transfer toward the equilibrium gradient with T = K Δt (MODEL.md §6).
+    #[serde(default)]
+    pub transfer: bool,
 }
 
 /// An axis-aligned box (m).
@@ -75,6 +98,30 @@ pub struct Material {
     /// Water kinematic viscosity ν (m²/s).
     #[serde(default = "default_viscosity")]
     pub viscosity: f64,
+    /// Grain density σ (kg/m³); particle density ρ + (σ − ρ) c.
+    #[serde(default = "default_sediment_density")]
+    pub sediment_density: f64,
+    /// Internal friction angle φs (degrees).
+    #[serde(default = "default_friction_angle")]
+    pub friction_angle: f64,
+    /// Packed-bed concentration c*.
+    #[serde(default = "default_packed")]
+    pub packed_concentration: f64,
+    /// Restitution coefficient e of the grains.
+    #[serde(default = "default_restitution")]
+    pub restitution: f64,
+    /// Grain diameter d (m).
+    #[serde(default = "default_grain_diameter")]
+    pub grain_diameter: f64,
+    /// Collision coefficient k_g of Egashira's law.
+    #[serde(default = "default_k_g")]
+    pub collision_coefficient: f64,
+    /// Fluid-turbulence (mixing-length) coefficient k_f.
+    #[serde(default = "default_k_f")]
+    pub turbulence_coefficient: f64,
+    /// c_min: the constitutive functions are evaluated at max(c, c_min) (MODEL.md §4.7).
+    #[serde(default = "default_c_min")]
+    pub min_concentration: f64,
 }
 
 /// One wall surface. The wall particle layer lies half a spacing behind the
@@ -101,6 +148,9 @@ pub struct FluidBlock {
     #[serde(deserialize_with = "exact_pair")]
     #[schemars(description = "Upper-right corner [x, y] (m).")]
     pub max: [f64; 2],
+    /// Initial sediment volume concentration c (0 ≤ c ≤ c*).
+    #[serde(default)]
+    pub concentration: f64,
     /// Initial velocity (m/s).
     #[serde(default)]
     #[serde(deserialize_with = "exact_pair")]
@@ -112,6 +162,24 @@ pub struct FluidBlock {
 #[serde(deny_unknown_fields)]
 pub struct Gauges {
     pub front: Option<FrontGauge>,
+    /// Time-averaged profile across the flow (uniform-flow tests, MODEL.md §10.5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub profile: Option<ProfileGauge>,
+}
+
+/// Steady profile of a layer over a bed: bins of height above the no-slip
+/// line, averaged over every output sample from `start_time` to the end,
+/// written to `/profiles/steady/` (z, c, u) with the flow depth as attribute.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ProfileGauge {
+    /// Height y (m) of the no-slip line (the bed surface); z = y − bed.
+    pub bed: f64,
+    /// Simulated time (s) from which samples are averaged.
+    pub start_time: f64,
+    /// Bin height in multiples of l0.
+    #[serde(default = "default_profile_bin")]
+    pub bin: f64,
 }
 
 /// Surge-front position: the largest x − origin_x (m) of the centres of
@@ -197,6 +265,13 @@ pub struct SolverConfig {
     #[serde(default = "default_settle_damping")]
     #[schemars(description = "Factor f of the settling damping u ← f·u per step, in (0, 1].")]
     pub settle_damping: f64,
+    /// Relaxation factor K of the concentration transfer, T = K Δt (seed eq. S6); at least 2.
+    #[serde(default = "default_relaxation_k")]
+    pub relaxation_k: f64,
+    /// Fixed cap ν_max (m²/s) of the debris viscosity; unset: slaved to the step,
+    /// ν_max = α_v l0²/Δt (MODEL.md §4.6).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_viscosity: Option<f64>,
     /// Speed (m/s) above which the run is declared diverged; default 10·√(2 g H_ref).
     #[serde(default)]
     pub max_speed: Option<f64>,
@@ -287,4 +362,34 @@ fn default_settle_damping() -> f64 {
 }
 fn default_reorder() -> u64 {
     100
+}
+fn default_sediment_density() -> f64 {
+    2650.0
+}
+fn default_friction_angle() -> f64 {
+    38.5
+}
+fn default_packed() -> f64 {
+    0.6
+}
+fn default_restitution() -> f64 {
+    0.78
+}
+fn default_grain_diameter() -> f64 {
+    0.00342
+}
+fn default_k_g() -> f64 {
+    0.0828
+}
+fn default_k_f() -> f64 {
+    0.16
+}
+fn default_c_min() -> f64 {
+    0.01
+}
+fn default_relaxation_k() -> f64 {
+    5.0
+}
+fn default_profile_bin() -> f64 {
+    1.0
 }

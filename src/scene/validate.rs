@@ -131,5 +131,60 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
     if let Some(u) = v.max_speed {
         positive("solver.max_speed", u)?;
     }
+    debris(f)
+}
+
+/// The debris-flow material, physics and frame settings (MODEL.md §0, §4–6).
+fn debris(f: &SceneFile) -> Result<(), Invalid> {
+    let s = &f.scene;
+    let m = &s.material;
+    positive("scene.material.sediment_density", m.sediment_density)?;
+    if m.sediment_density <= m.density {
+        return Err(("scene.material.sediment_density".into(), format!("must exceed the water density {} (got {})", m.density, m.sediment_density)));
+    }
+    if !(m.friction_angle > 0.0 && m.friction_angle < 90.0) {
+        return Err(("scene.material.friction_angle".into(), format!("must be in (0, 90) degrees (got {})", m.friction_angle)));
+    }
+    if !(m.packed_concentration > 0.0 && m.packed_concentration < 1.0) {
+        return Err(("scene.material.packed_concentration".into(), format!("must be in (0, 1) (got {})", m.packed_concentration)));
+    }
+    if !(m.restitution > 0.0 && m.restitution < 1.0) {
+        return Err(("scene.material.restitution".into(), format!("must be in (0, 1) (got {})", m.restitution)));
+    }
+    positive("scene.material.grain_diameter", m.grain_diameter)?;
+    positive("scene.material.collision_coefficient", m.collision_coefficient)?;
+    non_negative("scene.material.turbulence_coefficient", m.turbulence_coefficient)?;
+    if !(m.min_concentration > 0.0 && m.min_concentration < m.packed_concentration) {
+        return Err(("scene.material.min_concentration".into(), format!("must be in (0, packed_concentration) (got {})", m.min_concentration)));
+    }
+    for (k, b) in s.fluid.iter().enumerate() {
+        if !(0.0..=m.packed_concentration).contains(&b.concentration) {
+            return Err((format!("scene.fluid.{k}.concentration"), format!("must be in [0, {}] (got {})", m.packed_concentration, b.concentration)));
+        }
+    }
+    if let Some(theta) = s.slope_deg {
+        if !(theta > -90.0 && theta < 90.0) {
+            return Err(("scene.slope_deg".into(), format!("must be in (-90, 90) degrees (got {theta})")));
+        }
+    }
+    if s.periodic {
+        let width = s.domain.max[0] - s.domain.min[0];
+        let reach = 2.0 * (f.solver.radius_laplacian + f.solver.neighbor_skin) * s.spacing;
+        if width <= reach {
+            return Err(("scene.periodic".into(), format!("the domain is {width} m wide; a periodic domain must be wider than {reach} m (2 (r_e^L + skin))")));
+        }
+        let cells = width / s.spacing;
+        let offset = (s.domain.min[0] - s.lattice_origin[0]) / s.spacing;
+        if (cells - cells.round()).abs() > 1e-9 || (offset - offset.round()).abs() > 1e-9 {
+            return Err(("scene.periodic".into(), "domain.min[0] and the domain width must be whole multiples of scene.spacing from the lattice origin".into()));
+        }
+    }
+    // K < 2 is unstable (MODEL.md §6.2: rows flip between 0 and c*).
+    if f.scene.physics.transfer && !(f.solver.relaxation_k >= 2.0) {
+        return Err(("solver.relaxation_k".into(), format!("must be at least 2 (got {})", f.solver.relaxation_k)));
+    }
+    if let Some(nu) = f.solver.max_viscosity {
+        positive("solver.max_viscosity", nu)?;
+    }
     Ok(())
 }

@@ -111,9 +111,6 @@ pub struct PairBlock {
     pub w: [f64; LANES],
 }
 
-/// Fills a [`PairBlock`] for particle at (xi, yi) and neighbours `js`
-/// (at most [`LANES`]); positions in m, `re` in m.
-#[inline(always)]
 /// The x offset of the nearest periodic image (`period` > 0, m), or `dx`
 /// itself in a non-periodic domain (`period` = 0).
 #[inline(always)]
@@ -125,6 +122,9 @@ pub fn min_image(dx: f64, period: f64) -> f64 {
     }
 }
 
+/// Fills a [`PairBlock`] for particle at (xi, yi) and neighbours `js`
+/// (at most [`LANES`]); positions in m, `re` and `period` in m.
+#[inline(always)]
 pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, period: f64) -> PairBlock {
     let re2 = re * re;
     let mut b = PairBlock {

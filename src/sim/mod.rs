@@ -83,12 +83,37 @@ struct Workspace {
     dvx: Vec<f64>,
     dvy: Vec<f64>,
     rho: Vec<f64>,
+    /// Debris stages: strain rate (1/s), viscosity (Pa s), grain overburden P_e (Pa),
+    /// updated concentrations, column membership.
+    gamma: Vec<f64>,
+    eta: Vec<f64>,
+    pe: Vec<f64>,
+    c_next: Vec<f64>,
+    gce: Vec<f64>,
+    eta_face: Vec<f64>,
+    /// Distance (m) from the no-slip line: fluid side for fluid particles, behind it for walls.
+    wall_depth: Vec<f64>,
     times: StageTimes,
 }
 
 impl Workspace {
     fn resize(&mut self, n: usize) {
-        for v in [&mut self.visc_x, &mut self.visc_y, &mut self.press_x, &mut self.press_y, &mut self.dvx, &mut self.dvy, &mut self.rho] {
+        for v in [
+            &mut self.visc_x,
+            &mut self.visc_y,
+            &mut self.press_x,
+            &mut self.press_y,
+            &mut self.dvx,
+            &mut self.dvy,
+            &mut self.rho,
+            &mut self.gamma,
+            &mut self.eta,
+            &mut self.pe,
+            &mut self.c_next,
+            &mut self.gce,
+            &mut self.eta_face,
+            &mut self.wall_depth,
+        ] {
             v.resize(n, 0.0);
         }
     }
@@ -100,6 +125,10 @@ pub struct StepReport {
     pub size: StepSize,
     /// Largest fluid speed at the start of the step (m/s).
     pub u_max: f64,
+    /// Debris particles (c > 0) whose viscosity hit the cap, and all of them
+    /// (both 0 without the rheology stage).
+    pub at_cap: usize,
+    pub debris: usize,
 }
 
 /// A running simulation: parameters, wall geometry (for checks), state, scratch.
@@ -188,10 +217,73 @@ impl Simulation {
 
         let rebuilt = timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y));
 
+        // Column analysis at r^n: grain overburden P_e per fluid particle (MODEL.md §4.5).
+        if params.rheology || params.transfer {
+            timed(&mut times.forces, || {
+                let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Fluid).collect();
+                let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2 };
+                let cols = stages::column::columns(&input);
+                // g cosθ in a slope-aligned frame, g in a vertical one (−g_y either way).
+                let k_n = -params.gravity[1];
+                let dsr = params.mixture.sigma - params.mixture.rho;
+                for i in 0..p.len() {
+                    work.pe[i] = if member[i] { cols.overburden(i, dsr, k_n, params.l0) } else { 0.0 };
+                }
+            });
+        }
+
         // 3. Viscous acceleration at r^n.
+        let (mut at_cap, mut debris) = (0usize, 0usize);
         timed(&mut times.forces, || {
             let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-            stages::viscosity::viscous_acceleration(params, size.viscosity, cloud, &p.vx, &p.vy, &mut work.visc_x, &mut work.visc_y);
+            if params.rheology {
+                // Distances from the no-slip line (the wall surfaces) for the ghost velocities.
+                let walls = &self.walls;
+                let (x, y, kind) = (&p.x, &p.y, &p.kind);
+                work.wall_depth.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, d)| {
+                    let s = geometry::signed_distance(walls, [x[i], y[i]]).unwrap_or(f64::NAN);
+                    *d = if kind[i] == Kind::Fluid { s } else { -s };
+                    if !d.is_finite() {
+                        *d = 0.0;
+                    }
+                });
+                stages::rheology::strain_rate(params, cloud, &p.vx, &p.vy, Some(&work.wall_depth), &mut work.gamma);
+                // The cap slaved to this step (MODEL.md §4.6) or the fixed one.
+                let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
+                let m = &params.mixture;
+                let (c, gamma, pe, rho, depth) = (&p.c, &work.gamma, &work.pe, &work.rho, &work.wall_depth);
+                let kind = &p.kind;
+                let k_n = -params.gravity[1];
+                let flags: Vec<(bool, bool)> = work
+                    .eta
+                    .par_iter_mut()
+                    .zip(work.eta_face.par_iter_mut())
+                    .enumerate()
+                    .with_min_len(stages::MIN_LEN)
+                    .map(|(i, (eta, face))| {
+                        let floor = rho[i] * size.viscosity;
+                        if kind[i] != Kind::Fluid || c[i] <= 0.0 {
+                            // Water (c = 0) stays Newtonian (MODEL.md §4.7).
+                            *eta = floor;
+                            *face = floor;
+                            return (false, false);
+                        }
+                        let cap = (rho[i] * nu_max).max(floor);
+                        let raw = m.eta_eff(gamma[i], c[i], m.p_s(c[i], pe[i]));
+                        *eta = raw.clamp(floor, cap);
+                        // At the bed face: the overburden of the extra depth d_i down to the no-slip line.
+                        let pe_face = pe[i] + (m.sigma - m.rho) * k_n * m.c_eff(c[i]) * depth[i].max(0.0);
+                        *face = m.eta_eff(gamma[i], c[i], m.p_s(c[i], pe_face)).clamp(floor, cap);
+                        (true, raw >= cap)
+                    })
+                    .collect();
+                debris = flags.iter().filter(|f| f.0).count();
+                at_cap = flags.iter().filter(|f| f.1).count();
+                let visc = stages::rheology::Viscosity { eta: &work.eta, eta_face: &work.eta_face, ghost: Some(&work.wall_depth) };
+                stages::rheology::variable_viscous_acceleration(params, cloud, &p.vx, &p.vy, visc, &work.rho, &mut work.visc_x, &mut work.visc_y);
+            } else {
+                stages::viscosity::viscous_acceleration(params, size.viscosity, cloud, &p.vx, &p.vy, &mut work.visc_x, &mut work.visc_y);
+            }
         });
 
         // 4. Predictor: u*, r*.
@@ -242,6 +334,36 @@ impl Simulation {
                 .reduce(|| 0.0, f64::max);
         });
 
+        // Concentration transfer toward the equilibrium gradient (MODEL.md §6), at r^{n+1}.
+        if params.transfer {
+            timed(&mut times.forces, || {
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
+                let m = &params.mixture;
+                let g = params.gravity[0].hypot(params.gravity[1]);
+                for i in 0..p.len() {
+                    work.gce[i] = if p.kind[i] == Kind::Fluid { m.gce(p.c[i], work.pe[i], params.slope, g, params.l0) } else { 0.0 };
+                }
+                let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Fluid).collect();
+                let fixed = vec![false; p.len()];
+                let theta = vec![params.slope; p.len()];
+                let input = stages::transfer::TransferInput {
+                    member: &member,
+                    fixed: &fixed,
+                    c: &p.c,
+                    gce: &work.gce,
+                    theta: &theta,
+                    k: params.relaxation_k,
+                    n0_z: params.lattice_n.n0_z,
+                    c_star: m.c_star,
+                    re: params.re_n,
+                };
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
+                stages::transfer::transfer(cloud, &input, &mut work.c_next);
+                std::mem::swap(&mut p.c, &mut work.c_next);
+                debug_assert!(p.c.iter().all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)), "0 ≤ c ≤ c*");
+            });
+        }
+
         state.time += dt;
         state.step += 1;
 
@@ -254,7 +376,7 @@ impl Simulation {
             diagnostics::check(params, p, walls, state.step, state.time)
         });
         work.times = times;
-        result.map(|()| StepReport { size, u_max })
+        result.map(|()| StepReport { size, u_max, at_cap, debris })
     }
 
     /// Forces the neighbour lists to be rebuilt at the next use.

@@ -1,6 +1,7 @@
 //! Resolved solver parameters: how the scene is simulated (MODEL.md §0–2).
 //! Everything in SI units; radii already multiplied by l0.
 
+use super::egashira::Mixture;
 use super::kernel::{lattice_constants, LatticeConstants};
 use super::neighbors::SearchMethod;
 
@@ -62,6 +63,18 @@ pub struct SolverParams {
     /// Period of x (m): the domain wraps from domain_max[0] to domain_min[0]
     /// (0: not periodic).
     pub period: f64,
+    /// The debris-flow stages that run (MODEL.md §4, §6); water scenes run neither.
+    pub rheology: bool,
+    pub transfer: bool,
+    /// Constitutive parameters of the mixture (used only by the debris stages).
+    pub mixture: Mixture,
+    /// Relaxation factor K of the concentration transfer, T = K Δt.
+    pub relaxation_k: f64,
+    /// Fixed viscosity cap ν_max (m²/s); None: slaved to the step (MODEL.md §4.6).
+    pub nu_max: Option<f64>,
+    /// Bed angle θ (rad) of the frame for the column analysis and the
+    /// equilibrium gradient: the slope of a slope-aligned frame, 0 otherwise.
+    pub slope: f64,
 }
 
 impl SolverParams {
@@ -118,6 +131,12 @@ impl SolverParams {
             domain_min: [-1.0e3, -1.0e3],
             domain_max: [f64::MAX, f64::MAX],
             period: 0.0,
+            rheology: false,
+            transfer: false,
+            mixture: Mixture::seed_defaults(2650.0, 0.00342),
+            relaxation_k: 5.0,
+            nu_max: None,
+            slope: 0.0,
         }
     }
 }

@@ -4,9 +4,11 @@
 //! mean pair viscosity η_ij = 2 η_i η_j / (η_i + η_j), which keeps the
 //! fluid–fluid pair forces antisymmetric (momentum conserving).
 //!
-//! Wall and dummy neighbours have velocity 0 and lend their pair the
-//! viscosity of the fluid particle (η_ij = η_i). The ghost-velocity no-slip
-//! refinement of MODEL.md §4.4 (revised) is not applied yet.
+//! No-slip at walls (MODEL.md §4.4, revised): a wall or dummy neighbour j of
+//! fluid particle i carries the ghost velocity u_j = −(d_j/d_i) u_i, with d
+//! the distance from the no-slip line (the wall surface) and d_j/d_i ≤ 1.5,
+//! and its pair viscosity is i's viscosity at the bed face (`eta_face`).
+//! Without ghost distances, wall neighbours have velocity 0.
 
 use rayon::prelude::*;
 
@@ -19,7 +21,7 @@ use crate::sim::particles::Kind;
 /// γ̇_i = √(2 D:D), D = ½(∇u + ∇uᵀ), from the MPS gradient over the short
 /// lists (r < r_e^n) (MODEL.md §1.3, §4.3), for fluid particles (1/s); 0
 /// elsewhere. In 2D, 2 D:D = 2(∂x u)² + 2(∂y v)² + (∂y u + ∂x v)².
-pub fn strain_rate(params: &SolverParams, cloud: Cloud, vx: &[f64], vy: &[f64], out: &mut [f64]) {
+pub fn strain_rate(params: &SolverParams, cloud: Cloud, vx: &[f64], vy: &[f64], ghost: Option<&[f64]>, out: &mut [f64]) {
     let re = params.re_n;
     let coef = 2.0 / params.n0();
     out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
@@ -37,7 +39,12 @@ pub fn strain_rate(params: &SolverParams, cloud: Cloud, vx: &[f64], vy: &[f64], 
             if w == 0.0 {
                 continue;
             }
-            let (du, dv) = if cloud.kind[j] == Kind::Fluid { (vx[j] - ui, vy[j] - vi) } else { (-ui, -vi) };
+            let (du, dv) = if cloud.kind[j] == Kind::Fluid {
+                (vx[j] - ui, vy[j] - vi)
+            } else {
+                let s = 1.0 + ghost_ratio(ghost, i, j);
+                (-s * ui, -s * vi)
+            };
             let f = w / r2;
             uxx += du * dx * f;
             uxy += du * dy * f;
@@ -50,6 +57,26 @@ pub fn strain_rate(params: &SolverParams, cloud: Cloud, vx: &[f64], vy: &[f64], 
     });
 }
 
+/// d_j/d_i of the ghost velocity, capped at 1.5 (0 without distances).
+#[inline]
+fn ghost_ratio(ghost: Option<&[f64]>, i: usize, j: usize) -> f64 {
+    match ghost {
+        Some(d) if d[i] > 0.0 => (d[j] / d[i]).clamp(0.0, 1.5),
+        Some(_) => 1.5,
+        None => 0.0,
+    }
+}
+
+/// Viscosities of a step: per particle (Pa s), and per fluid particle its
+/// value at the bed face, used with wall and dummy partners.
+#[derive(Clone, Copy)]
+pub struct Viscosity<'a> {
+    pub eta: &'a [f64],
+    pub eta_face: &'a [f64],
+    /// Distance from the no-slip line (m) for the ghost velocities.
+    pub ghost: Option<&'a [f64]>,
+}
+
 /// a_i = (1/ρ_i) · 2·dim/(λ n0_L) Σ_j η_ij (u_j − u_i) w(r_ij, r_e^L) (m/s²)
 /// for fluid particles; 0 elsewhere.
 #[allow(clippy::too_many_arguments)]
@@ -58,11 +85,12 @@ pub fn variable_viscous_acceleration(
     cloud: Cloud,
     vx: &[f64],
     vy: &[f64],
-    eta: &[f64],
+    visc: Viscosity,
     rho: &[f64],
     ax: &mut [f64],
     ay: &mut [f64],
 ) {
+    let eta = visc.eta;
     let re = params.re_lap;
     let coef = params.laplacian_coefficient();
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
@@ -83,7 +111,8 @@ pub fn variable_viscous_acceleration(
                 let ej = eta[j];
                 (2.0 * ei * ej / (ei + ej), vx[j] - ui, vy[j] - vi)
             } else {
-                (ei, -ui, -vi)
+                let s = 1.0 + ghost_ratio(visc.ghost, i, j);
+                (visc.eta_face[i], -s * ui, -s * vi)
             };
             sx += eij * du * w;
             sy += eij * dv * w;
@@ -135,7 +164,7 @@ mod tests {
         // u = (a y, 0): γ̇ = |a|.
         let a = 37.0;
         let vx: Vec<f64> = y.iter().map(|y| a * y).collect();
-        strain_rate(&p, cloud, &vx, &vec![0.0; x.len()], &mut g);
+        strain_rate(&p, cloud, &vx, &vec![0.0; x.len()], None, &mut g);
         for &i in &interior {
             assert!((g[i] - a).abs() < 1e-9 * a, "{} vs {a}", g[i]);
         }
@@ -143,14 +172,14 @@ mod tests {
         let b = 5.0;
         let vx: Vec<f64> = x.iter().map(|x| b * x).collect();
         let vy: Vec<f64> = y.iter().map(|y| -b * y).collect();
-        strain_rate(&p, cloud, &vx, &vy, &mut g);
+        strain_rate(&p, cloud, &vx, &vy, None, &mut g);
         for &i in &interior {
             assert!((g[i] - 2.0 * b).abs() < 1e-9 * b, "{} vs {}", g[i], 2.0 * b);
         }
         // Rigid rotation u = ω(−y, x): no strain.
         let vx: Vec<f64> = y.iter().map(|y| -3.0 * y).collect();
         let vy: Vec<f64> = x.iter().map(|x| 3.0 * x).collect();
-        strain_rate(&p, cloud, &vx, &vy, &mut g);
+        strain_rate(&p, cloud, &vx, &vy, None, &mut g);
         for &i in &interior {
             assert!(g[i].abs() < 1e-9, "{}", g[i]);
         }
@@ -167,7 +196,8 @@ mod tests {
         let (eta, rho) = (0.8, 1600.0);
         let n = x.len();
         let (mut ax, mut ay, mut bx, mut by) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        variable_viscous_acceleration(&p, cloud, &vx, &vy, &vec![eta; n], &vec![rho; n], &mut ax, &mut ay);
+        let etas = vec![eta; n];
+        variable_viscous_acceleration(&p, cloud, &vx, &vy, Viscosity { eta: &etas, eta_face: &etas, ghost: None }, &vec![rho; n], &mut ax, &mut ay);
         viscous_acceleration(&p, eta / rho, cloud, &vx, &vy, &mut bx, &mut by);
         for i in 0..n {
             assert!((ax[i] - bx[i]).abs() <= 1e-12 * bx[i].abs().max(1.0), "{} vs {}", ax[i], bx[i]);
@@ -192,7 +222,7 @@ mod tests {
         let eta: Vec<f64> = (0..n).map(|_| 1e-3 * 10f64.powf(4.0 * rnd())).collect(); // 1e-3 … 10 Pa s
         let rho: Vec<f64> = (0..n).map(|_| 1000.0 + 990.0 * rnd()).collect();
         let (mut ax, mut ay) = (vec![0.0; n], vec![0.0; n]);
-        variable_viscous_acceleration(&p, cloud, &vx, &vy, &eta, &rho, &mut ax, &mut ay);
+        variable_viscous_acceleration(&p, cloud, &vx, &vy, Viscosity { eta: &eta, eta_face: &eta, ghost: None }, &rho, &mut ax, &mut ay);
         // Σ m a with m = ρ V0: zero up to round-off relative to Σ |m a|.
         let (mut fx, mut fy, mut scale) = (0.0, 0.0, 0.0);
         for i in 0..n {

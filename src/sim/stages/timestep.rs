@@ -57,7 +57,12 @@ pub fn choose(params: &SolverParams, u_max: f64, a_max: f64) -> StepSize {
     let candidates = [
         (Limit::Advective, params.courant * l0 / u_ref),
         (Limit::Acoustic, params.acoustic_courant * l0 / sound_speed),
-        (Limit::Viscous, if viscosity > 0.0 { params.viscous_number * l0 * l0 / viscosity } else { f64::INFINITY }),
+        // With a fixed debris-viscosity cap the cap sets the viscous limit; a
+        // cap slaved to the step never binds it (MODEL.md §4.6).
+        (Limit::Viscous, {
+            let nu = if params.rheology { viscosity.max(params.nu_max.unwrap_or(0.0)) } else { viscosity };
+            if nu > 0.0 { params.viscous_number * l0 * l0 / nu } else { f64::INFINITY }
+        }),
         (Limit::BodyForce, if a_max > 0.0 { params.body_force_number * (l0 / a_max).sqrt() } else { f64::INFINITY }),
         (Limit::Ceiling, params.dt_max),
     ];
