@@ -57,3 +57,46 @@ fn volume_and_particle_count_are_conserved_exactly() {
     assert!(v.iter().all(|&x| x.to_bits() == v[0].to_bits()));
     assert!((v[0] - 0.146 * 0.292).abs() < 1e-12, "volume {} m²", v[0]);
 }
+
+/// MODEL.md §10.5(a): steady uniform flow over a rigid bed at 18°, c = 0.349,
+/// h = 2 cm, l0 = h/8 (the shipped scene, 6 s simulated, about a minute),
+/// against the closed form of §5.5: U within 10 %, u(ζ) within 15 % for
+/// 0.2 ≤ ζ ≤ 0.9.
+#[test]
+fn rigid_bed_uniform_flow_matches_the_closed_form() {
+    use mpsdf::reference::uniform_flow::{rigid_bed, velocity_scale};
+    use mpsdf::sim::egashira::Mixture;
+    let text = include_str!("../../campaigns/uniform-flow-rigid-18.toml");
+    let case = Case::from_text(text, "uniform-flow-rigid-18.toml", &[]).unwrap();
+    let mut sink = MemorySink::default();
+    let s = engine::run(&case, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
+    assert_eq!(s.outcome, Outcome::Completed);
+    let (_, attrs, data) = sink.profiles.iter().find(|p| p.0 == "steady").expect("a steady profile");
+    let attr = |k: &str| match attrs.iter().find(|a| a.0 == k).map(|a| &a.1) {
+        Some(mpsdf::output::AttrValue::Real(v)) => *v,
+        other => panic!("{k}: {other:?}"),
+    };
+    let col = |k: &str| data.iter().find(|d| d.0 == k).map(|d| d.2.clone()).unwrap();
+    let (h, d) = (attr("depth"), 0.00342);
+    assert!((h - 0.02).abs() < 1e-12, "depth {h}");
+    let m = Mixture::seed_defaults(2650.0, d);
+    let (z, u) = (col("z"), col("u"));
+    let zeta: Vec<f64> = z.iter().map(|z| (z / h).min(1.0)).collect();
+    let reference = rigid_bed(&m, 18f64.to_radians(), 0.349, &zeta).unwrap();
+    let scale = velocity_scale(h, d, 9.81);
+    let u_ref = reference.u_mean_star * scale;
+    let err = (attr("mean_velocity") - u_ref) / u_ref;
+    assert!(err.abs() < 0.10, "U error {:.1} %", 100.0 * err);
+    let mut checked = 0;
+    for k in 0..z.len() {
+        if (0.2..=0.9).contains(&zeta[k]) {
+            let e = (u[k] - reference.u_star[k] * scale) / (reference.u_star[k] * scale);
+            assert!(e.abs() < 0.15, "ζ = {:.3}: u error {:.1} %", zeta[k], 100.0 * e);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 5, "{checked} bins checked");
+    // Concentration transfer is off: c stays uniform, sediment volume exact.
+    let vol = sink.series("sediment_volume").unwrap();
+    assert!(vol.iter().all(|v| v.to_bits() == vol[0].to_bits()));
+}
