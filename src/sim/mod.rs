@@ -345,13 +345,13 @@ impl Simulation {
                 }
                 let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Fluid).collect();
                 let fixed = vec![false; p.len()];
-                let theta = vec![params.slope; p.len()];
+                let normal = vec![[params.slope.sin(), params.slope.cos()]; p.len()];
                 let input = stages::transfer::TransferInput {
                     member: &member,
                     fixed: &fixed,
                     c: &p.c,
                     gce: &work.gce,
-                    theta: &theta,
+                    normal: &normal,
                     k: params.relaxation_k,
                     n0_z: params.lattice_n.n0_z,
                     c_star: m.c_star,

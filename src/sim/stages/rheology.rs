@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
-use crate::sim::kernel::{min_image, weight};
+use crate::sim::kernel::{min_image, pair_block, weight, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -101,21 +101,23 @@ pub fn variable_viscous_acceleration(
         }
         let (xi, yi, ui, vi, ei) = (cloud.x[i], cloud.y[i], vx[i], vy[i], eta[i]);
         let (mut sx, mut sy) = (0.0, 0.0);
-        for &j in cloud.lists.all(i) {
-            let j = j as usize;
-            let w = weight(min_image(cloud.x[j] - xi, cloud.period).hypot(cloud.y[j] - yi), re);
-            if w == 0.0 {
-                continue;
+        for js in cloud.lists.all(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            for (k, &j) in js.iter().enumerate() {
+                let (j, w) = (j as usize, b.w[k]);
+                if w == 0.0 {
+                    continue;
+                }
+                let (eij, du, dv) = if cloud.kind[j] == Kind::Fluid {
+                    let ej = eta[j];
+                    (2.0 * ei * ej / (ei + ej), vx[j] - ui, vy[j] - vi)
+                } else {
+                    let s = 1.0 + ghost_ratio(visc.ghost, i, j);
+                    (visc.eta_face[i], -s * ui, -s * vi)
+                };
+                sx += eij * du * w;
+                sy += eij * dv * w;
             }
-            let (eij, du, dv) = if cloud.kind[j] == Kind::Fluid {
-                let ej = eta[j];
-                (2.0 * ei * ej / (ei + ej), vx[j] - ui, vy[j] - vi)
-            } else {
-                let s = 1.0 + ghost_ratio(visc.ghost, i, j);
-                (visc.eta_face[i], -s * ui, -s * vi)
-            };
-            sx += eij * du * w;
-            sy += eij * dv * w;
         }
         *ax_i = coef * sx / rho[i];
         *ay_i = coef * sy / rho[i];

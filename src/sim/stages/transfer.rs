@@ -27,8 +27,8 @@ pub struct TransferInput<'a> {
     pub c: &'a [f64],
     /// Local equilibrium gradient gc_e (1/m) per particle.
     pub gce: &'a [f64],
-    /// Local bed angle θ (rad) per particle; the bed normal is (sin θ, cos θ).
-    pub theta: &'a [f64],
+    /// Bed normal (sin θ, cos θ) per particle, θ the local bed angle.
+    pub normal: &'a [[f64; 2]],
     /// Relaxation factor K = T/Δt (≥ 2).
     pub k: f64,
     /// Σ w (Δn/r)² of the lattice with r_e^n (MODEL.md §1.2).
@@ -46,10 +46,18 @@ fn raw_flux(cloud: &Cloud, t: &TransferInput, i: usize, j: usize) -> f64 {
     if w == 0.0 {
         return 0.0;
     }
-    // Symmetric in (i, j): the sum and the half-angle commute exactly, and
+    // The normal of ½(θ_i + θ_j): n_i itself when the angles agree, else the
+    // normalised sum. Symmetric in (i, j) (the sum commutes exactly), and
     // negating (dx, dy) negates Δn exactly.
-    let half = 0.5 * (t.theta[i] + t.theta[j]);
-    let dn = dx * half.sin() + dy * half.cos();
+    let (ni, nj) = (t.normal[i], t.normal[j]);
+    let n = if ni == nj {
+        ni
+    } else {
+        let (sx, sy) = (ni[0] + nj[0], ni[1] + nj[1]);
+        let len = (sx * sx + sy * sy).sqrt();
+        [sx / len, sy / len]
+    };
+    let dn = dx * n[0] + dy * n[1];
     let g = 0.5 * (t.gce[i] + t.gce[j]);
     let d = (t.c[j] - t.c[i]) - g * dn;
     let cos2 = (dn / r) * (dn / r);
@@ -144,8 +152,8 @@ mod tests {
         Column { kind, x, y, lists }
     }
 
-    fn input<'a>(member: &'a [bool], fixed: &'a [bool], c: &'a [f64], gce: &'a [f64], theta: &'a [f64], k: f64) -> TransferInput<'a> {
-        TransferInput { member, fixed, c, gce, theta, k, n0_z: lattice_constants(2.1 * L0, L0).n0_z, c_star: 0.6, re: 2.1 * L0 }
+    fn input<'a>(member: &'a [bool], fixed: &'a [bool], c: &'a [f64], gce: &'a [f64], normal: &'a [[f64; 2]], k: f64) -> TransferInput<'a> {
+        TransferInput { member, fixed, c, gce, normal, k, n0_z: lattice_constants(2.1 * L0, L0).n0_z, c_star: 0.6, re: 2.1 * L0 }
     }
 
     #[test]
@@ -161,7 +169,7 @@ mod tests {
             .collect();
         let member = vec![true; n];
         let fixed: Vec<bool> = (0..n).map(|i| col.y[i] < 1.2 * L0).collect(); // bottom row static
-        let theta = vec![15f64.to_radians(); n];
+        let theta = vec![[15f64.to_radians().sin(), 15f64.to_radians().cos()]; n];
         let gce = vec![-20.0; n]; // 1/m: steep, so the limiter works hard
         let total0: f64 = c.iter().sum();
         let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
@@ -183,7 +191,7 @@ mod tests {
         let mut c = vec![0.3; n];
         let member = vec![true; n];
         let fixed = vec![false; n];
-        let theta = vec![0.0; n];
+        let theta = vec![[0.0, 1.0]; n];
         let gce = vec![-1.0; n]; // 1/m: c drops 0.01 per row of 1 cm
         let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         let mut next = vec![0.0; n];
@@ -205,7 +213,7 @@ mod tests {
         let n = col.x.len();
         let c: Vec<f64> = (0..n).map(|i| 0.1 + 0.4 * ((i * 7919) % 13) as f64 / 13.0).collect();
         let gce: Vec<f64> = (0..n).map(|i| -3.0 - (i % 5) as f64).collect();
-        let theta: Vec<f64> = (0..n).map(|i| (4.0 + (i % 3) as f64 * 7.0f64).to_radians()).collect();
+        let theta: Vec<[f64; 2]> = (0..n).map(|i| (4.0 + (i % 3) as f64 * 7.0f64).to_radians()).map(|a| [a.sin(), a.cos()]).collect();
         let member = vec![true; n];
         let fixed = vec![false; n];
         let t = input(&member, &fixed, &c, &gce, &theta, 3.0);
