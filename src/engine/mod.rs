@@ -270,6 +270,11 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
         // MODEL.md §2.4: the sound-speed floor no longer bounds their compression.
         tracing::warn!("fluid {tallest} m deep lies deeper than solver.reference_depth = {h_ref} m: compression there exceeds 1/50");
     }
+    let (k, cu) = (case.file.solver.relaxation_k, case.file.solver.courant);
+    if case.file.scene.physics.transfer && k >= 1.0 / (2.0 * cu) {
+        // Seed eq. S6: the local-equilibrium assumption needs T = K Δt below l0 / (2 u_max).
+        tracing::warn!("solver.relaxation_k = {k} ≥ 1/(2 C_u) = {}: the relaxation time exceeds the seed's local-equilibrium bound", 1.0 / (2.0 * cu));
+    }
     let end_time = case.file.solver.end_time;
     let interval = case.file.solver.output_interval;
     let columns = columns(case);

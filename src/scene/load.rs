@@ -172,4 +172,22 @@ mod tests {
         assert_eq!(line_column("ab\ncd", 0), (1, 1));
         assert_eq!(line_column("ab\ncd", 4), (2, 2));
     }
+
+    #[test]
+    fn debris_settings_are_validated_by_field() {
+        let text = include_str!("../../campaigns/uniform-flow-rigid-18.toml");
+        let err = |sets: &[(&str, &str)]| {
+            let o: Vec<(String, String)> = sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+            parse(text, "uf.toml", &o).unwrap_err().to_string()
+        };
+        let e = err(&[("scene.physics.transfer", "true"), ("solver.relaxation_k", "1.5")]);
+        assert!(e.contains("solver.relaxation_k") && e.contains("at least 2"), "{e}");
+        let e = err(&[("scene.fluid.0.concentration", "0.7")]);
+        assert!(e.contains("scene.fluid.0.concentration"), "{e}");
+        let e = err(&[("scene.slope_deg", "95")]);
+        assert!(e.contains("scene.slope_deg"), "{e}");
+        let e = err(&[("scene.domain.max", "[0.101, 0.1]")]);
+        assert!(e.contains("scene.periodic") && e.contains("multiples"), "{e}");
+        assert!(parse(text, "uf.toml", &[("solver.relaxation_k".into(), "1.5".into())]).is_ok(), "K is only checked with transfer on");
+    }
 }
