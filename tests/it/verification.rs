@@ -100,3 +100,44 @@ fn rigid_bed_uniform_flow_matches_the_closed_form() {
     let vol = sink.series("sediment_volume").unwrap();
     assert!(vol.iter().all(|v| v.to_bits() == vol[0].to_bits()));
 }
+
+/// MODEL.md §10.6: with the concentration transfer on (rigid 18° bed, no
+/// inflow or outflow), total sediment volume is conserved to 1e-12 relative
+/// over 10⁴ steps and 0 ≤ c ≤ c* throughout; sediment settles toward the bed.
+#[test]
+fn transfer_conserves_sediment_over_ten_thousand_steps() {
+    let text = include_str!("../../campaigns/uniform-flow-rigid-18.toml");
+    let sets = set(&[("scene.physics.transfer", "true"), ("scene.domain.max", "[0.05, 0.1]"), ("scene.fluid.0.max", "[0.05, 0.02]")]);
+    let case = Case::from_text(text, "uniform-flow-rigid-18.toml", &sets).unwrap();
+    let mut sim = case.simulation(SearchMethod::Cells);
+    let fluid: Vec<usize> = (0..sim.state.particles.len()).filter(|&i| sim.state.particles.kind[i] == mpsdf::sim::particles::Kind::Fluid).collect();
+    let total = |s: &mpsdf::sim::Simulation| fluid.iter().map(|&i| s.state.particles.c[i]).sum::<f64>();
+    let ids0: Vec<u64> = fluid.iter().map(|&i| sim.state.particles.id[i]).collect();
+    let c0 = total(&sim);
+    for step in 0..10_000 {
+        sim.step().unwrap_or_else(|d| panic!("step {step}: {d}"));
+        if step % 1000 == 999 {
+            let p = &sim.state.particles;
+            assert!(p.c.iter().all(|&c| (0.0..=0.6 + 1e-12).contains(&c)), "bounds at step {step}");
+        }
+    }
+    let p = &sim.state.particles;
+    // Reordering permutes the arrays: find the fluid particles again.
+    let fluid_now: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i] == mpsdf::sim::particles::Kind::Fluid).collect();
+    assert_eq!(fluid_now.len(), ids0.len());
+    let c1: f64 = fluid_now.iter().map(|&i| p.c[i]).sum();
+    assert!((c1 - c0).abs() <= 1e-12 * c0, "sediment {c1} vs {c0}: relative {:e}", (c1 - c0) / c0);
+    // Settling: the lowest rows gained concentration, the top rows lost it.
+    let (mut low, mut high, mut nl, mut nh) = (0.0, 0.0, 0, 0);
+    for &i in &fluid_now {
+        if p.y[i] < 0.005 {
+            low += p.c[i];
+            nl += 1;
+        } else if p.y[i] > 0.015 {
+            high += p.c[i];
+            nh += 1;
+        }
+    }
+    let (bottom, top) = (low / nl as f64, high / nh as f64);
+    assert!(bottom > 0.36 && top < 0.34, "bottom {bottom} top {top}");
+}
