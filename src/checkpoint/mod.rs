@@ -261,6 +261,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
             0 => Ok(Kind::Fluid),
             1 => Ok(Kind::Wall),
             2 => Ok(Kind::Dummy),
+            3 => Ok(Kind::Static),
             other => Err(decode_err(format!("unknown particle kind {other}"))),
         })
         .collect::<Result<Vec<_>, _>>()?;

@@ -101,14 +101,18 @@ impl Recorder {
             row.push(if self.cap.1 > 0 { self.cap.0 as f64 / self.cap.1 as f64 } else { 0.0 });
         }
         if self.sediment {
-            let (mut sum, mut c_max) = (0.0, 0.0f64);
+            let (mut sum, mut mobile, mut c_max) = (0.0, 0.0, 0.0f64);
             for i in 0..p.len() {
-                if p.kind[i] == Kind::Fluid {
+                if matches!(p.kind[i], Kind::Fluid | Kind::Static) {
                     sum += p.c[i];
                     c_max = c_max.max(p.c[i]);
+                    if p.kind[i] == Kind::Fluid {
+                        mobile += p.c[i];
+                    }
                 }
             }
             row.push(sum * v0);
+            row.push(mobile * v0);
             row.push(c_max);
         }
         if let Some(g) = &self.front {

@@ -225,7 +225,8 @@ pub fn columns(case: &Case) -> Vec<Column> {
         c.push(Column::real("viscosity_cap_fraction", "1", "share of debris particles (c > 0) whose viscosity hit the cap in the last step"));
     }
     if physics.rheology || physics.transfer {
-        c.push(Column::real("sediment_volume", "m^2", "sediment volume per unit width, sum of c l0^2 over fluid particles"));
+        c.push(Column::real("sediment_volume", "m^2", "sediment volume per unit width, sum of c l0^2 over mobile and static particles"));
+        c.push(Column::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in mobile particles"));
         c.push(Column::real("c_max", "1", "largest particle concentration"));
     }
     if case.file.scene.gauges.front.is_some() {

@@ -143,7 +143,7 @@ impl Sink for Hdf5Sink {
         array(&fin, "p", "Pa", &p.p).map_err(&err)?;
         array(&fin, "n", "1", &p.n).map_err(&err)?;
         array(&fin, "c", "1", &p.c).map_err(&err)?;
-        array(&fin, "kind", "0 fluid, 1 wall, 2 dummy", &kind).map_err(&err)?;
+        array(&fin, "kind", "0 fluid (mobile), 1 wall, 2 dummy, 3 static", &kind).map_err(&err)?;
         array(&fin, "id", "1", &p.id).map_err(&err)?;
         file.flush().map_err(&err)?;
         Ok(())

@@ -174,11 +174,13 @@ pub fn particles(file: &SceneFile) -> Particles {
                 let q = point(i, j);
                 let clear = signed_distance(&walls, q).is_none_or(|d| d > 0.25 * l0);
                 if clear && in_period(q) && taken.insert((j, i)) {
-                    p.push(Kind::Fluid, q[0], q[1]);
+                    p.push(if b.is_static { Kind::Static } else { Kind::Fluid }, q[0], q[1]);
                     let k = p.len() - 1;
                     p.c[k] = b.concentration;
-                    p.vx[k] = b.velocity[0];
-                    p.vy[k] = b.velocity[1];
+                    if !b.is_static {
+                        p.vx[k] = b.velocity[0];
+                        p.vy[k] = b.velocity[1];
+                    }
                 }
             }
         }

@@ -151,6 +151,10 @@ pub struct FluidBlock {
     /// Initial sediment volume concentration c (0 ≤ c ≤ c*).
     #[serde(default)]
     pub concentration: f64,
+    /// The block is a bed at rest: STATIC particles (MODEL.md §7.4; an
+    /// erodible bed is `concentration = c*`).
+    #[serde(default, rename = "static")]
+    pub is_static: bool,
     /// Initial velocity (m/s).
     #[serde(default)]
     #[serde(deserialize_with = "exact_pair")]

@@ -39,6 +39,18 @@ pub fn wall_check_interval(courant: f64) -> u64 {
     ((0.25 / courant).floor() as u64).max(1)
 }
 
+/// Highest STATIC particle (y, m) per strip ⌊x/l0⌋; empty without a static bed.
+fn static_tops(kind: &[Kind], x: &[f64], y: &[f64], l0: f64) -> std::collections::BTreeMap<i64, f64> {
+    let mut tops = std::collections::BTreeMap::new();
+    for i in 0..kind.len() {
+        if kind[i] == Kind::Static {
+            let e = tops.entry((x[i] / l0).floor() as i64).or_insert(f64::NEG_INFINITY);
+            *e = y[i].max(*e);
+        }
+    }
+    tops
+}
+
 /// What evolves: the particles, the clock, and the one quantity carried from
 /// step to step (the previous step's largest acceleration).
 #[derive(Clone, Debug, PartialEq)]
@@ -220,7 +232,7 @@ impl Simulation {
         // Column analysis at r^n: grain overburden P_e per fluid particle (MODEL.md §4.5).
         if params.rheology || params.transfer {
             timed(&mut times.forces, || {
-                let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Fluid).collect();
+                let member: Vec<bool> = p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect();
                 let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2 };
                 let cols = stages::column::columns(&input);
                 // g cosθ in a slope-aligned frame, g in a vertical one (−g_y either way).
@@ -238,10 +250,17 @@ impl Simulation {
             let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             if params.rheology {
                 // Distances from the no-slip line (the wall surfaces) for the ghost velocities.
+                // Over a STATIC bed the no-slip line is the top static particle of
+                // the strip + l0/2 (MODEL.md §4.4), else the wall surface.
+                let bed_top = static_tops(&p.kind, &p.x, &p.y, params.l0);
                 let walls = &self.walls;
-                let (x, y, kind) = (&p.x, &p.y, &p.kind);
+                let (x, y, kind, l0) = (&p.x, &p.y, &p.kind, params.l0);
                 work.wall_depth.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, d)| {
-                    let s = geometry::signed_distance(walls, [x[i], y[i]]).unwrap_or(f64::NAN);
+                    let strip = (x[i] / l0).floor() as i64;
+                    let s = match bed_top.get(&strip) {
+                        Some(&top) if kind[i] != Kind::Wall && kind[i] != Kind::Dummy => y[i] - (top + 0.5 * l0),
+                        _ => geometry::signed_distance(walls, [x[i], y[i]]).unwrap_or(f64::NAN),
+                    };
                     *d = if kind[i] == Kind::Fluid { s } else { -s };
                     if !d.is_finite() {
                         *d = 0.0;
@@ -340,11 +359,11 @@ impl Simulation {
                 work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
+                let member: Vec<bool> = p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect();
                 for i in 0..p.len() {
-                    work.gce[i] = if p.kind[i] == Kind::Fluid { m.gce(p.c[i], work.pe[i], params.slope, g, params.l0) } else { 0.0 };
+                    work.gce[i] = if member[i] { m.gce(p.c[i], work.pe[i], params.slope, g, params.l0) } else { 0.0 };
                 }
-                let member: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Fluid).collect();
-                let fixed = vec![false; p.len()];
+                let fixed: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Static).collect();
                 let normal = vec![[params.slope.sin(), params.slope.cos()]; p.len()];
                 let input = stages::transfer::TransferInput {
                     member: &member,

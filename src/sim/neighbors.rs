@@ -40,7 +40,7 @@ impl SearchMethod {
 /// Whether a particle of this kind needs its own neighbour list.
 #[inline]
 pub fn gathers(kind: Kind) -> bool {
-    matches!(kind, Kind::Fluid | Kind::Wall)
+    matches!(kind, Kind::Fluid | Kind::Wall | Kind::Static)
 }
 
 /// Verlet neighbour lists in compressed rows.

@@ -10,12 +10,16 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
 pub enum Kind {
-    /// Water or mixture (MOBILE; STATIC comes with the deposition model).
+    /// Water or mixture that moves (MOBILE).
     Fluid = 0,
     /// One layer on the wall surface: gets a pressure, enters every fluid sum.
     Wall = 1,
     /// Layers behind the wall: complete number density and the Laplacian; no pressure.
     Dummy = 2,
+    /// Mixture at rest (STATIC, MODEL.md §7.1): fixed, velocity 0, a pressure
+    /// from its own density; acts as a wall in the momentum stages and
+    /// exchanges sediment with mobile neighbours.
+    Static = 3,
 }
 
 impl Kind {

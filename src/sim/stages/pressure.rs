@@ -21,7 +21,7 @@ pub fn pressure(params: &SolverParams, sound_speed: f64, cloud: Cloud, n: &[f64]
         *p_i = 0.0;
         let density = match cloud.kind[i] {
             Kind::Dummy => return,
-            Kind::Fluid => rho[i],
+            Kind::Fluid | Kind::Static => rho[i],
             Kind::Wall => {
                 let (mut sum, mut count) = (0.0, 0u32);
                 for &j in cloud.lists.short(i) {
