@@ -141,3 +141,42 @@ fn transfer_conserves_sediment_over_ten_thousand_steps() {
     let (bottom, top) = (low / nl as f64, high / nh as f64);
     assert!(bottom > 0.36 && top < 0.34, "bottom {bottom} top {top}");
 }
+
+/// MODEL.md §10.5(b), short: over the STATIC bed at c* the transfer relaxes
+/// the flowing layer's c(ζ) to the equilibrium profile of §5.5 within ±0.05
+/// for 0.1 ≤ ζ ≤ 0.9 (it relaxes in a fraction of a second; the velocity
+/// takes seconds and is checked by `mpsdf run` on the full scene), and the
+/// layer keeps its sediment inventory within 5 %.
+#[test]
+fn erodible_bed_concentration_relaxes_to_the_equilibrium_profile() {
+    use mpsdf::reference::uniform_flow::{erodible_bed, interpolate};
+    use mpsdf::sim::egashira::Mixture;
+    let text = include_str!("../../campaigns/uniform-flow-erodible-18.toml");
+    let sets = set(&[("solver.end_time", "1.5"), ("scene.gauges.profile.start_time", "1.0")]);
+    let case = Case::from_text(text, "uniform-flow-erodible-18.toml", &sets).unwrap();
+    let mut sink = MemorySink::default();
+    let s = engine::run(&case, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
+    assert_eq!(s.outcome, Outcome::Completed);
+    let (_, attrs, data) = sink.profiles.iter().find(|p| p.0 == "steady").expect("a steady profile");
+    let depth = match attrs.iter().find(|a| a.0 == "depth").map(|a| &a.1) {
+        Some(mpsdf::output::AttrValue::Real(v)) => *v,
+        other => panic!("depth: {other:?}"),
+    };
+    let col = |k: &str| data.iter().find(|d| d.0 == k).map(|d| d.2.clone()).unwrap();
+    let reference = erodible_bed(&Mixture::seed_defaults(2650.0, 0.00342), 18f64.to_radians(), 20_000).unwrap();
+    let (z, c) = (col("z"), col("c"));
+    let mut checked = 0;
+    for k in 0..z.len() {
+        let zeta = z[k] / depth;
+        if (0.1..=0.9).contains(&zeta) {
+            let c_ref = interpolate(&reference.zeta, &reference.c, zeta);
+            assert!((c[k] - c_ref).abs() < 0.05, "ζ = {zeta:.3}: c = {:.3}, equilibrium {c_ref:.3}", c[k]);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 5, "{checked} bins");
+    let mobile = sink.series("mobile_sediment_volume").unwrap();
+    let total = sink.series("sediment_volume").unwrap();
+    assert!((mobile[mobile.len() - 1] - mobile[0]).abs() < 0.05 * mobile[0], "inventory {} → {}", mobile[0], mobile[mobile.len() - 1]);
+    assert!((total[total.len() - 1] - total[0]).abs() <= 1e-12 * total[0], "total sediment conserved");
+}
