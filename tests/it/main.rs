@@ -3,6 +3,7 @@
 mod campaigns;
 mod cli;
 mod determinism;
+mod docs;
 mod queue;
 mod resume;
 mod verification;
