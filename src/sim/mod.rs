@@ -360,9 +360,10 @@ impl Simulation {
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
                 let member: Vec<bool> = p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect();
-                for i in 0..p.len() {
-                    work.gce[i] = if member[i] { m.gce(p.c[i], work.pe[i], params.slope, g, params.l0) } else { 0.0 };
-                }
+                let (c, pe) = (&p.c, &work.pe);
+                work.gce.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, gce)| {
+                    *gce = if member[i] { m.gce(c[i], pe[i], params.slope, g, params.l0) } else { 0.0 };
+                });
                 let fixed: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Static).collect();
                 let normal = vec![[params.slope.sin(), params.slope.cos()]; p.len()];
                 let input = stages::transfer::TransferInput {
