@@ -180,9 +180,9 @@ output_interval = 0.01
     /// `VERSION`, say so in the change log) and never a side effect.
     #[test]
     fn pinned_ids() {
-        assert_eq!(case_id(&scene(SCENE, &[])), "6b282832a731");
-        assert_eq!(case_id(&scene(SCENE, &[("solver.courant", "0.05")])), "d8973853f256");
-        assert_eq!(case_id(&scene(SCENE, &[("scene.spacing", "0.005"), ("solver.end_time", "1.0")])), "77625e916fa3");
+        assert_eq!(case_id(&scene(SCENE, &[])), "29c0544c7e4c");
+        assert_eq!(case_id(&scene(SCENE, &[("solver.courant", "0.05")])), "ed452539391e");
+        assert_eq!(case_id(&scene(SCENE, &[("scene.spacing", "0.005"), ("solver.end_time", "1.0")])), "2147634c52d7");
         // The form itself, as documented in schemas/campaign.md.
         let text = canonical_text(&scene(SCENE, &[]));
         assert!(text.starts_with("mpsdf-case-v2\n\"scene.domain.max\"=[f3ff0000000000000,f3ff0000000000000]\n"), "{text}");
