@@ -65,7 +65,9 @@ impl Mixture {
 
     /// f_f = k_f (1 − c)^(5/3) c^(−2/3) (§4.1): turbulence of the interstitial water.
     pub fn f_f(&self, c: f64) -> f64 {
-        self.k_f * (1.0 - c).powf(5.0 / 3.0) * c.powf(-2.0 / 3.0)
+        // Cube roots instead of powf: this runs per particle and step.
+        let (r, q) = ((1.0 - c).cbrt(), c.cbrt());
+        self.k_f * (1.0 - c) * r * r / (q * q)
     }
 
     /// f = f_d + f_f (§4.1): the dynamic stress is ρ f d² u'².
@@ -129,6 +131,15 @@ impl Mixture {
         let g = gamma_dot.max(GAMMA_DOT_EPS);
         let c = self.c_eff(c);
         p_s * self.tan_phi / g + self.rho * self.f(c) * self.d * self.d * g
+    }
+
+    /// The two factors of η_eff that depend on c alone, at c_eff: α =
+    /// (c/c*)^(1/5) (so p_s = α P_e) and ρ f(c) d² (Pa s²), so that
+    /// η_eff = α P_e tan φs / γ̇ + ρ f d² γ̇. Lets a caller evaluate η at
+    /// several overburdens (the particle and its bed face) for one c.
+    pub fn viscosity_factors(&self, c: f64) -> (f64, f64) {
+        let c = self.c_eff(c);
+        (self.alpha(c), self.rho * self.f(c) * self.d * self.d)
     }
 
     /// Static (contact) normal stress p_s = (c_eff/c*)^(1/5) P_e (Pa) of §4.5;
@@ -368,5 +379,19 @@ mod tests {
         }
         // §7.1: a saturated bed is stable below 21.6° (c̄_e reaches c* there).
         assert_digits(m.tan_theta_equilibrium(m.c_star).atan().to_degrees(), "21.6", "θ_e(c*)");
+    }
+
+    #[test]
+    fn viscosity_factors_reproduce_eta_eff() {
+        let m = Mixture::seed_defaults(2650.0, 0.00342);
+        for &c in &[0.0, 0.005, 0.1, 0.349, 0.6, 0.7] {
+            for &(g, pe) in &[(50.0, 100.0), (1e-9, 3.0), (300.0, 0.0)] {
+                let (a, dynamic) = m.viscosity_factors(c);
+                let gd: f64 = f64::max(g, GAMMA_DOT_EPS);
+                let eta = a * pe * m.tan_phi / gd + dynamic * gd;
+                let reference = m.eta_eff(g, c, m.p_s(c, pe));
+                assert!((eta - reference).abs() <= 1e-13 * reference, "c {c}, γ̇ {g}: {eta} vs {reference}");
+            }
+        }
     }
 }

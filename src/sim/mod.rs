@@ -103,6 +103,8 @@ struct Workspace {
     c_next: Vec<f64>,
     gce: Vec<f64>,
     eta_face: Vec<f64>,
+    /// Per short-list entry: the raw transfer flux of the pair.
+    flux: Vec<f64>,
     /// Distance (m) from the no-slip line: fluid side for fluid particles, behind it for walls.
     wall_depth: Vec<f64>,
     times: StageTimes,
@@ -288,11 +290,15 @@ impl Simulation {
                             return (false, false);
                         }
                         let cap = (rho[i] * nu_max).max(floor);
-                        let raw = m.eta_eff(gamma[i], c[i], m.p_s(c[i], pe[i]));
+                        // η_eff = α P_e tan φs / γ̇ + ρ f d² γ̇ (MODEL.md §4.3), factors shared with the face.
+                        let (alpha, dynamic) = m.viscosity_factors(c[i]);
+                        let g = gamma[i].max(egashira::GAMMA_DOT_EPS);
+                        let yield_per_pe = alpha * m.tan_phi / g;
+                        let raw = yield_per_pe * pe[i] + dynamic * g;
                         *eta = raw.clamp(floor, cap);
                         // At the bed face: the overburden of the extra depth d_i down to the no-slip line.
                         let pe_face = pe[i] + (m.sigma - m.rho) * k_n * m.c_eff(c[i]) * depth[i].max(0.0);
-                        *face = m.eta_eff(gamma[i], c[i], m.p_s(c[i], pe_face)).clamp(floor, cap);
+                        *face = (yield_per_pe * pe_face + dynamic * g).clamp(floor, cap);
                         (true, raw >= cap)
                     })
                     .collect();
@@ -378,7 +384,7 @@ impl Simulation {
                     re: params.re_n,
                 };
                 let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-                stages::transfer::transfer(cloud, &input, &mut work.c_next);
+                stages::transfer::transfer(cloud, &input, &mut work.flux, &mut work.c_next);
                 std::mem::swap(&mut p.c, &mut work.c_next);
                 debug_assert!(p.c.iter().all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)), "0 ≤ c ≤ c*");
             });

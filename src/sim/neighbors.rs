@@ -90,6 +90,13 @@ impl NeighborLists {
         &self.short_idx[self.short_start[i]..self.short_start[i + 1]]
     }
 
+    /// Where particle i's short list starts in the concatenation of all short
+    /// lists (`short_offset(n)` is the total), for per-entry scratch arrays.
+    #[inline]
+    pub fn short_offset(&self, i: usize) -> usize {
+        self.short_start[i]
+    }
+
     /// All neighbours within `radius + skin` at the last build.
     #[inline]
     pub fn all(&self, i: usize) -> &[u32] {

@@ -69,26 +69,37 @@ fn pair_active(t: &TransferInput, i: usize, j: usize) -> bool {
 }
 
 /// Writes the updated concentrations into `out` (non-members keep theirs).
-pub fn transfer(cloud: Cloud, t: &TransferInput, out: &mut [f64]) {
+/// `flux` is scratch, resized to the total short-list length.
+pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut [f64]) {
     let n = t.c.len();
-    // Pass 1: gains and losses → limiter factors R⁺ (room to c*) and R⁻ (what is there to give).
-    let factors: Vec<(f64, f64)> = (0..n)
+    let lists = cloud.lists;
+    flux.resize(lists.short_offset(n), 0.0);
+    // Pass 1: the raw pair fluxes (kept for pass 2), then gains and losses →
+    // limiter factors R⁺ (room to c*) and R⁻ (what there is to give).
+    let mut rows: Vec<&mut [f64]> = Vec::with_capacity(n);
+    let mut rest = flux.as_mut_slice();
+    for i in 0..n {
+        let (row, tail) = rest.split_at_mut(lists.short(i).len());
+        rows.push(row);
+        rest = tail;
+    }
+    let factors: Vec<(f64, f64)> = rows
         .into_par_iter()
+        .enumerate()
         .with_min_len(MIN_LEN)
-        .map(|i| {
+        .map(|(i, row)| {
             if !t.member[i] {
                 return (1.0, 1.0);
             }
             let (mut gain, mut loss) = (0.0, 0.0);
-            for &j in cloud.lists.short(i) {
+            for (slot, &j) in row.iter_mut().zip(lists.short(i)) {
                 let j = j as usize;
-                if pair_active(t, i, j) {
-                    let f = raw_flux(&cloud, t, i, j);
-                    if f > 0.0 {
-                        gain += f;
-                    } else {
-                        loss -= f;
-                    }
+                let f = if pair_active(t, i, j) { raw_flux(&cloud, t, i, j) } else { 0.0 };
+                *slot = f;
+                if f > 0.0 {
+                    gain += f;
+                } else {
+                    loss -= f;
                 }
             }
             let up = if gain > 0.0 { ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
@@ -97,16 +108,17 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, out: &mut [f64]) {
         })
         .collect();
     // Pass 2: limited fluxes, each pair scaled by the factor both ends agree on.
+    let flux = &*flux;
     out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
         *o = t.c[i];
         if !t.member[i] {
             return;
         }
+        let row = &flux[lists.short_offset(i)..lists.short_offset(i + 1)];
         let mut sum = 0.0;
-        for &j in cloud.lists.short(i) {
-            let j = j as usize;
-            if pair_active(t, i, j) {
-                let f = raw_flux(&cloud, t, i, j);
+        for (&f, &j) in row.iter().zip(lists.short(i)) {
+            if f != 0.0 {
+                let j = j as usize;
                 let limit = if f > 0.0 { factors[i].0.min(factors[j].1) } else { factors[i].1.min(factors[j].0) };
                 sum += f * limit;
             }
@@ -175,7 +187,7 @@ mod tests {
         let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         let mut next = vec![0.0; n];
         for _ in 0..10_000 {
-            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 2.0), &mut next);
+            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 2.0), &mut Vec::new(), &mut next);
             std::mem::swap(&mut c, &mut next);
             assert!(c.iter().all(|&v| (-1e-15..=0.6 + 1e-15).contains(&v)), "bounds");
         }
@@ -196,7 +208,7 @@ mod tests {
         let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         let mut next = vec![0.0; n];
         for _ in 0..20_000 {
-            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 5.0), &mut next);
+            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 5.0), &mut Vec::new(), &mut next);
             std::mem::swap(&mut c, &mut next);
         }
         // Central column, rows away from the top and bottom (kernel truncation there).
