@@ -116,17 +116,7 @@ pub struct CheckpointArgs {
 impl CheckpointArgs {
     /// `base` (the manifest's policy) with the command-line overrides.
     pub fn policy(&self, base: &crate::checkpoint::policy::CheckpointPolicy) -> anyhow::Result<crate::checkpoint::policy::CheckpointPolicy> {
-        let mut p = base.clone();
-        if let Some(n) = self.checkpoint_every_steps {
-            p.every_steps = n;
-        }
-        if let Some(s) = self.checkpoint_every_secs {
-            if !(s.is_finite() && s >= 0.0) {
-                return Err(invalid(format!("--checkpoint-every-secs must be zero or positive (got {s})")));
-            }
-            p.every_secs = s;
-        }
-        Ok(p)
+        base.overridden(self.checkpoint_every_steps, self.checkpoint_every_secs).map_err(invalid)
     }
 }
 

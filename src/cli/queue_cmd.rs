@@ -138,6 +138,7 @@ pub fn work(a: WorkArgs) -> anyhow::Result<u8> {
     if !(a.lease_secs.is_finite() && a.lease_secs > 0.0) {
         return Err(invalid(format!("--lease-secs must be positive (got {})", a.lease_secs)));
     }
+    crate::checkpoint::policy::CheckpointPolicy::default().overridden(a.checkpoint_every_steps, a.checkpoint_every_secs).map_err(invalid)?;
     let control = Control::default();
     signals::install(&control)?;
     let workers = a.workers.max(1);

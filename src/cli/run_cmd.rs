@@ -10,7 +10,7 @@ use super::progress::CaseBar;
 use super::signals::{self, EXIT_INTERRUPTED};
 use super::{load_scene, with_threads, CheckpointArgs, SolverArgs, EXIT_DIVERGED};
 use crate::engine::job::{self, Executed, Job};
-use crate::engine::{Control, Outcome, StopReason};
+use crate::engine::{Control, Outcome};
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
@@ -110,7 +110,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     }
     match summary.outcome {
         Outcome::Completed => Ok(0),
-        Outcome::Stopped(StopReason::Interrupt | StopReason::Cancel | StopReason::LeaseLost) => {
+        Outcome::Stopped(_) => {
             eprintln!("interrupted at step {}, t = {:.6} s: checkpoint written; run the same command to resume", summary.steps, summary.time);
             Ok(EXIT_INTERRUPTED)
         }

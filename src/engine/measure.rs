@@ -1,7 +1,7 @@
 //! Per-sample measurements: conservation sums, speeds, the front gauge, and
 //! how often each stability limit bound the step since the last sample.
 
-use crate::output::AttrValue;
+use crate::output::{AttrValue, ProfileColumn};
 use crate::scene::config::{FrontGauge, ProfileGauge};
 use crate::scene::Case;
 use crate::sim::particles::Kind;
@@ -160,7 +160,7 @@ struct Profile {
 }
 
 /// `/profiles/steady`: attributes and datasets.
-pub type ProfileOutput = (Vec<(String, AttrValue)>, Vec<(String, &'static str, Vec<f64>)>);
+pub type ProfileOutput = (Vec<(String, AttrValue)>, Vec<ProfileColumn>);
 
 impl Profile {
     fn add(&mut self, sim: &Simulation) {

@@ -11,7 +11,7 @@ use std::str::FromStr;
 use hdf5::types::VarLenUnicode;
 use hdf5::{Dataset, Extent, File, Group, Location};
 
-use super::series::{AttrValue, Column, Sink};
+use super::series::{AttrValue, Column, ProfileColumn, Sink};
 use super::OutputError;
 use crate::sim::particles::Particles;
 
@@ -109,7 +109,7 @@ impl Sink for Hdf5Sink {
         Ok(())
     }
 
-    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[(String, &'static str, Vec<f64>)]) -> Result<(), OutputError> {
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError> {
         let err = self.err();
         let file = self.file();
         let root = match file.group("profiles") {

@@ -4,7 +4,7 @@
 pub mod hdf5;
 pub mod series;
 
-pub use series::{AttrValue, Column, MemorySink, Sink};
+pub use series::{AttrValue, Column, MemorySink, ProfileColumn, Sink};
 
 /// Why output could not be written.
 #[derive(Debug, thiserror::Error)]

@@ -50,6 +50,9 @@ impl AttrValue {
     }
 }
 
+/// One dataset of a profile: name, units, values.
+pub type ProfileColumn = (String, &'static str, Vec<f64>);
+
 /// Where a run's output goes. Every call may fail with an I/O error; the
 /// engine stops the run and reports it.
 pub trait Sink {
@@ -59,7 +62,7 @@ pub trait Sink {
     fn sample(&mut self, values: &[f64]) -> Result<(), OutputError>;
     /// A named profile (group `/profiles/<name>`): attributes and 1-D datasets
     /// (name, units, values). Called before `finish`.
-    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[(String, &'static str, Vec<f64>)]) -> Result<(), OutputError>;
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError>;
     /// Called once at the end (also after a divergence): run metadata and the last particle state.
     fn finish(&mut self, run: &[(String, AttrValue)], particles: &Particles) -> Result<(), OutputError>;
 }
@@ -72,7 +75,8 @@ pub struct MemorySink {
     pub rows: Vec<Vec<f64>>,
     pub run: Vec<(String, AttrValue)>,
     pub last: Option<Particles>,
-    pub profiles: Vec<(String, Vec<(String, AttrValue)>, Vec<(String, &'static str, Vec<f64>)>)>,
+    /// (name, attributes, datasets) of each profile.
+    pub profiles: Vec<(String, Vec<(String, AttrValue)>, Vec<ProfileColumn>)>,
 }
 
 impl MemorySink {
@@ -95,7 +99,7 @@ impl Sink for MemorySink {
         Ok(())
     }
 
-    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[(String, &'static str, Vec<f64>)]) -> Result<(), OutputError> {
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError> {
         self.profiles.push((name.to_string(), attrs.to_vec(), data.to_vec()));
         Ok(())
     }

@@ -477,8 +477,8 @@ impl Queue {
         })
     }
 
-    /// Running cases: (case id, lease end in Unix s).
-    pub fn running_elsewhere(&self) -> Result<Vec<(String, f64)>, QueueError> {
+    /// Running cases, by any worker: (case id, lease end in Unix s).
+    pub fn running(&self) -> Result<Vec<(String, f64)>, QueueError> {
         self.conn
             .prepare("SELECT case_id, COALESCE(lease_until, 0) FROM cases WHERE state = 'running' ORDER BY id")
             .and_then(|mut s| s.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect())

@@ -15,7 +15,6 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use super::{Beat, CaseRow, Claim, Finish, Queue, QueueError};
-use crate::checkpoint::policy::CheckpointPolicy;
 use crate::engine::job::{self, Executed, Job};
 use crate::engine::{Control, EngineError, Outcome, Progress, StopReason};
 use crate::scene::Case;
@@ -103,7 +102,7 @@ fn work_loop(opts: &WorkOptions, k: usize, observer: &dyn Observer) -> Result<Wo
     let mut waiting_noted = false;
     while !opts.interrupt.load(Ordering::SeqCst) {
         let Some(claim) = queue.claim(&name, opts.lease_secs)? else {
-            let running = queue.running_elsewhere()?;
+            let running = queue.running()?;
             if !opts.wait_for_running || running.is_empty() {
                 break;
             }
@@ -196,17 +195,6 @@ fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File>, std::io:
     }
 }
 
-fn policy(opts: &WorkOptions, base: &CheckpointPolicy) -> CheckpointPolicy {
-    let mut p = base.clone();
-    if let Some(n) = opts.every_steps {
-        p.every_steps = n;
-    }
-    if let Some(s) = opts.every_secs {
-        p.every_secs = s;
-    }
-    p
-}
-
 /// Runs one claimed attempt and records its end. Returns the recorded state
 /// ("lost" when the lease was lost and nothing was recorded).
 fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, observer: &dyn Observer) -> Result<&'static str, QueueError> {
@@ -260,7 +248,8 @@ fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control:
         case_id: row.case_id.clone(),
         params: crate::campaign::canonical_params(&case.file).to_string(),
         dir: row.out_dir.clone(),
-        policy: policy(opts, &row.checkpoint),
+        // The overrides were checked when `work` started.
+        policy: row.checkpoint.overridden(opts.every_steps, opts.every_secs).unwrap_or_else(|_| row.checkpoint.clone()),
         search: opts.search,
         threads: opts.threads_per_worker,
         force: opts.force,

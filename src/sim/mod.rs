@@ -232,9 +232,11 @@ impl Simulation {
         let rebuilt = timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y));
 
         // Column analysis at r^n: grain overburden P_e per fluid particle (MODEL.md §4.5).
+        // Mobile and static particles make up the columns and exchange sediment.
+        let member: Vec<bool> =
+            if params.rheology || params.transfer { p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect() } else { Vec::new() };
         if params.rheology || params.transfer {
             timed(&mut times.forces, || {
-                let member: Vec<bool> = p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect();
                 let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2 };
                 let cols = stages::column::columns(&input);
                 // g cosθ in a slope-aligned frame, g in a vertical one (−g_y either way).
@@ -365,7 +367,7 @@ impl Simulation {
                 work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
-                let member: Vec<bool> = p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect();
+                let member = &member;
                 let (c, pe) = (&p.c, &work.pe);
                 work.gce.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, gce)| {
                     *gce = if member[i] { m.gce(c[i], pe[i], params.slope, g, params.l0) } else { 0.0 };
@@ -373,7 +375,7 @@ impl Simulation {
                 let fixed: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Static).collect();
                 let normal = vec![[params.slope.sin(), params.slope.cos()]; p.len()];
                 let input = stages::transfer::TransferInput {
-                    member: &member,
+                    member,
                     fixed: &fixed,
                     c: &p.c,
                     gce: &work.gce,
