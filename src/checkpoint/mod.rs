@@ -29,7 +29,7 @@ use crate::sim::State;
 const MAGIC: &[u8; 8] = b"MPSDFCKP";
 const END_MAGIC: &[u8; 8] = b"MPSDFEND";
 /// Version of the container; a reader refuses any other major version.
-pub const FORMAT_VERSION: u16 = 3;
+pub const FORMAT_VERSION: u16 = 4;
 
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -70,6 +70,8 @@ pub struct Header {
     pub accel_max: f64,
     pub next_id: u64,
     pub particles: u64,
+    /// The erosion clock: (strip ⌊x/l0⌋, accumulated depth in m), ascending strips.
+    pub erosion: Vec<(i64, f64)>,
     pub program_version: String,
     pub git_commit: String,
     pub run: RunPosition,
@@ -186,6 +188,7 @@ fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, le
         accel_max: state.accel_max,
         next_id: p.next_id,
         particles: p.len() as u64,
+        erosion: state.erosion.iter().map(|(&k, &d)| (k, d)).collect(),
         program_version: version.into(),
         git_commit: commit.into(),
         run: run.clone(),
@@ -277,7 +280,8 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
         id: get("id")?.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect(),
         next_id: header.next_id,
     };
-    let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max };
+    let erosion = header.erosion.iter().copied().collect();
+    let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max, erosion };
     let series = f64s("series")?;
     Ok(Checkpoint { header, state, series })
 }

@@ -95,6 +95,10 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         mixture,
         relaxation_k: v.relaxation_k,
         nu_max: v.max_viscosity,
+        deposition_erosion: s.physics.deposition_erosion,
+        stop_speed: v.stop_speed.unwrap_or(0.1 * (g * l0).sqrt()),
+        erosion_hysteresis: v.erosion_hysteresis.unwrap_or(0.02),
+        erosion_clock: v.erosion_clock.unwrap_or(true),
         slope: if s.slope_deg.is_some() { slope } else { 0.0 },
         ..base
     }

@@ -74,6 +74,11 @@ pub struct Physics {
     /// Concentration transfer toward the equilibrium gradient with T = K Δt (MODEL.md §6).
     #[serde(default)]
     pub transfer: bool,
+    /// Deposition and erosion (MODEL.md §7): mobile debris particles stop
+    /// (become STATIC) below yield, static ones are mobilised above it at the
+    /// erosion rate. Needs `rheology`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub deposition_erosion: bool,
 }
 
 /// An axis-aligned box (m).
@@ -276,6 +281,18 @@ pub struct SolverConfig {
     /// ν_max = α_v l0²/Δt (MODEL.md §4.6).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_viscosity: Option<f64>,
+    /// Stopping speed u_stop (m/s) of the deposition rule (MODEL.md §7.2);
+    /// unset: 0.1 √(g l0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_speed: Option<f64>,
+    /// Hysteresis δ_h of mobilisation, τ_drive > (1 + δ_h) τ_res (MODEL.md §7.3); unset: 0.02.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub erosion_hysteresis: Option<f64>,
+    /// Limit erosion to Egashira's rate E = U tan(θ − θ_e) with a per-strip
+    /// clock (MODEL.md §7.3, revised); false mobilises every exposed bed
+    /// particle above yield at once. Unset: true.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub erosion_clock: Option<bool>,
     /// Speed (m/s) above which the run is declared diverged; default 10·√(2 g H_ref).
     #[serde(default)]
     pub max_speed: Option<f64>,

@@ -186,5 +186,15 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
     if let Some(nu) = f.solver.max_viscosity {
         positive("solver.max_viscosity", nu)?;
     }
+    // Stopping compares the yield stress with the capped viscosity (MODEL.md §7.2).
+    if f.scene.physics.deposition_erosion && !f.scene.physics.rheology {
+        return Err(("scene.physics.deposition_erosion".into(), "needs scene.physics.rheology = true (the stopping rule uses the yield stress and the viscosity cap)".into()));
+    }
+    if let Some(u) = f.solver.stop_speed {
+        non_negative("solver.stop_speed", u)?;
+    }
+    if let Some(d) = f.solver.erosion_hysteresis {
+        non_negative("solver.erosion_hysteresis", d)?;
+    }
     Ok(())
 }

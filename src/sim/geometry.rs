@@ -130,6 +130,49 @@ pub fn distance(walls: &[Polyline], p: [f64; 2]) -> f64 {
     walls.iter().filter(|w| w.points.len() >= 2).map(|w| w.nearest(p).distance).fold(f64::INFINITY, f64::min)
 }
 
+/// The bed surfaces of a scene: wall segments that face upward (fluid side
+/// normal within 60° of vertical), for the local slope θ_i of the column
+/// analysis (MODEL.md §4.5: the fixed bed segment vertically below a particle).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BedProfile {
+    /// (x_lo, x_hi, height at x_lo, height at x_hi, angle); angle in rad,
+    /// positive where the bed descends toward +x.
+    segments: Vec<(f64, f64, f64, f64, f64)>,
+}
+
+impl BedProfile {
+    pub fn new(walls: &[Polyline]) -> Self {
+        let mut segments = Vec::new();
+        for w in walls {
+            for k in 0..w.points.len().saturating_sub(1) {
+                let ([ax, ay], [bx, by]) = (w.points[k], w.points[k + 1]);
+                if ax == bx || w.normal(k)[1] < 0.5 {
+                    continue;
+                }
+                let (lo, hi) = if ax < bx { ([ax, ay], [bx, by]) } else { ([bx, by], [ax, ay]) };
+                segments.push((lo[0], hi[0], lo[1], hi[1], (-(hi[1] - lo[1]) / (hi[0] - lo[0])).atan()));
+            }
+        }
+        BedProfile { segments }
+    }
+
+    /// Angle (rad) of the highest bed segment vertically below (x, y); 0 where
+    /// there is none (a flat frame).
+    pub fn angle_below(&self, x: f64, y: f64) -> f64 {
+        let mut best = (f64::NEG_INFINITY, 0.0);
+        for &(x0, x1, y0, y1, angle) in &self.segments {
+            if x < x0 || x > x1 {
+                continue;
+            }
+            let h = y0 + (y1 - y0) * (x - x0) / (x1 - x0);
+            if h <= y && h > best.0 {
+                best = (h, angle);
+            }
+        }
+        best.1
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -151,6 +194,22 @@ mod tests {
         assert_eq!(signed_distance(&w, [-0.1, -0.3]), Some(-0.1));
         // Above the open top ends the side is undefined.
         assert_eq!(signed_distance(&w, [-0.1, 1.2]), None);
+    }
+
+    #[test]
+    fn bed_angle_is_the_segment_below_and_ignores_step_faces() {
+        // 18° down to x = 1, then 4°; a raised bed with a vertical step face at x = 2.
+        let t18 = 18f64.to_radians().tan();
+        let t4 = 4f64.to_radians().tan();
+        let y1 = -t18;
+        let y2 = y1 - t4;
+        let bed = vec![Polyline { points: vec![[0.0, 0.0], [1.0, y1], [2.0, y2], [2.0, y2 + 0.1], [3.0, y2 + 0.1]], fluid_side: Side::Left }];
+        let b = BedProfile::new(&bed);
+        assert!((b.angle_below(0.5, 0.0) - 18f64.to_radians()).abs() < 1e-12);
+        assert!((b.angle_below(1.5, 0.0) - 4f64.to_radians()).abs() < 1e-12);
+        assert_eq!(b.angle_below(2.5, y2 + 0.2), 0.0);
+        // Below the bed there is no bed segment under the point.
+        assert_eq!(b.angle_below(0.5, -1.0), 0.0);
     }
 
     #[test]

@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use diagnostics::Divergence;
-use geometry::Polyline;
+use geometry::{BedProfile, Polyline};
 use neighbors::NeighborLists;
 use params::SolverParams;
 use particles::{Kind, Particles};
@@ -61,6 +61,9 @@ pub struct State {
     pub step: u64,
     /// Largest fluid acceleration of the previous step (m/s²), for the body-force limit.
     pub accel_max: f64,
+    /// Erosion clock (MODEL.md §7.3): accumulated erosion depth (m) per strip
+    /// ⌊x/l0⌋ with a STATIC bed; empty without deposition and erosion.
+    pub erosion: std::collections::BTreeMap<i64, f64>,
 }
 
 /// Wall-clock time spent in each group of stages.
@@ -107,6 +110,14 @@ struct Workspace {
     flux: Vec<f64>,
     /// Distance (m) from the no-slip line: fluid side for fluid particles, behind it for walls.
     wall_depth: Vec<f64>,
+    /// Local bed frame per column member (MODEL.md §4.5): the full bed angle
+    /// θ_i (rad), the bed normal (sin β_i, cos β_i) in frame coordinates (β_i
+    /// the bed's angle in the frame), and the driving shear τ_drive (Pa).
+    theta: Vec<f64>,
+    normal: Vec<[f64; 2]>,
+    tau_drive: Vec<f64>,
+    /// The wall segments that are beds, for β_i.
+    bed: BedProfile,
     times: StageTimes,
 }
 
@@ -127,9 +138,12 @@ impl Workspace {
             &mut self.gce,
             &mut self.eta_face,
             &mut self.wall_depth,
+            &mut self.theta,
+            &mut self.tau_drive,
         ] {
             v.resize(n, 0.0);
         }
+        self.normal.resize(n, [0.0, 1.0]);
     }
 }
 
@@ -143,6 +157,9 @@ pub struct StepReport {
     /// (both 0 without the rheology stage).
     pub at_cap: usize,
     pub debris: usize,
+    /// Particles that stopped (MOBILE → STATIC) and were mobilised this step.
+    pub stopped: usize,
+    pub mobilised: usize,
 }
 
 /// A running simulation: parameters, wall geometry (for checks), state, scratch.
@@ -169,8 +186,9 @@ impl Simulation {
         if params.period > 0.0 {
             lists.set_period(params.domain_min[0], params.period);
         }
-        let work = Workspace { lists, ..Default::default() };
-        Simulation { params, walls, state: State { particles, time: 0.0, step: 0, accel_max: g }, work }
+        let work = Workspace { lists, bed: BedProfile::new(&walls), ..Default::default() };
+        let state = State { particles, time: 0.0, step: 0, accel_max: g, erosion: Default::default() };
+        Simulation { params, walls, state, work }
     }
 
     pub fn stage_times(&self) -> StageTimes {
@@ -239,12 +257,22 @@ impl Simulation {
             timed(&mut times.forces, || {
                 let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2 };
                 let cols = stages::column::columns(&input);
-                // g cosθ in a slope-aligned frame, g in a vertical one (−g_y either way).
-                let k_n = -params.gravity[1];
                 let dsr = params.mixture.sigma - params.mixture.rho;
-                for i in 0..p.len() {
-                    work.pe[i] = if member[i] { cols.overburden(i, dsr, k_n, params.l0) } else { 0.0 };
-                }
+                let (bed, x, y) = (&work.bed, &p.x, &p.y);
+                (&mut work.theta, &mut work.normal, &mut work.pe, &mut work.tau_drive).into_par_iter().enumerate().with_min_len(stages::MIN_LEN).for_each(
+                    |(i, (theta, normal, pe, tau))| {
+                        if !member[i] {
+                            (*theta, *normal, *pe, *tau) = (params.slope, [0.0, 1.0], 0.0, 0.0);
+                            return;
+                        }
+                        let beta = bed.angle_below(x[i], y[i]);
+                        let f = stages::column::SlopeFactors::new(params.gravity, beta);
+                        *theta = params.slope + beta;
+                        *normal = f.normal;
+                        *pe = cols.overburden(i, dsr, f.k_n, params.l0);
+                        *tau = cols.driving_stress(i, f.k_t, params.l0);
+                    },
+                );
             });
         }
 
@@ -274,9 +302,8 @@ impl Simulation {
                 // The cap slaved to this step (MODEL.md §4.6) or the fixed one.
                 let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
                 let m = &params.mixture;
-                let (c, gamma, pe, rho, depth) = (&p.c, &work.gamma, &work.pe, &work.rho, &work.wall_depth);
+                let (c, gamma, pe, rho, depth, normal) = (&p.c, &work.gamma, &work.pe, &work.rho, &work.wall_depth, &work.normal);
                 let kind = &p.kind;
-                let k_n = -params.gravity[1];
                 let flags: Vec<(bool, bool)> = work
                     .eta
                     .par_iter_mut()
@@ -299,6 +326,7 @@ impl Simulation {
                         let raw = yield_per_pe * pe[i] + dynamic * g;
                         *eta = raw.clamp(floor, cap);
                         // At the bed face: the overburden of the extra depth d_i down to the no-slip line.
+                        let k_n = stages::column::SlopeFactors::from_normal(params.gravity, normal[i]).k_n;
                         let pe_face = pe[i] + (m.sigma - m.rho) * k_n * m.c_eff(c[i]) * depth[i].max(0.0);
                         *face = (yield_per_pe * pe_face + dynamic * g).clamp(floor, cap);
                         (true, raw >= cap)
@@ -368,18 +396,17 @@ impl Simulation {
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
                 let member = &member;
-                let (c, pe) = (&p.c, &work.pe);
+                let (c, pe, theta) = (&p.c, &work.pe, &work.theta);
                 work.gce.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, gce)| {
-                    *gce = if member[i] { m.gce(c[i], pe[i], params.slope, g, params.l0) } else { 0.0 };
+                    *gce = if member[i] { m.gce(c[i], pe[i], theta[i], g, params.l0) } else { 0.0 };
                 });
                 let fixed: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Static).collect();
-                let normal = vec![[params.slope.sin(), params.slope.cos()]; p.len()];
                 let input = stages::transfer::TransferInput {
                     member,
                     fixed: &fixed,
                     c: &p.c,
                     gce: &work.gce,
-                    normal: &normal,
+                    normal: &work.normal,
                     k: params.relaxation_k,
                     n0_z: params.lattice_n.n0_z,
                     c_star: m.c_star,
@@ -389,6 +416,42 @@ impl Simulation {
                 stages::transfer::transfer(cloud, &input, &mut work.flux, &mut work.c_next);
                 std::mem::swap(&mut p.c, &mut work.c_next);
                 debug_assert!(p.c.iter().all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)), "0 ≤ c ≤ c*");
+            });
+        }
+
+        // Deposition and erosion (MODEL.md §7) at r^{n+1}, from this step's stresses.
+        let (mut stopped, mut mobilised) = (0, 0);
+        if params.deposition_erosion {
+            timed(&mut times.forces, || {
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
+                let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
+                let eta_cap: Vec<f64> = work.rho.iter().map(|r| (r * nu_max).max(r * size.viscosity)).collect();
+                let input = stages::bed::BedInput {
+                    vx: &p.vx,
+                    vy: &p.vy,
+                    c: &p.c,
+                    gamma: &work.gamma,
+                    pe: &work.pe,
+                    tau_drive: &work.tau_drive,
+                    eta_cap: &eta_cap,
+                    normal: &work.normal,
+                    theta: &work.theta,
+                };
+                let rules = stages::bed::Rules {
+                    mixture: &params.mixture,
+                    l0: params.l0,
+                    stop_speed: params.stop_speed,
+                    hysteresis: params.erosion_hysteresis,
+                    exposure_radius: params.re_n,
+                    clock: params.erosion_clock,
+                };
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
+                let t = stages::bed::Transitions {
+                    stopped: stages::bed::stopping(cloud, &input, &rules),
+                    mobilised: stages::bed::mobilisation(cloud, &input, &rules, dt, &mut state.erosion),
+                };
+                (stopped, mobilised) = (t.stopped.len(), t.mobilised.len());
+                stages::bed::apply(&t, &mut p.kind, &mut p.vx, &mut p.vy);
             });
         }
 
@@ -404,7 +467,7 @@ impl Simulation {
             diagnostics::check(params, p, walls, state.step, state.time)
         });
         work.times = times;
-        result.map(|()| StepReport { size, u_max, at_cap, debris })
+        result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised })
     }
 
     /// Forces the neighbour lists to be rebuilt at the next use.

@@ -72,6 +72,14 @@ pub struct SolverParams {
     pub relaxation_k: f64,
     /// Fixed viscosity cap ν_max (m²/s); None: slaved to the step (MODEL.md §4.6).
     pub nu_max: Option<f64>,
+    /// Deposition and erosion (MODEL.md §7): MOBILE ↔ STATIC transitions.
+    pub deposition_erosion: bool,
+    /// u_stop (m/s) of the stopping rule (§7.2).
+    pub stop_speed: f64,
+    /// δ_h of the mobilisation rule (§7.3).
+    pub erosion_hysteresis: f64,
+    /// Erosion limited to Egashira's rate by a per-strip clock (§7.3, revised).
+    pub erosion_clock: bool,
     /// Bed angle θ (rad) of the frame for the column analysis and the
     /// equilibrium gradient: the slope of a slope-aligned frame, 0 otherwise.
     pub slope: f64,
@@ -136,6 +144,10 @@ impl SolverParams {
             mixture: Mixture::seed_defaults(2650.0, 0.00342),
             relaxation_k: 5.0,
             nu_max: None,
+            deposition_erosion: false,
+            stop_speed: 0.1 * (g * l0).sqrt(),
+            erosion_hysteresis: 0.02,
+            erosion_clock: true,
             slope: 0.0,
         }
     }

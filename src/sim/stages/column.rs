@@ -61,6 +61,36 @@ impl Columns {
     }
 }
 
+/// The column analysis' gravity factors at one particle (MODEL.md §4.5),
+/// for a bed at angle β (rad, descending toward +x) in a frame whose gravity
+/// is `gravity`: the strips run along the frame's y axis, so the normal
+/// depth is the strip depth × cos β. With the bed normal n̂ = (sin β, cos β)
+/// and tangent t̂ = (cos β, −sin β): k_n = −(g·n̂) cos β, k_t = (g·t̂) cos β.
+/// In a vertical frame (β = θ) these are g cos²θ and g sinθ cosθ; in a
+/// slope-aligned frame (β = 0) g cosθ and g sinθ, exactly −g_y and g_x.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SlopeFactors {
+    pub normal: [f64; 2],
+    /// Normal-stress factor (m/s²) for P_e.
+    pub k_n: f64,
+    /// Shear-stress factor (m/s²) for τ_drive.
+    pub k_t: f64,
+}
+
+impl SlopeFactors {
+    pub fn new(gravity: [f64; 2], beta: f64) -> Self {
+        Self::from_normal(gravity, [beta.sin(), beta.cos()])
+    }
+
+    /// The same from the bed normal (sin β, cos β).
+    pub fn from_normal(gravity: [f64; 2], normal: [f64; 2]) -> Self {
+        let [s, c] = normal;
+        let k_n = -(gravity[0] * s + gravity[1] * c) * c;
+        let k_t = (gravity[0] * c - gravity[1] * s) * c;
+        SlopeFactors { normal, k_n, k_t }
+    }
+}
+
 /// A node of a strip profile: a particle's height, its running sums and its own values.
 #[derive(Clone, Copy)]
 struct Node {
@@ -247,6 +277,24 @@ mod tests {
         assert!((bottom(&raw, 4) - bottom(&raw, 3) - 0.3).abs() < 1e-12);
         let jump = bottom(&smooth, 4) - bottom(&smooth, 3);
         assert!(jump > 0.0 && jump < 0.3 / 2.0, "smoothed jump {jump}");
+    }
+
+    /// MODEL.md §4.5: vertical strips over a bed at θ need g cos²θ for the
+    /// normal stress and g sinθ cosθ for the shear; strips in a slope-aligned
+    /// frame need g cosθ and g sinθ, and those are the frame's −g_y and g_x bit for bit.
+    #[test]
+    fn slope_factors_in_vertical_and_slope_aligned_frames() {
+        let (g, theta) = (9.81, 18f64.to_radians());
+        let vertical = SlopeFactors::new([0.0, -g], theta);
+        assert!((vertical.k_n - g * theta.cos().powi(2)).abs() < 1e-12);
+        assert!((vertical.k_t - g * theta.sin() * theta.cos()).abs() < 1e-12);
+        let frame = [g * theta.sin(), -g * theta.cos()];
+        let aligned = SlopeFactors::new(frame, 0.0);
+        assert_eq!(aligned.k_n.to_bits(), (-frame[1]).to_bits());
+        assert_eq!(aligned.k_t.to_bits(), frame[0].to_bits());
+        assert_eq!(aligned.normal, [0.0, 1.0]);
+        // Flat bed, vertical frame: no driving stress.
+        assert_eq!(SlopeFactors::new([0.0, -g], 0.0).k_t, 0.0);
     }
 
     #[test]

@@ -1,0 +1,366 @@
+//! Deposition and erosion (MODEL.md §7.2–7.3): debris particles stop
+//! (MOBILE → STATIC) where the column's driving stress falls to the yield
+//! stress, and bed particles are mobilised (STATIC → MOBILE) where it
+//! exceeds it, at Egashira's finite erosion rate.
+//!
+//! Both rules read the state at the end of a step and are applied together
+//! afterwards (Jacobi style), so a deposit grows at most one row per step and
+//! the result does not depend on the particle order or the thread count.
+//!
+//! The erosion clock (§7.3, revised): each strip ⌊x/l0⌋ with a STATIC top
+//! accumulates the erosion depth ∫E dt, E = U tan(θ − θ_e(c̄)) (§9.3), U and c̄
+//! the mean along-bed speed and concentration of the mobile particles above
+//! the strip's top STATIC particle, θ the bed angle there (choice: the bed
+//! angle stands for the flow-surface angle θ_w, exact in uniform flow). The
+//! depth is kept in [0, l0]; the top STATIC particle may be mobilised only
+//! when it reaches l0, which then is subtracted.
+
+use std::collections::BTreeMap;
+
+use rayon::prelude::*;
+
+use super::viscosity::Cloud;
+use super::MIN_LEN;
+use crate::sim::egashira::Mixture;
+use crate::sim::kernel::min_image;
+use crate::sim::particles::Kind;
+
+/// Thresholds of the two rules.
+#[derive(Clone, Copy, Debug)]
+pub struct Rules<'a> {
+    pub mixture: &'a Mixture,
+    /// Particle spacing (m).
+    pub l0: f64,
+    /// u_stop (m/s), §7.2 item 3.
+    pub stop_speed: f64,
+    /// δ_h, §7.3 item 2.
+    pub hysteresis: f64,
+    /// Radius (m) within which a mobile neighbour above exposes a bed particle (r_e^g).
+    pub exposure_radius: f64,
+    /// Erosion at Egashira's rate (per-strip clock) or unlimited.
+    pub clock: bool,
+}
+
+/// Per-particle inputs at the end of the step.
+#[derive(Clone, Copy, Debug)]
+pub struct BedInput<'a> {
+    pub vx: &'a [f64],
+    pub vy: &'a [f64],
+    pub c: &'a [f64],
+    /// Strain rate (1/s), grain overburden P_e (Pa), driving stress τ_drive (Pa)
+    /// and viscosity cap η_max (Pa s) of the step.
+    pub gamma: &'a [f64],
+    pub pe: &'a [f64],
+    pub tau_drive: &'a [f64],
+    pub eta_cap: &'a [f64],
+    /// Bed normal (sin β, cos β) in frame coordinates and the full bed angle θ (rad).
+    pub normal: &'a [[f64; 2]],
+    pub theta: &'a [f64],
+}
+
+/// Which particles change state this step, ascending indices.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Transitions {
+    pub stopped: Vec<usize>,
+    pub mobilised: Vec<usize>,
+}
+
+/// Resisting stress τ_res = (c/c*)^(1/5) P_e tan φs (Pa), c clamped to [0, c*].
+fn resisting(m: &Mixture, c: f64, pe: f64) -> f64 {
+    m.alpha(c.clamp(0.0, m.c_star)) * pe * m.tan_phi
+}
+
+/// §7.2: a mobile debris particle stops when it rests on a wall or STATIC
+/// particle below it (within 1.5 l0, Δn < −l0/2), its column is below yield
+/// (τ_drive ≤ τ_res), and it is quasi-rigid (γ̇ ≤ τ_y/η_max, or |u| ≤ u_stop).
+/// Water (c = 0) never stops: it has no yield stress.
+pub fn stopping(cloud: Cloud, b: &BedInput, r: &Rules) -> Vec<usize> {
+    let m = r.mixture;
+    let support2 = (1.5 * r.l0) * (1.5 * r.l0);
+    (0..cloud.kind.len())
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .filter(|&i| {
+            if cloud.kind[i] != Kind::Fluid || !(b.c[i] > 0.0) {
+                return false;
+            }
+            if b.tau_drive[i] > resisting(m, b.c[i], b.pe[i]) {
+                return false;
+            }
+            let speed = b.vx[i].hypot(b.vy[i]);
+            let tau_y = m.p_s(b.c[i], b.pe[i]) * m.tan_phi;
+            if !(b.gamma[i] * b.eta_cap[i] <= tau_y || speed <= r.stop_speed) {
+                return false;
+            }
+            let n = b.normal[i];
+            cloud.lists.short(i).iter().any(|&j| {
+                let j = j as usize;
+                if !matches!(cloud.kind[j], Kind::Wall | Kind::Static) {
+                    return false;
+                }
+                let (dx, dy) = (min_image(cloud.x[j] - cloud.x[i], cloud.period), cloud.y[j] - cloud.y[i]);
+                dx * dx + dy * dy < support2 && dx * n[0] + dy * n[1] < -0.5 * r.l0
+            })
+        })
+        .collect()
+}
+
+/// A strip's top STATIC particle and the mobile flow above it.
+#[derive(Clone, Copy, Debug, Default)]
+struct StripFlow {
+    top: Option<(f64, usize)>,
+    /// Σ u·t̂, Σ c and count of the mobile particles above the top.
+    speed: f64,
+    c: f64,
+    count: usize,
+}
+
+/// §7.3: advances the erosion clock by `dt` (s) and picks the STATIC
+/// particles to mobilise: exposed (a mobile neighbour above within r_e^g, or
+/// nothing above it in its strip), above yield with hysteresis
+/// (τ_drive > (1 + δ_h) τ_res) and, with the clock, the top STATIC particle of
+/// a strip whose accumulated erosion depth has reached l0. `erosion` maps
+/// strip index → depth (m) and is part of the simulation state.
+pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, dt: f64, erosion: &mut BTreeMap<i64, f64>) -> Vec<usize> {
+    let m = r.mixture;
+    let n = cloud.kind.len();
+    let strip = |i: usize| (cloud.x[i] / r.l0).floor() as i64;
+    // Per strip: the top STATIC particle, then the mobile flow above it; in
+    // index order, so the sums do not depend on the thread count.
+    let mut strips: BTreeMap<i64, StripFlow> = BTreeMap::new();
+    let mut column_top: BTreeMap<i64, f64> = BTreeMap::new();
+    for i in 0..n {
+        if matches!(cloud.kind[i], Kind::Fluid | Kind::Static) {
+            let t = column_top.entry(strip(i)).or_insert(f64::NEG_INFINITY);
+            *t = t.max(cloud.y[i]);
+        }
+        if cloud.kind[i] == Kind::Static {
+            let s = strips.entry(strip(i)).or_default();
+            if s.top.is_none_or(|(y, _)| cloud.y[i] > y) {
+                s.top = Some((cloud.y[i], i));
+            }
+        }
+    }
+    if r.clock {
+        for i in 0..n {
+            if cloud.kind[i] != Kind::Fluid {
+                continue;
+            }
+            if let Some(s) = strips.get_mut(&strip(i)) {
+                if let Some((top_y, top)) = s.top {
+                    if cloud.y[i] > top_y {
+                        let nb = b.normal[top];
+                        // Along-bed (downslope) component, t̂ = (cos β, −sin β).
+                        s.speed += b.vx[i] * nb[1] - b.vy[i] * nb[0];
+                        s.c += b.c[i];
+                        s.count += 1;
+                    }
+                }
+            }
+        }
+        for (&key, s) in &strips {
+            let Some((_, top)) = s.top else { continue };
+            let depth = erosion.entry(key).or_insert(0.0);
+            if s.count > 0 {
+                let (u, c_bar) = (s.speed / s.count as f64, s.c / s.count as f64);
+                let (t, te) = (b.theta[top].tan(), m.tan_theta_equilibrium(c_bar));
+                let rate = u * (t - te) / (1.0 + t * te);
+                *depth = (*depth + rate * dt).clamp(0.0, r.l0);
+            }
+        }
+        // Strips whose bed is gone keep no clock.
+        erosion.retain(|k, _| strips.contains_key(k));
+    }
+    let candidates: Vec<usize> = if r.clock {
+        strips
+            .iter()
+            .filter(|(k, _)| erosion.get(k).is_some_and(|&d| d >= r.l0))
+            .filter_map(|(_, s)| s.top.map(|(_, i)| i))
+            .collect()
+    } else {
+        (0..n).filter(|&i| cloud.kind[i] == Kind::Static).collect()
+    };
+    let re2 = r.exposure_radius * r.exposure_radius;
+    let chosen: Vec<usize> = candidates
+        .into_par_iter()
+        .filter(|&i| {
+            if !(b.tau_drive[i] > (1.0 + r.hysteresis) * resisting(m, b.c[i], b.pe[i])) {
+                return false;
+            }
+            let on_top = column_top.get(&strip(i)).is_some_and(|&t| t <= cloud.y[i]);
+            let nb = b.normal[i];
+            on_top
+                || cloud.lists.short(i).iter().any(|&j| {
+                    let j = j as usize;
+                    if cloud.kind[j] != Kind::Fluid {
+                        return false;
+                    }
+                    let (dx, dy) = (min_image(cloud.x[j] - cloud.x[i], cloud.period), cloud.y[j] - cloud.y[i]);
+                    dx * dx + dy * dy < re2 && dx * nb[0] + dy * nb[1] > 0.0
+                })
+        })
+        .collect();
+    if r.clock {
+        for &i in &chosen {
+            if let Some(d) = erosion.get_mut(&strip(i)) {
+                *d -= r.l0;
+            }
+        }
+    }
+    let mut chosen = chosen;
+    chosen.sort_unstable();
+    chosen
+}
+
+/// Applies the transitions: stopped particles come to rest, mobilised ones
+/// start from rest; concentrations are kept (sediment is conserved).
+pub fn apply(t: &Transitions, kind: &mut [Kind], vx: &mut [f64], vy: &mut [f64]) {
+    for &i in &t.stopped {
+        kind[i] = Kind::Static;
+        vx[i] = 0.0;
+        vy[i] = 0.0;
+    }
+    for &i in &t.mobilised {
+        kind[i] = Kind::Fluid;
+        vx[i] = 0.0;
+        vy[i] = 0.0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::neighbors::{NeighborLists, SearchMethod};
+
+    const L0: f64 = 0.0025;
+
+    /// A bed of `bed` STATIC rows under `flow` MOBILE rows, `cols` wide, flat
+    /// frame, all at concentration `c`.
+    struct Scene {
+        kind: Vec<Kind>,
+        x: Vec<f64>,
+        y: Vec<f64>,
+        lists: NeighborLists,
+    }
+
+    fn scene(cols: usize, bed: usize, flow: usize) -> Scene {
+        let (mut kind, mut x, mut y) = (Vec::new(), Vec::new(), Vec::new());
+        for row in 0..bed + flow {
+            for col in 0..cols {
+                kind.push(if row < bed { Kind::Static } else { Kind::Fluid });
+                x.push((col as f64 + 0.5) * L0);
+                y.push((row as f64 + 0.5) * L0);
+            }
+        }
+        let mut lists = NeighborLists::new(2.1 * L0, 2.1 * L0, 0.0);
+        lists.build(SearchMethod::Brute, &kind, &x, &y);
+        Scene { kind, x, y, lists }
+    }
+
+    struct Fields {
+        v: Vec<f64>,
+        c: Vec<f64>,
+        gamma: Vec<f64>,
+        pe: Vec<f64>,
+        tau: Vec<f64>,
+        cap: Vec<f64>,
+        normal: Vec<[f64; 2]>,
+        theta: Vec<f64>,
+    }
+
+    /// Column stresses of a uniform layer at concentration `c` on slope θ,
+    /// with the strip sums of §4.5 written out (slope-aligned frame).
+    fn fields(s: &Scene, c: f64, theta: f64, speed: f64, m: &Mixture) -> Fields {
+        let n = s.kind.len();
+        let top = s.y.iter().cloned().fold(f64::NEG_INFINITY, f64::max) + 0.5 * L0;
+        let rho_m = m.mixture_density(c);
+        let depth: Vec<f64> = s.y.iter().map(|y| top - y).collect();
+        Fields {
+            v: (0..n).map(|i| if s.kind[i] == Kind::Fluid { speed } else { 0.0 }).collect(),
+            c: vec![c; n],
+            gamma: vec![0.0; n],
+            pe: depth.iter().map(|d| (m.sigma - m.rho) * 9.81 * theta.cos() * c * d).collect(),
+            tau: depth.iter().map(|d| 9.81 * theta.sin() * rho_m * d).collect(),
+            cap: vec![20.0; n],
+            normal: vec![[0.0, 1.0]; n],
+            theta: vec![theta; n],
+        }
+    }
+
+    fn input<'a>(f: &'a Fields, zero: &'a [f64]) -> BedInput<'a> {
+        BedInput { vx: &f.v, vy: zero, c: &f.c, gamma: &f.gamma, pe: &f.pe, tau_drive: &f.tau, eta_cap: &f.cap, normal: &f.normal, theta: &f.theta }
+    }
+
+    fn rules(m: &Mixture, clock: bool) -> Rules<'_> {
+        Rules { mixture: m, l0: L0, stop_speed: 0.1 * (9.81 * L0).sqrt(), hysteresis: 0.02, exposure_radius: 2.1 * L0, clock }
+    }
+
+    fn cloud(s: &Scene) -> Cloud<'_> {
+        Cloud { kind: &s.kind, x: &s.x, y: &s.y, lists: &s.lists, period: 0.0 }
+    }
+
+    /// §7.1: a saturated layer at c* on 15° is below yield
+    /// (tan 15° < tan φs (σ − ρ) c*/ρ_m(c*) ⇔ θ < 21.6°): at rest, only the
+    /// row touching the bed stops in one step, and nothing is mobilised.
+    #[test]
+    fn a_resting_saturated_layer_on_15_degrees_stops_from_the_bed_up() {
+        let m = Mixture::seed_defaults(2650.0, 0.00342);
+        let s = scene(6, 2, 4);
+        let f = fields(&s, m.c_star, 15f64.to_radians(), 0.0, &m);
+        let zero = vec![0.0; s.kind.len()];
+        let stopped = stopping(cloud(&s), &input(&f, &zero), &rules(&m, true));
+        let expect: Vec<usize> = (12..18).collect();
+        assert_eq!(stopped, expect, "only the first mobile row rests on the bed");
+        let mut erosion = BTreeMap::new();
+        let mob = mobilisation(cloud(&s), &input(&f, &zero), &rules(&m, false), 1e-4, &mut erosion);
+        assert!(mob.is_empty());
+    }
+
+    /// Above the §7.1 bound (25° > 21.6°) the same layer neither stops nor
+    /// stays: the exposed top bed row is mobilised once the clock allows it.
+    #[test]
+    fn past_the_stability_bound_the_bed_erodes_at_the_clock_rate() {
+        let m = Mixture::seed_defaults(2650.0, 0.00342);
+        let theta = 25f64.to_radians();
+        let s = scene(6, 3, 4);
+        // Undersaturated flow (c̄ = 0.1 ≪ c̄_e) moving at 0.5 m/s over the bed.
+        let mut f = fields(&s, m.c_star, theta, 0.5, &m);
+        for i in 0..s.kind.len() {
+            if s.kind[i] == Kind::Fluid {
+                f.c[i] = 0.1;
+                f.gamma[i] = 100.0;
+            }
+        }
+        let zero = vec![0.0; s.kind.len()];
+        assert!(stopping(cloud(&s), &input(&f, &zero), &rules(&m, true)).is_empty(), "a fast flow does not stop");
+        let r = rules(&m, true);
+        let rate = 0.5 * (theta.tan() - m.tan_theta_equilibrium(0.1)) / (1.0 + theta.tan() * m.tan_theta_equilibrium(0.1));
+        let steps_to_fill = (L0 / (rate * 1e-4)).ceil() as usize;
+        let mut erosion = BTreeMap::new();
+        for step in 1..=steps_to_fill + 1 {
+            let mob = mobilisation(cloud(&s), &input(&f, &zero), &r, 1e-4, &mut erosion);
+            if step < steps_to_fill - 1 {
+                assert!(mob.is_empty(), "step {step}: eroded before the clock filled");
+            }
+            if !mob.is_empty() {
+                // One particle per strip: the top bed row.
+                assert_eq!(mob, (12..18).collect::<Vec<_>>());
+                assert!(step + 1 >= steps_to_fill && step <= steps_to_fill + 1, "step {step} vs {steps_to_fill}");
+                assert!(erosion.values().all(|&d| d < 1e-3 * L0 + rate * 1e-4));
+                return;
+            }
+        }
+        panic!("never eroded in {} steps", steps_to_fill + 1);
+    }
+
+    /// Water (c = 0) has no yield stress and never stops, even at rest on a flat bed.
+    #[test]
+    fn water_never_stops() {
+        let m = Mixture::seed_defaults(2650.0, 0.00342);
+        let s = scene(4, 1, 3);
+        let mut f = fields(&s, 0.0, 0.0, 0.0, &m);
+        f.tau.iter_mut().for_each(|t| *t = 0.0);
+        let zero = vec![0.0; s.kind.len()];
+        assert!(stopping(cloud(&s), &input(&f, &zero), &rules(&m, true)).is_empty());
+    }
+}
