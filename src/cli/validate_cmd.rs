@@ -1,5 +1,5 @@
-//! `mpsdf validate still-water|dam-break`: runs a verification case and
-//! prints its figures (MODEL.md §10.3–10.4).
+//! `mpsdf validate still-water|dam-break|uniform-flow`: runs a verification
+//! case and prints its figures (MODEL.md §10.3–10.5).
 
 use clap::{Args, ValueEnum};
 
@@ -10,6 +10,9 @@ use crate::validate;
 enum Which {
     StillWater,
     DamBreak,
+    /// A slope-aligned periodic scene with a profile gauge (default:
+    /// campaigns/uniform-flow-rigid-18.toml), against §5.5.
+    UniformFlow,
 }
 
 #[derive(Args, Debug)]
@@ -30,6 +33,7 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
     let default = match a.case {
         Which::StillWater => "still-water",
         Which::DamBreak => "dam-break",
+        Which::UniformFlow => "campaigns/uniform-flow-rigid-18.toml",
     };
     let case = load_scene(a.scene.as_deref().unwrap_or(default), &a.solver.set)?;
     let search = a.solver.neighbor_search.into();
@@ -61,6 +65,25 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
             );
             for (t, zd, zs) in &m.points {
                 text.push_str(&format!("\n  {t:.3}  {zd:.3}   {zs:.3}"));
+            }
+            (serde_json::to_value(&r)?, text)
+        }
+        Which::UniformFlow => {
+            let (r, _) = with_threads(a.solver.threads, || validate::uniform_flow::run(&case, search))?;
+            let r = r.map_err(|e| match e {
+                validate::uniform_flow::UniformFlowError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("uniform flow {d}") }.into(),
+                other => anyhow::Error::from(other),
+            })?;
+            let mut text = format!(
+                "uniform flow, {} bed, {}°, l0 = {} m, h = {:.4} m ({:.1} rows), {} steps in {:.1} s\n  U {:.4} m/s, reference {:.4} m/s: error {:+.2} %\n  over {:.1} ≤ ζ ≤ {:.1}: max |u error| {:.2} %, max |c − c_ref| {:.4}\n  c̄ {:.4} (reference {:.4}), c_t {:.4} (reference {:.4})\n  mobile sediment {:.6e} → {:.6e} m² ({:+.3} %), all sediment {:+.2e} relative; mobile particles {} → {}\n  ζ      c      c_ref  u (m/s) u_ref",
+                r.bed, r.slope_deg, r.spacing, r.depth, r.rows, r.steps, r.wall_seconds,
+                r.u_mean, r.u_mean_ref, 100.0 * r.u_mean_error,
+                r.window.0, r.window.1, 100.0 * r.u_max_error, r.c_max_error,
+                r.c_mean, r.c_mean_ref, r.c_t, r.c_t_ref,
+                r.inventory_start, r.inventory_end, 100.0 * r.inventory_change, r.sediment_change, r.mobile_start, r.mobile_end
+            );
+            for b in &r.bins {
+                text.push_str(&format!("\n  {:.3}  {:.4} {:.4} {:.4}  {:.4}", b.zeta, b.c, b.c_ref, b.u, b.u_ref));
             }
             (serde_json::to_value(&r)?, text)
         }

@@ -611,4 +611,54 @@ mod tests {
         assert!(drift <= 1e-12 * scale, "momentum drift {drift:e} of {scale:e}");
         assert!(sim.list_builds() > 1, "lists were never rebuilt");
     }
+
+    /// Issue 4 item 4: the same free patch with the debris stages on (the
+    /// Egashira viscosity with its harmonic-mean pair viscosity, the column
+    /// analysis, deposition/erosion; transfer off) and a different mixture
+    /// density per particle: momentum Σ ρ_m,i V0 u_i is still conserved to
+    /// round-off, because every pair force is antisymmetric.
+    #[test]
+    fn a_free_debris_patch_conserves_momentum_over_1000_steps() {
+        let l0 = 0.01;
+        let mut s: u64 = 7;
+        let mut u = move || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut p = Particles::default();
+        for j in 0..30 {
+            for i in 0..30 {
+                p.push(Kind::Fluid, (i as f64 + 0.02 * (2.0 * u() - 1.0)) * l0, (j as f64 + 0.02 * (2.0 * u() - 1.0)) * l0);
+                let k = p.len() - 1;
+                p.vx[k] = 0.1 * (2.0 * u() - 1.0);
+                p.vy[k] = 0.1 * (2.0 * u() - 1.0);
+                p.c[k] = 0.05 + 0.45 * u();
+            }
+        }
+        let mut params = SolverParams::water(l0, 0.3);
+        params.gravity = [0.0, 0.0];
+        params.rheology = true;
+        params.deposition_erosion = true;
+        let momentum = |p: &Particles| {
+            let (mut mx, mut my, mut scale) = (0.0, 0.0, 0.0);
+            for i in 0..p.len() {
+                let m = (params.rho + (params.rho_sediment - params.rho) * p.c[i]) * l0 * l0;
+                mx += m * p.vx[i];
+                my += m * p.vy[i];
+                scale += m * p.vx[i].hypot(p.vy[i]);
+            }
+            (mx, my, scale)
+        };
+        let (mx0, my0, scale) = momentum(&p);
+        let mut sim = Simulation::new(params.clone(), vec![], p);
+        let mut debris = 0;
+        for _ in 0..1000 {
+            debris += sim.step().unwrap().debris;
+        }
+        assert!(debris > 0, "the Egashira viscosity ran");
+        let (mx, my, _) = momentum(&sim.state.particles);
+        let drift = (mx - mx0).hypot(my - my0);
+        assert!(drift <= 1e-12 * scale, "momentum drift {drift:e} of {scale:e}");
+        assert!(sim.state.particles.kind.iter().all(|&k| k == Kind::Fluid), "nothing to rest on, nothing stops");
+    }
 }

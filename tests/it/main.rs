@@ -2,6 +2,7 @@
 
 mod campaigns;
 mod cli;
+mod debris;
 mod determinism;
 mod docs;
 mod queue;

@@ -61,44 +61,20 @@ fn volume_and_particle_count_are_conserved_exactly() {
 /// MODEL.md §10.5(a): steady uniform flow over a rigid bed at 18°, c = 0.349,
 /// h = 2 cm, l0 = h/8 (the shipped scene, 6 s simulated, about a minute),
 /// against the closed form of §5.5: U within 10 %, u(ζ) within 15 % for
-/// 0.2 ≤ ζ ≤ 0.9.
+/// 0.2 ≤ ζ ≤ 0.9 (`mpsdf validate uniform-flow` prints the same figures).
 #[test]
 fn rigid_bed_uniform_flow_matches_the_closed_form() {
-    use mpsdf::reference::uniform_flow::{rigid_bed, velocity_scale};
-    use mpsdf::sim::egashira::Mixture;
     let text = include_str!("../../campaigns/uniform-flow-rigid-18.toml");
     let case = Case::from_text(text, "uniform-flow-rigid-18.toml", &[]).unwrap();
-    let mut sink = MemorySink::default();
-    let s = engine::run(&case, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
-    assert_eq!(s.outcome, Outcome::Completed);
-    let (_, attrs, data) = sink.profiles.iter().find(|p| p.0 == "steady").expect("a steady profile");
-    let attr = |k: &str| match attrs.iter().find(|a| a.0 == k).map(|a| &a.1) {
-        Some(mpsdf::output::AttrValue::Real(v)) => *v,
-        other => panic!("{k}: {other:?}"),
-    };
-    let col = |k: &str| data.iter().find(|d| d.0 == k).map(|d| d.2.clone()).unwrap();
-    let (h, d) = (attr("depth"), 0.00342);
-    assert!((h - 0.02).abs() < 1e-12, "depth {h}");
-    let m = Mixture::seed_defaults(2650.0, d);
-    let (z, u) = (col("z"), col("u"));
-    let zeta: Vec<f64> = z.iter().map(|z| (z / h).min(1.0)).collect();
-    let reference = rigid_bed(&m, 18f64.to_radians(), 0.349, &zeta).unwrap();
-    let scale = velocity_scale(h, d, 9.81);
-    let u_ref = reference.u_mean_star * scale;
-    let err = (attr("mean_velocity") - u_ref) / u_ref;
-    assert!(err.abs() < 0.10, "U error {:.1} %", 100.0 * err);
-    let mut checked = 0;
-    for k in 0..z.len() {
-        if (0.2..=0.9).contains(&zeta[k]) {
-            let e = (u[k] - reference.u_star[k] * scale) / (reference.u_star[k] * scale);
-            assert!(e.abs() < 0.15, "ζ = {:.3}: u error {:.1} %", zeta[k], 100.0 * e);
-            checked += 1;
-        }
-    }
-    assert!(checked >= 5, "{checked} bins checked");
+    let r = validate::uniform_flow::run(&case, SearchMethod::Cells).unwrap();
+    assert_eq!(r.bed, "rigid");
+    assert!((r.depth - 0.02).abs() < 1e-12, "depth {}", r.depth);
+    assert!(r.u_mean_error.abs() < 0.10, "U error {:.1} %", 100.0 * r.u_mean_error);
+    assert!(r.u_max_error < 0.15, "u error {:.1} % in 0.2 ≤ ζ ≤ 0.9", 100.0 * r.u_max_error);
+    assert!(r.bins.iter().filter(|b| (0.2..=0.9).contains(&b.zeta)).count() >= 5);
     // Concentration transfer is off: c stays uniform, sediment volume exact.
-    let vol = sink.series("sediment_volume").unwrap();
-    assert!(vol.iter().all(|v| v.to_bits() == vol[0].to_bits()));
+    assert_eq!(r.sediment_change, 0.0);
+    assert_eq!(r.c_max_error, 0.0);
 }
 
 /// MODEL.md §10.6: with the concentration transfer on (rigid 18° bed, no
@@ -142,41 +118,26 @@ fn transfer_conserves_sediment_over_ten_thousand_steps() {
     assert!(bottom > 0.36 && top < 0.34, "bottom {bottom} top {top}");
 }
 
-/// MODEL.md §10.5(b), short: over the STATIC bed at c* the transfer relaxes
-/// the flowing layer's c(ζ) to the equilibrium profile of §5.5 within ±0.05
-/// for 0.1 ≤ ζ ≤ 0.9 (it relaxes in a fraction of a second; the velocity
-/// takes seconds and is checked by `mpsdf run` on the full scene), and the
-/// layer keeps its sediment inventory within 5 %.
+/// MODEL.md §10.5(b), short: over the STATIC bed at c*, with deposition
+/// and erosion on, the transfer relaxes the flowing layer's c(ζ) to the
+/// equilibrium profile of §5.5 within ±0.05 for 0.1 ≤ ζ ≤ 0.9 (it relaxes in
+/// a fraction of a second; the velocity takes seconds and is checked by
+/// `mpsdf validate uniform-flow` on the full scene). At equilibrium the bed
+/// neither erodes nor grows: the layer keeps its sediment inventory within
+/// 5 % and its particle count within one row.
 #[test]
 fn erodible_bed_concentration_relaxes_to_the_equilibrium_profile() {
-    use mpsdf::reference::uniform_flow::{erodible_bed, interpolate};
-    use mpsdf::sim::egashira::Mixture;
     let text = include_str!("../../campaigns/uniform-flow-erodible-18.toml");
     let sets = set(&[("solver.end_time", "1.5"), ("scene.gauges.profile.start_time", "1.0")]);
     let case = Case::from_text(text, "uniform-flow-erodible-18.toml", &sets).unwrap();
-    let mut sink = MemorySink::default();
-    let s = engine::run(&case, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
-    assert_eq!(s.outcome, Outcome::Completed);
-    let (_, attrs, data) = sink.profiles.iter().find(|p| p.0 == "steady").expect("a steady profile");
-    let depth = match attrs.iter().find(|a| a.0 == "depth").map(|a| &a.1) {
-        Some(mpsdf::output::AttrValue::Real(v)) => *v,
-        other => panic!("depth: {other:?}"),
-    };
-    let col = |k: &str| data.iter().find(|d| d.0 == k).map(|d| d.2.clone()).unwrap();
-    let reference = erodible_bed(&Mixture::seed_defaults(2650.0, 0.00342), 18f64.to_radians(), 20_000).unwrap();
-    let (z, c) = (col("z"), col("c"));
-    let mut checked = 0;
-    for k in 0..z.len() {
-        let zeta = z[k] / depth;
-        if (0.1..=0.9).contains(&zeta) {
-            let c_ref = interpolate(&reference.zeta, &reference.c, zeta);
-            assert!((c[k] - c_ref).abs() < 0.05, "ζ = {zeta:.3}: c = {:.3}, equilibrium {c_ref:.3}", c[k]);
-            checked += 1;
-        }
-    }
-    assert!(checked >= 5, "{checked} bins");
-    let mobile = sink.series("mobile_sediment_volume").unwrap();
-    let total = sink.series("sediment_volume").unwrap();
-    assert!((mobile[mobile.len() - 1] - mobile[0]).abs() < 0.05 * mobile[0], "inventory {} → {}", mobile[0], mobile[mobile.len() - 1]);
-    assert!((total[total.len() - 1] - total[0]).abs() <= 1e-12 * total[0], "total sediment conserved");
+    assert!(case.file.scene.physics.deposition_erosion, "the shipped scene models deposition and erosion");
+    let r = validate::uniform_flow::run(&case, SearchMethod::Cells).unwrap();
+    assert_eq!(r.bed, "erodible");
+    assert!(r.c_max_error < 0.05, "c within {:.3} of the equilibrium profile", r.c_max_error);
+    assert!(r.bins.iter().filter(|b| (0.1..=0.9).contains(&b.zeta)).count() >= 5);
+    assert!((r.c_mean - r.c_mean_ref).abs() < 0.03, "c̄ {} vs c̄_e {}", r.c_mean, r.c_mean_ref);
+    assert!(r.c_t < r.c_mean, "c_t {} below c̄ {}", r.c_t, r.c_mean);
+    assert!(r.inventory_change.abs() < 0.05, "inventory changed {:.2} %", 100.0 * r.inventory_change);
+    assert!((r.mobile_end - r.mobile_start).abs() <= 40.0, "mobile particles {} → {}", r.mobile_start, r.mobile_end);
+    assert!(r.sediment_change.abs() <= 1e-12, "total sediment conserved: {:e}", r.sediment_change);
 }
