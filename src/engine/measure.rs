@@ -14,6 +14,7 @@ pub struct Recorder {
     front: Option<FrontGauge>,
     rheology: bool,
     sediment: bool,
+    deposition: bool,
     /// (at cap, debris) of the last step.
     cap: (usize, usize),
     profile: Option<Profile>,
@@ -26,7 +27,7 @@ pub struct Recorder {
 impl Recorder {
     pub fn new(case: &Case) -> Self {
         let ph = &case.file.scene.physics;
-        Recorder { front: case.file.scene.gauges.front.clone(), rheology: ph.rheology, sediment: ph.rheology || ph.transfer, cap: (0, 0), profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()] }
+        Recorder { front: case.file.scene.gauges.front.clone(), rheology: ph.rheology, sediment: ph.rheology || ph.transfer, deposition: ph.deposition_erosion, cap: (0, 0), profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()] }
     }
 
     /// The accumulators a checkpoint must carry: steps per limit since the
@@ -114,6 +115,9 @@ impl Recorder {
             row.push(sum * v0);
             row.push(mobile * v0);
             row.push(c_max);
+        }
+        if self.deposition {
+            row.push(p.kind.iter().filter(|&&k| k == Kind::Static).count() as f64 * v0);
         }
         if let Some(g) = &self.front {
             row.push(front_position(sim, g));

@@ -229,6 +229,9 @@ pub fn columns(case: &Case) -> Vec<Column> {
         c.push(Column::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in mobile particles"));
         c.push(Column::real("c_max", "1", "largest particle concentration"));
     }
+    if physics.deposition_erosion {
+        c.push(Column::real("static_volume", "m^2", "volume per unit width of STATIC (deposited or bed) particles, count x l0^2"));
+    }
     if case.file.scene.gauges.front.is_some() {
         c.push(Column::real("front_x", "m", "surge front: leading edge distance from the upstream inner wall"));
     }

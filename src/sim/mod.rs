@@ -257,22 +257,9 @@ impl Simulation {
             timed(&mut times.forces, || {
                 let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2 };
                 let cols = stages::column::columns(&input);
-                let dsr = params.mixture.sigma - params.mixture.rho;
-                let (bed, x, y) = (&work.bed, &p.x, &p.y);
-                (&mut work.theta, &mut work.normal, &mut work.pe, &mut work.tau_drive).into_par_iter().enumerate().with_min_len(stages::MIN_LEN).for_each(
-                    |(i, (theta, normal, pe, tau))| {
-                        if !member[i] {
-                            (*theta, *normal, *pe, *tau) = (params.slope, [0.0, 1.0], 0.0, 0.0);
-                            return;
-                        }
-                        let beta = bed.angle_below(x[i], y[i]);
-                        let f = stages::column::SlopeFactors::new(params.gravity, beta);
-                        *theta = params.slope + beta;
-                        *normal = f.normal;
-                        *pe = cols.overburden(i, dsr, f.k_n, params.l0);
-                        *tau = cols.driving_stress(i, f.k_t, params.l0);
-                    },
-                );
+                let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
+                let out = stages::column::LocalStresses { theta: &mut work.theta, normal: &mut work.normal, pe: &mut work.pe, tau_drive: &mut work.tau_drive };
+                stages::column::local_stresses(&cols, &input, &frame, params.mixture.sigma - params.mixture.rho, out);
             });
         }
 

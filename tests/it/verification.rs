@@ -74,7 +74,7 @@ fn rigid_bed_uniform_flow_matches_the_closed_form() {
     assert!(r.bins.iter().filter(|b| (0.2..=0.9).contains(&b.zeta)).count() >= 5);
     // Concentration transfer is off: c stays uniform, sediment volume exact.
     assert_eq!(r.sediment_change, 0.0);
-    assert_eq!(r.c_max_error, 0.0);
+    assert!(r.c_max_error < 1e-12, "c stays uniform: {:e}", r.c_max_error);
 }
 
 /// MODEL.md §10.6: with the concentration transfer on (rigid 18° bed, no

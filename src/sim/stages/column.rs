@@ -17,6 +17,9 @@
 
 use rayon::prelude::*;
 
+use super::MIN_LEN;
+use crate::sim::geometry::BedProfile;
+
 /// Inputs of the column analysis for one step.
 #[derive(Clone, Copy, Debug)]
 pub struct ColumnInput<'a> {
@@ -89,6 +92,47 @@ impl SlopeFactors {
         let k_t = (gravity[0] * c - gravity[1] * s) * c;
         SlopeFactors { normal, k_n, k_t }
     }
+}
+
+/// The frame the strips live in: its gravity (m/s²), its own slope (rad; 0
+/// for a vertical frame) and the beds below the particles.
+#[derive(Clone, Copy, Debug)]
+pub struct Frame<'a> {
+    pub gravity: [f64; 2],
+    pub slope: f64,
+    pub bed: &'a BedProfile,
+}
+
+/// Per-particle outputs of [`local_stresses`].
+pub struct LocalStresses<'a> {
+    /// Full bed angle θ_i = frame slope + β_i (rad).
+    pub theta: &'a mut [f64],
+    /// Bed normal (sin β_i, cos β_i) in frame coordinates.
+    pub normal: &'a mut [[f64; 2]],
+    /// Grain overburden P_e (Pa) and driving shear τ_drive (Pa).
+    pub pe: &'a mut [f64],
+    pub tau_drive: &'a mut [f64],
+}
+
+/// The local slope and column stresses of every member (MODEL.md §4.5):
+/// β_i is the angle of the bed segment vertically below the particle
+/// (in frame coordinates), and P_e, τ_drive follow from the strip sums
+/// with [`SlopeFactors`]. Non-members get the frame's slope and zeros.
+/// `sigma_minus_rho` is σ − ρ (kg/m³).
+pub fn local_stresses(cols: &Columns, input: &ColumnInput, frame: &Frame, sigma_minus_rho: f64, out: LocalStresses) {
+    let (x, y, member, l0) = (input.along, input.height, input.member, input.l0);
+    (out.theta, out.normal, out.pe, out.tau_drive).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(|(i, (theta, normal, pe, tau))| {
+        if !member[i] {
+            (*theta, *normal, *pe, *tau) = (frame.slope, [0.0, 1.0], 0.0, 0.0);
+            return;
+        }
+        let beta = frame.bed.angle_below(x[i], y[i]);
+        let f = SlopeFactors::new(frame.gravity, beta);
+        *theta = frame.slope + beta;
+        *normal = f.normal;
+        *pe = cols.overburden(i, sigma_minus_rho, f.k_n, l0);
+        *tau = cols.driving_stress(i, f.k_t, l0);
+    });
 }
 
 /// A node of a strip profile: a particle's height, its running sums and its own values.
@@ -295,6 +339,54 @@ mod tests {
         assert_eq!(aligned.normal, [0.0, 1.0]);
         // Flat bed, vertical frame: no driving stress.
         assert_eq!(SlopeFactors::new([0.0, -g], 0.0).k_t, 0.0);
+    }
+
+    /// §4.5 in a vertical frame over an 18° polyline bed, with a layer whose
+    /// surface parallels the bed (a staircase on the lattice): each particle
+    /// gets θ = 18°, P_e = (σ − ρ) g cos²θ c D_v and τ_drive = g sinθ cosθ ρ_m D_v
+    /// with D_v its vertical depth below its strip's surface. The same layer
+    /// in a slope-aligned frame (flat bed, rotated gravity) has the bed-normal
+    /// depth D_n = D_v cosθ and P_e = (σ − ρ) g cosθ c D_n: the same stresses.
+    #[test]
+    fn sloped_bed_in_a_vertical_frame_gives_the_slope_parallel_stresses() {
+        use crate::sim::geometry::{Polyline, Side};
+        let (l0, g, theta, c) = (0.0025, 9.81, 18f64.to_radians(), 0.4);
+        let t = theta.tan();
+        let bed = BedProfile::new(&[Polyline { points: vec![[-0.1, 0.1 * t], [0.2, -0.2 * t]], fluid_side: Side::Left }]);
+        // Lattice points between the bed and a parallel surface 8 l0 above it (vertically).
+        let (mut x, mut y, mut top) = (Vec::new(), Vec::new(), Vec::new());
+        for col in 0..40 {
+            let xc = (col as f64 + 0.5) * l0;
+            let floor = -xc * t;
+            let rows: Vec<f64> = (-200..200).map(|r| (r as f64 + 0.5) * l0).filter(|&yc| yc > floor && yc < floor + 8.0 * l0).collect();
+            let surface = rows.iter().cloned().fold(f64::NEG_INFINITY, f64::max) + 0.5 * l0;
+            for yc in rows {
+                x.push(xc);
+                y.push(yc);
+                top.push(surface);
+            }
+        }
+        let n = x.len();
+        let (member, cs) = (vec![true; n], vec![c; n]);
+        let rho_m: Vec<f64> = cs.iter().map(|c| 1000.0 + 1650.0 * c).collect();
+        let input = ColumnInput { along: &x, height: &y, member: &member, c: &cs, rho_m: &rho_m, l0, smoothing: 0 };
+        let cols = columns(&input);
+        let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; n], vec![[0.0; 2]; n], vec![0.0; n], vec![0.0; n]);
+        let frame = Frame { gravity: [0.0, -g], slope: 0.0, bed: &bed };
+        local_stresses(&cols, &input, &frame, 1650.0, LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau });
+        for i in 0..n {
+            let dv = top[i] - y[i];
+            assert!((th[i] - theta).abs() < 1e-12);
+            assert!((nrm[i][0] - theta.sin()).abs() < 1e-12 && (nrm[i][1] - theta.cos()).abs() < 1e-12);
+            let pe_ref = 1650.0 * g * theta.cos().powi(2) * c * dv;
+            let tau_ref = g * theta.sin() * theta.cos() * rho_m[i] * dv;
+            assert!((pe[i] - pe_ref).abs() < 1e-9 * pe_ref, "P_e {} vs {pe_ref}", pe[i]);
+            assert!((tau[i] - tau_ref).abs() < 1e-9 * tau_ref);
+            // Slope-aligned equivalent: normal depth D_n = D_v cosθ, factor g cosθ.
+            let dn = dv * theta.cos();
+            assert!((pe_ref - 1650.0 * g * theta.cos() * c * dn).abs() < 1e-9 * pe_ref);
+            assert!((tau_ref - g * theta.sin() * rho_m[i] * dn).abs() < 1e-9 * tau_ref);
+        }
     }
 
     #[test]
