@@ -39,13 +39,14 @@ pub fn wall_check_interval(courant: f64) -> u64 {
     ((0.25 / courant).floor() as u64).max(1)
 }
 
-/// Highest STATIC particle (y, m) per strip ⌊x/l0⌋; empty without a static bed.
-fn static_tops(kind: &[Kind], x: &[f64], y: &[f64], l0: f64) -> std::collections::BTreeMap<i64, f64> {
-    let mut tops = std::collections::BTreeMap::new();
+/// Highest STATIC particle (y, m) per strip ⌊x/l0⌋ (−∞ where a strip has none).
+fn static_tops(kind: &[Kind], x: &[f64], y: &[f64], l0: f64) -> stages::column::Strips<f64> {
+    let mut tops = stages::column::Strips::covering(x, |i| kind[i] == Kind::Static, l0, f64::NEG_INFINITY);
     for i in 0..kind.len() {
         if kind[i] == Kind::Static {
-            let e = tops.entry((x[i] / l0).floor() as i64).or_insert(f64::NEG_INFINITY);
-            *e = y[i].max(*e);
+            if let Some(t) = tops.get_mut(tops.key(x[i])) {
+                *t = y[i].max(*t);
+            }
         }
     }
     tops
@@ -276,8 +277,8 @@ impl Simulation {
                 let (x, y, kind, l0) = (&p.x, &p.y, &p.kind, params.l0);
                 work.wall_depth.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, d)| {
                     let strip = (x[i] / l0).floor() as i64;
-                    let s = match bed_top.get(&strip) {
-                        Some(&top) if kind[i] != Kind::Wall && kind[i] != Kind::Dummy => y[i] - (top + 0.5 * l0),
+                    let s = match bed_top.get(strip) {
+                        Some(&top) if top > f64::NEG_INFINITY && kind[i] != Kind::Wall && kind[i] != Kind::Dummy => y[i] - (top + 0.5 * l0),
                         _ => geometry::signed_distance(walls, [x[i], y[i]]).unwrap_or(f64::NAN),
                     };
                     *d = if kind[i] == Kind::Fluid { s } else { -s };

@@ -19,6 +19,7 @@ use std::collections::BTreeMap;
 
 use rayon::prelude::*;
 
+use super::column::Strips;
 use super::viscosity::Cloud;
 use super::MIN_LEN;
 use crate::sim::egashira::Mixture;
@@ -124,41 +125,38 @@ struct StripFlow {
 pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, dt: f64, erosion: &mut BTreeMap<i64, f64>) -> Vec<usize> {
     let m = r.mixture;
     let n = cloud.kind.len();
-    let strip = |i: usize| (cloud.x[i] / r.l0).floor() as i64;
-    // Per strip: the top STATIC particle, then the mobile flow above it; in
-    // index order, so the sums do not depend on the thread count.
-    let mut strips: BTreeMap<i64, StripFlow> = BTreeMap::new();
-    let mut column_top: BTreeMap<i64, f64> = BTreeMap::new();
-    for i in 0..n {
-        if matches!(cloud.kind[i], Kind::Fluid | Kind::Static) {
-            let t = column_top.entry(strip(i)).or_insert(f64::NEG_INFINITY);
-            *t = t.max(cloud.y[i]);
-        }
-        if cloud.kind[i] == Kind::Static {
-            let s = strips.entry(strip(i)).or_default();
-            if s.top.is_none_or(|(y, _)| cloud.y[i] > y) {
-                s.top = Some((cloud.y[i], i));
-            }
+    let kind = cloud.kind;
+    if !kind.contains(&Kind::Static) {
+        erosion.clear();
+        return Vec::new();
+    }
+    // Per strip: the column top, the top STATIC particle, then the mobile
+    // flow above it; in index order, so the sums do not depend on the thread count.
+    let member = |i: usize| matches!(kind[i], Kind::Fluid | Kind::Static);
+    let mut strips = Strips::covering(cloud.x, member, r.l0, (f64::NEG_INFINITY, StripFlow::default()));
+    for i in (0..n).filter(|&i| member(i)) {
+        let Some((column_top, s)) = strips.get_mut(strips.key(cloud.x[i])) else { continue };
+        *column_top = column_top.max(cloud.y[i]);
+        if kind[i] == Kind::Static && s.top.is_none_or(|(y, _)| cloud.y[i] > y) {
+            s.top = Some((cloud.y[i], i));
         }
     }
     if r.clock {
-        for i in 0..n {
-            if cloud.kind[i] != Kind::Fluid {
-                continue;
-            }
-            if let Some(s) = strips.get_mut(&strip(i)) {
-                if let Some((top_y, top)) = s.top {
-                    if cloud.y[i] > top_y {
-                        let nb = b.normal[top];
-                        // Along-bed (downslope) component, t̂ = (cos β, −sin β).
-                        s.speed += b.vx[i] * nb[1] - b.vy[i] * nb[0];
-                        s.c += b.c[i];
-                        s.count += 1;
-                    }
+        for i in (0..n).filter(|&i| kind[i] == Kind::Fluid) {
+            let Some((_, s)) = strips.get_mut(strips.key(cloud.x[i])) else { continue };
+            if let Some((top_y, top)) = s.top {
+                if cloud.y[i] > top_y {
+                    let nb = b.normal[top];
+                    // Along-bed (downslope) component, t̂ = (cos β, −sin β).
+                    s.speed += b.vx[i] * nb[1] - b.vy[i] * nb[0];
+                    s.c += b.c[i];
+                    s.count += 1;
                 }
             }
         }
-        for (&key, s) in &strips {
+        // Strips whose bed is gone keep no clock.
+        erosion.retain(|&k, _| strips.get(k).is_some_and(|(_, s)| s.top.is_some()));
+        for (key, (_, s)) in strips.iter() {
             let Some((_, top)) = s.top else { continue };
             let depth = erosion.entry(key).or_insert(0.0);
             if s.count > 0 {
@@ -168,31 +166,25 @@ pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, dt: f64, erosion: &mu
                 *depth = (*depth + rate * dt).clamp(0.0, r.l0);
             }
         }
-        // Strips whose bed is gone keep no clock.
-        erosion.retain(|k, _| strips.contains_key(k));
     }
     let candidates: Vec<usize> = if r.clock {
-        strips
-            .iter()
-            .filter(|(k, _)| erosion.get(k).is_some_and(|&d| d >= r.l0))
-            .filter_map(|(_, s)| s.top.map(|(_, i)| i))
-            .collect()
+        strips.iter().filter(|(k, _)| erosion.get(k).is_some_and(|&d| d >= r.l0)).filter_map(|(_, (_, s))| s.top.map(|(_, i)| i)).collect()
     } else {
-        (0..n).filter(|&i| cloud.kind[i] == Kind::Static).collect()
+        (0..n).filter(|&i| kind[i] == Kind::Static).collect()
     };
     let re2 = r.exposure_radius * r.exposure_radius;
-    let chosen: Vec<usize> = candidates
+    let mut chosen: Vec<usize> = candidates
         .into_par_iter()
         .filter(|&i| {
             if !(b.tau_drive[i] > (1.0 + r.hysteresis) * resisting(m, b.c[i], b.pe[i])) {
                 return false;
             }
-            let on_top = column_top.get(&strip(i)).is_some_and(|&t| t <= cloud.y[i]);
+            let on_top = strips.get(strips.key(cloud.x[i])).is_some_and(|(t, _)| *t <= cloud.y[i]);
             let nb = b.normal[i];
             on_top
                 || cloud.lists.short(i).iter().any(|&j| {
                     let j = j as usize;
-                    if cloud.kind[j] != Kind::Fluid {
+                    if kind[j] != Kind::Fluid {
                         return false;
                     }
                     let (dx, dy) = (min_image(cloud.x[j] - cloud.x[i], cloud.period), cloud.y[j] - cloud.y[i]);
@@ -202,12 +194,11 @@ pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, dt: f64, erosion: &mu
         .collect();
     if r.clock {
         for &i in &chosen {
-            if let Some(d) = erosion.get_mut(&strip(i)) {
+            if let Some(d) = erosion.get_mut(&strips.key(cloud.x[i])) {
                 *d -= r.l0;
             }
         }
     }
-    let mut chosen = chosen;
     chosen.sort_unstable();
     chosen
 }

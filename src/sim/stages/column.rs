@@ -94,6 +94,54 @@ impl SlopeFactors {
     }
 }
 
+/// Dense per-strip storage for strips ⌊x/l0⌋ from `first` on: strip
+/// lookups in the per-step loops cost an index, not a tree search.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Strips<T> {
+    first: i64,
+    l0: f64,
+    values: Vec<T>,
+}
+
+impl<T: Clone> Strips<T> {
+    /// Strips covering every x in `xs` where `include` holds, all set to `init`.
+    pub fn covering(xs: &[f64], include: impl Fn(usize) -> bool, l0: f64, init: T) -> Self {
+        let (mut lo, mut hi) = (i64::MAX, i64::MIN);
+        for (i, &x) in xs.iter().enumerate() {
+            if include(i) {
+                let k = (x / l0).floor() as i64;
+                lo = lo.min(k);
+                hi = hi.max(k);
+            }
+        }
+        let len = if lo <= hi { (hi - lo + 1) as usize } else { 0 };
+        Strips { first: if len > 0 { lo } else { 0 }, l0, values: vec![init; len] }
+    }
+
+    /// The strip index of `x`.
+    pub fn key(&self, x: f64) -> i64 {
+        (x / self.l0).floor() as i64
+    }
+
+    fn slot(&self, key: i64) -> Option<usize> {
+        let k = key.checked_sub(self.first)?;
+        (k >= 0 && (k as usize) < self.values.len()).then_some(k as usize)
+    }
+
+    pub fn get(&self, key: i64) -> Option<&T> {
+        self.slot(key).map(|k| &self.values[k])
+    }
+
+    pub fn get_mut(&mut self, key: i64) -> Option<&mut T> {
+        self.slot(key).map(|k| &mut self.values[k])
+    }
+
+    /// (strip index, value) in ascending strip order.
+    pub fn iter(&self) -> impl Iterator<Item = (i64, &T)> {
+        self.values.iter().enumerate().map(|(k, v)| (self.first + k as i64, v))
+    }
+}
+
 /// The frame the strips live in: its gravity (m/s²), its own slope (rad; 0
 /// for a vertical frame) and the beds below the particles.
 #[derive(Clone, Copy, Debug)]
