@@ -330,6 +330,8 @@ mod tests {
         let mut v: Vec<u64> = [&p.x, &p.y, &p.vx, &p.vy, &p.c].iter().flat_map(|a| a.iter().map(|x| x.to_bits())).collect();
         v.extend(&p.id);
         v.extend([s.time.to_bits(), s.step, s.accel_max.to_bits(), p.next_id]);
+        v.extend(p.kind.iter().map(|&k| k.code() as u64));
+        v.extend(s.erosion.iter().flat_map(|(&k, &d)| [k as u64, d.to_bits()]));
         v
     }
 
@@ -371,6 +373,35 @@ mod tests {
         resumed.state = state;
         resumed.params.search = SearchMethod::Cells;
         for _ in 157..400 {
+            resumed.step().unwrap();
+        }
+        assert_eq!(bits(&resumed.state), bits(&straight.state));
+    }
+
+    /// Deposition and erosion carry state between steps (the erosion clock
+    /// per strip, and particle kinds): clear water eroding the 18° bed,
+    /// checkpointed mid-way while clocks are partly filled, resumes bit for bit.
+    #[test]
+    fn resume_during_erosion_matches_the_uninterrupted_run() {
+        let text = include_str!("../../campaigns/uniform-flow-erodible-18.toml");
+        let c = Case::from_text(text, "uniform-flow-erodible-18.toml", &[("scene.fluid.1.concentration".into(), "0.01".into())]).unwrap();
+        let (split, total) = (700, 1400);
+        let mut straight = c.simulation(SearchMethod::Cells);
+        for _ in 0..total {
+            straight.step().unwrap();
+        }
+        assert!(straight.state.particles.count(Kind::Static) < 400, "the bed eroded");
+        let mut first = c.simulation(SearchMethod::Cells);
+        for _ in 0..split {
+            first.step().unwrap();
+        }
+        assert!(first.state.erosion.values().any(|&d| d > 0.0), "clocks are running at the checkpoint");
+        let bytes = encode(&first.state, &RunPosition::default(), &[], "case", 3);
+        let state = decode(&bytes, Path::new("mem")).unwrap().state;
+        assert!(bits(&state) == bits(&first.state), "the decoded state differs");
+        let mut resumed = c.simulation(SearchMethod::Cells);
+        resumed.state = state;
+        for _ in split..total {
             resumed.step().unwrap();
         }
         assert_eq!(bits(&resumed.state), bits(&straight.state));
