@@ -1,6 +1,7 @@
-//! `cargo bench`: per-stage timings on a perfect lattice of water particles
-//! (no file I/O, no scene): ns per particle and per neighbour entry for each
-//! stage, on the current rayon pool (RAYON_NUM_THREADS sets its size).
+//! `cargo bench`: per-stage timings on a jittered lattice of particles (no
+//! file I/O, no scene): ns per particle and per neighbour entry for each
+//! stage, water and debris, on the current rayon pool (RAYON_NUM_THREADS
+//! sets its size).
 
 use std::time::Instant;
 
@@ -10,6 +11,10 @@ use mpsdf::sim::particles::{Kind, Particles};
 use mpsdf::sim::stages::collision::collision_impulses;
 use mpsdf::sim::stages::density::number_density;
 use mpsdf::sim::stages::gradient::{pressure_acceleration, GradientForm};
+use mpsdf::sim::egashira::Mixture;
+use mpsdf::sim::stages::column::{columns, ColumnInput};
+use mpsdf::sim::stages::rheology::{strain_rate, variable_viscous_acceleration, Viscosity};
+use mpsdf::sim::stages::transfer::{transfer, TransferInput};
 use mpsdf::sim::stages::viscosity::{viscous_acceleration, Cloud};
 
 fn time(name: &str, reps: usize, per: f64, unit: &str, mut f: impl FnMut()) {
@@ -69,4 +74,39 @@ fn main() {
     time("number density", 20, short as f64, "entry", || number_density(params.re_n, cloud, &mut nd));
     time("collisions", 20, short as f64, "entry", || collision_impulses(&params, cloud, &p.vx, &p.vy, &rho, &mut ax, &mut ay));
     time("cmps gradient", 20, short as f64, "entry", || pressure_acceleration(&params, GradientForm::Cmps, cloud, &pr, &rho, &mut ax, &mut ay));
+
+    // Debris stages on the same lattice as a c = 0.35 mixture with a shear flow.
+    let m = Mixture::seed_defaults(2650.0, 0.00342);
+    let c: Vec<f64> = (0..n).map(|i| 0.3 + 0.1 * (i % 7) as f64 / 7.0).collect();
+    let rho_m: Vec<f64> = c.iter().map(|&c| m.mixture_density(c)).collect();
+    let vx: Vec<f64> = p.y.iter().map(|y| 2.0 * y).collect();
+    let member = vec![true; n];
+    let input = ColumnInput { along: &p.x, height: &p.y, member: &member, c: &c, rho_m: &rho_m, l0, smoothing: 2 };
+    let mut cols = columns(&input);
+    time("columns", 10, n as f64, "particle", || cols = columns(&input));
+    let pe: Vec<f64> = (0..n).map(|i| cols.overburden(i, 1650.0, 9.81, l0)).collect();
+    let mut gamma = vec![0.0; n];
+    time("strain rate", 20, short as f64, "entry", || strain_rate(&params, cloud, &vx, &p.vy, None, &mut gamma));
+    let mut eta = vec![0.0; n];
+    time("egashira viscosity", 20, n as f64, "particle", || {
+        for i in 0..n {
+            let (alpha, dynamic) = m.viscosity_factors(c[i]);
+            let g = gamma[i].max(1e-6);
+            eta[i] = (alpha * m.tan_phi / g * pe[i] + dynamic * g).clamp(1e-3, 20.0);
+        }
+    });
+    let visc = Viscosity { eta: &eta, eta_face: &eta, ghost: None };
+    time("variable viscosity", 20, entries, "entry", || variable_viscous_acceleration(&params, cloud, &vx, &p.vy, visc, &rho_m, &mut ax, &mut ay));
+    let mut gce = vec![0.0; n];
+    let theta = 18f64.to_radians();
+    time("equilibrium gradient", 20, n as f64, "particle", || {
+        for i in 0..n {
+            gce[i] = m.gce(c[i], pe[i], theta, 9.81, l0);
+        }
+    });
+    let fixed = vec![false; n];
+    let normal = vec![[0.0, 1.0]; n];
+    let t = TransferInput { member: &member, fixed: &fixed, c: &c, gce: &gce, normal: &normal, k: 5.0, n0_z: params.lattice_n.n0_z, c_star: 0.6, re: params.re_n };
+    let (mut flux, mut c_next) = (Vec::new(), vec![0.0; n]);
+    time("transfer", 20, short as f64, "entry", || transfer(cloud, &t, &mut flux, &mut c_next));
 }

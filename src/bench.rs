@@ -25,7 +25,10 @@ pub struct BenchReport {
     pub neighbor_search: &'static str,
     /// Wall time of the timed steps (s).
     pub seconds: f64,
-    /// Fluid particles × steps / seconds.
+    /// STATIC particles at the end (deposits and beds; 0 in water scenes).
+    pub static_particles: usize,
+    /// (Fluid + STATIC) particles × steps / seconds: every particle the
+    /// solver stages treat as material.
     pub particle_steps_per_second: f64,
     /// Mean neighbours of a fluid particle within r_e^L.
     pub neighbors_per_particle: f64,
@@ -85,6 +88,7 @@ pub struct StageSeconds {
     pub pressure: f64,
     pub forces: f64,
     pub integrate: f64,
+    pub bed: f64,
     pub checks: f64,
 }
 
@@ -119,6 +123,7 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, chec
     let times = sim.stage_times();
     let p = &sim.state.particles;
     let fluid = p.count(Kind::Fluid);
+    let fixed = p.count(Kind::Static);
     Ok(BenchReport {
         scene: case.file.scene.name.clone(),
         particles: fluid,
@@ -129,7 +134,8 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, chec
         threads: rayon::current_num_threads(),
         neighbor_search: search.name(),
         seconds,
-        particle_steps_per_second: fluid as f64 * steps as f64 / seconds.max(1e-12),
+        static_particles: fixed,
+        particle_steps_per_second: (fluid + fixed) as f64 * steps as f64 / seconds.max(1e-12),
         neighbors_per_particle: sim.mean_fluid_neighbours(sim.params.re_lap),
         list_builds_per_step: (sim.list_builds() - builds0) as f64 / steps.max(1) as f64,
         stage_seconds: StageSeconds {
@@ -138,6 +144,7 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, chec
             pressure: times.pressure.as_secs_f64(),
             forces: times.forces.as_secs_f64(),
             integrate: times.integrate.as_secs_f64(),
+            bed: times.bed.as_secs_f64(),
             checks: times.checks.as_secs_f64(),
         },
         simulated_time: sim.state.time,

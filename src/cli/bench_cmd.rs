@@ -46,16 +46,16 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
         return Ok(0);
     }
     let s = &r.stage_seconds;
-    let total = s.neighbours + s.density + s.pressure + s.forces + s.integrate + s.checks;
+    let total = s.neighbours + s.density + s.pressure + s.forces + s.integrate + s.bed + s.checks;
     let pct = |x: f64| 100.0 * x / total.max(1e-12);
     println!(
-        "{}: {} fluid particles ({} in all, l0 = {:.3e} m), {} steps, {} threads, {} search",
-        r.scene, r.particles, r.total_particles, r.spacing, r.steps, r.threads, r.neighbor_search
+        "{}: {} fluid and {} static particles ({} in all, l0 = {:.3e} m), {} steps, {} threads, {} search",
+        r.scene, r.particles, r.static_particles, r.total_particles, r.spacing, r.steps, r.threads, r.neighbor_search
     );
-    println!("  {:.3} M fluid particle-steps/s ({:.3} s), {:.1} neighbours per particle, {:.2} list builds per step", r.particle_steps_per_second / 1e6, r.seconds, r.neighbors_per_particle, r.list_builds_per_step);
+    println!("  {:.3} M (fluid + static) particle-steps/s ({:.3} s), {:.1} neighbours per particle, {:.2} list builds per step", r.particle_steps_per_second / 1e6, r.seconds, r.neighbors_per_particle, r.list_builds_per_step);
     println!(
-        "  stages: neighbours {:.1} %, density {:.1} %, pressure {:.1} %, forces {:.1} %, integrate {:.1} %, checks {:.1} %",
-        pct(s.neighbours), pct(s.density), pct(s.pressure), pct(s.forces), pct(s.integrate), pct(s.checks)
+        "  stages: neighbours {:.1} %, density {:.1} %, pressure {:.1} %, forces {:.1} %, integrate {:.1} %, bed {:.1} %, checks {:.1} %",
+        pct(s.neighbours), pct(s.density), pct(s.pressure), pct(s.forces), pct(s.integrate), pct(s.bed), pct(s.checks)
     );
     for c in &r.checkpoints {
         println!(

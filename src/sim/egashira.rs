@@ -78,14 +78,22 @@ impl Mixture {
     /// H(c) = (1 − e²)/e² + (k_f/k_g)(ρ/σ)(1 − c)^(5/3)/(e² c) (§5.1): the
     /// ratio of dynamic shear stress to collision normal stress p_d.
     pub fn h(&self, c: f64) -> f64 {
+        self.h_and_prime(c).0
+    }
+
+    /// H(c) and H'(c) together, from one cube root of 1 − c ((1 − c)^(5/3) =
+    /// (1 − c) r², (1 − c)^(2/3) = r²): these run per particle and step.
+    fn h_and_prime(&self, c: f64) -> (f64, f64) {
         let e2 = self.e * self.e;
-        (1.0 - e2) / e2 + self.k_f / self.k_g * self.rho / self.sigma * (1.0 - c).powf(5.0 / 3.0) / (e2 * c)
+        let k = self.k_f / self.k_g * self.rho / self.sigma / e2;
+        let r = (1.0 - c).cbrt();
+        let r2 = r * r;
+        ((1.0 - e2) / e2 + k * (1.0 - c) * r2 / c, -k * r2 * (1.0 + 2.0 * c / 3.0) / (c * c))
     }
 
     /// H'(c) = −(k_f/k_g)(ρ/σ)(1 − c)^(2/3)(1 + 2c/3)/(e² c²) (§5.2).
     pub fn h_prime(&self, c: f64) -> f64 {
-        let e2 = self.e * self.e;
-        -self.k_f / self.k_g * self.rho / self.sigma * (1.0 - c).powf(2.0 / 3.0) * (1.0 + 2.0 * c / 3.0) / (e2 * c * c)
+        self.h_and_prime(c).1
     }
 
     /// F(c) = α tan φs + (1 − α) H(c) (§5.1): τ/P_e in equilibrium uniform flow.
@@ -97,7 +105,8 @@ impl Mixture {
     /// F'(c) = α/(5c) (tan φs − H) + (1 − α) H' (§5.2).
     pub fn big_f_prime(&self, c: f64) -> f64 {
         let a = self.alpha(c);
-        a / (5.0 * c) * (self.tan_phi - self.h(c)) + (1.0 - a) * self.h_prime(c)
+        let (h, hp) = self.h_and_prime(c);
+        a / (5.0 * c) * (self.tan_phi - h) + (1.0 - a) * hp
     }
 
     /// G(c, θ) = F(c) − tan θ (1 + ρ/((σ − ρ)c)) (§5.2); θ in radians, θ ≤ 0
@@ -114,9 +123,15 @@ impl Mixture {
     /// `l0` in m.
     pub fn gce(&self, c: f64, pe: f64, theta: f64, gravity: f64, l0: f64) -> f64 {
         let c = self.c_eff(c);
-        let fp = self.big_f_prime(c);
+        // F, F′ and G from one α and one (H, H′): the same formulas as
+        // `big_f`, `big_f_prime` and `big_g`, evaluated once per particle.
+        let a = self.alpha(c);
+        let (h, hp) = self.h_and_prime(c);
+        let f = a * self.tan_phi + (1.0 - a) * h;
+        let fp = a / (5.0 * c) * (self.tan_phi - h) + (1.0 - a) * hp;
         let fp = if fp.abs() < F_PRIME_MIN { -F_PRIME_MIN } else { fp };
-        let num = (self.sigma - self.rho) * c * self.big_g(c, theta) * gravity * theta.cos() / fp;
+        let g = f - flat_tan(theta) * (1.0 + self.rho / ((self.sigma - self.rho) * c));
+        let num = (self.sigma - self.rho) * c * g * gravity * theta.cos() / fp;
         let cap = self.c_star / l0;
         // P_e ≤ 0: the limit P_e → 0⁺, which the cap bounds.
         let raw = if pe > 0.0 { num / pe } else { num.signum() * cap };

@@ -140,6 +140,18 @@ pub struct BedProfile {
     segments: Vec<(f64, f64, f64, f64, f64)>,
 }
 
+/// The bed below a point: its angle β (rad) and (sin β, cos β).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BedBelow {
+    pub angle: f64,
+    pub normal: [f64; 2],
+}
+
+impl BedBelow {
+    /// A flat bed (also where there is none).
+    pub const FLAT: BedBelow = BedBelow { angle: 0.0, normal: [0.0, 1.0] };
+}
+
 impl BedProfile {
     pub fn new(walls: &[Polyline]) -> Self {
         let mut segments = Vec::new();
@@ -150,7 +162,7 @@ impl BedProfile {
                     continue;
                 }
                 let (lo, hi) = if ax < bx { ([ax, ay], [bx, by]) } else { ([bx, by], [ax, ay]) };
-                segments.push((lo[0], hi[0], lo[1], hi[1], (-(hi[1] - lo[1]) / (hi[0] - lo[0])).atan()));
+                segments.push((lo[0], hi[0], lo[1], hi[1], ((lo[1] - hi[1]) / (hi[0] - lo[0])).atan()));
             }
         }
         BedProfile { segments }
@@ -170,6 +182,17 @@ impl BedProfile {
             }
         }
         best.1
+    }
+
+    /// [`BedProfile::angle_below`] with its sine and cosine; a flat bed
+    /// gives exactly (0, 1) without evaluating them.
+    pub fn below(&self, x: f64, y: f64) -> BedBelow {
+        let angle = self.angle_below(x, y);
+        if angle == 0.0 {
+            BedBelow::FLAT
+        } else {
+            BedBelow { angle, normal: [angle.sin(), angle.cos()] }
+        }
     }
 }
 

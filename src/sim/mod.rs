@@ -78,13 +78,15 @@ pub struct StageTimes {
     pub forces: Duration,
     /// Time step choice, predictor, corrector.
     pub integrate: Duration,
+    /// Deposition and erosion (MOBILE ↔ STATIC).
+    pub bed: Duration,
     /// Divergence checks.
     pub checks: Duration,
 }
 
 impl StageTimes {
     pub fn total(&self) -> Duration {
-        self.neighbours + self.density + self.pressure + self.forces + self.integrate + self.checks
+        self.neighbours + self.density + self.pressure + self.forces + self.integrate + self.bed + self.checks
     }
 }
 
@@ -410,7 +412,7 @@ impl Simulation {
         // Deposition and erosion (MODEL.md §7) at r^{n+1}, from this step's stresses.
         let (mut stopped, mut mobilised) = (0, 0);
         if params.deposition_erosion {
-            timed(&mut times.forces, || {
+            timed(&mut times.bed, || {
                 work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
                 let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
                 let eta_cap: Vec<f64> = work.rho.iter().map(|r| (r * nu_max).max(r * size.viscosity)).collect();

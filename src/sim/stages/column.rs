@@ -174,9 +174,9 @@ pub fn local_stresses(cols: &Columns, input: &ColumnInput, frame: &Frame, sigma_
             (*theta, *normal, *pe, *tau) = (frame.slope, [0.0, 1.0], 0.0, 0.0);
             return;
         }
-        let beta = frame.bed.angle_below(x[i], y[i]);
-        let f = SlopeFactors::new(frame.gravity, beta);
-        *theta = frame.slope + beta;
+        let bed = frame.bed.below(x[i], y[i]);
+        let f = SlopeFactors::from_normal(frame.gravity, bed.normal);
+        *theta = frame.slope + bed.angle;
         *normal = f.normal;
         *pe = cols.overburden(i, sigma_minus_rho, f.k_n, l0);
         *tau = cols.driving_stress(i, f.k_t, l0);
@@ -205,7 +205,7 @@ impl Strip {
     /// Running sums at height `z`: linear between nodes, zero at the surface
     /// (top + l0/2) and above it, and growing below the lowest node at the
     /// lowest particle's rate (one particle per l0 of height).
-    fn at(&self, z: f64, l0: f64) -> (f64, f64) {
+    fn at(&self, z: f64, l0: f64, cursor: &mut usize) -> (f64, f64) {
         let n = &self.nodes;
         let surface = self.top + 0.5 * l0;
         if z >= surface {
@@ -221,7 +221,15 @@ impl Strip {
             let extra = (first.z - z) / l0;
             return (first.c_above + extra * first.c, first.rho_above + extra * first.rho_m);
         }
-        let k = n.partition_point(|p| p.z <= z);
+        // Callers ask at ascending heights: advance the cursor to the first
+        // node above z (the same index a binary search would find).
+        while *cursor < n.len() && n[*cursor].z <= z {
+            *cursor += 1;
+        }
+        while *cursor > 0 && n[*cursor - 1].z > z {
+            *cursor -= 1;
+        }
+        let k = *cursor;
         let (lo, hi) = (n[k - 1], n[k]);
         let s = (z - lo.z) / (hi.z - lo.z);
         (lo.c_above + s * (hi.c_above - lo.c_above), lo.rho_above + s * (hi.rho_above - lo.rho_above))
@@ -269,13 +277,14 @@ pub fn columns(input: &ColumnInput) -> Columns {
                     (d <= input.smoothing && t != s).then(|| (&strips[t], weight(d)))
                 })
                 .collect();
+            let mut cursors = vec![0usize; near.len()];
             strip
                 .nodes
                 .iter()
                 .map(|node| {
                     let (mut wc, mut wr, mut ws, mut wsum) = (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
-                    for (other, w) in &near {
-                        let (c, r) = other.at(node.z, l0);
+                    for ((other, w), cursor) in near.iter().zip(cursors.iter_mut()) {
+                        let (c, r) = other.at(node.z, l0, cursor);
                         wc += w * c;
                         wr += w * r;
                         ws += w * (other.top + 0.5 * l0);

@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
-use crate::sim::kernel::{min_image, pair_block, weight, LANES};
+use crate::sim::kernel::{pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -31,25 +31,25 @@ pub fn strain_rate(params: &SolverParams, cloud: Cloud, vx: &[f64], vy: &[f64], 
         }
         let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
         let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
-        for &j in cloud.lists.short(i) {
-            let j = j as usize;
-            let (dx, dy) = (min_image(cloud.x[j] - xi, cloud.period), cloud.y[j] - yi);
-            let r2 = dx * dx + dy * dy;
-            let w = weight(r2.sqrt(), re);
-            if w == 0.0 {
-                continue;
+        for js in cloud.lists.short(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            for (k, &j) in js.iter().enumerate() {
+                let (j, w) = (j as usize, b.w[k]);
+                if w == 0.0 {
+                    continue;
+                }
+                let (du, dv) = if cloud.kind[j] == Kind::Fluid {
+                    (vx[j] - ui, vy[j] - vi)
+                } else {
+                    let s = 1.0 + ghost_ratio(ghost, i, j);
+                    (-s * ui, -s * vi)
+                };
+                let (dx, dy, f) = (b.dx[k], b.dy[k], w * b.inv_r2[k]);
+                uxx += du * dx * f;
+                uxy += du * dy * f;
+                uyx += dv * dx * f;
+                uyy += dv * dy * f;
             }
-            let (du, dv) = if cloud.kind[j] == Kind::Fluid {
-                (vx[j] - ui, vy[j] - vi)
-            } else {
-                let s = 1.0 + ghost_ratio(ghost, i, j);
-                (-s * ui, -s * vi)
-            };
-            let f = w / r2;
-            uxx += du * dx * f;
-            uxy += du * dy * f;
-            uyx += dv * dx * f;
-            uyy += dv * dy * f;
         }
         let (uxx, uxy, uyx, uyy) = (coef * uxx, coef * uxy, coef * uyx, coef * uyy);
         let shear = uxy + uyx;

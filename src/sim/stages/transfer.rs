@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
-use crate::sim::kernel::{min_image, weight};
+use crate::sim::kernel::{pair_block, LANES};
 
 /// Per-step inputs besides the geometry.
 #[derive(Clone, Copy, Debug)]
@@ -39,10 +39,10 @@ pub struct TransferInput<'a> {
     pub re: f64,
 }
 
-fn raw_flux(cloud: &Cloud, t: &TransferInput, i: usize, j: usize) -> f64 {
-    let (dx, dy) = (min_image(cloud.x[j] - cloud.x[i], cloud.period), cloud.y[j] - cloud.y[i]);
-    let r = (dx * dx + dy * dy).sqrt();
-    let w = weight(r, t.re);
+/// The raw flux F_ij of one pair from its block lane: offsets (dx, dy) = r_j − r_i,
+/// weight w and 1/r²; `scale` = 1/(K n0_z).
+#[inline(always)]
+fn raw_flux(t: &TransferInput, i: usize, j: usize, (dx, dy, w, inv_r2): (f64, f64, f64, f64), scale: f64) -> f64 {
     if w == 0.0 {
         return 0.0;
     }
@@ -60,8 +60,15 @@ fn raw_flux(cloud: &Cloud, t: &TransferInput, i: usize, j: usize) -> f64 {
     let dn = dx * n[0] + dy * n[1];
     let g = 0.5 * (t.gce[i] + t.gce[j]);
     let d = (t.c[j] - t.c[i]) - g * dn;
-    let cos2 = (dn / r) * (dn / r);
-    w * cos2 * d / (t.k * t.n0_z)
+    // w (Δn/r)² D / (K n0_z), each factor even or odd in (i ↔ j) exactly.
+    w * (dn * dn * inv_r2) * d * scale
+}
+
+/// F_ij for one pair from positions (tests).
+#[cfg(test)]
+fn pair_flux(cloud: &Cloud, t: &TransferInput, i: usize, j: usize) -> f64 {
+    let b = pair_block(cloud.x[i], cloud.y[i], &[j as u32], cloud.x, cloud.y, t.re, cloud.period);
+    raw_flux(t, i, j, (b.dx[0], b.dy[0], b.w[0], b.inv_r2[0]), 1.0 / (t.k * t.n0_z))
 }
 
 fn pair_active(t: &TransferInput, i: usize, j: usize) -> bool {
@@ -74,6 +81,7 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut 
     let n = t.c.len();
     let lists = cloud.lists;
     flux.resize(lists.short_offset(n), 0.0);
+    let scale = 1.0 / (t.k * t.n0_z);
     // Pass 1: the raw pair fluxes (kept for pass 2), then gains and losses →
     // limiter factors R⁺ (room to c*) and R⁻ (what there is to give).
     let mut rows: Vec<&mut [f64]> = Vec::with_capacity(n);
@@ -92,14 +100,18 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut 
                 return (1.0, 1.0);
             }
             let (mut gain, mut loss) = (0.0, 0.0);
-            for (slot, &j) in row.iter_mut().zip(lists.short(i)) {
-                let j = j as usize;
-                let f = if pair_active(t, i, j) { raw_flux(&cloud, t, i, j) } else { 0.0 };
-                *slot = f;
-                if f > 0.0 {
-                    gain += f;
-                } else {
-                    loss -= f;
+            let (xi, yi) = (cloud.x[i], cloud.y[i]);
+            for (slots, js) in row.chunks_mut(LANES).zip(lists.short(i).chunks(LANES)) {
+                let b = pair_block(xi, yi, js, cloud.x, cloud.y, t.re, cloud.period);
+                for (k, (slot, &j)) in slots.iter_mut().zip(js).enumerate() {
+                    let j = j as usize;
+                    let f = if pair_active(t, i, j) { raw_flux(t, i, j, (b.dx[k], b.dy[k], b.w[k], b.inv_r2[k]), scale) } else { 0.0 };
+                    *slot = f;
+                    if f > 0.0 {
+                        gain += f;
+                    } else {
+                        loss -= f;
+                    }
                 }
             }
             let up = if gain > 0.0 { ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
@@ -234,7 +246,7 @@ mod tests {
             for &j in col.lists.short(i) {
                 let j = j as usize;
                 // Equal as numbers (a zero flux may come out as −0 one way).
-                let (a, b) = (raw_flux(&cloud, &t, i, j), -raw_flux(&cloud, &t, j, i));
+                let (a, b) = (pair_flux(&cloud, &t, i, j), -pair_flux(&cloud, &t, j, i));
                 assert!(a == b, "{i} {j}: {a:e} vs {b:e}");
             }
         }
