@@ -565,10 +565,10 @@ mod tests {
     /// MODEL.md §10.6: zero gravity, no walls, a 30 × 30 water patch with a
     /// random velocity field and 2 % jitter, viscosity and collisions on:
     /// total momentum is conserved to round-off over 1000 steps.
-    #[test]
-    fn a_free_patch_conserves_momentum_over_1000_steps() {
-        let l0 = 0.01;
-        let mut s: u64 = 42;
+    /// A 30 × 30 patch at spacing `l0` with 2 % jitter, random velocities
+    /// (|u| ≤ 0.1 m/s per component) and, with `debris`, random c in [0.05, 0.5].
+    fn random_patch(l0: f64, seed: u64, debris: bool) -> Particles {
+        let mut s = seed;
         let mut u = move || {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
@@ -580,8 +580,18 @@ mod tests {
                 let k = p.len() - 1;
                 p.vx[k] = 0.1 * (2.0 * u() - 1.0);
                 p.vy[k] = 0.1 * (2.0 * u() - 1.0);
+                if debris {
+                    p.c[k] = 0.05 + 0.45 * u();
+                }
             }
         }
+        p
+    }
+
+    #[test]
+    fn a_free_patch_conserves_momentum_over_1000_steps() {
+        let l0 = 0.01;
+        let p = random_patch(l0, 42, false);
         let mut params = SolverParams::water(l0, 0.3);
         params.gravity = [0.0, 0.0];
         let momentum = |p: &Particles| {
@@ -610,21 +620,7 @@ mod tests {
     #[test]
     fn a_free_debris_patch_conserves_momentum_over_1000_steps() {
         let l0 = 0.01;
-        let mut s: u64 = 7;
-        let mut u = move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let mut p = Particles::default();
-        for j in 0..30 {
-            for i in 0..30 {
-                p.push(Kind::Fluid, (i as f64 + 0.02 * (2.0 * u() - 1.0)) * l0, (j as f64 + 0.02 * (2.0 * u() - 1.0)) * l0);
-                let k = p.len() - 1;
-                p.vx[k] = 0.1 * (2.0 * u() - 1.0);
-                p.vy[k] = 0.1 * (2.0 * u() - 1.0);
-                p.c[k] = 0.05 + 0.45 * u();
-            }
-        }
+        let p = random_patch(l0, 7, true);
         let mut params = SolverParams::water(l0, 0.3);
         params.gravity = [0.0, 0.0];
         params.rheology = true;
