@@ -72,6 +72,8 @@ pub struct Header {
     pub particles: u64,
     /// The erosion clock: (strip ⌊x/l0⌋, accumulated depth in m), ascending strips.
     pub erosion: Vec<(i64, f64)>,
+    /// What has left through the outflow so far.
+    pub outflow: crate::sim::stages::outflow::OutflowTotals,
     pub program_version: String,
     pub git_commit: String,
     pub run: RunPosition,
@@ -189,6 +191,7 @@ fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, le
         next_id: p.next_id,
         particles: p.len() as u64,
         erosion: state.erosion.iter().map(|(&k, &d)| (k, d)).collect(),
+        outflow: state.outflow,
         program_version: version.into(),
         git_commit: commit.into(),
         run: run.clone(),
@@ -281,7 +284,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
         next_id: header.next_id,
     };
     let erosion = header.erosion.iter().copied().collect();
-    let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max, erosion };
+    let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max, erosion, outflow: header.outflow };
     let series = f64s("series")?;
     Ok(Checkpoint { header, state, series })
 }
@@ -332,6 +335,8 @@ mod tests {
         v.extend([s.time.to_bits(), s.step, s.accel_max.to_bits(), p.next_id]);
         v.extend(p.kind.iter().map(|&k| k.code() as u64));
         v.extend(s.erosion.iter().flat_map(|(&k, &d)| [k as u64, d.to_bits()]));
+        let o = &s.outflow;
+        v.extend([o.particles, o.volume.to_bits(), o.sediment.to_bits(), o.mass.to_bits(), o.momentum[0].to_bits(), o.momentum[1].to_bits()]);
         v
     }
 

@@ -15,6 +15,7 @@ pub struct Recorder {
     rheology: bool,
     sediment: bool,
     deposition: bool,
+    outflow: bool,
     /// (at cap, debris) of the last step.
     cap: (usize, usize),
     profile: Option<Profile>,
@@ -27,7 +28,7 @@ pub struct Recorder {
 impl Recorder {
     pub fn new(case: &Case) -> Self {
         let ph = &case.file.scene.physics;
-        Recorder { front: case.file.scene.gauges.front.clone(), rheology: ph.rheology, sediment: ph.rheology || ph.transfer, deposition: ph.deposition_erosion, cap: (0, 0), profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()] }
+        Recorder { front: case.file.scene.gauges.front.clone(), rheology: ph.rheology, sediment: ph.rheology || ph.transfer, deposition: ph.deposition_erosion, outflow: case.file.scene.outflow.is_some(), cap: (0, 0), profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()] }
     }
 
     /// The accumulators a checkpoint must carry: steps per limit since the
@@ -118,6 +119,10 @@ impl Recorder {
         }
         if self.deposition {
             row.push(p.kind.iter().filter(|&&k| k == Kind::Static).count() as f64 * v0);
+        }
+        if self.outflow {
+            let o = &sim.state.outflow;
+            row.extend([o.particles as f64, o.volume, o.sediment, o.mass, o.momentum[0], o.momentum[1]]);
         }
         if let Some(g) = &self.front {
             row.push(front_position(sim, g));

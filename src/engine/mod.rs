@@ -232,6 +232,14 @@ pub fn columns(case: &Case) -> Vec<Column> {
     if physics.deposition_erosion {
         c.push(Column::real("static_volume", "m^2", "volume per unit width of STATIC (deposited or bed) particles, count x l0^2"));
     }
+    if case.file.scene.outflow.is_some() {
+        c.push(Column::count("outflow_particles", "particles removed at the outflow so far (cumulative)"));
+        c.push(Column::real("outflow_volume", "m^2", "volume per unit width removed at the outflow so far, particles x l0^2"));
+        c.push(Column::real("outflow_sediment_volume", "m^2", "sediment volume per unit width removed at the outflow so far, sum of c l0^2"));
+        c.push(Column::real("outflow_mass", "kg/m", "mass per unit width removed at the outflow so far"));
+        c.push(Column::real("outflow_momentum_x", "kg/s", "x momentum per unit width carried out at the outflow so far"));
+        c.push(Column::real("outflow_momentum_y", "kg/s", "y momentum per unit width carried out at the outflow so far"));
+    }
     if case.file.scene.gauges.front.is_some() {
         c.push(Column::real("front_x", "m", "surge front: leading edge distance from the upstream inner wall"));
     }

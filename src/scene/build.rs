@@ -99,6 +99,7 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         stop_speed: v.stop_speed.unwrap_or(0.1 * (g * l0).sqrt()),
         erosion_hysteresis: v.erosion_hysteresis.unwrap_or(0.02),
         erosion_clock: v.erosion_clock.unwrap_or(true),
+        outflow: s.outflow.as_ref().map(|o| crate::sim::params::OutflowRule { x_end: o.x_end, bed_y: o.bed_y }),
         slope: if s.slope_deg.is_some() { slope } else { 0.0 },
         ..base
     }

@@ -62,6 +62,21 @@ pub struct Scene {
     /// domain.min[0] (periodic uniform-flow tests, MODEL.md §10.5).
     #[serde(default)]
     pub periodic: bool,
+    /// Free overfall at the downstream end (MODEL.md §8.2): particles past it leave the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outflow: Option<Outflow>,
+}
+
+/// Free overfall (MODEL.md §8.2): the bed ends at `x_end`; a mobile particle
+/// is removed once x > x_end + 3 l0 or y < bed_y − 10 l0, and what it
+/// carried (volume, sediment, mass, momentum) is added to the outflow totals.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Outflow {
+    /// x of the downstream end of the bed (m).
+    pub x_end: f64,
+    /// Bed height at `x_end` (m).
+    pub bed_y: f64,
 }
 
 /// The debris-flow stages a scene turns on.

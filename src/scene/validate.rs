@@ -190,6 +190,22 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
     if f.scene.physics.deposition_erosion && !f.scene.physics.rheology {
         return Err(("scene.physics.deposition_erosion".into(), "needs scene.physics.rheology = true (the stopping rule uses the yield stress and the viscosity cap)".into()));
     }
+    if let Some(o) = &f.scene.outflow {
+        // Particles must be removed before they leave the domain (which stops the run).
+        let (l0, d) = (s.spacing, &s.domain);
+        if !(o.x_end.is_finite() && o.bed_y.is_finite()) {
+            return Err(("scene.outflow".into(), "x_end and bed_y must be finite".into()));
+        }
+        if o.x_end + 3.0 * l0 >= d.max[0] {
+            return Err(("scene.outflow.x_end".into(), format!("x_end + 3 l0 = {} m must lie inside scene.domain.max[0] = {} m", o.x_end + 3.0 * l0, d.max[0])));
+        }
+        if o.bed_y - 10.0 * l0 <= d.min[1] {
+            return Err(("scene.outflow.bed_y".into(), format!("bed_y − 10 l0 = {} m must lie above scene.domain.min[1] = {} m", o.bed_y - 10.0 * l0, d.min[1])));
+        }
+        if s.periodic {
+            return Err(("scene.outflow".into(), "a periodic scene has no downstream end".into()));
+        }
+    }
     if let Some(u) = f.solver.stop_speed {
         non_negative("solver.stop_speed", u)?;
     }

@@ -65,6 +65,8 @@ pub struct State {
     /// Erosion clock (MODEL.md §7.3): accumulated erosion depth (m) per strip
     /// ⌊x/l0⌋ with a STATIC bed; empty without deposition and erosion.
     pub erosion: std::collections::BTreeMap<i64, f64>,
+    /// What has left through the outflow so far (MODEL.md §8.2).
+    pub outflow: stages::outflow::OutflowTotals,
 }
 
 /// Wall-clock time spent in each group of stages.
@@ -190,7 +192,7 @@ impl Simulation {
             lists.set_period(params.domain_min[0], params.period);
         }
         let work = Workspace { lists, bed: BedProfile::new(&walls), ..Default::default() };
-        let state = State { particles, time: 0.0, step: 0, accel_max: g, erosion: Default::default() };
+        let state = State { particles, time: 0.0, step: 0, accel_max: g, erosion: Default::default(), outflow: Default::default() };
         Simulation { params, walls, state, work }
     }
 
@@ -445,6 +447,16 @@ impl Simulation {
             });
         }
 
+        // Free overfall (MODEL.md §8.2): particles past the end leave, with their totals.
+        if let Some(rule) = &params.outflow {
+            timed(&mut times.integrate, || {
+                if let Some(keep) = stages::outflow::leaving(p, rule, params.l0, params.rho, params.rho_sediment, &mut state.outflow) {
+                    p.retain(&keep);
+                    work.lists.invalidate();
+                }
+            });
+        }
+
         state.time += dt;
         state.step += 1;
 
@@ -465,8 +477,8 @@ impl Simulation {
         self.work.lists.invalidate();
     }
 
-    /// Removes the particles whose `keep` entry is false. This is the one
-    /// place particles leave a simulation; call it between steps.
+    /// Removes the particles whose `keep` entry is false; call it between
+    /// steps. (The outflow stage of `step` removes its particles the same way.)
     pub fn remove(&mut self, keep: &[bool]) {
         self.state.particles.retain(keep);
         self.work.lists.invalidate();

@@ -5,6 +5,14 @@ use super::egashira::Mixture;
 use super::kernel::{lattice_constants, LatticeConstants};
 use super::neighbors::SearchMethod;
 
+/// Where particles leave at a free overfall (m): past `x_end` + 3 l0, or
+/// below `bed_y` − 10 l0 (MODEL.md §8.2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OutflowRule {
+    pub x_end: f64,
+    pub bed_y: f64,
+}
+
 /// Parameters of the explicit MPS scheme, fixed for a run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SolverParams {
@@ -80,6 +88,8 @@ pub struct SolverParams {
     pub erosion_hysteresis: f64,
     /// Erosion limited to Egashira's rate by a per-strip clock (§7.3, revised).
     pub erosion_clock: bool,
+    /// Free overfall (MODEL.md §8.2), if the scene has one.
+    pub outflow: Option<OutflowRule>,
     /// Bed angle θ (rad) of the frame for the column analysis and the
     /// equilibrium gradient: the slope of a slope-aligned frame, 0 otherwise.
     pub slope: f64,
@@ -148,6 +158,7 @@ impl SolverParams {
             stop_speed: 0.1 * (g * l0).sqrt(),
             erosion_hysteresis: 0.02,
             erosion_clock: true,
+            outflow: None,
             slope: 0.0,
         }
     }

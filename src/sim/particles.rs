@@ -1,8 +1,8 @@
 //! Particle state as struct-of-arrays (one `Vec` per field).
 //!
 //! Invariant: every field vector has the same length. Removal happens only
-//! through [`Particles::retain`], called from one place
-//! (`Simulation::remove`, between steps); ids stay unique.
+//! through [`Particles::retain`] (the outflow stage of `Simulation::step`,
+//! or `Simulation::remove` between steps); ids stay unique.
 
 use serde::{Deserialize, Serialize};
 

@@ -5,6 +5,7 @@ mod cli;
 mod debris;
 mod determinism;
 mod docs;
+mod outflow;
 mod queue;
 mod resume;
 mod verification;

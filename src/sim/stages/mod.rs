@@ -9,6 +9,7 @@ pub mod column;
 pub mod density;
 pub mod gradient;
 pub mod integrate;
+pub mod outflow;
 pub mod pressure;
 pub mod rheology;
 pub mod timestep;

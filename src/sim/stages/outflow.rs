@@ -1,0 +1,71 @@
+//! Free overfall at the downstream end (MODEL.md §8.2): mobile particles
+//! that have fallen past the end of the bed leave the simulation, and what
+//! they carried is added to the outflow totals (for the budgets, §10.6).
+
+use serde::{Deserialize, Serialize};
+
+use crate::sim::params::OutflowRule;
+use crate::sim::particles::{Kind, Particles};
+
+/// What has left through the outflow so far (per unit width).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct OutflowTotals {
+    pub particles: u64,
+    /// Volume l0² per particle (m²).
+    pub volume: f64,
+    /// Sediment volume Σ c l0² (m²).
+    pub sediment: f64,
+    /// Mass Σ ρ_m l0² (kg/m).
+    pub mass: f64,
+    /// Momentum Σ m u (kg/s per m of width, i.e. kg m/s per m).
+    pub momentum: [f64; 2],
+}
+
+/// The keep-mask of one step (false: the particle leaves) and adds the
+/// leavers to `totals`, in index order. `None` when nobody leaves.
+pub fn leaving(p: &Particles, rule: &OutflowRule, l0: f64, rho: f64, rho_sediment: f64, totals: &mut OutflowTotals) -> Option<Vec<bool>> {
+    let (x_max, y_min) = (rule.x_end + 3.0 * l0, rule.bed_y - 10.0 * l0);
+    let gone = |i: usize| p.kind[i] == Kind::Fluid && (p.x[i] > x_max || p.y[i] < y_min);
+    if !(0..p.len()).any(gone) {
+        return None;
+    }
+    let v0 = l0 * l0;
+    let keep: Vec<bool> = (0..p.len()).map(|i| !gone(i)).collect();
+    for i in (0..p.len()).filter(|&i| !keep[i]) {
+        let m = (rho + (rho_sediment - rho) * p.c[i]) * v0;
+        totals.particles += 1;
+        totals.volume += v0;
+        totals.sediment += p.c[i] * v0;
+        totals.mass += m;
+        totals.momentum[0] += m * p.vx[i];
+        totals.momentum[1] += m * p.vy[i];
+    }
+    Some(keep)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn particles_past_the_edge_or_below_the_drop_leave_and_are_counted() {
+        let l0 = 0.01;
+        let mut p = Particles::default();
+        for (k, (x, y)) in [(0.5, 0.05), (1.02, 0.05), (1.04, 0.05), (0.9, -0.2), (1.2, 0.0)].into_iter().enumerate() {
+            p.push(if k == 4 { Kind::Wall } else { Kind::Fluid }, x, y);
+            p.vx[k] = 1.0;
+            p.c[k] = 0.5;
+        }
+        let rule = OutflowRule { x_end: 1.0, bed_y: 0.0 };
+        let mut t = OutflowTotals::default();
+        let keep = leaving(&p, &rule, l0, 1000.0, 2650.0, &mut t).unwrap();
+        // 1.02 < x_end + 3 l0 stays; 1.04 is past it; y = −0.2 is below bed − 10 l0; walls never leave.
+        assert_eq!(keep, vec![true, true, false, false, true]);
+        assert_eq!(t.particles, 2);
+        assert!((t.volume - 2e-4).abs() < 1e-18);
+        assert!((t.sediment - 1e-4).abs() < 1e-18);
+        let m = 1825.0 * 1e-4;
+        assert!((t.mass - 2.0 * m).abs() < 1e-12 && (t.momentum[0] - 2.0 * m).abs() < 1e-12 && t.momentum[1] == 0.0);
+        assert!(leaving(&p, &OutflowRule { x_end: 2.0, bed_y: -1.0 }, l0, 1000.0, 2650.0, &mut t).is_none());
+    }
+}
