@@ -231,6 +231,12 @@ mod tests {
         assert!((b.angle_below(0.5, 0.0) - 18f64.to_radians()).abs() < 1e-12);
         assert!((b.angle_below(1.5, 0.0) - 4f64.to_radians()).abs() < 1e-12);
         assert_eq!(b.angle_below(2.5, y2 + 0.2), 0.0);
+        // A steep face (79°) is not a bed: above it, but below the raised
+        // bed's level, there is no bed segment.
+        let steep = vec![Polyline { points: vec![[0.0, 0.0], [1.0, 0.0], [1.02, 0.1], [2.0, 0.1]], fluid_side: Side::Left }];
+        let s = BedProfile::new(&steep);
+        assert_eq!(s.angle_below(1.01, 0.09), 0.0);
+        assert_eq!(s.segments.len(), 2);
         // Below the bed there is no bed segment under the point.
         assert_eq!(b.angle_below(0.5, -1.0), 0.0);
     }

@@ -438,10 +438,9 @@ impl Simulation {
                     clock: params.erosion_clock,
                 };
                 let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-                let t = stages::bed::Transitions {
-                    stopped: stages::bed::stopping(cloud, &input, &rules),
-                    mobilised: stages::bed::mobilisation(cloud, &input, &rules, dt, &mut state.erosion),
-                };
+                // Mobilisation first: a particle freed this step supports nothing.
+                let freed = stages::bed::mobilisation(cloud, &input, &rules, dt, &mut state.erosion);
+                let t = stages::bed::Transitions { stopped: stages::bed::stopping(cloud, &input, &rules, &freed), mobilised: freed };
                 (stopped, mobilised) = (t.stopped.len(), t.mobilised.len());
                 stages::bed::apply(&t, &mut p.kind, &mut p.vx, &mut p.vy);
             });

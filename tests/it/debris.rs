@@ -79,11 +79,15 @@ fn clear_water_erodes_the_bed_at_a_finite_rate() {
         }
         let p = &sim.state.particles;
         let eroded = bed0 - count(p, Kind::Static);
-        let strips = 40;
         assert!(eroded > 0, "c = {c_water}: nothing eroded in 0.1 s");
         assert!(eroded < bed0, "c = {c_water}: the whole bed went at once");
-        let layers = eroded as f64 / strips as f64;
-        assert!(layers <= bound / l0 + 1.0, "c = {c_water}: {layers:.2} layers eroded, the rate allows {:.2}", bound / l0 + 1.0);
+        // Per strip ⌊x/l0⌋ (10 bed rows each at the start): the most eroded strip.
+        let mut rows = std::collections::BTreeMap::new();
+        for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Static) {
+            *rows.entry((p.x[i] / l0).floor() as i64).or_insert(0usize) += 1;
+        }
+        let worst = (0..40).map(|k| 10 - rows.get(&k).copied().unwrap_or(0)).max().unwrap();
+        assert!(worst as f64 <= bound / l0 + 1.0, "c = {c_water}: a strip lost {worst} rows, the rate allows {:.2}", bound / l0 + 1.0);
         let s1 = sediment(p);
         assert!((s1 - s0).abs() <= 1e-12 * s0, "c = {c_water}: sediment {s0} → {s1}");
         // The limiter keeps c in bounds up to round-off (the debug-build assertion

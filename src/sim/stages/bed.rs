@@ -13,7 +13,9 @@
 //! the strip's top STATIC particle, θ the bed angle there (choice: the bed
 //! angle stands for the flow-surface angle θ_w, exact in uniform flow). The
 //! depth is kept in [0, l0]; the top STATIC particle may be mobilised only
-//! when it reaches l0, which then is subtracted.
+//! when it reaches l0, which then is subtracted. (In a vertical frame over a
+//! slope a particle is l0 of vertical column, so erosion there runs cos θ
+//! slower than E: −3.4 % at 15°; slope-aligned frames are exact.)
 
 use std::collections::BTreeMap;
 
@@ -74,8 +76,9 @@ fn resisting(m: &Mixture, c: f64, pe: f64) -> f64 {
 /// §7.2: a mobile debris particle stops when it rests on a wall or STATIC
 /// particle below it (within 1.5 l0, Δn < −l0/2), its column is below yield
 /// (τ_drive ≤ τ_res), and it is quasi-rigid (γ̇ ≤ τ_y/η_max, or |u| ≤ u_stop).
-/// Water (c = 0) never stops: it has no yield stress.
-pub fn stopping(cloud: Cloud, b: &BedInput, r: &Rules) -> Vec<usize> {
+/// Water (c = 0) never stops: it has no yield stress. `freed` (ascending)
+/// are the STATIC particles mobilised this step: they support nothing.
+pub fn stopping(cloud: Cloud, b: &BedInput, r: &Rules, freed: &[usize]) -> Vec<usize> {
     let m = r.mixture;
     let support2 = (1.5 * r.l0) * (1.5 * r.l0);
     (0..cloud.kind.len())
@@ -96,7 +99,7 @@ pub fn stopping(cloud: Cloud, b: &BedInput, r: &Rules) -> Vec<usize> {
             let n = b.normal[i];
             cloud.lists.short(i).iter().any(|&j| {
                 let j = j as usize;
-                if !matches!(cloud.kind[j], Kind::Wall | Kind::Static) {
+                if !matches!(cloud.kind[j], Kind::Wall | Kind::Static) || freed.binary_search(&j).is_ok() {
                     return false;
                 }
                 let (dx, dy) = (min_image(cloud.x[j] - cloud.x[i], cloud.period), cloud.y[j] - cloud.y[i]);
@@ -160,7 +163,8 @@ pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, dt: f64, erosion: &mu
             let Some((_, top)) = s.top else { continue };
             let depth = erosion.entry(key).or_insert(0.0);
             if s.count > 0 {
-                let (u, c_bar) = (s.speed / s.count as f64, s.c / s.count as f64);
+                // U_c = |U| (MODEL.md §9.3): backflow erodes like forward flow.
+                let (u, c_bar) = ((s.speed / s.count as f64).abs(), s.c / s.count as f64);
                 let (t, te) = (b.theta[top].tan(), m.tan_theta_equilibrium(c_bar));
                 let rate = u * (t - te) / (1.0 + t * te);
                 *depth = (*depth + rate * dt).clamp(0.0, r.l0);
@@ -299,7 +303,7 @@ mod tests {
         let s = scene(6, 2, 4);
         let f = fields(&s, m.c_star, 15f64.to_radians(), 0.0, &m);
         let zero = vec![0.0; s.kind.len()];
-        let stopped = stopping(cloud(&s), &input(&f, &zero), &rules(&m, true));
+        let stopped = stopping(cloud(&s), &input(&f, &zero), &rules(&m, true), &[]);
         let expect: Vec<usize> = (12..18).collect();
         assert_eq!(stopped, expect, "only the first mobile row rests on the bed");
         let mut erosion = BTreeMap::new();
@@ -323,7 +327,7 @@ mod tests {
             }
         }
         let zero = vec![0.0; s.kind.len()];
-        assert!(stopping(cloud(&s), &input(&f, &zero), &rules(&m, true)).is_empty(), "a fast flow does not stop");
+        assert!(stopping(cloud(&s), &input(&f, &zero), &rules(&m, true), &[]).is_empty(), "a fast flow does not stop");
         let r = rules(&m, true);
         let rate = 0.5 * (theta.tan() - m.tan_theta_equilibrium(0.1)) / (1.0 + theta.tan() * m.tan_theta_equilibrium(0.1));
         let steps_to_fill = (L0 / (rate * 1e-4)).ceil() as usize;
@@ -352,6 +356,6 @@ mod tests {
         let mut f = fields(&s, 0.0, 0.0, 0.0, &m);
         f.tau.iter_mut().for_each(|t| *t = 0.0);
         let zero = vec![0.0; s.kind.len()];
-        assert!(stopping(cloud(&s), &input(&f, &zero), &rules(&m, true)).is_empty());
+        assert!(stopping(cloud(&s), &input(&f, &zero), &rules(&m, true), &[]).is_empty());
     }
 }

@@ -104,17 +104,20 @@ pub struct Strips<T> {
 }
 
 impl<T: Clone> Strips<T> {
-    /// Strips covering every x in `xs` where `include` holds, all set to `init`.
+    /// Strips covering every finite x in `xs` where `include` holds, all set
+    /// to `init`. A range of more than 2²⁴ strips (only a diverging step
+    /// spreads particles that far) gives no strips at all, so lookups miss
+    /// instead of allocating without bound; the divergence check then reports it.
     pub fn covering(xs: &[f64], include: impl Fn(usize) -> bool, l0: f64, init: T) -> Self {
         let (mut lo, mut hi) = (i64::MAX, i64::MIN);
         for (i, &x) in xs.iter().enumerate() {
-            if include(i) {
+            if include(i) && x.is_finite() {
                 let k = (x / l0).floor() as i64;
                 lo = lo.min(k);
                 hi = hi.max(k);
             }
         }
-        let len = if lo <= hi { (hi - lo + 1) as usize } else { 0 };
+        let len = if lo <= hi && hi.saturating_sub(lo) < 1 << 24 { (hi - lo + 1) as usize } else { 0 };
         Strips { first: if len > 0 { lo } else { 0 }, l0, values: vec![init; len] }
     }
 
@@ -439,11 +442,52 @@ mod tests {
             let tau_ref = g * theta.sin() * theta.cos() * rho_m[i] * dv;
             assert!((pe[i] - pe_ref).abs() < 1e-9 * pe_ref, "P_e {} vs {pe_ref}", pe[i]);
             assert!((tau[i] - tau_ref).abs() < 1e-9 * tau_ref);
-            // Slope-aligned equivalent: normal depth D_n = D_v cosθ, factor g cosθ.
-            let dn = dv * theta.cos();
-            assert!((pe_ref - 1650.0 * g * theta.cos() * c * dn).abs() < 1e-9 * pe_ref);
-            assert!((tau_ref - g * theta.sin() * rho_m[i] * dn).abs() < 1e-9 * tau_ref);
         }
+        // The same layer in a slope-aligned frame: a flat bed, gravity rotated,
+        // 8 rows of normal thickness l0 cos θ... i.e. the lattice is the frame's,
+        // so row k sits at normal depth D_n = (8 − k − ½) l0. At the same
+        // normal depth the vertical frame's D_v = D_n / cos θ gives equal stresses.
+        let flat = BedProfile::new(&[Polyline { points: vec![[-0.1, 0.0], [0.2, 0.0]], fluid_side: Side::Left }]);
+        let (mut xa, mut ya) = (Vec::new(), Vec::new());
+        for col in 0..40 {
+            for row in 0..8 {
+                xa.push((col as f64 + 0.5) * l0);
+                ya.push((row as f64 + 0.5) * l0);
+            }
+        }
+        let na = xa.len();
+        let (member, cs) = (vec![true; na], vec![c; na]);
+        let rho_a: Vec<f64> = cs.iter().map(|c| 1000.0 + 1650.0 * c).collect();
+        let input = ColumnInput { along: &xa, height: &ya, member: &member, c: &cs, rho_m: &rho_a, l0, smoothing: 2 };
+        let cols = columns(&input);
+        let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; na], vec![[0.0; 2]; na], vec![0.0; na], vec![0.0; na]);
+        let frame = Frame { gravity: [g * theta.sin(), -g * theta.cos()], slope: theta, bed: &flat };
+        local_stresses(&cols, &input, &frame, 1650.0, LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau });
+        for i in 0..na {
+            let dn = 8.0 * l0 - ya[i];
+            let dv = dn / theta.cos();
+            assert_eq!(th[i], theta);
+            assert_eq!(nrm[i], [0.0, 1.0]);
+            let pe_vertical = 1650.0 * g * theta.cos().powi(2) * c * dv;
+            let tau_vertical = g * theta.sin() * theta.cos() * rho_a[i] * dv;
+            assert!((pe[i] - pe_vertical).abs() < 1e-9 * pe_vertical, "P_e {} vs {pe_vertical}", pe[i]);
+            assert!((tau[i] - tau_vertical).abs() < 1e-9 * tau_vertical);
+        }
+    }
+
+    /// A diverging step can put particles at ±∞ or very far away: the strip
+    /// storage must neither panic nor allocate without bound (the divergence
+    /// check reports the step afterwards).
+    #[test]
+    fn strips_survive_particles_at_infinity_or_far_away() {
+        let mut s = Strips::covering(&[0.001, 0.006], |_| true, 0.0025, 0u32);
+        assert_eq!(s.iter().map(|(k, _)| k).collect::<Vec<_>>(), vec![0, 1, 2]);
+        *s.get_mut(2).unwrap() = 7;
+        assert_eq!(s.get(s.key(0.006)), Some(&7));
+        assert_eq!(s.get(3), None);
+        let far = Strips::covering(&[0.0, f64::INFINITY, f64::NAN, 1e9], |_| true, 0.0025, 0u32);
+        assert_eq!(far.get(far.key(1e9)), None);
+        assert_eq!(far.get(far.key(f64::INFINITY)), None);
     }
 
     #[test]
