@@ -39,19 +39,6 @@ pub fn wall_check_interval(courant: f64) -> u64 {
     ((0.25 / courant).floor() as u64).max(1)
 }
 
-/// Highest STATIC particle (y, m) per strip ⌊x/l0⌋ (−∞ where a strip has none).
-fn static_tops(kind: &[Kind], x: &[f64], y: &[f64], l0: f64) -> stages::column::Strips<f64> {
-    let mut tops = stages::column::Strips::covering(x, |i| kind[i] == Kind::Static, l0, f64::NEG_INFINITY);
-    for i in 0..kind.len() {
-        if kind[i] == Kind::Static {
-            if let Some(t) = tops.get_mut(tops.key(x[i])) {
-                *t = y[i].max(*t);
-            }
-        }
-    }
-    tops
-}
-
 /// What evolves: the particles, the clock, and the one quantity carried from
 /// step to step (the previous step's largest acceleration).
 #[derive(Clone, Debug, PartialEq)]
@@ -115,6 +102,8 @@ struct Workspace {
     flux: Vec<f64>,
     /// Distance (m) from the no-slip line: fluid side for fluid particles, behind it for walls.
     wall_depth: Vec<f64>,
+    /// Viscosity cap η_max = max(ρ_i ν_max, ρ_i ν) of the step (Pa s).
+    eta_cap: Vec<f64>,
     /// Local bed frame per column member (MODEL.md §4.5): the full bed angle
     /// θ_i (rad), the bed normal (sin β_i, cos β_i) in frame coordinates (β_i
     /// the bed's angle in the frame), and the driving shear τ_drive (Pa).
@@ -143,6 +132,7 @@ impl Workspace {
             &mut self.gce,
             &mut self.eta_face,
             &mut self.wall_depth,
+            &mut self.eta_cap,
             &mut self.theta,
             &mut self.tau_drive,
         ] {
@@ -268,6 +258,12 @@ impl Simulation {
             });
         }
 
+        // The top STATIC particle per strip: the no-slip line over a bed, and
+        // the erosion clock's strips (STATIC particles do not move in a step).
+        let bed_top = (params.rheology || params.deposition_erosion).then(|| stages::bed::static_tops(&p.kind, &p.x, &p.y, params.l0));
+        // The viscosity cap slaved to this step (MODEL.md §4.6), or the fixed one.
+        let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
+
         // 3. Viscous acceleration at r^n.
         let (mut at_cap, mut debris) = (0usize, 0usize);
         timed(&mut times.forces, || {
@@ -276,13 +272,13 @@ impl Simulation {
                 // Distances from the no-slip line (the wall surfaces) for the ghost velocities.
                 // Over a STATIC bed the no-slip line is the top static particle of
                 // the strip + l0/2 (MODEL.md §4.4), else the wall surface.
-                let bed_top = static_tops(&p.kind, &p.x, &p.y, params.l0);
+                let bed_top = bed_top.as_ref().expect("computed with the rheology");
                 let walls = &self.walls;
                 let (x, y, kind, l0) = (&p.x, &p.y, &p.kind, params.l0);
                 work.wall_depth.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, d)| {
                     let strip = (x[i] / l0).floor() as i64;
                     let s = match bed_top.get(strip) {
-                        Some(&top) if top > f64::NEG_INFINITY && kind[i] != Kind::Wall && kind[i] != Kind::Dummy => y[i] - (top + 0.5 * l0),
+                        Some(&Some((top, _))) if kind[i] != Kind::Wall && kind[i] != Kind::Dummy => y[i] - (top + 0.5 * l0),
                         _ => geometry::signed_distance(walls, [x[i], y[i]]).unwrap_or(f64::NAN),
                     };
                     *d = if kind[i] == Kind::Fluid { s } else { -s };
@@ -291,26 +287,23 @@ impl Simulation {
                     }
                 });
                 stages::rheology::strain_rate(params, cloud, &p.vx, &p.vy, Some(&work.wall_depth), &mut work.gamma);
-                // The cap slaved to this step (MODEL.md §4.6) or the fixed one.
-                let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
                 let m = &params.mixture;
                 let (c, gamma, pe, rho, depth, normal) = (&p.c, &work.gamma, &work.pe, &work.rho, &work.wall_depth, &work.normal);
                 let kind = &p.kind;
-                let flags: Vec<(bool, bool)> = work
-                    .eta
-                    .par_iter_mut()
-                    .zip(work.eta_face.par_iter_mut())
+                let flags: Vec<(bool, bool)> = (&mut work.eta, &mut work.eta_face, &mut work.eta_cap)
+                    .into_par_iter()
                     .enumerate()
                     .with_min_len(stages::MIN_LEN)
-                    .map(|(i, (eta, face))| {
+                    .map(|(i, (eta, face, eta_cap))| {
                         let floor = rho[i] * size.viscosity;
+                        let cap = (rho[i] * nu_max).max(floor);
+                        *eta_cap = cap;
                         if kind[i] != Kind::Fluid || c[i] <= 0.0 {
                             // Water (c = 0) stays Newtonian (MODEL.md §4.7).
                             *eta = floor;
                             *face = floor;
                             return (false, false);
                         }
-                        let cap = (rho[i] * nu_max).max(floor);
                         // η_eff = α P_e tan φs / γ̇ + ρ f d² γ̇ (MODEL.md §4.3), factors shared with the face.
                         let (alpha, dynamic) = m.viscosity_factors(c[i]);
                         let g = gamma[i].max(egashira::GAMMA_DOT_EPS);
@@ -416,8 +409,6 @@ impl Simulation {
         if params.deposition_erosion {
             timed(&mut times.bed, || {
                 work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
-                let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
-                let eta_cap: Vec<f64> = work.rho.iter().map(|r| (r * nu_max).max(r * size.viscosity)).collect();
                 let input = stages::bed::BedInput {
                     vx: &p.vx,
                     vy: &p.vy,
@@ -425,7 +416,8 @@ impl Simulation {
                     gamma: &work.gamma,
                     pe: &work.pe,
                     tau_drive: &work.tau_drive,
-                    eta_cap: &eta_cap,
+                    // The rheology stage set the caps (deposition needs it: scene validation).
+                    eta_cap: &work.eta_cap,
                     normal: &work.normal,
                     theta: &work.theta,
                 };
@@ -439,7 +431,8 @@ impl Simulation {
                 };
                 let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
                 // Mobilisation first: a particle freed this step supports nothing.
-                let freed = stages::bed::mobilisation(cloud, &input, &rules, dt, &mut state.erosion);
+                let tops = bed_top.as_ref().expect("computed with deposition and erosion");
+                let freed = stages::bed::mobilisation(cloud, &input, &rules, tops, dt, &mut state.erosion);
                 let t = stages::bed::Transitions { stopped: stages::bed::stopping(cloud, &input, &rules, &freed), mobilised: freed };
                 (stopped, mobilised) = (t.stopped.len(), t.mobilised.len());
                 stages::bed::apply(&t, &mut p.kind, &mut p.vx, &mut p.vy);

@@ -109,6 +109,21 @@ pub fn stopping(cloud: Cloud, b: &BedInput, r: &Rules, freed: &[usize]) -> Vec<u
         .collect()
 }
 
+/// The highest STATIC particle of each strip ⌊x/l0⌋ that has one: (y in m,
+/// index). The no-slip line of the rheology (§4.4) and the erosion clock
+/// (§7.3) both stand on it; STATIC particles do not move, so one per step serves both.
+pub fn static_tops(kind: &[Kind], x: &[f64], y: &[f64], l0: f64) -> Strips<Option<(f64, usize)>> {
+    let mut tops = Strips::covering(x, |i| kind[i] == Kind::Static, l0, None);
+    for i in (0..kind.len()).filter(|&i| kind[i] == Kind::Static) {
+        if let Some(t) = tops.get_mut(tops.key(x[i])) {
+            if t.is_none_or(|(top, _)| y[i] > top) {
+                *t = Some((y[i], i));
+            }
+        }
+    }
+    tops
+}
+
 /// A strip's top STATIC particle and the mobile flow above it.
 #[derive(Clone, Copy, Debug, Default)]
 struct StripFlow {
@@ -123,9 +138,10 @@ struct StripFlow {
 /// particles to mobilise: exposed (a mobile neighbour above within r_e^g, or
 /// nothing above it in its strip), above yield with hysteresis
 /// (τ_drive > (1 + δ_h) τ_res) and, with the clock, the top STATIC particle of
-/// a strip whose accumulated erosion depth has reached l0. `erosion` maps
-/// strip index → depth (m) and is part of the simulation state.
-pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, dt: f64, erosion: &mut BTreeMap<i64, f64>) -> Vec<usize> {
+/// a strip whose accumulated erosion depth has reached l0. `tops` is
+/// [`static_tops`] of this step; `erosion` maps strip index → depth (m) and
+/// is part of the simulation state.
+pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, tops: &Strips<Option<(f64, usize)>>, dt: f64, erosion: &mut BTreeMap<i64, f64>) -> Vec<usize> {
     let m = r.mixture;
     let n = cloud.kind.len();
     let kind = cloud.kind;
@@ -133,15 +149,13 @@ pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, dt: f64, erosion: &mu
         erosion.clear();
         return Vec::new();
     }
-    // Per strip: the column top, the top STATIC particle, then the mobile
-    // flow above it; in index order, so the sums do not depend on the thread count.
-    let member = |i: usize| matches!(kind[i], Kind::Fluid | Kind::Static);
-    let mut strips = Strips::covering(cloud.x, member, r.l0, (f64::NEG_INFINITY, StripFlow::default()));
-    for i in (0..n).filter(|&i| member(i)) {
-        let Some((column_top, s)) = strips.get_mut(strips.key(cloud.x[i])) else { continue };
-        *column_top = column_top.max(cloud.y[i]);
-        if kind[i] == Kind::Static && s.top.is_none_or(|(y, _)| cloud.y[i] > y) {
-            s.top = Some((cloud.y[i], i));
+    // Per strip with a STATIC particle: the column top, then the mobile
+    // flow above the top STATIC particle; in index order, so the sums do not
+    // depend on the thread count.
+    let mut strips = tops.map(|&top| (f64::NEG_INFINITY, StripFlow { top, ..Default::default() }));
+    for i in (0..n).filter(|&i| matches!(kind[i], Kind::Fluid | Kind::Static)) {
+        if let Some((column_top, _)) = strips.get_mut(strips.key(cloud.x[i])) {
+            *column_top = column_top.max(cloud.y[i]);
         }
     }
     if r.clock {
@@ -307,7 +321,8 @@ mod tests {
         let expect: Vec<usize> = (12..18).collect();
         assert_eq!(stopped, expect, "only the first mobile row rests on the bed");
         let mut erosion = BTreeMap::new();
-        let mob = mobilisation(cloud(&s), &input(&f, &zero), &rules(&m, false), 1e-4, &mut erosion);
+        let tops = static_tops(&s.kind, &s.x, &s.y, L0);
+        let mob = mobilisation(cloud(&s), &input(&f, &zero), &rules(&m, false), &tops, 1e-4, &mut erosion);
         assert!(mob.is_empty());
     }
 
@@ -333,7 +348,7 @@ mod tests {
         let steps_to_fill = (L0 / (rate * 1e-4)).ceil() as usize;
         let mut erosion = BTreeMap::new();
         for step in 1..=steps_to_fill + 1 {
-            let mob = mobilisation(cloud(&s), &input(&f, &zero), &r, 1e-4, &mut erosion);
+            let mob = mobilisation(cloud(&s), &input(&f, &zero), &r, &static_tops(&s.kind, &s.x, &s.y, L0), 1e-4, &mut erosion);
             if step < steps_to_fill - 1 {
                 assert!(mob.is_empty(), "step {step}: eroded before the clock filled");
             }

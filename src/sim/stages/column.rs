@@ -139,6 +139,11 @@ impl<T: Clone> Strips<T> {
         self.slot(key).map(|k| &mut self.values[k])
     }
 
+    /// The same strips with values `f(value)`.
+    pub fn map<U>(&self, f: impl Fn(&T) -> U) -> Strips<U> {
+        Strips { first: self.first, l0: self.l0, values: self.values.iter().map(f).collect() }
+    }
+
     /// (strip index, value) in ascending strip order.
     pub fn iter(&self) -> impl Iterator<Item = (i64, &T)> {
         self.values.iter().enumerate().map(|(k, v)| (self.first + k as i64, v))
