@@ -57,12 +57,14 @@ pub fn execute(job: &Job, progress: &mut dyn FnMut(Progress)) -> Result<Executed
     let start = start_point(&checkpointing, job.force)?;
     let results = results_path(&job.dir);
     if let Start::Finished { checkpoint, .. } = &start {
-        if results.exists() {
+        if crate::output::hdf5::is_complete(&results) {
             let h = &checkpoint.header;
             return Ok(Executed::AlreadyEnded { results, step: h.step, time: h.time, end: h.run.end.clone() });
         }
     }
-    // A finished checkpoint without its results file: rebuild the file from it.
+    // A finished checkpoint without a complete results file (missing, or the
+    // run was killed after its final checkpoint but before the file was
+    // finished): rebuild the file from it.
     let mut sink = Hdf5Sink::create(&results)?;
     let options = RunOptions { search: job.search, threads: job.threads, checkpoints: Some(checkpointing), control: job.control.clone() };
     let summary = run(job.case, start, &options, &mut sink, progress)?;

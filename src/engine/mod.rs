@@ -310,6 +310,7 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
             }
         }
         Start::Resume { path, checkpoint } | Start::Finished { path, checkpoint } => {
+            let finished = checkpoint.header.run.finished;
             let Checkpoint { header, state, series } = *checkpoint;
             if header.run.columns as usize != columns.len() {
                 return Err(EngineError::Mismatch { path, what: format!("holds {} series, this case writes {}", header.run.columns, columns.len()) });
@@ -324,6 +325,11 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
             wall_before = header.run.wall_seconds;
             resumed_from = Some(header.step);
             sim.state = state;
+            if finished {
+                // Checkpoints do not hold n and P; the ended run wrote them
+                // as of its last sample, and the rebuilt file must match.
+                sim.refresh_pressure();
+            }
         }
     }
     let mut checkpoints = Vec::new();

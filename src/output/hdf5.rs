@@ -159,6 +159,13 @@ pub fn read_series(path: &Path, name: &str) -> Result<Vec<f64>, OutputError> {
     Ok(v)
 }
 
+/// True when a results file was finished: it opens and holds the last
+/// dataset `finish` writes (`/particles/final/id`). A run killed between its
+/// final checkpoint and the end of `finish` leaves a file without it.
+pub fn is_complete(path: &Path) -> bool {
+    File::open(path).is_ok_and(|f| f.dataset("particles/final/id").is_ok())
+}
+
 /// Names of all series in a results file.
 pub fn series_names(path: &Path) -> Result<Vec<String>, OutputError> {
     let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };

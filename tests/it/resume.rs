@@ -136,6 +136,29 @@ fn killed_at_random_points_and_resumed_gives_identical_results() {
     assert_same_results(&reference, &out.join("results.h5"));
 }
 
+/// A run killed after its final checkpoint but before `results.h5` was
+/// finished (the random kills above can land there) leaves a results file
+/// without `/particles/final`: rerunning must rebuild it from the finished
+/// checkpoint, not report "already ended" over an incomplete file.
+#[test]
+fn a_results_file_left_unfinished_after_the_final_checkpoint_is_rebuilt() {
+    let (_ref_dir, reference) = reference();
+    let dir = TempDir::new().unwrap();
+    let o = run_to_end(dir.path(), &["--checkpoint-every-secs", "0"]);
+    assert!(o.status.success());
+    // What a kill inside `finish` leaves: series, no run attributes, no final particles.
+    let results = dir.path().join("results.h5");
+    std::fs::remove_file(&results).unwrap();
+    hdf5::File::create(&results).unwrap().create_group("series").unwrap();
+    let o = run_to_end(dir.path(), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("already ended"), "{}", String::from_utf8_lossy(&o.stdout));
+    assert_same_results(&reference, &results);
+    // Now complete, a third run has nothing to do.
+    let o = run_to_end(dir.path(), &[]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("already ended"), "{}", String::from_utf8_lossy(&o.stdout));
+}
+
 #[test]
 fn sigterm_checkpoints_and_exits_3_then_resume_is_exact() {
     let (_ref_dir, reference) = reference();
