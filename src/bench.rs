@@ -160,3 +160,62 @@ pub fn spacing_for(case: &Case, particles: usize) -> f64 {
     let area: f64 = case.file.scene.fluid.iter().map(|b| (b.max[0] - b.min[0]) * (b.max[1] - b.min[1])).sum();
     (area / particles.max(1) as f64).sqrt()
 }
+
+/// One configuration of a window benchmark.
+#[derive(Clone, Debug, Serialize)]
+pub struct WindowRun {
+    pub neighbor_search: &'static str,
+    pub threads: usize,
+    /// Steps and wall time (s) from `from` to `from + span` of simulated time.
+    pub steps: u64,
+    pub seconds: f64,
+}
+
+/// The seed's measure (its Table 2): the wall time for a fixed span of
+/// simulated time from one state, per search method and thread count.
+#[derive(Clone, Debug, Serialize)]
+pub struct WindowReport {
+    pub scene: String,
+    /// Simulated time (s) the window starts at, and its length (s).
+    pub from: f64,
+    pub span: f64,
+    /// Mobile, STATIC and all particles at `from`.
+    pub fluid_particles: usize,
+    pub static_particles: usize,
+    pub total_particles: usize,
+    pub runs: Vec<WindowRun>,
+}
+
+/// Times `span` simulated seconds from the state `start` once per
+/// (search, threads) configuration; every run starts from a clone of the
+/// same state, so they do the same work (and give the same bits).
+pub fn window(case: &Case, start: &crate::sim::Simulation, span: f64, configs: &[(SearchMethod, usize)]) -> Result<WindowReport, String> {
+    let p = &start.state.particles;
+    let from = start.state.time;
+    let mut runs = Vec::new();
+    for &(search, threads) in configs {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
+        let mut sim = start.clone();
+        sim.params.search = search;
+        sim.invalidate_lists();
+        let (steps, seconds) = pool.install(|| {
+            let t0 = Instant::now();
+            let mut steps = 0;
+            while sim.state.time < from + span {
+                sim.step().map_err(|d| d.to_string())?;
+                steps += 1;
+            }
+            Ok::<_, String>((steps, t0.elapsed().as_secs_f64()))
+        })?;
+        runs.push(WindowRun { neighbor_search: search.name(), threads: pool.current_num_threads(), steps, seconds });
+    }
+    Ok(WindowReport {
+        scene: case.file.scene.name.clone(),
+        from,
+        span,
+        fluid_particles: p.count(Kind::Fluid),
+        static_particles: p.count(Kind::Static),
+        total_particles: p.len(),
+        runs,
+    })
+}

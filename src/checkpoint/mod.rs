@@ -29,7 +29,7 @@ use crate::sim::State;
 const MAGIC: &[u8; 8] = b"MPSDFCKP";
 const END_MAGIC: &[u8; 8] = b"MPSDFEND";
 /// Version of the container; a reader refuses any other major version.
-pub const FORMAT_VERSION: u16 = 4;
+pub const FORMAT_VERSION: u16 = 5;
 
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -74,6 +74,10 @@ pub struct Header {
     pub erosion: Vec<(i64, f64)>,
     /// What has left through the outflow so far.
     pub outflow: crate::sim::stages::outflow::OutflowTotals,
+    /// What has entered through the inflow so far, and its accumulator.
+    pub inflow: crate::sim::stages::inflow::InflowState,
+    /// Sediment stopped into and eroded from the bed so far.
+    pub exchange: crate::sim::stages::bed::Exchange,
     pub program_version: String,
     pub git_commit: String,
     pub run: RunPosition,
@@ -192,6 +196,8 @@ fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, le
         particles: p.len() as u64,
         erosion: state.erosion.iter().map(|(&k, &d)| (k, d)).collect(),
         outflow: state.outflow,
+        inflow: state.inflow,
+        exchange: state.exchange,
         program_version: version.into(),
         git_commit: commit.into(),
         run: run.clone(),
@@ -284,7 +290,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
         next_id: header.next_id,
     };
     let erosion = header.erosion.iter().copied().collect();
-    let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max, erosion, outflow: header.outflow };
+    let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max, erosion, outflow: header.outflow, inflow: header.inflow, exchange: header.exchange };
     let series = f64s("series")?;
     Ok(Checkpoint { header, state, series })
 }
@@ -337,6 +343,9 @@ mod tests {
         v.extend(s.erosion.iter().flat_map(|(&k, &d)| [k as u64, d.to_bits()]));
         let o = &s.outflow;
         v.extend([o.particles, o.volume.to_bits(), o.sediment.to_bits(), o.mass.to_bits(), o.momentum[0].to_bits(), o.momentum[1].to_bits()]);
+        let f = &s.inflow;
+        v.extend([f.accumulator.to_bits(), f.first_buffer_id, f.particles, f.volume.to_bits(), f.sediment.to_bits(), f.mass.to_bits()]);
+        v.extend([f.momentum[0].to_bits(), f.momentum[1].to_bits(), s.exchange.deposited.to_bits(), s.exchange.eroded.to_bits()]);
         v
     }
 

@@ -27,13 +27,71 @@ pub struct BenchArgs {
     /// Also time a checkpoint of the final state at these zstd levels (e.g. 1,3,9).
     #[arg(long, value_delimiter = ',')]
     checkpoint_levels: Vec<i32>,
+    /// The seed's measure instead: wall time for simulated [T, T + span] from
+    /// the scene's state at T (s), with cells and brute force on 1 and 2
+    /// threads. The state comes from running the scene to T, from
+    /// --from-checkpoint on (its time is T when --window-from is not given).
+    #[arg(long, value_name = "T")]
+    window_from: Option<f64>,
+    /// Length of the window (s of simulated time).
+    #[arg(long, default_value_t = 0.01)]
+    window_span: f64,
+    /// Start the window from this checkpoint of the scene (e.g. DIR/checkpoints/ckpt-….zck).
+    #[arg(long, value_name = "FILE")]
+    from_checkpoint: Option<std::path::PathBuf>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
 }
 
+/// `--window-from`: the seed's Table 2 measure.
+fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
+    use crate::sim::neighbors::SearchMethod;
+    let mut sim = case.simulation(SearchMethod::Cells);
+    if let Some(path) = &a.from_checkpoint {
+        let c = crate::checkpoint::read(path)?;
+        sim.state = c.state;
+    }
+    // From the checkpoint (or t = 0) on to T, when T is later.
+    let to = a.window_from.unwrap_or(0.0);
+    if sim.state.time < to {
+        let threads = if a.solver.threads == 0 { rayon::current_num_threads() } else { a.solver.threads };
+        let (out, _) = with_threads(threads, || {
+            let mut bar = crate::cli::progress::CaseBar::new(None, "to the window", to);
+            while sim.state.time < to {
+                sim.step().map_err(|d| anyhow::anyhow!("{d}"))?;
+                if sim.state.step % 100 == 0 {
+                    bar.update(crate::engine::Progress { time: sim.state.time, end_time: to, steps: sim.state.step });
+                }
+            }
+            bar.finish();
+            Ok::<_, anyhow::Error>(())
+        })?;
+        out?;
+    }
+    let configs = [(SearchMethod::Cells, 1), (SearchMethod::Cells, 2), (SearchMethod::Brute, 1), (SearchMethod::Brute, 2)];
+    let r = bench::window(case, &sim, a.window_span, &configs).map_err(|m| super::Exit { code: super::EXIT_DIVERGED, message: format!("window benchmark: {m}") })?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+        return Ok(0);
+    }
+    println!(
+        "{}: simulated {:.4}–{:.4} s from {} mobile + {} static particles ({} in all)",
+        r.scene, r.from, r.from + r.span, r.fluid_particles, r.static_particles, r.total_particles
+    );
+    for w in &r.runs {
+        println!("  {:5} {} thread{}: {:.3} s wall, {} steps", w.neighbor_search, w.threads, if w.threads == 1 { " " } else { "s" }, w.seconds, w.steps);
+    }
+    let t = |s: &str, n: usize| r.runs.iter().find(|w| w.neighbor_search == s && w.threads == n).map_or(f64::NAN, |w| w.seconds);
+    println!("  brute / cells: {:.1} (1 thread), {:.1} (2 threads); 1 / 2 threads: {:.2} (cells)", t("brute", 1) / t("cells", 1), t("brute", 2) / t("cells", 2), t("cells", 1) / t("cells", 2));
+    Ok(0)
+}
+
 pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
     let mut case = load_scene(&a.scene, &a.solver.set)?;
+    if a.window_from.is_some() || a.from_checkpoint.is_some() {
+        return window(&a, &case);
+    }
     if let Some(n) = a.particles {
         let mut set = a.solver.set.clone();
         set.push(("scene.spacing".into(), format!("{:e}", bench::spacing_for(&case, n))));

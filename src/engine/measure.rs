@@ -23,26 +23,34 @@ pub struct Recorder {
     /// The last step's head values restored from a checkpoint, until a step replaces them.
     last_saved: Option<[f64; 3]>,
     limit_counts: [u64; Limit::ALL.len()],
+    gauges: super::gauges::Gauges,
 }
 
 impl Recorder {
     pub fn new(case: &Case) -> Self {
         let ph = &case.file.scene.physics;
-        Recorder { front: case.file.scene.gauges.front.clone(), rheology: ph.rheology, sediment: ph.rheology || ph.transfer, deposition: ph.deposition_erosion, outflow: case.file.scene.outflow.is_some(), cap: (0, 0), profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()] }
+        Recorder { front: case.file.scene.gauges.front.clone(), rheology: ph.rheology, sediment: ph.rheology || ph.transfer, deposition: ph.deposition_erosion, outflow: case.file.scene.outflow.is_some(), cap: (0, 0), profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()], gauges: super::gauges::Gauges::new(&case.file) }
     }
 
     /// The accumulators a checkpoint must carry: steps per limit since the
     /// last sample, Δt (s), limit code and sound speed (m/s) of the last
-    /// step, and the profile sums.
+    /// step, and the observers' sums: [profile length, profile sums, gauges].
     pub fn save(&self) -> (Vec<u64>, Option<[f64; 3]>, Vec<f64>) {
-        (self.limit_counts.to_vec(), self.last_head(), self.profile.as_ref().map(Profile::save).unwrap_or_default())
+        let profile = self.profile.as_ref().map(Profile::save).unwrap_or_default();
+        let mut acc = vec![profile.len() as f64];
+        acc.extend(profile);
+        acc.extend(self.gauges.save());
+        (self.limit_counts.to_vec(), self.last_head(), acc)
     }
 
     /// Restores what [`Recorder::save`] returned.
     pub fn restore(&mut self, limit_counts: &[u64], last: Option<[f64; 3]>, accumulators: &[f64]) {
+        let (len, rest) = accumulators.split_first().map_or((0, &[][..]), |(&n, r)| (n as usize, r));
+        let (profile, gauges) = rest.split_at(len.min(rest.len()));
         if let Some(p) = &mut self.profile {
-            p.restore(accumulators);
+            p.restore(profile);
         }
+        self.gauges.restore(gauges);
         for (slot, &c) in self.limit_counts.iter_mut().zip(limit_counts) {
             *slot = c;
         }
@@ -57,7 +65,8 @@ impl Recorder {
         }
     }
 
-    pub fn note_step(&mut self, r: &StepReport) {
+    pub fn note_step(&mut self, r: &StepReport, sim: &Simulation) {
+        self.gauges.note_step(sim, r.size.dt);
         self.cap = (r.at_cap, r.debris);
         self.limit_counts[r.size.limit as usize] += 1;
         self.last = Some(*r);
@@ -133,7 +142,17 @@ impl Recorder {
                 prof.add(sim);
             }
         }
+        if let Some(rule) = &prm.inflow {
+            let f = &sim.state.inflow;
+            row.extend([f.particles as f64, f.volume, rule.discharge(sim.state.time)]);
+        }
+        self.gauges.sample(sim, &mut row);
         row
+    }
+
+    /// The gauges (arrival times, deposit profiles) for the end of the run.
+    pub fn gauges(&self) -> &super::gauges::Gauges {
+        &self.gauges
     }
 
     /// The averaged profile, if the scene declares one and it has samples.

@@ -11,6 +11,7 @@
 //! uninterrupted run would have.
 
 pub mod job;
+pub mod gauges;
 pub mod measure;
 
 use std::path::PathBuf;
@@ -246,6 +247,12 @@ pub fn columns(case: &Case) -> Vec<Column> {
     if case.file.scene.gauges.profile.is_some() {
         c.push(Column::real("mean_velocity", "m/s", "mean x velocity of the fluid particles (layer-mean U)"));
     }
+    if case.file.scene.inflow.is_some() {
+        c.push(Column::count("inflow_particles", "particles added at the inflow so far (cumulative)"));
+        c.push(Column::real("inflow_volume", "m^2", "volume per unit width added at the inflow so far, particles x l0^2"));
+        c.push(Column::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"));
+    }
+    c.extend(gauges::Gauges::columns(&case.file));
     c
 }
 
@@ -277,7 +284,8 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     let started = Instant::now();
     let mut sim = case.simulation(options.search);
     let h_ref = crate::scene::build::reference_depth(&case.file);
-    let tallest = case.file.scene.fluid.iter().map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
+    // STATIC blocks (beds) do not flow, so they are not compressed by their own motion.
+    let tallest = case.file.scene.fluid.iter().filter(|b| !b.is_static).map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
     if tallest > h_ref * (1.0 + 1e-9) {
         // MODEL.md §2.4: the sound-speed floor no longer bounds their compression.
         tracing::warn!("fluid {tallest} m deep lies deeper than solver.reference_depth = {h_ref} m: compression there exceeds 1/50");
@@ -365,7 +373,7 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     let due = |t: f64, at: f64| t >= at - 1e-9 * interval;
     while outcome == Outcome::Completed && !due(sim.state.time, end_time) {
         match sim.step() {
-            Ok(report) => recorder.note_step(&report),
+            Ok(report) => recorder.note_step(&report, &sim),
             Err(d) => {
                 tracing::info!("{d}");
                 outcome = Outcome::Diverged(d);
@@ -449,6 +457,10 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     if let Some((attrs, data)) = recorder.profile_output(&sim) {
         sink.profile("steady", &attrs, &data)?;
     }
+    for (name, attrs, data) in recorder.gauges().profiles() {
+        sink.profile(&name, &attrs, &data)?;
+    }
+    run.extend(recorder.gauges().run_attributes());
     sink.finish(&run, &sim.state.particles)?;
     let samples = rows.len() / columns.len();
     Ok(RunSummary { outcome, steps: sim.state.step, time: sim.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints })

@@ -57,6 +57,23 @@ pub fn write_attr(loc: &Location, name: &str, value: &AttrValue) -> hdf5::Result
     }
 }
 
+/// The group at `path` (`a/b/c`) under `root`, created as needed.
+fn group_at(root: &Group, path: &str) -> hdf5::Result<Group> {
+    let mut g = root.clone();
+    for part in path.split('/').filter(|p| !p.is_empty()) {
+        g = match g.group(part) {
+            Ok(sub) => sub,
+            Err(_) => g.create_group(part)?,
+        };
+    }
+    Ok(g)
+}
+
+/// Splits `a/b/name` into the group path `a/b` and `name`.
+fn parent_and_name(path: &str) -> (&str, &str) {
+    path.rsplit_once('/').unwrap_or(("", path))
+}
+
 fn array<T: hdf5::H5Type>(group: &Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<()> {
     let ds = group.new_dataset_builder().deflate(4).with_data(data).create(name)?;
     write_attr(&ds, "units", &AttrValue::Text(units.into()))
@@ -73,11 +90,14 @@ impl Sink for Hdf5Sink {
         let s = file.create_group("series").map_err(&err)?;
         let mut series = Vec::new();
         for c in columns {
-            let b = s.new_dataset_builder().chunk(CHUNK).shuffle().deflate(4);
+            // Gauge and budget series live in subgroups (`/series/<gauge>/q`).
+            let (dir, leaf) = parent_and_name(&c.name);
+            let parent = group_at(&s, dir).map_err(&err)?;
+            let b = parent.new_dataset_builder().chunk(CHUNK).shuffle().deflate(4);
             let ds = if c.integer {
-                b.empty::<i64>().shape(Extent::resizable(0)).create(c.name.as_str())
+                b.empty::<i64>().shape(Extent::resizable(0)).create(leaf)
             } else {
-                b.empty::<f64>().shape(Extent::resizable(0)).create(c.name.as_str())
+                b.empty::<f64>().shape(Extent::resizable(0)).create(leaf)
             }
             .map_err(&err)?;
             write_attr(&ds, "units", &AttrValue::Text(c.units.into())).map_err(&err)?;
@@ -116,7 +136,7 @@ impl Sink for Hdf5Sink {
             Ok(g) => g,
             Err(_) => file.create_group("profiles").map_err(&err)?,
         };
-        let g = root.create_group(name).map_err(&err)?;
+        let g = group_at(&root, name).map_err(&err)?;
         for (k, v) in attrs {
             write_attr(&g, k, v).map_err(&err)?;
         }
@@ -166,9 +186,22 @@ pub fn is_complete(path: &Path) -> bool {
     File::open(path).is_ok_and(|f| f.dataset("particles/final/id").is_ok())
 }
 
-/// Names of all series in a results file.
+/// Names of all series in a results file, subgroups as `gauge/name`, in
+/// the order of the file's (alphabetical) links.
 pub fn series_names(path: &Path) -> Result<Vec<String>, OutputError> {
     let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
-    file.group("series").and_then(|g| g.member_names()).map_err(err)
+    fn walk(g: &Group, prefix: &str, out: &mut Vec<String>) -> hdf5::Result<()> {
+        for name in g.member_names()? {
+            let full = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
+            match g.group(&name) {
+                Ok(sub) => walk(&sub, &full, out)?,
+                Err(_) => out.push(full),
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    file.group("series").and_then(|g| walk(&g, "", &mut out)).map_err(err)?;
+    Ok(out)
 }

@@ -25,11 +25,14 @@ pub fn walls(file: &SceneFile) -> Vec<Polyline> {
     file.scene.walls.iter().map(|w| Polyline { points: w.points.clone(), fluid_side: w.fluid_side }).collect()
 }
 
-/// Depth H_ref (m) of the sound-speed floor: as configured, else the tallest fluid block.
+/// Depth H_ref (m) of the sound-speed floor: as configured, else the
+/// tallest fluid block (static ones too) or the inflow's column height n_col l0.
 pub fn reference_depth(file: &SceneFile) -> f64 {
+    let s = &file.scene;
+    let inflow = s.inflow.as_ref().map_or(0.0, |i| i.columns as f64 * s.spacing);
     file.solver
         .reference_depth
-        .unwrap_or_else(|| file.scene.fluid.iter().map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max))
+        .unwrap_or_else(|| s.fluid.iter().map(|b| b.max[1] - b.min[1]).fold(inflow, f64::max))
 }
 
 /// Resolves solver parameters in SI units.
@@ -100,15 +103,38 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         erosion_hysteresis: v.erosion_hysteresis.unwrap_or(0.02),
         erosion_clock: v.erosion_clock.unwrap_or(true),
         outflow: s.outflow.as_ref().map(|o| crate::sim::params::OutflowRule { x_end: o.x_end, bed_y: o.bed_y }),
+        inflow: s.inflow.as_ref().map(|i| inflow_rule(i, l0)),
         slope: if s.slope_deg.is_some() { slope } else { 0.0 },
         ..base
+    }
+}
+
+/// The inflow in solver terms: unit vectors from the bed angle, lengths in m.
+fn inflow_rule(i: &crate::scene::config::Inflow, l0: f64) -> crate::sim::params::InflowRule {
+    let a = i.bed_angle_deg.to_radians();
+    crate::sim::params::InflowRule {
+        start: i.start,
+        tangent: [a.cos(), -a.sin()],
+        normal: [a.sin(), a.cos()],
+        columns: i.columns,
+        buffer_length: i.buffer_length * l0,
+        concentration: i.concentration,
+        hydrograph: match i.discharge {
+            Some(q) => vec![[0.0, q]],
+            None => i.hydrograph.clone(),
+        },
     }
 }
 
 /// Default divergence speed (m/s): 10 × the larger of √(2 g H_ref) and the
 /// fastest initial block velocity; unlimited when both are zero.
 pub fn default_max_speed(file: &SceneFile, u_floor: f64) -> f64 {
-    let initial = file.scene.fluid.iter().map(|b| b.velocity[0].hypot(b.velocity[1])).fold(0.0, f64::max);
+    let s = &file.scene;
+    let inlet = s.inflow.as_ref().map_or(0.0, |i| {
+        let q = i.discharge.unwrap_or_else(|| i.hydrograph.iter().map(|w| w[1]).fold(0.0, f64::max));
+        q / (i.columns as f64 * s.spacing)
+    });
+    let initial = s.fluid.iter().map(|b| b.velocity[0].hypot(b.velocity[1])).fold(inlet, f64::max);
     let u = u_floor.max(initial);
     if u > 0.0 {
         10.0 * u

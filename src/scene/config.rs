@@ -65,10 +65,45 @@ pub struct Scene {
     /// Free overfall at the downstream end (MODEL.md §8.2): particles past it leave the run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub outflow: Option<Outflow>,
+    /// Inflow of a discharge q and concentration c_in at the upstream end (MODEL.md §8.1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inflow: Option<Inflow>,
+}
+
+/// Inflow through a buffer (MODEL.md §8.1): columns of `columns` particles
+/// enter at the buffer's upstream face at U_in = q / (n_col l0) along the
+/// bed, move rigidly through a buffer of `buffer_length` l0, and are free
+/// once past it. The volume rate is exactly q.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Inflow {
+    /// The bed surface at the buffer's upstream face (m): where the upstream
+    /// end wall meets the bed.
+    #[serde(deserialize_with = "exact_pair")]
+    pub start: [f64; 2],
+    /// Angle of the bed at the inlet in the frame (degrees, falling toward
+    /// +x): the flow enters along (cos a, −sin a). 0 in a slope-aligned frame.
+    #[serde(default)]
+    pub bed_angle_deg: f64,
+    /// Constant discharge per unit width q (m²/s); give this or `hydrograph`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub discharge: Option<f64>,
+    /// q(t) as [t (s), q (m²/s)] pairs with ascending t, linear in between,
+    /// held at the end values outside; give this or `discharge`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty", deserialize_with = "exact_pairs")]
+    pub hydrograph: Vec<[f64; 2]>,
+    /// Inflow sediment concentration c_in (0 ≤ c_in ≤ c*).
+    pub concentration: f64,
+    /// Particles per column n_col = round(h_u / l0), h_u the uniform depth for q.
+    #[schemars(range(min = 1))]
+    pub columns: u32,
+    /// Buffer length L_b along the bed, in multiples of l0.
+    #[serde(default = "default_buffer_length")]
+    pub buffer_length: f64,
 }
 
 /// Free overfall (MODEL.md §8.2): the bed ends at `x_end`; a mobile particle
-/// is removed once x > x_end + 3 l0 or y < bed_y − 10 l0, and what it
+/// is removed once x > x_end + 3 l0, or x > x_end and y < bed_y − 10 l0, and what it
 /// carried (volume, sediment, mass, momentum) is added to the outflow totals.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -189,6 +224,56 @@ pub struct Gauges {
     /// Time-averaged profile across the flow (uniform-flow tests, MODEL.md §10.5).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub profile: Option<ProfileGauge>,
+    /// Measurement windows at sections (MODEL.md §8.5): series `<name>/q`, `q_s`, `c_t`, `c_v`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub window: Vec<WindowGauge>,
+    /// Deposit profiles at set times after the flow reaches a section.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub deposit: Vec<DepositGauge>,
+}
+
+/// A measurement window (MODEL.md §8.5): the mobile particles with
+/// x_end − length ≤ x ≤ x_end (frame x). Per output interval it gives
+/// q = Σ l0² u_x / length and q_s = Σ l0² c u_x / length (m²/s), averaged over
+/// every step of the interval, c_t = ∫q_s / ∫q and c_v = ∫Σ c l0² / ∫Σ l0².
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WindowGauge {
+    /// Series group name under `/series` (letters, digits, `_`, `-`).
+    #[schemars(length(min = 1))]
+    pub name: String,
+    /// Downstream end of the window, frame x (m); unset: `scene.outflow.x_end`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub x_end: Option<f64>,
+    /// Window length along frame x (m); unset: 0.02 m horizontal, i.e.
+    /// 0.02 / cos θ in a slope-aligned frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub length: Option<f64>,
+}
+
+/// Deposit profiles (the seed's figure 3): the top of the STATIC particles
+/// in a frame X along a reach (from `origin`, falling at `angle_deg`) and Z
+/// normal to it, per bin of l0 in X, at each of `times` after the first
+/// mobile particle reaches frame x ≥ `arrival_x`. Written to
+/// `/profiles/<name>/<k>/` (X, Z in m; attributes time, after_arrival).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DepositGauge {
+    #[schemars(length(min = 1))]
+    pub name: String,
+    /// Section (frame x, m) whose first arrival starts the clock.
+    pub arrival_x: f64,
+    /// Times after arrival (s).
+    pub times: Vec<f64>,
+    /// Origin of the X/Z frame (m), e.g. the slope break on the bed surface.
+    #[serde(deserialize_with = "exact_pair")]
+    pub origin: [f64; 2],
+    /// Angle of the X axis (degrees, falling toward +x), e.g. the downstream slope.
+    #[serde(default)]
+    pub angle_deg: f64,
+    /// X range of the profile (m).
+    #[serde(deserialize_with = "exact_pair")]
+    pub x_range: [f64; 2],
 }
 
 /// Steady profile of a layer over a bed: bins of height above the no-slip
@@ -424,6 +509,9 @@ fn default_c_min() -> f64 {
     0.01
 }
 fn default_relaxation_k() -> f64 {
+    5.0
+}
+fn default_buffer_length() -> f64 {
     5.0
 }
 fn default_profile_bin() -> f64 {

@@ -70,8 +70,8 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
             return Err((field, "two consecutive points coincide".into()));
         }
     }
-    if s.fluid.is_empty() {
-        return Err(("scene.fluid".into(), "the scene has no fluid block".into()));
+    if s.fluid.is_empty() && s.inflow.is_none() {
+        return Err(("scene.fluid".into(), "the scene has no fluid block and no inflow".into()));
     }
     for (k, b) in s.fluid.iter().enumerate() {
         let field = format!("scene.fluid.{k}");
@@ -206,11 +206,90 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
             return Err(("scene.outflow".into(), "a periodic scene has no downstream end".into()));
         }
     }
+    if let Some(i) = &s.inflow {
+        inflow(i, s)?;
+    }
+    gauges(s)?;
     if let Some(u) = f.solver.stop_speed {
         non_negative("solver.stop_speed", u)?;
     }
     if let Some(d) = f.solver.erosion_hysteresis {
         non_negative("solver.erosion_hysteresis", d)?;
+    }
+    Ok(())
+}
+
+fn inflow(i: &crate::scene::config::Inflow, s: &crate::scene::config::Scene) -> Result<(), (String, String)> {
+    let d = &s.domain;
+    if !(d.min[0]..=d.max[0]).contains(&i.start[0]) || !(d.min[1]..=d.max[1]).contains(&i.start[1]) {
+        return Err(("scene.inflow.start".into(), format!("{:?} m lies outside scene.domain", i.start)));
+    }
+    if s.periodic {
+        return Err(("scene.inflow".into(), "a periodic scene has no upstream end".into()));
+    }
+    if !i.bed_angle_deg.is_finite() || i.bed_angle_deg.abs() >= 90.0 {
+        return Err(("scene.inflow.bed_angle_deg".into(), format!("must lie in (−90°, 90°), got {}", i.bed_angle_deg)));
+    }
+    match (i.discharge, i.hydrograph.is_empty()) {
+        (Some(q), true) => non_negative("scene.inflow.discharge", q)?,
+        (None, false) => {
+            for (k, w) in i.hydrograph.iter().enumerate() {
+                non_negative(&format!("scene.inflow.hydrograph.{k}"), w[1])?;
+                if k > 0 && !(w[0] > i.hydrograph[k - 1][0]) {
+                    return Err((format!("scene.inflow.hydrograph.{k}"), format!("times must increase: {} s after {} s", w[0], i.hydrograph[k - 1][0])));
+                }
+            }
+        }
+        _ => return Err(("scene.inflow".into(), "give exactly one of discharge (m²/s) and hydrograph ([t s, q m²/s] pairs)".into())),
+    }
+    let c_star = s.material.packed_concentration;
+    if !(0.0..=c_star).contains(&i.concentration) {
+        return Err(("scene.inflow.concentration".into(), format!("must lie in [0, c* = {c_star}], got {}", i.concentration)));
+    }
+    if i.columns == 0 {
+        return Err(("scene.inflow.columns".into(), "needs at least one particle per column".into()));
+    }
+    if !(i.buffer_length >= 1.0 && i.buffer_length.is_finite()) {
+        return Err(("scene.inflow.buffer_length".into(), format!("must be at least 1 (l0), got {}", i.buffer_length)));
+    }
+    Ok(())
+}
+
+/// A gauge name becomes an HDF5 group name and a CLI argument.
+fn gauge_name(field: &str, name: &str, seen: &mut Vec<String>) -> Result<(), (String, String)> {
+    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        return Err((field.into(), format!("{name:?}: use letters, digits, '_' and '-' only")));
+    }
+    if ["budget", "profiles"].contains(&name) || seen.iter().any(|n| n == name) {
+        return Err((field.into(), format!("{name:?} is taken (names must be unique, and not budget or profiles)")));
+    }
+    seen.push(name.to_string());
+    Ok(())
+}
+
+fn gauges(s: &crate::scene::config::Scene) -> Result<(), (String, String)> {
+    let mut seen = Vec::new();
+    for (k, w) in s.gauges.window.iter().enumerate() {
+        gauge_name(&format!("scene.gauges.window.{k}.name"), &w.name, &mut seen)?;
+        match (w.x_end, &s.outflow) {
+            (Some(x), _) if x.is_finite() => {}
+            (None, Some(_)) => {}
+            _ => return Err((format!("scene.gauges.window.{k}.x_end"), "needs a finite x_end (m), or a scene.outflow whose end it defaults to".into())),
+        }
+        if let Some(len) = w.length {
+            if !(len > 0.0 && len.is_finite()) {
+                return Err((format!("scene.gauges.window.{k}.length"), format!("must be positive (m), got {len}")));
+            }
+        }
+    }
+    for (k, d) in s.gauges.deposit.iter().enumerate() {
+        gauge_name(&format!("scene.gauges.deposit.{k}.name"), &d.name, &mut seen)?;
+        if let Some((j, t)) = d.times.iter().enumerate().find(|(_, t)| !(**t >= 0.0 && t.is_finite())) {
+            return Err((format!("scene.gauges.deposit.{k}.times.{j}"), format!("must be a time ≥ 0 s, got {t}")));
+        }
+        if !(d.x_range[1] > d.x_range[0]) || !(d.x_range[1] - d.x_range[0]).is_finite() {
+            return Err((format!("scene.gauges.deposit.{k}.x_range"), format!("must be [lo, hi] with lo < hi (m), got {:?}", d.x_range)));
+        }
     }
     Ok(())
 }

@@ -54,6 +54,10 @@ pub struct State {
     pub erosion: std::collections::BTreeMap<i64, f64>,
     /// What has left through the outflow so far (MODEL.md §8.2).
     pub outflow: stages::outflow::OutflowTotals,
+    /// What has entered through the inflow so far, and its generator (MODEL.md §8.1).
+    pub inflow: stages::inflow::InflowState,
+    /// Sediment that has stopped into the bed and been eroded from it so far.
+    pub exchange: stages::bed::Exchange,
 }
 
 /// Wall-clock time spent in each group of stages.
@@ -182,7 +186,9 @@ impl Simulation {
             lists.set_period(params.domain_min[0], params.period);
         }
         let work = Workspace { lists, bed: BedProfile::new(&walls), ..Default::default() };
-        let state = State { particles, time: 0.0, step: 0, accel_max: g, erosion: Default::default(), outflow: Default::default() };
+        // Every particle present at the start is older than the inflow buffer.
+        let inflow = stages::inflow::InflowState { first_buffer_id: particles.next_id, ..Default::default() };
+        let state = State { particles, time: 0.0, step: 0, accel_max: g, erosion: Default::default(), outflow: Default::default(), inflow, exchange: Default::default() };
         Simulation { params, walls, state, work }
     }
 
@@ -237,6 +243,14 @@ impl Simulation {
             (u_max, stages::timestep::choose(params, u_max, state.accel_max))
         });
         let dt = size.dt;
+
+        // The inflow buffer moves rigidly from r^n (MODEL.md §8.1), whatever the forces do.
+        let buffer = params.inflow.as_ref().map(|rule| {
+            let mask = stages::inflow::buffer_mask(p, &state.inflow);
+            let idx: Vec<usize> = (0..p.len()).filter(|&i| mask[i]).collect();
+            let from: Vec<[f64; 2]> = idx.iter().map(|&i| [p.x[i], p.y[i]]).collect();
+            (rule, mask, idx, from, rule.speed(state.time, params.l0))
+        });
 
         // Mixture density ρ_i = ρ + (σ − ρ) c_i (ρ for water).
         let rho_sed = params.rho_sediment;
@@ -358,6 +372,9 @@ impl Simulation {
         timed(&mut times.integrate, || {
             let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
             stages::integrate::correct(m, dt, &work.press_x, &work.press_y, damping);
+            if let Some((rule, _, idx, from, u)) = &buffer {
+                stages::inflow::drive(p, idx, from, rule, *u, dt);
+            }
             if params.period > 0.0 {
                 stages::integrate::wrap_periodic(&p.kind, &mut p.x, params.domain_min[0], params.period);
             }
@@ -380,7 +397,12 @@ impl Simulation {
                 work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
-                let member = &member;
+                // Buffer particles keep c_in: they are columns for the overburden but exchange nothing.
+                let exchanging: Vec<bool> = match &buffer {
+                    Some((_, mask, ..)) => member.iter().zip(mask).map(|(&m, &b)| m && !b).collect(),
+                    None => member.clone(),
+                };
+                let member = &exchanging;
                 let (c, pe, theta) = (&p.c, &work.pe, &work.theta);
                 work.gce.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, gce)| {
                     *gce = if member[i] { m.gce(c[i], pe[i], theta[i], g, params.l0) } else { 0.0 };
@@ -433,8 +455,13 @@ impl Simulation {
                 // Mobilisation first: a particle freed this step supports nothing.
                 let tops = bed_top.as_ref().expect("computed with deposition and erosion");
                 let freed = stages::bed::mobilisation(cloud, &input, &rules, tops, dt, &mut state.erosion);
-                let t = stages::bed::Transitions { stopped: stages::bed::stopping(cloud, &input, &rules, &freed), mobilised: freed };
+                let mut stopping = stages::bed::stopping(cloud, &input, &rules, &freed);
+                if let Some((_, mask, ..)) = &buffer {
+                    stopping.retain(|&i| !mask[i]); // the buffer is driven, it never rests
+                }
+                let t = stages::bed::Transitions { stopped: stopping, mobilised: freed };
                 (stopped, mobilised) = (t.stopped.len(), t.mobilised.len());
+                state.exchange.add(&t, &p.c, params.l0 * params.l0);
                 stages::bed::apply(&t, &mut p.kind, &mut p.vx, &mut p.vy);
             });
         }
@@ -444,6 +471,16 @@ impl Simulation {
             timed(&mut times.integrate, || {
                 if let Some(keep) = stages::outflow::leaving(p, rule, params.l0, params.rho, params.rho_sediment, &mut state.outflow) {
                     p.retain(&keep);
+                    work.lists.invalidate();
+                }
+            });
+        }
+
+        // Inflow: release what has crossed the buffer's face, then add the columns that are due.
+        if let Some((rule, .., u)) = &buffer {
+            timed(&mut times.integrate, || {
+                stages::inflow::release(p, rule, &mut state.inflow);
+                if stages::inflow::generate(p, rule, &mut state.inflow, *u, dt, params.l0, params.rho, params.rho_sediment) > 0 {
                     work.lists.invalidate();
                 }
             });

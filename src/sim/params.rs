@@ -13,6 +13,24 @@ pub struct OutflowRule {
     pub bed_y: f64,
 }
 
+/// Inflow through a buffer at the upstream end (MODEL.md §8.1). Positions
+/// and lengths in m, the hydrograph as (t s, q m²/s) pairs in ascending t.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InflowRule {
+    /// The bed surface at the buffer's upstream face.
+    pub start: [f64; 2],
+    /// Unit vector downstream along the bed, and the bed normal (up).
+    pub tangent: [f64; 2],
+    pub normal: [f64; 2],
+    /// Particles per column, n_col.
+    pub columns: u32,
+    /// Buffer length L_b (m).
+    pub buffer_length: f64,
+    /// c_in.
+    pub concentration: f64,
+    pub hydrograph: Vec<[f64; 2]>,
+}
+
 /// Parameters of the explicit MPS scheme, fixed for a run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SolverParams {
@@ -90,6 +108,8 @@ pub struct SolverParams {
     pub erosion_clock: bool,
     /// Free overfall (MODEL.md §8.2), if the scene has one.
     pub outflow: Option<OutflowRule>,
+    /// Inflow at the upstream end (MODEL.md §8.1).
+    pub inflow: Option<InflowRule>,
     /// Bed angle θ (rad) of the frame for the column analysis and the
     /// equilibrium gradient: the slope of a slope-aligned frame, 0 otherwise.
     pub slope: f64,
@@ -159,6 +179,7 @@ impl SolverParams {
             erosion_hysteresis: 0.02,
             erosion_clock: true,
             outflow: None,
+            inflow: None,
             slope: 0.0,
         }
     }

@@ -8,4 +8,5 @@ mod docs;
 mod outflow;
 mod queue;
 mod resume;
+mod seed_scenes;
 mod verification;

@@ -34,13 +34,17 @@ fn run_to_end(out: &Path, extra: &[&str]) -> std::process::Output {
     command(out, extra).output().expect("mpsdf runs")
 }
 
-/// Every dataset under `/series` and `/particles/final`, as raw bits.
+/// Every dataset under `/series` (subgroups too), `/profiles` and
+/// `/particles/final`, as raw bits.
 pub fn datasets(path: &Path) -> Vec<(String, Vec<u64>)> {
     let f = hdf5::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let mut out = Vec::new();
-    for group in ["series", "particles/final"] {
-        let g = f.group(group).unwrap_or_else(|e| panic!("{group}: {e}"));
+    fn walk(g: &hdf5::Group, prefix: &str, out: &mut Vec<(String, Vec<u64>)>) {
         for name in g.member_names().unwrap() {
+            let full = format!("{prefix}/{name}");
+            if let Ok(sub) = g.group(&name) {
+                walk(&sub, &full, out);
+                continue;
+            }
             let ds = g.dataset(&name).unwrap();
             let bits: Vec<u64> = match ds.dtype().unwrap().size() {
                 1 => ds.read_raw::<u8>().unwrap().into_iter().map(u64::from).collect(),
@@ -48,7 +52,15 @@ pub fn datasets(path: &Path) -> Vec<(String, Vec<u64>)> {
                 _ if ds.dtype().unwrap().is::<u64>() => ds.read_raw::<u64>().unwrap(),
                 _ => ds.read_raw::<f64>().unwrap().into_iter().map(f64::to_bits).collect(),
             };
-            out.push((format!("{group}/{name}"), bits));
+            out.push((full, bits));
+        }
+    }
+    let mut out = Vec::new();
+    for group in ["series", "profiles", "particles/final"] {
+        match f.group(group) {
+            Ok(g) => walk(&g, group, &mut out),
+            Err(_) if group == "profiles" => {}
+            Err(e) => panic!("{group}: {e}"),
         }
     }
     out

@@ -20,6 +20,7 @@
 use std::collections::BTreeMap;
 
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use super::column::Strips;
 use super::viscosity::Cloud;
@@ -59,6 +60,22 @@ pub struct BedInput<'a> {
     /// Bed normal (sin β, cos β) in frame coordinates and the full bed angle θ (rad).
     pub normal: &'a [[f64; 2]],
     pub theta: &'a [f64],
+}
+
+/// Sediment volume (m², Σ c l0²) that has changed state so far: into the
+/// bed by stopping, out of it by mobilisation (for the sediment budget).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Exchange {
+    pub deposited: f64,
+    pub eroded: f64,
+}
+
+impl Exchange {
+    /// Adds this step's transitions, in index order.
+    pub fn add(&mut self, t: &Transitions, c: &[f64], v0: f64) {
+        self.deposited += t.stopped.iter().map(|&i| c[i] * v0).sum::<f64>();
+        self.eroded += t.mobilised.iter().map(|&i| c[i] * v0).sum::<f64>();
+    }
 }
 
 /// Which particles change state this step, ascending indices.

@@ -8,6 +8,7 @@ pub mod collision;
 pub mod column;
 pub mod density;
 pub mod gradient;
+pub mod inflow;
 pub mod integrate;
 pub mod outflow;
 pub mod pressure;
