@@ -183,3 +183,52 @@ fn iwata_tiny_entrains_the_bed_and_gauges_see_the_front_in_order() {
     let static1 = get("static_volume")[last] / (0.00625 * 0.00625);
     assert_eq!((n[last] + static1 + out[last]).round(), (n[0] + static0 + inflow[last]).round(), "particle count closes");
 }
+
+/// A hydrograph q(t) rising linearly from 0 to 0.02 m²/s over 0.4 s into a
+/// flat channel: the entered volume follows ∫q dt within one column, and the
+/// buffer particles move rigidly at U_in(t) = q(t) / (n_col l0) along the bed.
+#[test]
+fn a_hydrograph_feeds_its_integral_and_the_buffer_moves_rigidly() {
+    let text = r#"
+[scene]
+name = "channel"
+spacing = 0.005
+domain = { min = [-0.05, -0.05], max = [2.0, 0.3] }
+[scene.material]
+[[scene.walls]]
+points = [[0.0, 0.2], [0.0, 0.0], [1.9, 0.0]]
+[scene.inflow]
+start = [0.0, 0.0]
+hydrograph = [[0.0, 0.0], [0.4, 0.02]]
+concentration = 0.0
+columns = 4
+[solver]
+courant = 0.05
+end_time = 0.4
+output_interval = 0.05
+reference_depth = 0.02
+"#;
+    let case = Case::from_text(text, "channel.toml", &[]).unwrap();
+    let mut sim = case.simulation(mpsdf::sim::neighbors::SearchMethod::Cells);
+    let rule = sim.params.inflow.clone().unwrap();
+    let l0 = sim.params.l0;
+    let mut integral = 0.0;
+    let mut checked = 0;
+    while sim.state.time < 0.4 {
+        let (t, first) = (sim.state.time, sim.state.inflow.first_buffer_id);
+        let u = rule.speed(t, l0);
+        let r = sim.step().unwrap();
+        integral += rule.discharge(t) * r.size.dt;
+        // Everything that was in the buffer at the start of the step (ids ≥
+        // first) was driven at u t̂, and the columns it added entered at u t̂.
+        let p = &sim.state.particles;
+        for i in (0..p.len()).filter(|&i| p.id[i] >= first) {
+            assert_eq!((p.vx[i], p.vy[i]), (u, 0.0), "buffer particle id {} at t = {t} s", p.id[i]);
+            checked += 1;
+        }
+    }
+    assert!(checked > 100, "buffer particles seen: {checked}");
+    let volume = sim.state.inflow.volume;
+    assert!((volume - integral).abs() <= 4.0 * l0 * l0 + 1e-12, "volume {volume} m², ∫q dt = {integral} m²");
+    assert!((integral - 0.004).abs() < 2e-4, "∫q dt over 0.4 s ≈ 0.004 m²: {integral}");
+}
