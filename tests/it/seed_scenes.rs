@@ -154,6 +154,13 @@ fn iwata_tiny() -> Case {
 #[test]
 fn iwata_tiny_entrains_the_bed_and_gauges_see_the_front_in_order() {
     let case = iwata_tiny();
+    // Issue 5 (b): the raised fixed bed is wall + dummy particles along its
+    // surface only (1 + 2 layers per unit of wall length), not a filled block.
+    let p = case.simulation(mpsdf::sim::neighbors::SearchMethod::Cells).state.particles;
+    let solid = p.count(mpsdf::sim::particles::Kind::Wall) + p.count(mpsdf::sim::particles::Kind::Dummy);
+    let length: f64 = case.file.scene.walls[0].points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let layers = solid as f64 / (length / 0.00625);
+    assert!((2.5..3.5).contains(&layers), "{solid} wall and dummy particles = {layers:.2} layers along {length} m of wall");
     let mut sink = MemorySink::default();
     let s = engine::run(&case, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
     assert_eq!(s.outcome, Outcome::Completed, "{:?}", s.outcome);
