@@ -242,7 +242,7 @@ impl Simulation {
         let rho_sed = params.rho_sediment;
         p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
 
-        let rebuilt = timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y));
+        let rebuilt = timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None));
 
         // Column analysis at r^n: grain overburden P_e per fluid particle (MODEL.md §4.5).
         // Mobile and static particles make up the columns and exchange sediment.
@@ -331,7 +331,7 @@ impl Simulation {
             let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
             stages::integrate::predict(m, dt, params.gravity, &work.visc_x, &work.visc_y);
         });
-        let rebuilt = rebuilt | timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y));
+        let rebuilt = rebuilt | timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None));
 
         // 5. Collisions on u*.
         if params.collision {
@@ -377,7 +377,7 @@ impl Simulation {
         // Concentration transfer toward the equilibrium gradient (MODEL.md §6), at r^{n+1}.
         if params.transfer {
             timed(&mut times.forces, || {
-                work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
                 let member = &member;
@@ -408,7 +408,7 @@ impl Simulation {
         let (mut stopped, mut mobilised) = (0, 0);
         if params.deposition_erosion {
             timed(&mut times.bed, || {
-                work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
                 let input = stages::bed::BedInput {
                     vx: &p.vx,
                     vy: &p.vy,
@@ -492,7 +492,7 @@ impl Simulation {
         let size = stages::timestep::choose(params, u_max, self.state.accel_max);
         let rho_sed = params.rho_sediment;
         p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
-        work.lists.ensure(params.search, &p.kind, &p.x, &p.y);
+        work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
         let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
         stages::density::number_density(params.re_n, cloud, &mut p.n);
         stages::pressure::pressure(params, size.sound_speed, cloud, &p.n, &work.rho, &mut p.p);

@@ -11,6 +11,11 @@
 //! `skin / 2` since the build (a Verlet list). Because the order is canonical
 //! and the distance is re-tested, the results do not depend on the method, on
 //! when the lists were rebuilt, or on the thread count.
+//!
+//! A gather mask (`skip`) leaves chosen particles without a list of their
+//! own (the active set: deep STATIC particles, `stages::active`); they still
+//! appear in everyone else's lists. A later `ensure` rebuilds whenever a
+//! particle that gathers and is not skipped now had no list at the last build.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -59,6 +64,9 @@ pub struct NeighborLists {
     period_origin: f64,
     period: f64,
     valid: bool,
+    /// Which particles got a list at the last build; empty when every
+    /// particle that gathers got one.
+    listed: Vec<bool>,
     /// Number of builds so far (diagnostics only).
     pub builds: u64,
 }
@@ -115,13 +123,28 @@ impl NeighborLists {
     }
 
     /// Rebuilds the lists if any particle moved more than skin/2 since the
-    /// last build or the particle set changed. Returns true if it rebuilt.
-    pub fn ensure(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64]) -> bool {
-        if self.valid && self.built_x.len() == x.len() && !self.moved_too_far(x, y) {
+    /// last build, the particle set changed, or a particle that gathers and
+    /// is not in `skip` has no list. Returns true if it rebuilt. `skip`
+    /// (optional, one entry per particle): particles that need no list now.
+    pub fn ensure(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64], skip: Option<&[bool]>) -> bool {
+        if self.valid && self.built_x.len() == x.len() && !self.missing(kind, skip) && !self.moved_too_far(x, y) {
             return false;
         }
-        self.build(method, kind, x, y);
+        self.build_with(method, kind, x, y, skip);
         true
+    }
+
+    /// True when some particle that gathers and is not skipped has no list.
+    fn missing(&self, kind: &[Kind], skip: Option<&[bool]>) -> bool {
+        if self.listed.is_empty() {
+            return false;
+        }
+        (0..kind.len()).into_par_iter().with_min_len(4096).any(|i| gathers(kind[i]) && !skip.is_some_and(|s| s[i]) && !self.listed[i])
+    }
+
+    /// Whether particle i got a list at the last build.
+    pub fn has_list(&self, i: usize) -> bool {
+        self.listed.get(i).copied().unwrap_or(true)
     }
 
     fn moved_too_far(&self, x: &[f64], y: &[f64]) -> bool {
@@ -135,9 +158,16 @@ impl NeighborLists {
         })
     }
 
-    /// Builds the lists from scratch at the given positions.
+    /// Builds the lists from scratch at the given positions, for every particle that gathers.
     pub fn build(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64]) {
+        self.build_with(method, kind, x, y, None);
+    }
+
+    /// Builds the lists from scratch for the particles that gather and are
+    /// not in `skip`; the others get empty lists (but appear in the lists of the rest).
+    pub fn build_with(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64], skip: Option<&[bool]>) {
         let n = x.len();
+        let wants = |i: usize| gathers(kind[i]) && !skip.is_some_and(|s| s[i]);
         let r_all = self.radius + self.skin;
         let r_short = self.short_radius + self.skin;
         let grid = match method {
@@ -156,7 +186,7 @@ impl NeighborLists {
                 for i in first..last {
                     near.clear();
                     let begin = c.all.len();
-                    if gathers(kind[i]) {
+                    if wants(i) {
                         let mut visit = |j: usize| {
                             if j == i {
                                 return;
@@ -221,6 +251,10 @@ impl NeighborLists {
         self.built_x.extend_from_slice(x);
         self.built_y.clear();
         self.built_y.extend_from_slice(y);
+        self.listed.clear();
+        if skip.is_some_and(|s| (0..n).any(|i| s[i] && gathers(kind[i]))) {
+            self.listed.extend((0..n).map(wants));
+        }
         self.valid = true;
         self.builds += 1;
     }
@@ -397,11 +431,45 @@ mod tests {
     fn lists_are_reused_until_a_particle_moves_half_the_skin() {
         let (kind, mut x, y) = cloud(300, 9);
         let mut lists = NeighborLists::new(0.02, 0.01, 0.004);
-        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y));
+        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y, None));
         x[5] += 0.0019;
-        assert!(!lists.ensure(SearchMethod::Cells, &kind, &x, &y));
+        assert!(!lists.ensure(SearchMethod::Cells, &kind, &x, &y, None));
         x[5] += 0.0002;
-        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y));
+        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y, None));
+    }
+
+    #[test]
+    fn a_gather_mask_leaves_skipped_particles_listless_but_listed_by_the_rest() {
+        let (kind, x, y) = cloud(1500, 8);
+        let skip: Vec<bool> = (0..x.len()).map(|i| i % 3 == 2).collect();
+        let mut full = NeighborLists::new(0.02, 0.0105, 0.002);
+        full.build(SearchMethod::Cells, &kind, &x, &y);
+        for method in [SearchMethod::Cells, SearchMethod::Brute] {
+            let mut masked = NeighborLists::new(0.02, 0.0105, 0.002);
+            masked.build_with(method, &kind, &x, &y, Some(&skip));
+            for i in 0..x.len() {
+                if skip[i] {
+                    assert!(masked.all(i).is_empty() && masked.short(i).is_empty());
+                    assert!(!masked.has_list(i) || !gathers(kind[i]));
+                } else {
+                    assert_eq!(masked.all(i), full.all(i), "particle {i}");
+                    assert_eq!(masked.short(i), full.short(i), "particle {i}");
+                }
+            }
+            assert!(skip.iter().enumerate().any(|(j, &s)| s && masked.all(0).contains(&(j as u32))), "skipped particles are still neighbours");
+        }
+        // Skipping more needs no rebuild; needing a list that was not built does.
+        let mut lists = NeighborLists::new(0.02, 0.0105, 0.002);
+        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y, Some(&skip)));
+        let more: Vec<bool> = (0..x.len()).map(|i| i % 3 != 0).collect();
+        assert!(!lists.ensure(SearchMethod::Cells, &kind, &x, &y, Some(&more)));
+        let mut fewer = skip.clone();
+        let k = (0..x.len()).find(|&i| skip[i] && gathers(kind[i])).unwrap();
+        fewer[k] = false;
+        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y, Some(&fewer)));
+        assert!(lists.has_list(k));
+        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y, None), "no mask: every particle that gathers needs a list");
+        assert!(!lists.ensure(SearchMethod::Cells, &kind, &x, &y, Some(&skip)), "complete lists serve any mask");
     }
 
     #[test]
