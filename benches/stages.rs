@@ -71,7 +71,7 @@ fn main() {
             ax[i] = s;
         }
     });
-    time("number density", 20, short as f64, "entry", || number_density(params.re_n, cloud, &mut nd));
+    time("number density", 20, short as f64, "entry", || number_density(params.re_n, cloud, None, &mut nd));
     time("collisions", 20, short as f64, "entry", || collision_impulses(&params, cloud, &p.vx, &p.vy, &rho, &mut ax, &mut ay));
     time("cmps gradient", 20, short as f64, "entry", || pressure_acceleration(&params, GradientForm::Cmps, cloud, &pr, &rho, &mut ax, &mut ay));
 
@@ -81,7 +81,7 @@ fn main() {
     let rho_m: Vec<f64> = c.iter().map(|&c| m.mixture_density(c)).collect();
     let vx: Vec<f64> = p.y.iter().map(|y| 2.0 * y).collect();
     let member = vec![true; n];
-    let input = ColumnInput { along: &p.x, height: &p.y, member: &member, c: &c, rho_m: &rho_m, l0, smoothing: 2 };
+    let input = ColumnInput { along: &p.x, height: &p.y, member: &member, c: &c, rho_m: &rho_m, l0, smoothing: 2, skip: None };
     let mut cols = columns(&input);
     time("columns", 10, n as f64, "particle", || cols = columns(&input));
     let pe: Vec<f64> = (0..n).map(|i| cols.overburden(i, 1650.0, 9.81, l0)).collect();
@@ -106,7 +106,7 @@ fn main() {
     });
     let fixed = vec![false; n];
     let normal = vec![[0.0, 1.0]; n];
-    let t = TransferInput { member: &member, fixed: &fixed, c: &c, gce: &gce, normal: &normal, k: 5.0, n0_z: params.lattice_n.n0_z, c_star: 0.6, re: params.re_n };
+    let t = TransferInput { member: &member, fixed: &fixed, c: &c, gce: &gce, normal: &normal, skip: None, k: 5.0, n0_z: params.lattice_n.n0_z, c_star: 0.6, re: params.re_n };
     let (mut flux, mut c_next) = (Vec::new(), vec![0.0; n]);
     time("transfer", 20, short as f64, "entry", || transfer(cloud, &t, &mut flux, &mut c_next));
 }

@@ -250,11 +250,11 @@ impl Simulation {
             if params.rheology || params.transfer { p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect() } else { Vec::new() };
         if params.rheology || params.transfer {
             timed(&mut times.forces, || {
-                let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2 };
+                let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2, skip: None };
                 let cols = stages::column::columns(&input);
                 let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
                 let out = stages::column::LocalStresses { theta: &mut work.theta, normal: &mut work.normal, pe: &mut work.pe, tau_drive: &mut work.tau_drive };
-                stages::column::local_stresses(&cols, &input, &frame, params.mixture.sigma - params.mixture.rho, out);
+                stages::column::local_stresses(&cols, &input, &frame, params.mixture.sigma - params.mixture.rho, None, out);
             });
         }
 
@@ -345,11 +345,11 @@ impl Simulation {
         // 6. Number density and pressure at r*.
         timed(&mut times.density, || {
             let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-            stages::density::number_density(params.re_n, cloud, &mut p.n);
+            stages::density::number_density(params.re_n, cloud, None, &mut p.n);
         });
         timed(&mut times.pressure, || {
             let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-            stages::pressure::pressure(params, size.sound_speed, cloud, &p.n, &work.rho, &mut p.p);
+            stages::pressure::pressure(params, size.sound_speed, cloud, None, &p.n, &work.rho, &mut p.p);
             stages::gradient::pressure_acceleration(params, GradientForm::Cmps, cloud, &p.p, &work.rho, &mut work.press_x, &mut work.press_y);
         });
 
@@ -392,6 +392,7 @@ impl Simulation {
                     c: &p.c,
                     gce: &work.gce,
                     normal: &work.normal,
+                    skip: None,
                     k: params.relaxation_k,
                     n0_z: params.lattice_n.n0_z,
                     c_star: m.c_star,
@@ -494,8 +495,8 @@ impl Simulation {
         p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
         work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
         let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-        stages::density::number_density(params.re_n, cloud, &mut p.n);
-        stages::pressure::pressure(params, size.sound_speed, cloud, &p.n, &work.rho, &mut p.p);
+        stages::density::number_density(params.re_n, cloud, None, &mut p.n);
+        stages::pressure::pressure(params, size.sound_speed, cloud, None, &p.n, &work.rho, &mut p.p);
     }
 
     /// Counts fluid neighbours of particle `i` within r_e^n at the current

@@ -37,6 +37,10 @@ pub struct ColumnInput<'a> {
     pub l0: f64,
     /// Half-width of the smoothing, in strips (0: none; MODEL.md: 2).
     pub smoothing: usize,
+    /// Members whose own results nobody reads (the active set's deep
+    /// particles): they still count in every sum and strip profile, but get
+    /// zeros instead of their smoothed sums.
+    pub skip: Option<&'a [bool]>,
 }
 
 /// Per-particle results, indexed like the input (non-members get zeros).
@@ -174,10 +178,14 @@ pub struct LocalStresses<'a> {
 /// β_i is the angle of the bed segment vertically below the particle
 /// (in frame coordinates), and P_e, τ_drive follow from the strip sums
 /// with [`SlopeFactors`]. Non-members get the frame's slope and zeros.
-/// `sigma_minus_rho` is σ − ρ (kg/m³).
-pub fn local_stresses(cols: &Columns, input: &ColumnInput, frame: &Frame, sigma_minus_rho: f64, out: LocalStresses) {
+/// `sigma_minus_rho` is σ − ρ (kg/m³). Particles in `skip` (the active set's
+/// deep particles, still members of the strips above) keep their outputs.
+pub fn local_stresses(cols: &Columns, input: &ColumnInput, frame: &Frame, sigma_minus_rho: f64, skip: Option<&[bool]>, out: LocalStresses) {
     let (x, y, member, l0) = (input.along, input.height, input.member, input.l0);
     (out.theta, out.normal, out.pe, out.tau_drive).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(|(i, (theta, normal, pe, tau))| {
+        if skip.is_some_and(|s| s[i]) {
+            return;
+        }
         if !member[i] {
             (*theta, *normal, *pe, *tau) = (frame.slope, [0.0, 1.0], 0.0, 0.0);
             return;
@@ -289,6 +297,8 @@ pub fn columns(input: &ColumnInput) -> Columns {
             strip
                 .nodes
                 .iter()
+                // The cursors find the same node from any start, so skipping some changes no value.
+                .filter(|node| !input.skip.is_some_and(|s| s[node.index]))
                 .map(|node| {
                     let (mut wc, mut wr, mut ws, mut wsum) = (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
                     for ((other, w), cursor) in near.iter().zip(cursors.iter_mut()) {
@@ -334,7 +344,7 @@ mod tests {
     fn run(x: &[f64], y: &[f64], c: &[f64], l0: f64, smoothing: usize) -> Columns {
         let member = vec![true; x.len()];
         let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        columns(&ColumnInput { along: x, height: y, member: &member, c, rho_m: &rho_m, l0, smoothing })
+        columns(&ColumnInput { along: x, height: y, member: &member, c, rho_m: &rho_m, l0, smoothing, skip: None })
     }
 
     #[test]
@@ -434,11 +444,11 @@ mod tests {
         let n = x.len();
         let (member, cs) = (vec![true; n], vec![c; n]);
         let rho_m: Vec<f64> = cs.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        let input = ColumnInput { along: &x, height: &y, member: &member, c: &cs, rho_m: &rho_m, l0, smoothing: 0 };
+        let input = ColumnInput { along: &x, height: &y, member: &member, c: &cs, rho_m: &rho_m, l0, smoothing: 0, skip: None };
         let cols = columns(&input);
         let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; n], vec![[0.0; 2]; n], vec![0.0; n], vec![0.0; n]);
         let frame = Frame { gravity: [0.0, -g], slope: 0.0, bed: &bed };
-        local_stresses(&cols, &input, &frame, 1650.0, LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau });
+        local_stresses(&cols, &input, &frame, 1650.0, None, LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau });
         for i in 0..n {
             let dv = top[i] - y[i];
             assert!((th[i] - theta).abs() < 1e-12);
@@ -463,11 +473,11 @@ mod tests {
         let na = xa.len();
         let (member, cs) = (vec![true; na], vec![c; na]);
         let rho_a: Vec<f64> = cs.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        let input = ColumnInput { along: &xa, height: &ya, member: &member, c: &cs, rho_m: &rho_a, l0, smoothing: 2 };
+        let input = ColumnInput { along: &xa, height: &ya, member: &member, c: &cs, rho_m: &rho_a, l0, smoothing: 2, skip: None };
         let cols = columns(&input);
         let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; na], vec![[0.0; 2]; na], vec![0.0; na], vec![0.0; na]);
         let frame = Frame { gravity: [g * theta.sin(), -g * theta.cos()], slope: theta, bed: &flat };
-        local_stresses(&cols, &input, &frame, 1650.0, LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau });
+        local_stresses(&cols, &input, &frame, 1650.0, None, LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau });
         for i in 0..na {
             let dn = 8.0 * l0 - ya[i];
             let dv = dn / theta.cos();
@@ -493,6 +503,31 @@ mod tests {
         let far = Strips::covering(&[0.0, f64::INFINITY, f64::NAN, 1e9], |_| true, 0.0025, 0u32);
         assert_eq!(far.get(far.key(1e9)), None);
         assert_eq!(far.get(far.key(f64::INFINITY)), None);
+    }
+
+    /// The active set's skip: skipped members still count in every sum and
+    /// profile, so the others' results are the same bits; theirs are zeros.
+    #[test]
+    fn skipped_members_still_count_for_the_others() {
+        let l0 = 0.01;
+        let (x, y, c) = layer(l0, &[9, 12, 7, 10, 11, 8], 0.35);
+        let member = vec![true; x.len()];
+        let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
+        // Skip the lowest rows, deeper in some strips than in others.
+        let skip: Vec<bool> = (0..x.len()).map(|i| y[i] < l0 * (2.0 + (x[i] / l0).floor() % 3.0)).collect();
+        let input = ColumnInput { along: &x, height: &y, member: &member, c: &c, rho_m: &rho_m, l0, smoothing: 2, skip: None };
+        let all = columns(&input);
+        let some = columns(&ColumnInput { skip: Some(&skip), ..input });
+        assert!(skip.iter().any(|&s| s) && skip.iter().any(|&s| !s));
+        for (i, &skipped) in skip.iter().enumerate() {
+            if skipped {
+                assert_eq!((some.c_above[i], some.rho_above[i], some.surface[i]), (0.0, 0.0, 0.0));
+            } else {
+                assert_eq!(some.c_above[i].to_bits(), all.c_above[i].to_bits(), "{i}");
+                assert_eq!(some.rho_above[i].to_bits(), all.rho_above[i].to_bits(), "{i}");
+                assert_eq!(some.surface[i].to_bits(), all.surface[i].to_bits(), "{i}");
+            }
+        }
     }
 
     #[test]

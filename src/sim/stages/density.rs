@@ -9,8 +9,12 @@ use crate::sim::kernel::{pair_block, LANES};
 use crate::sim::neighbors::gathers;
 
 /// Writes n_i for fluid and wall particles, 0 for dummies. `re` in m.
-pub fn number_density(re: f64, cloud: Cloud, n: &mut [f64]) {
+/// Particles in `skip` (the active set's deep particles) keep their n.
+pub fn number_density(re: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64]) {
     n.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, n_i)| {
+        if skip.is_some_and(|s| s[i]) {
+            return;
+        }
         *n_i = 0.0;
         if !gathers(cloud.kind[i]) {
             return;

@@ -11,13 +11,18 @@ use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
 /// Writes P (Pa) from the number density `n`, the particle densities `rho`
-/// (kg/m³) and the sound speed `sound_speed` (m/s).
-pub fn pressure(params: &SolverParams, sound_speed: f64, cloud: Cloud, n: &[f64], rho: &[f64], p: &mut [f64]) {
+/// (kg/m³) and the sound speed `sound_speed` (m/s). Particles in `skip` (the
+/// active set's deep particles) keep their P.
+#[allow(clippy::too_many_arguments)]
+pub fn pressure(params: &SolverParams, sound_speed: f64, cloud: Cloud, skip: Option<&[bool]>, n: &[f64], rho: &[f64], p: &mut [f64]) {
     let n0 = params.n0();
     let stiffness = sound_speed * sound_speed / n0;
     let surface = params.beta * n0;
     let re2 = params.re_n * params.re_n;
     p.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, p_i)| {
+        if skip.is_some_and(|s| s[i]) {
+            return;
+        }
         *p_i = 0.0;
         let density = match cloud.kind[i] {
             Kind::Dummy => return,

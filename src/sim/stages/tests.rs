@@ -52,7 +52,7 @@ fn number_density_on_a_lattice_is_n0() {
     let (k, x, y) = lattice(6);
     let l = lists(&p, &k, &x, &y);
     let mut n = vec![0.0; x.len()];
-    number_density(p.re_n, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &mut n);
+    number_density(p.re_n, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, None, &mut n);
     for i in interior(&x, &y, 6, p.re_n) {
         assert!((n[i] - p.n0()).abs() < 1e-12 * p.n0());
     }
@@ -206,11 +206,11 @@ fn pressure_follows_the_equation_of_state_with_clamp_and_free_surface() {
     let l = lists(&p, &k, &x, &y);
     let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let mut n = vec![0.0; x.len()];
-    number_density(p.re_n, cloud, &mut n);
+    number_density(p.re_n, cloud, None, &mut n);
     let rho = vec![p.rho; x.len()];
     let mut pr = vec![0.0; x.len()];
     let cs = 10.0;
-    pressure(&p, cs, cloud, &n, &rho, &mut pr);
+    pressure(&p, cs, cloud, None, &n, &rho, &mut pr);
     let n0 = p.n0();
     for i in 0..x.len() {
         let expect = if n[i] < p.beta * n0 { 0.0 } else { (cs * cs * p.rho / n0 * (n[i] - n0)).max(0.0) };

@@ -29,6 +29,10 @@ pub struct TransferInput<'a> {
     pub gce: &'a [f64],
     /// Bed normal (sin θ, cos θ) per particle, θ the local bed angle.
     pub normal: &'a [[f64; 2]],
+    /// Members that exchange nothing this step and are not visited (the
+    /// active set's deep particles: no mobile particle within r_e, and
+    /// static–static pairs do not exchange, so all their fluxes are 0).
+    pub skip: Option<&'a [bool]>,
     /// Relaxation factor K = T/Δt (≥ 2).
     pub k: f64,
     /// Σ w (Δn/r)² of the lattice with r_e^n (MODEL.md §1.2).
@@ -96,7 +100,8 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut 
         .enumerate()
         .with_min_len(MIN_LEN)
         .map(|(i, row)| {
-            if !t.member[i] {
+            // A skipped particle has no flux, so no limit; nobody reads its row.
+            if !t.member[i] || t.skip.is_some_and(|s| s[i]) {
                 return (1.0, 1.0);
             }
             let (mut gain, mut loss) = (0.0, 0.0);
@@ -126,13 +131,17 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut 
         if !t.member[i] {
             return;
         }
-        let row = &flux[lists.short_offset(i)..lists.short_offset(i + 1)];
         let mut sum = 0.0;
-        for (&f, &j) in row.iter().zip(lists.short(i)) {
-            if f != 0.0 {
-                let j = j as usize;
-                let limit = if f > 0.0 { factors[i].0.min(factors[j].1) } else { factors[i].1.min(factors[j].0) };
-                sum += f * limit;
+        // A skipped particle's fluxes are all zero: its sum stays +0.0, and
+        // c + 0.0 is what the full loop gives (it also turns −0.0 into +0.0).
+        if !t.skip.is_some_and(|s| s[i]) {
+            let row = &flux[lists.short_offset(i)..lists.short_offset(i + 1)];
+            for (&f, &j) in row.iter().zip(lists.short(i)) {
+                if f != 0.0 {
+                    let j = j as usize;
+                    let limit = if f > 0.0 { factors[i].0.min(factors[j].1) } else { factors[i].1.min(factors[j].0) };
+                    sum += f * limit;
+                }
             }
         }
         *o = t.c[i] + sum;
@@ -177,7 +186,7 @@ mod tests {
     }
 
     fn input<'a>(member: &'a [bool], fixed: &'a [bool], c: &'a [f64], gce: &'a [f64], normal: &'a [[f64; 2]], k: f64) -> TransferInput<'a> {
-        TransferInput { member, fixed, c, gce, normal, k, n0_z: lattice_constants(2.1 * L0, L0).n0_z, c_star: 0.6, re: 2.1 * L0 }
+        TransferInput { member, fixed, c, gce, normal, skip: None, k, n0_z: lattice_constants(2.1 * L0, L0).n0_z, c_star: 0.6, re: 2.1 * L0 }
     }
 
     #[test]
