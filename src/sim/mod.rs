@@ -112,6 +112,13 @@ struct Workspace {
     tau_drive: Vec<f64>,
     /// The wall segments that are beds, for β_i.
     bed: BedProfile,
+    /// Positions (m) at the start of the step, where the active set was
+    /// decided (only with `params.active_set`).
+    x0: Vec<f64>,
+    y0: Vec<f64>,
+    /// Steps whose motion exceeded the active set's margin, so that the rest
+    /// of the step ran without it (diagnostics only).
+    active_fallbacks: u64,
     times: StageTimes,
 }
 
@@ -155,6 +162,9 @@ pub struct StepReport {
     /// Particles that stopped (MOBILE → STATIC) and were mobilised this step.
     pub stopped: usize,
     pub mobilised: usize,
+    /// Deep STATIC particles the active set skipped this step (0 with it off,
+    /// or when the step had to fall back to computing everything).
+    pub deep: usize,
 }
 
 /// A running simulation: parameters, wall geometry (for checks), state, scratch.
@@ -171,6 +181,34 @@ fn timed<T>(slot: &mut Duration, f: impl FnOnce() -> T) -> T {
     let out = f();
     *slot += t0.elapsed();
     out
+}
+
+/// Keeps the active set for the rest of the step only while no mobile
+/// particle has moved more than `stages::active::margin` from where the
+/// mask was decided (then no deep particle can be within r_e^n of one, see
+/// `stages::active`). Otherwise drops it: the remaining stages compute every
+/// particle, the lists gain the missing rows at the next `ensure`, and the
+/// bed frame and column stresses skipped at r^n are filled in for the
+/// particles that were deep, by the column analysis again at the positions
+/// of r^n (c and ρ_m have not changed yet this step), which gives every
+/// other particle the values it already has.
+fn guard_active_set(deep: &mut Option<Vec<bool>>, params: &SolverParams, p: &Particles, member: &[bool], work: &mut Workspace) {
+    let Some(mask) = deep.take() else { return };
+    let moved = stages::active::max_fluid_displacement(&p.kind, &p.x, &p.y, &work.x0, &work.y0, (params.period > 0.0).then_some((params.domain_min[0], params.period)));
+    if moved <= stages::active::margin(params) {
+        *deep = Some(mask);
+        return;
+    }
+    work.active_fallbacks += 1;
+    // The column stage ran iff there are members.
+    if !member.is_empty() {
+        let only_deep: Vec<bool> = mask.iter().map(|&d| !d).collect();
+        let input = stages::column::ColumnInput { along: &work.x0, height: &work.y0, member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2, skip: None };
+        let cols = stages::column::columns(&input);
+        let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
+        let out = stages::column::LocalStresses { theta: &mut work.theta, normal: &mut work.normal, pe: &mut work.pe, tau_drive: &mut work.tau_drive };
+        stages::column::local_stresses(&cols, &input, &frame, params.mixture.sigma - params.mixture.rho, Some(&only_deep), out);
+    }
 }
 
 impl Simulation {
@@ -197,6 +235,12 @@ impl Simulation {
     /// Neighbour-list builds so far.
     pub fn list_builds(&self) -> u64 {
         self.work.lists.builds
+    }
+
+    /// Steps so far in which a mobile particle moved farther than the active
+    /// set's margin, so the rest of the step ran without it (diagnostics).
+    pub fn active_fallbacks(&self) -> u64 {
+        self.work.active_fallbacks
     }
 
     /// Neighbour list entries per gathering particle (diagnostics).
@@ -242,25 +286,51 @@ impl Simulation {
         let rho_sed = params.rho_sediment;
         p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
 
-        let rebuilt = timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None));
+        // The top STATIC particle per strip: the no-slip line over a bed, and
+        // the erosion clock's strips (STATIC particles do not move in a step).
+        let bed_top = (params.rheology || params.deposition_erosion).then(|| stages::bed::static_tops(&p.kind, &p.x, &p.y, params.l0));
+
+        // The active set (stages::active): deep STATIC particles, decided
+        // once here at r^n from kinds and positions, get no list of their own
+        // and no per-particle work this step; they stay neighbours of the rest.
+        let period = (params.period > 0.0).then_some((params.domain_min[0], params.period));
+        let mut deep: Option<Vec<bool>> = None;
+        if params.active_set {
+            timed(&mut times.neighbours, || {
+                let mut mask = stages::active::deep_static(&p.kind, &p.x, &p.y, stages::active::radius(params), period);
+                // The mobilisation reads a strip's top even with no mobile particle near.
+                if let (true, Some(tops)) = (params.deposition_erosion, &bed_top) {
+                    stages::active::keep_strip_tops(&mut mask, &p.x, &p.y, tops);
+                }
+                if mask.contains(&true) {
+                    work.x0.clone_from(&p.x);
+                    work.y0.clone_from(&p.y);
+                    deep = Some(mask);
+                }
+            });
+        }
+        let deep_count = deep.as_ref().map_or(0, |d| d.iter().filter(|&&d| d).count());
+
+        let rebuilt = timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
 
         // Column analysis at r^n: grain overburden P_e per fluid particle (MODEL.md §4.5).
         // Mobile and static particles make up the columns and exchange sediment.
         let member: Vec<bool> =
             if params.rheology || params.transfer { p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect() } else { Vec::new() };
+        // Deep particles stay members: they count in the overburden of any
+        // particle above them in their strip, and in the strip profiles the
+        // smoothing interpolates (a neighbouring strip's deep region can start
+        // higher); only their own results are skipped.
         if params.rheology || params.transfer {
             timed(&mut times.forces, || {
-                let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2, skip: None };
+                let skip = deep.as_deref();
+                let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2, skip };
                 let cols = stages::column::columns(&input);
                 let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
                 let out = stages::column::LocalStresses { theta: &mut work.theta, normal: &mut work.normal, pe: &mut work.pe, tau_drive: &mut work.tau_drive };
-                stages::column::local_stresses(&cols, &input, &frame, params.mixture.sigma - params.mixture.rho, None, out);
+                stages::column::local_stresses(&cols, &input, &frame, params.mixture.sigma - params.mixture.rho, skip, out);
             });
         }
-
-        // The top STATIC particle per strip: the no-slip line over a bed, and
-        // the erosion clock's strips (STATIC particles do not move in a step).
-        let bed_top = (params.rheology || params.deposition_erosion).then(|| stages::bed::static_tops(&p.kind, &p.x, &p.y, params.l0));
         // The viscosity cap slaved to this step (MODEL.md §4.6), or the fixed one.
         let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
 
@@ -275,7 +345,12 @@ impl Simulation {
                 let bed_top = bed_top.as_ref().expect("computed with the rheology");
                 let walls = &self.walls;
                 let (x, y, kind, l0) = (&p.x, &p.y, &p.kind, params.l0);
+                let skip = deep.as_deref();
                 work.wall_depth.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, d)| {
+                    // Read only by mobile particles within r_e^L at r^n, which a deep one has not.
+                    if skip.is_some_and(|s| s[i]) {
+                        return;
+                    }
                     let strip = (x[i] / l0).floor() as i64;
                     let s = match bed_top.get(strip) {
                         Some(&Some((top, _))) if kind[i] != Kind::Wall && kind[i] != Kind::Dummy => y[i] - (top + 0.5 * l0),
@@ -295,6 +370,10 @@ impl Simulation {
                     .enumerate()
                     .with_min_len(stages::MIN_LEN)
                     .map(|(i, (eta, face, eta_cap))| {
+                        // STATIC: only their floor would be written, and only mobile particles read η.
+                        if skip.is_some_and(|s| s[i]) {
+                            return (false, false);
+                        }
                         let floor = rho[i] * size.viscosity;
                         let cap = (rho[i] * nu_max).max(floor);
                         *eta_cap = cap;
@@ -331,7 +410,9 @@ impl Simulation {
             let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
             stages::integrate::predict(m, dt, params.gravity, &work.visc_x, &work.visc_y);
         });
-        let rebuilt = rebuilt | timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None));
+        // The pressure at r* must not read a deep particle: check the motion.
+        timed(&mut times.neighbours, || guard_active_set(&mut deep, params, p, &member, work));
+        let rebuilt = rebuilt | timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
 
         // 5. Collisions on u*.
         if params.collision {
@@ -345,11 +426,14 @@ impl Simulation {
         // 6. Number density and pressure at r*.
         timed(&mut times.density, || {
             let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-            stages::density::number_density(params.re_n, cloud, None, &mut p.n);
+            stages::density::number_density(params.re_n, cloud, deep.as_deref(), &mut p.n);
         });
         timed(&mut times.pressure, || {
             let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-            stages::pressure::pressure(params, size.sound_speed, cloud, None, &p.n, &work.rho, &mut p.p);
+            // Deep particles keep their (stale) n and P: no mobile particle
+            // is within r_e^n of them at r*, so nobody reads their P, and
+            // refresh_pressure recomputes both for every output.
+            stages::pressure::pressure(params, size.sound_speed, cloud, deep.as_deref(), &p.n, &work.rho, &mut p.p);
             stages::gradient::pressure_acceleration(params, GradientForm::Cmps, cloud, &p.p, &work.rho, &mut work.press_x, &mut work.press_y);
         });
 
@@ -374,15 +458,22 @@ impl Simulation {
                 .reduce(|| 0.0, f64::max);
         });
 
+        // The transfer and the bed rules at r^{n+1} must not read a deep particle either.
+        timed(&mut times.neighbours, || guard_active_set(&mut deep, params, p, &member, work));
+
         // Concentration transfer toward the equilibrium gradient (MODEL.md §6), at r^{n+1}.
         if params.transfer {
             timed(&mut times.forces, || {
-                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
                 let member = &member;
-                let (c, pe, theta) = (&p.c, &work.pe, &work.theta);
+                let (c, pe, theta, skip) = (&p.c, &work.pe, &work.theta, deep.as_deref());
                 work.gce.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, gce)| {
+                    // Read only by pairs within r_e^n, which a deep particle has with nobody it exchanges with.
+                    if skip.is_some_and(|s| s[i]) {
+                        return;
+                    }
                     *gce = if member[i] { m.gce(c[i], pe[i], theta[i], g, params.l0) } else { 0.0 };
                 });
                 let fixed: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Static).collect();
@@ -392,7 +483,7 @@ impl Simulation {
                     c: &p.c,
                     gce: &work.gce,
                     normal: &work.normal,
-                    skip: None,
+                    skip: deep.as_deref(),
                     k: params.relaxation_k,
                     n0_z: params.lattice_n.n0_z,
                     c_star: m.c_star,
@@ -409,7 +500,7 @@ impl Simulation {
         let (mut stopped, mut mobilised) = (0, 0);
         if params.deposition_erosion {
             timed(&mut times.bed, || {
-                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
                 let input = stages::bed::BedInput {
                     vx: &p.vx,
                     vy: &p.vy,
@@ -462,7 +553,8 @@ impl Simulation {
             diagnostics::check(params, p, walls, state.step, state.time)
         });
         work.times = times;
-        result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised })
+        let deep = if deep.is_some() { deep_count } else { 0 };
+        result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised, deep })
     }
 
     /// Forces the neighbour lists to be rebuilt at the next use.
@@ -493,6 +585,8 @@ impl Simulation {
         let size = stages::timestep::choose(params, u_max, self.state.accel_max);
         let rho_sed = params.rho_sediment;
         p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
+        // Every particle, deep ones included (the step leaves theirs stale):
+        // this needs a list for each, so it rebuilds lists built with the active set.
         work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
         let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
         stages::density::number_density(params.re_n, cloud, None, &mut p.n);
@@ -565,6 +659,55 @@ mod tests {
             sim.step().unwrap();
         }
         assert!(sim.state.particles.is_consistent());
+    }
+
+    /// The active set's guard (`stages::active`): a step that moves mobile
+    /// particles farther than the margin drops the active set for the rest of
+    /// the step, so the bits stay those of a run without it. Here three water
+    /// particles 11 l0 above a STATIC block (all of it deep) fall 16 l0 into it
+    /// in one step, the body-force limit and the speed floor relaxed for the test.
+    #[test]
+    fn a_step_that_moves_too_far_drops_the_active_set_and_changes_no_bit() {
+        let l0 = 0.01;
+        let mut p = Particles::default();
+        for j in 0..24 {
+            for i in 0..24 {
+                p.push(Kind::Static, (i as f64 + 0.5) * l0, (j as f64 + 0.5) * l0);
+                let k = p.len() - 1;
+                p.c[k] = 0.6;
+            }
+        }
+        for i in 10..13 {
+            p.push(Kind::Fluid, i as f64 * l0, 34.2 * l0);
+        }
+        let mut params = SolverParams::water(l0, 0.1);
+        params.u_floor = 1e-6;
+        params.body_force_number = 4.0;
+        params.dt_max = 1.0;
+        params.max_speed = f64::INFINITY;
+        params.rheology = true;
+        params.transfer = true;
+        let run = |active: bool| {
+            let mut params = params.clone();
+            params.active_set = active;
+            let mut sim = Simulation::new(params, vec![], p.clone());
+            // One step: the next would start from water overlapping the bed.
+            let deep = sim.step().expect("the step completes").deep;
+            sim.refresh_pressure();
+            let q = &sim.state.particles;
+            let lowest = (0..q.len()).filter(|&i| q.kind[i] == Kind::Fluid).map(|i| q.y[i]).fold(f64::INFINITY, f64::min);
+            let mut bits: Vec<u64> = q.kind.iter().map(|&k| k.code() as u64).collect();
+            for v in [&q.x, &q.y, &q.vx, &q.vy, &q.c, &q.n, &q.p] {
+                bits.extend(v.iter().map(|x| x.to_bits()));
+            }
+            (bits, deep, sim.active_fallbacks(), lowest)
+        };
+        let (off, _, _, lowest) = run(false);
+        let (on, deep, fallbacks, _) = run(true);
+        assert!(lowest < 20.0 * l0, "the water fell into the bed (lowest at {:.1} l0)", lowest / l0);
+        assert!(fallbacks >= 1, "the guard fired");
+        assert_eq!(deep, 0, "the step that fell back reports no deep particles");
+        assert!(on == off, "the guarded step changed some bits");
     }
 
     /// MODEL.md §10.6: zero gravity, no walls, a 30 × 30 water patch with a

@@ -3,6 +3,7 @@
 //! only its own outputs and reads neighbours in list order, so results do not
 //! depend on the thread count.
 
+pub mod active;
 pub mod bed;
 pub mod collision;
 pub mod column;

@@ -1,0 +1,288 @@
+//! The active set: which STATIC particles lie so deep below the flow that
+//! no stage of this step needs anything they would compute, so they get no
+//! neighbour list of their own and the per-particle stages skip them.
+//!
+//! A particle is deep when it is STATIC and no mobile (`Kind::Fluid`)
+//! particle lies in its own or any of the 8 adjacent cells of a grid of cell
+//! size R_a anchored at (0, 0): every point within R_a of the particle lies in
+//! that 3×3 block, so at the start of the step every mobile particle is more
+//! than R_a away from it (in a periodic domain, by the nearest image).
+//!
+//! Why that is enough for bit-identical results (the proof obligation of
+//! `Simulation::step`, which relies on it):
+//! - Deep particles stay visible as neighbours of everyone else (they stay in
+//!   the cell grid and in other particles' lists) and keep their kind,
+//!   position, velocity 0 and c, so every sum that *reads* them is unchanged.
+//! - What they would *compute* is read only by mobile particles close to
+//!   them: their ghost distance from the no-slip line by the strain rate and
+//!   the viscous Laplacian at rⁿ (within r_e^n and r_e^L), their pressure by
+//!   the pressure gradient at r* (within r_e^n), their equilibrium gradient,
+//!   bed frame and limiter factors by the concentration transfer at rⁿ⁺¹
+//!   (within r_e^n; pairs of two STATIC particles do not exchange), their
+//!   exposure by the mobilisation at rⁿ⁺¹ (a mobile neighbour within r_e^n).
+//!   Entries at or beyond r_e have w = 0 exactly and are skipped before any
+//!   of those values is read.
+//! - R_a = r_e^L + r_e^n + skin. At rⁿ it exceeds r_e^L, the widest of those
+//!   radii. During the step mobile particles move to r* and rⁿ⁺¹; as long as
+//!   none has moved more than [`margin`] = ½ (R_a − r_e^n) = ½ (r_e^L + skin),
+//!   about 2 l0 (a step moves a particle about C_u l0 ≈ 0.05 l0), every one
+//!   is still farther than r_e^n from every deep particle. The step checks
+//!   that bound with [`max_fluid_displacement`] after the predictor and after
+//!   the corrector, and if it ever fails it drops the active set for the rest
+//!   of the step (everything is then computed, as with the active set off).
+//!   (The design this follows argued from mobilisation: a particle freed
+//!   this step had a mobile neighbour within r_e^n, so deep particles stay
+//!   farther than r_e^L + skin from it. The mask is recomputed at the start
+//!   of every step, after the freed particles have become mobile, so that
+//!   case needs no margin; the margin serves the step's own motion.)
+//! - The top STATIC particle of each strip is the erosion clock's candidate
+//!   and the place its rate is read; `Simulation::step` keeps it (and
+//!   anything level with it) active, see [`keep_strip_tops`].
+//!
+//! Deterministic: a pure function of kinds and positions, sorted cell keys,
+//! one boolean per particle in gather form, so independent of the thread count.
+
+use rayon::prelude::*;
+
+use super::column::Strips;
+use super::MIN_LEN;
+use crate::sim::kernel::min_image;
+use crate::sim::params::SolverParams;
+use crate::sim::particles::Kind;
+
+/// R_a (m): the cell size of the deep test (module docs).
+pub fn radius(params: &SolverParams) -> f64 {
+    params.re_lap + params.re_n + params.skin
+}
+
+/// How far (m) a mobile particle may move from where the mask was computed
+/// before a deep particle's skipped output could be read: half of what
+/// separates R_a from r_e^n, the other half absorbing round-off in the cell
+/// test and in the distances the stages compute.
+pub fn margin(params: &SolverParams) -> f64 {
+    0.5 * (radius(params) - params.re_n)
+}
+
+/// A periodic x axis: origin and period (m); None where x does not wrap.
+pub type Period = Option<(f64, f64)>;
+
+/// The cell of a coordinate; saturates far away (such particles are flagged
+/// by the divergence checks anyway).
+#[inline]
+fn cell(v: f64, inv: f64) -> i64 {
+    (v * inv).floor() as i64
+}
+
+/// `deep[i]`: particle i is STATIC and no mobile particle lies in the 3×3
+/// block of cells of size `radius` (m) around it (module docs). With a
+/// period, the images x ± period of particles near either end are tested
+/// too. If any mobile position is not finite (a diverged state), nothing is deep.
+pub fn deep_static(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, period: Period) -> Vec<bool> {
+    let n = kind.len();
+    let inv = 1.0 / radius;
+    let mobile = |i: usize| kind[i] == Kind::Fluid;
+    if (0..n).into_par_iter().any(|i| mobile(i) && !(x[i].is_finite() && y[i].is_finite())) {
+        return vec![false; n];
+    }
+    // The cells next to (or holding) a mobile particle, sorted and unique:
+    // the occupied cells grown by one in each direction, so a particle needs
+    // one binary search (sparse, so a stray particle costs one cell, not a grid).
+    let mut cells: Vec<(i64, i64)> = (0..n).filter(|&i| mobile(i)).map(|i| (cell(x[i], inv), cell(y[i], inv))).collect();
+    cells.par_sort_unstable();
+    cells.dedup();
+    let mut near: Vec<(i64, i64)> = cells
+        .iter()
+        .flat_map(|&(cx, cy)| (-1i64..=1).flat_map(move |dx| (-1i64..=1).map(move |dy| (cx.saturating_add(dx), cy.saturating_add(dy)))))
+        .collect();
+    near.par_sort_unstable();
+    near.dedup();
+    let occupied_near = |px: f64, py: f64| near.binary_search(&(cell(px, inv), cell(py, inv))).is_ok();
+    (0..n)
+        .into_par_iter()
+        .with_min_len(MIN_LEN)
+        .map(|i| {
+            if kind[i] != Kind::Static {
+                return false;
+            }
+            if occupied_near(x[i], y[i]) {
+                return false;
+            }
+            match period {
+                Some((origin, length)) if length > 0.0 => {
+                    // As in the neighbour search: near an end, the images across it.
+                    let near_low = x[i] - origin < radius && occupied_near(x[i] + length, y[i]);
+                    let near_high = origin + length - x[i] < radius && occupied_near(x[i] - length, y[i]);
+                    !(near_low || near_high)
+                }
+                _ => true,
+            }
+        })
+        .collect()
+}
+
+/// Clears `deep` for every STATIC particle at or above the top STATIC
+/// particle of its strip (`tops`, from `bed::static_tops`). The mobilisation
+/// reads the bed frame and stresses of a strip's top and may free it even
+/// with no mobile particle near (a bare bed above yield, or an erosion clock
+/// filled by flow far above); anything level with the top is "the top of its
+/// column" to that rule. Every other STATIC particle has one above it, so it
+/// can be freed only when exposed by a mobile neighbour within r_e^n, which a
+/// deep particle does not have.
+pub fn keep_strip_tops(deep: &mut [bool], x: &[f64], y: &[f64], tops: &Strips<Option<(f64, usize)>>) {
+    deep.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, d)| {
+        if *d {
+            let top = tops.get(tops.key(x[i])).copied().flatten();
+            // A deep particle is STATIC, so its strip has a top; otherwise keep it active.
+            *d = top.is_some_and(|(top_y, _)| y[i] < top_y);
+        }
+    });
+}
+
+/// The largest displacement (m) of a mobile particle from (x0, y0) to (x, y),
+/// by the nearest image in a periodic domain. NaN positions count as
+/// infinitely far. A maximum, so exact in any order.
+pub fn max_fluid_displacement(kind: &[Kind], x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], period: Period) -> f64 {
+    let length = period.map_or(0.0, |p| p.1);
+    (0..kind.len())
+        .into_par_iter()
+        .with_min_len(4096)
+        .filter(|&i| kind[i] == Kind::Fluid)
+        .map(|i| {
+            let d = min_image(x[i] - x0[i], length).hypot(y[i] - y0[i]);
+            if d.is_nan() {
+                f64::INFINITY
+            } else {
+                d
+            }
+        })
+        .reduce(|| 0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The oracle: STATIC and no mobile particle within `r` (nearest image).
+    fn within(kind: &[Kind], x: &[f64], y: &[f64], i: usize, r: f64, length: f64) -> bool {
+        (0..kind.len()).any(|j| kind[j] == Kind::Fluid && min_image(x[j] - x[i], length).hypot(y[j] - y[i]) <= r)
+    }
+
+    /// A bed of `rows` STATIC rows under `flow` mobile rows, `cols` wide, on a
+    /// lattice of spacing l0 offset so that it does not line up with the cells.
+    fn bed(cols: usize, rows: usize, flow: usize, l0: f64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
+        let (mut k, mut x, mut y) = (vec![], vec![], vec![]);
+        for r in 0..rows + flow {
+            for c in 0..cols {
+                k.push(if r < rows { Kind::Static } else { Kind::Fluid });
+                x.push(-0.37 * l0 + (c as f64 + 0.5) * l0);
+                y.push(-0.73 * l0 + (r as f64 + 0.5) * l0);
+            }
+        }
+        (k, x, y)
+    }
+
+    #[test]
+    fn deep_particles_have_no_mobile_particle_within_the_radius_and_the_test_is_tight_to_two_cells() {
+        let l0 = 0.01;
+        let r = 6.5 * l0;
+        let (mut k, x, y) = bed(30, 40, 6, l0);
+        // A wall and a dummy row are never deep.
+        k[0] = Kind::Wall;
+        k[1] = Kind::Dummy;
+        let deep = deep_static(&k, &x, &y, r, None);
+        let top_bed = y[39 * 30];
+        let mut count = 0;
+        for i in 0..k.len() {
+            if deep[i] {
+                count += 1;
+                assert_eq!(k[i], Kind::Static);
+                assert!(!within(&k, &x, &y, i, r, 0.0), "deep particle {i} has a mobile particle within R_a");
+            } else if k[i] == Kind::Static {
+                // Conservative, but by at most the 3×3 block: a mobile particle within 2 cells.
+                assert!(within(&k, &x, &y, i, 2.0 * r * 2f64.sqrt(), 0.0), "particle {i} at depth {} is active for nothing", top_bed - y[i]);
+            }
+        }
+        assert!(count > 20 * 30, "{count} deep particles");
+        assert!(!deep[0] && !deep[1]);
+    }
+
+    #[test]
+    fn the_mask_depends_on_positions_not_on_the_order_or_the_thread_count() {
+        let l0 = 0.01;
+        let (k, x, y) = bed(25, 30, 5, l0);
+        let a = deep_static(&k, &x, &y, 6.5 * l0, None);
+        let idx: Vec<usize> = (0..k.len()).rev().collect();
+        let (kr, xr, yr): (Vec<Kind>, Vec<f64>, Vec<f64>) = (idx.iter().map(|&i| k[i]).collect(), idx.iter().map(|&i| x[i]).collect(), idx.iter().map(|&i| y[i]).collect());
+        let b = deep_static(&kr, &xr, &yr, 6.5 * l0, None);
+        for (m, &i) in idx.iter().enumerate() {
+            assert_eq!(a[i], b[m]);
+        }
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        assert_eq!(one.install(|| deep_static(&k, &x, &y, 6.5 * l0, None)), a);
+    }
+
+    #[test]
+    fn a_periodic_domain_sees_mobile_particles_across_its_ends() {
+        let l0 = 0.01;
+        let r = 6.5 * l0;
+        // A deep bed 40 l0 long; one mobile particle just inside the right end,
+        // at the bed's height: its images make the left end's bed active.
+        let (mut k, mut x, mut y) = bed(40, 30, 0, l0);
+        let length = 40.0 * l0;
+        let origin = -0.37 * l0;
+        k.push(Kind::Fluid);
+        x.push(origin + length - 0.2 * l0);
+        y.push(15.0 * l0);
+        let open = deep_static(&k, &x, &y, r, None);
+        let wrapped = deep_static(&k, &x, &y, r, Some((origin, length)));
+        let mut changed = 0;
+        for i in 0..k.len() {
+            if wrapped[i] {
+                assert!(open[i]);
+                assert!(!within(&k, &x, &y, i, r, length), "{i}");
+            }
+            changed += (open[i] && !wrapped[i]) as usize;
+        }
+        assert!(changed > 0, "the images across the ends count");
+        // Some of the newly active ones are at the left end, only near by the image.
+        assert!((0..k.len()).any(|i| open[i] && !wrapped[i] && x[i] < origin + 0.5 * length));
+    }
+
+    #[test]
+    fn a_diverged_mobile_particle_turns_the_active_set_off() {
+        let l0 = 0.01;
+        let (k, mut x, y) = bed(10, 20, 1, l0);
+        assert!(deep_static(&k, &x, &y, 6.5 * l0, None).iter().any(|&d| d));
+        let last = x.len() - 1;
+        x[last] = f64::NAN;
+        assert!(deep_static(&k, &x, &y, 6.5 * l0, None).iter().all(|&d| !d));
+    }
+
+    #[test]
+    fn strip_tops_stay_active() {
+        let l0 = 0.01;
+        // No mobile particle at all: every STATIC particle is deep but the top row.
+        let (k, x, y) = bed(8, 12, 0, l0);
+        let mut deep = deep_static(&k, &x, &y, 6.5 * l0, None);
+        assert!(deep.iter().all(|&d| d));
+        let tops = super::super::bed::static_tops(&k, &x, &y, l0);
+        keep_strip_tops(&mut deep, &x, &y, &tops);
+        for (i, &d) in deep.iter().enumerate() {
+            assert_eq!(d, i < 11 * 8, "{i}");
+        }
+    }
+
+    #[test]
+    fn displacement_is_the_largest_mobile_move_by_the_nearest_image() {
+        let k = [Kind::Fluid, Kind::Static, Kind::Fluid, Kind::Wall];
+        let x0 = [0.0, 0.0, 0.99, 0.0];
+        let y0 = [0.0; 4];
+        let x = [0.003, 5.0, 0.005, 7.0];
+        let y = [0.004, 0.0, 0.0, 0.0];
+        // Not periodic: particle 2 moved 0.985 m; periodic with length 1: 0.015 m.
+        assert!((max_fluid_displacement(&k, &x, &y, &x0, &y0, None) - 0.985).abs() < 1e-12);
+        assert!((max_fluid_displacement(&k, &x, &y, &x0, &y0, Some((0.0, 1.0))) - 0.015).abs() < 1e-12);
+        let xn = [f64::NAN, 0.0, 0.99, 0.0];
+        assert_eq!(max_fluid_displacement(&k, &xn, &y, &x0, &y0, None), f64::INFINITY);
+    }
+}
