@@ -101,6 +101,7 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         erosion_clock: v.erosion_clock.unwrap_or(true),
         outflow: s.outflow.as_ref().map(|o| crate::sim::params::OutflowRule { x_end: o.x_end, bed_y: o.bed_y }),
         slope: if s.slope_deg.is_some() { slope } else { 0.0 },
+        active_set: v.active_set.unwrap_or(false),
         ..base
     }
 }

@@ -311,6 +311,12 @@ pub struct SolverConfig {
     /// Speed (m/s) above which the run is declared diverged; default 10·√(2 g H_ref).
     #[serde(default)]
     pub max_speed: Option<f64>,
+    /// Active set: STATIC particles with no mobile particle within
+    /// r_e^L + r_e^n + skin (deep in a bed) get no neighbour list and no
+    /// per-particle work. Speed only: results are the same bits either way.
+    /// Unset: false.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active_set: Option<bool>,
 }
 
 /// `sim::geometry::Side` as written (`sim` stays free of schema derives).
