@@ -409,6 +409,9 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     if let Outcome::Stopped(reason) = outcome {
         let wall_seconds = started.elapsed().as_secs_f64();
         if reason != StopReason::LeaseLost {
+            // n and P as every output has them (MODEL.md §2.2 item 11): the
+            // step leaves them at r*, and the active set leaves deep ones stale.
+            sim.refresh_pressure();
             let run = vec![
                 ("status".to_string(), AttrValue::Text("interrupted".into())),
                 ("steps".into(), AttrValue::Int(sim.state.step as i64)),
