@@ -1,5 +1,6 @@
 //! Integration tests: one binary, themed modules.
 
+mod active;
 mod campaigns;
 mod cli;
 mod debris;

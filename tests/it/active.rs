@@ -1,0 +1,142 @@
+//! The active set (`sim::stages::active`, `solver.active_set`): deep STATIC
+//! particles of an erodible bed get no neighbour list and no per-particle
+//! work, and the run gives the same bits as with it off, while clear water
+//! erodes the bed and bed particles that were deep become active.
+
+use mpsdf::engine::{self, RunOptions};
+use mpsdf::output::MemorySink;
+use mpsdf::scene::Case;
+use mpsdf::sim::neighbors::SearchMethod;
+use mpsdf::sim::particles::{Kind, Particles};
+use mpsdf::sim::Simulation;
+
+const ERODIBLE_18: &str = include_str!("../../campaigns/uniform-flow-erodible-18.toml");
+
+/// The shipped erodible 18° scene (l0 = h/8, 40 strips) with clear water
+/// (c = 0.01, the seed's "water") over a bed 40 rows deep (0.1 m, 1 600 STATIC
+/// particles) instead of 10, cut to 0.15 s: the water erodes the top row.
+/// Everything is raised by 3 l0, so the lowest water row lies just above a
+/// boundary of the active set's cells (R_a = 6.5 l0 = 0.01625 m, the second
+/// at y = 0.0325 m): the first eroded row then makes bed particles that
+/// were deep active.
+fn deep_bed(active: bool, extra: &[(&str, &str)]) -> Case {
+    let mut set = vec![
+        ("scene.domain.min", "[0.0, -0.1]"),
+        ("scene.walls.0.points", "[[-0.05, -0.0675], [0.15, -0.0675]]"),
+        ("scene.fluid.0.min", "[0.0, -0.0675]"),
+        ("scene.fluid.0.max", "[0.1, 0.0325]"),
+        ("scene.fluid.1.min", "[0.0, 0.0325]"),
+        ("scene.fluid.1.max", "[0.1, 0.0525]"),
+        ("scene.fluid.1.concentration", "0.01"),
+        ("scene.physics.deposition_erosion", "true"),
+        ("solver.end_time", "0.15"),
+        ("solver.output_interval", "0.01"),
+    ];
+    if active {
+        set.push(("solver.active_set", "true"));
+    }
+    set.extend_from_slice(extra);
+    let set: Vec<(String, String)> = set.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+    Case::from_text(ERODIBLE_18, "uniform-flow-erodible-18.toml", &set).unwrap()
+}
+
+/// Every particle field bit for bit, kind and id included.
+fn particle_bits(p: &Particles) -> Vec<u64> {
+    let mut bits: Vec<u64> = p.kind.iter().map(|&k| k.code() as u64).collect();
+    bits.extend(&p.id);
+    for v in [&p.x, &p.y, &p.vx, &p.vy, &p.c, &p.n, &p.p] {
+        bits.extend(v.iter().map(|x| x.to_bits()));
+    }
+    bits
+}
+
+/// The evolving state besides the particles, bit for bit.
+fn state_bits(sim: &Simulation) -> Vec<u64> {
+    let s = &sim.state;
+    let mut bits = vec![s.time.to_bits(), s.step, s.accel_max.to_bits()];
+    for (k, d) in &s.erosion {
+        bits.extend([*k as u64, d.to_bits()]);
+    }
+    let o = &s.outflow;
+    bits.extend([o.particles, o.volume.to_bits(), o.sediment.to_bits(), o.mass.to_bits(), o.momentum[0].to_bits(), o.momentum[1].to_bits()]);
+    bits
+}
+
+struct Stepped {
+    bits: Vec<u64>,
+    /// Deep particles per step.
+    deep: Vec<usize>,
+    mobilised: usize,
+    static_start: usize,
+    static_end: usize,
+    fallbacks: u64,
+}
+
+fn step_through(case: &Case, threads: usize, search: SearchMethod) -> Stepped {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let mut sim = case.simulation(search);
+        let static_start = sim.state.particles.count(Kind::Static);
+        let (mut deep, mut mobilised) = (Vec::new(), 0);
+        while sim.state.time < case.file.solver.end_time {
+            let step = sim.state.step;
+            let r = sim.step().unwrap_or_else(|d| panic!("step {step}: {d}"));
+            deep.push(r.deep);
+            mobilised += r.mobilised;
+            // Output samples refresh n and P of every particle in between.
+            if step.is_multiple_of(97) {
+                sim.refresh_pressure();
+            }
+        }
+        sim.refresh_pressure();
+        let mut bits = particle_bits(&sim.state.particles);
+        bits.extend(state_bits(&sim));
+        Stepped { bits, deep, mobilised, static_start, static_end: sim.state.particles.count(Kind::Static), fallbacks: sim.active_fallbacks() }
+    })
+}
+
+#[test]
+fn the_active_set_skips_the_deep_bed_and_changes_no_bit_while_the_bed_erodes() {
+    let off = step_through(&deep_bed(false, &[]), 2, SearchMethod::Cells);
+    let on = step_through(&deep_bed(true, &[]), 2, SearchMethod::Cells);
+    assert!(off.deep.iter().all(|&d| d == 0), "off means off");
+    assert_eq!(on.fallbacks, 0, "a step of this flow never moves a particle 2 l0");
+    // Not vacuous: most of the 40-row bed is skipped, the bed erodes, and the
+    // deep region shrinks as it does, so bed particles that were deep became active.
+    assert_eq!(on.static_start, 1600);
+    let (first, last) = (on.deep[0], on.deep[on.deep.len() - 1]);
+    assert!(first > 1000, "{first} of 1600 bed particles deep at the start");
+    assert!(on.mobilised > 0 && on.static_end < on.static_start, "the bed must erode for this test to mean anything");
+    assert!(last < first, "the deep region shrinks as the bed erodes ({first} → {last}; bed {} → {})", on.static_start, on.static_end);
+    assert_eq!(on.mobilised, off.mobilised);
+    assert_eq!(on.bits.len(), off.bits.len());
+    assert!(on.bits == off.bits, "the active set changed some bits");
+}
+
+#[test]
+fn with_the_active_set_threads_and_search_methods_still_change_no_bit() {
+    let off = step_through(&deep_bed(false, &[]), 2, SearchMethod::Cells);
+    let one = step_through(&deep_bed(true, &[]), 1, SearchMethod::Cells);
+    let brute = step_through(&deep_bed(true, &[]), 2, SearchMethod::Brute);
+    assert!(one.bits == off.bits, "1 thread with the active set");
+    assert!(brute.bits == off.bits, "brute force with the active set");
+    assert_eq!(one.deep, brute.deep, "the mask does not depend on threads or the search");
+}
+
+#[test]
+fn a_run_with_the_active_set_writes_the_same_series_and_final_state() {
+    let run = |active: bool| {
+        let mut sink = MemorySink::default();
+        let c = deep_bed(active, &[("solver.end_time", "0.08")]);
+        engine::run(&c, engine::Start::Fresh, &RunOptions { threads: 2, ..Default::default() }, &mut sink, &mut |_| {}).unwrap();
+        sink
+    };
+    let (off, on) = (run(false), run(true));
+    let rows = |s: &MemorySink| s.rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<u64>>();
+    assert!(off.rows.len() >= 8);
+    assert!(rows(&on) == rows(&off), "series differ");
+    assert!(particle_bits(on.last.as_ref().unwrap()) == particle_bits(off.last.as_ref().unwrap()), "final particles differ");
+    // The flag is a resolved parameter, so it shows in /case (and in the case id) when set.
+    assert!(on.case.iter().any(|(k, _)| k == "solver.active_set"));
+    assert!(!off.case.iter().any(|(k, _)| k == "solver.active_set"));
+}
