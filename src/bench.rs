@@ -27,6 +27,10 @@ pub struct BenchReport {
     pub seconds: f64,
     /// STATIC particles at the end (deposits and beds; 0 in water scenes).
     pub static_particles: usize,
+    /// `solver.active_set`, and the mean number of deep STATIC particles it
+    /// skipped per timed step (0 with it off).
+    pub active_set: bool,
+    pub deep_per_step: f64,
     /// (Fluid + STATIC) particles × steps / seconds: every particle the
     /// solver stages treat as material.
     pub particle_steps_per_second: f64,
@@ -115,9 +119,10 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, chec
     sim.invalidate_lists();
     sim.reset_stage_times();
     let builds0 = sim.list_builds();
+    let mut deep = 0usize;
     let t0 = Instant::now();
     for _ in 0..steps {
-        sim.step()?;
+        deep += sim.step()?.deep;
     }
     let seconds = t0.elapsed().as_secs_f64();
     let times = sim.stage_times();
@@ -135,6 +140,8 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, chec
         neighbor_search: search.name(),
         seconds,
         static_particles: fixed,
+        active_set: sim.params.active_set,
+        deep_per_step: deep as f64 / steps.max(1) as f64,
         particle_steps_per_second: (fluid + fixed) as f64 * steps as f64 / seconds.max(1e-12),
         neighbors_per_particle: sim.mean_fluid_neighbours(sim.params.re_lap),
         list_builds_per_step: (sim.list_builds() - builds0) as f64 / steps.max(1) as f64,
