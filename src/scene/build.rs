@@ -105,7 +105,8 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         outflow: s.outflow.as_ref().map(|o| crate::sim::params::OutflowRule { x_end: o.x_end, bed_y: o.bed_y }),
         inflow: s.inflow.as_ref().map(|i| inflow_rule(i, l0)),
         slope: if s.slope_deg.is_some() { slope } else { 0.0 },
-        active_set: v.active_set.unwrap_or(false),
+        // Unset: on wherever a bed can be deep (a static block); it changes no bit.
+        active_set: v.active_set.unwrap_or_else(|| s.fluid.iter().any(|b| b.is_static)),
         ..base
     }
 }

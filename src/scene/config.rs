@@ -399,7 +399,7 @@ pub struct SolverConfig {
     /// Active set: STATIC particles with no mobile particle within
     /// r_e^L + r_e^n + skin (deep in a bed) get no neighbour list and no
     /// per-particle work. Speed only: results are the same bits either way.
-    /// Unset: false.
+    /// Unset: on if the scene has a static block, else off.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub active_set: Option<bool>,
 }
