@@ -6,6 +6,7 @@
 //! diverged (its output is kept), 130 a second signal (immediate exit).
 
 mod bench_cmd;
+mod export_cmd;
 mod plot;
 mod progress;
 mod queue_cmd;
@@ -60,6 +61,10 @@ enum Command {
     Validate(validate_cmd::ValidateArgs),
     /// Plot series of a results file in the terminal (or list them).
     Plot(plot::PlotArgs),
+    /// Print one series of a results file (or case id) against t.
+    Series(export_cmd::SeriesArgs),
+    /// Export every series of a results file (or case id) as CSV or JSON.
+    Export(export_cmd::ExportArgs),
     /// Reference solutions: uniform debris flow on a slope (rigid-bed closed form, erodible-bed ODE profile).
     Reference(reference_cmd::ReferenceArgs),
     /// Print the JSON Schema of campaign manifests or scene files (generated from the types).
@@ -181,6 +186,8 @@ pub fn main() -> ExitCode {
         Command::Plot(a) => plot::run(a),
         Command::Schema(a) => schema_cmd::run(a),
         Command::Reference(a) => reference_cmd::run(a),
+        Command::Series(a) => export_cmd::series(a),
+        Command::Export(a) => export_cmd::export(a),
     };
     match result {
         Ok(code) => ExitCode::from(code),

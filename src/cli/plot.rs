@@ -2,19 +2,14 @@
 //! against time, or the list of series in the file. A case id (or unique
 //! prefix) is looked up in the queue database.
 
-use std::path::PathBuf;
-
 use clap::Args;
 
 use crate::output::hdf5::{read_series, series_names};
 
 #[derive(Args, Debug)]
 pub struct PlotArgs {
-    /// A results.h5 file, or a case id (unique prefix) in the queue database.
-    file: PathBuf,
-    /// Queue database for case ids (default: $MPSDF_DB, else ./mpsdf.db).
-    #[arg(long, env = "MPSDF_DB")]
-    db: Option<PathBuf>,
+    #[command(flatten)]
+    target: super::export_cmd::Target,
     /// Series to plot against `t`; without it, list the series.
     #[arg(long)]
     series: Option<String>,
@@ -25,30 +20,16 @@ pub struct PlotArgs {
     height: usize,
 }
 
-pub fn run(mut a: PlotArgs) -> anyhow::Result<u8> {
-    if !a.file.is_file() {
-        let db = a.db.clone().unwrap_or_else(|| PathBuf::from(super::queue_cmd::DB_NAME));
-        let id = a.file.display().to_string();
-        let looks_like_id = !id.is_empty() && id.chars().all(|c| c.is_ascii_hexdigit());
-        if !(looks_like_id && db.is_file()) {
-            return Err(super::invalid(format!("no results file at {} (and not a case id in {})", a.file.display(), db.display())));
-        }
-        let queue = crate::queue::Queue::open(&db, false).map_err(|e| super::invalid(e.to_string()))?;
-        let case = queue.resolve(&id).map_err(|e| super::invalid(e.to_string()))?;
-        a.file = case.results_path();
-        if !a.file.is_file() {
-            return Err(super::invalid(format!("case {} ({}) has no results yet: {}", case.case_id, case.state, a.file.display())));
-        }
-        println!("case {} ({}): {}", case.case_id, case.label, a.file.display());
-    }
+pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
+    let file = a.target.resolve()?;
     let Some(name) = a.series else {
-        for n in series_names(&a.file)? {
+        for n in series_names(&file)? {
             println!("{n}");
         }
         return Ok(0);
     };
-    let t = read_series(&a.file, "t")?;
-    let y = read_series(&a.file, &name)?;
+    let t = read_series(&file, "t")?;
+    let y = read_series(&file, &name)?;
     print!("{}", ascii_plot(&t, &y, &name, a.width.max(16), a.height.max(4)));
     Ok(0)
 }

@@ -179,6 +179,30 @@ pub fn read_series(path: &Path, name: &str) -> Result<Vec<f64>, OutputError> {
     Ok(v)
 }
 
+/// The `/run` attributes (outcome, arrival times; empty while the run is unfinished).
+pub fn run_attributes(path: &Path) -> Result<Vec<(String, AttrValue)>, OutputError> {
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
+    let file = File::open(path).map_err(err)?;
+    let Ok(g) = file.group("run") else { return Ok(Vec::new()) };
+    let mut out = Vec::new();
+    for name in g.attr_names().map_err(err)? {
+        let a = g.attr(&name).map_err(err)?;
+        // By stored type: a read converts silently (a float read as i64 truncates).
+        let dtype = a.dtype().map_err(err)?;
+        let v = if dtype.is::<i64>() {
+            AttrValue::Int(a.read_scalar::<i64>().map_err(err)?)
+        } else if dtype.is::<f64>() {
+            AttrValue::Real(a.read_scalar::<f64>().map_err(err)?)
+        } else if let Ok(s) = a.read_scalar::<VarLenUnicode>() {
+            AttrValue::Text(s.as_str().to_string())
+        } else {
+            continue;
+        };
+        out.push((name, v));
+    }
+    Ok(out)
+}
+
 /// True when a results file was finished: it opens and holds the last
 /// dataset `finish` writes (`/particles/final/id`). A run killed between its
 /// final checkpoint and the end of `finish` leaves a file without it.

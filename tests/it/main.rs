@@ -6,6 +6,7 @@ mod cli;
 mod debris;
 mod determinism;
 mod docs;
+mod export;
 mod outflow;
 mod queue;
 mod resume;
