@@ -32,9 +32,8 @@ fn deep_bed(active: bool, extra: &[(&str, &str)]) -> Case {
         ("solver.end_time", "0.15"),
         ("solver.output_interval", "0.01"),
     ];
-    if active {
-        set.push(("solver.active_set", "true"));
-    }
+    // Explicit both ways: unset means on here (the scene has a static block).
+    set.push(("solver.active_set", if active { "true" } else { "false" }));
     set.extend_from_slice(extra);
     let set: Vec<(String, String)> = set.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
     Case::from_text(ERODIBLE_18, "uniform-flow-erodible-18.toml", &set).unwrap()
@@ -137,6 +136,8 @@ fn a_run_with_the_active_set_writes_the_same_series_and_final_state() {
     assert!(rows(&on) == rows(&off), "series differ");
     assert!(particle_bits(on.last.as_ref().unwrap()) == particle_bits(off.last.as_ref().unwrap()), "final particles differ");
     // The flag is a resolved parameter, so it shows in /case (and in the case id) when set.
-    assert!(on.case.iter().any(|(k, _)| k == "solver.active_set"));
-    assert!(!off.case.iter().any(|(k, _)| k == "solver.active_set"));
+    assert!(on.case.iter().any(|(k, _)| k == "solver.active_set") && off.case.iter().any(|(k, _)| k == "solver.active_set"));
+    let unset = Case::from_text(ERODIBLE_18, "uniform-flow-erodible-18.toml", &[]).unwrap();
+    assert!(!unset.flat_parameters().iter().any(|(k, _)| k == "solver.active_set"), "unset stays out of /case and the case id");
+    assert!(unset.simulation(SearchMethod::Cells).params.active_set, "unset is on in a scene with a static block");
 }
