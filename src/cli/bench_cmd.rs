@@ -60,7 +60,7 @@ fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
             let mut bar = crate::cli::progress::CaseBar::new(None, "to the window", to);
             while sim.state.time < to {
                 sim.step().map_err(|d| anyhow::anyhow!("{d}"))?;
-                if sim.state.step % 100 == 0 {
+                if sim.state.step.is_multiple_of(100) {
                     bar.update(crate::engine::Progress { time: sim.state.time, end_time: to, steps: sim.state.step });
                 }
             }

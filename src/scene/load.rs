@@ -190,4 +190,29 @@ mod tests {
         assert!(e.contains("scene.periodic") && e.contains("multiples"), "{e}");
         assert!(parse(text, "uf.toml", &[("solver.relaxation_k".into(), "1.5".into())]).is_ok(), "K is only checked with transfer on");
     }
+
+    #[test]
+    fn inflow_and_gauge_settings_are_validated_by_field() {
+        let text = include_str!("../../campaigns/takahama-2002-deposition.toml");
+        let err = |sets: &[(&str, &str)]| {
+            let o: Vec<(String, String)> = sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+            parse(text, "tk.toml", &o).unwrap_err().to_string()
+        };
+        let e = err(&[("scene.inflow.hydrograph", "[[0.0, 0.01], [1.0, 0.02]]")]);
+        assert!(e.contains("scene.inflow") && e.contains("exactly one"), "{e}");
+        let e = err(&[("scene.inflow.concentration", "0.7")]);
+        assert!(e.contains("scene.inflow.concentration"), "{e}");
+        let e = err(&[("scene.inflow.columns", "0")]);
+        assert!(e.contains("scene.inflow.columns"), "{e}");
+        let e = err(&[("scene.inflow.start", "[5.0, 0.0]")]);
+        assert!(e.contains("scene.inflow.start"), "{e}");
+        let e = err(&[("scene.gauges.window.1.name", "downstream")]);
+        assert!(e.contains("scene.gauges.window.1.name") && e.contains("taken"), "{e}");
+        let e = err(&[("scene.gauges.window.1.name", "a/b")]);
+        assert!(e.contains("scene.gauges.window.1.name"), "{e}");
+        let e = err(&[("scene.gauges.deposit.0.x_range", "[0.5, 0.1]")]);
+        assert!(e.contains("scene.gauges.deposit.0.x_range"), "{e}");
+        let e = err(&[("scene.gauges.deposit.0.times", "[1.0, -2.0]")]);
+        assert!(e.contains("scene.gauges.deposit.0.times.1"), "{e}");
+    }
 }

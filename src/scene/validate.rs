@@ -235,7 +235,7 @@ fn inflow(i: &crate::scene::config::Inflow, s: &crate::scene::config::Scene) -> 
         (None, false) => {
             for (k, w) in i.hydrograph.iter().enumerate() {
                 non_negative(&format!("scene.inflow.hydrograph.{k}"), w[1])?;
-                if k > 0 && !(w[0] > i.hydrograph[k - 1][0]) {
+                if k > 0 && w[0].partial_cmp(&i.hydrograph[k - 1][0]) != Some(std::cmp::Ordering::Greater) {
                     return Err((format!("scene.inflow.hydrograph.{k}"), format!("times must increase: {} s after {} s", w[0], i.hydrograph[k - 1][0])));
                 }
             }
@@ -287,7 +287,7 @@ fn gauges(s: &crate::scene::config::Scene) -> Result<(), (String, String)> {
         if let Some((j, t)) = d.times.iter().enumerate().find(|(_, t)| !(**t >= 0.0 && t.is_finite())) {
             return Err((format!("scene.gauges.deposit.{k}.times.{j}"), format!("must be a time ≥ 0 s, got {t}")));
         }
-        if !(d.x_range[1] > d.x_range[0]) || !(d.x_range[1] - d.x_range[0]).is_finite() {
+        if d.x_range[1].partial_cmp(&d.x_range[0]) != Some(std::cmp::Ordering::Greater) || !(d.x_range[1] - d.x_range[0]).is_finite() {
             return Err((format!("scene.gauges.deposit.{k}.x_range"), format!("must be [lo, hi] with lo < hi (m), got {:?}", d.x_range)));
         }
     }

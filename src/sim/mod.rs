@@ -572,7 +572,8 @@ impl Simulation {
         if let Some((rule, .., u)) = &buffer {
             timed(&mut times.integrate, || {
                 stages::inflow::release(p, rule, &mut state.inflow);
-                if stages::inflow::generate(p, rule, &mut state.inflow, *u, dt, params.l0, params.rho, params.rho_sediment) > 0 {
+                let mass = (params.rho + (params.rho_sediment - params.rho) * rule.concentration) * params.l0 * params.l0;
+                if stages::inflow::generate(p, rule, &mut state.inflow, *u, dt, params.l0, mass) > 0 {
                     work.lists.invalidate();
                 }
             });

@@ -94,12 +94,12 @@ pub fn release(p: &Particles, rule: &InflowRule, state: &mut InflowState) {
 
 /// Advances the accumulator by u Δt and pushes the columns that are due
 /// (their centres at (l0/2 + s − l0) t̂ + (k − ½) l0 n̂ from the face), adding
-/// them to the inflow totals. Returns the number of particles added.
-pub fn generate(p: &mut Particles, rule: &InflowRule, state: &mut InflowState, u: f64, dt: f64, l0: f64, rho: f64, rho_sediment: f64) -> usize {
+/// them to the inflow totals; `m` (kg/m) is the mass of one entering
+/// particle. Returns the number of particles added.
+pub fn generate(p: &mut Particles, rule: &InflowRule, state: &mut InflowState, u: f64, dt: f64, l0: f64, m: f64) -> usize {
     state.accumulator += u * dt;
     let before = p.len();
     let (t, n) = (rule.tangent, rule.normal);
-    let m = (rho + (rho_sediment - rho) * rule.concentration) * l0 * l0;
     while state.accumulator >= l0 {
         state.accumulator -= l0;
         let a = 0.5 * l0 + state.accumulator;
@@ -159,7 +159,7 @@ mod tests {
         let dt: f64 = 7.3e-5;
         let steps = (1.0 / dt).round() as usize;
         for _ in 0..steps {
-            generate(&mut p, &r, &mut s, u, dt, l0, 1000.0, 2650.0);
+            generate(&mut p, &r, &mut s, u, dt, l0, 1575.85 * l0 * l0);
         }
         let expected = r.discharge(0.0) * steps as f64 * dt;
         assert!((s.volume + s.accumulator * 8.0 * l0 - expected).abs() < 1e-12 * expected, "volume is exact with the accumulator");
@@ -189,12 +189,12 @@ mod tests {
             let from: Vec<[f64; 2]> = idx.iter().map(|&i| [p.x[i], p.y[i]]).collect();
             drive(&mut p, &idx, &from, &r, u, dt);
             release(&p, &r, &mut s);
-            generate(&mut p, &r, &mut s, u, dt, l0, 1000.0, 2650.0);
+            generate(&mut p, &r, &mut s, u, dt, l0, 1575.85 * l0 * l0);
         }
         let mask = buffer_mask(&p, &s);
         assert!(!mask[0]);
-        for i in 1..p.len() {
-            assert_eq!(mask[i], r.along(p.x[i], p.y[i]) < r.buffer_length + 1e-12, "particle {i}");
+        for (i, &m) in mask.iter().enumerate().skip(1) {
+            assert_eq!(m, r.along(p.x[i], p.y[i]) < r.buffer_length + 1e-12, "particle {i}");
         }
         // A full buffer holds five columns (L_b = 5 l0).
         let inside = mask.iter().filter(|&&b| b).count();
