@@ -310,22 +310,26 @@ impl CellGrid {
         // holds every neighbour. Widen them if a stray particle would make the
         // grid much larger than the particle count: still correct, only slower.
         let mut size = radius;
-        let budget = 4 * x.len() + 64;
-        loop {
-            let nx = ((x1 - x0) / size) as usize + 1;
-            let ny = ((y1 - y0) / size) as usize + 1;
-            if nx.saturating_mul(ny) <= budget {
-                break;
-            }
+        let budget = (4 * x.len() + 64) as f64;
+        // Counted in f64: a diverging step can put particles 1e300 m apart,
+        // where a usize count would overflow.
+        let cells = |size: f64| (((x1 - x0) / size).floor() + 1.0) * (((y1 - y0) / size).floor() + 1.0);
+        while !(cells(size) <= budget) && size.is_finite() {
             size *= 2.0;
         }
-        // Cells sit on a global grid (multiples of the cell size), close to
-        // the grid by which the particles are kept in spatial order, so the
-        // candidates of a particle arrive nearly in index order.
-        let inv_size = 1.0 / size;
-        let (x0, y0) = ((x0 * inv_size).floor() * size, (y0 * inv_size).floor() * size);
-        let nx = ((x1 - x0) * inv_size) as usize + 1;
-        let ny = ((y1 - y0) * inv_size) as usize + 1;
+        let (x0, y0, inv_size, nx, ny) = if size.is_finite() && cells(size) <= budget {
+            // Cells sit on a global grid (multiples of the cell size), close to
+            // the grid by which the particles are kept in spatial order, so the
+            // candidates of a particle arrive nearly in index order.
+            let inv_size = 1.0 / size;
+            let (x0, y0) = ((x0 * inv_size).floor() * size, (y0 * inv_size).floor() * size);
+            (x0, y0, inv_size, ((x1 - x0) * inv_size) as usize + 1, ((y1 - y0) * inv_size) as usize + 1)
+        } else {
+            // No finite cell size fits (positions spread over an infinite
+            // range): one cell holds everything. Correct, only slow, and the
+            // step's checks then report the divergence.
+            (0.0, 0.0, 0.0, 1, 1)
+        };
         let mut grid = CellGrid { x0, y0, inv_size, nx, ny, cell_start: vec![0; nx * ny + 1], sorted: vec![0; x.len()] };
         let cells: Vec<u32> = (0..x.len()).map(|i| grid.cell_of(x[i], y[i]) as u32).collect();
         for &c in &cells {
@@ -394,6 +398,28 @@ mod tests {
             y.push(next() * 0.1);
         }
         (kind, x, y)
+    }
+
+    /// A diverging step can fling particles to ±1e300 m or ±f64::MAX: the
+    /// cell grid must not overflow its size (it used to panic), and the
+    /// lists must still match brute force.
+    #[test]
+    fn cells_survive_particles_flung_to_huge_coordinates() {
+        for far in [1e300, f64::MAX] {
+            let (kind, mut x, mut y) = cloud(300, 9);
+            x[5] = far;
+            y[5] = -far;
+            x[9] = -far;
+            x[10] = -far; // next to particle 9 at the far end
+            y[10] = y[9] + 0.001;
+            let mut a = NeighborLists::new(0.02, 0.0105, 0.002);
+            let mut b = a.clone();
+            a.build(SearchMethod::Cells, &kind, &x, &y);
+            b.build(SearchMethod::Brute, &kind, &x, &y);
+            for i in 0..x.len() {
+                assert_eq!(a.all(i), b.all(i), "far = {far:e}, particle {i}");
+            }
+        }
     }
 
     #[test]
