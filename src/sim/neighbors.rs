@@ -314,10 +314,12 @@ impl CellGrid {
         // Counted in f64: a diverging step can put particles 1e300 m apart,
         // where a usize count would overflow.
         let cells = |size: f64| (((x1 - x0) / size).floor() + 1.0) * (((y1 - y0) / size).floor() + 1.0);
-        while !(cells(size) <= budget) && size.is_finite() {
+        // NaN (an infinite span over an infinite size) counts as too many.
+        let fits = |size: f64| matches!(cells(size).partial_cmp(&budget), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal));
+        while !fits(size) && size.is_finite() {
             size *= 2.0;
         }
-        let (x0, y0, inv_size, nx, ny) = if size.is_finite() && cells(size) <= budget {
+        let (x0, y0, inv_size, nx, ny) = if size.is_finite() && fits(size) {
             // Cells sit on a global grid (multiples of the cell size), close to
             // the grid by which the particles are kept in spatial order, so the
             // candidates of a particle arrive nearly in index order.
