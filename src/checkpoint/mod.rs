@@ -73,7 +73,7 @@ pub struct Header {
     /// The erosion clock: (strip ⌊x/l0⌋, accumulated depth in m), ascending strips.
     pub erosion: Vec<(i64, f64)>,
     /// What has left through the outflow so far.
-    pub outflow: crate::sim::stages::outflow::OutflowTotals,
+    pub outflow: crate::sim::stages::Carried,
     /// What has entered through the inflow so far, and its accumulator.
     pub inflow: crate::sim::stages::inflow::InflowState,
     /// Sediment stopped into and eroded from the bed so far.
@@ -344,8 +344,9 @@ mod tests {
         let o = &s.outflow;
         v.extend([o.particles, o.volume.to_bits(), o.sediment.to_bits(), o.mass.to_bits(), o.momentum[0].to_bits(), o.momentum[1].to_bits()]);
         let f = &s.inflow;
-        v.extend([f.accumulator.to_bits(), f.first_buffer_id, f.particles, f.volume.to_bits(), f.sediment.to_bits(), f.mass.to_bits()]);
-        v.extend([f.momentum[0].to_bits(), f.momentum[1].to_bits(), s.exchange.deposited.to_bits(), s.exchange.eroded.to_bits()]);
+        let t = &f.totals;
+        v.extend([f.accumulator.to_bits(), f.first_buffer_id, t.particles, t.volume.to_bits(), t.sediment.to_bits(), t.mass.to_bits()]);
+        v.extend([t.momentum[0].to_bits(), t.momentum[1].to_bits(), s.exchange.deposited.to_bits(), s.exchange.eroded.to_bits()]);
         v
     }
 

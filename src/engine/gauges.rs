@@ -159,7 +159,7 @@ impl Gauges {
                     _ => {}
                 }
             }
-            let (inflow, outflow) = (sim.state.inflow.sediment, sim.state.outflow.sediment);
+            let (inflow, outflow) = (sim.state.inflow.totals.sediment, sim.state.outflow.sediment);
             if initial.is_nan() {
                 *initial = mobile + fixed + outflow - inflow;
             }

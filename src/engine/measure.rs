@@ -143,7 +143,7 @@ impl Recorder {
             }
         }
         if let Some(rule) = &prm.inflow {
-            let f = &sim.state.inflow;
+            let f = &sim.state.inflow.totals;
             row.extend([f.particles as f64, f.volume, rule.discharge(sim.state.time)]);
         }
         self.gauges.sample(sim, &mut row);

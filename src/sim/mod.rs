@@ -53,7 +53,7 @@ pub struct State {
     /// ⌊x/l0⌋ with a STATIC bed; empty without deposition and erosion.
     pub erosion: std::collections::BTreeMap<i64, f64>,
     /// What has left through the outflow so far (MODEL.md §8.2).
-    pub outflow: stages::outflow::OutflowTotals,
+    pub outflow: stages::Carried,
     /// What has entered through the inflow so far, and its generator (MODEL.md §8.1).
     pub inflow: stages::inflow::InflowState,
     /// Sediment that has stopped into the bed and been eroded from it so far.

@@ -235,7 +235,7 @@ reference_depth = 0.02
         }
     }
     assert!(checked > 100, "buffer particles seen: {checked}");
-    let volume = sim.state.inflow.volume;
+    let volume = sim.state.inflow.totals.volume;
     assert!((volume - integral).abs() <= 4.0 * l0 * l0 + 1e-12, "volume {volume} m², ∫q dt = {integral} m²");
     assert!((integral - 0.004).abs() < 2e-4, "∫q dt over 0.4 s ≈ 0.004 m²: {integral}");
 }

@@ -15,6 +15,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::Carried;
 use crate::sim::params::InflowRule;
 use crate::sim::particles::{Kind, Particles};
 
@@ -25,15 +26,8 @@ pub struct InflowState {
     pub accumulator: f64,
     /// Fluid particles with an id at or above this one are in the buffer.
     pub first_buffer_id: u64,
-    pub particles: u64,
-    /// Volume l0² per particle (m²).
-    pub volume: f64,
-    /// Sediment volume Σ c_in l0² (m²).
-    pub sediment: f64,
-    /// Mass Σ ρ_m l0² (kg/m).
-    pub mass: f64,
-    /// Momentum Σ m u (kg/s per m of width).
-    pub momentum: [f64; 2],
+    /// What has entered so far.
+    pub totals: Carried,
 }
 
 impl InflowRule {
@@ -110,12 +104,7 @@ pub fn generate(p: &mut Particles, rule: &InflowRule, state: &mut InflowState, u
             p.vx[i] = u * t[0];
             p.vy[i] = u * t[1];
             p.c[i] = rule.concentration;
-            state.particles += 1;
-            state.volume += l0 * l0;
-            state.sediment += rule.concentration * l0 * l0;
-            state.mass += m;
-            state.momentum[0] += m * p.vx[i];
-            state.momentum[1] += m * p.vy[i];
+            state.totals.add(l0 * l0, rule.concentration, m, [p.vx[i], p.vy[i]]);
         }
     }
     p.len() - before
@@ -162,10 +151,11 @@ mod tests {
             generate(&mut p, &r, &mut s, u, dt, l0, 1575.85 * l0 * l0);
         }
         let expected = r.discharge(0.0) * steps as f64 * dt;
-        assert!((s.volume + s.accumulator * 8.0 * l0 - expected).abs() < 1e-12 * expected, "volume is exact with the accumulator");
-        assert!((s.volume - expected).abs() <= 8.0 * l0 * l0, "within one column");
-        assert_eq!(s.particles as usize, p.len());
-        assert!((s.sediment - 0.349 * s.volume).abs() < 1e-15);
+        let f = &s.totals;
+        assert!((f.volume + s.accumulator * 8.0 * l0 - expected).abs() < 1e-12 * expected, "volume is exact with the accumulator");
+        assert!((f.volume - expected).abs() <= 8.0 * l0 * l0, "within one column");
+        assert_eq!(f.particles as usize, p.len());
+        assert!((f.sediment - 0.349 * f.volume).abs() < 1e-15);
         // Columns are l0 apart along t̂ and stacked l0 apart along n̂ from the bed.
         let along: Vec<f64> = (0..p.len()).step_by(8).map(|i| r.along(p.x[i], p.y[i])).collect();
         let n = &r.normal;

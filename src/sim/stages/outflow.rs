@@ -2,28 +2,13 @@
 //! that have fallen past the end of the bed leave the simulation, and what
 //! they carried is added to the outflow totals (for the budgets, §10.6).
 
-use serde::{Deserialize, Serialize};
-
+use super::Carried;
 use crate::sim::params::OutflowRule;
 use crate::sim::particles::{Kind, Particles};
 
-/// What has left through the outflow so far (per unit width).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct OutflowTotals {
-    pub particles: u64,
-    /// Volume l0² per particle (m²).
-    pub volume: f64,
-    /// Sediment volume Σ c l0² (m²).
-    pub sediment: f64,
-    /// Mass Σ ρ_m l0² (kg/m).
-    pub mass: f64,
-    /// Momentum Σ m u (kg/s per m of width, i.e. kg m/s per m).
-    pub momentum: [f64; 2],
-}
-
 /// The keep-mask of one step (false: the particle leaves) and adds the
 /// leavers to `totals`, in index order. `None` when nobody leaves.
-pub fn leaving(p: &Particles, rule: &OutflowRule, l0: f64, rho: f64, rho_sediment: f64, totals: &mut OutflowTotals) -> Option<Vec<bool>> {
+pub fn leaving(p: &Particles, rule: &OutflowRule, l0: f64, rho: f64, rho_sediment: f64, totals: &mut Carried) -> Option<Vec<bool>> {
     let (x_max, y_min) = (rule.x_end + 3.0 * l0, rule.bed_y - 10.0 * l0);
     // The drop test applies past the edge only: upstream, the bed itself may
     // lie below the end's level (a bed that rises in the frame, e.g. the
@@ -36,12 +21,7 @@ pub fn leaving(p: &Particles, rule: &OutflowRule, l0: f64, rho: f64, rho_sedimen
     let keep: Vec<bool> = (0..p.len()).map(|i| !gone(i)).collect();
     for i in (0..p.len()).filter(|&i| !keep[i]) {
         let m = (rho + (rho_sediment - rho) * p.c[i]) * v0;
-        totals.particles += 1;
-        totals.volume += v0;
-        totals.sediment += p.c[i] * v0;
-        totals.mass += m;
-        totals.momentum[0] += m * p.vx[i];
-        totals.momentum[1] += m * p.vy[i];
+        totals.add(v0, p.c[i], m, [p.vx[i], p.vy[i]]);
     }
     Some(keep)
 }
@@ -60,7 +40,7 @@ mod tests {
             p.c[k] = 0.5;
         }
         let rule = OutflowRule { x_end: 1.0, bed_y: 0.0 };
-        let mut t = OutflowTotals::default();
+        let mut t = Carried::default();
         let keep = leaving(&p, &rule, l0, 1000.0, 2650.0, &mut t).unwrap();
         // 1.02 < x_end + 3 l0 stays; 1.04 is past it; y = −0.2 past the edge is
         // below bed − 10 l0; walls never leave; upstream of the edge a low y stays.
