@@ -218,14 +218,10 @@ impl Gauges {
         v
     }
 
-    /// Restores what [`Gauges::save`] wrote; returns the values it used.
-    pub fn restore(&mut self, v: &[f64]) -> usize {
+    /// Restores what [`Gauges::save`] wrote (missing values read as NaN).
+    pub fn restore(&mut self, v: &[f64]) {
         let mut it = v.iter().copied();
-        let mut used = 0;
-        let mut next = || {
-            used += 1;
-            it.next().unwrap_or(f64::NAN)
-        };
+        let mut next = || it.next().unwrap_or(f64::NAN);
         for w in &mut self.windows {
             for s in &mut w.sums {
                 *s = next();
@@ -246,7 +242,6 @@ impl Gauges {
         if let Some(b) = &mut self.budget {
             *b = initial;
         }
-        used
     }
 }
 

@@ -132,11 +132,7 @@ impl Sink for Hdf5Sink {
     fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError> {
         let err = self.err();
         let file = self.file();
-        let root = match file.group("profiles") {
-            Ok(g) => g,
-            Err(_) => file.create_group("profiles").map_err(&err)?,
-        };
-        let g = group_at(&root, name).map_err(&err)?;
+        let g = group_at(file, &format!("profiles/{name}")).map_err(&err)?;
         for (k, v) in attrs {
             write_attr(&g, k, v).map_err(&err)?;
         }

@@ -485,11 +485,11 @@ impl Simulation {
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
                 // Buffer particles keep c_in: they are columns for the overburden but exchange nothing.
-                let exchanging: Vec<bool> = match &buffer {
+                let exchanging: std::borrow::Cow<[bool]> = match &buffer {
                     Some((_, mask, ..)) => member.iter().zip(mask).map(|(&m, &b)| m && !b).collect(),
-                    None => member.clone(),
+                    None => std::borrow::Cow::Borrowed(&member),
                 };
-                let member = &exchanging;
+                let member = &*exchanging;
                 let (c, pe, theta, skip) = (&p.c, &work.pe, &work.theta, deep.as_deref());
                 work.gce.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, gce)| {
                     // Read only by pairs within r_e^n, which a deep particle has with nobody it exchanges with.
