@@ -11,6 +11,7 @@ pub mod campaign;
 pub mod checkpoint;
 pub mod cli;
 pub mod engine;
+pub mod metrics;
 pub mod output;
 pub mod queue;
 pub mod reference;

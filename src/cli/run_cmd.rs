@@ -75,6 +75,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         Outcome::Diverged(d) => ("diverged", d.to_string()),
         Outcome::Stopped(_) => ("interrupted", "stopped by a signal; run the same command again to resume".to_string()),
     };
+    // Figures of merit; a failure here must not cost the run its results.
+    let metrics = match summary.outcome {
+        Outcome::Stopped(_) => None,
+        _ => crate::metrics::measure_file(&case, &path).map_err(|e| tracing::warn!("metrics not written: {e}")).ok(),
+    };
     let checkpoint_bytes: u64 = summary.checkpoints.iter().map(|c| c.bytes).sum();
     let checkpoint_secs: f64 = summary.checkpoints.iter().map(|c| c.seconds).sum();
     if a.json {
@@ -94,6 +99,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             "checkpoint_seconds": checkpoint_secs,
             "threads": threads,
             "neighbor_search": search.name(),
+            "verdict": metrics.as_ref().map(|m| &m.verdict),
+            "errors": metrics.as_ref().map(|m| &m.errors),
         });
         println!("{v}");
     } else {
@@ -107,6 +114,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             summary.checkpoints.len(),
             path.display()
         );
+        if let Some(m) = &metrics {
+            println!("{}", crate::metrics::summary_line(m));
+        }
     }
     match summary.outcome {
         Outcome::Completed => Ok(0),

@@ -58,7 +58,7 @@ pub fn write_attr(loc: &Location, name: &str, value: &AttrValue) -> hdf5::Result
 }
 
 /// The group at `path` (`a/b/c`) under `root`, created as needed.
-fn group_at(root: &Group, path: &str) -> hdf5::Result<Group> {
+pub(super) fn group_at(root: &Group, path: &str) -> hdf5::Result<Group> {
     let mut g = root.clone();
     for part in path.split('/').filter(|p| !p.is_empty()) {
         g = match g.group(part) {
@@ -74,7 +74,7 @@ fn parent_and_name(path: &str) -> (&str, &str) {
     path.rsplit_once('/').unwrap_or(("", path))
 }
 
-fn array<T: hdf5::H5Type>(group: &Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<()> {
+pub(super) fn array<T: hdf5::H5Type>(group: &Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<()> {
     let ds = group.new_dataset_builder().deflate(4).with_data(data).create(name)?;
     write_attr(&ds, "units", &AttrValue::Text(units.into()))
 }
@@ -180,15 +180,23 @@ pub fn run_attributes(path: &Path) -> Result<Vec<(String, AttrValue)>, OutputErr
     let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
     let Ok(g) = file.group("run") else { return Ok(Vec::new()) };
+    attributes_of(&g).map_err(err)
+}
+
+/// Every scalar attribute of a group or dataset, by stored type (a read
+/// converts silently: a float read as i64 truncates). Arrays are skipped.
+pub(super) fn attributes_of(loc: &Location) -> hdf5::Result<Vec<(String, AttrValue)>> {
     let mut out = Vec::new();
-    for name in g.attr_names().map_err(err)? {
-        let a = g.attr(&name).map_err(err)?;
-        // By stored type: a read converts silently (a float read as i64 truncates).
-        let dtype = a.dtype().map_err(err)?;
+    for name in loc.attr_names()? {
+        let a = loc.attr(&name)?;
+        if a.ndim() != 0 {
+            continue;
+        }
+        let dtype = a.dtype()?;
         let v = if dtype.is::<i64>() {
-            AttrValue::Int(a.read_scalar::<i64>().map_err(err)?)
+            AttrValue::Int(a.read_scalar::<i64>()?)
         } else if dtype.is::<f64>() {
-            AttrValue::Real(a.read_scalar::<f64>().map_err(err)?)
+            AttrValue::Real(a.read_scalar::<f64>()?)
         } else if let Ok(s) = a.read_scalar::<VarLenUnicode>() {
             AttrValue::Text(s.as_str().to_string())
         } else {

@@ -2,8 +2,10 @@
 //! HDF5 writer (the only module that touches HDF5). Layout: schemas/results-hdf5.md.
 
 pub mod hdf5;
+pub mod results;
 pub mod series;
 
+pub use results::{ReferenceCurve, Results};
 pub use series::{AttrValue, Column, MemorySink, ProfileColumn, Sink};
 
 /// Why output could not be written.

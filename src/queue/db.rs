@@ -10,7 +10,7 @@ use rusqlite::Connection;
 use super::QueueError;
 
 /// Schema version this program writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 1;
+pub const SCHEMA_VERSION: i64 = 2;
 
 /// Migrations in order; entry k takes the schema from version k to k + 1.
 const MIGRATIONS: &[&str] = &[r#"
@@ -68,6 +68,15 @@ CREATE TABLE events(
   detail TEXT NOT NULL DEFAULT ''
 );
 CREATE INDEX events_case ON events(case_row, id);
+"#, r#"
+CREATE TABLE metrics(
+  case_row INTEGER NOT NULL REFERENCES cases(id),
+  scope TEXT NOT NULL,
+  name TEXT NOT NULL,
+  value REAL,
+  text TEXT,
+  PRIMARY KEY(case_row, scope, name)
+);
 "#];
 
 /// Seconds since the Unix epoch.

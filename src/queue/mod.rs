@@ -42,6 +42,15 @@ pub enum QueueError {
     Corrupt { case_id: String, field: String, message: String },
 }
 
+/// One stored metric of a case.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Metric {
+    pub scope: String,
+    pub name: String,
+    pub value: Option<f64>,
+    pub text: Option<String>,
+}
+
 /// A case's row.
 #[derive(Clone, Debug, Serialize)]
 pub struct CaseRow {
@@ -482,6 +491,32 @@ impl Queue {
         self.conn
             .prepare("SELECT case_id, COALESCE(lease_until, 0) FROM cases WHERE state = 'running' ORDER BY id")
             .and_then(|mut s| s.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect())
+            .map_err(self.err())
+    }
+
+    /// Replaces a case's metrics of one scope: `run` (measured when the case
+    /// ended) or `vs_case` (against a campaign's reference case, by
+    /// `mpsdf report`). Numbers go to `value` (NaN as NULL), words to `text`.
+    pub fn set_metrics(&self, row: i64, scope: &str, values: &[(String, f64)], texts: &[(String, String)]) -> Result<(), QueueError> {
+        let err = self.err();
+        write_tx(&self.conn, &self.path, |c| {
+            c.execute("DELETE FROM metrics WHERE case_row = ?1 AND scope = ?2", params![row, scope]).map_err(&err)?;
+            let mut ins = c.prepare("INSERT INTO metrics(case_row, scope, name, value, text) VALUES (?1, ?2, ?3, ?4, ?5)").map_err(&err)?;
+            for (name, v) in values {
+                ins.execute(params![row, scope, name, v.is_finite().then_some(*v), Option::<String>::None]).map_err(&err)?;
+            }
+            for (name, t) in texts {
+                ins.execute(params![row, scope, name, Option::<f64>::None, t]).map_err(&err)?;
+            }
+            Ok(())
+        })
+    }
+
+    /// A case's metrics: (scope, name, value, text), by scope and name.
+    pub fn metrics(&self, row: i64) -> Result<Vec<Metric>, QueueError> {
+        self.conn
+            .prepare("SELECT scope, name, value, text FROM metrics WHERE case_row = ?1 ORDER BY scope, name")
+            .and_then(|mut s| s.query_map([row], |r| Ok(Metric { scope: r.get(0)?, name: r.get(1)?, value: r.get(2)?, text: r.get(3)? }))?.collect())
             .map_err(self.err())
     }
 

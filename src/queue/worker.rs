@@ -221,8 +221,29 @@ fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::Thr
         observer.ended(row, "lost", "lease lost before the end was recorded");
         return Ok("lost");
     }
+    if matches!(state, "done" | "diverged") {
+        record_metrics(queue, claim);
+    }
     observer.ended(row, state, reason.as_deref().unwrap_or(""));
     Ok(state)
+}
+
+/// Measures the ended case (`/metrics` in its results file) and stores the
+/// figures in the database. A failure is logged as an event: the case's
+/// results stay as they are.
+fn record_metrics(queue: &Queue, claim: &Claim) {
+    let row = &claim.case;
+    let measured = Case::from_text(&row.scene_text, &row.scene_path, &row.overrides)
+        .map_err(|e| e.to_string())
+        .and_then(|case| crate::metrics::measure_file(&case, &row.results_path()).map_err(|e| e.to_string()));
+    let stored = measured.and_then(|m| {
+        let texts = [("verdict".to_string(), m.verdict.class().to_string()), ("verdict_check".into(), m.verdict.check().to_string()), ("verdict_detail".into(), m.verdict.detail().to_string()), ("binding_limit".into(), m.cost.binding_limit().to_string())];
+        queue.set_metrics(row.row, "run", &m.values(), &texts).map_err(|e| e.to_string())
+    });
+    if let Err(e) = stored {
+        tracing::warn!("case {}: metrics not recorded: {e}", row.case_id);
+        let _ = queue.event(row.row, claim.attempt, "metrics_failed", &e);
+    }
 }
 
 type Ended = (Option<&'static str>, Option<String>, f64, i64, f64);

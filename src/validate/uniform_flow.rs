@@ -6,7 +6,7 @@
 use serde::Serialize;
 
 use crate::engine::{self, Outcome, RunOptions};
-use crate::output::{AttrValue, MemorySink};
+use crate::output::{AttrValue, MemorySink, Results};
 use crate::reference::uniform_flow::{erodible_bed, interpolate, rigid_bed, velocity_scale, ReferenceError};
 use crate::scene::Case;
 use crate::sim::diagnostics::Divergence;
@@ -83,25 +83,42 @@ fn attr(attrs: &[(String, AttrValue)], key: &str) -> Option<f64> {
 
 /// Runs the case and compares it with its reference.
 pub fn run(case: &Case, search: SearchMethod) -> Result<UniformFlowReport, UniformFlowError> {
-    let not = |m: &str| UniformFlowError::NotUniformFlow(m.into());
-    let s = &case.file.scene;
-    let theta_deg = s.slope_deg.ok_or_else(|| not("no scene.slope_deg (a slope-aligned frame)"))?;
-    if s.gauges.profile.is_none() {
-        return Err(not("no [scene.gauges.profile]"));
-    }
-    let flowing = s.fluid.iter().find(|b| !b.is_static).ok_or_else(|| not("no mobile fluid block"))?;
-    let erodible = s.fluid.iter().any(|b| b.is_static);
+    check_scene(case)?;
     let mut sink = MemorySink::default();
     let options = RunOptions { search, threads: rayon::current_num_threads(), ..Default::default() };
     let summary = engine::run(case, engine::Start::Fresh, &options, &mut sink, &mut |_| {})?;
     if let Outcome::Diverged(d) = summary.outcome {
         return Err(UniformFlowError::Diverged(d));
     }
-    let (_, attrs, data) = sink.profiles.iter().find(|p| p.0 == "steady").ok_or_else(|| not("no steady profile was written (start_time after end_time?)"))?;
-    let col = |k: &str| data.iter().find(|d| d.0 == k).map(|d| d.2.clone()).unwrap_or_default();
+    compare(case, &Results::from_memory(&sink), summary.steps, summary.wall_seconds)
+}
+
+fn check_scene(case: &Case) -> Result<(), UniformFlowError> {
+    let not = |m: &str| UniformFlowError::NotUniformFlow(m.into());
+    let s = &case.file.scene;
+    s.slope_deg.ok_or_else(|| not("no scene.slope_deg (a slope-aligned frame)"))?;
+    if s.gauges.profile.is_none() {
+        return Err(not("no [scene.gauges.profile]"));
+    }
+    s.fluid.iter().find(|b| !b.is_static).ok_or_else(|| not("no mobile fluid block"))?;
+    Ok(())
+}
+
+/// Compares a finished run's steady profile (`/profiles/steady`) with the
+/// reference of §5.5.
+pub fn compare(case: &Case, results: &Results, steps: u64, wall_seconds: f64) -> Result<UniformFlowReport, UniformFlowError> {
+    check_scene(case)?;
+    let not = |m: &str| UniformFlowError::NotUniformFlow(m.into());
+    let s = &case.file.scene;
+    let theta_deg = s.slope_deg.unwrap_or_default();
+    let flowing = s.fluid.iter().find(|b| !b.is_static).ok_or_else(|| not("no mobile fluid block"))?;
+    let erodible = s.fluid.iter().any(|b| b.is_static);
+    let profile = results.profiles.get("steady").ok_or_else(|| not("no steady profile was written (start_time after end_time?)"))?;
+    let col = |k: &str| profile.data.get(k).cloned().unwrap_or_default();
+    let attrs = &profile.attrs;
     let depth = attr(attrs, "depth").ok_or_else(|| not("profile without a depth"))?;
     let u_mean = attr(attrs, "mean_velocity").unwrap_or(f64::NAN);
-    let m = crate::scene::build::solver_params(&case.file, search).mixture;
+    let m = crate::scene::build::solver_params(&case.file, SearchMethod::Cells).mixture; // the search method does not touch the mixture
     let g = s.gravity[0].hypot(s.gravity[1]);
     let theta = theta_deg.to_radians();
     let scale = velocity_scale(depth, m.d, g);
@@ -128,7 +145,7 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<UniformFlowReport, Unifo
     let layer: Vec<usize> = (0..zeta.len()).filter(|&k| (0.0..=1.0).contains(&zeta[k]) && c[k].is_finite() && u[k].is_finite()).collect();
     let c_mean = layer.iter().map(|&k| c[k]).sum::<f64>() / layer.len().max(1) as f64;
     let c_t = layer.iter().map(|&k| c[k] * u[k]).sum::<f64>() / layer.iter().map(|&k| u[k]).sum::<f64>();
-    let series = |k: &str| sink.series(k).unwrap_or_default();
+    let series = |k: &str| results.series(k).map(<[f64]>::to_vec).unwrap_or_default();
     let (mobile_sed, all_sed, count) = (series("mobile_sediment_volume"), series("sediment_volume"), series("n_particles"));
     let first_last = |v: &[f64]| (v.first().copied().unwrap_or(f64::NAN), v.last().copied().unwrap_or(f64::NAN));
     let (inventory_start, inventory_end) = first_last(&mobile_sed);
@@ -140,8 +157,8 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<UniformFlowReport, Unifo
         spacing: s.spacing,
         depth,
         rows: depth / s.spacing,
-        steps: summary.steps,
-        wall_seconds: summary.wall_seconds,
+        steps,
+        wall_seconds,
         u_mean,
         u_mean_ref,
         u_mean_error: (u_mean - u_mean_ref) / u_mean_ref,

@@ -1,0 +1,182 @@
+//! A finished run's results as plain data (series, `/run`, profiles), read
+//! from `results.h5` or taken from a [`MemorySink`], and the groups written
+//! after the run: `/metrics` (figures of merit and the verdict) and
+//! `/reference/<series>` (the reference curve each error was taken against).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use hdf5::File;
+
+use super::hdf5::{array, attributes_of, group_at, series_names, write_attr};
+use super::{AttrValue, MemorySink, OutputError};
+
+/// One profile group: its attributes and datasets by name.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Profile {
+    pub attrs: Vec<(String, AttrValue)>,
+    pub data: BTreeMap<String, Vec<f64>>,
+}
+
+/// What a run left, as plain data.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Results {
+    /// Every series by name (`t`, `front_x`, `downstream/q`, …).
+    pub series: BTreeMap<String, Vec<f64>>,
+    /// `/run` attributes (empty for an unfinished run).
+    pub run: Vec<(String, AttrValue)>,
+    /// Profiles by path under `/profiles` (`steady`, `deposit/0`, …).
+    pub profiles: BTreeMap<String, Profile>,
+    /// Particles of each kind in the final state (mobile, wall, dummy, static).
+    pub final_kinds: [usize; 4],
+}
+
+/// A reference curve a series was compared with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceCurve {
+    /// The compared quantity (a series name, or `profile/u` for a profile).
+    pub series: String,
+    /// Where the curve comes from ("Martin & Moyce (1952)", "case 1a2b3c4d").
+    pub source: String,
+    /// Abscissa name and unit: ("t", "s") for series, ("z", "m") for profiles.
+    pub abscissa: (&'static str, &'static str),
+    pub units: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+}
+
+impl Results {
+    pub fn series(&self, name: &str) -> Option<&[f64]> {
+        self.series.get(name).map(Vec::as_slice)
+    }
+
+    pub fn run_attr(&self, key: &str) -> Option<&AttrValue> {
+        self.run.iter().find(|a| a.0 == key).map(|a| &a.1)
+    }
+
+    pub fn run_real(&self, key: &str) -> Option<f64> {
+        match self.run_attr(key)? {
+            AttrValue::Real(v) => Some(*v),
+            AttrValue::Int(v) => Some(*v as f64),
+            _ => None,
+        }
+    }
+
+    pub fn run_text(&self, key: &str) -> Option<&str> {
+        match self.run_attr(key)? {
+            AttrValue::Text(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// The same data from an in-memory run.
+    pub fn from_memory(sink: &MemorySink) -> Results {
+        let series = sink.columns.iter().enumerate().map(|(k, c)| (c.name.clone(), sink.rows.iter().map(|r| r[k]).collect())).collect();
+        let profiles = sink.profiles.iter().map(|(name, attrs, data)| (name.clone(), Profile { attrs: attrs.clone(), data: data.iter().map(|(k, _, v)| (k.clone(), v.clone())).collect() })).collect();
+        let mut final_kinds = [0; 4];
+        for k in sink.last.iter().flat_map(|p| &p.kind) {
+            final_kinds[k.code() as usize] += 1;
+        }
+        Results { series, run: sink.run.clone(), profiles, final_kinds }
+    }
+
+    /// Reads a results file.
+    pub fn read(path: &Path) -> Result<Results, OutputError> {
+        let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
+        let mut series = BTreeMap::new();
+        for name in series_names(path)? {
+            series.insert(name.clone(), super::hdf5::read_series(path, &name)?);
+        }
+        let file = File::open(path).map_err(err)?;
+        let run = match file.group("run") {
+            Ok(g) => attributes_of(&g).map_err(err)?,
+            Err(_) => Vec::new(),
+        };
+        let mut profiles = BTreeMap::new();
+        if let Ok(g) = file.group("profiles") {
+            collect_profiles(&g, "", &mut profiles).map_err(err)?;
+        }
+        let mut final_kinds = [0; 4];
+        if let Ok(ds) = file.dataset("particles/final/kind") {
+            for k in ds.read_raw::<u8>().map_err(err)? {
+                if let Some(slot) = final_kinds.get_mut(k as usize) {
+                    *slot += 1;
+                }
+            }
+        }
+        Ok(Results { series, run, profiles, final_kinds })
+    }
+}
+
+fn collect_profiles(g: &hdf5::Group, prefix: &str, out: &mut BTreeMap<String, Profile>) -> hdf5::Result<()> {
+    let mut data = BTreeMap::new();
+    for name in g.member_names()? {
+        let full = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
+        match g.group(&name) {
+            Ok(sub) => collect_profiles(&sub, &full, out)?,
+            Err(_) => {
+                data.insert(name.clone(), g.dataset(&name)?.read_raw::<f64>()?);
+            }
+        }
+    }
+    if !data.is_empty() {
+        out.insert(prefix.to_string(), Profile { attrs: attributes_of(g)?, data });
+    }
+    Ok(())
+}
+
+/// Replaces `/metrics` (attributes) and `/reference` (one group per curve:
+/// datasets `t` or `z`, and `y`; attributes `source`, `units`) in a
+/// finished results file. Written after the run, so rewriting them never
+/// touches what the run computed.
+pub fn write_metrics(path: &Path, metrics: &[(String, AttrValue)], references: &[ReferenceCurve]) -> Result<(), OutputError> {
+    let err = |cause| OutputError::Hdf5 { path: path.to_path_buf(), cause };
+    let file = File::append(path).map_err(err)?;
+    for name in ["metrics", "reference"] {
+        if file.link_exists(name) {
+            file.unlink(name).map_err(err)?;
+        }
+    }
+    let m = file.create_group("metrics").map_err(err)?;
+    for (k, v) in metrics {
+        write_attr(&m, k, v).map_err(err)?;
+    }
+    for r in references {
+        let g = group_at(&file, &format!("reference/{}", r.series)).map_err(err)?;
+        write_attr(&g, "source", &AttrValue::Text(r.source.clone())).map_err(err)?;
+        write_attr(&g, "units", &AttrValue::Text(r.units.clone())).map_err(err)?;
+        array(&g, r.abscissa.0, r.abscissa.1, &r.x).map_err(err)?;
+        array(&g, "y", &r.units, &r.y).map_err(err)?;
+    }
+    file.flush().map_err(err)?;
+    Ok(())
+}
+
+/// The `/metrics` attributes of a results file (empty if it has none).
+pub fn read_metrics(path: &Path) -> Result<Vec<(String, AttrValue)>, OutputError> {
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
+    let file = File::open(path).map_err(err)?;
+    match file.group("metrics") {
+        Ok(g) => attributes_of(&g).map_err(err),
+        Err(_) => Ok(Vec::new()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metrics_and_references_round_trip_and_are_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.h5");
+        File::create(&path).unwrap();
+        let curve = ReferenceCurve { series: "front_x".into(), source: "data".into(), abscissa: ("t", "s"), units: "m".into(), x: vec![0.0, 1.0], y: vec![2.0, 3.0] };
+        write_metrics(&path, &[("a".into(), AttrValue::Real(1.5)), ("verdict".into(), AttrValue::Text("done".into()))], &[curve.clone()]).unwrap();
+        write_metrics(&path, &[("a".into(), AttrValue::Real(2.5))], &[curve]).unwrap();
+        assert_eq!(read_metrics(&path).unwrap(), vec![("a".to_string(), AttrValue::Real(2.5))]);
+        let f = File::open(&path).unwrap();
+        assert_eq!(f.dataset("reference/front_x/y").unwrap().read_raw::<f64>().unwrap(), vec![2.0, 3.0]);
+        assert_eq!(f.dataset("reference/front_x/t").unwrap().read_raw::<f64>().unwrap(), vec![0.0, 1.0]);
+    }
+}
