@@ -1,7 +1,8 @@
 //! The results file `results.h5` (layout in schemas/results-hdf5.md):
 //! `/series` (one growable 1-D dataset per column, each with `units` and
 //! `long_name`), `/case` (resolved parameters and provenance as attributes),
-//! `/run` (outcome) and `/particles/final` (the last state). Only gzip and
+//! `/run` (outcome), `/particles/final` (the last state), `/profiles` and
+//! `/reference/<series>` (a published curve to compare with; read only). Only gzip and
 //! shuffle filters, so h5py and h5dump read it without plugins. Samples are
 //! written and flushed as they come, so a run that stops keeps them.
 
@@ -180,15 +181,23 @@ pub fn run_attributes(path: &Path) -> Result<Vec<(String, AttrValue)>, OutputErr
     let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
     let Ok(g) = file.group("run") else { return Ok(Vec::new()) };
+    attributes(&g).map_err(err)
+}
+
+/// The scalar real, integer and text attributes of a group or dataset
+/// (others are skipped).
+fn attributes(loc: &Location) -> hdf5::Result<Vec<(String, AttrValue)>> {
     let mut out = Vec::new();
-    for name in g.attr_names().map_err(err)? {
-        let a = g.attr(&name).map_err(err)?;
+    for name in loc.attr_names()? {
+        let a = loc.attr(&name)?;
         // By stored type: a read converts silently (a float read as i64 truncates).
-        let dtype = a.dtype().map_err(err)?;
+        let dtype = a.dtype()?;
         let v = if dtype.is::<i64>() {
-            AttrValue::Int(a.read_scalar::<i64>().map_err(err)?)
+            AttrValue::Int(a.read_scalar::<i64>()?)
+        } else if dtype.is::<f64>() && a.is_scalar() {
+            AttrValue::Real(a.read_scalar::<f64>()?)
         } else if dtype.is::<f64>() {
-            AttrValue::Real(a.read_scalar::<f64>().map_err(err)?)
+            AttrValue::Reals(a.read_raw::<f64>()?)
         } else if let Ok(s) = a.read_scalar::<VarLenUnicode>() {
             AttrValue::Text(s.as_str().to_string())
         } else {
@@ -197,6 +206,75 @@ pub fn run_attributes(path: &Path) -> Result<Vec<(String, AttrValue)>, OutputErr
         out.push((name, v));
     }
     Ok(out)
+}
+
+fn text_attr(loc: &Location, name: &str) -> Option<String> {
+    loc.attr(name).ok()?.read_scalar::<VarLenUnicode>().ok().map(|s| s.as_str().to_string())
+}
+
+/// The `units` attribute of `/series/<name>` ("" when it has none).
+pub fn read_series_units(path: &Path, name: &str) -> Result<String, OutputError> {
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
+    let file = File::open(path).map_err(err)?;
+    let ds = file.dataset(&format!("series/{name}")).map_err(err)?;
+    Ok(text_attr(&ds, "units").unwrap_or_default())
+}
+
+/// The reference curve stored for a series, if any: `/reference/<series>/`
+/// with datasets `t` and `y` and a text attribute `source`; as (source, t, y).
+/// None when the group (or a part of it) is absent or unreadable.
+pub fn read_reference(path: &Path, series: &str) -> Option<(String, Vec<f64>, Vec<f64>)> {
+    let file = File::open(path).ok()?;
+    let g = file.group(&format!("reference/{series}")).ok()?;
+    let t = g.dataset("t").ok()?.read_raw::<f64>().ok()?;
+    let y = g.dataset("y").ok()?.read_raw::<f64>().ok()?;
+    Some((text_attr(&g, "source").unwrap_or_default(), t, y))
+}
+
+/// One stored profile group: its attributes and its 1-D real datasets.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredProfile {
+    /// The group's path below `/profiles`, e.g. `deposit/0` or `steady`.
+    pub name: String,
+    pub attributes: Vec<(String, AttrValue)>,
+    pub datasets: Vec<(String, Vec<f64>)>,
+}
+
+impl StoredProfile {
+    pub fn real(&self, name: &str) -> Option<f64> {
+        self.attributes.iter().find(|a| a.0 == name).and_then(|a| if let AttrValue::Real(v) = a.1 { Some(v) } else { None })
+    }
+
+    pub fn dataset(&self, name: &str) -> Option<&[f64]> {
+        self.datasets.iter().find(|d| d.0 == name).map(|d| d.1.as_slice())
+    }
+}
+
+/// The profile `/profiles/<name>` when it holds datasets itself (as
+/// `steady` does), else every subgroup that does (`<name>/<k>`, in
+/// numeric order of k). Empty when there is no such group.
+pub fn read_profiles(path: &Path, name: &str) -> Result<Vec<StoredProfile>, OutputError> {
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
+    let file = File::open(path).map_err(err)?;
+    let Ok(g) = file.group(&format!("profiles/{name}")) else { return Ok(Vec::new()) };
+    fn one(g: &Group, name: String) -> hdf5::Result<StoredProfile> {
+        let mut datasets = Vec::new();
+        for m in g.member_names()? {
+            if let Ok(ds) = g.dataset(&m) {
+                if let Ok(v) = ds.read_raw::<f64>() {
+                    datasets.push((m, v));
+                }
+            }
+        }
+        Ok(StoredProfile { name, attributes: attributes(g)?, datasets })
+    }
+    let own = one(&g, name.to_string()).map_err(err)?;
+    if !own.datasets.is_empty() {
+        return Ok(vec![own]);
+    }
+    let mut subs: Vec<String> = g.member_names().map_err(err)?.into_iter().filter(|m| g.group(m).is_ok()).collect();
+    subs.sort_by_key(|m| (m.parse::<u64>().unwrap_or(u64::MAX), m.clone()));
+    subs.into_iter().map(|m| one(&g.group(&m).map_err(err)?, format!("{name}/{m}")).map_err(err)).collect()
 }
 
 /// True when a results file was finished: it opens and holds the last
@@ -224,4 +302,49 @@ pub fn series_names(path: &Path) -> Result<Vec<String>, OutputError> {
     let mut out = Vec::new();
     file.group("series").and_then(|g| walk(&g, "", &mut out)).map_err(err)?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A results file with one series, a deposit gauge's two profiles, a
+    /// steady profile and a reference curve for `u_max`.
+    fn sample_file(dir: &Path) -> PathBuf {
+        let path = dir.join("results.h5");
+        let mut sink = Hdf5Sink::create(&path).unwrap();
+        sink.begin(&[Column::real("t", "s", "time"), Column::real("u_max", "m/s", "largest speed")], &[]).unwrap();
+        sink.sample(&[0.0, 1.0]).unwrap();
+        for k in [1, 0, 10] {
+            let attrs = [("time".to_string(), AttrValue::Real(2.0 + k as f64)), ("after_arrival".to_string(), AttrValue::Real(0.5 * k as f64)), ("origin".to_string(), AttrValue::Reals(vec![1.0, 2.0]))];
+            sink.profile(&format!("deposit/{k}"), &attrs, &[("X".into(), "m", vec![0.0, 1.0]), ("Z".into(), "m", vec![k as f64, f64::NAN])]).unwrap();
+        }
+        sink.profile("steady", &[("depth".to_string(), AttrValue::Real(0.1))], &[("z".into(), "m", vec![0.01]), ("u".into(), "m/s", vec![0.5]), ("c".into(), "1", vec![0.3])]).unwrap();
+        let g = sink.file().create_group("reference").unwrap().create_group("u_max").unwrap();
+        g.new_dataset_builder().with_data(&[0.0, 1.0]).create("t").unwrap();
+        g.new_dataset_builder().with_data(&[2.0, 3.0]).create("y").unwrap();
+        write_attr(&g, "source", &AttrValue::Text("Shige-eda & Akiyama (2003)".into())).unwrap();
+        drop(sink);
+        path
+    }
+
+    #[test]
+    fn units_reference_and_profiles_read_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = sample_file(dir.path());
+        assert_eq!(read_series_units(&path, "u_max").unwrap(), "m/s");
+        assert!(read_series_units(&path, "nope").is_err());
+        assert_eq!(read_reference(&path, "u_max"), Some(("Shige-eda & Akiyama (2003)".to_string(), vec![0.0, 1.0], vec![2.0, 3.0])));
+        assert_eq!(read_reference(&path, "t"), None);
+
+        let deposit = read_profiles(&path, "deposit").unwrap();
+        assert_eq!(deposit.iter().map(|p| p.name.as_str()).collect::<Vec<_>>(), ["deposit/0", "deposit/1", "deposit/10"]);
+        assert_eq!(deposit[1].real("after_arrival"), Some(0.5));
+        assert_eq!(deposit[1].dataset("X"), Some(&[0.0, 1.0][..]));
+        assert!(deposit[1].attributes.iter().any(|a| a == &("origin".to_string(), AttrValue::Reals(vec![1.0, 2.0]))));
+        let steady = read_profiles(&path, "steady").unwrap();
+        assert_eq!(steady.len(), 1);
+        assert_eq!(steady[0].dataset("u"), Some(&[0.5][..]));
+        assert!(read_profiles(&path, "none").unwrap().is_empty());
+    }
 }
