@@ -59,7 +59,7 @@ enum Command {
     Bench(bench_cmd::BenchArgs),
     /// Run a verification case (still water, dam break) and print its figures.
     Validate(validate_cmd::ValidateArgs),
-    /// Plot series of a results file in the terminal (or list them).
+    /// Plot series of a results file in the terminal or to a PNG (or list them); deposit and steady profiles.
     Plot(plot::PlotArgs),
     /// Print one series of a results file (or case id) against t.
     Series(export_cmd::SeriesArgs),
