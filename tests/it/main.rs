@@ -8,6 +8,7 @@ mod determinism;
 mod docs;
 mod export;
 mod outflow;
+mod plots;
 mod queue;
 mod resume;
 mod seed_scenes;
