@@ -2,7 +2,7 @@
 //!
 //! Modules in reading order, lowest layer first: `sim` (the pure solver),
 //! `scene` (scene files → initial particles and solver parameters),
-//! `output` (HDF5 results), `engine` (runs one case: step loop, output
+//! `output` (HDF5 results), `plot` (PNG charts from plain data), `engine` (runs one case: step loop, output
 //! cadence, divergence policy), `validate` (verification cases), `bench`,
 //! and `cli` (the command line). See ARCHITECTURE.md.
 
