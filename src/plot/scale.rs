@@ -278,7 +278,7 @@ pub fn viridis(f: f64) -> (u8, u8, u8) {
 /// of bounding box: 0.4 of the mean spacing (so neighbours do not touch),
 /// 1 to 6 px.
 pub fn auto_marker_px(n: usize, area_px: f64) -> u32 {
-    if n == 0 || !(area_px > 0.0) {
+    if n == 0 || area_px.is_nan() || area_px <= 0.0 {
         return 2;
     }
     (0.4 * (area_px / n as f64).sqrt()).round().clamp(1.0, 6.0) as u32
