@@ -2,7 +2,7 @@
 //!
 //! Modules in reading order, lowest layer first: `sim` (the pure solver),
 //! `scene` (scene files → initial particles and solver parameters),
-//! `output` (HDF5 results), `engine` (runs one case: step loop, output
+//! `output` (HDF5 results), `plot` (PNG charts from plain data), `engine` (runs one case: step loop, output
 //! cadence, divergence policy), `validate` (verification cases), `bench`,
 //! and `cli` (the command line). See ARCHITECTURE.md.
 
@@ -13,6 +13,7 @@ pub mod cli;
 pub mod engine;
 pub mod metrics;
 pub mod output;
+pub mod plot;
 pub mod queue;
 pub mod reference;
 pub mod scene;
