@@ -223,6 +223,7 @@ output_interval = 0.01
             ("scene.walls.0.points.1.0", "0.001"),
             ("solver.max_speed", "5.0"),
             ("solver.collision", "false"),
+            ("solver.snapshot_interval", "0.1"),
         ] {
             assert_ne!(case_id(&scene(SCENE, &[(k, v)])), a, "{k}");
         }
@@ -244,6 +245,7 @@ output_interval = 0.01
         assert_eq!(p["scene.fluid.0.velocity"], serde_json::json!([0.0, 0.0]));
         assert_eq!(p["solver.reorder_interval"], 100);
         assert!(obj.get("solver.max_speed").is_none(), "unset options are absent");
+        assert!(obj.get("solver.snapshot_interval").is_none(), "frames off by default: absent, so existing ids stay");
         assert!(serde_json::to_string(&p).unwrap().contains("\"solver.courant\":0.1"));
     }
 }

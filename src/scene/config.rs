@@ -402,6 +402,11 @@ pub struct SolverConfig {
     /// Unset: on if the scene has a static block, else off.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub active_set: Option<bool>,
+    /// Interval (s) between particle frames in `DIR/frames.h5` (x, y, u, c,
+    /// kind, id at t = 0 and at each multiple); unset: no frames.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
+    pub snapshot_interval: Option<f64>,
 }
 
 /// `sim::geometry::Side` as written (`sim` stays free of schema derives).

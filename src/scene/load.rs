@@ -215,4 +215,16 @@ mod tests {
         let e = err(&[("scene.gauges.deposit.0.times", "[1.0, -2.0]")]);
         assert!(e.contains("scene.gauges.deposit.0.times.1"), "{e}");
     }
+
+    #[test]
+    fn snapshot_interval_must_be_positive_and_finite() {
+        let text = include_str!("../../campaigns/dam-break.toml");
+        let parsed = |v: &str| parse(text, "db.toml", &[("solver.snapshot_interval".into(), v.into())]);
+        for bad in ["0", "-0.1", "inf", "nan"] {
+            let e = parsed(bad).unwrap_err().to_string();
+            assert!(e.contains("solver.snapshot_interval") && e.contains("positive"), "{bad}: {e}");
+        }
+        assert_eq!(parsed("0.05").unwrap().solver.snapshot_interval, Some(0.05));
+        assert_eq!(parse(text, "db.toml", &[]).unwrap().solver.snapshot_interval, None, "off by default");
+    }
 }

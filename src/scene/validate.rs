@@ -216,6 +216,9 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
     if let Some(d) = f.solver.erosion_hysteresis {
         non_negative("solver.erosion_hysteresis", d)?;
     }
+    if let Some(dt) = f.solver.snapshot_interval {
+        positive("solver.snapshot_interval", dt)?;
+    }
     Ok(())
 }
 
