@@ -9,6 +9,11 @@
 //! policy's cadence, on a stop request, and once when the run ends; a run
 //! started from a checkpoint ([`start_point`]) continues bit for bit as the
 //! uninterrupted run would have.
+//!
+//! Particle frames (`solver.snapshot_interval`) go to the sink at t = 0 and
+//! at the first step reaching each multiple of the interval. They only read
+//! the state, so they change no bit of the run; on resume the sink keeps
+//! the frames up to the checkpoint's step and the run writes the rest again.
 
 pub mod job;
 pub mod gauges;
@@ -299,6 +304,20 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     let interval = case.file.solver.output_interval;
     let columns = columns(case);
     sink.begin(&columns, &case_attributes(case))?;
+    // Frames are due at the multiples k·Δ of the snapshot interval, within
+    // the same relative tolerance as samples.
+    let snapshot = case.file.solver.snapshot_interval;
+    let frame_due = |t: f64, k: u64| snapshot.is_some_and(|dt| t >= k as f64 * dt - 1e-9 * dt);
+    // The first multiple not yet due at t: the next frame after a step at t.
+    // It depends on t alone, so a resume finds it without the checkpoint
+    // recording it.
+    let first_frame_after = |t: f64| {
+        let mut k = snapshot.map_or(0, |dt| ((t / dt).floor().max(0.0) as u64).saturating_sub(1));
+        while frame_due(t, k) {
+            k += 1;
+        }
+        k
+    };
 
     let mut recorder = measure::Recorder::new(case);
     let mut rows: Vec<f64> = Vec::new();
@@ -308,6 +327,7 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     let mut outcome = Outcome::Completed;
     match start {
         Start::Fresh => {
+            sink.keep_frames(None)?;
             if let Err(d) = sim.check() {
                 outcome = Outcome::Diverged(d);
             } else {
@@ -315,6 +335,9 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
                 let row = recorder.sample(&sim);
                 sink.sample(&row)?;
                 rows.extend(row);
+                if frame_due(sim.state.time, 0) {
+                    sink.frame(sim.state.time, sim.state.step, &sim.state.particles)?;
+                }
             }
         }
         Start::Resume { path, checkpoint } | Start::Finished { path, checkpoint } => {
@@ -332,6 +355,7 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
             next_output = header.run.next_output;
             wall_before = header.run.wall_seconds;
             resumed_from = Some(header.step);
+            sink.keep_frames(Some(header.step))?;
             sim.state = state;
             if finished {
                 // Checkpoints do not hold n and P; the ended run wrote them
@@ -340,6 +364,7 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
             }
         }
     }
+    let mut next_frame = first_frame_after(sim.state.time);
     let mut checkpoints = Vec::new();
     let mut last_checkpoint = (Instant::now(), sim.state.step);
     let save = |sim: &crate::sim::Simulation, recorder: &measure::Recorder, rows: &[f64], next_output: f64, end: Option<&Outcome>| -> Result<Option<Written>, EngineError> {
@@ -396,6 +421,11 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
                 next_output += interval;
             }
             progress(Progress { time: t, end_time, steps: sim.state.step });
+        }
+        // Before any checkpoint of this step, so a checkpoint's frames are on disk.
+        if frame_due(t, next_frame) {
+            sink.frame(t, sim.state.step, &sim.state.particles)?;
+            next_frame = first_frame_after(t);
         }
         if let Some(reason) = options.control.requested() {
             if reason != StopReason::LeaseLost {
@@ -543,5 +573,62 @@ mod tests {
         let bits = |rows: &[Vec<f64>]| rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(resumed.rows.len(), straight.rows.len());
         assert_eq!(bits(&resumed.rows), bits(&straight.rows));
+    }
+
+    /// Every field of every frame, as bits.
+    fn frame_bits(frames: &[(f64, u64, crate::sim::particles::Particles)]) -> Vec<(u64, u64, Vec<u64>)> {
+        frames
+            .iter()
+            .map(|(t, step, p)| {
+                let mut b: Vec<u64> = [&p.x, &p.y, &p.vx, &p.vy, &p.c].iter().flat_map(|v| v.iter().map(|x| x.to_bits())).collect();
+                b.extend(p.id.iter().copied());
+                b.extend(p.kind.iter().map(|k| k.code() as u64));
+                (t.to_bits(), *step, b)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn frames_come_at_the_multiples_of_the_interval_and_a_resume_rewrites_the_lost_ones() {
+        let c = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05"), ("solver.snapshot_interval", "0.0125")]);
+        let mut straight = MemorySink::default();
+        run(&c, Start::Fresh, &RunOptions::default(), &mut straight, &mut |_| {}).unwrap();
+        let times: Vec<f64> = straight.frames.iter().map(|f| f.0).collect();
+        assert_eq!(times.len(), 5, "t = 0 and 4 multiples of 0.0125 s: {times:?}");
+        assert_eq!(times[0], 0.0);
+        for (k, t) in times.iter().enumerate().skip(1) {
+            let at = k as f64 * 0.0125;
+            assert!(*t >= at - 1e-11 && *t < at + 2e-3, "frame {k} at {t} s");
+        }
+        // Frames read the state only: the series are those of a run without them.
+        let mut plain = MemorySink::default();
+        run(&case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05")]), Start::Fresh, &RunOptions::default(), &mut plain, &mut |_| {}).unwrap();
+        assert_eq!(plain.rows, straight.rows);
+        assert!(plain.frames.is_empty());
+
+        // Lose the lease after periodic checkpoints: frames written after
+        // the last checkpoint must be dropped and written again.
+        let dir = tempfile::tempdir().unwrap();
+        let ck = checkpointing(dir.path(), &c, 23);
+        let control = Control::default();
+        let options = RunOptions { checkpoints: Some(ck.clone()), control: control.clone(), ..Default::default() };
+        let mut first = MemorySink::default();
+        let mut samples = 0;
+        let s = run(&c, Start::Fresh, &options, &mut first, &mut |_| {
+            samples += 1;
+            // The sample at t = 0.025 s: frame 2 follows in the same step, then the stop.
+            if samples == 5 {
+                control.request(StopReason::LeaseLost);
+            }
+        })
+        .unwrap();
+        assert_eq!(s.outcome, Outcome::Stopped(StopReason::LeaseLost));
+        let start = start_point(&ck, false).unwrap();
+        let Start::Resume { checkpoint, .. } = &start else { panic!("a checkpoint to resume from") };
+        let at = checkpoint.header.step;
+        assert!(first.frames.iter().any(|f| f.1 > at), "some frames came after the checkpoint (step {at})");
+        let mut resumed = MemorySink { frames: first.frames.clone(), ..Default::default() };
+        run(&c, start, &RunOptions { checkpoints: Some(ck), ..Default::default() }, &mut resumed, &mut |_| {}).unwrap();
+        assert_eq!(frame_bits(&resumed.frames), frame_bits(&straight.frames));
     }
 }

@@ -1,7 +1,8 @@
 //! The results file `results.h5` (layout in schemas/results-hdf5.md):
 //! `/series` (one growable 1-D dataset per column, each with `units` and
 //! `long_name`), `/case` (resolved parameters and provenance as attributes),
-//! `/run` (outcome) and `/particles/final` (the last state). Only gzip and
+//! `/run` (outcome) and `/particles/final` (the last state); particle frames
+//! go to `frames.h5` beside it (`super::frames`). Only gzip and
 //! shuffle filters, so h5py and h5dump read it without plugins. Samples are
 //! written and flushed as they come, so a run that stops keeps them.
 
@@ -11,25 +12,28 @@ use std::str::FromStr;
 use hdf5::types::VarLenUnicode;
 use hdf5::{Dataset, Extent, File, Group, Location};
 
+use super::frames::{frames_path, FrameWriter};
 use super::series::{AttrValue, Column, ProfileColumn, Sink};
 use super::OutputError;
 use crate::sim::particles::Particles;
 
 const CHUNK: usize = 1024;
 
-/// Writes one case's results file.
+/// Writes one case's results file (and its frames file, if it gets frames).
 pub struct Hdf5Sink {
     path: PathBuf,
     file: Option<File>,
     series: Vec<(Dataset, bool)>,
     len: usize,
+    frames: FrameWriter,
 }
 
 impl Hdf5Sink {
-    /// Creates (or truncates) the file at `path`.
+    /// Creates (or truncates) the file at `path`; frames go to
+    /// `frames.h5` in the same directory.
     pub fn create(path: &Path) -> Result<Self, OutputError> {
         let file = File::create(path).map_err(|source| OutputError::Hdf5 { path: path.to_path_buf(), cause: source })?;
-        Ok(Hdf5Sink { path: path.to_path_buf(), file: Some(file), series: Vec::new(), len: 0 })
+        Ok(Hdf5Sink { path: path.to_path_buf(), file: Some(file), series: Vec::new(), len: 0, frames: FrameWriter::new(&frames_path(path)) })
     }
 
     fn err(&self) -> impl Fn(hdf5::Error) -> OutputError {
@@ -164,6 +168,17 @@ impl Sink for Hdf5Sink {
         file.flush().map_err(&err)?;
         Ok(())
     }
+
+    fn keep_frames(&mut self, upto_step: Option<u64>) -> Result<(), OutputError> {
+        match upto_step {
+            None => self.frames.discard(),
+            Some(s) => self.frames.keep_until(s),
+        }
+    }
+
+    fn frame(&mut self, time: f64, step: u64, particles: &Particles) -> Result<(), OutputError> {
+        self.frames.write(time, step, particles)
+    }
 }
 
 /// Reads one series back (for `mpsdf plot`, tests and validation).
@@ -197,6 +212,23 @@ pub fn run_attributes(path: &Path) -> Result<Vec<(String, AttrValue)>, OutputErr
         out.push((name, v));
     }
     Ok(out)
+}
+
+/// One `/case` attribute as a number (`None` if absent or not a number).
+pub fn case_real(path: &Path, name: &str) -> Result<Option<f64>, OutputError> {
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
+    let file = File::open(path).map_err(err)?;
+    let Ok(a) = file.group("case").and_then(|g| g.attr(name)) else { return Ok(None) };
+    let dtype = a.dtype().map_err(err)?;
+    Ok(if dtype.is::<f64>() { Some(a.read_scalar::<f64>().map_err(err)?) } else { None })
+}
+
+/// One `/case` attribute as text (`None` if absent or not a string).
+pub fn case_text(path: &Path, name: &str) -> Result<Option<String>, OutputError> {
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
+    let file = File::open(path).map_err(err)?;
+    let Ok(a) = file.group("case").and_then(|g| g.attr(name)) else { return Ok(None) };
+    Ok(a.read_scalar::<VarLenUnicode>().ok().map(|s| s.as_str().to_string()))
 }
 
 /// True when a results file was finished: it opens and holds the last

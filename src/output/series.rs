@@ -65,6 +65,13 @@ pub trait Sink {
     fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError>;
     /// Called once at the end (also after a divergence): run metadata and the last particle state.
     fn finish(&mut self, run: &[(String, AttrValue)], particles: &Particles) -> Result<(), OutputError>;
+    /// Called once per run before any frame: `None` on a fresh start (drop
+    /// every frame an earlier run left), `Some(step)` on a resume from the
+    /// checkpoint of that step (keep the frames up to it; later ones were
+    /// written after the checkpoint and come again).
+    fn keep_frames(&mut self, upto_step: Option<u64>) -> Result<(), OutputError>;
+    /// One particle frame (`solver.snapshot_interval`), in time order.
+    fn frame(&mut self, time: f64, step: u64, particles: &Particles) -> Result<(), OutputError>;
 }
 
 /// Keeps everything in memory (tests, benchmarks, validation).
@@ -77,6 +84,8 @@ pub struct MemorySink {
     pub last: Option<Particles>,
     /// (name, attributes, datasets) of each profile.
     pub profiles: Vec<(String, Vec<(String, AttrValue)>, Vec<ProfileColumn>)>,
+    /// (time, step, particles) of each frame.
+    pub frames: Vec<(f64, u64, Particles)>,
 }
 
 impl MemorySink {
@@ -107,6 +116,19 @@ impl Sink for MemorySink {
     fn finish(&mut self, run: &[(String, AttrValue)], particles: &Particles) -> Result<(), OutputError> {
         self.run = run.to_vec();
         self.last = Some(particles.clone());
+        Ok(())
+    }
+
+    fn keep_frames(&mut self, upto_step: Option<u64>) -> Result<(), OutputError> {
+        match upto_step {
+            None => self.frames.clear(),
+            Some(s) => self.frames.retain(|f| f.1 <= s),
+        }
+        Ok(())
+    }
+
+    fn frame(&mut self, time: f64, step: u64, particles: &Particles) -> Result<(), OutputError> {
+        self.frames.push((time, step, particles.clone()));
         Ok(())
     }
 }

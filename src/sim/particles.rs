@@ -26,6 +26,11 @@ impl Kind {
     pub fn code(self) -> u8 {
         self as u8
     }
+
+    /// The kind with this [`code`](Kind::code), if there is one.
+    pub fn from_code(code: u8) -> Option<Kind> {
+        [Kind::Fluid, Kind::Wall, Kind::Dummy, Kind::Static].into_iter().find(|k| k.code() == code)
+    }
 }
 
 /// All particles of a simulation. Positions in m, velocities in m/s,
