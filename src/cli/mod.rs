@@ -14,6 +14,7 @@ mod reference_cmd;
 mod run_cmd;
 mod schema_cmd;
 mod signals;
+mod snapshot_cmd;
 mod validate_cmd;
 
 use std::path::PathBuf;
@@ -61,6 +62,8 @@ enum Command {
     Validate(validate_cmd::ValidateArgs),
     /// Plot series of a results file in the terminal (or list them).
     Plot(plot::PlotArgs),
+    /// Draw the particle frame nearest a time (coloured by concentration or speed), or list the frames.
+    Snapshot(snapshot_cmd::SnapshotArgs),
     /// Print one series of a results file (or case id) against t.
     Series(export_cmd::SeriesArgs),
     /// Export every series of a results file (or case id) as CSV or JSON.
@@ -186,6 +189,7 @@ pub fn main() -> ExitCode {
         Command::Plot(a) => plot::run(a),
         Command::Schema(a) => schema_cmd::run(a),
         Command::Reference(a) => reference_cmd::run(a),
+        Command::Snapshot(a) => snapshot_cmd::run(a),
         Command::Series(a) => export_cmd::series(a),
         Command::Export(a) => export_cmd::export(a),
     };

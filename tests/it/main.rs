@@ -7,6 +7,7 @@ mod debris;
 mod determinism;
 mod docs;
 mod export;
+mod frames;
 mod outflow;
 mod queue;
 mod resume;
