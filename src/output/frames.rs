@@ -66,6 +66,19 @@ impl Frame {
     }
 }
 
+/// Opens (or creates) a file to write with the strong close degree: dropping
+/// the handle closes the file at once, even if an object handle lingers,
+/// so a reader in the same process can open it right after the run.
+pub(crate) fn open_for_writing(path: &Path, create: bool) -> hdf5::Result<File> {
+    let mut options = File::with_options();
+    options.with_fapl(|fapl| fapl.fclose_degree(hdf5::file::FileCloseDegree::Strong));
+    if create {
+        options.create(path)
+    } else {
+        options.open_rw(path)
+    }
+}
+
 fn group_name(k: usize) -> String {
     format!("frames/{k:06}")
 }
@@ -225,7 +238,7 @@ impl FrameWriter {
             let tmp = self.path.with_extension("h5.tmp");
             {
                 let old = File::open(&self.path).map_err(read_err)?;
-                let new = File::create(&tmp).map_err(self.err())?;
+                let new = open_for_writing(&tmp, true).map_err(self.err())?;
                 for (k, e) in kept.iter().enumerate() {
                     let frame = read_group(&old, e.0).map_err(read_err)?;
                     write_frame(&new, k, &frame).map_err(self.err())?;
@@ -233,7 +246,7 @@ impl FrameWriter {
             }
             std::fs::rename(&tmp, &self.path).map_err(|cause| OutputError::Io { path: self.path.clone(), cause })?;
         }
-        self.file = Some(File::open_rw(&self.path).map_err(self.err())?);
+        self.file = Some(open_for_writing(&self.path, false).map_err(self.err())?);
         self.count = kept.len();
         Ok(())
     }
@@ -241,7 +254,7 @@ impl FrameWriter {
     /// Appends one frame and flushes the file.
     pub fn write(&mut self, time: f64, step: u64, p: &Particles) -> Result<(), OutputError> {
         if self.file.is_none() {
-            self.file = Some(File::create(&self.path).map_err(self.err())?);
+            self.file = Some(open_for_writing(&self.path, true).map_err(self.err())?);
         }
         let file = self.file.as_ref().expect("opened above");
         write_frame(file, self.count, &Frame::of(time, step, p)).map_err(self.err())?;

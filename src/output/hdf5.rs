@@ -32,7 +32,8 @@ impl Hdf5Sink {
     /// Creates (or truncates) the file at `path`; frames go to
     /// `frames.h5` in the same directory.
     pub fn create(path: &Path) -> Result<Self, OutputError> {
-        let file = File::create(path).map_err(|source| OutputError::Hdf5 { path: path.to_path_buf(), cause: source })?;
+        // Strong close: a worker that runs the case again in this process can create the file anew.
+        let file = super::frames::open_for_writing(path, true).map_err(|source| OutputError::Hdf5 { path: path.to_path_buf(), cause: source })?;
         Ok(Hdf5Sink { path: path.to_path_buf(), file: Some(file), series: Vec::new(), len: 0, frames: FrameWriter::new(&frames_path(path)) })
     }
 
