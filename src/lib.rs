@@ -16,6 +16,7 @@ pub mod output;
 pub mod plot;
 pub mod queue;
 pub mod reference;
+pub mod report;
 pub mod scene;
 pub mod sim;
 pub mod validate;

@@ -11,6 +11,7 @@ mod plot;
 mod progress;
 mod queue_cmd;
 mod reference_cmd;
+mod report_cmd;
 mod run_cmd;
 mod schema_cmd;
 mod signals;
@@ -64,6 +65,8 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Draw the particle frame nearest a time (coloured by concentration or speed), or list the frames.
     Snapshot(snapshot_cmd::SnapshotArgs),
+    /// Speed–accuracy report of a campaign: table, CSV and PNG charts (Pareto front, convergence orders, cost, stability).
+    Report(report_cmd::ReportArgs),
     /// Print one series of a results file (or case id) against t.
     Series(export_cmd::SeriesArgs),
     /// Export every series of a results file (or case id) as CSV or JSON.
@@ -190,6 +193,7 @@ pub fn main() -> ExitCode {
         Command::Schema(a) => schema_cmd::run(a),
         Command::Reference(a) => reference_cmd::run(a),
         Command::Snapshot(a) => snapshot_cmd::run(a),
+        Command::Report(a) => report_cmd::run(a),
         Command::Series(a) => export_cmd::series(a),
         Command::Export(a) => export_cmd::export(a),
     };

@@ -152,6 +152,21 @@ pub fn write_metrics(path: &Path, metrics: &[(String, AttrValue)], references: &
     Ok(())
 }
 
+/// Adds (or replaces) attributes of `/metrics`, leaving the others.
+pub fn add_metrics(path: &Path, metrics: &[(String, AttrValue)]) -> Result<(), OutputError> {
+    let err = |cause| OutputError::Hdf5 { path: path.to_path_buf(), cause };
+    let file = File::append(path).map_err(err)?;
+    let m = group_at(&file, "metrics").map_err(err)?;
+    for (k, v) in metrics {
+        if m.attr(k).is_ok() {
+            m.delete_attr(k).map_err(err)?;
+        }
+        write_attr(&m, k, v).map_err(err)?;
+    }
+    file.flush().map_err(err)?;
+    Ok(())
+}
+
 /// The `/metrics` attributes of a results file (empty if it has none).
 pub fn read_metrics(path: &Path) -> Result<Vec<(String, AttrValue)>, OutputError> {
     let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
@@ -175,6 +190,8 @@ mod tests {
         write_metrics(&path, &[("a".into(), AttrValue::Real(1.5)), ("verdict".into(), AttrValue::Text("done".into()))], &[curve.clone()]).unwrap();
         write_metrics(&path, &[("a".into(), AttrValue::Real(2.5))], &[curve]).unwrap();
         assert_eq!(read_metrics(&path).unwrap(), vec![("a".to_string(), AttrValue::Real(2.5))]);
+        add_metrics(&path, &[("a".into(), AttrValue::Real(3.5)), ("b".into(), AttrValue::Int(1))]).unwrap();
+        assert_eq!(read_metrics(&path).unwrap(), vec![("a".to_string(), AttrValue::Real(3.5)), ("b".to_string(), AttrValue::Int(1))]);
         let f = File::open(&path).unwrap();
         assert_eq!(f.dataset("reference/front_x/y").unwrap().read_raw::<f64>().unwrap(), vec![2.0, 3.0]);
         assert_eq!(f.dataset("reference/front_x/t").unwrap().read_raw::<f64>().unwrap(), vec![0.0, 1.0]);

@@ -11,6 +11,7 @@ mod frames;
 mod outflow;
 mod plots;
 mod queue;
+mod report;
 mod resume;
 mod seed_scenes;
 mod verification;
