@@ -107,7 +107,6 @@ pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64
             ErrorKind::Reference => c.reference_error().map_or(f64::NAN, |e| e.1),
             ErrorKind::VsCase => c.vs_case.as_ref().map_or(f64::NAN, |e| e.1),
         })
-        .map(|e| e.max(0.0))
         .collect();
     let error_name = match kind {
         ErrorKind::Reference => {
@@ -128,7 +127,9 @@ pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64
     let budget_pick = ok.iter().copied().filter(|&k| error[k] <= budget && wall[k].is_finite()).min_by(|&a, &b| wall[a].total_cmp(&wall[b]));
     let order_in_spacing = fits(&cases, &ok, SPACING, COURANT, "C_u", &|k| error[k]);
     let order_in_courant = fits(&cases, &ok, COURANT, SPACING, "l0", &|k| error[k]);
-    let cost_growth = fits(&cases, &ok, "particles_max", COURANT, "C_u", &|k| wall[k]);
+    // Cost needs no error: every finished case counts, the reference case too.
+    let timed: Vec<usize> = (0..cases.len()).filter(|&k| finished(&cases[k]) && wall[k].is_finite()).collect();
+    let cost_growth = fits(&cases, &timed, "particles_max", COURANT, "C_u", &|k| wall[k]);
 
     let mut charts = Vec::new();
     let err_axis = Axis { label: format!("{error_name} (1)"), log: true };
@@ -142,7 +143,7 @@ pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64
     charts.push(("error_vs_wall".to_string(), Chart { title: "Error against cost (Pareto front marked)".into(), x: wall_axis.clone(), y: err_axis.clone(), layers: pareto_layers }));
     charts.push(("error_vs_spacing".into(), fit_chart("Error against particle spacing", Axis { label: "l0 (m)".into(), log: true }, err_axis.clone(), &cases, &ok, SPACING, COURANT, "C_u", &order_in_spacing, &|k| error[k])));
     charts.push(("error_vs_courant".into(), fit_chart("Error against Courant number", Axis { label: "C_u (1)".into(), log: true }, err_axis, &cases, &ok, COURANT, SPACING, "l0", &order_in_courant, &|k| error[k])));
-    charts.push(("wall_vs_particles".into(), fit_chart("Cost growth", Axis { label: "particles (1)".into(), log: true }, wall_axis, &cases, &ok, "particles_max", COURANT, "C_u", &cost_growth, &|k| wall[k])));
+    charts.push(("wall_vs_particles".into(), fit_chart("Cost growth", Axis { label: "particles (1)".into(), log: true }, wall_axis, &cases, &timed, "particles_max", COURANT, "C_u", &cost_growth, &|k| wall[k])));
     if let Some(chart) = stability_chart(&cases) {
         charts.push(("stability".into(), chart));
     }
@@ -303,9 +304,16 @@ mod tests {
             c.metrics.remove("error.front_x.l2");
             c.vs_case = Some(("kinetic_energy".into(), 0.5 * c.param(SPACING)));
         }
+        // The reference case has no error against itself: it is on no chart.
+        cases[6].vs_case = None;
         let r = build(cases, None, 0.05, "data");
         assert_eq!(r.error_kind, ErrorKind::VsCase);
         assert!(r.error_name.starts_with("kinetic_energy"));
+        assert!(r.error[6].is_nan());
+        assert!(!r.pareto.contains(&6));
+        assert_eq!(r.charts[0].1.layers[0].points.len(), 8);
+        assert_eq!(r.order_in_spacing[0].points, 2);
+        assert_eq!(r.cost_growth[0].points, 3);
         assert!((r.order_in_spacing[0].exponent - 1.0).abs() < 1e-9);
     }
 }
