@@ -61,9 +61,12 @@ pub struct ExportArgs {
     /// Comma-separated values: a header row of series names (t first), one row per sample.
     #[arg(long, conflicts_with = "json", required_unless_present = "json")]
     csv: bool,
-    /// One JSON object: {"file", "run": {...}, "series": {name: [...]}} (NaN as null).
+    /// One JSON object: {"file", "run": {...}, "metrics": {...}, "series": {name: [...]}} (NaN as null).
     #[arg(long)]
     json: bool,
+    /// With --csv: the `/metrics` figures as `name,value` rows instead of the series.
+    #[arg(long, requires = "csv")]
+    metrics: bool,
     /// Write here instead of standard output.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -121,9 +124,8 @@ pub fn series(a: SeriesArgs) -> anyhow::Result<u8> {
 pub fn export(a: ExportArgs) -> anyhow::Result<u8> {
     let path = a.target.resolve()?;
     let all = read_all(&path)?;
-    let text = if a.json {
-        let run: serde_json::Map<String, serde_json::Value> = run_attributes(&path)
-            .unwrap_or_default()
+    let attrs_json = |attrs: Vec<(String, AttrValue)>| -> serde_json::Map<String, serde_json::Value> {
+        attrs
             .into_iter()
             .map(|(k, v)| {
                 let v = match v {
@@ -134,9 +136,27 @@ pub fn export(a: ExportArgs) -> anyhow::Result<u8> {
                 };
                 (k, v)
             })
-            .collect();
+            .collect()
+    };
+    let metrics = crate::output::results::read_metrics(&path).unwrap_or_default();
+    let text = if a.json {
+        let run = attrs_json(run_attributes(&path).unwrap_or_default());
+        let metrics = attrs_json(metrics);
         let series: serde_json::Map<String, serde_json::Value> = all.iter().map(|(n, v)| (n.clone(), v.iter().map(|&x| json_number(x)).collect())).collect();
-        serde_json::json!({ "file": path.display().to_string(), "run": run, "series": series }).to_string() + "\n"
+        serde_json::json!({ "file": path.display().to_string(), "run": run, "metrics": metrics, "series": series }).to_string() + "\n"
+    } else if a.metrics {
+        let quote = |s: &str| if s.contains([',', '"', '\n']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() };
+        let mut s = String::from("name,value\n");
+        for (k, v) in metrics {
+            let v = match v {
+                AttrValue::Real(x) => number(x),
+                AttrValue::Int(i) => i.to_string(),
+                AttrValue::Text(t) => quote(&t),
+                AttrValue::Reals(xs) => quote(&xs.iter().map(|x| number(*x)).collect::<Vec<_>>().join(" ")),
+            };
+            s += &format!("{},{v}\n", quote(&k));
+        }
+        s
     } else {
         let rows = all.iter().map(|c| c.1.len()).min().unwrap_or(0);
         let mut s = all.iter().map(|c| c.0.as_str()).collect::<Vec<_>>().join(",") + "\n";

@@ -62,6 +62,24 @@ fn csv_and_json_exports_read_back_to_the_hdf5_series() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["run"]["status"], "completed");
     assert!(v["run"]["arrival.downstream"].is_null(), "NaN arrival is null: {}", v["run"]);
+    // The run was measured when it ended: the metrics come along, and as CSV they read back exactly.
+    assert_eq!(v["metrics"]["verdict"], "done");
+    let stored = mpsdf::output::results::read_metrics(&h5).unwrap();
+    let o = mpsdf(&["export", h5.to_str().unwrap(), "--csv", "--metrics"]);
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(text.lines().next(), Some("name,value"));
+    for (k, a) in &stored {
+        let row = text.lines().find(|l| l.split(',').next() == Some(k.as_str())).unwrap_or_else(|| panic!("{k} missing from the metrics CSV"));
+        let value = row.split_once(',').unwrap().1;
+        match a {
+            mpsdf::output::AttrValue::Real(x) => {
+                assert!(same(parse(value), *x), "{k}: CSV {value} vs HDF5 {x}");
+                assert!(same(v["metrics"][k].as_f64().unwrap_or(f64::NAN), *x), "{k}: JSON");
+            }
+            mpsdf::output::AttrValue::Text(t) if !t.contains(',') => assert_eq!(value, t),
+            _ => {}
+        }
+    }
     for (name, values) in &series {
         let arr = v["series"][name].as_array().unwrap_or_else(|| panic!("{name} missing from JSON"));
         for (j, x) in arr.iter().zip(values) {
