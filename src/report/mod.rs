@@ -125,11 +125,11 @@ pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64
         pareto_front(&cost, &err).into_iter().map(|j| ok[j]).collect()
     };
     let budget_pick = ok.iter().copied().filter(|&k| error[k] <= budget && wall[k].is_finite()).min_by(|&a, &b| wall[a].total_cmp(&wall[b]));
-    let order_in_spacing = fits(&cases, &ok, SPACING, COURANT, "C_u", &|k| error[k]);
-    let order_in_courant = fits(&cases, &ok, COURANT, SPACING, "l0", &|k| error[k]);
+    let order_in_spacing = fits(&cases, &ok, SPACING, SPACING, &|k| error[k]);
+    let order_in_courant = fits(&cases, &ok, COURANT, COURANT, &|k| error[k]);
     // Cost needs no error: every finished case counts, the reference case too.
     let timed: Vec<usize> = (0..cases.len()).filter(|&k| finished(&cases[k]) && wall[k].is_finite()).collect();
-    let cost_growth = fits(&cases, &timed, "particles_max", COURANT, "C_u", &|k| wall[k]);
+    let cost_growth = fits(&cases, &timed, "particles_max", SPACING, &|k| wall[k]);
 
     let mut charts = Vec::new();
     let err_axis = Axis { label: format!("{error_name} (1)"), log: true };
@@ -141,9 +141,9 @@ pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64
         pareto_layers.push(Layer { label: format!("budget {:.0} %", 100.0 * budget), points: vec![(lo, budget), (hi, budget)], style: Style::Dashed, emphasis: false });
     }
     charts.push(("error_vs_wall".to_string(), Chart { title: "Error against cost (Pareto front marked)".into(), x: wall_axis.clone(), y: err_axis.clone(), layers: pareto_layers }));
-    charts.push(("error_vs_spacing".into(), fit_chart("Error against particle spacing", Axis { label: "l0 (m)".into(), log: true }, err_axis.clone(), &cases, &ok, SPACING, COURANT, "C_u", &order_in_spacing, &|k| error[k])));
-    charts.push(("error_vs_courant".into(), fit_chart("Error against Courant number", Axis { label: "C_u (1)".into(), log: true }, err_axis, &cases, &ok, COURANT, SPACING, "l0", &order_in_courant, &|k| error[k])));
-    charts.push(("wall_vs_particles".into(), fit_chart("Cost growth", Axis { label: "particles (1)".into(), log: true }, wall_axis, &cases, &timed, "particles_max", COURANT, "C_u", &cost_growth, &|k| wall[k])));
+    charts.push(("error_vs_spacing".into(), fit_chart("Error against particle spacing", Axis { label: "l0 (m)".into(), log: true }, err_axis.clone(), &cases, &ok, SPACING, SPACING, &order_in_spacing, &|k| error[k])));
+    charts.push(("error_vs_courant".into(), fit_chart("Error against Courant number", Axis { label: "C_u (1)".into(), log: true }, err_axis, &cases, &ok, COURANT, COURANT, &order_in_courant, &|k| error[k])));
+    charts.push(("wall_vs_particles".into(), fit_chart("Cost growth", Axis { label: "particles (1)".into(), log: true }, wall_axis, &cases, &timed, "particles_max", SPACING, &cost_growth, &|k| wall[k])));
     if let Some(chart) = stability_chart(&cases) {
         charts.push(("stability".into(), chart));
     }
@@ -155,31 +155,55 @@ fn value(c: &CaseSummary, key: &str) -> f64 {
     c.params.get(key).or_else(|| c.metrics.get(key)).copied().unwrap_or(f64::NAN)
 }
 
-/// Groups `ok` by the value of `by` and fits y ∝ (value of `x`)ᵖ in each
-/// group with two or more distinct x.
-fn fits(cases: &[CaseSummary], ok: &[usize], x: &str, by: &str, by_name: &str, y: &dyn Fn(usize) -> f64) -> Vec<Fit> {
-    groups(cases, ok, by)
+/// The study parameters a campaign varies (more than one value), with
+/// their short names.
+fn varied(cases: &[CaseSummary]) -> Vec<(&'static str, &'static str)> {
+    [(SPACING, "l0"), (COURANT, "C_u"), (RELAXATION, "K")]
         .into_iter()
-        .filter_map(|(g, members)| {
-            let xs: Vec<f64> = members.iter().map(|&k| value(&cases[k], x)).collect();
-            let ys: Vec<f64> = members.iter().map(|&k| y(k)).collect();
-            let (exponent, prefactor) = observed_order(&xs, &ys)?;
-            Some(Fit { group: format!("{by_name} = {}", short(g)), exponent, prefactor, points: members.len() })
+        .filter(|(key, _)| {
+            let mut v: Vec<f64> = cases.iter().map(|c| c.param(key)).filter(|v| v.is_finite()).collect();
+            v.sort_by(f64::total_cmp);
+            v.dedup();
+            v.len() > 1
         })
         .collect()
 }
 
-fn groups(cases: &[CaseSummary], ok: &[usize], by: &str) -> Vec<(f64, Vec<usize>)> {
-    let mut out: Vec<(f64, Vec<usize>)> = Vec::new();
+/// Groups `ok` so that every varied study parameter except `free` is held
+/// fixed within a group; labelled "C_u = 0.05, K = 5" ("all" when nothing
+/// else varies). Sorted by the held values.
+fn groups(cases: &[CaseSummary], ok: &[usize], free: &str) -> Vec<(String, Vec<usize>)> {
+    let held: Vec<(&str, &str)> = varied(cases).into_iter().filter(|(key, _)| *key != free).collect();
+    let key = |k: usize| held.iter().map(|(p, _)| cases[k].param(p)).collect::<Vec<f64>>();
+    let mut out: Vec<(Vec<f64>, Vec<usize>)> = Vec::new();
     for &k in ok {
-        let g = value(&cases[k], by);
-        match out.iter_mut().find(|e| e.0 == g || (e.0.is_nan() && g.is_nan())) {
+        let g = key(k);
+        match out.iter_mut().find(|e| e.0.iter().zip(&g).all(|(a, b)| a.total_cmp(b).is_eq())) {
             Some(e) => e.1.push(k),
             None => out.push((g, vec![k])),
         }
     }
-    out.sort_by(|a, b| a.0.total_cmp(&b.0));
-    out
+    out.sort_by(|a, b| a.0.iter().zip(&b.0).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal));
+    out.into_iter()
+        .map(|(g, members)| {
+            let label = if held.is_empty() { "all".to_string() } else { held.iter().zip(&g).map(|((_, name), v)| format!("{name} = {}", short(*v))).collect::<Vec<_>>().join(", ") };
+            (label, members)
+        })
+        .collect()
+}
+
+/// Fits y ∝ (value of `x`)ᵖ in each group (`free` varies within it) that
+/// has two or more distinct x.
+fn fits(cases: &[CaseSummary], ok: &[usize], x: &str, free: &str, y: &dyn Fn(usize) -> f64) -> Vec<Fit> {
+    groups(cases, ok, free)
+        .into_iter()
+        .filter_map(|(group, members)| {
+            let xs: Vec<f64> = members.iter().map(|&k| value(&cases[k], x)).collect();
+            let ys: Vec<f64> = members.iter().map(|&k| y(k)).collect();
+            let (exponent, prefactor) = observed_order(&xs, &ys)?;
+            Some(Fit { group, exponent, prefactor, points: members.len() })
+        })
+        .collect()
 }
 
 fn short(v: f64) -> String {
@@ -187,14 +211,12 @@ fn short(v: f64) -> String {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn fit_chart(title: &str, x_axis: Axis, y_axis: Axis, cases: &[CaseSummary], ok: &[usize], x: &str, by: &str, by_name: &str, fitted: &[Fit], y: &dyn Fn(usize) -> f64) -> Chart {
+fn fit_chart(title: &str, x_axis: Axis, y_axis: Axis, cases: &[CaseSummary], ok: &[usize], x: &str, free: &str, fitted: &[Fit], y: &dyn Fn(usize) -> f64) -> Chart {
     let mut layers = Vec::new();
-    for (g, members) in groups(cases, ok, by) {
-        let label = format!("{by_name} = {}", short(g));
+    for (label, members) in groups(cases, ok, free) {
         let mut points: Vec<(f64, f64)> = members.iter().map(|&k| (value(&cases[k], x), y(k))).collect();
         points.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let fit = fitted.iter().find(|f| f.group == label);
-        let legend = match fit {
+        let legend = match fitted.iter().find(|f| f.group == label) {
             Some(f) => format!("{label}: slope {:.2}", f.exponent),
             None => label,
         };
@@ -265,7 +287,10 @@ mod tests {
 
     #[test]
     fn the_numbers_behind_the_plots() {
-        let r = build(campaign(), None, 0.05, "data");
+        let mut cases = campaign();
+        // A K-sweep case at l0 = 0.02, C_u = 0.05 must not join the K = 5 fits.
+        cases.push(case("k20", 0.02, 0.05, 20.0, 1.0, 0.9, "done"));
+        let r = build(cases, None, 0.05, "data");
         assert_eq!(r.error_kind, ErrorKind::Reference);
         // Cost ∝ l0⁻² C_u⁻¹, so at fixed C_u the wall time grows as N¹ (N ∝ l0⁻²).
         for f in &r.cost_growth {
@@ -273,7 +298,8 @@ mod tests {
         }
         // At C_u = 0.05 the error is 2 l0 + 0.00025: slope close to 1 (a bit below).
         let f = &r.order_in_spacing[0];
-        assert_eq!(f.group, "C_u = 0.05");
+        assert_eq!(f.group, "C_u = 0.05, K = 5");
+        assert_eq!(f.points, 3);
         assert!(f.exponent > 0.95 && f.exponent < 1.0, "{f:?}");
         assert_eq!(r.order_in_spacing.len(), 3);
         assert_eq!(r.order_in_courant.len(), 3);
@@ -288,13 +314,14 @@ mod tests {
         // The diverged case is on no chart but the stability map; the first chart has every finished case.
         let names: Vec<&str> = r.charts.iter().map(|c| c.0.as_str()).collect();
         assert_eq!(names, ["error_vs_wall", "error_vs_spacing", "error_vs_courant", "wall_vs_particles", "stability"]);
-        assert_eq!(r.charts[0].1.layers[0].points.len(), 9);
+        assert_eq!(r.charts[0].1.layers[0].points.len(), 10);
         let stab = &r.charts[4].1;
         assert_eq!(stab.layers.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["done", "diverged", "seed bound K = 1/(2 C_u)"]);
         assert_eq!(stab.layers[1].points, vec![(0.4, 50.0)]);
         let bound = &stab.layers[2].points;
         assert!((bound[0].1 - 10.0).abs() < 1e-12 && (bound[20].1 - 1.25).abs() < 1e-12);
         assert_eq!(unstable(&r).len(), 1);
+        assert_eq!(r.charts[1].1.layers.iter().map(|l| l.label.as_str()).filter(|l| l.contains("K = 20")).collect::<Vec<_>>(), ["C_u = 0.05, K = 20"]);
     }
 
     #[test]
