@@ -187,7 +187,7 @@ mod tests {
         let path = dir.path().join("r.h5");
         File::create(&path).unwrap();
         let curve = ReferenceCurve { series: "front_x".into(), source: "data".into(), abscissa: ("t", "s"), units: "m".into(), x: vec![0.0, 1.0], y: vec![2.0, 3.0] };
-        write_metrics(&path, &[("a".into(), AttrValue::Real(1.5)), ("verdict".into(), AttrValue::Text("done".into()))], &[curve.clone()]).unwrap();
+        write_metrics(&path, &[("a".into(), AttrValue::Real(1.5)), ("verdict".into(), AttrValue::Text("done".into()))], std::slice::from_ref(&curve)).unwrap();
         write_metrics(&path, &[("a".into(), AttrValue::Real(2.5))], &[curve]).unwrap();
         assert_eq!(read_metrics(&path).unwrap(), vec![("a".to_string(), AttrValue::Real(2.5))]);
         add_metrics(&path, &[("a".into(), AttrValue::Real(3.5)), ("b".into(), AttrValue::Int(1))]).unwrap();
