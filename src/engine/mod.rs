@@ -543,6 +543,22 @@ mod tests {
         assert!(start_point(&ck, true).is_ok());
     }
 
+    /// A fresh run with checkpoints that is asked to stop (`reason`) at its n-th sample.
+    fn stop_after_samples(c: &Case, ck: &Checkpointing, n: usize, reason: StopReason) -> (RunSummary, MemorySink) {
+        let control = Control::default();
+        let options = RunOptions { checkpoints: Some(ck.clone()), control: control.clone(), ..Default::default() };
+        let mut sink = MemorySink::default();
+        let mut samples = 0;
+        let s = run(c, Start::Fresh, &options, &mut sink, &mut |_| {
+            samples += 1;
+            if samples == n {
+                control.request(reason);
+            }
+        })
+        .unwrap();
+        (s, sink)
+    }
+
     #[test]
     fn resumed_run_equals_the_straight_run_in_every_row() {
         let c = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05")]);
@@ -552,17 +568,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let ck = checkpointing(dir.path(), &c, 23);
         // Stop after the first checkpoint via the control, as a signal would.
-        let control = Control::default();
-        let options = RunOptions { checkpoints: Some(ck.clone()), control: control.clone(), ..Default::default() };
-        let mut first = MemorySink::default();
-        let mut samples = 0;
-        let s = run(&c, Start::Fresh, &options, &mut first, &mut |_| {
-            samples += 1;
-            if samples == 3 {
-                control.request(StopReason::Interrupt);
-            }
-        })
-        .unwrap();
+        let (s, _) = stop_after_samples(&c, &ck, 3, StopReason::Interrupt);
         assert_eq!(s.outcome, Outcome::Stopped(StopReason::Interrupt));
         let start = start_point(&ck, false).unwrap();
         assert!(matches!(start, Start::Resume { .. }));
@@ -610,18 +616,8 @@ mod tests {
         // the last checkpoint must be dropped and written again.
         let dir = tempfile::tempdir().unwrap();
         let ck = checkpointing(dir.path(), &c, 23);
-        let control = Control::default();
-        let options = RunOptions { checkpoints: Some(ck.clone()), control: control.clone(), ..Default::default() };
-        let mut first = MemorySink::default();
-        let mut samples = 0;
-        let s = run(&c, Start::Fresh, &options, &mut first, &mut |_| {
-            samples += 1;
-            // The sample at t = 0.025 s: frame 2 follows in the same step, then the stop.
-            if samples == 5 {
-                control.request(StopReason::LeaseLost);
-            }
-        })
-        .unwrap();
+        // The sample at t = 0.025 s: frame 2 follows in the same step, then the stop.
+        let (s, first) = stop_after_samples(&c, &ck, 5, StopReason::LeaseLost);
         assert_eq!(s.outcome, Outcome::Stopped(StopReason::LeaseLost));
         let start = start_point(&ck, false).unwrap();
         let Start::Resume { checkpoint, .. } = &start else { panic!("a checkpoint to resume from") };
