@@ -104,6 +104,8 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
 /// metrics (ended before this program measured cases) is measured now.
 fn summarise(queue: &Queue, r: &CaseRow) -> anyhow::Result<CaseSummary> {
     let params: BTreeMap<String, f64> = r.params.as_object().map(|m| m.iter().filter_map(|(k, v)| Some((k.clone(), v.as_f64()?))).collect()).unwrap_or_default();
+    // Everything but the study parameters and the run's length and cadence.
+    let scene_key = r.params.as_object().map(|m| m.iter().filter(|(k, _)| !matches!(k.as_str(), SPACING | COURANT | RELAXATION) && !k.starts_with("solver.")).map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join("\n")).unwrap_or_default();
     let mut stored = queue.metrics(r.row)?;
     let ended = matches!(r.state.as_str(), "done" | "diverged");
     if ended && !stored.iter().any(|m| m.scope == "run") && r.results_path().exists() {
@@ -133,6 +135,7 @@ fn summarise(queue: &Queue, r: &CaseRow) -> anyhow::Result<CaseSummary> {
         verdict,
         check: text("verdict_check"),
         vs_case: None,
+        scene_key,
     })
 }
 
@@ -166,7 +169,12 @@ fn compare_with_reference(queue: &Queue, rows: &[CaseRow], cases: &mut [CaseSumm
     let Some(base) = read(&rows[reference]) else { return };
     let source = format!("case {} ({})", rows[reference].case_id, rows[reference].label);
     for (k, r) in rows.iter().enumerate() {
-        if k == reference || cases[k].verdict != "done" {
+        // Only runs of the same scene are comparable series by series.
+        if k == reference || cases[k].verdict != "done" || cases[k].scene_key != cases[reference].scene_key {
+            // No comparison: drop what an earlier report stored.
+            if let Err(e) = queue.set_metrics(r.row, "vs_case", &[], &[]) {
+                tracing::warn!("case {}: {e}", r.case_id);
+            }
             continue;
         }
         let Some(this) = read(r) else { continue };

@@ -27,6 +27,11 @@ pub struct CaseSummary {
     pub state: String,
     /// Numeric resolved parameters by dotted path.
     pub params: BTreeMap<String, f64>,
+    /// Every other resolved parameter, canonical (cases with different
+    /// scenes, e.g. an explicit case with another concentration, never
+    /// share a fit or a reference comparison).
+    #[serde(skip)]
+    pub scene_key: String,
     /// Metrics of scope `run` (metrics::Metrics::values) by name.
     pub metrics: BTreeMap<String, f64>,
     /// done / diverged / unphysical / unfinished, and the check that fired.
@@ -175,18 +180,28 @@ fn varied(cases: &[CaseSummary]) -> Vec<(&'static str, &'static str)> {
 fn groups(cases: &[CaseSummary], ok: &[usize], free: &str) -> Vec<(String, Vec<usize>)> {
     let held: Vec<(&str, &str)> = varied(cases).into_iter().filter(|(key, _)| *key != free).collect();
     let key = |k: usize| held.iter().map(|(p, _)| cases[k].param(p)).collect::<Vec<f64>>();
-    let mut out: Vec<(Vec<f64>, Vec<usize>)> = Vec::new();
+    // The scene most cases share; groups of another scene are named by their first case.
+    let common = {
+        let mut keys: Vec<&str> = cases.iter().map(|c| c.scene_key.as_str()).collect();
+        keys.sort_unstable();
+        keys.chunk_by(|a, b| a == b).max_by_key(|run| run.len()).map(|run| run[0]).unwrap_or("")
+    };
+    let mut out: Vec<(Vec<f64>, &str, Vec<usize>)> = Vec::new();
     for &k in ok {
         let g = key(k);
-        match out.iter_mut().find(|e| e.0.iter().zip(&g).all(|(a, b)| a.total_cmp(b).is_eq())) {
-            Some(e) => e.1.push(k),
-            None => out.push((g, vec![k])),
+        let scene = cases[k].scene_key.as_str();
+        match out.iter_mut().find(|e| e.1 == scene && e.0.iter().zip(&g).all(|(a, b)| a.total_cmp(b).is_eq())) {
+            Some(e) => e.2.push(k),
+            None => out.push((g, scene, vec![k])),
         }
     }
-    out.sort_by(|a, b| a.0.iter().zip(&b.0).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal));
+    out.sort_by(|a, b| (a.1 != common).cmp(&(b.1 != common)).then_with(|| a.0.iter().zip(&b.0).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)));
     out.into_iter()
-        .map(|(g, members)| {
-            let label = if held.is_empty() { "all".to_string() } else { held.iter().zip(&g).map(|((_, name), v)| format!("{name} = {}", short(*v))).collect::<Vec<_>>().join(", ") };
+        .map(|(g, scene, members)| {
+            let mut label = if held.is_empty() { "all".to_string() } else { held.iter().zip(&g).map(|((_, name), v)| format!("{name} = {}", short(*v))).collect::<Vec<_>>().join(", ") };
+            if scene != common {
+                label = format!("{label} ({})", cases[members[0]].label);
+            }
             (label, members)
         })
         .collect()
@@ -270,6 +285,7 @@ mod tests {
             verdict: verdict.into(),
             check: String::new(),
             vs_case: None,
+            scene_key: String::new(),
         }
     }
 
@@ -288,8 +304,12 @@ mod tests {
     #[test]
     fn the_numbers_behind_the_plots() {
         let mut cases = campaign();
-        // A K-sweep case at l0 = 0.02, C_u = 0.05 must not join the K = 5 fits.
+        // A K-sweep case at l0 = 0.02, C_u = 0.05 must not join the K = 5 fits,
+        // nor a case of another scene at the same (l0, C_u, K).
         cases.push(case("k20", 0.02, 0.05, 20.0, 1.0, 0.9, "done"));
+        let mut other = case("water", 0.02, 0.05, 5.0, 1.0, 0.9, "done");
+        other.scene_key = "c = 0".into();
+        cases.push(other);
         let r = build(cases, None, 0.05, "data");
         assert_eq!(r.error_kind, ErrorKind::Reference);
         // Cost ∝ l0⁻² C_u⁻¹, so at fixed C_u the wall time grows as N¹ (N ∝ l0⁻²).
@@ -314,7 +334,8 @@ mod tests {
         // The diverged case is on no chart but the stability map; the first chart has every finished case.
         let names: Vec<&str> = r.charts.iter().map(|c| c.0.as_str()).collect();
         assert_eq!(names, ["error_vs_wall", "error_vs_spacing", "error_vs_courant", "wall_vs_particles", "stability"]);
-        assert_eq!(r.charts[0].1.layers[0].points.len(), 10);
+        assert_eq!(r.charts[0].1.layers[0].points.len(), 11);
+        assert!(r.charts[1].1.layers.iter().any(|l| l.label == "C_u = 0.05, K = 5 (water)"));
         let stab = &r.charts[4].1;
         assert_eq!(stab.layers.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["done", "diverged", "seed bound K = 1/(2 C_u)"]);
         assert_eq!(stab.layers[1].points, vec![(0.4, 50.0)]);
