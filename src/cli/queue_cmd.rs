@@ -270,6 +270,7 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
         .collect();
     let results = c.results_path();
     let figures = summary_figures(&results);
+    let metrics = queue.metrics(c.row).map_err(queue_error)?;
     if a.json {
         let v = serde_json::json!({
             "case_id": c.case_id, "label": c.label, "campaign": c.campaign, "state": c.state, "reason": c.reason,
@@ -279,7 +280,7 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
             "created_at": c.created_at, "started_at": c.started_at, "ended_at": c.ended_at,
             "events": events, "checkpoints": checkpoints,
             "results": results, "out_dir": c.out_dir, "results_exists": results.exists(),
-            "summary": figures,
+            "summary": figures, "metrics": metrics,
         });
         println!("{v}");
         return Ok(0);
@@ -295,6 +296,13 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
     if let serde_json::Value::Object(f) = &figures {
         for (k, v) in f {
             println!("          {k} = {v}");
+        }
+    }
+    if !metrics.is_empty() {
+        println!("metrics:");
+        for m in &metrics {
+            let v = m.text.clone().unwrap_or_else(|| m.value.map_or("NaN".into(), |v| format!("{v}")));
+            println!("  {}{} = {v}", if m.scope == "run" { String::new() } else { format!("{}: ", m.scope) }, m.name);
         }
     }
     println!("checkpoints ({}):", checkpoints.len());

@@ -112,8 +112,7 @@ fn summarise(queue: &Queue, r: &CaseRow) -> anyhow::Result<CaseSummary> {
         let measured = Case::from_text(&r.scene_text, &r.scene_path, &r.overrides).map_err(|e| e.to_string()).and_then(|case| crate::metrics::measure_file(&case, &r.results_path()).map_err(|e| e.to_string()));
         match measured {
             Ok(m) => {
-                let texts = [("verdict".to_string(), m.verdict.class().to_string()), ("verdict_check".into(), m.verdict.check().to_string()), ("verdict_detail".into(), m.verdict.detail().to_string())];
-                queue.set_metrics(r.row, "run", &m.values(), &texts)?;
+                queue.set_metrics(r.row, "run", &m.values(), &m.texts())?;
                 stored = queue.metrics(r.row)?;
             }
             Err(e) => tracing::warn!("case {}: cannot measure: {e}", r.case_id),

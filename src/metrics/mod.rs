@@ -95,6 +95,16 @@ impl Metrics {
         a
     }
 
+    /// The words the database stores beside the numbers.
+    pub fn texts(&self) -> Vec<(String, String)> {
+        vec![
+            ("verdict".into(), self.verdict.class().into()),
+            ("verdict_check".into(), self.verdict.check().into()),
+            ("verdict_detail".into(), self.verdict.detail().into()),
+            ("binding_limit".into(), self.cost.binding_limit().into()),
+        ]
+    }
+
     /// The numeric figures by name (what the database stores).
     pub fn values(&self) -> Vec<(String, f64)> {
         let c = &self.cost;

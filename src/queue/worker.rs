@@ -236,10 +236,7 @@ fn record_metrics(queue: &Queue, claim: &Claim) {
     let measured = Case::from_text(&row.scene_text, &row.scene_path, &row.overrides)
         .map_err(|e| e.to_string())
         .and_then(|case| crate::metrics::measure_file(&case, &row.results_path()).map_err(|e| e.to_string()));
-    let stored = measured.and_then(|m| {
-        let texts = [("verdict".to_string(), m.verdict.class().to_string()), ("verdict_check".into(), m.verdict.check().to_string()), ("verdict_detail".into(), m.verdict.detail().to_string()), ("binding_limit".into(), m.cost.binding_limit().to_string())];
-        queue.set_metrics(row.row, "run", &m.values(), &texts).map_err(|e| e.to_string())
-    });
+    let stored = measured.and_then(|m| queue.set_metrics(row.row, "run", &m.values(), &m.texts()).map_err(|e| e.to_string()));
     if let Err(e) = stored {
         tracing::warn!("case {}: metrics not recorded: {e}", row.case_id);
         let _ = queue.event(row.row, claim.attempt, "metrics_failed", &e);

@@ -50,6 +50,16 @@ solver.max_speed = 0.5            # m/s: the surge passes it, so the speed check
     // One case diverges on purpose: `work` reports it by its exit code.
     assert!(work.status.code().is_some(), "{}", String::from_utf8_lossy(&work.stderr));
 
+    // The worker measured each case as it ended (before any report): `show` lists the figures.
+    let status: serde_json::Value = serde_json::from_slice(&mpsdf(&["status", "--db", db_s, "--json"]).stdout).unwrap();
+    for c in status.as_array().unwrap() {
+        let shown: serde_json::Value = serde_json::from_slice(&mpsdf(&["show", c["case_id"].as_str().unwrap(), "--db", db_s, "--json"]).stdout).unwrap();
+        let metrics = shown["metrics"].as_array().unwrap();
+        let verdict = metrics.iter().find(|m| m["name"] == "verdict").unwrap_or_else(|| panic!("no verdict recorded: {shown}"));
+        let expected = if c["label"] == "speed-capped" { "diverged" } else { "done" };
+        assert_eq!(verdict["text"], expected, "{}", c["label"]);
+        assert!(metrics.iter().any(|m| m["name"] == "particle_steps" && m["value"].as_f64().unwrap() > 0.0));
+    }
     let out = dir.path().join("report");
     let o = mpsdf(&["report", manifest.to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
