@@ -21,7 +21,7 @@ use crate::scene::Case;
 
 #[derive(Args, Debug)]
 pub struct ReportArgs {
-    /// A campaign manifest (its database is mpsdf.db beside it unless --db) or a queue database.
+    /// A campaign manifest (the cases it expands to; its database is mpsdf.db beside it unless --db) or a queue database (all its cases).
     target: PathBuf,
     /// Queue database (default: mpsdf.db beside the manifest, or TARGET itself).
     #[arg(long)]
@@ -54,17 +54,24 @@ enum ErrorArg {
 
 pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
     let is_manifest = a.target.extension().is_some_and(|e| e == "toml");
-    let (db, campaign) = if is_manifest {
+    // A manifest means exactly the cases it expands to now; a database, every
+    // case (of --campaign), including those an older manifest or program submitted.
+    let (db, campaign, ids) = if is_manifest {
         let c = crate::campaign::load(&a.target).map_err(|e| invalid(e.to_string()))?;
-        (a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DB_NAME)), Some(c.name))
+        let ids: Vec<String> = c.cases.iter().map(|p| p.case_id.clone()).collect();
+        (a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DB_NAME)), Some(c.name), Some(ids))
     } else {
-        (a.db.clone().unwrap_or_else(|| a.target.clone()), a.campaign.clone())
+        (a.db.clone().unwrap_or_else(|| a.target.clone()), a.campaign.clone(), None)
     };
     if !(a.budget > 0.0 && a.budget.is_finite()) {
         return Err(invalid(format!("--budget: must be a positive number (got {})", a.budget)));
     }
     let queue = Queue::open(&db, false).map_err(|e| invalid(e.to_string()))?;
-    let rows: Vec<CaseRow> = queue.cases()?.into_iter().filter(|r| campaign.as_ref().is_none_or(|c| &r.campaign == c)).collect();
+    let rows: Vec<CaseRow> = queue.cases()?.into_iter().filter(|r| match &ids {
+            Some(ids) => ids.contains(&r.case_id),
+            None => campaign.as_ref().is_none_or(|c| &r.campaign == c),
+        })
+        .collect();
     if rows.is_empty() {
         return Err(invalid(format!("{}: no cases{}", db.display(), campaign.as_ref().map(|c| format!(" of campaign {c}")).unwrap_or_default())));
     }
