@@ -8,15 +8,8 @@ use std::path::Path;
 
 use hdf5::File;
 
-use super::hdf5::{array, attributes_of, group_at, series_names, write_attr};
+use super::hdf5::{array, attributes_of, group_at, read_profiles, series_names, write_attr, StoredProfile};
 use super::{AttrValue, MemorySink, OutputError};
-
-/// One profile group: its attributes and datasets by name.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Profile {
-    pub attrs: Vec<(String, AttrValue)>,
-    pub data: BTreeMap<String, Vec<f64>>,
-}
 
 /// What a run left, as plain data.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -26,7 +19,7 @@ pub struct Results {
     /// `/run` attributes (empty for an unfinished run).
     pub run: Vec<(String, AttrValue)>,
     /// Profiles by path under `/profiles` (`steady`, `deposit/0`, …).
-    pub profiles: BTreeMap<String, Profile>,
+    pub profiles: BTreeMap<String, StoredProfile>,
     /// Particles of each kind in the final state (mobile, wall, dummy, static).
     pub final_kinds: [usize; 4],
 }
@@ -72,7 +65,11 @@ impl Results {
     /// The same data from an in-memory run.
     pub fn from_memory(sink: &MemorySink) -> Results {
         let series = sink.columns.iter().enumerate().map(|(k, c)| (c.name.clone(), sink.rows.iter().map(|r| r[k]).collect())).collect();
-        let profiles = sink.profiles.iter().map(|(name, attrs, data)| (name.clone(), Profile { attrs: attrs.clone(), data: data.iter().map(|(k, _, v)| (k.clone(), v.clone())).collect() })).collect();
+        let profiles = sink
+            .profiles
+            .iter()
+            .map(|(name, attrs, data)| (name.clone(), StoredProfile { name: name.clone(), attributes: attrs.clone(), datasets: data.iter().map(|(k, _, v)| (k.clone(), v.clone())).collect() }))
+            .collect();
         let mut final_kinds = [0; 4];
         for k in sink.last.iter().flat_map(|p| &p.kind) {
             final_kinds[k.code() as usize] += 1;
@@ -93,8 +90,11 @@ impl Results {
             Err(_) => Vec::new(),
         };
         let mut profiles = BTreeMap::new();
-        if let Ok(g) = file.group("profiles") {
-            collect_profiles(&g, "", &mut profiles).map_err(err)?;
+        let tops = file.group("profiles").and_then(|g| g.member_names()).unwrap_or_default();
+        for top in tops {
+            for p in read_profiles(path, &top)? {
+                profiles.insert(p.name.clone(), p);
+            }
         }
         let mut final_kinds = [0; 4];
         if let Ok(ds) = file.dataset("particles/final/kind") {
@@ -106,23 +106,6 @@ impl Results {
         }
         Ok(Results { series, run, profiles, final_kinds })
     }
-}
-
-fn collect_profiles(g: &hdf5::Group, prefix: &str, out: &mut BTreeMap<String, Profile>) -> hdf5::Result<()> {
-    let mut data = BTreeMap::new();
-    for name in g.member_names()? {
-        let full = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
-        match g.group(&name) {
-            Ok(sub) => collect_profiles(&sub, &full, out)?,
-            Err(_) => {
-                data.insert(name.clone(), g.dataset(&name)?.read_raw::<f64>()?);
-            }
-        }
-    }
-    if !data.is_empty() {
-        out.insert(prefix.to_string(), Profile { attrs: attributes_of(g)?, data });
-    }
-    Ok(())
 }
 
 /// Replaces `/metrics` (attributes) and `/reference` (one group per curve:

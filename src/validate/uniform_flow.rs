@@ -114,8 +114,8 @@ pub fn compare(case: &Case, results: &Results, steps: u64, wall_seconds: f64) ->
     let flowing = s.fluid.iter().find(|b| !b.is_static).ok_or_else(|| not("no mobile fluid block"))?;
     let erodible = s.fluid.iter().any(|b| b.is_static);
     let profile = results.profiles.get("steady").ok_or_else(|| not("no steady profile was written (start_time after end_time?)"))?;
-    let col = |k: &str| profile.data.get(k).cloned().unwrap_or_default();
-    let attrs = &profile.attrs;
+    let col = |k: &str| profile.dataset(k).map(<[f64]>::to_vec).unwrap_or_default();
+    let attrs = &profile.attributes;
     let depth = attr(attrs, "depth").ok_or_else(|| not("profile without a depth"))?;
     let u_mean = attr(attrs, "mean_velocity").unwrap_or(f64::NAN);
     let m = crate::scene::build::solver_params(&case.file, SearchMethod::Cells).mixture; // the search method does not touch the mixture
