@@ -16,15 +16,13 @@ use std::path::{Path, PathBuf};
 
 use hdf5::File;
 
-use super::hdf5::write_attr;
+use super::hdf5::{array, write_attr};
 use super::{AttrValue, OutputError};
 use crate::sim::particles::{Kind, Particles};
 
 /// Name of the frames file in a case directory.
 pub const FILE_NAME: &str = "frames.h5";
 
-/// Largest chunk of a frame dataset, in elements.
-const CHUNK: usize = 65536;
 
 /// The frames file that belongs to a results file (same directory).
 pub fn frames_path(results: &Path) -> PathBuf {
@@ -81,13 +79,6 @@ pub(crate) fn open_for_writing(path: &Path, create: bool) -> hdf5::Result<File> 
 
 fn group_name(k: usize) -> String {
     format!("frames/{k:06}")
-}
-
-fn array<T: hdf5::H5Type>(group: &hdf5::Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<()> {
-    let b = group.new_dataset_builder();
-    // A chunk may not be empty, and an empty dataset needs no filter.
-    let ds = if data.is_empty() { b.with_data(data).create(name)? } else { b.chunk(data.len().min(CHUNK)).shuffle().deflate(4).with_data(data).create(name)? };
-    write_attr(&ds, "units", &AttrValue::Text(units.into()))
 }
 
 /// Writes frame `k` into an open file and flushes it.

@@ -80,8 +80,14 @@ fn parent_and_name(path: &str) -> (&str, &str) {
     path.rsplit_once('/').unwrap_or(("", path))
 }
 
+/// Largest chunk of a fixed-size array (particles, frames, profiles).
+const ARRAY_CHUNK: usize = 65536;
+
+/// A fixed 1-D dataset with a `units` attribute: shuffle plus gzip level 4.
 pub(super) fn array<T: hdf5::H5Type>(group: &Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<()> {
-    let ds = group.new_dataset_builder().deflate(4).with_data(data).create(name)?;
+    let b = group.new_dataset_builder();
+    // A chunk may not be empty, and an empty dataset needs no filter.
+    let ds = if data.is_empty() { b.with_data(data).create(name)? } else { b.chunk(data.len().min(ARRAY_CHUNK)).shuffle().deflate(4).with_data(data).create(name)? };
     write_attr(&ds, "units", &AttrValue::Text(units.into()))
 }
 
