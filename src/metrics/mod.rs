@@ -80,12 +80,7 @@ impl Metrics {
     /// `verdict_check`, `verdict_detail`, cost names, `steps_bound.<limit>`,
     /// `error.<series>.l2|max|points`, `error.<series>.source`, the scalars.
     pub fn attributes(&self) -> Vec<(String, AttrValue)> {
-        let mut a: Vec<(String, AttrValue)> = vec![
-            ("verdict".into(), AttrValue::Text(self.verdict.class().into())),
-            ("verdict_check".into(), AttrValue::Text(self.verdict.check().into())),
-            ("verdict_detail".into(), AttrValue::Text(self.verdict.detail().into())),
-            ("binding_limit".into(), AttrValue::Text(self.cost.binding_limit().into())),
-        ];
+        let mut a: Vec<(String, AttrValue)> = self.texts().into_iter().map(|(k, v)| (k, AttrValue::Text(v))).collect();
         for (k, v) in self.values() {
             a.push((k, AttrValue::Real(v)));
         }
