@@ -84,6 +84,15 @@ pub fn number(v: f64) -> String {
     }
 }
 
+/// A CSV field: quoted (quotes doubled) when it holds a comma, quote or newline.
+pub(super) fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
 /// A closed pipe (`| head`) ends the output quietly.
 fn quiet_pipe(r: std::io::Result<()>) -> anyhow::Result<()> {
     match r {
@@ -145,7 +154,7 @@ pub fn export(a: ExportArgs) -> anyhow::Result<u8> {
         let series: serde_json::Map<String, serde_json::Value> = all.iter().map(|(n, v)| (n.clone(), v.iter().map(|&x| json_number(x)).collect())).collect();
         serde_json::json!({ "file": path.display().to_string(), "run": run, "metrics": metrics, "series": series }).to_string() + "\n"
     } else if a.metrics {
-        let quote = |s: &str| if s.contains([',', '"', '\n']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() };
+        let quote = csv_field;
         let mut s = String::from("name,value\n");
         for (k, v) in metrics {
             let v = match v {

@@ -17,7 +17,6 @@ use crate::metrics::{compare_runs, headline_series};
 use crate::output::{AttrValue, Results};
 use crate::queue::{CaseRow, Queue};
 use crate::report::{self, CaseSummary, ErrorKind, Report, COURANT, RELAXATION, SPACING};
-use crate::scene::Case;
 
 #[derive(Args, Debug)]
 pub struct ReportArgs {
@@ -116,12 +115,8 @@ fn summarise(queue: &Queue, r: &CaseRow) -> anyhow::Result<CaseSummary> {
     let mut stored = queue.metrics(r.row)?;
     let ended = matches!(r.state.as_str(), "done" | "diverged");
     if ended && !stored.iter().any(|m| m.scope == "run") && r.results_path().exists() {
-        let measured = Case::from_text(&r.scene_text, &r.scene_path, &r.overrides).map_err(|e| e.to_string()).and_then(|case| crate::metrics::measure_file(&case, &r.results_path()).map_err(|e| e.to_string()));
-        match measured {
-            Ok(m) => {
-                queue.set_metrics(r.row, "run", &m.values(), &m.texts())?;
-                stored = queue.metrics(r.row)?;
-            }
+        match crate::queue::worker::measure_case(queue, r) {
+            Ok(_) => stored = queue.metrics(r.row)?,
             Err(e) => tracing::warn!("case {}: cannot measure: {e}", r.case_id),
         }
     }
@@ -285,7 +280,7 @@ fn write_csv(path: &Path, r: &Report) -> anyhow::Result<()> {
     let mut names: Vec<&String> = r.cases.iter().flat_map(|c| c.metrics.keys()).collect();
     names.sort();
     names.dedup();
-    let quote = |s: &str| if s.contains([',', '"', '\n']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() };
+    let quote = super::export_cmd::csv_field;
     let mut out = String::from("case_id,label,state,verdict,verdict_check,l0_m,courant,relaxation_k,error,vs_case_series,vs_case_l2,pareto");
     for n in &names {
         out.push(',');
@@ -293,7 +288,8 @@ fn write_csv(path: &Path, r: &Report) -> anyhow::Result<()> {
     }
     out.push('\n');
     for (k, c) in r.cases.iter().enumerate() {
-        let num = |v: f64| if v.is_finite() { format!("{v:e}") } else { String::new() };
+        // Exact round-trip numbers; an empty cell where there is none.
+        let num = |v: f64| if v.is_finite() { super::export_cmd::number(v) } else { String::new() };
         let fields = [
             quote(&c.case_id),
             quote(&c.label),

@@ -228,16 +228,21 @@ fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::Thr
     Ok(state)
 }
 
+/// Measures an ended case from its stored scene and results file
+/// (`/metrics`, `/reference`) and stores the figures (scope `run`).
+pub fn measure_case(queue: &Queue, row: &CaseRow) -> Result<crate::metrics::Metrics, String> {
+    let case = Case::from_text(&row.scene_text, &row.scene_path, &row.overrides).map_err(|e| e.to_string())?;
+    let m = crate::metrics::measure_file(&case, &row.results_path()).map_err(|e| e.to_string())?;
+    queue.set_metrics(row.row, "run", &m.values(), &m.texts()).map_err(|e| e.to_string())?;
+    Ok(m)
+}
+
 /// Measures the ended case (`/metrics` in its results file) and stores the
 /// figures in the database. A failure is logged as an event: the case's
 /// results stay as they are.
 fn record_metrics(queue: &Queue, claim: &Claim) {
     let row = &claim.case;
-    let measured = Case::from_text(&row.scene_text, &row.scene_path, &row.overrides)
-        .map_err(|e| e.to_string())
-        .and_then(|case| crate::metrics::measure_file(&case, &row.results_path()).map_err(|e| e.to_string()));
-    let stored = measured.and_then(|m| queue.set_metrics(row.row, "run", &m.values(), &m.texts()).map_err(|e| e.to_string()));
-    if let Err(e) = stored {
+    if let Err(e) = measure_case(queue, row) {
         tracing::warn!("case {}: metrics not recorded: {e}", row.case_id);
         let _ = queue.event(row.row, claim.attempt, "metrics_failed", &e);
     }
