@@ -25,6 +25,14 @@ pub struct BenchReport {
     pub neighbor_search: &'static str,
     /// Wall time of the timed steps (s).
     pub seconds: f64,
+    /// CPU time of the process (user + system, all threads) over the timed
+    /// steps (s): with one thread, a figure that a loaded machine disturbs
+    /// far less than the wall time.
+    pub cpu_seconds: f64,
+    /// Wall time per timed step (ms).
+    pub ms_per_step: f64,
+    /// Mobile particles × steps / seconds: the work that flows (issue 12's measure).
+    pub mobile_particle_steps_per_second: f64,
     /// STATIC particles at the end (deposits and beds; 0 in water scenes).
     pub static_particles: usize,
     /// `solver.active_set`, and the mean number of deep STATIC particles it
@@ -62,7 +70,10 @@ pub struct CheckpointCost {
 
 /// Writes checkpoints of `state` at each zstd level into a temporary
 /// directory and times them.
-pub fn checkpoint_costs(state: &crate::sim::State, levels: &[i32]) -> std::io::Result<Vec<CheckpointCost>> {
+pub fn checkpoint_costs(
+    state: &crate::sim::State,
+    levels: &[i32],
+) -> std::io::Result<Vec<CheckpointCost>> {
     use crate::checkpoint::{encode, policy::CheckpointPolicy, store::Store, RunPosition};
     let dir = std::env::temp_dir().join(format!("mpsdf-bench-{}", std::process::id()));
     let store = Store::open(&dir).map_err(|e| std::io::Error::other(e.to_string()))?;
@@ -75,11 +86,19 @@ pub fn checkpoint_costs(state: &crate::sim::State, levels: &[i32]) -> std::io::R
         for _ in 0..3 {
             let t0 = Instant::now();
             let encoded = encode(state, &RunPosition::default(), &[], "bench", level);
-            let w = store.write(state.step, &encoded, 1, t0).map_err(|e| std::io::Error::other(e.to_string()))?;
+            let w = store
+                .write(state.step, &encoded, 1, t0)
+                .map_err(|e| std::io::Error::other(e.to_string()))?;
             best = best.min(w.seconds);
             bytes = w.bytes;
         }
-        out.push(CheckpointCost { zstd_level: level, bytes, raw_bytes, seconds: best, overhead_at_default_cadence: best / cadence });
+        out.push(CheckpointCost {
+            zstd_level: level,
+            bytes,
+            raw_bytes,
+            seconds: best,
+            overhead_at_default_cadence: best / cadence,
+        });
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(out)
@@ -106,7 +125,13 @@ pub struct Warmup {
 /// Warms up with the cell list (results are the same with either method, and
 /// a flowing state is what a benchmark should time), then times `steps`
 /// steps with `search`. Stops with the divergence if the scene diverges.
-pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, checkpoint_levels: &[i32]) -> Result<BenchReport, crate::sim::diagnostics::Divergence> {
+pub fn bench(
+    case: &Case,
+    steps: u64,
+    warmup: Warmup,
+    search: SearchMethod,
+    checkpoint_levels: &[i32],
+) -> Result<BenchReport, crate::sim::diagnostics::Divergence> {
     let mut sim = case.simulation(SearchMethod::Cells);
     while sim.state.time < warmup.time {
         sim.step()?;
@@ -120,11 +145,15 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, chec
     sim.reset_stage_times();
     let builds0 = sim.list_builds();
     let mut deep = 0usize;
+    let mut mobile = 0usize;
+    let cpu0 = process_cpu_seconds();
     let t0 = Instant::now();
     for _ in 0..steps {
+        mobile += sim.state.particles.count(Kind::Fluid);
         deep += sim.step()?.deep;
     }
     let seconds = t0.elapsed().as_secs_f64();
+    let cpu_seconds = process_cpu_seconds() - cpu0;
     let times = sim.stage_times();
     let p = &sim.state.particles;
     let fluid = p.count(Kind::Fluid);
@@ -139,6 +168,9 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, chec
         threads: rayon::current_num_threads(),
         neighbor_search: search.name(),
         seconds,
+        cpu_seconds,
+        ms_per_step: 1e3 * seconds / steps.max(1) as f64,
+        mobile_particle_steps_per_second: mobile as f64 / seconds.max(1e-12),
         static_particles: fixed,
         active_set: sim.params.active_set,
         deep_per_step: deep as f64 / steps.max(1) as f64,
@@ -162,9 +194,26 @@ pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, chec
     })
 }
 
+/// User + system CPU time of this process so far (s).
+pub fn process_cpu_seconds() -> f64 {
+    // SAFETY: getrusage only writes the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) } != 0 {
+        return f64::NAN;
+    }
+    let secs = |t: libc::timeval| t.tv_sec as f64 + 1e-6 * t.tv_usec as f64;
+    secs(usage.ru_utime) + secs(usage.ru_stime)
+}
+
 /// l0 (m) that gives about `particles` fluid particles in the scene's fluid blocks.
 pub fn spacing_for(case: &Case, particles: usize) -> f64 {
-    let area: f64 = case.file.scene.fluid.iter().map(|b| (b.max[0] - b.min[0]) * (b.max[1] - b.min[1])).sum();
+    let area: f64 = case
+        .file
+        .scene
+        .fluid
+        .iter()
+        .map(|b| (b.max[0] - b.min[0]) * (b.max[1] - b.min[1]))
+        .sum();
     (area / particles.max(1) as f64).sqrt()
 }
 
@@ -196,12 +245,20 @@ pub struct WindowReport {
 /// Times `span` simulated seconds from the state `start` once per
 /// (search, threads) configuration; every run starts from a clone of the
 /// same state, so they do the same work (and give the same bits).
-pub fn window(case: &Case, start: &crate::sim::Simulation, span: f64, configs: &[(SearchMethod, usize)]) -> Result<WindowReport, String> {
+pub fn window(
+    case: &Case,
+    start: &crate::sim::Simulation,
+    span: f64,
+    configs: &[(SearchMethod, usize)],
+) -> Result<WindowReport, String> {
     let p = &start.state.particles;
     let from = start.state.time;
     let mut runs = Vec::new();
     for &(search, threads) in configs {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| e.to_string())?;
         let mut sim = start.clone();
         sim.params.search = search;
         sim.invalidate_lists();
@@ -214,7 +271,12 @@ pub fn window(case: &Case, start: &crate::sim::Simulation, span: f64, configs: &
             }
             Ok::<_, String>((steps, t0.elapsed().as_secs_f64()))
         })?;
-        runs.push(WindowRun { neighbor_search: search.name(), threads: pool.current_num_threads(), steps, seconds });
+        runs.push(WindowRun {
+            neighbor_search: search.name(),
+            threads: pool.current_num_threads(),
+            steps,
+            seconds,
+        });
     }
     Ok(WindowReport {
         scene: case.file.scene.name.clone(),

@@ -49,12 +49,68 @@ pub fn lattice_constants(re: f64, l0: f64) -> LatticeConstants {
             }
         }
     }
-    LatticeConstants { n0, lambda: wr2 / n0, n0_z, neighbours }
+    LatticeConstants {
+        n0,
+        lambda: wr2 / n0,
+        n0_z,
+        neighbours,
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_and_round_match_the_library_bit_for_bit() {
+        let mut cases = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            1e-300,
+            -1e-300,
+        ];
+        cases.extend([
+            4503599627370495.5,
+            -4503599627370495.5,
+            4503599627370496.0,
+            1e300,
+            -1e300,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ]);
+        cases.extend([
+            f64::EPSILON,
+            1.0 - f64::EPSILON,
+            -1.0 + f64::EPSILON,
+            9.2233720368547758e18,
+            -9.2233720368547758e18,
+            -9.3e18,
+        ]);
+        let mut s = 12345u64;
+        for _ in 0..100_000 {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
+            cases.push((u - 0.5) * 10f64.powi((s % 40) as i32 - 20));
+            cases.push(((s >> 3) % 2001) as f64 * 0.5 - 500.0);
+        }
+        for v in cases {
+            assert_eq!(floor_i64(v), v.floor() as i64, "floor of {v:e}");
+            assert_eq!(round(v).to_bits(), v.round().to_bits(), "round of {v:e}");
+        }
+    }
 
     fn rel(a: f64, b: f64) -> f64 {
         ((a - b) / b).abs()
@@ -116,16 +172,55 @@ pub struct PairBlock {
 #[inline(always)]
 pub fn min_image(dx: f64, period: f64) -> f64 {
     if period > 0.0 {
-        dx - period * (dx / period).round()
+        dx - period * round(dx / period)
     } else {
         dx
     }
 }
 
+/// `v.floor() as i64`, bit for bit (saturating, NaN → 0), without the
+/// library call that `floor` compiles to on baseline x86-64 (no SSE4.1):
+/// it sat in every strip and cell lookup of a step.
+#[inline(always)]
+pub fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    if (t as f64) > v {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
+/// `q.round()` (half away from zero), bit for bit, without the library
+/// call: the pair loops of periodic scenes round every offset.
+#[inline(always)]
+pub fn round(q: f64) -> f64 {
+    // 2^52: beyond it every f64 is an integer; NaN and ±∞ go to the library.
+    if !(q.abs() < 4503599627370496.0) {
+        return q.round();
+    }
+    let t = q as i64 as f64; // toward zero, exact here
+    let r = if (q - t).abs() >= 0.5 {
+        t + q.signum()
+    } else {
+        t
+    };
+    // -0.3 rounds to -0.0, as f64::round does.
+    r.copysign(q)
+}
+
 /// Fills a [`PairBlock`] for particle at (xi, yi) and neighbours `js`
 /// (at most [`LANES`]); positions in m, `re` and `period` in m.
 #[inline(always)]
-pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, period: f64) -> PairBlock {
+pub fn pair_block(
+    xi: f64,
+    yi: f64,
+    js: &[u32],
+    x: &[f64],
+    y: &[f64],
+    re: f64,
+    period: f64,
+) -> PairBlock {
     let re2 = re * re;
     let mut b = PairBlock {
         len: js.len(),

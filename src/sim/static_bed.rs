@@ -1,0 +1,82 @@
+//! What depends only on the fixed particles (walls, dummies, STATIC bed) and
+//! the wall polylines, kept between steps while those do not change.
+//!
+//! A step's STATIC particles do not move, and walls never do, so the top
+//! STATIC particle of each strip, the no-slip distances of every fixed
+//! particle and the column sort keys of the bed are the same from one step
+//! to the next until a particle stops or is mobilised, or the arrays are
+//! reordered, grown or shrunk. Recomputing them every step made a step's
+//! cost grow with the whole bed (issue 12); with this cache it grows with
+//! what moves. Every cached value is computed by the same function the step
+//! used before, from the same inputs, so no bit changes.
+//!
+//! Validity: `Simulation` drops the cache wherever it invalidates the
+//! neighbour lists (reorder, removal, inflow, a new state) and after any
+//! bed transition; [`StaticBed::matches`] also compares the kinds, so a
+//! change of the fixed set that slipped past those points is caught.
+
+use rayon::prelude::*;
+
+use super::geometry::Polyline;
+use super::particles::{Kind, Particles};
+use super::stages::bed::static_tops;
+use super::stages::column::{sort_members, SortKey, Strips};
+use super::stages::rheology::no_slip_depth;
+use super::stages::MIN_LEN;
+
+/// The cached facts of one fixed set.
+#[derive(Clone, Debug, Default)]
+pub struct StaticBed {
+    /// The kinds it was built from (its validity key, with the length).
+    kinds: Vec<Kind>,
+    /// The top STATIC particle (height, index) of each strip ⌊x/l0⌋.
+    pub tops: Strips<Option<(f64, usize)>>,
+    /// Distance (m) behind the no-slip line of every wall, dummy and STATIC
+    /// particle (`no_slip_depth`); empty without the rheology. Fluid slots hold 0.
+    pub fixed_depth: Vec<f64>,
+    /// Column sort keys of the STATIC particles, in column order; empty
+    /// without a column analysis.
+    pub static_keys: Vec<SortKey>,
+}
+
+/// Which parts a scene's stages read.
+#[derive(Clone, Copy, Debug)]
+pub struct Needs {
+    pub depth: bool,
+    pub columns: bool,
+}
+
+impl StaticBed {
+    pub fn build(p: &Particles, walls: &[Polyline], l0: f64, needs: Needs) -> Self {
+        let tops = static_tops(&p.kind, &p.x, &p.y, l0);
+        let mut fixed_depth = Vec::new();
+        if needs.depth {
+            fixed_depth = vec![0.0; p.len()];
+            fixed_depth
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(MIN_LEN)
+                .for_each(|(i, d)| {
+                    if p.kind[i] != Kind::Fluid {
+                        *d = no_slip_depth(p.kind[i], p.x[i], p.y[i], &tops, walls, l0);
+                    }
+                });
+        }
+        let static_keys = if needs.columns {
+            sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Static, l0)
+        } else {
+            Vec::new()
+        };
+        StaticBed {
+            kinds: p.kind.clone(),
+            tops,
+            fixed_depth,
+            static_keys,
+        }
+    }
+
+    /// True while it still describes these particles' fixed set.
+    pub fn matches(&self, kind: &[Kind]) -> bool {
+        self.kinds == kind
+    }
+}
