@@ -1,6 +1,8 @@
 //! `mpsdf bench`: times K steps after a warm-up and reports fluid
 //! particle-steps per second and the share of each stage.
 
+pub mod project;
+
 use std::time::Instant;
 
 use serde::Serialize;

@@ -39,9 +39,54 @@ pub struct BenchArgs {
     /// Start the window from this checkpoint of the scene (e.g. DIR/checkpoints/ckpt-….zck).
     #[arg(long, value_name = "FILE")]
     from_checkpoint: Option<std::path::PathBuf>,
+    /// Instead: project the wall time of a seed scene at full resolution
+    /// (`iwata`: l0 = 0.25 cm, t = 0–20 s) from costs per step measured now
+    /// at representative states, along the flow history of a run of it.
+    #[arg(long, value_name = "SCENE", value_parser = ["iwata"])]
+    project: Option<String>,
+    /// With --project: the results.h5 of a run of the scene (any spacing)
+    /// whose u_max(t) and mobile count set the steps and the particles.
+    #[arg(long, value_name = "FILE", requires = "project")]
+    history: Option<std::path::PathBuf>,
+    /// With --project: the Courant numbers to project at.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.01, 0.05], requires = "project")]
+    courants: Vec<f64>,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+}
+
+/// `--project iwata`: measured costs per step, projected along a run's history.
+fn project(a: &BenchArgs) -> anyhow::Result<u8> {
+    let Some(path) = &a.history else {
+        return Err(super::invalid("--project needs --history FILE: the results.h5 of a run of the scene (e.g. the coarse run in campaigns/README.md)"));
+    };
+    let history = bench::project::History::read(path).map_err(super::invalid)?;
+    let (report, _) = with_threads(a.solver.threads, || bench::project::project_iwata(history, &a.courants, a.steps))?;
+    let r = report.map_err(|m| super::Exit { code: super::EXIT_DIVERGED, message: format!("projection: {m}") })?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+        return Ok(0);
+    }
+    println!("iwata-2013-entrainment at l0 = {:.2} cm, {} threads: cost per step measured at", r.spacing * 100.0, r.threads);
+    for s in &r.states {
+        println!(
+            "  {:28} {:7} mobile / {:7} in all ({:6.0} deep): {:8.3} ms per step, {:.3} M mobile particle-steps/s",
+            s.label, s.mobile, s.total, s.deep_per_step, s.ms_per_step, s.mobile_particle_steps_per_second / 1e6
+        );
+    }
+    println!("  fit: {:.3} ms + {:.4} µs per mobile particle per step", r.a_ms, r.b_us);
+    println!(
+        "history: {} (l0 = {:.3} cm, to t = {:.2} s; up to {:.0} mobile particles at full resolution)",
+        r.history.source,
+        r.history.spacing * 100.0,
+        r.end_time,
+        r.peak_mobile
+    );
+    for p in &r.projections {
+        println!("  C_u = {:<5}: {:.3e} steps, projected {:.2} h", p.courant, p.steps, p.hours);
+    }
+    Ok(0)
 }
 
 /// `--window-from`: the seed's Table 2 measure.
@@ -126,6 +171,9 @@ fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
+    if a.project.is_some() {
+        return project(&a);
+    }
     let mut case = load_scene(&a.scene, &a.solver.set)?;
     if a.window_from.is_some() || a.from_checkpoint.is_some() {
         return window(&a, &case);

@@ -83,7 +83,12 @@ pub fn check(params: &SolverParams, p: &Particles, walls: Option<&[Polyline]>, s
         }
         None
     };
-    match (0..p.len()).into_par_iter().with_min_len(1024).position_first(|i| failed(i).is_some()) {
+    // The lowest failing index: the first chunk with a failure, then the
+    // first in it (a per-item parallel search paid its bookkeeping on every
+    // particle, walls and bed included).
+    const CHUNK: usize = 4096;
+    let first = (0..p.len().div_ceil(CHUNK)).into_par_iter().find_map_first(|c| (c * CHUNK..((c + 1) * CHUNK).min(p.len())).find(|&i| failed(i).is_some()));
+    match first {
         None => Ok(()),
         Some(i) => Err(Divergence {
             step,

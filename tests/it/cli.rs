@@ -376,3 +376,18 @@ fn h5dump_reads_results() {
         assert!(header.contains(n), "h5dump -H does not show {n}");
     }
 }
+
+/// `bench --project` needs a history, and a history must be a results file:
+/// both refusals exit 2 and name what is missing, before anything is measured.
+#[test]
+fn bench_project_refuses_a_missing_or_bad_history() {
+    let o = mpsdf().args(["bench", "--project", "iwata"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("--history"), "{}", text(&o.stderr));
+    let d = TempDir::new().unwrap();
+    let bad = d.path().join("not-results.h5");
+    std::fs::write(&bad, "not hdf5").unwrap();
+    let o = mpsdf().args(["bench", "--project", "iwata", "--history"]).arg(&bad).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("not-results.h5"), "{}", text(&o.stderr));
+}
