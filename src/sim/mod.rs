@@ -20,7 +20,6 @@ pub mod static_bed;
 
 use std::time::{Duration, Instant};
 
-use rayon::prelude::*;
 use serde::Serialize;
 
 use diagnostics::Divergence;
@@ -384,10 +383,7 @@ impl Simulation {
         });
 
         // Mixture density ρ_i = ρ + (σ − ρ) c_i (ρ for water).
-        let rho_sed = params.rho_sediment;
-        p.c.par_iter()
-            .zip(work.rho.par_iter_mut())
-            .for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
+        stages::density::mixture_density(params.rho, params.rho_sediment, &p.c, &mut work.rho);
 
         // The top STATIC particle per strip: the no-slip line over a bed, and
         // the erosion clock's strips (STATIC particles do not move in a step).
@@ -524,31 +520,17 @@ impl Simulation {
                 // Over a STATIC bed the no-slip line is the top static particle of
                 // the strip + l0/2 (MODEL.md §4.4), else the wall surface.
                 let fixed = fixed.as_ref().expect("computed with the rheology");
-                let walls = &self.walls;
-                let (x, y, kind, l0) = (&p.x, &p.y, &p.kind, params.l0);
-                let skip = deep.as_deref();
-                work.wall_depth
-                    .par_iter_mut()
-                    .enumerate()
-                    .with_min_len(stages::MIN_LEN)
-                    .for_each(|(i, d)| {
-                        // Read only by mobile particles within r_e^L at r^n, which a deep one has not.
-                        if skip.is_some_and(|s| s[i]) {
-                            return;
-                        }
-                        *d = if kind[i] == Kind::Fluid {
-                            stages::rheology::no_slip_depth(
-                                kind[i],
-                                x[i],
-                                y[i],
-                                &fixed.tops,
-                                walls,
-                                l0,
-                            )
-                        } else {
-                            fixed.fixed_depth[i]
-                        };
-                    });
+                stages::rheology::no_slip_depths(
+                    &p.kind,
+                    &p.x,
+                    &p.y,
+                    &fixed.tops,
+                    &fixed.fixed_depth,
+                    &self.walls,
+                    params.l0,
+                    deep.as_deref(),
+                    &mut work.wall_depth,
+                );
                 stages::rheology::strain_rate(
                     params,
                     cloud,
@@ -557,55 +539,23 @@ impl Simulation {
                     Some(&work.wall_depth),
                     &mut work.gamma,
                 );
-                let m = &params.mixture;
-                let (c, gamma, pe, rho, depth, normal) = (
-                    &p.c,
-                    &work.gamma,
-                    &work.pe,
-                    &work.rho,
-                    &work.wall_depth,
-                    &work.normal,
-                );
-                let kind = &p.kind;
-                let flags: Vec<(bool, bool)> =
-                    (&mut work.eta, &mut work.eta_face, &mut work.eta_cap)
-                        .into_par_iter()
-                        .enumerate()
-                        .with_min_len(stages::MIN_LEN)
-                        .map(|(i, (eta, face, eta_cap))| {
-                            // STATIC: only their floor would be written, and only mobile particles read η.
-                            if skip.is_some_and(|s| s[i]) {
-                                return (false, false);
-                            }
-                            let floor = rho[i] * size.viscosity;
-                            let cap = (rho[i] * nu_max).max(floor);
-                            *eta_cap = cap;
-                            if kind[i] != Kind::Fluid || c[i] <= 0.0 {
-                                // Water (c = 0) stays Newtonian (MODEL.md §4.7).
-                                *eta = floor;
-                                *face = floor;
-                                return (false, false);
-                            }
-                            // η_eff = α P_e tan φs / γ̇ + ρ f d² γ̇ (MODEL.md §4.3), factors shared with the face.
-                            let (alpha, dynamic) = m.viscosity_factors(c[i]);
-                            let g = gamma[i].max(egashira::GAMMA_DOT_EPS);
-                            let yield_per_pe = alpha * m.tan_phi / g;
-                            let raw = yield_per_pe * pe[i] + dynamic * g;
-                            *eta = raw.clamp(floor, cap);
-                            // At the bed face: the overburden of the extra depth d_i down to the no-slip line.
-                            let k_n = stages::column::SlopeFactors::from_normal(
-                                params.gravity,
-                                normal[i],
-                            )
-                            .k_n;
-                            let pe_face =
-                                pe[i] + (m.sigma - m.rho) * k_n * m.c_eff(c[i]) * depth[i].max(0.0);
-                            *face = (yield_per_pe * pe_face + dynamic * g).clamp(floor, cap);
-                            (true, raw >= cap)
-                        })
-                        .collect();
-                debris = flags.iter().filter(|f| f.0).count();
-                at_cap = flags.iter().filter(|f| f.1).count();
+                let input = stages::rheology::ViscosityInput {
+                    kind: &p.kind,
+                    c: &p.c,
+                    gamma: &work.gamma,
+                    pe: &work.pe,
+                    rho: &work.rho,
+                    depth: &work.wall_depth,
+                    normal: &work.normal,
+                    skip: deep.as_deref(),
+                };
+                let out = stages::rheology::ViscosityOutput {
+                    eta: &mut work.eta,
+                    eta_face: &mut work.eta_face,
+                    eta_cap: &mut work.eta_cap,
+                };
+                (debris, at_cap) =
+                    stages::rheology::effective_viscosity(params, size.viscosity, nu_max, input, out);
                 let visc = stages::rheology::Viscosity {
                     eta: &work.eta,
                     eta_face: &work.eta_face,
@@ -748,17 +698,12 @@ impl Simulation {
                     params.period,
                 );
             }
-            let g = params.gravity;
-            let (vx, vy, px, py) = (&work.visc_x, &work.visc_y, &work.press_x, &work.press_y);
-            state.accel_max = (0..p.len())
-                .into_par_iter()
-                .with_min_len(4096)
-                .filter(|&i| p.kind[i] == Kind::Fluid)
-                .map(|i| {
-                    let (ax, ay) = (vx[i] + g[0] + px[i], vy[i] + g[1] + py[i]);
-                    (ax * ax + ay * ay).sqrt()
-                })
-                .reduce(|| 0.0, f64::max);
+            state.accel_max = stages::integrate::max_acceleration(
+                &p.kind,
+                params.gravity,
+                (&work.visc_x, &work.visc_y),
+                (&work.press_x, &work.press_y),
+            );
         });
 
         // The transfer and the bed rules at r^{n+1} must not read a deep particle either.
@@ -781,22 +726,17 @@ impl Simulation {
                     None => std::borrow::Cow::Borrowed(&member),
                 };
                 let member = &*exchanging;
-                let (c, pe, theta, skip) = (&p.c, &work.pe, &work.theta, deep.as_deref());
-                work.gce
-                    .par_iter_mut()
-                    .enumerate()
-                    .with_min_len(stages::MIN_LEN)
-                    .for_each(|(i, gce)| {
-                        // Read only by pairs within r_e^n, which a deep particle has with nobody it exchanges with.
-                        if skip.is_some_and(|s| s[i]) {
-                            return;
-                        }
-                        *gce = if member[i] {
-                            m.gce(c[i], pe[i], theta[i], g, params.l0)
-                        } else {
-                            0.0
-                        };
-                    });
+                stages::transfer::equilibrium_gradients(
+                    m,
+                    member,
+                    &p.c,
+                    &work.pe,
+                    &work.theta,
+                    g,
+                    params.l0,
+                    deep.as_deref(),
+                    &mut work.gce,
+                );
                 let fixed: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Static).collect();
                 let input = stages::transfer::TransferInput {
                     member,
@@ -976,10 +916,7 @@ impl Simulation {
         work.resize(p.len());
         let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
         let size = stages::timestep::choose(params, u_max, self.state.accel_max);
-        let rho_sed = params.rho_sediment;
-        p.c.par_iter()
-            .zip(work.rho.par_iter_mut())
-            .for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
+        stages::density::mixture_density(params.rho, params.rho_sediment, &p.c, &mut work.rho);
         // Every particle, deep ones included (the step leaves theirs stale):
         // this needs a list for each, so it rebuilds lists built with the active set.
         work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);

@@ -30,3 +30,9 @@ pub fn number_density(re: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64
         *n_i = sum;
     });
 }
+
+/// Mixture density ρ_i = ρ + (σ − ρ) c_i (kg/m³; ρ for water), from the
+/// water density `rho` and the grain density `sigma` (kg/m³).
+pub fn mixture_density(rho: f64, sigma: f64, c: &[f64], out: &mut [f64]) {
+    c.par_iter().zip(out.par_iter_mut()).for_each(|(c, r)| *r = rho + (sigma - rho) * c);
+}

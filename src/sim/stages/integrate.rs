@@ -15,6 +15,21 @@ pub struct Motion<'a> {
     pub vy: &'a mut [f64],
 }
 
+/// The largest fluid acceleration |a_visc + g + a_p| (m/s²) of the step, for
+/// the next step's body-force limit (a maximum: exact in any order).
+pub fn max_acceleration(kind: &[Kind], gravity: [f64; 2], visc: (&[f64], &[f64]), press: (&[f64], &[f64])) -> f64 {
+    let ((vx, vy), (px, py)) = (visc, press);
+    (0..kind.len())
+        .into_par_iter()
+        .with_min_len(4096)
+        .filter(|&i| kind[i] == Kind::Fluid)
+        .map(|i| {
+            let (ax, ay) = (vx[i] + gravity[0] + px[i], vy[i] + gravity[1] + py[i]);
+            (ax * ax + ay * ay).sqrt()
+        })
+        .reduce(|| 0.0, f64::max)
+}
+
 /// u* = u + Δt (a + g), r* = r + Δt u*.
 pub fn predict(m: Motion, dt: f64, gravity: [f64; 2], ax: &[f64], ay: &[f64]) {
     let kind = m.kind;

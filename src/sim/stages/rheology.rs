@@ -45,6 +45,80 @@ pub fn no_slip_depth(
     }
 }
 
+/// `no_slip_depth` of every particle not in `skip` (deep particles are read
+/// by nobody): computed for the fluid, taken from `fixed_depth` (the
+/// `StaticBed` cache, the same function) for walls, dummies and the bed.
+pub fn no_slip_depths(kind: &[Kind], x: &[f64], y: &[f64], tops: &Strips<Option<(f64, usize)>>, fixed_depth: &[f64], walls: &[Polyline], l0: f64, skip: Option<&[bool]>, out: &mut [f64]) {
+    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, d)| {
+        if skip.is_some_and(|s| s[i]) {
+            return;
+        }
+        *d = if kind[i] == Kind::Fluid { no_slip_depth(kind[i], x[i], y[i], tops, walls, l0) } else { fixed_depth[i] };
+    });
+}
+
+/// Inputs of [`effective_viscosity`], per particle.
+#[derive(Clone, Copy)]
+pub struct ViscosityInput<'a> {
+    pub kind: &'a [Kind],
+    pub c: &'a [f64],
+    /// Strain rate γ̇ (1/s), grain overburden P_e (Pa), mixture density (kg/m³).
+    pub gamma: &'a [f64],
+    pub pe: &'a [f64],
+    pub rho: &'a [f64],
+    /// Distance from the no-slip line (m) and bed normal (sin β, cos β).
+    pub depth: &'a [f64],
+    pub normal: &'a [[f64; 2]],
+    /// Particles whose viscosity nobody reads this step (the active set's deep ones).
+    pub skip: Option<&'a [bool]>,
+}
+
+/// Outputs of [`effective_viscosity`] (Pa s).
+pub struct ViscosityOutput<'a> {
+    pub eta: &'a mut [f64],
+    pub eta_face: &'a mut [f64],
+    pub eta_cap: &'a mut [f64],
+}
+
+/// The per-particle viscosity of MODEL.md §4.3–4.6: η_eff = α P_e tan φs / γ̇
+/// + ρ f d² γ̇ for debris (c > 0), clamped to [ρ ν, η_max] with
+/// η_max = max(ρ ν_max, ρ ν); at the bed face the overburden grows by the
+/// extra depth d_i down to the no-slip line. Water and fixed particles get
+/// the floor ρ ν (Newtonian, §4.7). `nu` is this step's ν = ν_w + α c_s l0
+/// and `nu_max` the cap (m²/s). Returns (debris particles, those at the cap).
+pub fn effective_viscosity(params: &SolverParams, nu: f64, nu_max: f64, v: ViscosityInput, out: ViscosityOutput) -> (usize, usize) {
+    let m = &params.mixture;
+    (out.eta, out.eta_face, out.eta_cap)
+        .into_par_iter()
+        .enumerate()
+        .with_min_len(MIN_LEN)
+        .map(|(i, (eta, face, eta_cap))| {
+            // STATIC: only their floor would be written, and only mobile particles read η.
+            if v.skip.is_some_and(|s| s[i]) {
+                return (0, 0);
+            }
+            let floor = v.rho[i] * nu;
+            let cap = (v.rho[i] * nu_max).max(floor);
+            *eta_cap = cap;
+            if v.kind[i] != Kind::Fluid || v.c[i] <= 0.0 {
+                *eta = floor;
+                *face = floor;
+                return (0, 0);
+            }
+            // Factors shared by the particle and its bed face.
+            let (alpha, dynamic) = m.viscosity_factors(v.c[i]);
+            let g = v.gamma[i].max(crate::sim::egashira::GAMMA_DOT_EPS);
+            let yield_per_pe = alpha * m.tan_phi / g;
+            let raw = yield_per_pe * v.pe[i] + dynamic * g;
+            *eta = raw.clamp(floor, cap);
+            let k_n = super::column::SlopeFactors::from_normal(params.gravity, v.normal[i]).k_n;
+            let pe_face = v.pe[i] + (m.sigma - m.rho) * k_n * m.c_eff(v.c[i]) * v.depth[i].max(0.0);
+            *face = (yield_per_pe * pe_face + dynamic * g).clamp(floor, cap);
+            (1, usize::from(raw >= cap))
+        })
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+}
+
 /// γ̇_i = √(2 D:D), D = ½(∇u + ∇uᵀ), from the MPS gradient over the short
 /// lists (r < r_e^n) (MODEL.md §1.3, §4.3), for fluid particles (1/s); 0
 /// elsewhere. In 2D, 2 D:D = 2(∂x u)² + 2(∂y v)² + (∂y u + ∂x v)².

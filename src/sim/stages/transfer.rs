@@ -79,6 +79,19 @@ fn pair_active(t: &TransferInput, i: usize, j: usize) -> bool {
     t.member[j] && !(t.fixed[i] && t.fixed[j])
 }
 
+/// The equilibrium concentration gradient g c_e,i of every exchanging
+/// particle (MODEL.md §5.2; 0 for others), from its c, P_e (Pa) and bed
+/// angle θ (rad); `g` is |gravity| (m/s²), `l0` (m). Skipped particles (the
+/// active set's deep ones) are read by no pair that exchanges.
+pub fn equilibrium_gradients(m: &crate::sim::egashira::Mixture, member: &[bool], c: &[f64], pe: &[f64], theta: &[f64], g: f64, l0: f64, skip: Option<&[bool]>, out: &mut [f64]) {
+    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, gce)| {
+        if skip.is_some_and(|s| s[i]) {
+            return;
+        }
+        *gce = if member[i] { m.gce(c[i], pe[i], theta[i], g, l0) } else { 0.0 };
+    });
+}
+
 /// Writes the updated concentrations into `out` (non-members keep theirs).
 /// `flux` is scratch, resized to the total short-list length.
 pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut [f64]) {
