@@ -72,6 +72,12 @@ struct Stepped {
 }
 
 fn step_through(case: &Case, threads: usize, search: SearchMethod) -> Stepped {
+    step_through_with(case, threads, search, false)
+}
+
+/// With `drop_caches`, the lists and the fixed-set cache (`sim::static_bed`)
+/// are dropped before every step, so every step builds them from scratch.
+fn step_through_with(case: &Case, threads: usize, search: SearchMethod, drop_caches: bool) -> Stepped {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
         let mut sim = case.simulation(search);
@@ -79,6 +85,9 @@ fn step_through(case: &Case, threads: usize, search: SearchMethod) -> Stepped {
         let (mut deep, mut mobilised) = (Vec::new(), 0);
         while sim.state.time < case.file.solver.end_time {
             let step = sim.state.step;
+            if drop_caches {
+                sim.invalidate_lists();
+            }
             let r = sim.step().unwrap_or_else(|d| panic!("step {step}: {d}"));
             deep.push(r.deep);
             mobilised += r.mobilised;
@@ -140,4 +149,16 @@ fn a_run_with_the_active_set_writes_the_same_series_and_final_state() {
     let unset = Case::from_text(ERODIBLE_18, "uniform-flow-erodible-18.toml", &[]).unwrap();
     assert!(!unset.flat_parameters().iter().any(|(k, _)| k == "solver.active_set"), "unset stays out of /case and the case id");
     assert!(unset.simulation(SearchMethod::Cells).params.active_set, "unset is on in a scene with a static block");
+}
+
+/// The fixed-set cache (strip tops, no-slip distances, column keys of the
+/// bed) kept across steps gives the bits of rebuilding it every step, while
+/// the bed erodes (so the cache is dropped and rebuilt at each transition).
+#[test]
+fn the_cached_bed_changes_no_bit_while_particles_start_and_stop() {
+    let kept = step_through(&deep_bed(true, &[]), 2, SearchMethod::Cells);
+    let rebuilt = step_through_with(&deep_bed(true, &[]), 2, SearchMethod::Cells, true);
+    assert!(kept.mobilised > 0, "the bed must erode for this test to mean anything");
+    assert_eq!(kept.deep, rebuilt.deep);
+    assert!(kept.bits == rebuilt.bits, "the cache changed some bits");
 }
