@@ -12,6 +12,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod engine;
 pub mod metrics;
+pub mod oned;
 pub mod output;
 pub mod plot;
 pub mod queue;

@@ -68,6 +68,78 @@ pub struct Scene {
     /// Inflow of a discharge q and concentration c_in at the upstream end (MODEL.md §8.1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub inflow: Option<Inflow>,
+    /// Which model runs the scene: `mps` (the particle model, default) or
+    /// `1d` (the depth-averaged comparison model of MODEL.md §9). Absent
+    /// from the canonical form when `mps`, so existing case ids stay.
+    #[serde(default, skip_serializing_if = "Model::is_mps")]
+    pub model: Model,
+    /// Settings of the 1D model (`scene.model = "1d"`); unset: the defaults.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub one_d: Option<OneDConfig>,
+}
+
+/// The model that runs a scene.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub enum Model {
+    /// The MPS-DF particle model (MODEL.md §1–8).
+    #[default]
+    #[serde(rename = "mps")]
+    Mps,
+    /// The 1D depth-averaged model ("1d-sim", MODEL.md §9).
+    #[serde(rename = "1d")]
+    OneD,
+}
+
+impl Model {
+    pub fn is_mps(&self) -> bool {
+        *self == Model::Mps
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::Mps => "mps",
+            Model::OneD => "1d",
+        }
+    }
+}
+
+/// The 1D model's own settings (MODEL.md §9.5). The bed, the erodible
+/// layer, the initial flow, inflow, material and gauges come from the rest
+/// of the scene.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OneDConfig {
+    /// Cell size Δx along the frame x (m); unset: l0 (`scene.spacing`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
+    pub dx: Option<f64>,
+    /// C_1D of Δt = C_1D Δx / max(|U| + √(g h cos θ0)); unset: 0.2 (MODEL.md §9.5).
+    /// The seed's speed comparison uses the scene's C_u.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0), range(max = 1))]
+    pub courant: Option<f64>,
+    /// h_dry (m): faces between two cells shallower than this carry no flow;
+    /// unset: the grain diameter d for debris scenes (MODEL.md §9.5), 1e-9 m for water.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
+    pub dry_depth: Option<f64>,
+    /// Bed resistance (MODEL.md §9.2); false: frictionless (the dam-break
+    /// references of Ritter and Stoker). Unset: true.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<bool>,
+    /// Angle θ_w of the erosion velocity E = U tan(θ_w − θ_e) (MODEL.md
+    /// §9.3, §12 item 7): `bed` (the bed surface b + η, default) or
+    /// `surface` (the flow surface b + η + h, as DFSS).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub erosion_slope: Option<ErosionSlope>,
+}
+
+/// Which surface sets θ_w of the 1D erosion velocity.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ErosionSlope {
+    Bed,
+    Surface,
 }
 
 /// Inflow through a buffer (MODEL.md §8.1): columns of `columns` particles
@@ -90,7 +162,11 @@ pub struct Inflow {
     pub discharge: Option<f64>,
     /// q(t) as [t (s), q (m²/s)] pairs with ascending t, linear in between,
     /// held at the end values outside; give this or `discharge`.
-    #[serde(default, skip_serializing_if = "Vec::is_empty", deserialize_with = "exact_pairs")]
+    #[serde(
+        default,
+        skip_serializing_if = "Vec::is_empty",
+        deserialize_with = "exact_pairs"
+    )]
     pub hydrograph: Vec<[f64; 2]>,
     /// Inflow sediment concentration c_in (0 ≤ c_in ≤ c*).
     pub concentration: f64,
@@ -305,7 +381,9 @@ pub struct FrontGauge {
     #[serde(default = "default_front_band")]
     pub band: f64,
     #[serde(default = "default_front_neighbours")]
-    #[schemars(description = "Fluid neighbours within r_e^n a particle needs to count (so splashes do not).")]
+    #[schemars(
+        description = "Fluid neighbours within r_e^n a particle needs to count (so splashes do not)."
+    )]
     pub min_fluid_neighbours: usize,
 }
 
@@ -417,8 +495,9 @@ fn side_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
 /// A point or vector: exactly two numbers (a third is an error, not dropped).
 fn exact_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
     let v = Vec::<f64>::deserialize(d)?;
-    <[f64; 2]>::try_from(v.as_slice())
-        .map_err(|_| serde::de::Error::custom(format!("expected two numbers [x, y], got {}", v.len())))
+    <[f64; 2]>::try_from(v.as_slice()).map_err(|_| {
+        serde::de::Error::custom(format!("expected two numbers [x, y], got {}", v.len()))
+    })
 }
 
 fn exact_pairs<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, D::Error> {
@@ -426,8 +505,12 @@ fn exact_pairs<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, 
     v.iter()
         .enumerate()
         .map(|(k, p)| {
-            <[f64; 2]>::try_from(p.as_slice())
-                .map_err(|_| serde::de::Error::custom(format!("point {k}: expected two numbers [x, y], got {}", p.len())))
+            <[f64; 2]>::try_from(p.as_slice()).map_err(|_| {
+                serde::de::Error::custom(format!(
+                    "point {k}: expected two numbers [x, y], got {}",
+                    p.len()
+                ))
+            })
         })
         .collect()
 }
