@@ -62,10 +62,7 @@ pub struct CheckpointCost {
 
 /// Writes checkpoints of `state` at each zstd level into a temporary
 /// directory and times them.
-pub fn checkpoint_costs(
-    state: &crate::sim::State,
-    levels: &[i32],
-) -> std::io::Result<Vec<CheckpointCost>> {
+pub fn checkpoint_costs(state: &crate::sim::State, levels: &[i32]) -> std::io::Result<Vec<CheckpointCost>> {
     use crate::checkpoint::{encode, policy::CheckpointPolicy, store::Store, RunPosition};
     let dir = std::env::temp_dir().join(format!("mpsdf-bench-{}", std::process::id()));
     let store = Store::open(&dir).map_err(|e| std::io::Error::other(e.to_string()))?;
@@ -78,19 +75,11 @@ pub fn checkpoint_costs(
         for _ in 0..3 {
             let t0 = Instant::now();
             let encoded = encode(state, &RunPosition::default(), &[], "bench", level);
-            let w = store
-                .write(state.step, &encoded, 1, t0)
-                .map_err(|e| std::io::Error::other(e.to_string()))?;
+            let w = store.write(state.step, &encoded, 1, t0).map_err(|e| std::io::Error::other(e.to_string()))?;
             best = best.min(w.seconds);
             bytes = w.bytes;
         }
-        out.push(CheckpointCost {
-            zstd_level: level,
-            bytes,
-            raw_bytes,
-            seconds: best,
-            overhead_at_default_cadence: best / cadence,
-        });
+        out.push(CheckpointCost { zstd_level: level, bytes, raw_bytes, seconds: best, overhead_at_default_cadence: best / cadence });
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(out)
@@ -117,13 +106,7 @@ pub struct Warmup {
 /// Warms up with the cell list (results are the same with either method, and
 /// a flowing state is what a benchmark should time), then times `steps`
 /// steps with `search`. Stops with the divergence if the scene diverges.
-pub fn bench(
-    case: &Case,
-    steps: u64,
-    warmup: Warmup,
-    search: SearchMethod,
-    checkpoint_levels: &[i32],
-) -> Result<BenchReport, crate::sim::diagnostics::Divergence> {
+pub fn bench(case: &Case, steps: u64, warmup: Warmup, search: SearchMethod, checkpoint_levels: &[i32]) -> Result<BenchReport, crate::sim::diagnostics::Divergence> {
     let mut sim = case.simulation(SearchMethod::Cells);
     while sim.state.time < warmup.time {
         sim.step()?;
@@ -181,13 +164,7 @@ pub fn bench(
 
 /// l0 (m) that gives about `particles` fluid particles in the scene's fluid blocks.
 pub fn spacing_for(case: &Case, particles: usize) -> f64 {
-    let area: f64 = case
-        .file
-        .scene
-        .fluid
-        .iter()
-        .map(|b| (b.max[0] - b.min[0]) * (b.max[1] - b.min[1]))
-        .sum();
+    let area: f64 = case.file.scene.fluid.iter().map(|b| (b.max[0] - b.min[0]) * (b.max[1] - b.min[1])).sum();
     (area / particles.max(1) as f64).sqrt()
 }
 
@@ -219,20 +196,12 @@ pub struct WindowReport {
 /// Times `span` simulated seconds from the state `start` once per
 /// (search, threads) configuration; every run starts from a clone of the
 /// same state, so they do the same work (and give the same bits).
-pub fn window(
-    case: &Case,
-    start: &crate::sim::Simulation,
-    span: f64,
-    configs: &[(SearchMethod, usize)],
-) -> Result<WindowReport, String> {
+pub fn window(case: &Case, start: &crate::sim::Simulation, span: f64, configs: &[(SearchMethod, usize)]) -> Result<WindowReport, String> {
     let p = &start.state.particles;
     let from = start.state.time;
     let mut runs = Vec::new();
     for &(search, threads) in configs {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| e.to_string())?;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
         let mut sim = start.clone();
         sim.params.search = search;
         sim.invalidate_lists();
@@ -245,12 +214,7 @@ pub fn window(
             }
             Ok::<_, String>((steps, t0.elapsed().as_secs_f64()))
         })?;
-        runs.push(WindowRun {
-            neighbor_search: search.name(),
-            threads: pool.current_num_threads(),
-            steps,
-            seconds,
-        });
+        runs.push(WindowRun { neighbor_search: search.name(), threads: pool.current_num_threads(), steps, seconds });
     }
     Ok(WindowReport {
         scene: case.file.scene.name.clone(),

@@ -34,10 +34,7 @@ const VERSION: &str = "mpsdf-case-v2";
 /// compared at resume. Floats are JSON numbers (non-finite ones, which
 /// validation rejects, the strings `NaN`, `inf`, `-inf`).
 pub fn canonical_params(file: &SceneFile) -> serde_json::Value {
-    let map = flat(file)
-        .into_iter()
-        .map(|(k, v)| (k, json(&v)))
-        .collect::<serde_json::Map<_, _>>();
+    let map = flat(file).into_iter().map(|(k, v)| (k, json(&v))).collect::<serde_json::Map<_, _>>();
     serde_json::Value::Object(map)
 }
 
@@ -45,11 +42,7 @@ pub fn canonical_params(file: &SceneFile) -> serde_json::Value {
 pub fn case_id(file: &SceneFile) -> String {
     let mut h = Sha256::new();
     h.update(canonical_text(file).as_bytes());
-    h.finalize()
-        .iter()
-        .take(6)
-        .map(|b| format!("{b:02x}"))
-        .collect()
+    h.finalize().iter().take(6).map(|b| format!("{b:02x}")).collect()
 }
 
 /// The hash input.
@@ -76,19 +69,11 @@ fn flat(file: &SceneFile) -> Vec<(String, toml::Value)> {
 }
 
 fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
-    let key = |k: &str| {
-        if prefix.is_empty() {
-            k.to_string()
-        } else {
-            format!("{prefix}.{k}")
-        }
-    };
+    let key = |k: &str| if prefix.is_empty() { k.to_string() } else { format!("{prefix}.{k}") };
     match v {
         toml::Value::Table(t) => t.iter().for_each(|(k, v)| flatten(&key(k), v, out)),
         toml::Value::Array(a) if !a.is_empty() && a.iter().all(toml::Value::is_table) => {
-            a.iter()
-                .enumerate()
-                .for_each(|(i, v)| flatten(&key(&i.to_string()), v, out));
+            a.iter().enumerate().for_each(|(i, v)| flatten(&key(&i.to_string()), v, out));
         }
         _ => out.push((prefix.to_string(), v.clone())),
     }
@@ -150,15 +135,7 @@ fn json(v: &toml::Value) -> serde_json::Value {
         toml::Value::Float(x) => {
             let x = canonical_float(*x);
             serde_json::Number::from_f64(x).map_or_else(
-                || {
-                    J::String(if x.is_nan() {
-                        "NaN".into()
-                    } else if x > 0.0 {
-                        "inf".into()
-                    } else {
-                        "-inf".into()
-                    })
-                },
+                || J::String(if x.is_nan() { "NaN".into() } else if x > 0.0 { "inf".into() } else { "-inf".into() }),
                 J::Number,
             )
         }
@@ -193,10 +170,7 @@ output_interval = 0.01
 "#;
 
     fn scene(text: &str, overrides: &[(&str, &str)]) -> SceneFile {
-        let o: Vec<(String, String)> = overrides
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.to_string()))
-            .collect();
+        let o: Vec<(String, String)> = overrides.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
         crate::scene::load::parse(text, "tank.toml", &o).unwrap()
     }
 
@@ -207,40 +181,19 @@ output_interval = 0.01
     #[test]
     fn pinned_ids() {
         assert_eq!(case_id(&scene(SCENE, &[])), "29c0544c7e4c");
-        assert_eq!(
-            case_id(&scene(SCENE, &[("solver.courant", "0.05")])),
-            "ed452539391e"
-        );
-        assert_eq!(
-            case_id(&scene(
-                SCENE,
-                &[("scene.spacing", "0.005"), ("solver.end_time", "1.0")]
-            )),
-            "2147634c52d7"
-        );
+        assert_eq!(case_id(&scene(SCENE, &[("solver.courant", "0.05")])), "ed452539391e");
+        assert_eq!(case_id(&scene(SCENE, &[("scene.spacing", "0.005"), ("solver.end_time", "1.0")])), "2147634c52d7");
         // The form itself, as documented in schemas/campaign.md.
         let text = canonical_text(&scene(SCENE, &[]));
-        assert!(
-            text.starts_with(
-                "mpsdf-case-v2\n\"scene.domain.max\"=[f3ff0000000000000,f3ff0000000000000]\n"
-            ),
-            "{text}"
-        );
+        assert!(text.starts_with("mpsdf-case-v2\n\"scene.domain.max\"=[f3ff0000000000000,f3ff0000000000000]\n"), "{text}");
         assert!(text.contains("\n\"scene.walls.0.fluid_side\"=\"left\"\n\"scene.walls.0.points\"=[[f0000000000000000,f3fe0000000000000],"), "{text}");
-        assert!(
-            text.contains("\n\"solver.courant\"=f3fb999999999999a\n")
-                && text.contains("\n\"solver.reorder_interval\"=i100\n"),
-            "{text}"
-        );
+        assert!(text.contains("\n\"solver.courant\"=f3fb999999999999a\n") && text.contains("\n\"solver.reorder_interval\"=i100\n"), "{text}");
     }
 
     #[test]
     fn id_ignores_formatting_and_order() {
         let a = scene(SCENE, &[]);
-        let reordered = SCENE.replace(
-            "courant = 0.1\nend_time = 0.5",
-            "end_time = 0.5\ncourant = 0.1",
-        );
+        let reordered = SCENE.replace("courant = 0.1\nend_time = 0.5", "end_time = 0.5\ncourant = 0.1");
         assert_ne!(reordered, SCENE);
         for text in [
             reordered,
@@ -253,18 +206,9 @@ output_interval = 0.01
             assert_eq!(case_id(&scene(&text, &[])), case_id(&a), "{text}");
         }
         // A default written out, or set by an override, is the same case.
-        assert_eq!(
-            case_id(&scene(SCENE, &[("solver.artificial_viscosity", "0.01")])),
-            case_id(&a)
-        );
-        assert_eq!(
-            case_id(&scene(SCENE, &[("solver.courant", "1e-1")])),
-            case_id(&a)
-        );
-        assert_eq!(
-            case_id(&scene(SCENE, &[("scene.gravity", "[-0.0, -9.81]")])),
-            case_id(&a)
-        );
+        assert_eq!(case_id(&scene(SCENE, &[("solver.artificial_viscosity", "0.01")])), case_id(&a));
+        assert_eq!(case_id(&scene(SCENE, &[("solver.courant", "1e-1")])), case_id(&a));
+        assert_eq!(case_id(&scene(SCENE, &[("scene.gravity", "[-0.0, -9.81]")])), case_id(&a));
     }
 
     #[test]
@@ -284,9 +228,7 @@ output_interval = 0.01
             assert_ne!(case_id(&scene(SCENE, &[(k, v)])), a, "{k}");
         }
         assert_eq!(a.len(), 12);
-        assert!(a
-            .chars()
-            .all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
+        assert!(a.chars().all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
     }
 
     #[test]
@@ -298,23 +240,12 @@ output_interval = 0.01
         sorted.sort();
         assert_eq!(keys, sorted);
         assert_eq!(p["solver.courant"], serde_json::json!(0.1));
-        assert_eq!(
-            p["scene.walls.0.points"],
-            serde_json::json!([[0.0, 0.5], [0.0, 0.0], [0.5, 0.0], [0.5, 0.5]])
-        );
+        assert_eq!(p["scene.walls.0.points"], serde_json::json!([[0.0, 0.5], [0.0, 0.0], [0.5, 0.0], [0.5, 0.5]]));
         assert_eq!(p["scene.walls.0.fluid_side"], "left");
         assert_eq!(p["scene.fluid.0.velocity"], serde_json::json!([0.0, 0.0]));
         assert_eq!(p["solver.reorder_interval"], 100);
-        assert!(
-            obj.get("solver.max_speed").is_none(),
-            "unset options are absent"
-        );
-        assert!(
-            obj.get("solver.snapshot_interval").is_none(),
-            "frames off by default: absent, so existing ids stay"
-        );
-        assert!(serde_json::to_string(&p)
-            .unwrap()
-            .contains("\"solver.courant\":0.1"));
+        assert!(obj.get("solver.max_speed").is_none(), "unset options are absent");
+        assert!(obj.get("solver.snapshot_interval").is_none(), "frames off by default: absent, so existing ids stay");
+        assert!(serde_json::to_string(&p).unwrap().contains("\"solver.courant\":0.1"));
     }
 }

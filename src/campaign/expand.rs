@@ -29,13 +29,7 @@ pub(crate) fn expand(m: &RawManifest) -> Vec<Plan> {
                 Some(prefix) => format!("{prefix}:{generated}"),
                 None => generated,
             };
-            plans.push(plan(
-                m,
-                label,
-                own,
-                format!("sweep.{s}"),
-                sweep.span.clone(),
-            ));
+            plans.push(plan(m, label, own, format!("sweep.{s}"), sweep.span.clone()));
         }
     }
     for (c, case) in m.cases.iter().enumerate() {
@@ -44,46 +38,18 @@ pub(crate) fn expand(m: &RawManifest) -> Vec<Plan> {
             None if case.params.is_empty() => m.campaign.name.clone(),
             None => generated_label(&case.params),
         };
-        plans.push(plan(
-            m,
-            label,
-            case.params.clone(),
-            format!("case.{c}"),
-            case.span.clone(),
-        ));
+        plans.push(plan(m, label, case.params.clone(), format!("case.{c}"), case.span.clone()));
     }
     if m.sweeps.is_empty() && m.cases.is_empty() {
-        plans.push(plan(
-            m,
-            m.campaign.name.clone(),
-            Vec::new(),
-            "campaign".into(),
-            m.campaign_span.clone(),
-        ));
+        plans.push(plan(m, m.campaign.name.clone(), Vec::new(), "campaign".into(), m.campaign_span.clone()));
     }
     plans
 }
 
-fn plan(
-    m: &RawManifest,
-    label: String,
-    own: Vec<Param>,
-    origin_field: String,
-    origin: Span,
-) -> Plan {
-    let mut params: Vec<Param> = m
-        .base
-        .iter()
-        .filter(|b| !own.iter().any(|o| o.key.path == b.key.path))
-        .cloned()
-        .collect();
+fn plan(m: &RawManifest, label: String, own: Vec<Param>, origin_field: String, origin: Span) -> Plan {
+    let mut params: Vec<Param> = m.base.iter().filter(|b| !own.iter().any(|o| o.key.path == b.key.path)).cloned().collect();
     params.extend(own);
-    Plan {
-        label,
-        params,
-        origin_field,
-        origin,
-    }
+    Plan { label, params, origin_field, origin }
 }
 
 /// The rows of a sweep: the cartesian product of its factors, last fastest.
@@ -94,11 +60,7 @@ fn product(factors: &[super::read::Factor]) -> Vec<Vec<Param>> {
         for done in &rows {
             for row in &f.rows {
                 let mut r = done.clone();
-                r.extend(f.keys.iter().zip(row).map(|(key, (value, span))| Param {
-                    key: key.clone(),
-                    value: value.clone(),
-                    value_span: span.clone(),
-                }));
+                r.extend(f.keys.iter().zip(row).map(|(key, (value, span))| Param { key: key.clone(), value: value.clone(), value_span: span.clone() }));
                 next.push(r);
             }
         }

@@ -81,25 +81,14 @@ mod tests {
     #[test]
     fn manifest_schema_matches_the_reader() {
         let s = campaign_schema();
-        let mut keys: Vec<&str> = s["properties"]
-            .as_object()
-            .unwrap()
-            .keys()
-            .map(String::as_str)
-            .collect();
+        let mut keys: Vec<&str> = s["properties"].as_object().unwrap().keys().map(String::as_str).collect();
         let mut expected = TOP_LEVEL_KEYS.to_vec();
         keys.sort();
         expected.sort();
-        assert_eq!(
-            keys, expected,
-            "format::TOP_LEVEL_KEYS and ManifestFile disagree"
-        );
+        assert_eq!(keys, expected, "format::TOP_LEVEL_KEYS and ManifestFile disagree");
         assert_eq!(s["additionalProperties"], false);
         assert_eq!(s["$defs"]["CampaignTable"]["additionalProperties"], false);
-        assert_eq!(
-            s["$defs"]["CheckpointPolicy"]["additionalProperties"],
-            false
-        );
+        assert_eq!(s["$defs"]["CheckpointPolicy"]["additionalProperties"], false);
         assert_ne!(s["$defs"]["SweepTable"]["additionalProperties"], false);
         assert_ne!(s["$defs"]["CaseTable"]["additionalProperties"], false);
     }
@@ -110,13 +99,7 @@ mod tests {
             let text = s.to_string();
             assert!(!text.contains("null"), "{text}");
         }
-        assert_eq!(
-            scene_schema()["$defs"]["SolverConfig"]["properties"]["max_speed"]["type"],
-            "number"
-        );
-        assert_eq!(
-            scene_schema()["$defs"]["Gauges"]["properties"]["front"]["$ref"],
-            "#/$defs/FrontGauge"
-        );
+        assert_eq!(scene_schema()["$defs"]["SolverConfig"]["properties"]["max_speed"]["type"], "number");
+        assert_eq!(scene_schema()["$defs"]["Gauges"]["properties"]["front"]["$ref"], "#/$defs/FrontGauge");
     }
 }

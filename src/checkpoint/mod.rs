@@ -39,25 +39,15 @@ pub const FLAG_ONE_D: u16 = 1;
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     #[error("checkpoint {}: {cause}", path.display())]
-    Io {
-        path: PathBuf,
-        cause: std::io::Error,
-    },
+    Io { path: PathBuf, cause: std::io::Error },
     #[error("checkpoint {}: not a checkpoint (bad magic)", path.display())]
     BadMagic { path: PathBuf },
     #[error("checkpoint {}: format version {found}, this program reads {supported}", path.display())]
-    UnsupportedVersion {
-        path: PathBuf,
-        found: u16,
-        supported: u16,
-    },
+    UnsupportedVersion { path: PathBuf, found: u16, supported: u16 },
     #[error("checkpoint {}: truncated ({len} bytes)", path.display())]
     Truncated { path: PathBuf, len: usize },
     #[error("checkpoint {}: checksum mismatch{}", path.display(), section.as_ref().map(|s| format!(" in section {s}")).unwrap_or_default())]
-    ChecksumMismatch {
-        path: PathBuf,
-        section: Option<String>,
-    },
+    ChecksumMismatch { path: PathBuf, section: Option<String> },
     #[error("checkpoint {}: cannot decode: {message}", path.display())]
     Decode { path: PathBuf, message: String },
 }
@@ -167,21 +157,8 @@ fn u64_bytes(v: &[u64]) -> Vec<u8> {
 }
 
 /// Encodes a run's state into checkpoint bytes (zstd `level`, 1–19).
-pub fn encode(
-    state: &State,
-    run: &RunPosition,
-    series: &[f64],
-    case_id: &str,
-    level: i32,
-) -> Vec<u8> {
-    encode_as(
-        state,
-        run,
-        series,
-        case_id,
-        level,
-        (env!("CARGO_PKG_VERSION"), env!("MPSDF_GIT_COMMIT")),
-    )
+pub fn encode(state: &State, run: &RunPosition, series: &[f64], case_id: &str, level: i32) -> Vec<u8> {
+    encode_as(state, run, series, case_id, level, (env!("CARGO_PKG_VERSION"), env!("MPSDF_GIT_COMMIT")))
 }
 
 /// Re-encodes a decoded checkpoint unchanged, keeping the program version and
@@ -198,40 +175,18 @@ pub fn reencode(c: &Checkpoint, level: i32) -> Vec<u8> {
 /// Encodes a 1D model's state (flags = [`FLAG_ONE_D`]): the header as for
 /// particles with no particles, then the sections `oned` (the state as one
 /// f64 array, `oned::State::to_flat`) and `series`.
-pub fn encode_oned(
-    state: &crate::oned::State,
-    run: &RunPosition,
-    series: &[f64],
-    case_id: &str,
-    level: i32,
-) -> Vec<u8> {
-    encode_oned_as(
-        state,
-        run,
-        series,
-        case_id,
-        level,
-        (env!("CARGO_PKG_VERSION"), env!("MPSDF_GIT_COMMIT")),
-    )
+pub fn encode_oned(state: &crate::oned::State, run: &RunPosition, series: &[f64], case_id: &str, level: i32) -> Vec<u8> {
+    encode_oned_as(state, run, series, case_id, level, (env!("CARGO_PKG_VERSION"), env!("MPSDF_GIT_COMMIT")))
 }
 
-fn encode_oned_as(
-    state: &crate::oned::State,
-    run: &RunPosition,
-    series: &[f64],
-    case_id: &str,
-    level: i32,
-    provenance: (&str, &str),
-) -> Vec<u8> {
+fn encode_oned_as(state: &crate::oned::State, run: &RunPosition, series: &[f64], case_id: &str, level: i32, provenance: (&str, &str)) -> Vec<u8> {
     let empty = empty_state(state.time, state.step);
-    let arrays: Vec<(&str, u8, Vec<u8>)> = vec![
-        ("oned", 8, f64_bytes(&state.to_flat())),
-        ("series", 8, f64_bytes(series)),
-    ];
+    let arrays: Vec<(&str, u8, Vec<u8>)> = vec![("oned", 8, f64_bytes(&state.to_flat())), ("series", 8, f64_bytes(series))];
     container(&empty, arrays, FLAG_ONE_D, run, case_id, level, provenance)
 }
 
-/// A particle state with no particles at `time` and `step` (what a 1D checkpoint decodes to besides its own state).
+/// A particle state with no particles at `time` and `step` (what a 1D
+/// checkpoint decodes to besides its own state).
 fn empty_state(time: f64, step: u64) -> State {
     State {
         particles: Particles::default(),
@@ -245,14 +200,7 @@ fn empty_state(time: f64, step: u64) -> State {
     }
 }
 
-fn encode_as(
-    state: &State,
-    run: &RunPosition,
-    series: &[f64],
-    case_id: &str,
-    level: i32,
-    (version, commit): (&str, &str),
-) -> Vec<u8> {
+fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, level: i32, (version, commit): (&str, &str)) -> Vec<u8> {
     let p = &state.particles;
     let arrays: Vec<(&str, u8, Vec<u8>)> = vec![
         ("kind", 1, p.kind.iter().map(|k| k.code()).collect()),
@@ -268,22 +216,13 @@ fn encode_as(
 }
 
 /// Compresses `arrays` into sections and frames them with the header of `state`.
-fn container(
-    state: &State,
-    arrays: Vec<(&str, u8, Vec<u8>)>,
-    flags: u16,
-    run: &RunPosition,
-    case_id: &str,
-    level: i32,
-    (version, commit): (&str, &str),
-) -> Vec<u8> {
+fn container(state: &State, arrays: Vec<(&str, u8, Vec<u8>)>, flags: u16, run: &RunPosition, case_id: &str, level: i32, (version, commit): (&str, &str)) -> Vec<u8> {
     let p = &state.particles;
     let mut sections = Vec::new();
     let mut payload = Vec::new();
     for (name, width, raw) in &arrays {
         // zstd into a Vec cannot fail short of memory exhaustion.
-        let stored = zstd::bulk::compress(&shuffle(raw, *width as usize), level.clamp(1, 19))
-            .unwrap_or_else(|e| panic!("zstd: {e}"));
+        let stored = zstd::bulk::compress(&shuffle(raw, *width as usize), level.clamp(1, 19)).unwrap_or_else(|e| panic!("zstd: {e}"));
         sections.push(Section {
             name: name.to_string(),
             width: *width,
@@ -309,8 +248,7 @@ fn container(
         run: run.clone(),
         sections,
     };
-    let header_bytes = bincode::serde::encode_to_vec(&header, bincode::config::standard())
-        .unwrap_or_else(|e| panic!("bincode: {e}"));
+    let header_bytes = bincode::serde::encode_to_vec(&header, bincode::config::standard()).unwrap_or_else(|e| panic!("bincode: {e}"));
     let mut out = Vec::with_capacity(payload.len() + header_bytes.len() + 40);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -331,71 +269,39 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
     let path_buf = || path.to_path_buf();
     let len = bytes.len();
     if len < 8 || &bytes[..8] != MAGIC {
-        return Err(if len < 8 {
-            CheckpointError::Truncated {
-                path: path_buf(),
-                len,
-            }
-        } else {
-            CheckpointError::BadMagic { path: path_buf() }
-        });
+        return Err(if len < 8 { CheckpointError::Truncated { path: path_buf(), len } } else { CheckpointError::BadMagic { path: path_buf() } });
     }
     if len < 16 + 20 {
-        return Err(CheckpointError::Truncated {
-            path: path_buf(),
-            len,
-        });
+        return Err(CheckpointError::Truncated { path: path_buf(), len });
     }
     let version = u16::from_le_bytes([bytes[8], bytes[9]]);
     if version != FORMAT_VERSION {
-        return Err(CheckpointError::UnsupportedVersion {
-            path: path_buf(),
-            found: version,
-            supported: FORMAT_VERSION,
-        });
+        return Err(CheckpointError::UnsupportedVersion { path: path_buf(), found: version, supported: FORMAT_VERSION });
     }
     let trailer = &bytes[len - 20..];
     let total = u64::from_le_bytes(trailer[4..12].try_into().unwrap_or([0; 8]));
     if &trailer[12..] != END_MAGIC || total != len as u64 {
-        return Err(CheckpointError::Truncated {
-            path: path_buf(),
-            len,
-        });
+        return Err(CheckpointError::Truncated { path: path_buf(), len });
     }
     let crc = u32::from_le_bytes(trailer[..4].try_into().unwrap_or([0; 4]));
     if crc32fast::hash(&bytes[..len - 20]) != crc {
-        return Err(CheckpointError::ChecksumMismatch {
-            path: path_buf(),
-            section: None,
-        });
+        return Err(CheckpointError::ChecksumMismatch { path: path_buf(), section: None });
     }
     let flags = u16::from_le_bytes([bytes[10], bytes[11]]);
     let header_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap_or([0; 4])) as usize;
-    let decode_err = |message: String| CheckpointError::Decode {
-        path: path_buf(),
-        message,
-    };
-    let header_bytes = bytes
-        .get(16..16 + header_len)
-        .ok_or_else(|| decode_err("header runs past the end".into()))?;
+    let decode_err = |message: String| CheckpointError::Decode { path: path_buf(), message };
+    let header_bytes = bytes.get(16..16 + header_len).ok_or_else(|| decode_err("header runs past the end".into()))?;
     let (header, _): (Header, usize) =
-        bincode::serde::decode_from_slice(header_bytes, bincode::config::standard())
-            .map_err(|e| decode_err(e.to_string()))?;
+        bincode::serde::decode_from_slice(header_bytes, bincode::config::standard()).map_err(|e| decode_err(e.to_string()))?;
     let mut offset = 16 + header_len;
     let n = header.particles as usize;
     let mut raw = std::collections::HashMap::new();
     for s in &header.sections {
-        let stored = bytes
-            .get(offset..offset + s.stored_len as usize)
-            .ok_or_else(|| decode_err(format!("section {} runs past the end", s.name)))?;
+        let stored = bytes.get(offset..offset + s.stored_len as usize).ok_or_else(|| decode_err(format!("section {} runs past the end", s.name)))?;
         if crc32fast::hash(stored) != s.crc32 {
-            return Err(CheckpointError::ChecksumMismatch {
-                path: path_buf(),
-                section: Some(s.name.clone()),
-            });
+            return Err(CheckpointError::ChecksumMismatch { path: path_buf(), section: Some(s.name.clone()) });
         }
-        let shuffled = zstd::bulk::decompress(stored, s.raw_len as usize)
-            .map_err(|e| decode_err(format!("section {}: {e}", s.name)))?;
+        let shuffled = zstd::bulk::decompress(stored, s.raw_len as usize).map_err(|e| decode_err(format!("section {}: {e}", s.name)))?;
         let expected = match s.name.as_str() {
             "series" => header.run.samples * header.run.columns as u64 * 8,
             // Self-describing: its first value is the cell count, checked by from_flat.
@@ -403,36 +309,20 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
             _ => n as u64 * s.width as u64,
         };
         if shuffled.len() as u64 != s.raw_len || s.raw_len != expected {
-            return Err(decode_err(format!(
-                "section {} has {} bytes for {n} particles",
-                s.name,
-                shuffled.len()
-            )));
+            return Err(decode_err(format!("section {} has {} bytes for {n} particles", s.name, shuffled.len())));
         }
         raw.insert(s.name.as_str(), unshuffle(&shuffled, s.width as usize));
         offset += s.stored_len as usize;
     }
-    let get = |name: &str| {
-        raw.get(name)
-            .ok_or_else(|| decode_err(format!("section {name} is missing")))
-    };
+    let get = |name: &str| raw.get(name).ok_or_else(|| decode_err(format!("section {name} is missing")));
     let f64s = |name: &str| -> Result<Vec<f64>, CheckpointError> {
-        Ok(get(name)?
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
-            .collect())
+        Ok(get(name)?.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect())
     };
     if flags & FLAG_ONE_D != 0 {
-        let oned = crate::oned::State::from_flat(&f64s("oned")?)
-            .ok_or_else(|| decode_err("section oned does not hold a 1D state".into()))?;
+        let oned = crate::oned::State::from_flat(&f64s("oned")?).ok_or_else(|| decode_err("section oned does not hold a 1D state".into()))?;
         let state = empty_state(header.time, header.step);
         let series = f64s("series")?;
-        return Ok(Checkpoint {
-            header,
-            state,
-            oned: Some(oned),
-            series,
-        });
+        return Ok(Checkpoint { header, state, oned: Some(oned), series });
     }
     let kind = get("kind")?
         .iter()
@@ -453,30 +343,13 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
         p: vec![0.0; n],
         n: vec![0.0; n],
         c: f64s("c")?,
-        id: get("id")?
-            .chunks_exact(8)
-            .map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
-            .collect(),
+        id: get("id")?.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect(),
         next_id: header.next_id,
     };
     let erosion = header.erosion.iter().copied().collect();
-    let state = State {
-        particles,
-        time: header.time,
-        step: header.step,
-        accel_max: header.accel_max,
-        erosion,
-        outflow: header.outflow,
-        inflow: header.inflow,
-        exchange: header.exchange,
-    };
+    let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max, erosion, outflow: header.outflow, inflow: header.inflow, exchange: header.exchange };
     let series = f64s("series")?;
-    Ok(Checkpoint {
-        header,
-        state,
-        oned: None,
-        series,
-    })
+    Ok(Checkpoint { header, state, oned: None, series })
 }
 
 /// Writes checkpoint bytes crash-safely as `dir/ckpt-<step:012>.zck`: a
@@ -485,10 +358,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
 pub fn write_bytes(dir: &Path, step: u64, bytes: &[u8]) -> Result<PathBuf, CheckpointError> {
     let path = dir.join(file_name(step));
     let tmp = dir.join(format!("ckpt-{step:012}.tmp"));
-    let io = |cause| CheckpointError::Io {
-        path: path.clone(),
-        cause,
-    };
+    let io = |cause| CheckpointError::Io { path: path.clone(), cause };
     let mut f = File::create(&tmp).map_err(io)?;
     f.write_all(bytes).map_err(io)?;
     f.sync_all().map_err(io)?;
@@ -505,10 +375,7 @@ pub fn file_name(step: u64) -> String {
 
 /// Reads and validates one checkpoint file.
 pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
-    let bytes = fs::read(path).map_err(|cause| CheckpointError::Io {
-        path: path.to_path_buf(),
-        cause,
-    })?;
+    let bytes = fs::read(path).map_err(|cause| CheckpointError::Io { path: path.to_path_buf(), cause })?;
     decode(&bytes, path)
 }
 
@@ -521,53 +388,22 @@ mod tests {
     const DAM_BREAK: &str = include_str!("../../campaigns/dam-break.toml");
 
     fn case() -> Case {
-        Case::from_text(
-            DAM_BREAK,
-            "dam-break.toml",
-            &[("scene.spacing".into(), "0.0073".into())],
-        )
-        .unwrap()
+        Case::from_text(DAM_BREAK, "dam-break.toml", &[("scene.spacing".into(), "0.0073".into())]).unwrap()
     }
 
     fn bits(s: &State) -> Vec<u64> {
         let p = &s.particles;
-        let mut v: Vec<u64> = [&p.x, &p.y, &p.vx, &p.vy, &p.c]
-            .iter()
-            .flat_map(|a| a.iter().map(|x| x.to_bits()))
-            .collect();
+        let mut v: Vec<u64> = [&p.x, &p.y, &p.vx, &p.vy, &p.c].iter().flat_map(|a| a.iter().map(|x| x.to_bits())).collect();
         v.extend(&p.id);
         v.extend([s.time.to_bits(), s.step, s.accel_max.to_bits(), p.next_id]);
         v.extend(p.kind.iter().map(|&k| k.code() as u64));
-        v.extend(
-            s.erosion
-                .iter()
-                .flat_map(|(&k, &d)| [k as u64, d.to_bits()]),
-        );
+        v.extend(s.erosion.iter().flat_map(|(&k, &d)| [k as u64, d.to_bits()]));
         let o = &s.outflow;
-        v.extend([
-            o.particles,
-            o.volume.to_bits(),
-            o.sediment.to_bits(),
-            o.mass.to_bits(),
-            o.momentum[0].to_bits(),
-            o.momentum[1].to_bits(),
-        ]);
+        v.extend([o.particles, o.volume.to_bits(), o.sediment.to_bits(), o.mass.to_bits(), o.momentum[0].to_bits(), o.momentum[1].to_bits()]);
         let f = &s.inflow;
         let t = &f.totals;
-        v.extend([
-            f.accumulator.to_bits(),
-            f.first_buffer_id,
-            t.particles,
-            t.volume.to_bits(),
-            t.sediment.to_bits(),
-            t.mass.to_bits(),
-        ]);
-        v.extend([
-            t.momentum[0].to_bits(),
-            t.momentum[1].to_bits(),
-            s.exchange.deposited.to_bits(),
-            s.exchange.eroded.to_bits(),
-        ]);
+        v.extend([f.accumulator.to_bits(), f.first_buffer_id, t.particles, t.volume.to_bits(), t.sediment.to_bits(), t.mass.to_bits()]);
+        v.extend([t.momentum[0].to_bits(), t.momentum[1].to_bits(), s.exchange.deposited.to_bits(), s.exchange.eroded.to_bits()]);
         v
     }
 
@@ -577,24 +413,14 @@ mod tests {
         for _ in 0..50 {
             sim.step().unwrap();
         }
-        let run = RunPosition {
-            params: "{}".into(),
-            samples: 2,
-            columns: 3,
-            limit_counts: vec![4, 0, 1],
-            last_step: Some([1e-4, 0.0, 2.5]),
-            ..Default::default()
-        };
+        let run = RunPosition { params: "{}".into(), samples: 2, columns: 3, limit_counts: vec![4, 0, 1], last_step: Some([1e-4, 0.0, 2.5]), ..Default::default() };
         let series = [1.0, 2.0, f64::NAN, -0.0, 5.0, 6.0];
         let bytes = encode(&sim.state, &run, &series, "abc123", 3);
         let c = decode(&bytes, Path::new("mem")).unwrap();
         assert_eq!(c.header.case_id, "abc123");
         assert_eq!(c.header.step, 50);
         assert_eq!(c.header.run, run);
-        assert_eq!(
-            c.series.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
-            series.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
-        );
+        assert_eq!(c.series.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), series.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
         assert_eq!(bits(&c.state), bits(&sim.state));
         assert_eq!(c.state.particles.kind, sim.state.particles.kind);
     }
@@ -630,35 +456,21 @@ mod tests {
     #[test]
     fn resume_during_erosion_matches_the_uninterrupted_run() {
         let text = include_str!("../../campaigns/uniform-flow-erodible-18.toml");
-        let c = Case::from_text(
-            text,
-            "uniform-flow-erodible-18.toml",
-            &[("scene.fluid.1.concentration".into(), "0.01".into())],
-        )
-        .unwrap();
+        let c = Case::from_text(text, "uniform-flow-erodible-18.toml", &[("scene.fluid.1.concentration".into(), "0.01".into())]).unwrap();
         let (split, total) = (700, 1400);
         let mut straight = c.simulation(SearchMethod::Cells);
         for _ in 0..total {
             straight.step().unwrap();
         }
-        assert!(
-            straight.state.particles.count(Kind::Static) < 400,
-            "the bed eroded"
-        );
+        assert!(straight.state.particles.count(Kind::Static) < 400, "the bed eroded");
         let mut first = c.simulation(SearchMethod::Cells);
         for _ in 0..split {
             first.step().unwrap();
         }
-        assert!(
-            first.state.erosion.values().any(|&d| d > 0.0),
-            "clocks are running at the checkpoint"
-        );
+        assert!(first.state.erosion.values().any(|&d| d > 0.0), "clocks are running at the checkpoint");
         let bytes = encode(&first.state, &RunPosition::default(), &[], "case", 3);
         let state = decode(&bytes, Path::new("mem")).unwrap().state;
-        assert!(
-            bits(&state) == bits(&first.state),
-            "the decoded state differs"
-        );
+        assert!(bits(&state) == bits(&first.state), "the decoded state differs");
         let mut resumed = c.simulation(SearchMethod::Cells);
         resumed.state = state;
         for _ in split..total {
@@ -672,31 +484,16 @@ mod tests {
         let sim = case().simulation(SearchMethod::Cells);
         let bytes = encode(&sim.state, &RunPosition::default(), &[], "x", 3);
         let p = Path::new("f");
-        assert!(matches!(
-            decode(&bytes[..bytes.len() - 7], p),
-            Err(CheckpointError::Truncated { .. })
-        ));
-        assert!(matches!(
-            decode(&bytes[..3], p),
-            Err(CheckpointError::Truncated { .. })
-        ));
+        assert!(matches!(decode(&bytes[..bytes.len() - 7], p), Err(CheckpointError::Truncated { .. })));
+        assert!(matches!(decode(&bytes[..3], p), Err(CheckpointError::Truncated { .. })));
         let mut flipped = bytes.clone();
         flipped[bytes.len() / 2] ^= 0x40;
-        assert!(matches!(
-            decode(&flipped, p),
-            Err(CheckpointError::ChecksumMismatch { .. })
-        ));
+        assert!(matches!(decode(&flipped, p), Err(CheckpointError::ChecksumMismatch { .. })));
         let mut other = bytes.clone();
         other[8] = 9;
-        assert!(matches!(
-            decode(&other, p),
-            Err(CheckpointError::UnsupportedVersion { found: 9, .. })
-        ));
+        assert!(matches!(decode(&other, p), Err(CheckpointError::UnsupportedVersion { found: 9, .. })));
         let mut magic = bytes.clone();
         magic[0] = b'X';
-        assert!(matches!(
-            decode(&magic, p),
-            Err(CheckpointError::BadMagic { .. })
-        ));
+        assert!(matches!(decode(&magic, p), Err(CheckpointError::BadMagic { .. })));
     }
 }

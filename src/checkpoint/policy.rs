@@ -29,20 +29,14 @@ impl CheckpointPolicy {
     /// This policy with the command line's `--checkpoint-every-steps/-secs`
     /// applied (`run` and `work` share it). A negative or non-finite
     /// interval is refused with the option named.
-    pub fn overridden(
-        &self,
-        every_steps: Option<u64>,
-        every_secs: Option<f64>,
-    ) -> Result<CheckpointPolicy, String> {
+    pub fn overridden(&self, every_steps: Option<u64>, every_secs: Option<f64>) -> Result<CheckpointPolicy, String> {
         let mut p = self.clone();
         if let Some(n) = every_steps {
             p.every_steps = n;
         }
         if let Some(s) = every_secs {
             if !(s.is_finite() && s >= 0.0) {
-                return Err(format!(
-                    "--checkpoint-every-secs must be zero or positive (got {s})"
-                ));
+                return Err(format!("--checkpoint-every-secs must be zero or positive (got {s})"));
             }
             p.every_secs = s;
         }
@@ -52,12 +46,7 @@ impl CheckpointPolicy {
 
 impl Default for CheckpointPolicy {
     fn default() -> Self {
-        CheckpointPolicy {
-            every_steps: default_every_steps(),
-            every_secs: default_every_secs(),
-            keep: default_keep(),
-            zstd_level: default_level(),
-        }
+        CheckpointPolicy { every_steps: default_every_steps(), every_secs: default_every_secs(), keep: default_keep(), zstd_level: default_level() }
     }
 }
 

@@ -35,19 +35,14 @@ impl Store {
     /// A view of `dir` for reading (listing, `show`): touches nothing, so it
     /// is safe while a run writes there.
     pub fn at(dir: &Path) -> Store {
-        Store {
-            dir: dir.to_path_buf(),
-        }
+        Store { dir: dir.to_path_buf() }
     }
 
     /// Opens (creating) `dir` for the run that owns it, and removes temporary
     /// files a crash left behind. Only the owner may call this: a temporary
     /// file may be a checkpoint being written.
     pub fn open(dir: &Path) -> Result<Store, CheckpointError> {
-        fs::create_dir_all(dir).map_err(|cause| CheckpointError::Io {
-            path: dir.to_path_buf(),
-            cause,
-        })?;
+        fs::create_dir_all(dir).map_err(|cause| CheckpointError::Io { path: dir.to_path_buf(), cause })?;
         if let Ok(entries) = fs::read_dir(dir) {
             for e in entries.flatten() {
                 let name = e.file_name();
@@ -57,9 +52,7 @@ impl Store {
                 }
             }
         }
-        Ok(Store {
-            dir: dir.to_path_buf(),
-        })
+        Ok(Store { dir: dir.to_path_buf() })
     }
 
     pub fn dir(&self) -> &Path {
@@ -74,17 +67,9 @@ impl Store {
             .flatten()
             .filter_map(|e| {
                 let name = e.file_name().to_string_lossy().into_owned();
-                let step = name
-                    .strip_prefix("ckpt-")?
-                    .strip_suffix(".zck")?
-                    .parse()
-                    .ok()?;
+                let step = name.strip_prefix("ckpt-")?.strip_suffix(".zck")?.parse().ok()?;
                 let bytes = e.metadata().map(|m| m.len()).unwrap_or(0);
-                Some(Entry {
-                    step,
-                    path: e.path(),
-                    bytes,
-                })
+                Some(Entry { step, path: e.path(), bytes })
             })
             .collect();
         out.sort_by_key(|e| e.step);
@@ -93,13 +78,7 @@ impl Store {
 
     /// Writes `bytes` as the checkpoint of `step`, then keeps only the newest
     /// `keep` (at least 1) checkpoints.
-    pub fn write(
-        &self,
-        step: u64,
-        bytes: &[u8],
-        keep: usize,
-        started: Instant,
-    ) -> Result<Written, CheckpointError> {
+    pub fn write(&self, step: u64, bytes: &[u8], keep: usize, started: Instant) -> Result<Written, CheckpointError> {
         let path = write_bytes(&self.dir, step, bytes)?;
         let seconds = started.elapsed().as_secs_f64();
         let entries = self.list();
@@ -109,11 +88,7 @@ impl Store {
                 let _ = fs::remove_file(&e.path);
             }
         }
-        Ok(Written {
-            path,
-            bytes: bytes.len() as u64,
-            seconds,
-        })
+        Ok(Written { path, bytes: bytes.len() as u64, seconds })
     }
 
     /// The newest checkpoint that validates, and the damaged ones skipped on
@@ -136,10 +111,7 @@ impl Store {
     /// Removes every checkpoint (a fresh start).
     pub fn clear(&self) -> Result<(), CheckpointError> {
         for e in self.list() {
-            fs::remove_file(&e.path).map_err(|cause| CheckpointError::Io {
-                path: e.path.clone(),
-                cause,
-            })?;
+            fs::remove_file(&e.path).map_err(|cause| CheckpointError::Io { path: e.path.clone(), cause })?;
         }
         Ok(())
     }
@@ -160,12 +132,7 @@ mod tests {
     #[test]
     fn keeps_the_newest_and_falls_back_past_damaged_files() {
         let text = include_str!("../../campaigns/dam-break.toml");
-        let case = Case::from_text(
-            text,
-            "dam-break.toml",
-            &[("scene.spacing".into(), "0.0146".into())],
-        )
-        .unwrap();
+        let case = Case::from_text(text, "dam-break.toml", &[("scene.spacing".into(), "0.0146".into())]).unwrap();
         let mut sim = case.simulation(SearchMethod::Cells);
         let dir = tempfile::tempdir().unwrap();
         let store = Store::open(dir.path()).unwrap();
@@ -173,21 +140,13 @@ mod tests {
         // A reader's view never touches a checkpoint being written (`mpsdf show`
         // once deleted a worker's temporary file mid-write this way).
         assert!(Store::at(store.dir()).list().is_empty());
-        assert!(
-            dir.path().join("ckpt-000000000099.tmp").exists(),
-            "readers leave temporaries alone"
-        );
+        assert!(dir.path().join("ckpt-000000000099.tmp").exists(), "readers leave temporaries alone");
         let store = Store::open(store.dir()).unwrap();
-        assert!(
-            !dir.path().join("ckpt-000000000099.tmp").exists(),
-            "the owner removes stale temporaries"
-        );
+        assert!(!dir.path().join("ckpt-000000000099.tmp").exists(), "the owner removes stale temporaries");
         for _ in 0..4 {
             sim.step().unwrap();
             let bytes = encode(&sim.state, &RunPosition::default(), &[], "id", 1);
-            store
-                .write(sim.state.step, &bytes, 3, Instant::now())
-                .unwrap();
+            store.write(sim.state.step, &bytes, 3, Instant::now()).unwrap();
         }
         let steps: Vec<u64> = store.list().iter().map(|e| e.step).collect();
         assert_eq!(steps, vec![2, 3, 4]);
@@ -195,12 +154,7 @@ mod tests {
         // Truncate the newest, flip a byte in the next: the oldest is used.
         let newest = store.path_of(4);
         let len = fs::metadata(&newest).unwrap().len();
-        fs::OpenOptions::new()
-            .write(true)
-            .open(&newest)
-            .unwrap()
-            .set_len(len / 2)
-            .unwrap();
+        fs::OpenOptions::new().write(true).open(&newest).unwrap().set_len(len / 2).unwrap();
         let middle = store.path_of(3);
         let mut bytes = fs::read(&middle).unwrap();
         let k = bytes.len() / 3;
@@ -210,16 +164,8 @@ mod tests {
         let (path, c) = found.unwrap();
         assert_eq!(path, store.path_of(2));
         assert_eq!(c.header.step, 2);
-        assert!(
-            matches!(skipped[0], CheckpointError::Truncated { .. }),
-            "{:?}",
-            skipped[0]
-        );
-        assert!(
-            matches!(skipped[1], CheckpointError::ChecksumMismatch { .. }),
-            "{:?}",
-            skipped[1]
-        );
+        assert!(matches!(skipped[0], CheckpointError::Truncated { .. }), "{:?}", skipped[0]);
+        assert!(matches!(skipped[1], CheckpointError::ChecksumMismatch { .. }), "{:?}", skipped[1]);
         store.clear().unwrap();
         assert!(store.latest_valid().0.is_none());
     }

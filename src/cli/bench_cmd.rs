@@ -55,21 +55,13 @@ fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
     // From the checkpoint (or t = 0) on to T, when T is later.
     let to = a.window_from.unwrap_or(0.0);
     if sim.state.time < to {
-        let threads = if a.solver.threads == 0 {
-            rayon::current_num_threads()
-        } else {
-            a.solver.threads
-        };
+        let threads = if a.solver.threads == 0 { rayon::current_num_threads() } else { a.solver.threads };
         let (out, _) = with_threads(threads, || {
             let mut bar = crate::cli::progress::CaseBar::new(None, "to the window", to);
             while sim.state.time < to {
                 sim.step().map_err(|d| anyhow::anyhow!("{d}"))?;
                 if sim.state.step.is_multiple_of(100) {
-                    bar.update(crate::engine::Progress {
-                        time: sim.state.time,
-                        end_time: to,
-                        steps: sim.state.step,
-                    });
+                    bar.update(crate::engine::Progress { time: sim.state.time, end_time: to, steps: sim.state.step });
                 }
             }
             bar.finish();
@@ -77,51 +69,21 @@ fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
         })?;
         out?;
     }
-    let configs = [
-        (SearchMethod::Cells, 1),
-        (SearchMethod::Cells, 2),
-        (SearchMethod::Brute, 1),
-        (SearchMethod::Brute, 2),
-    ];
-    let r = bench::window(case, &sim, a.window_span, &configs).map_err(|m| super::Exit {
-        code: super::EXIT_DIVERGED,
-        message: format!("window benchmark: {m}"),
-    })?;
+    let configs = [(SearchMethod::Cells, 1), (SearchMethod::Cells, 2), (SearchMethod::Brute, 1), (SearchMethod::Brute, 2)];
+    let r = bench::window(case, &sim, a.window_span, &configs).map_err(|m| super::Exit { code: super::EXIT_DIVERGED, message: format!("window benchmark: {m}") })?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
         return Ok(0);
     }
     println!(
         "{}: simulated {:.4}–{:.4} s from {} mobile + {} static particles ({} in all)",
-        r.scene,
-        r.from,
-        r.from + r.span,
-        r.fluid_particles,
-        r.static_particles,
-        r.total_particles
+        r.scene, r.from, r.from + r.span, r.fluid_particles, r.static_particles, r.total_particles
     );
     for w in &r.runs {
-        println!(
-            "  {:5} {} thread{}: {:.3} s wall, {} steps",
-            w.neighbor_search,
-            w.threads,
-            if w.threads == 1 { " " } else { "s" },
-            w.seconds,
-            w.steps
-        );
+        println!("  {:5} {} thread{}: {:.3} s wall, {} steps", w.neighbor_search, w.threads, if w.threads == 1 { " " } else { "s" }, w.seconds, w.steps);
     }
-    let t = |s: &str, n: usize| {
-        r.runs
-            .iter()
-            .find(|w| w.neighbor_search == s && w.threads == n)
-            .map_or(f64::NAN, |w| w.seconds)
-    };
-    println!(
-        "  brute / cells: {:.1} (1 thread), {:.1} (2 threads); 1 / 2 threads: {:.2} (cells)",
-        t("brute", 1) / t("cells", 1),
-        t("brute", 2) / t("cells", 2),
-        t("cells", 1) / t("cells", 2)
-    );
+    let t = |s: &str, n: usize| r.runs.iter().find(|w| w.neighbor_search == s && w.threads == n).map_or(f64::NAN, |w| w.seconds);
+    println!("  brute / cells: {:.1} (1 thread), {:.1} (2 threads); 1 / 2 threads: {:.2} (cells)", t("brute", 1) / t("cells", 1), t("brute", 2) / t("cells", 2), t("cells", 1) / t("cells", 2));
     Ok(0)
 }
 
@@ -132,28 +94,11 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
     }
     if let Some(n) = a.particles {
         let mut set = a.solver.set.clone();
-        set.push((
-            "scene.spacing".into(),
-            format!("{:e}", bench::spacing_for(&case, n)),
-        ));
+        set.push(("scene.spacing".into(), format!("{:e}", bench::spacing_for(&case, n))));
         case = load_scene(&a.scene, &set)?;
     }
-    let (report, _) = with_threads(a.solver.threads, || {
-        bench::bench(
-            &case,
-            a.steps,
-            bench::Warmup {
-                time: a.warmup_time,
-                steps: a.warmup,
-            },
-            a.solver.neighbor_search.into(),
-            &a.checkpoint_levels,
-        )
-    })?;
-    let r = report.map_err(|d| super::Exit {
-        code: super::EXIT_DIVERGED,
-        message: format!("benchmark scene {d}"),
-    })?;
+    let (report, _) = with_threads(a.solver.threads, || bench::bench(&case, a.steps, bench::Warmup { time: a.warmup_time, steps: a.warmup }, a.solver.neighbor_search.into(), &a.checkpoint_levels))?;
+    let r = report.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("benchmark scene {d}") })?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
         return Ok(0);
@@ -166,10 +111,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
         r.scene, r.particles, r.static_particles, r.total_particles, r.spacing, r.steps, r.threads, r.neighbor_search
     );
     if r.active_set {
-        println!(
-            "  active set: {:.0} deep STATIC particles skipped per step",
-            r.deep_per_step
-        );
+        println!("  active set: {:.0} deep STATIC particles skipped per step", r.deep_per_step);
     }
     println!("  {:.3} M (fluid + static) particle-steps/s ({:.3} s), {:.1} neighbours per particle, {:.2} list builds per step", r.particle_steps_per_second / 1e6, r.seconds, r.neighbors_per_particle, r.list_builds_per_step);
     println!(

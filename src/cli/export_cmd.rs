@@ -26,32 +26,17 @@ impl Target {
         if self.file.is_file() {
             return Ok(self.file.clone());
         }
-        let db = self
-            .db
-            .clone()
-            .unwrap_or_else(|| PathBuf::from(super::queue_cmd::DB_NAME));
+        let db = self.db.clone().unwrap_or_else(|| PathBuf::from(super::queue_cmd::DB_NAME));
         let id = self.file.display().to_string();
         let looks_like_id = !id.is_empty() && id.chars().all(|c| c.is_ascii_hexdigit());
         if !(looks_like_id && db.is_file()) {
-            return Err(super::invalid(format!(
-                "no results file at {} (and not a case id in {})",
-                self.file.display(),
-                db.display()
-            )));
+            return Err(super::invalid(format!("no results file at {} (and not a case id in {})", self.file.display(), db.display())));
         }
-        let queue =
-            crate::queue::Queue::open(&db, false).map_err(|e| super::invalid(e.to_string()))?;
-        let case = queue
-            .resolve(&id)
-            .map_err(|e| super::invalid(e.to_string()))?;
+        let queue = crate::queue::Queue::open(&db, false).map_err(|e| super::invalid(e.to_string()))?;
+        let case = queue.resolve(&id).map_err(|e| super::invalid(e.to_string()))?;
         let path = case.results_path();
         if !path.is_file() {
-            return Err(super::invalid(format!(
-                "case {} ({}) has no results yet: {}",
-                case.case_id,
-                case.state,
-                path.display()
-            )));
+            return Err(super::invalid(format!("case {} ({}) has no results yet: {}", case.case_id, case.state, path.display())));
         }
         eprintln!("case {} ({}): {}", case.case_id, case.label, path.display());
         Ok(path)
@@ -125,17 +110,13 @@ fn read_all(path: &std::path::Path) -> anyhow::Result<Vec<(String, Vec<f64>)>> {
     // t first, the rest in the file's (alphabetical) order.
     names.retain(|n| n != "t");
     names.insert(0, "t".into());
-    names
-        .into_iter()
-        .map(|n| Ok((n.clone(), read_series(path, &n)?)))
-        .collect()
+    names.into_iter().map(|n| Ok((n.clone(), read_series(path, &n)?))).collect()
 }
 
 pub fn series(a: SeriesArgs) -> anyhow::Result<u8> {
     let path = a.target.resolve()?;
     let t = read_series(&path, "t")?;
-    let y = read_series(&path, &a.name)
-        .map_err(|e| super::invalid(format!("series {:?}: {e}", a.name)))?;
+    let y = read_series(&path, &a.name).map_err(|e| super::invalid(format!("series {:?}: {e}", a.name)))?;
     if a.json {
         let v = serde_json::json!({ "t": t.iter().map(|&x| json_number(x)).collect::<Vec<_>>(), a.name.clone(): y.iter().map(|&x| json_number(x)).collect::<Vec<_>>() });
         println!("{v}");
@@ -152,29 +133,25 @@ pub fn series(a: SeriesArgs) -> anyhow::Result<u8> {
 pub fn export(a: ExportArgs) -> anyhow::Result<u8> {
     let path = a.target.resolve()?;
     let all = read_all(&path)?;
-    let attrs_json =
-        |attrs: Vec<(String, AttrValue)>| -> serde_json::Map<String, serde_json::Value> {
-            attrs
-                .into_iter()
-                .map(|(k, v)| {
-                    let v = match v {
-                        AttrValue::Real(x) => json_number(x),
-                        AttrValue::Int(i) => serde_json::Value::from(i),
-                        AttrValue::Text(s) => serde_json::Value::from(s),
-                        AttrValue::Reals(xs) => xs.into_iter().map(json_number).collect(),
-                    };
-                    (k, v)
-                })
-                .collect()
-        };
+    let attrs_json = |attrs: Vec<(String, AttrValue)>| -> serde_json::Map<String, serde_json::Value> {
+        attrs
+            .into_iter()
+            .map(|(k, v)| {
+                let v = match v {
+                    AttrValue::Real(x) => json_number(x),
+                    AttrValue::Int(i) => serde_json::Value::from(i),
+                    AttrValue::Text(s) => serde_json::Value::from(s),
+                    AttrValue::Reals(xs) => xs.into_iter().map(json_number).collect(),
+                };
+                (k, v)
+            })
+            .collect()
+    };
     let metrics = crate::output::results::read_metrics(&path).unwrap_or_default();
     let text = if a.json {
         let run = attrs_json(run_attributes(&path).unwrap_or_default());
         let metrics = attrs_json(metrics);
-        let series: serde_json::Map<String, serde_json::Value> = all
-            .iter()
-            .map(|(n, v)| (n.clone(), v.iter().map(|&x| json_number(x)).collect()))
-            .collect();
+        let series: serde_json::Map<String, serde_json::Value> = all.iter().map(|(n, v)| (n.clone(), v.iter().map(|&x| json_number(x)).collect())).collect();
         serde_json::json!({ "file": path.display().to_string(), "run": run, "metrics": metrics, "series": series }).to_string() + "\n"
     } else if a.metrics {
         let quote = csv_field;
@@ -184,34 +161,22 @@ pub fn export(a: ExportArgs) -> anyhow::Result<u8> {
                 AttrValue::Real(x) => number(x),
                 AttrValue::Int(i) => i.to_string(),
                 AttrValue::Text(t) => quote(&t),
-                AttrValue::Reals(xs) => {
-                    quote(&xs.iter().map(|x| number(*x)).collect::<Vec<_>>().join(" "))
-                }
+                AttrValue::Reals(xs) => quote(&xs.iter().map(|x| number(*x)).collect::<Vec<_>>().join(" ")),
             };
             s += &format!("{},{v}\n", quote(&k));
         }
         s
     } else {
         let rows = all.iter().map(|c| c.1.len()).min().unwrap_or(0);
-        let mut s = all
-            .iter()
-            .map(|c| c.0.as_str())
-            .collect::<Vec<_>>()
-            .join(",")
-            + "\n";
+        let mut s = all.iter().map(|c| c.0.as_str()).collect::<Vec<_>>().join(",") + "\n";
         for k in 0..rows {
-            s += &all
-                .iter()
-                .map(|c| number(c.1[k]))
-                .collect::<Vec<_>>()
-                .join(",");
+            s += &all.iter().map(|c| number(c.1[k])).collect::<Vec<_>>().join(",");
             s.push('\n');
         }
         s
     };
     match &a.out {
-        Some(p) => std::fs::write(p, text)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", p.display()))?,
+        Some(p) => std::fs::write(p, text).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", p.display()))?,
         None => quiet_pipe(std::io::stdout().lock().write_all(text.as_bytes()))?,
     }
     Ok(0)

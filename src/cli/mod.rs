@@ -126,12 +126,8 @@ pub struct CheckpointArgs {
 
 impl CheckpointArgs {
     /// `base` (the manifest's policy) with the command-line overrides.
-    pub fn policy(
-        &self,
-        base: &crate::checkpoint::policy::CheckpointPolicy,
-    ) -> anyhow::Result<crate::checkpoint::policy::CheckpointPolicy> {
-        base.overridden(self.checkpoint_every_steps, self.checkpoint_every_secs)
-            .map_err(invalid)
+    pub fn policy(&self, base: &crate::checkpoint::policy::CheckpointPolicy) -> anyhow::Result<crate::checkpoint::policy::CheckpointPolicy> {
+        base.overridden(self.checkpoint_every_steps, self.checkpoint_every_secs).map_err(invalid)
     }
 }
 
@@ -144,18 +140,12 @@ pub struct Exit {
 }
 
 pub(crate) fn invalid(message: impl Into<String>) -> anyhow::Error {
-    Exit {
-        code: EXIT_INVALID,
-        message: message.into(),
-    }
-    .into()
+    Exit { code: EXIT_INVALID, message: message.into() }.into()
 }
 
 /// `key=value` of `--set`.
 pub(crate) fn parse_set(s: &str) -> Result<(String, String), String> {
-    let (k, v) = s
-        .split_once('=')
-        .ok_or_else(|| format!("`{s}` is not key=value"))?;
+    let (k, v) = s.split_once('=').ok_or_else(|| format!("`{s}` is not key=value"))?;
     if k.trim().is_empty() {
         return Err(format!("`{s}` has an empty key"));
     }
@@ -164,35 +154,22 @@ pub(crate) fn parse_set(s: &str) -> Result<(String, String), String> {
 
 /// Scenes shipped in `campaigns/`, embedded so `--scene NAME` works anywhere.
 pub const BUILTIN_SCENES: [(&str, &str); 2] = [
-    (
-        "still-water",
-        include_str!("../../campaigns/still-water.toml"),
-    ),
+    ("still-water", include_str!("../../campaigns/still-water.toml")),
     ("dam-break", include_str!("../../campaigns/dam-break.toml")),
 ];
 
 /// Loads a scene by built-in name or path.
-pub(crate) fn load_scene(
-    name_or_path: &str,
-    overrides: &[(String, String)],
-) -> anyhow::Result<Case> {
+pub(crate) fn load_scene(name_or_path: &str, overrides: &[(String, String)]) -> anyhow::Result<Case> {
     let loaded = match BUILTIN_SCENES.iter().find(|(n, _)| *n == name_or_path) {
-        Some((n, text)) if !std::path::Path::new(name_or_path).exists() => {
-            Case::from_text(text, &format!("{n} (built in)"), overrides)
-        }
+        Some((n, text)) if !std::path::Path::new(name_or_path).exists() => Case::from_text(text, &format!("{n} (built in)"), overrides),
         _ => Case::load(&PathBuf::from(name_or_path), overrides),
     };
     loaded.map_err(|e| invalid(e.to_string()))
 }
 
 /// Runs `f` inside a rayon pool of `threads` threads (0: one per core).
-pub(crate) fn with_threads<T: Send>(
-    threads: usize,
-    f: impl FnOnce() -> T + Send,
-) -> anyhow::Result<(T, usize)> {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()?;
+pub(crate) fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> anyhow::Result<(T, usize)> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
     let n = pool.current_num_threads();
     Ok((pool.install(f), n))
 }
@@ -200,13 +177,8 @@ pub(crate) fn with_threads<T: Send>(
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log)
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .init();
+    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log).unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
     let result = match cli.command {
         Command::Run(a) => run_cmd::run(a),
         Command::Submit(a) => queue_cmd::submit(a),

@@ -13,9 +13,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 
 use super::export_cmd::Target;
-use crate::output::hdf5::{
-    read_profiles, read_reference, read_series, read_series_units, series_names, StoredProfile,
-};
+use crate::output::hdf5::{read_profiles, read_reference, read_series, read_series_units, series_names, StoredProfile};
 use crate::plot::{render_panels, Axis, Chart, Layer, Style};
 
 #[derive(Args, Debug)]
@@ -50,9 +48,7 @@ pub struct PlotArgs {
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT"))?;
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}` is not WIDTHxHEIGHT"))?;
     let n = |v: &str| v.trim().parse::<u32>().map_err(|e| format!("`{s}`: {e}"));
     Ok((n(w)?, n(h)?))
 }
@@ -62,10 +58,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
     let mut names = a.series.clone();
     names.extend(a.series_flag.iter().cloned());
     if let Some(profile) = &a.profiles {
-        let out = a
-            .out
-            .as_deref()
-            .expect("clap requires --out with --profiles");
+        let out = a.out.as_deref().expect("clap requires --out with --profiles");
         let stored = read_profiles(&file, profile)?;
         let charts = profile_charts(profile, &stored).map_err(super::invalid)?;
         let size = a.size.unwrap_or((1000, 420 * charts.len() as u32));
@@ -75,9 +68,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
     }
     if names.is_empty() {
         if a.out.is_some() {
-            return Err(super::invalid(
-                "name the series to draw (`mpsdf plot FILE` lists them)",
-            ));
+            return Err(super::invalid("name the series to draw (`mpsdf plot FILE` lists them)"));
         }
         for n in series_names(&file)? {
             println!("{n}");
@@ -85,76 +76,40 @@ pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
         return Ok(0);
     }
     let t = read_series(&file, "t")?;
-    let read = |name: &str| {
-        read_series(&file, name).map_err(|e| super::invalid(format!("series {name:?}: {e}")))
-    };
+    let read = |name: &str| read_series(&file, name).map_err(|e| super::invalid(format!("series {name:?}: {e}")));
     let Some(out) = &a.out else {
         for name in &names {
             let y = read(name)?;
-            print!(
-                "{}",
-                ascii_plot(&t, &y, name, a.width.max(16), a.height.max(4))
-            );
+            print!("{}", ascii_plot(&t, &y, name, a.width.max(16), a.height.max(4)));
         }
         return Ok(0);
     };
-    let others: Vec<(String, PathBuf)> =
-        a.vs.iter()
-            .map(|v| {
-                let target = Target {
-                    file: v.clone(),
-                    db: a.target.db.clone(),
-                };
-                Ok((label_for(v), target.resolve()?))
-            })
-            .collect::<anyhow::Result<_>>()?;
+    let others: Vec<(String, PathBuf)> = a
+        .vs
+        .iter()
+        .map(|v| {
+            let target = Target { file: v.clone(), db: a.target.db.clone() };
+            Ok((label_for(v), target.resolve()?))
+        })
+        .collect::<anyhow::Result<_>>()?;
     let data = match &a.vs_data {
         Some(p) => Some((file_label(p), read_vs_data(p).map_err(super::invalid)?)),
         None => None,
     };
     let mut charts = Vec::new();
     for name in &names {
-        let main = Curve {
-            label: label_for(&a.target.file),
-            t: t.clone(),
-            y: read(name)?,
-        };
+        let main = Curve { label: label_for(&a.target.file), t: t.clone(), y: read(name)? };
         let units = read_series_units(&file, name).unwrap_or_default();
         let mut vs = Vec::new();
         for (label, path) in &others {
             match read_series(path, "t").and_then(|t| Ok((t, read_series(path, name)?))) {
-                Ok((t, y)) => vs.push(Curve {
-                    label: label.clone(),
-                    t,
-                    y,
-                }),
+                Ok((t, y)) => vs.push(Curve { label: label.clone(), t, y }),
                 Err(e) => eprintln!("warning: {label}: no series {name:?} ({e}); not drawn"),
             }
         }
-        let reference = read_reference(&file, name).map(|(source, t, y)| Curve {
-            label: if source.is_empty() {
-                "reference".into()
-            } else {
-                source
-            },
-            t,
-            y,
-        });
-        let measured = data.as_ref().and_then(|(label, csv)| {
-            csv.column(name).map(|y| Curve {
-                label: label.clone(),
-                t: csv.t.clone(),
-                y: y.to_vec(),
-            })
-        });
-        charts.push(series_chart(
-            name,
-            &units,
-            &main,
-            &vs,
-            reference.as_ref(),
-            measured.as_ref(),
-        ));
+        let reference = read_reference(&file, name).map(|(source, t, y)| Curve { label: if source.is_empty() { "reference".into() } else { source }, t, y });
+        let measured = data.as_ref().and_then(|(label, csv)| csv.column(name).map(|y| Curve { label: label.clone(), t: csv.t.clone(), y: y.to_vec() }));
+        charts.push(series_chart(name, &units, &main, &vs, reference.as_ref(), measured.as_ref()));
     }
     let size = a.size.unwrap_or((1000, 380 * charts.len() as u32));
     render_panels(&charts, out, size)?;
@@ -187,20 +142,8 @@ pub fn axis_label(name: &str, units: &str) -> String {
 
 /// One series panel: the case as a line, each `vs` case as a line, the
 /// reference curve dashed and measured data as markers, against t (s).
-pub fn series_chart(
-    name: &str,
-    units: &str,
-    main: &Curve,
-    vs: &[Curve],
-    reference: Option<&Curve>,
-    data: Option<&Curve>,
-) -> Chart {
-    let layer = |c: &Curve, style| Layer {
-        label: c.label.clone(),
-        points: c.points(),
-        style,
-        emphasis: false,
-    };
+pub fn series_chart(name: &str, units: &str, main: &Curve, vs: &[Curve], reference: Option<&Curve>, data: Option<&Curve>) -> Chart {
+    let layer = |c: &Curve, style| Layer { label: c.label.clone(), points: c.points(), style, emphasis: false };
     let mut layers = vec![layer(main, Style::Line)];
     layers.extend(vs.iter().map(|c| layer(c, Style::Line)));
     layers.extend(reference.map(|c| layer(c, Style::Dashed)));
@@ -209,18 +152,7 @@ pub fn series_chart(
     if layers.len() == 1 {
         layers[0].label.clear();
     }
-    Chart {
-        title: name.to_string(),
-        x: Axis {
-            label: "t (s)".into(),
-            log: false,
-        },
-        y: Axis {
-            label: axis_label(name, units),
-            log: false,
-        },
-        layers,
-    }
+    Chart { title: name.to_string(), x: Axis { label: "t (s)".into(), log: false }, y: Axis { label: axis_label(name, units), log: false }, layers }
 }
 
 /// The charts of `/profiles/<name>`: one chart of every deposit profile
@@ -231,32 +163,14 @@ pub fn profile_charts(name: &str, stored: &[StoredProfile]) -> Result<Vec<Chart>
         return Err(format!("no profiles /profiles/{name} in this file"));
     }
     if let [steady] = stored {
-        if let (Some(z), Some(u), Some(c)) = (
-            steady.dataset("z"),
-            steady.dataset("u"),
-            steady.dataset("c"),
-        ) {
+        if let (Some(z), Some(u), Some(c)) = (steady.dataset("z"), steady.dataset("u"), steady.dataset("c")) {
             let panel = |title: &str, x_label: &str, v: &[f64]| Chart {
                 title: title.to_string(),
-                x: Axis {
-                    label: x_label.into(),
-                    log: false,
-                },
-                y: Axis {
-                    label: "z (m)".into(),
-                    log: false,
-                },
-                layers: vec![Layer {
-                    label: String::new(),
-                    points: v.iter().copied().zip(z.iter().copied()).collect(),
-                    style: Style::LineMarkers,
-                    emphasis: false,
-                }],
+                x: Axis { label: x_label.into(), log: false },
+                y: Axis { label: "z (m)".into(), log: false },
+                layers: vec![Layer { label: String::new(), points: v.iter().copied().zip(z.iter().copied()).collect(), style: Style::LineMarkers, emphasis: false }],
             };
-            return Ok(vec![
-                panel(&format!("{name}: velocity profile"), "u (m/s)", u),
-                panel(&format!("{name}: concentration profile"), "c (1)", c),
-            ]);
+            return Ok(vec![panel(&format!("{name}: velocity profile"), "u (m/s)", u), panel(&format!("{name}: concentration profile"), "c (1)", c)]);
         }
     }
     let mut layers = Vec::new();
@@ -268,25 +182,9 @@ pub fn profile_charts(name: &str, stored: &[StoredProfile]) -> Result<Vec<Chart>
             Some(dt) => format!("t_a + {} s", crate::plot::scale::tick_label(dt)),
             None => p.name.clone(),
         };
-        layers.push(Layer {
-            label,
-            points: x.iter().copied().zip(z.iter().copied()).collect(),
-            style: Style::Line,
-            emphasis: false,
-        });
+        layers.push(Layer { label, points: x.iter().copied().zip(z.iter().copied()).collect(), style: Style::Line, emphasis: false });
     }
-    Ok(vec![Chart {
-        title: format!("deposit profiles: {name}"),
-        x: Axis {
-            label: "X (m)".into(),
-            log: false,
-        },
-        y: Axis {
-            label: "Z (m)".into(),
-            log: false,
-        },
-        layers,
-    }])
+    Ok(vec![Chart { title: format!("deposit profiles: {name}"), x: Axis { label: "X (m)".into(), log: false }, y: Axis { label: "Z (m)".into(), log: false }, layers }])
 }
 
 /// A `--vs-data` CSV: the first column is t (s), the others named series.
@@ -300,39 +198,22 @@ impl VsData {
     /// The column named `series` (a header `u_max (m/s)` also matches `u_max`).
     pub fn column(&self, series: &str) -> Option<&[f64]> {
         let bare = |h: &str| h.split_once(" (").map_or(h, |(n, _)| n).trim().to_string();
-        self.columns
-            .iter()
-            .find(|(h, _)| h == series || bare(h) == series)
-            .map(|c| c.1.as_slice())
+        self.columns.iter().find(|(h, _)| h == series || bare(h) == series).map(|c| c.1.as_slice())
     }
 }
 
 /// Parses a `--vs-data` CSV: `#` lines and blank lines skipped, the first
 /// remaining line is the header; empty or unparsable cells are NaN.
 pub fn parse_vs_data(text: &str) -> Result<VsData, String> {
-    let mut lines = text
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with('#'));
-    let header: Vec<String> = lines
-        .next()
-        .ok_or("no header line")?
-        .split(',')
-        .map(|h| h.trim().to_string())
-        .collect();
+    let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#'));
+    let header: Vec<String> = lines.next().ok_or("no header line")?.split(',').map(|h| h.trim().to_string()).collect();
     if header.len() < 2 {
         return Err("the header names no series after the time column".into());
     }
     let mut t = Vec::new();
-    let mut columns: Vec<(String, Vec<f64>)> = header[1..]
-        .iter()
-        .map(|h| (h.clone(), Vec::new()))
-        .collect();
+    let mut columns: Vec<(String, Vec<f64>)> = header[1..].iter().map(|h| (h.clone(), Vec::new())).collect();
     for line in lines {
-        let cells: Vec<f64> = line
-            .split(',')
-            .map(|c| c.trim().parse::<f64>().unwrap_or(f64::NAN))
-            .collect();
+        let cells: Vec<f64> = line.split(',').map(|c| c.trim().parse::<f64>().unwrap_or(f64::NAN)).collect();
         t.push(cells.first().copied().unwrap_or(f64::NAN));
         for (k, col) in columns.iter_mut().enumerate() {
             col.1.push(cells.get(k + 1).copied().unwrap_or(f64::NAN));
@@ -342,16 +223,12 @@ pub fn parse_vs_data(text: &str) -> Result<VsData, String> {
 }
 
 fn read_vs_data(path: &Path) -> Result<VsData, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     parse_vs_data(&text).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 fn file_label(path: &Path) -> String {
-    path.file_name().map_or_else(
-        || path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    )
+    path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
 }
 
 /// A legend label for a target as typed: a case id prefix (at most 12
@@ -369,32 +246,19 @@ fn label_for(arg: &Path) -> String {
 
 /// Renders y(t) as text with labelled axes.
 pub fn ascii_plot(t: &[f64], y: &[f64], name: &str, width: usize, height: usize) -> String {
-    let pts: Vec<(f64, f64)> = t
-        .iter()
-        .zip(y)
-        .filter(|(a, b)| a.is_finite() && b.is_finite())
-        .map(|(a, b)| (*a, *b))
-        .collect();
+    let pts: Vec<(f64, f64)> = t.iter().zip(y).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
     if pts.is_empty() {
         return format!("{name}: no finite samples\n");
     }
-    let (t0, t1) = pts.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
-        (lo.min(p.0), hi.max(p.0))
-    });
-    let (mut y0, mut y1) = pts.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| {
-        (lo.min(p.1), hi.max(p.1))
-    });
+    let (t0, t1) = pts.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
+    let (mut y0, mut y1) = pts.iter().fold((f64::MAX, f64::MIN), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
     if y1 - y0 < 1e-300 {
         y0 -= 0.5;
         y1 += 0.5;
     }
     let mut grid = vec![vec![' '; width]; height];
     for (a, b) in &pts {
-        let cx = if t1 > t0 {
-            ((a - t0) / (t1 - t0) * (width - 1) as f64).round() as usize
-        } else {
-            0
-        };
+        let cx = if t1 > t0 { ((a - t0) / (t1 - t0) * (width - 1) as f64).round() as usize } else { 0 };
         let cy = ((b - y0) / (y1 - y0) * (height - 1) as f64).round() as usize;
         grid[height - 1 - cy.min(height - 1)][cx.min(width - 1)] = '*';
     }
@@ -410,13 +274,7 @@ pub fn ascii_plot(t: &[f64], y: &[f64], name: &str, width: usize, height: usize)
         out.push_str(&format!("{label} |{}\n", row.iter().collect::<String>()));
     }
     out.push_str(&format!("{} +{}\n", " ".repeat(11), "-".repeat(width)));
-    out.push_str(&format!(
-        "{} {:<w$.4}{:>8.4}\n",
-        " ".repeat(11),
-        t0,
-        t1,
-        w = width - 8
-    ));
+    out.push_str(&format!("{} {:<w$.4}{:>8.4}\n", " ".repeat(11), t0, t1, w = width - 8));
     out
 }
 
@@ -427,11 +285,7 @@ mod tests {
     use crate::plot::scale;
 
     fn curve(label: &str, t: &[f64], y: &[f64]) -> Curve {
-        Curve {
-            label: label.into(),
-            t: t.to_vec(),
-            y: y.to_vec(),
-        }
+        Curve { label: label.into(), t: t.to_vec(), y: y.to_vec() }
     }
 
     #[test]
@@ -444,20 +298,8 @@ mod tests {
         assert_eq!(c.title, "front_x");
         assert_eq!(c.x.label, "t (s)");
         assert_eq!(c.y.label, "front_x (m)");
-        let summary: Vec<(&str, Style)> = c
-            .layers
-            .iter()
-            .map(|l| (l.label.as_str(), l.style))
-            .collect();
-        assert_eq!(
-            summary,
-            [
-                ("run-a", Style::Line),
-                ("0123abcd", Style::Line),
-                ("Martin & Moyce (1952)", Style::Dashed),
-                ("front.csv", Style::Markers)
-            ]
-        );
+        let summary: Vec<(&str, Style)> = c.layers.iter().map(|l| (l.label.as_str(), l.style)).collect();
+        assert_eq!(summary, [("run-a", Style::Line), ("0123abcd", Style::Line), ("Martin & Moyce (1952)", Style::Dashed), ("front.csv", Style::Markers)]);
         assert_eq!(c.layers[1].points, vec![(0.0, 2.0), (1.0, 2.5)]);
         assert_eq!(c.layers[2].points, vec![(0.0, 1.5), (2.0, 2.0)]);
         assert_eq!(c.layers[3].points, vec![(0.5, 1.7)]);
@@ -469,14 +311,7 @@ mod tests {
 
     #[test]
     fn a_lone_series_has_no_legend() {
-        let c = series_chart(
-            "u_max",
-            "m/s",
-            &curve("run", &[0.0], &[1.0]),
-            &[],
-            None,
-            None,
-        );
+        let c = series_chart("u_max", "m/s", &curve("run", &[0.0], &[1.0]), &[], None, None);
         assert_eq!(c.layers.len(), 1);
         assert!(!scale::prepare_chart(&c).unwrap().legend);
         assert_eq!(axis_label("n", ""), "n");
@@ -485,14 +320,8 @@ mod tests {
     fn stored(name: &str, attrs: &[(&str, f64)], data: &[(&str, &[f64])]) -> StoredProfile {
         StoredProfile {
             name: name.into(),
-            attributes: attrs
-                .iter()
-                .map(|(k, v)| (k.to_string(), AttrValue::Real(*v)))
-                .collect(),
-            datasets: data
-                .iter()
-                .map(|(k, v)| (k.to_string(), v.to_vec()))
-                .collect(),
+            attributes: attrs.iter().map(|(k, v)| (k.to_string(), AttrValue::Real(*v))).collect(),
+            datasets: data.iter().map(|(k, v)| (k.to_string(), v.to_vec())).collect(),
         }
     }
 
@@ -500,61 +329,31 @@ mod tests {
     fn deposit_profiles_are_labelled_by_their_time_after_arrival() {
         let x: &[f64] = &[0.0, 0.1, 0.2];
         let profiles = [
-            stored(
-                "downstream/0",
-                &[("after_arrival", 0.5), ("time", 3.2)],
-                &[("X", x), ("Z", &[0.01, f64::NAN, 0.02])],
-            ),
-            stored(
-                "downstream/1",
-                &[("after_arrival", 2.0), ("time", 4.7)],
-                &[("X", x), ("Z", &[0.03, 0.02, 0.01])],
-            ),
+            stored("downstream/0", &[("after_arrival", 0.5), ("time", 3.2)], &[("X", x), ("Z", &[0.01, f64::NAN, 0.02])]),
+            stored("downstream/1", &[("after_arrival", 2.0), ("time", 4.7)], &[("X", x), ("Z", &[0.03, 0.02, 0.01])]),
         ];
         let charts = profile_charts("downstream", &profiles).unwrap();
         assert_eq!(charts.len(), 1);
         let c = &charts[0];
         assert_eq!((c.x.label.as_str(), c.y.label.as_str()), ("X (m)", "Z (m)"));
-        assert_eq!(
-            c.layers
-                .iter()
-                .map(|l| l.label.as_str())
-                .collect::<Vec<_>>(),
-            ["t_a + 0.5 s", "t_a + 2 s"]
-        );
-        assert_eq!(
-            scale::prepare_chart(c).unwrap().layers[0].points,
-            vec![(0.0, 0.01), (0.2, 0.02)]
-        );
+        assert_eq!(c.layers.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["t_a + 0.5 s", "t_a + 2 s"]);
+        assert_eq!(scale::prepare_chart(c).unwrap().layers[0].points, vec![(0.0, 0.01), (0.2, 0.02)]);
         assert!(profile_charts("downstream", &[]).is_err());
         assert!(profile_charts("x", &[stored("x/0", &[], &[("X", x)])]).is_err());
     }
 
     #[test]
     fn a_steady_profile_is_two_panels_against_z() {
-        let steady = stored(
-            "steady",
-            &[("depth", 0.1)],
-            &[("z", &[0.01, 0.03]), ("u", &[0.2, 0.4]), ("c", &[0.4, 0.3])],
-        );
+        let steady = stored("steady", &[("depth", 0.1)], &[("z", &[0.01, 0.03]), ("u", &[0.2, 0.4]), ("c", &[0.4, 0.3])]);
         let charts = profile_charts("steady", &[steady]).unwrap();
-        assert_eq!(
-            charts
-                .iter()
-                .map(|c| (c.x.label.as_str(), c.y.label.as_str()))
-                .collect::<Vec<_>>(),
-            [("u (m/s)", "z (m)"), ("c (1)", "z (m)")]
-        );
+        assert_eq!(charts.iter().map(|c| (c.x.label.as_str(), c.y.label.as_str())).collect::<Vec<_>>(), [("u (m/s)", "z (m)"), ("c (1)", "z (m)")]);
         assert_eq!(charts[0].layers[0].points, vec![(0.2, 0.01), (0.4, 0.03)]);
         assert_eq!(charts[1].layers[0].points, vec![(0.4, 0.01), (0.3, 0.03)]);
     }
 
     #[test]
     fn vs_data_csv_skips_comments_and_matches_columns_by_name() {
-        let d = parse_vs_data(
-            "# measured\nt,front_x (m),u_max\n\n0.0,0.1,1\n# mid comment\n0.5,,2\n1.0,0.3\n",
-        )
-        .unwrap();
+        let d = parse_vs_data("# measured\nt,front_x (m),u_max\n\n0.0,0.1,1\n# mid comment\n0.5,,2\n1.0,0.3\n").unwrap();
         assert_eq!(d.t, vec![0.0, 0.5, 1.0]);
         let front = d.column("front_x").unwrap();
         assert_eq!(front[0], 0.1);
@@ -570,16 +369,8 @@ mod tests {
     fn a_series_panel_renders_to_png() {
         let dir = tempfile::tempdir().unwrap();
         let t: Vec<f64> = (0..50).map(|k| k as f64 * 0.02).collect();
-        let main = Curve {
-            label: "run".into(),
-            y: t.iter().map(|v| v * v).collect(),
-            t: t.clone(),
-        };
-        let vs = Curve {
-            label: "other".into(),
-            y: t.iter().map(|v| 0.9 * v * v).collect(),
-            t,
-        };
+        let main = Curve { label: "run".into(), y: t.iter().map(|v| v * v).collect(), t: t.clone() };
+        let vs = Curve { label: "other".into(), y: t.iter().map(|v| 0.9 * v * v).collect(), t };
         let c = series_chart("front_x", "m", &main, &[vs], None, None);
         let path = dir.path().join("x.png");
         render_panels(&[c.clone(), c], &path, (800, 700)).unwrap();

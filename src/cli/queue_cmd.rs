@@ -35,10 +35,7 @@ impl DbArg {
 
 fn queue_error(e: QueueError) -> anyhow::Error {
     match e {
-        QueueError::NoSuchCase { .. }
-        | QueueError::Ambiguous { .. }
-        | QueueError::NoDatabase { .. }
-        | QueueError::BadState { .. } => invalid(e.to_string()),
+        QueueError::NoSuchCase { .. } | QueueError::Ambiguous { .. } | QueueError::NoDatabase { .. } | QueueError::BadState { .. } => invalid(e.to_string()),
         other => other.into(),
     }
 }
@@ -58,39 +55,18 @@ pub struct SubmitArgs {
 pub fn submit(a: SubmitArgs) -> anyhow::Result<u8> {
     // Expand and resolve every case before the database is touched.
     let campaign = crate::campaign::load(&a.manifest).map_err(|e| invalid(e.to_string()))?;
-    let db =
-        a.db.clone()
-            .unwrap_or_else(|| a.manifest.parent().unwrap_or(Path::new(".")).join(DB_NAME));
+    let db = a.db.clone().unwrap_or_else(|| a.manifest.parent().unwrap_or(Path::new(".")).join(DB_NAME));
     let queue = Queue::open(&db, true).map_err(queue_error)?;
     let submitted = queue.submit(&campaign).map_err(queue_error)?;
     if a.json {
-        println!(
-            "{}",
-            serde_json::json!({ "campaign": campaign.name, "db": db, "cases": submitted })
-        );
+        println!("{}", serde_json::json!({ "campaign": campaign.name, "db": db, "cases": submitted }));
         return Ok(0);
     }
     let added = submitted.iter().filter(|s| s.added).count();
-    println!(
-        "campaign {}: {} cases ({added} new, {} already in the database) -> {}",
-        campaign.name,
-        submitted.len(),
-        submitted.len() - added,
-        db.display()
-    );
+    println!("campaign {}: {} cases ({added} new, {} already in the database) -> {}", campaign.name, submitted.len(), submitted.len() - added, db.display());
     let rows: Vec<Vec<String>> = submitted
         .iter()
-        .map(|s| {
-            vec![
-                s.case_id.clone(),
-                s.label.clone(),
-                if s.added {
-                    "queued (new)".into()
-                } else {
-                    format!("{} (already submitted)", s.state)
-                },
-            ]
-        })
+        .map(|s| vec![s.case_id.clone(), s.label.clone(), if s.added { "queued (new)".into() } else { format!("{} (already submitted)", s.state) }])
         .collect();
     print_table(&["case id", "label", "state"], &rows);
     println!("work them with: mpsdf work --db {}", db.display());
@@ -143,26 +119,13 @@ impl Observer for Bars {
         if !note.is_empty() {
             tracing::warn!("case {} ({}): {note}", case.case_id, case.label);
         }
-        let mut bar = CaseBar::new(
-            Some(&self.multi),
-            &format!("{} {}", &case.case_id, case.label),
-            case.end_time,
-        );
+        let mut bar = CaseBar::new(Some(&self.multi), &format!("{} {}", &case.case_id, case.label), case.end_time);
         Box::new(move |p| bar.update(p))
     }
 
     fn ended(&self, case: &CaseRow, state: &str, detail: &str) {
         let _guard = self.lines.lock();
-        let line = format!(
-            "{} {:<28} {state}{}",
-            case.case_id,
-            case.label,
-            if detail.is_empty() {
-                String::new()
-            } else {
-                format!(": {detail}")
-            }
-        );
+        let line = format!("{} {:<28} {state}{}", case.case_id, case.label, if detail.is_empty() { String::new() } else { format!(": {detail}") });
         if self.quiet {
             eprintln!("{line}");
         } else {
@@ -173,23 +136,14 @@ impl Observer for Bars {
 
 pub fn work(a: WorkArgs) -> anyhow::Result<u8> {
     if !(a.lease_secs.is_finite() && a.lease_secs > 0.0) {
-        return Err(invalid(format!(
-            "--lease-secs must be positive (got {})",
-            a.lease_secs
-        )));
+        return Err(invalid(format!("--lease-secs must be positive (got {})", a.lease_secs)));
     }
-    crate::checkpoint::policy::CheckpointPolicy::default()
-        .overridden(a.checkpoint_every_steps, a.checkpoint_every_secs)
-        .map_err(invalid)?;
+    crate::checkpoint::policy::CheckpointPolicy::default().overridden(a.checkpoint_every_steps, a.checkpoint_every_secs).map_err(invalid)?;
     let control = Control::default();
     signals::install(&control)?;
     let workers = a.workers.max(1);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let threads = if a.threads_per_worker == 0 {
-        (cores / workers).max(1)
-    } else {
-        a.threads_per_worker
-    };
+    let threads = if a.threads_per_worker == 0 { (cores / workers).max(1) } else { a.threads_per_worker };
     let opts = WorkOptions {
         db: a.db.path(),
         workers,
@@ -202,11 +156,7 @@ pub fn work(a: WorkArgs) -> anyhow::Result<u8> {
         interrupt: control.interrupt.clone(),
         wait_for_running: !a.no_wait,
     };
-    let bars = Bars {
-        multi: MultiProgress::new(),
-        quiet: a.json,
-        lines: Mutex::new(()),
-    };
+    let bars = Bars { multi: MultiProgress::new(), quiet: a.json, lines: Mutex::new(()) };
     let report = worker::work(&opts, &bars).map_err(queue_error)?;
     if a.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -280,16 +230,7 @@ pub fn status(a: StatusArgs) -> anyhow::Result<u8> {
     }
     let counts = queue.counts().map_err(queue_error)?;
     let summary: Vec<String> = counts.iter().map(|(s, n)| format!("{n} {s}")).collect();
-    println!(
-        "{}: {} cases: {}",
-        a.db.path().display(),
-        cases.len(),
-        if summary.is_empty() {
-            "none".into()
-        } else {
-            summary.join(", ")
-        }
-    );
+    println!("{}: {} cases: {}", a.db.path().display(), cases.len(), if summary.is_empty() { "none".into() } else { summary.join(", ") });
     let rows: Vec<Vec<String>> = cases
         .iter()
         .map(|c| {
@@ -304,18 +245,7 @@ pub fn status(a: StatusArgs) -> anyhow::Result<u8> {
             ]
         })
         .collect();
-    print_table(
-        &[
-            "case id",
-            "label",
-            "state",
-            "t/end (s)",
-            "wall",
-            "eta",
-            "note",
-        ],
-        &rows,
-    );
+    print_table(&["case id", "label", "state", "t/end (s)", "wall", "eta", "note"], &rows);
     Ok(0)
 }
 
@@ -356,48 +286,13 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
         return Ok(0);
     }
     println!("case {} ({}), campaign {}", c.case_id, c.label, c.campaign);
-    println!(
-        "state     {}{}",
-        c.state,
-        c.reason
-            .as_ref()
-            .map(|r| format!(": {r}"))
-            .unwrap_or_default()
-    );
-    println!(
-        "progress  t = {:.6} of {:.6} s, {} steps, wall {}",
-        c.sim_time,
-        c.end_time,
-        c.steps,
-        fmt_secs(wall_so_far(&c, now()))
-    );
-    println!(
-        "attempts  {} ({} lost to dead workers)",
-        c.attempts, c.crashes
-    );
+    println!("state     {}{}", c.state, c.reason.as_ref().map(|r| format!(": {r}")).unwrap_or_default());
+    println!("progress  t = {:.6} of {:.6} s, {} steps, wall {}", c.sim_time, c.end_time, c.steps, fmt_secs(wall_so_far(&c, now())));
+    println!("attempts  {} ({} lost to dead workers)", c.attempts, c.crashes);
     println!("scene     {}", c.scene_path);
-    let set: Vec<String> = c
-        .overrides
-        .iter()
-        .map(|(k, v)| format!("{k}={v}"))
-        .collect();
-    println!(
-        "set       {}",
-        if set.is_empty() {
-            "(none)".into()
-        } else {
-            set.join(" ")
-        }
-    );
-    println!(
-        "results   {}{}",
-        results.display(),
-        if results.exists() {
-            ""
-        } else {
-            " (not written yet)"
-        }
-    );
+    let set: Vec<String> = c.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    println!("set       {}", if set.is_empty() { "(none)".into() } else { set.join(" ") });
+    println!("results   {}{}", results.display(), if results.exists() { "" } else { " (not written yet)" });
     if let serde_json::Value::Object(f) = &figures {
         for (k, v) in f {
             println!("          {k} = {v}");
@@ -406,43 +301,17 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
     if !metrics.is_empty() {
         println!("metrics:");
         for m in &metrics {
-            let v = m
-                .text
-                .clone()
-                .unwrap_or_else(|| m.value.map_or("NaN".into(), |v| format!("{v}")));
-            println!(
-                "  {}{} = {v}",
-                if m.scope == "run" {
-                    String::new()
-                } else {
-                    format!("{}: ", m.scope)
-                },
-                m.name
-            );
+            let v = m.text.clone().unwrap_or_else(|| m.value.map_or("NaN".into(), |v| format!("{v}")));
+            println!("  {}{} = {v}", if m.scope == "run" { String::new() } else { format!("{}: ", m.scope) }, m.name);
         }
     }
     println!("checkpoints ({}):", checkpoints.len());
     for e in &checkpoints {
-        println!(
-            "  step {:>10}  {:>10} bytes  {}",
-            e["step"],
-            e["bytes"],
-            e["path"].as_str().unwrap_or("")
-        );
+        println!("  step {:>10}  {:>10} bytes  {}", e["step"], e["bytes"], e["path"].as_str().unwrap_or(""));
     }
     println!("history:");
     for e in &events {
-        println!(
-            "  {}  attempt {}  {}{}",
-            fmt_time(e.at),
-            e.attempt,
-            e.kind,
-            if e.detail.is_empty() {
-                String::new()
-            } else {
-                format!(": {}", e.detail)
-            }
-        );
+        println!("  {}  attempt {}  {}{}", fmt_time(e.at), e.attempt, e.kind, if e.detail.is_empty() { String::new() } else { format!(": {}", e.detail) });
     }
     println!("parameters:");
     if let serde_json::Value::Object(p) = &c.params {
@@ -455,12 +324,8 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
 
 /// `/run` attributes of a results file, when it has them.
 fn summary_figures(path: &Path) -> serde_json::Value {
-    let Ok(file) = hdf5::File::open(path) else {
-        return serde_json::Value::Null;
-    };
-    let Ok(run) = file.group("run") else {
-        return serde_json::Value::Null;
-    };
+    let Ok(file) = hdf5::File::open(path) else { return serde_json::Value::Null };
+    let Ok(run) = file.group("run") else { return serde_json::Value::Null };
     let mut out = serde_json::Map::new();
     for name in run.attr_names().unwrap_or_default() {
         let Ok(attr) = run.attr(&name) else { continue };
@@ -494,12 +359,7 @@ fn fmt_time(unix: f64) -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02}Z",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
+    format!("{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
 }
 
 #[derive(Args, Debug)]
@@ -521,12 +381,7 @@ pub fn retry(a: RetryArgs) -> anyhow::Result<u8> {
     let queue = Queue::open(&a.db.path(), false).map_err(queue_error)?;
     let targets: Vec<CaseRow> = match &a.case {
         Some(prefix) => vec![queue.resolve(prefix).map_err(queue_error)?],
-        None => queue
-            .cases()
-            .map_err(queue_error)?
-            .into_iter()
-            .filter(|c| c.state == "failed")
-            .collect(),
+        None => queue.cases().map_err(queue_error)?.into_iter().filter(|c| c.state == "failed").collect(),
     };
     for c in &targets {
         queue.retry(c).map_err(queue_error)?;
@@ -537,16 +392,7 @@ pub fn retry(a: RetryArgs) -> anyhow::Result<u8> {
         } else {
             drop_end_checkpoints(&store);
         }
-        println!(
-            "{} {}: queued{}",
-            c.case_id,
-            c.label,
-            if a.fresh {
-                " (checkpoints discarded)"
-            } else {
-                ""
-            }
-        );
+        println!("{} {}: queued{}", c.case_id, c.label, if a.fresh { " (checkpoints discarded)" } else { "" });
     }
     if targets.is_empty() {
         println!("no failed cases");
@@ -580,10 +426,7 @@ pub fn cancel(a: CancelArgs) -> anyhow::Result<u8> {
     let c = queue.resolve(&a.case).map_err(queue_error)?;
     let state = queue.cancel(&c).map_err(queue_error)?;
     match state {
-        "cancelling" => println!(
-            "{} {}: running; its worker will checkpoint and stop at the next heartbeat",
-            c.case_id, c.label
-        ),
+        "cancelling" => println!("{} {}: running; its worker will checkpoint and stop at the next heartbeat", c.case_id, c.label),
         s => println!("{} {}: {s}", c.case_id, c.label),
     }
     Ok(0)
@@ -598,11 +441,7 @@ pub fn print_table(head: &[&str], rows: &[Vec<String>]) {
         }
     }
     let line = |cells: Vec<String>| {
-        let parts: Vec<String> = cells
-            .iter()
-            .zip(&widths)
-            .map(|(c, w)| format!("{c:<w$}"))
-            .collect();
+        let parts: Vec<String> = cells.iter().zip(&widths).map(|(c, w)| format!("{c:<w$}")).collect();
         println!("{}", parts.join("  ").trim_end());
     };
     line(head.iter().map(|s| s.to_string()).collect());

@@ -84,22 +84,13 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
     let m0 = Mixture::seed_defaults(a.sigma, a.diameter.unwrap_or(DEFAULT_D));
     let phi_deg = m0.tan_phi.atan().to_degrees();
     if !(a.slope > 0.0 && a.slope < phi_deg) {
-        return Err(invalid(format!(
-            "--slope {} is outside (0, {phi_deg:.1}) degrees (φs, the internal friction angle)",
-            a.slope
-        )));
+        return Err(invalid(format!("--slope {} is outside (0, {phi_deg:.1}) degrees (φs, the internal friction angle)", a.slope)));
     }
     if !(a.rho.is_finite() && a.rho > 0.0) {
-        return Err(invalid(format!(
-            "--rho {} must be a positive density (kg/m³)",
-            a.rho
-        )));
+        return Err(invalid(format!("--rho {} must be a positive density (kg/m³)", a.rho)));
     }
     if !(a.sigma.is_finite() && a.sigma > a.rho) {
-        return Err(invalid(format!(
-            "--sigma {} must be a density above --rho {} (kg/m³)",
-            a.sigma, a.rho
-        )));
+        return Err(invalid(format!("--sigma {} must be a density above --rho {} (kg/m³)", a.sigma, a.rho)));
     }
     if a.points < 2 {
         return Err(invalid(format!("--points {} must be at least 2", a.points)));
@@ -107,30 +98,19 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
     let dims = match (a.depth, a.diameter) {
         (Some(h), Some(d)) if h.is_finite() && h > 0.0 && d.is_finite() && d > 0.0 => Some((h, d)),
         (None, None) => None,
-        (Some(_), Some(_)) => {
-            return Err(invalid(
-                "--depth and --diameter must be positive lengths (m)",
-            ))
-        }
+        (Some(_), Some(_)) => return Err(invalid("--depth and --diameter must be positive lengths (m)")),
         _ => return Err(invalid("--depth and --diameter go together (both in m)")),
     };
     let m = Mixture { rho: a.rho, ..m0 };
     let theta = a.slope.to_radians();
-    let zeta: Vec<f64> = (0..a.points)
-        .map(|k| k as f64 / (a.points - 1) as f64)
-        .collect();
+    let zeta: Vec<f64> = (0..a.points).map(|k| k as f64 / (a.points - 1) as f64).collect();
 
     let p = if a.rigid {
-        let c =
-            a.c.ok_or_else(|| invalid("--rigid needs --c (the uniform concentration)"))?;
+        let c = a.c.ok_or_else(|| invalid("--rigid needs --c (the uniform concentration)"))?;
         if !(c > 0.0 && c <= m.c_star) {
-            return Err(invalid(format!(
-                "--c {c} is outside (0, c* = {}]",
-                m.c_star
-            )));
+            return Err(invalid(format!("--c {c} is outside (0, c* = {}]", m.c_star)));
         }
-        let r = reference::rigid_bed(&m, theta, c, &zeta)
-            .map_err(|e| invalid(format!("--slope {} --c {c}: {e}", a.slope)))?;
+        let r = reference::rigid_bed(&m, theta, c, &zeta).map_err(|e| invalid(format!("--slope {} --c {c}: {e}", a.slope)))?;
         Profile {
             c: vec![c; zeta.len()],
             zeta,
@@ -143,12 +123,9 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
         }
     } else {
         if a.c.is_some() {
-            return Err(invalid(
-                "--c applies only with --rigid (the erodible bed sets its own concentration)",
-            ));
+            return Err(invalid("--c applies only with --rigid (the erodible bed sets its own concentration)"));
         }
-        let e = reference::erodible_bed(&m, theta, ODE_STEPS)
-            .map_err(|e| invalid(format!("--slope {}: {e}", a.slope)))?;
+        let e = reference::erodible_bed(&m, theta, ODE_STEPS).map_err(|e| invalid(format!("--slope {}: {e}", a.slope)))?;
         Profile {
             c: zeta.iter().map(|z| e.c_at(*z)).collect(),
             u_star: zeta.iter().map(|z| e.u_star_at(*z)).collect(),
@@ -162,12 +139,7 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
     };
     let dimensional = dims.map(|(h, d)| {
         let s = velocity_scale(h, d, GRAVITY);
-        (
-            h,
-            d,
-            p.u_star.iter().map(|u| u * s).collect::<Vec<f64>>(),
-            discharge(p.int_u_star, h, d, GRAVITY),
-        )
+        (h, d, p.u_star.iter().map(|u| u * s).collect::<Vec<f64>>(), discharge(p.int_u_star, h, d, GRAVITY))
     });
 
     if a.json {
@@ -193,42 +165,22 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
         return Ok(0);
     }
 
-    let bed = if a.rigid {
-        "rigid bed, uniform c (closed form, MODEL.md §5.5)"
-    } else {
-        "erodible bed in equilibrium (ODE, MODEL.md §5.5)"
-    };
+    let bed = if a.rigid { "rigid bed, uniform c (closed form, MODEL.md §5.5)" } else { "erodible bed in equilibrium (ODE, MODEL.md §5.5)" };
     println!("uniform flow, {bed}");
-    println!(
-        "  slope {}°, σ = {} kg/m³, ρ = {} kg/m³, σ/ρ = {:.4}",
-        a.slope,
-        a.sigma,
-        a.rho,
-        a.sigma / a.rho
-    );
-    println!(
-        "  c_mean {:.4}, c_t {:.4}, ∫u* dζ {:.4}, u*_surf {:.4}",
-        p.c_mean, p.c_t, p.int_u_star, p.u_star_surf
-    );
+    println!("  slope {}°, σ = {} kg/m³, ρ = {} kg/m³, σ/ρ = {:.4}", a.slope, a.sigma, a.rho, a.sigma / a.rho);
+    println!("  c_mean {:.4}, c_t {:.4}, ∫u* dζ {:.4}, u*_surf {:.4}", p.c_mean, p.c_t, p.int_u_star, p.u_star_surf);
     if let Some((u_mean_star, k_prime, f, alpha)) = p.rigid {
         println!("  U* {u_mean_star:.5}, K' {k_prime:.6}, f {f:.6}, α {alpha:.6}");
     }
     if let Some((h, d, _, q)) = &dimensional {
-        println!(
-            "  h = {h} m, d = {d} m: q = {q:.6} m²/s, U = {:.4} m/s, u_surf = {:.4} m/s",
-            q / h,
-            p.u_star_surf * velocity_scale(*h, *d, GRAVITY)
-        );
+        println!("  h = {h} m, d = {d} m: q = {q:.6} m²/s, U = {:.4} m/s, u_surf = {:.4} m/s", q / h, p.u_star_surf * velocity_scale(*h, *d, GRAVITY));
     }
     println!("  u* = u/(√(gh) h/d), ζ = z/h");
     match &dimensional {
         Some((_, _, u, _)) => {
             println!("  ζ       c       u*       u (m/s)");
             for (k, u) in u.iter().enumerate() {
-                println!(
-                    "  {:.4}  {:.4}  {:.5}  {u:.4}",
-                    p.zeta[k], p.c[k], p.u_star[k]
-                );
+                println!("  {:.4}  {:.4}  {:.5}  {u:.4}", p.zeta[k], p.c[k], p.u_star[k]);
             }
         }
         None => {

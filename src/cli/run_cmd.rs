@@ -49,10 +49,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     };
     let mut bar = CaseBar::new(None, &case.file.scene.name, case.file.solver.end_time);
     let (executed, threads) = with_threads(a.solver.threads, || {
-        let job = Job {
-            threads: rayon::current_num_threads(),
-            ..job.clone()
-        };
+        let job = Job { threads: rayon::current_num_threads(), ..job.clone() };
         job::execute(&job, &mut |p| bar.update(p))
     })?;
     bar.finish();
@@ -63,17 +60,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         e => e.into(),
     })?;
     let summary = match executed {
-        Executed::AlreadyEnded {
-            results,
-            step,
-            time,
-            end,
-        } => {
+        Executed::AlreadyEnded { results, step, time, end } => {
             if a.json {
-                println!(
-                    "{}",
-                    serde_json::json!({ "status": "already-ended", "end": end, "results": results, "steps": step, "time": time })
-                );
+                println!("{}", serde_json::json!({ "status": "already-ended", "end": end, "results": results, "steps": step, "time": time }));
             } else {
                 println!("already ended ({end}) at step {step}, t = {time:.6} s -> {}; pass --fresh to run again", results.display());
             }
@@ -85,17 +74,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         Outcome::Completed => ("completed", String::new()),
         Outcome::Diverged(d) => ("diverged", d.to_string()),
         Outcome::DivergedCell(d) => ("diverged", d.to_string()),
-        Outcome::Stopped(_) => (
-            "interrupted",
-            "stopped by a signal; run the same command again to resume".to_string(),
-        ),
+        Outcome::Stopped(_) => ("interrupted", "stopped by a signal; run the same command again to resume".to_string()),
     };
     // Figures of merit; a failure here must not cost the run its results.
     let metrics = match summary.outcome {
         Outcome::Stopped(_) => None,
-        _ => crate::metrics::measure_file(&case, &path)
-            .map_err(|e| tracing::warn!("metrics not written: {e}"))
-            .ok(),
+        _ => crate::metrics::measure_file(&case, &path).map_err(|e| tracing::warn!("metrics not written: {e}")).ok(),
     };
     let checkpoint_bytes: u64 = summary.checkpoints.iter().map(|c| c.bytes).sum();
     let checkpoint_secs: f64 = summary.checkpoints.iter().map(|c| c.seconds).sum();
@@ -121,10 +105,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         });
         println!("{v}");
     } else {
-        let resumed = summary
-            .resumed_from
-            .map(|s| format!(" (resumed from step {s})"))
-            .unwrap_or_default();
+        let resumed = summary.resumed_from.map(|s| format!(" (resumed from step {s})")).unwrap_or_default();
         println!(
             "{status}: {} steps to t = {:.6} s in {:.1} s wall{resumed} ({} samples, {} checkpoints) -> {}",
             summary.steps,

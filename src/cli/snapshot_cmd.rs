@@ -8,9 +8,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, ValueEnum};
 
 use super::export_cmd::{number, Target};
-use crate::output::frames::{
-    frame_times, frames_path, nearest_frame, read_frame, Frame, FILE_NAME,
-};
+use crate::output::frames::{frame_times, frames_path, nearest_frame, read_frame, Frame, FILE_NAME};
 use crate::output::hdf5::{case_real, case_text};
 use crate::plot::{render_particles, ParticleField};
 use crate::sim::particles::Kind;
@@ -67,11 +65,7 @@ pub struct SnapshotArgs {
 /// Range: concentration 0..c* with `packed_concentration` (the case's
 /// `scene.material.packed_concentration`), else 0..the largest c drawn;
 /// speed 0..the largest |u| drawn. `None` (min..max) when that largest value is 0.
-pub fn snapshot_field(
-    frame: &Frame,
-    color: Color,
-    packed_concentration: Option<f64>,
-) -> ParticleField {
+pub fn snapshot_field(frame: &Frame, color: Color, packed_concentration: Option<f64>) -> ParticleField {
     let mut field = ParticleField {
         title: format!("t = {:.4} s (step {})", frame.time, frame.step),
         x: Vec::new(),
@@ -103,16 +97,9 @@ pub fn snapshot_field(
             field.fixed.push((frame.x[i], frame.y[i]));
         }
     }
-    let largest = field
-        .value
-        .iter()
-        .copied()
-        .filter(|v| v.is_finite())
-        .fold(0.0, f64::max);
+    let largest = field.value.iter().copied().filter(|v| v.is_finite()).fold(0.0, f64::max);
     field.range = match (color, packed_concentration) {
-        (Color::Concentration, Some(c_star)) if c_star.is_finite() && c_star > 0.0 => {
-            Some((0.0, c_star))
-        }
+        (Color::Concentration, Some(c_star)) if c_star.is_finite() && c_star > 0.0 => Some((0.0, c_star)),
         _ if largest > 0.0 => Some((0.0, largest)),
         _ => None,
     };
@@ -154,38 +141,17 @@ pub fn run(a: SnapshotArgs) -> anyhow::Result<u8> {
         return Ok(0);
     }
     let requested = a.time.expect("clap requires --time without --list");
-    let k = nearest_frame(&times, requested)
-        .ok_or_else(|| super::invalid(format!("--time {requested} is not a time")))?;
+    let k = nearest_frame(&times, requested).ok_or_else(|| super::invalid(format!("--time {requested} is not a time")))?;
     let frame = read_frame(&frames, k)?;
     // The results file gives c* and the scene name; without it, fall back.
-    let packed = if results.is_file() {
-        case_real(&results, "scene.material.packed_concentration")
-            .ok()
-            .flatten()
-    } else {
-        None
-    };
+    let packed = if results.is_file() { case_real(&results, "scene.material.packed_concentration").ok().flatten() } else { None };
     let mut field = snapshot_field(&frame, a.color, packed);
-    if let Some(name) = results
-        .is_file()
-        .then(|| case_text(&results, "scene.name").ok().flatten())
-        .flatten()
-    {
+    if let Some(name) = results.is_file().then(|| case_text(&results, "scene.name").ok().flatten()).flatten() {
         field.title = format!("{name}: {}", field.title);
     }
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("snapshot-{k:06}-{}.png", a.color.name())));
-    render_particles(&field, &out, (a.width.max(16), a.height.max(16)))
-        .map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", out.display()))?;
-    println!(
-        "frame {k} at t = {} s (nearest to {} s), coloured by {} -> {}",
-        number(frame.time),
-        number(requested),
-        a.color.name(),
-        out.display()
-    );
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("snapshot-{k:06}-{}.png", a.color.name())));
+    render_particles(&field, &out, (a.width.max(16), a.height.max(16))).map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", out.display()))?;
+    println!("frame {k} at t = {} s (nearest to {} s), coloured by {} -> {}", number(frame.time), number(requested), a.color.name(), out.display());
     Ok(0)
 }
 
@@ -202,13 +168,7 @@ mod tests {
             vx: vec![3.0, 0.0, 0.0, 0.0, -1.0],
             vy: vec![4.0, 0.0, 0.0, 0.0, 0.0],
             c: vec![0.1, 0.0, 0.0, 0.55, 0.3],
-            kind: vec![
-                Kind::Fluid,
-                Kind::Wall,
-                Kind::Dummy,
-                Kind::Static,
-                Kind::Fluid,
-            ],
+            kind: vec![Kind::Fluid, Kind::Wall, Kind::Dummy, Kind::Static, Kind::Fluid],
             id: vec![7, 1, 2, 3, 9],
         }
     }
@@ -222,20 +182,10 @@ mod tests {
         assert_eq!(f.fixed, vec![(1.0, 1.5)], "the wall");
         assert_eq!(f.range, Some((0.0, 0.6)));
         assert_eq!(f.value_label, "c (1)");
-        assert!(
-            f.title.contains("t = 0.5000 s") && f.title.contains("step 12"),
-            "{}",
-            f.title
-        );
+        assert!(f.title.contains("t = 0.5000 s") && f.title.contains("step 12"), "{}", f.title);
         // Without c*: up to the largest c drawn.
-        assert_eq!(
-            snapshot_field(&frame(), Color::Concentration, None).range,
-            Some((0.0, 0.55))
-        );
-        assert_eq!(
-            snapshot_field(&frame(), Color::Concentration, Some(f64::NAN)).range,
-            Some((0.0, 0.55))
-        );
+        assert_eq!(snapshot_field(&frame(), Color::Concentration, None).range, Some((0.0, 0.55)));
+        assert_eq!(snapshot_field(&frame(), Color::Concentration, Some(f64::NAN)).range, Some((0.0, 0.55)));
     }
 
     #[test]

@@ -39,13 +39,8 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
     let search = a.solver.neighbor_search.into();
     let (json, text) = match a.case {
         Which::StillWater => {
-            let (r, _) = with_threads(a.solver.threads, || {
-                validate::still_water::run(&case, search)
-            })?;
-            let r = r.map_err(|d| super::Exit {
-                code: super::EXIT_DIVERGED,
-                message: format!("still water {d}"),
-            })?;
+            let (r, _) = with_threads(a.solver.threads, || validate::still_water::run(&case, search))?;
+            let r = r.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("still water {d}") })?;
             let text = format!(
                 "still water, l0 = {} m, {} fluid particles, window {:.2}–{:.2} s\n  pressure slope {:.4} ρg, zero level {:+.2} l0 from the surface\n  |P̄ − ρg·depth|/ρg·depth below the top two rows: max {:.2} %, rms {:.2} %, row averages within {:.2} %\n  surface drop {:.2} % of H, rms speed {:.4} √(gH) (first fifth {:.4}, last fifth {:.4}), particles behind a wall: {}\n  drift of mean positions: max {:.4} l0/s, below the top two rows {:.4} l0/s; max displacement {:.3} l0\n  floor force / weight {:.4}",
                 r.spacing, r.fluid_particles, r.window.0, r.window.1, r.slope_ratio, r.zero_level_offset_l0,
@@ -55,14 +50,9 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
             (serde_json::to_value(&r)?, text)
         }
         Which::DamBreak => {
-            let (r, _) =
-                with_threads(a.solver.threads, || validate::dam_break::run(&case, search))?;
+            let (r, _) = with_threads(a.solver.threads, || validate::dam_break::run(&case, search))?;
             let r = r.map_err(|e| match e {
-                validate::dam_break::DamBreakError::Diverged(d) => super::Exit {
-                    code: super::EXIT_DIVERGED,
-                    message: format!("dam break {d}"),
-                }
-                .into(),
+                validate::dam_break::DamBreakError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("dam break {d}") }.into(),
                 other => anyhow::Error::from(other),
             })?;
             let m = &r.metrics;
@@ -79,15 +69,9 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
             (serde_json::to_value(&r)?, text)
         }
         Which::UniformFlow => {
-            let (r, _) = with_threads(a.solver.threads, || {
-                validate::uniform_flow::run(&case, search)
-            })?;
+            let (r, _) = with_threads(a.solver.threads, || validate::uniform_flow::run(&case, search))?;
             let r = r.map_err(|e| match e {
-                validate::uniform_flow::UniformFlowError::Diverged(d) => super::Exit {
-                    code: super::EXIT_DIVERGED,
-                    message: format!("uniform flow {d}"),
-                }
-                .into(),
+                validate::uniform_flow::UniformFlowError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("uniform flow {d}") }.into(),
                 other => anyhow::Error::from(other),
             })?;
             let mut text = format!(
@@ -99,10 +83,7 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
                 r.inventory_start, r.inventory_end, 100.0 * r.inventory_change, r.sediment_change, r.mobile_start, r.mobile_end
             );
             for b in &r.bins {
-                text.push_str(&format!(
-                    "\n  {:.3}  {:.4} {:.4} {:.4}  {:.4}",
-                    b.zeta, b.c, b.c_ref, b.u, b.u_ref
-                ));
+                text.push_str(&format!("\n  {:.3}  {:.4} {:.4} {:.4}  {:.4}", b.zeta, b.c, b.c_ref, b.u, b.u_ref));
             }
             (serde_json::to_value(&r)?, text)
         }

@@ -33,10 +33,73 @@ struct Window {
 /// A deposit gauge and what it has captured: (index of the time, the time
 /// it was taken (s), Z per X bin).
 #[derive(Clone, Debug)]
-struct Deposit {
-    gauge: DepositGauge,
-    arrival: f64,
+pub(crate) struct Deposit {
+    pub(crate) gauge: DepositGauge,
+    pub(crate) arrival: f64,
     taken: Vec<(usize, f64, Vec<f64>)>,
+}
+
+impl Deposit {
+    pub(crate) fn new(gauge: &DepositGauge) -> Self {
+        Deposit { gauge: gauge.clone(), arrival: f64::NAN, taken: Vec::new() }
+    }
+
+    /// Once the clock runs (`arrival` set), takes the profiles due at `t`;
+    /// `surface` gives Z per X bin.
+    pub(crate) fn take_due(&mut self, t: f64, surface: impl Fn(&DepositGauge) -> Vec<f64>) {
+        if self.arrival.is_nan() {
+            return;
+        }
+        for (k, &after) in self.gauge.times.iter().enumerate() {
+            if t >= self.arrival + after && !self.taken.iter().any(|e| e.0 == k) {
+                let z = surface(&self.gauge);
+                self.taken.push((k, t, z));
+            }
+        }
+    }
+
+    /// The captured profiles: (`<gauge>/<k>`, attributes, X and Z) per time.
+    pub(crate) fn profiles(&self, l0: f64) -> Vec<NamedProfile> {
+        let mut taken = self.taken.clone();
+        taken.sort_by_key(|e| e.0);
+        let g = &self.gauge;
+        taken
+            .into_iter()
+            .map(|(k, time, z)| {
+                let attrs = vec![
+                    ("time".to_string(), AttrValue::Real(time)),
+                    ("after_arrival".to_string(), AttrValue::Real(g.times[k])),
+                    ("arrival_time".to_string(), AttrValue::Real(self.arrival)),
+                    ("arrival_x".to_string(), AttrValue::Real(g.arrival_x)),
+                    ("origin".to_string(), AttrValue::Reals(g.origin.to_vec())),
+                    ("angle_deg".to_string(), AttrValue::Real(g.angle_deg)),
+                ];
+                (format!("{}/{k}", g.name), attrs, vec![("X".to_string(), "m", bin_centres(g, l0)), ("Z".to_string(), "m", z)])
+            })
+            .collect()
+    }
+
+    /// Appends what a checkpoint must carry.
+    pub(crate) fn save(&self, v: &mut Vec<f64>) {
+        v.push(self.arrival);
+        v.push(self.taken.len() as f64);
+        for (k, t, z) in &self.taken {
+            v.extend([*k as f64, *t, z.len() as f64]);
+            v.extend(z);
+        }
+    }
+
+    /// Reads back what [`Deposit::save`] wrote.
+    pub(crate) fn restore(&mut self, next: &mut impl FnMut() -> f64) {
+        self.arrival = next();
+        let n = next() as usize;
+        self.taken = (0..n)
+            .map(|_| {
+                let (k, t, len) = (next() as usize, next(), next() as usize);
+                (k, t, (0..len).map(|_| next()).collect())
+            })
+            .collect();
+    }
 }
 
 /// All gauges of a scene, plus the sediment budget.
@@ -65,36 +128,13 @@ impl Gauges {
             .iter()
             .map(|w| {
                 // Validation guarantees an end: its own or the outflow's.
-                let x1 = w
-                    .x_end
-                    .or(s.outflow.as_ref().map(|o| o.x_end))
-                    .unwrap_or(f64::NAN);
+                let x1 = w.x_end.or(s.outflow.as_ref().map(|o| o.x_end)).unwrap_or(f64::NAN);
                 let len = w.length.unwrap_or(DEFAULT_WINDOW / cos);
-                Window {
-                    name: w.name.clone(),
-                    x0: x1 - len,
-                    x1,
-                    sums: [0.0; 5],
-                    arrival: f64::NAN,
-                }
+                Window { name: w.name.clone(), x0: x1 - len, x1, sums: [0.0; 5], arrival: f64::NAN }
             })
             .collect();
-        let deposits = s
-            .gauges
-            .deposit
-            .iter()
-            .map(|g| Deposit {
-                gauge: g.clone(),
-                arrival: f64::NAN,
-                taken: Vec::new(),
-            })
-            .collect();
-        Gauges {
-            windows,
-            deposits,
-            budget: has_budget(f).then_some(f64::NAN),
-            l0: s.spacing,
-        }
+        let deposits = s.gauges.deposit.iter().map(Deposit::new).collect();
+        Gauges { windows, deposits, budget: has_budget(f).then_some(f64::NAN), l0: s.spacing }
     }
 
     /// Series columns, in the order [`Gauges::sample`] fills them.
@@ -102,53 +142,23 @@ impl Gauges {
         let mut c = Vec::new();
         for w in &f.scene.gauges.window {
             let n = &w.name;
-            c.push(Column::real(
-                &format!("{n}/q"),
-                "m^2/s",
-                "discharge per unit width through the window, averaged over the output interval",
-            ));
+            c.push(Column::real(&format!("{n}/q"), "m^2/s", "discharge per unit width through the window, averaged over the output interval"));
             c.push(Column::real(&format!("{n}/q_s"), "m^2/s", "sediment discharge per unit width through the window, averaged over the output interval"));
-            c.push(Column::real(
-                &format!("{n}/c_t"),
-                "1",
-                "transport concentration q_s / q over the interval (NaN while q <= 0)",
-            ));
+            c.push(Column::real(&format!("{n}/c_t"), "1", "transport concentration q_s / q over the interval (NaN while q <= 0)"));
             c.push(Column::real(&format!("{n}/c_v"), "1", "volume concentration of the mobile particles in the window over the interval (NaN while empty)"));
         }
         if has_budget(f) {
             for (name, long) in [
-                (
-                    "inflow",
-                    "sediment volume per unit width that has entered through the inflow",
-                ),
-                (
-                    "outflow",
-                    "sediment volume per unit width that has left through the outflow",
-                ),
-                (
-                    "mobile",
-                    "sediment volume per unit width in mobile particles",
-                ),
-                (
-                    "static",
-                    "sediment volume per unit width in STATIC particles (bed and deposits)",
-                ),
-                (
-                    "deposited",
-                    "sediment volume per unit width carried into the bed by particles that stopped",
-                ),
-                (
-                    "eroded",
-                    "sediment volume per unit width carried out of the bed by mobilised particles",
-                ),
+                ("inflow", "sediment volume per unit width that has entered through the inflow"),
+                ("outflow", "sediment volume per unit width that has left through the outflow"),
+                ("mobile", "sediment volume per unit width in mobile particles"),
+                ("static", "sediment volume per unit width in STATIC particles (bed and deposits)"),
+                ("deposited", "sediment volume per unit width carried into the bed by particles that stopped"),
+                ("eroded", "sediment volume per unit width carried out of the bed by mobilised particles"),
             ] {
                 c.push(Column::real(&format!("budget/{name}"), "m^2", long));
             }
-            c.push(Column::real(
-                "budget/closure",
-                "1",
-                "(mobile + static + outflow - inflow - initial) / (initial + inflow)",
-            ));
+            c.push(Column::real("budget/closure", "1", "(mobile + static + outflow - inflow - initial) / (initial + inflow)"));
         }
         c
     }
@@ -160,9 +170,7 @@ impl Gauges {
         let a = sim.params.l0 * sim.params.l0;
         for w in &mut self.windows {
             let mut s = [0.0; 4];
-            for i in (0..p.len())
-                .filter(|&i| p.kind[i] == Kind::Fluid && p.x[i] >= w.x0 && p.x[i] <= w.x1)
-            {
+            for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid && p.x[i] >= w.x0 && p.x[i] <= w.x1) {
                 s[0] += a * p.vx[i];
                 s[1] += a * p.c[i] * p.vx[i];
                 s[2] += a * p.c[i];
@@ -175,20 +183,10 @@ impl Gauges {
         }
         let t = sim.state.time;
         for d in &mut self.deposits {
-            if d.arrival.is_nan()
-                && (0..p.len()).any(|i| p.kind[i] == Kind::Fluid && p.x[i] >= d.gauge.arrival_x)
-            {
+            if d.arrival.is_nan() && (0..p.len()).any(|i| p.kind[i] == Kind::Fluid && p.x[i] >= d.gauge.arrival_x) {
                 d.arrival = t;
             }
-            if d.arrival.is_nan() {
-                continue;
-            }
-            for (k, &after) in d.gauge.times.iter().enumerate() {
-                if t >= d.arrival + after && !d.taken.iter().any(|e| e.0 == k) {
-                    let z = deposit_surface(sim, &d.gauge);
-                    d.taken.push((k, t, z));
-                }
-            }
+            d.take_due(t, |g| deposit_surface(sim, g));
         }
     }
 
@@ -198,17 +196,8 @@ impl Gauges {
         for w in &mut self.windows {
             let [qa, qsa, ca, aa, time] = w.sums;
             let len = w.x1 - w.x0;
-            let (q, qs) = if time > 0.0 {
-                (qa / (len * time), qsa / (len * time))
-            } else {
-                (0.0, 0.0)
-            };
-            row.extend([
-                q,
-                qs,
-                if qa > 0.0 { qsa / qa } else { f64::NAN },
-                if aa > 0.0 { ca / aa } else { f64::NAN },
-            ]);
+            let (q, qs) = if time > 0.0 { (qa / (len * time), qsa / (len * time)) } else { (0.0, 0.0) };
+            row.extend([q, qs, if qa > 0.0 { qsa / qa } else { f64::NAN }, if aa > 0.0 { ca / aa } else { f64::NAN }]);
             if q > 0.0 && w.arrival.is_nan() {
                 w.arrival = t;
             }
@@ -230,70 +219,22 @@ impl Gauges {
                 *initial = mobile + fixed + outflow - inflow;
             }
             let scale = *initial + inflow;
-            let closure = if scale > 0.0 {
-                (mobile + fixed + outflow - inflow - *initial) / scale
-            } else {
-                0.0
-            };
+            let closure = if scale > 0.0 { (mobile + fixed + outflow - inflow - *initial) / scale } else { 0.0 };
             let e = &sim.state.exchange;
-            row.extend([
-                inflow,
-                outflow,
-                mobile,
-                fixed,
-                e.deposited,
-                e.eroded,
-                closure,
-            ]);
+            row.extend([inflow, outflow, mobile, fixed, e.deposited, e.eroded, closure]);
         }
     }
 
     /// `/run` attributes: the arrival time at every window (s, NaN: never).
     pub fn run_attributes(&self) -> Vec<(String, AttrValue)> {
-        let mut a: Vec<(String, AttrValue)> = self
-            .windows
-            .iter()
-            .map(|w| (format!("arrival.{}", w.name), AttrValue::Real(w.arrival)))
-            .collect();
-        a.extend(self.deposits.iter().map(|d| {
-            (
-                format!("arrival.{}", d.gauge.name),
-                AttrValue::Real(d.arrival),
-            )
-        }));
+        let mut a: Vec<(String, AttrValue)> = self.windows.iter().map(|w| (format!("arrival.{}", w.name), AttrValue::Real(w.arrival))).collect();
+        a.extend(self.deposits.iter().map(|d| (format!("arrival.{}", d.gauge.name), AttrValue::Real(d.arrival))));
         a
     }
 
     /// Deposit profiles: (`<gauge>/<k>`, attributes, datasets) per captured time.
     pub fn profiles(&self) -> Vec<NamedProfile> {
-        let mut out = Vec::new();
-        for d in &self.deposits {
-            let mut taken = d.taken.clone();
-            taken.sort_by_key(|e| e.0);
-            for (k, time, z) in taken {
-                let attrs = vec![
-                    ("time".to_string(), AttrValue::Real(time)),
-                    (
-                        "after_arrival".to_string(),
-                        AttrValue::Real(d.gauge.times[k]),
-                    ),
-                    ("arrival_time".to_string(), AttrValue::Real(d.arrival)),
-                    ("arrival_x".to_string(), AttrValue::Real(d.gauge.arrival_x)),
-                    (
-                        "origin".to_string(),
-                        AttrValue::Reals(d.gauge.origin.to_vec()),
-                    ),
-                    ("angle_deg".to_string(), AttrValue::Real(d.gauge.angle_deg)),
-                ];
-                let x = bin_centres(&d.gauge, self.l0);
-                out.push((
-                    format!("{}/{k}", d.gauge.name),
-                    attrs,
-                    vec![("X".to_string(), "m", x), ("Z".to_string(), "m", z)],
-                ));
-            }
-        }
-        out
+        self.deposits.iter().flat_map(|d| d.profiles(self.l0)).collect()
     }
 
     /// What a checkpoint must carry, flattened.
@@ -304,12 +245,7 @@ impl Gauges {
             v.push(w.arrival);
         }
         for d in &self.deposits {
-            v.push(d.arrival);
-            v.push(d.taken.len() as f64);
-            for (k, t, z) in &d.taken {
-                v.extend([*k as f64, *t, z.len() as f64]);
-                v.extend(z);
-            }
+            d.save(&mut v);
         }
         v.push(self.budget.unwrap_or(f64::NAN));
         v
@@ -326,14 +262,7 @@ impl Gauges {
             w.arrival = next();
         }
         for d in &mut self.deposits {
-            d.arrival = next();
-            let n = next() as usize;
-            d.taken = (0..n)
-                .map(|_| {
-                    let (k, t, len) = (next() as usize, next(), next() as usize);
-                    (k, t, (0..len).map(|_| next()).collect())
-                })
-                .collect();
+            d.restore(&mut next);
         }
         let initial = next();
         if let Some(b) = &mut self.budget {
@@ -342,14 +271,12 @@ impl Gauges {
     }
 }
 
-fn bins(g: &DepositGauge, l0: f64) -> usize {
+pub(crate) fn bins(g: &DepositGauge, l0: f64) -> usize {
     ((g.x_range[1] - g.x_range[0]) / l0).ceil().max(0.0) as usize
 }
 
 fn bin_centres(g: &DepositGauge, l0: f64) -> Vec<f64> {
-    (0..bins(g, l0))
-        .map(|k| g.x_range[0] + (k as f64 + 0.5) * l0)
-        .collect()
+    (0..bins(g, l0)).map(|k| g.x_range[0] + (k as f64 + 0.5) * l0).collect()
 }
 
 /// The deposit surface in the gauge's frame (X along the reach from its

@@ -29,23 +29,7 @@ pub struct Recorder {
 impl Recorder {
     pub fn new(case: &Case) -> Self {
         let ph = &case.file.scene.physics;
-        Recorder {
-            front: case.file.scene.gauges.front.clone(),
-            rheology: ph.rheology,
-            sediment: ph.rheology || ph.transfer,
-            deposition: ph.deposition_erosion,
-            outflow: case.file.scene.outflow.is_some(),
-            cap: (0, 0),
-            profile: case.file.scene.gauges.profile.clone().map(|g| Profile {
-                gauge: g,
-                bins: Vec::new(),
-                samples: 0,
-            }),
-            last: None,
-            last_saved: None,
-            limit_counts: [0; Limit::ALL.len()],
-            gauges: super::gauges::Gauges::new(&case.file),
-        }
+        Recorder { front: case.file.scene.gauges.front.clone(), rheology: ph.rheology, sediment: ph.rheology || ph.transfer, deposition: ph.deposition_erosion, outflow: case.file.scene.outflow.is_some(), cap: (0, 0), profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()], gauges: super::gauges::Gauges::new(&case.file) }
     }
 
     /// The accumulators a checkpoint must carry: steps per limit since the
@@ -61,9 +45,7 @@ impl Recorder {
 
     /// Restores what [`Recorder::save`] returned.
     pub fn restore(&mut self, limit_counts: &[u64], last: Option<[f64; 3]>, accumulators: &[f64]) {
-        let (len, rest) = accumulators
-            .split_first()
-            .map_or((0, &[][..]), |(&n, r)| (n as usize, r));
+        let (len, rest) = accumulators.split_first().map_or((0, &[][..]), |(&n, r)| (n as usize, r));
         let (profile, gauges) = rest.split_at(len.min(rest.len()));
         if let Some(p) = &mut self.profile {
             p.restore(profile);
@@ -127,11 +109,7 @@ impl Recorder {
         row.extend(self.limit_counts.iter().map(|&c| c as f64));
         self.limit_counts = [0; Limit::ALL.len()];
         if self.rheology {
-            row.push(if self.cap.1 > 0 {
-                self.cap.0 as f64 / self.cap.1 as f64
-            } else {
-                0.0
-            });
+            row.push(if self.cap.1 > 0 { self.cap.0 as f64 / self.cap.1 as f64 } else { 0.0 });
         }
         if self.sediment {
             let (mut sum, mut mobile, mut c_max) = (0.0, 0.0, 0.0f64);
@@ -153,14 +131,7 @@ impl Recorder {
         }
         if self.outflow {
             let o = &sim.state.outflow;
-            row.extend([
-                o.particles as f64,
-                o.volume,
-                o.sediment,
-                o.mass,
-                o.momentum[0],
-                o.momentum[1],
-            ]);
+            row.extend([o.particles as f64, o.volume, o.sediment, o.mass, o.momentum[0], o.momentum[1]]);
         }
         if let Some(g) = &self.front {
             row.push(front_position(sim, g));
@@ -186,10 +157,7 @@ impl Recorder {
 
     /// The averaged profile, if the scene declares one and it has samples.
     pub fn profile_output(&self, sim: &Simulation) -> Option<ProfileOutput> {
-        self.profile
-            .as_ref()
-            .filter(|p| p.samples > 0)
-            .map(|p| p.output(sim))
+        self.profile.as_ref().filter(|p| p.samples > 0).map(|p| p.output(sim))
     }
 }
 
@@ -261,25 +229,13 @@ impl Profile {
     fn output(&self, sim: &Simulation) -> ProfileOutput {
         let prm = &sim.params;
         let h = self.gauge.bin * prm.l0;
-        let bins: Vec<(usize, &[f64; 3])> = self
-            .bins
-            .iter()
-            .enumerate()
-            .filter(|(_, b)| b[2] > 0.0)
-            .collect();
+        let bins: Vec<(usize, &[f64; 3])> = self.bins.iter().enumerate().filter(|(_, b)| b[2] > 0.0).collect();
         let z: Vec<f64> = bins.iter().map(|(k, _)| (*k as f64 + 0.5) * h).collect();
         let c: Vec<f64> = bins.iter().map(|(_, b)| b[0] / b[2]).collect();
         let u: Vec<f64> = bins.iter().map(|(_, b)| b[1] / b[2]).collect();
-        let count: Vec<f64> = bins
-            .iter()
-            .map(|(_, b)| b[2] / self.samples as f64)
-            .collect();
+        let count: Vec<f64> = bins.iter().map(|(_, b)| b[2] / self.samples as f64).collect();
         // Depth = fluid volume per unit length of bed: (mobile rows) × l0 on a lattice.
-        let width = if prm.period > 0.0 {
-            prm.period
-        } else {
-            prm.domain_max[0] - prm.domain_min[0]
-        };
+        let width = if prm.period > 0.0 { prm.period } else { prm.domain_max[0] - prm.domain_min[0] };
         let fluid = sim.state.particles.count(Kind::Fluid) as f64;
         let depth = fluid * prm.l0 * prm.l0 / width;
         let total: f64 = self.bins.iter().map(|b| b[2]).sum();
@@ -287,10 +243,7 @@ impl Profile {
         let attrs = vec![
             ("depth".to_string(), AttrValue::Real(depth)),
             ("mean_velocity".to_string(), AttrValue::Real(mean_u)),
-            (
-                "start_time".to_string(),
-                AttrValue::Real(self.gauge.start_time),
-            ),
+            ("start_time".to_string(), AttrValue::Real(self.gauge.start_time)),
             ("samples".to_string(), AttrValue::Int(self.samples as i64)),
             ("bed".to_string(), AttrValue::Real(self.gauge.bed)),
         ];
@@ -310,9 +263,8 @@ impl Profile {
 pub fn front_position(sim: &Simulation, g: &FrontGauge) -> f64 {
     let p = &sim.state.particles;
     let l0 = sim.params.l0;
-    let mut near_floor: Vec<usize> = (0..p.len())
-        .filter(|&i| p.kind[i] == Kind::Fluid && p.y[i] - g.floor_y < g.band * l0)
-        .collect();
+    let mut near_floor: Vec<usize> =
+        (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid && p.y[i] - g.floor_y < g.band * l0).collect();
     near_floor.sort_by(|&a, &b| p.x[b].total_cmp(&p.x[a]).then(a.cmp(&b)));
     near_floor
         .into_iter()

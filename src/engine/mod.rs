@@ -15,8 +15,8 @@
 //! the state, so they change no bit of the run; on resume the sink keeps
 //! the frames up to the checkpoint's step and the run writes the rest again.
 
-pub mod gauges;
 pub mod job;
+pub mod gauges;
 pub mod measure;
 pub mod one_d;
 
@@ -75,10 +75,7 @@ impl Control {
     /// A control whose interrupt flag is shared with others (one signal
     /// handler stops every case of a worker process).
     pub fn with_interrupt(interrupt: Arc<AtomicBool>) -> Self {
-        Control {
-            interrupt,
-            other: Arc::default(),
-        }
+        Control { interrupt, other: Arc::default() }
     }
 
     pub fn request(&self, reason: StopReason) {
@@ -135,11 +132,7 @@ pub enum EngineError {
     Mismatch { path: PathBuf, what: String },
     /// The scene cannot run with the 1D model (validation catches this first).
     #[error("{file}: field `{field}`: {message}")]
-    Unmappable {
-        file: String,
-        field: String,
-        message: String,
-    },
+    Unmappable { file: String, field: String, message: String },
 }
 
 /// Periodic checkpoints of one case.
@@ -167,15 +160,9 @@ pub struct RunOptions {
 pub enum Start {
     Fresh,
     /// From a periodic checkpoint.
-    Resume {
-        path: PathBuf,
-        checkpoint: Box<Checkpoint>,
-    },
+    Resume { path: PathBuf, checkpoint: Box<Checkpoint> },
     /// The newest checkpoint marks the run as ended: nothing to do.
-    Finished {
-        path: PathBuf,
-        checkpoint: Box<Checkpoint>,
-    },
+    Finished { path: PathBuf, checkpoint: Box<Checkpoint> },
 }
 
 /// Picks the start of a run from its checkpoint directory: the newest valid
@@ -186,44 +173,27 @@ pub fn start_point(c: &Checkpointing, force: bool) -> Result<Start, EngineError>
     for e in &skipped {
         tracing::warn!("skipping damaged checkpoint: {e}");
     }
-    let Some((path, checkpoint)) = found else {
-        return Ok(Start::Fresh);
-    };
+    let Some((path, checkpoint)) = found else { return Ok(Start::Fresh) };
     let h = &checkpoint.header;
     if !force {
         if h.case_id != c.case_id || h.run.params != c.params {
             let what = describe_param_change(&h.run.params, &c.params);
-            return Err(EngineError::Mismatch {
-                path,
-                what: format!(
-                    "written for case {} with other parameters ({what})",
-                    h.case_id
-                ),
-            });
+            return Err(EngineError::Mismatch { path, what: format!("written for case {} with other parameters ({what})", h.case_id) });
         }
         if h.program_version != VERSION || h.git_commit != GIT_COMMIT {
             return Err(EngineError::Mismatch {
                 path,
-                what: format!(
-                    "written by mpsdf {} ({}), this is {VERSION} ({GIT_COMMIT})",
-                    h.program_version, h.git_commit
-                ),
+                what: format!("written by mpsdf {} ({}), this is {VERSION} ({GIT_COMMIT})", h.program_version, h.git_commit),
             });
         }
     }
     let checkpoint = Box::new(checkpoint);
-    Ok(if checkpoint.header.run.finished {
-        Start::Finished { path, checkpoint }
-    } else {
-        Start::Resume { path, checkpoint }
-    })
+    Ok(if checkpoint.header.run.finished { Start::Finished { path, checkpoint } } else { Start::Resume { path, checkpoint } })
 }
 
 /// "solver.courant: 0.05 → 0.1, …" between two canonical parameter objects.
 pub fn describe_param_change(old: &str, new: &str) -> String {
-    let parse = |s: &str| {
-        serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(s).unwrap_or_default()
-    };
+    let parse = |s: &str| serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(s).unwrap_or_default();
     let (old, new) = (parse(old), parse(new));
     let mut keys: Vec<&String> = old.keys().chain(new.keys()).collect();
     keys.sort();
@@ -232,8 +202,7 @@ pub fn describe_param_change(old: &str, new: &str) -> String {
         .into_iter()
         .filter(|k| old.get(*k) != new.get(*k))
         .map(|k| {
-            let show =
-                |v: Option<&serde_json::Value>| v.map_or("(absent)".to_string(), |v| v.to_string());
+            let show = |v: Option<&serde_json::Value>| v.map_or("(absent)".to_string(), |v| v.to_string());
             format!("{k}: {} -> {}", show(old.get(k)), show(new.get(k)))
         })
         .collect();
@@ -264,102 +233,38 @@ pub fn columns(case: &Case) -> Vec<Column> {
         Column::real("p_max", "Pa", "largest fluid pressure"),
     ];
     for l in Limit::ALL {
-        c.push(Column::count(
-            &format!("steps_{}", l.name()),
-            &format!(
-                "steps since the previous sample bound by the {} limit",
-                l.name()
-            ),
-        ));
+        c.push(Column::count(&format!("steps_{}", l.name()), &format!("steps since the previous sample bound by the {} limit", l.name())));
     }
     let physics = &case.file.scene.physics;
     if physics.rheology {
-        c.push(Column::real(
-            "viscosity_cap_fraction",
-            "1",
-            "share of debris particles (c > 0) whose viscosity hit the cap in the last step",
-        ));
+        c.push(Column::real("viscosity_cap_fraction", "1", "share of debris particles (c > 0) whose viscosity hit the cap in the last step"));
     }
     if physics.rheology || physics.transfer {
-        c.push(Column::real(
-            "sediment_volume",
-            "m^2",
-            "sediment volume per unit width, sum of c l0^2 over mobile and static particles",
-        ));
-        c.push(Column::real(
-            "mobile_sediment_volume",
-            "m^2",
-            "sediment volume per unit width in mobile particles",
-        ));
+        c.push(Column::real("sediment_volume", "m^2", "sediment volume per unit width, sum of c l0^2 over mobile and static particles"));
+        c.push(Column::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in mobile particles"));
         c.push(Column::real("c_max", "1", "largest particle concentration"));
     }
     if physics.deposition_erosion {
-        c.push(Column::real(
-            "static_volume",
-            "m^2",
-            "volume per unit width of STATIC (deposited or bed) particles, count x l0^2",
-        ));
+        c.push(Column::real("static_volume", "m^2", "volume per unit width of STATIC (deposited or bed) particles, count x l0^2"));
     }
     if case.file.scene.outflow.is_some() {
-        c.push(Column::count(
-            "outflow_particles",
-            "particles removed at the outflow so far (cumulative)",
-        ));
-        c.push(Column::real(
-            "outflow_volume",
-            "m^2",
-            "volume per unit width removed at the outflow so far, particles x l0^2",
-        ));
-        c.push(Column::real(
-            "outflow_sediment_volume",
-            "m^2",
-            "sediment volume per unit width removed at the outflow so far, sum of c l0^2",
-        ));
-        c.push(Column::real(
-            "outflow_mass",
-            "kg/m",
-            "mass per unit width removed at the outflow so far",
-        ));
-        c.push(Column::real(
-            "outflow_momentum_x",
-            "kg/s",
-            "x momentum per unit width carried out at the outflow so far",
-        ));
-        c.push(Column::real(
-            "outflow_momentum_y",
-            "kg/s",
-            "y momentum per unit width carried out at the outflow so far",
-        ));
+        c.push(Column::count("outflow_particles", "particles removed at the outflow so far (cumulative)"));
+        c.push(Column::real("outflow_volume", "m^2", "volume per unit width removed at the outflow so far, particles x l0^2"));
+        c.push(Column::real("outflow_sediment_volume", "m^2", "sediment volume per unit width removed at the outflow so far, sum of c l0^2"));
+        c.push(Column::real("outflow_mass", "kg/m", "mass per unit width removed at the outflow so far"));
+        c.push(Column::real("outflow_momentum_x", "kg/s", "x momentum per unit width carried out at the outflow so far"));
+        c.push(Column::real("outflow_momentum_y", "kg/s", "y momentum per unit width carried out at the outflow so far"));
     }
     if case.file.scene.gauges.front.is_some() {
-        c.push(Column::real(
-            "front_x",
-            "m",
-            "surge front: leading edge distance from the upstream inner wall",
-        ));
+        c.push(Column::real("front_x", "m", "surge front: leading edge distance from the upstream inner wall"));
     }
     if case.file.scene.gauges.profile.is_some() {
-        c.push(Column::real(
-            "mean_velocity",
-            "m/s",
-            "mean x velocity of the fluid particles (layer-mean U)",
-        ));
+        c.push(Column::real("mean_velocity", "m/s", "mean x velocity of the fluid particles (layer-mean U)"));
     }
     if case.file.scene.inflow.is_some() {
-        c.push(Column::count(
-            "inflow_particles",
-            "particles added at the inflow so far (cumulative)",
-        ));
-        c.push(Column::real(
-            "inflow_volume",
-            "m^2",
-            "volume per unit width added at the inflow so far, particles x l0^2",
-        ));
-        c.push(Column::real(
-            "inflow_discharge",
-            "m^2/s",
-            "inflow discharge per unit width q(t) at this time",
-        ));
+        c.push(Column::count("inflow_particles", "particles added at the inflow so far (cumulative)"));
+        c.push(Column::real("inflow_volume", "m^2", "volume per unit width added at the inflow so far, particles x l0^2"));
+        c.push(Column::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"));
     }
     c.extend(gauges::Gauges::columns(&case.file));
     c
@@ -367,49 +272,20 @@ pub fn columns(case: &Case) -> Vec<Column> {
 
 /// `/case` attributes: every resolved parameter, the scene text, provenance.
 pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
-    let mut a: Vec<(String, AttrValue)> = case
-        .flat_parameters()
-        .iter()
-        .map(|(k, v)| (k.clone(), AttrValue::from_toml(v)))
-        .collect();
-    a.push((
-        "scene_file".into(),
-        AttrValue::Text(case.source_path.clone()),
-    ));
-    a.push((
-        "scene_toml".into(),
-        AttrValue::Text(case.source_text.clone()),
-    ));
-    let set: Vec<String> = case
-        .overrides
-        .iter()
-        .map(|(k, v)| format!("{k}={v}"))
-        .collect();
-    a.push((
-        "overrides".into(),
-        AttrValue::Text(serde_json::to_string(&set).unwrap_or_default()),
-    ));
+    let mut a: Vec<(String, AttrValue)> = case.flat_parameters().iter().map(|(k, v)| (k.clone(), AttrValue::from_toml(v))).collect();
+    a.push(("scene_file".into(), AttrValue::Text(case.source_path.clone())));
+    a.push(("scene_toml".into(), AttrValue::Text(case.source_text.clone())));
+    let set: Vec<String> = case.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    a.push(("overrides".into(), AttrValue::Text(serde_json::to_string(&set).unwrap_or_default())));
     // Values the solver derives from the scene, so the file says what ran.
     let p = crate::scene::build::solver_params(&case.file, SearchMethod::Cells);
-    a.push((
-        "resolved.reference_depth".into(),
-        AttrValue::Real(crate::scene::build::reference_depth(&case.file)),
-    ));
+    a.push(("resolved.reference_depth".into(), AttrValue::Real(crate::scene::build::reference_depth(&case.file))));
     a.push(("resolved.u_floor".into(), AttrValue::Real(p.u_floor)));
     a.push(("resolved.max_speed".into(), AttrValue::Real(p.max_speed)));
     a.push(("resolved.n0".into(), AttrValue::Real(p.lattice_n.n0)));
-    a.push((
-        "resolved.n0_laplacian".into(),
-        AttrValue::Real(p.lattice_lap.n0),
-    ));
-    a.push((
-        "resolved.lambda".into(),
-        AttrValue::Real(p.lattice_lap.lambda),
-    ));
-    a.push((
-        "resolved.rho_sediment".into(),
-        AttrValue::Real(p.rho_sediment),
-    ));
+    a.push(("resolved.n0_laplacian".into(), AttrValue::Real(p.lattice_lap.n0)));
+    a.push(("resolved.lambda".into(), AttrValue::Real(p.lattice_lap.lambda)));
+    a.push(("resolved.rho_sediment".into(), AttrValue::Real(p.rho_sediment)));
     a.push(("program_version".into(), AttrValue::Text(VERSION.into())));
     a.push(("git_commit".into(), AttrValue::Text(GIT_COMMIT.into())));
     a
@@ -418,13 +294,7 @@ pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
 /// Runs `case` from `start` to its end time (or divergence, or a stop
 /// request), writing to `sink`. On resume the sink is rebuilt from the
 /// checkpoint's rows, so rows written after that checkpoint are dropped.
-pub fn run(
-    case: &Case,
-    start: Start,
-    options: &RunOptions,
-    sink: &mut dyn Sink,
-    progress: &mut dyn FnMut(Progress),
-) -> Result<RunSummary, EngineError> {
+pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink, progress: &mut dyn FnMut(Progress)) -> Result<RunSummary, EngineError> {
     if case.file.scene.model == crate::scene::config::Model::OneD {
         return one_d::run(case, start, options, sink, progress);
     }
@@ -432,14 +302,7 @@ pub fn run(
     let mut sim = case.simulation(options.search);
     let h_ref = crate::scene::build::reference_depth(&case.file);
     // STATIC blocks (beds) do not flow, so they are not compressed by their own motion.
-    let tallest = case
-        .file
-        .scene
-        .fluid
-        .iter()
-        .filter(|b| !b.is_static)
-        .map(|b| b.max[1] - b.min[1])
-        .fold(0.0, f64::max);
+    let tallest = case.file.scene.fluid.iter().filter(|b| !b.is_static).map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
     if tallest > h_ref * (1.0 + 1e-9) {
         // MODEL.md §2.4: the sound-speed floor no longer bounds their compression.
         tracing::warn!("fluid {tallest} m deep lies deeper than solver.reference_depth = {h_ref} m: compression there exceeds 1/50");
@@ -491,43 +354,19 @@ pub fn run(
         }
         Start::Resume { path, checkpoint } | Start::Finished { path, checkpoint } => {
             let finished = checkpoint.header.run.finished;
-            let Checkpoint {
-                header,
-                state,
-                oned,
-                series,
-            } = *checkpoint;
+            let Checkpoint { header, state, oned, series } = *checkpoint;
             if oned.is_some() {
-                return Err(EngineError::Mismatch {
-                    path,
-                    what: "holds a 1D model state, this case runs the particle model".into(),
-                });
+                return Err(EngineError::Mismatch { path, what: "holds a 1D model state, this case runs the particle model".into() });
             }
             if header.run.columns as usize != columns.len() {
-                return Err(EngineError::Mismatch {
-                    path,
-                    what: format!(
-                        "holds {} series, this case writes {}",
-                        header.run.columns,
-                        columns.len()
-                    ),
-                });
+                return Err(EngineError::Mismatch { path, what: format!("holds {} series, this case writes {}", header.run.columns, columns.len()) });
             }
-            tracing::info!(
-                "resuming from {} (step {}, t = {} s)",
-                path.display(),
-                header.step,
-                header.time
-            );
+            tracing::info!("resuming from {} (step {}, t = {} s)", path.display(), header.step, header.time);
             for row in series.chunks_exact(columns.len()) {
                 sink.sample(row)?;
             }
             rows = series;
-            recorder.restore(
-                &header.run.limit_counts,
-                header.run.last_step,
-                &header.run.accumulators,
-            );
+            recorder.restore(&header.run.limit_counts, header.run.last_step, &header.run.accumulators);
             next_output = header.run.next_output;
             wall_before = header.run.wall_seconds;
             resumed_from = Some(header.step);
@@ -543,15 +382,8 @@ pub fn run(
     let mut next_frame = first_frame_after(sim.state.time);
     let mut checkpoints = Vec::new();
     let mut last_checkpoint = (Instant::now(), sim.state.step);
-    let save = |sim: &crate::sim::Simulation,
-                recorder: &measure::Recorder,
-                rows: &[f64],
-                next_output: f64,
-                end: Option<&Outcome>|
-     -> Result<Option<Written>, EngineError> {
-        let Some(c) = &options.checkpoints else {
-            return Ok(None);
-        };
+    let save = |sim: &crate::sim::Simulation, recorder: &measure::Recorder, rows: &[f64], next_output: f64, end: Option<&Outcome>| -> Result<Option<Written>, EngineError> {
+        let Some(c) = &options.checkpoints else { return Ok(None) };
         let t0 = Instant::now();
         let (limit_counts, last_step, accumulators) = recorder.save();
         let position = RunPosition {
@@ -570,15 +402,9 @@ pub fn run(
                 Some(_) => "completed".into(),
             },
         };
-        let bytes =
-            checkpoint::encode(&sim.state, &position, rows, &c.case_id, c.policy.zstd_level);
+        let bytes = checkpoint::encode(&sim.state, &position, rows, &c.case_id, c.policy.zstd_level);
         let written = c.store.write(sim.state.step, &bytes, c.policy.keep, t0)?;
-        tracing::debug!(
-            "checkpoint {} ({} bytes, {:.3} s)",
-            written.path.display(),
-            written.bytes,
-            written.seconds
-        );
+        tracing::debug!("checkpoint {} ({} bytes, {:.3} s)", written.path.display(), written.bytes, written.seconds);
         Ok(Some(written))
     };
 
@@ -609,11 +435,7 @@ pub fn run(
             while due(t, next_output) {
                 next_output += interval;
             }
-            progress(Progress {
-                time: t,
-                end_time,
-                steps: sim.state.step,
-            });
+            progress(Progress { time: t, end_time, steps: sim.state.step });
         }
         // Before any checkpoint of this step, so a checkpoint's frames are on disk.
         if frame_due(t, next_frame) {
@@ -628,10 +450,8 @@ pub fn run(
             break;
         }
         if let Some(c) = &options.checkpoints {
-            let by_steps = c.policy.every_steps > 0
-                && sim.state.step - last_checkpoint.1 >= c.policy.every_steps;
-            let by_time = c.policy.every_secs > 0.0
-                && last_checkpoint.0.elapsed().as_secs_f64() >= c.policy.every_secs;
+            let by_steps = c.policy.every_steps > 0 && sim.state.step - last_checkpoint.1 >= c.policy.every_steps;
+            let by_time = c.policy.every_secs > 0.0 && last_checkpoint.0.elapsed().as_secs_f64() >= c.policy.every_secs;
             if (by_steps || by_time) && !due(t, end_time) {
                 checkpoints.extend(save(&sim, &recorder, &rows, next_output, None)?);
                 last_checkpoint = (Instant::now(), sim.state.step);
@@ -653,21 +473,9 @@ pub fn run(
             sink.finish(&run, &sim.state.particles)?;
         }
         let samples = rows.len() / columns.len();
-        return Ok(RunSummary {
-            outcome,
-            steps: sim.state.step,
-            time: sim.state.time,
-            wall_seconds,
-            total_wall_seconds: wall_before + wall_seconds,
-            samples,
-            resumed_from,
-            checkpoints,
-        });
+        return Ok(RunSummary { outcome, steps: sim.state.step, time: sim.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints });
     }
-    if matches!(outcome, Outcome::Diverged(_))
-        && sim.state.step > 0
-        && resumed_from != Some(sim.state.step)
-    {
+    if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 && resumed_from != Some(sim.state.step) {
         // The failed state as a last row, so the series show how it went.
         sim.refresh_pressure();
         let row = recorder.sample(&sim);
@@ -678,41 +486,20 @@ pub fn run(
     checkpoints.extend(save(&sim, &recorder, &rows, next_output, Some(&outcome))?);
     let wall_seconds = started.elapsed().as_secs_f64();
     let mut run = vec![
-        (
-            "status".to_string(),
-            AttrValue::Text(match &outcome {
-                Outcome::Diverged(_) => "diverged".into(),
-                _ => "completed".into(),
-            }),
-        ),
+        ("status".to_string(), AttrValue::Text(match &outcome { Outcome::Diverged(_) => "diverged".into(), _ => "completed".into() })),
         ("steps".into(), AttrValue::Int(sim.state.step as i64)),
         ("time".into(), AttrValue::Real(sim.state.time)),
-        (
-            "wall_seconds".into(),
-            AttrValue::Real(wall_before + wall_seconds),
-        ),
+        ("wall_seconds".into(), AttrValue::Real(wall_before + wall_seconds)),
         ("threads".into(), AttrValue::Int(options.threads as i64)),
-        (
-            "neighbor_search".into(),
-            AttrValue::Text(options.search.name().into()),
-        ),
-        (
-            "resumed".into(),
-            AttrValue::Int(resumed_from.is_some() as i64),
-        ),
+        ("neighbor_search".into(), AttrValue::Text(options.search.name().into())),
+        ("resumed".into(), AttrValue::Int(resumed_from.is_some() as i64)),
     ];
     if let Outcome::Diverged(d) = &outcome {
         run.push(("message".into(), AttrValue::Text(d.to_string())));
-        run.push((
-            "diverged_check".into(),
-            AttrValue::Text(d.check.code().into()),
-        ));
+        run.push(("diverged_check".into(), AttrValue::Text(d.check.code().into())));
         run.push(("diverged_step".into(), AttrValue::Int(d.step as i64)));
         run.push(("diverged_time".into(), AttrValue::Real(d.time)));
-        run.push((
-            "diverged_particle".into(),
-            AttrValue::Int(d.particle as i64),
-        ));
+        run.push(("diverged_particle".into(), AttrValue::Int(d.particle as i64)));
         run.push(("diverged_particle_id".into(), AttrValue::Int(d.id as i64)));
     }
     if let Some((attrs, data)) = recorder.profile_output(&sim) {
@@ -724,16 +511,7 @@ pub fn run(
     run.extend(recorder.gauges().run_attributes());
     sink.finish(&run, &sim.state.particles)?;
     let samples = rows.len() / columns.len();
-    Ok(RunSummary {
-        outcome,
-        steps: sim.state.step,
-        time: sim.state.time,
-        wall_seconds,
-        total_wall_seconds: wall_before + wall_seconds,
-        samples,
-        resumed_from,
-        checkpoints,
-    })
+    Ok(RunSummary { outcome, steps: sim.state.step, time: sim.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints })
 }
 
 #[cfg(test)]
@@ -742,26 +520,14 @@ mod tests {
     use crate::output::MemorySink;
 
     fn case(sets: &[(&str, &str)]) -> Case {
-        let sets: Vec<(String, String)> = sets
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.to_string()))
-            .collect();
-        Case::from_text(
-            include_str!("../../campaigns/dam-break.toml"),
-            "dam-break.toml",
-            &sets,
-        )
-        .unwrap()
+        let sets: Vec<(String, String)> = sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        Case::from_text(include_str!("../../campaigns/dam-break.toml"), "dam-break.toml", &sets).unwrap()
     }
 
     fn checkpointing(dir: &std::path::Path, c: &Case, every_steps: u64) -> Checkpointing {
         Checkpointing {
             store: Store::open(dir).unwrap(),
-            policy: CheckpointPolicy {
-                every_steps,
-                every_secs: 0.0,
-                ..Default::default()
-            },
+            policy: CheckpointPolicy { every_steps, every_secs: 0.0, ..Default::default() },
             case_id: crate::campaign::case_id(&c.file),
             params: crate::campaign::canonical_params(&c.file).to_string(),
         }
@@ -772,37 +538,15 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let c = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.02")]);
         let ck = checkpointing(dir.path(), &c, 30);
-        let options = RunOptions {
-            checkpoints: Some(ck.clone()),
-            ..Default::default()
-        };
-        run(
-            &c,
-            Start::Fresh,
-            &options,
-            &mut MemorySink::default(),
-            &mut |_| {},
-        )
-        .unwrap();
-        assert!(matches!(
-            start_point(&ck, false).unwrap(),
-            Start::Finished { .. }
-        ));
+        let options = RunOptions { checkpoints: Some(ck.clone()), ..Default::default() };
+        run(&c, Start::Fresh, &options, &mut MemorySink::default(), &mut |_| {}).unwrap();
+        assert!(matches!(start_point(&ck, false).unwrap(), Start::Finished { .. }));
 
         // Other parameters: the message names what changed.
-        let other = case(&[
-            ("scene.spacing", "0.0146"),
-            ("solver.end_time", "0.02"),
-            ("solver.courant", "0.04"),
-        ]);
-        let err = start_point(&checkpointing(dir.path(), &other, 30), false)
-            .unwrap_err()
-            .to_string();
+        let other = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.02"), ("solver.courant", "0.04")]);
+        let err = start_point(&checkpointing(dir.path(), &other, 30), false).unwrap_err().to_string();
         assert!(err.contains("solver.courant: 0.05 -> 0.04"), "{err}");
-        assert!(
-            start_point(&checkpointing(dir.path(), &other, 30), true).is_ok(),
-            "--force"
-        );
+        assert!(start_point(&checkpointing(dir.path(), &other, 30), true).is_ok(), "--force");
 
         // Another program version wrote the newest checkpoint.
         let newest = ck.store.list().pop().unwrap();
@@ -815,18 +559,9 @@ mod tests {
     }
 
     /// A fresh run with checkpoints that is asked to stop (`reason`) at its n-th sample.
-    fn stop_after_samples(
-        c: &Case,
-        ck: &Checkpointing,
-        n: usize,
-        reason: StopReason,
-    ) -> (RunSummary, MemorySink) {
+    fn stop_after_samples(c: &Case, ck: &Checkpointing, n: usize, reason: StopReason) -> (RunSummary, MemorySink) {
         let control = Control::default();
-        let options = RunOptions {
-            checkpoints: Some(ck.clone()),
-            control: control.clone(),
-            ..Default::default()
-        };
+        let options = RunOptions { checkpoints: Some(ck.clone()), control: control.clone(), ..Default::default() };
         let mut sink = MemorySink::default();
         let mut samples = 0;
         let s = run(c, Start::Fresh, &options, &mut sink, &mut |_| {
@@ -843,14 +578,7 @@ mod tests {
     fn resumed_run_equals_the_straight_run_in_every_row() {
         let c = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05")]);
         let mut straight = MemorySink::default();
-        run(
-            &c,
-            Start::Fresh,
-            &RunOptions::default(),
-            &mut straight,
-            &mut |_| {},
-        )
-        .unwrap();
+        run(&c, Start::Fresh, &RunOptions::default(), &mut straight, &mut |_| {}).unwrap();
 
         let dir = tempfile::tempdir().unwrap();
         let ck = checkpointing(dir.path(), &c, 23);
@@ -860,33 +588,20 @@ mod tests {
         let start = start_point(&ck, false).unwrap();
         assert!(matches!(start, Start::Resume { .. }));
         let mut resumed = MemorySink::default();
-        let options = RunOptions {
-            checkpoints: Some(ck),
-            ..Default::default()
-        };
+        let options = RunOptions { checkpoints: Some(ck), ..Default::default() };
         let s = run(&c, start, &options, &mut resumed, &mut |_| {}).unwrap();
         assert!(s.resumed_from.is_some());
-        let bits = |rows: &[Vec<f64>]| {
-            rows.iter()
-                .flatten()
-                .map(|v| v.to_bits())
-                .collect::<Vec<_>>()
-        };
+        let bits = |rows: &[Vec<f64>]| rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(resumed.rows.len(), straight.rows.len());
         assert_eq!(bits(&resumed.rows), bits(&straight.rows));
     }
 
     /// Every field of every frame, as bits.
-    fn frame_bits(
-        frames: &[(f64, u64, crate::sim::particles::Particles)],
-    ) -> Vec<(u64, u64, Vec<u64>)> {
+    fn frame_bits(frames: &[(f64, u64, crate::sim::particles::Particles)]) -> Vec<(u64, u64, Vec<u64>)> {
         frames
             .iter()
             .map(|(t, step, p)| {
-                let mut b: Vec<u64> = [&p.x, &p.y, &p.vx, &p.vy, &p.c]
-                    .iter()
-                    .flat_map(|v| v.iter().map(|x| x.to_bits()))
-                    .collect();
+                let mut b: Vec<u64> = [&p.x, &p.y, &p.vx, &p.vy, &p.c].iter().flat_map(|v| v.iter().map(|x| x.to_bits())).collect();
                 b.extend(p.id.iter().copied());
                 b.extend(p.kind.iter().map(|k| k.code() as u64));
                 (t.to_bits(), *step, b)
@@ -896,26 +611,11 @@ mod tests {
 
     #[test]
     fn frames_come_at_the_multiples_of_the_interval_and_a_resume_rewrites_the_lost_ones() {
-        let c = case(&[
-            ("scene.spacing", "0.0146"),
-            ("solver.end_time", "0.05"),
-            ("solver.snapshot_interval", "0.0125"),
-        ]);
+        let c = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05"), ("solver.snapshot_interval", "0.0125")]);
         let mut straight = MemorySink::default();
-        run(
-            &c,
-            Start::Fresh,
-            &RunOptions::default(),
-            &mut straight,
-            &mut |_| {},
-        )
-        .unwrap();
+        run(&c, Start::Fresh, &RunOptions::default(), &mut straight, &mut |_| {}).unwrap();
         let times: Vec<f64> = straight.frames.iter().map(|f| f.0).collect();
-        assert_eq!(
-            times.len(),
-            5,
-            "t = 0 and 4 multiples of 0.0125 s: {times:?}"
-        );
+        assert_eq!(times.len(), 5, "t = 0 and 4 multiples of 0.0125 s: {times:?}");
         assert_eq!(times[0], 0.0);
         for (k, t) in times.iter().enumerate().skip(1) {
             let at = k as f64 * 0.0125;
@@ -923,14 +623,7 @@ mod tests {
         }
         // Frames read the state only: the series are those of a run without them.
         let mut plain = MemorySink::default();
-        run(
-            &case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05")]),
-            Start::Fresh,
-            &RunOptions::default(),
-            &mut plain,
-            &mut |_| {},
-        )
-        .unwrap();
+        run(&case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05")]), Start::Fresh, &RunOptions::default(), &mut plain, &mut |_| {}).unwrap();
         assert_eq!(plain.rows, straight.rows);
         assert!(plain.frames.is_empty());
 
@@ -942,29 +635,11 @@ mod tests {
         let (s, first) = stop_after_samples(&c, &ck, 5, StopReason::LeaseLost);
         assert_eq!(s.outcome, Outcome::Stopped(StopReason::LeaseLost));
         let start = start_point(&ck, false).unwrap();
-        let Start::Resume { checkpoint, .. } = &start else {
-            panic!("a checkpoint to resume from")
-        };
+        let Start::Resume { checkpoint, .. } = &start else { panic!("a checkpoint to resume from") };
         let at = checkpoint.header.step;
-        assert!(
-            first.frames.iter().any(|f| f.1 > at),
-            "some frames came after the checkpoint (step {at})"
-        );
-        let mut resumed = MemorySink {
-            frames: first.frames.clone(),
-            ..Default::default()
-        };
-        run(
-            &c,
-            start,
-            &RunOptions {
-                checkpoints: Some(ck),
-                ..Default::default()
-            },
-            &mut resumed,
-            &mut |_| {},
-        )
-        .unwrap();
+        assert!(first.frames.iter().any(|f| f.1 > at), "some frames came after the checkpoint (step {at})");
+        let mut resumed = MemorySink { frames: first.frames.clone(), ..Default::default() };
+        run(&c, start, &RunOptions { checkpoints: Some(ck), ..Default::default() }, &mut resumed, &mut |_| {}).unwrap();
         assert_eq!(frame_bits(&resumed.frames), frame_bits(&straight.frames));
     }
 }

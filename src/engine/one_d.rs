@@ -14,13 +14,11 @@
 
 use std::time::Instant;
 
-use super::{
-    case_attributes, Checkpointing, EngineError, Outcome, Progress, RunOptions, RunSummary, Start,
-    StopReason,
-};
+use super::{case_attributes, Checkpointing, EngineError, Outcome, Progress, RunOptions, RunSummary, Start, StopReason};
 use crate::checkpoint::{self, Checkpoint, RunPosition};
 use crate::oned::OneD;
 use crate::output::{AttrValue, Column, Sink};
+use super::gauges::Deposit;
 use crate::scene::config::{DepositGauge, SceneFile};
 use crate::scene::Case;
 
@@ -32,13 +30,6 @@ struct Window {
     cells: (usize, usize),
     sums: [f64; 5],
     arrival: f64,
-}
-
-#[derive(Clone, Debug)]
-struct Deposit {
-    gauge: DepositGauge,
-    arrival: f64,
-    taken: Vec<(usize, f64, Vec<f64>)>,
 }
 
 /// The 1D model's observers: gauges, the budget's initial inventory.
@@ -59,118 +50,44 @@ pub fn columns(f: &SceneFile) -> Vec<Column> {
         Column::count("step", "time steps taken"),
         Column::real("dt", "s", "time step of the last step"),
         Column::real("u_max", "m/s", "largest face velocity |U|"),
-        Column::real(
-            "total_fluid_volume",
-            "m^2",
-            "mixture volume per unit width in the domain, sum of h dx",
-        ),
-        Column::real(
-            "front_position",
-            "m",
-            "frame x of the downstream face of the last cell deeper than h_dry",
-        ),
-        Column::real(
-            "eroded_volume",
-            "m^2",
-            "bulk bed volume per unit width eroded so far (eta lost)",
-        ),
-        Column::real(
-            "deposited_volume",
-            "m^2",
-            "bulk volume per unit width deposited so far (eta gained)",
-        ),
-        Column::real(
-            "sediment_volume",
-            "m^2",
-            "sediment volume per unit width in the flow and the bed, sum of (c h + c* eta) dx",
-        ),
-        Column::real(
-            "mobile_sediment_volume",
-            "m^2",
-            "sediment volume per unit width in the flow, sum of c h dx",
-        ),
+        Column::real("total_fluid_volume", "m^2", "mixture volume per unit width in the domain, sum of h dx"),
+        Column::real("front_position", "m", "frame x of the downstream face of the last cell deeper than h_dry"),
+        Column::real("eroded_volume", "m^2", "bulk bed volume per unit width eroded so far (eta lost)"),
+        Column::real("deposited_volume", "m^2", "bulk volume per unit width deposited so far (eta gained)"),
+        Column::real("sediment_volume", "m^2", "sediment volume per unit width in the flow and the bed, sum of (c h + c* eta) dx"),
+        Column::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in the flow, sum of c h dx"),
         Column::real("c_max", "1", "largest depth-averaged concentration"),
-        Column::count(
-            "clips",
-            "round-off corrections so far (MODEL.md §9.5; by kind in /run)",
-        ),
+        Column::count("clips", "round-off corrections so far (MODEL.md §9.5; by kind in /run)"),
     ];
     if s.gauges.front.is_some() {
-        c.push(Column::real(
-            "front_x",
-            "m",
-            "surge front: front_position from the upstream inner wall",
-        ));
+        c.push(Column::real("front_x", "m", "surge front: front_position from the upstream inner wall"));
     }
     if s.outflow.is_some() {
-        c.push(Column::real(
-            "outflow_volume",
-            "m^2",
-            "mixture volume per unit width out through the downstream end so far",
-        ));
-        c.push(Column::real(
-            "outflow_sediment_volume",
-            "m^2",
-            "sediment volume per unit width out through the downstream end so far",
-        ));
+        c.push(Column::real("outflow_volume", "m^2", "mixture volume per unit width out through the downstream end so far"));
+        c.push(Column::real("outflow_sediment_volume", "m^2", "sediment volume per unit width out through the downstream end so far"));
     }
     if s.inflow.is_some() {
-        c.push(Column::real(
-            "inflow_volume",
-            "m^2",
-            "mixture volume per unit width in through the upstream end so far",
-        ));
-        c.push(Column::real(
-            "inflow_discharge",
-            "m^2/s",
-            "inflow discharge per unit width q(t) at this time",
-        ));
+        c.push(Column::real("inflow_volume", "m^2", "mixture volume per unit width in through the upstream end so far"));
+        c.push(Column::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"));
     }
     for w in &s.gauges.window {
         let n = &w.name;
-        c.push(Column::real(
-            &format!("{n}/q"),
-            "m^2/s",
-            "discharge per unit width at the window's cells, averaged over the output interval",
-        ));
+        c.push(Column::real(&format!("{n}/q"), "m^2/s", "discharge per unit width at the window's cells, averaged over the output interval"));
         c.push(Column::real(&format!("{n}/q_s"), "m^2/s", "sediment discharge per unit width at the window's cells, averaged over the output interval"));
-        c.push(Column::real(
-            &format!("{n}/c_t"),
-            "1",
-            "transport concentration q_s / q over the interval (NaN while q <= 0)",
-        ));
+        c.push(Column::real(&format!("{n}/c_t"), "1", "transport concentration q_s / q over the interval (NaN while q <= 0)"));
         c.push(Column::real(&format!("{n}/c_v"), "1", "volume concentration sum(c h) / sum(h) of the window's cells over the interval (NaN while dry)"));
     }
     for (name, long) in [
-        (
-            "inflow",
-            "sediment volume per unit width that has entered through the inflow",
-        ),
-        (
-            "outflow",
-            "sediment volume per unit width that has left through the outflow",
-        ),
+        ("inflow", "sediment volume per unit width that has entered through the inflow"),
+        ("outflow", "sediment volume per unit width that has left through the outflow"),
         ("mobile", "sediment volume per unit width in the flow"),
-        (
-            "static",
-            "sediment volume per unit width in the bed and deposits, c* eta",
-        ),
-        (
-            "deposited",
-            "sediment volume per unit width deposited into the bed so far",
-        ),
-        (
-            "eroded",
-            "sediment volume per unit width eroded from the bed so far",
-        ),
+        ("static", "sediment volume per unit width in the bed and deposits, c* eta"),
+        ("deposited", "sediment volume per unit width deposited into the bed so far"),
+        ("eroded", "sediment volume per unit width eroded from the bed so far"),
     ] {
         c.push(Column::real(&format!("budget/{name}"), "m^2", long));
     }
-    c.push(Column::real(
-        "budget/closure",
-        "1",
-        "(mobile + static + outflow - inflow - initial) / (initial + inflow)",
-    ));
+    c.push(Column::real("budget/closure", "1", "(mobile + static + outflow - inflow - initial) / (initial + inflow)"));
     c
 }
 
@@ -186,48 +103,21 @@ impl Recorder {
             .iter()
             .map(|w| {
                 // Validation guarantees an end: its own or the outflow's.
-                let x1 = w
-                    .x_end
-                    .or(s.outflow.as_ref().map(|o| o.x_end))
-                    .unwrap_or(f64::NAN);
+                let x1 = w.x_end.or(s.outflow.as_ref().map(|o| o.x_end)).unwrap_or(f64::NAN);
                 let x0 = x1 - w.length.unwrap_or(super::gauges::DEFAULT_WINDOW / cos);
-                let inside: Vec<usize> = (0..n)
-                    .filter(|&i| p.centre(i) >= x0 && p.centre(i) <= x1)
-                    .collect();
+                let inside: Vec<usize> = (0..n).filter(|&i| p.centre(i) >= x0 && p.centre(i) <= x1).collect();
                 let cells = match (inside.first(), inside.last()) {
                     (Some(&a), Some(&b)) => (a, b),
                     _ => {
-                        let k = (((0.5 * (x0 + x1) - p.x0) / p.dx).floor().max(0.0) as usize)
-                            .min(n - 1);
+                        let k = (((0.5 * (x0 + x1) - p.x0) / p.dx).floor().max(0.0) as usize).min(n - 1);
                         (k, k)
                     }
                 };
-                Window {
-                    name: w.name.clone(),
-                    cells,
-                    sums: [0.0; 5],
-                    arrival: f64::NAN,
-                }
+                Window { name: w.name.clone(), cells, sums: [0.0; 5], arrival: f64::NAN }
             })
             .collect();
-        let deposits = s
-            .gauges
-            .deposit
-            .iter()
-            .map(|g| Deposit {
-                gauge: g.clone(),
-                arrival: f64::NAN,
-                taken: Vec::new(),
-            })
-            .collect();
-        Recorder {
-            windows,
-            deposits,
-            initial: f64::NAN,
-            front_origin: s.gauges.front.as_ref().map(|g| g.origin_x),
-            l0: s.spacing,
-            last_dt: 0.0,
-        }
+        let deposits = s.gauges.deposit.iter().map(Deposit::new).collect();
+        Recorder { windows, deposits, initial: f64::NAN, front_origin: s.gauges.front.as_ref().map(|g| g.origin_x), l0: s.spacing, last_dt: 0.0 }
     }
 
     fn note_step(&mut self, m: &OneD, dt: f64) {
@@ -247,20 +137,10 @@ impl Recorder {
         }
         let p = &m.params;
         for d in &mut self.deposits {
-            if d.arrival.is_nan()
-                && (0..p.cells()).any(|i| p.centre(i) >= d.gauge.arrival_x && s.h[i] >= p.dry_depth)
-            {
+            if d.arrival.is_nan() && (0..p.cells()).any(|i| p.centre(i) >= d.gauge.arrival_x && s.h[i] >= p.dry_depth) {
                 d.arrival = s.time;
             }
-            if d.arrival.is_nan() {
-                continue;
-            }
-            for (k, &after) in d.gauge.times.iter().enumerate() {
-                if s.time >= d.arrival + after && !d.taken.iter().any(|e| e.0 == k) {
-                    d.taken
-                        .push((k, s.time, deposit_surface(m, &d.gauge, self.l0)));
-                }
-            }
+            d.take_due(s.time, |g| deposit_surface(m, g, self.l0));
         }
         self.last_dt = dt;
     }
@@ -273,20 +153,7 @@ impl Recorder {
         let c_max = (0..p.cells()).map(|i| m.c_bar(i)).fold(0.0, f64::max);
         let clips = s.clips.depth + s.clips.sediment + s.clips.concentration;
         let front = m.front();
-        let mut row = vec![
-            s.time,
-            s.step as f64,
-            self.last_dt,
-            m.u_max(),
-            m.volume(),
-            front,
-            t.eroded * p.dx,
-            t.deposited * p.dx,
-            mobile + bed,
-            mobile,
-            c_max,
-            clips as f64,
-        ];
+        let mut row = vec![s.time, s.step as f64, self.last_dt, m.u_max(), m.volume(), front, t.eroded * p.dx, t.deposited * p.dx, mobile + bed, mobile, c_max, clips as f64];
         if let Some(o) = self.front_origin {
             row.push(front - o);
         }
@@ -299,17 +166,8 @@ impl Recorder {
         for w in &mut self.windows {
             let [qa, qsa, ca, ha, time] = w.sums;
             let cells = (w.cells.1 - w.cells.0 + 1) as f64;
-            let (q, qs) = if time > 0.0 {
-                (qa / (cells * time), qsa / (cells * time))
-            } else {
-                (0.0, 0.0)
-            };
-            row.extend([
-                q,
-                qs,
-                if qa > 0.0 { qsa / qa } else { f64::NAN },
-                if ha > 0.0 { ca / ha } else { f64::NAN },
-            ]);
+            let (q, qs) = if time > 0.0 { (qa / (cells * time), qsa / (cells * time)) } else { (0.0, 0.0) };
+            row.extend([q, qs, if qa > 0.0 { qsa / qa } else { f64::NAN }, if ha > 0.0 { ca / ha } else { f64::NAN }]);
             if q > 0.0 && w.arrival.is_nan() {
                 w.arrival = s.time;
             }
@@ -320,20 +178,8 @@ impl Recorder {
             self.initial = mobile + bed + outflow - inflow;
         }
         let scale = self.initial + inflow;
-        let closure = if scale > 0.0 {
-            (mobile + bed + outflow - inflow - self.initial) / scale
-        } else {
-            0.0
-        };
-        row.extend([
-            inflow,
-            outflow,
-            mobile,
-            bed,
-            c_star * t.deposited * p.dx,
-            c_star * t.eroded * p.dx,
-            closure,
-        ]);
+        let closure = if scale > 0.0 { (mobile + bed + outflow - inflow - self.initial) / scale } else { 0.0 };
+        row.extend([inflow, outflow, mobile, bed, c_star * t.deposited * p.dx, c_star * t.eroded * p.dx, closure]);
         row
     }
 
@@ -346,11 +192,7 @@ impl Recorder {
             v.push(w.arrival);
         }
         for d in &self.deposits {
-            v.extend([d.arrival, d.taken.len() as f64]);
-            for (k, t, z) in &d.taken {
-                v.extend([*k as f64, *t, z.len() as f64]);
-                v.extend(z);
-            }
+            d.save(&mut v);
         }
         v
     }
@@ -367,69 +209,24 @@ impl Recorder {
             w.arrival = next();
         }
         for d in &mut self.deposits {
-            d.arrival = next();
-            let n = next() as usize;
-            d.taken = (0..n)
-                .map(|_| {
-                    let (k, t, len) = (next() as usize, next(), next() as usize);
-                    (k, t, (0..len).map(|_| next()).collect())
-                })
-                .collect();
+            d.restore(&mut next);
         }
     }
 
     fn run_attributes(&self) -> Vec<(String, AttrValue)> {
-        let mut a: Vec<(String, AttrValue)> = self
-            .windows
-            .iter()
-            .map(|w| (format!("arrival.{}", w.name), AttrValue::Real(w.arrival)))
-            .collect();
-        a.extend(self.deposits.iter().map(|d| {
-            (
-                format!("arrival.{}", d.gauge.name),
-                AttrValue::Real(d.arrival),
-            )
-        }));
+        let mut a: Vec<(String, AttrValue)> = self.windows.iter().map(|w| (format!("arrival.{}", w.name), AttrValue::Real(w.arrival))).collect();
+        a.extend(self.deposits.iter().map(|d| (format!("arrival.{}", d.gauge.name), AttrValue::Real(d.arrival))));
         a
     }
 
     fn profiles(&self, sink: &mut dyn Sink) -> Result<(), EngineError> {
-        for d in &self.deposits {
-            let mut taken = d.taken.clone();
-            taken.sort_by_key(|e| e.0);
-            let bins = deposit_bins(&d.gauge, self.l0);
-            let x: Vec<f64> = (0..bins)
-                .map(|k| d.gauge.x_range[0] + (k as f64 + 0.5) * self.l0)
-                .collect();
-            for (k, time, z) in taken {
-                let attrs = vec![
-                    ("time".to_string(), AttrValue::Real(time)),
-                    (
-                        "after_arrival".to_string(),
-                        AttrValue::Real(d.gauge.times[k]),
-                    ),
-                    ("arrival_time".to_string(), AttrValue::Real(d.arrival)),
-                    ("arrival_x".to_string(), AttrValue::Real(d.gauge.arrival_x)),
-                    (
-                        "origin".to_string(),
-                        AttrValue::Reals(d.gauge.origin.to_vec()),
-                    ),
-                    ("angle_deg".to_string(), AttrValue::Real(d.gauge.angle_deg)),
-                ];
-                sink.profile(
-                    &format!("{}/{k}", d.gauge.name),
-                    &attrs,
-                    &[("X".to_string(), "m", x.clone()), ("Z".to_string(), "m", z)],
-                )?;
-            }
+        for (name, attrs, data) in self.deposits.iter().flat_map(|d| d.profiles(self.l0)) {
+            sink.profile(&name, &attrs, &data)?;
         }
         Ok(())
     }
 }
 
-fn deposit_bins(g: &DepositGauge, l0: f64) -> usize {
-    ((g.x_range[1] - g.x_range[0]) / l0).ceil().max(0.0) as usize
-}
 
 /// The deposit surface in the gauge's frame (X along the reach from its
 /// origin, Z normal to it, m): per X bin of l0, the highest surface point
@@ -438,12 +235,9 @@ pub fn deposit_surface(m: &OneD, g: &DepositGauge, l0: f64) -> Vec<f64> {
     let p = &m.params;
     let a = g.angle_deg.to_radians();
     let (t, n) = ([a.cos(), -a.sin()], [a.sin(), a.cos()]);
-    let mut z = vec![f64::NAN; deposit_bins(g, l0)];
+    let mut z = vec![f64::NAN; super::gauges::bins(g, l0)];
     for i in (0..p.cells()).filter(|&i| m.state.eta[i] > 0.0) {
-        let (dx, dy) = (
-            p.centre(i) - g.origin[0],
-            p.bed[i] + m.state.eta[i] - g.origin[1],
-        );
+        let (dx, dy) = (p.centre(i) - g.origin[0], p.bed[i] + m.state.eta[i] - g.origin[1]);
         let (xx, zz) = (dx * t[0] + dy * t[1], dx * n[0] + dy * n[1]);
         let k = ((xx - g.x_range[0]) / l0).floor();
         if k >= 0.0 && (k as usize) < z.len() {
@@ -460,53 +254,26 @@ pub fn deposit_surface(m: &OneD, g: &DepositGauge, l0: f64) -> Vec<f64> {
 fn final_profile(m: &OneD) -> (Vec<(String, AttrValue)>, Vec<crate::output::ProfileColumn>) {
     let p = &m.params;
     let n = p.cells();
-    let attrs = vec![
-        ("time".to_string(), AttrValue::Real(m.state.time)),
-        ("dx".to_string(), AttrValue::Real(p.dx)),
-        (
-            "theta0_deg".to_string(),
-            AttrValue::Real(p.theta0.to_degrees()),
-        ),
-    ];
+    let attrs = vec![("time".to_string(), AttrValue::Real(m.state.time)), ("dx".to_string(), AttrValue::Real(p.dx)), ("theta0_deg".to_string(), AttrValue::Real(p.theta0.to_degrees()))];
     let data = vec![
         ("x".to_string(), "m", (0..n).map(|i| p.centre(i)).collect()),
         ("b".to_string(), "m", p.bed.clone()),
         ("eta".to_string(), "m", m.state.eta.clone()),
         ("h".to_string(), "m", m.state.h.clone()),
-        (
-            "U".to_string(),
-            "m/s",
-            (0..n).map(|i| m.centre_velocity(i)).collect(),
-        ),
-        (
-            "c_bar".to_string(),
-            "1",
-            (0..n).map(|i| m.c_bar(i)).collect(),
-        ),
+        ("U".to_string(), "m/s", (0..n).map(|i| m.centre_velocity(i)).collect()),
+        ("c_bar".to_string(), "1", (0..n).map(|i| m.c_bar(i)).collect()),
     ];
     (attrs, data)
 }
 
 /// The 1D model of a case (validated at load, so the mapping succeeds).
 pub fn model(case: &Case) -> Result<OneD, EngineError> {
-    let (params, state) = crate::scene::one_d::build(&case.file).map_err(|(field, message)| {
-        EngineError::Unmappable {
-            file: case.source_path.clone(),
-            field,
-            message,
-        }
-    })?;
+    let (params, state) = crate::scene::one_d::build(&case.file).map_err(|(field, message)| EngineError::Unmappable { file: case.source_path.clone(), field, message })?;
     Ok(OneD::new(params, state))
 }
 
 /// [`super::run`] for a 1D case.
-pub fn run(
-    case: &Case,
-    start: Start,
-    options: &RunOptions,
-    sink: &mut dyn Sink,
-    progress: &mut dyn FnMut(Progress),
-) -> Result<RunSummary, EngineError> {
+pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink, progress: &mut dyn FnMut(Progress)) -> Result<RunSummary, EngineError> {
     let started = Instant::now();
     let mut m = model(case)?;
     let end_time = case.file.solver.end_time;
@@ -514,18 +281,9 @@ pub fn run(
     let columns = columns(&case.file);
     let mut attrs = case_attributes(case);
     attrs.push(("resolved.one_d.dx".into(), AttrValue::Real(m.params.dx)));
-    attrs.push((
-        "resolved.one_d.cells".into(),
-        AttrValue::Int(m.params.cells() as i64),
-    ));
-    attrs.push((
-        "resolved.one_d.courant".into(),
-        AttrValue::Real(m.params.courant),
-    ));
-    attrs.push((
-        "resolved.one_d.dry_depth".into(),
-        AttrValue::Real(m.params.dry_depth),
-    ));
+    attrs.push(("resolved.one_d.cells".into(), AttrValue::Int(m.params.cells() as i64)));
+    attrs.push(("resolved.one_d.courant".into(), AttrValue::Real(m.params.courant)));
+    attrs.push(("resolved.one_d.dry_depth".into(), AttrValue::Real(m.params.dry_depth)));
     sink.begin(&columns, &attrs)?;
     let mut recorder = Recorder::new(&case.file, &m);
     let mut rows: Vec<f64> = Vec::new();
@@ -541,36 +299,17 @@ pub fn run(
             rows.extend(row);
         }
         Start::Resume { path, checkpoint } | Start::Finished { path, checkpoint } => {
-            let Checkpoint {
-                header,
-                oned,
-                series,
-                ..
-            } = *checkpoint;
+            let Checkpoint { header, oned, series, .. } = *checkpoint;
             let Some(state) = oned else {
-                return Err(EngineError::Mismatch {
-                    path,
-                    what: "holds a particle state, this case runs the 1D model".into(),
-                });
+                return Err(EngineError::Mismatch { path, what: "holds a particle state, this case runs the 1D model".into() });
             };
             if header.run.columns as usize != columns.len() || state.h.len() != m.params.cells() {
                 return Err(EngineError::Mismatch {
                     path,
-                    what: format!(
-                        "holds {} series over {} cells, this case writes {} over {}",
-                        header.run.columns,
-                        state.h.len(),
-                        columns.len(),
-                        m.params.cells()
-                    ),
+                    what: format!("holds {} series over {} cells, this case writes {} over {}", header.run.columns, state.h.len(), columns.len(), m.params.cells()),
                 });
             }
-            tracing::info!(
-                "resuming from {} (step {}, t = {} s)",
-                path.display(),
-                header.step,
-                header.time
-            );
+            tracing::info!("resuming from {} (step {}, t = {} s)", path.display(), header.step, header.time);
             for row in series.chunks_exact(columns.len()) {
                 sink.sample(row)?;
             }
@@ -584,12 +323,7 @@ pub fn run(
     }
     let mut checkpoints = Vec::new();
     let mut last_checkpoint = (Instant::now(), m.state.step);
-    let save = |m: &OneD,
-                recorder: &Recorder,
-                rows: &[f64],
-                next_output: f64,
-                end: Option<&Outcome>|
-     -> Result<Option<crate::checkpoint::store::Written>, EngineError> {
+    let save = |m: &OneD, recorder: &Recorder, rows: &[f64], next_output: f64, end: Option<&Outcome>| -> Result<Option<crate::checkpoint::store::Written>, EngineError> {
         let Some(c): Option<&Checkpointing> = options.checkpoints.as_ref() else {
             return Ok(None);
         };
@@ -610,14 +344,8 @@ pub fn run(
                 Some(_) => "completed".into(),
             },
         };
-        let bytes =
-            checkpoint::encode_oned(&m.state, &position, rows, &c.case_id, c.policy.zstd_level);
-        Ok(Some(c.store.write(
-            m.state.step,
-            &bytes,
-            c.policy.keep,
-            t0,
-        )?))
+        let bytes = checkpoint::encode_oned(&m.state, &position, rows, &c.case_id, c.policy.zstd_level);
+        Ok(Some(c.store.write(m.state.step, &bytes, c.policy.keep, t0)?))
     };
 
     let due = |t: f64, at: f64| t >= at - 1e-9 * interval;
@@ -638,11 +366,7 @@ pub fn run(
             while due(t, next_output) {
                 next_output += interval;
             }
-            progress(Progress {
-                time: t,
-                end_time,
-                steps: m.state.step,
-            });
+            progress(Progress { time: t, end_time, steps: m.state.step });
         }
         if let Some(reason) = options.control.requested() {
             if reason != StopReason::LeaseLost {
@@ -652,10 +376,8 @@ pub fn run(
             break;
         }
         if let Some(c) = &options.checkpoints {
-            let by_steps = c.policy.every_steps > 0
-                && m.state.step - last_checkpoint.1 >= c.policy.every_steps;
-            let by_time = c.policy.every_secs > 0.0
-                && last_checkpoint.0.elapsed().as_secs_f64() >= c.policy.every_secs;
+            let by_steps = c.policy.every_steps > 0 && m.state.step - last_checkpoint.1 >= c.policy.every_steps;
+            let by_time = c.policy.every_secs > 0.0 && last_checkpoint.0.elapsed().as_secs_f64() >= c.policy.every_secs;
             if (by_steps || by_time) && !due(t, end_time) {
                 checkpoints.extend(save(&m, &recorder, &rows, next_output, None)?);
                 last_checkpoint = (Instant::now(), m.state.step);
@@ -666,24 +388,11 @@ pub fn run(
     if let Outcome::Stopped(reason) = outcome {
         let wall_seconds = started.elapsed().as_secs_f64();
         if reason != StopReason::LeaseLost {
-            let run = vec![
-                ("status".to_string(), AttrValue::Text("interrupted".into())),
-                ("steps".into(), AttrValue::Int(m.state.step as i64)),
-                ("time".into(), AttrValue::Real(m.state.time)),
-            ];
+            let run = vec![("status".to_string(), AttrValue::Text("interrupted".into())), ("steps".into(), AttrValue::Int(m.state.step as i64)), ("time".into(), AttrValue::Real(m.state.time))];
             sink.finish(&run, &empty)?;
         }
         let samples = rows.len() / columns.len();
-        return Ok(RunSummary {
-            outcome,
-            steps: m.state.step,
-            time: m.state.time,
-            wall_seconds,
-            total_wall_seconds: wall_before + wall_seconds,
-            samples,
-            resumed_from,
-            checkpoints,
-        });
+        return Ok(RunSummary { outcome, steps: m.state.step, time: m.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints });
     }
     if matches!(outcome, Outcome::DivergedCell(_)) && m.state.step > 0 {
         // The failed state as a last row, so the series show how it went.
@@ -704,45 +413,25 @@ pub fn run(
         ),
         ("steps".into(), AttrValue::Int(m.state.step as i64)),
         ("time".into(), AttrValue::Real(m.state.time)),
-        (
-            "wall_seconds".into(),
-            AttrValue::Real(wall_before + wall_seconds),
-        ),
+        ("wall_seconds".into(), AttrValue::Real(wall_before + wall_seconds)),
         ("threads".into(), AttrValue::Int(options.threads as i64)),
         ("model".into(), AttrValue::Text("1d".into())),
         ("cells".into(), AttrValue::Int(m.params.cells() as i64)),
-        (
-            "resumed".into(),
-            AttrValue::Int(resumed_from.is_some() as i64),
-        ),
+        ("resumed".into(), AttrValue::Int(resumed_from.is_some() as i64)),
         ("clips_depth".into(), AttrValue::Int(clips.depth as i64)),
-        (
-            "clips_sediment".into(),
-            AttrValue::Int(clips.sediment as i64),
-        ),
-        (
-            "clips_concentration".into(),
-            AttrValue::Int(clips.concentration as i64),
-        ),
+        ("clips_sediment".into(), AttrValue::Int(clips.sediment as i64)),
+        ("clips_concentration".into(), AttrValue::Int(clips.concentration as i64)),
     ];
     if let Outcome::DivergedCell(d) = &outcome {
         run.push(("message".into(), AttrValue::Text(d.to_string())));
-        run.push((
-            "diverged_check".into(),
-            AttrValue::Text(d.check.code().into()),
-        ));
+        run.push(("diverged_check".into(), AttrValue::Text(d.check.code().into())));
         run.push(("diverged_step".into(), AttrValue::Int(d.step as i64)));
         run.push(("diverged_time".into(), AttrValue::Real(d.time)));
         run.push(("diverged_cell".into(), AttrValue::Int(d.cell as i64)));
         run.push(("diverged_x".into(), AttrValue::Real(d.x)));
     }
     if clips.depth + clips.sediment + clips.concentration > 0 {
-        tracing::info!(
-            "1D clips of round-off: {} depth, {} sediment, {} concentration",
-            clips.depth,
-            clips.sediment,
-            clips.concentration
-        );
+        tracing::info!("1D clips of round-off: {} depth, {} sediment, {} concentration", clips.depth, clips.sediment, clips.concentration);
     }
     let (attrs, data) = final_profile(&m);
     sink.profile("one_d", &attrs, &data)?;
@@ -750,14 +439,5 @@ pub fn run(
     run.extend(recorder.run_attributes());
     sink.finish(&run, &empty)?;
     let samples = rows.len() / columns.len();
-    Ok(RunSummary {
-        outcome,
-        steps: m.state.step,
-        time: m.state.time,
-        wall_seconds,
-        total_wall_seconds: wall_before + wall_seconds,
-        samples,
-        resumed_from,
-        checkpoints,
-    })
+    Ok(RunSummary { outcome, steps: m.state.step, time: m.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints })
 }

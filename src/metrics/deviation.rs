@@ -25,11 +25,7 @@ pub fn interpolate(x: &[f64], y: &[f64], at: f64) -> Option<f64> {
         return None;
     }
     let k = x[..n].partition_point(|&v| v < at);
-    let v = if x[k] == at || k == 0 {
-        y[k]
-    } else {
-        y[k - 1] + (y[k] - y[k - 1]) * (at - x[k - 1]) / (x[k] - x[k - 1])
-    };
+    let v = if x[k] == at || k == 0 { y[k] } else { y[k - 1] + (y[k] - y[k - 1]) * (at - x[k - 1]) / (x[k] - x[k - 1]) };
     v.is_finite().then_some(v)
 }
 
@@ -40,9 +36,7 @@ pub fn interpolate(x: &[f64], y: &[f64], at: f64) -> Option<f64> {
 pub fn deviation(x: &[f64], y: &[f64], rx: &[f64], ry: &[f64]) -> Option<Deviation> {
     let (mut sq, mut sq_ref, mut worst, mut amp, mut points) = (0.0, 0.0, 0.0f64, 0.0f64, 0);
     for (&at, &r) in rx.iter().zip(ry) {
-        let Some(v) = interpolate(x, y, at) else {
-            continue;
-        };
+        let Some(v) = interpolate(x, y, at) else { continue };
         if !r.is_finite() {
             continue;
         }
@@ -52,28 +46,16 @@ pub fn deviation(x: &[f64], y: &[f64], rx: &[f64], ry: &[f64]) -> Option<Deviati
         amp = amp.max(r.abs());
         points += 1;
     }
-    (points > 0 && amp > 0.0).then(|| Deviation {
-        l2: (sq / sq_ref).sqrt(),
-        max: worst / amp,
-        points,
-    })
+    (points > 0 && amp > 0.0).then(|| Deviation { l2: (sq / sq_ref).sqrt(), max: worst / amp, points })
 }
 
 /// Least-squares slope of log(error) against log(h): the observed order p
 /// of error ∝ hᵖ, with the prefactor. Needs two or more distinct positive h
 /// with positive finite errors.
 pub fn observed_order(h: &[f64], error: &[f64]) -> Option<(f64, f64)> {
-    let pts: Vec<(f64, f64)> = h
-        .iter()
-        .zip(error)
-        .filter(|(h, e)| **h > 0.0 && **e > 0.0 && h.is_finite() && e.is_finite())
-        .map(|(h, e)| (h.ln(), e.ln()))
-        .collect();
+    let pts: Vec<(f64, f64)> = h.iter().zip(error).filter(|(h, e)| **h > 0.0 && **e > 0.0 && h.is_finite() && e.is_finite()).map(|(h, e)| (h.ln(), e.ln())).collect();
     let n = pts.len() as f64;
-    let (mx, my) = (
-        pts.iter().map(|p| p.0).sum::<f64>() / n,
-        pts.iter().map(|p| p.1).sum::<f64>() / n,
-    );
+    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
     if pts.len() < 2 || sxx <= 1e-24 {
         return None;
@@ -86,15 +68,8 @@ pub fn observed_order(h: &[f64], error: &[f64]) -> Option<(f64, f64)> {
 /// at least as cheap and at least as accurate and better in one. Sorted by
 /// cost. Non-finite points are never on the front.
 pub fn pareto_front(cost: &[f64], error: &[f64]) -> Vec<usize> {
-    let mut idx: Vec<usize> = (0..cost.len().min(error.len()))
-        .filter(|&k| cost[k].is_finite() && error[k].is_finite())
-        .collect();
-    idx.sort_by(|&a, &b| {
-        cost[a]
-            .total_cmp(&cost[b])
-            .then(error[a].total_cmp(&error[b]))
-            .then(a.cmp(&b))
-    });
+    let mut idx: Vec<usize> = (0..cost.len().min(error.len())).filter(|&k| cost[k].is_finite() && error[k].is_finite()).collect();
+    idx.sort_by(|&a, &b| cost[a].total_cmp(&cost[b]).then(error[a].total_cmp(&error[b])).then(a.cmp(&b)));
     let mut front = Vec::new();
     let mut best = f64::INFINITY;
     for k in idx {

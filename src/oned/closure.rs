@@ -73,11 +73,7 @@ pub struct TwoLayer {
 impl TwoLayer {
     pub fn new(m: &Mixture) -> Self {
         let cs = 0.5 * m.c_star;
-        TwoLayer {
-            cs,
-            d_sf: m.d * m.f(cs).sqrt(),
-            ell: m.k_f.sqrt() * ((1.0 - cs) / cs).cbrt() * m.d,
-        }
+        TwoLayer { cs, d_sf: m.d * m.f(cs).sqrt(), ell: m.k_f.sqrt() * ((1.0 - cs) / cs).cbrt() * m.d }
     }
 
     /// c_t of a cell of depth h (m) and concentration c̄ (see [`transport_concentration`]).
@@ -113,18 +109,11 @@ mod tests {
         let m = Mixture::seed_defaults(2650.0, 0.00342);
         for (ratio, want) in [(5.0, 0.010), (10.0, 0.013), (20.0, 0.016)] {
             let ct = transport_concentration(0.068, ratio * m.d, &m);
-            assert!(
-                (ct - want).abs() < 0.0006,
-                "h/d = {ratio}: c_t = {ct}, MODEL.md {want}"
-            );
+            assert!((ct - want).abs() < 0.0006, "h/d = {ratio}: c_t = {ct}, MODEL.md {want}");
         }
         let below = transport_concentration(0.3 - 1e-9, 0.02, &m);
         assert!((below - 0.3).abs() < 1e-6, "continuous at c*/2: {below}");
-        assert_eq!(
-            transport_concentration(0.4, 0.02, &m),
-            0.4,
-            "c_t = c̄ above c*/2 (the seed's bias)"
-        );
+        assert_eq!(transport_concentration(0.4, 0.02, &m), 0.4, "c_t = c̄ above c*/2 (the seed's bias)");
         assert_eq!(transport_concentration(0.0, 0.02, &m), 0.0);
     }
 
@@ -135,14 +124,8 @@ mod tests {
         let theta = 15f64.to_radians();
         let ce = m.c_bar_equilibrium(theta);
         assert!(erosion_velocity(1.0, theta.tan(), ce, &m).abs() < 1e-12);
-        assert!(
-            erosion_velocity(1.0, theta.tan(), 0.01, &m) > 0.0,
-            "clear water erodes"
-        );
-        assert!(
-            erosion_velocity(1.0, theta.tan(), 0.5, &m) < 0.0,
-            "over-saturated flow deposits"
-        );
+        assert!(erosion_velocity(1.0, theta.tan(), 0.01, &m) > 0.0, "clear water erodes");
+        assert!(erosion_velocity(1.0, theta.tan(), 0.5, &m) < 0.0, "over-saturated flow deposits");
     }
 
     #[test]

@@ -201,16 +201,7 @@ impl OneD {
     pub fn new(params: Params, state: State) -> Self {
         let n = params.cells();
         let two_layer = closure::TwoLayer::new(&params.mixture);
-        OneD {
-            params,
-            state,
-            rate: vec![0.0; n],
-            ct: vec![0.0; n],
-            old_h: vec![0.0; n],
-            u_old: vec![0.0; n + 1],
-            u_new: vec![0.0; n + 1],
-            two_layer,
-        }
+        OneD { params, state, rate: vec![0.0; n], ct: vec![0.0; n], old_h: vec![0.0; n], u_old: vec![0.0; n + 1], u_new: vec![0.0; n + 1], two_layer }
     }
 
     /// Depth-averaged concentration of cell i (0 where dry).
@@ -277,17 +268,12 @@ impl OneD {
 
         // 1. Face fluxes from the old state, donor cell by the sign of U.
         let ct = &mut self.ct;
-        for i in 0..n {
-            ct[i] = self
-                .two_layer
-                .transport_concentration(c_bar(s.h[i], s.ch[i]), s.h[i]);
+        for ((c, &h), &ch) in ct.iter_mut().zip(&s.h).zip(&s.ch) {
+            *c = self.two_layer.transport_concentration(c_bar(h, ch), h);
         }
         let mut q = std::mem::take(&mut s.q);
         q.iter_mut().for_each(|v| *v = 0.0);
-        let (q_in, c_in) = p
-            .inflow
-            .as_ref()
-            .map_or((0.0, 0.0), |f| (f.discharge(s.time), f.concentration));
+        let (q_in, c_in) = p.inflow.as_ref().map_or((0.0, 0.0), |f| (f.discharge(s.time), f.concentration));
         q[0] = q_in;
         for (k, qk) in q.iter_mut().enumerate().take(n).skip(1) {
             let u = s.u[k];
@@ -365,9 +351,7 @@ impl OneD {
                 a_ex = s.eta[i];
             }
             if a_ex < 0.0 {
-                a_ex = a_ex
-                    .max(-(s.ch[i].max(0.0) / m.c_star))
-                    .max(-s.h[i].max(0.0));
+                a_ex = a_ex.max(-(s.ch[i].max(0.0) / m.c_star)).max(-s.h[i].max(0.0));
             }
             if a_ex == 0.0 {
                 continue;
@@ -417,17 +401,9 @@ impl OneD {
             let cf = (s.ch[l] + s.ch[rr]) / (hl + hr);
             let rho_m = m.mixture_density(cf.clamp(0.0, m.c_star));
             let bed_cos = (p.theta0 - ((zr - zl) / p.dx).atan()).cos();
-            let ty = if p.rheology {
-                closure::yield_acceleration(cf, p.g * bed_cos, m)
-            } else {
-                0.0
-            };
+            let ty = if p.rheology { closure::yield_acceleration(cf, p.g * bed_cos, m) } else { 0.0 };
             let u0 = u_old[k];
-            let fb = if p.friction {
-                closure::bed_friction(cf, hf, m, p.rheology)
-            } else {
-                0.0
-            };
+            let fb = if p.friction { closure::bed_friction(cf, hf, m, p.rheology) } else { 0.0 };
             // Semi-implicit friction ρ f_b |Uⁿ| Uⁿ⁺¹ / (ρ_m h) and entrainment
             // drag E Uⁿ⁺¹ / h (the entrained bed enters at rest).
             let entrain = 0.5 * (rate[l].max(0.0) + rate[rr].max(0.0));
@@ -436,11 +412,7 @@ impl OneD {
                 if u0 == 0.0 && drive.abs() <= ty {
                     0.0 // yield holds the flow at rest
                 } else {
-                    let sign = if u0 != 0.0 {
-                        u0.signum()
-                    } else {
-                        drive.signum()
-                    };
+                    let sign = if u0 != 0.0 { u0.signum() } else { drive.signum() };
                     let un = (u0 + dt * (drive - sign * ty)) / implicit;
                     if un * sign > 0.0 {
                         un
@@ -453,11 +425,7 @@ impl OneD {
             };
         }
         u_new[0] = q[0] * inv_depth(s.h[0], dry);
-        u_new[n] = if p.outflow {
-            u_new[n - 1].max(0.0)
-        } else {
-            0.0
-        };
+        u_new[n] = if p.outflow { u_new[n - 1].max(0.0) } else { 0.0 };
         std::mem::swap(&mut s.u, u_new);
         s.q = q;
         s.qs = qs;
@@ -472,25 +440,10 @@ impl OneD {
     fn check(&mut self) -> Result<(), Divergence> {
         let n = self.params.cells();
         let c_star = self.params.mixture.c_star;
-        let fail = |s: &State, i: usize, check: Check| Divergence {
-            step: s.step,
-            time: s.time,
-            cell: i,
-            check,
-            x: self.params.centre(i),
-            h: s.h[i],
-            ch: s.ch[i],
-            eta: s.eta[i],
-            u: s.u[i],
-        };
+        let fail = |s: &State, i: usize, check: Check| Divergence { step: s.step, time: s.time, cell: i, check, x: self.params.centre(i), h: s.h[i], ch: s.ch[i], eta: s.eta[i], u: s.u[i] };
         let s = &mut self.state;
         for i in 0..n {
-            if !(s.h[i].is_finite()
-                && s.ch[i].is_finite()
-                && s.eta[i].is_finite()
-                && s.u[i].is_finite()
-                && s.u[i + 1].is_finite())
-            {
+            if !(s.h[i].is_finite() && s.ch[i].is_finite() && s.eta[i].is_finite() && s.u[i].is_finite() && s.u[i + 1].is_finite()) {
                 return Err(fail(s, i, Check::NonFinite));
             }
             if s.h[i] < 0.0 {
@@ -550,15 +503,7 @@ impl State {
     /// A still state: depth, sediment and bed per cell, U = 0.
     pub fn at_rest(h: Vec<f64>, ch: Vec<f64>, eta: Vec<f64>) -> State {
         let faces = h.len() + 1;
-        State {
-            h,
-            ch,
-            eta,
-            u: vec![0.0; faces],
-            q: vec![0.0; faces],
-            qs: vec![0.0; faces],
-            ..Default::default()
-        }
+        State { h, ch, eta, u: vec![0.0; faces], q: vec![0.0; faces], qs: vec![0.0; faces], ..Default::default() }
     }
 
     /// Every value as one f64 array (for checkpoints): cells, time, step,
@@ -568,14 +513,7 @@ impl State {
         let t = &self.totals;
         let c = &self.clips;
         let mut v = vec![self.h.len() as f64, self.time, self.step as f64];
-        v.extend([
-            t.inflow_volume,
-            t.inflow_sediment,
-            t.outflow_volume,
-            t.outflow_sediment,
-            t.eroded,
-            t.deposited,
-        ]);
+        v.extend([t.inflow_volume, t.inflow_sediment, t.outflow_volume, t.outflow_sediment, t.eroded, t.deposited]);
         v.extend([c.depth as f64, c.sediment as f64, c.concentration as f64]);
         for a in [&self.h, &self.ch, &self.eta, &self.u, &self.q, &self.qs] {
             v.extend(a.iter());
@@ -601,19 +539,8 @@ impl State {
             qs: arr(faces + 2 * (n + 1), n + 1),
             time: v[1],
             step: v[2] as u64,
-            totals: Totals {
-                inflow_volume: v[3],
-                inflow_sediment: v[4],
-                outflow_volume: v[5],
-                outflow_sediment: v[6],
-                eroded: v[7],
-                deposited: v[8],
-            },
-            clips: Clips {
-                depth: v[9] as u64,
-                sediment: v[10] as u64,
-                concentration: v[11] as u64,
-            },
+            totals: Totals { inflow_volume: v[3], inflow_sediment: v[4], outflow_volume: v[5], outflow_sediment: v[6], eroded: v[7], deposited: v[8] },
+            clips: Clips { depth: v[9] as u64, sediment: v[10] as u64, concentration: v[11] as u64 },
         })
     }
 }
@@ -652,14 +579,7 @@ mod tests {
 
     #[test]
     fn flat_state_round_trips_bit_for_bit() {
-        let mut m = OneD::new(
-            water(50, 0.01),
-            State::at_rest(
-                (0..50).map(|i| if i < 20 { 0.1 } else { 0.0 }).collect(),
-                vec![0.0; 50],
-                vec![0.0; 50],
-            ),
-        );
+        let mut m = OneD::new(water(50, 0.01), State::at_rest((0..50).map(|i| if i < 20 { 0.1 } else { 0.0 }).collect(), vec![0.0; 50], vec![0.0; 50]));
         for _ in 0..30 {
             m.step().unwrap();
         }
@@ -724,11 +644,7 @@ mod tests {
         assert!(m.state.totals.eroded > 0.0);
         assert!(m.state.eta.iter().all(|&e| e >= 0.0));
         let now = m.mobile_sediment() + m.bed_sediment() + m.state.totals.outflow_sediment;
-        assert!(
-            ((now - initial) / initial).abs() < 1e-12,
-            "closure {}",
-            (now - initial) / initial
-        );
+        assert!(((now - initial) / initial).abs() < 1e-12, "closure {}", (now - initial) / initial);
         for i in 0..n {
             assert!(m.state.ch[i] <= m.params.mixture.c_star * m.state.h[i] && m.state.h[i] >= 0.0);
         }

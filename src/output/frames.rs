@@ -23,6 +23,7 @@ use crate::sim::particles::{Kind, Particles};
 /// Name of the frames file in a case directory.
 pub const FILE_NAME: &str = "frames.h5";
 
+
 /// The frames file that belongs to a results file (same directory).
 pub fn frames_path(results: &Path) -> PathBuf {
     results.with_file_name(FILE_NAME)
@@ -51,17 +52,7 @@ pub struct Frame {
 impl Frame {
     /// The frame of a particle state.
     pub fn of(time: f64, step: u64, p: &Particles) -> Frame {
-        Frame {
-            time,
-            step,
-            x: p.x.clone(),
-            y: p.y.clone(),
-            vx: p.vx.clone(),
-            vy: p.vy.clone(),
-            c: p.c.clone(),
-            kind: p.kind.clone(),
-            id: p.id.clone(),
-        }
+        Frame { time, step, x: p.x.clone(), y: p.y.clone(), vx: p.vx.clone(), vy: p.vy.clone(), c: p.c.clone(), kind: p.kind.clone(), id: p.id.clone() }
     }
 
     pub fn len(&self) -> usize {
@@ -103,12 +94,7 @@ fn write_frame(file: &File, k: usize, f: &Frame) -> hdf5::Result<()> {
     array(&g, "vx", "m/s", &f.vx)?;
     array(&g, "vy", "m/s", &f.vy)?;
     array(&g, "c", "1", &f.c)?;
-    array(
-        &g,
-        "kind",
-        "0 fluid (mobile), 1 wall, 2 dummy, 3 static",
-        &kind,
-    )?;
+    array(&g, "kind", "0 fluid (mobile), 1 wall, 2 dummy, 3 static", &kind)?;
     array(&g, "id", "1", &f.id)?;
     write_attr(&g, "time", &AttrValue::Real(f.time))?;
     // Last: marks the frame complete.
@@ -118,23 +104,13 @@ fn write_frame(file: &File, k: usize, f: &Frame) -> hdf5::Result<()> {
 
 /// (index, time, step) of every complete frame, by index.
 fn catalogue(file: &File) -> hdf5::Result<Vec<(usize, f64, u64)>> {
-    let Ok(root) = file.group("frames") else {
-        return Ok(Vec::new());
-    };
+    let Ok(root) = file.group("frames") else { return Ok(Vec::new()) };
     let mut out = Vec::new();
     for name in root.member_names()? {
-        let Ok(k) = name.parse::<usize>() else {
-            continue;
-        };
+        let Ok(k) = name.parse::<usize>() else { continue };
         let Ok(g) = root.group(&name) else { continue };
-        let (Ok(time), Ok(step)) = (g.attr("time"), g.attr("step")) else {
-            continue;
-        };
-        out.push((
-            k,
-            time.read_scalar::<f64>()?,
-            step.read_scalar::<i64>()? as u64,
-        ));
+        let (Ok(time), Ok(step)) = (g.attr("time"), g.attr("step")) else { continue };
+        out.push((k, time.read_scalar::<f64>()?, step.read_scalar::<i64>()? as u64));
     }
     out.sort_by_key(|e| e.0);
     Ok(out)
@@ -152,41 +128,25 @@ fn read_group(file: &File, k: usize) -> hdf5::Result<Frame> {
         vy: g.dataset("vy")?.read_raw::<f64>()?,
         c: g.dataset("c")?.read_raw::<f64>()?,
         // Unknown codes (a newer writer) read as dummies: not drawn.
-        kind: kind
-            .into_iter()
-            .map(|c| Kind::from_code(c).unwrap_or(Kind::Dummy))
-            .collect(),
+        kind: kind.into_iter().map(|c| Kind::from_code(c).unwrap_or(Kind::Dummy)).collect(),
         id: g.dataset("id")?.read_raw::<u64>()?,
     })
 }
 
 /// Times (s) of the complete frames in a frames file, in frame order.
 pub fn frame_times(path: &Path) -> Result<Vec<f64>, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
-    Ok(catalogue(&file)
-        .map_err(err)?
-        .into_iter()
-        .map(|e| e.1)
-        .collect())
+    Ok(catalogue(&file).map_err(err)?.into_iter().map(|e| e.1).collect())
 }
 
 /// Frame `k` (0 = the first, at t = 0 for a fresh run).
 pub fn read_frame(path: &Path, k: usize) -> Result<Frame, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
     let frames = catalogue(&file).map_err(err)?;
     if !frames.iter().any(|e| e.0 == k) {
-        return Err(OutputError::Content {
-            path: path.to_path_buf(),
-            what: format!("no frame {k} (the file holds {})", frames.len()),
-        });
+        return Err(OutputError::Content { path: path.to_path_buf(), what: format!("no frame {k} (the file holds {})", frames.len()) });
     }
     read_group(&file, k).map_err(err)
 }
@@ -218,19 +178,12 @@ pub struct FrameWriter {
 impl FrameWriter {
     /// A writer for `path`; nothing is opened or created until needed.
     pub fn new(path: &Path) -> Self {
-        FrameWriter {
-            path: path.to_path_buf(),
-            file: None,
-            count: 0,
-        }
+        FrameWriter { path: path.to_path_buf(), file: None, count: 0 }
     }
 
     fn err(&self) -> impl Fn(hdf5::Error) -> OutputError {
         let path = self.path.clone();
-        move |cause| OutputError::Hdf5 {
-            path: path.clone(),
-            cause,
-        }
+        move |cause| OutputError::Hdf5 { path: path.clone(), cause }
     }
 
     /// A fresh run: removes any frames file left by an earlier run.
@@ -238,10 +191,7 @@ impl FrameWriter {
         self.file = None;
         self.count = 0;
         match std::fs::remove_file(&self.path) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(OutputError::Io {
-                path: self.path.clone(),
-                cause: e,
-            }),
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(OutputError::Io { path: self.path.clone(), cause: e }),
             _ => Ok(()),
         }
     }
@@ -257,10 +207,7 @@ impl FrameWriter {
             return Ok(());
         }
         let path = self.path.clone();
-        let read_err = |cause| OutputError::Read {
-            path: path.clone(),
-            cause,
-        };
+        let read_err = |cause| OutputError::Read { path: path.clone(), cause };
         // Every member of /frames, and the complete frames among them.
         let listed = |f: &File| -> hdf5::Result<(usize, Vec<(usize, f64, u64)>)> {
             let members = match f.group("frames") {
@@ -270,13 +217,7 @@ impl FrameWriter {
             Ok((members, catalogue(f)?))
         };
         let (all, kept) = match File::open(&self.path).and_then(|f| listed(&f)) {
-            Ok((n, frames)) => (
-                n,
-                frames
-                    .into_iter()
-                    .filter(|e| e.2 <= step)
-                    .collect::<Vec<_>>(),
-            ),
+            Ok((n, frames)) => (n, frames.into_iter().filter(|e| e.2 <= step).collect::<Vec<_>>()),
             Err(e) => {
                 tracing::warn!("{}: unreadable ({e}); its frames are lost and it is written anew from this checkpoint on", self.path.display());
                 return self.discard();
@@ -294,10 +235,7 @@ impl FrameWriter {
                     write_frame(&new, k, &frame).map_err(self.err())?;
                 }
             }
-            std::fs::rename(&tmp, &self.path).map_err(|cause| OutputError::Io {
-                path: self.path.clone(),
-                cause,
-            })?;
+            std::fs::rename(&tmp, &self.path).map_err(|cause| OutputError::Io { path: self.path.clone(), cause })?;
         }
         self.file = Some(open_for_writing(&self.path, false).map_err(self.err())?);
         self.count = kept.len();
@@ -343,17 +281,13 @@ mod tests {
         let mut w = FrameWriter::new(&path);
         w.discard().unwrap();
         for k in 0..4 {
-            w.write(k as f64 * 0.25, 10 * k, &particles(9, k as f64))
-                .unwrap();
+            w.write(k as f64 * 0.25, 10 * k, &particles(9, k as f64)).unwrap();
         }
         drop(w);
         assert_eq!(frame_times(&path).unwrap(), vec![0.0, 0.25, 0.5, 0.75]);
         let f = read_frame(&path, 2).unwrap();
         assert_eq!(f, Frame::of(0.5, 20, &particles(9, 2.0)));
-        assert!(read_frame(&path, 4)
-            .unwrap_err()
-            .to_string()
-            .contains("no frame 4"));
+        assert!(read_frame(&path, 4).unwrap_err().to_string().contains("no frame 4"));
 
         // Resume from a checkpoint at step 25: frame 3 (step 30) goes.
         let mut w = FrameWriter::new(&path);
@@ -361,14 +295,8 @@ mod tests {
         w.write(0.8, 31, &particles(5, 9.0)).unwrap();
         drop(w);
         assert_eq!(frame_times(&path).unwrap(), vec![0.0, 0.25, 0.5, 0.8]);
-        assert_eq!(
-            read_frame(&path, 1).unwrap(),
-            Frame::of(0.25, 10, &particles(9, 1.0))
-        );
-        assert_eq!(
-            read_frame(&path, 3).unwrap(),
-            Frame::of(0.8, 31, &particles(5, 9.0))
-        );
+        assert_eq!(read_frame(&path, 1).unwrap(), Frame::of(0.25, 10, &particles(9, 1.0)));
+        assert_eq!(read_frame(&path, 3).unwrap(), Frame::of(0.8, 31, &particles(5, 9.0)));
 
         // Nothing after the checkpoint: kept in place and appended to.
         let mut w = FrameWriter::new(&path);

@@ -34,32 +34,17 @@ impl Hdf5Sink {
     /// `frames.h5` in the same directory.
     pub fn create(path: &Path) -> Result<Self, OutputError> {
         // Strong close: a worker that runs the case again in this process can create the file anew.
-        let file =
-            super::frames::open_for_writing(path, true).map_err(|source| OutputError::Hdf5 {
-                path: path.to_path_buf(),
-                cause: source,
-            })?;
-        Ok(Hdf5Sink {
-            path: path.to_path_buf(),
-            file: Some(file),
-            series: Vec::new(),
-            len: 0,
-            frames: FrameWriter::new(&frames_path(path)),
-        })
+        let file = super::frames::open_for_writing(path, true).map_err(|source| OutputError::Hdf5 { path: path.to_path_buf(), cause: source })?;
+        Ok(Hdf5Sink { path: path.to_path_buf(), file: Some(file), series: Vec::new(), len: 0, frames: FrameWriter::new(&frames_path(path)) })
     }
 
     fn err(&self) -> impl Fn(hdf5::Error) -> OutputError {
         let path = self.path.clone();
-        move |cause| OutputError::Hdf5 {
-            path: path.clone(),
-            cause,
-        }
+        move |cause| OutputError::Hdf5 { path: path.clone(), cause }
     }
 
     fn file(&self) -> &File {
-        self.file
-            .as_ref()
-            .expect("results file is open until dropped")
+        self.file.as_ref().expect("results file is open until dropped")
     }
 }
 
@@ -73,15 +58,8 @@ pub fn write_attr(loc: &Location, name: &str, value: &AttrValue) -> hdf5::Result
     match value {
         AttrValue::Real(v) => loc.new_attr::<f64>().create(name)?.write_scalar(v),
         AttrValue::Int(v) => loc.new_attr::<i64>().create(name)?.write_scalar(v),
-        AttrValue::Text(s) => loc
-            .new_attr::<VarLenUnicode>()
-            .create(name)?
-            .write_scalar(&text(s)),
-        AttrValue::Reals(v) => loc
-            .new_attr::<f64>()
-            .shape(v.len())
-            .create(name)?
-            .write(v.as_slice()),
+        AttrValue::Text(s) => loc.new_attr::<VarLenUnicode>().create(name)?.write_scalar(&text(s)),
+        AttrValue::Reals(v) => loc.new_attr::<f64>().shape(v.len()).create(name)?.write(v.as_slice()),
     }
 }
 
@@ -106,32 +84,15 @@ fn parent_and_name(path: &str) -> (&str, &str) {
 const ARRAY_CHUNK: usize = 65536;
 
 /// A fixed 1-D dataset with a `units` attribute: shuffle plus gzip level 4.
-pub(super) fn array<T: hdf5::H5Type>(
-    group: &Group,
-    name: &str,
-    units: &str,
-    data: &[T],
-) -> hdf5::Result<()> {
+pub(super) fn array<T: hdf5::H5Type>(group: &Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<()> {
     let b = group.new_dataset_builder();
     // A chunk may not be empty, and an empty dataset needs no filter.
-    let ds = if data.is_empty() {
-        b.with_data(data).create(name)?
-    } else {
-        b.chunk(data.len().min(ARRAY_CHUNK))
-            .shuffle()
-            .deflate(4)
-            .with_data(data)
-            .create(name)?
-    };
+    let ds = if data.is_empty() { b.with_data(data).create(name)? } else { b.chunk(data.len().min(ARRAY_CHUNK)).shuffle().deflate(4).with_data(data).create(name)? };
     write_attr(&ds, "units", &AttrValue::Text(units.into()))
 }
 
 impl Sink for Hdf5Sink {
-    fn begin(
-        &mut self,
-        columns: &[Column],
-        case: &[(String, AttrValue)],
-    ) -> Result<(), OutputError> {
+    fn begin(&mut self, columns: &[Column], case: &[(String, AttrValue)]) -> Result<(), OutputError> {
         let err = self.err();
         let file = self.file();
         let g = file.create_group("case").map_err(&err)?;
@@ -144,11 +105,7 @@ impl Sink for Hdf5Sink {
             // Gauge and budget series live in subgroups (`/series/<gauge>/q`).
             let (dir, leaf) = parent_and_name(&c.name);
             let parent = group_at(&s, dir).map_err(&err)?;
-            let b = parent
-                .new_dataset_builder()
-                .chunk(CHUNK)
-                .shuffle()
-                .deflate(4);
+            let b = parent.new_dataset_builder().chunk(CHUNK).shuffle().deflate(4);
             let ds = if c.integer {
                 b.empty::<i64>().shape(Extent::resizable(0)).create(leaf)
             } else {
@@ -167,11 +124,7 @@ impl Sink for Hdf5Sink {
     fn sample(&mut self, values: &[f64]) -> Result<(), OutputError> {
         let err = self.err();
         let n = self.len;
-        assert_eq!(
-            values.len(),
-            self.series.len(),
-            "one value per series column"
-        );
+        assert_eq!(values.len(), self.series.len(), "one value per series column");
         // Grow every dataset first, so a failed write leaves equal lengths.
         for (ds, _) in &self.series {
             ds.resize(n + 1).map_err(&err)?;
@@ -188,12 +141,7 @@ impl Sink for Hdf5Sink {
         Ok(())
     }
 
-    fn profile(
-        &mut self,
-        name: &str,
-        attrs: &[(String, AttrValue)],
-        data: &[ProfileColumn],
-    ) -> Result<(), OutputError> {
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError> {
         let err = self.err();
         let file = self.file();
         let g = group_at(file, &format!("profiles/{name}")).map_err(&err)?;
@@ -214,10 +162,7 @@ impl Sink for Hdf5Sink {
         for (k, v) in run {
             write_attr(&g, k, v).map_err(&err)?;
         }
-        let fin = file
-            .create_group("particles")
-            .and_then(|g| g.create_group("final"))
-            .map_err(&err)?;
+        let fin = file.create_group("particles").and_then(|g| g.create_group("final")).map_err(&err)?;
         let kind: Vec<u8> = p.kind.iter().map(|k| k.code()).collect();
         array(&fin, "x", "m", &p.x).map_err(&err)?;
         array(&fin, "y", "m", &p.y).map_err(&err)?;
@@ -226,13 +171,7 @@ impl Sink for Hdf5Sink {
         array(&fin, "p", "Pa", &p.p).map_err(&err)?;
         array(&fin, "n", "1", &p.n).map_err(&err)?;
         array(&fin, "c", "1", &p.c).map_err(&err)?;
-        array(
-            &fin,
-            "kind",
-            "0 fluid (mobile), 1 wall, 2 dummy, 3 static",
-            &kind,
-        )
-        .map_err(&err)?;
+        array(&fin, "kind", "0 fluid (mobile), 1 wall, 2 dummy, 3 static", &kind).map_err(&err)?;
         array(&fin, "id", "1", &p.id).map_err(&err)?;
         file.flush().map_err(&err)?;
         Ok(())
@@ -252,10 +191,7 @@ impl Sink for Hdf5Sink {
 
 /// Reads one series back (for `mpsdf plot`, tests and validation).
 pub fn read_series(path: &Path, name: &str) -> Result<Vec<f64>, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
     let ds = file.dataset(&format!("series/{name}")).map_err(err)?;
     let v: Vec<f64> = ds.read_raw::<f64>().map_err(err)?;
@@ -264,14 +200,9 @@ pub fn read_series(path: &Path, name: &str) -> Result<Vec<f64>, OutputError> {
 
 /// The `/run` attributes (outcome, arrival times; empty while the run is unfinished).
 pub fn run_attributes(path: &Path) -> Result<Vec<(String, AttrValue)>, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
-    let Ok(g) = file.group("run") else {
-        return Ok(Vec::new());
-    };
+    let Ok(g) = file.group("run") else { return Ok(Vec::new()) };
     attributes_of(&g).map_err(err)
 }
 
@@ -300,19 +231,12 @@ pub(super) fn attributes_of(loc: &Location) -> hdf5::Result<Vec<(String, AttrVal
 }
 
 fn text_attr(loc: &Location, name: &str) -> Option<String> {
-    loc.attr(name)
-        .ok()?
-        .read_scalar::<VarLenUnicode>()
-        .ok()
-        .map(|s| s.as_str().to_string())
+    loc.attr(name).ok()?.read_scalar::<VarLenUnicode>().ok().map(|s| s.as_str().to_string())
 }
 
 /// The `units` attribute of `/series/<name>` ("" when it has none).
 pub fn read_series_units(path: &Path, name: &str) -> Result<String, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
     let ds = file.dataset(&format!("series/{name}")).map_err(err)?;
     Ok(text_attr(&ds, "units").unwrap_or_default())
@@ -340,20 +264,11 @@ pub struct StoredProfile {
 
 impl StoredProfile {
     pub fn real(&self, name: &str) -> Option<f64> {
-        self.attributes.iter().find(|a| a.0 == name).and_then(|a| {
-            if let AttrValue::Real(v) = a.1 {
-                Some(v)
-            } else {
-                None
-            }
-        })
+        self.attributes.iter().find(|a| a.0 == name).and_then(|a| if let AttrValue::Real(v) = a.1 { Some(v) } else { None })
     }
 
     pub fn dataset(&self, name: &str) -> Option<&[f64]> {
-        self.datasets
-            .iter()
-            .find(|d| d.0 == name)
-            .map(|d| d.1.as_slice())
+        self.datasets.iter().find(|d| d.0 == name).map(|d| d.1.as_slice())
     }
 }
 
@@ -361,14 +276,9 @@ impl StoredProfile {
 /// `steady` does), else every subgroup that does (`<name>/<k>`, in
 /// numeric order of k). Empty when there is no such group.
 pub fn read_profiles(path: &Path, name: &str) -> Result<Vec<StoredProfile>, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
-    let Ok(g) = file.group(&format!("profiles/{name}")) else {
-        return Ok(Vec::new());
-    };
+    let Ok(g) = file.group(&format!("profiles/{name}")) else { return Ok(Vec::new()) };
     fn one(g: &Group, name: String) -> hdf5::Result<StoredProfile> {
         let mut datasets = Vec::new();
         for m in g.member_names()? {
@@ -378,59 +288,32 @@ pub fn read_profiles(path: &Path, name: &str) -> Result<Vec<StoredProfile>, Outp
                 }
             }
         }
-        Ok(StoredProfile {
-            name,
-            attributes: attributes_of(g)?,
-            datasets,
-        })
+        Ok(StoredProfile { name, attributes: attributes_of(g)?, datasets })
     }
     let own = one(&g, name.to_string()).map_err(err)?;
     if !own.datasets.is_empty() {
         return Ok(vec![own]);
     }
-    let mut subs: Vec<String> = g
-        .member_names()
-        .map_err(err)?
-        .into_iter()
-        .filter(|m| g.group(m).is_ok())
-        .collect();
+    let mut subs: Vec<String> = g.member_names().map_err(err)?.into_iter().filter(|m| g.group(m).is_ok()).collect();
     subs.sort_by_key(|m| (m.parse::<u64>().unwrap_or(u64::MAX), m.clone()));
-    subs.into_iter()
-        .map(|m| one(&g.group(&m).map_err(err)?, format!("{name}/{m}")).map_err(err))
-        .collect()
+    subs.into_iter().map(|m| one(&g.group(&m).map_err(err)?, format!("{name}/{m}")).map_err(err)).collect()
 }
 
 /// One `/case` attribute as a number (`None` if absent or not a number).
 pub fn case_real(path: &Path, name: &str) -> Result<Option<f64>, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
-    let Ok(a) = file.group("case").and_then(|g| g.attr(name)) else {
-        return Ok(None);
-    };
+    let Ok(a) = file.group("case").and_then(|g| g.attr(name)) else { return Ok(None) };
     let dtype = a.dtype().map_err(err)?;
-    Ok(if dtype.is::<f64>() {
-        Some(a.read_scalar::<f64>().map_err(err)?)
-    } else {
-        None
-    })
+    Ok(if dtype.is::<f64>() { Some(a.read_scalar::<f64>().map_err(err)?) } else { None })
 }
 
 /// One `/case` attribute as text (`None` if absent or not a string).
 pub fn case_text(path: &Path, name: &str) -> Result<Option<String>, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
-    let Ok(a) = file.group("case").and_then(|g| g.attr(name)) else {
-        return Ok(None);
-    };
-    Ok(a.read_scalar::<VarLenUnicode>()
-        .ok()
-        .map(|s| s.as_str().to_string()))
+    let Ok(a) = file.group("case").and_then(|g| g.attr(name)) else { return Ok(None) };
+    Ok(a.read_scalar::<VarLenUnicode>().ok().map(|s| s.as_str().to_string()))
 }
 
 /// True when a results file was finished: it opens and holds the last
@@ -443,18 +326,11 @@ pub fn is_complete(path: &Path) -> bool {
 /// Names of all series in a results file, subgroups as `gauge/name`, in
 /// the order of the file's (alphabetical) links.
 pub fn series_names(path: &Path) -> Result<Vec<String>, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
     fn walk(g: &Group, prefix: &str, out: &mut Vec<String>) -> hdf5::Result<()> {
         for name in g.member_names()? {
-            let full = if prefix.is_empty() {
-                name.clone()
-            } else {
-                format!("{prefix}/{name}")
-            };
+            let full = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
             match g.group(&name) {
                 Ok(sub) => walk(&sub, &full, out)?,
                 Err(_) => out.push(full),
@@ -463,9 +339,7 @@ pub fn series_names(path: &Path) -> Result<Vec<String>, OutputError> {
         Ok(())
     }
     let mut out = Vec::new();
-    file.group("series")
-        .and_then(|g| walk(&g, "", &mut out))
-        .map_err(err)?;
+    file.group("series").and_then(|g| walk(&g, "", &mut out)).map_err(err)?;
     Ok(out)
 }
 
@@ -478,61 +352,17 @@ mod tests {
     fn sample_file(dir: &Path) -> PathBuf {
         let path = dir.join("results.h5");
         let mut sink = Hdf5Sink::create(&path).unwrap();
-        sink.begin(
-            &[
-                Column::real("t", "s", "time"),
-                Column::real("u_max", "m/s", "largest speed"),
-            ],
-            &[],
-        )
-        .unwrap();
+        sink.begin(&[Column::real("t", "s", "time"), Column::real("u_max", "m/s", "largest speed")], &[]).unwrap();
         sink.sample(&[0.0, 1.0]).unwrap();
         for k in [1, 0, 10] {
-            let attrs = [
-                ("time".to_string(), AttrValue::Real(2.0 + k as f64)),
-                ("after_arrival".to_string(), AttrValue::Real(0.5 * k as f64)),
-                ("origin".to_string(), AttrValue::Reals(vec![1.0, 2.0])),
-            ];
-            sink.profile(
-                &format!("deposit/{k}"),
-                &attrs,
-                &[
-                    ("X".into(), "m", vec![0.0, 1.0]),
-                    ("Z".into(), "m", vec![k as f64, f64::NAN]),
-                ],
-            )
-            .unwrap();
+            let attrs = [("time".to_string(), AttrValue::Real(2.0 + k as f64)), ("after_arrival".to_string(), AttrValue::Real(0.5 * k as f64)), ("origin".to_string(), AttrValue::Reals(vec![1.0, 2.0]))];
+            sink.profile(&format!("deposit/{k}"), &attrs, &[("X".into(), "m", vec![0.0, 1.0]), ("Z".into(), "m", vec![k as f64, f64::NAN])]).unwrap();
         }
-        sink.profile(
-            "steady",
-            &[("depth".to_string(), AttrValue::Real(0.1))],
-            &[
-                ("z".into(), "m", vec![0.01]),
-                ("u".into(), "m/s", vec![0.5]),
-                ("c".into(), "1", vec![0.3]),
-            ],
-        )
-        .unwrap();
-        let g = sink
-            .file()
-            .create_group("reference")
-            .unwrap()
-            .create_group("u_max")
-            .unwrap();
-        g.new_dataset_builder()
-            .with_data(&[0.0, 1.0])
-            .create("t")
-            .unwrap();
-        g.new_dataset_builder()
-            .with_data(&[2.0, 3.0])
-            .create("y")
-            .unwrap();
-        write_attr(
-            &g,
-            "source",
-            &AttrValue::Text("Shige-eda & Akiyama (2003)".into()),
-        )
-        .unwrap();
+        sink.profile("steady", &[("depth".to_string(), AttrValue::Real(0.1))], &[("z".into(), "m", vec![0.01]), ("u".into(), "m/s", vec![0.5]), ("c".into(), "1", vec![0.3])]).unwrap();
+        let g = sink.file().create_group("reference").unwrap().create_group("u_max").unwrap();
+        g.new_dataset_builder().with_data(&[0.0, 1.0]).create("t").unwrap();
+        g.new_dataset_builder().with_data(&[2.0, 3.0]).create("y").unwrap();
+        write_attr(&g, "source", &AttrValue::Text("Shige-eda & Akiyama (2003)".into())).unwrap();
         drop(sink);
         path
     }
@@ -543,27 +373,14 @@ mod tests {
         let path = sample_file(dir.path());
         assert_eq!(read_series_units(&path, "u_max").unwrap(), "m/s");
         assert!(read_series_units(&path, "nope").is_err());
-        assert_eq!(
-            read_reference(&path, "u_max"),
-            Some((
-                "Shige-eda & Akiyama (2003)".to_string(),
-                vec![0.0, 1.0],
-                vec![2.0, 3.0]
-            ))
-        );
+        assert_eq!(read_reference(&path, "u_max"), Some(("Shige-eda & Akiyama (2003)".to_string(), vec![0.0, 1.0], vec![2.0, 3.0])));
         assert_eq!(read_reference(&path, "t"), None);
 
         let deposit = read_profiles(&path, "deposit").unwrap();
-        assert_eq!(
-            deposit.iter().map(|p| p.name.as_str()).collect::<Vec<_>>(),
-            ["deposit/0", "deposit/1", "deposit/10"]
-        );
+        assert_eq!(deposit.iter().map(|p| p.name.as_str()).collect::<Vec<_>>(), ["deposit/0", "deposit/1", "deposit/10"]);
         assert_eq!(deposit[1].real("after_arrival"), Some(0.5));
         assert_eq!(deposit[1].dataset("X"), Some(&[0.0, 1.0][..]));
-        assert!(deposit[1]
-            .attributes
-            .iter()
-            .any(|a| a == &("origin".to_string(), AttrValue::Reals(vec![1.0, 2.0]))));
+        assert!(deposit[1].attributes.iter().any(|a| a == &("origin".to_string(), AttrValue::Reals(vec![1.0, 2.0]))));
         let steady = read_profiles(&path, "steady").unwrap();
         assert_eq!(steady.len(), 1);
         assert_eq!(steady[0].dataset("u"), Some(&[0.5][..]));

@@ -14,24 +14,12 @@ pub use series::{AttrValue, Column, MemorySink, ProfileColumn, Sink};
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     #[error("cannot write {}: {cause}", path.display())]
-    Hdf5 {
-        path: std::path::PathBuf,
-        cause: ::hdf5::Error,
-    },
+    Hdf5 { path: std::path::PathBuf, cause: ::hdf5::Error },
     #[error("cannot read {}: {cause}", path.display())]
-    Read {
-        path: std::path::PathBuf,
-        cause: ::hdf5::Error,
-    },
+    Read { path: std::path::PathBuf, cause: ::hdf5::Error },
     /// The file opened but does not hold what was asked for.
     #[error("{}: {what}", path.display())]
-    Content {
-        path: std::path::PathBuf,
-        what: String,
-    },
+    Content { path: std::path::PathBuf, what: String },
     #[error("cannot replace {}: {cause}", path.display())]
-    Io {
-        path: std::path::PathBuf,
-        cause: std::io::Error,
-    },
+    Io { path: std::path::PathBuf, cause: std::io::Error },
 }

@@ -8,9 +8,7 @@ use std::path::Path;
 
 use hdf5::File;
 
-use super::hdf5::{
-    array, attributes_of, group_at, read_profiles, series_names, write_attr, StoredProfile,
-};
+use super::hdf5::{array, attributes_of, group_at, read_profiles, series_names, write_attr, StoredProfile};
 use super::{AttrValue, MemorySink, OutputError};
 
 /// What a run left, as plain data.
@@ -66,47 +64,22 @@ impl Results {
 
     /// The same data from an in-memory run.
     pub fn from_memory(sink: &MemorySink) -> Results {
-        let series = sink
-            .columns
-            .iter()
-            .enumerate()
-            .map(|(k, c)| (c.name.clone(), sink.rows.iter().map(|r| r[k]).collect()))
-            .collect();
+        let series = sink.columns.iter().enumerate().map(|(k, c)| (c.name.clone(), sink.rows.iter().map(|r| r[k]).collect())).collect();
         let profiles = sink
             .profiles
             .iter()
-            .map(|(name, attrs, data)| {
-                (
-                    name.clone(),
-                    StoredProfile {
-                        name: name.clone(),
-                        attributes: attrs.clone(),
-                        datasets: data
-                            .iter()
-                            .map(|(k, _, v)| (k.clone(), v.clone()))
-                            .collect(),
-                    },
-                )
-            })
+            .map(|(name, attrs, data)| (name.clone(), StoredProfile { name: name.clone(), attributes: attrs.clone(), datasets: data.iter().map(|(k, _, v)| (k.clone(), v.clone())).collect() }))
             .collect();
         let mut final_kinds = [0; 4];
         for k in sink.last.iter().flat_map(|p| &p.kind) {
             final_kinds[k.code() as usize] += 1;
         }
-        Results {
-            series,
-            run: sink.run.clone(),
-            profiles,
-            final_kinds,
-        }
+        Results { series, run: sink.run.clone(), profiles, final_kinds }
     }
 
     /// Reads a results file.
     pub fn read(path: &Path) -> Result<Results, OutputError> {
-        let err = |cause| OutputError::Read {
-            path: path.to_path_buf(),
-            cause,
-        };
+        let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
         let mut series = BTreeMap::new();
         for name in series_names(path)? {
             series.insert(name.clone(), super::hdf5::read_series(path, &name)?);
@@ -117,10 +90,7 @@ impl Results {
             Err(_) => Vec::new(),
         };
         let mut profiles = BTreeMap::new();
-        let tops = file
-            .group("profiles")
-            .and_then(|g| g.member_names())
-            .unwrap_or_default();
+        let tops = file.group("profiles").and_then(|g| g.member_names()).unwrap_or_default();
         for top in tops {
             for p in read_profiles(path, &top)? {
                 profiles.insert(p.name.clone(), p);
@@ -134,12 +104,7 @@ impl Results {
                 }
             }
         }
-        Ok(Results {
-            series,
-            run,
-            profiles,
-            final_kinds,
-        })
+        Ok(Results { series, run, profiles, final_kinds })
     }
 }
 
@@ -147,15 +112,8 @@ impl Results {
 /// datasets `t` or `z`, and `y`; attributes `source`, `units`) in a
 /// finished results file. Written after the run, so rewriting them never
 /// touches what the run computed.
-pub fn write_metrics(
-    path: &Path,
-    metrics: &[(String, AttrValue)],
-    references: &[ReferenceCurve],
-) -> Result<(), OutputError> {
-    let err = |cause| OutputError::Hdf5 {
-        path: path.to_path_buf(),
-        cause,
-    };
+pub fn write_metrics(path: &Path, metrics: &[(String, AttrValue)], references: &[ReferenceCurve]) -> Result<(), OutputError> {
+    let err = |cause| OutputError::Hdf5 { path: path.to_path_buf(), cause };
     let file = File::append(path).map_err(err)?;
     for name in ["metrics", "reference"] {
         if file.link_exists(name) {
@@ -179,10 +137,7 @@ pub fn write_metrics(
 
 /// Adds (or replaces) attributes of `/metrics`, leaving the others.
 pub fn add_metrics(path: &Path, metrics: &[(String, AttrValue)]) -> Result<(), OutputError> {
-    let err = |cause| OutputError::Hdf5 {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Hdf5 { path: path.to_path_buf(), cause };
     let file = File::append(path).map_err(err)?;
     let m = group_at(&file, "metrics").map_err(err)?;
     for (k, v) in metrics {
@@ -197,10 +152,7 @@ pub fn add_metrics(path: &Path, metrics: &[(String, AttrValue)]) -> Result<(), O
 
 /// The `/metrics` attributes of a results file (empty if it has none).
 pub fn read_metrics(path: &Path) -> Result<Vec<(String, AttrValue)>, OutputError> {
-    let err = |cause| OutputError::Read {
-        path: path.to_path_buf(),
-        cause,
-    };
+    let err = |cause| OutputError::Read { path: path.to_path_buf(), cause };
     let file = File::open(path).map_err(err)?;
     match file.group("metrics") {
         Ok(g) => attributes_of(&g).map_err(err),
@@ -217,57 +169,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("r.h5");
         File::create(&path).unwrap();
-        let curve = ReferenceCurve {
-            series: "front_x".into(),
-            source: "data".into(),
-            abscissa: ("t", "s"),
-            units: "m".into(),
-            x: vec![0.0, 1.0],
-            y: vec![2.0, 3.0],
-        };
-        write_metrics(
-            &path,
-            &[
-                ("a".into(), AttrValue::Real(1.5)),
-                ("verdict".into(), AttrValue::Text("done".into())),
-            ],
-            std::slice::from_ref(&curve),
-        )
-        .unwrap();
+        let curve = ReferenceCurve { series: "front_x".into(), source: "data".into(), abscissa: ("t", "s"), units: "m".into(), x: vec![0.0, 1.0], y: vec![2.0, 3.0] };
+        write_metrics(&path, &[("a".into(), AttrValue::Real(1.5)), ("verdict".into(), AttrValue::Text("done".into()))], std::slice::from_ref(&curve)).unwrap();
         write_metrics(&path, &[("a".into(), AttrValue::Real(2.5))], &[curve]).unwrap();
-        assert_eq!(
-            read_metrics(&path).unwrap(),
-            vec![("a".to_string(), AttrValue::Real(2.5))]
-        );
-        add_metrics(
-            &path,
-            &[
-                ("a".into(), AttrValue::Real(3.5)),
-                ("b".into(), AttrValue::Int(1)),
-            ],
-        )
-        .unwrap();
-        assert_eq!(
-            read_metrics(&path).unwrap(),
-            vec![
-                ("a".to_string(), AttrValue::Real(3.5)),
-                ("b".to_string(), AttrValue::Int(1))
-            ]
-        );
+        assert_eq!(read_metrics(&path).unwrap(), vec![("a".to_string(), AttrValue::Real(2.5))]);
+        add_metrics(&path, &[("a".into(), AttrValue::Real(3.5)), ("b".into(), AttrValue::Int(1))]).unwrap();
+        assert_eq!(read_metrics(&path).unwrap(), vec![("a".to_string(), AttrValue::Real(3.5)), ("b".to_string(), AttrValue::Int(1))]);
         let f = File::open(&path).unwrap();
-        assert_eq!(
-            f.dataset("reference/front_x/y")
-                .unwrap()
-                .read_raw::<f64>()
-                .unwrap(),
-            vec![2.0, 3.0]
-        );
-        assert_eq!(
-            f.dataset("reference/front_x/t")
-                .unwrap()
-                .read_raw::<f64>()
-                .unwrap(),
-            vec![0.0, 1.0]
-        );
+        assert_eq!(f.dataset("reference/front_x/y").unwrap().read_raw::<f64>().unwrap(), vec![2.0, 3.0]);
+        assert_eq!(f.dataset("reference/front_x/t").unwrap().read_raw::<f64>().unwrap(), vec![0.0, 1.0]);
     }
 }

@@ -16,21 +16,11 @@ pub struct Column {
 
 impl Column {
     pub fn real(name: &str, units: &'static str, long_name: &str) -> Self {
-        Column {
-            name: name.into(),
-            units,
-            long_name: long_name.into(),
-            integer: false,
-        }
+        Column { name: name.into(), units, long_name: long_name.into(), integer: false }
     }
 
     pub fn count(name: &str, long_name: &str) -> Self {
-        Column {
-            name: name.into(),
-            units: "1",
-            long_name: long_name.into(),
-            integer: true,
-        }
+        Column { name: name.into(), units: "1", long_name: long_name.into(), integer: true }
     }
 }
 
@@ -52,17 +42,8 @@ impl AttrValue {
             toml::Value::Integer(i) => AttrValue::Int(*i),
             toml::Value::String(s) => AttrValue::Text(s.clone()),
             toml::Value::Boolean(b) => AttrValue::Text(b.to_string()),
-            toml::Value::Array(a)
-                if !a.is_empty() && a.iter().all(|x| x.is_float() || x.is_integer()) =>
-            {
-                AttrValue::Reals(
-                    a.iter()
-                        .map(|x| {
-                            x.as_float()
-                                .unwrap_or_else(|| x.as_integer().unwrap_or(0) as f64)
-                        })
-                        .collect(),
-                )
+            toml::Value::Array(a) if !a.is_empty() && a.iter().all(|x| x.is_float() || x.is_integer()) => {
+                AttrValue::Reals(a.iter().map(|x| x.as_float().unwrap_or_else(|| x.as_integer().unwrap_or(0) as f64)).collect())
             }
             other => AttrValue::Text(other.to_string()),
         }
@@ -76,27 +57,14 @@ pub type ProfileColumn = (String, &'static str, Vec<f64>);
 /// engine stops the run and reports it.
 pub trait Sink {
     /// Called once before the first sample.
-    fn begin(
-        &mut self,
-        columns: &[Column],
-        case: &[(String, AttrValue)],
-    ) -> Result<(), OutputError>;
+    fn begin(&mut self, columns: &[Column], case: &[(String, AttrValue)]) -> Result<(), OutputError>;
     /// One value per column, in column order.
     fn sample(&mut self, values: &[f64]) -> Result<(), OutputError>;
     /// A named profile (group `/profiles/<name>`): attributes and 1-D datasets
     /// (name, units, values). Called before `finish`.
-    fn profile(
-        &mut self,
-        name: &str,
-        attrs: &[(String, AttrValue)],
-        data: &[ProfileColumn],
-    ) -> Result<(), OutputError>;
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError>;
     /// Called once at the end (also after a divergence): run metadata and the last particle state.
-    fn finish(
-        &mut self,
-        run: &[(String, AttrValue)],
-        particles: &Particles,
-    ) -> Result<(), OutputError>;
+    fn finish(&mut self, run: &[(String, AttrValue)], particles: &Particles) -> Result<(), OutputError>;
     /// Called once per run before any frame: `None` on a fresh start (drop
     /// every frame an earlier run left), `Some(step)` on a resume from the
     /// checkpoint of that step (keep the frames up to it; later ones were
@@ -129,11 +97,7 @@ impl MemorySink {
 }
 
 impl Sink for MemorySink {
-    fn begin(
-        &mut self,
-        columns: &[Column],
-        case: &[(String, AttrValue)],
-    ) -> Result<(), OutputError> {
+    fn begin(&mut self, columns: &[Column], case: &[(String, AttrValue)]) -> Result<(), OutputError> {
         self.columns = columns.to_vec();
         self.case = case.to_vec();
         Ok(())
@@ -144,22 +108,12 @@ impl Sink for MemorySink {
         Ok(())
     }
 
-    fn profile(
-        &mut self,
-        name: &str,
-        attrs: &[(String, AttrValue)],
-        data: &[ProfileColumn],
-    ) -> Result<(), OutputError> {
-        self.profiles
-            .push((name.to_string(), attrs.to_vec(), data.to_vec()));
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError> {
+        self.profiles.push((name.to_string(), attrs.to_vec(), data.to_vec()));
         Ok(())
     }
 
-    fn finish(
-        &mut self,
-        run: &[(String, AttrValue)],
-        particles: &Particles,
-    ) -> Result<(), OutputError> {
+    fn finish(&mut self, run: &[(String, AttrValue)], particles: &Particles) -> Result<(), OutputError> {
         self.run = run.to_vec();
         self.last = Some(particles.clone());
         Ok(())

@@ -6,14 +6,9 @@ use std::path::Path;
 
 use plotters::coord::Shift;
 use plotters::element::{Circle, EmptyElement, PathElement, Rectangle, Text};
-use plotters::prelude::{
-    BitMapBackend, ChartBuilder, DashedLineSeries, DrawingArea, DrawingBackend, IntoDrawingArea,
-    LineSeries, SeriesLabelPosition,
-};
+use plotters::prelude::{BitMapBackend, ChartBuilder, DashedLineSeries, DrawingArea, DrawingBackend, IntoDrawingArea, LineSeries, SeriesLabelPosition};
 use plotters::style::text_anchor::{HPos, Pos, VPos};
-use plotters::style::{
-    Color, FontTransform, IntoFont, RGBColor, ShapeStyle, TextStyle, BLACK, TRANSPARENT, WHITE,
-};
+use plotters::style::{Color, FontTransform, IntoFont, RGBColor, ShapeStyle, TextStyle, BLACK, TRANSPARENT, WHITE};
 
 use super::scale::{self, AxisRange, Coord, PreparedChart, PreparedParticles};
 use super::{Chart, ParticleField, PlotError, Style, FONT};
@@ -31,12 +26,7 @@ fn fail<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
-pub(super) fn panels(
-    charts: &[Chart],
-    prepared: &[Result<PreparedChart, PlotError>],
-    path: &Path,
-    size: (u32, u32),
-) -> Result<(), String> {
+pub(super) fn panels(charts: &[Chart], prepared: &[Result<PreparedChart, PlotError>], path: &Path, size: (u32, u32)) -> Result<(), String> {
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(fail)?;
     let areas = root.split_evenly((charts.len().max(1), 1));
@@ -49,41 +39,20 @@ pub(super) fn panels(
     root.present().map_err(fail)
 }
 
-fn empty_on<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    title: &str,
-    message: &str,
-) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
+fn empty_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, message: &str) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
     let (w, h) = area.dim_in_pixel();
     let centre = |px: f64| text(px).pos(Pos::new(HPos::Center, VPos::Center));
-    area.draw(&Text::new(
-        title.to_string(),
-        (w as i32 / 2, 16),
-        centre(TITLE_PX),
-    ))?;
-    area.draw(&Text::new(
-        message.to_string(),
-        (w as i32 / 2, h as i32 / 2),
-        centre(LABEL_PX).color(&GREY),
-    ))
+    area.draw(&Text::new(title.to_string(), (w as i32 / 2, 16), centre(TITLE_PX)))?;
+    area.draw(&Text::new(message.to_string(), (w as i32 / 2, h as i32 / 2), centre(LABEL_PX).color(&GREY)))
 }
 
 /// Width of the y tick labels, in pixels, for the longest label.
 fn y_label_width(y: &AxisRange) -> u32 {
-    let longest = y
-        .ticks(10)
-        .iter()
-        .map(|v| scale::tick_label(*v).chars().count())
-        .max()
-        .unwrap_or(3);
+    let longest = y.ticks(10).iter().map(|v| scale::tick_label(*v).chars().count()).max().unwrap_or(3);
     (longest as f64 * TICK_PX * 0.62) as u32 + 36
 }
 
-fn chart_on<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    chart: &Chart,
-    p: &PreparedChart,
-) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
+fn chart_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, chart: &Chart, p: &PreparedChart) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
     let mut c = ChartBuilder::on(area)
         .caption(&chart.title, text(TITLE_PX))
         .margin(12)
@@ -110,30 +79,16 @@ fn chart_on<DB: DrawingBackend>(
         let anno = match l.style {
             Style::Line => c.draw_series(LineSeries::new(pts, line))?,
             Style::Dashed => c.draw_series(DashedLineSeries::new(pts, 10, 6, line))?,
-            Style::Markers => c.draw_series(
-                pts.into_iter()
-                    .map(|q| Circle::new(q, radius, colour.filled())),
-            )?,
+            Style::Markers => c.draw_series(pts.into_iter().map(|q| Circle::new(q, radius, colour.filled())))?,
             Style::LineMarkers => {
                 c.draw_series(LineSeries::new(pts.clone(), line))?;
-                c.draw_series(
-                    pts.into_iter()
-                        .map(|q| Circle::new(q, radius, colour.filled())),
-                )?
+                c.draw_series(pts.into_iter().map(|q| Circle::new(q, radius, colour.filled())))?
             }
         };
         if p.legend && !l.label.is_empty() {
             let (style, dashed) = (l.style, l.style == Style::Dashed);
-            let stroke = if style == Style::Markers {
-                ShapeStyle::from(&TRANSPARENT)
-            } else {
-                line
-            };
-            let dot = if matches!(style, Style::Markers | Style::LineMarkers) {
-                colour.filled()
-            } else {
-                ShapeStyle::from(&TRANSPARENT)
-            };
+            let stroke = if style == Style::Markers { ShapeStyle::from(&TRANSPARENT) } else { line };
+            let dot = if matches!(style, Style::Markers | Style::LineMarkers) { colour.filled() } else { ShapeStyle::from(&TRANSPARENT) };
             let gap = if dashed { 3 } else { 0 };
             anno.label(&l.label).legend(move |(x, y)| {
                 EmptyElement::at((x, y))
@@ -159,12 +114,7 @@ fn chart_on<DB: DrawingBackend>(
 /// Width of the colour-bar strip on the right, in pixels.
 const BAR_STRIP: u32 = 130;
 
-pub(super) fn particles(
-    field: &ParticleField,
-    p: &PreparedParticles,
-    path: &Path,
-    size: (u32, u32),
-) -> Result<(), String> {
+pub(super) fn particles(field: &ParticleField, p: &PreparedParticles, path: &Path, size: (u32, u32)) -> Result<(), String> {
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(fail)?;
     let body = root.titled(&field.title, text(TITLE_PX)).map_err(fail)?;
@@ -182,11 +132,7 @@ const Y_AREA: u32 = 64;
 /// The axis ranges that make 1 m the same number of pixels both ways in a
 /// plotting area of `plot_px`: the bounding box plus a margin, widened in
 /// the direction that would otherwise be stretched.
-pub(super) fn equal_aspect(
-    x: (f64, f64),
-    y: (f64, f64),
-    plot_px: (u32, u32),
-) -> (AxisRange, AxisRange) {
+pub(super) fn equal_aspect(x: (f64, f64), y: (f64, f64), plot_px: (u32, u32)) -> (AxisRange, AxisRange) {
     let pad = |(lo, hi): (f64, f64)| {
         let span = (hi - lo).max(1e-9 * (lo.abs() + hi.abs()).max(1e-3));
         (lo - scale::MARGIN * span, hi + scale::MARGIN * span)
@@ -197,31 +143,16 @@ pub(super) fn equal_aspect(
     let m_per_px = ((x.1 - x.0) / pw).max((y.1 - y.0) / ph);
     let widen = |(lo, hi): (f64, f64), px: f64| {
         let (mid, half) = (0.5 * (lo + hi), 0.5 * m_per_px * px);
-        AxisRange {
-            lo: mid - half,
-            hi: mid + half,
-            log: false,
-        }
+        AxisRange { lo: mid - half, hi: mid + half, log: false }
     };
     (widen(x, pw), widen(y, ph))
 }
 
-fn field_on<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    field: &ParticleField,
-    p: &PreparedParticles,
-) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
+fn field_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, field: &ParticleField, p: &PreparedParticles) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
     let (w, h) = area.dim_in_pixel();
-    let plot_px = (
-        w.saturating_sub(2 * MARGIN_PX + Y_AREA),
-        h.saturating_sub(2 * MARGIN_PX + X_AREA),
-    );
+    let plot_px = (w.saturating_sub(2 * MARGIN_PX + Y_AREA), h.saturating_sub(2 * MARGIN_PX + X_AREA));
     let (xr, yr) = equal_aspect(p.x, p.y, plot_px);
-    let mut c = ChartBuilder::on(area)
-        .margin(MARGIN_PX)
-        .x_label_area_size(X_AREA)
-        .y_label_area_size(Y_AREA)
-        .build_cartesian_2d(Coord(xr), Coord(yr))?;
+    let mut c = ChartBuilder::on(area).margin(MARGIN_PX).x_label_area_size(X_AREA).y_label_area_size(Y_AREA).build_cartesian_2d(Coord(xr), Coord(yr))?;
     c.configure_mesh()
         .x_desc("x (m)")
         .y_desc("y (m)")
@@ -236,11 +167,7 @@ fn field_on<DB: DrawingBackend>(
         let area_px = (p.x.1 - p.x.0) * (p.y.1 - p.y.0) * px_per_m * px_per_m;
         scale::auto_marker_px(p.dots.len() + p.fixed.len(), area_px)
     } as i32;
-    c.draw_series(
-        p.fixed
-            .iter()
-            .map(|q| Circle::new(*q, radius, GREY.filled())),
-    )?;
+    c.draw_series(p.fixed.iter().map(|q| Circle::new(*q, radius, GREY.filled())))?;
     c.draw_series(p.dots.iter().map(|&(x, y, f)| {
         let (r, g, b) = scale::viridis(f);
         Circle::new((x, y), radius, RGBColor(r, g, b).filled())
@@ -251,17 +178,9 @@ fn field_on<DB: DrawingBackend>(
 /// The colour bar, drawn by hand (a chart of its own leaves the bar a
 /// sliver): the gradient beside the plotting area, tick labels to its
 /// right, the value label rotated beyond them.
-fn colour_bar_on<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    field: &ParticleField,
-    p: &PreparedParticles,
-) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
+fn colour_bar_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, field: &ParticleField, p: &PreparedParticles) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
     let (_, h) = area.dim_in_pixel();
-    let bar = AxisRange {
-        lo: p.range.0,
-        hi: p.range.1,
-        log: false,
-    };
+    let bar = AxisRange { lo: p.range.0, hi: p.range.1, log: false };
     let (x0, x1) = (8, 30);
     let (top, bottom) = (MARGIN_PX as i32, h as i32 - (MARGIN_PX + X_AREA) as i32);
     let y_of = |f: f64| bottom - (f * (bottom - top) as f64).round() as i32;
@@ -269,15 +188,9 @@ fn colour_bar_on<DB: DrawingBackend>(
     for k in 0..SLICES {
         let (a, b) = (k as f64 / SLICES as f64, (k + 1) as f64 / SLICES as f64);
         let (r, g, bl) = scale::viridis(0.5 * (a + b));
-        area.draw(&Rectangle::new(
-            [(x0, y_of(b)), (x1, y_of(a))],
-            RGBColor(r, g, bl).filled(),
-        ))?;
+        area.draw(&Rectangle::new([(x0, y_of(b)), (x1, y_of(a))], RGBColor(r, g, bl).filled()))?;
     }
-    area.draw(&Rectangle::new(
-        [(x0, top), (x1, bottom)],
-        ShapeStyle::from(&BLACK).stroke_width(1),
-    ))?;
+    area.draw(&Rectangle::new([(x0, top), (x1, bottom)], ShapeStyle::from(&BLACK).stroke_width(1)))?;
     let label = text(TICK_PX).pos(Pos::new(HPos::Left, VPos::Center));
     let mut widest = 0;
     for v in bar.ticks(6) {
@@ -288,12 +201,6 @@ fn colour_bar_on<DB: DrawingBackend>(
         area.draw(&Text::new(s, (x1 + 7, y), label.clone()))?;
     }
     let x_desc = x1 + 7 + (widest as f64 * TICK_PX * 0.62) as i32 + 12;
-    let desc = text(LABEL_PX)
-        .transform(FontTransform::Rotate270)
-        .pos(Pos::new(HPos::Center, VPos::Center));
-    area.draw(&Text::new(
-        field.value_label.clone(),
-        (x_desc, (top + bottom) / 2),
-        desc,
-    ))
+    let desc = text(LABEL_PX).transform(FontTransform::Rotate270).pos(Pos::new(HPos::Center, VPos::Center));
+    area.draw(&Text::new(field.value_label.clone(), (x_desc, (top + bottom) / 2), desc))
 }

@@ -98,43 +98,24 @@ pub fn render_panels(charts: &[Chart], path: &Path, size: (u32, u32)) -> Result<
     if size.0 < 64 || size.1 / n < 48 {
         return Err(PlotError::Size(size.0, size.1));
     }
-    let prepared: Vec<Result<scale::PreparedChart, PlotError>> =
-        charts.iter().map(scale::prepare_chart).collect();
+    let prepared: Vec<Result<scale::PreparedChart, PlotError>> = charts.iter().map(scale::prepare_chart).collect();
     if prepared.iter().all(|p| p.is_err()) {
-        let title = charts
-            .iter()
-            .map(|c| c.title.as_str())
-            .collect::<Vec<_>>()
-            .join(", ");
-        return Err(PlotError::Empty(if title.is_empty() {
-            "chart".into()
-        } else {
-            title
-        }));
+        let title = charts.iter().map(|c| c.title.as_str()).collect::<Vec<_>>().join(", ");
+        return Err(PlotError::Empty(if title.is_empty() { "chart".into() } else { title }));
     }
     register_fonts();
-    draw::panels(charts, &prepared, path, size).map_err(|cause| PlotError::Draw {
-        path: path.to_path_buf(),
-        cause,
-    })
+    draw::panels(charts, &prepared, path, size).map_err(|cause| PlotError::Draw { path: path.to_path_buf(), cause })
 }
 
 /// Particles as dots coloured by value (viridis), equal aspect ratio
 /// (1 m = 1 m), a colour bar with its label, fixed particles grey.
-pub fn render_particles(
-    field: &ParticleField,
-    path: &Path,
-    size: (u32, u32),
-) -> Result<(), PlotError> {
+pub fn render_particles(field: &ParticleField, path: &Path, size: (u32, u32)) -> Result<(), PlotError> {
     if size.0 < 200 || size.1 < 100 {
         return Err(PlotError::Size(size.0, size.1));
     }
     let prepared = scale::prepare_particles(field)?;
     register_fonts();
-    draw::particles(field, &prepared, path, size).map_err(|cause| PlotError::Draw {
-        path: path.to_path_buf(),
-        cause,
-    })
+    draw::particles(field, &prepared, path, size).map_err(|cause| PlotError::Draw { path: path.to_path_buf(), cause })
 }
 
 /// DejaVu Sans (licence in assets/fonts/LICENSE).
@@ -148,9 +129,7 @@ fn register_fonts() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         // The bytes are a valid font (checked by a test), so this cannot fail.
-        let ok =
-            plotters::style::register_font(FONT, plotters::style::FontStyle::Normal, DEJAVU_SANS)
-                .is_ok();
+        let ok = plotters::style::register_font(FONT, plotters::style::FontStyle::Normal, DEJAVU_SANS).is_ok();
         debug_assert!(ok, "the embedded font parses");
     });
 }

@@ -25,11 +25,7 @@ impl AxisRange {
     /// linear with `MARGIN` on each side (a degenerate span widened to
     /// ±5 % of the value, or ±1 at 0), log padded out to whole decades.
     pub fn fit(values: impl IntoIterator<Item = f64>, log: bool) -> Option<AxisRange> {
-        let (lo, hi) = values
-            .into_iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v), hi.max(v))
-            });
+        let (lo, hi) = values.into_iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
         if !(lo.is_finite() && hi.is_finite()) {
             return None;
         }
@@ -39,11 +35,7 @@ impl AxisRange {
             if b <= a {
                 b = a + 1.0;
             }
-            return Some(AxisRange {
-                lo: 10f64.powf(a),
-                hi: 10f64.powf(b),
-                log,
-            });
+            return Some(AxisRange { lo: 10f64.powf(a), hi: 10f64.powf(b), log });
         }
         let span = hi - lo;
         let (lo, hi) = if span > 0.0 {
@@ -70,17 +62,10 @@ impl AxisRange {
     pub fn ticks(&self, max: usize) -> Vec<f64> {
         let max = max.max(2);
         if self.log {
-            let (a, b) = (
-                (self.lo.log10() - 1e-9).ceil() as i32,
-                (self.hi.log10() + 1e-9).floor() as i32,
-            );
+            let (a, b) = ((self.lo.log10() - 1e-9).ceil() as i32, (self.hi.log10() + 1e-9).floor() as i32);
             let decades: Vec<i32> = (a..=b).collect();
             let every = decades.len().div_ceil(max).max(1);
-            let mut out: Vec<f64> = decades
-                .iter()
-                .step_by(every)
-                .map(|&k| 10f64.powi(k))
-                .collect();
+            let mut out: Vec<f64> = decades.iter().step_by(every).map(|&k| 10f64.powi(k)).collect();
             if 3 * decades.len() <= max + 2 {
                 for &k in &decades[..decades.len().saturating_sub(1)] {
                     out.extend([2.0, 5.0].map(|m| m * 10f64.powi(k)));
@@ -90,14 +75,8 @@ impl AxisRange {
             return out;
         }
         let step = nice_step((self.hi - self.lo) / max as f64);
-        let (k0, k1) = (
-            (self.lo / step - 1e-9).ceil() as i64,
-            (self.hi / step + 1e-9).floor() as i64,
-        );
-        (k0..=k1)
-            .map(|k| k as f64 * step)
-            .map(|v| if v.abs() < step * 1e-9 { 0.0 } else { v })
-            .collect()
+        let (k0, k1) = ((self.lo / step - 1e-9).ceil() as i64, (self.hi / step + 1e-9).floor() as i64);
+        (k0..=k1).map(|k| k as f64 * step).map(|v| if v.abs() < step * 1e-9 { 0.0 } else { v }).collect()
     }
 }
 
@@ -107,11 +86,7 @@ fn nice_step(raw: f64) -> f64 {
         return 1.0;
     }
     let p = 10f64.powf(raw.log10().floor());
-    [1.0, 2.0, 5.0, 10.0]
-        .into_iter()
-        .map(|m| m * p)
-        .find(|s| *s >= raw * (1.0 - 1e-12))
-        .unwrap_or(10.0 * p)
+    [1.0, 2.0, 5.0, 10.0].into_iter().map(|m| m * p).find(|s| *s >= raw * (1.0 - 1e-12)).unwrap_or(10.0 * p)
 }
 
 /// A tick label: short, no float noise (0.30000000000000004 → "0.3"),
@@ -213,12 +188,7 @@ pub fn prepare_chart(chart: &Chart) -> Result<PreparedChart, PlotError> {
         .map(|(index, l)| PreparedLayer {
             index,
             label: l.label.clone(),
-            points: l
-                .points
-                .iter()
-                .copied()
-                .filter(|p| drawable(*p, x_log, y_log))
-                .collect(),
+            points: l.points.iter().copied().filter(|p| drawable(*p, x_log, y_log)).collect(),
             style: l.style,
             emphasis: l.emphasis,
             colour: PALETTE[index % PALETTE.len()],
@@ -227,23 +197,11 @@ pub fn prepare_chart(chart: &Chart) -> Result<PreparedChart, PlotError> {
         .collect();
     layers.sort_by_key(|l| l.emphasis);
     let all = || layers.iter().flat_map(|l| l.points.iter());
-    let (Some(x), Some(y)) = (
-        AxisRange::fit(all().map(|p| p.0), x_log),
-        AxisRange::fit(all().map(|p| p.1), y_log),
-    ) else {
-        return Err(PlotError::Empty(if chart.title.is_empty() {
-            chart.y.label.clone()
-        } else {
-            chart.title.clone()
-        }));
+    let (Some(x), Some(y)) = (AxisRange::fit(all().map(|p| p.0), x_log), AxisRange::fit(all().map(|p| p.1), y_log)) else {
+        return Err(PlotError::Empty(if chart.title.is_empty() { chart.y.label.clone() } else { chart.title.clone() }));
     };
     let legend = chart.layers.len() > 1 || chart.layers.iter().any(|l| !l.label.is_empty());
-    Ok(PreparedChart {
-        x,
-        y,
-        layers,
-        legend,
-    })
+    Ok(PreparedChart { x, y, layers, legend })
 }
 
 /// A particle field as drawn.
@@ -263,36 +221,14 @@ pub struct PreparedParticles {
 /// fractions and the bounding box.
 pub fn prepare_particles(field: &ParticleField) -> Result<PreparedParticles, PlotError> {
     if field.x.len() != field.y.len() || field.x.len() != field.value.len() {
-        let what = format!(
-            "{} x, {} y and {} values differ in length",
-            field.x.len(),
-            field.y.len(),
-            field.value.len()
-        );
-        return Err(PlotError::Mismatch {
-            title: field.title.clone(),
-            what,
-        });
+        let what = format!("{} x, {} y and {} values differ in length", field.x.len(), field.y.len(), field.value.len());
+        return Err(PlotError::Mismatch { title: field.title.clone(), what });
     }
-    let finite: Vec<(f64, f64, f64)> = (0..field.x.len())
-        .map(|i| (field.x[i], field.y[i], field.value[i]))
-        .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
-        .collect();
-    let fixed: Vec<(f64, f64)> = field
-        .fixed
-        .iter()
-        .copied()
-        .filter(|p| p.0.is_finite() && p.1.is_finite())
-        .collect();
+    let finite: Vec<(f64, f64, f64)> =
+        (0..field.x.len()).map(|i| (field.x[i], field.y[i], field.value[i])).filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite()).collect();
+    let fixed: Vec<(f64, f64)> = field.fixed.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
     let bbox = |f: &dyn Fn(&(f64, f64)) -> f64| {
-        finite
-            .iter()
-            .map(|p| (p.0, p.1))
-            .chain(fixed.iter().copied())
-            .map(|p| f(&p))
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v), hi.max(v))
-            })
+        finite.iter().map(|p| (p.0, p.1)).chain(fixed.iter().copied()).map(|p| f(&p)).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
     };
     let (x, y) = (bbox(&|p| p.0), bbox(&|p| p.1));
     if !x.0.is_finite() {
@@ -300,41 +236,18 @@ pub fn prepare_particles(field: &ParticleField) -> Result<PreparedParticles, Plo
     }
     let range = match field.range {
         Some((a, b)) if a.is_finite() && b.is_finite() => (a.min(b), a.max(b)),
-        _ => finite
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                (lo.min(p.2), hi.max(p.2))
-            }),
+        _ => finite.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.2), hi.max(p.2))),
     };
     let range = if !range.0.is_finite() {
         (0.0, 1.0)
     } else if range.1 > range.0 {
         range
     } else {
-        let half = if range.0 == 0.0 {
-            0.5
-        } else {
-            0.05 * range.0.abs()
-        };
+        let half = if range.0 == 0.0 { 0.5 } else { 0.05 * range.0.abs() };
         (range.0 - half, range.1 + half)
     };
-    let dots = finite
-        .into_iter()
-        .map(|(px, py, v)| {
-            (
-                px,
-                py,
-                ((v - range.0) / (range.1 - range.0)).clamp(0.0, 1.0),
-            )
-        })
-        .collect();
-    Ok(PreparedParticles {
-        dots,
-        fixed,
-        range,
-        x,
-        y,
-    })
+    let dots = finite.into_iter().map(|(px, py, v)| (px, py, ((v - range.0) / (range.1 - range.0)).clamp(0.0, 1.0))).collect();
+    Ok(PreparedParticles { dots, fixed, range, x, y })
 }
 
 /// Viridis at `f` in 0..=1 (matplotlib's map at 11 stops, linearly

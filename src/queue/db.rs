@@ -13,8 +13,7 @@ use super::QueueError;
 pub const SCHEMA_VERSION: i64 = 2;
 
 /// Migrations in order; entry k takes the schema from version k to k + 1.
-const MIGRATIONS: &[&str] = &[
-    r#"
+const MIGRATIONS: &[&str] = &[r#"
 CREATE TABLE campaigns(
   id INTEGER PRIMARY KEY,
   name TEXT NOT NULL,
@@ -69,8 +68,7 @@ CREATE TABLE events(
   detail TEXT NOT NULL DEFAULT ''
 );
 CREATE INDEX events_case ON events(case_row, id);
-"#,
-    r#"
+"#, r#"
 CREATE TABLE metrics(
   case_row INTEGER NOT NULL REFERENCES cases(id),
   scope TEXT NOT NULL,
@@ -79,48 +77,34 @@ CREATE TABLE metrics(
   text TEXT,
   PRIMARY KEY(case_row, scope, name)
 );
-"#,
-];
+"#];
 
 /// Seconds since the Unix epoch.
 pub fn now() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
 }
 
 fn db_err(path: &Path) -> impl Fn(rusqlite::Error) -> QueueError + '_ {
-    move |cause| QueueError::Db {
-        path: path.to_path_buf(),
-        cause,
-    }
+    move |cause| QueueError::Db { path: path.to_path_buf(), cause }
 }
 
 /// Opens (creating if `create`) the database and brings its schema up to date.
 pub fn open(path: &Path, create: bool) -> Result<Connection, QueueError> {
     if !create && !path.exists() {
-        return Err(QueueError::NoDatabase {
-            path: path.to_path_buf(),
-        });
+        return Err(QueueError::NoDatabase { path: path.to_path_buf() });
     }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|cause| QueueError::Io {
-            path: dir.to_path_buf(),
-            cause,
-        })?;
+        std::fs::create_dir_all(dir).map_err(|cause| QueueError::Io { path: dir.to_path_buf(), cause })?;
     }
     let err = db_err(path);
     let conn = Connection::open(path).map_err(&err)?;
     conn.busy_timeout(Duration::from_secs(30)).map_err(&err)?;
     // WAL lets `status` read while workers write; it needs a local file system.
-    let mode: String = conn
-        .query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0))
-        .map_err(&err)?;
+    let mode: String = conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0)).map_err(&err)?;
     if !mode.eq_ignore_ascii_case("wal") {
         tracing::warn!("{}: journal mode is {mode}, not WAL (network file system?); keep the database on a local disk", path.display());
     }
-    conn.execute_batch("PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;")
-        .map_err(&err)?;
+    conn.execute_batch("PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;").map_err(&err)?;
     migrate(&conn, path)?;
     Ok(conn)
 }
@@ -129,20 +113,13 @@ fn migrate(conn: &Connection, path: &Path) -> Result<(), QueueError> {
     let err = db_err(path);
     conn.execute_batch("BEGIN IMMEDIATE").map_err(&err)?;
     let result = (|| {
-        let version: i64 = conn
-            .query_row("PRAGMA user_version", [], |r| r.get(0))
-            .map_err(&err)?;
+        let version: i64 = conn.query_row("PRAGMA user_version", [], |r| r.get(0)).map_err(&err)?;
         if version > SCHEMA_VERSION {
-            return Err(QueueError::NewerSchema {
-                path: path.to_path_buf(),
-                found: version,
-                supported: SCHEMA_VERSION,
-            });
+            return Err(QueueError::NewerSchema { path: path.to_path_buf(), found: version, supported: SCHEMA_VERSION });
         }
         for (k, sql) in MIGRATIONS.iter().enumerate().skip(version as usize) {
             conn.execute_batch(sql).map_err(&err)?;
-            conn.execute_batch(&format!("PRAGMA user_version = {}", k + 1))
-                .map_err(&err)?;
+            conn.execute_batch(&format!("PRAGMA user_version = {}", k + 1)).map_err(&err)?;
         }
         Ok(())
     })();
@@ -158,11 +135,7 @@ fn migrate(conn: &Connection, path: &Path) -> Result<(), QueueError> {
 /// Runs `f` inside `BEGIN IMMEDIATE … COMMIT` (rolled back on error). Every
 /// write goes through here: a deferred transaction that reads then writes
 /// gets SQLITE_BUSY that no busy timeout can help (ENGINEERING.md §2.1).
-pub fn write_tx<T>(
-    conn: &Connection,
-    path: &Path,
-    f: impl FnOnce(&Connection) -> Result<T, QueueError>,
-) -> Result<T, QueueError> {
+pub fn write_tx<T>(conn: &Connection, path: &Path, f: impl FnOnce(&Connection) -> Result<T, QueueError>) -> Result<T, QueueError> {
     let err = db_err(path);
     conn.execute_batch("BEGIN IMMEDIATE").map_err(&err)?;
     match f(conn) {

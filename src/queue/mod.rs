@@ -25,42 +25,21 @@ use db::{now, write_tx};
 #[derive(Debug, thiserror::Error)]
 pub enum QueueError {
     #[error("database {}: {cause}", path.display())]
-    Db {
-        path: PathBuf,
-        cause: rusqlite::Error,
-    },
+    Db { path: PathBuf, cause: rusqlite::Error },
     #[error("{}: {cause}", path.display())]
-    Io {
-        path: PathBuf,
-        cause: std::io::Error,
-    },
+    Io { path: PathBuf, cause: std::io::Error },
     #[error("no database at {} (submit a manifest first, or pass --db; submit puts it beside the manifest)", path.display())]
     NoDatabase { path: PathBuf },
     #[error("database {}: schema version {found} is newer than this program's {supported}; upgrade mpsdf", path.display())]
-    NewerSchema {
-        path: PathBuf,
-        found: i64,
-        supported: i64,
-    },
+    NewerSchema { path: PathBuf, found: i64, supported: i64 },
     #[error("no case id starts with `{prefix}`")]
     NoSuchCase { prefix: String },
     #[error("case id prefix `{prefix}` is ambiguous: {}", matches.join(", "))]
-    Ambiguous {
-        prefix: String,
-        matches: Vec<String>,
-    },
+    Ambiguous { prefix: String, matches: Vec<String> },
     #[error("case {case_id} is {state}: cannot {action}")]
-    BadState {
-        case_id: String,
-        state: String,
-        action: String,
-    },
+    BadState { case_id: String, state: String, action: String },
     #[error("case {case_id}: stored {field} does not parse: {message}")]
-    Corrupt {
-        case_id: String,
-        field: String,
-        message: String,
-    },
+    Corrupt { case_id: String, field: String, message: String },
 }
 
 /// One stored metric of a case.
@@ -122,8 +101,7 @@ impl CaseRow {
     pub fn eta_seconds(&self, at: f64) -> Option<f64> {
         let (started, t0) = (self.attempt_started_at?, self.attempt_sim_time?);
         let rate = (self.sim_time - t0) / (at - started).max(1e-9);
-        (self.state == "running" && rate > 0.0)
-            .then(|| (self.end_time - self.sim_time).max(0.0) / rate)
+        (self.state == "running" && rate > 0.0).then(|| (self.end_time - self.sim_time).max(0.0) / rate)
     }
 }
 
@@ -181,17 +159,10 @@ fn raw_case(r: &Row) -> rusqlite::Result<Raw> {
 impl Raw {
     fn parse(self) -> Result<CaseRow, QueueError> {
         let mut row = self.row;
-        let corrupt = |field: &str, e: serde_json::Error| QueueError::Corrupt {
-            case_id: row.case_id.clone(),
-            field: field.into(),
-            message: e.to_string(),
-        };
-        row.params =
-            serde_json::from_str(&self.params_json).map_err(|e| corrupt("params_json", e))?;
-        row.overrides =
-            serde_json::from_str(&self.overrides_json).map_err(|e| corrupt("overrides_json", e))?;
-        row.checkpoint = serde_json::from_str(&self.checkpoint_json)
-            .map_err(|e| corrupt("checkpoint_json", e))?;
+        let corrupt = |field: &str, e: serde_json::Error| QueueError::Corrupt { case_id: row.case_id.clone(), field: field.into(), message: e.to_string() };
+        row.params = serde_json::from_str(&self.params_json).map_err(|e| corrupt("params_json", e))?;
+        row.overrides = serde_json::from_str(&self.overrides_json).map_err(|e| corrupt("overrides_json", e))?;
+        row.checkpoint = serde_json::from_str(&self.checkpoint_json).map_err(|e| corrupt("checkpoint_json", e))?;
         Ok(row)
     }
 }
@@ -257,10 +228,7 @@ impl Queue {
     /// Opens the database at `path`; `create` makes it if missing.
     pub fn open(path: &Path, create: bool) -> Result<Queue, QueueError> {
         let conn = db::open(path, create)?;
-        Ok(Queue {
-            conn,
-            path: path.to_path_buf(),
-        })
+        Ok(Queue { conn, path: path.to_path_buf() })
     }
 
     pub fn path(&self) -> &Path {
@@ -268,23 +236,14 @@ impl Queue {
     }
 
     fn err(&self) -> impl Fn(rusqlite::Error) -> QueueError + '_ {
-        move |cause| QueueError::Db {
-            path: self.path.clone(),
-            cause,
-        }
+        move |cause| QueueError::Db { path: self.path.clone(), cause }
     }
 
     /// Directory where a case's results and checkpoints go: `runs/<case id>`
     /// beside the database.
     pub fn runs_dir(&self) -> PathBuf {
-        let dir = self
-            .path
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        std::fs::canonicalize(dir)
-            .unwrap_or_else(|_| dir.to_path_buf())
-            .join("runs")
+        let dir = self.path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf()).join("runs")
     }
 
     /// Enqueues every case of `campaign` not already in the database, in one
@@ -341,34 +300,13 @@ impl Queue {
                     )
                     .map_err(&err)?
                     == 1;
-                let (row, state): (i64, String) = c
-                    .query_row(
-                        "SELECT id, state FROM cases WHERE case_id = ?1",
-                        [&p.case_id],
-                        |r| Ok((r.get(0)?, r.get(1)?)),
-                    )
-                    .map_err(&err)?;
-                c.execute(
-                    "INSERT OR IGNORE INTO campaign_cases(campaign_id, case_row) VALUES (?1, ?2)",
-                    params![campaign_row, row],
-                )
-                .map_err(&err)?;
+                let (row, state): (i64, String) =
+                    c.query_row("SELECT id, state FROM cases WHERE case_id = ?1", [&p.case_id], |r| Ok((r.get(0)?, r.get(1)?))).map_err(&err)?;
+                c.execute("INSERT OR IGNORE INTO campaign_cases(campaign_id, case_row) VALUES (?1, ?2)", params![campaign_row, row]).map_err(&err)?;
                 if added {
-                    insert_event(
-                        c,
-                        &self.path,
-                        row,
-                        0,
-                        "submitted",
-                        &format!("campaign {}", campaign.name),
-                    )?;
+                    insert_event(c, &self.path, row, 0, "submitted", &format!("campaign {}", campaign.name))?;
                 }
-                out.push(Submitted {
-                    case_id: p.case_id.clone(),
-                    label: p.label.clone(),
-                    added,
-                    state,
-                });
+                out.push(Submitted { case_id: p.case_id.clone(), label: p.label.clone(), added, state });
             }
             Ok(out)
         })
@@ -390,14 +328,7 @@ impl Queue {
                 .and_then(|mut s| s.query_map([at], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))?.collect())
                 .map_err(&err)?;
             for (row, attempt, reason) in dead {
-                insert_event(
-                    c,
-                    &self.path,
-                    row,
-                    attempt,
-                    "failed",
-                    reason.as_deref().unwrap_or(""),
-                )?;
+                insert_event(c, &self.path, row, attempt, "failed", reason.as_deref().unwrap_or(""))?;
             }
             let claimed: Option<(i64, i64, Option<String>)> = c
                 .query_row(
@@ -413,32 +344,19 @@ impl Queue {
                 )
                 .optional()
                 .map_err(&err)?;
-            let Some((row, attempt, reclaimed_from)) = claimed else {
-                return Ok(None);
-            };
+            let Some((row, attempt, reclaimed_from)) = claimed else { return Ok(None) };
             let detail = match &reclaimed_from {
                 Some(w) => format!("worker {worker}, reclaimed from {w} whose lease expired"),
                 None => format!("worker {worker}"),
             };
             insert_event(c, &self.path, row, attempt, "claimed", &detail)?;
             let case = self.case_by_row(c, row)?;
-            Ok(Some(Claim {
-                case,
-                worker: worker.to_string(),
-                attempt,
-                reclaimed_from,
-            }))
+            Ok(Some(Claim { case, worker: worker.to_string(), attempt, reclaimed_from }))
         })
     }
 
     /// Extends the lease and records progress; fenced by worker and attempt.
-    pub fn heartbeat(
-        &self,
-        claim: &Claim,
-        lease_secs: f64,
-        sim_time: f64,
-        steps: i64,
-    ) -> Result<Beat, QueueError> {
+    pub fn heartbeat(&self, claim: &Claim, lease_secs: f64, sim_time: f64, steps: i64) -> Result<Beat, QueueError> {
         let err = self.err();
         let at = now();
         write_tx(&self.conn, &self.path, |c| {
@@ -475,52 +393,28 @@ impl Queue {
                 )
                 .map_err(&err)?;
             if n == 1 {
-                let kind = if f.state == "queued" {
-                    "interrupted"
-                } else {
-                    f.state
-                };
-                insert_event(
-                    c,
-                    &self.path,
-                    claim.case.row,
-                    claim.attempt,
-                    kind,
-                    f.reason.as_deref().unwrap_or(""),
-                )?;
+                let kind = if f.state == "queued" { "interrupted" } else { f.state };
+                insert_event(c, &self.path, claim.case.row, claim.attempt, kind, f.reason.as_deref().unwrap_or(""))?;
             }
             Ok(n == 1)
         })
     }
 
     /// Appends to a case's history.
-    pub fn event(
-        &self,
-        row: i64,
-        attempt: i64,
-        kind: &str,
-        detail: &str,
-    ) -> Result<(), QueueError> {
-        write_tx(&self.conn, &self.path, |c| {
-            insert_event(c, &self.path, row, attempt, kind, detail)
-        })
+    pub fn event(&self, row: i64, attempt: i64, kind: &str, detail: &str) -> Result<(), QueueError> {
+        write_tx(&self.conn, &self.path, |c| insert_event(c, &self.path, row, attempt, kind, detail))
     }
 
     fn case_by_row(&self, c: &Connection, row: i64) -> Result<CaseRow, QueueError> {
         let sql = format!("SELECT {CASE_COLUMNS} FROM cases c JOIN campaigns g ON g.id = c.campaign_id WHERE c.id = ?1");
-        c.query_row(&sql, [row], raw_case)
-            .map_err(self.err())?
-            .parse()
+        c.query_row(&sql, [row], raw_case).map_err(self.err())?.parse()
     }
 
     /// Every case, in submission order.
     pub fn cases(&self) -> Result<Vec<CaseRow>, QueueError> {
         let sql = format!("SELECT {CASE_COLUMNS} FROM cases c JOIN campaigns g ON g.id = c.campaign_id ORDER BY c.id");
-        let raws: Vec<Raw> = self
-            .conn
-            .prepare(&sql)
-            .and_then(|mut s| s.query_map([], raw_case)?.collect())
-            .map_err(self.err())?;
+        let raws: Vec<Raw> =
+            self.conn.prepare(&sql).and_then(|mut s| s.query_map([], raw_case)?.collect()).map_err(self.err())?;
         raws.into_iter().map(Raw::parse).collect()
     }
 
@@ -531,18 +425,12 @@ impl Queue {
         let mut raws: Vec<Raw> = self
             .conn
             .prepare(&sql)
-            .and_then(|mut s| {
-                s.query_map(params![prefix, prefix.chars().count() as i64], raw_case)?
-                    .collect()
-            })
+            .and_then(|mut s| s.query_map(params![prefix, prefix.chars().count() as i64], raw_case)?.collect())
             .map_err(self.err())?;
         match raws.len() {
             0 => Err(QueueError::NoSuchCase { prefix }),
             1 => raws.remove(0).parse(),
-            _ => Err(QueueError::Ambiguous {
-                prefix,
-                matches: raws.iter().map(|r| r.row.case_id.clone()).collect(),
-            }),
+            _ => Err(QueueError::Ambiguous { prefix, matches: raws.iter().map(|r| r.row.case_id.clone()).collect() }),
         }
     }
 
@@ -550,17 +438,7 @@ impl Queue {
     pub fn events(&self, row: i64) -> Result<Vec<Event>, QueueError> {
         self.conn
             .prepare("SELECT attempt, at, kind, detail FROM events WHERE case_row = ?1 ORDER BY id")
-            .and_then(|mut s| {
-                s.query_map([row], |r| {
-                    Ok(Event {
-                        attempt: r.get(0)?,
-                        at: r.get(1)?,
-                        kind: r.get(2)?,
-                        detail: r.get(3)?,
-                    })
-                })?
-                .collect()
-            })
+            .and_then(|mut s| s.query_map([row], |r| Ok(Event { attempt: r.get(0)?, at: r.get(1)?, kind: r.get(2)?, detail: r.get(3)? }))?.collect())
             .map_err(self.err())
     }
 
@@ -579,11 +457,7 @@ impl Queue {
                 )
                 .map_err(&err)?;
             if n == 0 {
-                return Err(QueueError::BadState {
-                    case_id: case.case_id.clone(),
-                    state: current_state(c, &self.path, case.row)?,
-                    action: "retry (only failed, diverged or cancelled cases)".into(),
-                });
+                return Err(QueueError::BadState { case_id: case.case_id.clone(), state: current_state(c, &self.path, case.row)?, action: "retry (only failed, diverged or cancelled cases)".into() });
             }
             insert_event(c, &self.path, case.row, case.attempts, "retry", "")
         })
@@ -599,37 +473,15 @@ impl Queue {
             match state.as_str() {
                 "queued" => {
                     c.execute("UPDATE cases SET state = 'cancelled', ended_at = ?1, updated_at = ?1, reason = 'cancelled' WHERE id = ?2", params![at, case.row]).map_err(&err)?;
-                    insert_event(
-                        c,
-                        &self.path,
-                        case.row,
-                        case.attempts,
-                        "cancelled",
-                        "while queued",
-                    )?;
+                    insert_event(c, &self.path, case.row, case.attempts, "cancelled", "while queued")?;
                     Ok("cancelled")
                 }
                 "running" => {
-                    c.execute(
-                        "UPDATE cases SET cancel_requested = 1, updated_at = ?1 WHERE id = ?2",
-                        params![at, case.row],
-                    )
-                    .map_err(&err)?;
-                    insert_event(
-                        c,
-                        &self.path,
-                        case.row,
-                        case.attempts,
-                        "cancel-requested",
-                        "",
-                    )?;
+                    c.execute("UPDATE cases SET cancel_requested = 1, updated_at = ?1 WHERE id = ?2", params![at, case.row]).map_err(&err)?;
+                    insert_event(c, &self.path, case.row, case.attempts, "cancel-requested", "")?;
                     Ok("cancelling")
                 }
-                _ => Err(QueueError::BadState {
-                    case_id: case.case_id.clone(),
-                    state,
-                    action: "cancel".into(),
-                }),
+                _ => Err(QueueError::BadState { case_id: case.case_id.clone(), state, action: "cancel".into() }),
             }
         })
     }
@@ -645,34 +497,16 @@ impl Queue {
     /// Replaces a case's metrics of one scope: `run` (measured when the case
     /// ended) or `vs_case` (against a campaign's reference case, by
     /// `mpsdf report`). Numbers go to `value` (NaN as NULL), words to `text`.
-    pub fn set_metrics(
-        &self,
-        row: i64,
-        scope: &str,
-        values: &[(String, f64)],
-        texts: &[(String, String)],
-    ) -> Result<(), QueueError> {
+    pub fn set_metrics(&self, row: i64, scope: &str, values: &[(String, f64)], texts: &[(String, String)]) -> Result<(), QueueError> {
         let err = self.err();
         write_tx(&self.conn, &self.path, |c| {
-            c.execute(
-                "DELETE FROM metrics WHERE case_row = ?1 AND scope = ?2",
-                params![row, scope],
-            )
-            .map_err(&err)?;
+            c.execute("DELETE FROM metrics WHERE case_row = ?1 AND scope = ?2", params![row, scope]).map_err(&err)?;
             let mut ins = c.prepare("INSERT INTO metrics(case_row, scope, name, value, text) VALUES (?1, ?2, ?3, ?4, ?5)").map_err(&err)?;
             for (name, v) in values {
-                ins.execute(params![
-                    row,
-                    scope,
-                    name,
-                    v.is_finite().then_some(*v),
-                    Option::<String>::None
-                ])
-                .map_err(&err)?;
+                ins.execute(params![row, scope, name, v.is_finite().then_some(*v), Option::<String>::None]).map_err(&err)?;
             }
             for (name, t) in texts {
-                ins.execute(params![row, scope, name, Option::<f64>::None, t])
-                    .map_err(&err)?;
+                ins.execute(params![row, scope, name, Option::<f64>::None, t]).map_err(&err)?;
             }
             Ok(())
         })
@@ -696,30 +530,13 @@ impl Queue {
 }
 
 fn current_state(c: &Connection, path: &Path, row: i64) -> Result<String, QueueError> {
-    c.query_row("SELECT state FROM cases WHERE id = ?1", [row], |r| r.get(0))
-        .map_err(|cause| QueueError::Db {
-            path: path.to_path_buf(),
-            cause,
-        })
+    c.query_row("SELECT state FROM cases WHERE id = ?1", [row], |r| r.get(0)).map_err(|cause| QueueError::Db { path: path.to_path_buf(), cause })
 }
 
-fn insert_event(
-    c: &Connection,
-    path: &Path,
-    row: i64,
-    attempt: i64,
-    kind: &str,
-    detail: &str,
-) -> Result<(), QueueError> {
-    c.execute(
-        "INSERT INTO events(case_row, attempt, at, kind, detail) VALUES (?1, ?2, ?3, ?4, ?5)",
-        params![row, attempt, now(), kind, detail],
-    )
-    .map(|_| ())
-    .map_err(|cause| QueueError::Db {
-        path: path.to_path_buf(),
-        cause,
-    })
+fn insert_event(c: &Connection, path: &Path, row: i64, attempt: i64, kind: &str, detail: &str) -> Result<(), QueueError> {
+    c.execute("INSERT INTO events(case_row, attempt, at, kind, detail) VALUES (?1, ?2, ?3, ?4, ?5)", params![row, attempt, now(), kind, detail])
+        .map(|_| ())
+        .map_err(|cause| QueueError::Db { path: path.to_path_buf(), cause })
 }
 
 #[cfg(test)]
@@ -728,9 +545,7 @@ mod tests {
 
     fn campaign(n: usize) -> Campaign {
         let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/dam-break.toml");
-        let values: Vec<String> = (0..n)
-            .map(|k| format!("{}", 0.01 + 0.01 * k as f64))
-            .collect();
+        let values: Vec<String> = (0..n).map(|k| format!("{}", 0.01 + 0.01 * k as f64)).collect();
         let text = format!(
             "[campaign]\nname = \"t\"\nscene = {:?}\n[base]\nscene.spacing = 0.0146\n[[sweep]]\nsolver.courant = [{}]\n",
             scene.display().to_string(),
@@ -743,20 +558,11 @@ mod tests {
     fn schema_is_created_migrated_once_and_a_newer_one_refused() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("q.db");
-        assert!(matches!(
-            Queue::open(&path, false),
-            Err(QueueError::NoDatabase { .. })
-        ));
+        assert!(matches!(Queue::open(&path, false), Err(QueueError::NoDatabase { .. })));
         let q = Queue::open(&path, true).unwrap();
-        let v: i64 = q
-            .conn
-            .query_row("PRAGMA user_version", [], |r| r.get(0))
-            .unwrap();
+        let v: i64 = q.conn.query_row("PRAGMA user_version", [], |r| r.get(0)).unwrap();
         assert_eq!(v, db::SCHEMA_VERSION);
-        let mode: String = q
-            .conn
-            .query_row("PRAGMA journal_mode", [], |r| r.get(0))
-            .unwrap();
+        let mode: String = q.conn.query_row("PRAGMA journal_mode", [], |r| r.get(0)).unwrap();
         assert_eq!(mode, "wal");
         q.submit(&campaign(2)).unwrap();
         drop(q);
@@ -764,10 +570,7 @@ mod tests {
         assert_eq!(q.cases().unwrap().len(), 2, "reopening keeps the data");
         q.conn.execute_batch("PRAGMA user_version = 99").unwrap();
         drop(q);
-        assert!(matches!(
-            Queue::open(&path, false),
-            Err(QueueError::NewerSchema { found: 99, .. })
-        ));
+        assert!(matches!(Queue::open(&path, false), Err(QueueError::NewerSchema { found: 99, .. })));
     }
 
     #[test]
@@ -781,34 +584,16 @@ mod tests {
         assert_eq!(b.case.case_id, a.case.case_id);
         assert_eq!(b.reclaimed_from.as_deref(), Some("A"));
         assert_eq!((a.attempt, b.attempt), (1, 2));
-        assert!(
-            q.claim("C", 60.0).unwrap().is_none(),
-            "a live lease is not taken"
-        );
+        assert!(q.claim("C", 60.0).unwrap().is_none(), "a live lease is not taken");
         assert_eq!(q.heartbeat(&a, 60.0, 0.1, 10).unwrap(), Beat::Lost);
-        let done = Finish {
-            state: "done",
-            reason: None,
-            sim_time: 0.4,
-            steps: 99,
-            wall_seconds: 1.0,
-        };
-        assert!(
-            !q.finish(&a, &done).unwrap(),
-            "the zombie's result is not recorded"
-        );
+        let done = Finish { state: "done", reason: None, sim_time: 0.4, steps: 99, wall_seconds: 1.0 };
+        assert!(!q.finish(&a, &done).unwrap(), "the zombie's result is not recorded");
         assert_eq!(q.heartbeat(&b, 60.0, 0.2, 20).unwrap(), Beat::Held);
         q.cancel(&b.case).unwrap();
-        assert_eq!(
-            q.heartbeat(&b, 60.0, 0.2, 20).unwrap(),
-            Beat::CancelRequested
-        );
+        assert_eq!(q.heartbeat(&b, 60.0, 0.2, 20).unwrap(), Beat::CancelRequested);
         assert!(q.finish(&b, &done).unwrap());
         let row = q.resolve(&b.case.case_id).unwrap();
-        assert_eq!(
-            (row.state.as_str(), row.crashes, row.attempts),
-            ("done", 1, 2)
-        );
+        assert_eq!((row.state.as_str(), row.crashes, row.attempts), ("done", 1, 2));
     }
 
     #[test]
@@ -824,19 +609,9 @@ mod tests {
         assert!(q.claim("w3", 60.0).unwrap().is_none());
         let row = &q.cases().unwrap()[0];
         assert_eq!(row.state, "failed");
-        assert!(
-            row.reason
-                .as_deref()
-                .unwrap()
-                .contains("stopped heartbeating"),
-            "{:?}",
-            row.reason
-        );
+        assert!(row.reason.as_deref().unwrap().contains("stopped heartbeating"), "{:?}", row.reason);
         q.retry(row).unwrap();
-        assert!(
-            q.claim("w4", 60.0).unwrap().is_some(),
-            "retry resets the crash count"
-        );
+        assert!(q.claim("w4", 60.0).unwrap().is_some(), "retry resets the crash count");
     }
 
     #[test]
@@ -848,9 +623,6 @@ mod tests {
         assert_eq!(&q.resolve(&id[..6]).unwrap().case_id, id);
         assert_eq!(&q.resolve(&id.to_uppercase()).unwrap().case_id, id);
         assert!(matches!(q.resolve(""), Err(QueueError::Ambiguous { .. })));
-        assert!(matches!(
-            q.resolve("not-hex"),
-            Err(QueueError::NoSuchCase { .. })
-        ));
+        assert!(matches!(q.resolve("not-hex"), Err(QueueError::NoSuchCase { .. })));
     }
 }

@@ -72,9 +72,7 @@ impl WorkReport {
 }
 
 fn worker_name(k: usize) -> String {
-    let host = std::fs::read_to_string("/etc/hostname")
-        .map(|s| s.trim().to_string())
-        .unwrap_or_else(|_| "localhost".into());
+    let host = std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "localhost".into());
     format!("{host}:{}:{k}", std::process::id())
 }
 
@@ -83,20 +81,8 @@ pub fn work(opts: &WorkOptions, observer: &dyn Observer) -> Result<WorkReport, Q
     // Open once up front so a missing database is one clear error.
     Queue::open(&opts.db, false)?;
     let results: Vec<Result<WorkReport, QueueError>> = thread::scope(|s| {
-        let handles: Vec<_> = (0..opts.workers.max(1))
-            .map(|k| s.spawn(move || work_loop(opts, k, observer)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join().unwrap_or_else(|_| {
-                    Ok(WorkReport {
-                        failed: 1,
-                        ..Default::default()
-                    })
-                })
-            })
-            .collect()
+        let handles: Vec<_> = (0..opts.workers.max(1)).map(|k| s.spawn(move || work_loop(opts, k, observer))).collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Ok(WorkReport { failed: 1, ..Default::default() }))).collect()
     });
     let mut total = WorkReport::default();
     for r in results {
@@ -105,20 +91,13 @@ pub fn work(opts: &WorkOptions, observer: &dyn Observer) -> Result<WorkReport, Q
     Ok(total)
 }
 
-fn work_loop(
-    opts: &WorkOptions,
-    k: usize,
-    observer: &dyn Observer,
-) -> Result<WorkReport, QueueError> {
+fn work_loop(opts: &WorkOptions, k: usize, observer: &dyn Observer) -> Result<WorkReport, QueueError> {
     let queue = Queue::open(&opts.db, false)?;
     let name = worker_name(k);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads_per_worker)
         .build()
-        .map_err(|e| QueueError::Io {
-            path: opts.db.clone(),
-            cause: std::io::Error::other(e.to_string()),
-        })?;
+        .map_err(|e| QueueError::Io { path: opts.db.clone(), cause: std::io::Error::other(e.to_string()) })?;
     let mut report = WorkReport::default();
     let mut waiting_noted = false;
     while !opts.interrupt.load(Ordering::SeqCst) {
@@ -132,9 +111,7 @@ fn work_loop(
                 tracing::info!("waiting for {} case(s) running elsewhere (lease ends within {until:.0} s unless renewed)", running.len());
                 waiting_noted = true;
             }
-            thread::sleep(Duration::from_secs_f64(
-                (opts.lease_secs / 4.0).clamp(0.05, 1.0),
-            ));
+            thread::sleep(Duration::from_secs_f64((opts.lease_secs / 4.0).clamp(0.05, 1.0)));
             continue;
         };
         waiting_noted = false;
@@ -183,10 +160,7 @@ fn heartbeat(db: &Path, claim: &Claim, lease_secs: f64, shared: &Shared, control
             Ok(Beat::Held) => {}
             Ok(Beat::CancelRequested) => control.request(StopReason::Cancel),
             Ok(Beat::Lost) => {
-                tracing::warn!(
-                    "case {}: lease lost; stopping this attempt",
-                    claim.case.case_id
-                );
+                tracing::warn!("case {}: lease lost; stopping this attempt", claim.case.case_id);
                 control.request(StopReason::LeaseLost);
                 return;
             }
@@ -201,11 +175,7 @@ fn heartbeat(db: &Path, claim: &Claim, lease_secs: f64, shared: &Shared, control
 /// already running, so a long wait keeps the lease.
 fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File>, std::io::Error> {
     std::fs::create_dir_all(dir)?;
-    let file = File::options()
-        .create(true)
-        .truncate(false)
-        .write(true)
-        .open(dir.join("lock"))?;
+    let file = File::options().create(true).truncate(false).write(true).open(dir.join("lock"))?;
     let mut warned = false;
     loop {
         match file.try_lock() {
@@ -227,24 +197,11 @@ fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File>, std::io:
 
 /// Runs one claimed attempt and records its end. Returns the recorded state
 /// ("lost" when the lease was lost and nothing was recorded).
-fn run_claim(
-    queue: &Queue,
-    claim: &Claim,
-    opts: &WorkOptions,
-    pool: &rayon::ThreadPool,
-    observer: &dyn Observer,
-) -> Result<&'static str, QueueError> {
+fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, observer: &dyn Observer) -> Result<&'static str, QueueError> {
     let row = &claim.case;
     let control = Control::with_interrupt(opts.interrupt.clone());
-    let shared = Shared {
-        time_bits: AtomicU64::new(row.sim_time.to_bits()),
-        ..Default::default()
-    };
-    let note = claim
-        .reclaimed_from
-        .as_ref()
-        .map(|w| format!("reclaimed from {w}"))
-        .unwrap_or_default();
+    let shared = Shared { time_bits: AtomicU64::new(row.sim_time.to_bits()), ..Default::default() };
+    let note = claim.reclaimed_from.as_ref().map(|w| format!("reclaimed from {w}")).unwrap_or_default();
 
     let (state, reason, sim_time, steps, wall) = thread::scope(|s| {
         s.spawn(|| heartbeat(&opts.db, claim, opts.lease_secs, &shared, &control));
@@ -259,13 +216,7 @@ fn run_claim(
             return Ok("lost");
         }
     };
-    let finish = Finish {
-        state,
-        reason: reason.clone(),
-        sim_time,
-        steps,
-        wall_seconds: wall,
-    };
+    let finish = Finish { state, reason: reason.clone(), sim_time, steps, wall_seconds: wall };
     if !queue.finish(claim, &finish)? {
         observer.ended(row, "lost", "lease lost before the end was recorded");
         return Ok("lost");
@@ -280,12 +231,9 @@ fn run_claim(
 /// Measures an ended case from its stored scene and results file
 /// (`/metrics`, `/reference`) and stores the figures (scope `run`).
 pub fn measure_case(queue: &Queue, row: &CaseRow) -> Result<crate::metrics::Metrics, String> {
-    let case = Case::from_text(&row.scene_text, &row.scene_path, &row.overrides)
-        .map_err(|e| e.to_string())?;
+    let case = Case::from_text(&row.scene_text, &row.scene_path, &row.overrides).map_err(|e| e.to_string())?;
     let m = crate::metrics::measure_file(&case, &row.results_path()).map_err(|e| e.to_string())?;
-    queue
-        .set_metrics(row.row, "run", &m.values(), &m.texts())
-        .map_err(|e| e.to_string())?;
+    queue.set_metrics(row.row, "run", &m.values(), &m.texts()).map_err(|e| e.to_string())?;
     Ok(m)
 }
 
@@ -302,25 +250,9 @@ fn record_metrics(queue: &Queue, claim: &Claim) {
 
 type Ended = (Option<&'static str>, Option<String>, f64, i64, f64);
 
-fn attempt(
-    claim: &Claim,
-    opts: &WorkOptions,
-    pool: &rayon::ThreadPool,
-    control: &Control,
-    shared: &Shared,
-    observer: &dyn Observer,
-    note: &str,
-) -> Ended {
+fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control: &Control, shared: &Shared, observer: &dyn Observer, note: &str) -> Ended {
     let row = &claim.case;
-    let failed = |reason: String| {
-        (
-            Some("failed"),
-            Some(reason),
-            row.sim_time,
-            row.steps,
-            row.wall_seconds,
-        )
-    };
+    let failed = |reason: String| (Some("failed"), Some(reason), row.sim_time, row.steps, row.wall_seconds);
     let case = match Case::from_text(&row.scene_text, &row.scene_path, &row.overrides) {
         Ok(c) => c,
         Err(e) => return failed(format!("scene no longer resolves: {e}")),
@@ -331,15 +263,7 @@ fn attempt(
     }
     let _lock = match lock_case_dir(&row.out_dir, control) {
         Ok(Some(f)) => f,
-        Ok(None) => {
-            return (
-                control_state(control),
-                Some("stopped while waiting for the case directory lock".into()),
-                row.sim_time,
-                row.steps,
-                row.wall_seconds,
-            )
-        }
+        Ok(None) => return (control_state(control), Some("stopped while waiting for the case directory lock".into()), row.sim_time, row.steps, row.wall_seconds),
         Err(e) => return failed(format!("cannot lock {}: {e}", row.out_dir.display())),
     };
     let job = Job {
@@ -348,10 +272,7 @@ fn attempt(
         params: crate::campaign::canonical_params(&case.file).to_string(),
         dir: row.out_dir.clone(),
         // The overrides were checked when `work` started.
-        policy: row
-            .checkpoint
-            .overridden(opts.every_steps, opts.every_secs)
-            .unwrap_or_else(|_| row.checkpoint.clone()),
+        policy: row.checkpoint.overridden(opts.every_steps, opts.every_secs).unwrap_or_else(|_| row.checkpoint.clone()),
         search: opts.search,
         threads: opts.threads_per_worker,
         force: opts.force,
@@ -364,58 +285,26 @@ fn attempt(
         shared.steps.store(p.steps, Ordering::SeqCst);
         display(p);
     };
-    let result = catch_unwind(AssertUnwindSafe(|| {
-        pool.install(|| job::execute(&job, &mut progress))
-    }));
+    let result = catch_unwind(AssertUnwindSafe(|| pool.install(|| job::execute(&job, &mut progress))));
     drop(display);
     match result {
         Err(panic) => {
-            let msg = panic
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_default();
+            let msg = panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
             failed(format!("the solver panicked: {msg}"))
         }
-        Ok(Err(e @ EngineError::Mismatch { .. })) => {
-            failed(format!("{e} (mpsdf work --force, or mpsdf retry --fresh)"))
-        }
+        Ok(Err(e @ EngineError::Mismatch { .. })) => failed(format!("{e} (mpsdf work --force, or mpsdf retry --fresh)")),
         Ok(Err(e)) => failed(e.to_string()),
-        Ok(Ok(Executed::AlreadyEnded {
-            step, time, end, ..
-        })) => {
-            let state = if end == "completed" {
-                "done"
-            } else {
-                "diverged"
-            };
-            (
-                Some(state),
-                (state != "done").then_some(end),
-                time,
-                step as i64,
-                row.wall_seconds,
-            )
+        Ok(Ok(Executed::AlreadyEnded { step, time, end, .. })) => {
+            let state = if end == "completed" { "done" } else { "diverged" };
+            (Some(state), (state != "done").then_some(end), time, step as i64, row.wall_seconds)
         }
         Ok(Ok(Executed::Ran(s))) => {
             let (state, reason) = match &s.outcome {
                 Outcome::Completed => (Some("done"), None),
                 Outcome::Diverged(d) => (Some("diverged"), Some(d.to_string())),
                 Outcome::DivergedCell(d) => (Some("diverged"), Some(d.to_string())),
-                Outcome::Stopped(StopReason::Interrupt) => (
-                    Some("queued"),
-                    Some(format!(
-                        "interrupted at step {}, t = {:.6} s; checkpoint written",
-                        s.steps, s.time
-                    )),
-                ),
-                Outcome::Stopped(StopReason::Cancel) => (
-                    Some("cancelled"),
-                    Some(format!(
-                        "cancelled at step {}, t = {:.6} s; checkpoint written",
-                        s.steps, s.time
-                    )),
-                ),
+                Outcome::Stopped(StopReason::Interrupt) => (Some("queued"), Some(format!("interrupted at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
+                Outcome::Stopped(StopReason::Cancel) => (Some("cancelled"), Some(format!("cancelled at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
                 Outcome::Stopped(StopReason::LeaseLost) => (None, None),
             };
             (state, reason, s.time, s.steps as i64, s.total_wall_seconds)

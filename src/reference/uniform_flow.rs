@@ -15,11 +15,7 @@ pub enum ReferenceError {
     NoEquilibrium { theta_deg: f64, reason: String },
     /// K' ≤ 0: the yield stress exceeds the driving stress at every depth.
     #[error("K' = {k_prime:.6} ≤ 0 at slope {theta_deg}° and c = {c}: the yield stress holds the layer at rest (steeper slope or lower c needed)")]
-    NoFlow {
-        k_prime: f64,
-        theta_deg: f64,
-        c: f64,
-    },
+    NoFlow { k_prime: f64, theta_deg: f64, c: f64 },
     /// The concentration is not a flowing mixture.
     #[error("concentration {c} is outside (0, c* = {c_star}]")]
     Concentration { c: f64, c_star: f64 },
@@ -74,52 +70,24 @@ impl RigidProfile {
 /// Rigid bed with uniform concentration `c` on slope `theta_rad` (MODEL.md
 /// §5.5 closed form): integrating ρ f d² u'² = ρ g K' (h − z) from a no-slip
 /// bed. `zeta` are the points to evaluate, each in [0, 1].
-pub fn rigid_bed(
-    m: &Mixture,
-    theta_rad: f64,
-    c: f64,
-    zeta: &[f64],
-) -> Result<RigidProfile, ReferenceError> {
+pub fn rigid_bed(m: &Mixture, theta_rad: f64, c: f64, zeta: &[f64]) -> Result<RigidProfile, ReferenceError> {
     if !(c > 0.0 && c <= m.c_star) {
-        return Err(ReferenceError::Concentration {
-            c,
-            c_star: m.c_star,
-        });
+        return Err(ReferenceError::Concentration { c, c_star: m.c_star });
     }
     check_zeta(zeta)?;
     let theta_deg = theta_rad.to_degrees();
     if !theta_rad.is_finite() {
-        return Err(ReferenceError::Invalid(format!(
-            "slope {theta_deg}° is not a number"
-        )));
+        return Err(ReferenceError::Invalid(format!("slope {theta_deg}° is not a number")));
     }
     let alpha = m.alpha(c);
-    let k_prime = m.mixture_density(c) / m.rho * theta_rad.sin()
-        - alpha * (m.sigma - m.rho) / m.rho * c * theta_rad.cos() * m.tan_phi;
+    let k_prime = m.mixture_density(c) / m.rho * theta_rad.sin() - alpha * (m.sigma - m.rho) / m.rho * c * theta_rad.cos() * m.tan_phi;
     if k_prime.is_nan() || k_prime <= 0.0 {
-        return Err(ReferenceError::NoFlow {
-            k_prime,
-            theta_deg,
-            c,
-        });
+        return Err(ReferenceError::NoFlow { k_prime, theta_deg, c });
     }
     let f = m.f(c);
     let s = (k_prime / f).sqrt();
-    let u_star = zeta
-        .iter()
-        .map(|z| 2.0 / 3.0 * s * (1.0 - (1.0 - z).powf(1.5)))
-        .collect();
-    Ok(RigidProfile {
-        c,
-        alpha,
-        k_prime,
-        f,
-        sqrt_k_over_f: s,
-        u_mean_star: 0.4 * s,
-        u_surf_star: 2.0 / 3.0 * s,
-        zeta: zeta.to_vec(),
-        u_star,
-    })
+    let u_star = zeta.iter().map(|z| 2.0 / 3.0 * s * (1.0 - (1.0 - z).powf(1.5))).collect();
+    Ok(RigidProfile { c, alpha, k_prime, f, sqrt_k_over_f: s, u_mean_star: 0.4 * s, u_surf_star: 2.0 / 3.0 * s, zeta: zeta.to_vec(), u_star })
 }
 
 /// Erodible bed in equilibrium: the ODE profile of §5.5 on a uniform ζ grid.
@@ -180,17 +148,11 @@ const M_S_END: f64 = 1e-14;
 /// steps over [0, 1], where c = F⁻¹(tan θ m_t/m_s) (the equilibrium
 /// τ/P_e = F(c) of §5.1), until m_s ≤ 1e-14 (c = 0 from there); then
 /// du*/dζ = √(cos θ (ρ/σ)(1 − α) m_s/(k_g e² c^(1/3))) by the trapezoid rule.
-pub fn erodible_bed(
-    m: &Mixture,
-    theta_rad: f64,
-    steps: usize,
-) -> Result<ErodibleProfile, ReferenceError> {
+pub fn erodible_bed(m: &Mixture, theta_rad: f64, steps: usize) -> Result<ErodibleProfile, ReferenceError> {
     let theta_deg = theta_rad.to_degrees();
     let none = |reason: String| ReferenceError::NoEquilibrium { theta_deg, reason };
     if steps < 100 {
-        return Err(ReferenceError::Invalid(format!(
-            "{steps} steps are too few for the profile (at least 100; MODEL.md §5.5 uses ≥ 20000)"
-        )));
+        return Err(ReferenceError::Invalid(format!("{steps} steps are too few for the profile (at least 100; MODEL.md §5.5 uses ≥ 20000)")));
     }
     let phi_deg = m.tan_phi.atan().to_degrees();
     if !(theta_rad > 0.0 && theta_rad < m.tan_phi.atan()) {
@@ -199,29 +161,16 @@ pub fn erodible_bed(
     let c_bar = m.c_bar_equilibrium(theta_rad);
     if !(c_bar > 0.0 && c_bar < m.c_star) {
         let limit = m.tan_theta_equilibrium(m.c_star).atan().to_degrees();
-        return Err(none(format!(
-            "c̄_e = {c_bar:.5} is not below c* = {} (a packed bed fails above {limit:.2}°)",
-            m.c_star
-        )));
+        return Err(none(format!("c̄_e = {c_bar:.5} is not below c* = {} (a packed bed fails above {limit:.2}°)", m.c_star)));
     }
     // F⁻¹ by bisection needs F decreasing on (0, c*] (true for e = 0.78, §4.2).
     if let Some(k) = (1..=1000).find(|k| m.big_f_prime(*k as f64 * m.c_star / 1000.0) >= 0.0) {
-        return Err(none(format!(
-            "F(c) is not decreasing on (0, c*] (F' ≥ 0 at c = {:.4}; e = {})",
-            k as f64 * m.c_star / 1000.0,
-            m.e
-        )));
+        return Err(none(format!("F(c) is not decreasing on (0, c*] (F' ≥ 0 at c = {:.4}; e = {})", k as f64 * m.c_star / 1000.0, m.e)));
     }
 
     let s1 = m.sigma / m.rho - 1.0;
     let tan_t = theta_rad.tan();
-    let conc = |ms: f64, mt: f64| {
-        if ms > 0.0 {
-            inverse_f(m, tan_t * mt / ms)
-        } else {
-            0.0
-        }
-    };
+    let conc = |ms: f64, mt: f64| if ms > 0.0 { inverse_f(m, tan_t * mt / ms) } else { 0.0 };
     let rate = |ms: f64, mt: f64| {
         let c = conc(ms, mt);
         (-s1 * c, -(s1 * c + 1.0))
@@ -255,9 +204,7 @@ pub fn erodible_bed(
     let cos_t = theta_rad.cos();
     let du = |c: f64, ms: f64| {
         if c > 0.0 && ms > 0.0 {
-            (cos_t * m.rho / m.sigma * (1.0 - m.alpha(c)).max(0.0) * ms
-                / (m.k_g * m.e * m.e * c.cbrt()))
-            .sqrt()
+            (cos_t * m.rho / m.sigma * (1.0 - m.alpha(c)).max(0.0) * ms / (m.k_g * m.e * m.e * c.cbrt())).sqrt()
         } else {
             0.0
         }
@@ -270,18 +217,7 @@ pub fn erodible_bed(
     let int_u_star = trapezoid(h, u_star.iter().copied());
     let c_t = trapezoid(h, c.iter().zip(&u_star).map(|(c, u)| c * u)) / int_u_star;
     let u_star_surf = u_star[n];
-    Ok(ErodibleProfile {
-        zeta,
-        c,
-        u_star,
-        m_s,
-        m_t,
-        c_mean: c_bar,
-        c_t,
-        int_u_star,
-        u_star_surf,
-        zeta_end,
-    })
+    Ok(ErodibleProfile { zeta, c, u_star, m_s, m_t, c_mean: c_bar, c_t, int_u_star, u_star_surf, zeta_end })
 }
 
 /// c ∈ (0, c*] with F(c) = `target`, by bisection (F decreasing; F(0⁺) = ∞).
@@ -308,17 +244,12 @@ fn inverse_f(m: &Mixture, target: f64) -> f64 {
 /// Trapezoid rule of equally spaced samples `y` with spacing `h`.
 fn trapezoid(h: f64, y: impl ExactSizeIterator<Item = f64>) -> f64 {
     let n = y.len();
-    y.enumerate()
-        .map(|(k, v)| if k == 0 || k + 1 == n { 0.5 * v } else { v })
-        .sum::<f64>()
-        * h
+    y.enumerate().map(|(k, v)| if k == 0 || k + 1 == n { 0.5 * v } else { v }).sum::<f64>() * h
 }
 
 fn check_zeta(zeta: &[f64]) -> Result<(), ReferenceError> {
     match zeta.iter().find(|z| !(0.0..=1.0).contains(*z)) {
-        Some(z) => Err(ReferenceError::Invalid(format!(
-            "ζ = {z} is outside [0, 1]"
-        ))),
+        Some(z) => Err(ReferenceError::Invalid(format!("ζ = {z} is outside [0, 1]"))),
         None => Ok(()),
     }
 }
@@ -369,10 +300,7 @@ mod tests {
         let v: f64 = given.parse().expect("table literal");
         let decimals = given.split_once('.').map_or(0, |(_, f)| f.len()) as i32;
         let tol = 0.5 * 10f64.powi(-decimals) + 1e-12 * v.abs();
-        assert!(
-            (x - v).abs() <= tol,
-            "{what}: computed {x:.8}, MODEL.md gives {given}"
-        );
+        assert!((x - v).abs() <= tol, "{what}: computed {x:.8}, MODEL.md gives {given}");
     }
 
     /// ζ, then c, u*, m_s at 18° (σ/ρ = 2.65), then at 15° (σ/ρ = 2.64): MODEL.md §5.5.
@@ -395,31 +323,15 @@ mod tests {
     /// table rounds to 4 decimals, and 5 of its 72 entries sit up to 1.7e-5
     /// beyond half a unit from this solution (converged: 2e5 steps change
     /// nothing at that level), e.g. m_s(0.5, 18°) = 0.298767 vs 0.2987.
-    fn check_table(
-        p: &ErodibleProfile,
-        col: impl Fn(&(f64, [f64; 3], [f64; 3])) -> [f64; 3],
-        label: &str,
-    ) {
+    fn check_table(p: &ErodibleProfile, col: impl Fn(&(f64, [f64; 3], [f64; 3])) -> [f64; 3], label: &str) {
         let (mut worst_c, mut worst_u, mut worst_m) = (0.0f64, 0.0f64, 0.0f64);
         for row in &TABLE {
             let z = row.0;
             let [c, u, ms] = col(row);
-            let (dc, du, dm) = (
-                (p.c_at(z) - c).abs(),
-                (p.u_star_at(z) - u).abs(),
-                (p.m_s_at(z) - ms).abs(),
-            );
+            let (dc, du, dm) = ((p.c_at(z) - c).abs(), (p.u_star_at(z) - u).abs(), (p.m_s_at(z) - ms).abs());
             assert!(dc <= 2e-4, "{label} c({z}) = {:.5}, table {c}", p.c_at(z));
-            assert!(
-                du <= 2e-4,
-                "{label} u*({z}) = {:.5}, table {u}",
-                p.u_star_at(z)
-            );
-            assert!(
-                dm <= 1e-4,
-                "{label} m_s({z}) = {:.6}, table {ms}",
-                p.m_s_at(z)
-            );
+            assert!(du <= 2e-4, "{label} u*({z}) = {:.5}, table {u}", p.u_star_at(z));
+            assert!(dm <= 1e-4, "{label} m_s({z}) = {:.6}, table {ms}", p.m_s_at(z));
             worst_c = worst_c.max(dc);
             worst_u = worst_u.max(du);
             worst_m = worst_m.max(dm);
@@ -438,16 +350,8 @@ mod tests {
         assert_digits(p.int_u_star, "0.2050", "∫u* (18°)");
         assert_digits(p.u_star_surf, "0.3779", "u*_surf (18°)");
         // Example: h = 2 cm, d = 0.342 cm → u_surf = 0.98 m/s, q = 106 cm²/s.
-        assert_digits(
-            p.u_star_surf * velocity_scale(0.02, 0.00342, G),
-            "0.98",
-            "u_surf (m/s)",
-        );
-        assert_digits(
-            discharge(p.int_u_star, 0.02, 0.00342, G) * 1e4,
-            "106",
-            "q (cm²/s)",
-        );
+        assert_digits(p.u_star_surf * velocity_scale(0.02, 0.00342, G), "0.98", "u_surf (m/s)");
+        assert_digits(discharge(p.int_u_star, 0.02, 0.00342, G) * 1e4, "106", "q (cm²/s)");
     }
 
     /// MODEL.md §5.5, θ = 15°, σ/ρ = 2.64.
@@ -472,34 +376,16 @@ mod tests {
         for (sigma, t) in [(2650.0, 18.0), (2640.0, 15.0)] {
             let m = Mixture::seed_defaults(sigma, 0.00342);
             let p = erodible_bed(&m, deg(t), STEPS).expect("equilibrium");
-            assert!(
-                1.0 - p.zeta_end <= 4e-4,
-                "{t}°: sediment ends at ζ = {}",
-                p.zeta_end
-            );
+            assert!(1.0 - p.zeta_end <= 4e-4, "{t}°: sediment ends at ζ = {}", p.zeta_end);
             let n = p.zeta.len() - 1;
             assert_eq!((p.zeta[n], p.c[n], p.m_s[n]), (p.zeta_end, 0.0, 0.0));
-            assert!([p.c.len(), p.u_star.len(), p.m_s.len(), p.m_t.len()]
-                .iter()
-                .all(|l| *l == n + 1));
-            assert!(
-                (p.m_t[n] - (1.0 - p.zeta_end)).abs() < 1e-5,
-                "{t}°: film weight {} vs thickness {}",
-                p.m_t[n],
-                1.0 - p.zeta_end
-            );
+            assert!([p.c.len(), p.u_star.len(), p.m_s.len(), p.m_t.len()].iter().all(|l| *l == n + 1));
+            assert!((p.m_t[n] - (1.0 - p.zeta_end)).abs() < 1e-5, "{t}°: film weight {} vs thickness {}", p.m_t[n], 1.0 - p.zeta_end);
             assert_eq!((p.c_at(1.0), p.u_star_at(1.0)), (0.0, p.u_star_surf));
             let int_c = trapezoid(1.0 / STEPS as f64, p.c.iter().copied());
-            assert!(
-                (int_c - p.c_mean).abs() < 1e-6,
-                "{t}°: ∫c = {int_c}, c̄ = {}",
-                p.c_mean
-            );
+            assert!((int_c - p.c_mean).abs() < 1e-6, "{t}°: ∫c = {int_c}, c̄ = {}", p.c_mean);
             assert_eq!(p.c[0], m.c_star);
-            assert!(
-                p.c.windows(2).all(|w| w[1] <= w[0]),
-                "{t}°: c must decrease upward"
-            );
+            assert!(p.c.windows(2).all(|w| w[1] <= w[0]), "{t}°: c must decrease upward");
         }
     }
 
@@ -552,18 +438,10 @@ mod tests {
         let h = p.depth_for_discharge(q, d, G);
         assert_digits(h * 100.0, "1.939", "h (cm)");
         assert_digits(q / h * 100.0, "65.6", "U (cm/s)");
-        assert_digits(
-            p.u_mean_star * velocity_scale(h, d, G) * 100.0,
-            "65.6",
-            "U from U* (cm/s)",
-        );
+        assert_digits(p.u_mean_star * velocity_scale(h, d, G) * 100.0, "65.6", "U from U* (cm/s)");
         assert_digits(p.f_b(h, d), "0.04243", "f_b");
         // §10.5(a): h = 2 cm → U = 0.687 m/s.
-        assert_digits(
-            p.u_mean_star * velocity_scale(0.02, d, G),
-            "0.687",
-            "U at h = 2 cm (m/s)",
-        );
+        assert_digits(p.u_mean_star * velocity_scale(0.02, d, G), "0.687", "U at h = 2 cm (m/s)");
         let u = p.u_dimensional(0.02, d, G);
         assert!((u[1000] - p.u_surf_star * velocity_scale(0.02, d, G)).abs() < 1e-15);
     }
@@ -577,11 +455,7 @@ mod tests {
     fn model_md_sqrt_k_over_f_is_0_663351_not_0_66334() {
         let m = Mixture::seed_defaults(2650.0, 0.00342);
         let p = rigid_bed(&m, deg(18.0), 0.349, &[1.0]).expect("flows");
-        assert!(
-            (p.sqrt_k_over_f - 0.663351).abs() < 5e-7,
-            "{}",
-            p.sqrt_k_over_f
-        );
+        assert!((p.sqrt_k_over_f - 0.663351).abs() < 5e-7, "{}", p.sqrt_k_over_f);
         assert!((p.sqrt_k_over_f - 0.66334).abs() > 5e-6);
     }
 
@@ -589,49 +463,19 @@ mod tests {
     fn bad_inputs_are_errors() {
         let m = Mixture::seed_defaults(2650.0, 0.00342);
         let z = [0.0, 0.5, 1.0];
-        assert!(matches!(
-            rigid_bed(&m, deg(10.0), 0.6, &z),
-            Err(ReferenceError::NoFlow { .. })
-        ));
-        assert!(matches!(
-            rigid_bed(&m, deg(-5.0), 0.3, &z),
-            Err(ReferenceError::NoFlow { .. })
-        ));
-        assert!(matches!(
-            rigid_bed(&m, f64::NAN, 0.3, &z),
-            Err(ReferenceError::Invalid(_))
-        ));
+        assert!(matches!(rigid_bed(&m, deg(10.0), 0.6, &z), Err(ReferenceError::NoFlow { .. })));
+        assert!(matches!(rigid_bed(&m, deg(-5.0), 0.3, &z), Err(ReferenceError::NoFlow { .. })));
+        assert!(matches!(rigid_bed(&m, f64::NAN, 0.3, &z), Err(ReferenceError::Invalid(_))));
         for c in [0.0, -0.1, 0.61, f64::NAN] {
-            assert!(
-                matches!(
-                    rigid_bed(&m, deg(18.0), c, &z),
-                    Err(ReferenceError::Concentration { .. })
-                ),
-                "c = {c}"
-            );
+            assert!(matches!(rigid_bed(&m, deg(18.0), c, &z), Err(ReferenceError::Concentration { .. })), "c = {c}");
         }
-        assert!(matches!(
-            rigid_bed(&m, deg(18.0), 0.3, &[1.5]),
-            Err(ReferenceError::Invalid(_))
-        ));
+        assert!(matches!(rigid_bed(&m, deg(18.0), 0.3, &[1.5]), Err(ReferenceError::Invalid(_))));
         for t in [0.0, -4.0, 38.5, 45.0, 25.0, f64::NAN] {
-            assert!(
-                matches!(
-                    erodible_bed(&m, deg(t), 1000),
-                    Err(ReferenceError::NoEquilibrium { .. })
-                ),
-                "θ = {t}°"
-            );
+            assert!(matches!(erodible_bed(&m, deg(t), 1000), Err(ReferenceError::NoEquilibrium { .. })), "θ = {t}°");
         }
         let m85 = Mixture { e: 0.85, ..m };
-        assert!(matches!(
-            erodible_bed(&m85, deg(18.0), 1000),
-            Err(ReferenceError::NoEquilibrium { .. })
-        ));
-        assert!(matches!(
-            erodible_bed(&m, deg(18.0), 10),
-            Err(ReferenceError::Invalid(_))
-        ));
+        assert!(matches!(erodible_bed(&m85, deg(18.0), 1000), Err(ReferenceError::NoEquilibrium { .. })));
+        assert!(matches!(erodible_bed(&m, deg(18.0), 10), Err(ReferenceError::Invalid(_))));
         let msg = rigid_bed(&m, deg(10.0), 0.6, &z).unwrap_err().to_string();
         assert!(msg.contains("K'"), "{msg}");
     }

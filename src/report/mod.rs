@@ -54,12 +54,7 @@ impl CaseSummary {
     /// The error against the scene's own reference: the first of the
     /// front (dam break) and the velocity profile (uniform flow).
     pub fn reference_error(&self) -> Option<(&'static str, f64)> {
-        ["front_x", "profile/u"].into_iter().find_map(|s| {
-            self.metrics
-                .get(&format!("error.{s}.l2"))
-                .filter(|v| v.is_finite())
-                .map(|&v| (s, v))
-        })
+        ["front_x", "profile/u"].into_iter().find_map(|s| self.metrics.get(&format!("error.{s}.l2")).filter(|v| v.is_finite()).map(|&v| (s, v)))
     }
 }
 
@@ -108,17 +103,8 @@ pub struct Report {
 
 /// Builds the report. `error_kind` None picks the scene reference when any
 /// case has one, else the reference case.
-pub fn build(
-    cases: Vec<CaseSummary>,
-    error_kind: Option<ErrorKind>,
-    budget: f64,
-    reference_name: &str,
-) -> Report {
-    let kind = error_kind.unwrap_or(if cases.iter().any(|c| c.reference_error().is_some()) {
-        ErrorKind::Reference
-    } else {
-        ErrorKind::VsCase
-    });
+pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64, reference_name: &str) -> Report {
+    let kind = error_kind.unwrap_or(if cases.iter().any(|c| c.reference_error().is_some()) { ErrorKind::Reference } else { ErrorKind::VsCase });
     let finished = |c: &CaseSummary| c.verdict == "done";
     let error: Vec<f64> = cases
         .iter()
@@ -129,161 +115,49 @@ pub fn build(
         .collect();
     let error_name = match kind {
         ErrorKind::Reference => {
-            let series = cases
-                .iter()
-                .find_map(|c| c.reference_error())
-                .map_or("?", |e| e.0);
+            let series = cases.iter().find_map(|c| c.reference_error()).map_or("?", |e| e.0);
             format!("{series} relative L2 error vs {reference_name}")
         }
         ErrorKind::VsCase => {
-            let series = cases
-                .iter()
-                .find_map(|c| c.vs_case.as_ref().map(|v| v.0.clone()))
-                .unwrap_or_else(|| "?".into());
+            let series = cases.iter().find_map(|c| c.vs_case.as_ref().map(|v| v.0.clone())).unwrap_or_else(|| "?".into());
             format!("{series} relative L2 error vs the reference case")
         }
     };
-    let ok: Vec<usize> = (0..cases.len())
-        .filter(|&k| finished(&cases[k]) && error[k].is_finite())
-        .collect();
+    let ok: Vec<usize> = (0..cases.len()).filter(|&k| finished(&cases[k]) && error[k].is_finite()).collect();
     let wall: Vec<f64> = cases.iter().map(|c| c.metric("wall_seconds")).collect();
     let front: Vec<usize> = {
         let (cost, err): (Vec<f64>, Vec<f64>) = ok.iter().map(|&k| (wall[k], error[k])).unzip();
-        pareto_front(&cost, &err)
-            .into_iter()
-            .map(|j| ok[j])
-            .collect()
+        pareto_front(&cost, &err).into_iter().map(|j| ok[j]).collect()
     };
-    let budget_pick = ok
-        .iter()
-        .copied()
-        .filter(|&k| error[k] <= budget && wall[k].is_finite())
-        .min_by(|&a, &b| wall[a].total_cmp(&wall[b]));
+    let budget_pick = ok.iter().copied().filter(|&k| error[k] <= budget && wall[k].is_finite()).min_by(|&a, &b| wall[a].total_cmp(&wall[b]));
     let order_in_spacing = fits(&cases, &ok, SPACING, SPACING, &|k| error[k]);
     let order_in_courant = fits(&cases, &ok, COURANT, COURANT, &|k| error[k]);
     // Cost needs no error: every finished case counts, the reference case too.
-    let timed: Vec<usize> = (0..cases.len())
-        .filter(|&k| finished(&cases[k]) && wall[k].is_finite())
-        .collect();
+    let timed: Vec<usize> = (0..cases.len()).filter(|&k| finished(&cases[k]) && wall[k].is_finite()).collect();
     let cost_growth = fits(&cases, &timed, "particles_max", SPACING, &|k| wall[k]);
 
     let mut charts = Vec::new();
-    let err_axis = Axis {
-        label: format!("{error_name} (1)"),
-        log: true,
-    };
-    let wall_axis = Axis {
-        label: "wall time (s)".into(),
-        log: true,
-    };
-    let mut pareto_layers = vec![Layer {
-        label: "cases".into(),
-        points: ok.iter().map(|&k| (wall[k], error[k])).collect(),
-        style: Style::Markers,
-        emphasis: false,
-    }];
-    pareto_layers.push(Layer {
-        label: "Pareto front".into(),
-        points: front.iter().map(|&k| (wall[k], error[k])).collect(),
-        style: Style::LineMarkers,
-        emphasis: true,
-    });
+    let err_axis = Axis { label: format!("{error_name} (1)"), log: true };
+    let wall_axis = Axis { label: "wall time (s)".into(), log: true };
+    let mut pareto_layers = vec![Layer { label: "cases".into(), points: ok.iter().map(|&k| (wall[k], error[k])).collect(), style: Style::Markers, emphasis: false }];
+    pareto_layers.push(Layer { label: "Pareto front".into(), points: front.iter().map(|&k| (wall[k], error[k])).collect(), style: Style::LineMarkers, emphasis: true });
     if budget.is_finite() && !ok.is_empty() {
-        let (lo, hi) = ok.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &k| {
-            (lo.min(wall[k]), hi.max(wall[k]))
-        });
-        pareto_layers.push(Layer {
-            label: format!("budget {:.0} %", 100.0 * budget),
-            points: vec![(lo, budget), (hi, budget)],
-            style: Style::Dashed,
-            emphasis: false,
-        });
+        let (lo, hi) = ok.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &k| (lo.min(wall[k]), hi.max(wall[k])));
+        pareto_layers.push(Layer { label: format!("budget {:.0} %", 100.0 * budget), points: vec![(lo, budget), (hi, budget)], style: Style::Dashed, emphasis: false });
     }
-    charts.push((
-        "error_vs_wall".to_string(),
-        Chart {
-            title: "Error against cost (Pareto front marked)".into(),
-            x: wall_axis.clone(),
-            y: err_axis.clone(),
-            layers: pareto_layers,
-        },
-    ));
-    charts.push((
-        "error_vs_spacing".into(),
-        fit_chart(
-            "Error against particle spacing",
-            Axis {
-                label: "l0 (m)".into(),
-                log: true,
-            },
-            err_axis.clone(),
-            &cases,
-            &ok,
-            SPACING,
-            SPACING,
-            &order_in_spacing,
-            &|k| error[k],
-        ),
-    ));
-    charts.push((
-        "error_vs_courant".into(),
-        fit_chart(
-            "Error against Courant number",
-            Axis {
-                label: "C_u (1)".into(),
-                log: true,
-            },
-            err_axis,
-            &cases,
-            &ok,
-            COURANT,
-            COURANT,
-            &order_in_courant,
-            &|k| error[k],
-        ),
-    ));
-    charts.push((
-        "wall_vs_particles".into(),
-        fit_chart(
-            "Cost growth",
-            Axis {
-                label: "particles (1)".into(),
-                log: true,
-            },
-            wall_axis,
-            &cases,
-            &timed,
-            "particles_max",
-            SPACING,
-            &cost_growth,
-            &|k| wall[k],
-        ),
-    ));
+    charts.push(("error_vs_wall".to_string(), Chart { title: "Error against cost (Pareto front marked)".into(), x: wall_axis.clone(), y: err_axis.clone(), layers: pareto_layers }));
+    charts.push(("error_vs_spacing".into(), fit_chart("Error against particle spacing", Axis { label: "l0 (m)".into(), log: true }, err_axis.clone(), &cases, &ok, SPACING, SPACING, &order_in_spacing, &|k| error[k])));
+    charts.push(("error_vs_courant".into(), fit_chart("Error against Courant number", Axis { label: "C_u (1)".into(), log: true }, err_axis, &cases, &ok, COURANT, COURANT, &order_in_courant, &|k| error[k])));
+    charts.push(("wall_vs_particles".into(), fit_chart("Cost growth", Axis { label: "particles (1)".into(), log: true }, wall_axis, &cases, &timed, "particles_max", SPACING, &cost_growth, &|k| wall[k])));
     if let Some(chart) = stability_chart(&cases) {
         charts.push(("stability".into(), chart));
     }
-    Report {
-        error_kind: kind,
-        error_name,
-        cases,
-        error,
-        pareto: front,
-        budget,
-        budget_pick,
-        order_in_spacing,
-        order_in_courant,
-        cost_growth,
-        charts,
-    }
+    Report { error_kind: kind, error_name, cases, error, pareto: front, budget, budget_pick, order_in_spacing, order_in_courant, cost_growth, charts }
 }
 
 /// A parameter, or a metric when it is not a parameter (`particles_max`).
 fn value(c: &CaseSummary, key: &str) -> f64 {
-    c.params
-        .get(key)
-        .or_else(|| c.metrics.get(key))
-        .copied()
-        .unwrap_or(f64::NAN)
+    c.params.get(key).or_else(|| c.metrics.get(key)).copied().unwrap_or(f64::NAN)
 }
 
 /// The study parameters a campaign varies (more than one value), with
@@ -292,11 +166,7 @@ fn varied(cases: &[CaseSummary]) -> Vec<(&'static str, &'static str)> {
     [(SPACING, "l0"), (COURANT, "C_u"), (RELAXATION, "K")]
         .into_iter()
         .filter(|(key, _)| {
-            let mut v: Vec<f64> = cases
-                .iter()
-                .map(|c| c.param(key))
-                .filter(|v| v.is_finite())
-                .collect();
+            let mut v: Vec<f64> = cases.iter().map(|c| c.param(key)).filter(|v| v.is_finite()).collect();
             v.sort_by(f64::total_cmp);
             v.dedup();
             v.len() > 1
@@ -308,56 +178,27 @@ fn varied(cases: &[CaseSummary]) -> Vec<(&'static str, &'static str)> {
 /// fixed within a group; labelled "C_u = 0.05, K = 5" ("all" when nothing
 /// else varies). Sorted by the held values.
 fn groups(cases: &[CaseSummary], ok: &[usize], free: &str) -> Vec<(String, Vec<usize>)> {
-    let held: Vec<(&str, &str)> = varied(cases)
-        .into_iter()
-        .filter(|(key, _)| *key != free)
-        .collect();
-    let key = |k: usize| {
-        held.iter()
-            .map(|(p, _)| cases[k].param(p))
-            .collect::<Vec<f64>>()
-    };
+    let held: Vec<(&str, &str)> = varied(cases).into_iter().filter(|(key, _)| *key != free).collect();
+    let key = |k: usize| held.iter().map(|(p, _)| cases[k].param(p)).collect::<Vec<f64>>();
     // The scene most cases share; groups of another scene are named by their first case.
     let common = {
         let mut keys: Vec<&str> = cases.iter().map(|c| c.scene_key.as_str()).collect();
         keys.sort_unstable();
-        keys.chunk_by(|a, b| a == b)
-            .max_by_key(|run| run.len())
-            .map(|run| run[0])
-            .unwrap_or("")
+        keys.chunk_by(|a, b| a == b).max_by_key(|run| run.len()).map(|run| run[0]).unwrap_or("")
     };
     let mut out: Vec<(Vec<f64>, &str, Vec<usize>)> = Vec::new();
     for &k in ok {
         let g = key(k);
         let scene = cases[k].scene_key.as_str();
-        match out
-            .iter_mut()
-            .find(|e| e.1 == scene && e.0.iter().zip(&g).all(|(a, b)| a.total_cmp(b).is_eq()))
-        {
+        match out.iter_mut().find(|e| e.1 == scene && e.0.iter().zip(&g).all(|(a, b)| a.total_cmp(b).is_eq())) {
             Some(e) => e.2.push(k),
             None => out.push((g, scene, vec![k])),
         }
     }
-    out.sort_by(|a, b| {
-        (a.1 != common).cmp(&(b.1 != common)).then_with(|| {
-            a.0.iter()
-                .zip(&b.0)
-                .map(|(x, y)| x.total_cmp(y))
-                .find(|o| o.is_ne())
-                .unwrap_or(std::cmp::Ordering::Equal)
-        })
-    });
+    out.sort_by(|a, b| (a.1 != common).cmp(&(b.1 != common)).then_with(|| a.0.iter().zip(&b.0).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)));
     out.into_iter()
         .map(|(g, scene, members)| {
-            let mut label = if held.is_empty() {
-                "all".to_string()
-            } else {
-                held.iter()
-                    .zip(&g)
-                    .map(|((_, name), v)| format!("{name} = {}", short(*v)))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            };
+            let mut label = if held.is_empty() { "all".to_string() } else { held.iter().zip(&g).map(|((_, name), v)| format!("{name} = {}", short(*v))).collect::<Vec<_>>().join(", ") };
             if scene != common {
                 label = format!("{label} ({})", cases[members[0]].label);
             }
@@ -368,25 +209,14 @@ fn groups(cases: &[CaseSummary], ok: &[usize], free: &str) -> Vec<(String, Vec<u
 
 /// Fits y ∝ (value of `x`)ᵖ in each group (`free` varies within it) that
 /// has two or more distinct x.
-fn fits(
-    cases: &[CaseSummary],
-    ok: &[usize],
-    x: &str,
-    free: &str,
-    y: &dyn Fn(usize) -> f64,
-) -> Vec<Fit> {
+fn fits(cases: &[CaseSummary], ok: &[usize], x: &str, free: &str, y: &dyn Fn(usize) -> f64) -> Vec<Fit> {
     groups(cases, ok, free)
         .into_iter()
         .filter_map(|(group, members)| {
             let xs: Vec<f64> = members.iter().map(|&k| value(&cases[k], x)).collect();
             let ys: Vec<f64> = members.iter().map(|&k| y(k)).collect();
             let (exponent, prefactor) = observed_order(&xs, &ys)?;
-            Some(Fit {
-                group,
-                exponent,
-                prefactor,
-                points: members.len(),
-            })
+            Some(Fit { group, exponent, prefactor, points: members.len() })
         })
         .collect()
 }
@@ -396,52 +226,25 @@ fn short(v: f64) -> String {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn fit_chart(
-    title: &str,
-    x_axis: Axis,
-    y_axis: Axis,
-    cases: &[CaseSummary],
-    ok: &[usize],
-    x: &str,
-    free: &str,
-    fitted: &[Fit],
-    y: &dyn Fn(usize) -> f64,
-) -> Chart {
+fn fit_chart(title: &str, x_axis: Axis, y_axis: Axis, cases: &[CaseSummary], ok: &[usize], x: &str, free: &str, fitted: &[Fit], y: &dyn Fn(usize) -> f64) -> Chart {
     let mut layers = Vec::new();
     for (label, members) in groups(cases, ok, free) {
-        let mut points: Vec<(f64, f64)> = members
-            .iter()
-            .map(|&k| (value(&cases[k], x), y(k)))
-            .collect();
+        let mut points: Vec<(f64, f64)> = members.iter().map(|&k| (value(&cases[k], x), y(k))).collect();
         points.sort_by(|a, b| a.0.total_cmp(&b.0));
         let legend = match fitted.iter().find(|f| f.group == label) {
             Some(f) => format!("{label}: slope {:.2}", f.exponent),
             None => label,
         };
-        layers.push(Layer {
-            label: legend,
-            points,
-            style: Style::LineMarkers,
-            emphasis: false,
-        });
+        layers.push(Layer { label: legend, points, style: Style::LineMarkers, emphasis: false });
     }
-    Chart {
-        title: title.into(),
-        x: x_axis,
-        y: y_axis,
-        layers,
-    }
+    Chart { title: title.into(), x: x_axis, y: y_axis, layers }
 }
 
 /// The (C_u, K) plane by verdict, with the seed's bound K = 1/(2 C_u), when
 /// the campaign varies both.
 pub fn stability_chart(cases: &[CaseSummary]) -> Option<Chart> {
     let distinct = |key: &str| {
-        let mut v: Vec<f64> = cases
-            .iter()
-            .map(|c| c.param(key))
-            .filter(|v| v.is_finite())
-            .collect();
+        let mut v: Vec<f64> = cases.iter().map(|c| c.param(key)).filter(|v| v.is_finite()).collect();
         v.sort_by(f64::total_cmp);
         v.dedup();
         v
@@ -452,85 +255,33 @@ pub fn stability_chart(cases: &[CaseSummary]) -> Option<Chart> {
     }
     let mut layers = Vec::new();
     for class in ["done", "diverged", "unphysical"] {
-        let points: Vec<(f64, f64)> = cases
-            .iter()
-            .filter(|c| c.verdict == class)
-            .map(|c| (c.param(COURANT), c.param(RELAXATION)))
-            .collect();
+        let points: Vec<(f64, f64)> = cases.iter().filter(|c| c.verdict == class).map(|c| (c.param(COURANT), c.param(RELAXATION))).collect();
         if !points.is_empty() {
-            layers.push(Layer {
-                label: class.into(),
-                points,
-                style: Style::Markers,
-                emphasis: class != "done",
-            });
+            layers.push(Layer { label: class.into(), points, style: Style::Markers, emphasis: class != "done" });
         }
     }
     let (lo, hi) = (cu[0], cu[cu.len() - 1]);
-    let bound: Vec<(f64, f64)> = (0..=20)
-        .map(|j| lo * (hi / lo).powf(j as f64 / 20.0))
-        .map(|c| (c, 1.0 / (2.0 * c)))
-        .collect();
-    layers.push(Layer {
-        label: "seed bound K = 1/(2 C_u)".into(),
-        points: bound,
-        style: Style::Dashed,
-        emphasis: false,
-    });
-    Some(Chart {
-        title: "Stability in (C_u, K)".into(),
-        x: Axis {
-            label: "C_u (1)".into(),
-            log: true,
-        },
-        y: Axis {
-            label: "K (1)".into(),
-            log: true,
-        },
-        layers,
-    })
+    let bound: Vec<(f64, f64)> = (0..=20).map(|j| lo * (hi / lo).powf(j as f64 / 20.0)).map(|c| (c, 1.0 / (2.0 * c))).collect();
+    layers.push(Layer { label: "seed bound K = 1/(2 C_u)".into(), points: bound, style: Style::Dashed, emphasis: false });
+    Some(Chart { title: "Stability in (C_u, K)".into(), x: Axis { label: "C_u (1)".into(), log: true }, y: Axis { label: "K (1)".into(), log: true }, layers })
 }
 
 /// The cases that were not done, each with its verdict or state.
 pub fn unstable(report: &Report) -> Vec<&CaseSummary> {
-    report
-        .cases
-        .iter()
-        .filter(|c| c.verdict != "done")
-        .collect()
+    report.cases.iter().filter(|c| c.verdict != "done").collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn case(
-        id: &str,
-        l0: f64,
-        cu: f64,
-        k: f64,
-        wall: f64,
-        error: f64,
-        verdict: &str,
-    ) -> CaseSummary {
+    fn case(id: &str, l0: f64, cu: f64, k: f64, wall: f64, error: f64, verdict: &str) -> CaseSummary {
         CaseSummary {
             case_id: id.into(),
             label: id.into(),
             state: "done".into(),
-            params: [
-                (SPACING.to_string(), l0),
-                (COURANT.to_string(), cu),
-                (RELAXATION.to_string(), k),
-            ]
-            .into_iter()
-            .collect(),
-            metrics: [
-                ("wall_seconds".to_string(), wall),
-                ("error.front_x.l2".to_string(), error),
-                ("particles_max".to_string(), 1.0 / (l0 * l0)),
-            ]
-            .into_iter()
-            .collect(),
+            params: [(SPACING.to_string(), l0), (COURANT.to_string(), cu), (RELAXATION.to_string(), k)].into_iter().collect(),
+            metrics: [("wall_seconds".to_string(), wall), ("error.front_x.l2".to_string(), error), ("particles_max".to_string(), 1.0 / (l0 * l0))].into_iter().collect(),
             verdict: verdict.into(),
             check: String::new(),
             vs_case: None,
@@ -543,15 +294,7 @@ mod tests {
         let mut v = Vec::new();
         for (i, l0) in [0.04, 0.02, 0.01].into_iter().enumerate() {
             for (j, cu) in [0.05, 0.1, 0.2].into_iter().enumerate() {
-                v.push(case(
-                    &format!("c{i}{j}"),
-                    l0,
-                    cu,
-                    5.0,
-                    1e-4 / (l0 * l0 * cu),
-                    2.0 * l0 + 0.1 * cu * cu,
-                    "done",
-                ));
+                v.push(case(&format!("c{i}{j}"), l0, cu, 5.0, 1e-4 / (l0 * l0 * cu), 2.0 * l0 + 0.1 * cu * cu, "done"));
             }
         }
         v.push(case("bad", 0.01, 0.4, 50.0, 1.0, f64::NAN, "diverged"));
@@ -583,55 +326,23 @@ mod tests {
         // Within 5 %: 2 l0 + 0.1 C_u² ≤ 0.05 needs l0 = 0.02 or 0.01; the cheapest is l0 = 0.02, C_u = 0.2.
         assert_eq!(r.cases[r.budget_pick.unwrap()].case_id, "c12");
         // The front is sorted by wall time, error decreasing, and ends at the most accurate case.
-        let w: Vec<f64> = r
-            .pareto
-            .iter()
-            .map(|&k| r.cases[k].metric("wall_seconds"))
-            .collect();
+        let w: Vec<f64> = r.pareto.iter().map(|&k| r.cases[k].metric("wall_seconds")).collect();
         assert!(w.windows(2).all(|p| p[0] <= p[1]));
         let e: Vec<f64> = r.pareto.iter().map(|&k| r.error[k]).collect();
         assert!(e.windows(2).all(|p| p[0] > p[1]));
         assert_eq!(r.cases[*r.pareto.last().unwrap()].case_id, "c20");
         // The diverged case is on no chart but the stability map; the first chart has every finished case.
         let names: Vec<&str> = r.charts.iter().map(|c| c.0.as_str()).collect();
-        assert_eq!(
-            names,
-            [
-                "error_vs_wall",
-                "error_vs_spacing",
-                "error_vs_courant",
-                "wall_vs_particles",
-                "stability"
-            ]
-        );
+        assert_eq!(names, ["error_vs_wall", "error_vs_spacing", "error_vs_courant", "wall_vs_particles", "stability"]);
         assert_eq!(r.charts[0].1.layers[0].points.len(), 11);
-        assert!(r.charts[1]
-            .1
-            .layers
-            .iter()
-            .any(|l| l.label == "C_u = 0.05, K = 5 (water)"));
+        assert!(r.charts[1].1.layers.iter().any(|l| l.label == "C_u = 0.05, K = 5 (water)"));
         let stab = &r.charts[4].1;
-        assert_eq!(
-            stab.layers
-                .iter()
-                .map(|l| l.label.as_str())
-                .collect::<Vec<_>>(),
-            ["done", "diverged", "seed bound K = 1/(2 C_u)"]
-        );
+        assert_eq!(stab.layers.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["done", "diverged", "seed bound K = 1/(2 C_u)"]);
         assert_eq!(stab.layers[1].points, vec![(0.4, 50.0)]);
         let bound = &stab.layers[2].points;
         assert!((bound[0].1 - 10.0).abs() < 1e-12 && (bound[20].1 - 1.25).abs() < 1e-12);
         assert_eq!(unstable(&r).len(), 1);
-        assert_eq!(
-            r.charts[1]
-                .1
-                .layers
-                .iter()
-                .map(|l| l.label.as_str())
-                .filter(|l| l.contains("K = 20"))
-                .collect::<Vec<_>>(),
-            ["C_u = 0.05, K = 20"]
-        );
+        assert_eq!(r.charts[1].1.layers.iter().map(|l| l.label.as_str()).filter(|l| l.contains("K = 20")).collect::<Vec<_>>(), ["C_u = 0.05, K = 20"]);
     }
 
     #[test]

@@ -22,30 +22,17 @@ use crate::sim::particles::{Kind, Particles};
 
 /// Wall polylines of a scene.
 pub fn walls(file: &SceneFile) -> Vec<Polyline> {
-    file.scene
-        .walls
-        .iter()
-        .map(|w| Polyline {
-            points: w.points.clone(),
-            fluid_side: w.fluid_side,
-        })
-        .collect()
+    file.scene.walls.iter().map(|w| Polyline { points: w.points.clone(), fluid_side: w.fluid_side }).collect()
 }
 
 /// Depth H_ref (m) of the sound-speed floor: as configured, else the
 /// tallest fluid block (static ones too) or the inflow's column height n_col l0.
 pub fn reference_depth(file: &SceneFile) -> f64 {
     let s = &file.scene;
-    let inflow = s
-        .inflow
-        .as_ref()
-        .map_or(0.0, |i| i.columns as f64 * s.spacing);
-    file.solver.reference_depth.unwrap_or_else(|| {
-        s.fluid
-            .iter()
-            .map(|b| b.max[1] - b.min[1])
-            .fold(inflow, f64::max)
-    })
+    let inflow = s.inflow.as_ref().map_or(0.0, |i| i.columns as f64 * s.spacing);
+    file.solver
+        .reference_depth
+        .unwrap_or_else(|| s.fluid.iter().map(|b| b.max[1] - b.min[1]).fold(inflow, f64::max))
 }
 
 /// The scene's material as the constitutive law's [`Mixture`].
@@ -106,16 +93,10 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         reorder_interval: v.reorder_interval,
         settle_time: v.settle_time,
         settle_damping: v.settle_damping,
-        max_speed: v
-            .max_speed
-            .unwrap_or_else(|| default_max_speed(file, u_floor)),
+        max_speed: v.max_speed.unwrap_or_else(|| default_max_speed(file, u_floor)),
         domain_min: s.domain.min,
         domain_max: s.domain.max,
-        period: if s.periodic {
-            s.domain.max[0] - s.domain.min[0]
-        } else {
-            0.0
-        },
+        period: if s.periodic { s.domain.max[0] - s.domain.min[0] } else { 0.0 },
         rho_sediment: s.material.sediment_density,
         rheology: s.physics.rheology,
         transfer: s.physics.transfer,
@@ -126,25 +107,17 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         stop_speed: v.stop_speed.unwrap_or(0.1 * (g * l0).sqrt()),
         erosion_hysteresis: v.erosion_hysteresis.unwrap_or(0.02),
         erosion_clock: v.erosion_clock.unwrap_or(true),
-        outflow: s.outflow.as_ref().map(|o| crate::sim::params::OutflowRule {
-            x_end: o.x_end,
-            bed_y: o.bed_y,
-        }),
+        outflow: s.outflow.as_ref().map(|o| crate::sim::params::OutflowRule { x_end: o.x_end, bed_y: o.bed_y }),
         inflow: s.inflow.as_ref().map(|i| inflow_rule(i, l0)),
         slope: if s.slope_deg.is_some() { slope } else { 0.0 },
         // Unset: on wherever a bed can be deep (a static block); it changes no bit.
-        active_set: v
-            .active_set
-            .unwrap_or_else(|| s.fluid.iter().any(|b| b.is_static)),
+        active_set: v.active_set.unwrap_or_else(|| s.fluid.iter().any(|b| b.is_static)),
         ..base
     }
 }
 
 /// The inflow in solver terms: unit vectors from the bed angle, lengths in m.
-pub(crate) fn inflow_rule(
-    i: &crate::scene::config::Inflow,
-    l0: f64,
-) -> crate::sim::params::InflowRule {
+pub(crate) fn inflow_rule(i: &crate::scene::config::Inflow, l0: f64) -> crate::sim::params::InflowRule {
     let a = i.bed_angle_deg.to_radians();
     crate::sim::params::InflowRule {
         start: i.start,
@@ -165,16 +138,10 @@ pub(crate) fn inflow_rule(
 pub fn default_max_speed(file: &SceneFile, u_floor: f64) -> f64 {
     let s = &file.scene;
     let inlet = s.inflow.as_ref().map_or(0.0, |i| {
-        let q = i
-            .discharge
-            .unwrap_or_else(|| i.hydrograph.iter().map(|w| w[1]).fold(0.0, f64::max));
+        let q = i.discharge.unwrap_or_else(|| i.hydrograph.iter().map(|w| w[1]).fold(0.0, f64::max));
         q / (i.columns as f64 * s.spacing)
     });
-    let initial = s
-        .fluid
-        .iter()
-        .map(|b| b.velocity[0].hypot(b.velocity[1]))
-        .fold(inlet, f64::max);
+    let initial = s.fluid.iter().map(|b| b.velocity[0].hypot(b.velocity[1])).fold(inlet, f64::max);
     let u = u_floor.max(initial);
     if u > 0.0 {
         10.0 * u
@@ -209,14 +176,8 @@ pub fn particles(file: &SceneFile) -> Particles {
     let mut solid = BTreeSet::new();
     for w in &s.walls {
         for seg in w.points.windows(2) {
-            let (x0, x1) = (
-                seg[0][0].min(seg[1][0]) - reach,
-                seg[0][0].max(seg[1][0]) + reach,
-            );
-            let (y0, y1) = (
-                seg[0][1].min(seg[1][1]) - reach,
-                seg[0][1].max(seg[1][1]) + reach,
-            );
+            let (x0, x1) = (seg[0][0].min(seg[1][0]) - reach, seg[0][0].max(seg[1][0]) + reach);
+            let (y0, y1) = (seg[0][1].min(seg[1][1]) - reach, seg[0][1].max(seg[1][1]) + reach);
             for j in inside(y0, y1, oy, l0) {
                 for i in inside(x0, x1, ox, l0) {
                     solid.insert((j, i));
@@ -251,15 +212,7 @@ pub fn particles(file: &SceneFile) -> Particles {
                 let q = point(i, j);
                 let clear = signed_distance(&walls, q).is_none_or(|d| d > 0.25 * l0);
                 if clear && in_period(q) && taken.insert((j, i)) {
-                    p.push(
-                        if b.is_static {
-                            Kind::Static
-                        } else {
-                            Kind::Fluid
-                        },
-                        q[0],
-                        q[1],
-                    );
+                    p.push(if b.is_static { Kind::Static } else { Kind::Fluid }, q[0], q[1]);
                     let k = p.len() - 1;
                     p.c[k] = b.concentration;
                     if !b.is_static {
@@ -298,11 +251,7 @@ output_interval = 0.01
     fn tank_lattice_has_full_wall_and_dummy_layers_without_corner_holes() {
         let file = crate::scene::load::parse(TANK, "tank", &[]).unwrap();
         let p = particles(&file);
-        let at = |x: f64, y: f64| {
-            (0..p.len())
-                .find(|&i| (p.x[i] - x).abs() < 1e-9 && (p.y[i] - y).abs() < 1e-9)
-                .map(|i| p.kind[i])
-        };
+        let at = |x: f64, y: f64| (0..p.len()).find(|&i| (p.x[i] - x).abs() < 1e-9 && (p.y[i] - y).abs() < 1e-9).map(|i| p.kind[i]);
         assert_eq!(p.count(Kind::Fluid), 20 * 10);
         // Floor: wall layer at y = −l0/2, dummies at −3/2 l0 and −5/2 l0.
         assert_eq!(at(0.105, -0.005), Some(Kind::Wall));
@@ -311,23 +260,13 @@ output_interval = 0.01
         assert_eq!(at(0.105, -0.035), None);
         // The outer corner block behind (0, 0) is filled: one wall particle, the rest dummies.
         assert_eq!(at(-0.005, -0.005), Some(Kind::Wall));
-        for (x, y) in [
-            (-0.015, -0.005),
-            (-0.005, -0.015),
-            (-0.015, -0.015),
-            (-0.025, -0.025),
-            (-0.025, -0.005),
-            (-0.005, -0.025),
-        ] {
+        for (x, y) in [(-0.015, -0.005), (-0.005, -0.015), (-0.015, -0.015), (-0.025, -0.025), (-0.025, -0.005), (-0.005, -0.025)] {
             assert_eq!(at(x, y), Some(Kind::Dummy), "({x}, {y})");
         }
         // No two particles closer than l0/2.
         for i in 0..p.len() {
             for j in 0..i {
-                assert!(
-                    (p.x[i] - p.x[j]).hypot(p.y[i] - p.y[j]) > 0.005,
-                    "particles {i} and {j} overlap"
-                );
+                assert!((p.x[i] - p.x[j]).hypot(p.y[i] - p.y[j]) > 0.005, "particles {i} and {j} overlap");
             }
         }
     }

@@ -142,6 +142,7 @@ pub enum ErosionSlope {
     Surface,
 }
 
+
 /// Inflow through a buffer (MODEL.md §8.1): columns of `columns` particles
 /// enter at the buffer's upstream face at U_in = q / (n_col l0) along the
 /// bed, move rigidly through a buffer of `buffer_length` l0, and are free
@@ -162,11 +163,7 @@ pub struct Inflow {
     pub discharge: Option<f64>,
     /// q(t) as [t (s), q (m²/s)] pairs with ascending t, linear in between,
     /// held at the end values outside; give this or `discharge`.
-    #[serde(
-        default,
-        skip_serializing_if = "Vec::is_empty",
-        deserialize_with = "exact_pairs"
-    )]
+    #[serde(default, skip_serializing_if = "Vec::is_empty", deserialize_with = "exact_pairs")]
     pub hydrograph: Vec<[f64; 2]>,
     /// Inflow sediment concentration c_in (0 ≤ c_in ≤ c*).
     pub concentration: f64,
@@ -381,9 +378,7 @@ pub struct FrontGauge {
     #[serde(default = "default_front_band")]
     pub band: f64,
     #[serde(default = "default_front_neighbours")]
-    #[schemars(
-        description = "Fluid neighbours within r_e^n a particle needs to count (so splashes do not)."
-    )]
+    #[schemars(description = "Fluid neighbours within r_e^n a particle needs to count (so splashes do not).")]
     pub min_fluid_neighbours: usize,
 }
 
@@ -495,9 +490,8 @@ fn side_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
 /// A point or vector: exactly two numbers (a third is an error, not dropped).
 fn exact_pair<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
     let v = Vec::<f64>::deserialize(d)?;
-    <[f64; 2]>::try_from(v.as_slice()).map_err(|_| {
-        serde::de::Error::custom(format!("expected two numbers [x, y], got {}", v.len()))
-    })
+    <[f64; 2]>::try_from(v.as_slice())
+        .map_err(|_| serde::de::Error::custom(format!("expected two numbers [x, y], got {}", v.len())))
 }
 
 fn exact_pairs<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, D::Error> {
@@ -505,12 +499,8 @@ fn exact_pairs<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, 
     v.iter()
         .enumerate()
         .map(|(k, p)| {
-            <[f64; 2]>::try_from(p.as_slice()).map_err(|_| {
-                serde::de::Error::custom(format!(
-                    "point {k}: expected two numbers [x, y], got {}",
-                    p.len()
-                ))
-            })
+            <[f64; 2]>::try_from(p.as_slice())
+                .map_err(|_| serde::de::Error::custom(format!("point {k}: expected two numbers [x, y], got {}", p.len())))
         })
         .collect()
 }

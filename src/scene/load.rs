@@ -10,33 +10,15 @@ use super::config::SceneFile;
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     #[error("cannot read scene file {}: {cause}", path.display())]
-    Io {
-        path: PathBuf,
-        cause: std::io::Error,
-    },
+    Io { path: PathBuf, cause: std::io::Error },
     #[error("{file}:{line}:{column}: {message}")]
-    Syntax {
-        file: String,
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    Syntax { file: String, line: usize, column: usize, message: String },
     #[error("{file}{}: field `{field}`: {message}", location(*line, *column))]
-    Field {
-        file: String,
-        field: String,
-        line: usize,
-        column: usize,
-        message: String,
-    },
+    Field { file: String, field: String, line: usize, column: usize, message: String },
     #[error("--set {key}: {message}")]
     Override { key: String, message: String },
     #[error("{file}: field `{field}`: {message}")]
-    Invalid {
-        file: String,
-        field: String,
-        message: String,
-    },
+    Invalid { file: String, field: String, message: String },
 }
 
 fn location(line: usize, column: usize) -> String {
@@ -56,78 +38,41 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
 }
 
 /// Reads and validates a scene file, then applies `overrides` (dotted path, value).
-pub fn load(
-    path: &Path,
-    overrides: &[(String, String)],
-) -> Result<(SceneFile, String), SceneError> {
-    let text = std::fs::read_to_string(path).map_err(|cause| SceneError::Io {
-        path: path.to_path_buf(),
-        cause,
-    })?;
+pub fn load(path: &Path, overrides: &[(String, String)]) -> Result<(SceneFile, String), SceneError> {
+    let text = std::fs::read_to_string(path).map_err(|cause| SceneError::Io { path: path.to_path_buf(), cause })?;
     let scene = parse(&text, &path.display().to_string(), overrides)?;
     Ok((scene, text))
 }
 
 /// Parses scene text; `file` names it in error messages.
-pub fn parse(
-    text: &str,
-    file: &str,
-    overrides: &[(String, String)],
-) -> Result<SceneFile, SceneError> {
+pub fn parse(text: &str, file: &str, overrides: &[(String, String)]) -> Result<SceneFile, SceneError> {
     let de = toml::de::Deserializer::parse(text).map_err(|e| syntax(text, file, &e))?;
     let scene: SceneFile = serde_path_to_error::deserialize(de).map_err(|e| {
         let field = e.path().to_string();
         let inner = e.into_inner();
         let (line, column) = inner.span().map_or((0, 0), |s| line_column(text, s.start));
-        SceneError::Field {
-            file: file.to_string(),
-            field,
-            line,
-            column,
-            message: one_line(inner.message()),
-        }
+        SceneError::Field { file: file.to_string(), field, line, column, message: one_line(inner.message()) }
     })?;
     let scene = if overrides.is_empty() {
         scene
     } else {
-        let mut value = toml::Value::try_from(&scene).map_err(|e| SceneError::Override {
-            key: String::new(),
-            message: e.to_string(),
-        })?;
+        let mut value = toml::Value::try_from(&scene).map_err(|e| SceneError::Override { key: String::new(), message: e.to_string() })?;
         for (key, raw) in overrides {
-            set_path(&mut value, key, parse_value(raw)).map_err(|message| {
-                SceneError::Override {
-                    key: key.clone(),
-                    message,
-                }
-            })?;
+            set_path(&mut value, key, parse_value(raw)).map_err(|message| SceneError::Override { key: key.clone(), message })?;
         }
         serde_path_to_error::deserialize(value).map_err(|e| {
             let field = e.path().to_string();
             SceneError::Override {
                 key: blame(overrides, &field),
-                message: format!(
-                    "{file}: field `{field}`: {}",
-                    one_line(e.into_inner().message())
-                ),
+                message: format!("{file}: field `{field}`: {}", one_line(e.into_inner().message())),
             }
         })?
     };
     super::validate::validate(&scene).map_err(|(field, message)| {
-        if overrides
-            .iter()
-            .any(|(k, _)| k == &field || field.starts_with(&format!("{k}.")))
-        {
-            SceneError::Override {
-                key: blame(overrides, &field),
-                message: format!("{file}: field `{field}`: {message}"),
-            }
+        if overrides.iter().any(|(k, _)| k == &field || field.starts_with(&format!("{k}."))) {
+            SceneError::Override { key: blame(overrides, &field), message: format!("{file}: field `{field}`: {message}") }
         } else {
-            SceneError::Invalid {
-                file: file.to_string(),
-                field,
-                message,
-            }
+            SceneError::Invalid { file: file.to_string(), field, message }
         }
     })?;
     Ok(scene)
@@ -138,20 +83,10 @@ fn blame(overrides: &[(String, String)], field: &str) -> String {
     let touching: Vec<&str> = overrides
         .iter()
         .map(|(k, _)| k.as_str())
-        .filter(|k| {
-            *k == field
-                || field.starts_with(&format!("{k}."))
-                || k.starts_with(&format!("{field}."))
-                || field.is_empty()
-                || *field == **k
-        })
+        .filter(|k| *k == field || field.starts_with(&format!("{k}.")) || k.starts_with(&format!("{field}.")) || field.is_empty() || *field == **k)
         .collect();
     if touching.is_empty() {
-        overrides
-            .iter()
-            .map(|(k, _)| k.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
+        overrides.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(", ")
     } else {
         touching.join(", ")
     }
@@ -159,12 +94,7 @@ fn blame(overrides: &[(String, String)], field: &str) -> String {
 
 fn syntax(text: &str, file: &str, e: &toml::de::Error) -> SceneError {
     let (line, column) = e.span().map_or((0, 0), |s| line_column(text, s.start));
-    SceneError::Syntax {
-        file: file.to_string(),
-        line,
-        column,
-        message: one_line(e.message()),
-    }
+    SceneError::Syntax { file: file.to_string(), line, column, message: one_line(e.message()) }
 }
 
 fn one_line(s: &str) -> String {
@@ -195,25 +125,18 @@ pub fn set_path(root: &mut toml::Value, key: &str, value: toml::Value) -> Result
                 if last {
                     // An integer where the file has a float (or the reverse) is what the user meant.
                     let value = match (t.get(*part), value) {
-                        (Some(toml::Value::Float(_)), toml::Value::Integer(i)) => {
-                            toml::Value::Float(i as f64)
-                        }
+                        (Some(toml::Value::Float(_)), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
                         (_, v) => v,
                     };
                     t.insert(part.to_string(), value);
                     return Ok(());
                 }
-                t.entry(part.to_string())
-                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                t.entry(part.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()))
             }
             toml::Value::Array(a) => {
-                let index: usize = part
-                    .parse()
-                    .map_err(|_| format!("`{part}` is not an array index"))?;
+                let index: usize = part.parse().map_err(|_| format!("`{part}` is not an array index"))?;
                 let len = a.len();
-                let slot = a
-                    .get_mut(index)
-                    .ok_or_else(|| format!("index {index} out of range (length {len})"))?;
+                let slot = a.get_mut(index).ok_or_else(|| format!("index {index} out of range (length {len})"))?;
                 if last {
                     *slot = value;
                     return Ok(());
@@ -254,55 +177,29 @@ mod tests {
     fn debris_settings_are_validated_by_field() {
         let text = include_str!("../../campaigns/uniform-flow-rigid-18.toml");
         let err = |sets: &[(&str, &str)]| {
-            let o: Vec<(String, String)> = sets
-                .iter()
-                .map(|(k, v)| (k.to_string(), v.to_string()))
-                .collect();
+            let o: Vec<(String, String)> = sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
             parse(text, "uf.toml", &o).unwrap_err().to_string()
         };
-        let e = err(&[
-            ("scene.physics.transfer", "true"),
-            ("solver.relaxation_k", "1.5"),
-        ]);
-        assert!(
-            e.contains("solver.relaxation_k") && e.contains("at least 2"),
-            "{e}"
-        );
+        let e = err(&[("scene.physics.transfer", "true"), ("solver.relaxation_k", "1.5")]);
+        assert!(e.contains("solver.relaxation_k") && e.contains("at least 2"), "{e}");
         let e = err(&[("scene.fluid.0.concentration", "0.7")]);
         assert!(e.contains("scene.fluid.0.concentration"), "{e}");
         let e = err(&[("scene.slope_deg", "95")]);
         assert!(e.contains("scene.slope_deg"), "{e}");
         let e = err(&[("scene.domain.max", "[0.101, 0.1]")]);
-        assert!(
-            e.contains("scene.periodic") && e.contains("multiples"),
-            "{e}"
-        );
-        assert!(
-            parse(
-                text,
-                "uf.toml",
-                &[("solver.relaxation_k".into(), "1.5".into())]
-            )
-            .is_ok(),
-            "K is only checked with transfer on"
-        );
+        assert!(e.contains("scene.periodic") && e.contains("multiples"), "{e}");
+        assert!(parse(text, "uf.toml", &[("solver.relaxation_k".into(), "1.5".into())]).is_ok(), "K is only checked with transfer on");
     }
 
     #[test]
     fn inflow_and_gauge_settings_are_validated_by_field() {
         let text = include_str!("../../campaigns/takahama-2002-deposition.toml");
         let err = |sets: &[(&str, &str)]| {
-            let o: Vec<(String, String)> = sets
-                .iter()
-                .map(|(k, v)| (k.to_string(), v.to_string()))
-                .collect();
+            let o: Vec<(String, String)> = sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
             parse(text, "tk.toml", &o).unwrap_err().to_string()
         };
         let e = err(&[("scene.inflow.hydrograph", "[[0.0, 0.01], [1.0, 0.02]]")]);
-        assert!(
-            e.contains("scene.inflow") && e.contains("exactly one"),
-            "{e}"
-        );
+        assert!(e.contains("scene.inflow") && e.contains("exactly one"), "{e}");
         let e = err(&[("scene.inflow.concentration", "0.7")]);
         assert!(e.contains("scene.inflow.concentration"), "{e}");
         let e = err(&[("scene.inflow.columns", "0")]);
@@ -310,10 +207,7 @@ mod tests {
         let e = err(&[("scene.inflow.start", "[5.0, 0.0]")]);
         assert!(e.contains("scene.inflow.start"), "{e}");
         let e = err(&[("scene.gauges.window.1.name", "downstream")]);
-        assert!(
-            e.contains("scene.gauges.window.1.name") && e.contains("taken"),
-            "{e}"
-        );
+        assert!(e.contains("scene.gauges.window.1.name") && e.contains("taken"), "{e}");
         let e = err(&[("scene.gauges.window.1.name", "a/b")]);
         assert!(e.contains("scene.gauges.window.1.name"), "{e}");
         let e = err(&[("scene.gauges.deposit.0.x_range", "[0.5, 0.1]")]);
@@ -325,28 +219,12 @@ mod tests {
     #[test]
     fn snapshot_interval_must_be_positive_and_finite() {
         let text = include_str!("../../campaigns/dam-break.toml");
-        let parsed = |v: &str| {
-            parse(
-                text,
-                "db.toml",
-                &[("solver.snapshot_interval".into(), v.into())],
-            )
-        };
+        let parsed = |v: &str| parse(text, "db.toml", &[("solver.snapshot_interval".into(), v.into())]);
         for bad in ["0", "-0.1", "inf", "nan"] {
             let e = parsed(bad).unwrap_err().to_string();
-            assert!(
-                e.contains("solver.snapshot_interval") && e.contains("positive"),
-                "{bad}: {e}"
-            );
+            assert!(e.contains("solver.snapshot_interval") && e.contains("positive"), "{bad}: {e}");
         }
         assert_eq!(parsed("0.05").unwrap().solver.snapshot_interval, Some(0.05));
-        assert_eq!(
-            parse(text, "db.toml", &[])
-                .unwrap()
-                .solver
-                .snapshot_interval,
-            None,
-            "off by default"
-        );
+        assert_eq!(parse(text, "db.toml", &[]).unwrap().solver.snapshot_interval, None, "off by default");
     }
 }

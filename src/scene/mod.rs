@@ -30,35 +30,17 @@ pub struct Case {
 impl Case {
     pub fn load(path: &Path, overrides: &[(String, String)]) -> Result<Case, SceneError> {
         let (file, text) = load::load(path, overrides)?;
-        Ok(Case {
-            file,
-            source_text: text,
-            source_path: path.display().to_string(),
-            overrides: overrides.to_vec(),
-        })
+        Ok(Case { file, source_text: text, source_path: path.display().to_string(), overrides: overrides.to_vec() })
     }
 
-    pub fn from_text(
-        text: &str,
-        name: &str,
-        overrides: &[(String, String)],
-    ) -> Result<Case, SceneError> {
+    pub fn from_text(text: &str, name: &str, overrides: &[(String, String)]) -> Result<Case, SceneError> {
         let file = load::parse(text, name, overrides)?;
-        Ok(Case {
-            file,
-            source_text: text.to_string(),
-            source_path: name.to_string(),
-            overrides: overrides.to_vec(),
-        })
+        Ok(Case { file, source_text: text.to_string(), source_path: name.to_string(), overrides: overrides.to_vec() })
     }
 
     /// The initial simulation.
     pub fn simulation(&self, search: SearchMethod) -> Simulation {
-        Simulation::new(
-            build::solver_params(&self.file, search),
-            build::walls(&self.file),
-            build::particles(&self.file),
-        )
+        Simulation::new(build::solver_params(&self.file, search), build::walls(&self.file), build::particles(&self.file))
     }
 
     /// Every resolved parameter as (dotted path, value), defaults included, sorted.
@@ -76,11 +58,7 @@ fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) 
     match v {
         toml::Value::Table(t) => {
             for (k, v) in t {
-                let key = if prefix.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{prefix}.{k}")
-                };
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
                 flatten(&key, v, out);
             }
         }

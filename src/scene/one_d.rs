@@ -49,11 +49,7 @@ fn bed_segments(f: &SceneFile) -> Vec<BedSegment> {
             if normal_y <= 0.0 {
                 continue; // vertical faces and overhangs are not bed
             }
-            let (x, y) = if ax < bx {
-                ([ax, bx], [ay, by])
-            } else {
-                ([bx, ax], [by, ay])
-            };
+            let (x, y) = if ax < bx { ([ax, bx], [ay, by]) } else { ([bx, ax], [by, ay]) };
             out.push(BedSegment { wall: w, x, y });
         }
     }
@@ -66,10 +62,7 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
     let s = &f.scene;
     let err = |field: &str, message: String| Err((field.to_string(), message));
     if s.periodic {
-        return err(
-            "scene.periodic",
-            "the 1D model has no periodic frame; use an inflow and an outflow instead".into(),
-        );
+        return err("scene.periodic", "the 1D model has no periodic frame; use an inflow and an outflow instead".into());
     }
     let g = s.gravity[0].hypot(s.gravity[1]);
     if s.slope_deg.is_none() && s.gravity[0].abs() > 1e-12 * g {
@@ -81,10 +74,7 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
 
     let segments = bed_segments(f);
     if segments.is_empty() {
-        return err(
-            "scene.walls",
-            "no upward-facing wall segment: the 1D model needs a bed".into(),
-        );
+        return err("scene.walls", "no upward-facing wall segment: the 1D model needs a bed".into());
     }
     let tol = 1e-9 * (segments.last().map_or(1.0, |b| b.x[1]).abs() + dx);
     for pair in segments.windows(2) {
@@ -101,21 +91,15 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
         None => segments.last().map_or(x_start, |b| b.x[1]),
     };
     let cells = ((x_end - x_start) / dx).round();
-    if !(cells >= 2.0) {
-        return err(
-            "scene.one_d.dx",
-            format!("{dx} m leaves fewer than 2 cells between x = {x_start} and {x_end} m"),
-        );
+    if cells.is_nan() || cells < 2.0 {
+        return err("scene.one_d.dx", format!("{dx} m leaves fewer than 2 cells between x = {x_start} and {x_end} m"));
     }
     let n = cells as usize;
     let centre = |i: usize| x_start + (i as f64 + 0.5) * dx;
     let mut bed = Vec::with_capacity(n);
     for i in 0..n {
         let x = centre(i);
-        let Some(b) = segments
-            .iter()
-            .find(|b| x >= b.x[0] - tol && x <= b.x[1] + tol)
-        else {
+        let Some(b) = segments.iter().find(|b| x >= b.x[0] - tol && x <= b.x[1] + tol) else {
             return err("scene.walls", format!("no bed under x = {x} m (cell {i}); the bed must run from the upstream end to the outflow"));
         };
         bed.push(b.y[0] + (b.y[1] - b.y[0]) * (x - b.x[0]) / (b.x[1] - b.x[0]));
@@ -131,14 +115,7 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
     for (k, b) in s.fluid.iter().enumerate().filter(|(_, b)| b.is_static) {
         for i in (0..n).filter(|&i| covers(b, centre(i))) {
             if b.min[1] > bed[i] + eta[i] + 1e-9 {
-                return err(
-                    &format!("scene.fluid.{k}.min"),
-                    format!(
-                        "the static block floats {} m above the bed at x = {} m",
-                        b.min[1] - bed[i] - eta[i],
-                        centre(i)
-                    ),
-                );
+                return err(&format!("scene.fluid.{k}.min"), format!("the static block floats {} m above the bed at x = {} m", b.min[1] - bed[i] - eta[i], centre(i)));
             }
             eta[i] += (b.max[1] - (bed[i] + eta[i])).max(0.0);
         }
@@ -168,9 +145,7 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
         bed,
         theta0,
         g,
-        dry_depth: one_d
-            .dry_depth
-            .unwrap_or(if rheology { m.d } else { WATER_DRY_DEPTH }),
+        dry_depth: one_d.dry_depth.unwrap_or(if rheology { m.d } else { WATER_DRY_DEPTH }),
         mixture: m,
         rheology,
         friction: one_d.friction.unwrap_or(true),
@@ -178,14 +153,8 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
         bed_slope_erosion: one_d.erosion_slope.unwrap_or(ErosionSlope::Bed) == ErosionSlope::Bed,
         courant: one_d.courant.unwrap_or(DEFAULT_COURANT),
         max_dt: f.solver.max_dt,
-        max_speed: f
-            .solver
-            .max_speed
-            .unwrap_or_else(|| super::build::default_max_speed(f, u_floor)),
-        inflow: s
-            .inflow
-            .as_ref()
-            .map(|i| super::build::inflow_rule(i, s.spacing)),
+        max_speed: f.solver.max_speed.unwrap_or_else(|| super::build::default_max_speed(f, u_floor)),
+        inflow: s.inflow.as_ref().map(|i| super::build::inflow_rule(i, s.spacing)),
         outflow: s.outflow.is_some(),
     };
     let mut state = State::at_rest(h, ch, eta);
@@ -197,41 +166,25 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
 /// `submit` refuse it before writing anything).
 pub fn validate(f: &SceneFile) -> Result<(), Unmappable> {
     if let Some(c) = &f.scene.one_d {
-        for (field, v) in [
-            ("scene.one_d.dx", c.dx),
-            ("scene.one_d.dry_depth", c.dry_depth),
-        ] {
+        for (field, v) in [("scene.one_d.dx", c.dx), ("scene.one_d.dry_depth", c.dry_depth)] {
             if let Some(v) = v {
                 if !(v > 0.0 && v.is_finite()) {
-                    return Err((
-                        field.into(),
-                        format!("must be positive and finite (got {v})"),
-                    ));
+                    return Err((field.into(), format!("must be positive and finite (got {v})")));
                 }
             }
         }
         if let Some(v) = c.courant {
             if !(v > 0.0 && v <= 1.0) {
-                return Err((
-                    "scene.one_d.courant".into(),
-                    format!("must be in (0, 1] (got {v})"),
-                ));
+                return Err(("scene.one_d.courant".into(), format!("must be in (0, 1] (got {v})")));
             }
         }
     }
     build(f)?;
     if f.solver.snapshot_interval.is_some() {
-        return Err((
-            "solver.snapshot_interval".into(),
-            "particle frames need scene.model = \"mps\"; the 1D model writes /profiles/one_d"
-                .into(),
-        ));
+        return Err(("solver.snapshot_interval".into(), "particle frames need scene.model = \"mps\"; the 1D model writes /profiles/one_d".into()));
     }
     if f.scene.gauges.profile.is_some() {
-        return Err((
-            "scene.gauges.profile".into(),
-            "the steady profile across the flow needs scene.model = \"mps\"".into(),
-        ));
+        return Err(("scene.gauges.profile".into(), "the steady profile across the flow needs scene.model = \"mps\"".into()));
     }
     Ok(())
 }

@@ -8,10 +8,7 @@ fn positive(field: &str, v: f64) -> Result<(), Invalid> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err((
-            field.to_string(),
-            format!("must be a positive number (got {v})"),
-        ))
+        Err((field.to_string(), format!("must be a positive number (got {v})")))
     }
 }
 
@@ -19,10 +16,7 @@ fn non_negative(field: &str, v: f64) -> Result<(), Invalid> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err((
-            field.to_string(),
-            format!("must be zero or positive (got {v})"),
-        ))
+        Err((field.to_string(), format!("must be zero or positive (got {v})")))
     }
 }
 
@@ -39,10 +33,7 @@ fn ordered_box(field: &str, min: [f64; 2], max: [f64; 2]) -> Result<(), Invalid>
     if min[0] < max[0] && min[1] < max[1] {
         Ok(())
     } else {
-        Err((
-            field.to_string(),
-            format!("min {min:?} must be below max {max:?} in both coordinates"),
-        ))
+        Err((field.to_string(), format!("min {min:?} must be below max {max:?} in both coordinates")))
     }
 }
 
@@ -64,10 +55,7 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
     if s.dummy_layers < needed || s.dummy_layers > 8 {
         return Err((
             "scene.dummy_layers".into(),
-            format!(
-                "must be in [{needed}, 8] for solver.radius_laplacian = {} (got {})",
-                f.solver.radius_laplacian, s.dummy_layers
-            ),
+            format!("must be in [{needed}, 8] for solver.radius_laplacian = {} (got {})", f.solver.radius_laplacian, s.dummy_layers),
         ));
     }
     for (k, w) in s.walls.iter().enumerate() {
@@ -83,18 +71,14 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
         }
     }
     if s.fluid.is_empty() && s.inflow.is_none() {
-        return Err((
-            "scene.fluid".into(),
-            "the scene has no fluid block and no inflow".into(),
-        ));
+        return Err(("scene.fluid".into(), "the scene has no fluid block and no inflow".into()));
     }
     for (k, b) in s.fluid.iter().enumerate() {
         let field = format!("scene.fluid.{k}");
         ordered_box(&field, b.min, b.max)?;
         finite(&format!("{field}.velocity"), &b.velocity)?;
         let d = &s.domain;
-        if b.min[0] < d.min[0] || b.min[1] < d.min[1] || b.max[0] > d.max[0] || b.max[1] > d.max[1]
-        {
+        if b.min[0] < d.min[0] || b.min[1] < d.min[1] || b.max[0] > d.max[0] || b.max[1] > d.max[1] {
             return Err((field, "the block must lie inside scene.domain".into()));
         }
     }
@@ -106,18 +90,12 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
 
     let v = &f.solver;
     if !(v.courant > 0.0 && v.courant <= 1.0) {
-        return Err((
-            "solver.courant".into(),
-            format!("must be in (0, 1] (got {})", v.courant),
-        ));
+        return Err(("solver.courant".into(), format!("must be in (0, 1] (got {})", v.courant)));
     }
     positive("solver.end_time", v.end_time)?;
     positive("solver.output_interval", v.output_interval)?;
     if !(v.sound_speed_ratio > 0.0 && v.sound_speed_ratio < 1.0) {
-        return Err((
-            "solver.sound_speed_ratio".into(),
-            format!("must be in (0, 1) (got {})", v.sound_speed_ratio),
-        ));
+        return Err(("solver.sound_speed_ratio".into(), format!("must be in (0, 1) (got {})", v.sound_speed_ratio)));
     }
     if let Some(h) = v.reference_depth {
         positive("solver.reference_depth", h)?;
@@ -127,55 +105,28 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
     positive("solver.body_force_number", v.body_force_number)?;
     positive("solver.max_dt", v.max_dt)?;
     if !(v.free_surface_beta > 0.0 && v.free_surface_beta <= 1.0) {
-        return Err((
-            "solver.free_surface_beta".into(),
-            format!("must be in (0, 1] (got {})", v.free_surface_beta),
-        ));
+        return Err(("solver.free_surface_beta".into(), format!("must be in (0, 1] (got {})", v.free_surface_beta)));
     }
     non_negative("solver.artificial_viscosity", v.artificial_viscosity)?;
     if !(v.radius_density >= 1.0 && v.radius_density <= v.radius_laplacian) {
-        return Err((
-            "solver.radius_density".into(),
-            format!(
-                "must be at least 1 and at most solver.radius_laplacian (got {})",
-                v.radius_density
-            ),
-        ));
+        return Err(("solver.radius_density".into(), format!("must be at least 1 and at most solver.radius_laplacian (got {})", v.radius_density)));
     }
     if v.radius_laplacian > 8.0 {
-        return Err((
-            "solver.radius_laplacian".into(),
-            format!("must be at most 8 (got {})", v.radius_laplacian),
-        ));
+        return Err(("solver.radius_laplacian".into(), format!("must be at most 8 (got {})", v.radius_laplacian)));
     }
     if !(v.collision_distance > 0.0 && v.collision_distance <= v.radius_density) {
-        return Err((
-            "solver.collision_distance".into(),
-            format!(
-                "must be in (0, solver.radius_density] (got {})",
-                v.collision_distance
-            ),
-        ));
+        return Err(("solver.collision_distance".into(), format!("must be in (0, solver.radius_density] (got {})", v.collision_distance)));
     }
     if !(0.0..=1.0).contains(&v.collision_restitution) {
-        return Err((
-            "solver.collision_restitution".into(),
-            format!("must be in [0, 1] (got {})", v.collision_restitution),
-        ));
+        return Err(("solver.collision_restitution".into(), format!("must be in [0, 1] (got {})", v.collision_restitution)));
     }
     non_negative("solver.neighbor_skin", v.neighbor_skin)?;
     if v.neighbor_skin > 2.0 {
-        return Err((
-            "solver.neighbor_skin".into(),
-            format!("must be at most 2 (got {})", v.neighbor_skin),
-        ));
+        return Err(("solver.neighbor_skin".into(), format!("must be at most 2 (got {})", v.neighbor_skin)));
     }
     non_negative("solver.settle_time", v.settle_time)?;
     if !(v.settle_damping > 0.0 && v.settle_damping <= 1.0) {
-        return Err((
-            "solver.settle_damping".into(),
-            format!("must be in (0, 1] (got {})", v.settle_damping),
-        ));
+        return Err(("solver.settle_damping".into(), format!("must be in (0, 1] (got {})", v.settle_damping)));
     }
     if let Some(u) = v.max_speed {
         positive("solver.max_speed", u)?;
@@ -193,67 +144,31 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
     let m = &s.material;
     positive("scene.material.sediment_density", m.sediment_density)?;
     if m.sediment_density <= m.density {
-        return Err((
-            "scene.material.sediment_density".into(),
-            format!(
-                "must exceed the water density {} (got {})",
-                m.density, m.sediment_density
-            ),
-        ));
+        return Err(("scene.material.sediment_density".into(), format!("must exceed the water density {} (got {})", m.density, m.sediment_density)));
     }
     if !(m.friction_angle > 0.0 && m.friction_angle < 90.0) {
-        return Err((
-            "scene.material.friction_angle".into(),
-            format!("must be in (0, 90) degrees (got {})", m.friction_angle),
-        ));
+        return Err(("scene.material.friction_angle".into(), format!("must be in (0, 90) degrees (got {})", m.friction_angle)));
     }
     if !(m.packed_concentration > 0.0 && m.packed_concentration < 1.0) {
-        return Err((
-            "scene.material.packed_concentration".into(),
-            format!("must be in (0, 1) (got {})", m.packed_concentration),
-        ));
+        return Err(("scene.material.packed_concentration".into(), format!("must be in (0, 1) (got {})", m.packed_concentration)));
     }
     if !(m.restitution > 0.0 && m.restitution < 1.0) {
-        return Err((
-            "scene.material.restitution".into(),
-            format!("must be in (0, 1) (got {})", m.restitution),
-        ));
+        return Err(("scene.material.restitution".into(), format!("must be in (0, 1) (got {})", m.restitution)));
     }
     positive("scene.material.grain_diameter", m.grain_diameter)?;
-    positive(
-        "scene.material.collision_coefficient",
-        m.collision_coefficient,
-    )?;
-    non_negative(
-        "scene.material.turbulence_coefficient",
-        m.turbulence_coefficient,
-    )?;
+    positive("scene.material.collision_coefficient", m.collision_coefficient)?;
+    non_negative("scene.material.turbulence_coefficient", m.turbulence_coefficient)?;
     if !(m.min_concentration > 0.0 && m.min_concentration < m.packed_concentration) {
-        return Err((
-            "scene.material.min_concentration".into(),
-            format!(
-                "must be in (0, packed_concentration) (got {})",
-                m.min_concentration
-            ),
-        ));
+        return Err(("scene.material.min_concentration".into(), format!("must be in (0, packed_concentration) (got {})", m.min_concentration)));
     }
     for (k, b) in s.fluid.iter().enumerate() {
         if !(0.0..=m.packed_concentration).contains(&b.concentration) {
-            return Err((
-                format!("scene.fluid.{k}.concentration"),
-                format!(
-                    "must be in [0, {}] (got {})",
-                    m.packed_concentration, b.concentration
-                ),
-            ));
+            return Err((format!("scene.fluid.{k}.concentration"), format!("must be in [0, {}] (got {})", m.packed_concentration, b.concentration)));
         }
     }
     if let Some(theta) = s.slope_deg {
         if !(theta > -90.0 && theta < 90.0) {
-            return Err((
-                "scene.slope_deg".into(),
-                format!("must be in (-90, 90) degrees (got {theta})"),
-            ));
+            return Err(("scene.slope_deg".into(), format!("must be in (-90, 90) degrees (got {theta})")));
         }
     }
     if s.periodic {
@@ -270,10 +185,7 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
     }
     // K < 2 is unstable (MODEL.md §6.2: rows flip between 0 and c*).
     if f.scene.physics.transfer && !(f.solver.relaxation_k >= 2.0) {
-        return Err((
-            "solver.relaxation_k".into(),
-            format!("must be at least 2 (got {})", f.solver.relaxation_k),
-        ));
+        return Err(("solver.relaxation_k".into(), format!("must be at least 2 (got {})", f.solver.relaxation_k)));
     }
     if let Some(nu) = f.solver.max_viscosity {
         positive("solver.max_viscosity", nu)?;
@@ -286,36 +198,16 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
         // Particles must be removed before they leave the domain (which stops the run).
         let (l0, d) = (s.spacing, &s.domain);
         if !(o.x_end.is_finite() && o.bed_y.is_finite()) {
-            return Err((
-                "scene.outflow".into(),
-                "x_end and bed_y must be finite".into(),
-            ));
+            return Err(("scene.outflow".into(), "x_end and bed_y must be finite".into()));
         }
         if o.x_end + 3.0 * l0 >= d.max[0] {
-            return Err((
-                "scene.outflow.x_end".into(),
-                format!(
-                    "x_end + 3 l0 = {} m must lie inside scene.domain.max[0] = {} m",
-                    o.x_end + 3.0 * l0,
-                    d.max[0]
-                ),
-            ));
+            return Err(("scene.outflow.x_end".into(), format!("x_end + 3 l0 = {} m must lie inside scene.domain.max[0] = {} m", o.x_end + 3.0 * l0, d.max[0])));
         }
         if o.bed_y - 10.0 * l0 <= d.min[1] {
-            return Err((
-                "scene.outflow.bed_y".into(),
-                format!(
-                    "bed_y − 10 l0 = {} m must lie above scene.domain.min[1] = {} m",
-                    o.bed_y - 10.0 * l0,
-                    d.min[1]
-                ),
-            ));
+            return Err(("scene.outflow.bed_y".into(), format!("bed_y − 10 l0 = {} m must lie above scene.domain.min[1] = {} m", o.bed_y - 10.0 * l0, d.min[1])));
         }
         if s.periodic {
-            return Err((
-                "scene.outflow".into(),
-                "a periodic scene has no downstream end".into(),
-            ));
+            return Err(("scene.outflow".into(), "a periodic scene has no downstream end".into()));
         }
     }
     if let Some(i) = &s.inflow {
@@ -334,96 +226,49 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
     Ok(())
 }
 
-fn inflow(
-    i: &crate::scene::config::Inflow,
-    s: &crate::scene::config::Scene,
-) -> Result<(), (String, String)> {
+fn inflow(i: &crate::scene::config::Inflow, s: &crate::scene::config::Scene) -> Result<(), (String, String)> {
     let d = &s.domain;
-    if !(d.min[0]..=d.max[0]).contains(&i.start[0]) || !(d.min[1]..=d.max[1]).contains(&i.start[1])
-    {
-        return Err((
-            "scene.inflow.start".into(),
-            format!("{:?} m lies outside scene.domain", i.start),
-        ));
+    if !(d.min[0]..=d.max[0]).contains(&i.start[0]) || !(d.min[1]..=d.max[1]).contains(&i.start[1]) {
+        return Err(("scene.inflow.start".into(), format!("{:?} m lies outside scene.domain", i.start)));
     }
     if s.periodic {
-        return Err((
-            "scene.inflow".into(),
-            "a periodic scene has no upstream end".into(),
-        ));
+        return Err(("scene.inflow".into(), "a periodic scene has no upstream end".into()));
     }
     if !i.bed_angle_deg.is_finite() || i.bed_angle_deg.abs() >= 90.0 {
-        return Err((
-            "scene.inflow.bed_angle_deg".into(),
-            format!("must lie in (−90°, 90°), got {}", i.bed_angle_deg),
-        ));
+        return Err(("scene.inflow.bed_angle_deg".into(), format!("must lie in (−90°, 90°), got {}", i.bed_angle_deg)));
     }
     match (i.discharge, i.hydrograph.is_empty()) {
         (Some(q), true) => non_negative("scene.inflow.discharge", q)?,
         (None, false) => {
             for (k, w) in i.hydrograph.iter().enumerate() {
                 non_negative(&format!("scene.inflow.hydrograph.{k}"), w[1])?;
-                if k > 0
-                    && w[0].partial_cmp(&i.hydrograph[k - 1][0])
-                        != Some(std::cmp::Ordering::Greater)
-                {
-                    return Err((
-                        format!("scene.inflow.hydrograph.{k}"),
-                        format!(
-                            "times must increase: {} s after {} s",
-                            w[0],
-                            i.hydrograph[k - 1][0]
-                        ),
-                    ));
+                if k > 0 && w[0].partial_cmp(&i.hydrograph[k - 1][0]) != Some(std::cmp::Ordering::Greater) {
+                    return Err((format!("scene.inflow.hydrograph.{k}"), format!("times must increase: {} s after {} s", w[0], i.hydrograph[k - 1][0])));
                 }
             }
         }
-        _ => {
-            return Err((
-                "scene.inflow".into(),
-                "give exactly one of discharge (m²/s) and hydrograph ([t s, q m²/s] pairs)".into(),
-            ))
-        }
+        _ => return Err(("scene.inflow".into(), "give exactly one of discharge (m²/s) and hydrograph ([t s, q m²/s] pairs)".into())),
     }
     let c_star = s.material.packed_concentration;
     if !(0.0..=c_star).contains(&i.concentration) {
-        return Err((
-            "scene.inflow.concentration".into(),
-            format!("must lie in [0, c* = {c_star}], got {}", i.concentration),
-        ));
+        return Err(("scene.inflow.concentration".into(), format!("must lie in [0, c* = {c_star}], got {}", i.concentration)));
     }
     if i.columns == 0 {
-        return Err((
-            "scene.inflow.columns".into(),
-            "needs at least one particle per column".into(),
-        ));
+        return Err(("scene.inflow.columns".into(), "needs at least one particle per column".into()));
     }
     if !(i.buffer_length >= 1.0 && i.buffer_length.is_finite()) {
-        return Err((
-            "scene.inflow.buffer_length".into(),
-            format!("must be at least 1 (l0), got {}", i.buffer_length),
-        ));
+        return Err(("scene.inflow.buffer_length".into(), format!("must be at least 1 (l0), got {}", i.buffer_length)));
     }
     Ok(())
 }
 
 /// A gauge name becomes an HDF5 group name and a CLI argument.
 fn gauge_name(field: &str, name: &str, seen: &mut Vec<String>) -> Result<(), (String, String)> {
-    if name.is_empty()
-        || !name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-    {
-        return Err((
-            field.into(),
-            format!("{name:?}: use letters, digits, '_' and '-' only"),
-        ));
+    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        return Err((field.into(), format!("{name:?}: use letters, digits, '_' and '-' only")));
     }
     if ["budget", "profiles"].contains(&name) || seen.iter().any(|n| n == name) {
-        return Err((
-            field.into(),
-            format!("{name:?} is taken (names must be unique, and not budget or profiles)"),
-        ));
+        return Err((field.into(), format!("{name:?} is taken (names must be unique, and not budget or profiles)")));
     }
     seen.push(name.to_string());
     Ok(())
@@ -436,46 +281,21 @@ fn gauges(s: &crate::scene::config::Scene) -> Result<(), (String, String)> {
         match (w.x_end, &s.outflow) {
             (Some(x), _) if x.is_finite() => {}
             (None, Some(_)) => {}
-            _ => {
-                return Err((
-                    format!("scene.gauges.window.{k}.x_end"),
-                    "needs a finite x_end (m), or a scene.outflow whose end it defaults to".into(),
-                ))
-            }
+            _ => return Err((format!("scene.gauges.window.{k}.x_end"), "needs a finite x_end (m), or a scene.outflow whose end it defaults to".into())),
         }
         if let Some(len) = w.length {
             if !(len > 0.0 && len.is_finite()) {
-                return Err((
-                    format!("scene.gauges.window.{k}.length"),
-                    format!("must be positive (m), got {len}"),
-                ));
+                return Err((format!("scene.gauges.window.{k}.length"), format!("must be positive (m), got {len}")));
             }
         }
     }
     for (k, d) in s.gauges.deposit.iter().enumerate() {
-        gauge_name(
-            &format!("scene.gauges.deposit.{k}.name"),
-            &d.name,
-            &mut seen,
-        )?;
-        if let Some((j, t)) = d
-            .times
-            .iter()
-            .enumerate()
-            .find(|(_, t)| !(**t >= 0.0 && t.is_finite()))
-        {
-            return Err((
-                format!("scene.gauges.deposit.{k}.times.{j}"),
-                format!("must be a time ≥ 0 s, got {t}"),
-            ));
+        gauge_name(&format!("scene.gauges.deposit.{k}.name"), &d.name, &mut seen)?;
+        if let Some((j, t)) = d.times.iter().enumerate().find(|(_, t)| !(**t >= 0.0 && t.is_finite())) {
+            return Err((format!("scene.gauges.deposit.{k}.times.{j}"), format!("must be a time ≥ 0 s, got {t}")));
         }
-        if d.x_range[1].partial_cmp(&d.x_range[0]) != Some(std::cmp::Ordering::Greater)
-            || !(d.x_range[1] - d.x_range[0]).is_finite()
-        {
-            return Err((
-                format!("scene.gauges.deposit.{k}.x_range"),
-                format!("must be [lo, hi] with lo < hi (m), got {:?}", d.x_range),
-            ));
+        if d.x_range[1].partial_cmp(&d.x_range[0]) != Some(std::cmp::Ordering::Greater) || !(d.x_range[1] - d.x_range[0]).is_finite() {
+            return Err((format!("scene.gauges.deposit.{k}.x_range"), format!("must be [lo, hi] with lo < hi (m), got {:?}", d.x_range)));
         }
     }
     Ok(())

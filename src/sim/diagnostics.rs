@@ -59,13 +59,7 @@ pub struct Divergence {
 /// Checks every fluid particle for non-finite values, leaving the domain and
 /// exceeding the speed limit; with `walls` also for being behind a wall
 /// (more than l0/2 beyond the wall surface, i.e. past the wall particles).
-pub fn check(
-    params: &SolverParams,
-    p: &Particles,
-    walls: Option<&[Polyline]>,
-    step: u64,
-    time: f64,
-) -> Result<(), Divergence> {
+pub fn check(params: &SolverParams, p: &Particles, walls: Option<&[Polyline]>, step: u64, time: f64) -> Result<(), Divergence> {
     let max2 = params.max_speed * params.max_speed;
     let behind = -0.5 * params.l0;
     let failed = |i: usize| -> Option<Check> {
@@ -76,11 +70,7 @@ pub fn check(
         if !(x.is_finite() && y.is_finite() && u.is_finite() && v.is_finite()) {
             return Some(Check::NonFinite);
         }
-        if x < params.domain_min[0]
-            || x > params.domain_max[0]
-            || y < params.domain_min[1]
-            || y > params.domain_max[1]
-        {
+        if x < params.domain_min[0] || x > params.domain_max[0] || y < params.domain_min[1] || y > params.domain_max[1] {
             return Some(Check::OutOfDomain);
         }
         if u * u + v * v > max2 {
@@ -93,11 +83,7 @@ pub fn check(
         }
         None
     };
-    match (0..p.len())
-        .into_par_iter()
-        .with_min_len(1024)
-        .position_first(|i| failed(i).is_some())
-    {
+    match (0..p.len()).into_par_iter().with_min_len(1024).position_first(|i| failed(i).is_some()) {
         None => Ok(()),
         Some(i) => Err(Divergence {
             step,

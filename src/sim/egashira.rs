@@ -43,17 +43,7 @@ impl Mixture {
     /// c* = 0.6, e = 0.78, k_g = 0.0828, k_f = 0.16, c_min = 0.01, with the
     /// scene's grain density `sigma` (kg/m³) and diameter `d` (m).
     pub fn seed_defaults(sigma: f64, d: f64) -> Mixture {
-        Mixture {
-            rho: 1000.0,
-            sigma,
-            tan_phi: 38.5f64.to_radians().tan(),
-            c_star: 0.6,
-            e: 0.78,
-            d,
-            k_g: 0.0828,
-            k_f: 0.16,
-            c_min: 0.01,
-        }
+        Mixture { rho: 1000.0, sigma, tan_phi: 38.5f64.to_radians().tan(), c_star: 0.6, e: 0.78, d, k_g: 0.0828, k_f: 0.16, c_min: 0.01 }
     }
 
     /// c_eff = clamp(c, c_min, c*) (§4.7): the constitutive law diverges at
@@ -98,10 +88,7 @@ impl Mixture {
         let k = self.k_f / self.k_g * self.rho / self.sigma / e2;
         let r = (1.0 - c).cbrt();
         let r2 = r * r;
-        (
-            (1.0 - e2) / e2 + k * (1.0 - c) * r2 / c,
-            -k * r2 * (1.0 + 2.0 * c / 3.0) / (c * c),
-        )
+        ((1.0 - e2) / e2 + k * (1.0 - c) * r2 / c, -k * r2 * (1.0 + 2.0 * c / 3.0) / (c * c))
     }
 
     /// H'(c) = −(k_f/k_g)(ρ/σ)(1 − c)^(2/3)(1 + 2c/3)/(e² c²) (§5.2).
@@ -142,20 +129,12 @@ impl Mixture {
         let (h, hp) = self.h_and_prime(c);
         let f = a * self.tan_phi + (1.0 - a) * h;
         let fp = a / (5.0 * c) * (self.tan_phi - h) + (1.0 - a) * hp;
-        let fp = if fp.abs() < F_PRIME_MIN {
-            -F_PRIME_MIN
-        } else {
-            fp
-        };
+        let fp = if fp.abs() < F_PRIME_MIN { -F_PRIME_MIN } else { fp };
         let g = f - flat_tan(theta) * (1.0 + self.rho / ((self.sigma - self.rho) * c));
         let num = (self.sigma - self.rho) * c * g * gravity * theta.cos() / fp;
         let cap = self.c_star / l0;
         // P_e ≤ 0: the limit P_e → 0⁺, which the cap bounds.
-        let raw = if pe > 0.0 {
-            num / pe
-        } else {
-            num.signum() * cap
-        };
+        let raw = if pe > 0.0 { num / pe } else { num.signum() * cap };
         raw.clamp(-cap, 0.0)
     }
 
@@ -238,10 +217,7 @@ mod tests {
         let v: f64 = given.parse().expect("table literal");
         let decimals = given.split_once('.').map_or(0, |(_, f)| f.len()) as i32;
         let tol = 0.5 * 10f64.powi(-decimals) + 1e-12 * v.abs();
-        assert!(
-            (x - v).abs() <= tol,
-            "{what}: computed {x:.10}, MODEL.md gives {given} (tolerance {tol:e})"
-        );
+        assert!((x - v).abs() <= tol, "{what}: computed {x:.10}, MODEL.md gives {given} (tolerance {tol:e})");
     }
 
     fn deg(d: f64) -> f64 {
@@ -252,10 +228,7 @@ mod tests {
     fn seed_defaults_match_model_section_0() {
         let m = m2650();
         assert_digits(m.tan_phi, "0.795436", "tan φs");
-        assert_eq!(
-            (m.rho, m.c_star, m.e, m.k_g, m.k_f, m.c_min),
-            (1000.0, 0.6, 0.78, 0.0828, 0.16, 0.01)
-        );
+        assert_eq!((m.rho, m.c_star, m.e, m.k_g, m.k_f, m.c_min), (1000.0, 0.6, 0.78, 0.0828, 0.16, 0.01));
         assert_eq!(m.c_eff(0.0), 0.01);
         assert_eq!(m.c_eff(0.7), 0.6);
         assert_eq!(m.c_eff(0.3), 0.3);
@@ -302,12 +275,7 @@ mod tests {
     /// MODEL.md §4.2, §5.2: with e = 0.78, F' < 0 on (0, c*]; with e = 0.85 it is not.
     #[test]
     fn f_is_strictly_decreasing_with_e_078_and_not_with_e_085() {
-        let grid = |m: &Mixture| {
-            (1..=6000)
-                .map(move |k| k as f64 * 1e-4)
-                .map(|c| m.big_f_prime(c))
-                .fold(f64::NEG_INFINITY, f64::max)
-        };
+        let grid = |m: &Mixture| (1..=6000).map(move |k| k as f64 * 1e-4).map(|c| m.big_f_prime(c)).fold(f64::NEG_INFINITY, f64::max);
         for sigma in [2650.0, 2640.0] {
             let m = Mixture::seed_defaults(sigma, 0.00342);
             let worst = grid(&m);
@@ -322,11 +290,7 @@ mod tests {
     #[test]
     fn g_stays_positive_below_19_2_degrees() {
         let m = m2650();
-        let min_g = |t: f64| {
-            (1..=6000)
-                .map(|k| m.big_g(k as f64 * 1e-4, deg(t)))
-                .fold(f64::INFINITY, f64::min)
-        };
+        let min_g = |t: f64| (1..=6000).map(|k| m.big_g(k as f64 * 1e-4, deg(t))).fold(f64::INFINITY, f64::min);
         assert_digits(min_g(4.0), "0.655", "min G at 4°");
         assert_digits(min_g(15.0), "0.209", "min G at 15°");
         assert_digits(min_g(18.0), "0.062", "min G at 18°");
@@ -342,16 +306,8 @@ mod tests {
             let dc = 1e-6 * c;
             let fd_f = (m.big_f(c + dc) - m.big_f(c - dc)) / (2.0 * dc);
             let fd_h = (m.h(c + dc) - m.h(c - dc)) / (2.0 * dc);
-            assert!(
-                (fd_f - m.big_f_prime(c)).abs() <= 1e-6 * m.big_f_prime(c).abs(),
-                "F'({c}): {fd_f} vs {}",
-                m.big_f_prime(c)
-            );
-            assert!(
-                (fd_h - m.h_prime(c)).abs() <= 1e-6 * m.h_prime(c).abs(),
-                "H'({c}): {fd_h} vs {}",
-                m.h_prime(c)
-            );
+            assert!((fd_f - m.big_f_prime(c)).abs() <= 1e-6 * m.big_f_prime(c).abs(), "F'({c}): {fd_f} vs {}", m.big_f_prime(c));
+            assert!((fd_h - m.h_prime(c)).abs() <= 1e-6 * m.h_prime(c).abs(), "H'({c}): {fd_h} vs {}", m.h_prime(c));
         }
     }
 
@@ -360,26 +316,10 @@ mod tests {
     fn equilibrium_gradient_matches_section_5_2() {
         let m = m2650();
         let l0 = 0.0025; // cap c*/l0 = 240 1/m does not bind
-        assert_digits(
-            m.gce(0.4, 100.0, deg(18.0), G, l0),
-            "-3.8880",
-            "gc_e(0.4, 18°)",
-        );
-        assert_digits(
-            m.gce(0.4, 100.0, deg(15.0), G, l0),
-            "-12.5206",
-            "gc_e(0.4, 15°)",
-        );
-        assert_digits(
-            m.gce(0.4, 100.0, deg(4.0), G, l0),
-            "-43.7011",
-            "gc_e(0.4, 4°)",
-        );
-        assert_digits(
-            m.gce(0.3, 100.0, deg(18.0), G, l0),
-            "-1.30694",
-            "gc_e(0.3, 18°)",
-        );
+        assert_digits(m.gce(0.4, 100.0, deg(18.0), G, l0), "-3.8880", "gc_e(0.4, 18°)");
+        assert_digits(m.gce(0.4, 100.0, deg(15.0), G, l0), "-12.5206", "gc_e(0.4, 15°)");
+        assert_digits(m.gce(0.4, 100.0, deg(4.0), G, l0), "-43.7011", "gc_e(0.4, 4°)");
+        assert_digits(m.gce(0.3, 100.0, deg(18.0), G, l0), "-1.30694", "gc_e(0.3, 18°)");
     }
 
     /// The §5.2 guards: cap, P_e → 0, flat and negative slopes, c_eff, sign clamp, |F'| floor.
@@ -391,37 +331,21 @@ mod tests {
         assert_eq!(m.gce(0.4, 1e-6, deg(4.0), G, l0), -cap);
         assert_eq!(m.gce(0.4, 0.0, deg(4.0), G, l0), -cap);
         let flat = m.gce(0.4, 100.0, 0.0, G, l0);
-        assert!(
-            (m.gce(0.4, 100.0, deg(-3.0), G, l0) - flat * deg(-3.0).cos()).abs()
-                <= 1e-12 * flat.abs()
-        );
+        assert!((m.gce(0.4, 100.0, deg(-3.0), G, l0) - flat * deg(-3.0).cos()).abs() <= 1e-12 * flat.abs());
         assert!(m.gce(0.4, 100.0, 0.0, G, l0) < m.gce(0.4, 100.0, deg(4.0), G, l0));
-        assert_eq!(
-            m.gce(0.0, 100.0, deg(4.0), G, l0),
-            m.gce(0.01, 100.0, deg(4.0), G, l0)
-        );
-        assert_eq!(
-            m.gce(0.9, 100.0, deg(4.0), G, l0),
-            m.gce(0.6, 100.0, deg(4.0), G, l0)
-        );
+        assert_eq!(m.gce(0.0, 100.0, deg(4.0), G, l0), m.gce(0.01, 100.0, deg(4.0), G, l0));
+        assert_eq!(m.gce(0.9, 100.0, deg(4.0), G, l0), m.gce(0.6, 100.0, deg(4.0), G, l0));
         // Above 19.2° G < 0 at mid concentrations: the gradient is clamped to 0.
         assert!(m.big_g(0.35, deg(20.0)) < 0.0);
         assert_eq!(m.gce(0.35, 100.0, deg(20.0), G, l0), 0.0);
         // e = 0.85: where F' > 0 (as G > 0) the raw gradient is positive → 0;
         // where |F'| < 1e-3 the floor −1e-3 is used.
         let m85 = Mixture { e: 0.85, ..m };
-        let c_pos = (1..6000)
-            .map(|k| k as f64 * 1e-4)
-            .find(|&c| m85.big_f_prime(c) > F_PRIME_MIN)
-            .expect("F' > 0 somewhere");
+        let c_pos = (1..6000).map(|k| k as f64 * 1e-4).find(|&c| m85.big_f_prime(c) > F_PRIME_MIN).expect("F' > 0 somewhere");
         assert!(m85.big_g(c_pos, deg(4.0)) > 0.0);
         assert_eq!(m85.gce(c_pos, 100.0, deg(4.0), G, l0), 0.0);
-        let c_flat = (1..60000)
-            .map(|k| k as f64 * 1e-5)
-            .find(|&c| m85.big_f_prime(c).abs() < F_PRIME_MIN)
-            .expect("F' crosses 0");
-        let want = (m.sigma - m.rho) * c_flat * m85.big_g(c_flat, deg(4.0)) * G * deg(4.0).cos()
-            / (-F_PRIME_MIN * 1e6);
+        let c_flat = (1..60000).map(|k| k as f64 * 1e-5).find(|&c| m85.big_f_prime(c).abs() < F_PRIME_MIN).expect("F' crosses 0");
+        let want = (m.sigma - m.rho) * c_flat * m85.big_g(c_flat, deg(4.0)) * G * deg(4.0).cos() / (-F_PRIME_MIN * 1e6);
         assert!(want > -cap && want < 0.0);
         assert!((m85.gce(c_flat, 1e6, deg(4.0), G, l0) - want).abs() <= 1e-12 * want.abs());
     }
@@ -461,30 +385,15 @@ mod tests {
         let m2640 = Mixture::seed_defaults(2640.0, 0.0014);
         assert_digits(m.c_bar_equilibrium(deg(18.0)), "0.41852", "c̄_e(18°)");
         assert_digits(m.c_bar_equilibrium(deg(15.0)), "0.30786", "c̄_e(15°)");
-        assert_digits(
-            m2640.c_bar_equilibrium(deg(15.0)),
-            "0.30974",
-            "c̄_e(15°, σ/ρ = 2.64)",
-        );
+        assert_digits(m2640.c_bar_equilibrium(deg(15.0)), "0.30974", "c̄_e(15°, σ/ρ = 2.64)");
         assert_digits(m.c_bar_equilibrium(deg(4.0)), "0.05841", "c̄_e(4°)");
-        assert_digits(
-            m.c_bar_equilibrium_immature(deg(4.0)),
-            "0.06808",
-            "c̄_e immature (4°)",
-        );
+        assert_digits(m.c_bar_equilibrium_immature(deg(4.0)), "0.06808", "c̄_e immature (4°)");
         for t in [4.0, 15.0, 18.0] {
             let back = m.tan_theta_equilibrium(m.c_bar_equilibrium(deg(t)));
-            assert!(
-                (back - deg(t).tan()).abs() <= 1e-14,
-                "θ_e round trip at {t}°"
-            );
+            assert!((back - deg(t).tan()).abs() <= 1e-14, "θ_e round trip at {t}°");
         }
         // §7.1: a saturated bed is stable below 21.6° (c̄_e reaches c* there).
-        assert_digits(
-            m.tan_theta_equilibrium(m.c_star).atan().to_degrees(),
-            "21.6",
-            "θ_e(c*)",
-        );
+        assert_digits(m.tan_theta_equilibrium(m.c_star).atan().to_degrees(), "21.6", "θ_e(c*)");
     }
 
     #[test]
@@ -496,10 +405,7 @@ mod tests {
                 let gd: f64 = f64::max(g, GAMMA_DOT_EPS);
                 let eta = a * pe * m.tan_phi / gd + dynamic * gd;
                 let reference = m.eta_eff(g, c, m.p_s(c, pe));
-                assert!(
-                    (eta - reference).abs() <= 1e-13 * reference,
-                    "c {c}, γ̇ {g}: {eta} vs {reference}"
-                );
+                assert!((eta - reference).abs() <= 1e-13 * reference, "c {c}, γ̇ {g}: {eta} vs {reference}");
             }
         }
     }

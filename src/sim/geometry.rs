@@ -74,61 +74,39 @@ impl Polyline {
         }
         let (distance, k, t) = best;
         if !distance.is_finite() {
-            return Nearest {
-                distance,
-                signed: None,
-            };
+            return Nearest { distance, signed: None };
         }
         let closed = self.closed();
         // Pseudo-normal: a segment's normal inside it, the sum of the two
         // adjacent normals at a shared vertex.
         let (vertex, normal, pair) = if t <= 0.0 {
             if k == 0 && !closed {
-                return Nearest {
-                    distance,
-                    signed: None,
-                };
+                return Nearest { distance, signed: None };
             }
             let prev = if k == 0 { segments - 1 } else { k - 1 };
             let (a, b) = (self.normal(prev), self.normal(k));
             (self.points[k], [a[0] + b[0], a[1] + b[1]], Some((prev, k)))
         } else if t >= 1.0 {
             if k + 1 == segments && !closed {
-                return Nearest {
-                    distance,
-                    signed: None,
-                };
+                return Nearest { distance, signed: None };
             }
             let next = if k + 1 == segments { 0 } else { k + 1 };
             let (a, b) = (self.normal(k), self.normal(next));
-            (
-                self.points[k + 1],
-                [a[0] + b[0], a[1] + b[1]],
-                Some((k, next)),
-            )
+            (self.points[k + 1], [a[0] + b[0], a[1] + b[1]], Some((k, next)))
         } else {
             (self.points[k], self.normal(k), None)
         };
         let side = (p[0] - vertex[0]) * normal[0] + (p[1] - vertex[1]) * normal[1];
         if side >= 0.0 {
-            return Nearest {
-                distance,
-                signed: Some(distance),
-            };
+            return Nearest { distance, signed: Some(distance) };
         }
         // Behind a vertex on the solid side, measure with square (mitred)
         // corners: the solid layers then fill the corner without holes.
         let signed = match pair {
-            Some((a, b)) => self
-                .line_distance(a, p)
-                .max(self.line_distance(b, p))
-                .min(0.0),
+            Some((a, b)) => self.line_distance(a, p).max(self.line_distance(b, p)).min(0.0),
             None => -distance,
         };
-        Nearest {
-            distance,
-            signed: Some(signed),
-        }
+        Nearest { distance, signed: Some(signed) }
     }
 }
 
@@ -149,11 +127,7 @@ pub fn signed_distance(walls: &[Polyline], p: [f64; 2]) -> Option<f64> {
 
 /// Euclidean distance (m) from `p` to the nearest wall surface (infinite if none).
 pub fn distance(walls: &[Polyline], p: [f64; 2]) -> f64 {
-    walls
-        .iter()
-        .filter(|w| w.points.len() >= 2)
-        .map(|w| w.nearest(p).distance)
-        .fold(f64::INFINITY, f64::min)
+    walls.iter().filter(|w| w.points.len() >= 2).map(|w| w.nearest(p).distance).fold(f64::INFINITY, f64::min)
 }
 
 /// The bed surfaces of a scene: wall segments that face upward (fluid side
@@ -175,10 +149,7 @@ pub struct BedBelow {
 
 impl BedBelow {
     /// A flat bed (also where there is none).
-    pub const FLAT: BedBelow = BedBelow {
-        angle: 0.0,
-        normal: [0.0, 1.0],
-    };
+    pub const FLAT: BedBelow = BedBelow { angle: 0.0, normal: [0.0, 1.0] };
 }
 
 impl BedProfile {
@@ -190,18 +161,8 @@ impl BedProfile {
                 if ax == bx || w.normal(k)[1] < 0.5 {
                     continue;
                 }
-                let (lo, hi) = if ax < bx {
-                    ([ax, ay], [bx, by])
-                } else {
-                    ([bx, by], [ax, ay])
-                };
-                segments.push((
-                    lo[0],
-                    hi[0],
-                    lo[1],
-                    hi[1],
-                    ((lo[1] - hi[1]) / (hi[0] - lo[0])).atan(),
-                ));
+                let (lo, hi) = if ax < bx { ([ax, ay], [bx, by]) } else { ([bx, by], [ax, ay]) };
+                segments.push((lo[0], hi[0], lo[1], hi[1], ((lo[1] - hi[1]) / (hi[0] - lo[0])).atan()));
             }
         }
         BedProfile { segments }
@@ -230,10 +191,7 @@ impl BedProfile {
         if angle == 0.0 {
             BedBelow::FLAT
         } else {
-            BedBelow {
-                angle,
-                normal: [angle.sin(), angle.cos()],
-            }
+            BedBelow { angle, normal: [angle.sin(), angle.cos()] }
         }
     }
 }
@@ -243,10 +201,7 @@ mod tests {
     use super::*;
 
     fn tank() -> Vec<Polyline> {
-        vec![Polyline {
-            points: vec![[0.0, 1.0], [0.0, 0.0], [2.0, 0.0], [2.0, 1.0]],
-            fluid_side: Side::Left,
-        }]
+        vec![Polyline { points: vec![[0.0, 1.0], [0.0, 0.0], [2.0, 0.0], [2.0, 1.0]], fluid_side: Side::Left }]
     }
 
     #[test]
@@ -255,10 +210,7 @@ mod tests {
         assert_eq!(signed_distance(&w, [1.0, 0.25]), Some(0.25));
         assert_eq!(signed_distance(&w, [0.1, 0.5]), Some(0.1));
         assert_eq!(signed_distance(&w, [1.0, -0.3]), Some(-0.3));
-        assert_eq!(
-            signed_distance(&w, [2.2, 0.5]).map(|d| (d * 1e9).round()),
-            Some(-0.2e9)
-        );
+        assert_eq!(signed_distance(&w, [2.2, 0.5]).map(|d| (d * 1e9).round()), Some(-0.2e9));
         // Behind the corner: nearest is the vertex, the pseudo-normal decides
         // the side, and the distance is mitred (square corners).
         assert_eq!(signed_distance(&w, [-0.1, -0.1]), Some(-0.1));
@@ -274,26 +226,14 @@ mod tests {
         let t4 = 4f64.to_radians().tan();
         let y1 = -t18;
         let y2 = y1 - t4;
-        let bed = vec![Polyline {
-            points: vec![
-                [0.0, 0.0],
-                [1.0, y1],
-                [2.0, y2],
-                [2.0, y2 + 0.1],
-                [3.0, y2 + 0.1],
-            ],
-            fluid_side: Side::Left,
-        }];
+        let bed = vec![Polyline { points: vec![[0.0, 0.0], [1.0, y1], [2.0, y2], [2.0, y2 + 0.1], [3.0, y2 + 0.1]], fluid_side: Side::Left }];
         let b = BedProfile::new(&bed);
         assert!((b.angle_below(0.5, 0.0) - 18f64.to_radians()).abs() < 1e-12);
         assert!((b.angle_below(1.5, 0.0) - 4f64.to_radians()).abs() < 1e-12);
         assert_eq!(b.angle_below(2.5, y2 + 0.2), 0.0);
         // A steep face (79°) is not a bed: above it, but below the raised
         // bed's level, there is no bed segment.
-        let steep = vec![Polyline {
-            points: vec![[0.0, 0.0], [1.0, 0.0], [1.02, 0.1], [2.0, 0.1]],
-            fluid_side: Side::Left,
-        }];
+        let steep = vec![Polyline { points: vec![[0.0, 0.0], [1.0, 0.0], [1.02, 0.1], [2.0, 0.1]], fluid_side: Side::Left }];
         let s = BedProfile::new(&steep);
         assert_eq!(s.angle_below(1.01, 0.09), 0.0);
         assert_eq!(s.segments.len(), 2);

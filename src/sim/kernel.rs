@@ -49,12 +49,7 @@ pub fn lattice_constants(re: f64, l0: f64) -> LatticeConstants {
             }
         }
     }
-    LatticeConstants {
-        n0,
-        lambda: wr2 / n0,
-        n0_z,
-        neighbours,
-    }
+    LatticeConstants { n0, lambda: wr2 / n0, n0_z, neighbours }
 }
 
 #[cfg(test)]
@@ -130,15 +125,7 @@ pub fn min_image(dx: f64, period: f64) -> f64 {
 /// Fills a [`PairBlock`] for particle at (xi, yi) and neighbours `js`
 /// (at most [`LANES`]); positions in m, `re` and `period` in m.
 #[inline(always)]
-pub fn pair_block(
-    xi: f64,
-    yi: f64,
-    js: &[u32],
-    x: &[f64],
-    y: &[f64],
-    re: f64,
-    period: f64,
-) -> PairBlock {
+pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, period: f64) -> PairBlock {
     let re2 = re * re;
     let mut b = PairBlock {
         len: js.len(),

@@ -79,13 +79,7 @@ pub struct StageTimes {
 
 impl StageTimes {
     pub fn total(&self) -> Duration {
-        self.neighbours
-            + self.density
-            + self.pressure
-            + self.forces
-            + self.integrate
-            + self.bed
-            + self.checks
+        self.neighbours + self.density + self.pressure + self.forces + self.integrate + self.bed + self.checks
     }
 }
 
@@ -202,22 +196,9 @@ fn timed<T>(slot: &mut Duration, f: impl FnOnce() -> T) -> T {
 /// particles that were deep, by the column analysis again at the positions
 /// of r^n (c and ρ_m have not changed yet this step), which gives every
 /// other particle the values it already has.
-fn guard_active_set(
-    deep: &mut Option<Vec<bool>>,
-    params: &SolverParams,
-    p: &Particles,
-    member: &[bool],
-    work: &mut Workspace,
-) {
+fn guard_active_set(deep: &mut Option<Vec<bool>>, params: &SolverParams, p: &Particles, member: &[bool], work: &mut Workspace) {
     let Some(mask) = deep.take() else { return };
-    let moved = stages::active::max_fluid_displacement(
-        &p.kind,
-        &p.x,
-        &p.y,
-        &work.x0,
-        &work.y0,
-        (params.period > 0.0).then_some((params.domain_min[0], params.period)),
-    );
+    let moved = stages::active::max_fluid_displacement(&p.kind, &p.x, &p.y, &work.x0, &work.y0, (params.period > 0.0).then_some((params.domain_min[0], params.period)));
     if moved <= stages::active::margin(params) {
         *deep = Some(mask);
         return;
@@ -226,80 +207,27 @@ fn guard_active_set(
     // The column stage ran iff there are members.
     if !member.is_empty() {
         let only_deep: Vec<bool> = mask.iter().map(|&d| !d).collect();
-        let input = stages::column::ColumnInput {
-            along: &work.x0,
-            height: &work.y0,
-            member,
-            c: &p.c,
-            rho_m: &work.rho,
-            l0: params.l0,
-            smoothing: 2,
-            skip: None,
-        };
+        let input = stages::column::ColumnInput { along: &work.x0, height: &work.y0, member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2, skip: None };
         let cols = stages::column::columns(&input);
-        let frame = stages::column::Frame {
-            gravity: params.gravity,
-            slope: params.slope,
-            bed: &work.bed,
-        };
-        let out = stages::column::LocalStresses {
-            theta: &mut work.theta,
-            normal: &mut work.normal,
-            pe: &mut work.pe,
-            tau_drive: &mut work.tau_drive,
-        };
-        stages::column::local_stresses(
-            &cols,
-            &input,
-            &frame,
-            params.mixture.sigma - params.mixture.rho,
-            Some(&only_deep),
-            out,
-        );
+        let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
+        let out = stages::column::LocalStresses { theta: &mut work.theta, normal: &mut work.normal, pe: &mut work.pe, tau_drive: &mut work.tau_drive };
+        stages::column::local_stresses(&cols, &input, &frame, params.mixture.sigma - params.mixture.rho, Some(&only_deep), out);
     }
 }
 
 impl Simulation {
     pub fn new(params: SolverParams, walls: Vec<Polyline>, particles: Particles) -> Self {
-        assert!(
-            particles.is_consistent(),
-            "particle fields differ in length"
-        );
+        assert!(particles.is_consistent(), "particle fields differ in length");
         let g = params.gravity[0].hypot(params.gravity[1]);
-        let mut lists = NeighborLists::new(
-            params.re_lap,
-            params.re_n.max(params.collision_distance),
-            params.skin,
-        );
+        let mut lists = NeighborLists::new(params.re_lap, params.re_n.max(params.collision_distance), params.skin);
         if params.period > 0.0 {
             lists.set_period(params.domain_min[0], params.period);
         }
-        let work = Workspace {
-            lists,
-            bed: BedProfile::new(&walls),
-            ..Default::default()
-        };
+        let work = Workspace { lists, bed: BedProfile::new(&walls), ..Default::default() };
         // Every particle present at the start is older than the inflow buffer.
-        let inflow = stages::inflow::InflowState {
-            first_buffer_id: particles.next_id,
-            ..Default::default()
-        };
-        let state = State {
-            particles,
-            time: 0.0,
-            step: 0,
-            accel_max: g,
-            erosion: Default::default(),
-            outflow: Default::default(),
-            inflow,
-            exchange: Default::default(),
-        };
-        Simulation {
-            params,
-            walls,
-            state,
-            work,
-        }
+        let inflow = stages::inflow::InflowState { first_buffer_id: particles.next_id, ..Default::default() };
+        let state = State { particles, time: 0.0, step: 0, accel_max: g, erosion: Default::default(), outflow: Default::default(), inflow, exchange: Default::default() };
+        Simulation { params, walls, state, work }
     }
 
     pub fn stage_times(&self) -> StageTimes {
@@ -356,10 +284,7 @@ impl Simulation {
         // 1. Δt and c_s from state n.
         let (u_max, size) = timed(&mut times.integrate, || {
             let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
-            (
-                u_max,
-                stages::timestep::choose(params, u_max, state.accel_max),
-            )
+            (u_max, stages::timestep::choose(params, u_max, state.accel_max))
         });
         let dt = size.dt;
 
@@ -373,14 +298,11 @@ impl Simulation {
 
         // Mixture density ρ_i = ρ + (σ − ρ) c_i (ρ for water).
         let rho_sed = params.rho_sediment;
-        p.c.par_iter()
-            .zip(work.rho.par_iter_mut())
-            .for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
+        p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
 
         // The top STATIC particle per strip: the no-slip line over a bed, and
         // the erosion clock's strips (STATIC particles do not move in a step).
-        let bed_top = (params.rheology || params.deposition_erosion)
-            .then(|| stages::bed::static_tops(&p.kind, &p.x, &p.y, params.l0));
+        let bed_top = (params.rheology || params.deposition_erosion).then(|| stages::bed::static_tops(&p.kind, &p.x, &p.y, params.l0));
 
         // The active set (stages::active): deep STATIC particles, decided
         // once here at r^n from kinds and positions, get no list of their own
@@ -389,13 +311,7 @@ impl Simulation {
         let mut deep: Option<Vec<bool>> = None;
         if params.active_set {
             timed(&mut times.neighbours, || {
-                let mut mask = stages::active::deep_static(
-                    &p.kind,
-                    &p.x,
-                    &p.y,
-                    stages::active::radius(params),
-                    period,
-                );
+                let mut mask = stages::active::deep_static(&p.kind, &p.x, &p.y, stages::active::radius(params), period);
                 // The mobilisation reads a strip's top even with no mobile particle near.
                 if let (true, Some(tops)) = (params.deposition_erosion, &bed_top) {
                     stages::active::keep_strip_tops(&mut mask, &p.x, &p.y, tops);
@@ -407,25 +323,14 @@ impl Simulation {
                 }
             });
         }
-        let deep_count = deep
-            .as_ref()
-            .map_or(0, |d| d.iter().filter(|&&d| d).count());
+        let deep_count = deep.as_ref().map_or(0, |d| d.iter().filter(|&&d| d).count());
 
-        let rebuilt = timed(&mut times.neighbours, || {
-            work.lists
-                .ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref())
-        });
+        let rebuilt = timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
 
         // Column analysis at r^n: grain overburden P_e per fluid particle (MODEL.md §4.5).
         // Mobile and static particles make up the columns and exchange sediment.
-        let member: Vec<bool> = if params.rheology || params.transfer {
-            p.kind
-                .iter()
-                .map(|&k| matches!(k, Kind::Fluid | Kind::Static))
-                .collect()
-        } else {
-            Vec::new()
-        };
+        let member: Vec<bool> =
+            if params.rheology || params.transfer { p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect() } else { Vec::new() };
         // Deep particles stay members: they count in the overburden of any
         // particle above them in their strip, and in the strip profiles the
         // smoothing interpolates (a neighbouring strip's deep region can start
@@ -433,53 +338,20 @@ impl Simulation {
         if params.rheology || params.transfer {
             timed(&mut times.forces, || {
                 let skip = deep.as_deref();
-                let input = stages::column::ColumnInput {
-                    along: &p.x,
-                    height: &p.y,
-                    member: &member,
-                    c: &p.c,
-                    rho_m: &work.rho,
-                    l0: params.l0,
-                    smoothing: 2,
-                    skip,
-                };
+                let input = stages::column::ColumnInput { along: &p.x, height: &p.y, member: &member, c: &p.c, rho_m: &work.rho, l0: params.l0, smoothing: 2, skip };
                 let cols = stages::column::columns(&input);
-                let frame = stages::column::Frame {
-                    gravity: params.gravity,
-                    slope: params.slope,
-                    bed: &work.bed,
-                };
-                let out = stages::column::LocalStresses {
-                    theta: &mut work.theta,
-                    normal: &mut work.normal,
-                    pe: &mut work.pe,
-                    tau_drive: &mut work.tau_drive,
-                };
-                stages::column::local_stresses(
-                    &cols,
-                    &input,
-                    &frame,
-                    params.mixture.sigma - params.mixture.rho,
-                    skip,
-                    out,
-                );
+                let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
+                let out = stages::column::LocalStresses { theta: &mut work.theta, normal: &mut work.normal, pe: &mut work.pe, tau_drive: &mut work.tau_drive };
+                stages::column::local_stresses(&cols, &input, &frame, params.mixture.sigma - params.mixture.rho, skip, out);
             });
         }
         // The viscosity cap slaved to this step (MODEL.md §4.6), or the fixed one.
-        let nu_max = params
-            .nu_max
-            .unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
+        let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
 
         // 3. Viscous acceleration at r^n.
         let (mut at_cap, mut debris) = (0usize, 0usize);
         timed(&mut times.forces, || {
-            let cloud = Cloud {
-                kind: &p.kind,
-                x: &p.x,
-                y: &p.y,
-                lists: &work.lists,
-                period: params.period,
-            };
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             if params.rheology {
                 // Distances from the no-slip line (the wall surfaces) for the ghost velocities.
                 // Over a STATIC bed the no-slip line is the top static particle of
@@ -488,227 +360,107 @@ impl Simulation {
                 let walls = &self.walls;
                 let (x, y, kind, l0) = (&p.x, &p.y, &p.kind, params.l0);
                 let skip = deep.as_deref();
-                work.wall_depth
-                    .par_iter_mut()
+                work.wall_depth.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, d)| {
+                    // Read only by mobile particles within r_e^L at r^n, which a deep one has not.
+                    if skip.is_some_and(|s| s[i]) {
+                        return;
+                    }
+                    let strip = (x[i] / l0).floor() as i64;
+                    let s = match bed_top.get(strip) {
+                        Some(&Some((top, _))) if kind[i] != Kind::Wall && kind[i] != Kind::Dummy => y[i] - (top + 0.5 * l0),
+                        _ => geometry::signed_distance(walls, [x[i], y[i]]).unwrap_or(f64::NAN),
+                    };
+                    *d = if kind[i] == Kind::Fluid { s } else { -s };
+                    if !d.is_finite() {
+                        *d = 0.0;
+                    }
+                });
+                stages::rheology::strain_rate(params, cloud, &p.vx, &p.vy, Some(&work.wall_depth), &mut work.gamma);
+                let m = &params.mixture;
+                let (c, gamma, pe, rho, depth, normal) = (&p.c, &work.gamma, &work.pe, &work.rho, &work.wall_depth, &work.normal);
+                let kind = &p.kind;
+                let flags: Vec<(bool, bool)> = (&mut work.eta, &mut work.eta_face, &mut work.eta_cap)
+                    .into_par_iter()
                     .enumerate()
                     .with_min_len(stages::MIN_LEN)
-                    .for_each(|(i, d)| {
-                        // Read only by mobile particles within r_e^L at r^n, which a deep one has not.
+                    .map(|(i, (eta, face, eta_cap))| {
+                        // STATIC: only their floor would be written, and only mobile particles read η.
                         if skip.is_some_and(|s| s[i]) {
-                            return;
+                            return (false, false);
                         }
-                        let strip = (x[i] / l0).floor() as i64;
-                        let s = match bed_top.get(strip) {
-                            Some(&Some((top, _)))
-                                if kind[i] != Kind::Wall && kind[i] != Kind::Dummy =>
-                            {
-                                y[i] - (top + 0.5 * l0)
-                            }
-                            _ => geometry::signed_distance(walls, [x[i], y[i]]).unwrap_or(f64::NAN),
-                        };
-                        *d = if kind[i] == Kind::Fluid { s } else { -s };
-                        if !d.is_finite() {
-                            *d = 0.0;
+                        let floor = rho[i] * size.viscosity;
+                        let cap = (rho[i] * nu_max).max(floor);
+                        *eta_cap = cap;
+                        if kind[i] != Kind::Fluid || c[i] <= 0.0 {
+                            // Water (c = 0) stays Newtonian (MODEL.md §4.7).
+                            *eta = floor;
+                            *face = floor;
+                            return (false, false);
                         }
-                    });
-                stages::rheology::strain_rate(
-                    params,
-                    cloud,
-                    &p.vx,
-                    &p.vy,
-                    Some(&work.wall_depth),
-                    &mut work.gamma,
-                );
-                let m = &params.mixture;
-                let (c, gamma, pe, rho, depth, normal) = (
-                    &p.c,
-                    &work.gamma,
-                    &work.pe,
-                    &work.rho,
-                    &work.wall_depth,
-                    &work.normal,
-                );
-                let kind = &p.kind;
-                let flags: Vec<(bool, bool)> =
-                    (&mut work.eta, &mut work.eta_face, &mut work.eta_cap)
-                        .into_par_iter()
-                        .enumerate()
-                        .with_min_len(stages::MIN_LEN)
-                        .map(|(i, (eta, face, eta_cap))| {
-                            // STATIC: only their floor would be written, and only mobile particles read η.
-                            if skip.is_some_and(|s| s[i]) {
-                                return (false, false);
-                            }
-                            let floor = rho[i] * size.viscosity;
-                            let cap = (rho[i] * nu_max).max(floor);
-                            *eta_cap = cap;
-                            if kind[i] != Kind::Fluid || c[i] <= 0.0 {
-                                // Water (c = 0) stays Newtonian (MODEL.md §4.7).
-                                *eta = floor;
-                                *face = floor;
-                                return (false, false);
-                            }
-                            // η_eff = α P_e tan φs / γ̇ + ρ f d² γ̇ (MODEL.md §4.3), factors shared with the face.
-                            let (alpha, dynamic) = m.viscosity_factors(c[i]);
-                            let g = gamma[i].max(egashira::GAMMA_DOT_EPS);
-                            let yield_per_pe = alpha * m.tan_phi / g;
-                            let raw = yield_per_pe * pe[i] + dynamic * g;
-                            *eta = raw.clamp(floor, cap);
-                            // At the bed face: the overburden of the extra depth d_i down to the no-slip line.
-                            let k_n = stages::column::SlopeFactors::from_normal(
-                                params.gravity,
-                                normal[i],
-                            )
-                            .k_n;
-                            let pe_face =
-                                pe[i] + (m.sigma - m.rho) * k_n * m.c_eff(c[i]) * depth[i].max(0.0);
-                            *face = (yield_per_pe * pe_face + dynamic * g).clamp(floor, cap);
-                            (true, raw >= cap)
-                        })
-                        .collect();
+                        // η_eff = α P_e tan φs / γ̇ + ρ f d² γ̇ (MODEL.md §4.3), factors shared with the face.
+                        let (alpha, dynamic) = m.viscosity_factors(c[i]);
+                        let g = gamma[i].max(egashira::GAMMA_DOT_EPS);
+                        let yield_per_pe = alpha * m.tan_phi / g;
+                        let raw = yield_per_pe * pe[i] + dynamic * g;
+                        *eta = raw.clamp(floor, cap);
+                        // At the bed face: the overburden of the extra depth d_i down to the no-slip line.
+                        let k_n = stages::column::SlopeFactors::from_normal(params.gravity, normal[i]).k_n;
+                        let pe_face = pe[i] + (m.sigma - m.rho) * k_n * m.c_eff(c[i]) * depth[i].max(0.0);
+                        *face = (yield_per_pe * pe_face + dynamic * g).clamp(floor, cap);
+                        (true, raw >= cap)
+                    })
+                    .collect();
                 debris = flags.iter().filter(|f| f.0).count();
                 at_cap = flags.iter().filter(|f| f.1).count();
-                let visc = stages::rheology::Viscosity {
-                    eta: &work.eta,
-                    eta_face: &work.eta_face,
-                    ghost: Some(&work.wall_depth),
-                };
-                stages::rheology::variable_viscous_acceleration(
-                    params,
-                    cloud,
-                    &p.vx,
-                    &p.vy,
-                    visc,
-                    &work.rho,
-                    &mut work.visc_x,
-                    &mut work.visc_y,
-                );
+                let visc = stages::rheology::Viscosity { eta: &work.eta, eta_face: &work.eta_face, ghost: Some(&work.wall_depth) };
+                stages::rheology::variable_viscous_acceleration(params, cloud, &p.vx, &p.vy, visc, &work.rho, &mut work.visc_x, &mut work.visc_y);
             } else {
-                stages::viscosity::viscous_acceleration(
-                    params,
-                    size.viscosity,
-                    cloud,
-                    &p.vx,
-                    &p.vy,
-                    &mut work.visc_x,
-                    &mut work.visc_y,
-                );
+                stages::viscosity::viscous_acceleration(params, size.viscosity, cloud, &p.vx, &p.vy, &mut work.visc_x, &mut work.visc_y);
             }
         });
 
         // 4. Predictor: u*, r*.
         timed(&mut times.integrate, || {
-            let m = Motion {
-                kind: &p.kind,
-                x: &mut p.x,
-                y: &mut p.y,
-                vx: &mut p.vx,
-                vy: &mut p.vy,
-            };
+            let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
             stages::integrate::predict(m, dt, params.gravity, &work.visc_x, &work.visc_y);
         });
         // The pressure at r* must not read a deep particle: check the motion.
-        timed(&mut times.neighbours, || {
-            guard_active_set(&mut deep, params, p, &member, work)
-        });
-        let rebuilt = rebuilt
-            | timed(&mut times.neighbours, || {
-                work.lists
-                    .ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref())
-            });
+        timed(&mut times.neighbours, || guard_active_set(&mut deep, params, p, &member, work));
+        let rebuilt = rebuilt | timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
 
         // 5. Collisions on u*.
         if params.collision {
             timed(&mut times.forces, || {
-                let cloud = Cloud {
-                    kind: &p.kind,
-                    x: &p.x,
-                    y: &p.y,
-                    lists: &work.lists,
-                    period: params.period,
-                };
-                stages::collision::collision_impulses(
-                    params,
-                    cloud,
-                    &p.vx,
-                    &p.vy,
-                    &work.rho,
-                    &mut work.dvx,
-                    &mut work.dvy,
-                );
-                stages::integrate::add_velocity(
-                    &p.kind, &mut p.vx, &mut p.vy, &work.dvx, &work.dvy,
-                );
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
+                stages::collision::collision_impulses(params, cloud, &p.vx, &p.vy, &work.rho, &mut work.dvx, &mut work.dvy);
+                stages::integrate::add_velocity(&p.kind, &mut p.vx, &mut p.vy, &work.dvx, &work.dvy);
             });
         }
 
         // 6. Number density and pressure at r*.
         timed(&mut times.density, || {
-            let cloud = Cloud {
-                kind: &p.kind,
-                x: &p.x,
-                y: &p.y,
-                lists: &work.lists,
-                period: params.period,
-            };
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             stages::density::number_density(params.re_n, cloud, deep.as_deref(), &mut p.n);
         });
         timed(&mut times.pressure, || {
-            let cloud = Cloud {
-                kind: &p.kind,
-                x: &p.x,
-                y: &p.y,
-                lists: &work.lists,
-                period: params.period,
-            };
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             // Deep particles keep their (stale) n and P: no mobile particle
             // is within r_e^n of them at r*, so nobody reads their P, and
             // refresh_pressure recomputes both for every output.
-            stages::pressure::pressure(
-                params,
-                size.sound_speed,
-                cloud,
-                deep.as_deref(),
-                &p.n,
-                &work.rho,
-                &mut p.p,
-            );
-            stages::gradient::pressure_acceleration(
-                params,
-                GradientForm::Cmps,
-                cloud,
-                &p.p,
-                &work.rho,
-                &mut work.press_x,
-                &mut work.press_y,
-            );
+            stages::pressure::pressure(params, size.sound_speed, cloud, deep.as_deref(), &p.n, &work.rho, &mut p.p);
+            stages::gradient::pressure_acceleration(params, GradientForm::Cmps, cloud, &p.p, &work.rho, &mut work.press_x, &mut work.press_y);
         });
 
         // 7. Corrector.
-        let damping = if state.time < params.settle_time {
-            params.settle_damping
-        } else {
-            1.0
-        };
+        let damping = if state.time < params.settle_time { params.settle_damping } else { 1.0 };
         timed(&mut times.integrate, || {
-            let m = Motion {
-                kind: &p.kind,
-                x: &mut p.x,
-                y: &mut p.y,
-                vx: &mut p.vx,
-                vy: &mut p.vy,
-            };
+            let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
             stages::integrate::correct(m, dt, &work.press_x, &work.press_y, damping);
             if let Some((rule, _, idx, from, u)) = &buffer {
                 stages::inflow::drive(p, idx, from, rule, *u, dt);
             }
             if params.period > 0.0 {
-                stages::integrate::wrap_periodic(
-                    &p.kind,
-                    &mut p.x,
-                    params.domain_min[0],
-                    params.period,
-                );
+                stages::integrate::wrap_periodic(&p.kind, &mut p.x, params.domain_min[0], params.period);
             }
             let g = params.gravity;
             let (vx, vy, px, py) = (&work.visc_x, &work.visc_y, &work.press_x, &work.press_y);
@@ -724,41 +476,28 @@ impl Simulation {
         });
 
         // The transfer and the bed rules at r^{n+1} must not read a deep particle either.
-        timed(&mut times.neighbours, || {
-            guard_active_set(&mut deep, params, p, &member, work)
-        });
+        timed(&mut times.neighbours, || guard_active_set(&mut deep, params, p, &member, work));
 
         // Concentration transfer toward the equilibrium gradient (MODEL.md §6), at r^{n+1}.
         if params.transfer {
             timed(&mut times.forces, || {
-                work.lists
-                    .ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
                 // Buffer particles keep c_in: they are columns for the overburden but exchange nothing.
                 let exchanging: std::borrow::Cow<[bool]> = match &buffer {
-                    Some((_, mask, ..)) => {
-                        member.iter().zip(mask).map(|(&m, &b)| m && !b).collect()
-                    }
+                    Some((_, mask, ..)) => member.iter().zip(mask).map(|(&m, &b)| m && !b).collect(),
                     None => std::borrow::Cow::Borrowed(&member),
                 };
                 let member = &*exchanging;
                 let (c, pe, theta, skip) = (&p.c, &work.pe, &work.theta, deep.as_deref());
-                work.gce
-                    .par_iter_mut()
-                    .enumerate()
-                    .with_min_len(stages::MIN_LEN)
-                    .for_each(|(i, gce)| {
-                        // Read only by pairs within r_e^n, which a deep particle has with nobody it exchanges with.
-                        if skip.is_some_and(|s| s[i]) {
-                            return;
-                        }
-                        *gce = if member[i] {
-                            m.gce(c[i], pe[i], theta[i], g, params.l0)
-                        } else {
-                            0.0
-                        };
-                    });
+                work.gce.par_iter_mut().enumerate().with_min_len(stages::MIN_LEN).for_each(|(i, gce)| {
+                    // Read only by pairs within r_e^n, which a deep particle has with nobody it exchanges with.
+                    if skip.is_some_and(|s| s[i]) {
+                        return;
+                    }
+                    *gce = if member[i] { m.gce(c[i], pe[i], theta[i], g, params.l0) } else { 0.0 };
+                });
                 let fixed: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Static).collect();
                 let input = stages::transfer::TransferInput {
                     member,
@@ -772,20 +511,10 @@ impl Simulation {
                     c_star: m.c_star,
                     re: params.re_n,
                 };
-                let cloud = Cloud {
-                    kind: &p.kind,
-                    x: &p.x,
-                    y: &p.y,
-                    lists: &work.lists,
-                    period: params.period,
-                };
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
                 stages::transfer::transfer(cloud, &input, &mut work.flux, &mut work.c_next);
                 std::mem::swap(&mut p.c, &mut work.c_next);
-                debug_assert!(
-                    p.c.iter()
-                        .all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)),
-                    "0 ≤ c ≤ c*"
-                );
+                debug_assert!(p.c.iter().all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)), "0 ≤ c ≤ c*");
             });
         }
 
@@ -793,8 +522,7 @@ impl Simulation {
         let (mut stopped, mut mobilised) = (0, 0);
         if params.deposition_erosion {
             timed(&mut times.bed, || {
-                work.lists
-                    .ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
                 let input = stages::bed::BedInput {
                     vx: &p.vx,
                     vy: &p.vy,
@@ -815,27 +543,15 @@ impl Simulation {
                     exposure_radius: params.re_n,
                     clock: params.erosion_clock,
                 };
-                let cloud = Cloud {
-                    kind: &p.kind,
-                    x: &p.x,
-                    y: &p.y,
-                    lists: &work.lists,
-                    period: params.period,
-                };
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
                 // Mobilisation first: a particle freed this step supports nothing.
-                let tops = bed_top
-                    .as_ref()
-                    .expect("computed with deposition and erosion");
-                let freed =
-                    stages::bed::mobilisation(cloud, &input, &rules, tops, dt, &mut state.erosion);
+                let tops = bed_top.as_ref().expect("computed with deposition and erosion");
+                let freed = stages::bed::mobilisation(cloud, &input, &rules, tops, dt, &mut state.erosion);
                 let mut stopping = stages::bed::stopping(cloud, &input, &rules, &freed);
                 if let Some((_, mask, ..)) = &buffer {
                     stopping.retain(|&i| !mask[i]); // the buffer is driven, it never rests
                 }
-                let t = stages::bed::Transitions {
-                    stopped: stopping,
-                    mobilised: freed,
-                };
+                let t = stages::bed::Transitions { stopped: stopping, mobilised: freed };
                 (stopped, mobilised) = (t.stopped.len(), t.mobilised.len());
                 state.exchange.add(&t, &p.c, params.l0 * params.l0);
                 stages::bed::apply(&t, &mut p.kind, &mut p.vx, &mut p.vy);
@@ -845,14 +561,7 @@ impl Simulation {
         // Free overfall (MODEL.md §8.2): particles past the end leave, with their totals.
         if let Some(rule) = &params.outflow {
             timed(&mut times.integrate, || {
-                if let Some(keep) = stages::outflow::leaving(
-                    p,
-                    rule,
-                    params.l0,
-                    params.rho,
-                    params.rho_sediment,
-                    &mut state.outflow,
-                ) {
+                if let Some(keep) = stages::outflow::leaving(p, rule, params.l0, params.rho, params.rho_sediment, &mut state.outflow) {
                     p.retain(&keep);
                     work.lists.invalidate();
                 }
@@ -863,11 +572,8 @@ impl Simulation {
         if let Some((rule, .., u)) = &buffer {
             timed(&mut times.integrate, || {
                 stages::inflow::release(p, rule, &mut state.inflow);
-                let mass = (params.rho + (params.rho_sediment - params.rho) * rule.concentration)
-                    * params.l0
-                    * params.l0;
-                if stages::inflow::generate(p, rule, &mut state.inflow, *u, dt, params.l0, mass) > 0
-                {
+                let mass = (params.rho + (params.rho_sediment - params.rho) * rule.concentration) * params.l0 * params.l0;
+                if stages::inflow::generate(p, rule, &mut state.inflow, *u, dt, params.l0, mass) > 0 {
                     work.lists.invalidate();
                 }
             });
@@ -881,27 +587,12 @@ impl Simulation {
         // the step that reports a divergence is deterministic).
         let _ = rebuilt;
         let result = timed(&mut times.checks, || {
-            let walls = if state
-                .step
-                .is_multiple_of(wall_check_interval(params.courant))
-            {
-                Some(self.walls.as_slice())
-            } else {
-                None
-            };
+            let walls = if state.step.is_multiple_of(wall_check_interval(params.courant)) { Some(self.walls.as_slice()) } else { None };
             diagnostics::check(params, p, walls, state.step, state.time)
         });
         work.times = times;
         let deep = if deep.is_some() { deep_count } else { 0 };
-        result.map(|()| StepReport {
-            size,
-            u_max,
-            at_cap,
-            debris,
-            stopped,
-            mobilised,
-            deep,
-        })
+        result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised, deep })
     }
 
     /// Forces the neighbour lists to be rebuilt at the next use.
@@ -918,13 +609,7 @@ impl Simulation {
 
     /// Full divergence check at the current state, walls included.
     pub fn check(&self) -> Result<(), Divergence> {
-        diagnostics::check(
-            &self.params,
-            &self.state.particles,
-            Some(&self.walls),
-            self.state.step,
-            self.state.time,
-        )
+        diagnostics::check(&self.params, &self.state.particles, Some(&self.walls), self.state.step, self.state.time)
     }
 
     /// Recomputes number density and pressure at the current positions for
@@ -937,29 +622,13 @@ impl Simulation {
         let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
         let size = stages::timestep::choose(params, u_max, self.state.accel_max);
         let rho_sed = params.rho_sediment;
-        p.c.par_iter()
-            .zip(work.rho.par_iter_mut())
-            .for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
+        p.c.par_iter().zip(work.rho.par_iter_mut()).for_each(|(c, r)| *r = params.rho + (rho_sed - params.rho) * c);
         // Every particle, deep ones included (the step leaves theirs stale):
         // this needs a list for each, so it rebuilds lists built with the active set.
         work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
-        let cloud = Cloud {
-            kind: &p.kind,
-            x: &p.x,
-            y: &p.y,
-            lists: &work.lists,
-            period: params.period,
-        };
+        let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
         stages::density::number_density(params.re_n, cloud, None, &mut p.n);
-        stages::pressure::pressure(
-            params,
-            size.sound_speed,
-            cloud,
-            None,
-            &p.n,
-            &work.rho,
-            &mut p.p,
-        );
+        stages::pressure::pressure(params, size.sound_speed, cloud, None, &p.n, &work.rho, &mut p.p);
     }
 
     /// Counts fluid neighbours of particle `i` within r_e^n at the current
@@ -986,24 +655,14 @@ impl Simulation {
         let (mut pairs, mut count) = (0usize, 0usize);
         for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid) {
             count += 1;
-            pairs += self
-                .work
-                .lists
-                .all(i)
-                .iter()
-                .filter(|&&j| {
-                    let j = j as usize;
-                    let dx = kernel::min_image(p.x[j] - p.x[i], self.params.period);
-                    let dy = p.y[j] - p.y[i];
-                    dx * dx + dy * dy < r2
-                })
-                .count();
+            pairs += self.work.lists.all(i).iter().filter(|&&j| {
+                let j = j as usize;
+                let dx = kernel::min_image(p.x[j] - p.x[i], self.params.period);
+                let dy = p.y[j] - p.y[i];
+                dx * dx + dy * dy < r2
+            }).count();
         }
-        if count == 0 {
-            0.0
-        } else {
-            pairs as f64 / count as f64
-        }
+        if count == 0 { 0.0 } else { pairs as f64 / count as f64 }
     }
 
     /// Which limit names exist, for output metadata.
@@ -1030,15 +689,7 @@ mod tests {
             sim.step().unwrap();
         }
         let keep: Vec<bool> = (0..sim.state.particles.len()).map(|i| i % 3 != 0).collect();
-        let ids: Vec<u64> = sim
-            .state
-            .particles
-            .id
-            .iter()
-            .zip(&keep)
-            .filter(|(_, k)| **k)
-            .map(|(id, _)| *id)
-            .collect();
+        let ids: Vec<u64> = sim.state.particles.id.iter().zip(&keep).filter(|(_, k)| **k).map(|(id, _)| *id).collect();
         sim.remove(&keep);
         assert_eq!(sim.state.particles.len(), 96);
         assert_eq!(sim.state.particles.id, ids);
@@ -1082,10 +733,7 @@ mod tests {
             let deep = sim.step().expect("the step completes").deep;
             sim.refresh_pressure();
             let q = &sim.state.particles;
-            let lowest = (0..q.len())
-                .filter(|&i| q.kind[i] == Kind::Fluid)
-                .map(|i| q.y[i])
-                .fold(f64::INFINITY, f64::min);
+            let lowest = (0..q.len()).filter(|&i| q.kind[i] == Kind::Fluid).map(|i| q.y[i]).fold(f64::INFINITY, f64::min);
             let mut bits: Vec<u64> = q.kind.iter().map(|&k| k.code() as u64).collect();
             for v in [&q.x, &q.y, &q.vx, &q.vy, &q.c, &q.n, &q.p] {
                 bits.extend(v.iter().map(|x| x.to_bits()));
@@ -1094,11 +742,7 @@ mod tests {
         };
         let (off, _, _, lowest) = run(false);
         let (on, deep, fallbacks, _) = run(true);
-        assert!(
-            lowest < 20.0 * l0,
-            "the water fell into the bed (lowest at {:.1} l0)",
-            lowest / l0
-        );
+        assert!(lowest < 20.0 * l0, "the water fell into the bed (lowest at {:.1} l0)", lowest / l0);
         assert!(fallbacks >= 1, "the guard fired");
         assert_eq!(deep, 0, "the step that fell back reports no deep particles");
         assert!(on == off, "the guarded step changed some bits");
@@ -1112,19 +756,13 @@ mod tests {
     fn random_patch(l0: f64, seed: u64, debris: bool) -> Particles {
         let mut s = seed;
         let mut u = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut p = Particles::default();
         for j in 0..30 {
             for i in 0..30 {
-                p.push(
-                    Kind::Fluid,
-                    (i as f64 + 0.02 * (2.0 * u() - 1.0)) * l0,
-                    (j as f64 + 0.02 * (2.0 * u() - 1.0)) * l0,
-                );
+                p.push(Kind::Fluid, (i as f64 + 0.02 * (2.0 * u() - 1.0)) * l0, (j as f64 + 0.02 * (2.0 * u() - 1.0)) * l0);
                 let k = p.len() - 1;
                 p.vx[k] = 0.1 * (2.0 * u() - 1.0);
                 p.vy[k] = 0.1 * (2.0 * u() - 1.0);
@@ -1156,10 +794,7 @@ mod tests {
         }
         let (mx, my, _) = momentum(&sim.state.particles);
         let drift = (mx - mx0).hypot(my - my0);
-        assert!(
-            drift <= 1e-12 * scale,
-            "momentum drift {drift:e} of {scale:e}"
-        );
+        assert!(drift <= 1e-12 * scale, "momentum drift {drift:e} of {scale:e}");
         assert!(sim.list_builds() > 1, "lists were never rebuilt");
     }
 
@@ -1195,13 +830,7 @@ mod tests {
         assert!(debris > 0, "the Egashira viscosity ran");
         let (mx, my, _) = momentum(&sim.state.particles);
         let drift = (mx - mx0).hypot(my - my0);
-        assert!(
-            drift <= 1e-12 * scale,
-            "momentum drift {drift:e} of {scale:e}"
-        );
-        assert!(
-            sim.state.particles.kind.iter().all(|&k| k == Kind::Fluid),
-            "nothing to rest on, nothing stops"
-        );
+        assert!(drift <= 1e-12 * scale, "momentum drift {drift:e} of {scale:e}");
+        assert!(sim.state.particles.kind.iter().all(|&k| k == Kind::Fluid), "nothing to rest on, nothing stops");
     }
 }

@@ -79,22 +79,14 @@ impl NeighborLists {
     /// be reused while particles move less than skin/2.
     pub fn new(radius: f64, short_radius: f64, skin: f64) -> Self {
         assert!(short_radius <= radius && skin >= 0.0);
-        NeighborLists {
-            radius,
-            short_radius,
-            skin,
-            ..Default::default()
-        }
+        NeighborLists { radius, short_radius, skin, ..Default::default() }
     }
 
     /// Makes x periodic with `period` (m) from `origin` (m): distances take
     /// the nearest image. The period must exceed twice `radius + skin`, so
     /// that image is unique.
     pub fn set_period(&mut self, origin: f64, period: f64) {
-        assert!(
-            period == 0.0 || period > 2.0 * (self.radius + self.skin),
-            "period {period} m too short for the search radius"
-        );
+        assert!(period == 0.0 || period > 2.0 * (self.radius + self.skin), "period {period} m too short for the search radius");
         self.period_origin = origin;
         self.period = period;
         self.valid = false;
@@ -134,19 +126,8 @@ impl NeighborLists {
     /// last build, the particle set changed, or a particle that gathers and
     /// is not in `skip` has no list. Returns true if it rebuilt. `skip`
     /// (optional, one entry per particle): particles that need no list now.
-    pub fn ensure(
-        &mut self,
-        method: SearchMethod,
-        kind: &[Kind],
-        x: &[f64],
-        y: &[f64],
-        skip: Option<&[bool]>,
-    ) -> bool {
-        if self.valid
-            && self.built_x.len() == x.len()
-            && !self.missing(kind, skip)
-            && !self.moved_too_far(x, y)
-        {
+    pub fn ensure(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64], skip: Option<&[bool]>) -> bool {
+        if self.valid && self.built_x.len() == x.len() && !self.missing(kind, skip) && !self.moved_too_far(x, y) {
             return false;
         }
         self.build_with(method, kind, x, y, skip);
@@ -158,10 +139,7 @@ impl NeighborLists {
         if self.listed.is_empty() {
             return false;
         }
-        (0..kind.len())
-            .into_par_iter()
-            .with_min_len(4096)
-            .any(|i| gathers(kind[i]) && !skip.is_some_and(|s| s[i]) && !self.listed[i])
+        (0..kind.len()).into_par_iter().with_min_len(4096).any(|i| gathers(kind[i]) && !skip.is_some_and(|s| s[i]) && !self.listed[i])
     }
 
     /// Whether particle i got a list at the last build.
@@ -187,14 +165,7 @@ impl NeighborLists {
 
     /// Builds the lists from scratch for the particles that gather and are
     /// not in `skip`; the others get empty lists (but appear in the lists of the rest).
-    pub fn build_with(
-        &mut self,
-        method: SearchMethod,
-        kind: &[Kind],
-        x: &[f64],
-        y: &[f64],
-        skip: Option<&[bool]>,
-    ) {
+    pub fn build_with(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64], skip: Option<&[bool]>) {
         let n = x.len();
         let wants = |i: usize| gathers(kind[i]) && !skip.is_some_and(|s| s[i]);
         let r_all = self.radius + self.skin;
@@ -253,10 +224,7 @@ impl NeighborLists {
                     c.all.extend(near.iter().map(|e| e.0));
                     let short_begin = c.short.len();
                     c.short.extend(near.iter().filter(|e| e.1).map(|e| e.0));
-                    c.lens.push((
-                        (c.all.len() - begin) as u32,
-                        (c.short.len() - short_begin) as u32,
-                    ));
+                    c.lens.push(((c.all.len() - begin) as u32, (c.short.len() - short_begin) as u32));
                 }
                 c
             })
@@ -271,10 +239,8 @@ impl NeighborLists {
         self.short_idx.clear();
         for c in &chunks {
             for &(len, short_len) in &c.lens {
-                self.start
-                    .push(self.start[self.start.len() - 1] + len as usize);
-                self.short_start
-                    .push(self.short_start[self.short_start.len() - 1] + short_len as usize);
+                self.start.push(self.start[self.start.len() - 1] + len as usize);
+                self.short_start.push(self.short_start[self.short_start.len() - 1] + short_len as usize);
             }
             self.idx.extend_from_slice(&c.all);
             self.short_idx.extend_from_slice(&c.short);
@@ -347,15 +313,9 @@ impl CellGrid {
         let budget = (4 * x.len() + 64) as f64;
         // Counted in f64: a diverging step can put particles 1e300 m apart,
         // where a usize count would overflow.
-        let cells =
-            |size: f64| (((x1 - x0) / size).floor() + 1.0) * (((y1 - y0) / size).floor() + 1.0);
+        let cells = |size: f64| (((x1 - x0) / size).floor() + 1.0) * (((y1 - y0) / size).floor() + 1.0);
         // NaN (an infinite span over an infinite size) counts as too many.
-        let fits = |size: f64| {
-            matches!(
-                cells(size).partial_cmp(&budget),
-                Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
-            )
-        };
+        let fits = |size: f64| matches!(cells(size).partial_cmp(&budget), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal));
         while !fits(size) && size.is_finite() {
             size *= 2.0;
         }
@@ -364,35 +324,16 @@ impl CellGrid {
             // the grid by which the particles are kept in spatial order, so the
             // candidates of a particle arrive nearly in index order.
             let inv_size = 1.0 / size;
-            let (x0, y0) = (
-                (x0 * inv_size).floor() * size,
-                (y0 * inv_size).floor() * size,
-            );
-            (
-                x0,
-                y0,
-                inv_size,
-                ((x1 - x0) * inv_size) as usize + 1,
-                ((y1 - y0) * inv_size) as usize + 1,
-            )
+            let (x0, y0) = ((x0 * inv_size).floor() * size, (y0 * inv_size).floor() * size);
+            (x0, y0, inv_size, ((x1 - x0) * inv_size) as usize + 1, ((y1 - y0) * inv_size) as usize + 1)
         } else {
             // No finite cell size fits (positions spread over an infinite
             // range): one cell holds everything. Correct, only slow, and the
             // step's checks then report the divergence.
             (0.0, 0.0, 0.0, 1, 1)
         };
-        let mut grid = CellGrid {
-            x0,
-            y0,
-            inv_size,
-            nx,
-            ny,
-            cell_start: vec![0; nx * ny + 1],
-            sorted: vec![0; x.len()],
-        };
-        let cells: Vec<u32> = (0..x.len())
-            .map(|i| grid.cell_of(x[i], y[i]) as u32)
-            .collect();
+        let mut grid = CellGrid { x0, y0, inv_size, nx, ny, cell_start: vec![0; nx * ny + 1], sorted: vec![0; x.len()] };
+        let cells: Vec<u32> = (0..x.len()).map(|i| grid.cell_of(x[i], y[i]) as u32).collect();
         for &c in &cells {
             grid.cell_start[c as usize + 1] += 1;
         }
@@ -429,10 +370,7 @@ impl CellGrid {
             let first = row + cx.saturating_sub(1);
             let last = row + (cx + 1).min(self.nx - 1);
             // Cells of one row are contiguous in `sorted`.
-            let (a, b) = (
-                self.cell_start[first] as usize,
-                self.cell_start[last + 1] as usize,
-            );
+            let (a, b) = (self.cell_start[first] as usize, self.cell_start[last + 1] as usize);
             for &j in &self.sorted[a..b] {
                 visit(j as usize);
             }
@@ -448,9 +386,7 @@ mod tests {
     fn cloud(n: usize, seed: u64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
         let mut s = seed;
         let mut next = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let (mut kind, mut x, mut y) = (vec![], vec![], vec![]);
@@ -548,12 +484,7 @@ mod tests {
                     assert_eq!(masked.short(i), full.short(i), "particle {i}");
                 }
             }
-            assert!(
-                skip.iter()
-                    .enumerate()
-                    .any(|(j, &s)| s && masked.all(0).contains(&(j as u32))),
-                "skipped particles are still neighbours"
-            );
+            assert!(skip.iter().enumerate().any(|(j, &s)| s && masked.all(0).contains(&(j as u32))), "skipped particles are still neighbours");
         }
         // Skipping more needs no rebuild; needing a list that was not built does.
         let mut lists = NeighborLists::new(0.02, 0.0105, 0.002);
@@ -565,14 +496,8 @@ mod tests {
         fewer[k] = false;
         assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y, Some(&fewer)));
         assert!(lists.has_list(k));
-        assert!(
-            lists.ensure(SearchMethod::Cells, &kind, &x, &y, None),
-            "no mask: every particle that gathers needs a list"
-        );
-        assert!(
-            !lists.ensure(SearchMethod::Cells, &kind, &x, &y, Some(&skip)),
-            "complete lists serve any mask"
-        );
+        assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y, None), "no mask: every particle that gathers needs a list");
+        assert!(!lists.ensure(SearchMethod::Cells, &kind, &x, &y, Some(&skip)), "complete lists serve any mask");
     }
 
     #[test]
@@ -608,26 +533,16 @@ mod tests {
                 // Oracle by explicit images x ± period.
                 let expect: Vec<u32> = (0..n)
                     .filter(|&j| {
-                        j != i
-                            && [-period, 0.0, period].iter().any(|s| {
-                                (x[j] + s - x[i]).hypot(y[j] - y[i]) < 0.022 * (1.0 - 1e-12)
-                            })
+                        j != i && [-period, 0.0, period].iter().any(|s| (x[j] + s - x[i]).hypot(y[j] - y[i]) < 0.022 * (1.0 - 1e-12))
                     })
                     .map(|j| j as u32)
                     .collect();
                 for j in &expect {
                     assert!(a.all(i).contains(j), "{i} misses {j}");
                 }
-                across += a
-                    .all(i)
-                    .iter()
-                    .filter(|&&j| (x[j as usize] - x[i]).abs() > 0.15)
-                    .count();
+                across += a.all(i).iter().filter(|&&j| (x[j as usize] - x[i]).abs() > 0.15).count();
             }
-            assert!(
-                across > 0,
-                "some pairs are neighbours only across the periodic ends"
-            );
+            assert!(across > 0, "some pairs are neighbours only across the periodic ends");
         }
     }
 }

@@ -29,9 +29,7 @@ impl Kind {
 
     /// The kind with this [`code`](Kind::code), if there is one.
     pub fn from_code(code: u8) -> Option<Kind> {
-        [Kind::Fluid, Kind::Wall, Kind::Dummy, Kind::Static]
-            .into_iter()
-            .find(|k| k.code() == code)
+        [Kind::Fluid, Kind::Wall, Kind::Dummy, Kind::Static].into_iter().find(|k| k.code() == code)
     }
 }
 
@@ -82,12 +80,7 @@ impl Particles {
     /// True when every field has the same length.
     pub fn is_consistent(&self) -> bool {
         let n = self.kind.len();
-        [
-            &self.x, &self.y, &self.vx, &self.vy, &self.p, &self.n, &self.c,
-        ]
-        .iter()
-        .all(|v| v.len() == n)
-            && self.id.len() == n
+        [&self.x, &self.y, &self.vx, &self.vy, &self.p, &self.n, &self.c].iter().all(|v| v.len() == n) && self.id.len() == n
     }
 
     pub fn count(&self, kind: Kind) -> usize {
@@ -139,11 +132,7 @@ impl Particles {
             let c = |v: f64, o: f64| {
                 let k = ((v - o) / cell).floor() + 2147483648.0;
                 // NaN sorts last; positions that far away stop the run anyway.
-                if k.is_nan() {
-                    u32::MAX as u64
-                } else {
-                    k.clamp(0.0, (u32::MAX - 1) as f64) as u64
-                }
+                if k.is_nan() { u32::MAX as u64 } else { k.clamp(0.0, (u32::MAX - 1) as f64) as u64 }
             };
             (c(self.y[i], origin[1]) << 32) | c(self.x[i], origin[0])
         };
@@ -161,11 +150,7 @@ mod tests {
     fn retain_compacts_every_field_in_order() {
         let mut p = Particles::default();
         for i in 0..6 {
-            p.push(
-                if i % 2 == 0 { Kind::Fluid } else { Kind::Wall },
-                i as f64,
-                -(i as f64),
-            );
+            p.push(if i % 2 == 0 { Kind::Fluid } else { Kind::Wall }, i as f64, -(i as f64));
             p.vx[i] = 10.0 + i as f64;
             p.c[i] = 0.1 * i as f64;
         }
@@ -175,10 +160,7 @@ mod tests {
         assert_eq!(p.x, vec![0.0, 2.0, 3.0, 5.0]);
         assert_eq!(p.y, vec![0.0, -2.0, -3.0, -5.0]);
         assert_eq!(p.vx, vec![10.0, 12.0, 13.0, 15.0]);
-        assert_eq!(
-            p.kind,
-            vec![Kind::Fluid, Kind::Fluid, Kind::Wall, Kind::Wall]
-        );
+        assert_eq!(p.kind, vec![Kind::Fluid, Kind::Fluid, Kind::Wall, Kind::Wall]);
         assert_eq!(p.c[3], 0.5);
         p.push(Kind::Dummy, 9.0, 9.0);
         assert_eq!(p.id[4], 6, "ids are never reused");
@@ -187,24 +169,14 @@ mod tests {
     #[test]
     fn spatial_order_sorts_by_row_then_column_and_permute_keeps_ids() {
         let mut p = Particles::default();
-        for (x, y) in [
-            (0.35, 0.05),
-            (0.05, 0.15),
-            (0.15, 0.05),
-            (0.05, 0.05),
-            (0.07, 0.02),
-        ] {
+        for (x, y) in [(0.35, 0.05), (0.05, 0.15), (0.15, 0.05), (0.05, 0.05), (0.07, 0.02)] {
             p.push(Kind::Fluid, x, y);
         }
         let order = p.spatial_order([0.0, 0.0], 0.1);
         assert_eq!(order, vec![3, 4, 2, 0, 1]);
         let mut q = p.clone();
         q.x.iter_mut().for_each(|x| *x -= 1.0);
-        assert_eq!(
-            q.spatial_order([0.0, 0.0], 0.1),
-            order,
-            "negative coordinates keep the order"
-        );
+        assert_eq!(q.spatial_order([0.0, 0.0], 0.1), order, "negative coordinates keep the order");
         p.permute(&order);
         assert!(p.is_consistent());
         assert_eq!(p.id, vec![3, 4, 2, 0, 1]);

@@ -16,8 +16,7 @@ use crate::sim::neighbors::SearchMethod;
 /// Martin & Moyce (1952) data as shipped in campaigns/data (series, T, Z).
 pub const MARTIN_MOYCE_CSV: &str = include_str!("../../campaigns/data/martin-moyce-1952-n2-2.csv");
 /// Koshizuka & Oka (1996) MPS front (T, Z).
-pub const KOSHIZUKA_OKA_CSV: &str =
-    include_str!("../../campaigns/data/koshizuka-oka-1996-mps-front.csv");
+pub const KOSHIZUKA_OKA_CSV: &str = include_str!("../../campaigns/data/koshizuka-oka-1996-mps-front.csv");
 
 /// Front speed of the a = 2.25 in data between T = 1.219 and 2.547 (MODEL.md §10.4).
 pub const DATA_FRONT_SPEED: f64 = 1.145;
@@ -46,11 +45,7 @@ pub fn reference(csv: &str, series: Option<&str>) -> Vec<(f64, f64)> {
 pub fn interpolate(x: &[f64], y: &[f64], at: f64) -> f64 {
     let k = x.partition_point(|&v| v < at);
     if k == 0 {
-        return if x.first() == Some(&at) {
-            y[0]
-        } else {
-            f64::NAN
-        };
+        return if x.first() == Some(&at) { y[0] } else { f64::NAN };
     }
     if k == x.len() {
         return f64::NAN;
@@ -82,20 +77,12 @@ pub struct FrontMetrics {
 }
 
 fn max_rel_error(t: &[f64], z: &[f64], data: &[(f64, f64)], shift: f64) -> f64 {
-    data.iter()
-        .map(|&(tk, zk)| ((interpolate(t, z, tk + shift) - zk) / zk).abs())
-        .fold(
-            0.0,
-            |a, e| if e.is_nan() { f64::INFINITY } else { a.max(e) },
-        )
+    data.iter().map(|&(tk, zk)| ((interpolate(t, z, tk + shift) - zk) / zk).abs()).fold(0.0, |a, e| if e.is_nan() { f64::INFINITY } else { a.max(e) })
 }
 
 /// Analyses a dimensionless front series (T ascending).
 pub fn analyse(t: &[f64], z: &[f64]) -> FrontMetrics {
-    let data: Vec<(f64, f64)> = reference(MARTIN_MOYCE_CSV, Some("a=2.25in"))
-        .into_iter()
-        .filter(|p| p.0 <= 3.0)
-        .collect();
+    let data: Vec<(f64, f64)> = reference(MARTIN_MOYCE_CSV, Some("a=2.25in")).into_iter().filter(|p| p.0 <= 3.0).collect();
     let raw = max_rel_error(t, z, &data, 0.0);
     let (mut best_shift, mut best) = (0.0, raw);
     for k in 0..=400 {
@@ -106,13 +93,9 @@ pub fn analyse(t: &[f64], z: &[f64]) -> FrontMetrics {
         }
     }
     let (t0, t1) = (1.219, 2.547);
-    let secant =
-        |shift: f64| (interpolate(t, z, t1 + shift) - interpolate(t, z, t0 + shift)) / (t1 - t0);
+    let secant = |shift: f64| (interpolate(t, z, t1 + shift) - interpolate(t, z, t0 + shift)) / (t1 - t0);
     let slope = secant(0.0);
-    let ko: Vec<(f64, f64)> = reference(KOSHIZUKA_OKA_CSV, None)
-        .into_iter()
-        .filter(|p| p.0 > 0.0 && p.0 <= 3.0)
-        .collect();
+    let ko: Vec<(f64, f64)> = reference(KOSHIZUKA_OKA_CSV, None).into_iter().filter(|p| p.0 > 0.0 && p.0 <= 3.0).collect();
     FrontMetrics {
         raw_max_rel_error: raw,
         best_shift,
@@ -120,15 +103,9 @@ pub fn analyse(t: &[f64], z: &[f64]) -> FrontMetrics {
         front_speed: slope,
         front_speed_rel_error: (slope - DATA_FRONT_SPEED).abs() / DATA_FRONT_SPEED,
         front_speed_shifted: secant(best_shift),
-        below_shallow_water_bound: t
-            .iter()
-            .zip(z)
-            .all(|(a, b)| !b.is_finite() || *b <= 1.0 + 2.0 * a + 1e-9),
+        below_shallow_water_bound: t.iter().zip(z).all(|(a, b)| !b.is_finite() || *b <= 1.0 + 2.0 * a + 1e-9),
         koshizuka_oka_max_rel_error: max_rel_error(t, z, &ko, 0.0),
-        points: data
-            .iter()
-            .map(|&(tk, zk)| (tk, zk, interpolate(t, z, tk)))
-            .collect(),
+        points: data.iter().map(|&(tk, zk)| (tk, zk, interpolate(t, z, tk))).collect(),
     }
 }
 
@@ -164,11 +141,7 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<DamBreakReport, DamBreak
     let width = block.max[0] - block.min[0];
     let g = case.file.scene.gravity[0].hypot(case.file.scene.gravity[1]);
     let mut sink = MemorySink::default();
-    let options = RunOptions {
-        search,
-        threads: rayon::current_num_threads(),
-        ..Default::default()
-    };
+    let options = RunOptions { search, threads: rayon::current_num_threads(), ..Default::default() };
     let summary = engine::run(case, engine::Start::Fresh, &options, &mut sink, &mut |_| {})?;
     if let Outcome::Diverged(d) = summary.outcome {
         return Err(DamBreakError::Diverged(d));
@@ -177,10 +150,7 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<DamBreakReport, DamBreak
     let front = sink.series("front_x").ok_or(DamBreakError::NoFrontGauge)?;
     let tt: Vec<f64> = t.iter().map(|t| t * (2.0 * g / width).sqrt()).collect();
     let zz: Vec<f64> = front.iter().map(|x| x / width).collect();
-    let fluid = sink
-        .series("n_particles")
-        .and_then(|v| v.first().copied())
-        .unwrap_or(0.0) as usize;
+    let fluid = sink.series("n_particles").and_then(|v| v.first().copied()).unwrap_or(0.0) as usize;
     Ok(DamBreakReport {
         column_width: width,
         spacing: case.file.scene.spacing,
@@ -215,11 +185,7 @@ mod tests {
         assert!((m.best_shift + 0.2).abs() < 1e-9, "{}", m.best_shift);
         assert!(m.shifted_max_rel_error < 1e-9);
         assert!(m.raw_max_rel_error > 0.05);
-        assert!(
-            (m.front_speed_shifted - DATA_FRONT_SPEED).abs() < 1e-3,
-            "{}",
-            m.front_speed_shifted
-        );
+        assert!((m.front_speed_shifted - DATA_FRONT_SPEED).abs() < 1e-3, "{}", m.front_speed_shifted);
         assert!((m.front_speed - DATA_FRONT_SPEED).abs() > 1e-3);
         // A straight line Z = 0.5 + 1.1 T has front speed 1.1.
         let t: Vec<f64> = (0..400).map(|k| k as f64 * 0.01).collect();

@@ -63,9 +63,7 @@ pub fn floor_force(sim: &Simulation, floor_y: f64) -> f64 {
     let v0 = prm.l0 * prm.l0;
     let coef = prm.gradient_coefficient();
     let re2 = prm.re_n * prm.re_n;
-    let floor: Vec<usize> = (0..p.len())
-        .filter(|&j| p.kind[j] == Kind::Wall && p.y[j] < floor_y)
-        .collect();
+    let floor: Vec<usize> = (0..p.len()).filter(|&j| p.kind[j] == Kind::Wall && p.y[j] < floor_y).collect();
     let mut force = 0.0;
     for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid && p.y[i] < floor_y + prm.re_n) {
         for &j in &floor {
@@ -98,10 +96,7 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
     // Track particles by id: the solver reorders its arrays for locality.
     let fluid_ids: Vec<u64> = {
         let p = &sim.state.particles;
-        (0..p.len())
-            .filter(|&i| p.kind[i] == Kind::Fluid)
-            .map(|i| p.id[i])
-            .collect()
+        (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).map(|i| p.id[i]).collect()
     };
     let slots = |p: &crate::sim::particles::Particles| -> Vec<usize> {
         let mut index = std::collections::HashMap::with_capacity(p.len());
@@ -112,26 +107,18 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
     };
     let mut fluid = slots(&sim.state.particles);
     let n = fluid.len();
-    let start: Vec<(f64, f64)> = fluid
-        .iter()
-        .map(|&i| (sim.state.particles.x[i], sim.state.particles.y[i]))
-        .collect();
+    let start: Vec<(f64, f64)> = fluid.iter().map(|&i| (sim.state.particles.x[i], sim.state.particles.y[i])).collect();
     let (mut p_sum, mut y_sum) = (vec![0.0; n], vec![0.0; n]);
     let fifth = (end - settle) / 5.0;
     let (mut early, mut late) = (vec![(0.0, 0.0); n], vec![(0.0, 0.0); n]);
     let (mut n_early, mut n_late) = (0usize, 0usize);
-    let (mut samples, mut speed2, mut surface_sum, mut force_sum, mut force_samples) =
-        (0usize, 0.0, 0.0, 0.0, 0usize);
+    let (mut samples, mut speed2, mut surface_sum, mut force_sum, mut force_samples) = (0usize, 0.0, 0.0, 0.0, 0usize);
     let mut max_disp: f64 = 0.0;
     let (mut speed2_early, mut speed2_late, mut max_behind_wall) = (0.0, 0.0, 0usize);
     let t0 = sim.state.time;
     while sim.state.time < end {
         sim.step()?;
-        if fluid
-            .iter()
-            .zip(&fluid_ids)
-            .any(|(&i, &id)| sim.state.particles.id[i] != id)
-        {
+        if fluid.iter().zip(&fluid_ids).any(|(&i, &id)| sim.state.particles.id[i] != id) {
             fluid = slots(&sim.state.particles);
         }
         let t = sim.state.time;
@@ -151,10 +138,7 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
                 late[k].1 += p.y[i];
             }
         }
-        let step_speed2: f64 = fluid
-            .iter()
-            .map(|&i| p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i])
-            .sum();
+        let step_speed2: f64 = fluid.iter().map(|&i| p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i]).sum();
         if t - t0 <= fifth {
             n_early += 1;
             speed2_early += step_speed2;
@@ -164,10 +148,7 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
         }
         let behind = fluid
             .iter()
-            .filter(|&&i| {
-                crate::sim::geometry::signed_distance(&sim.walls, [p.x[i], p.y[i]])
-                    .is_some_and(|d| d < 0.0)
-            })
+            .filter(|&&i| crate::sim::geometry::signed_distance(&sim.walls, [p.x[i], p.y[i]]).is_some_and(|d| d < 0.0))
             .count();
         max_behind_wall = max_behind_wall.max(behind);
         surface_sum += top + 0.5 * l0;
@@ -185,15 +166,8 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
     let p_mean: Vec<f64> = p_sum.iter().map(|s| s / ns).collect();
     let y_mean: Vec<f64> = y_sum.iter().map(|s| s / ns).collect();
     let deep: Vec<usize> = (0..n).filter(|&k| surface - y_mean[k] > 3.0 * l0).collect();
-    let (my, mp) = (
-        deep.iter().map(|&k| y_mean[k]).sum::<f64>() / deep.len() as f64,
-        deep.iter().map(|&k| p_mean[k]).sum::<f64>() / deep.len() as f64,
-    );
-    let slope = deep
-        .iter()
-        .map(|&k| (y_mean[k] - my) * (p_mean[k] - mp))
-        .sum::<f64>()
-        / deep.iter().map(|&k| (y_mean[k] - my).powi(2)).sum::<f64>();
+    let (my, mp) = (deep.iter().map(|&k| y_mean[k]).sum::<f64>() / deep.len() as f64, deep.iter().map(|&k| p_mean[k]).sum::<f64>() / deep.len() as f64);
+    let slope = deep.iter().map(|&k| (y_mean[k] - my) * (p_mean[k] - mp)).sum::<f64>() / deep.iter().map(|&k| (y_mean[k] - my).powi(2)).sum::<f64>();
     let zero_level = my - mp / slope;
     // Depth is measured from the top particle row, where the scheme imposes
     // P = 0 (free-surface particles), so "the top two layers" are rows 0 and 1.
@@ -216,20 +190,8 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
         row_p[row_of(k)] += p_mean[k];
         row_expect[row_of(k)] += rho * g * depth_of(k);
     }
-    let row_ratios: Vec<f64> = (0..=rows)
-        .map(|r| {
-            if r >= 2 && row_expect[r] > 0.0 {
-                row_p[r] / row_expect[r]
-            } else {
-                f64::NAN
-            }
-        })
-        .collect();
-    let row_max_rel_error = row_ratios
-        .iter()
-        .filter(|r| r.is_finite())
-        .map(|r| (r - 1.0).abs())
-        .fold(0.0, f64::max);
+    let row_ratios: Vec<f64> = (0..=rows).map(|r| if r >= 2 && row_expect[r] > 0.0 { row_p[r] / row_expect[r] } else { f64::NAN }).collect();
+    let row_max_rel_error = row_ratios.iter().filter(|r| r.is_finite()).map(|r| (r - 1.0).abs()).fold(0.0, f64::max);
     let span = (window.1 - window.0) * 0.8;
     let drift_of = |k: usize| {
         let (ex, ey) = (early[k].0 / n_early as f64, early[k].1 / n_early as f64);
@@ -252,10 +214,8 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Diverg
         row_ratios,
         surface_drop: (depth - (surface - floor_y)) / depth,
         rms_speed: (speed2 / (ns * n as f64)).sqrt() / (g * depth).sqrt(),
-        rms_speed_first_fifth: (speed2_early / (n_early as f64 * n as f64)).sqrt()
-            / (g * depth).sqrt(),
-        rms_speed_last_fifth: (speed2_late / (n_late as f64 * n as f64)).sqrt()
-            / (g * depth).sqrt(),
+        rms_speed_first_fifth: (speed2_early / (n_early as f64 * n as f64)).sqrt() / (g * depth).sqrt(),
+        rms_speed_last_fifth: (speed2_late / (n_late as f64 * n as f64)).sqrt() / (g * depth).sqrt(),
         max_behind_wall,
         max_drift_l0_per_s: max_drift,
         max_drift_interior_l0_per_s: max_drift_interior,

@@ -22,10 +22,7 @@ const ERODIBLE_18: &str = include_str!("../../campaigns/uniform-flow-erodible-18
 fn deep_bed(active: bool, extra: &[(&str, &str)]) -> Case {
     let mut set = vec![
         ("scene.domain.min", "[0.0, -0.1]"),
-        (
-            "scene.walls.0.points",
-            "[[-0.05, -0.0675], [0.15, -0.0675]]",
-        ),
+        ("scene.walls.0.points", "[[-0.05, -0.0675], [0.15, -0.0675]]"),
         ("scene.fluid.0.min", "[0.0, -0.0675]"),
         ("scene.fluid.0.max", "[0.1, 0.0325]"),
         ("scene.fluid.1.min", "[0.0, 0.0325]"),
@@ -38,10 +35,7 @@ fn deep_bed(active: bool, extra: &[(&str, &str)]) -> Case {
     // Explicit both ways: unset means on here (the scene has a static block).
     set.push(("solver.active_set", if active { "true" } else { "false" }));
     set.extend_from_slice(extra);
-    let set: Vec<(String, String)> = set
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect();
+    let set: Vec<(String, String)> = set.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
     Case::from_text(ERODIBLE_18, "uniform-flow-erodible-18.toml", &set).unwrap()
 }
 
@@ -63,14 +57,7 @@ fn state_bits(sim: &Simulation) -> Vec<u64> {
         bits.extend([*k as u64, d.to_bits()]);
     }
     let o = &s.outflow;
-    bits.extend([
-        o.particles,
-        o.volume.to_bits(),
-        o.sediment.to_bits(),
-        o.mass.to_bits(),
-        o.momentum[0].to_bits(),
-        o.momentum[1].to_bits(),
-    ]);
+    bits.extend([o.particles, o.volume.to_bits(), o.sediment.to_bits(), o.mass.to_bits(), o.momentum[0].to_bits(), o.momentum[1].to_bits()]);
     bits
 }
 
@@ -85,10 +72,7 @@ struct Stepped {
 }
 
 fn step_through(case: &Case, threads: usize, search: SearchMethod) -> Stepped {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
         let mut sim = case.simulation(search);
         let static_start = sim.state.particles.count(Kind::Static);
@@ -106,14 +90,7 @@ fn step_through(case: &Case, threads: usize, search: SearchMethod) -> Stepped {
         sim.refresh_pressure();
         let mut bits = particle_bits(&sim.state.particles);
         bits.extend(state_bits(&sim));
-        Stepped {
-            bits,
-            deep,
-            mobilised,
-            static_start,
-            static_end: sim.state.particles.count(Kind::Static),
-            fallbacks: sim.active_fallbacks(),
-        }
+        Stepped { bits, deep, mobilised, static_start, static_end: sim.state.particles.count(Kind::Static), fallbacks: sim.active_fallbacks() }
     })
 }
 
@@ -122,28 +99,14 @@ fn the_active_set_skips_the_deep_bed_and_changes_no_bit_while_the_bed_erodes() {
     let off = step_through(&deep_bed(false, &[]), 2, SearchMethod::Cells);
     let on = step_through(&deep_bed(true, &[]), 2, SearchMethod::Cells);
     assert!(off.deep.iter().all(|&d| d == 0), "off means off");
-    assert_eq!(
-        on.fallbacks, 0,
-        "a step of this flow never moves a particle 2 l0"
-    );
+    assert_eq!(on.fallbacks, 0, "a step of this flow never moves a particle 2 l0");
     // Not vacuous: most of the 40-row bed is skipped, the bed erodes, and the
     // deep region shrinks as it does, so bed particles that were deep became active.
     assert_eq!(on.static_start, 1600);
     let (first, last) = (on.deep[0], on.deep[on.deep.len() - 1]);
-    assert!(
-        first > 1000,
-        "{first} of 1600 bed particles deep at the start"
-    );
-    assert!(
-        on.mobilised > 0 && on.static_end < on.static_start,
-        "the bed must erode for this test to mean anything"
-    );
-    assert!(
-        last < first,
-        "the deep region shrinks as the bed erodes ({first} → {last}; bed {} → {})",
-        on.static_start,
-        on.static_end
-    );
+    assert!(first > 1000, "{first} of 1600 bed particles deep at the start");
+    assert!(on.mobilised > 0 && on.static_end < on.static_start, "the bed must erode for this test to mean anything");
+    assert!(last < first, "the deep region shrinks as the bed erodes ({first} → {last}; bed {} → {})", on.static_start, on.static_end);
     assert_eq!(on.mobilised, off.mobilised);
     assert_eq!(on.bits.len(), off.bits.len());
     assert!(on.bits == off.bits, "the active set changed some bits");
@@ -156,10 +119,7 @@ fn with_the_active_set_threads_and_search_methods_still_change_no_bit() {
     let brute = step_through(&deep_bed(true, &[]), 2, SearchMethod::Brute);
     assert!(one.bits == off.bits, "1 thread with the active set");
     assert!(brute.bits == off.bits, "brute force with the active set");
-    assert_eq!(
-        one.deep, brute.deep,
-        "the mask does not depend on threads or the search"
-    );
+    assert_eq!(one.deep, brute.deep, "the mask does not depend on threads or the search");
 }
 
 #[test]
@@ -167,48 +127,17 @@ fn a_run_with_the_active_set_writes_the_same_series_and_final_state() {
     let run = |active: bool| {
         let mut sink = MemorySink::default();
         let c = deep_bed(active, &[("solver.end_time", "0.08")]);
-        engine::run(
-            &c,
-            engine::Start::Fresh,
-            &RunOptions {
-                threads: 2,
-                ..Default::default()
-            },
-            &mut sink,
-            &mut |_| {},
-        )
-        .unwrap();
+        engine::run(&c, engine::Start::Fresh, &RunOptions { threads: 2, ..Default::default() }, &mut sink, &mut |_| {}).unwrap();
         sink
     };
     let (off, on) = (run(false), run(true));
-    let rows = |s: &MemorySink| {
-        s.rows
-            .iter()
-            .flatten()
-            .map(|v| v.to_bits())
-            .collect::<Vec<u64>>()
-    };
+    let rows = |s: &MemorySink| s.rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<u64>>();
     assert!(off.rows.len() >= 8);
     assert!(rows(&on) == rows(&off), "series differ");
-    assert!(
-        particle_bits(on.last.as_ref().unwrap()) == particle_bits(off.last.as_ref().unwrap()),
-        "final particles differ"
-    );
+    assert!(particle_bits(on.last.as_ref().unwrap()) == particle_bits(off.last.as_ref().unwrap()), "final particles differ");
     // The flag is a resolved parameter, so it shows in /case (and in the case id) when set.
-    assert!(
-        on.case.iter().any(|(k, _)| k == "solver.active_set")
-            && off.case.iter().any(|(k, _)| k == "solver.active_set")
-    );
+    assert!(on.case.iter().any(|(k, _)| k == "solver.active_set") && off.case.iter().any(|(k, _)| k == "solver.active_set"));
     let unset = Case::from_text(ERODIBLE_18, "uniform-flow-erodible-18.toml", &[]).unwrap();
-    assert!(
-        !unset
-            .flat_parameters()
-            .iter()
-            .any(|(k, _)| k == "solver.active_set"),
-        "unset stays out of /case and the case id"
-    );
-    assert!(
-        unset.simulation(SearchMethod::Cells).params.active_set,
-        "unset is on in a scene with a static block"
-    );
+    assert!(!unset.flat_parameters().iter().any(|(k, _)| k == "solver.active_set"), "unset stays out of /case and the case id");
+    assert!(unset.simulation(SearchMethod::Cells).params.active_set, "unset is on in a scene with a static block");
 }

@@ -24,24 +24,17 @@ fn mpsdf() -> Command {
 }
 
 fn campaign(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("campaigns")
-        .join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns").join(name)
 }
 
 fn dam_break_text() -> String {
-    std::fs::read_to_string(campaign("dam-break.toml"))
-        .expect("campaigns/dam-break.toml is readable")
+    std::fs::read_to_string(campaign("dam-break.toml")).expect("campaigns/dam-break.toml is readable")
 }
 
 /// Runs the short coarse dam break (plus `extra` overrides) into `out`; returns the process output.
 fn run_dam_break(out: &Path, extra: &[&str]) -> std::process::Output {
     let mut c = mpsdf();
-    c.arg("run")
-        .arg(campaign("dam-break.toml"))
-        .arg("--out")
-        .arg(out)
-        .args(["--threads", "2"]);
+    c.arg("run").arg(campaign("dam-break.toml")).arg("--out").arg(out).args(["--threads", "2"]);
     for s in [SHORT, COARSE].iter().chain(extra) {
         c.args(["--set", s]);
     }
@@ -53,17 +46,11 @@ fn text(o: &[u8]) -> String {
 }
 
 fn attr_f64(loc: &hdf5::Location, name: &str) -> f64 {
-    loc.attr(name)
-        .unwrap_or_else(|e| panic!("attribute {name}: {e}"))
-        .read_scalar::<f64>()
-        .unwrap_or_else(|e| panic!("attribute {name} as f64: {e}"))
+    loc.attr(name).unwrap_or_else(|e| panic!("attribute {name}: {e}")).read_scalar::<f64>().unwrap_or_else(|e| panic!("attribute {name} as f64: {e}"))
 }
 
 fn attr_i64(loc: &hdf5::Location, name: &str) -> i64 {
-    loc.attr(name)
-        .unwrap_or_else(|e| panic!("attribute {name}: {e}"))
-        .read_scalar::<i64>()
-        .unwrap_or_else(|e| panic!("attribute {name} as i64: {e}"))
+    loc.attr(name).unwrap_or_else(|e| panic!("attribute {name}: {e}")).read_scalar::<i64>().unwrap_or_else(|e| panic!("attribute {name} as i64: {e}"))
 }
 
 fn attr_text(loc: &hdf5::Location, name: &str) -> String {
@@ -82,86 +69,38 @@ fn run_writes_results_with_series_case_and_run_metadata() {
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("out");
     let o = run_dam_break(&out, &[]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "stdout: {}\nstderr: {}",
-        text(&o.stdout),
-        text(&o.stderr)
-    );
+    assert_eq!(o.status.code(), Some(0), "stdout: {}\nstderr: {}", text(&o.stdout), text(&o.stderr));
     let path = out.join("results.h5");
     assert!(path.is_file(), "{} was not written", path.display());
 
     let f = hdf5::File::open(&path).expect("results.h5 opens");
     let series = f.group("series").expect("/series exists");
-    let expected_units = [
-        ("t", "s"),
-        ("dt", "s"),
-        ("u_max", "m/s"),
-        ("n_particles", "1"),
-        ("total_fluid_volume", "m^2"),
-        ("front_x", "m"),
-    ];
+    let expected_units = [("t", "s"), ("dt", "s"), ("u_max", "m/s"), ("n_particles", "1"), ("total_fluid_volume", "m^2"), ("front_x", "m")];
     let n = read_series(&path, "t").expect("/series/t reads").len();
-    assert!(
-        n >= 2,
-        "expected the t = 0 sample and at least one more, got {n}"
-    );
+    assert!(n >= 2, "expected the t = 0 sample and at least one more, got {n}");
     for (name, units) in expected_units {
-        let ds = series
-            .dataset(name)
-            .unwrap_or_else(|e| panic!("/series/{name}: {e}"));
+        let ds = series.dataset(name).unwrap_or_else(|e| panic!("/series/{name}: {e}"));
         assert_eq!(attr_text(&ds, "units"), units, "units of /series/{name}");
         let v = read_series(&path, name).unwrap_or_else(|e| panic!("read /series/{name}: {e}"));
-        assert_eq!(
-            v.len(),
-            n,
-            "/series/{name} has as many samples as /series/t"
-        );
+        assert_eq!(v.len(), n, "/series/{name} has as many samples as /series/t");
     }
     let t = read_series(&path, "t").unwrap();
     assert_eq!(t[0], 0.0, "first sample at t = 0");
     assert!(t.windows(2).all(|w| w[1] > w[0]), "t increases: {t:?}");
-    assert!(
-        *t.last().unwrap() >= 0.01 - 1e-9,
-        "the run reaches end_time 0.01 s: {t:?}"
-    );
+    assert!(*t.last().unwrap() >= 0.01 - 1e-9, "the run reaches end_time 0.01 s: {t:?}");
     let np = read_series(&path, "n_particles").unwrap();
-    assert!(
-        np[0] > 0.0 && np.iter().all(|&x| x == np[0]),
-        "fluid particle count is positive and constant: {np:?}"
-    );
+    assert!(np[0] > 0.0 && np.iter().all(|&x| x == np[0]), "fluid particle count is positive and constant: {np:?}");
 
     let case = f.group("case").expect("/case exists");
     let names = case.attr_names().unwrap();
-    for a in [
-        "scene.spacing",
-        "solver.courant",
-        "scene_toml",
-        "git_commit",
-        "program_version",
-    ] {
-        assert!(
-            names.iter().any(|n| n == a),
-            "/case lacks attribute {a}; has {names:?}"
-        );
+    for a in ["scene.spacing", "solver.courant", "scene_toml", "git_commit", "program_version"] {
+        assert!(names.iter().any(|n| n == a), "/case lacks attribute {a}; has {names:?}");
     }
     assert_eq!(attr_f64(&case, "scene.spacing"), 0.0146);
-    assert_eq!(
-        attr_f64(&case, "solver.courant"),
-        0.05,
-        "shipped Courant number"
-    );
+    assert_eq!(attr_f64(&case, "solver.courant"), 0.05, "shipped Courant number");
     assert_eq!(attr_f64(&case, "solver.end_time"), 0.01);
-    assert_eq!(
-        attr_text(&case, "scene_toml"),
-        dam_break_text(),
-        "the scene file text is stored verbatim"
-    );
-    assert_eq!(
-        attr_text(&case, "program_version"),
-        env!("CARGO_PKG_VERSION")
-    );
+    assert_eq!(attr_text(&case, "scene_toml"), dam_break_text(), "the scene file text is stored verbatim");
+    assert_eq!(attr_text(&case, "program_version"), env!("CARGO_PKG_VERSION"));
     assert!(!attr_text(&case, "git_commit").is_empty());
 
     let run = f.group("run").expect("/run exists");
@@ -169,11 +108,7 @@ fn run_writes_results_with_series_case_and_run_metadata() {
     let steps = attr_i64(&run, "steps");
     assert!(steps > 0);
     let step = read_series(&path, "step").unwrap();
-    assert_eq!(
-        *step.last().unwrap() as i64,
-        steps,
-        "last /series/step equals /run steps"
-    );
+    assert_eq!(*step.last().unwrap() as i64, steps, "last /series/step equals /run steps");
     f.group("particles/final").expect("/particles/final exists");
 }
 
@@ -182,29 +117,14 @@ fn run_json_prints_status_and_results_path() {
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("out");
     let mut c = mpsdf();
-    c.args([
-        "run",
-        "dam-break",
-        "--json",
-        "--threads",
-        "2",
-        "--set",
-        SHORT,
-        "--set",
-        COARSE,
-    ])
-    .arg("--out")
-    .arg(&out);
+    c.args(["run", "dam-break", "--json", "--threads", "2", "--set", SHORT, "--set", COARSE]).arg("--out").arg(&out);
     let o = c.output().unwrap();
     assert_eq!(o.status.code(), Some(0), "stderr: {}", text(&o.stderr));
     let stdout = text(&o.stdout);
-    let v: serde_json::Value = serde_json::from_str(stdout.trim())
-        .unwrap_or_else(|e| panic!("stdout is not one JSON value ({e}): {stdout}"));
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("stdout is not one JSON value ({e}): {stdout}"));
     assert!(v.is_object(), "{v}");
     assert_eq!(v["status"], "completed", "{v}");
-    let results = v["results"]
-        .as_str()
-        .unwrap_or_else(|| panic!("no `results` string in {v}"));
+    let results = v["results"].as_str().unwrap_or_else(|| panic!("no `results` string in {v}"));
     assert_eq!(Path::new(results), out.join("results.h5"));
     assert!(Path::new(results).is_file(), "{results} does not exist");
     assert!(v["steps"].as_u64().is_some_and(|s| s > 0), "{v}");
@@ -224,37 +144,20 @@ fn set_overrides_are_recorded_and_change_the_run() {
         let f = hdf5::File::open(dir.join("results.h5")).unwrap();
         let case = f.group("case").unwrap();
         let run = f.group("run").unwrap();
-        (
-            attr_f64(&case, "solver.courant"),
-            attr_f64(&case, "scene.spacing"),
-            attr_text(&case, "overrides"),
-            attr_i64(&run, "steps"),
-        )
+        (attr_f64(&case, "solver.courant"), attr_f64(&case, "scene.spacing"), attr_text(&case, "overrides"), attr_i64(&run, "steps"))
     };
     let (c0, l0, _, n0) = steps(&base);
     let (c1, l1, ov1, n1) = steps(&fine);
     assert_eq!((c0, l0), (0.05, 0.0146));
     assert_eq!(c1, 0.02, "--set solver.courant reaches /case");
-    assert_eq!(
-        l1, 0.0125,
-        "--set scene.spacing reaches /case (the later --set wins)"
-    );
-    assert!(
-        ov1.contains("solver.courant=0.02"),
-        "/case overrides: {ov1}"
-    );
-    assert!(
-        n1 > n0,
-        "a smaller Courant number takes more steps: {n1} (C = 0.02) vs {n0} (C = 0.05)"
-    );
+    assert_eq!(l1, 0.0125, "--set scene.spacing reaches /case (the later --set wins)");
+    assert!(ov1.contains("solver.courant=0.02"), "/case overrides: {ov1}");
+    assert!(n1 > n0, "a smaller Courant number takes more steps: {n1} (C = 0.02) vs {n0} (C = 0.05)");
 
     // The spacing override changes the particle count.
     let p0 = read_series(&base.join("results.h5"), "n_particles").unwrap()[0];
     let p1 = read_series(&fine.join("results.h5"), "n_particles").unwrap()[0];
-    assert!(
-        p1 > p0,
-        "finer spacing has more fluid particles: {p1} vs {p0}"
-    );
+    assert!(p1 > p0, "finer spacing has more fluid particles: {p1} vs {p0}");
 }
 
 // ---------------------------------------------------------------- invalid input
@@ -265,38 +168,19 @@ fn assert_invalid(scene: &str, sets: &[&str], needles: &[&str]) {
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("out");
     let mut c = mpsdf();
-    c.current_dir(dir.path())
-        .args(["run", scene])
-        .arg("--out")
-        .arg(&out);
+    c.current_dir(dir.path()).args(["run", scene]).arg("--out").arg(&out);
     for s in sets {
         c.args(["--set", s]);
     }
     let o = c.output().unwrap();
     let stderr = text(&o.stderr);
-    assert_eq!(
-        o.status.code(),
-        Some(2),
-        "{scene} {sets:?}: expected exit 2; stderr: {stderr}"
-    );
+    assert_eq!(o.status.code(), Some(2), "{scene} {sets:?}: expected exit 2; stderr: {stderr}");
     let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(
-        lines.len(),
-        1,
-        "{scene} {sets:?}: stderr must be one line, got {lines:#?}"
-    );
+    assert_eq!(lines.len(), 1, "{scene} {sets:?}: stderr must be one line, got {lines:#?}");
     for n in needles {
-        assert!(
-            lines[0].contains(n),
-            "{scene} {sets:?}: stderr `{}` does not mention `{n}`",
-            lines[0]
-        );
+        assert!(lines[0].contains(n), "{scene} {sets:?}: stderr `{}` does not mention `{n}`", lines[0]);
     }
-    assert!(
-        !out.exists(),
-        "{scene} {sets:?}: invalid input created {}",
-        out.display()
-    );
+    assert!(!out.exists(), "{scene} {sets:?}: invalid input created {}", out.display());
 }
 
 /// Writes `text` as `name` into a fresh tempdir (kept alive by the return value).
@@ -311,11 +195,7 @@ fn scene_file(name: &str, text: &str) -> (TempDir, String) {
 fn invalid_missing_field() {
     let t = dam_break_text();
     assert!(t.lines().any(|l| l.starts_with("spacing")));
-    let broken: String = t
-        .lines()
-        .filter(|l| !l.starts_with("spacing"))
-        .map(|l| format!("{l}\n"))
-        .collect();
+    let broken: String = t.lines().filter(|l| !l.starts_with("spacing")).map(|l| format!("{l}\n")).collect();
     let (_d, p) = scene_file("no-spacing.toml", &broken);
     assert_invalid(&p, &[], &["spacing", "no-spacing.toml"]);
 }
@@ -355,11 +235,7 @@ fn invalid_missing_scene_file() {
 #[test]
 fn invalid_toml_syntax() {
     let t = dam_break_text();
-    let line = t
-        .lines()
-        .position(|l| l.starts_with("courant = 0.05"))
-        .expect("dam-break.toml has a courant line")
-        + 1;
+    let line = t.lines().position(|l| l.starts_with("courant = 0.05")).expect("dam-break.toml has a courant line") + 1;
     let broken = t.replacen("courant = 0.05", "courant = = 0.05", 1);
     let (_d, p) = scene_file("syntax.toml", &broken);
     assert_invalid(&p, &[], &["syntax.toml", &format!(":{line}:")]);
@@ -373,17 +249,9 @@ fn diverged_run_exits_4_and_keeps_output() {
     let out = dir.path().join("out");
     let o = run_dam_break(&out, &["solver.max_speed=0.01"]);
     let stderr = text(&o.stderr);
-    assert_eq!(
-        o.status.code(),
-        Some(4),
-        "stdout: {}\nstderr: {stderr}",
-        text(&o.stdout)
-    );
+    assert_eq!(o.status.code(), Some(4), "stdout: {}\nstderr: {stderr}", text(&o.stdout));
     let re = predicate::str::is_match(r"diverged at step \d+, t = [0-9.eE+-]+ s").unwrap();
-    assert!(
-        re.eval(&stderr),
-        "stderr names the step and time of divergence: {stderr}"
-    );
+    assert!(re.eval(&stderr), "stderr names the step and time of divergence: {stderr}");
 
     let path = out.join("results.h5");
     assert!(path.is_file(), "a diverged run keeps {}", path.display());
@@ -391,17 +259,10 @@ fn diverged_run_exits_4_and_keeps_output() {
     let run = f.group("run").expect("/run exists after divergence");
     assert_eq!(attr_text(&run, "status"), "diverged");
     let message = attr_text(&run, "message");
-    assert!(
-        stderr.contains(&message),
-        "stderr `{stderr}` repeats /run message `{message}`"
-    );
+    assert!(stderr.contains(&message), "stderr `{stderr}` repeats /run message `{message}`");
     let t = read_series(&path, "t").unwrap();
-    assert!(
-        !t.is_empty() && t[0] == 0.0,
-        "/series/t keeps the t = 0 sample: {t:?}"
-    );
-    f.group("particles/final")
-        .expect("/particles/final exists after divergence");
+    assert!(!t.is_empty() && t[0] == 0.0, "/series/t keeps the t = 0 sample: {t:?}");
+    f.group("particles/final").expect("/particles/final exists after divergence");
 }
 
 #[test]
@@ -409,30 +270,12 @@ fn diverged_run_json_reports_diverged() {
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("out");
     let mut c = mpsdf();
-    c.args([
-        "run",
-        "dam-break",
-        "--json",
-        "--set",
-        SHORT,
-        "--set",
-        COARSE,
-        "--set",
-        "solver.max_speed=0.01",
-    ])
-    .arg("--out")
-    .arg(&out);
+    c.args(["run", "dam-break", "--json", "--set", SHORT, "--set", COARSE, "--set", "solver.max_speed=0.01"]).arg("--out").arg(&out);
     let o = c.output().unwrap();
     assert_eq!(o.status.code(), Some(4), "stderr: {}", text(&o.stderr));
-    let v: serde_json::Value =
-        serde_json::from_str(text(&o.stdout).trim()).expect("stdout is one JSON object");
+    let v: serde_json::Value = serde_json::from_str(text(&o.stdout).trim()).expect("stdout is one JSON object");
     assert_eq!(v["status"], "diverged", "{v}");
-    assert!(
-        v["message"]
-            .as_str()
-            .is_some_and(|m| m.contains("diverged")),
-        "{v}"
-    );
+    assert!(v["message"].as_str().is_some_and(|m| m.contains("diverged")), "{v}");
     assert!(out.join("results.h5").is_file());
 }
 
@@ -450,18 +293,8 @@ fn plot_lists_and_draws_series() {
     assert_eq!(o.status.code(), Some(0), "stderr: {}", text(&o.stderr));
     let listed = text(&o.stdout);
     let names: Vec<&str> = listed.lines().map(str::trim).collect();
-    for n in [
-        "t",
-        "dt",
-        "u_max",
-        "n_particles",
-        "total_fluid_volume",
-        "front_x",
-    ] {
-        assert!(
-            names.contains(&n),
-            "`plot FILE` does not list {n}: {listed}"
-        );
+    for n in ["t", "dt", "u_max", "n_particles", "total_fluid_volume", "front_x"] {
+        assert!(names.contains(&n), "`plot FILE` does not list {n}: {listed}");
     }
 
     mpsdf()
@@ -473,82 +306,34 @@ fn plot_lists_and_draws_series() {
         .stdout(predicate::str::contains("front_x").and(predicate::str::contains("*")));
 
     // A series that is not there is an error, not an empty plot.
-    mpsdf()
-        .arg("plot")
-        .arg(&path)
-        .args(["--series", "no_such_series"])
-        .assert()
-        .failure();
+    mpsdf().arg("plot").arg(&path).args(["--series", "no_such_series"]).assert().failure();
 }
 
 // ---------------------------------------------------------------- bench
 
 fn bench_json(search: &str) {
     let o = mpsdf()
-        .args([
-            "bench",
-            "--particles",
-            "2000",
-            "--steps",
-            "5",
-            "--warmup",
-            "2",
-            "--json",
-            "--threads",
-            "1",
-            "--neighbor-search",
-            search,
-        ])
+        .args(["bench", "--particles", "2000", "--steps", "5", "--warmup", "2", "--json", "--threads", "1", "--neighbor-search", search])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(0), "stderr: {}", text(&o.stderr));
     let stdout = text(&o.stdout);
     let lines: Vec<&str> = stdout.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "bench --json prints one line: {stdout}");
-    let v: serde_json::Value =
-        serde_json::from_str(lines[0]).unwrap_or_else(|e| panic!("not JSON ({e}): {stdout}"));
+    let v: serde_json::Value = serde_json::from_str(lines[0]).unwrap_or_else(|e| panic!("not JSON ({e}): {stdout}"));
     assert!(v.is_object(), "{v}");
-    for k in [
-        "particles",
-        "steps",
-        "threads",
-        "neighbor_search",
-        "particle_steps_per_second",
-        "neighbors_per_particle",
-        "stage_seconds",
-    ] {
+    for k in ["particles", "steps", "threads", "neighbor_search", "particle_steps_per_second", "neighbors_per_particle", "stage_seconds"] {
         assert!(v.get(k).is_some(), "bench JSON lacks `{k}`: {v}");
     }
     let particles = v["particles"].as_u64().expect("particles is an integer") as f64;
-    assert!(
-        (particles - 2000.0).abs() <= 0.3 * 2000.0,
-        "--particles 2000 gave {particles}"
-    );
+    assert!((particles - 2000.0).abs() <= 0.3 * 2000.0, "--particles 2000 gave {particles}");
     assert_eq!(v["steps"], 5, "{v}");
     assert_eq!(v["threads"], 1, "{v}");
     assert_eq!(v["neighbor_search"], search, "{v}");
-    assert!(
-        v["particle_steps_per_second"]
-            .as_f64()
-            .is_some_and(|x| x > 0.0),
-        "{v}"
-    );
-    assert!(
-        v["neighbors_per_particle"]
-            .as_f64()
-            .is_some_and(|x| x > 1.0),
-        "{v}"
-    );
-    let stages = v["stage_seconds"]
-        .as_object()
-        .unwrap_or_else(|| panic!("stage_seconds is not an object: {v}"));
-    assert!(
-        !stages.is_empty()
-            && stages
-                .values()
-                .all(|x| x.as_f64().is_some_and(|s| s >= 0.0)),
-        "{v}"
-    );
+    assert!(v["particle_steps_per_second"].as_f64().is_some_and(|x| x > 0.0), "{v}");
+    assert!(v["neighbors_per_particle"].as_f64().is_some_and(|x| x > 1.0), "{v}");
+    let stages = v["stage_seconds"].as_object().unwrap_or_else(|| panic!("stage_seconds is not an object: {v}"));
+    assert!(!stages.is_empty() && stages.values().all(|x| x.as_f64().is_some_and(|s| s >= 0.0)), "{v}");
 }
 
 #[test]
@@ -565,17 +350,9 @@ fn bench_json_brute() {
 
 #[test]
 fn help_of_every_subcommand_exits_0() {
-    mpsdf()
-        .arg("--help")
-        .assert()
-        .code(0)
-        .stdout(predicate::str::contains("Usage"));
+    mpsdf().arg("--help").assert().code(0).stdout(predicate::str::contains("Usage"));
     for sub in ["run", "bench", "validate", "plot"] {
-        mpsdf()
-            .args([sub, "--help"])
-            .assert()
-            .code(0)
-            .stdout(predicate::str::contains("Usage").and(predicate::str::contains(sub)));
+        mpsdf().args([sub, "--help"]).assert().code(0).stdout(predicate::str::contains("Usage").and(predicate::str::contains(sub)));
     }
 }
 
@@ -583,10 +360,7 @@ fn help_of_every_subcommand_exits_0() {
 
 #[test]
 fn h5dump_reads_results() {
-    let h5dump = ["/usr/bin/h5dump", "/usr/local/bin/h5dump"]
-        .into_iter()
-        .map(PathBuf::from)
-        .find(|p| p.is_file());
+    let h5dump = ["/usr/bin/h5dump", "/usr/local/bin/h5dump"].into_iter().map(PathBuf::from).find(|p| p.is_file());
     let Some(h5dump) = h5dump else {
         eprintln!("h5dump is not installed; skipping the h5dump check");
         return;
@@ -595,11 +369,7 @@ fn h5dump_reads_results() {
     let out = dir.path().join("out");
     let o = run_dam_break(&out, &[]);
     assert_eq!(o.status.code(), Some(0), "stderr: {}", text(&o.stderr));
-    let o = std::process::Command::new(h5dump)
-        .arg("-H")
-        .arg(out.join("results.h5"))
-        .output()
-        .unwrap();
+    let o = std::process::Command::new(h5dump).arg("-H").arg(out.join("results.h5")).output().unwrap();
     assert!(o.status.success(), "h5dump -H failed: {}", text(&o.stderr));
     let header = text(&o.stdout);
     for n in ["series", "case", "run", "front_x"] {

@@ -12,10 +12,7 @@ use mpsdf::sim::Simulation;
 const ERODIBLE_18: &str = include_str!("../../campaigns/uniform-flow-erodible-18.toml");
 
 fn case(pairs: &[(&str, &str)]) -> Case {
-    let set: Vec<(String, String)> = pairs
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect();
+    let set: Vec<(String, String)> = pairs.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
     Case::from_text(ERODIBLE_18, "uniform-flow-erodible-18.toml", &set).unwrap()
 }
 
@@ -24,10 +21,7 @@ fn count(p: &Particles, kind: Kind) -> usize {
 }
 
 fn sediment(p: &Particles) -> f64 {
-    (0..p.len())
-        .filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Static))
-        .map(|i| p.c[i])
-        .sum()
+    (0..p.len()).filter(|&i| matches!(p.kind[i], Kind::Fluid | Kind::Static)).map(|i| p.c[i]).sum()
 }
 
 fn positions_by_id(p: &Particles) -> std::collections::BTreeMap<u64, (f64, f64)> {
@@ -47,11 +41,7 @@ fn run_until(sim: &mut Simulation, end: f64) {
 /// STATIC state (§7.2), row by row from the bed up.
 #[test]
 fn a_saturated_bed_on_15_degrees_stays_at_rest_for_2_s() {
-    let c = case(&[
-        ("scene.slope_deg", "15.0"),
-        ("scene.fluid.1.concentration", "0.6"),
-        ("scene.physics.deposition_erosion", "true"),
-    ]);
+    let c = case(&[("scene.slope_deg", "15.0"), ("scene.fluid.1.concentration", "0.6"), ("scene.physics.deposition_erosion", "true")]);
     let mut sim = c.simulation(SearchMethod::Cells);
     let l0 = sim.params.l0;
     let start = positions_by_id(&sim.state.particles);
@@ -59,11 +49,7 @@ fn a_saturated_bed_on_15_degrees_stays_at_rest_for_2_s() {
     assert_eq!(mobile, 320);
     run_until(&mut sim, 2.0);
     let p = &sim.state.particles;
-    assert_eq!(
-        count(p, Kind::Fluid),
-        0,
-        "every saturated particle has stopped"
-    );
+    assert_eq!(count(p, Kind::Fluid), 0, "every saturated particle has stopped");
     let mut worst: f64 = 0.0;
     for (id, (x, y)) in positions_by_id(p) {
         let (x0, y0) = start[&id];
@@ -81,15 +67,9 @@ fn a_saturated_bed_on_15_degrees_stays_at_rest_for_2_s() {
 #[test]
 fn clear_water_erodes_the_bed_at_a_finite_rate() {
     for c_water in ["0.0", "0.01"] {
-        let c = case(&[
-            ("scene.fluid.1.concentration", c_water),
-            ("scene.physics.deposition_erosion", "true"),
-        ]);
+        let c = case(&[("scene.fluid.1.concentration", c_water), ("scene.physics.deposition_erosion", "true")]);
         let mut sim = c.simulation(SearchMethod::Cells);
-        let (bed0, s0) = (
-            count(&sim.state.particles, Kind::Static),
-            sediment(&sim.state.particles),
-        );
+        let (bed0, s0) = (count(&sim.state.particles, Kind::Static), sediment(&sim.state.particles));
         let l0 = sim.params.l0;
         let (mut bound, mut t_prev) = (0.0, 0.0);
         while sim.state.time < 0.1 {
@@ -106,20 +86,10 @@ fn clear_water_erodes_the_bed_at_a_finite_rate() {
         for i in (0..p.len()).filter(|&i| p.kind[i] == Kind::Static) {
             *rows.entry((p.x[i] / l0).floor() as i64).or_insert(0usize) += 1;
         }
-        let worst = (0..40)
-            .map(|k| 10 - rows.get(&k).copied().unwrap_or(0))
-            .max()
-            .unwrap();
-        assert!(
-            worst as f64 <= bound / l0 + 1.0,
-            "c = {c_water}: a strip lost {worst} rows, the rate allows {:.2}",
-            bound / l0 + 1.0
-        );
+        let worst = (0..40).map(|k| 10 - rows.get(&k).copied().unwrap_or(0)).max().unwrap();
+        assert!(worst as f64 <= bound / l0 + 1.0, "c = {c_water}: a strip lost {worst} rows, the rate allows {:.2}", bound / l0 + 1.0);
         let s1 = sediment(p);
-        assert!(
-            (s1 - s0).abs() <= 1e-12 * s0,
-            "c = {c_water}: sediment {s0} → {s1}"
-        );
+        assert!((s1 - s0).abs() <= 1e-12 * s0, "c = {c_water}: sediment {s0} → {s1}");
         // The limiter keeps c in bounds up to round-off (the debug-build assertion
         // of the step uses the same tolerance).
         assert!(p.c.iter().all(|&c| (-1e-12..=0.6 + 1e-12).contains(&c)));
@@ -132,25 +102,11 @@ fn clear_water_erodes_the_bed_at_a_finite_rate() {
 #[test]
 fn relaxation_k_at_2_and_past_the_seed_bound_stays_physical() {
     for k in ["2.0", "10.5"] {
-        let c = case(&[
-            ("solver.relaxation_k", k),
-            ("solver.end_time", "0.5"),
-            ("scene.physics.deposition_erosion", "true"),
-        ]);
+        let c = case(&[("solver.relaxation_k", k), ("solver.end_time", "0.5"), ("scene.physics.deposition_erosion", "true")]);
         let mut sink = MemorySink::default();
-        let s = engine::run(
-            &c,
-            engine::Start::Fresh,
-            &RunOptions::default(),
-            &mut sink,
-            &mut |_| {},
-        )
-        .unwrap();
+        let s = engine::run(&c, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
         assert_eq!(s.outcome, Outcome::Completed, "K = {k}");
-        assert!(
-            sink.rows.iter().flatten().all(|v| v.is_finite()),
-            "K = {k}: a series value is not finite"
-        );
+        assert!(sink.rows.iter().flatten().all(|v| v.is_finite()), "K = {k}: a series value is not finite");
         let total = sink.series("sediment_volume").unwrap();
         let drift = (total[total.len() - 1] - total[0]).abs() / total[0];
         assert!(drift <= 1e-12, "K = {k}: sediment drift {drift:e}");
@@ -166,15 +122,9 @@ fn relaxation_k_at_2_and_past_the_seed_bound_stays_physical() {
 /// same bits, kinds and concentrations included.
 #[test]
 fn erosion_is_deterministic_across_threads_and_search_methods() {
-    let c = case(&[
-        ("scene.fluid.1.concentration", "0.01"),
-        ("scene.physics.deposition_erosion", "true"),
-    ]);
+    let c = case(&[("scene.fluid.1.concentration", "0.01"), ("scene.physics.deposition_erosion", "true")]);
     let run = |threads: usize, search: SearchMethod| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let mut sim = c.simulation(search);
             run_until(&mut sim, 0.15);
@@ -188,10 +138,7 @@ fn erosion_is_deterministic_across_threads_and_search_methods() {
         })
     };
     let (a, bed) = run(1, SearchMethod::Cells);
-    assert!(
-        bed < 400,
-        "the run must erode for this test to mean anything"
-    );
+    assert!(bed < 400, "the run must erode for this test to mean anything");
     assert_eq!(a, run(2, SearchMethod::Cells).0);
     assert_eq!(a, run(2, SearchMethod::Brute).0);
 }

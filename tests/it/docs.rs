@@ -4,43 +4,19 @@
 use std::path::Path;
 
 fn read(name: &str) -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(name))
-        .unwrap_or_else(|e| panic!("{name}: {e}"))
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
 #[test]
 fn readme_starts_with_the_demo_and_test_commands_and_its_links_resolve() {
     let readme = read("README.md");
-    let first_block: Vec<&str> = readme
-        .split("```")
-        .nth(1)
-        .expect("a code block")
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-        .collect();
-    assert!(
-        first_block
-            .get(1)
-            .is_some_and(|l| l.starts_with("scripts/demo")),
-        "{first_block:?}"
-    );
-    assert!(
-        first_block
-            .get(2)
-            .is_some_and(|l| l.starts_with("scripts/test")),
-        "{first_block:?}"
-    );
+    let first_block: Vec<&str> = readme.split("```").nth(1).expect("a code block").lines().filter(|l| !l.trim().is_empty()).collect();
+    assert!(first_block.get(1).is_some_and(|l| l.starts_with("scripts/demo")), "{first_block:?}");
+    assert!(first_block.get(2).is_some_and(|l| l.starts_with("scripts/test")), "{first_block:?}");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    for link in readme
-        .split("](")
-        .skip(1)
-        .filter_map(|s| s.split(')').next())
-    {
+    for link in readme.split("](").skip(1).filter_map(|s| s.split(')').next()) {
         if !link.starts_with("http") {
-            assert!(
-                root.join(link).exists(),
-                "README links to {link}, which does not exist"
-            );
+            assert!(root.join(link).exists(), "README links to {link}, which does not exist");
         }
     }
 }
@@ -49,14 +25,7 @@ fn readme_starts_with_the_demo_and_test_commands_and_its_links_resolve() {
 fn architecture_names_every_module() {
     let arch = read("ARCHITECTURE.md");
     let lib = read("src/lib.rs");
-    for module in lib
-        .lines()
-        .filter_map(|l| l.strip_prefix("pub mod "))
-        .map(|m| m.trim_end_matches(';'))
-    {
-        assert!(
-            arch.contains(&format!("### `{module}`")),
-            "ARCHITECTURE.md has no section for `{module}`"
-        );
+    for module in lib.lines().filter_map(|l| l.strip_prefix("pub mod ")).map(|m| m.trim_end_matches(';')) {
+        assert!(arch.contains(&format!("### `{module}`")), "ARCHITECTURE.md has no section for `{module}`");
     }
 }

@@ -15,9 +15,7 @@ use mpsdf::scene::Case;
 use tempfile::TempDir;
 
 fn scene() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("campaigns")
-        .join("dam-break.toml")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns").join("dam-break.toml")
 }
 
 fn mpsdf() -> Command {
@@ -33,15 +31,8 @@ fn text(o: &[u8]) -> String {
 /// The coarse, short dam break of the cli tests, plus `extra`.
 fn run(out: &Path, extra: &[&str]) -> std::process::Output {
     let mut c = mpsdf();
-    c.arg("run")
-        .arg(scene())
-        .arg("--out")
-        .arg(out)
-        .args(["--threads", "2"]);
-    for s in ["scene.spacing=0.0146", "solver.end_time=0.01"]
-        .iter()
-        .chain(extra)
-    {
+    c.arg("run").arg(scene()).arg("--out").arg(out).args(["--threads", "2"]);
+    for s in ["scene.spacing=0.0146", "solver.end_time=0.01"].iter().chain(extra) {
         c.args(["--set", s]);
     }
     c.output().expect("mpsdf runs")
@@ -64,92 +55,37 @@ fn a_run_writes_frames_at_the_interval_and_snapshot_lists_and_draws_them() {
     // Layout: /frames/000003 with units on every dataset, time and step attributes.
     let f = hdf5::File::open(&frames).unwrap();
     let g = f.group("frames/000003").unwrap();
-    for (name, units) in [
-        ("x", "m"),
-        ("y", "m"),
-        ("vx", "m/s"),
-        ("vy", "m/s"),
-        ("c", "1"),
-        ("id", "1"),
-    ] {
-        let u: hdf5::types::VarLenUnicode = g
-            .dataset(name)
-            .unwrap()
-            .attr("units")
-            .unwrap()
-            .read_scalar()
-            .unwrap();
+    for (name, units) in [("x", "m"), ("y", "m"), ("vx", "m/s"), ("vy", "m/s"), ("c", "1"), ("id", "1")] {
+        let u: hdf5::types::VarLenUnicode = g.dataset(name).unwrap().attr("units").unwrap().read_scalar().unwrap();
         assert_eq!(u.as_str(), units, "{name}");
     }
     assert!(g.dataset("kind").unwrap().attr("units").is_ok());
-    assert_eq!(
-        g.attr("time").unwrap().read_scalar::<f64>().unwrap(),
-        times[3]
-    );
+    assert_eq!(g.attr("time").unwrap().read_scalar::<f64>().unwrap(), times[3]);
     let frame = read_frame(&frames, 3).unwrap();
-    assert!(
-        frame.step > 0
-            && frame.len() > 100
-            && frame.id.len() == frame.len()
-            && frame.kind.len() == frame.len()
-    );
+    assert!(frame.step > 0 && frame.len() > 100 && frame.id.len() == frame.len() && frame.kind.len() == frame.len());
     // The final frame is the final state (same step, same particles).
     let last = read_frame(&frames, 4).unwrap();
     let results = hdf5::File::open(out.join("results.h5")).unwrap();
-    let final_x: Vec<f64> = results
-        .dataset("particles/final/x")
-        .unwrap()
-        .read_raw()
-        .unwrap();
+    let final_x: Vec<f64> = results.dataset("particles/final/x").unwrap().read_raw().unwrap();
     assert_eq!(last.x, final_x, "the last frame is at the end step");
 
     // --list
-    let o = mpsdf()
-        .args(["snapshot"])
-        .arg(out.join("results.h5"))
-        .arg("--list")
-        .output()
-        .unwrap();
+    let o = mpsdf().args(["snapshot"]).arg(out.join("results.h5")).arg("--list").output().unwrap();
     assert!(o.status.success(), "{}", text(&o.stderr));
     let listed = text(&o.stdout);
     assert_eq!(listed.lines().count(), 6, "{listed}");
-    assert!(
-        listed.lines().nth(1).unwrap().starts_with("0\t0"),
-        "{listed}"
-    );
+    assert!(listed.lines().nth(1).unwrap().starts_with("0\t0"), "{listed}");
 
     // --time: the nearest frame, said on stdout; the directory works as the target too.
     let png = dir.path().join("c.png");
-    let o = mpsdf()
-        .arg("snapshot")
-        .arg(&out)
-        .args(["--time", "0.0049"])
-        .arg("--out")
-        .arg(&png)
-        .output()
-        .unwrap();
+    let o = mpsdf().arg("snapshot").arg(&out).args(["--time", "0.0049"]).arg("--out").arg(&png).output().unwrap();
     assert!(o.status.success(), "{}", text(&o.stderr));
-    assert!(
-        text(&o.stdout).contains("frame 2 at t = "),
-        "{}",
-        text(&o.stdout)
-    );
+    assert!(text(&o.stdout).contains("frame 2 at t = "), "{}", text(&o.stdout));
     assert!(png.is_file());
     let png = dir.path().join("u.png");
-    let o = mpsdf()
-        .arg("snapshot")
-        .arg(&frames)
-        .args(["--time", "1", "--color", "speed"])
-        .arg("--out")
-        .arg(&png)
-        .output()
-        .unwrap();
+    let o = mpsdf().arg("snapshot").arg(&frames).args(["--time", "1", "--color", "speed"]).arg("--out").arg(&png).output().unwrap();
     assert!(o.status.success(), "{}", text(&o.stderr));
-    assert!(
-        text(&o.stdout).contains("frame 4 at t = ") && text(&o.stdout).contains("speed"),
-        "{}",
-        text(&o.stdout)
-    );
+    assert!(text(&o.stdout).contains("frame 4 at t = ") && text(&o.stdout).contains("speed"), "{}", text(&o.stdout));
     assert!(png.is_file());
 
     // --time is required without --list.
@@ -167,18 +103,10 @@ fn without_snapshot_interval_there_are_no_frames_and_snapshot_says_how_to_get_th
     let o = run(&out, &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(!out.join("frames.h5").exists(), "frames are off by default");
-    let o = mpsdf()
-        .arg("snapshot")
-        .arg(out.join("results.h5"))
-        .args(["--time", "0"])
-        .output()
-        .unwrap();
+    let o = mpsdf().arg("snapshot").arg(out.join("results.h5")).args(["--time", "0"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     let e = text(&o.stderr);
-    assert!(
-        e.contains("frames.h5") && e.contains("set solver.snapshot_interval"),
-        "{e}"
-    );
+    assert!(e.contains("frames.h5") && e.contains("set solver.snapshot_interval"), "{e}");
     assert_eq!(e.lines().count(), 1, "{e}");
 }
 
@@ -188,11 +116,7 @@ fn job<'a>(case: &'a Case, dir: &Path, control: Control) -> Job<'a> {
         case_id: mpsdf::campaign::case_id(&case.file),
         params: mpsdf::campaign::canonical_params(&case.file).to_string(),
         dir: dir.to_path_buf(),
-        policy: CheckpointPolicy {
-            every_steps: 23,
-            every_secs: 0.0,
-            ..Default::default()
-        },
+        policy: CheckpointPolicy { every_steps: 23, every_secs: 0.0, ..Default::default() },
         search: Default::default(),
         threads: 1,
         force: false,
@@ -219,14 +143,8 @@ fn frame_bits(path: &Path) -> Vec<Vec<u64>> {
 
 #[test]
 fn a_job_stopped_after_a_checkpoint_and_run_again_has_the_frames_of_an_uninterrupted_run() {
-    let sets: Vec<(String, String)> = [
-        ("scene.spacing", "0.0146"),
-        ("solver.end_time", "0.05"),
-        ("solver.snapshot_interval", "0.0125"),
-    ]
-    .iter()
-    .map(|(k, v)| (k.to_string(), v.to_string()))
-    .collect();
+    let sets: Vec<(String, String)> =
+        [("scene.spacing", "0.0146"), ("solver.end_time", "0.05"), ("solver.snapshot_interval", "0.0125")].iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
     let case = Case::load(&scene(), &sets).unwrap();
     let dir = TempDir::new().unwrap();
 
@@ -248,17 +166,12 @@ fn a_job_stopped_after_a_checkpoint_and_run_again_has_the_frames_of_an_uninterru
         }
     })
     .unwrap();
-    assert!(
-        matches!(first, Executed::Ran(ref s) if s.outcome == Outcome::Stopped(StopReason::LeaseLost))
-    );
+    assert!(matches!(first, Executed::Ran(ref s) if s.outcome == Outcome::Stopped(StopReason::LeaseLost)));
     let partial = frame_bits(&stopped.join("frames.h5"));
     assert_eq!(partial.len(), 3, "frames at 0, 0.0125 and 0.025 s");
 
     let again = job::execute(&job(&case, &stopped, Control::default()), &mut |_| {}).unwrap();
-    assert!(
-        matches!(again, Executed::Ran(ref s) if s.resumed_from.is_some_and(|step| step < partial[2][1])),
-        "resumed before frame 2's step"
-    );
+    assert!(matches!(again, Executed::Ran(ref s) if s.resumed_from.is_some_and(|step| step < partial[2][1])), "resumed before frame 2's step");
     let resumed = frame_bits(&stopped.join("frames.h5"));
     assert_eq!(resumed.len(), reference.len());
     for (k, (a, b)) in resumed.iter().zip(&reference).enumerate() {

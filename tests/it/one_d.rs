@@ -20,11 +20,7 @@ const G: f64 = 9.81;
 /// A frictionless water dam break on a horizontal floor from x = 0 to 4 m:
 /// depth h0 for x < 1 m, `h_right` beyond (0: a dry bed).
 fn dam_break(h0: f64, h_right: f64, dx: f64, end: f64) -> Case {
-    let right = if h_right > 0.0 {
-        format!("[[scene.fluid]]\nmin = [1.0, 0.0]\nmax = [4.0, {h_right}]\n")
-    } else {
-        String::new()
-    };
+    let right = if h_right > 0.0 { format!("[[scene.fluid]]\nmin = [1.0, 0.0]\nmax = [4.0, {h_right}]\n") } else { String::new() };
     let text = format!(
         r#"
 [scene]
@@ -52,31 +48,15 @@ output_interval = {end}
 /// Runs a case to its end; the sink and the final `/profiles/one_d` (x, h) with its time.
 fn run(case: &Case) -> (MemorySink, Vec<f64>, Vec<f64>, f64) {
     let mut sink = MemorySink::default();
-    let s = engine::run(
-        case,
-        Start::Fresh,
-        &RunOptions::default(),
-        &mut sink,
-        &mut |_| {},
-    )
-    .expect("the run writes");
+    let s = engine::run(case, Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).expect("the run writes");
     assert_eq!(s.outcome, Outcome::Completed, "{:?}", s.outcome);
     let (x, h, t) = profile(&sink);
     (sink, x, h, t)
 }
 
 fn profile(sink: &MemorySink) -> (Vec<f64>, Vec<f64>, f64) {
-    let (_, attrs, data) = sink
-        .profiles
-        .iter()
-        .find(|p| p.0 == "one_d")
-        .expect("/profiles/one_d");
-    let get = |n: &str| {
-        data.iter()
-            .find(|d| d.0 == n)
-            .map(|d| d.2.clone())
-            .expect(n)
-    };
+    let (_, attrs, data) = sink.profiles.iter().find(|p| p.0 == "one_d").expect("/profiles/one_d");
+    let get = |n: &str| data.iter().find(|d| d.0 == n).map(|d| d.2.clone()).expect(n);
     let t = attrs.iter().find_map(|(k, v)| match (k.as_str(), v) {
         ("time", AttrValue::Real(t)) => Some(*t),
         _ => None,
@@ -101,9 +81,7 @@ fn ritter(x: f64, t: f64, h0: f64, x0: f64) -> f64 {
 /// 2(c_l − c_m) = (h_m − h_r) √(g (h_m + h_r) / (2 h_m h_r)).
 fn stoker(x: f64, t: f64, hl: f64, hr: f64, x0: f64) -> f64 {
     let cl = (G * hl).sqrt();
-    let gap = |hm: f64| {
-        2.0 * (cl - (G * hm).sqrt()) - (hm - hr) * (G * (hm + hr) / (2.0 * hm * hr)).sqrt()
-    };
+    let gap = |hm: f64| 2.0 * (cl - (G * hm).sqrt()) - (hm - hr) * (G * (hm + hr) / (2.0 * hm * hr)).sqrt();
     let (mut a, mut b) = (hr, hl);
     for _ in 0..200 {
         let m = 0.5 * (a + b);
@@ -154,10 +132,7 @@ fn ritter_dam_break_front_profile_and_observed_order() {
     }
     // Measured: −5.0 %, +3.1 %, +7.2 % (the wet front's tip, where h → 0,
     // is where a first-order scheme is least accurate; the depth converges).
-    assert!(
-        lags.iter().all(|l| l.abs() < 0.08),
-        "front off 2√(g h0) t by {lags:?} of the run-out"
-    );
+    assert!(lags.iter().all(|l| l.abs() < 0.08), "front off 2√(g h0) t by {lags:?} of the run-out");
     let orders: Vec<f64> = errors.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
     println!("Ritter L1 errors {errors:?}, observed orders {orders:?}");
     assert!(errors[2] < 0.01, "L1 error at dx = 5 mm: {}", errors[2]);
@@ -217,8 +192,7 @@ output_interval = 1.0
     let residual = |h: f64| {
         let u = q / h;
         let fb = (6.25 * m.f(c) * (m.d / h).powi(2)).max((6.0 + 2.5 * (h / m.d).ln()).powi(-2));
-        let tau_y =
-            (c / m.c_star).powf(0.2) * (m.sigma - m.rho) * c * G * h * theta.cos() * m.tan_phi;
+        let tau_y = (c / m.c_star).powf(0.2) * (m.sigma - m.rho) * c * G * h * theta.cos() * m.tan_phi;
         rho_m * G * h * theta.sin() - tau_y - m.rho * fb * u * u
     };
     let (mut a, mut b) = (1e-4, 0.2);
@@ -231,37 +205,17 @@ output_interval = 1.0
         }
     }
     let normal = 0.5 * (a + b);
-    let mid: Vec<f64> = x
-        .iter()
-        .zip(&h)
-        .filter(|(&x, _)| (1.0..2.0).contains(&x))
-        .map(|(_, &h)| h)
-        .collect();
+    let mid: Vec<f64> = x.iter().zip(&h).filter(|(&x, _)| (1.0..2.0).contains(&x)).map(|(_, &h)| h).collect();
     let mean = mid.iter().sum::<f64>() / mid.len() as f64;
     println!("normal depth {normal:.5} m (MODEL.md §5.5: 0.01939 m), 1D steady depth {mean:.5} m");
-    assert!(
-        (normal - 0.01939).abs() < 0.0001,
-        "the friction law's root {normal}"
-    );
-    assert!(
-        ((mean - normal) / normal).abs() < 0.01,
-        "steady depth {mean} vs normal depth {normal}"
-    );
+    assert!((normal - 0.01939).abs() < 0.0001, "the friction law's root {normal}");
+    assert!(((mean - normal) / normal).abs() < 0.01, "steady depth {mean} vs normal depth {normal}");
 }
 
 fn iwata(sets: &[(&str, &str)]) -> Case {
-    let mut all: Vec<(String, String)> = vec![
-        ("scene.model".into(), "1d".into()),
-        ("scene.one_d.dx".into(), "0.02".into()),
-        ("solver.end_time".into(), "4.0".into()),
-    ];
+    let mut all: Vec<(String, String)> = vec![("scene.model".into(), "1d".into()), ("scene.one_d.dx".into(), "0.02".into()), ("solver.end_time".into(), "4.0".into())];
     all.extend(sets.iter().map(|(k, v)| (k.to_string(), v.to_string())));
-    Case::from_text(
-        include_str!("../../campaigns/iwata-2013-entrainment.toml"),
-        "iwata-2013-entrainment.toml",
-        &all,
-    )
-    .unwrap()
+    Case::from_text(include_str!("../../campaigns/iwata-2013-entrainment.toml"), "iwata-2013-entrainment.toml", &all).unwrap()
 }
 
 fn bits(rows: &[Vec<f64>]) -> Vec<u64> {
@@ -272,68 +226,30 @@ fn bits(rows: &[Vec<f64>]) -> Vec<u64> {
 fn the_entrainment_scene_maps_and_resumes_bit_for_bit_through_the_engine() {
     let case = iwata(&[]);
     let mut straight = MemorySink::default();
-    let s = engine::run(
-        &case,
-        Start::Fresh,
-        &RunOptions::default(),
-        &mut straight,
-        &mut |_| {},
-    )
-    .unwrap();
+    let s = engine::run(&case, Start::Fresh, &RunOptions::default(), &mut straight, &mut |_| {}).unwrap();
     assert_eq!(s.outcome, Outcome::Completed);
     // The same gauges as the particle model, and a closed budget.
-    for name in [
-        "downstream/q",
-        "downstream/q_s",
-        "downstream/c_t",
-        "downstream/c_v",
-        "x2m/q",
-        "budget/closure",
-        "front_position",
-        "eroded_volume",
-    ] {
+    for name in ["downstream/q", "downstream/q_s", "downstream/c_t", "downstream/c_v", "x2m/q", "budget/closure", "front_position", "eroded_volume"] {
         assert!(straight.series(name).is_some(), "series {name}");
     }
     let closure = straight.series("budget/closure").unwrap();
-    assert!(
-        closure.iter().all(|c| c.abs() < 1e-12),
-        "budget closure {:?}",
-        closure.iter().fold(0.0f64, |m, c| m.max(c.abs()))
-    );
-    assert!(
-        straight.series("eroded_volume").unwrap().last().unwrap() > &0.0,
-        "the bed erodes"
-    );
-    let arrival = |sink: &MemorySink, k: &str| {
-        sink.run
-            .iter()
-            .find(|(n, _)| n == k)
-            .map(|(_, v)| v.clone())
-    };
-    assert!(
-        matches!(arrival(&straight, "arrival.x2m"), Some(AttrValue::Real(t)) if t > 0.0 && t < 4.0)
-    );
+    assert!(closure.iter().all(|c| c.abs() < 1e-12), "budget closure {:?}", closure.iter().fold(0.0f64, |m, c| m.max(c.abs())));
+    assert!(straight.series("eroded_volume").unwrap().last().unwrap() > &0.0, "the bed erodes");
+    let arrival = |sink: &MemorySink, k: &str| sink.run.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone());
+    assert!(matches!(arrival(&straight, "arrival.x2m"), Some(AttrValue::Real(t)) if t > 0.0 && t < 4.0));
 
     // Stopped at its 20th sample by an interrupt, then resumed from the checkpoint.
     let dir = tempfile::tempdir().unwrap();
     let ck = Checkpointing {
         store: Store::open(dir.path()).unwrap(),
-        policy: CheckpointPolicy {
-            every_steps: 700,
-            every_secs: 0.0,
-            ..Default::default()
-        },
+        policy: CheckpointPolicy { every_steps: 700, every_secs: 0.0, ..Default::default() },
         case_id: mpsdf::campaign::case_id(&case.file),
         params: mpsdf::campaign::canonical_params(&case.file).to_string(),
     };
     let control = Control::default();
     let mut first = MemorySink::default();
     let mut samples = 0;
-    let options = RunOptions {
-        checkpoints: Some(ck.clone()),
-        control: control.clone(),
-        ..Default::default()
-    };
+    let options = RunOptions { checkpoints: Some(ck.clone()), control: control.clone(), ..Default::default() };
     let s = engine::run(&case, Start::Fresh, &options, &mut first, &mut |_| {
         samples += 1;
         if samples == 20 {
@@ -345,54 +261,18 @@ fn the_entrainment_scene_maps_and_resumes_bit_for_bit_through_the_engine() {
     let start = engine::start_point(&ck, false).unwrap();
     assert!(matches!(start, Start::Resume { .. }));
     let mut resumed = MemorySink::default();
-    let s = engine::run(
-        &case,
-        start,
-        &RunOptions {
-            checkpoints: Some(ck.clone()),
-            ..Default::default()
-        },
-        &mut resumed,
-        &mut |_| {},
-    )
-    .unwrap();
+    let s = engine::run(&case, start, &RunOptions { checkpoints: Some(ck.clone()), ..Default::default() }, &mut resumed, &mut |_| {}).unwrap();
     assert!(s.resumed_from.is_some());
-    assert_eq!(
-        bits(&resumed.rows),
-        bits(&straight.rows),
-        "every series value, bit for bit"
-    );
+    assert_eq!(bits(&resumed.rows), bits(&straight.rows), "every series value, bit for bit");
     assert_eq!(resumed.profiles, straight.profiles, "the final profiles");
-    assert!(matches!(
-        engine::start_point(&ck, false).unwrap(),
-        Start::Finished { .. }
-    ));
+    assert!(matches!(engine::start_point(&ck, false).unwrap(), Start::Finished { .. }));
 
     // A particle case does not resume from a 1D checkpoint (even with --force).
-    let mps = Case::from_text(
-        include_str!("../../campaigns/iwata-2013-entrainment.toml"),
-        "iwata.toml",
-        &[],
-    )
-    .unwrap();
-    let err = engine::start_point(
-        &Checkpointing {
-            case_id: mpsdf::campaign::case_id(&mps.file),
-            ..ck.clone()
-        },
-        true,
-    )
-    .and_then(|start| {
-        engine::run(
-            &mps,
-            start,
-            &RunOptions::default(),
-            &mut MemorySink::default(),
-            &mut |_| {},
-        )
-    })
-    .unwrap_err()
-    .to_string();
+    let mps = Case::from_text(include_str!("../../campaigns/iwata-2013-entrainment.toml"), "iwata.toml", &[]).unwrap();
+    let err = engine::start_point(&Checkpointing { case_id: mpsdf::campaign::case_id(&mps.file), ..ck.clone() }, true)
+        .and_then(|start| engine::run(&mps, start, &RunOptions::default(), &mut MemorySink::default(), &mut |_| {}))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("1D model state"), "{err}");
 }
 
@@ -400,18 +280,12 @@ fn the_entrainment_scene_maps_and_resumes_bit_for_bit_through_the_engine() {
 fn model_is_absent_from_case_ids_by_default_and_changes_them_when_1d() {
     let text = include_str!("../../campaigns/iwata-2013-entrainment.toml");
     let id = |sets: &[(&str, &str)]| {
-        let o: Vec<(String, String)> = sets
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.to_string()))
-            .collect();
+        let o: Vec<(String, String)> = sets.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
         mpsdf::campaign::case_id(&Case::from_text(text, "iwata.toml", &o).unwrap().file)
     };
     assert_eq!(id(&[]), id(&[("scene.model", "mps")]));
     assert_ne!(id(&[]), id(&[("scene.model", "1d")]));
-    assert_ne!(
-        id(&[("scene.model", "1d")]),
-        id(&[("scene.model", "1d"), ("scene.one_d.dx", "0.005")])
-    );
+    assert_ne!(id(&[("scene.model", "1d")]), id(&[("scene.model", "1d"), ("scene.one_d.dx", "0.005")]));
 }
 
 #[test]
@@ -421,58 +295,26 @@ fn unmappable_scenes_are_refused_naming_the_field() {
         o.extend(sets.iter().map(|(k, v)| (k.to_string(), v.to_string())));
         Case::from_text(text, "s.toml", &o).unwrap_err().to_string()
     };
-    let e = err(
-        include_str!("../../campaigns/uniform-flow-rigid-18.toml"),
-        &[],
-    );
+    let e = err(include_str!("../../campaigns/uniform-flow-rigid-18.toml"), &[]);
     assert!(e.contains("scene.periodic"), "{e}");
     // A bed that folds back: an S-shaped wall with two bed surfaces over x = 0.3–0.5 m.
     let e = err(include_str!("../../campaigns/dam-break.toml"), &[("scene.walls.0.points", "[[0.0, 0.6], [0.0, 0.0], [0.5, 0.0], [0.5, 0.1], [0.3, 0.1], [0.3, 0.2], [0.584, 0.2]]")]);
-    assert!(
-        e.contains("scene.walls.0.points") && e.contains("folds back"),
-        "{e}"
-    );
-    let e = err(
-        include_str!("../../campaigns/dam-break.toml"),
-        &[("scene.one_d.dx", "-1")],
-    );
+    assert!(e.contains("scene.walls.0.points") && e.contains("folds back"), "{e}");
+    let e = err(include_str!("../../campaigns/dam-break.toml"), &[("scene.one_d.dx", "-1")]);
     assert!(e.contains("scene.one_d.dx"), "{e}");
-    let e = err(
-        include_str!("../../campaigns/dam-break.toml"),
-        &[("solver.snapshot_interval", "0.1")],
-    );
+    let e = err(include_str!("../../campaigns/dam-break.toml"), &[("solver.snapshot_interval", "0.1")]);
     assert!(e.contains("solver.snapshot_interval"), "{e}");
 }
 
 #[test]
 fn a_diverging_1d_run_names_the_cell() {
-    let case = Case::from_text(
-        include_str!("../../campaigns/dam-break.toml"),
-        "dam-break.toml",
-        &[
-            ("scene.model".into(), "1d".into()),
-            ("solver.max_speed".into(), "0.5".into()),
-        ],
-    )
-    .unwrap();
+    let case = Case::from_text(include_str!("../../campaigns/dam-break.toml"), "dam-break.toml", &[("scene.model".into(), "1d".into()), ("solver.max_speed".into(), "0.5".into())]).unwrap();
     let mut sink = MemorySink::default();
-    let s = engine::run(
-        &case,
-        Start::Fresh,
-        &RunOptions::default(),
-        &mut sink,
-        &mut |_| {},
-    )
-    .unwrap();
-    let Outcome::DivergedCell(d) = s.outcome else {
-        panic!("diverged: {:?}", s.outcome)
-    };
+    let s = engine::run(&case, Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
+    let Outcome::DivergedCell(d) = s.outcome else { panic!("diverged: {:?}", s.outcome) };
     assert_eq!(d.check.code(), "speed_limit");
     assert!(d.to_string().contains(&format!("cell {}", d.cell)), "{d}");
-    assert!(sink
-        .run
-        .iter()
-        .any(|(k, v)| k == "diverged_cell" && *v == AttrValue::Int(d.cell as i64)));
+    assert!(sink.run.iter().any(|(k, v)| k == "diverged_cell" && *v == AttrValue::Int(d.cell as i64)));
 }
 
 #[test]
@@ -487,14 +329,7 @@ fn mpsdf_run_writes_a_1d_case_with_the_same_layout() {
         .arg(&scene)
         .arg("--out")
         .arg(&out)
-        .args([
-            "--set",
-            "scene.model=1d",
-            "--set",
-            "scene.one_d.dx=0.05",
-            "--set",
-            "solver.end_time=3",
-        ])
+        .args(["--set", "scene.model=1d", "--set", "scene.one_d.dx=0.05", "--set", "solver.end_time=3"])
         .assert()
         .success();
     let results = out.join("results.h5");
@@ -502,17 +337,8 @@ fn mpsdf_run_writes_a_1d_case_with_the_same_layout() {
     assert!(q.iter().any(|&q| q > 0.0), "the flow reaches x = 2 m");
     let f = hdf5::File::open(&results).unwrap();
     for name in ["x", "h", "U", "c_bar", "eta", "b"] {
-        assert!(
-            f.dataset(&format!("profiles/one_d/{name}")).is_ok(),
-            "/profiles/one_d/{name}"
-        );
+        assert!(f.dataset(&format!("profiles/one_d/{name}")).is_ok(), "/profiles/one_d/{name}");
     }
-    let units: hdf5::types::VarLenUnicode = f
-        .dataset("series/x2m/q")
-        .unwrap()
-        .attr("units")
-        .unwrap()
-        .read_scalar()
-        .unwrap();
+    let units: hdf5::types::VarLenUnicode = f.dataset("series/x2m/q").unwrap().attr("units").unwrap().read_scalar().unwrap();
     assert_eq!(units.as_str(), "m^2/s");
 }

@@ -13,10 +13,7 @@ const DAM_BREAK: &str = include_str!("../../campaigns/dam-break.toml");
 fn case(end: &str) -> Case {
     let set: Vec<(String, String)> = [
         ("scene.spacing", "0.0073"),
-        (
-            "scene.walls.0.points",
-            "[[0.0, 0.6], [0.0, 0.0], [0.3, 0.0]]",
-        ),
+        ("scene.walls.0.points", "[[0.0, 0.6], [0.0, 0.0], [0.3, 0.0]]"),
         ("scene.domain.min", "[-0.05, -0.2]"),
         ("scene.outflow", "{ x_end = 0.3, bed_y = 0.0 }"),
         ("scene.fluid.0.concentration", "0.3"),
@@ -47,62 +44,28 @@ fn outflow_removes_particles_past_the_edge_and_closes_the_budgets() {
     }
     let o = sim.state.outflow;
     let (n1, c1, m1) = fluid(&sim.state.particles);
-    assert!(
-        o.particles > 20,
-        "only {} particles left through the outflow",
-        o.particles
-    );
-    assert_eq!(
-        n1 + o.particles as usize,
-        n0,
-        "particle count closes exactly"
-    );
+    assert!(o.particles > 20, "only {} particles left through the outflow", o.particles);
+    assert_eq!(n1 + o.particles as usize, n0, "particle count closes exactly");
     assert!((o.volume - o.particles as f64 * l0 * l0).abs() < 1e-15);
     let v0 = l0 * l0;
-    assert!(
-        ((c1 * v0 + o.sediment) - c0 * v0).abs() <= 1e-12 * c0 * v0,
-        "sediment budget"
-    );
-    assert!(
-        ((m1 * v0 + o.mass) - m0 * v0).abs() <= 1e-12 * m0 * v0,
-        "mass budget"
-    );
-    assert!(
-        o.momentum[0] > 0.0 && o.momentum[1] < 0.0,
-        "the outflow carries momentum out and down: {:?}",
-        o.momentum
-    );
+    assert!(((c1 * v0 + o.sediment) - c0 * v0).abs() <= 1e-12 * c0 * v0, "sediment budget");
+    assert!(((m1 * v0 + o.mass) - m0 * v0).abs() <= 1e-12 * m0 * v0, "mass budget");
+    assert!(o.momentum[0] > 0.0 && o.momentum[1] < 0.0, "the outflow carries momentum out and down: {:?}", o.momentum);
     let p = &sim.state.particles;
-    assert!(
-        (0..p.len())
-            .filter(|&i| p.kind[i] == Kind::Fluid)
-            .all(|i| p.x[i] <= 0.3 + 3.0 * l0 + 0.1 * l0),
-        "nobody past the edge"
-    );
+    assert!((0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).all(|i| p.x[i] <= 0.3 + 3.0 * l0 + 0.1 * l0), "nobody past the edge");
 }
 
 #[test]
 fn outflow_series_are_cumulative_and_survive_a_resume() {
     let c = case("0.3");
     let mut sink = MemorySink::default();
-    let s = engine::run(
-        &c,
-        engine::Start::Fresh,
-        &RunOptions::default(),
-        &mut sink,
-        &mut |_| {},
-    )
-    .unwrap();
+    let s = engine::run(&c, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
     assert_eq!(s.outcome, Outcome::Completed);
     let out = sink.series("outflow_particles").unwrap();
     assert!(out.windows(2).all(|w| w[1] >= w[0]) && out[out.len() - 1] > 0.0);
     let n = sink.series("n_particles").unwrap();
     for k in 0..n.len() {
-        assert_eq!(
-            n[k] + out[k],
-            n[0],
-            "sample {k}: in-domain + removed = initial"
-        );
+        assert_eq!(n[k] + out[k], n[0], "sample {k}: in-domain + removed = initial");
     }
     // A checkpoint in the middle of the outflow resumes bit for bit.
     let mut straight = c.simulation(SearchMethod::Cells);
@@ -113,9 +76,7 @@ fn outflow_series_are_cumulative_and_survive_a_resume() {
     let split = first.state.step;
     let bytes = mpsdf::checkpoint::encode(&first.state, &Default::default(), &[], "case", 3);
     let mut resumed = c.simulation(SearchMethod::Cells);
-    resumed.state = mpsdf::checkpoint::decode(&bytes, std::path::Path::new("mem"))
-        .unwrap()
-        .state;
+    resumed.state = mpsdf::checkpoint::decode(&bytes, std::path::Path::new("mem")).unwrap().state;
     for _ in 0..200 {
         resumed.step().unwrap();
     }
@@ -123,12 +84,6 @@ fn outflow_series_are_cumulative_and_survive_a_resume() {
         straight.step().unwrap();
     }
     assert_eq!(resumed.state.outflow, straight.state.outflow);
-    let bits = |p: &Particles| {
-        p.x.iter()
-            .chain(&p.y)
-            .chain(&p.vx)
-            .map(|v| v.to_bits())
-            .collect::<Vec<_>>()
-    };
+    let bits = |p: &Particles| p.x.iter().chain(&p.y).chain(&p.vx).map(|v| v.to_bits()).collect::<Vec<_>>();
     assert!(bits(&resumed.state.particles) == bits(&straight.state.particles));
 }

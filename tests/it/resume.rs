@@ -16,19 +16,13 @@ use tempfile::TempDir;
 pub const SETS: [&str; 2] = ["scene.spacing=0.0073", "solver.end_time=0.25"];
 
 pub fn scene() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("campaigns")
-        .join("dam-break.toml")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns").join("dam-break.toml")
 }
 
 fn command(out: &Path, extra: &[&str]) -> std::process::Command {
     let mut c = std::process::Command::cargo_bin("mpsdf").expect("binary");
     c.env_remove("MPSDF_LOG").env("NO_COLOR", "1");
-    c.arg("run")
-        .arg(scene())
-        .arg("--out")
-        .arg(out)
-        .args(["--threads", "2"]);
+    c.arg("run").arg(scene()).arg("--out").arg(out).args(["--threads", "2"]);
     for s in SETS {
         c.args(["--set", s]);
     }
@@ -53,25 +47,10 @@ pub fn datasets(path: &Path) -> Vec<(String, Vec<u64>)> {
             }
             let ds = g.dataset(&name).unwrap();
             let bits: Vec<u64> = match ds.dtype().unwrap().size() {
-                1 => ds
-                    .read_raw::<u8>()
-                    .unwrap()
-                    .into_iter()
-                    .map(u64::from)
-                    .collect(),
-                _ if ds.dtype().unwrap().is::<i64>() => ds
-                    .read_raw::<i64>()
-                    .unwrap()
-                    .into_iter()
-                    .map(|v| v as u64)
-                    .collect(),
+                1 => ds.read_raw::<u8>().unwrap().into_iter().map(u64::from).collect(),
+                _ if ds.dtype().unwrap().is::<i64>() => ds.read_raw::<i64>().unwrap().into_iter().map(|v| v as u64).collect(),
                 _ if ds.dtype().unwrap().is::<u64>() => ds.read_raw::<u64>().unwrap(),
-                _ => ds
-                    .read_raw::<f64>()
-                    .unwrap()
-                    .into_iter()
-                    .map(f64::to_bits)
-                    .collect(),
+                _ => ds.read_raw::<f64>().unwrap().into_iter().map(f64::to_bits).collect(),
             };
             out.push((full, bits));
         }
@@ -89,11 +68,7 @@ pub fn datasets(path: &Path) -> Vec<(String, Vec<u64>)> {
 
 pub fn assert_same_results(a: &Path, b: &Path) {
     let (da, db) = (datasets(a), datasets(b));
-    assert_eq!(
-        da.iter().map(|d| &d.0).collect::<Vec<_>>(),
-        db.iter().map(|d| &d.0).collect::<Vec<_>>(),
-        "same datasets"
-    );
+    assert_eq!(da.iter().map(|d| &d.0).collect::<Vec<_>>(), db.iter().map(|d| &d.0).collect::<Vec<_>>(), "same datasets");
     for ((name, x), (_, y)) in da.iter().zip(&db) {
         assert_eq!(x.len(), y.len(), "{name}: length");
         if let Some(k) = x.iter().zip(y).position(|(p, q)| p != q) {
@@ -104,12 +79,7 @@ pub fn assert_same_results(a: &Path, b: &Path) {
 
 fn checkpoints(out: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(out.join("checkpoints"))
-        .map(|d| {
-            d.flatten()
-                .map(|e| e.path())
-                .filter(|p| p.extension().is_some_and(|e| e == "zck"))
-                .collect()
-        })
+        .map(|d| d.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "zck")).collect())
         .unwrap_or_default();
     v.sort();
     v
@@ -119,10 +89,7 @@ fn checkpoints(out: &Path) -> Vec<PathBuf> {
 struct Lcg(u64);
 impl Lcg {
     fn next_unit(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
 }
@@ -130,11 +97,7 @@ impl Lcg {
 fn reference() -> (TempDir, PathBuf) {
     let dir = TempDir::new().unwrap();
     let o = run_to_end(dir.path(), &["--checkpoint-every-secs", "0"]);
-    assert!(
-        o.status.success(),
-        "reference run: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert!(o.status.success(), "reference run: {}", String::from_utf8_lossy(&o.stderr));
     let path = dir.path().join("results.h5");
     (dir, path)
 }
@@ -149,11 +112,7 @@ fn killed_at_random_points_and_resumed_gives_identical_results() {
     let mut kills = 0;
     let mut resumed_from_checkpoint = 0;
     for _attempt in 0..40 {
-        let mut child: Child = command(&out, &["--checkpoint-every-steps", "37", "--json"])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
+        let mut child: Child = command(&out, &["--checkpoint-every-steps", "37", "--json"]).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
         // A whole run takes about 2 s; each attempt is killed 0.1–0.5 s in
         // (start-up included), so several kills land mid-run at random steps.
         let wait = Duration::from_secs_f64(0.1 + rng.next_unit() * 0.4);
@@ -182,10 +141,7 @@ fn killed_at_random_points_and_resumed_gives_identical_results() {
         }
     }
     assert!(kills >= 3, "the run was killed several times ({kills})");
-    assert!(
-        resumed_from_checkpoint >= 2,
-        "later attempts had checkpoints to resume from ({resumed_from_checkpoint})"
-    );
+    assert!(resumed_from_checkpoint >= 2, "later attempts had checkpoints to resume from ({resumed_from_checkpoint})");
     // Finish if the last attempt was a kill.
     let o = run_to_end(&out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -205,25 +161,14 @@ fn a_results_file_left_unfinished_after_the_final_checkpoint_is_rebuilt() {
     // What a kill inside `finish` leaves: series, no run attributes, no final particles.
     let results = dir.path().join("results.h5");
     std::fs::remove_file(&results).unwrap();
-    hdf5::File::create(&results)
-        .unwrap()
-        .create_group("series")
-        .unwrap();
+    hdf5::File::create(&results).unwrap().create_group("series").unwrap();
     let o = run_to_end(dir.path(), &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(
-        !String::from_utf8_lossy(&o.stdout).contains("already ended"),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("already ended"), "{}", String::from_utf8_lossy(&o.stdout));
     assert_same_results(&reference, &results);
     // Now complete, a third run has nothing to do.
     let o = run_to_end(dir.path(), &[]);
-    assert!(
-        String::from_utf8_lossy(&o.stdout).contains("already ended"),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("already ended"), "{}", String::from_utf8_lossy(&o.stdout));
 }
 
 #[test]
@@ -231,36 +176,21 @@ fn sigterm_checkpoints_and_exits_3_then_resume_is_exact() {
     let (_ref_dir, reference) = reference();
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("run");
-    let child = command(&out, &["--checkpoint-every-secs", "0"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = command(&out, &["--checkpoint-every-secs", "0"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     // Wait for the first sample to be on disk, then ask it to stop.
     let t0 = Instant::now();
     while !out.join("results.h5").exists() && t0.elapsed() < Duration::from_secs(30) {
         std::thread::sleep(Duration::from_millis(10));
     }
     std::thread::sleep(Duration::from_millis(150));
-    let status = std::process::Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .unwrap();
+    let status = std::process::Command::new("kill").args(["-TERM", &child.id().to_string()]).status().unwrap();
     assert!(status.success());
     let o = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(
-        o.status.code(),
-        Some(3),
-        "interrupted exit code; stderr: {stderr}"
-    );
+    assert_eq!(o.status.code(), Some(3), "interrupted exit code; stderr: {stderr}");
     assert!(stderr.contains("checkpoint written"), "{stderr}");
     let ckpts = checkpoints(&out);
-    assert_eq!(
-        ckpts.len(),
-        1,
-        "one checkpoint, written at the stop (periodic ones are off)"
-    );
+    assert_eq!(ckpts.len(), 1, "one checkpoint, written at the stop (periodic ones are off)");
 
     let o = run_to_end(&out, &["--json"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -281,11 +211,7 @@ fn damaged_checkpoints_are_skipped_and_other_parameters_refused() {
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("run");
     // Checkpoints every 40 steps; stop it part way with SIGKILL once three exist.
-    let mut child = command(&out, &["--checkpoint-every-steps", "40"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = command(&out, &["--checkpoint-every-steps", "40"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let t0 = Instant::now();
     while checkpoints(&out).len() < 3 && t0.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(2));
@@ -297,12 +223,7 @@ fn damaged_checkpoints_are_skipped_and_other_parameters_refused() {
     // Truncate the newest, flip a byte in the one before it.
     let newest = &ckpts[ckpts.len() - 1];
     let len = std::fs::metadata(newest).unwrap().len();
-    std::fs::OpenOptions::new()
-        .write(true)
-        .open(newest)
-        .unwrap()
-        .set_len(len - 100)
-        .unwrap();
+    std::fs::OpenOptions::new().write(true).open(newest).unwrap().set_len(len - 100).unwrap();
     let second = &ckpts[ckpts.len() - 2];
     let mut bytes = std::fs::read(second).unwrap();
     let k = bytes.len() / 2;
@@ -314,28 +235,13 @@ fn damaged_checkpoints_are_skipped_and_other_parameters_refused() {
     let o = run_to_end(&out, &["--set", "solver.courant=0.04"]);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{stderr}");
-    assert!(
-        stderr.contains("solver.courant") && stderr.contains("--force"),
-        "{stderr}"
-    );
-    assert_eq!(
-        std::fs::read(out.join("results.h5")).ok(),
-        before,
-        "a refused resume leaves results.h5 alone"
-    );
+    assert!(stderr.contains("solver.courant") && stderr.contains("--force"), "{stderr}");
+    assert_eq!(std::fs::read(out.join("results.h5")).ok(), before, "a refused resume leaves results.h5 alone");
 
-    let o = command(&out, &[])
-        .env("MPSDF_LOG", "warn")
-        .output()
-        .unwrap();
+    let o = command(&out, &[]).env("MPSDF_LOG", "warn").output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
-    assert!(
-        stderr.contains("skipping damaged checkpoint")
-            && stderr.contains("truncated")
-            && stderr.contains("checksum"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("skipping damaged checkpoint") && stderr.contains("truncated") && stderr.contains("checksum"), "{stderr}");
     assert_same_results(&reference, &out.join("results.h5"));
 }
 
@@ -344,11 +250,7 @@ fn a_second_signal_exits_at_once_and_the_checkpoints_stay_valid() {
     let (_ref_dir, reference) = reference();
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("run");
-    let child = command(&out, &["--checkpoint-every-steps", "20"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = command(&out, &["--checkpoint-every-steps", "20"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let t0 = Instant::now();
     while checkpoints(&out).len() < 2 && t0.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(2));
@@ -358,20 +260,10 @@ fn a_second_signal_exits_at_once_and_the_checkpoints_stay_valid() {
     // second usually lands before the graceful
     // stop finishes (exit 130), sometimes after it (exit 3); either way every
     // checkpoint left behind must be complete.
-    let status = std::process::Command::new("sh")
-        .args([
-            "-c",
-            &format!("kill -TERM {pid}; sleep 0.001; kill -TERM {pid}"),
-        ])
-        .status()
-        .unwrap();
+    let status = std::process::Command::new("sh").args(["-c", &format!("kill -TERM {pid}; sleep 0.001; kill -TERM {pid}")]).status().unwrap();
     assert!(status.success());
     let o = child.wait_with_output().unwrap();
-    assert!(
-        matches!(o.status.code(), Some(130) | Some(3)),
-        "exit {:?}",
-        o.status.code()
-    );
+    assert!(matches!(o.status.code(), Some(130) | Some(3)), "exit {:?}", o.status.code());
     for c in checkpoints(&out) {
         mpsdf::checkpoint::read(&c).unwrap_or_else(|e| panic!("{e}"));
     }

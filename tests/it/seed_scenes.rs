@@ -13,9 +13,7 @@ use mpsdf::scene::Case;
 use tempfile::TempDir;
 
 fn scene(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("campaigns")
-        .join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns").join(name)
 }
 
 /// Takahama at l0 = 0.5 cm (n_col = 4, U_in unchanged), 2.2 s: the front
@@ -31,11 +29,7 @@ const TAKAHAMA_TINY: [&str; 5] = [
 fn run_bin(scene: &Path, out: &Path, sets: &[&str], extra: &[&str]) {
     let mut c = std::process::Command::cargo_bin("mpsdf").expect("binary");
     c.env_remove("MPSDF_LOG").env("NO_COLOR", "1");
-    c.arg("run")
-        .arg(scene)
-        .arg("--out")
-        .arg(out)
-        .args(["--threads", "2"]);
+    c.arg("run").arg(scene).arg("--out").arg(out).args(["--threads", "2"]);
     for s in sets {
         c.args(["--set", s]);
     }
@@ -44,19 +38,11 @@ fn run_bin(scene: &Path, out: &Path, sets: &[&str], extra: &[&str]) {
 }
 
 fn series(f: &hdf5::File, name: &str) -> Vec<f64> {
-    f.dataset(&format!("series/{name}"))
-        .unwrap_or_else(|e| panic!("{name}: {e}"))
-        .read_raw::<f64>()
-        .unwrap()
+    f.dataset(&format!("series/{name}")).unwrap_or_else(|e| panic!("{name}: {e}")).read_raw::<f64>().unwrap()
 }
 
 fn attr(f: &hdf5::File, group: &str, name: &str) -> f64 {
-    f.group(group)
-        .unwrap()
-        .attr(name)
-        .unwrap_or_else(|e| panic!("{group}@{name}: {e}"))
-        .read_scalar::<f64>()
-        .unwrap()
+    f.group(group).unwrap().attr(name).unwrap_or_else(|e| panic!("{group}@{name}: {e}")).read_scalar::<f64>().unwrap()
 }
 
 /// The gauges' contract: q finite and ≥ 0, q_s and c_v finite and ≥ 0 (c_v NaN
@@ -66,24 +52,11 @@ fn attr(f: &hdf5::File, group: &str, name: &str) -> f64 {
 fn check_window(q: &[f64], qs: &[f64], ct: &[f64], cv: &[f64], name: &str) {
     const FLOOR: f64 = -1e-12;
     for k in 0..q.len() {
-        assert!(
-            q[k].is_finite() && q[k] >= 0.0 && qs[k].is_finite() && qs[k] >= FLOOR,
-            "{name} sample {k}: q {} q_s {}",
-            q[k],
-            qs[k]
-        );
+        assert!(q[k].is_finite() && q[k] >= 0.0 && qs[k].is_finite() && qs[k] >= FLOOR, "{name} sample {k}: q {} q_s {}", q[k], qs[k]);
         if q[k] > 0.0 {
-            assert!(
-                ct[k].is_finite() && (FLOOR..=0.6).contains(&ct[k]),
-                "{name} sample {k}: c_t {}",
-                ct[k]
-            );
+            assert!(ct[k].is_finite() && (FLOOR..=0.6).contains(&ct[k]), "{name} sample {k}: c_t {}", ct[k]);
         }
-        assert!(
-            cv[k].is_nan() || (FLOOR..=0.6).contains(&cv[k]),
-            "{name} sample {k}: c_v {}",
-            cv[k]
-        );
+        assert!(cv[k].is_nan() || (FLOOR..=0.6).contains(&cv[k]), "{name} sample {k}: c_v {}", cv[k]);
     }
 }
 
@@ -91,17 +64,7 @@ fn check_window(q: &[f64], qs: &[f64], ct: &[f64], cv: &[f64], name: &str) {
 fn takahama_tiny_feeds_q_deposits_at_the_break_and_resumes_exactly() {
     let dir = TempDir::new().unwrap();
     let straight = dir.path().join("straight");
-    run_bin(
-        &scene("takahama-2002-deposition.toml"),
-        &straight,
-        &TAKAHAMA_TINY,
-        &[
-            "--checkpoint-every-steps",
-            "3000",
-            "--checkpoint-every-secs",
-            "0",
-        ],
-    );
+    run_bin(&scene("takahama-2002-deposition.toml"), &straight, &TAKAHAMA_TINY, &["--checkpoint-every-steps", "3000", "--checkpoint-every-secs", "0"]);
     let path = straight.join("results.h5");
     let f = hdf5::File::open(&path).unwrap();
     let t = series(&f, "t");
@@ -110,25 +73,15 @@ fn takahama_tiny_feeds_q_deposits_at_the_break_and_resumes_exactly() {
     let k1 = t.iter().position(|&x| x >= 1.0 - 1e-9).unwrap();
     let volume = series(&f, "inflow_volume");
     let rate = volume[k1] / t[k1];
-    assert!(
-        (rate / 0.01273 - 1.0).abs() < 0.01,
-        "inflow rate {rate} m²/s over {} s",
-        t[k1]
-    );
+    assert!((rate / 0.01273 - 1.0).abs() < 0.01, "inflow rate {rate} m²/s over {} s", t[k1]);
 
     for g in ["downstream", "mid18", "break"] {
         let s = |n: &str| series(&f, &format!("{g}/{n}"));
         check_window(&s("q"), &s("q_s"), &s("c_t"), &s("c_v"), g);
     }
     // The flow passes the mid-reach window before the break one.
-    let (a_mid, a_break) = (
-        attr(&f, "run", "arrival.mid18"),
-        attr(&f, "run", "arrival.break"),
-    );
-    assert!(
-        a_mid.is_finite() && a_break.is_finite() && a_mid < a_break,
-        "arrivals mid18 {a_mid} s, break {a_break} s"
-    );
+    let (a_mid, a_break) = (attr(&f, "run", "arrival.mid18"), attr(&f, "run", "arrival.break"));
+    assert!(a_mid.is_finite() && a_break.is_finite() && a_mid < a_break, "arrivals mid18 {a_mid} s, break {a_break} s");
     // Upstream of the break the flow carries about c_in (0.349): the transfer
     // has not had time to move much.
     let ct = series(&f, "mid18/c_t");
@@ -141,30 +94,18 @@ fn takahama_tiny_feeds_q_deposits_at_the_break_and_resumes_exactly() {
     }
     let stat = series(&f, "budget/static");
     assert!(*stat.last().unwrap() > 0.0, "debris deposits at the break");
-    assert!(
-        *series(&f, "budget/deposited").last().unwrap() > 0.0,
-        "particles stopped (the transfer also moves sediment across the deposit surface)"
-    );
+    assert!(*series(&f, "budget/deposited").last().unwrap() > 0.0, "particles stopped (the transfer also moves sediment across the deposit surface)");
 
     // Deposit profiles at the two requested times after arrival, with a surface somewhere.
     for k in 0..2 {
         let g = f.group(&format!("profiles/deposit/{k}")).unwrap();
         let after: f64 = g.attr("after_arrival").unwrap().read_scalar().unwrap();
         let time: f64 = g.attr("time").unwrap().read_scalar().unwrap();
-        assert!(
-            (time - (a_break_deposit(&f) + after)).abs() < 1e-3,
-            "profile {k} at {time} s"
-        );
+        assert!((time - (a_break_deposit(&f) + after)).abs() < 1e-3, "profile {k} at {time} s");
         let z = g.dataset("Z").unwrap().read_raw::<f64>().unwrap();
-        assert_eq!(
-            z.len(),
-            g.dataset("X").unwrap().read_raw::<f64>().unwrap().len()
-        );
+        assert_eq!(z.len(), g.dataset("X").unwrap().read_raw::<f64>().unwrap().len());
         if k == 1 {
-            assert!(
-                z.iter().any(|v| v.is_finite()),
-                "a deposit surface at the later time"
-            );
+            assert!(z.iter().any(|v| v.is_finite()), "a deposit surface at the later time");
         }
     }
 
@@ -172,30 +113,12 @@ fn takahama_tiny_feeds_q_deposits_at_the_break_and_resumes_exactly() {
     // profile and final particle array is the same.
     let resumed = dir.path().join("resumed");
     std::fs::create_dir_all(resumed.join("checkpoints")).unwrap();
-    let mut ckpts: Vec<PathBuf> = std::fs::read_dir(straight.join("checkpoints"))
-        .unwrap()
-        .flatten()
-        .map(|e| e.path())
-        .collect();
+    let mut ckpts: Vec<PathBuf> = std::fs::read_dir(straight.join("checkpoints")).unwrap().flatten().map(|e| e.path()).collect();
     ckpts.sort();
     assert!(ckpts.len() >= 2, "{ckpts:?}");
     let mid = &ckpts[ckpts.len() - 2];
-    std::fs::copy(
-        mid,
-        resumed.join("checkpoints").join(mid.file_name().unwrap()),
-    )
-    .unwrap();
-    run_bin(
-        &scene("takahama-2002-deposition.toml"),
-        &resumed,
-        &TAKAHAMA_TINY,
-        &[
-            "--checkpoint-every-steps",
-            "3000",
-            "--checkpoint-every-secs",
-            "0",
-        ],
-    );
+    std::fs::copy(mid, resumed.join("checkpoints").join(mid.file_name().unwrap())).unwrap();
+    run_bin(&scene("takahama-2002-deposition.toml"), &resumed, &TAKAHAMA_TINY, &["--checkpoint-every-steps", "3000", "--checkpoint-every-secs", "0"]);
     crate::resume::assert_same_results(&path, &resumed.join("results.h5"));
 }
 
@@ -233,83 +156,39 @@ fn iwata_tiny_entrains_the_bed_and_gauges_see_the_front_in_order() {
     let case = iwata_tiny();
     // Issue 5 (b): the raised fixed bed is wall + dummy particles along its
     // surface only (1 + 2 layers per unit of wall length), not a filled block.
-    let p = case
-        .simulation(mpsdf::sim::neighbors::SearchMethod::Cells)
-        .state
-        .particles;
-    let solid =
-        p.count(mpsdf::sim::particles::Kind::Wall) + p.count(mpsdf::sim::particles::Kind::Dummy);
-    let length: f64 = case.file.scene.walls[0]
-        .points
-        .windows(2)
-        .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
-        .sum();
+    let p = case.simulation(mpsdf::sim::neighbors::SearchMethod::Cells).state.particles;
+    let solid = p.count(mpsdf::sim::particles::Kind::Wall) + p.count(mpsdf::sim::particles::Kind::Dummy);
+    let length: f64 = case.file.scene.walls[0].points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
     let layers = solid as f64 / (length / 0.00625);
-    assert!(
-        (2.5..3.5).contains(&layers),
-        "{solid} wall and dummy particles = {layers:.2} layers along {length} m of wall"
-    );
+    assert!((2.5..3.5).contains(&layers), "{solid} wall and dummy particles = {layers:.2} layers along {length} m of wall");
     let mut sink = MemorySink::default();
-    let s = engine::run(
-        &case,
-        engine::Start::Fresh,
-        &RunOptions::default(),
-        &mut sink,
-        &mut |_| {},
-    )
-    .unwrap();
+    let s = engine::run(&case, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
     assert_eq!(s.outcome, Outcome::Completed, "{:?}", s.outcome);
     let get = |n: &str| sink.series(n).unwrap_or_else(|| panic!("series {n}"));
     for g in ["x2m", "x4m", "x7m", "downstream"] {
-        check_window(
-            &get(&format!("{g}/q")),
-            &get(&format!("{g}/q_s")),
-            &get(&format!("{g}/c_t")),
-            &get(&format!("{g}/c_v")),
-            g,
-        );
+        check_window(&get(&format!("{g}/q")), &get(&format!("{g}/q_s")), &get(&format!("{g}/c_t")), &get(&format!("{g}/c_v")), g);
     }
     let arrival = |g: &str| match sink.run.iter().find(|(k, _)| k == &format!("arrival.{g}")) {
         Some((_, AttrValue::Real(t))) => *t,
         other => panic!("arrival.{g}: {other:?}"),
     };
-    let order: Vec<f64> = ["x2m", "x4m", "x7m", "downstream"]
-        .iter()
-        .map(|g| arrival(g))
-        .collect();
-    assert!(
-        order.iter().all(|t| t.is_finite()),
-        "the front reaches every window: {order:?}"
-    );
-    assert!(
-        order.windows(2).all(|w| w[0] < w[1]),
-        "arrival ordered upstream → downstream: {order:?}"
-    );
+    let order: Vec<f64> = ["x2m", "x4m", "x7m", "downstream"].iter().map(|g| arrival(g)).collect();
+    assert!(order.iter().all(|t| t.is_finite()), "the front reaches every window: {order:?}");
+    assert!(order.windows(2).all(|w| w[0] < w[1]), "arrival ordered upstream → downstream: {order:?}");
     // The water picks up sediment: the bed loses some and the flow downstream carries it.
     let eroded = get("budget/eroded");
     assert!(*eroded.last().unwrap() > 0.0, "the bed is eroded");
     let qs = get("downstream/q_s");
-    assert!(
-        qs.iter().any(|&v| v > 0.0),
-        "sediment reaches the downstream end"
-    );
+    assert!(qs.iter().any(|&v| v > 0.0), "sediment reaches the downstream end");
     for (k, c) in get("budget/closure").iter().enumerate() {
         assert!(c.abs() < 1e-9, "sample {k}: budget closure {c:e}");
     }
     // Nothing entered but what the inflow made: in-domain + out = initial + in (particles).
-    let (n, out, inflow) = (
-        get("n_particles"),
-        get("outflow_particles"),
-        get("inflow_particles"),
-    );
+    let (n, out, inflow) = (get("n_particles"), get("outflow_particles"), get("inflow_particles"));
     let last = n.len() - 1;
     let static0 = get("static_volume")[0] / (0.00625 * 0.00625);
     let static1 = get("static_volume")[last] / (0.00625 * 0.00625);
-    assert_eq!(
-        (n[last] + static1 + out[last]).round(),
-        (n[0] + static0 + inflow[last]).round(),
-        "particle count closes"
-    );
+    assert_eq!((n[last] + static1 + out[last]).round(), (n[0] + static0 + inflow[last]).round(), "particle count closes");
 }
 
 /// A hydrograph q(t) rising linearly from 0 to 0.02 m²/s over 0.4 s into a
@@ -351,23 +230,12 @@ reference_depth = 0.02
         // first) was driven at u t̂, and the columns it added entered at u t̂.
         let p = &sim.state.particles;
         for i in (0..p.len()).filter(|&i| p.id[i] >= first) {
-            assert_eq!(
-                (p.vx[i], p.vy[i]),
-                (u, 0.0),
-                "buffer particle id {} at t = {t} s",
-                p.id[i]
-            );
+            assert_eq!((p.vx[i], p.vy[i]), (u, 0.0), "buffer particle id {} at t = {t} s", p.id[i]);
             checked += 1;
         }
     }
     assert!(checked > 100, "buffer particles seen: {checked}");
     let volume = sim.state.inflow.totals.volume;
-    assert!(
-        (volume - integral).abs() <= 4.0 * l0 * l0 + 1e-12,
-        "volume {volume} m², ∫q dt = {integral} m²"
-    );
-    assert!(
-        (integral - 0.004).abs() < 2e-4,
-        "∫q dt over 0.4 s ≈ 0.004 m²: {integral}"
-    );
+    assert!((volume - integral).abs() <= 4.0 * l0 * l0 + 1e-12, "volume {volume} m², ∫q dt = {integral} m²");
+    assert!((integral - 0.004).abs() < 2e-4, "∫q dt over 0.4 s ≈ 0.004 m²: {integral}");
 }

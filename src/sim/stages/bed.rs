@@ -116,15 +116,10 @@ pub fn stopping(cloud: Cloud, b: &BedInput, r: &Rules, freed: &[usize]) -> Vec<u
             let n = b.normal[i];
             cloud.lists.short(i).iter().any(|&j| {
                 let j = j as usize;
-                if !matches!(cloud.kind[j], Kind::Wall | Kind::Static)
-                    || freed.binary_search(&j).is_ok()
-                {
+                if !matches!(cloud.kind[j], Kind::Wall | Kind::Static) || freed.binary_search(&j).is_ok() {
                     return false;
                 }
-                let (dx, dy) = (
-                    min_image(cloud.x[j] - cloud.x[i], cloud.period),
-                    cloud.y[j] - cloud.y[i],
-                );
+                let (dx, dy) = (min_image(cloud.x[j] - cloud.x[i], cloud.period), cloud.y[j] - cloud.y[i]);
                 dx * dx + dy * dy < support2 && dx * n[0] + dy * n[1] < -0.5 * r.l0
             })
         })
@@ -163,14 +158,7 @@ struct StripFlow {
 /// a strip whose accumulated erosion depth has reached l0. `tops` is
 /// [`static_tops`] of this step; `erosion` maps strip index → depth (m) and
 /// is part of the simulation state.
-pub fn mobilisation(
-    cloud: Cloud,
-    b: &BedInput,
-    r: &Rules,
-    tops: &Strips<Option<(f64, usize)>>,
-    dt: f64,
-    erosion: &mut BTreeMap<i64, f64>,
-) -> Vec<usize> {
+pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, tops: &Strips<Option<(f64, usize)>>, dt: f64, erosion: &mut BTreeMap<i64, f64>) -> Vec<usize> {
     let m = r.mixture;
     let n = cloud.kind.len();
     let kind = cloud.kind;
@@ -181,15 +169,7 @@ pub fn mobilisation(
     // Per strip with a STATIC particle: the column top, then the mobile
     // flow above the top STATIC particle; in index order, so the sums do not
     // depend on the thread count.
-    let mut strips = tops.map(|&top| {
-        (
-            f64::NEG_INFINITY,
-            StripFlow {
-                top,
-                ..Default::default()
-            },
-        )
-    });
+    let mut strips = tops.map(|&top| (f64::NEG_INFINITY, StripFlow { top, ..Default::default() }));
     for i in (0..n).filter(|&i| matches!(kind[i], Kind::Fluid | Kind::Static)) {
         if let Some((column_top, _)) = strips.get_mut(strips.key(cloud.x[i])) {
             *column_top = column_top.max(cloud.y[i]);
@@ -197,9 +177,7 @@ pub fn mobilisation(
     }
     if r.clock {
         for i in (0..n).filter(|&i| kind[i] == Kind::Fluid) {
-            let Some((_, s)) = strips.get_mut(strips.key(cloud.x[i])) else {
-                continue;
-            };
+            let Some((_, s)) = strips.get_mut(strips.key(cloud.x[i])) else { continue };
             if let Some((top_y, top)) = s.top {
                 if cloud.y[i] > top_y {
                     let nb = b.normal[top];
@@ -225,11 +203,7 @@ pub fn mobilisation(
         }
     }
     let candidates: Vec<usize> = if r.clock {
-        strips
-            .iter()
-            .filter(|(k, _)| erosion.get(k).is_some_and(|&d| d >= r.l0))
-            .filter_map(|(_, (_, s))| s.top.map(|(_, i)| i))
-            .collect()
+        strips.iter().filter(|(k, _)| erosion.get(k).is_some_and(|&d| d >= r.l0)).filter_map(|(_, (_, s))| s.top.map(|(_, i)| i)).collect()
     } else {
         (0..n).filter(|&i| kind[i] == Kind::Static).collect()
     };
@@ -240,9 +214,7 @@ pub fn mobilisation(
             if !(b.tau_drive[i] > (1.0 + r.hysteresis) * resisting(m, b.c[i], b.pe[i])) {
                 return false;
             }
-            let on_top = strips
-                .get(strips.key(cloud.x[i]))
-                .is_some_and(|(t, _)| *t <= cloud.y[i]);
+            let on_top = strips.get(strips.key(cloud.x[i])).is_some_and(|(t, _)| *t <= cloud.y[i]);
             let nb = b.normal[i];
             on_top
                 || cloud.lists.short(i).iter().any(|&j| {
@@ -250,10 +222,7 @@ pub fn mobilisation(
                     if kind[j] != Kind::Fluid {
                         return false;
                     }
-                    let (dx, dy) = (
-                        min_image(cloud.x[j] - cloud.x[i], cloud.period),
-                        cloud.y[j] - cloud.y[i],
-                    );
+                    let (dx, dy) = (min_image(cloud.x[j] - cloud.x[i], cloud.period), cloud.y[j] - cloud.y[i]);
                     dx * dx + dy * dy < re2 && dx * nb[0] + dy * nb[1] > 0.0
                 })
         })
@@ -333,19 +302,11 @@ mod tests {
         let rho_m = m.mixture_density(c);
         let depth: Vec<f64> = s.y.iter().map(|y| top - y).collect();
         Fields {
-            v: (0..n)
-                .map(|i| if s.kind[i] == Kind::Fluid { speed } else { 0.0 })
-                .collect(),
+            v: (0..n).map(|i| if s.kind[i] == Kind::Fluid { speed } else { 0.0 }).collect(),
             c: vec![c; n],
             gamma: vec![0.0; n],
-            pe: depth
-                .iter()
-                .map(|d| (m.sigma - m.rho) * 9.81 * theta.cos() * c * d)
-                .collect(),
-            tau: depth
-                .iter()
-                .map(|d| 9.81 * theta.sin() * rho_m * d)
-                .collect(),
+            pe: depth.iter().map(|d| (m.sigma - m.rho) * 9.81 * theta.cos() * c * d).collect(),
+            tau: depth.iter().map(|d| 9.81 * theta.sin() * rho_m * d).collect(),
             cap: vec![20.0; n],
             normal: vec![[0.0, 1.0]; n],
             theta: vec![theta; n],
@@ -353,38 +314,15 @@ mod tests {
     }
 
     fn input<'a>(f: &'a Fields, zero: &'a [f64]) -> BedInput<'a> {
-        BedInput {
-            vx: &f.v,
-            vy: zero,
-            c: &f.c,
-            gamma: &f.gamma,
-            pe: &f.pe,
-            tau_drive: &f.tau,
-            eta_cap: &f.cap,
-            normal: &f.normal,
-            theta: &f.theta,
-        }
+        BedInput { vx: &f.v, vy: zero, c: &f.c, gamma: &f.gamma, pe: &f.pe, tau_drive: &f.tau, eta_cap: &f.cap, normal: &f.normal, theta: &f.theta }
     }
 
     fn rules(m: &Mixture, clock: bool) -> Rules<'_> {
-        Rules {
-            mixture: m,
-            l0: L0,
-            stop_speed: 0.1 * (9.81 * L0).sqrt(),
-            hysteresis: 0.02,
-            exposure_radius: 2.1 * L0,
-            clock,
-        }
+        Rules { mixture: m, l0: L0, stop_speed: 0.1 * (9.81 * L0).sqrt(), hysteresis: 0.02, exposure_radius: 2.1 * L0, clock }
     }
 
     fn cloud(s: &Scene) -> Cloud<'_> {
-        Cloud {
-            kind: &s.kind,
-            x: &s.x,
-            y: &s.y,
-            lists: &s.lists,
-            period: 0.0,
-        }
+        Cloud { kind: &s.kind, x: &s.x, y: &s.y, lists: &s.lists, period: 0.0 }
     }
 
     /// §7.1: a saturated layer at c* on 15° is below yield
@@ -398,20 +336,10 @@ mod tests {
         let zero = vec![0.0; s.kind.len()];
         let stopped = stopping(cloud(&s), &input(&f, &zero), &rules(&m, true), &[]);
         let expect: Vec<usize> = (12..18).collect();
-        assert_eq!(
-            stopped, expect,
-            "only the first mobile row rests on the bed"
-        );
+        assert_eq!(stopped, expect, "only the first mobile row rests on the bed");
         let mut erosion = BTreeMap::new();
         let tops = static_tops(&s.kind, &s.x, &s.y, L0);
-        let mob = mobilisation(
-            cloud(&s),
-            &input(&f, &zero),
-            &rules(&m, false),
-            &tops,
-            1e-4,
-            &mut erosion,
-        );
+        let mob = mobilisation(cloud(&s), &input(&f, &zero), &rules(&m, false), &tops, 1e-4, &mut erosion);
         assert!(mob.is_empty());
     }
 
@@ -431,37 +359,20 @@ mod tests {
             }
         }
         let zero = vec![0.0; s.kind.len()];
-        assert!(
-            stopping(cloud(&s), &input(&f, &zero), &rules(&m, true), &[]).is_empty(),
-            "a fast flow does not stop"
-        );
+        assert!(stopping(cloud(&s), &input(&f, &zero), &rules(&m, true), &[]).is_empty(), "a fast flow does not stop");
         let r = rules(&m, true);
-        let rate = 0.5 * (theta.tan() - m.tan_theta_equilibrium(0.1))
-            / (1.0 + theta.tan() * m.tan_theta_equilibrium(0.1));
+        let rate = 0.5 * (theta.tan() - m.tan_theta_equilibrium(0.1)) / (1.0 + theta.tan() * m.tan_theta_equilibrium(0.1));
         let steps_to_fill = (L0 / (rate * 1e-4)).ceil() as usize;
         let mut erosion = BTreeMap::new();
         for step in 1..=steps_to_fill + 1 {
-            let mob = mobilisation(
-                cloud(&s),
-                &input(&f, &zero),
-                &r,
-                &static_tops(&s.kind, &s.x, &s.y, L0),
-                1e-4,
-                &mut erosion,
-            );
+            let mob = mobilisation(cloud(&s), &input(&f, &zero), &r, &static_tops(&s.kind, &s.x, &s.y, L0), 1e-4, &mut erosion);
             if step < steps_to_fill - 1 {
-                assert!(
-                    mob.is_empty(),
-                    "step {step}: eroded before the clock filled"
-                );
+                assert!(mob.is_empty(), "step {step}: eroded before the clock filled");
             }
             if !mob.is_empty() {
                 // One particle per strip: the top bed row.
                 assert_eq!(mob, (12..18).collect::<Vec<_>>());
-                assert!(
-                    step + 1 >= steps_to_fill && step <= steps_to_fill + 1,
-                    "step {step} vs {steps_to_fill}"
-                );
+                assert!(step + 1 >= steps_to_fill && step <= steps_to_fill + 1, "step {step} vs {steps_to_fill}");
                 assert!(erosion.values().all(|&d| d < 1e-3 * L0 + rate * 1e-4));
                 return;
             }

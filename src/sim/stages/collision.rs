@@ -28,39 +28,35 @@ pub fn collision_impulses(
 ) {
     let d2 = params.collision_distance * params.collision_distance;
     let k = 1.0 + params.collision_restitution;
-    dvx.par_iter_mut()
-        .zip(dvy.par_iter_mut())
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, (dx_i, dy_i))| {
-            *dx_i = 0.0;
-            *dy_i = 0.0;
-            if cloud.kind[i] != Kind::Fluid {
-                return;
+    dvx.par_iter_mut().zip(dvy.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (dx_i, dy_i))| {
+        *dx_i = 0.0;
+        *dy_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for &j in cloud.lists.short(i) {
+            let j = j as usize;
+            if cloud.kind[j] != Kind::Fluid {
+                continue;
             }
-            let (mut sx, mut sy) = (0.0, 0.0);
-            for &j in cloud.lists.short(i) {
-                let j = j as usize;
-                if cloud.kind[j] != Kind::Fluid {
-                    continue;
-                }
-                let dx = crate::sim::kernel::min_image(cloud.x[j] - cloud.x[i], cloud.period);
-                let dy = cloud.y[j] - cloud.y[i];
-                let r2 = dx * dx + dy * dy;
-                if r2 >= d2 || r2 == 0.0 {
-                    continue;
-                }
-                let r = r2.sqrt();
-                let (ex, ey) = (dx / r, dy / r);
-                // Closing speed along the line of centres (> 0: approaching).
-                let vn = (vx[i] - vx[j]) * ex + (vy[i] - vy[j]) * ey;
-                if vn > 0.0 {
-                    let share = k * rho[j] / (rho[i] + rho[j]) * vn;
-                    sx -= share * ex;
-                    sy -= share * ey;
-                }
+            let dx = crate::sim::kernel::min_image(cloud.x[j] - cloud.x[i], cloud.period);
+            let dy = cloud.y[j] - cloud.y[i];
+            let r2 = dx * dx + dy * dy;
+            if r2 >= d2 || r2 == 0.0 {
+                continue;
             }
-            *dx_i = sx;
-            *dy_i = sy;
-        });
+            let r = r2.sqrt();
+            let (ex, ey) = (dx / r, dy / r);
+            // Closing speed along the line of centres (> 0: approaching).
+            let vn = (vx[i] - vx[j]) * ex + (vy[i] - vy[j]) * ey;
+            if vn > 0.0 {
+                let share = k * rho[j] / (rho[i] + rho[j]) * vn;
+                sx -= share * ex;
+                sy -= share * ey;
+            }
+        }
+        *dx_i = sx;
+        *dy_i = sy;
+    });
 }

@@ -11,25 +11,22 @@ use crate::sim::neighbors::gathers;
 /// Writes n_i for fluid and wall particles, 0 for dummies. `re` in m.
 /// Particles in `skip` (the active set's deep particles) keep their n.
 pub fn number_density(re: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64]) {
-    n.par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, n_i)| {
-            if skip.is_some_and(|s| s[i]) {
-                return;
+    n.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, n_i)| {
+        if skip.is_some_and(|s| s[i]) {
+            return;
+        }
+        *n_i = 0.0;
+        if !gathers(cloud.kind[i]) {
+            return;
+        }
+        let (xi, yi) = (cloud.x[i], cloud.y[i]);
+        let mut sum = 0.0;
+        for js in cloud.lists.short(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            for w in &b.w[..b.len] {
+                sum += w;
             }
-            *n_i = 0.0;
-            if !gathers(cloud.kind[i]) {
-                return;
-            }
-            let (xi, yi) = (cloud.x[i], cloud.y[i]);
-            let mut sum = 0.0;
-            for js in cloud.lists.short(i).chunks(LANES) {
-                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-                for w in &b.w[..b.len] {
-                    sum += w;
-                }
-            }
-            *n_i = sum;
-        });
+        }
+        *n_i = sum;
+    });
 }

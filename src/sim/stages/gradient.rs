@@ -37,76 +37,62 @@ pub fn pressure_acceleration(
 ) {
     let re = params.re_n;
     let coef = params.gradient_coefficient();
-    ax.par_iter_mut()
-        .zip(ay.par_iter_mut())
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, (ax_i, ay_i))| {
-            *ax_i = 0.0;
-            *ay_i = 0.0;
-            if cloud.kind[i] != Kind::Fluid {
-                return;
-            }
-            let (xi, yi, pi) = (cloud.x[i], cloud.y[i], p[i]);
-            let (mut gx, mut gy) = (0.0, 0.0);
-            for js in cloud.lists.short(i).chunks(LANES) {
-                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-                for (k, &j) in js.iter().enumerate() {
-                    let j = j as usize;
-                    // Dummies carry no pressure; entries outside r_e have w = 0.
-                    if cloud.kind[j] == Kind::Dummy || b.w[k] == 0.0 {
-                        continue;
-                    }
-                    let pair = match form {
-                        GradientForm::Cmps => pi + p[j],
-                        GradientForm::Standard => p[j] - pi,
-                    };
-                    let f = pair * b.w[k] * b.inv_r2[k];
-                    gx += f * b.dx[k];
-                    gy += f * b.dy[k];
+    ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
+        *ax_i = 0.0;
+        *ay_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (xi, yi, pi) = (cloud.x[i], cloud.y[i], p[i]);
+        let (mut gx, mut gy) = (0.0, 0.0);
+        for js in cloud.lists.short(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            for (k, &j) in js.iter().enumerate() {
+                let j = j as usize;
+                // Dummies carry no pressure; entries outside r_e have w = 0.
+                if cloud.kind[j] == Kind::Dummy || b.w[k] == 0.0 {
+                    continue;
                 }
+                let pair = match form {
+                    GradientForm::Cmps => pi + p[j],
+                    GradientForm::Standard => p[j] - pi,
+                };
+                let f = pair * b.w[k] * b.inv_r2[k];
+                gx += f * b.dx[k];
+                gy += f * b.dy[k];
             }
-            let scale = -coef / rho[i];
-            *ax_i = scale * gx;
-            *ay_i = scale * gy;
-        });
+        }
+        let scale = -coef / rho[i];
+        *ax_i = scale * gx;
+        *ay_i = scale * gy;
+    });
 }
 
 /// Plain MPS gradient ⟨∇φ⟩_i = dim/n0 Σ_j (φ_j − φ_i) r_ij w / r² for fluid
 /// particles, over all neighbours within r_e^n.
-pub fn scalar_gradient(
-    params: &SolverParams,
-    cloud: Cloud,
-    phi: &[f64],
-    gx: &mut [f64],
-    gy: &mut [f64],
-) {
+pub fn scalar_gradient(params: &SolverParams, cloud: Cloud, phi: &[f64], gx: &mut [f64], gy: &mut [f64]) {
     let re = params.re_n;
     let re2 = re * re;
     let coef = params.gradient_coefficient();
-    gx.par_iter_mut()
-        .zip(gy.par_iter_mut())
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, (gx_i, gy_i))| {
-            *gx_i = 0.0;
-            *gy_i = 0.0;
-            if cloud.kind[i] != Kind::Fluid {
-                return;
+    gx.par_iter_mut().zip(gy.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (gx_i, gy_i))| {
+        *gx_i = 0.0;
+        *gy_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for &j in cloud.lists.short(i) {
+            let j = j as usize;
+            let dx = crate::sim::kernel::min_image(cloud.x[j] - cloud.x[i], cloud.period);
+            let dy = cloud.y[j] - cloud.y[i];
+            let r2 = dx * dx + dy * dy;
+            if r2 < re2 {
+                let f = (phi[j] - phi[i]) * (re / r2.sqrt() - 1.0) / r2;
+                sx += f * dx;
+                sy += f * dy;
             }
-            let (mut sx, mut sy) = (0.0, 0.0);
-            for &j in cloud.lists.short(i) {
-                let j = j as usize;
-                let dx = crate::sim::kernel::min_image(cloud.x[j] - cloud.x[i], cloud.period);
-                let dy = cloud.y[j] - cloud.y[i];
-                let r2 = dx * dx + dy * dy;
-                if r2 < re2 {
-                    let f = (phi[j] - phi[i]) * (re / r2.sqrt() - 1.0) / r2;
-                    sx += f * dx;
-                    sy += f * dy;
-                }
-            }
-            *gx_i = coef * sx;
-            *gy_i = coef * sy;
-        });
+        }
+        *gx_i = coef * sx;
+        *gy_i = coef * sy;
+    });
 }

@@ -59,22 +59,13 @@ impl InflowRule {
 
 /// Whether each particle is in the buffer (fluid with id ≥ the first buffer id).
 pub fn buffer_mask(p: &Particles, state: &InflowState) -> Vec<bool> {
-    (0..p.len())
-        .map(|i| p.kind[i] == Kind::Fluid && p.id[i] >= state.first_buffer_id)
-        .collect()
+    (0..p.len()).map(|i| p.kind[i] == Kind::Fluid && p.id[i] >= state.first_buffer_id).collect()
 }
 
 /// Rigid motion of the buffer over one step of `dt` (s) from the positions
 /// `from` (x, y per buffer particle, in `buffer` order) at speed `u` (m/s):
 /// overrides whatever the momentum stages did to them.
-pub fn drive(
-    p: &mut Particles,
-    buffer: &[usize],
-    from: &[[f64; 2]],
-    rule: &InflowRule,
-    u: f64,
-    dt: f64,
-) {
+pub fn drive(p: &mut Particles, buffer: &[usize], from: &[[f64; 2]], rule: &InflowRule, u: f64, dt: f64) {
     let [tx, ty] = rule.tangent;
     for (&i, &[x, y]) in buffer.iter().zip(from) {
         p.vx[i] = u * tx;
@@ -99,15 +90,7 @@ pub fn release(p: &Particles, rule: &InflowRule, state: &mut InflowState) {
 /// (their centres at (l0/2 + s − l0) t̂ + (k − ½) l0 n̂ from the face), adding
 /// them to the inflow totals; `m` (kg/m) is the mass of one entering
 /// particle. Returns the number of particles added.
-pub fn generate(
-    p: &mut Particles,
-    rule: &InflowRule,
-    state: &mut InflowState,
-    u: f64,
-    dt: f64,
-    l0: f64,
-    m: f64,
-) -> usize {
+pub fn generate(p: &mut Particles, rule: &InflowRule, state: &mut InflowState, u: f64, dt: f64, l0: f64, m: f64) -> usize {
     state.accumulator += u * dt;
     let before = p.len();
     let (t, n) = (rule.tangent, rule.normal);
@@ -116,18 +99,12 @@ pub fn generate(
         let a = 0.5 * l0 + state.accumulator;
         for k in 0..rule.columns {
             let b = (k as f64 + 0.5) * l0;
-            p.push(
-                Kind::Fluid,
-                rule.start[0] + a * t[0] + b * n[0],
-                rule.start[1] + a * t[1] + b * n[1],
-            );
+            p.push(Kind::Fluid, rule.start[0] + a * t[0] + b * n[0], rule.start[1] + a * t[1] + b * n[1]);
             let i = p.len() - 1;
             p.vx[i] = u * t[0];
             p.vy[i] = u * t[1];
             p.c[i] = rule.concentration;
-            state
-                .totals
-                .add(l0 * l0, rule.concentration, m, [p.vx[i], p.vy[i]]);
+            state.totals.add(l0 * l0, rule.concentration, m, [p.vx[i], p.vy[i]]);
         }
     }
     p.len() - before
@@ -175,28 +152,16 @@ mod tests {
         }
         let expected = r.discharge(0.0) * steps as f64 * dt;
         let f = &s.totals;
-        assert!(
-            (f.volume + s.accumulator * 8.0 * l0 - expected).abs() < 1e-12 * expected,
-            "volume is exact with the accumulator"
-        );
-        assert!(
-            (f.volume - expected).abs() <= 8.0 * l0 * l0,
-            "within one column"
-        );
+        assert!((f.volume + s.accumulator * 8.0 * l0 - expected).abs() < 1e-12 * expected, "volume is exact with the accumulator");
+        assert!((f.volume - expected).abs() <= 8.0 * l0 * l0, "within one column");
         assert_eq!(f.particles as usize, p.len());
         assert!((f.sediment - 0.349 * f.volume).abs() < 1e-15);
         // Columns are l0 apart along t̂ and stacked l0 apart along n̂ from the bed.
-        let along: Vec<f64> = (0..p.len())
-            .step_by(8)
-            .map(|i| r.along(p.x[i], p.y[i]))
-            .collect();
+        let along: Vec<f64> = (0..p.len()).step_by(8).map(|i| r.along(p.x[i], p.y[i])).collect();
         let n = &r.normal;
         let height = |i: usize| (p.x[i] - r.start[0]) * n[0] + (p.y[i] - r.start[1]) * n[1];
         assert!((height(0) - 0.5 * l0).abs() < 1e-15 && (height(7) - 7.5 * l0).abs() < 1e-15);
-        assert!(
-            along.iter().all(|&a| (0.5 * l0..1.5 * l0).contains(&a)),
-            "each column enters within one spacing of the face"
-        );
+        assert!(along.iter().all(|&a| (0.5 * l0..1.5 * l0).contains(&a)), "each column enters within one spacing of the face");
     }
 
     #[test]
@@ -219,17 +184,10 @@ mod tests {
         let mask = buffer_mask(&p, &s);
         assert!(!mask[0]);
         for (i, &m) in mask.iter().enumerate().skip(1) {
-            assert_eq!(
-                m,
-                r.along(p.x[i], p.y[i]) < r.buffer_length + 1e-12,
-                "particle {i}"
-            );
+            assert_eq!(m, r.along(p.x[i], p.y[i]) < r.buffer_length + 1e-12, "particle {i}");
         }
         // A full buffer holds five columns (L_b = 5 l0).
         let inside = mask.iter().filter(|&&b| b).count();
-        assert!(
-            (32..=48).contains(&inside),
-            "{inside} particles in the buffer"
-        );
+        assert!((32..=48).contains(&inside), "{inside} particles in the buffer");
     }
 }

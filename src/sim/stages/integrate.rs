@@ -18,32 +18,24 @@ pub struct Motion<'a> {
 /// u* = u + Δt (a + g), r* = r + Δt u*.
 pub fn predict(m: Motion, dt: f64, gravity: [f64; 2], ax: &[f64], ay: &[f64]) {
     let kind = m.kind;
-    (m.x, m.y, m.vx, m.vy)
-        .into_par_iter()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, (x, y, vx, vy))| {
-            if kind[i] == Kind::Fluid {
-                *vx += dt * (ax[i] + gravity[0]);
-                *vy += dt * (ay[i] + gravity[1]);
-                *x += dt * *vx;
-                *y += dt * *vy;
-            }
-        });
+    (m.x, m.y, m.vx, m.vy).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(|(i, (x, y, vx, vy))| {
+        if kind[i] == Kind::Fluid {
+            *vx += dt * (ax[i] + gravity[0]);
+            *vy += dt * (ay[i] + gravity[1]);
+            *x += dt * *vx;
+            *y += dt * *vy;
+        }
+    });
 }
 
 /// Adds velocity increments (m/s) to fluid particles.
 pub fn add_velocity(kind: &[Kind], vx: &mut [f64], vy: &mut [f64], dvx: &[f64], dvy: &[f64]) {
-    (vx, vy)
-        .into_par_iter()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, (vx, vy))| {
-            if kind[i] == Kind::Fluid {
-                *vx += dvx[i];
-                *vy += dvy[i];
-            }
-        });
+    (vx, vy).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(|(i, (vx, vy))| {
+        if kind[i] == Kind::Fluid {
+            *vx += dvx[i];
+            *vy += dvy[i];
+        }
+    });
 }
 
 /// u = u* + Δt a, r = r* + Δt² a; then u ← damping·u. Returns nothing: the
@@ -51,33 +43,26 @@ pub fn add_velocity(kind: &[Kind], vx: &mut [f64], vy: &mut [f64], dvx: &[f64], 
 pub fn correct(m: Motion, dt: f64, ax: &[f64], ay: &[f64], damping: f64) {
     let kind = m.kind;
     let dt2 = dt * dt;
-    (m.x, m.y, m.vx, m.vy)
-        .into_par_iter()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, (x, y, vx, vy))| {
-            if kind[i] == Kind::Fluid {
-                *vx += dt * ax[i];
-                *vy += dt * ay[i];
-                *x += dt2 * ax[i];
-                *y += dt2 * ay[i];
-                if damping != 1.0 {
-                    *vx *= damping;
-                    *vy *= damping;
-                }
+    (m.x, m.y, m.vx, m.vy).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(|(i, (x, y, vx, vy))| {
+        if kind[i] == Kind::Fluid {
+            *vx += dt * ax[i];
+            *vy += dt * ay[i];
+            *x += dt2 * ax[i];
+            *y += dt2 * ay[i];
+            if damping != 1.0 {
+                *vx *= damping;
+                *vy *= damping;
             }
-        });
+        }
+    });
 }
 
 /// Puts fluid particles that left a periodic domain [x0, x0 + period) back
 /// through the other end.
 pub fn wrap_periodic(kind: &[Kind], x: &mut [f64], x0: f64, period: f64) {
-    x.par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, x)| {
-            if kind[i] == Kind::Fluid && !(x0..x0 + period).contains(x) && x.is_finite() {
-                *x = x0 + (*x - x0).rem_euclid(period);
-            }
-        });
+    x.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, x)| {
+        if kind[i] == Kind::Fluid && !(x0..x0 + period).contains(x) && x.is_finite() {
+            *x = x0 + (*x - x0).rem_euclid(period);
+        }
+    });
 }

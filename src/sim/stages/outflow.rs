@@ -8,21 +8,12 @@ use crate::sim::particles::{Kind, Particles};
 
 /// The keep-mask of one step (false: the particle leaves) and adds the
 /// leavers to `totals`, in index order. `None` when nobody leaves.
-pub fn leaving(
-    p: &Particles,
-    rule: &OutflowRule,
-    l0: f64,
-    rho: f64,
-    rho_sediment: f64,
-    totals: &mut Carried,
-) -> Option<Vec<bool>> {
+pub fn leaving(p: &Particles, rule: &OutflowRule, l0: f64, rho: f64, rho_sediment: f64, totals: &mut Carried) -> Option<Vec<bool>> {
     let (x_max, y_min) = (rule.x_end + 3.0 * l0, rule.bed_y - 10.0 * l0);
     // The drop test applies past the edge only: upstream, the bed itself may
     // lie below the end's level (a bed that rises in the frame, e.g. the
     // 4° reach of an 18°-aligned frame).
-    let gone = |i: usize| {
-        p.kind[i] == Kind::Fluid && (p.x[i] > x_max || (p.x[i] > rule.x_end && p.y[i] < y_min))
-    };
+    let gone = |i: usize| p.kind[i] == Kind::Fluid && (p.x[i] > x_max || (p.x[i] > rule.x_end && p.y[i] < y_min));
     if !(0..p.len()).any(gone) {
         return None;
     }
@@ -43,25 +34,12 @@ mod tests {
     fn particles_past_the_edge_or_below_the_drop_leave_and_are_counted() {
         let l0 = 0.01;
         let mut p = Particles::default();
-        for (k, (x, y)) in [
-            (0.5, 0.05),
-            (1.02, 0.05),
-            (1.04, 0.05),
-            (1.01, -0.2),
-            (1.2, 0.0),
-            (0.9, -0.2),
-        ]
-        .into_iter()
-        .enumerate()
-        {
+        for (k, (x, y)) in [(0.5, 0.05), (1.02, 0.05), (1.04, 0.05), (1.01, -0.2), (1.2, 0.0), (0.9, -0.2)].into_iter().enumerate() {
             p.push(if k == 4 { Kind::Wall } else { Kind::Fluid }, x, y);
             p.vx[k] = 1.0;
             p.c[k] = 0.5;
         }
-        let rule = OutflowRule {
-            x_end: 1.0,
-            bed_y: 0.0,
-        };
+        let rule = OutflowRule { x_end: 1.0, bed_y: 0.0 };
         let mut t = Carried::default();
         let keep = leaving(&p, &rule, l0, 1000.0, 2650.0, &mut t).unwrap();
         // 1.02 < x_end + 3 l0 stays; 1.04 is past it; y = −0.2 past the edge is
@@ -71,22 +49,7 @@ mod tests {
         assert!((t.volume - 2e-4).abs() < 1e-18);
         assert!((t.sediment - 1e-4).abs() < 1e-18);
         let m = 1825.0 * 1e-4;
-        assert!(
-            (t.mass - 2.0 * m).abs() < 1e-12
-                && (t.momentum[0] - 2.0 * m).abs() < 1e-12
-                && t.momentum[1] == 0.0
-        );
-        assert!(leaving(
-            &p,
-            &OutflowRule {
-                x_end: 2.0,
-                bed_y: -1.0
-            },
-            l0,
-            1000.0,
-            2650.0,
-            &mut t
-        )
-        .is_none());
+        assert!((t.mass - 2.0 * m).abs() < 1e-12 && (t.momentum[0] - 2.0 * m).abs() < 1e-12 && t.momentum[1] == 0.0);
+        assert!(leaving(&p, &OutflowRule { x_end: 2.0, bed_y: -1.0 }, l0, 1000.0, 2650.0, &mut t).is_none());
     }
 }

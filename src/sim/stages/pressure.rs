@@ -14,57 +14,43 @@ use crate::sim::particles::Kind;
 /// (kg/m³) and the sound speed `sound_speed` (m/s). Particles in `skip` (the
 /// active set's deep particles) keep their P.
 #[allow(clippy::too_many_arguments)]
-pub fn pressure(
-    params: &SolverParams,
-    sound_speed: f64,
-    cloud: Cloud,
-    skip: Option<&[bool]>,
-    n: &[f64],
-    rho: &[f64],
-    p: &mut [f64],
-) {
+pub fn pressure(params: &SolverParams, sound_speed: f64, cloud: Cloud, skip: Option<&[bool]>, n: &[f64], rho: &[f64], p: &mut [f64]) {
     let n0 = params.n0();
     let stiffness = sound_speed * sound_speed / n0;
     let surface = params.beta * n0;
     let re2 = params.re_n * params.re_n;
-    p.par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, p_i)| {
-            if skip.is_some_and(|s| s[i]) {
-                return;
-            }
-            *p_i = 0.0;
-            let density = match cloud.kind[i] {
-                Kind::Dummy => return,
-                Kind::Fluid | Kind::Static => rho[i],
-                Kind::Wall => {
-                    let (mut sum, mut count) = (0.0, 0u32);
-                    for &j in cloud.lists.short(i) {
-                        let j = j as usize;
-                        if cloud.kind[j] == Kind::Fluid {
-                            let dx = crate::sim::kernel::min_image(
-                                cloud.x[j] - cloud.x[i],
-                                cloud.period,
-                            );
-                            let dy = cloud.y[j] - cloud.y[i];
-                            if dx * dx + dy * dy < re2 {
-                                sum += rho[j];
-                                count += 1;
-                            }
+    p.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, p_i)| {
+        if skip.is_some_and(|s| s[i]) {
+            return;
+        }
+        *p_i = 0.0;
+        let density = match cloud.kind[i] {
+            Kind::Dummy => return,
+            Kind::Fluid | Kind::Static => rho[i],
+            Kind::Wall => {
+                let (mut sum, mut count) = (0.0, 0u32);
+                for &j in cloud.lists.short(i) {
+                    let j = j as usize;
+                    if cloud.kind[j] == Kind::Fluid {
+                        let dx = crate::sim::kernel::min_image(cloud.x[j] - cloud.x[i], cloud.period);
+                        let dy = cloud.y[j] - cloud.y[i];
+                        if dx * dx + dy * dy < re2 {
+                            sum += rho[j];
+                            count += 1;
                         }
                     }
-                    if count == 0 {
-                        params.rho
-                    } else {
-                        sum / count as f64
-                    }
                 }
-            };
-            if n[i] >= surface {
-                *p_i = (stiffness * density * (n[i] - n0)).max(0.0);
+                if count == 0 {
+                    params.rho
+                } else {
+                    sum / count as f64
+                }
             }
-        });
+        };
+        if n[i] >= surface {
+            *p_i = (stiffness * density * (n[i] - n0)).max(0.0);
+        }
+    });
 }
 
 /// Marks fluid particles at the free surface (n_i < β n0).

@@ -29,9 +29,7 @@ fn lattice(m: i64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
 fn uniform(seed: u64) -> impl FnMut() -> f64 {
     let mut s = seed;
     move || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (s >> 11) as f64 / (1u64 << 53) as f64
     }
 }
@@ -45,9 +43,7 @@ fn lists(params: &SolverParams, k: &[Kind], x: &[f64], y: &[f64]) -> NeighborLis
 /// Interior particles: at least `margin` from the lattice edge.
 fn interior(x: &[f64], y: &[f64], m: i64, margin: f64) -> Vec<usize> {
     let edge = m as f64 * L0 - margin;
-    (0..x.len())
-        .filter(|&i| x[i].abs() <= edge + 1e-12 && y[i].abs() <= edge + 1e-12)
-        .collect()
+    (0..x.len()).filter(|&i| x[i].abs() <= edge + 1e-12 && y[i].abs() <= edge + 1e-12).collect()
 }
 
 #[test]
@@ -56,18 +52,7 @@ fn number_density_on_a_lattice_is_n0() {
     let (k, x, y) = lattice(6);
     let l = lists(&p, &k, &x, &y);
     let mut n = vec![0.0; x.len()];
-    number_density(
-        p.re_n,
-        Cloud {
-            kind: &k,
-            x: &x,
-            y: &y,
-            lists: &l,
-            period: 0.0,
-        },
-        None,
-        &mut n,
-    );
+    number_density(p.re_n, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, None, &mut n);
     for i in interior(&x, &y, 6, p.re_n) {
         assert!((n[i] - p.n0()).abs() < 1e-12 * p.n0());
     }
@@ -78,30 +63,11 @@ fn gradient_of_a_linear_field_is_exact_on_a_lattice() {
     let p = SolverParams::water(L0, 0.1);
     let (k, x, y) = lattice(6);
     let l = lists(&p, &k, &x, &y);
-    let phi: Vec<f64> = (0..x.len())
-        .map(|i| 3.0 * x[i] - 7.5 * y[i] + 2.0)
-        .collect();
+    let phi: Vec<f64> = (0..x.len()).map(|i| 3.0 * x[i] - 7.5 * y[i] + 2.0).collect();
     let (mut gx, mut gy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    scalar_gradient(
-        &p,
-        Cloud {
-            kind: &k,
-            x: &x,
-            y: &y,
-            lists: &l,
-            period: 0.0,
-        },
-        &phi,
-        &mut gx,
-        &mut gy,
-    );
+    scalar_gradient(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &phi, &mut gx, &mut gy);
     for i in interior(&x, &y, 6, p.re_n) {
-        assert!(
-            (gx[i] - 3.0).abs() < 1e-10 && (gy[i] + 7.5).abs() < 1e-10,
-            "({}, {})",
-            gx[i],
-            gy[i]
-        );
+        assert!((gx[i] - 3.0).abs() < 1e-10 && (gy[i] + 7.5).abs() < 1e-10, "({}, {})", gx[i], gy[i]);
     }
 }
 
@@ -115,28 +81,9 @@ fn cmps_gradient_of_a_hydrostatic_field_is_exact_on_a_lattice() {
     let pr: Vec<f64> = y.iter().map(|y| p.rho * g * (0.2 - y)).collect();
     let rho = vec![p.rho; x.len()];
     let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    pressure_acceleration(
-        &p,
-        GradientForm::Cmps,
-        Cloud {
-            kind: &k,
-            x: &x,
-            y: &y,
-            lists: &l,
-            period: 0.0,
-        },
-        &pr,
-        &rho,
-        &mut ax,
-        &mut ay,
-    );
+    pressure_acceleration(&p, GradientForm::Cmps, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &pr, &rho, &mut ax, &mut ay);
     for i in interior(&x, &y, 6, p.re_n) {
-        assert!(
-            ax[i].abs() < 1e-9 && (ay[i] - g).abs() < 1e-9,
-            "({}, {})",
-            ax[i],
-            ay[i]
-        );
+        assert!(ax[i].abs() < 1e-9 && (ay[i] - g).abs() < 1e-9, "({}, {})", ax[i], ay[i]);
     }
 }
 
@@ -145,20 +92,11 @@ fn laplacian_of_quadratic_fields_is_exact_on_a_lattice() {
     let p = SolverParams::water(L0, 0.1);
     let (k, x, y) = lattice(8);
     let l = lists(&p, &k, &x, &y);
-    let cloud = Cloud {
-        kind: &k,
-        x: &x,
-        y: &y,
-        lists: &l,
-        period: 0.0,
-    };
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let mut out = vec![0.0; x.len()];
     // ∇²(x² + y²) = 4, ∇²(x²) = 2, ∇²(xy) = 0, ∇²(linear) = 0.
     for (f, expect) in [
-        (
-            &(|x: f64, y: f64| x * x + y * y) as &dyn Fn(f64, f64) -> f64,
-            4.0,
-        ),
+        (&(|x: f64, y: f64| x * x + y * y) as &dyn Fn(f64, f64) -> f64, 4.0),
         (&|x: f64, _y: f64| x * x, 2.0),
         (&|x: f64, y: f64| x * y, 0.0),
         (&|x: f64, y: f64| 2.0 * x - y, 0.0),
@@ -203,26 +141,9 @@ fn pressure_force_sums(form: GradientForm, seed: u64) -> (f64, f64, f64, f64) {
     let mut u = uniform(seed + 1);
     let rho: Vec<f64> = (0..x.len()).map(|_| 1000.0 + 1650.0 * 0.6 * u()).collect();
     let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    pressure_acceleration(
-        &p,
-        form,
-        Cloud {
-            kind: &k,
-            x: &x,
-            y: &y,
-            lists: &l,
-            period: 0.0,
-        },
-        &pr,
-        &rho,
-        &mut ax,
-        &mut ay,
-    );
+    pressure_acceleration(&p, form, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &pr, &rho, &mut ax, &mut ay);
     let v0 = L0 * L0;
-    let (cx, cy) = (
-        x.iter().sum::<f64>() / x.len() as f64,
-        y.iter().sum::<f64>() / y.len() as f64,
-    );
+    let (cx, cy) = (x.iter().sum::<f64>() / x.len() as f64, y.iter().sum::<f64>() / y.len() as f64);
     let (mut fx, mut fy, mut fabs, mut tq, mut tabs) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for i in 0..x.len() {
         let (mx, my) = (rho[i] * v0 * ax[i], rho[i] * v0 * ay[i]);
@@ -241,16 +162,10 @@ fn cmps_pressure_forces_conserve_momentum_on_a_random_cloud() {
     for seed in [1, 2, 3] {
         let (net, total, torque, torque_total) = pressure_force_sums(GradientForm::Cmps, seed);
         assert!(net < 1e-13 * total, "net force {net:e} of {total:e}");
-        assert!(
-            torque < 1e-12 * torque_total,
-            "net torque {torque:e} of {torque_total:e}"
-        );
+        assert!(torque < 1e-12 * torque_total, "net torque {torque:e} of {torque_total:e}");
         // Control: the standard (P_j − P_i) form does not conserve momentum.
         let (net_std, total_std, _, _) = pressure_force_sums(GradientForm::Standard, seed);
-        assert!(
-            net_std > 1e-3 * total_std,
-            "standard form net {net_std:e} of {total_std:e}"
-        );
+        assert!(net_std > 1e-3 * total_std, "standard form net {net_std:e} of {total_std:e}");
         assert!(net_std / total_std > 1e8 * (net / total).max(1e-300));
     }
 }
@@ -268,29 +183,15 @@ fn collisions_and_viscosity_conserve_momentum() {
     let vx: Vec<f64> = (0..x.len()).map(|_| 0.1 * (2.0 * u() - 1.0)).collect();
     let vy: Vec<f64> = (0..x.len()).map(|_| 0.1 * (2.0 * u() - 1.0)).collect();
     let rho = vec![p.rho; x.len()];
-    let cloud = Cloud {
-        kind: &k,
-        x: &x,
-        y: &y,
-        lists: &l,
-        period: 0.0,
-    };
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let (mut dx, mut dy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
     collision_impulses(&p, cloud, &vx, &vy, &rho, &mut dx, &mut dy);
     let hits = dx.iter().filter(|v| **v != 0.0).count();
     assert!(hits > 50, "only {hits} particles collided");
-    let (sx, sy, sabs) = (
-        dx.iter().sum::<f64>(),
-        dy.iter().sum::<f64>(),
-        dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>(),
-    );
+    let (sx, sy, sabs) = (dx.iter().sum::<f64>(), dy.iter().sum::<f64>(), dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>());
     assert!(sx.hypot(sy) < 1e-13 * sabs);
     viscous_acceleration(&p, 1e-3, cloud, &vx, &vy, &mut dx, &mut dy);
-    let (sx, sy, sabs) = (
-        dx.iter().sum::<f64>(),
-        dy.iter().sum::<f64>(),
-        dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>(),
-    );
+    let (sx, sy, sabs) = (dx.iter().sum::<f64>(), dy.iter().sum::<f64>(), dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>());
     assert!(sx.hypot(sy) < 1e-13 * sabs);
 }
 
@@ -303,13 +204,7 @@ fn pressure_follows_the_equation_of_state_with_clamp_and_free_surface() {
     x.iter_mut().for_each(|v| *v *= 0.99);
     y.iter_mut().for_each(|v| *v *= 0.99);
     let l = lists(&p, &k, &x, &y);
-    let cloud = Cloud {
-        kind: &k,
-        x: &x,
-        y: &y,
-        lists: &l,
-        period: 0.0,
-    };
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let mut n = vec![0.0; x.len()];
     number_density(p.re_n, cloud, None, &mut n);
     let rho = vec![p.rho; x.len()];
@@ -318,11 +213,7 @@ fn pressure_follows_the_equation_of_state_with_clamp_and_free_surface() {
     pressure(&p, cs, cloud, None, &n, &rho, &mut pr);
     let n0 = p.n0();
     for i in 0..x.len() {
-        let expect = if n[i] < p.beta * n0 {
-            0.0
-        } else {
-            (cs * cs * p.rho / n0 * (n[i] - n0)).max(0.0)
-        };
+        let expect = if n[i] < p.beta * n0 { 0.0 } else { (cs * cs * p.rho / n0 * (n[i] - n0)).max(0.0) };
         assert_eq!(pr[i], expect);
     }
     let inner = interior(&x, &y, 6, p.re_n + 0.1 * L0);
@@ -341,46 +232,14 @@ fn a_head_on_collision_leaves_the_restitution_fraction_of_the_closing_speed() {
     // Unequal masses: momentum and the restitution law both hold.
     let rho = vec![1000.0, 2000.0];
     let (mut dvx, mut dvy) = (vec![0.0; 2], vec![0.0; 2]);
-    collision_impulses(
-        &p,
-        Cloud {
-            kind: &k,
-            x: &x,
-            y: &y,
-            lists: &l,
-            period: 0.0,
-        },
-        &vx,
-        &vy,
-        &rho,
-        &mut dvx,
-        &mut dvy,
-    );
+    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &vx, &vy, &rho, &mut dvx, &mut dvy);
     let (u0, u1) = (vx[0] + dvx[0], vx[1] + dvx[1]);
-    assert!(
-        ((u1 - u0) - 0.2 * (vx[0] - vx[1])).abs() < 1e-15,
-        "separation speed {}",
-        u1 - u0
-    );
+    assert!(((u1 - u0) - 0.2 * (vx[0] - vx[1])).abs() < 1e-15, "separation speed {}", u1 - u0);
     assert!((1000.0 * dvx[0] + 2000.0 * dvx[1]).abs() < 1e-12);
     assert_eq!(dvy, vec![0.0, 0.0], "no tangential impulse");
     // Moving apart: no impulse.
     let (vx, mut dvx2) = (vec![-0.3, 0.1], vec![0.0; 2]);
-    collision_impulses(
-        &p,
-        Cloud {
-            kind: &k,
-            x: &x,
-            y: &y,
-            lists: &l,
-            period: 0.0,
-        },
-        &vx,
-        &vy,
-        &rho,
-        &mut dvx2,
-        &mut dvy,
-    );
+    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &vx, &vy, &rho, &mut dvx2, &mut dvy);
     assert_eq!(dvx2, vec![0.0, 0.0]);
 }
 
@@ -388,46 +247,17 @@ fn a_head_on_collision_leaves_the_restitution_fraction_of_the_closing_speed() {
 fn predictor_and_corrector_integrate_exactly() {
     use super::integrate::{correct, predict, Motion};
     let k = vec![Kind::Fluid, Kind::Wall];
-    let (mut x, mut y, mut vx, mut vy) = (
-        vec![1.0, 5.0],
-        vec![2.0, 5.0],
-        vec![0.5, 0.0],
-        vec![0.0, 0.0],
-    );
+    let (mut x, mut y, mut vx, mut vy) = (vec![1.0, 5.0], vec![2.0, 5.0], vec![0.5, 0.0], vec![0.0, 0.0]);
     let dt = 1e-3;
     let g = [0.0, -9.81];
-    predict(
-        Motion {
-            kind: &k,
-            x: &mut x,
-            y: &mut y,
-            vx: &mut vx,
-            vy: &mut vy,
-        },
-        dt,
-        g,
-        &[0.25, 0.0],
-        &[0.0, 0.0],
-    );
+    predict(Motion { kind: &k, x: &mut x, y: &mut y, vx: &mut vx, vy: &mut vy }, dt, g, &[0.25, 0.0], &[0.0, 0.0]);
     // u* = u + dt (a + g), r* = r + dt u*.
     assert_eq!(vx[0], 0.5 + dt * 0.25);
     assert_eq!(vy[0], dt * -9.81);
     assert_eq!(x[0], 1.0 + dt * vx[0]);
     assert_eq!(y[0], 2.0 + dt * vy[0]);
     let (xs, ys, vys) = (x[0], y[0], vy[0]);
-    correct(
-        Motion {
-            kind: &k,
-            x: &mut x,
-            y: &mut y,
-            vx: &mut vx,
-            vy: &mut vy,
-        },
-        dt,
-        &[0.0, 0.0],
-        &[9.81, 0.0],
-        1.0,
-    );
+    correct(Motion { kind: &k, x: &mut x, y: &mut y, vx: &mut vx, vy: &mut vy }, dt, &[0.0, 0.0], &[9.81, 0.0], 1.0);
     // u = u* + dt a, r = r* + dt² a.
     assert_eq!(vy[0], vys + dt * 9.81);
     assert_eq!(y[0], ys + dt * dt * 9.81);

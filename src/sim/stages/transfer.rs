@@ -46,13 +46,7 @@ pub struct TransferInput<'a> {
 /// The raw flux F_ij of one pair from its block lane: offsets (dx, dy) = r_j − r_i,
 /// weight w and 1/r²; `scale` = 1/(K n0_z).
 #[inline(always)]
-fn raw_flux(
-    t: &TransferInput,
-    i: usize,
-    j: usize,
-    (dx, dy, w, inv_r2): (f64, f64, f64, f64),
-    scale: f64,
-) -> f64 {
+fn raw_flux(t: &TransferInput, i: usize, j: usize, (dx, dy, w, inv_r2): (f64, f64, f64, f64), scale: f64) -> f64 {
     if w == 0.0 {
         return 0.0;
     }
@@ -77,22 +71,8 @@ fn raw_flux(
 /// F_ij for one pair from positions (tests).
 #[cfg(test)]
 fn pair_flux(cloud: &Cloud, t: &TransferInput, i: usize, j: usize) -> f64 {
-    let b = pair_block(
-        cloud.x[i],
-        cloud.y[i],
-        &[j as u32],
-        cloud.x,
-        cloud.y,
-        t.re,
-        cloud.period,
-    );
-    raw_flux(
-        t,
-        i,
-        j,
-        (b.dx[0], b.dy[0], b.w[0], b.inv_r2[0]),
-        1.0 / (t.k * t.n0_z),
-    )
+    let b = pair_block(cloud.x[i], cloud.y[i], &[j as u32], cloud.x, cloud.y, t.re, cloud.period);
+    raw_flux(t, i, j, (b.dx[0], b.dy[0], b.w[0], b.inv_r2[0]), 1.0 / (t.k * t.n0_z))
 }
 
 fn pair_active(t: &TransferInput, i: usize, j: usize) -> bool {
@@ -130,11 +110,7 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut 
                 let b = pair_block(xi, yi, js, cloud.x, cloud.y, t.re, cloud.period);
                 for (k, (slot, &j)) in slots.iter_mut().zip(js).enumerate() {
                     let j = j as usize;
-                    let f = if pair_active(t, i, j) {
-                        raw_flux(t, i, j, (b.dx[k], b.dy[k], b.w[k], b.inv_r2[k]), scale)
-                    } else {
-                        0.0
-                    };
+                    let f = if pair_active(t, i, j) { raw_flux(t, i, j, (b.dx[k], b.dy[k], b.w[k], b.inv_r2[k]), scale) } else { 0.0 };
                     *slot = f;
                     if f > 0.0 {
                         gain += f;
@@ -143,48 +119,33 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut 
                     }
                 }
             }
-            let up = if gain > 0.0 {
-                ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0)
-            } else {
-                1.0
-            };
-            let down = if loss > 0.0 {
-                (t.c[i] / loss).clamp(0.0, 1.0)
-            } else {
-                1.0
-            };
+            let up = if gain > 0.0 { ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
+            let down = if loss > 0.0 { (t.c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
             (up, down)
         })
         .collect();
     // Pass 2: limited fluxes, each pair scaled by the factor both ends agree on.
     let flux = &*flux;
-    out.par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, o)| {
-            *o = t.c[i];
-            if !t.member[i] {
-                return;
-            }
-            let mut sum = 0.0;
-            // A skipped particle's fluxes are all zero: its sum stays +0.0, and
-            // c + 0.0 is what the full loop gives (it also turns −0.0 into +0.0).
-            if !t.skip.is_some_and(|s| s[i]) {
-                let row = &flux[lists.short_offset(i)..lists.short_offset(i + 1)];
-                for (&f, &j) in row.iter().zip(lists.short(i)) {
-                    if f != 0.0 {
-                        let j = j as usize;
-                        let limit = if f > 0.0 {
-                            factors[i].0.min(factors[j].1)
-                        } else {
-                            factors[i].1.min(factors[j].0)
-                        };
-                        sum += f * limit;
-                    }
+    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
+        *o = t.c[i];
+        if !t.member[i] {
+            return;
+        }
+        let mut sum = 0.0;
+        // A skipped particle's fluxes are all zero: its sum stays +0.0, and
+        // c + 0.0 is what the full loop gives (it also turns −0.0 into +0.0).
+        if !t.skip.is_some_and(|s| s[i]) {
+            let row = &flux[lists.short_offset(i)..lists.short_offset(i + 1)];
+            for (&f, &j) in row.iter().zip(lists.short(i)) {
+                if f != 0.0 {
+                    let j = j as usize;
+                    let limit = if f > 0.0 { factors[i].0.min(factors[j].1) } else { factors[i].1.min(factors[j].0) };
+                    sum += f * limit;
                 }
             }
-            *o = t.c[i] + sum;
-        });
+        }
+        *o = t.c[i] + sum;
+    });
 }
 
 #[cfg(test)]
@@ -208,9 +169,7 @@ mod tests {
     fn block(cols: usize, rows: usize, jitter: f64) -> Column {
         let mut s = 3u64;
         let mut rnd = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         let (mut kind, mut x, mut y) = (vec![], vec![], vec![]);
@@ -226,26 +185,8 @@ mod tests {
         Column { kind, x, y, lists }
     }
 
-    fn input<'a>(
-        member: &'a [bool],
-        fixed: &'a [bool],
-        c: &'a [f64],
-        gce: &'a [f64],
-        normal: &'a [[f64; 2]],
-        k: f64,
-    ) -> TransferInput<'a> {
-        TransferInput {
-            member,
-            fixed,
-            c,
-            gce,
-            normal,
-            skip: None,
-            k,
-            n0_z: lattice_constants(2.1 * L0, L0).n0_z,
-            c_star: 0.6,
-            re: 2.1 * L0,
-        }
+    fn input<'a>(member: &'a [bool], fixed: &'a [bool], c: &'a [f64], gce: &'a [f64], normal: &'a [[f64; 2]], k: f64) -> TransferInput<'a> {
+        TransferInput { member, fixed, c, gce, normal, skip: None, k, n0_z: lattice_constants(2.1 * L0, L0).n0_z, c_star: 0.6, re: 2.1 * L0 }
     }
 
     #[test]
@@ -255,9 +196,7 @@ mod tests {
         let mut s = 17u64;
         let mut c: Vec<f64> = (0..n)
             .map(|_| {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                 0.6 * ((s >> 11) as f64 / (1u64 << 53) as f64)
             })
             .collect();
@@ -266,32 +205,15 @@ mod tests {
         let theta = vec![[15f64.to_radians().sin(), 15f64.to_radians().cos()]; n];
         let gce = vec![-20.0; n]; // 1/m: steep, so the limiter works hard
         let total0: f64 = c.iter().sum();
-        let cloud = Cloud {
-            kind: &col.kind,
-            x: &col.x,
-            y: &col.y,
-            lists: &col.lists,
-            period: 0.0,
-        };
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         let mut next = vec![0.0; n];
         for _ in 0..10_000 {
-            transfer(
-                cloud,
-                &input(&member, &fixed, &c, &gce, &theta, 2.0),
-                &mut Vec::new(),
-                &mut next,
-            );
+            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 2.0), &mut Vec::new(), &mut next);
             std::mem::swap(&mut c, &mut next);
-            assert!(
-                c.iter().all(|&v| (-1e-15..=0.6 + 1e-15).contains(&v)),
-                "bounds"
-            );
+            assert!(c.iter().all(|&v| (-1e-15..=0.6 + 1e-15).contains(&v)), "bounds");
         }
         let total: f64 = c.iter().sum();
-        assert!(
-            (total - total0).abs() <= 1e-12 * total0,
-            "{total} vs {total0}"
-        );
+        assert!((total - total0).abs() <= 1e-12 * total0, "{total} vs {total0}");
     }
 
     #[test]
@@ -304,31 +226,17 @@ mod tests {
         let fixed = vec![false; n];
         let theta = vec![[0.0, 1.0]; n];
         let gce = vec![-1.0; n]; // 1/m: c drops 0.01 per row of 1 cm
-        let cloud = Cloud {
-            kind: &col.kind,
-            x: &col.x,
-            y: &col.y,
-            lists: &col.lists,
-            period: 0.0,
-        };
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         let mut next = vec![0.0; n];
         for _ in 0..20_000 {
-            transfer(
-                cloud,
-                &input(&member, &fixed, &c, &gce, &theta, 5.0),
-                &mut Vec::new(),
-                &mut next,
-            );
+            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 5.0), &mut Vec::new(), &mut next);
             std::mem::swap(&mut c, &mut next);
         }
         // Central column, rows away from the top and bottom (kernel truncation there).
         let at = |row: usize| c[row * 8 + 4];
         for row in 3..12 {
             let grad = (at(row + 1) - at(row)) / L0;
-            assert!(
-                (grad - (-1.0)).abs() < 0.02,
-                "row {row}: gradient {grad} 1/m"
-            );
+            assert!((grad - (-1.0)).abs() < 0.02, "row {row}: gradient {grad} 1/m");
         }
     }
 
@@ -336,24 +244,13 @@ mod tests {
     fn the_pair_flux_is_exactly_antisymmetric() {
         let col = block(6, 6, 0.4);
         let n = col.x.len();
-        let c: Vec<f64> = (0..n)
-            .map(|i| 0.1 + 0.4 * ((i * 7919) % 13) as f64 / 13.0)
-            .collect();
+        let c: Vec<f64> = (0..n).map(|i| 0.1 + 0.4 * ((i * 7919) % 13) as f64 / 13.0).collect();
         let gce: Vec<f64> = (0..n).map(|i| -3.0 - (i % 5) as f64).collect();
-        let theta: Vec<[f64; 2]> = (0..n)
-            .map(|i| (4.0 + (i % 3) as f64 * 7.0f64).to_radians())
-            .map(|a| [a.sin(), a.cos()])
-            .collect();
+        let theta: Vec<[f64; 2]> = (0..n).map(|i| (4.0 + (i % 3) as f64 * 7.0f64).to_radians()).map(|a| [a.sin(), a.cos()]).collect();
         let member = vec![true; n];
         let fixed = vec![false; n];
         let t = input(&member, &fixed, &c, &gce, &theta, 3.0);
-        let cloud = Cloud {
-            kind: &col.kind,
-            x: &col.x,
-            y: &col.y,
-            lists: &col.lists,
-            period: 0.0,
-        };
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         for i in 0..n {
             for &j in col.lists.short(i) {
                 let j = j as usize;

@@ -28,23 +28,19 @@ pub struct Cloud<'a> {
 pub fn laplacian(params: &SolverParams, cloud: Cloud, phi: &[f64], out: &mut [f64]) {
     let re = params.re_lap;
     let coef = params.laplacian_coefficient();
-    out.par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, o)| {
-            *o = 0.0;
-            if cloud.kind[i] != Kind::Fluid {
-                return;
-            }
-            let mut sum = 0.0;
-            for &j in cloud.lists.all(i) {
-                let j = j as usize;
-                let r =
-                    min_image(cloud.x[j] - cloud.x[i], cloud.period).hypot(cloud.y[j] - cloud.y[i]);
-                sum += (phi[j] - phi[i]) * weight(r, re);
-            }
-            *o = coef * sum;
-        });
+    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
+        *o = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let mut sum = 0.0;
+        for &j in cloud.lists.all(i) {
+            let j = j as usize;
+            let r = min_image(cloud.x[j] - cloud.x[i], cloud.period).hypot(cloud.y[j] - cloud.y[i]);
+            sum += (phi[j] - phi[i]) * weight(r, re);
+        }
+        *o = coef * sum;
+    });
 }
 
 /// Viscous acceleration a = ν ∇²u of fluid particles (m/s²), with `nu` the
@@ -60,27 +56,23 @@ pub fn viscous_acceleration(
 ) {
     let re = params.re_lap;
     let coef = nu * params.laplacian_coefficient();
-    ax.par_iter_mut()
-        .zip(ay.par_iter_mut())
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, (ax_i, ay_i))| {
-            *ax_i = 0.0;
-            *ay_i = 0.0;
-            if cloud.kind[i] != Kind::Fluid {
-                return;
+    ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
+        *ax_i = 0.0;
+        *ay_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for js in cloud.lists.all(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            for (k, &j) in js.iter().enumerate() {
+                let j = j as usize;
+                sx += (vx[j] - ui) * b.w[k];
+                sy += (vy[j] - vi) * b.w[k];
             }
-            let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
-            let (mut sx, mut sy) = (0.0, 0.0);
-            for js in cloud.lists.all(i).chunks(LANES) {
-                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-                for (k, &j) in js.iter().enumerate() {
-                    let j = j as usize;
-                    sx += (vx[j] - ui) * b.w[k];
-                    sy += (vy[j] - vi) * b.w[k];
-                }
-            }
-            *ax_i = coef * sx;
-            *ay_i = coef * sy;
-        });
+        }
+        *ax_i = coef * sx;
+        *ay_i = coef * sy;
+    });
 }
