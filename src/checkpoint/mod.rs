@@ -30,6 +30,10 @@ const MAGIC: &[u8; 8] = b"MPSDFCKP";
 const END_MAGIC: &[u8; 8] = b"MPSDFEND";
 /// Version of the container; a reader refuses any other major version.
 pub const FORMAT_VERSION: u16 = 5;
+/// Preamble flag: the checkpoint holds a 1D model state (section `oned`)
+/// instead of particles. Particle checkpoints keep flags = 0 and are
+/// byte-for-byte what they were before the 1D model existed.
+pub const FLAG_ONE_D: u16 = 1;
 
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]
@@ -114,7 +118,10 @@ pub struct RunPosition {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Checkpoint {
     pub header: Header,
+    /// The particle state (empty, with the header's time and step, for a 1D checkpoint).
     pub state: State,
+    /// The 1D model's state, for a checkpoint with [`FLAG_ONE_D`].
+    pub oned: Option<crate::oned::State>,
     /// The series rows written so far, row-major (`samples × columns`).
     pub series: Vec<f64>,
 }
@@ -158,7 +165,39 @@ pub fn encode(state: &State, run: &RunPosition, series: &[f64], case_id: &str, l
 /// commit it names (for tools and tests that rewrite checkpoints).
 pub fn reencode(c: &Checkpoint, level: i32) -> Vec<u8> {
     let h = &c.header;
-    encode_as(&c.state, &h.run, &c.series, &h.case_id, level, (&h.program_version, &h.git_commit))
+    let provenance = (h.program_version.as_str(), h.git_commit.as_str());
+    match &c.oned {
+        Some(o) => encode_oned_as(o, &h.run, &c.series, &h.case_id, level, provenance),
+        None => encode_as(&c.state, &h.run, &c.series, &h.case_id, level, provenance),
+    }
+}
+
+/// Encodes a 1D model's state (flags = [`FLAG_ONE_D`]): the header as for
+/// particles with no particles, then the sections `oned` (the state as one
+/// f64 array, `oned::State::to_flat`) and `series`.
+pub fn encode_oned(state: &crate::oned::State, run: &RunPosition, series: &[f64], case_id: &str, level: i32) -> Vec<u8> {
+    encode_oned_as(state, run, series, case_id, level, (env!("CARGO_PKG_VERSION"), env!("MPSDF_GIT_COMMIT")))
+}
+
+fn encode_oned_as(state: &crate::oned::State, run: &RunPosition, series: &[f64], case_id: &str, level: i32, provenance: (&str, &str)) -> Vec<u8> {
+    let empty = empty_state(state.time, state.step);
+    let arrays: Vec<(&str, u8, Vec<u8>)> = vec![("oned", 8, f64_bytes(&state.to_flat())), ("series", 8, f64_bytes(series))];
+    container(&empty, arrays, FLAG_ONE_D, run, case_id, level, provenance)
+}
+
+/// A particle state with no particles at `time` and `step` (what a 1D
+/// checkpoint decodes to besides its own state).
+fn empty_state(time: f64, step: u64) -> State {
+    State {
+        particles: Particles::default(),
+        time,
+        step,
+        accel_max: 0.0,
+        erosion: Default::default(),
+        outflow: Default::default(),
+        inflow: Default::default(),
+        exchange: Default::default(),
+    }
 }
 
 fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, level: i32, (version, commit): (&str, &str)) -> Vec<u8> {
@@ -173,6 +212,12 @@ fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, le
         ("id", 8, u64_bytes(&p.id)),
         ("series", 8, f64_bytes(series)),
     ];
+    container(state, arrays, 0, run, case_id, level, (version, commit))
+}
+
+/// Compresses `arrays` into sections and frames them with the header of `state`.
+fn container(state: &State, arrays: Vec<(&str, u8, Vec<u8>)>, flags: u16, run: &RunPosition, case_id: &str, level: i32, (version, commit): (&str, &str)) -> Vec<u8> {
+    let p = &state.particles;
     let mut sections = Vec::new();
     let mut payload = Vec::new();
     for (name, width, raw) in &arrays {
@@ -207,7 +252,7 @@ fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, le
     let mut out = Vec::with_capacity(payload.len() + header_bytes.len() + 40);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    out.extend_from_slice(&0u16.to_le_bytes());
+    out.extend_from_slice(&flags.to_le_bytes());
     out.extend_from_slice(&(header_bytes.len() as u32).to_le_bytes());
     out.extend_from_slice(&header_bytes);
     out.extend_from_slice(&payload);
@@ -242,6 +287,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
     if crc32fast::hash(&bytes[..len - 20]) != crc {
         return Err(CheckpointError::ChecksumMismatch { path: path_buf(), section: None });
     }
+    let flags = u16::from_le_bytes([bytes[10], bytes[11]]);
     let header_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap_or([0; 4])) as usize;
     let decode_err = |message: String| CheckpointError::Decode { path: path_buf(), message };
     let header_bytes = bytes.get(16..16 + header_len).ok_or_else(|| decode_err("header runs past the end".into()))?;
@@ -256,7 +302,12 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
             return Err(CheckpointError::ChecksumMismatch { path: path_buf(), section: Some(s.name.clone()) });
         }
         let shuffled = zstd::bulk::decompress(stored, s.raw_len as usize).map_err(|e| decode_err(format!("section {}: {e}", s.name)))?;
-        let expected = if s.name == "series" { header.run.samples * header.run.columns as u64 * 8 } else { n as u64 * s.width as u64 };
+        let expected = match s.name.as_str() {
+            "series" => header.run.samples * header.run.columns as u64 * 8,
+            // Self-describing: its first value is the cell count, checked by from_flat.
+            "oned" => s.raw_len,
+            _ => n as u64 * s.width as u64,
+        };
         if shuffled.len() as u64 != s.raw_len || s.raw_len != expected {
             return Err(decode_err(format!("section {} has {} bytes for {n} particles", s.name, shuffled.len())));
         }
@@ -267,6 +318,12 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
     let f64s = |name: &str| -> Result<Vec<f64>, CheckpointError> {
         Ok(get(name)?.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect())
     };
+    if flags & FLAG_ONE_D != 0 {
+        let oned = crate::oned::State::from_flat(&f64s("oned")?).ok_or_else(|| decode_err("section oned does not hold a 1D state".into()))?;
+        let state = empty_state(header.time, header.step);
+        let series = f64s("series")?;
+        return Ok(Checkpoint { header, state, oned: Some(oned), series });
+    }
     let kind = get("kind")?
         .iter()
         .map(|&k| match k {
@@ -292,7 +349,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
     let erosion = header.erosion.iter().copied().collect();
     let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max, erosion, outflow: header.outflow, inflow: header.inflow, exchange: header.exchange };
     let series = f64s("series")?;
-    Ok(Checkpoint { header, state, series })
+    Ok(Checkpoint { header, state, oned: None, series })
 }
 
 /// Writes checkpoint bytes crash-safely as `dir/ckpt-<step:012>.zck`: a

@@ -111,7 +111,11 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
 fn summarise(queue: &Queue, r: &CaseRow) -> anyhow::Result<CaseSummary> {
     let params: BTreeMap<String, f64> = r.params.as_object().map(|m| m.iter().filter_map(|(k, v)| Some((k.clone(), v.as_f64()?))).collect()).unwrap_or_default();
     // Everything but the study parameters and the run's length and cadence.
-    let scene_key = r.params.as_object().map(|m| m.iter().filter(|(k, _)| !matches!(k.as_str(), SPACING | COURANT | RELAXATION) && !k.starts_with("solver.")).map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join("\n")).unwrap_or_default();
+    // The model and its settings, and the inflow's column count (round(h_u / l0),
+    // set with l0), are how a scene is computed, not another scene: a 1D case
+    // is compared with the particle case of the same scene.
+    let how = |k: &str| matches!(k, SPACING | COURANT | RELAXATION | "scene.model" | "scene.inflow.columns") || k.starts_with("solver.") || k.starts_with("scene.one_d.");
+    let scene_key = r.params.as_object().map(|m| m.iter().filter(|(k, _)| !how(k)).map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join("\n")).unwrap_or_default();
     let mut stored = queue.metrics(r.row)?;
     let ended = matches!(r.state.as_str(), "done" | "diverged");
     if ended && !stored.iter().any(|m| m.scope == "run") && r.results_path().exists() {

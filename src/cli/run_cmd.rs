@@ -73,6 +73,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     let (status, message) = match &summary.outcome {
         Outcome::Completed => ("completed", String::new()),
         Outcome::Diverged(d) => ("diverged", d.to_string()),
+        Outcome::DivergedCell(d) => ("diverged", d.to_string()),
         Outcome::Stopped(_) => ("interrupted", "stopped by a signal; run the same command again to resume".to_string()),
     };
     // Figures of merit; a failure here must not cost the run its results.
@@ -125,6 +126,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             Ok(EXIT_INTERRUPTED)
         }
         Outcome::Diverged(d) => {
+            eprintln!("error: {d}; output so far kept in {}", path.display());
+            Ok(EXIT_DIVERGED)
+        }
+        Outcome::DivergedCell(d) => {
             eprintln!("error: {d}; output so far kept in {}", path.display());
             Ok(EXIT_DIVERGED)
         }

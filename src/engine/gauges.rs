@@ -33,10 +33,73 @@ struct Window {
 /// A deposit gauge and what it has captured: (index of the time, the time
 /// it was taken (s), Z per X bin).
 #[derive(Clone, Debug)]
-struct Deposit {
-    gauge: DepositGauge,
-    arrival: f64,
+pub(crate) struct Deposit {
+    pub(crate) gauge: DepositGauge,
+    pub(crate) arrival: f64,
     taken: Vec<(usize, f64, Vec<f64>)>,
+}
+
+impl Deposit {
+    pub(crate) fn new(gauge: &DepositGauge) -> Self {
+        Deposit { gauge: gauge.clone(), arrival: f64::NAN, taken: Vec::new() }
+    }
+
+    /// Once the clock runs (`arrival` set), takes the profiles due at `t`;
+    /// `surface` gives Z per X bin.
+    pub(crate) fn take_due(&mut self, t: f64, surface: impl Fn(&DepositGauge) -> Vec<f64>) {
+        if self.arrival.is_nan() {
+            return;
+        }
+        for (k, &after) in self.gauge.times.iter().enumerate() {
+            if t >= self.arrival + after && !self.taken.iter().any(|e| e.0 == k) {
+                let z = surface(&self.gauge);
+                self.taken.push((k, t, z));
+            }
+        }
+    }
+
+    /// The captured profiles: (`<gauge>/<k>`, attributes, X and Z) per time.
+    pub(crate) fn profiles(&self, l0: f64) -> Vec<NamedProfile> {
+        let mut taken = self.taken.clone();
+        taken.sort_by_key(|e| e.0);
+        let g = &self.gauge;
+        taken
+            .into_iter()
+            .map(|(k, time, z)| {
+                let attrs = vec![
+                    ("time".to_string(), AttrValue::Real(time)),
+                    ("after_arrival".to_string(), AttrValue::Real(g.times[k])),
+                    ("arrival_time".to_string(), AttrValue::Real(self.arrival)),
+                    ("arrival_x".to_string(), AttrValue::Real(g.arrival_x)),
+                    ("origin".to_string(), AttrValue::Reals(g.origin.to_vec())),
+                    ("angle_deg".to_string(), AttrValue::Real(g.angle_deg)),
+                ];
+                (format!("{}/{k}", g.name), attrs, vec![("X".to_string(), "m", bin_centres(g, l0)), ("Z".to_string(), "m", z)])
+            })
+            .collect()
+    }
+
+    /// Appends what a checkpoint must carry.
+    pub(crate) fn save(&self, v: &mut Vec<f64>) {
+        v.push(self.arrival);
+        v.push(self.taken.len() as f64);
+        for (k, t, z) in &self.taken {
+            v.extend([*k as f64, *t, z.len() as f64]);
+            v.extend(z);
+        }
+    }
+
+    /// Reads back what [`Deposit::save`] wrote.
+    pub(crate) fn restore(&mut self, next: &mut impl FnMut() -> f64) {
+        self.arrival = next();
+        let n = next() as usize;
+        self.taken = (0..n)
+            .map(|_| {
+                let (k, t, len) = (next() as usize, next(), next() as usize);
+                (k, t, (0..len).map(|_| next()).collect())
+            })
+            .collect();
+    }
 }
 
 /// All gauges of a scene, plus the sediment budget.
@@ -70,7 +133,7 @@ impl Gauges {
                 Window { name: w.name.clone(), x0: x1 - len, x1, sums: [0.0; 5], arrival: f64::NAN }
             })
             .collect();
-        let deposits = s.gauges.deposit.iter().map(|g| Deposit { gauge: g.clone(), arrival: f64::NAN, taken: Vec::new() }).collect();
+        let deposits = s.gauges.deposit.iter().map(Deposit::new).collect();
         Gauges { windows, deposits, budget: has_budget(f).then_some(f64::NAN), l0: s.spacing }
     }
 
@@ -123,15 +186,7 @@ impl Gauges {
             if d.arrival.is_nan() && (0..p.len()).any(|i| p.kind[i] == Kind::Fluid && p.x[i] >= d.gauge.arrival_x) {
                 d.arrival = t;
             }
-            if d.arrival.is_nan() {
-                continue;
-            }
-            for (k, &after) in d.gauge.times.iter().enumerate() {
-                if t >= d.arrival + after && !d.taken.iter().any(|e| e.0 == k) {
-                    let z = deposit_surface(sim, &d.gauge);
-                    d.taken.push((k, t, z));
-                }
-            }
+            d.take_due(t, |g| deposit_surface(sim, g));
         }
     }
 
@@ -179,24 +234,7 @@ impl Gauges {
 
     /// Deposit profiles: (`<gauge>/<k>`, attributes, datasets) per captured time.
     pub fn profiles(&self) -> Vec<NamedProfile> {
-        let mut out = Vec::new();
-        for d in &self.deposits {
-            let mut taken = d.taken.clone();
-            taken.sort_by_key(|e| e.0);
-            for (k, time, z) in taken {
-                let attrs = vec![
-                    ("time".to_string(), AttrValue::Real(time)),
-                    ("after_arrival".to_string(), AttrValue::Real(d.gauge.times[k])),
-                    ("arrival_time".to_string(), AttrValue::Real(d.arrival)),
-                    ("arrival_x".to_string(), AttrValue::Real(d.gauge.arrival_x)),
-                    ("origin".to_string(), AttrValue::Reals(d.gauge.origin.to_vec())),
-                    ("angle_deg".to_string(), AttrValue::Real(d.gauge.angle_deg)),
-                ];
-                let x = bin_centres(&d.gauge, self.l0);
-                out.push((format!("{}/{k}", d.gauge.name), attrs, vec![("X".to_string(), "m", x), ("Z".to_string(), "m", z)]));
-            }
-        }
-        out
+        self.deposits.iter().flat_map(|d| d.profiles(self.l0)).collect()
     }
 
     /// What a checkpoint must carry, flattened.
@@ -207,12 +245,7 @@ impl Gauges {
             v.push(w.arrival);
         }
         for d in &self.deposits {
-            v.push(d.arrival);
-            v.push(d.taken.len() as f64);
-            for (k, t, z) in &d.taken {
-                v.extend([*k as f64, *t, z.len() as f64]);
-                v.extend(z);
-            }
+            d.save(&mut v);
         }
         v.push(self.budget.unwrap_or(f64::NAN));
         v
@@ -229,14 +262,7 @@ impl Gauges {
             w.arrival = next();
         }
         for d in &mut self.deposits {
-            d.arrival = next();
-            let n = next() as usize;
-            d.taken = (0..n)
-                .map(|_| {
-                    let (k, t, len) = (next() as usize, next(), next() as usize);
-                    (k, t, (0..len).map(|_| next()).collect())
-                })
-                .collect();
+            d.restore(&mut next);
         }
         let initial = next();
         if let Some(b) = &mut self.budget {
@@ -245,7 +271,7 @@ impl Gauges {
     }
 }
 
-fn bins(g: &DepositGauge, l0: f64) -> usize {
+pub(crate) fn bins(g: &DepositGauge, l0: f64) -> usize {
     ((g.x_range[1] - g.x_range[0]) / l0).ceil().max(0.0) as usize
 }
 

@@ -18,6 +18,7 @@
 pub mod job;
 pub mod gauges;
 pub mod measure;
+pub mod one_d;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
@@ -42,6 +43,8 @@ pub const GIT_COMMIT: &str = env!("MPSDF_GIT_COMMIT");
 pub enum Outcome {
     Completed,
     Diverged(Divergence),
+    /// The 1D model (`scene.model = "1d"`) diverged: the cell and the check.
+    DivergedCell(crate::oned::Divergence),
     /// Stopped at a step boundary on request; for an interrupt or a cancel a
     /// checkpoint of that step was written first.
     Stopped(StopReason),
@@ -127,6 +130,9 @@ pub enum EngineError {
     Checkpoint(#[from] CheckpointError),
     #[error("checkpoint {}: {what}; pass --force to resume anyway or --fresh to start over", path.display())]
     Mismatch { path: PathBuf, what: String },
+    /// The scene cannot run with the 1D model (validation catches this first).
+    #[error("{file}: field `{field}`: {message}")]
+    Unmappable { file: String, field: String, message: String },
 }
 
 /// Periodic checkpoints of one case.
@@ -209,6 +215,9 @@ pub fn describe_param_change(old: &str, new: &str) -> String {
 
 /// The series every run writes, then the scene's gauges.
 pub fn columns(case: &Case) -> Vec<Column> {
+    if case.file.scene.model == crate::scene::config::Model::OneD {
+        return one_d::columns(&case.file);
+    }
     let mut c = vec![
         Column::real("t", "s", "simulated time"),
         Column::count("step", "time steps taken"),
@@ -286,6 +295,9 @@ pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
 /// request), writing to `sink`. On resume the sink is rebuilt from the
 /// checkpoint's rows, so rows written after that checkpoint are dropped.
 pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink, progress: &mut dyn FnMut(Progress)) -> Result<RunSummary, EngineError> {
+    if case.file.scene.model == crate::scene::config::Model::OneD {
+        return one_d::run(case, start, options, sink, progress);
+    }
     let started = Instant::now();
     let mut sim = case.simulation(options.search);
     let h_ref = crate::scene::build::reference_depth(&case.file);
@@ -342,7 +354,10 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
         }
         Start::Resume { path, checkpoint } | Start::Finished { path, checkpoint } => {
             let finished = checkpoint.header.run.finished;
-            let Checkpoint { header, state, series } = *checkpoint;
+            let Checkpoint { header, state, oned, series } = *checkpoint;
+            if oned.is_some() {
+                return Err(EngineError::Mismatch { path, what: "holds a 1D model state, this case runs the particle model".into() });
+            }
             if header.run.columns as usize != columns.len() {
                 return Err(EngineError::Mismatch { path, what: format!("holds {} series, this case writes {}", header.run.columns, columns.len()) });
             }

@@ -302,6 +302,7 @@ fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control:
             let (state, reason) = match &s.outcome {
                 Outcome::Completed => (Some("done"), None),
                 Outcome::Diverged(d) => (Some("diverged"), Some(d.to_string())),
+                Outcome::DivergedCell(d) => (Some("diverged"), Some(d.to_string())),
                 Outcome::Stopped(StopReason::Interrupt) => (Some("queued"), Some(format!("interrupted at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
                 Outcome::Stopped(StopReason::Cancel) => (Some("cancelled"), Some(format!("cancelled at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
                 Outcome::Stopped(StopReason::LeaseLost) => (None, None),

@@ -35,6 +35,22 @@ pub fn reference_depth(file: &SceneFile) -> f64 {
         .unwrap_or_else(|| s.fluid.iter().map(|b| b.max[1] - b.min[1]).fold(inflow, f64::max))
 }
 
+/// The scene's material as the constitutive law's [`Mixture`].
+pub fn mixture(file: &SceneFile) -> Mixture {
+    let m = &file.scene.material;
+    Mixture {
+        rho: m.density,
+        sigma: m.sediment_density,
+        tan_phi: m.friction_angle.to_radians().tan(),
+        c_star: m.packed_concentration,
+        e: m.restitution,
+        d: m.grain_diameter,
+        k_g: m.collision_coefficient,
+        k_f: m.turbulence_coefficient,
+        c_min: m.min_concentration,
+    }
+}
+
 /// Resolves solver parameters in SI units.
 pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
     let s = &file.scene;
@@ -47,18 +63,7 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         Some(_) => [g * slope.sin(), -g * slope.cos()],
         None => s.gravity,
     };
-    let m = &s.material;
-    let mixture = Mixture {
-        rho: m.density,
-        sigma: m.sediment_density,
-        tan_phi: m.friction_angle.to_radians().tan(),
-        c_star: m.packed_concentration,
-        e: m.restitution,
-        d: m.grain_diameter,
-        k_g: m.collision_coefficient,
-        k_f: m.turbulence_coefficient,
-        c_min: m.min_concentration,
-    };
+    let mixture = mixture(file);
     let u_floor = (2.0 * g * reference_depth(file)).sqrt();
     let re_n = v.radius_density * l0;
     let re_lap = v.radius_laplacian * l0;
@@ -92,7 +97,7 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
         domain_min: s.domain.min,
         domain_max: s.domain.max,
         period: if s.periodic { s.domain.max[0] - s.domain.min[0] } else { 0.0 },
-        rho_sediment: m.sediment_density,
+        rho_sediment: s.material.sediment_density,
         rheology: s.physics.rheology,
         transfer: s.physics.transfer,
         mixture,
@@ -112,7 +117,7 @@ pub fn solver_params(file: &SceneFile, search: SearchMethod) -> SolverParams {
 }
 
 /// The inflow in solver terms: unit vectors from the bed angle, lengths in m.
-fn inflow_rule(i: &crate::scene::config::Inflow, l0: f64) -> crate::sim::params::InflowRule {
+pub(crate) fn inflow_rule(i: &crate::scene::config::Inflow, l0: f64) -> crate::sim::params::InflowRule {
     let a = i.bed_angle_deg.to_radians();
     crate::sim::params::InflowRule {
         start: i.start,

@@ -68,7 +68,80 @@ pub struct Scene {
     /// Inflow of a discharge q and concentration c_in at the upstream end (MODEL.md §8.1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub inflow: Option<Inflow>,
+    /// Which model runs the scene: `mps` (the particle model, default) or
+    /// `1d` (the depth-averaged comparison model of MODEL.md §9). Absent
+    /// from the canonical form when `mps`, so existing case ids stay.
+    #[serde(default, skip_serializing_if = "Model::is_mps")]
+    pub model: Model,
+    /// Settings of the 1D model (`scene.model = "1d"`); unset: the defaults.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub one_d: Option<OneDConfig>,
 }
+
+/// The model that runs a scene.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub enum Model {
+    /// The MPS-DF particle model (MODEL.md §1–8).
+    #[default]
+    #[serde(rename = "mps")]
+    Mps,
+    /// The 1D depth-averaged model ("1d-sim", MODEL.md §9).
+    #[serde(rename = "1d")]
+    OneD,
+}
+
+impl Model {
+    pub fn is_mps(&self) -> bool {
+        *self == Model::Mps
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::Mps => "mps",
+            Model::OneD => "1d",
+        }
+    }
+}
+
+/// The 1D model's own settings (MODEL.md §9.5). The bed, the erodible
+/// layer, the initial flow, inflow, material and gauges come from the rest
+/// of the scene.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct OneDConfig {
+    /// Cell size Δx along the frame x (m); unset: l0 (`scene.spacing`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
+    pub dx: Option<f64>,
+    /// C_1D of Δt = C_1D Δx / max(|U| + √(g h cos θ0)); unset: 0.2 (MODEL.md §9.5).
+    /// The seed's speed comparison uses the scene's C_u.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0), range(max = 1))]
+    pub courant: Option<f64>,
+    /// h_dry (m): faces between two cells shallower than this carry no flow;
+    /// unset: the grain diameter d for debris scenes (MODEL.md §9.5), 1e-9 m for water.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
+    pub dry_depth: Option<f64>,
+    /// Bed resistance (MODEL.md §9.2); false: frictionless (the dam-break
+    /// references of Ritter and Stoker). Unset: true.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<bool>,
+    /// Angle θ_w of the erosion velocity E = U tan(θ_w − θ_e) (MODEL.md
+    /// §9.3, §12 item 7): `bed` (the bed surface b + η, default) or
+    /// `surface` (the flow surface b + η + h, as DFSS).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub erosion_slope: Option<ErosionSlope>,
+}
+
+/// Which surface sets θ_w of the 1D erosion velocity.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ErosionSlope {
+    Bed,
+    Surface,
+}
+
 
 /// Inflow through a buffer (MODEL.md §8.1): columns of `columns` particles
 /// enter at the buffer's upstream face at U_in = q / (n_col l0) along the

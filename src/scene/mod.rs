@@ -5,6 +5,7 @@
 pub mod build;
 pub mod config;
 pub mod load;
+pub mod one_d;
 pub mod validate;
 
 use std::path::Path;

@@ -131,7 +131,11 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
     if let Some(u) = v.max_speed {
         positive("solver.max_speed", u)?;
     }
-    debris(f)
+    debris(f)?;
+    if f.scene.model == super::config::Model::OneD {
+        super::one_d::validate(f)?;
+    }
+    Ok(())
 }
 
 /// The debris-flow material, physics and frame settings (MODEL.md §0, §4–6).
