@@ -19,4 +19,5 @@ pub mod reference;
 pub mod report;
 pub mod scene;
 pub mod sim;
+pub mod slurm;
 pub mod validate;

@@ -15,6 +15,7 @@ mod report_cmd;
 mod run_cmd;
 mod schema_cmd;
 mod signals;
+mod slurm_cmd;
 mod snapshot_cmd;
 mod validate_cmd;
 
@@ -75,6 +76,8 @@ enum Command {
     Reference(reference_cmd::ReferenceArgs),
     /// Print the JSON Schema of campaign manifests or scene files (generated from the types).
     Schema(schema_cmd::SchemaArgs),
+    /// Run a campaign's cases as a SLURM job array: submit, cancel (and the array task itself).
+    Slurm(slurm_cmd::SlurmArgs),
 }
 
 /// `--neighbor-search` values.
@@ -196,6 +199,7 @@ pub fn main() -> ExitCode {
         Command::Report(a) => report_cmd::run(a),
         Command::Series(a) => export_cmd::series(a),
         Command::Export(a) => export_cmd::export(a),
+        Command::Slurm(a) => slurm_cmd::run(a),
     };
     match result {
         Ok(code) => ExitCode::from(code),

@@ -210,7 +210,9 @@ fn wall_so_far(c: &CaseRow, at: f64) -> f64 {
 
 pub fn status(a: StatusArgs) -> anyhow::Result<u8> {
     let queue = Queue::open(&a.db.path(), false).map_err(queue_error)?;
+    super::slurm_cmd::fold_quietly(&queue);
     let cases = queue.cases().map_err(queue_error)?;
+    let slurm = super::slurm_cmd::jobs_by_case(&queue).map_err(queue_error)?;
     let at = now();
     if a.json {
         let list: Vec<serde_json::Value> = cases
@@ -221,7 +223,7 @@ pub fn status(a: StatusArgs) -> anyhow::Result<u8> {
                     "sim_time": c.sim_time, "end_time": c.end_time, "steps": c.steps,
                     "wall_seconds": wall_so_far(c, at), "eta_seconds": c.eta_seconds(at),
                     "attempts": c.attempts, "worker": c.worker, "reason": c.reason,
-                    "results": c.results_path(),
+                    "results": c.results_path(), "slurm": slurm.get(&c.case_id),
                 })
             })
             .collect();
@@ -241,11 +243,12 @@ pub fn status(a: StatusArgs) -> anyhow::Result<u8> {
                 format!("{:.3}/{:.3}", c.sim_time, c.end_time),
                 fmt_secs(wall_so_far(c, at)),
                 c.eta_seconds(at).map_or("-".into(), fmt_secs),
+                slurm.get(&c.case_id).map_or("-".into(), |j| format!("{} {}", j.job, j.scheduler_state)),
                 c.reason.clone().unwrap_or_default(),
             ]
         })
         .collect();
-    print_table(&["case id", "label", "state", "t/end (s)", "wall", "eta", "note"], &rows);
+    print_table(&["case id", "label", "state", "t/end (s)", "wall", "eta", "slurm job", "note"], &rows);
     Ok(0)
 }
 
@@ -261,8 +264,10 @@ pub struct ShowArgs {
 
 pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
     let queue = Queue::open(&a.db.path(), false).map_err(queue_error)?;
+    super::slurm_cmd::fold_quietly(&queue);
     let c = queue.resolve(&a.case).map_err(queue_error)?;
     let events = queue.events(c.row).map_err(queue_error)?;
+    let slurm = super::slurm_cmd::jobs_by_case(&queue).map_err(queue_error)?.remove(&c.case_id);
     let checkpoints: Vec<serde_json::Value> = Store::at(&checkpoint_dir(&c.out_dir))
         .list()
         .iter()
@@ -280,7 +285,7 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
             "created_at": c.created_at, "started_at": c.started_at, "ended_at": c.ended_at,
             "events": events, "checkpoints": checkpoints,
             "results": results, "out_dir": c.out_dir, "results_exists": results.exists(),
-            "summary": figures, "metrics": metrics,
+            "summary": figures, "metrics": metrics, "slurm": slurm,
         });
         println!("{v}");
         return Ok(0);
@@ -289,6 +294,9 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
     println!("state     {}{}", c.state, c.reason.as_ref().map(|r| format!(": {r}")).unwrap_or_default());
     println!("progress  t = {:.6} of {:.6} s, {} steps, wall {}", c.sim_time, c.end_time, c.steps, fmt_secs(wall_so_far(&c, now())));
     println!("attempts  {} ({} lost to dead workers)", c.attempts, c.crashes);
+    if let Some(j) = &slurm {
+        println!("slurm     job {} {}, {} start(s) of this submission, logs {}/{}.log", j.job, j.scheduler_state, j.starts, j.submission_dir, j.job);
+    }
     println!("scene     {}", c.scene_path);
     let set: Vec<String> = c.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
     println!("set       {}", if set.is_empty() { "(none)".into() } else { set.join(" ") });

@@ -66,6 +66,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
         return Err(invalid(format!("--budget: must be a positive number (got {})", a.budget)));
     }
     let queue = Queue::open(&db, false).map_err(|e| invalid(e.to_string()))?;
+    super::slurm_cmd::fold_quietly(&queue);
     let rows: Vec<CaseRow> = queue.cases()?.into_iter().filter(|r| match &ids {
             Some(ids) => ids.contains(&r.case_id),
             None => campaign.as_ref().is_none_or(|c| &r.campaign == c),

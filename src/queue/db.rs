@@ -10,7 +10,7 @@ use rusqlite::Connection;
 use super::QueueError;
 
 /// Schema version this program writes (`PRAGMA user_version`).
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 
 /// Migrations in order; entry k takes the schema from version k to k + 1.
 const MIGRATIONS: &[&str] = &[r#"
@@ -76,6 +76,19 @@ CREATE TABLE metrics(
   value REAL,
   text TEXT,
   PRIMARY KEY(case_row, scope, name)
+);
+"#, r#"
+CREATE TABLE slurm_jobs(
+  case_row INTEGER PRIMARY KEY REFERENCES cases(id),
+  job TEXT NOT NULL,
+  array_job TEXT NOT NULL,
+  array_index INTEGER NOT NULL,
+  submission_dir TEXT NOT NULL,
+  submitted_at REAL NOT NULL,
+  attempts_before INTEGER NOT NULL,
+  starts INTEGER NOT NULL DEFAULT 0,
+  scheduler_state TEXT NOT NULL DEFAULT 'SUBMITTED',
+  checked_at REAL
 );
 "#];
 

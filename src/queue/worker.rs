@@ -173,7 +173,7 @@ fn heartbeat(db: &Path, claim: &Claim, lease_secs: f64, shared: &Shared, control
 
 /// Waits for the case directory's lock, renewing nothing: the heartbeat is
 /// already running, so a long wait keeps the lease.
-fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File>, std::io::Error> {
+pub(crate) fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File>, std::io::Error> {
     std::fs::create_dir_all(dir)?;
     let file = File::options().create(true).truncate(false).write(true).open(dir.join("lock"))?;
     let mut warned = false;
