@@ -3,6 +3,8 @@
 //! `crate::slurm`.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 use clap::{Args, Subcommand};
 
@@ -211,11 +213,13 @@ fn submit_with(
     Ok(0)
 }
 
-/// SIGUSR1 (SLURM's warning before the limit) and SIGTERM (preemption, the
-/// limit itself, scancel) both ask for a checkpoint at the next step. No
-/// second-signal exit here: `scontrol requeue` sends SIGTERM to the task
-/// that just asked for it, and the task must still exit 0.
-fn install_task_signals(control: &Control) -> anyhow::Result<()> {
+/// SIGUSR1 (SLURM's warning before the limit; it also sets `warned`, so the
+/// task requeues itself) and SIGTERM/SIGINT (scancel, preemption, the limit
+/// itself) ask for a checkpoint at the next step. No second-signal exit
+/// here: `scontrol requeue` sends SIGTERM to the task that just asked for
+/// it, and the task must still exit 0.
+fn install_task_signals(control: &Control, warned: &Arc<AtomicBool>) -> anyhow::Result<()> {
+    signal_hook::flag::register(signal_hook::consts::SIGUSR1, warned.clone())?;
     for sig in [signal_hook::consts::SIGUSR1, signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(sig, control.interrupt.clone())?;
     }
@@ -224,9 +228,10 @@ fn install_task_signals(control: &Control) -> anyhow::Result<()> {
 
 fn task_cmd(a: TaskArgs) -> anyhow::Result<u8> {
     let control = Control::default();
-    install_task_signals(&control)?;
+    let warned = Arc::new(AtomicBool::new(false));
+    install_task_signals(&control, &warned)?;
     let env = TaskEnv::from_env(|k| std::env::var(k).ok()).map_err(|e| invalid(e.to_string()))?;
-    let exit = crate::slurm::task::run(&a.map, a.max_requeues, &env, &control).map_err(slurm_error)?;
+    let exit = crate::slurm::task::run(&a.map, a.max_requeues, &env, &control, &warned).map_err(slurm_error)?;
     eprintln!("mpsdf slurm task {} (start {}): {exit:?}", env.job(), env.restart_count + 1);
     // A requeued task and any recorded end exit 0, so SLURM does not count
     // the task as failed; the outcome is in ended.json.

@@ -544,7 +544,7 @@ fn insert_event(c: &Connection, path: &Path, row: i64, attempt: i64, kind: &str,
 mod tests {
     use super::*;
 
-    fn campaign(n: usize) -> Campaign {
+    pub(super) fn campaign(n: usize) -> Campaign {
         let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/dam-break.toml");
         let values: Vec<String> = (0..n).map(|k| format!("{}", 0.01 + 0.01 * k as f64)).collect();
         let text = format!(

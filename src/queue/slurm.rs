@@ -156,8 +156,17 @@ impl Queue {
     /// Folds what a task and the scheduler report while the case is not
     /// over: progress, starts seen (the case's attempts are
     /// `attempts_before + starts`), the scheduler state. Fenced by the job;
-    /// an event per newly seen start. Returns the case as updated.
-    pub fn slurm_progress(&self, job: &SlurmJob, starts: i64, sim_time: Option<(f64, i64)>, scheduler_state: &str) -> Result<Option<CaseRow>, QueueError> {
+    /// an event per newly seen start; `started_at` (Unix s) of the newest
+    /// start becomes the attempt's start, for the wall clock and the ETA.
+    /// Returns the case as updated.
+    pub fn slurm_progress(
+        &self,
+        job: &SlurmJob,
+        starts: i64,
+        started_at: Option<f64>,
+        sim_time: Option<(f64, i64)>,
+        scheduler_state: &str,
+    ) -> Result<Option<CaseRow>, QueueError> {
         let err = self.err();
         let at = now();
         write_tx(&self.conn, &self.path, |c| {
@@ -184,6 +193,13 @@ impl Queue {
                 .map_err(&err)?;
             if n == 0 {
                 return Ok(None);
+            }
+            if starts > old_starts {
+                c.execute(
+                    "UPDATE cases SET attempt_started_at = COALESCE(?1, ?2), attempt_sim_time = sim_time WHERE id = ?3",
+                    params![started_at, at, job.case_row],
+                )
+                .map_err(&err)?;
             }
             if let Some((t, steps)) = sim_time {
                 c.execute("UPDATE cases SET sim_time = ?1, steps = ?2 WHERE id = ?3 AND worker = ?4", params![t, steps, job.case_row, worker]).map_err(&err)?;
@@ -260,5 +276,49 @@ impl Queue {
             .prepare("SELECT DISTINCT cc.case_row FROM campaign_cases cc JOIN campaigns g ON g.id = cc.campaign_id WHERE g.name = ?1 ORDER BY cc.case_row")
             .and_then(|mut s| s.query_map([name], |r| r.get(0))?.collect())
             .map_err(self.err())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn queue_with(n: usize) -> (tempfile::TempDir, Queue) {
+        let dir = tempfile::tempdir().unwrap();
+        let q = Queue::open(&dir.path().join("q.db"), true).unwrap();
+        q.submit(&super::super::tests::campaign(n)).unwrap();
+        (dir, q)
+    }
+
+    #[test]
+    fn slurm_cases_are_reserved_once_fenced_by_job_and_a_lost_one_is_queued_again() {
+        let (_dir, q) = queue_with(2);
+        let rows: Vec<i64> = q.cases().unwrap().iter().map(|c| c.row).collect();
+        assert_eq!(q.reserve_for_slurm(&rows).unwrap(), rows);
+        assert!(q.reserve_for_slurm(&rows).unwrap().is_empty(), "a second submit reserves nothing");
+        assert!(q.claim("local", 60.0).unwrap().is_none(), "a local worker cannot take them");
+        q.record_slurm_submission("7", &[(rows[0], 0), (rows[1], 1)], "/sub").unwrap();
+        let held = q.slurm_running().unwrap();
+        assert_eq!(held.iter().map(|(_, j)| j.job.as_str()).collect::<Vec<_>>(), ["7_0", "7_1"]);
+
+        let (case, job) = &held[0];
+        q.slurm_progress(job, 2, Some(5.0), Some((0.1, 10)), "RUNNING").unwrap();
+        let again = q.slurm_progress(job, 2, Some(5.0), Some((0.1, 10)), "RUNNING").unwrap().unwrap();
+        assert_eq!((again.attempts, again.sim_time), (2, 0.1), "two starts, folded twice: still two attempts");
+        let started = q.events(case.row).unwrap().iter().filter(|e| e.kind == "slurm-started").count();
+        assert_eq!(started, 2);
+
+        assert_eq!(q.slurm_lost(job, "gone").unwrap(), Some("queued"));
+        assert_eq!(q.slurm_lost(job, "gone").unwrap(), None, "idempotent");
+        let row = q.resolve(&case.case_id).unwrap();
+        assert_eq!((row.state.as_str(), row.crashes), ("queued", 1));
+        let done = Finish { state: "done", reason: None, sim_time: 0.4, steps: 9, wall_seconds: 1.0 };
+        assert!(!q.slurm_finish(&row, job, &done).unwrap(), "the old job's end is fenced out");
+
+        let (_, other) = &held[1];
+        assert!(q.slurm_cancelled(other).unwrap());
+        assert_eq!(q.slurm_jobs().unwrap()[1].scheduler_state, "CANCELLED");
+        q.release_slurm_reservation(&rows).unwrap();
+        assert_eq!(q.resolve(&row.case_id).unwrap().state, "queued", "release touches only reserved cases");
     }
 }

@@ -18,7 +18,7 @@ pub enum Decision {
     /// The task reported an end: record it.
     Ended(Ended),
     /// Still the scheduler's: record progress and starts.
-    Running { starts: i64, progress: Option<(f64, i64)> },
+    Running { starts: i64, started_at: Option<f64>, progress: Option<(f64, i64)> },
     /// The job is over but the task never reported an end (SIGKILL, node
     /// lost, cancelled outside mpsdf): the case goes back to the queue.
     Lost(String),
@@ -36,13 +36,14 @@ pub fn decide(job: &str, reports: &Reports, state: Option<&TaskState>, now: f64)
         return Decision::Ended(e.clone());
     }
     let starts = reports.started.as_ref().map_or(0, |s| i64::from(s.restart_count) + 1);
+    let started_at = reports.started.as_ref().map(|s| s.at);
     let progress = reports.progress.as_ref().map(|p| (p.sim_time, p.steps as i64));
     let just_requeued = reports.progress.as_ref().is_some_and(|p| p.stopped.as_deref() == Some("requeued") && now - p.at < REQUEUE_GRACE_SECS);
     match state {
         Some(s) if s.is_final() && !just_requeued => {
             Decision::Lost(format!("SLURM job {job} is {} but its task reported no end (killed, or its node lost); back in the queue", s.name()))
         }
-        _ => Decision::Running { starts, progress },
+        _ => Decision::Running { starts, started_at, progress },
     }
 }
 
@@ -85,13 +86,14 @@ pub fn fold(queue: &Queue) -> Result<FoldReport, SlurmError> {
         let state = states.as_ref().and_then(|s| s.get(&job.job));
         let state_name = state.map_or(job.scheduler_state.as_str(), |s| s.name()).to_string();
         match decide(&job.job, &reports, state, now) {
-            Decision::Running { starts, progress } => {
-                queue.slurm_progress(job, starts, progress, &state_name)?;
+            Decision::Running { starts, started_at, progress } => {
+                queue.slurm_progress(job, starts, started_at, progress, &state_name)?;
                 report.running += 1;
             }
             Decision::Ended(e) => {
                 let starts = i64::from(e.restart_count) + 1;
-                let Some(row) = queue.slurm_progress(job, starts, Some((e.sim_time, e.steps as i64)), &state_name)? else {
+                let started_at = reports.started.as_ref().map(|s| s.at);
+                let Some(row) = queue.slurm_progress(job, starts, started_at, Some((e.sim_time, e.steps as i64)), &state_name)? else {
                     continue;
                 };
                 if record_end(queue, &row, job, &e)? {
@@ -144,9 +146,9 @@ mod tests {
     fn an_end_wins_a_final_state_without_one_is_lost_and_requeue_states_are_not_final() {
         let none = Reports::default();
         let running = TaskState::Known("RUNNING".into());
-        assert_eq!(decide("9_0", &none, Some(&running), 0.0), Decision::Running { starts: 0, progress: None });
+        assert_eq!(decide("9_0", &none, Some(&running), 0.0), Decision::Running { starts: 0, started_at: None, progress: None });
         let r = Reports { started: Some(started(2)), ..Default::default() };
-        assert_eq!(decide("9_0", &r, Some(&TaskState::Known("PENDING".into())), 0.0), Decision::Running { starts: 3, progress: None });
+        assert_eq!(decide("9_0", &r, Some(&TaskState::Known("PENDING".into())), 0.0), Decision::Running { starts: 3, started_at: Some(0.0), progress: None });
         for s in ["PREEMPTED", "REQUEUED"] {
             assert!(matches!(decide("9_0", &r, Some(&TaskState::Known(s.into())), 0.0), Decision::Running { .. }), "{s}");
         }

@@ -3,6 +3,7 @@
 //! and its stderr when it fails.
 
 use std::collections::HashMap;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -15,8 +16,12 @@ pub fn find(program: &str) -> Option<PathBuf> {
 }
 
 fn run(program: &str, args: &[&str]) -> Result<String, SlurmError> {
+    // Its own process group: with proctrack/pgid, `scontrol requeue` run by
+    // a task makes SLURM kill the task's group, and scontrol with it before
+    // it reports success (seen on the test cluster).
     let out = Command::new(program)
         .args(args)
+        .process_group(0)
         .output()
         .map_err(|e| SlurmError::Command { command: format!("{program} {}", args.join(" ")), message: e.to_string() })?;
     if !out.status.success() {
@@ -54,9 +59,14 @@ pub fn sbatch(script: &Path) -> Result<String, SlurmError> {
     Ok(id)
 }
 
-/// `scontrol requeue JOB` (a task requeueing itself).
+/// `scontrol requeue JOB` (a task requeueing itself). A failed call whose
+/// job is nevertheless pending again counts as done.
 pub fn requeue(job: &str) -> Result<(), SlurmError> {
-    run("scontrol", &["requeue", job]).map(|_| ())
+    let Err(e) = run("scontrol", &["requeue", job]) else { return Ok(()) };
+    match run("scontrol", &["show", "job", job]).ok().as_deref().and_then(scontrol_state) {
+        Some(s) if matches!(s.as_str(), "PENDING" | "REQUEUED" | "REQUEUE_FED" | "REQUEUE_HOLD") => Ok(()),
+        _ => Err(e),
+    }
 }
 
 /// `scancel JOB…`.

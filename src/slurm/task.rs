@@ -1,12 +1,16 @@
 //! The array task (`mpsdf slurm task`, exec'ed by the job script): finds
 //! its case in the map file, runs it through the same
 //! `engine::job::execute` as a local worker (the case directory, its
-//! checkpoints and its lock), and reports through files. On SIGUSR1 or
-//! SIGTERM the run checkpoints at the next step; the task then asks SLURM
-//! to requeue it (`scontrol requeue`) and exits 0, and the requeued start
-//! resumes from that checkpoint.
+//! checkpoints and its lock), and reports through files. On SIGUSR1 (the
+//! warning before the time limit) the run checkpoints at the next step; the
+//! task then asks SLURM to requeue it (`scontrol requeue`) and exits 0, and
+//! the requeued start resumes from that checkpoint. On SIGTERM alone
+//! (scancel, the limit reached without a warning, preemption) it checkpoints
+//! and reports `queued` without requeueing: scontrol accepts a requeue of a
+//! job that is being cancelled, which would undo the cancel (seen here).
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use super::files::{self, Ended, Started, TaskSpec, FORMAT};
@@ -70,8 +74,9 @@ fn task_err(message: String) -> SlurmError {
     SlurmError::Task { message }
 }
 
-/// Runs the task of `env` from the map file `map`.
-pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control) -> Result<TaskExit, SlurmError> {
+/// Runs the task of `env` from the map file `map`. `warned` is set by
+/// SIGUSR1: a stop then requeues the task.
+pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warned: &AtomicBool) -> Result<TaskExit, SlurmError> {
     let map_text = std::fs::read_to_string(map).map_err(|e| task_err(format!("map file {}: {e}", map.display())))?;
     let (case_id, dir) = super::script::lookup_map(&map_text, env.index)
         .ok_or_else(|| task_err(format!("map file {}: no line for array index {}", map.display(), env.index)))?;
@@ -124,7 +129,7 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control) -> R
     // The same lock as a local worker's: nothing runs the case twice at once.
     let _lock = match crate::queue::worker::lock_case_dir(&dir, control) {
         Ok(Some(f)) => f,
-        Ok(None) => return requeue_or_give_up(&dir, &job_name, env, max_requeues, 0.0, 0, &end),
+        Ok(None) => return stopped(&dir, &job_name, env, max_requeues, warned, 0.0, 0, &end),
         Err(e) => return end("failed", Some(format!("cannot lock {}: {e}", dir.display())), 0.0, 0, 0.0, None),
     };
     let host = std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "localhost".into());
@@ -167,7 +172,7 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control) -> R
         Ok(Executed::Ran(s)) => match &s.outcome {
             Outcome::Completed => end("done", None, s.time, s.steps, s.total_wall_seconds, measure()),
             Outcome::Diverged(d) => end("diverged", Some(d.to_string()), s.time, s.steps, s.total_wall_seconds, measure()),
-            Outcome::Stopped(StopReason::Interrupt) => requeue_or_give_up(&dir, &job_name, env, max_requeues, s.time, s.steps, &end),
+            Outcome::Stopped(StopReason::Interrupt) => stopped(&dir, &job_name, env, max_requeues, warned, s.time, s.steps, &end),
             Outcome::Stopped(other) => {
                 end("queued", Some(format!("stopped ({other:?}) at t = {:.6} s; checkpoint written", s.time)), s.time, s.steps, s.total_wall_seconds, None)
             }
@@ -177,9 +182,15 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control) -> R
 
 type EndFn<'a> = dyn Fn(&str, Option<String>, f64, u64, f64, Option<crate::metrics::Metrics>) -> Result<TaskExit, SlurmError> + 'a;
 
-/// After a signal: requeue (progress file first, so the fold knows), unless
-/// the cap is reached or scontrol refuses (the job is being cancelled).
-fn requeue_or_give_up(dir: &Path, job: &str, env: &TaskEnv, max_requeues: u32, time: f64, steps: u64, end: &EndFn) -> Result<TaskExit, SlurmError> {
+/// After a signal. SIGTERM alone: report `queued` (checkpoint written).
+/// SIGUSR1: requeue (progress file first, so the fold knows), unless the
+/// cap is reached or scontrol refuses.
+#[allow(clippy::too_many_arguments)]
+fn stopped(dir: &Path, job: &str, env: &TaskEnv, max_requeues: u32, warned: &AtomicBool, time: f64, steps: u64, end: &EndFn) -> Result<TaskExit, SlurmError> {
+    if !warned.load(Ordering::SeqCst) {
+        let reason = format!("SIGTERM (scancel, preemption or the time limit) at t = {time:.6} s; checkpoint written, not requeued");
+        return end("queued", Some(reason), time, steps, 0.0, None);
+    }
     if env.restart_count >= max_requeues {
         let reason =
             format!("signalled after {} requeues (the cap, --max-requeues); checkpoint at t = {time:.6} s kept: mpsdf retry, then resubmit", env.restart_count);

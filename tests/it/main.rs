@@ -14,4 +14,5 @@ mod queue;
 mod report;
 mod resume;
 mod seed_scenes;
+mod slurm;
 mod verification;
