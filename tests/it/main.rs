@@ -15,4 +15,5 @@ mod queue;
 mod report;
 mod resume;
 mod seed_scenes;
+mod slurm;
 mod verification;
