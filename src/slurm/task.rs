@@ -172,6 +172,7 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warn
         Ok(Executed::Ran(s)) => match &s.outcome {
             Outcome::Completed => end("done", None, s.time, s.steps, s.total_wall_seconds, measure()),
             Outcome::Diverged(d) => end("diverged", Some(d.to_string()), s.time, s.steps, s.total_wall_seconds, measure()),
+            Outcome::DivergedCell(d) => end("diverged", Some(d.to_string()), s.time, s.steps, s.total_wall_seconds, measure()),
             Outcome::Stopped(StopReason::Interrupt) => stopped(&dir, &job_name, env, max_requeues, warned, s.time, s.steps, &end),
             Outcome::Stopped(other) => {
                 end("queued", Some(format!("stopped ({other:?}) at t = {:.6} s; checkpoint written", s.time)), s.time, s.steps, s.total_wall_seconds, None)
