@@ -15,7 +15,7 @@ use crate::checkpoint::store::Store;
 use crate::engine::job::checkpoint_dir;
 use crate::engine::{Control, Progress};
 use crate::queue::worker::{self, Observer, WorkOptions};
-use crate::queue::{db::now, CaseRow, Queue, QueueError};
+use crate::queue::{db::now, CaseRow, CaseState, Cancelled, End, Queue, QueueError};
 
 /// Database file name `submit` creates beside the manifest.
 pub const DB_NAME: &str = "mpsdf.db";
@@ -123,8 +123,9 @@ impl Observer for Bars {
         Box::new(move |p| bar.update(p))
     }
 
-    fn ended(&self, case: &CaseRow, state: &str, detail: &str) {
+    fn ended(&self, case: &CaseRow, end: Option<End>, detail: &str) {
         let _guard = self.lines.lock();
+        let state = end.map_or("lost", End::event_kind);
         let line = format!("{} {:<28} {state}{}", case.case_id, case.label, if detail.is_empty() { String::new() } else { format!(": {detail}") });
         if self.quiet {
             eprintln!("{line}");
@@ -202,8 +203,8 @@ fn fmt_secs(s: f64) -> String {
 
 /// Wall seconds including the running attempt so far.
 fn wall_so_far(c: &CaseRow, at: f64) -> f64 {
-    match (c.state.as_str(), c.attempt_started_at) {
-        ("running", Some(t0)) => c.wall_seconds + (at - t0).max(0.0),
+    match (c.state, c.attempt_started_at) {
+        (CaseState::Running, Some(t0)) => c.wall_seconds + (at - t0).max(0.0),
         _ => c.wall_seconds,
     }
 }
@@ -237,7 +238,7 @@ pub fn status(a: StatusArgs) -> anyhow::Result<u8> {
             vec![
                 c.case_id.clone(),
                 c.label.clone(),
-                c.state.clone(),
+                c.state.to_string(),
                 format!("{:.3}/{:.3}", c.sim_time, c.end_time),
                 fmt_secs(wall_so_far(c, at)),
                 c.eta_seconds(at).map_or("-".into(), fmt_secs),
@@ -381,7 +382,7 @@ pub fn retry(a: RetryArgs) -> anyhow::Result<u8> {
     let queue = Queue::open(&a.db.path(), false).map_err(queue_error)?;
     let targets: Vec<CaseRow> = match &a.case {
         Some(prefix) => vec![queue.resolve(prefix).map_err(queue_error)?],
-        None => queue.cases().map_err(queue_error)?.into_iter().filter(|c| c.state == "failed").collect(),
+        None => queue.cases().map_err(queue_error)?.into_iter().filter(|c| c.state == CaseState::Failed).collect(),
     };
     for c in &targets {
         queue.retry(c).map_err(queue_error)?;
@@ -426,8 +427,8 @@ pub fn cancel(a: CancelArgs) -> anyhow::Result<u8> {
     let c = queue.resolve(&a.case).map_err(queue_error)?;
     let state = queue.cancel(&c).map_err(queue_error)?;
     match state {
-        "cancelling" => println!("{} {}: running; its worker will checkpoint and stop at the next heartbeat", c.case_id, c.label),
-        s => println!("{} {}: {s}", c.case_id, c.label),
+        Cancelled::Requested => println!("{} {}: running; its worker will checkpoint and stop at the next heartbeat", c.case_id, c.label),
+        Cancelled::AtOnce => println!("{} {}: cancelled", c.case_id, c.label),
     }
     Ok(0)
 }

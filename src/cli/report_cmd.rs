@@ -15,7 +15,7 @@ use super::invalid;
 use super::queue_cmd::{print_table, DB_NAME};
 use crate::metrics::{compare_runs, headline_series};
 use crate::output::{AttrValue, Results};
-use crate::queue::{CaseRow, Queue};
+use crate::queue::{CaseRow, CaseState, Queue};
 use crate::report::{self, CaseSummary, ErrorKind, Report, COURANT, RELAXATION, SPACING};
 
 #[derive(Args, Debug)]
@@ -113,7 +113,7 @@ fn summarise(queue: &Queue, r: &CaseRow) -> anyhow::Result<CaseSummary> {
     // Everything but the study parameters and the run's length and cadence.
     let scene_key = r.params.as_object().map(|m| m.iter().filter(|(k, _)| !matches!(k.as_str(), SPACING | COURANT | RELAXATION) && !k.starts_with("solver.")).map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join("\n")).unwrap_or_default();
     let mut stored = queue.metrics(r.row)?;
-    let ended = matches!(r.state.as_str(), "done" | "diverged");
+    let ended = r.state.ran_to_an_end();
     if ended && !stored.iter().any(|m| m.scope == "run") && r.results_path().exists() {
         match crate::queue::worker::measure_case(queue, r) {
             Ok(_) => stored = queue.metrics(r.row)?,
@@ -124,13 +124,13 @@ fn summarise(queue: &Queue, r: &CaseRow) -> anyhow::Result<CaseSummary> {
     let text = |name: &str| run.iter().find(|m| m.name == name).and_then(|m| m.text.clone()).unwrap_or_default();
     let verdict = match text("verdict") {
         v if !v.is_empty() => v,
-        _ if r.state == "diverged" => "diverged".into(),
+        _ if r.state == CaseState::Diverged => "diverged".into(),
         _ => "unfinished".into(),
     };
     Ok(CaseSummary {
         case_id: r.case_id.clone(),
         label: r.label.clone(),
-        state: r.state.clone(),
+        state: r.state.to_string(),
         params,
         metrics: run.iter().map(|m| (m.name.clone(), m.value.unwrap_or(f64::NAN))).collect(),
         verdict,

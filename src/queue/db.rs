@@ -79,6 +79,12 @@ CREATE TABLE metrics(
 );
 "#];
 
+/// The schema as the migrations create it.
+#[cfg(test)]
+pub(crate) fn schema_sql() -> String {
+    MIGRATIONS.concat()
+}
+
 /// Seconds since the Unix epoch.
 pub fn now() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())

@@ -10,6 +10,7 @@
 //! cancelled; `retry` puts failed, diverged and cancelled cases back in the queue.
 
 pub mod db;
+pub mod state;
 pub mod worker;
 
 use std::path::{Path, PathBuf};
@@ -20,6 +21,7 @@ use serde::Serialize;
 use crate::campaign::Campaign;
 use crate::checkpoint::policy::CheckpointPolicy;
 use db::{now, write_tx};
+pub use state::{CaseState, Cancelled, End};
 
 /// Why a queue operation failed.
 #[derive(Debug, thiserror::Error)]
@@ -37,7 +39,7 @@ pub enum QueueError {
     #[error("case id prefix `{prefix}` is ambiguous: {}", matches.join(", "))]
     Ambiguous { prefix: String, matches: Vec<String> },
     #[error("case {case_id} is {state}: cannot {action}")]
-    BadState { case_id: String, state: String, action: String },
+    BadState { case_id: String, state: CaseState, action: String },
     #[error("case {case_id}: stored {field} does not parse: {message}")]
     Corrupt { case_id: String, field: String, message: String },
 }
@@ -59,7 +61,7 @@ pub struct CaseRow {
     pub case_id: String,
     pub campaign: String,
     pub label: String,
-    pub state: String,
+    pub state: CaseState,
     /// Canonical resolved parameters.
     pub params: serde_json::Value,
     pub overrides: Vec<(String, String)>,
@@ -101,7 +103,7 @@ impl CaseRow {
     pub fn eta_seconds(&self, at: f64) -> Option<f64> {
         let (started, t0) = (self.attempt_started_at?, self.attempt_sim_time?);
         let rate = (self.sim_time - t0) / (at - started).max(1e-9);
-        (self.state == "running" && rate > 0.0).then(|| (self.end_time - self.sim_time).max(0.0) / rate)
+        (self.state == CaseState::Running && rate > 0.0).then(|| (self.end_time - self.sim_time).max(0.0) / rate)
     }
 }
 
@@ -184,7 +186,7 @@ pub struct Submitted {
     pub label: String,
     /// False when the case was already in the database (nothing added).
     pub added: bool,
-    pub state: String,
+    pub state: CaseState,
 }
 
 /// A claimed case: the row as claimed and the fencing token.
@@ -200,8 +202,7 @@ pub struct Claim {
 /// How an attempt ended, as recorded.
 #[derive(Clone, Debug)]
 pub struct Finish {
-    /// done, failed, diverged, cancelled, or queued (interrupted).
-    pub state: &'static str,
+    pub end: End,
     pub reason: Option<String>,
     pub sim_time: f64,
     pub steps: i64,
@@ -300,7 +301,7 @@ impl Queue {
                     )
                     .map_err(&err)?
                     == 1;
-                let (row, state): (i64, String) =
+                let (row, state): (i64, CaseState) =
                     c.query_row("SELECT id, state FROM cases WHERE case_id = ?1", [&p.case_id], |r| Ok((r.get(0)?, r.get(1)?))).map_err(&err)?;
                 c.execute("INSERT OR IGNORE INTO campaign_cases(campaign_id, case_row) VALUES (?1, ?2)", params![campaign_row, row]).map_err(&err)?;
                 if added {
@@ -383,18 +384,17 @@ impl Queue {
         let err = self.err();
         let at = now();
         write_tx(&self.conn, &self.path, |c| {
-            let ended = if f.state == "queued" { None } else { Some(at) };
+            let ended = if f.end == End::Interrupted { None } else { Some(at) };
             let n = c
                 .execute(
                     "UPDATE cases SET state = ?1, reason = ?2, sim_time = ?3, steps = ?4, wall_seconds = ?5, worker = NULL, \
                      lease_until = NULL, cancel_requested = 0, ended_at = ?6, updated_at = ?7 \
                      WHERE id = ?8 AND worker = ?9 AND attempts = ?10 AND state = 'running'",
-                    params![f.state, f.reason, f.sim_time, f.steps, f.wall_seconds, ended, at, claim.case.row, claim.worker, claim.attempt],
+                    params![f.end.state(), f.reason, f.sim_time, f.steps, f.wall_seconds, ended, at, claim.case.row, claim.worker, claim.attempt],
                 )
                 .map_err(&err)?;
             if n == 1 {
-                let kind = if f.state == "queued" { "interrupted" } else { f.state };
-                insert_event(c, &self.path, claim.case.row, claim.attempt, kind, f.reason.as_deref().unwrap_or(""))?;
+                insert_event(c, &self.path, claim.case.row, claim.attempt, f.end.event_kind(), f.reason.as_deref().unwrap_or(""))?;
             }
             Ok(n == 1)
         })
@@ -465,21 +465,21 @@ impl Queue {
 
     /// Cancels a queued case at once, or asks the worker of a running one to
     /// checkpoint and stop. Returns the state it left the case in.
-    pub fn cancel(&self, case: &CaseRow) -> Result<&'static str, QueueError> {
+    pub fn cancel(&self, case: &CaseRow) -> Result<Cancelled, QueueError> {
         let err = self.err();
         let at = now();
         write_tx(&self.conn, &self.path, |c| {
             let state = current_state(c, &self.path, case.row)?;
-            match state.as_str() {
-                "queued" => {
+            match state {
+                CaseState::Queued => {
                     c.execute("UPDATE cases SET state = 'cancelled', ended_at = ?1, updated_at = ?1, reason = 'cancelled' WHERE id = ?2", params![at, case.row]).map_err(&err)?;
                     insert_event(c, &self.path, case.row, case.attempts, "cancelled", "while queued")?;
-                    Ok("cancelled")
+                    Ok(Cancelled::AtOnce)
                 }
-                "running" => {
+                CaseState::Running => {
                     c.execute("UPDATE cases SET cancel_requested = 1, updated_at = ?1 WHERE id = ?2", params![at, case.row]).map_err(&err)?;
                     insert_event(c, &self.path, case.row, case.attempts, "cancel-requested", "")?;
-                    Ok("cancelling")
+                    Ok(Cancelled::Requested)
                 }
                 _ => Err(QueueError::BadState { case_id: case.case_id.clone(), state, action: "cancel".into() }),
             }
@@ -521,7 +521,7 @@ impl Queue {
     }
 
     /// Cases per state.
-    pub fn counts(&self) -> Result<Vec<(String, i64)>, QueueError> {
+    pub fn counts(&self) -> Result<Vec<(CaseState, i64)>, QueueError> {
         self.conn
             .prepare("SELECT state, count(*) FROM cases GROUP BY state ORDER BY state")
             .and_then(|mut s| s.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect())
@@ -529,7 +529,7 @@ impl Queue {
     }
 }
 
-fn current_state(c: &Connection, path: &Path, row: i64) -> Result<String, QueueError> {
+fn current_state(c: &Connection, path: &Path, row: i64) -> Result<CaseState, QueueError> {
     c.query_row("SELECT state FROM cases WHERE id = ?1", [row], |r| r.get(0)).map_err(|cause| QueueError::Db { path: path.to_path_buf(), cause })
 }
 
@@ -586,14 +586,14 @@ mod tests {
         assert_eq!((a.attempt, b.attempt), (1, 2));
         assert!(q.claim("C", 60.0).unwrap().is_none(), "a live lease is not taken");
         assert_eq!(q.heartbeat(&a, 60.0, 0.1, 10).unwrap(), Beat::Lost);
-        let done = Finish { state: "done", reason: None, sim_time: 0.4, steps: 99, wall_seconds: 1.0 };
+        let done = Finish { end: End::Done, reason: None, sim_time: 0.4, steps: 99, wall_seconds: 1.0 };
         assert!(!q.finish(&a, &done).unwrap(), "the zombie's result is not recorded");
         assert_eq!(q.heartbeat(&b, 60.0, 0.2, 20).unwrap(), Beat::Held);
         q.cancel(&b.case).unwrap();
         assert_eq!(q.heartbeat(&b, 60.0, 0.2, 20).unwrap(), Beat::CancelRequested);
         assert!(q.finish(&b, &done).unwrap());
         let row = q.resolve(&b.case.case_id).unwrap();
-        assert_eq!((row.state.as_str(), row.crashes, row.attempts), ("done", 1, 2));
+        assert_eq!((row.state, row.crashes, row.attempts), (CaseState::Done, 1, 2));
     }
 
     #[test]
@@ -608,7 +608,7 @@ mod tests {
         }
         assert!(q.claim("w3", 60.0).unwrap().is_none());
         let row = &q.cases().unwrap()[0];
-        assert_eq!(row.state, "failed");
+        assert_eq!(row.state, CaseState::Failed);
         assert!(row.reason.as_deref().unwrap().contains("stopped heartbeating"), "{:?}", row.reason);
         q.retry(row).unwrap();
         assert!(q.claim("w4", 60.0).unwrap().is_some(), "retry resets the crash count");

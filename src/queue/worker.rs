@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::thread;
 use std::time::{Duration, Instant};
 
-use super::{Beat, CaseRow, Claim, Finish, Queue, QueueError};
+use super::{Beat, CaseRow, Claim, End, Finish, Queue, QueueError};
 use crate::engine::job::{self, Executed, Job};
 use crate::engine::{Control, EngineError, Outcome, Progress, StopReason};
 use crate::scene::Case;
@@ -45,7 +45,8 @@ pub struct WorkOptions {
 /// Callbacks for display; the CLI draws progress bars with them.
 pub trait Observer: Sync {
     fn started(&self, case: &CaseRow, claim_note: &str) -> Box<dyn FnMut(Progress) + Send + '_>;
-    fn ended(&self, case: &CaseRow, state: &str, detail: &str);
+    /// `end` is None when the attempt lost its lease (nothing recorded).
+    fn ended(&self, case: &CaseRow, end: Option<End>, detail: &str);
 }
 
 /// How many attempts ended in each way.
@@ -115,14 +116,13 @@ fn work_loop(opts: &WorkOptions, k: usize, observer: &dyn Observer) -> Result<Wo
             continue;
         };
         waiting_noted = false;
-        let ended = run_claim(&queue, &claim, opts, &pool, observer)?;
-        match ended {
-            "done" => report.done += 1,
-            "diverged" => report.diverged += 1,
-            "failed" => report.failed += 1,
-            "cancelled" => report.cancelled += 1,
-            "queued" => report.interrupted += 1,
-            _ => report.lost += 1,
+        match run_claim(&queue, &claim, opts, &pool, observer)? {
+            Some(End::Done) => report.done += 1,
+            Some(End::Diverged) => report.diverged += 1,
+            Some(End::Failed) => report.failed += 1,
+            Some(End::Cancelled) => report.cancelled += 1,
+            Some(End::Interrupted) => report.interrupted += 1,
+            None => report.lost += 1,
         }
     }
     Ok(report)
@@ -195,37 +195,33 @@ fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File>, std::io:
     }
 }
 
-/// Runs one claimed attempt and records its end. Returns the recorded state
-/// ("lost" when the lease was lost and nothing was recorded).
-fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, observer: &dyn Observer) -> Result<&'static str, QueueError> {
+/// Runs one claimed attempt and records its end. Returns the recorded end
+/// (None when the lease was lost and nothing was recorded).
+fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, observer: &dyn Observer) -> Result<Option<End>, QueueError> {
     let row = &claim.case;
     let control = Control::with_interrupt(opts.interrupt.clone());
     let shared = Shared { time_bits: AtomicU64::new(row.sim_time.to_bits()), ..Default::default() };
     let note = claim.reclaimed_from.as_ref().map(|w| format!("reclaimed from {w}")).unwrap_or_default();
 
-    let (state, reason, sim_time, steps, wall) = thread::scope(|s| {
+    let finish = thread::scope(|s| {
         s.spawn(|| heartbeat(&opts.db, claim, opts.lease_secs, &shared, &control));
         let result = attempt(claim, opts, pool, &control, &shared, observer, &note);
         shared.stop.store(true, Ordering::SeqCst);
         result
     });
-    let state: &'static str = match state {
-        Some(s) => s,
-        None => {
-            observer.ended(row, "lost", "lease lost; another worker owns the case");
-            return Ok("lost");
-        }
+    let Some(finish) = finish else {
+        observer.ended(row, None, "lease lost; another worker owns the case");
+        return Ok(None);
     };
-    let finish = Finish { state, reason: reason.clone(), sim_time, steps, wall_seconds: wall };
     if !queue.finish(claim, &finish)? {
-        observer.ended(row, "lost", "lease lost before the end was recorded");
-        return Ok("lost");
+        observer.ended(row, None, "lease lost before the end was recorded");
+        return Ok(None);
     }
-    if matches!(state, "done" | "diverged") {
+    if finish.end.state().ran_to_an_end() {
         record_metrics(queue, claim);
     }
-    observer.ended(row, state, reason.as_deref().unwrap_or(""));
-    Ok(state)
+    observer.ended(row, Some(finish.end), finish.reason.as_deref().unwrap_or(""));
+    Ok(Some(finish.end))
 }
 
 /// Measures an ended case from its stored scene and results file
@@ -248,11 +244,12 @@ fn record_metrics(queue: &Queue, claim: &Claim) {
     }
 }
 
-type Ended = (Option<&'static str>, Option<String>, f64, i64, f64);
-
-fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control: &Control, shared: &Shared, observer: &dyn Observer, note: &str) -> Ended {
+/// Runs the attempt; None when the lease was lost (nothing is to be recorded).
+fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control: &Control, shared: &Shared, observer: &dyn Observer, note: &str) -> Option<Finish> {
     let row = &claim.case;
-    let failed = |reason: String| (Some("failed"), Some(reason), row.sim_time, row.steps, row.wall_seconds);
+    // An end that did not advance the case: its progress stays as stored.
+    let unchanged = |end: End, reason: String| Finish { end, reason: Some(reason), sim_time: row.sim_time, steps: row.steps, wall_seconds: row.wall_seconds };
+    let failed = |reason: String| Some(unchanged(End::Failed, reason));
     let case = match Case::from_text(&row.scene_text, &row.scene_path, &row.overrides) {
         Ok(c) => c,
         Err(e) => return failed(format!("scene no longer resolves: {e}")),
@@ -263,7 +260,7 @@ fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control:
     }
     let _lock = match lock_case_dir(&row.out_dir, control) {
         Ok(Some(f)) => f,
-        Ok(None) => return (control_state(control), Some("stopped while waiting for the case directory lock".into()), row.sim_time, row.steps, row.wall_seconds),
+        Ok(None) => return control_end(control).map(|end| unchanged(end, "stopped while waiting for the case directory lock".into())),
         Err(e) => return failed(format!("cannot lock {}: {e}", row.out_dir.display())),
     };
     let job = Job {
@@ -295,26 +292,27 @@ fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control:
         Ok(Err(e @ EngineError::Mismatch { .. })) => failed(format!("{e} (mpsdf work --force, or mpsdf retry --fresh)")),
         Ok(Err(e)) => failed(e.to_string()),
         Ok(Ok(Executed::AlreadyEnded { step, time, end, .. })) => {
-            let state = if end == "completed" { "done" } else { "diverged" };
-            (Some(state), (state != "done").then_some(end), time, step as i64, row.wall_seconds)
+            let completed = end == "completed";
+            let end_kind = if completed { End::Done } else { End::Diverged };
+            Some(Finish { end: end_kind, reason: (!completed).then_some(end), sim_time: time, steps: step as i64, wall_seconds: row.wall_seconds })
         }
         Ok(Ok(Executed::Ran(s))) => {
-            let (state, reason) = match &s.outcome {
-                Outcome::Completed => (Some("done"), None),
-                Outcome::Diverged(d) => (Some("diverged"), Some(d.to_string())),
-                Outcome::Stopped(StopReason::Interrupt) => (Some("queued"), Some(format!("interrupted at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
-                Outcome::Stopped(StopReason::Cancel) => (Some("cancelled"), Some(format!("cancelled at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
-                Outcome::Stopped(StopReason::LeaseLost) => (None, None),
+            let (end, reason) = match &s.outcome {
+                Outcome::Completed => (End::Done, None),
+                Outcome::Diverged(d) => (End::Diverged, Some(d.to_string())),
+                Outcome::Stopped(StopReason::Interrupt) => (End::Interrupted, Some(format!("interrupted at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
+                Outcome::Stopped(StopReason::Cancel) => (End::Cancelled, Some(format!("cancelled at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
+                Outcome::Stopped(StopReason::LeaseLost) => return None,
             };
-            (state, reason, s.time, s.steps as i64, s.total_wall_seconds)
+            Some(Finish { end, reason, sim_time: s.time, steps: s.steps as i64, wall_seconds: s.total_wall_seconds })
         }
     }
 }
 
-fn control_state(control: &Control) -> Option<&'static str> {
+fn control_end(control: &Control) -> Option<End> {
     match control.requested() {
-        Some(StopReason::Cancel) => Some("cancelled"),
+        Some(StopReason::Cancel) => Some(End::Cancelled),
         Some(StopReason::LeaseLost) => None,
-        _ => Some("queued"),
+        _ => Some(End::Interrupted),
     }
 }
