@@ -7,13 +7,13 @@
 //! times, captured profiles, the initial inventory) goes into checkpoints
 //! through [`Gauges::save`], so a resumed run writes the same numbers.
 
-use crate::output::{AttrValue, Column, ProfileColumn};
+use crate::output::{AttrValue, Column};
 use crate::scene::config::{DepositGauge, SceneFile};
 use crate::sim::particles::Kind;
 use crate::sim::Simulation;
 
 /// A profile group to write: name under `/profiles`, attributes, datasets.
-pub type NamedProfile = (String, Vec<(String, AttrValue)>, Vec<ProfileColumn>);
+pub use crate::output::NamedProfile;
 
 /// Default horizontal window length at the downstream end (m), MODEL.md §8.5.
 pub const DEFAULT_WINDOW: f64 = 0.02;

@@ -270,8 +270,7 @@ mod tests {
 
     #[test]
     fn cost_counts_particle_steps_and_limits() {
-        let mut r = Results::default();
-        r.final_kinds = [0, 3, 2, 0];
+        let mut r = Results { final_kinds: [0, 3, 2, 0], ..Default::default() };
         series(&mut r, "t", vec![0.0, 1.0, 2.0]);
         series(&mut r, "step", vec![0.0, 10.0, 30.0]);
         series(&mut r, "n_particles", vec![4.0, 4.0, 6.0]);

@@ -209,7 +209,9 @@ impl FrameWriter {
         let path = self.path.clone();
         let read_err = |cause| OutputError::Read { path: path.clone(), cause };
         // Every member of /frames, and the complete frames among them.
-        let listed = |f: &File| -> hdf5::Result<(usize, Vec<(usize, f64, u64)>)> {
+        // (members, then (index, time, step) of each complete frame)
+        type Listed = (usize, Vec<(usize, f64, u64)>);
+        let listed = |f: &File| -> hdf5::Result<Listed> {
             let members = match f.group("frames") {
                 Ok(g) => g.member_names()?.len(),
                 Err(_) => 0,

@@ -8,7 +8,7 @@ pub mod results;
 pub mod series;
 
 pub use results::{ReferenceCurve, Results};
-pub use series::{AttrValue, Column, MemorySink, ProfileColumn, Sink};
+pub use series::{AttrValue, Column, MemorySink, NamedProfile, ProfileColumn, Sink};
 
 /// Why output could not be written.
 #[derive(Debug, thiserror::Error)]

@@ -24,6 +24,9 @@ impl Column {
     }
 }
 
+/// A profile as the engine hands it over: name, attributes, datasets.
+pub type NamedProfile = (String, Vec<(String, AttrValue)>, Vec<ProfileColumn>);
+
 /// An attribute value in `/case` or `/run`.
 #[derive(Clone, Debug, PartialEq)]
 pub enum AttrValue {
@@ -83,7 +86,7 @@ pub struct MemorySink {
     pub run: Vec<(String, AttrValue)>,
     pub last: Option<Particles>,
     /// (name, attributes, datasets) of each profile.
-    pub profiles: Vec<(String, Vec<(String, AttrValue)>, Vec<ProfileColumn>)>,
+    pub profiles: Vec<NamedProfile>,
     /// (time, step, particles) of each frame.
     pub frames: Vec<(f64, u64, Particles)>,
 }
