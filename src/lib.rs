@@ -1,10 +1,14 @@
 //! mpsdf: the MPS-DF debris-flow particle model and its campaign engine.
 //!
-//! Modules in reading order, lowest layer first: `sim` (the pure solver),
+//! Modules in reading order, lowest layer first: `sim` (the pure solver);
 //! `scene` (scene files → initial particles and solver parameters),
-//! `output` (HDF5 results), `plot` (PNG charts from plain data), `engine` (runs one case: step loop, output
-//! cadence, divergence policy), `validate` (verification cases), `bench`,
-//! and `cli` (the command line). See ARCHITECTURE.md.
+//! `output` (HDF5 results), `plot` (PNG charts from plain data),
+//! `reference` (closed-form and ODE reference solutions); `checkpoint`;
+//! `campaign` (manifests → cases); `engine` (runs one case: step loop,
+//! output cadence, divergence policy); `validate` (verification cases);
+//! `metrics` (figures of merit of a finished case); `report` (a campaign's
+//! speed–accuracy report); `queue` (the SQLite case queue and workers);
+//! `bench`; and `cli` (the command line). See ARCHITECTURE.md.
 
 pub mod bench;
 pub mod campaign;

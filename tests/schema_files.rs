@@ -85,7 +85,7 @@ fn shipped_manifests_load() {
         if toml_as_json(&path).get("campaign").is_none() {
             continue;
         }
-        let c = campaign::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let c = campaign::load(&path, false).unwrap_or_else(|e| panic!("{e}"));
         assert!(!c.cases.is_empty(), "{}: no cases", path.display());
         loaded += 1;
     }
@@ -94,7 +94,7 @@ fn shipped_manifests_load() {
 
 #[test]
 fn demo_is_the_readme_sweep() {
-    let c = campaign::load(&root().join("campaigns/demo.toml")).unwrap_or_else(|e| panic!("{e}"));
+    let c = campaign::load(&root().join("campaigns/demo.toml"), false).unwrap_or_else(|e| panic!("{e}"));
     let labels: Vec<&str> = c.cases.iter().map(|c| c.label.as_str()).collect();
     assert_eq!(labels, ["spacing=0.0073,courant=0.05", "spacing=0.0073,courant=0.1", "spacing=0.00365,courant=0.05", "spacing=0.00365,courant=0.1"]);
     assert!(c.cases.iter().all(|c| c.case.file.solver.end_time == 0.25));

@@ -40,18 +40,30 @@ pub fn canonical_params(file: &SceneFile) -> serde_json::Value {
 
 /// 12 hex digits of SHA-256 of the canonical form (module docs).
 pub fn case_id(file: &SceneFile) -> String {
+    id_of(&flat(file))
+}
+
+/// [`case_id`] and [`canonical_params`] from one flattening (a sweep of
+/// 100,000 cases flattened each twice).
+pub fn identity(file: &SceneFile) -> (String, serde_json::Value) {
+    let flat = flat(file);
+    let params = flat.iter().map(|(k, v)| (k.clone(), json(v))).collect::<serde_json::Map<_, _>>();
+    (id_of(&flat), serde_json::Value::Object(params))
+}
+
+fn id_of(flat: &[(String, toml::Value)]) -> String {
     let mut h = Sha256::new();
-    h.update(canonical_text(file).as_bytes());
+    h.update(canonical_text(flat).as_bytes());
     h.finalize().iter().take(6).map(|b| format!("{b:02x}")).collect()
 }
 
 /// The hash input.
-fn canonical_text(file: &SceneFile) -> String {
+fn canonical_text(flat: &[(String, toml::Value)]) -> String {
     let mut s = format!("{VERSION}\n");
-    for (k, v) in flat(file) {
-        s.push_str(&string(&k));
+    for (k, v) in flat {
+        s.push_str(&string(k));
         s.push('=');
-        encode(&v, &mut s);
+        encode(v, &mut s);
         s.push('\n');
     }
     s
@@ -184,7 +196,9 @@ output_interval = 0.01
         assert_eq!(case_id(&scene(SCENE, &[("solver.courant", "0.05")])), "ed452539391e");
         assert_eq!(case_id(&scene(SCENE, &[("scene.spacing", "0.005"), ("solver.end_time", "1.0")])), "2147634c52d7");
         // The form itself, as documented in schemas/campaign.md.
-        let text = canonical_text(&scene(SCENE, &[]));
+        let f = scene(SCENE, &[("solver.courant", "0.05")]);
+        assert_eq!(identity(&f), (case_id(&f), canonical_params(&f)), "one flattening gives both");
+        let text = canonical_text(&flat(&scene(SCENE, &[])));
         assert!(text.starts_with("mpsdf-case-v2\n\"scene.domain.max\"=[f3ff0000000000000,f3ff0000000000000]\n"), "{text}");
         assert!(text.contains("\n\"scene.walls.0.fluid_side\"=\"left\"\n\"scene.walls.0.points\"=[[f0000000000000000,f3fe0000000000000],"), "{text}");
         assert!(text.contains("\n\"solver.courant\"=f3fb999999999999a\n") && text.contains("\n\"solver.reorder_interval\"=i100\n"), "{text}");

@@ -48,10 +48,10 @@ pub struct ManifestFile {
 #[derive(Clone, Debug, PartialEq, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CampaignTable {
-    /// Campaign name: letters, digits, `_`, `.` and `-` only (it names the
-    /// campaign in the queue and on disk). The label of a campaign's only case
-    /// when it has neither sweeps nor cases.
-    #[schemars(pattern(r"^[A-Za-z0-9_.-]+$"))]
+    /// Campaign name: letters, digits, `_`, `.` and `-` only, at most 128 of
+    /// them (it names the campaign in the queue and on disk). The label of a
+    /// campaign's only case when it has neither sweeps nor cases.
+    #[schemars(pattern(r"^[A-Za-z0-9_.-]+$"), length(max = 128))]
     pub name: String,
     /// Scene file (TOML) the cases start from, relative to the manifest's directory.
     #[schemars(length(min = 1))]

@@ -5,8 +5,10 @@
 //! load, so a campaign is never queued in part. Errors are one line naming
 //! the manifest, the line and column, and the manifest field.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+#[cfg(test)]
 use super::case_id::case_id;
 use super::expand::{expand, Plan};
 use super::read::{one_line, read, Param, RawManifest, Source, Span};
@@ -39,6 +41,8 @@ pub struct PlannedCase {
     pub overrides: Vec<(String, String)>,
     /// The scene with the overrides applied (`Case::load(scene_path, &overrides)`).
     pub case: Case,
+    /// [`super::canonical_params`] of the resolved scene.
+    pub params: serde_json::Value,
 }
 
 /// Why a manifest could not be loaded. One line, naming the file and, for
@@ -63,15 +67,16 @@ pub enum ManifestError {
     Case { file: String, field: String, line: usize, column: usize, label: String, message: String },
 }
 
-/// Reads, validates and expands a campaign manifest.
-pub fn load(path: &Path) -> Result<Campaign, ManifestError> {
+/// Reads, validates and expands a campaign manifest. Unless `force`, a case
+/// whose particles would not fit in this machine's memory is refused.
+pub fn load(path: &Path, force: bool) -> Result<Campaign, ManifestError> {
     let text = std::fs::read_to_string(path).map_err(|cause| ManifestError::Io { path: path.to_path_buf(), cause })?;
-    parse(&text, path)
+    parse(&text, path, force)
 }
 
 /// [`load`] from text: `manifest_path` names the manifest in messages, and
 /// `campaign.scene` is read relative to its directory.
-pub fn parse(text: &str, manifest_path: &Path) -> Result<Campaign, ManifestError> {
+pub fn parse(text: &str, manifest_path: &Path, force: bool) -> Result<Campaign, ManifestError> {
     let src = Source { text, file: manifest_path.display().to_string() };
     let raw = read(&src)?;
     let dir = manifest_path.parent().unwrap_or(Path::new(""));
@@ -81,22 +86,31 @@ pub fn parse(text: &str, manifest_path: &Path) -> Result<Campaign, ManifestError
     let scene_name = scene_path.display().to_string();
 
     let mut cases: Vec<PlannedCase> = Vec::new();
+    // Case id and label → index in `cases`: a 100,000-case sweep searched
+    // the list for each case (quadratic, minutes).
+    let (mut by_id, mut by_label) = (HashMap::new(), HashMap::new());
     for plan in expand(&raw) {
         let overrides: Vec<(String, String)> = plan.params.iter().map(|p| (p.key.path.clone(), p.value.to_string())).collect();
-        let case = Case::from_text(&scene_text, &scene_name, &overrides).map_err(|e| case_error(&src, &raw, &plan, &scene_text, &scene_name, e))?;
-        let id = case_id(&case.file);
-        if let Some(first) = cases.iter().find(|c| c.case_id == id) {
+        let case = Case::from_text(&scene_text, &scene_name, &overrides)
+            .and_then(|c| c.check_size(force).map(|()| c))
+            .map_err(|e| case_error(&src, &raw, &plan, &scene_text, &scene_name, e))?;
+        let (id, params) = super::case_id::identity(&case.file);
+        if let Some(&first) = by_id.get(&id) {
+            let first: &PlannedCase = &cases[first];
             tracing::warn!("{}: case `{}` has the same parameters as `{}` (case id {id}); it is planned once", src.file, plan.label, first.label);
             continue;
         }
-        if let Some(other) = cases.iter().find(|c| c.label == plan.label) {
+        if let Some(&other) = by_label.get(&plan.label) {
+            let other: &PlannedCase = &cases[other];
             return Err(src.field_error(
                 &plan.origin_field,
                 &plan.origin,
                 format!("label `{}` is already used by another case ({}); give the cases different labels", plan.label, other.case_id),
             ));
         }
-        cases.push(PlannedCase { case_id: id, label: plan.label, overrides, case });
+        by_id.insert(id.clone(), cases.len());
+        by_label.insert(plan.label.clone(), cases.len());
+        cases.push(PlannedCase { case_id: id, label: plan.label, overrides, case, params });
     }
     Ok(Campaign {
         name: raw.campaign.name,
@@ -175,7 +189,7 @@ mod tests {
     }
 
     fn campaign(text: &str) -> Campaign {
-        match parse(text, &manifest_path()) {
+        match parse(text, &manifest_path(), false) {
             Ok(c) => c,
             Err(e) => panic!("{e}"),
         }
@@ -183,7 +197,7 @@ mod tests {
 
     /// The error message; asserts it names the manifest file, `line` and `field`.
     fn error(text: &str, line: usize, field: &str) -> String {
-        let e = match parse(text, &manifest_path()) {
+        let e = match parse(text, &manifest_path(), false) {
             Ok(_) => panic!("expected an error for\n{text}"),
             Err(e) => e.to_string(),
         };
@@ -383,7 +397,7 @@ mod tests {
     #[test]
     fn missing_files_are_named() {
         let missing = manifest_path().with_file_name("no-such-manifest.toml");
-        let e = load(&missing).err().map(|e| e.to_string()).unwrap_or_default();
+        let e = load(&missing, false).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("no-such-manifest.toml") && e.contains("cannot read campaign manifest"), "{e}");
 
         let e = error("[campaign]\nname = \"t\"\nscene = \"no-such-scene.toml\"\n", 3, "campaign.scene");
@@ -396,7 +410,7 @@ mod tests {
         std::fs::write(dir.path().join("bad.toml"), "[scene]\nname = \"x\"\n").unwrap();
         let path = dir.path().join("m.toml");
         std::fs::write(&path, "[campaign]\nname = \"t\"\nscene = \"bad.toml\"\n[[sweep]]\nsolver.courant = [0.1]\n").unwrap();
-        let e = load(&path).err().map(|e| e.to_string()).unwrap_or_default();
+        let e = load(&path, false).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("m.toml:3:") && e.contains("campaign.scene") && e.contains("bad.toml"), "{e}");
     }
 }

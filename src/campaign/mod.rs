@@ -15,5 +15,5 @@ mod manifest;
 mod read;
 pub mod schema;
 
-pub use case_id::{canonical_params, case_id};
+pub use case_id::{canonical_params, case_id, identity};
 pub use manifest::{load, parse, Campaign, ManifestError, PlannedCase};

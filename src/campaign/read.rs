@@ -193,9 +193,16 @@ fn typed<'de, T: Deserialize<'de>>(src: &Source, prefix: &str, value: &Spanned<D
     })
 }
 
+/// Longest campaign name (ASCII characters).
+pub const MAX_NAME_LEN: usize = 128;
+
 fn check_name(src: &Source, name: &str, span: &Span) -> Result<(), ManifestError> {
     if name.is_empty() {
         return Err(src.field_error("campaign.name", span, "must not be empty"));
+    }
+    // It names the report directory `report-<name>`, within a file name's 255 bytes.
+    if name.len() > MAX_NAME_LEN {
+        return Err(src.field_error("campaign.name", span, format!("is {} characters long; at most {MAX_NAME_LEN} (it becomes a directory name)", name.len())));
     }
     if let Some(c) = name.chars().find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '-'))) {
         return Err(src.field_error("campaign.name", span, format!("{c:?} is not allowed: use letters, digits, `_`, `.` and `-` (got {name:?})")));

@@ -32,7 +32,7 @@ impl Target {
         if !(looks_like_id && db.is_file()) {
             return Err(super::invalid(format!("no results file at {} (and not a case id in {})", self.file.display(), db.display())));
         }
-        let queue = crate::queue::Queue::open(&db, false).map_err(|e| super::invalid(e.to_string()))?;
+        let queue = crate::queue::Queue::open_read_only(&db).map_err(|e| super::invalid(e.to_string()))?;
         let case = queue.resolve(&id).map_err(|e| super::invalid(e.to_string()))?;
         let path = case.results_path();
         if !path.is_file() {

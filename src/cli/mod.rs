@@ -99,7 +99,7 @@ pub struct SolverArgs {
     /// Override a scene or solver field by dotted path, e.g. solver.courant=0.02 or scene.spacing=0.005.
     #[arg(long = "set", value_parser = parse_set, value_name = "KEY=VALUE")]
     pub set: Vec<(String, String)>,
-    /// Worker threads (default: one per core).
+    /// Worker threads; 0 (the default) means one per core. More than 4 per core is refused unless --force.
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
     /// Neighbour search: the cell-linked list, or the O(N²) oracle (same results, slower).
@@ -143,6 +143,25 @@ pub(crate) fn invalid(message: impl Into<String>) -> anyhow::Error {
     Exit { code: EXIT_INVALID, message: message.into() }.into()
 }
 
+/// The exit code of an error, by its kind: the code an [`Exit`] carries;
+/// 2 for input at fault (a scene, a manifest, a case id, a path or an
+/// argument), found anywhere in the error's chain; else 1 (runtime).
+fn exit_code(e: &anyhow::Error) -> u8 {
+    if let Some(x) = e.downcast_ref::<Exit>() {
+        return x.code;
+    }
+    let input = e.chain().any(|c| {
+        c.is::<crate::scene::SceneError>()
+            || c.is::<crate::campaign::ManifestError>()
+            || c.downcast_ref::<crate::queue::QueueError>().is_some_and(crate::queue::QueueError::is_input)
+    });
+    if input {
+        EXIT_INVALID
+    } else {
+        1
+    }
+}
+
 /// `key=value` of `--set`.
 pub(crate) fn parse_set(s: &str) -> Result<(String, String), String> {
     let (k, v) = s.split_once('=').ok_or_else(|| format!("`{s}` is not key=value"))?;
@@ -153,9 +172,10 @@ pub(crate) fn parse_set(s: &str) -> Result<(String, String), String> {
 }
 
 /// Scenes shipped in `campaigns/`, embedded so `--scene NAME` works anywhere.
-pub const BUILTIN_SCENES: [(&str, &str); 2] = [
+pub const BUILTIN_SCENES: [(&str, &str); 3] = [
     ("still-water", include_str!("../../campaigns/still-water.toml")),
     ("dam-break", include_str!("../../campaigns/dam-break.toml")),
+    ("uniform-flow-rigid-18", include_str!("../../campaigns/uniform-flow-rigid-18.toml")),
 ];
 
 /// Loads a scene by built-in name or path.
@@ -165,6 +185,30 @@ pub(crate) fn load_scene(name_or_path: &str, overrides: &[(String, String)]) -> 
         _ => Case::load(&PathBuf::from(name_or_path), overrides),
     };
     loaded.map_err(|e| invalid(e.to_string()))
+}
+
+/// `s` for a terminal: control characters (a NUL or an escape sequence in a
+/// label) escaped as Rust does (`\0`, `\u{1b}`), the rest as it is.
+pub(crate) fn printable(s: &str) -> std::borrow::Cow<'_, str> {
+    if !s.chars().any(char::is_control) {
+        return s.into();
+    }
+    s.chars().map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() }).collect::<String>().into()
+}
+
+/// Cores of this machine.
+pub(crate) fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Refuses a thread count above 4 per core unless `force`: 100,000 threads
+/// took minutes to start and ignored SIGTERM meanwhile.
+pub(crate) fn check_threads(flag: &str, n: usize, force: bool) -> anyhow::Result<()> {
+    let cores = cores();
+    if n > 4 * cores && !force {
+        return Err(invalid(format!("{flag} {n} is more than 4 per core ({cores} cores here); 0 means one per core, --force uses {n} anyway")));
+    }
+    Ok(())
 }
 
 /// Runs `f` inside a rayon pool of `threads` threads (0: one per core).
@@ -200,7 +244,7 @@ pub fn main() -> ExitCode {
     match result {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            let code = e.downcast_ref::<Exit>().map_or(1, |x| x.code);
+            let code = exit_code(&e);
             eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
             ExitCode::from(code)
         }

@@ -10,12 +10,12 @@ use indicatif::MultiProgress;
 
 use super::progress::CaseBar;
 use super::signals::{self, EXIT_INTERRUPTED};
-use super::{invalid, SearchArg, EXIT_DIVERGED};
+use super::{check_threads, invalid, printable, SearchArg, EXIT_DIVERGED};
 use crate::checkpoint::store::Store;
 use crate::engine::job::checkpoint_dir;
 use crate::engine::{Control, Progress};
 use crate::queue::worker::{self, Observer, WorkOptions};
-use crate::queue::{db::now, CaseRow, CaseState, Cancelled, End, Queue, QueueError};
+use crate::queue::{db::now, CaseRow, CaseState, CaseStatus, Cancelled, End, Queue, QueueError};
 
 /// Database file name `submit` creates beside the manifest.
 pub const DB_NAME: &str = "mpsdf.db";
@@ -34,10 +34,7 @@ impl DbArg {
 }
 
 fn queue_error(e: QueueError) -> anyhow::Error {
-    match e {
-        QueueError::NoSuchCase { .. } | QueueError::Ambiguous { .. } | QueueError::NoDatabase { .. } | QueueError::BadState { .. } => invalid(e.to_string()),
-        other => other.into(),
-    }
+    e.into()
 }
 
 #[derive(Args, Debug)]
@@ -50,11 +47,14 @@ pub struct SubmitArgs {
     /// Print the cases as JSON.
     #[arg(long)]
     json: bool,
+    /// Queue cases whose estimated memory exceeds this machine's.
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn submit(a: SubmitArgs) -> anyhow::Result<u8> {
     // Expand and resolve every case before the database is touched.
-    let campaign = crate::campaign::load(&a.manifest).map_err(|e| invalid(e.to_string()))?;
+    let campaign = crate::campaign::load(&a.manifest, a.force).map_err(|e| invalid(e.to_string()))?;
     let db = a.db.clone().unwrap_or_else(|| a.manifest.parent().unwrap_or(Path::new(".")).join(DB_NAME));
     let queue = Queue::open(&db, true).map_err(queue_error)?;
     let submitted = queue.submit(&campaign).map_err(queue_error)?;
@@ -80,7 +80,7 @@ pub struct WorkArgs {
     /// Cases run at the same time.
     #[arg(long, default_value_t = 1)]
     workers: usize,
-    /// Solver threads per case (0: cores / workers).
+    /// Solver threads per case (0: cores / workers). More than 4 per core in all is refused unless --force.
     #[arg(long, default_value_t = 0)]
     threads_per_worker: usize,
     /// Lease (s): a case whose worker has not renewed it for this long is
@@ -93,7 +93,9 @@ pub struct WorkArgs {
     /// Write a checkpoint every S wall-clock seconds (default: the manifest's).
     #[arg(long, value_name = "S")]
     checkpoint_every_secs: Option<f64>,
-    /// Resume from checkpoints written with other parameters or by another program version.
+    /// Resume from checkpoints written with other parameters or by another
+    /// program version; run cases larger than this machine's memory; use more
+    /// than 4 threads per core.
     #[arg(long)]
     force: bool,
     #[arg(long, value_enum, default_value_t = SearchArg::Cells)]
@@ -126,7 +128,8 @@ impl Observer for Bars {
     fn ended(&self, case: &CaseRow, end: Option<End>, detail: &str) {
         let _guard = self.lines.lock();
         let state = end.map_or("lost", End::event_kind);
-        let line = format!("{} {:<28} {state}{}", case.case_id, case.label, if detail.is_empty() { String::new() } else { format!(": {detail}") });
+        let detail = if detail.is_empty() { String::new() } else { format!(": {}", printable(detail)) };
+        let line = format!("{} {:<28} {state}{detail}", case.case_id, printable(&case.label));
         if self.quiet {
             eprintln!("{line}");
         } else {
@@ -136,15 +139,14 @@ impl Observer for Bars {
 }
 
 pub fn work(a: WorkArgs) -> anyhow::Result<u8> {
-    if !(a.lease_secs.is_finite() && a.lease_secs > 0.0) {
-        return Err(invalid(format!("--lease-secs must be positive (got {})", a.lease_secs)));
-    }
     crate::checkpoint::policy::CheckpointPolicy::default().overridden(a.checkpoint_every_steps, a.checkpoint_every_secs).map_err(invalid)?;
-    let control = Control::default();
-    signals::install(&control)?;
     let workers = a.workers.max(1);
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    check_threads("--workers", workers, a.force)?;
+    check_threads("--threads-per-worker", a.threads_per_worker, a.force)?;
+    let cores = super::cores();
     let threads = if a.threads_per_worker == 0 { (cores / workers).max(1) } else { a.threads_per_worker };
+    check_threads("--workers × --threads-per-worker =", workers * threads, a.force)?;
+    let control = Control::default();
     let opts = WorkOptions {
         db: a.db.path(),
         workers,
@@ -157,19 +159,21 @@ pub fn work(a: WorkArgs) -> anyhow::Result<u8> {
         interrupt: control.interrupt.clone(),
         wait_for_running: !a.no_wait,
     };
+    opts.validate().map_err(queue_error)?;
+    signals::install(&control)?;
     let bars = Bars { multi: MultiProgress::new(), quiet: a.json, lines: Mutex::new(()) };
     let report = worker::work(&opts, &bars).map_err(queue_error)?;
     if a.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         println!(
-            "worked: {} done, {} diverged, {} failed, {} cancelled, {} interrupted, {} lost to another worker",
-            report.done, report.diverged, report.failed, report.cancelled, report.interrupted, report.lost
+            "worked: {} done, {} diverged, {} failed, {} cancelled, {} interrupted, {} lost to another worker, {} crashed",
+            report.done, report.diverged, report.failed, report.cancelled, report.interrupted, report.lost, report.crashed
         );
     }
     Ok(if report.interrupted > 0 || control.requested().is_some() {
         EXIT_INTERRUPTED
-    } else if report.failed > 0 {
+    } else if report.failed > 0 || report.crashed > 0 {
         1
     } else if report.diverged > 0 {
         EXIT_DIVERGED
@@ -182,10 +186,19 @@ pub fn work(a: WorkArgs) -> anyhow::Result<u8> {
 pub struct StatusArgs {
     #[command(flatten)]
     db: DbArg,
-    /// JSON: a list of case objects.
+    /// JSON: a list of case objects (every case unless --limit).
     #[arg(long)]
     json: bool,
+    /// Cases listed after the counts (default: 50 in the table, all in JSON).
+    #[arg(long, value_name = "N", conflicts_with = "all")]
+    limit: Option<usize>,
+    /// List every case in the table.
+    #[arg(long)]
+    all: bool,
 }
+
+/// Rows the table shows by default: the counts summarise the rest.
+const STATUS_ROWS: usize = 50;
 
 fn fmt_secs(s: f64) -> String {
     if !s.is_finite() {
@@ -201,52 +214,60 @@ fn fmt_secs(s: f64) -> String {
     }
 }
 
-/// Wall seconds including the running attempt so far.
-fn wall_so_far(c: &CaseRow, at: f64) -> f64 {
-    match (c.state, c.attempt_started_at) {
-        (CaseState::Running, Some(t0)) => c.wall_seconds + (at - t0).max(0.0),
-        _ => c.wall_seconds,
-    }
-}
-
 pub fn status(a: StatusArgs) -> anyhow::Result<u8> {
-    let queue = Queue::open(&a.db.path(), false).map_err(queue_error)?;
-    let cases = queue.cases().map_err(queue_error)?;
+    // Read-only: works on a database in a directory this user cannot write.
+    let queue = Queue::open_read_only(&a.db.path()).map_err(queue_error)?;
     let at = now();
     if a.json {
-        let list: Vec<serde_json::Value> = cases
-            .iter()
-            .map(|c| {
-                serde_json::json!({
+        // Streamed: one object at a time, however many cases there are.
+        let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+        use std::io::Write;
+        let mut first = true;
+        let mut result = Ok(());
+        write!(out, "[")?;
+        queue
+            .each_status(a.limit, |c| {
+                let v = serde_json::json!({
                     "case_id": c.case_id, "label": c.label, "state": c.state, "campaign": c.campaign,
                     "sim_time": c.sim_time, "end_time": c.end_time, "steps": c.steps,
-                    "wall_seconds": wall_so_far(c, at), "eta_seconds": c.eta_seconds(at),
+                    "wall_seconds": c.wall_so_far(at), "eta_seconds": c.eta_seconds(at),
                     "attempts": c.attempts, "worker": c.worker, "reason": c.reason,
                     "results": c.results_path(),
-                })
+                });
+                if result.is_ok() {
+                    result = write!(out, "{}{v}", if first { "" } else { "," });
+                }
+                first = false;
             })
-            .collect();
-        println!("{}", serde_json::Value::Array(list));
+            .map_err(queue_error)?;
+        result?;
+        writeln!(out, "]")?;
         return Ok(0);
     }
     let counts = queue.counts().map_err(queue_error)?;
+    let total: i64 = counts.iter().map(|c| c.1).sum();
     let summary: Vec<String> = counts.iter().map(|(s, n)| format!("{n} {s}")).collect();
-    println!("{}: {} cases: {}", a.db.path().display(), cases.len(), if summary.is_empty() { "none".into() } else { summary.join(", ") });
-    let rows: Vec<Vec<String>> = cases
-        .iter()
-        .map(|c| {
-            vec![
+    println!("{}: {total} cases: {}", a.db.path().display(), if summary.is_empty() { "none".into() } else { summary.join(", ") });
+    let limit = if a.all { None } else { Some(a.limit.unwrap_or(STATUS_ROWS)) };
+    let mut rows: Vec<Vec<String>> = Vec::new();
+    queue
+        .each_status(limit, |c: CaseStatus| {
+            rows.push(vec![
                 c.case_id.clone(),
                 c.label.clone(),
                 c.state.to_string(),
                 format!("{:.3}/{:.3}", c.sim_time, c.end_time),
-                fmt_secs(wall_so_far(c, at)),
+                fmt_secs(c.wall_so_far(at)),
                 c.eta_seconds(at).map_or("-".into(), fmt_secs),
                 c.reason.clone().unwrap_or_default(),
-            ]
+            ])
         })
-        .collect();
+        .map_err(queue_error)?;
     print_table(&["case id", "label", "state", "t/end (s)", "wall", "eta", "note"], &rows);
+    let left = total - rows.len() as i64;
+    if left > 0 {
+        println!("… {left} more cases (--limit N or --all lists them)");
+    }
     Ok(0)
 }
 
@@ -261,7 +282,7 @@ pub struct ShowArgs {
 }
 
 pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
-    let queue = Queue::open(&a.db.path(), false).map_err(queue_error)?;
+    let queue = Queue::open_read_only(&a.db.path()).map_err(queue_error)?;
     let c = queue.resolve(&a.case).map_err(queue_error)?;
     let events = queue.events(c.row).map_err(queue_error)?;
     let checkpoints: Vec<serde_json::Value> = Store::at(&checkpoint_dir(&c.out_dir))
@@ -277,7 +298,7 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
             "case_id": c.case_id, "label": c.label, "campaign": c.campaign, "state": c.state, "reason": c.reason,
             "params": c.params, "overrides": c.overrides, "scene": c.scene_path, "checkpoint_policy": c.checkpoint,
             "attempts": c.attempts, "crashes": c.crashes, "worker": c.worker,
-            "sim_time": c.sim_time, "end_time": c.end_time, "steps": c.steps, "wall_seconds": wall_so_far(&c, now()),
+            "sim_time": c.sim_time, "end_time": c.end_time, "steps": c.steps, "wall_seconds": c.status().wall_so_far(now()),
             "created_at": c.created_at, "started_at": c.started_at, "ended_at": c.ended_at,
             "events": events, "checkpoints": checkpoints,
             "results": results, "out_dir": c.out_dir, "results_exists": results.exists(),
@@ -286,13 +307,14 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
         println!("{v}");
         return Ok(0);
     }
-    println!("case {} ({}), campaign {}", c.case_id, c.label, c.campaign);
-    println!("state     {}{}", c.state, c.reason.as_ref().map(|r| format!(": {r}")).unwrap_or_default());
-    println!("progress  t = {:.6} of {:.6} s, {} steps, wall {}", c.sim_time, c.end_time, c.steps, fmt_secs(wall_so_far(&c, now())));
+    println!("case {} ({}), campaign {}", c.case_id, printable(&c.label), c.campaign);
+    println!("state     {}{}", c.state, c.reason.as_ref().map(|r| format!(": {}", printable(r))).unwrap_or_default());
+    println!("progress  t = {:.6} of {:.6} s, {} steps, wall {}", c.sim_time, c.end_time, c.steps, fmt_secs(c.status().wall_so_far(now())));
     println!("attempts  {} ({} lost to dead workers)", c.attempts, c.crashes);
     println!("scene     {}", c.scene_path);
     let set: Vec<String> = c.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
-    println!("set       {}", if set.is_empty() { "(none)".into() } else { set.join(" ") });
+    let set = set.join(" ");
+    println!("set       {}", if set.is_empty() { "(none)".into() } else { printable(&set) });
     println!("results   {}{}", results.display(), if results.exists() { "" } else { " (not written yet)" });
     if let serde_json::Value::Object(f) = &figures {
         for (k, v) in f {
@@ -312,7 +334,7 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
     }
     println!("history:");
     for e in &events {
-        println!("  {}  attempt {}  {}{}", fmt_time(e.at), e.attempt, e.kind, if e.detail.is_empty() { String::new() } else { format!(": {}", e.detail) });
+        println!("  {}  attempt {}  {}{}", fmt_time(e.at), e.attempt, e.kind, if e.detail.is_empty() { String::new() } else { format!(": {}", printable(&e.detail)) });
     }
     println!("parameters:");
     if let serde_json::Value::Object(p) = &c.params {
@@ -325,26 +347,18 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
 
 /// `/run` attributes of a results file, when it has them.
 fn summary_figures(path: &Path) -> serde_json::Value {
-    let Ok(file) = hdf5::File::open(path) else { return serde_json::Value::Null };
-    let Ok(run) = file.group("run") else { return serde_json::Value::Null };
-    let mut out = serde_json::Map::new();
-    for name in run.attr_names().unwrap_or_default() {
-        let Ok(attr) = run.attr(&name) else { continue };
-        let Ok(dtype) = attr.dtype() else { continue };
-        // Check the stored type first: HDF5 would convert an integer to f64 on read.
-        if dtype.is::<i64>() {
-            if let Ok(v) = attr.read_scalar::<i64>() {
-                out.insert(name, serde_json::json!(v));
-            }
-        } else if dtype.is::<f64>() {
-            if let Ok(v) = attr.read_scalar::<f64>() {
-                out.insert(name, serde_json::json!(v));
-            }
-        } else if let Ok(v) = attr.read_scalar::<hdf5::types::VarLenUnicode>() {
-            out.insert(name, serde_json::json!(v.as_str()));
-        }
+    use crate::output::AttrValue;
+    let Ok(attrs) = crate::output::hdf5::run_attributes(path) else { return serde_json::Value::Null };
+    if attrs.is_empty() {
+        return serde_json::Value::Null;
     }
-    serde_json::Value::Object(out)
+    let value = |v: AttrValue| match v {
+        AttrValue::Int(i) => serde_json::json!(i),
+        AttrValue::Real(x) => serde_json::json!(x),
+        AttrValue::Reals(x) => serde_json::json!(x),
+        AttrValue::Text(t) => serde_json::json!(t),
+    };
+    serde_json::Value::Object(attrs.into_iter().map(|(k, v)| (k, value(v))).collect())
 }
 
 fn fmt_time(unix: f64) -> String {
@@ -385,33 +399,13 @@ pub fn retry(a: RetryArgs) -> anyhow::Result<u8> {
         None => queue.cases().map_err(queue_error)?.into_iter().filter(|c| c.state == CaseState::Failed).collect(),
     };
     for c in &targets {
-        queue.retry(c).map_err(queue_error)?;
-        // Not running (retry checked the state), so nothing writes there now.
-        let store = Store::at(&checkpoint_dir(&c.out_dir));
-        if a.fresh {
-            store.clear()?;
-        } else {
-            drop_end_checkpoints(&store);
-        }
-        println!("{} {}: queued{}", c.case_id, c.label, if a.fresh { " (checkpoints discarded)" } else { "" });
+        queue.retry_case(c, a.fresh).map_err(queue_error)?;
+        println!("{} {}: queued{}", c.case_id, printable(&c.label), if a.fresh { " (checkpoints discarded)" } else { "" });
     }
     if targets.is_empty() {
         println!("no failed cases");
     }
     Ok(0)
-}
-
-/// Removes checkpoints that mark the run as ended, so the retry resumes from
-/// the newest periodic one.
-fn drop_end_checkpoints(store: &Store) {
-    for e in store.list().into_iter().rev() {
-        match crate::checkpoint::read(&e.path) {
-            Ok(c) if c.header.run.finished => {
-                let _ = std::fs::remove_file(&e.path);
-            }
-            _ => break,
-        }
-    }
 }
 
 #[derive(Args, Debug)]
@@ -427,14 +421,16 @@ pub fn cancel(a: CancelArgs) -> anyhow::Result<u8> {
     let c = queue.resolve(&a.case).map_err(queue_error)?;
     let state = queue.cancel(&c).map_err(queue_error)?;
     match state {
-        Cancelled::Requested => println!("{} {}: running; its worker will checkpoint and stop at the next heartbeat", c.case_id, c.label),
-        Cancelled::AtOnce => println!("{} {}: cancelled", c.case_id, c.label),
+        Cancelled::Requested => println!("{} {}: running; its worker will checkpoint and stop at the next heartbeat", c.case_id, printable(&c.label)),
+        Cancelled::AtOnce => println!("{} {}: cancelled", c.case_id, printable(&c.label)),
     }
     Ok(0)
 }
 
-/// Prints a left-aligned text table.
+/// Prints a left-aligned text table; control characters are escaped.
 pub fn print_table(head: &[&str], rows: &[Vec<String>]) {
+    let rows: Vec<Vec<String>> = rows.iter().map(|r| r.iter().map(|c| printable(c).into_owned()).collect()).collect();
+    let rows = &rows;
     let mut widths: Vec<usize> = head.iter().map(|h| h.chars().count()).collect();
     for r in rows {
         for (w, cell) in widths.iter_mut().zip(r) {

@@ -56,7 +56,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
     // A manifest means exactly the cases it expands to now; a database, every
     // case (of --campaign), including those an older manifest or program submitted.
     let (db, campaign, ids) = if is_manifest {
-        let c = crate::campaign::load(&a.target).map_err(|e| invalid(e.to_string()))?;
+        let c = crate::campaign::load(&a.target, true).map_err(|e| invalid(e.to_string()))?;
         let ids: Vec<String> = c.cases.iter().map(|p| p.case_id.clone()).collect();
         (a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DB_NAME)), Some(c.name), Some(ids))
     } else {

@@ -8,13 +8,13 @@ use clap::Args;
 
 use super::progress::CaseBar;
 use super::signals::{self, EXIT_INTERRUPTED};
-use super::{load_scene, with_threads, CheckpointArgs, SolverArgs, EXIT_DIVERGED};
+use super::{check_threads, invalid, load_scene, with_threads, CheckpointArgs, SolverArgs, EXIT_DIVERGED};
 use crate::engine::job::{self, Executed, Job};
 use crate::engine::{Control, Outcome};
 
 #[derive(Args, Debug)]
 pub struct RunArgs {
-    /// Scene file (TOML), or the name of a built-in scene (still-water, dam-break).
+    /// Scene file (TOML), or the name of a built-in scene (still-water, dam-break, uniform-flow-rigid-18).
     scene: String,
     /// Output directory; results go to DIR/results.h5, checkpoints to DIR/checkpoints/.
     #[arg(long)]
@@ -28,10 +28,25 @@ pub struct RunArgs {
     json: bool,
 }
 
+/// Test hook (tests/it/resume.rs): `MPSDF_TEST_KILL_AT_STEP=N` makes the run
+/// SIGKILL itself at the first sample at or after step N, after that
+/// sample was written and before that step's checkpoint: a kill at a step
+/// count rather than at a wall-clock offset, so the test does not depend on
+/// the machine's speed.
+fn kill_hook() -> anyhow::Result<Option<u64>> {
+    match std::env::var("MPSDF_TEST_KILL_AT_STEP") {
+        Err(_) => Ok(None),
+        Ok(v) => v.parse().map(Some).map_err(|_| invalid(format!("MPSDF_TEST_KILL_AT_STEP must be a step count (got {v:?})"))),
+    }
+}
+
 pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     // Validate everything before touching the output directory.
     let case = load_scene(&a.scene, &a.solver.set)?;
+    case.check_size(a.checkpoint.force).map_err(|e| invalid(e.to_string()))?;
+    check_threads("--threads", a.solver.threads, a.checkpoint.force)?;
     let policy = a.checkpoint.policy(&Default::default())?;
+    let kill_at = kill_hook()?;
     let control = Control::default();
     signals::install(&control)?;
     let search = a.solver.neighbor_search.into();
@@ -50,7 +65,13 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     let mut bar = CaseBar::new(None, &case.file.scene.name, case.file.solver.end_time);
     let (executed, threads) = with_threads(a.solver.threads, || {
         let job = Job { threads: rayon::current_num_threads(), ..job.clone() };
-        job::execute(&job, &mut |p| bar.update(p))
+        job::execute(&job, &mut |p| {
+            if kill_at.is_some_and(|n| p.steps >= n) {
+                // SAFETY: kill(2) on this process; nothing is borrowed.
+                unsafe { libc::kill(libc::getpid(), libc::SIGKILL) };
+            }
+            bar.update(p)
+        })
     })?;
     bar.finish();
     let path = job::results_path(&a.out);

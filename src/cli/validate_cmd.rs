@@ -3,7 +3,7 @@
 
 use clap::{Args, ValueEnum};
 
-use super::{load_scene, with_threads, SolverArgs};
+use super::{check_threads, invalid, load_scene, with_threads, SolverArgs};
 use crate::validate;
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -33,14 +33,18 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
     let default = match a.case {
         Which::StillWater => "still-water",
         Which::DamBreak => "dam-break",
-        Which::UniformFlow => "campaigns/uniform-flow-rigid-18.toml",
+        Which::UniformFlow => "uniform-flow-rigid-18",
     };
     let case = load_scene(a.scene.as_deref().unwrap_or(default), &a.solver.set)?;
+    check_threads("--threads", a.solver.threads, false)?;
     let search = a.solver.neighbor_search.into();
     let (json, text) = match a.case {
         Which::StillWater => {
             let (r, _) = with_threads(a.solver.threads, || validate::still_water::run(&case, search))?;
-            let r = r.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("still water {d}") })?;
+            let r = r.map_err(|e| match e {
+                validate::still_water::StillWaterError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("still water {d}") }.into(),
+                other => invalid(other.to_string()),
+            })?;
             let text = format!(
                 "still water, l0 = {} m, {} fluid particles, window {:.2}–{:.2} s\n  pressure slope {:.4} ρg, zero level {:+.2} l0 from the surface\n  |P̄ − ρg·depth|/ρg·depth below the top two rows: max {:.2} %, rms {:.2} %, row averages within {:.2} %\n  surface drop {:.2} % of H, rms speed {:.4} √(gH) (first fifth {:.4}, last fifth {:.4}), particles behind a wall: {}\n  drift of mean positions: max {:.4} l0/s, below the top two rows {:.4} l0/s; max displacement {:.3} l0\n  floor force / weight {:.4}",
                 r.spacing, r.fluid_particles, r.window.0, r.window.1, r.slope_ratio, r.zero_level_offset_l0,
@@ -53,6 +57,7 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
             let (r, _) = with_threads(a.solver.threads, || validate::dam_break::run(&case, search))?;
             let r = r.map_err(|e| match e {
                 validate::dam_break::DamBreakError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("dam break {d}") }.into(),
+                e @ (validate::dam_break::DamBreakError::NoFluidBlock | validate::dam_break::DamBreakError::NoFrontGauge) => invalid(e.to_string()),
                 other => anyhow::Error::from(other),
             })?;
             let m = &r.metrics;
@@ -72,6 +77,7 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
             let (r, _) = with_threads(a.solver.threads, || validate::uniform_flow::run(&case, search))?;
             let r = r.map_err(|e| match e {
                 validate::uniform_flow::UniformFlowError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("uniform flow {d}") }.into(),
+                e @ validate::uniform_flow::UniformFlowError::NotUniformFlow(_) => invalid(e.to_string()),
                 other => anyhow::Error::from(other),
             })?;
             let mut text = format!(

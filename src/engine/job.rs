@@ -51,6 +51,14 @@ pub fn execute(job: &Job, progress: &mut dyn FnMut(Progress)) -> Result<Executed
     std::fs::create_dir_all(&job.dir).map_err(|cause| crate::checkpoint::CheckpointError::Io { path: job.dir.clone(), cause })?;
     let store = Store::open(&checkpoint_dir(&job.dir))?;
     if job.fresh {
+        // Check first, delete last: the checkpoints are the only copy of the
+        // run's progress, so they go only once the new results file can be written.
+        let results = results_path(&job.dir);
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&results)
+            .map_err(|cause| crate::checkpoint::CheckpointError::Io { path: results.clone(), cause })?;
         store.clear()?;
     }
     let checkpointing = Checkpointing { store, policy: job.policy.clone(), case_id: job.case_id.clone(), params: job.params.clone() };

@@ -394,8 +394,11 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     };
 
     // A sample is due when t reaches the next multiple of the interval; the
-    // tolerance keeps float round-off from skipping or doubling a sample.
-    let due = |t: f64, at: f64| t >= at - 1e-9 * interval;
+    // tolerance keeps float round-off from skipping or doubling a sample. It
+    // scales with the shorter of interval and run, so an interval longer than
+    // the run (first and last sample only) does not end the run early.
+    let tolerance = 1e-9 * interval.min(end_time);
+    let due = |t: f64, at: f64| t >= at - tolerance;
     while outcome == Outcome::Completed && !due(sim.state.time, end_time) {
         match sim.step() {
             Ok(report) => recorder.note_step(&report, &sim),

@@ -84,12 +84,78 @@ fn parent_and_name(path: &str) -> (&str, &str) {
 const ARRAY_CHUNK: usize = 65536;
 
 /// A fixed 1-D dataset with a `units` attribute: shuffle plus gzip level 4.
-pub(super) fn array<T: hdf5::H5Type>(group: &Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<()> {
+pub(super) fn array<T: hdf5::H5Type>(group: &Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<Dataset> {
     let b = group.new_dataset_builder();
     // A chunk may not be empty, and an empty dataset needs no filter.
     let ds = if data.is_empty() { b.with_data(data).create(name)? } else { b.chunk(data.len().min(ARRAY_CHUNK)).shuffle().deflate(4).with_data(data).create(name)? };
-    write_attr(&ds, "units", &AttrValue::Text(units.into()))
+    write_attr(&ds, "units", &AttrValue::Text(units.into()))?;
+    Ok(ds)
 }
+
+/// HDF5 dimension scales (H5DS, in the high-level library `hdf5_hl`, which
+/// hdf5-metno does not bind): a scale is a dataset with `CLASS =
+/// "DIMENSION_SCALE"` and `NAME`, and a dataset attached to it gets a
+/// `DIMENSION_LIST` pointing back. netCDF readers (xarray's h5netcdf engine)
+/// then take the scale as the coordinate of the datasets attached to it,
+/// instead of a `phony_dim_0`; h5py and h5dump read the datasets as before.
+mod scales {
+    use std::ffi::{c_char, c_int, c_uint, CString};
+
+    use hdf5::Dataset;
+
+    #[link(name = "hdf5_hl")]
+    extern "C" {
+        fn H5DSset_scale(dsid: i64, dimname: *const c_char) -> c_int;
+        fn H5DSattach_scale(did: i64, dsid: i64, idx: c_uint) -> c_int;
+    }
+
+    fn check(code: c_int, what: &str) -> hdf5::Result<()> {
+        if code < 0 {
+            Err(hdf5::Error::from(format!("{what} failed")))
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Makes `ds` the dimension scale `name`.
+    pub fn set(ds: &Dataset, name: &str) -> hdf5::Result<()> {
+        let name = CString::new(name).map_err(|e| hdf5::Error::from(e.to_string()))?;
+        // SAFETY: a valid dataset id and a NUL-terminated name; libhdf5's
+        // global lock is held as for every other call.
+        let code = hdf5::sync::sync(|| unsafe { H5DSset_scale(ds.id(), name.as_ptr()) });
+        check(code, "H5DSset_scale")
+    }
+
+    /// Attaches `scale` to dimension 0 of the 1-D dataset `ds`.
+    pub fn attach(ds: &Dataset, scale: &Dataset) -> hdf5::Result<()> {
+        // SAFETY: two valid dataset ids in one file.
+        let code = hdf5::sync::sync(|| unsafe { H5DSattach_scale(ds.id(), scale.id(), 0) });
+        check(code, "H5DSattach_scale")
+    }
+}
+
+/// Makes `/series/t` the dimension scale of every series, and links it into
+/// each gauge group as `t`, so that each group opens in xarray with `t` as
+/// its coordinate (a link, not a copy: one dataset, grown once per sample).
+fn attach_time(series: &Group, columns: &[Column], datasets: &[(Dataset, bool)]) -> hdf5::Result<()> {
+    let Some(k) = columns.iter().position(|c| c.name == TIME) else { return Ok(()) };
+    let t = &datasets[k].0;
+    scales::set(t, TIME)?;
+    for (c, (ds, _)) in columns.iter().zip(datasets) {
+        if c.name == TIME {
+            continue;
+        }
+        scales::attach(ds, t)?;
+        let (dir, _) = parent_and_name(&c.name);
+        if !dir.is_empty() && !series.link_exists(&format!("{dir}/{TIME}")) {
+            series.link_hard(TIME, &format!("{dir}/{TIME}"))?;
+        }
+    }
+    Ok(())
+}
+
+/// The time series' abscissa, and its link in each gauge group.
+pub const TIME: &str = "t";
 
 impl Sink for Hdf5Sink {
     fn begin(&mut self, columns: &[Column], case: &[(String, AttrValue)]) -> Result<(), OutputError> {
@@ -116,6 +182,7 @@ impl Sink for Hdf5Sink {
             write_attr(&ds, "long_name", &AttrValue::Text(c.long_name.clone())).map_err(&err)?;
             series.push((ds, c.integer));
         }
+        attach_time(&s, columns, &series).map_err(&err)?;
         file.flush().map_err(&err)?;
         self.series = series;
         Ok(())
@@ -148,8 +215,19 @@ impl Sink for Hdf5Sink {
         for (k, v) in attrs {
             write_attr(&g, k, v).map_err(&err)?;
         }
+        let mut written = Vec::new();
         for (k, units, values) in data {
-            array(&g, k, units, values).map_err(&err)?;
+            written.push((k.as_str(), values.len(), array(&g, k, units, values).map_err(&err)?));
+        }
+        // The height (steady profile) or distance (deposit profile) is the
+        // abscissa of the other columns of its length.
+        if let Some((name, len, scale)) = written.iter().find(|w| matches!(w.0, "z" | "X")) {
+            scales::set(scale, name).map_err(&err)?;
+            for (other, n, ds) in &written {
+                if other != name && n == len {
+                    scales::attach(ds, scale).map_err(&err)?;
+                }
+            }
         }
         file.flush().map_err(&err)?;
         Ok(())
@@ -330,6 +408,9 @@ pub fn series_names(path: &Path) -> Result<Vec<String>, OutputError> {
     let file = File::open(path).map_err(err)?;
     fn walk(g: &Group, prefix: &str, out: &mut Vec<String>) -> hdf5::Result<()> {
         for name in g.member_names()? {
+            if !prefix.is_empty() && name == TIME {
+                continue; // the link to /series/t
+            }
             let full = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
             match g.group(&name) {
                 Ok(sub) => walk(&sub, &full, out)?,

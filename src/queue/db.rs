@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use rusqlite::Connection;
+use rusqlite::{Connection, ErrorCode, OpenFlags};
 
 use super::QueueError;
 
@@ -94,30 +94,107 @@ fn db_err(path: &Path) -> impl Fn(rusqlite::Error) -> QueueError + '_ {
     move |cause| QueueError::Db { path: path.to_path_buf(), cause }
 }
 
-/// Opens (creating if `create`) the database and brings its schema up to date.
+/// How long opening waits for a database another process is creating (s).
+const BUSY_SECS: u64 = 30;
+
+/// Whether SQLite said another connection holds the lock.
+fn is_busy(e: &rusqlite::Error) -> bool {
+    matches!(e.sqlite_error_code(), Some(ErrorCode::DatabaseBusy | ErrorCode::DatabaseLocked))
+}
+
+/// Runs `f` until it does not fail with SQLITE_BUSY, for up to [`BUSY_SECS`]:
+/// the journal-mode switch and the first schema creation return BUSY at once,
+/// without the busy handler, when another process does the same (two
+/// `submit`s on a fresh database failed about a third of the time).
+fn retry_busy<T>(mut f: impl FnMut() -> Result<T, QueueError>) -> Result<T, QueueError> {
+    let deadline = std::time::Instant::now() + Duration::from_secs(BUSY_SECS);
+    let mut pause = Duration::from_millis(2);
+    loop {
+        match f() {
+            Err(QueueError::Db { cause, .. }) if is_busy(&cause) && std::time::Instant::now() < deadline => {
+                std::thread::sleep(pause);
+                pause = (pause * 2).min(Duration::from_millis(100));
+            }
+            other => return other,
+        }
+    }
+}
+
+/// Opens (creating if `create`) the database and brings its schema up to
+/// date. Only the file is created: a missing directory is an error.
 pub fn open(path: &Path, create: bool) -> Result<Connection, QueueError> {
     if !create && !path.exists() {
         return Err(QueueError::NoDatabase { path: path.to_path_buf() });
     }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|cause| QueueError::Io { path: dir.to_path_buf(), cause })?;
+        if !dir.is_dir() {
+            return Err(QueueError::NoDirectory { path: path.to_path_buf(), dir: dir.to_path_buf() });
+        }
     }
     let err = db_err(path);
     let conn = Connection::open(path).map_err(&err)?;
-    conn.busy_timeout(Duration::from_secs(30)).map_err(&err)?;
+    conn.busy_timeout(Duration::from_secs(BUSY_SECS)).map_err(&err)?;
     // WAL lets `status` read while workers write; it needs a local file system.
-    let mode: String = conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0)).map_err(&err)?;
+    let mode: String = retry_busy(|| conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0)).map_err(&err))?;
     if !mode.eq_ignore_ascii_case("wal") {
         tracing::warn!("{}: journal mode is {mode}, not WAL (network file system?); keep the database on a local disk", path.display());
     }
     conn.execute_batch("PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;").map_err(&err)?;
-    migrate(&conn, path)?;
+    retry_busy(|| migrate(&conn, path))?;
     Ok(conn)
+}
+
+/// Opens an existing database for queries only, so that `status` and `show`
+/// work where the directory or file is read-only. SQLite in WAL mode needs
+/// to create `-shm` beside the file even to read; where it cannot, the file
+/// is opened as immutable (no writer can be adding to it there either).
+pub fn open_read_only(path: &Path) -> Result<Connection, QueueError> {
+    if !path.exists() {
+        return Err(QueueError::NoDatabase { path: path.to_path_buf() });
+    }
+    let err = db_err(path);
+    let flags = OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_URI | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+    let probe = |conn: Connection| -> rusqlite::Result<(Connection, i64)> {
+        conn.busy_timeout(Duration::from_secs(BUSY_SECS))?;
+        let version = conn.query_row("PRAGMA user_version", [], |r| r.get(0))?;
+        Ok((conn, version))
+    };
+    let (conn, version) = match Connection::open_with_flags(path, flags).and_then(probe) {
+        Ok(v) => v,
+        Err(e) if matches!(e.sqlite_error_code(), Some(ErrorCode::ReadOnly | ErrorCode::CannotOpen)) => {
+            let uri = format!("file:{}?immutable=1", uri_path(path));
+            Connection::open_with_flags(uri, flags).and_then(probe).map_err(&err)?
+        }
+        Err(e) => return Err(err(e)),
+    };
+    if version > SCHEMA_VERSION {
+        return Err(QueueError::NewerSchema { path: path.to_path_buf(), found: version, supported: SCHEMA_VERSION });
+    }
+    if version < SCHEMA_VERSION {
+        // An older schema needs its migration, which writes.
+        return open(path, false);
+    }
+    Ok(conn)
+}
+
+/// `path` as the path part of a SQLite file: URI (percent-encoded).
+fn uri_path(path: &Path) -> String {
+    let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut out = String::new();
+    for b in absolute.display().to_string().bytes() {
+        match b {
+            b'%' | b'?' | b'#' | b'&' | b'=' | b' ' | 0x80.. => out.push_str(&format!("%{b:02X}")),
+            _ => out.push(b as char),
+        }
+    }
+    out
 }
 
 fn migrate(conn: &Connection, path: &Path) -> Result<(), QueueError> {
     let err = db_err(path);
-    conn.execute_batch("BEGIN IMMEDIATE").map_err(&err)?;
+    // EXCLUSIVE: a second process creating the schema at the same time waits
+    // here (or gets BUSY and retries) instead of racing the first.
+    conn.execute_batch("BEGIN EXCLUSIVE").map_err(&err)?;
     let result = (|| {
         let version: i64 = conn.query_row("PRAGMA user_version", [], |r| r.get(0)).map_err(&err)?;
         if version > SCHEMA_VERSION {

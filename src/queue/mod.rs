@@ -32,6 +32,12 @@ pub enum QueueError {
     Io { path: PathBuf, cause: std::io::Error },
     #[error("no database at {} (submit a manifest first, or pass --db; submit puts it beside the manifest)", path.display())]
     NoDatabase { path: PathBuf },
+    #[error("database {}: directory {} does not exist (only the file is created)", path.display(), dir.display())]
+    NoDirectory { path: PathBuf, dir: PathBuf },
+    #[error("database {} was {how} while this worker ran; stopping (results and checkpoints stay in runs/; submit the manifests again to queue their cases)", path.display())]
+    Gone { path: PathBuf, how: &'static str },
+    #[error("{0}")]
+    Invalid(String),
     #[error("database {}: schema version {found} is newer than this program's {supported}; upgrade mpsdf", path.display())]
     NewerSchema { path: PathBuf, found: i64, supported: i64 },
     #[error("no case id starts with `{prefix}`")]
@@ -42,6 +48,22 @@ pub enum QueueError {
     BadState { case_id: String, state: CaseState, action: String },
     #[error("case {case_id}: stored {field} does not parse: {message}")]
     Corrupt { case_id: String, field: String, message: String },
+}
+
+impl QueueError {
+    /// Whether the user's input is at fault (a wrong id, path or argument),
+    /// rather than the database or the machine: the CLI exits 2 for these.
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
+            QueueError::NoSuchCase { .. }
+                | QueueError::Ambiguous { .. }
+                | QueueError::NoDatabase { .. }
+                | QueueError::NoDirectory { .. }
+                | QueueError::BadState { .. }
+                | QueueError::Invalid(_)
+        )
+    }
 }
 
 /// One stored metric of a case.
@@ -97,6 +119,84 @@ pub struct CaseRow {
 impl CaseRow {
     pub fn results_path(&self) -> PathBuf {
         crate::engine::job::results_path(&self.out_dir)
+    }
+
+    /// The fields `status` shows.
+    pub fn status(&self) -> CaseStatus {
+        CaseStatus {
+            case_id: self.case_id.clone(),
+            label: self.label.clone(),
+            campaign: self.campaign.clone(),
+            state: self.state,
+            sim_time: self.sim_time,
+            end_time: self.end_time,
+            steps: self.steps,
+            wall_seconds: self.wall_seconds,
+            attempt_started_at: self.attempt_started_at,
+            attempt_sim_time: self.attempt_sim_time,
+            attempts: self.attempts,
+            worker: self.worker.clone(),
+            reason: self.reason.clone(),
+            out_dir: self.out_dir.clone(),
+        }
+    }
+}
+
+/// A case as `status` lists it: no parameters or scene text, so that a
+/// 100,000-case database lists in little memory.
+#[derive(Clone, Debug)]
+pub struct CaseStatus {
+    pub case_id: String,
+    pub label: String,
+    pub campaign: String,
+    pub state: CaseState,
+    /// Simulated time reached and the end time (s).
+    pub sim_time: f64,
+    pub end_time: f64,
+    pub steps: i64,
+    /// Wall-clock seconds of all finished attempts (s).
+    pub wall_seconds: f64,
+    pub attempt_started_at: Option<f64>,
+    pub attempt_sim_time: Option<f64>,
+    pub attempts: i64,
+    pub worker: Option<String>,
+    pub reason: Option<String>,
+    pub out_dir: PathBuf,
+}
+
+impl CaseStatus {
+    const COLUMNS: &str = "c.case_id, c.label, g.name, c.state, c.sim_time, c.end_time, c.steps, c.wall_seconds, \
+        c.attempt_started_at, c.attempt_sim_time, c.attempts, c.worker, c.reason, c.out_dir";
+
+    fn from_row(r: &Row) -> rusqlite::Result<CaseStatus> {
+        Ok(CaseStatus {
+            case_id: r.get(0)?,
+            label: r.get(1)?,
+            campaign: r.get(2)?,
+            state: r.get(3)?,
+            sim_time: r.get(4)?,
+            end_time: r.get(5)?,
+            steps: r.get(6)?,
+            wall_seconds: r.get(7)?,
+            attempt_started_at: r.get(8)?,
+            attempt_sim_time: r.get(9)?,
+            attempts: r.get(10)?,
+            worker: r.get(11)?,
+            reason: r.get(12)?,
+            out_dir: PathBuf::from(r.get::<_, String>(13)?),
+        })
+    }
+
+    pub fn results_path(&self) -> PathBuf {
+        crate::engine::job::results_path(&self.out_dir)
+    }
+
+    /// Wall seconds (s) including the running attempt so far, as of Unix time `at`.
+    pub fn wall_so_far(&self, at: f64) -> f64 {
+        match (self.state, self.attempt_started_at) {
+            (CaseState::Running, Some(t0)) => self.wall_seconds + (at - t0).max(0.0),
+            _ => self.wall_seconds,
+        }
     }
 
     /// Estimated wall seconds left for a running case, from this attempt's rate.
@@ -219,17 +319,66 @@ pub enum Beat {
     Lost,
 }
 
+/// The database file as opened: device and inode, and the largest length
+/// seen. SQLite keeps writing to a file unlinked or truncated under it (a
+/// worker went on "finishing" cases into a deleted database), so every
+/// write transaction first checks that the path is still this file.
+#[derive(Debug)]
+struct Identity {
+    dev: u64,
+    ino: u64,
+    /// The file never shrinks (no VACUUM here): shorter means truncated.
+    len: std::sync::atomic::AtomicU64,
+}
+
+impl Identity {
+    fn of(path: &Path) -> Result<Identity, QueueError> {
+        use std::os::unix::fs::MetadataExt;
+        let m = std::fs::metadata(path).map_err(|cause| QueueError::Io { path: path.to_path_buf(), cause })?;
+        Ok(Identity { dev: m.dev(), ino: m.ino(), len: m.len().into() })
+    }
+
+    fn check(&self, path: &Path) -> Result<(), QueueError> {
+        use std::os::unix::fs::MetadataExt;
+        use std::sync::atomic::Ordering;
+        let gone = |how| Err(QueueError::Gone { path: path.to_path_buf(), how });
+        match std::fs::metadata(path) {
+            Err(_) => gone("deleted"),
+            Ok(m) if (m.dev(), m.ino()) != (self.dev, self.ino) => gone("replaced"),
+            Ok(m) if m.len() < self.len.load(Ordering::Relaxed) => gone("truncated"),
+            Ok(m) => {
+                self.len.fetch_max(m.len(), Ordering::Relaxed);
+                Ok(())
+            }
+        }
+    }
+}
+
 /// A connection to the queue database.
 pub struct Queue {
     conn: Connection,
     path: PathBuf,
+    identity: Identity,
 }
 
 impl Queue {
     /// Opens the database at `path`; `create` makes it if missing.
     pub fn open(path: &Path, create: bool) -> Result<Queue, QueueError> {
         let conn = db::open(path, create)?;
-        Ok(Queue { conn, path: path.to_path_buf() })
+        Ok(Queue { conn, path: path.to_path_buf(), identity: Identity::of(path)? })
+    }
+
+    /// Opens an existing database for queries (`status`, `show`, `export`):
+    /// works in a read-only directory. Writes through it fail.
+    pub fn open_read_only(path: &Path) -> Result<Queue, QueueError> {
+        let conn = db::open_read_only(path)?;
+        Ok(Queue { conn, path: path.to_path_buf(), identity: Identity::of(path)? })
+    }
+
+    /// A write transaction on the file this queue opened (see [`Identity`]).
+    fn tx<T>(&self, f: impl FnOnce(&Connection) -> Result<T, QueueError>) -> Result<T, QueueError> {
+        self.identity.check(&self.path)?;
+        write_tx(&self.conn, &self.path, f)
     }
 
     pub fn path(&self) -> &Path {
@@ -253,7 +402,7 @@ impl Queue {
         let err = self.err();
         let runs = self.runs_dir();
         let at = now();
-        write_tx(&self.conn, &self.path, |c| {
+        self.tx(|c| {
             let manifest_path = campaign.manifest_path.display().to_string();
             let existing: Option<i64> = c
                 .query_row(
@@ -277,15 +426,18 @@ impl Queue {
             let policy = serde_json::to_string(&campaign.checkpoint).unwrap_or_default();
             let mut out = Vec::new();
             for p in &campaign.cases {
-                let params_json = crate::campaign::canonical_params(&p.case.file).to_string();
+                let params_json = p.params.to_string();
                 let overrides = serde_json::to_string(&p.overrides).unwrap_or_default();
                 let out_dir = runs.join(&p.case_id).display().to_string();
+                // Cached statements: parsed once for the whole sweep.
                 let added = c
-                    .execute(
+                    .prepare_cached(
                         "INSERT INTO cases(case_id, campaign_id, label, params_json, overrides_json, scene_path, scene_text, checkpoint_json, \
                          end_time, out_dir, state, created_at, updated_at) \
                          VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, 'queued', ?11, ?11) ON CONFLICT(case_id) DO NOTHING",
-                        params![
+                    )
+                    .and_then(|mut s| {
+                        s.execute(params![
                             p.case_id,
                             campaign_row,
                             p.label,
@@ -297,13 +449,17 @@ impl Queue {
                             p.case.file.solver.end_time,
                             out_dir,
                             at
-                        ],
-                    )
+                        ])
+                    })
                     .map_err(&err)?
                     == 1;
-                let (row, state): (i64, CaseState) =
-                    c.query_row("SELECT id, state FROM cases WHERE case_id = ?1", [&p.case_id], |r| Ok((r.get(0)?, r.get(1)?))).map_err(&err)?;
-                c.execute("INSERT OR IGNORE INTO campaign_cases(campaign_id, case_row) VALUES (?1, ?2)", params![campaign_row, row]).map_err(&err)?;
+                let (row, state): (i64, CaseState) = c
+                    .prepare_cached("SELECT id, state FROM cases WHERE case_id = ?1")
+                    .and_then(|mut s| s.query_row([&p.case_id], |r| Ok((r.get(0)?, r.get(1)?))))
+                    .map_err(&err)?;
+                c.prepare_cached("INSERT OR IGNORE INTO campaign_cases(campaign_id, case_row) VALUES (?1, ?2)")
+                    .and_then(|mut s| s.execute(params![campaign_row, row]))
+                    .map_err(&err)?;
                 if added {
                     insert_event(c, &self.path, row, 0, "submitted", &format!("campaign {}", campaign.name))?;
                 }
@@ -319,7 +475,7 @@ impl Queue {
     pub fn claim(&self, worker: &str, lease_secs: f64) -> Result<Option<Claim>, QueueError> {
         let err = self.err();
         let at = now();
-        write_tx(&self.conn, &self.path, |c| {
+        self.tx(|c| {
             let dead: Vec<(i64, i64, Option<String>)> = c
                 .prepare(
                     "UPDATE cases SET state = 'failed', crashes = crashes + 1, reason = 'worker ' || COALESCE(worker, '?') || \
@@ -360,7 +516,7 @@ impl Queue {
     pub fn heartbeat(&self, claim: &Claim, lease_secs: f64, sim_time: f64, steps: i64) -> Result<Beat, QueueError> {
         let err = self.err();
         let at = now();
-        write_tx(&self.conn, &self.path, |c| {
+        self.tx(|c| {
             let cancel: Option<i64> = c
                 .query_row(
                     "UPDATE cases SET lease_until = ?1 + ?2, heartbeat_at = ?1, sim_time = ?3, steps = ?4, updated_at = ?1 \
@@ -383,7 +539,7 @@ impl Queue {
     pub fn finish(&self, claim: &Claim, f: &Finish) -> Result<bool, QueueError> {
         let err = self.err();
         let at = now();
-        write_tx(&self.conn, &self.path, |c| {
+        self.tx(|c| {
             let ended = if f.end == End::Interrupted { None } else { Some(at) };
             let n = c
                 .execute(
@@ -400,9 +556,40 @@ impl Queue {
         })
     }
 
+    /// Ends an attempt whose worker panicked: the lease is released and the
+    /// crash counted; the case goes back in the queue, or fails once its
+    /// workers have crashed `max_crashes` times. False (nothing written)
+    /// when the claim is no longer the case's current attempt.
+    pub fn crashed(&self, claim: &Claim, reason: &str) -> Result<bool, QueueError> {
+        let err = self.err();
+        let at = now();
+        self.tx(|c| {
+            // Every expression of an UPDATE sees the row as it was.
+            let state: Option<CaseState> = c
+                .query_row(
+                    "UPDATE cases SET crashes = crashes + 1, \
+                       state = CASE WHEN crashes + 1 >= max_crashes THEN 'failed' ELSE 'queued' END, \
+                       ended_at = CASE WHEN crashes + 1 >= max_crashes THEN ?1 END, \
+                       reason = ?2, worker = NULL, lease_until = NULL, cancel_requested = 0, updated_at = ?1 \
+                     WHERE id = ?3 AND worker = ?4 AND attempts = ?5 AND state = 'running' RETURNING state",
+                    params![at, reason, claim.case.row, claim.worker, claim.attempt],
+                    |r| r.get(0),
+                )
+                .optional()
+                .map_err(&err)?;
+            if let Some(state) = state {
+                insert_event(c, &self.path, claim.case.row, claim.attempt, "crashed", reason)?;
+                if state == CaseState::Failed {
+                    insert_event(c, &self.path, claim.case.row, claim.attempt, "failed", "too many crashed attempts")?;
+                }
+            }
+            Ok(state.is_some())
+        })
+    }
+
     /// Appends to a case's history.
     pub fn event(&self, row: i64, attempt: i64, kind: &str, detail: &str) -> Result<(), QueueError> {
-        write_tx(&self.conn, &self.path, |c| insert_event(c, &self.path, row, attempt, kind, detail))
+        self.tx(|c| insert_event(c, &self.path, row, attempt, kind, detail))
     }
 
     fn case_by_row(&self, c: &Connection, row: i64) -> Result<CaseRow, QueueError> {
@@ -416,6 +603,19 @@ impl Queue {
         let raws: Vec<Raw> =
             self.conn.prepare(&sql).and_then(|mut s| s.query_map([], raw_case)?.collect()).map_err(self.err())?;
         raws.into_iter().map(Raw::parse).collect()
+    }
+
+    /// Calls `f` with each case in submission order, at most `limit` of them,
+    /// streaming the rows (nothing but the listed fields is read).
+    pub fn each_status(&self, limit: Option<usize>, mut f: impl FnMut(CaseStatus)) -> Result<(), QueueError> {
+        let sql = format!("SELECT {} FROM cases c JOIN campaigns g ON g.id = c.campaign_id ORDER BY c.id LIMIT ?1", CaseStatus::COLUMNS);
+        let limit = limit.map_or(-1, |n| i64::try_from(n).unwrap_or(i64::MAX));
+        let mut stmt = self.conn.prepare(&sql).map_err(self.err())?;
+        let rows = stmt.query_map([limit], CaseStatus::from_row).map_err(self.err())?;
+        for row in rows {
+            f(row.map_err(self.err())?);
+        }
+        Ok(())
     }
 
     /// The case whose id starts with `prefix` (like git's abbreviated hashes).
@@ -442,13 +642,36 @@ impl Queue {
             .map_err(self.err())
     }
 
-    /// Puts a failed, diverged or cancelled case back in the queue. It
-    /// resumes from its newest periodic checkpoint (the checkpoint marking the
-    /// end is removed by the caller).
+    /// Puts a failed, diverged or cancelled case back in the queue and
+    /// prepares its checkpoints: `fresh` removes them all (the case starts
+    /// over); otherwise only those that mark the run as ended, so it resumes
+    /// from the newest periodic one.
+    pub fn retry_case(&self, case: &CaseRow, fresh: bool) -> Result<(), QueueError> {
+        self.retry(case)?;
+        // Not running (retry checked the state), so nothing writes there now.
+        let store = crate::checkpoint::store::Store::at(&crate::engine::job::checkpoint_dir(&case.out_dir));
+        if fresh {
+            let dir = crate::engine::job::checkpoint_dir(&case.out_dir);
+            store.clear().map_err(|e| QueueError::Io { path: dir, cause: std::io::Error::other(e.to_string()) })?;
+        } else {
+            for e in store.list().into_iter().rev() {
+                match crate::checkpoint::read(&e.path) {
+                    Ok(c) if c.header.run.finished => {
+                        let _ = std::fs::remove_file(&e.path);
+                    }
+                    _ => break,
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Puts a failed, diverged or cancelled case back in the queue (its
+    /// checkpoints as they are: see [`Queue::retry_case`]).
     pub fn retry(&self, case: &CaseRow) -> Result<(), QueueError> {
         let err = self.err();
         let at = now();
-        write_tx(&self.conn, &self.path, |c| {
+        self.tx(|c| {
             let n = c
                 .execute(
                     "UPDATE cases SET state = 'queued', reason = NULL, crashes = 0, cancel_requested = 0, ended_at = NULL, updated_at = ?1 \
@@ -468,7 +691,7 @@ impl Queue {
     pub fn cancel(&self, case: &CaseRow) -> Result<Cancelled, QueueError> {
         let err = self.err();
         let at = now();
-        write_tx(&self.conn, &self.path, |c| {
+        self.tx(|c| {
             let state = current_state(c, &self.path, case.row)?;
             match state {
                 CaseState::Queued => {
@@ -499,7 +722,7 @@ impl Queue {
     /// `mpsdf report`). Numbers go to `value` (NaN as NULL), words to `text`.
     pub fn set_metrics(&self, row: i64, scope: &str, values: &[(String, f64)], texts: &[(String, String)]) -> Result<(), QueueError> {
         let err = self.err();
-        write_tx(&self.conn, &self.path, |c| {
+        self.tx(|c| {
             c.execute("DELETE FROM metrics WHERE case_row = ?1 AND scope = ?2", params![row, scope]).map_err(&err)?;
             let mut ins = c.prepare("INSERT INTO metrics(case_row, scope, name, value, text) VALUES (?1, ?2, ?3, ?4, ?5)").map_err(&err)?;
             for (name, v) in values {
@@ -534,7 +757,8 @@ fn current_state(c: &Connection, path: &Path, row: i64) -> Result<CaseState, Que
 }
 
 fn insert_event(c: &Connection, path: &Path, row: i64, attempt: i64, kind: &str, detail: &str) -> Result<(), QueueError> {
-    c.execute("INSERT INTO events(case_row, attempt, at, kind, detail) VALUES (?1, ?2, ?3, ?4, ?5)", params![row, attempt, now(), kind, detail])
+    c.prepare_cached("INSERT INTO events(case_row, attempt, at, kind, detail) VALUES (?1, ?2, ?3, ?4, ?5)")
+        .and_then(|mut s| s.execute(params![row, attempt, now(), kind, detail]))
         .map(|_| ())
         .map_err(|cause| QueueError::Db { path: path.to_path_buf(), cause })
 }
@@ -551,7 +775,7 @@ mod tests {
             scene.display().to_string(),
             values.join(", ")
         );
-        crate::campaign::parse(&text, Path::new("t.toml")).unwrap()
+        crate::campaign::parse(&text, Path::new("t.toml"), false).unwrap()
     }
 
     #[test]

@@ -22,8 +22,14 @@ pub enum CaseState {
 
 impl CaseState {
     /// Every state, in the order of the schema's CHECK list.
-    pub const ALL: [CaseState; 6] =
-        [CaseState::Queued, CaseState::Running, CaseState::Done, CaseState::Failed, CaseState::Diverged, CaseState::Cancelled];
+    pub const ALL: [CaseState; 6] = [
+        CaseState::Queued,
+        CaseState::Running,
+        CaseState::Done,
+        CaseState::Failed,
+        CaseState::Diverged,
+        CaseState::Cancelled,
+    ];
 
     /// The stored word.
     pub const fn as_str(self) -> &'static str {
@@ -137,7 +143,10 @@ mod tests {
         assert_eq!(CaseState::parse("completed"), None);
         let words: Vec<String> = CaseState::ALL.iter().map(|s| format!("'{s}'")).collect();
         let check = format!("CHECK(state IN ({}))", words.join(","));
-        assert!(super::super::db::schema_sql().contains(&check), "the schema's CHECK list differs from CaseState::ALL: {check}");
+        assert!(
+            super::super::db::schema_sql().contains(&check),
+            "the schema's CHECK list differs from CaseState::ALL: {check}"
+        );
     }
 
     #[test]

@@ -42,6 +42,25 @@ pub struct WorkOptions {
     pub wait_for_running: bool,
 }
 
+/// Longest duration argument (s): about 11.6 days. A lease of 1e308 s
+/// panicked the heartbeat converting it to a `Duration` and left its case
+/// held for good.
+pub const MAX_SECS: f64 = 1e6;
+
+impl WorkOptions {
+    /// Refuses durations out of range, naming the option.
+    pub fn validate(&self) -> Result<(), QueueError> {
+        let bad = |flag: &str, v: f64, least: &str| QueueError::Invalid(format!("{flag} must be {least} and at most {MAX_SECS} s (got {v})"));
+        if !(self.lease_secs > 0.0 && self.lease_secs <= MAX_SECS) {
+            return Err(bad("--lease-secs", self.lease_secs, "positive"));
+        }
+        if let Some(s) = self.every_secs.filter(|s| !(*s >= 0.0 && *s <= MAX_SECS)) {
+            return Err(bad("--checkpoint-every-secs", s, "zero or positive"));
+        }
+        Ok(())
+    }
+}
+
 /// Callbacks for display; the CLI draws progress bars with them.
 pub trait Observer: Sync {
     fn started(&self, case: &CaseRow, claim_note: &str) -> Box<dyn FnMut(Progress) + Send + '_>;
@@ -59,6 +78,8 @@ pub struct WorkReport {
     pub interrupted: usize,
     /// Attempts that lost their lease (another worker owns the case now).
     pub lost: usize,
+    /// Attempts ended by a panic of this worker (recorded as crashes).
+    pub crashed: usize,
 }
 
 impl WorkReport {
@@ -69,6 +90,7 @@ impl WorkReport {
         self.cancelled += o.cancelled;
         self.interrupted += o.interrupted;
         self.lost += o.lost;
+        self.crashed += o.crashed;
     }
 }
 
@@ -79,6 +101,7 @@ fn worker_name(k: usize) -> String {
 
 /// Runs workers until no case is claimable or an interrupt arrives.
 pub fn work(opts: &WorkOptions, observer: &dyn Observer) -> Result<WorkReport, QueueError> {
+    opts.validate()?;
     // Open once up front so a missing database is one clear error.
     Queue::open(&opts.db, false)?;
     let results: Vec<Result<WorkReport, QueueError>> = thread::scope(|s| {
@@ -116,7 +139,19 @@ fn work_loop(opts: &WorkOptions, k: usize, observer: &dyn Observer) -> Result<Wo
             continue;
         };
         waiting_noted = false;
-        match run_claim(&queue, &claim, opts, &pool, observer)? {
+        // A panic outside the solver (which `attempt` catches) must not leave
+        // the case held by a lease nobody renews.
+        let ended = match catch_unwind(AssertUnwindSafe(|| run_claim(&queue, &claim, opts, &pool, observer))) {
+            Ok(ended) => ended?,
+            Err(panic) => {
+                let reason = format!("the worker panicked: {}", panic_message(&*panic));
+                tracing::error!("case {}: {reason}", claim.case.case_id);
+                queue.crashed(&claim, &reason)?;
+                report.crashed += 1;
+                continue;
+            }
+        };
+        match ended {
             Some(End::Done) => report.done += 1,
             Some(End::Diverged) => report.diverged += 1,
             Some(End::Failed) => report.failed += 1,
@@ -134,11 +169,39 @@ struct Shared {
     time_bits: AtomicU64,
     steps: AtomicU64,
     stop: AtomicBool,
+    /// Set by the heartbeat when the database file is gone or replaced.
+    gone: std::sync::Mutex<Option<QueueError>>,
+}
+
+/// Asks the run to stop (and checkpoint) when the heartbeat thread unwinds,
+/// so a panicking heartbeat does not leave the run going without a lease.
+struct StopOnPanic<'a>(&'a Control);
+
+impl Drop for StopOnPanic<'_> {
+    fn drop(&mut self) {
+        if thread::panicking() {
+            self.0.request(StopReason::Interrupt);
+        }
+    }
+}
+
+/// Sets the flag when dropped (also while unwinding).
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+}
+
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default()
 }
 
 /// Renews the lease every `lease/3` until `shared.stop`; turns a lost lease
 /// or a cancel request into a stop request for the run.
 fn heartbeat(db: &Path, claim: &Claim, lease_secs: f64, shared: &Shared, control: &Control) {
+    let _guard = StopOnPanic(control);
     let queue = match Queue::open(db, false) {
         Ok(q) => q,
         Err(e) => {
@@ -162,6 +225,14 @@ fn heartbeat(db: &Path, claim: &Claim, lease_secs: f64, shared: &Shared, control
             Ok(Beat::Lost) => {
                 tracing::warn!("case {}: lease lost; stopping this attempt", claim.case.case_id);
                 control.request(StopReason::LeaseLost);
+                return;
+            }
+            // The file under the path is not the database any more: nothing
+            // written now would last. Checkpoint and stop; the worker exits.
+            Err(e @ QueueError::Gone { .. }) => {
+                tracing::error!("case {}: {e}", claim.case.case_id);
+                *shared.gone.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                control.request(StopReason::Interrupt);
                 return;
             }
             // A busy or briefly unavailable database is not a lost lease; the
@@ -203,12 +274,22 @@ fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::Thr
     let shared = Shared { time_bits: AtomicU64::new(row.sim_time.to_bits()), ..Default::default() };
     let note = claim.reclaimed_from.as_ref().map(|w| format!("reclaimed from {w}")).unwrap_or_default();
 
-    let finish = thread::scope(|s| {
-        s.spawn(|| heartbeat(&opts.db, claim, opts.lease_secs, &shared, &control));
+    let (finish, beat) = thread::scope(|s| {
+        let beat = s.spawn(|| heartbeat(&opts.db, claim, opts.lease_secs, &shared, &control));
+        // Set even when `attempt` unwinds: the scope joins the heartbeat first.
+        let stop = SetOnDrop(&shared.stop);
         let result = attempt(claim, opts, pool, &control, &shared, observer, &note);
-        shared.stop.store(true, Ordering::SeqCst);
-        result
+        drop(stop);
+        (result, beat.join())
     });
+    if let Some(e) = shared.gone.lock().unwrap_or_else(|p| p.into_inner()).take() {
+        observer.ended(row, finish.as_ref().map(|f| f.end), "the database is gone; the checkpoint stays");
+        return Err(e);
+    }
+    if let Err(panic) = beat {
+        // The run has stopped (StopOnPanic); `work_loop` records the crash.
+        std::panic::resume_unwind(panic);
+    }
     let Some(finish) = finish else {
         observer.ended(row, None, "lease lost; another worker owns the case");
         return Ok(None);
@@ -254,6 +335,9 @@ fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control:
         Ok(c) => c,
         Err(e) => return failed(format!("scene no longer resolves: {e}")),
     };
+    if let Err(e) = case.check_size(opts.force) {
+        return failed(e.to_string());
+    }
     let id = crate::campaign::case_id(&case.file);
     if id != row.case_id {
         return failed(format!("the parameters now resolve to case id {id} (program defaults changed?); resubmit the manifest"));
@@ -285,10 +369,7 @@ fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control:
     let result = catch_unwind(AssertUnwindSafe(|| pool.install(|| job::execute(&job, &mut progress))));
     drop(display);
     match result {
-        Err(panic) => {
-            let msg = panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
-            failed(format!("the solver panicked: {msg}"))
-        }
+        Err(panic) => failed(format!("the solver panicked: {}", panic_message(&*panic))),
         Ok(Err(e @ EngineError::Mismatch { .. })) => failed(format!("{e} (mpsdf work --force, or mpsdf retry --fresh)")),
         Ok(Err(e)) => failed(e.to_string()),
         Ok(Ok(Executed::AlreadyEnded { step, time, end, .. })) => {
@@ -314,5 +395,63 @@ fn control_end(control: &Control) -> Option<End> {
         Some(StopReason::Cancel) => Some(End::Cancelled),
         Some(StopReason::LeaseLost) => None,
         _ => Some(End::Interrupted),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::queue::CaseState;
+
+    /// A display that fails: the panic happens in the worker, outside the solver.
+    struct PanickingDisplay;
+
+    impl Observer for PanickingDisplay {
+        fn started(&self, _: &CaseRow, _: &str) -> Box<dyn FnMut(Progress) + Send + '_> {
+            panic!("display broke")
+        }
+        fn ended(&self, _: &CaseRow, _: Option<End>, _: &str) {}
+    }
+
+    fn options(db: &Path, lease_secs: f64) -> WorkOptions {
+        WorkOptions {
+            db: db.to_path_buf(),
+            workers: 1,
+            threads_per_worker: 1,
+            lease_secs,
+            every_steps: None,
+            every_secs: None,
+            force: false,
+            search: SearchMethod::Cells,
+            interrupt: Arc::default(),
+            wait_for_running: false,
+        }
+    }
+
+    #[test]
+    fn a_panicking_worker_releases_its_lease_and_counts_the_crash() {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("q.db");
+        let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/dam-break.toml");
+        let text = format!("[campaign]\nname = \"p\"\nscene = {:?}\n[base]\nscene.spacing = 0.0146\nsolver.end_time = 0.02\n", scene.display().to_string());
+        let q = Queue::open(&db, true).unwrap();
+        q.submit(&crate::campaign::parse(&text, Path::new("p.toml"), false).unwrap()).unwrap();
+        let report = work(&options(&db, 60.0), &PanickingDisplay).unwrap();
+        assert_eq!(report.crashed, 3, "{report:?}");
+        let row = &q.cases().unwrap()[0];
+        assert_eq!((row.state, row.crashes, row.attempts), (CaseState::Failed, 3, 3));
+        assert_eq!((row.worker.as_deref(), row.lease_until), (None, None), "the lease is released");
+        assert!(row.reason.as_deref().is_some_and(|r| r.contains("display broke")), "{:?}", row.reason);
+    }
+
+    #[test]
+    fn durations_out_of_range_are_refused_by_name() {
+        for bad in [1e308, f64::INFINITY, f64::NAN, 0.0, -1.0, MAX_SECS * 2.0] {
+            let e = options(Path::new("x.db"), bad).validate().unwrap_err().to_string();
+            assert!(e.contains("--lease-secs"), "{e}");
+        }
+        let o = WorkOptions { every_secs: Some(1e300), ..options(Path::new("x.db"), 60.0) };
+        assert!(o.validate().unwrap_err().to_string().contains("--checkpoint-every-secs"));
+        assert!(options(Path::new("x.db"), 0.5).validate().is_ok());
     }
 }

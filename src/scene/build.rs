@@ -155,6 +155,70 @@ fn inside(lo: f64, hi: f64, origin: f64, l0: f64) -> impl Iterator<Item = i64> {
     })
 }
 
+/// Particle counts a scene's lattice gives, estimated without allocating:
+/// the fluid blocks' lattice points (before walls clear their edges) and the
+/// solid candidates [`particles`] collects around the walls (an upper bound).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SizeEstimate {
+    /// FLUID particles (non-static blocks).
+    pub mobile: f64,
+    /// STATIC particles (static blocks).
+    pub fixed: f64,
+    /// Wall and dummy candidates.
+    pub solid: f64,
+}
+
+/// Memory a particle takes while a run steps it (B): its fields, neighbour
+/// lists and checkpoint buffers. Measured: dam break at l0 = 7.3 mm and 2 mm
+/// (about 1 k and 13 k particles) differ by 8 MB of peak RSS, 700 B each.
+pub const BYTES_PER_PARTICLE: f64 = 1024.0;
+
+impl SizeEstimate {
+    pub fn particles(&self) -> f64 {
+        self.mobile + self.fixed + self.solid
+    }
+
+    /// Peak memory of a run (B), roughly.
+    pub fn bytes(&self) -> f64 {
+        self.particles() * BYTES_PER_PARTICLE
+    }
+}
+
+/// How many lattice points origin + (k + ½) l0 lie strictly inside (lo, hi):
+/// counted exactly when few, else the length over l0 (counting would take long).
+fn lattice_count(lo: f64, hi: f64, origin: f64, l0: f64) -> f64 {
+    let approx = ((hi - lo) / l0).max(0.0);
+    if approx < 1e6 {
+        inside(lo, hi, origin, l0).count() as f64
+    } else {
+        approx
+    }
+}
+
+/// The particle counts of `file` (see [`SizeEstimate`]).
+pub fn estimate(file: &SceneFile) -> SizeEstimate {
+    let s = &file.scene;
+    let l0 = s.spacing;
+    let [ox, oy] = s.lattice_origin;
+    let block = |b: &crate::scene::config::FluidBlock| lattice_count(b.min[0], b.max[0], ox, l0) * lattice_count(b.min[1], b.max[1], oy, l0);
+    let reach = (s.dummy_layers as f64 + 1.0) * l0;
+    let solid = s
+        .walls
+        .iter()
+        .flat_map(|w| w.points.windows(2))
+        .map(|seg| {
+            let (x0, x1) = (seg[0][0].min(seg[1][0]) - reach, seg[0][0].max(seg[1][0]) + reach);
+            let (y0, y1) = (seg[0][1].min(seg[1][1]) - reach, seg[0][1].max(seg[1][1]) + reach);
+            lattice_count(x0, x1, ox, l0) * lattice_count(y0, y1, oy, l0)
+        })
+        .sum();
+    SizeEstimate {
+        mobile: s.fluid.iter().filter(|b| !b.is_static).map(block).sum(),
+        fixed: s.fluid.iter().filter(|b| b.is_static).map(block).sum(),
+        solid,
+    }
+}
+
 /// Builds the initial particles: solid (wall, dummy) first, then fluid, each
 /// in row-major lattice order.
 pub fn particles(file: &SceneFile) -> Particles {

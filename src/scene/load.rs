@@ -68,14 +68,17 @@ pub fn parse(text: &str, file: &str, overrides: &[(String, String)]) -> Result<S
             }
         })?
     };
-    super::validate::validate(&scene).map_err(|(field, message)| {
-        if overrides.iter().any(|(k, _)| k == &field || field.starts_with(&format!("{k}."))) {
-            SceneError::Override { key: blame(overrides, &field), message: format!("{file}: field `{field}`: {message}") }
-        } else {
-            SceneError::Invalid { file: file.to_string(), field, message }
-        }
-    })?;
+    super::validate::validate(&scene).map_err(|(field, message)| invalid(file, overrides, field, message))?;
     Ok(scene)
+}
+
+/// An invalid field, blamed on the `--set` that gave it when one did.
+pub(crate) fn invalid(file: &str, overrides: &[(String, String)], field: String, message: String) -> SceneError {
+    if overrides.iter().any(|(k, _)| k == &field || field.starts_with(&format!("{k}."))) {
+        SceneError::Override { key: blame(overrides, &field), message: format!("{file}: field `{field}`: {message}") }
+    } else {
+        SceneError::Invalid { file: file.to_string(), field, message }
+    }
 }
 
 /// The `--set` keys that touch `field` (all of them if none does).

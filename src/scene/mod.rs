@@ -42,6 +42,17 @@ impl Case {
         Simulation::new(build::solver_params(&self.file, search), build::walls(&self.file), build::particles(&self.file))
     }
 
+    /// Refuses the scene when its particles would not fit in this machine's
+    /// memory (estimated before allocating); `force` skips the check.
+    pub fn check_size(&self, force: bool) -> Result<(), SceneError> {
+        if force {
+            return Ok(());
+        }
+        validate::size(&self.file, machine_memory())
+            .map(|_| ())
+            .map_err(|(field, message)| load::invalid(&self.source_path, &self.overrides, field, message))
+    }
+
     /// Every resolved parameter as (dotted path, value), defaults included, sorted.
     pub fn flat_parameters(&self) -> Vec<(String, toml::Value)> {
         let mut out = Vec::new();
@@ -51,6 +62,19 @@ impl Case {
         out.sort_by(|a, b| a.0.cmp(&b.0));
         out
     }
+}
+
+/// Physical memory (B): `MemTotal` of /proc/meminfo, unbounded where there
+/// is none. Read once per process (a sweep checks every case).
+fn machine_memory() -> f64 {
+    static MEMORY: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+    *MEMORY.get_or_init(|| {
+        let total = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+            let line = m.lines().find(|l| l.starts_with("MemTotal:"))?.to_string();
+            line.split_whitespace().nth(1)?.parse::<f64>().ok()
+        });
+        total.map_or(f64::INFINITY, |kib| kib * 1024.0)
+    })
 }
 
 fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {

@@ -37,6 +37,27 @@ fn ordered_box(field: &str, min: [f64; 2], max: [f64; 2]) -> Result<(), Invalid>
     }
 }
 
+/// Refuses a scene whose particles would not fit in `memory` bytes (the
+/// machine's), before any is allocated: a spacing of 1e-7 m allocated until
+/// the process aborted. Returns the estimate otherwise.
+pub fn size(f: &SceneFile, memory: f64) -> Result<super::build::SizeEstimate, Invalid> {
+    let size = super::build::estimate(f);
+    if !(size.bytes() <= memory) {
+        return Err((
+            "scene.spacing".into(),
+            format!(
+                "l0 = {} m gives about {:.3e} particles, {:.3e} bytes at {} B each, more than this machine's {:.3e} bytes of memory (--force tries anyway)",
+                f.scene.spacing,
+                size.particles(),
+                size.bytes(),
+                super::build::BYTES_PER_PARTICLE,
+                memory
+            ),
+        ));
+    }
+    Ok(size)
+}
+
 /// Returns the first invalid field and why.
 pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
     let s = &f.scene;
@@ -81,6 +102,13 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
         if b.min[0] < d.min[0] || b.min[1] < d.min[1] || b.max[0] > d.max[0] || b.max[1] > d.max[1] {
             return Err((field, "the block must lie inside scene.domain".into()));
         }
+    }
+    // A lattice too coarse for every block leaves nothing to move: the run
+    // would end "done" with no particle (a spacing of 1e308 m did).
+    let size = super::build::estimate(f);
+    if s.inflow.is_none() && !(size.mobile >= 1.0) {
+        let field = if s.fluid.iter().any(|b| !b.is_static) { "scene.spacing" } else { "scene.fluid" };
+        return Err((field.into(), format!("l0 = {} m puts no mobile particle in any fluid block, and there is no inflow", s.spacing)));
     }
     if let Some(g) = &s.gauges.front {
         finite("scene.gauges.front.origin_x", &[g.origin_x])?;
@@ -180,8 +208,8 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
         }
     }
     // K < 2 is unstable (MODEL.md §6.2: rows flip between 0 and c*).
-    if f.scene.physics.transfer && !(f.solver.relaxation_k >= 2.0) {
-        return Err(("solver.relaxation_k".into(), format!("must be at least 2 (got {})", f.solver.relaxation_k)));
+    if f.scene.physics.transfer && !(f.solver.relaxation_k >= 2.0 && f.solver.relaxation_k.is_finite()) {
+        return Err(("solver.relaxation_k".into(), format!("must be a finite number of at least 2 (got {})", f.solver.relaxation_k)));
     }
     if let Some(nu) = f.solver.max_viscosity {
         positive("solver.max_viscosity", nu)?;

@@ -132,12 +132,14 @@ pub enum DamBreakError {
     Engine(#[from] engine::EngineError),
     #[error("the scene has no [scene.gauges.front]")]
     NoFrontGauge,
+    #[error("the scene is not a dam break: it has no mobile block in scene.fluid")]
+    NoFluidBlock,
 }
 
 /// Runs the dam-break case (it must have a front gauge) and analyses it.
 pub fn run(case: &Case, search: SearchMethod) -> Result<DamBreakReport, DamBreakError> {
-    // Validation guarantees at least one fluid block.
-    let block = &case.file.scene.fluid[0];
+    // An inflow-only scene is valid but has no column to release.
+    let block = case.file.scene.fluid.iter().find(|b| !b.is_static).ok_or(DamBreakError::NoFluidBlock)?;
     let width = block.max[0] - block.min[0];
     let g = case.file.scene.gravity[0].hypot(case.file.scene.gravity[1]);
     let mut sink = MemorySink::default();

@@ -79,15 +79,25 @@ pub fn floor_force(sim: &Simulation, floor_y: f64) -> f64 {
     -force
 }
 
+/// Why a still-water validation could not produce figures.
+#[derive(Debug, thiserror::Error)]
+pub enum StillWaterError {
+    #[error("still water {0}")]
+    Diverged(#[from] Divergence),
+    #[error("the scene is not a still-water tank: it has no mobile block in scene.fluid")]
+    NoFluidBlock,
+}
+
 /// Runs the tank: settles until `solver.settle_time`, then measures until `solver.end_time`.
-pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, Divergence> {
+pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, StillWaterError> {
+    // An inflow-only scene is valid but has no tank to measure.
+    let block = case.file.scene.fluid.iter().find(|b| !b.is_static).ok_or(StillWaterError::NoFluidBlock)?;
     let mut sim = case.simulation(search);
     let settle = case.file.solver.settle_time;
     let end = case.file.solver.end_time;
     let l0 = sim.params.l0;
     let rho = sim.params.rho;
     let g = sim.params.gravity[0].hypot(sim.params.gravity[1]);
-    let block = &case.file.scene.fluid[0];
     let depth = block.max[1] - block.min[1];
     let floor_y = block.min[1];
     while sim.state.time < settle {

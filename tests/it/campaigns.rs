@@ -29,7 +29,7 @@ fn every_shipped_scene_and_manifest_case_runs_a_few_steps() {
         let text = std::fs::read_to_string(&path).unwrap();
         let table: toml::Table = toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         if table.contains_key("campaign") {
-            let campaign = mpsdf::campaign::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            let campaign = mpsdf::campaign::load(&path, false).unwrap_or_else(|e| panic!("{e}"));
             assert!(!campaign.cases.is_empty(), "{}", path.display());
             for c in &campaign.cases {
                 steps(&c.case, 5, &format!("{} case {} ({})", path.display(), c.case_id, c.label));

@@ -22,10 +22,15 @@ fn readme_starts_with_the_demo_and_test_commands_and_its_links_resolve() {
 }
 
 #[test]
-fn architecture_names_every_module() {
+fn architecture_and_the_crate_doc_name_every_module_once_in_the_layer_order() {
     let arch = read("ARCHITECTURE.md");
     let lib = read("src/lib.rs");
+    let layers = arch.lines().find(|l| l.contains("modules in layer order")).expect("a layer-order line");
+    let crate_doc: String = lib.lines().filter_map(|l| l.strip_prefix("//!")).collect::<Vec<_>>().join(" ");
     for module in lib.lines().filter_map(|l| l.strip_prefix("pub mod ")).map(|m| m.trim_end_matches(';')) {
-        assert!(arch.contains(&format!("### `{module}`")), "ARCHITECTURE.md has no section for `{module}`");
+        let section = format!("### `{module}`\n");
+        assert_eq!(arch.matches(&section).count(), 1, "ARCHITECTURE.md needs exactly one section for `{module}`");
+        assert!(layers.contains(&format!("`{module}`")), "the layer order in ARCHITECTURE.md leaves out `{module}`");
+        assert!(crate_doc.contains(&format!("`{module}`")), "the doc of src/lib.rs leaves out `{module}`");
     }
 }

@@ -8,6 +8,7 @@ mod determinism;
 mod docs;
 mod export;
 mod frames;
+mod hostile;
 mod outflow;
 mod plots;
 mod queue;

@@ -13,14 +13,14 @@ use tempfile::TempDir;
 
 use super::resume::{assert_same_results, scene};
 
-fn mpsdf() -> std::process::Command {
+pub fn mpsdf() -> std::process::Command {
     let mut c = std::process::Command::cargo_bin("mpsdf").expect("binary");
     c.env_remove("MPSDF_LOG").env_remove("MPSDF_DB").env("NO_COLOR", "1");
     c
 }
 
 /// Writes a manifest over the shipped dam-break scene.
-fn manifest(dir: &Path, name: &str, body: &str) -> PathBuf {
+pub fn manifest(dir: &Path, name: &str, body: &str) -> PathBuf {
     let path = dir.join(format!("{name}.toml"));
     let text = format!("[campaign]\nname = \"{name}\"\nscene = {:?}\n\n{body}", scene().display().to_string());
     std::fs::write(&path, text).unwrap();
@@ -28,22 +28,22 @@ fn manifest(dir: &Path, name: &str, body: &str) -> PathBuf {
 }
 
 /// Six tiny cases (L/10, 0.02 s): a fraction of a second each.
-const SIX: &str = "[base]\nscene.spacing = 0.0146\nsolver.end_time = 0.02\n\n[[sweep]]\nsolver.courant = [0.03, 0.05, 0.08]\nsolver.artificial_viscosity = [0.0, 0.01]\n";
+pub const SIX: &str = "[base]\nscene.spacing = 0.0146\nsolver.end_time = 0.02\n\n[[sweep]]\nsolver.courant = [0.03, 0.05, 0.08]\nsolver.artificial_viscosity = [0.0, 0.01]\n";
 
-fn ok(o: &std::process::Output) -> String {
+pub fn ok(o: &std::process::Output) -> String {
     assert!(o.status.success(), "exit {:?}\nstdout: {}\nstderr: {}", o.status.code(), String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-fn json(o: &std::process::Output) -> Value {
+pub fn json(o: &std::process::Output) -> Value {
     serde_json::from_str(&ok(o)).unwrap_or_else(|e| panic!("JSON: {e}: {}", String::from_utf8_lossy(&o.stdout)))
 }
 
-fn status(db: &Path) -> Vec<Value> {
+pub fn status(db: &Path) -> Vec<Value> {
     json(&mpsdf().arg("status").arg("--db").arg(db).arg("--json").output().unwrap()).as_array().unwrap().clone()
 }
 
-fn show(db: &Path, case: &str) -> Value {
+pub fn show(db: &Path, case: &str) -> Value {
     json(&mpsdf().args(["show", case, "--json"]).arg("--db").arg(db).output().unwrap())
 }
 
@@ -125,9 +125,9 @@ fn two_worker_processes_run_each_case_exactly_once() {
 }
 
 /// One longer case (L/20, 0.25 s) for the kill and signal tests.
-const LONG: &str = "[base]\nscene.spacing = 0.0073\nsolver.end_time = 0.25\n";
+pub const LONG: &str = "[base]\nscene.spacing = 0.0073\nsolver.end_time = 0.25\n";
 
-fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
+pub fn wait_until(what: &str, timeout: Duration, mut f: impl FnMut() -> bool) {
     let t0 = Instant::now();
     while !f() {
         assert!(t0.elapsed() < timeout, "timed out waiting for {what}");

@@ -5,7 +5,7 @@
 //! parameters is refused with the parameter named.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use assert_cmd::cargo::CommandCargoExt;
@@ -105,46 +105,32 @@ fn reference() -> (TempDir, PathBuf) {
 #[test]
 fn killed_at_random_points_and_resumed_gives_identical_results() {
     let (_ref_dir, reference) = reference();
+    let steps = mpsdf::output::hdf5::read_series(&reference, "step").unwrap();
+    let total = *steps.last().unwrap() as u64;
+    assert!(total > 200, "a run of {total} steps");
 
+    // Kill points at step counts (MPSDF_TEST_KILL_AT_STEP: the run kills
+    // itself with SIGKILL at its first sample at or after that step, before
+    // that step's checkpoint), drawn once and increasing, so every attempt
+    // gets further and the test is the same on any machine.
+    let mut rng = Lcg(0x5eed);
+    let mut points: Vec<u64> = (0..6).map(|_| 1 + (rng.next_unit() * (total - 2) as f64) as u64).collect();
+    points.sort_unstable();
+    points.dedup();
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("killed");
-    let mut rng = Lcg(0x5eed);
-    let mut kills = 0;
-    let mut resumed_from_checkpoint = 0;
-    for _attempt in 0..40 {
-        let mut child: Child = command(&out, &["--checkpoint-every-steps", "37", "--json"]).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().unwrap();
-        // A whole run takes about 2 s; each attempt is killed 0.1–0.5 s in
-        // (start-up included), so several kills land mid-run at random steps.
-        let wait = Duration::from_secs_f64(0.1 + rng.next_unit() * 0.4);
-        let t0 = Instant::now();
-        let mut finished = None;
-        while t0.elapsed() < wait {
-            if let Some(s) = child.try_wait().unwrap() {
-                finished = Some(s);
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        match finished {
-            Some(status) => {
-                assert!(status.success(), "the resumed run completes");
-                break;
-            }
-            None => {
-                child.kill().unwrap(); // SIGKILL
-                child.wait().unwrap();
-                kills += 1;
-                if !checkpoints(&out).is_empty() {
-                    resumed_from_checkpoint += 1;
-                }
-            }
-        }
+    for &k in &points {
+        let o = command(&out, &["--checkpoint-every-steps", "37", "--json"]).env("MPSDF_TEST_KILL_AT_STEP", k.to_string()).output().unwrap();
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(o.status.signal(), Some(9), "killed at step {k} of {total}: {:?} {}", o.status, String::from_utf8_lossy(&o.stderr));
+        // The sample at or after k comes before its own step's checkpoint, so
+        // only a kill past step 37 has one to resume from.
+        assert!(k <= 37 || !checkpoints(&out).is_empty(), "killed at step {k}: a checkpoint to resume from");
     }
-    assert!(kills >= 3, "the run was killed several times ({kills})");
-    assert!(resumed_from_checkpoint >= 2, "later attempts had checkpoints to resume from ({resumed_from_checkpoint})");
-    // Finish if the last attempt was a kill.
-    let o = run_to_end(&out, &[]);
+    let o = run_to_end(&out, &["--json"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["resumed_from_step"].as_u64().is_some_and(|s| s > 0 && s <= *points.last().unwrap()), "{v}");
     assert_same_results(&reference, &out.join("results.h5"));
 }
 
