@@ -138,7 +138,8 @@ fn submit_cmd(a: SubmitArgs) -> anyhow::Result<u8> {
     let (db, campaign) = if is_database(&a.target) {
         (a.target.clone(), None)
     } else {
-        let c = crate::campaign::load(&a.target).map_err(|e| invalid(e.to_string()))?;
+        // No memory check against this machine: the cases run on compute nodes.
+        let c = crate::campaign::load(&a.target, true).map_err(|e| invalid(e.to_string()))?;
         (a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DB_NAME)), Some(c))
     };
     if a.dry_run && campaign.is_some() && !db.exists() {

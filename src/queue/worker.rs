@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::thread;
 use std::time::{Duration, Instant};
 
-use super::{Beat, CaseRow, Claim, Finish, Queue, QueueError};
+use super::{Beat, CaseRow, Claim, End, Finish, Queue, QueueError};
 use crate::engine::job::{self, Executed, Job};
 use crate::engine::{Control, EngineError, Outcome, Progress, StopReason};
 use crate::scene::Case;
@@ -42,10 +42,30 @@ pub struct WorkOptions {
     pub wait_for_running: bool,
 }
 
+/// Longest duration argument (s): about 11.6 days. A lease of 1e308 s
+/// panicked the heartbeat converting it to a `Duration` and left its case
+/// held for good.
+pub const MAX_SECS: f64 = 1e6;
+
+impl WorkOptions {
+    /// Refuses durations out of range, naming the option.
+    pub fn validate(&self) -> Result<(), QueueError> {
+        let bad = |flag: &str, v: f64, least: &str| QueueError::Invalid(format!("{flag} must be {least} and at most {MAX_SECS} s (got {v})"));
+        if !(self.lease_secs > 0.0 && self.lease_secs <= MAX_SECS) {
+            return Err(bad("--lease-secs", self.lease_secs, "positive"));
+        }
+        if let Some(s) = self.every_secs.filter(|s| !(*s >= 0.0 && *s <= MAX_SECS)) {
+            return Err(bad("--checkpoint-every-secs", s, "zero or positive"));
+        }
+        Ok(())
+    }
+}
+
 /// Callbacks for display; the CLI draws progress bars with them.
 pub trait Observer: Sync {
     fn started(&self, case: &CaseRow, claim_note: &str) -> Box<dyn FnMut(Progress) + Send + '_>;
-    fn ended(&self, case: &CaseRow, state: &str, detail: &str);
+    /// `end` is None when the attempt lost its lease (nothing recorded).
+    fn ended(&self, case: &CaseRow, end: Option<End>, detail: &str);
 }
 
 /// How many attempts ended in each way.
@@ -58,6 +78,8 @@ pub struct WorkReport {
     pub interrupted: usize,
     /// Attempts that lost their lease (another worker owns the case now).
     pub lost: usize,
+    /// Attempts ended by a panic of this worker (recorded as crashes).
+    pub crashed: usize,
 }
 
 impl WorkReport {
@@ -68,6 +90,7 @@ impl WorkReport {
         self.cancelled += o.cancelled;
         self.interrupted += o.interrupted;
         self.lost += o.lost;
+        self.crashed += o.crashed;
     }
 }
 
@@ -78,6 +101,7 @@ fn worker_name(k: usize) -> String {
 
 /// Runs workers until no case is claimable or an interrupt arrives.
 pub fn work(opts: &WorkOptions, observer: &dyn Observer) -> Result<WorkReport, QueueError> {
+    opts.validate()?;
     // Open once up front so a missing database is one clear error.
     Queue::open(&opts.db, false)?;
     let results: Vec<Result<WorkReport, QueueError>> = thread::scope(|s| {
@@ -115,14 +139,25 @@ fn work_loop(opts: &WorkOptions, k: usize, observer: &dyn Observer) -> Result<Wo
             continue;
         };
         waiting_noted = false;
-        let ended = run_claim(&queue, &claim, opts, &pool, observer)?;
+        // A panic outside the solver (which `attempt` catches) must not leave
+        // the case held by a lease nobody renews.
+        let ended = match catch_unwind(AssertUnwindSafe(|| run_claim(&queue, &claim, opts, &pool, observer))) {
+            Ok(ended) => ended?,
+            Err(panic) => {
+                let reason = format!("the worker panicked: {}", panic_message(&*panic));
+                tracing::error!("case {}: {reason}", claim.case.case_id);
+                queue.crashed(&claim, &reason)?;
+                report.crashed += 1;
+                continue;
+            }
+        };
         match ended {
-            "done" => report.done += 1,
-            "diverged" => report.diverged += 1,
-            "failed" => report.failed += 1,
-            "cancelled" => report.cancelled += 1,
-            "queued" => report.interrupted += 1,
-            _ => report.lost += 1,
+            Some(End::Done) => report.done += 1,
+            Some(End::Diverged) => report.diverged += 1,
+            Some(End::Failed) => report.failed += 1,
+            Some(End::Cancelled) => report.cancelled += 1,
+            Some(End::Interrupted) => report.interrupted += 1,
+            None => report.lost += 1,
         }
     }
     Ok(report)
@@ -134,11 +169,39 @@ struct Shared {
     time_bits: AtomicU64,
     steps: AtomicU64,
     stop: AtomicBool,
+    /// Set by the heartbeat when the database file is gone or replaced.
+    gone: std::sync::Mutex<Option<QueueError>>,
+}
+
+/// Asks the run to stop (and checkpoint) when the heartbeat thread unwinds,
+/// so a panicking heartbeat does not leave the run going without a lease.
+struct StopOnPanic<'a>(&'a Control);
+
+impl Drop for StopOnPanic<'_> {
+    fn drop(&mut self) {
+        if thread::panicking() {
+            self.0.request(StopReason::Interrupt);
+        }
+    }
+}
+
+/// Sets the flag when dropped (also while unwinding).
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+}
+
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default()
 }
 
 /// Renews the lease every `lease/3` until `shared.stop`; turns a lost lease
 /// or a cancel request into a stop request for the run.
 fn heartbeat(db: &Path, claim: &Claim, lease_secs: f64, shared: &Shared, control: &Control) {
+    let _guard = StopOnPanic(control);
     let queue = match Queue::open(db, false) {
         Ok(q) => q,
         Err(e) => {
@@ -162,6 +225,14 @@ fn heartbeat(db: &Path, claim: &Claim, lease_secs: f64, shared: &Shared, control
             Ok(Beat::Lost) => {
                 tracing::warn!("case {}: lease lost; stopping this attempt", claim.case.case_id);
                 control.request(StopReason::LeaseLost);
+                return;
+            }
+            // The file under the path is not the database any more: nothing
+            // written now would last. Checkpoint and stop; the worker exits.
+            Err(e @ QueueError::Gone { .. }) => {
+                tracing::error!("case {}: {e}", claim.case.case_id);
+                *shared.gone.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                control.request(StopReason::Interrupt);
                 return;
             }
             // A busy or briefly unavailable database is not a lost lease; the
@@ -195,37 +266,43 @@ pub(crate) fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File
     }
 }
 
-/// Runs one claimed attempt and records its end. Returns the recorded state
-/// ("lost" when the lease was lost and nothing was recorded).
-fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, observer: &dyn Observer) -> Result<&'static str, QueueError> {
+/// Runs one claimed attempt and records its end. Returns the recorded end
+/// (None when the lease was lost and nothing was recorded).
+fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, observer: &dyn Observer) -> Result<Option<End>, QueueError> {
     let row = &claim.case;
     let control = Control::with_interrupt(opts.interrupt.clone());
     let shared = Shared { time_bits: AtomicU64::new(row.sim_time.to_bits()), ..Default::default() };
     let note = claim.reclaimed_from.as_ref().map(|w| format!("reclaimed from {w}")).unwrap_or_default();
 
-    let (state, reason, sim_time, steps, wall) = thread::scope(|s| {
-        s.spawn(|| heartbeat(&opts.db, claim, opts.lease_secs, &shared, &control));
+    let (finish, beat) = thread::scope(|s| {
+        let beat = s.spawn(|| heartbeat(&opts.db, claim, opts.lease_secs, &shared, &control));
+        // Set even when `attempt` unwinds: the scope joins the heartbeat first.
+        let stop = SetOnDrop(&shared.stop);
         let result = attempt(claim, opts, pool, &control, &shared, observer, &note);
-        shared.stop.store(true, Ordering::SeqCst);
-        result
+        drop(stop);
+        (result, beat.join())
     });
-    let state: &'static str = match state {
-        Some(s) => s,
-        None => {
-            observer.ended(row, "lost", "lease lost; another worker owns the case");
-            return Ok("lost");
-        }
-    };
-    let finish = Finish { state, reason: reason.clone(), sim_time, steps, wall_seconds: wall };
-    if !queue.finish(claim, &finish)? {
-        observer.ended(row, "lost", "lease lost before the end was recorded");
-        return Ok("lost");
+    if let Some(e) = shared.gone.lock().unwrap_or_else(|p| p.into_inner()).take() {
+        observer.ended(row, finish.as_ref().map(|f| f.end), "the database is gone; the checkpoint stays");
+        return Err(e);
     }
-    if matches!(state, "done" | "diverged") {
+    if let Err(panic) = beat {
+        // The run has stopped (StopOnPanic); `work_loop` records the crash.
+        std::panic::resume_unwind(panic);
+    }
+    let Some(finish) = finish else {
+        observer.ended(row, None, "lease lost; another worker owns the case");
+        return Ok(None);
+    };
+    if !queue.finish(claim, &finish)? {
+        observer.ended(row, None, "lease lost before the end was recorded");
+        return Ok(None);
+    }
+    if finish.end.state().ran_to_an_end() {
         record_metrics(queue, claim);
     }
-    observer.ended(row, state, reason.as_deref().unwrap_or(""));
-    Ok(state)
+    observer.ended(row, Some(finish.end), finish.reason.as_deref().unwrap_or(""));
+    Ok(Some(finish.end))
 }
 
 /// Measures an ended case from its stored scene and results file
@@ -248,22 +325,26 @@ fn record_metrics(queue: &Queue, claim: &Claim) {
     }
 }
 
-type Ended = (Option<&'static str>, Option<String>, f64, i64, f64);
-
-fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control: &Control, shared: &Shared, observer: &dyn Observer, note: &str) -> Ended {
+/// Runs the attempt; None when the lease was lost (nothing is to be recorded).
+fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control: &Control, shared: &Shared, observer: &dyn Observer, note: &str) -> Option<Finish> {
     let row = &claim.case;
-    let failed = |reason: String| (Some("failed"), Some(reason), row.sim_time, row.steps, row.wall_seconds);
+    // An end that did not advance the case: its progress stays as stored.
+    let unchanged = |end: End, reason: String| Finish { end, reason: Some(reason), sim_time: row.sim_time, steps: row.steps, wall_seconds: row.wall_seconds };
+    let failed = |reason: String| Some(unchanged(End::Failed, reason));
     let case = match Case::from_text(&row.scene_text, &row.scene_path, &row.overrides) {
         Ok(c) => c,
         Err(e) => return failed(format!("scene no longer resolves: {e}")),
     };
+    if let Err(e) = case.check_size(opts.force) {
+        return failed(e.to_string());
+    }
     let id = crate::campaign::case_id(&case.file);
     if id != row.case_id {
         return failed(format!("the parameters now resolve to case id {id} (program defaults changed?); resubmit the manifest"));
     }
     let _lock = match lock_case_dir(&row.out_dir, control) {
         Ok(Some(f)) => f,
-        Ok(None) => return (control_state(control), Some("stopped while waiting for the case directory lock".into()), row.sim_time, row.steps, row.wall_seconds),
+        Ok(None) => return control_end(control).map(|end| unchanged(end, "stopped while waiting for the case directory lock".into())),
         Err(e) => return failed(format!("cannot lock {}: {e}", row.out_dir.display())),
     };
     let job = Job {
@@ -288,34 +369,90 @@ fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control:
     let result = catch_unwind(AssertUnwindSafe(|| pool.install(|| job::execute(&job, &mut progress))));
     drop(display);
     match result {
-        Err(panic) => {
-            let msg = panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default();
-            failed(format!("the solver panicked: {msg}"))
-        }
+        Err(panic) => failed(format!("the solver panicked: {}", panic_message(&*panic))),
         Ok(Err(e @ EngineError::Mismatch { .. })) => failed(format!("{e} (mpsdf work --force, or mpsdf retry --fresh)")),
         Ok(Err(e)) => failed(e.to_string()),
         Ok(Ok(Executed::AlreadyEnded { step, time, end, .. })) => {
-            let state = if end == "completed" { "done" } else { "diverged" };
-            (Some(state), (state != "done").then_some(end), time, step as i64, row.wall_seconds)
+            let completed = end == "completed";
+            let end_kind = if completed { End::Done } else { End::Diverged };
+            Some(Finish { end: end_kind, reason: (!completed).then_some(end), sim_time: time, steps: step as i64, wall_seconds: row.wall_seconds })
         }
         Ok(Ok(Executed::Ran(s))) => {
-            let (state, reason) = match &s.outcome {
-                Outcome::Completed => (Some("done"), None),
-                Outcome::Diverged(d) => (Some("diverged"), Some(d.to_string())),
-                Outcome::DivergedCell(d) => (Some("diverged"), Some(d.to_string())),
-                Outcome::Stopped(StopReason::Interrupt) => (Some("queued"), Some(format!("interrupted at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
-                Outcome::Stopped(StopReason::Cancel) => (Some("cancelled"), Some(format!("cancelled at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
-                Outcome::Stopped(StopReason::LeaseLost) => (None, None),
+            let (end, reason) = match &s.outcome {
+                Outcome::Completed => (End::Done, None),
+                Outcome::Diverged(d) => (End::Diverged, Some(d.to_string())),
+                Outcome::DivergedCell(d) => (End::Diverged, Some(d.to_string())),
+                Outcome::Stopped(StopReason::Interrupt) => (End::Interrupted, Some(format!("interrupted at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
+                Outcome::Stopped(StopReason::Cancel) => (End::Cancelled, Some(format!("cancelled at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
+                Outcome::Stopped(StopReason::LeaseLost) => return None,
             };
-            (state, reason, s.time, s.steps as i64, s.total_wall_seconds)
+            Some(Finish { end, reason, sim_time: s.time, steps: s.steps as i64, wall_seconds: s.total_wall_seconds })
         }
     }
 }
 
-fn control_state(control: &Control) -> Option<&'static str> {
+fn control_end(control: &Control) -> Option<End> {
     match control.requested() {
-        Some(StopReason::Cancel) => Some("cancelled"),
+        Some(StopReason::Cancel) => Some(End::Cancelled),
         Some(StopReason::LeaseLost) => None,
-        _ => Some("queued"),
+        _ => Some(End::Interrupted),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::queue::CaseState;
+
+    /// A display that fails: the panic happens in the worker, outside the solver.
+    struct PanickingDisplay;
+
+    impl Observer for PanickingDisplay {
+        fn started(&self, _: &CaseRow, _: &str) -> Box<dyn FnMut(Progress) + Send + '_> {
+            panic!("display broke")
+        }
+        fn ended(&self, _: &CaseRow, _: Option<End>, _: &str) {}
+    }
+
+    fn options(db: &Path, lease_secs: f64) -> WorkOptions {
+        WorkOptions {
+            db: db.to_path_buf(),
+            workers: 1,
+            threads_per_worker: 1,
+            lease_secs,
+            every_steps: None,
+            every_secs: None,
+            force: false,
+            search: SearchMethod::Cells,
+            interrupt: Arc::default(),
+            wait_for_running: false,
+        }
+    }
+
+    #[test]
+    fn a_panicking_worker_releases_its_lease_and_counts_the_crash() {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("q.db");
+        let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/dam-break.toml");
+        let text = format!("[campaign]\nname = \"p\"\nscene = {:?}\n[base]\nscene.spacing = 0.0146\nsolver.end_time = 0.02\n", scene.display().to_string());
+        let q = Queue::open(&db, true).unwrap();
+        q.submit(&crate::campaign::parse(&text, Path::new("p.toml"), false).unwrap()).unwrap();
+        let report = work(&options(&db, 60.0), &PanickingDisplay).unwrap();
+        assert_eq!(report.crashed, 3, "{report:?}");
+        let row = &q.cases().unwrap()[0];
+        assert_eq!((row.state, row.crashes, row.attempts), (CaseState::Failed, 3, 3));
+        assert_eq!((row.worker.as_deref(), row.lease_until), (None, None), "the lease is released");
+        assert!(row.reason.as_deref().is_some_and(|r| r.contains("display broke")), "{:?}", row.reason);
+    }
+
+    #[test]
+    fn durations_out_of_range_are_refused_by_name() {
+        for bad in [1e308, f64::INFINITY, f64::NAN, 0.0, -1.0, MAX_SECS * 2.0] {
+            let e = options(Path::new("x.db"), bad).validate().unwrap_err().to_string();
+            assert!(e.contains("--lease-secs"), "{e}");
+        }
+        let o = WorkOptions { every_secs: Some(1e300), ..options(Path::new("x.db"), 60.0) };
+        assert!(o.validate().unwrap_err().to_string().contains("--checkpoint-every-secs"));
+        assert!(options(Path::new("x.db"), 0.5).validate().is_ok());
     }
 }

@@ -55,13 +55,15 @@ pub struct FoldReport {
     pub lost: usize,
 }
 
-fn finish_state(outcome: &str) -> &'static str {
+fn finish_end(outcome: &str) -> crate::queue::state::End {
+    use crate::queue::state::End;
     match outcome {
-        "done" => "done",
-        "diverged" => "diverged",
-        "cancelled" => "cancelled",
-        "queued" => "queued",
-        _ => "failed",
+        "done" => End::Done,
+        "diverged" => End::Diverged,
+        "cancelled" => End::Cancelled,
+        // Stopped after a checkpoint: back in the queue.
+        "queued" => End::Interrupted,
+        _ => End::Failed,
     }
 }
 
@@ -116,7 +118,7 @@ pub fn fold(queue: &Queue) -> Result<FoldReport, SlurmError> {
 }
 
 fn record_end(queue: &Queue, row: &CaseRow, job: &SlurmJob, e: &Ended) -> Result<bool, SlurmError> {
-    let f = Finish { state: finish_state(&e.outcome), reason: e.reason.clone(), sim_time: e.sim_time, steps: e.steps as i64, wall_seconds: e.wall_seconds };
+    let f = Finish { end: finish_end(&e.outcome), reason: e.reason.clone(), sim_time: e.sim_time, steps: e.steps as i64, wall_seconds: e.wall_seconds };
     if !queue.slurm_finish(row, job, &f)? {
         return Ok(false);
     }

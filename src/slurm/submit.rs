@@ -71,7 +71,7 @@ pub fn submit(
     runs_dir: Option<&Path>,
 ) -> Result<Submission, SlurmError> {
     let all = queue.cases()?;
-    let queued: Vec<&CaseRow> = all.iter().filter(|c| c.state == "queued" && !c.cancel_requested && rows.is_none_or(|r| r.contains(&c.row))).collect();
+    let queued: Vec<&CaseRow> = all.iter().filter(|c| c.state == crate::queue::state::CaseState::Queued && !c.cancel_requested && rows.is_none_or(|r| r.contains(&c.row))).collect();
     let signal_secs = opts.signal_secs.unwrap_or_else(|| script::signal_lead_secs(checkpoint_bytes(&queued), opts.time_limit_secs));
     if let Some(limit) = opts.time_limit_secs {
         if signal_secs >= limit {

@@ -9,6 +9,7 @@ mod docs;
 mod export;
 mod frames;
 mod one_d;
+mod hostile;
 mod outflow;
 mod plots;
 mod queue;
