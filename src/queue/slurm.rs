@@ -146,7 +146,7 @@ impl Queue {
         let mut out = Vec::new();
         for j in jobs {
             let row = self.case_by_row(&self.conn, j.case_row)?;
-            if row.state == super::state::CaseState::Running && row.worker.as_deref() == Some(slurm_worker(&j.job).as_str()) {
+            if row.state == crate::queue::CaseState::Running && row.worker.as_deref() == Some(slurm_worker(&j.job).as_str()) {
                 out.push((row, j));
             }
         }
@@ -312,13 +312,13 @@ mod tests {
         assert_eq!(q.slurm_lost(job, "gone").unwrap(), None, "idempotent");
         let row = q.resolve(&case.case_id).unwrap();
         assert_eq!((row.state.as_str(), row.crashes), ("queued", 1));
-        let done = Finish { end: super::state::End::Done, reason: None, sim_time: 0.4, steps: 9, wall_seconds: 1.0 };
+        let done = Finish { end: crate::queue::End::Done, reason: None, sim_time: 0.4, steps: 9, wall_seconds: 1.0 };
         assert!(!q.slurm_finish(&row, job, &done).unwrap(), "the old job's end is fenced out");
 
         let (_, other) = &held[1];
         assert!(q.slurm_cancelled(other).unwrap());
         assert_eq!(q.slurm_jobs().unwrap()[1].scheduler_state, "CANCELLED");
         q.release_slurm_reservation(&rows).unwrap();
-        assert_eq!(q.resolve(&row.case_id).unwrap().state, super::state::CaseState::Queued, "release touches only reserved cases");
+        assert_eq!(q.resolve(&row.case_id).unwrap().state, crate::queue::CaseState::Queued, "release touches only reserved cases");
     }
 }
