@@ -32,8 +32,13 @@ const REQUEUE_GRACE_SECS: f64 = 120.0;
 /// The pure decision for one task, from its files and the scheduler's state
 /// (None: the scheduler could not be asked).
 pub fn decide(job: &str, reports: &Reports, state: Option<&TaskState>, now: f64) -> Decision {
-    if let Some(e) = &reports.ended {
-        return Decision::Ended(e.clone());
+    // A task stopped by SIGTERM alone reports `queued`; when SLURM requeues
+    // the job itself (node failure, preemption with requeue) it starts the
+    // task again, which removes that file: so `queued` waits for a final
+    // scheduler state.
+    match &reports.ended {
+        Some(e) if e.outcome != "queued" || state.is_some_and(TaskState::is_final) => return Decision::Ended(e.clone()),
+        _ => {}
     }
     let starts = reports.started.as_ref().map_or(0, |s| i64::from(s.restart_count) + 1);
     let started_at = reports.started.as_ref().map(|s| s.at);
@@ -176,6 +181,14 @@ mod tests {
             metric_texts: vec![],
         };
         let r = Reports { ended: Some(ended.clone()), ..Default::default() };
-        assert_eq!(decide("9_0", &r, Some(&TaskState::Gone), 0.0), Decision::Ended(ended));
+        assert_eq!(decide("9_0", &r, Some(&TaskState::Gone), 0.0), Decision::Ended(ended.clone()));
+        assert_eq!(decide("9_0", &r, Some(&running), 0.0), Decision::Ended(ended.clone()));
+
+        // Stopped by SIGTERM: final only once the scheduler will not start it again.
+        let stopped = Ended { outcome: "queued".into(), ..ended };
+        let r = Reports { ended: Some(stopped.clone()), ..Default::default() };
+        assert!(matches!(decide("9_0", &r, Some(&TaskState::Known("PENDING".into())), 0.0), Decision::Running { .. }));
+        assert!(matches!(decide("9_0", &r, None, 0.0), Decision::Running { .. }));
+        assert_eq!(decide("9_0", &r, Some(&TaskState::Known("CANCELLED".into())), 0.0), Decision::Ended(stopped));
     }
 }

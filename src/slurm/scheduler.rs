@@ -196,18 +196,8 @@ pub fn task_states(tasks: &[String], since_unix: f64) -> Result<HashMap<String, 
 /// time; a minute of slack is subtracted by the caller, and an earlier start
 /// only lists more jobs).
 fn sacct_time(unix: f64) -> String {
-    let secs = unix.max(0.0) as i64 - 86_400; // a day earlier: any time zone
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+    // A day earlier: whatever the time zone sacct reads it in.
+    crate::queue::db::utc_text(unix - 86_400.0, 'T')
 }
 
 #[cfg(test)]

@@ -136,6 +136,9 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warn
     let started =
         Started { format: FORMAT, job: job_name.clone(), restart_count: env.restart_count, host, pid: std::process::id(), at: crate::queue::db::now() };
     let started_path = files::started_path(&dir, &job_name);
+    // A start after SLURM requeued the job itself (node failure, preemption)
+    // supersedes what the stopped run reported.
+    let _ = std::fs::remove_file(files::ended_path(&dir, &job_name));
     files::write_atomic(&started_path, &started).map_err(|e| task_err(format!("{}: {e}", started_path.display())))?;
 
     let job = Job {
