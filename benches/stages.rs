@@ -5,14 +5,14 @@
 
 use std::time::Instant;
 
+use mpsdf::sim::egashira::Mixture;
 use mpsdf::sim::neighbors::{NeighborLists, SearchMethod};
 use mpsdf::sim::params::SolverParams;
 use mpsdf::sim::particles::{Kind, Particles};
 use mpsdf::sim::stages::collision::collision_impulses;
+use mpsdf::sim::stages::column::{columns, ColumnInput};
 use mpsdf::sim::stages::density::number_density;
 use mpsdf::sim::stages::gradient::{pressure_acceleration, GradientForm};
-use mpsdf::sim::egashira::Mixture;
-use mpsdf::sim::stages::column::{columns, ColumnInput};
 use mpsdf::sim::stages::rheology::{strain_rate, variable_viscous_acceleration, Viscosity};
 use mpsdf::sim::stages::transfer::{transfer, TransferInput};
 use mpsdf::sim::stages::viscosity::{viscous_acceleration, Cloud};
@@ -27,6 +27,7 @@ fn time(name: &str, reps: usize, per: f64, unit: &str, mut f: impl FnMut()) {
     println!("{name:<22} {:>9.3} ms  {:>7.2} ns/{unit}", s * 1e3, s * 1e9 / per);
 }
 
+#[expect(clippy::needless_range_loop, reason = "the plain indexed loop is the baseline this benchmark times")]
 fn main() {
     let side: usize = std::env::var("SIDE").ok().and_then(|s| s.parse().ok()).unwrap_or(274);
     let l0 = 0.001;
@@ -35,7 +36,9 @@ fn main() {
     for j in 0..side {
         for i in 0..side {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let jitter = ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * std::env::var("JITTER").ok().and_then(|s| s.parse().ok()).unwrap_or(0.1) * l0;
+            let jitter = ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5)
+                * std::env::var("JITTER").ok().and_then(|s| s.parse().ok()).unwrap_or(0.1)
+                * l0;
             p.push(Kind::Fluid, i as f64 * l0 + jitter, j as f64 * l0 - jitter);
         }
     }
@@ -49,12 +52,18 @@ fn main() {
     time("neighbour build", 5, n as f64, "particle", || lists.build(SearchMethod::Cells, &p.kind, &p.x, &p.y));
     let entries = lists.total_entries() as f64;
     let short: usize = (0..n).map(|i| lists.short(i).len()).sum();
-    println!("{:.1} entries per particle in the full lists, {:.1} in the short", entries / n as f64, short as f64 / n as f64);
+    println!(
+        "{:.1} entries per particle in the full lists, {:.1} in the short",
+        entries / n as f64,
+        short as f64 / n as f64
+    );
     let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &lists, period: 0.0 };
     let (mut ax, mut ay, mut nd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let rho = vec![1000.0; n];
     let pr: Vec<f64> = p.y.iter().map(|y| 1000.0 * 9.81 * (0.3 - y)).collect();
-    time("viscosity", 20, entries, "entry", || viscous_acceleration(&params, 1e-6, cloud, &p.vx, &p.vy, &mut ax, &mut ay));
+    time("viscosity", 20, entries, "entry", || {
+        viscous_acceleration(&params, 1e-6, cloud, &p.vx, &p.vy, &mut ax, &mut ay)
+    });
     time("viscosity, plain loop", 20, entries, "entry", || {
         let (re, re2) = (params.re_lap, params.re_lap * params.re_lap);
         for i in 0..n {
@@ -72,8 +81,12 @@ fn main() {
         }
     });
     time("number density", 20, short as f64, "entry", || number_density(params.re_n, cloud, None, &mut nd));
-    time("collisions", 20, short as f64, "entry", || collision_impulses(&params, cloud, &p.vx, &p.vy, &rho, &mut ax, &mut ay));
-    time("cmps gradient", 20, short as f64, "entry", || pressure_acceleration(&params, GradientForm::Cmps, cloud, &pr, &rho, &mut ax, &mut ay));
+    time("collisions", 20, short as f64, "entry", || {
+        collision_impulses(&params, cloud, &p.vx, &p.vy, &rho, &mut ax, &mut ay)
+    });
+    time("cmps gradient", 20, short as f64, "entry", || {
+        pressure_acceleration(&params, GradientForm::Cmps, cloud, &pr, &rho, &mut ax, &mut ay)
+    });
 
     // Debris stages on the same lattice as a c = 0.35 mixture with a shear flow.
     let m = Mixture::seed_defaults(2650.0, 0.00342);
@@ -81,7 +94,8 @@ fn main() {
     let rho_m: Vec<f64> = c.iter().map(|&c| m.mixture_density(c)).collect();
     let vx: Vec<f64> = p.y.iter().map(|y| 2.0 * y).collect();
     let member = vec![true; n];
-    let input = ColumnInput { along: &p.x, height: &p.y, member: &member, c: &c, rho_m: &rho_m, l0, smoothing: 2, skip: None };
+    let input =
+        ColumnInput { along: &p.x, height: &p.y, member: &member, c: &c, rho_m: &rho_m, l0, smoothing: 2, skip: None };
     let mut cols = columns(&input);
     time("columns", 10, n as f64, "particle", || cols = columns(&input));
     let pe: Vec<f64> = (0..n).map(|i| cols.overburden(i, 1650.0, 9.81, l0)).collect();
@@ -96,7 +110,9 @@ fn main() {
         }
     });
     let visc = Viscosity { eta: &eta, eta_face: &eta, ghost: None };
-    time("variable viscosity", 20, entries, "entry", || variable_viscous_acceleration(&params, cloud, &vx, &p.vy, visc, &rho_m, &mut ax, &mut ay));
+    time("variable viscosity", 20, entries, "entry", || {
+        variable_viscous_acceleration(&params, cloud, &vx, &p.vy, visc, &rho_m, &mut ax, &mut ay)
+    });
     let mut gce = vec![0.0; n];
     let theta = 18f64.to_radians();
     time("equilibrium gradient", 20, n as f64, "particle", || {
@@ -106,7 +122,18 @@ fn main() {
     });
     let fixed = vec![false; n];
     let normal = vec![[0.0, 1.0]; n];
-    let t = TransferInput { member: &member, fixed: &fixed, c: &c, gce: &gce, normal: &normal, skip: None, k: 5.0, n0_z: params.lattice_n.n0_z, c_star: 0.6, re: params.re_n };
+    let t = TransferInput {
+        member: &member,
+        fixed: &fixed,
+        c: &c,
+        gce: &gce,
+        normal: &normal,
+        skip: None,
+        k: 5.0,
+        n0_z: params.lattice_n.n0_z,
+        c_star: 0.6,
+        re: params.re_n,
+    };
     let (mut flux, mut c_next) = (Vec::new(), vec![0.0; n]);
     time("transfer", 20, short as f64, "entry", || transfer(cloud, &t, &mut flux, &mut c_next));
 }

@@ -72,10 +72,7 @@ pub struct CheckpointCost {
 
 /// Writes checkpoints of `state` at each zstd level into a temporary
 /// directory and times them.
-pub fn checkpoint_costs(
-    state: &crate::sim::State,
-    levels: &[i32],
-) -> std::io::Result<Vec<CheckpointCost>> {
+pub fn checkpoint_costs(state: &crate::sim::State, levels: &[i32]) -> std::io::Result<Vec<CheckpointCost>> {
     use crate::checkpoint::{encode, policy::CheckpointPolicy, store::Store, RunPosition};
     let dir = std::env::temp_dir().join(format!("mpsdf-bench-{}", std::process::id()));
     let store = Store::open(&dir).map_err(|e| std::io::Error::other(e.to_string()))?;
@@ -88,9 +85,7 @@ pub fn checkpoint_costs(
         for _ in 0..3 {
             let t0 = Instant::now();
             let encoded = encode(state, &RunPosition::default(), &[], "bench", level);
-            let w = store
-                .write(state.step, &encoded, 1, t0)
-                .map_err(|e| std::io::Error::other(e.to_string()))?;
+            let w = store.write(state.step, &encoded, 1, t0).map_err(|e| std::io::Error::other(e.to_string()))?;
             best = best.min(w.seconds);
             bytes = w.bytes;
         }
@@ -209,13 +204,7 @@ pub fn process_cpu_seconds() -> f64 {
 
 /// l0 (m) that gives about `particles` fluid particles in the scene's fluid blocks.
 pub fn spacing_for(case: &Case, particles: usize) -> f64 {
-    let area: f64 = case
-        .file
-        .scene
-        .fluid
-        .iter()
-        .map(|b| (b.max[0] - b.min[0]) * (b.max[1] - b.min[1]))
-        .sum();
+    let area: f64 = case.file.scene.fluid.iter().map(|b| (b.max[0] - b.min[0]) * (b.max[1] - b.min[1])).sum();
     (area / particles.max(1) as f64).sqrt()
 }
 
@@ -257,10 +246,7 @@ pub fn window(
     let from = start.state.time;
     let mut runs = Vec::new();
     for &(search, threads) in configs {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .map_err(|e| e.to_string())?;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
         let mut sim = start.clone();
         sim.params.search = search;
         sim.invalidate_lists();
@@ -273,12 +259,7 @@ pub fn window(
             }
             Ok::<_, String>((steps, t0.elapsed().as_secs_f64()))
         })?;
-        runs.push(WindowRun {
-            neighbor_search: search.name(),
-            threads: pool.current_num_threads(),
-            steps,
-            seconds,
-        });
+        runs.push(WindowRun { neighbor_search: search.name(), threads: pool.current_num_threads(), steps, seconds });
     }
     Ok(WindowReport {
         scene: case.file.scene.name.clone(),

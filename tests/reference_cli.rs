@@ -13,7 +13,15 @@ fn mpsdf() -> Command {
 
 /// Runs `mpsdf reference uniform-flow ARGS --json` and parses stdout.
 fn json(args: &[&str]) -> Value {
-    let out = mpsdf().args(["reference", "uniform-flow"]).args(args).arg("--json").assert().success().get_output().stdout.clone();
+    let out = mpsdf()
+        .args(["reference", "uniform-flow"])
+        .args(args)
+        .arg("--json")
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
     serde_json::from_slice(&out).expect("stdout is one JSON object")
 }
 
@@ -22,7 +30,12 @@ fn num(v: &Value, key: &str) -> f64 {
 }
 
 fn array(v: &Value, key: &str) -> Vec<f64> {
-    v[key].as_array().unwrap_or_else(|| panic!("`{key}` is an array")).iter().map(|x| x.as_f64().expect("numbers")).collect()
+    v[key]
+        .as_array()
+        .unwrap_or_else(|| panic!("`{key}` is an array"))
+        .iter()
+        .map(|x| x.as_f64().expect("numbers"))
+        .collect()
 }
 
 /// MODEL.md §5.5, 18°, σ/ρ = 2.65: c̄ = 0.4185, c_t = 0.3785.
@@ -71,11 +84,11 @@ fn dimensional_output() {
 
 #[test]
 fn text_output_has_header_and_table() {
-    mpsdf()
-        .args(["reference", "uniform-flow", "--slope", "15", "--sigma", "2640"])
-        .assert()
-        .success()
-        .stdout(predicate::str::contains("c_mean 0.3097").and(predicate::str::contains("c_t 0.2452")).and(predicate::str::contains("1.0000  0.0000")));
+    mpsdf().args(["reference", "uniform-flow", "--slope", "15", "--sigma", "2640"]).assert().success().stdout(
+        predicate::str::contains("c_mean 0.3097")
+            .and(predicate::str::contains("c_t 0.2452"))
+            .and(predicate::str::contains("1.0000  0.0000")),
+    );
 }
 
 /// Bad input: one line on stderr naming the option, exit code 2.

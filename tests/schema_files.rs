@@ -48,7 +48,8 @@ fn shipped_files_satisfy_their_schema() {
         let value = toml_as_json(&path);
         for (key, validator, count) in [("campaign", &campaign, &mut manifests), ("scene", &scene, &mut scenes)] {
             if value.get(key).is_some() {
-                let errors: Vec<String> = validator.iter_errors(&value).map(|e| format!("{} at {}", e, e.instance_path())).collect();
+                let errors: Vec<String> =
+                    validator.iter_errors(&value).map(|e| format!("{} at {}", e, e.instance_path())).collect();
                 assert!(errors.is_empty(), "{} against the {key} schema: {errors:?}", path.display());
                 *count += 1;
             }
@@ -96,6 +97,14 @@ fn shipped_manifests_load() {
 fn demo_is_the_readme_sweep() {
     let c = campaign::load(&root().join("campaigns/demo.toml"), false).unwrap_or_else(|e| panic!("{e}"));
     let labels: Vec<&str> = c.cases.iter().map(|c| c.label.as_str()).collect();
-    assert_eq!(labels, ["spacing=0.0073,courant=0.05", "spacing=0.0073,courant=0.1", "spacing=0.00365,courant=0.05", "spacing=0.00365,courant=0.1"]);
+    assert_eq!(
+        labels,
+        [
+            "spacing=0.0073,courant=0.05",
+            "spacing=0.0073,courant=0.1",
+            "spacing=0.00365,courant=0.05",
+            "spacing=0.00365,courant=0.1"
+        ]
+    );
     assert!(c.cases.iter().all(|c| c.case.file.solver.end_time == 0.25));
 }

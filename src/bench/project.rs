@@ -45,10 +45,15 @@ impl History {
     pub fn read(path: &std::path::Path) -> Result<History, String> {
         use crate::output::hdf5::{case_real, read_series};
         let series = |name: &str| read_series(path, name).map_err(|e| e.to_string());
-        let spacing = case_real(path, "scene.spacing").map_err(|e| e.to_string())?.ok_or_else(|| format!("{}: no /case attribute scene.spacing", path.display()))?;
+        let spacing = case_real(path, "scene.spacing")
+            .map_err(|e| e.to_string())?
+            .ok_or_else(|| format!("{}: no /case attribute scene.spacing", path.display()))?;
         let (t, u_max, mobile) = (series("t")?, series("u_max")?, series("n_particles")?);
         if t.len() < 2 || u_max.len() != t.len() || mobile.len() != t.len() {
-            return Err(format!("{}: the history needs at least two samples of t, u_max and n_particles", path.display()));
+            return Err(format!(
+                "{}: the history needs at least two samples of t, u_max and n_particles",
+                path.display()
+            ));
         }
         Ok(History { source: path.display().to_string(), spacing, t, u_max, mobile })
     }
@@ -94,7 +99,8 @@ pub struct ProjectReport {
 
 /// Measures one state: warm up `warmup` simulated seconds, time `steps` steps.
 fn measure(label: &str, case: &Case, warmup: f64, steps: u64) -> Result<MeasuredState, String> {
-    let r = bench(case, steps, Warmup { time: warmup, steps: 3 }, SearchMethod::Cells, &[]).map_err(|d| format!("{label}: {d}"))?;
+    let r = bench(case, steps, Warmup { time: warmup, steps: 3 }, SearchMethod::Cells, &[])
+        .map_err(|d| format!("{label}: {d}"))?;
     Ok(MeasuredState {
         label: label.to_string(),
         mobile: r.particles,
@@ -112,7 +118,8 @@ pub fn fit_line(points: &[(f64, f64)]) -> (f64, f64) {
     let n = points.len() as f64;
     let (sx, sy) = points.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
     let (mx, my) = (sx / n, sy / n);
-    let (sxy, sxx) = points.iter().fold((0.0, 0.0), |(a, b), p| (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx) * (p.0 - mx)));
+    let (sxy, sxx) =
+        points.iter().fold((0.0, 0.0), |(a, b), p| (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx) * (p.0 - mx)));
     let b = if sxx > 0.0 { sxy / sxx } else { 0.0 };
     (my - b * mx, b)
 }
@@ -141,8 +148,12 @@ pub fn project_iwata(history: History, courants: &[f64], steps: u64) -> Result<P
     let iwata = Case::from_text(IWATA_SCENE, "iwata-2013-entrainment (built in)", &[]).map_err(|e| e.to_string())?;
     let mut states = vec![measure("iwata t = 0.01 s", &iwata, 0.01, steps)?];
     for top in LAYER_TOPS {
-        let set = vec![("scene.fluid.1.max.1".to_string(), format!("{top}")), ("solver.reference_depth".to_string(), format!("{top}"))];
-        let case = Case::from_text(ENTRAINMENT_SCENE, "bench-entrainment (built in)", &set).map_err(|e| e.to_string())?;
+        let set = vec![
+            ("scene.fluid.1.max.1".to_string(), format!("{top}")),
+            ("solver.reference_depth".to_string(), format!("{top}")),
+        ];
+        let case =
+            Case::from_text(ENTRAINMENT_SCENE, "bench-entrainment (built in)", &set).map_err(|e| e.to_string())?;
         let label = format!("entrainment, layer {:.0} cm", (top - 0.1) * 100.0);
         states.push(measure(&label, &case, 0.002, steps)?);
     }
@@ -181,9 +192,24 @@ mod tests {
         let iwata = Case::from_text(IWATA_SCENE, "iwata", &[]).unwrap();
         let params = crate::scene::build::solver_params(&iwata.file, SearchMethod::Cells);
         let t: Vec<f64> = (0..=20).map(|k| k as f64).collect();
-        let history = History { source: "test".into(), spacing: 2.0 * params.l0, u_max: vec![0.0; t.len()], mobile: vec![100.0; t.len()], t };
+        let history = History {
+            source: "test".into(),
+            spacing: 2.0 * params.l0,
+            u_max: vec![0.0; t.len()],
+            mobile: vec![100.0; t.len()],
+            t,
+        };
         let p = project(&iwata, &history, 0.01, 1e-3, 1e-6);
-        let dt = timestep::choose(&{ let mut q = params.clone(); q.courant = 0.01; q }, 0.0, 9.81).dt;
+        let dt = timestep::choose(
+            &{
+                let mut q = params.clone();
+                q.courant = 0.01;
+                q
+            },
+            0.0,
+            9.81,
+        )
+        .dt;
         assert!((p.steps - 20.0 / dt).abs() < 1e-6 * p.steps, "{} vs {}", p.steps, 20.0 / dt);
         let cost = 1e-3 + 1e-6 * 400.0;
         assert!((p.hours * 3600.0 - p.steps * cost).abs() < 1e-9 * p.hours * 3600.0);

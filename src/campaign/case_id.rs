@@ -147,7 +147,15 @@ fn json(v: &toml::Value) -> serde_json::Value {
         toml::Value::Float(x) => {
             let x = canonical_float(*x);
             serde_json::Number::from_f64(x).map_or_else(
-                || J::String(if x.is_nan() { "NaN".into() } else if x > 0.0 { "inf".into() } else { "-inf".into() }),
+                || {
+                    J::String(if x.is_nan() {
+                        "NaN".into()
+                    } else if x > 0.0 {
+                        "inf".into()
+                    } else {
+                        "-inf".into()
+                    })
+                },
                 J::Number,
             )
         }
@@ -199,9 +207,16 @@ output_interval = 0.01
         let f = scene(SCENE, &[("solver.courant", "0.05")]);
         assert_eq!(identity(&f), (case_id(&f), canonical_params(&f)), "one flattening gives both");
         let text = canonical_text(&flat(&scene(SCENE, &[])));
-        assert!(text.starts_with("mpsdf-case-v2\n\"scene.domain.max\"=[f3ff0000000000000,f3ff0000000000000]\n"), "{text}");
+        assert!(
+            text.starts_with("mpsdf-case-v2\n\"scene.domain.max\"=[f3ff0000000000000,f3ff0000000000000]\n"),
+            "{text}"
+        );
         assert!(text.contains("\n\"scene.walls.0.fluid_side\"=\"left\"\n\"scene.walls.0.points\"=[[f0000000000000000,f3fe0000000000000],"), "{text}");
-        assert!(text.contains("\n\"solver.courant\"=f3fb999999999999a\n") && text.contains("\n\"solver.reorder_interval\"=i100\n"), "{text}");
+        assert!(
+            text.contains("\n\"solver.courant\"=f3fb999999999999a\n")
+                && text.contains("\n\"solver.reorder_interval\"=i100\n"),
+            "{text}"
+        );
     }
 
     #[test]

@@ -47,7 +47,8 @@ pub(crate) fn expand(m: &RawManifest) -> Vec<Plan> {
 }
 
 fn plan(m: &RawManifest, label: String, own: Vec<Param>, origin_field: String, origin: Span) -> Plan {
-    let mut params: Vec<Param> = m.base.iter().filter(|b| !own.iter().any(|o| o.key.path == b.key.path)).cloned().collect();
+    let mut params: Vec<Param> =
+        m.base.iter().filter(|b| !own.iter().any(|o| o.key.path == b.key.path)).cloned().collect();
     params.extend(own);
     Plan { label, params, origin_field, origin }
 }
@@ -60,7 +61,11 @@ fn product(factors: &[super::read::Factor]) -> Vec<Vec<Param>> {
         for done in &rows {
             for row in &f.rows {
                 let mut r = done.clone();
-                r.extend(f.keys.iter().zip(row).map(|(key, (value, span))| Param { key: key.clone(), value: value.clone(), value_span: span.clone() }));
+                r.extend(f.keys.iter().zip(row).map(|(key, (value, span))| Param {
+                    key: key.clone(),
+                    value: value.clone(),
+                    value_span: span.clone(),
+                }));
                 next.push(r);
             }
         }

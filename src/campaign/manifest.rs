@@ -81,8 +81,13 @@ pub fn parse(text: &str, manifest_path: &Path, force: bool) -> Result<Campaign, 
     let raw = read(&src)?;
     let dir = manifest_path.parent().unwrap_or(Path::new(""));
     let scene_path = dir.join(&raw.campaign.scene);
-    let scene_text = std::fs::read_to_string(&scene_path)
-        .map_err(|e| src.field_error("campaign.scene", &raw.scene_span, format!("cannot read scene file {}: {e}", scene_path.display())))?;
+    let scene_text = std::fs::read_to_string(&scene_path).map_err(|e| {
+        src.field_error(
+            "campaign.scene",
+            &raw.scene_span,
+            format!("cannot read scene file {}: {e}", scene_path.display()),
+        )
+    })?;
     let scene_name = scene_path.display().to_string();
 
     let mut cases: Vec<PlannedCase> = Vec::new();
@@ -90,14 +95,20 @@ pub fn parse(text: &str, manifest_path: &Path, force: bool) -> Result<Campaign, 
     // the list for each case (quadratic, minutes).
     let (mut by_id, mut by_label) = (HashMap::new(), HashMap::new());
     for plan in expand(&raw) {
-        let overrides: Vec<(String, String)> = plan.params.iter().map(|p| (p.key.path.clone(), p.value.to_string())).collect();
+        let overrides: Vec<(String, String)> =
+            plan.params.iter().map(|p| (p.key.path.clone(), p.value.to_string())).collect();
         let case = Case::from_text(&scene_text, &scene_name, &overrides)
             .and_then(|c| c.check_size(force).map(|()| c))
             .map_err(|e| case_error(&src, &raw, &plan, &scene_text, &scene_name, e))?;
         let (id, params) = super::case_id::identity(&case.file);
         if let Some(&first) = by_id.get(&id) {
             let first: &PlannedCase = &cases[first];
-            tracing::warn!("{}: case `{}` has the same parameters as `{}` (case id {id}); it is planned once", src.file, plan.label, first.label);
+            tracing::warn!(
+                "{}: case `{}` has the same parameters as `{}` (case id {id}); it is planned once",
+                src.file,
+                plan.label,
+                first.label
+            );
             continue;
         }
         if let Some(&other) = by_label.get(&plan.label) {
@@ -105,7 +116,10 @@ pub fn parse(text: &str, manifest_path: &Path, force: bool) -> Result<Campaign, 
             return Err(src.field_error(
                 &plan.origin_field,
                 &plan.origin,
-                format!("label `{}` is already used by another case ({}); give the cases different labels", plan.label, other.case_id),
+                format!(
+                    "label `{}` is already used by another case ({}); give the cases different labels",
+                    plan.label, other.case_id
+                ),
             ));
         }
         by_id.insert(id.clone(), cases.len());
@@ -125,11 +139,19 @@ pub fn parse(text: &str, manifest_path: &Path, force: bool) -> Result<Campaign, 
 
 /// Points a scene error at the manifest key to blame: the override the
 /// scene names, else (a problem of the scene file itself) `campaign.scene`.
-fn case_error(src: &Source, raw: &RawManifest, plan: &Plan, scene_text: &str, scene_name: &str, e: SceneError) -> ManifestError {
+fn case_error(
+    src: &Source,
+    raw: &RawManifest,
+    plan: &Plan,
+    scene_text: &str,
+    scene_name: &str,
+    e: SceneError,
+) -> ManifestError {
     let culprit = match &e {
         SceneError::Override { key, .. } => {
             let blamed: Vec<&str> = key.split(", ").collect();
-            let candidates: Vec<&Param> = plan.params.iter().filter(|p| blamed.contains(&p.key.path.as_str())).collect();
+            let candidates: Vec<&Param> =
+                plan.params.iter().filter(|p| blamed.contains(&p.key.path.as_str())).collect();
             match candidates.as_slice() {
                 [one] => Some(*one),
                 _ => first_failing(plan, scene_text, scene_name),
@@ -139,14 +161,16 @@ fn case_error(src: &Source, raw: &RawManifest, plan: &Plan, scene_text: &str, sc
         // may have made it invalid, or one of another field
         // (`solver.radius_laplacian` for `scene.dummy_layers`); else the
         // scene file is invalid by itself.
-        SceneError::Invalid { field, .. } => plan.params.iter().rev().find(|p| p.key.path.starts_with(&format!("{field}."))).or_else(|| {
-            let scene_alone_is_valid = Case::from_text(scene_text, scene_name, &[]).is_ok();
-            if scene_alone_is_valid {
-                first_failing(plan, scene_text, scene_name)
-            } else {
-                None
-            }
-        }),
+        SceneError::Invalid { field, .. } => {
+            plan.params.iter().rev().find(|p| p.key.path.starts_with(&format!("{field}."))).or_else(|| {
+                let scene_alone_is_valid = Case::from_text(scene_text, scene_name, &[]).is_ok();
+                if scene_alone_is_valid {
+                    first_failing(plan, scene_text, scene_name)
+                } else {
+                    None
+                }
+            })
+        }
         _ => None,
     };
     let scene_file_at_fault = !matches!(e, SceneError::Override { .. });
@@ -169,14 +193,22 @@ fn case_error(src: &Source, raw: &RawManifest, plan: &Plan, scene_text: &str, sc
 /// path, when the scene's message cannot name a single key).
 fn first_failing<'p>(plan: &'p Plan, scene_text: &str, scene_name: &str) -> Option<&'p Param> {
     (1..=plan.params.len()).find_map(|k| {
-        let overrides: Vec<(String, String)> = plan.params[..k].iter().map(|p| (p.key.path.clone(), p.value.to_string())).collect();
+        let overrides: Vec<(String, String)> =
+            plan.params[..k].iter().map(|p| (p.key.path.clone(), p.value.to_string())).collect();
         Case::from_text(scene_text, scene_name, &overrides).is_err().then(|| &plan.params[k - 1])
     })
 }
 
 fn at(src: &Source, field: &str, span: &Span, label: &str, message: String) -> ManifestError {
     let (line, column) = src.line_column(span.start);
-    ManifestError::Case { file: src.file.clone(), field: field.to_string(), line, column, label: label.to_string(), message: one_line(&message) }
+    ManifestError::Case {
+        file: src.file.clone(),
+        field: field.to_string(),
+        line,
+        column,
+        label: label.to_string(),
+        message: one_line(&message),
+    }
 }
 
 #[cfg(test)]
@@ -228,9 +260,17 @@ mod tests {
         assert_eq!(c.checkpoint.keep, CheckpointPolicy::default().keep);
         assert_eq!(
             labels(&c),
-            ["spacing=0.0073,courant=0.05", "spacing=0.0073,courant=0.1", "spacing=0.00365,courant=0.05", "spacing=0.00365,courant=0.1"]
+            [
+                "spacing=0.0073,courant=0.05",
+                "spacing=0.0073,courant=0.1",
+                "spacing=0.00365,courant=0.05",
+                "spacing=0.00365,courant=0.1"
+            ]
         );
-        assert_eq!(c.cases[1].overrides, pairs(&[("solver.end_time", "0.25"), ("scene.spacing", "0.0073"), ("solver.courant", "0.1")]));
+        assert_eq!(
+            c.cases[1].overrides,
+            pairs(&[("solver.end_time", "0.25"), ("scene.spacing", "0.0073"), ("solver.courant", "0.1")])
+        );
         let f = &c.cases[2].case.file;
         assert_eq!((f.scene.spacing, f.solver.courant, f.solver.end_time), (0.00365, 0.05, 0.25));
         assert_eq!(c.cases[0].case.source_path, c.scene_path.display().to_string());
@@ -249,7 +289,8 @@ mod tests {
 
     #[test]
     fn nested_tables_quoted_keys_and_number_formats_give_the_same_cases() {
-        let dotted = campaign(&format!("{HEAD}[base]\nsolver.end_time = 0.25\n[[sweep]]\nsolver.courant = [0.05, 0.1]\n"));
+        let dotted =
+            campaign(&format!("{HEAD}[base]\nsolver.end_time = 0.25\n[[sweep]]\nsolver.courant = [0.05, 0.1]\n"));
         let nested = campaign(&format!("{HEAD}[base.solver]\nend_time = 2.5e-1\n[[sweep]]\n[sweep.solver]\ncourant = [5e-2, 0.10]\n[[case]]\n\"solver.courant\" = 0.05\n"));
         let ids = |c: &Campaign| c.cases.iter().map(|c| c.case_id.clone()).collect::<Vec<_>>();
         assert_eq!(ids(&dotted), ids(&nested), "the explicit case duplicates the first sweep case");
@@ -279,11 +320,23 @@ mod tests {
         let c = campaign(&format!(
             "{HEAD}[[sweep]]\nsolver.courant = [0.05, 0.1]\nscene.spacing = [0.0073]\nsolver.output_interval = [0.01]\n[[case]]\nsolver.courant = 0.2\nscene.spacing = 0.0073\nsolver.end_time = 0.1\n"
         ));
-        assert_eq!(labels(&c), ["courant=0.05,spacing=0.0073,output_interval=0.01", "courant=0.1,spacing=0.0073,output_interval=0.01", "courant=0.2,spacing=0.0073,end_time=0.1"]);
-        assert_eq!(c.cases[2].overrides, pairs(&[("solver.courant", "0.2"), ("scene.spacing", "0.0073"), ("solver.end_time", "0.1")]));
+        assert_eq!(
+            labels(&c),
+            [
+                "courant=0.05,spacing=0.0073,output_interval=0.01",
+                "courant=0.1,spacing=0.0073,output_interval=0.01",
+                "courant=0.2,spacing=0.0073,end_time=0.1"
+            ]
+        );
+        assert_eq!(
+            c.cases[2].overrides,
+            pairs(&[("solver.courant", "0.2"), ("scene.spacing", "0.0073"), ("solver.end_time", "0.1")])
+        );
 
         // Inline `zip` before the other key: the zip group varies slowest.
-        let c = campaign(&format!("{HEAD}[[sweep]]\nzip = {{ solver.courant = [0.05, 0.1] }}\nscene.spacing = [0.0073, 0.00365]\n"));
+        let c = campaign(&format!(
+            "{HEAD}[[sweep]]\nzip = {{ solver.courant = [0.05, 0.1] }}\nscene.spacing = [0.0073, 0.00365]\n"
+        ));
         assert_eq!(labels(&c)[..2], ["courant=0.05,spacing=0.0073", "courant=0.05,spacing=0.00365"]);
     }
 
@@ -313,7 +366,9 @@ mod tests {
     #[test]
     fn same_parameters_are_one_case() {
         // 0.05 twice, and an explicit case equal to the scene's own courant.
-        let c = campaign(&format!("{HEAD}[[sweep]]\nsolver.courant = [0.05, 5e-2, 0.1]\n[[case]]\nlabel = \"again\"\nsolver.end_time = 0.4\n"));
+        let c = campaign(&format!(
+            "{HEAD}[[sweep]]\nsolver.courant = [0.05, 5e-2, 0.1]\n[[case]]\nlabel = \"again\"\nsolver.end_time = 0.4\n"
+        ));
         assert_eq!(labels(&c), ["courant=0.05", "courant=0.1"]);
     }
 
@@ -322,17 +377,37 @@ mod tests {
         let c = campaign(&format!(
             "{HEAD}[[sweep]]\n\"scene.fluid.0.velocity\" = [[0.0, 0.0], [0.1, 0.0]]\n\"scene.gravity\" = [[0.0, -9.81]]\n[[case]]\nscene.lattice_origin = [0.001, 0.0]\n"
         ));
-        assert_eq!(labels(&c), ["velocity=[0.0, 0.0],gravity=[0.0, -9.81]", "velocity=[0.1, 0.0],gravity=[0.0, -9.81]", "lattice_origin=[0.001, 0.0]"]);
+        assert_eq!(
+            labels(&c),
+            [
+                "velocity=[0.0, 0.0],gravity=[0.0, -9.81]",
+                "velocity=[0.1, 0.0],gravity=[0.0, -9.81]",
+                "lattice_origin=[0.001, 0.0]"
+            ]
+        );
         let c = campaign(&format!("{HEAD}[[sweep]]\nscene.domain.max = [[0.634, 1.2], [0.7, 1.2]]\n\"scene.fluid.0.max\" = [[0.146, 0.292]]\nsolver.courant = [0.1]\n"));
         assert_eq!(
             labels(&c),
-            ["scene.domain.max=[0.634, 1.2],scene.fluid.0.max=[0.146, 0.292],courant=0.1", "scene.domain.max=[0.7, 1.2],scene.fluid.0.max=[0.146, 0.292],courant=0.1"]
+            [
+                "scene.domain.max=[0.634, 1.2],scene.fluid.0.max=[0.146, 0.292],courant=0.1",
+                "scene.domain.max=[0.7, 1.2],scene.fluid.0.max=[0.146, 0.292],courant=0.1"
+            ]
         );
     }
 
     #[test]
     fn override_text_round_trips_through_parse_value() {
-        for text in ["0.05", "1e-6", "3", "true", "\"x\"", "[0.0, -9.81]", "[[0.0, 1.0], [2.0, 3.0]]", "{ min = [0.0, 0.0], max = [0.1, 0.2] }", "[{ min = [0.0, 0.0] }]"] {
+        for text in [
+            "0.05",
+            "1e-6",
+            "3",
+            "true",
+            "\"x\"",
+            "[0.0, -9.81]",
+            "[[0.0, 1.0], [2.0, 3.0]]",
+            "{ min = [0.0, 0.0], max = [0.1, 0.2] }",
+            "[{ min = [0.0, 0.0] }]",
+        ] {
             let v = crate::scene::load::parse_value(text);
             assert_eq!(crate::scene::load::parse_value(&v.to_string()), v, "{text} → {v}");
         }
@@ -351,21 +426,37 @@ mod tests {
         error("[campaign]\nscene = \"dam-break.toml\"\n", 1, "campaign.name");
         error("[base]\nsolver.courant = 0.1\n", 1, "campaign");
         error(&format!("{HEAD}[[sweep]]\nsolver.courant = 0.05\n"), 5, "sweep.0.solver.courant");
-        error(&format!("{HEAD}[[sweep]]\nsolver.courant = [0.05]\n[[sweep]]\nsolver.courant = []\n"), 7, "sweep.1.solver.courant");
+        error(
+            &format!("{HEAD}[[sweep]]\nsolver.courant = [0.05]\n[[sweep]]\nsolver.courant = []\n"),
+            7,
+            "sweep.1.solver.courant",
+        );
         error(&format!("{HEAD}[[sweep]]\nlabel = \"x\"\n"), 4, "sweep.0");
         error(&format!("{HEAD}[[sweep]]\nlabel = 2\nsolver.courant = [0.1]\n"), 5, "sweep.0.label");
         let e = error(
-            &format!("{HEAD}[[sweep]]\n[sweep.zip]\n\"solver.courant\" = [0.05, 0.1]\n\"solver.output_interval\" = [0.01]\n"),
+            &format!(
+                "{HEAD}[[sweep]]\n[sweep.zip]\n\"solver.courant\" = [0.05, 0.1]\n\"solver.output_interval\" = [0.01]\n"
+            ),
             7,
             "sweep.0.zip.solver.output_interval",
         );
         assert!(e.contains("equal lengths"), "{e}");
-        error(&format!("{HEAD}[[sweep]]\nsolver.courant = [0.1]\nzip = {{ \"solver.courant\" = [0.05] }}\n"), 6, "sweep.0.zip.solver.courant");
+        error(
+            &format!("{HEAD}[[sweep]]\nsolver.courant = [0.1]\nzip = {{ \"solver.courant\" = [0.05] }}\n"),
+            6,
+            "sweep.0.zip.solver.courant",
+        );
         error(&format!("{HEAD}[[case]]\nsolver.courant = 0.1\n\"solver.courant\" = 0.2\n"), 6, "case.0.solver.courant");
         error(&format!("{HEAD}[checkpoint]\nevery_sec = 60\n"), 5, "checkpoint.every_sec");
         error(&format!("{HEAD}[checkpoint]\nkeep = 1\n"), 5, "checkpoint.keep");
         error(&format!("{HEAD}[checkpoint]\nevery_secs = \"1m\"\n"), 5, "checkpoint.every_secs");
-        error(&format!("{HEAD}[[case]]\nlabel = \"a\"\nsolver.courant = 0.1\n[[case]]\nlabel = \"a\"\nsolver.courant = 0.2\n"), 7, "case.1");
+        error(
+            &format!(
+                "{HEAD}[[case]]\nlabel = \"a\"\nsolver.courant = 0.1\n[[case]]\nlabel = \"a\"\nsolver.courant = 0.2\n"
+            ),
+            7,
+            "case.1",
+        );
         let e = error("[campaign]\nname = \"t\"\nscene = \n", 3, "");
         assert!(e.starts_with(&format!("{}:3:", manifest_path().display())), "{e}");
     }
@@ -373,7 +464,11 @@ mod tests {
     #[test]
     fn case_errors_point_at_the_value_and_quote_the_scene() {
         // A negative spacing, second element of a multi-line list.
-        let e = error(&format!("{HEAD}[[sweep]]\nsolver.courant = [0.05, 0.1]\nscene.spacing = [\n  0.0073,\n  -0.01,\n]\n"), 8, "sweep.0.scene.spacing");
+        let e = error(
+            &format!("{HEAD}[[sweep]]\nsolver.courant = [0.05, 0.1]\nscene.spacing = [\n  0.0073,\n  -0.01,\n]\n"),
+            8,
+            "sweep.0.scene.spacing",
+        );
         assert!(e.contains("unit-test.toml:8:3:"), "{e}");
         assert!(e.contains("dam-break.toml: field `scene.spacing`: must be a positive number (got -0.01)"), "{e}");
         assert!(e.contains("case `courant=0.05,spacing=-0.01`"), "{e}");
@@ -381,16 +476,28 @@ mod tests {
         let e = error(&format!("{HEAD}[[case]]\nlabel = \"fast\"\nsolver.courant = 1.5\n"), 6, "case.0.solver.courant");
         assert!(e.contains("must be in (0, 1] (got 1.5)") && e.contains("case `fast`"), "{e}");
 
-        let e = error(&format!("{HEAD}[base]\nsolver.end_time = 0.25\n\n[[sweep]]\nsolver.courantt = [0.1]\n"), 8, "sweep.0.solver.courantt");
+        let e = error(
+            &format!("{HEAD}[base]\nsolver.end_time = 0.25\n\n[[sweep]]\nsolver.courantt = [0.1]\n"),
+            8,
+            "sweep.0.solver.courantt",
+        );
         assert!(e.contains("unknown field `courantt`"), "{e}");
         let e = error(&format!("{HEAD}[base]\nsolver.end_time = 0.25\nsolve.courant = 0.1\n"), 6, "base.solve.courant");
         assert!(e.contains("solve"), "{e}");
-        error(&format!("{HEAD}[base]\nsolver.end_time = -1.0\n[[sweep]]\nsolver.courant = [0.05]\n"), 5, "base.solver.end_time");
+        error(
+            &format!("{HEAD}[base]\nsolver.end_time = -1.0\n[[sweep]]\nsolver.courant = [0.05]\n"),
+            5,
+            "base.solver.end_time",
+        );
         error(&format!("{HEAD}[[case]]\nscene.dummy_layers = \"two\"\n"), 5, "case.0.scene.dummy_layers");
         error(&format!("{HEAD}[[case]]\nscene.walls.0.points.1 = [0.0, 0.6]\n"), 5, "case.0.scene.walls.0.points.1");
         error(&format!("{HEAD}[[case]]\nscene.walls.3.points = [[0.0, 0.6]]\n"), 5, "case.0.scene.walls.3.points");
         // Valid alone, invalid with another field of the scene.
-        let e = error(&format!("{HEAD}[[case]]\nsolver.end_time = 0.1\nsolver.radius_laplacian = 8.0\n"), 6, "case.0.solver.radius_laplacian");
+        let e = error(
+            &format!("{HEAD}[[case]]\nsolver.end_time = 0.1\nsolver.radius_laplacian = 8.0\n"),
+            6,
+            "case.0.solver.radius_laplacian",
+        );
         assert!(e.contains("field `scene.dummy_layers`"), "{e}");
     }
 
@@ -409,7 +516,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         std::fs::write(dir.path().join("bad.toml"), "[scene]\nname = \"x\"\n").unwrap();
         let path = dir.path().join("m.toml");
-        std::fs::write(&path, "[campaign]\nname = \"t\"\nscene = \"bad.toml\"\n[[sweep]]\nsolver.courant = [0.1]\n").unwrap();
+        std::fs::write(&path, "[campaign]\nname = \"t\"\nscene = \"bad.toml\"\n[[sweep]]\nsolver.courant = [0.1]\n")
+            .unwrap();
         let e = load(&path, false).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("m.toml:3:") && e.contains("campaign.scene") && e.contains("bad.toml"), "{e}");
     }

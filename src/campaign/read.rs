@@ -100,7 +100,13 @@ impl Source<'_> {
 
     pub fn field_error(&self, field: &str, span: &Span, message: impl Into<String>) -> ManifestError {
         let (line, column) = self.line_column(span.start);
-        ManifestError::Field { file: self.file.clone(), field: field.to_string(), line, column, message: one_line(&message.into()) }
+        ManifestError::Field {
+            file: self.file.clone(),
+            field: field.to_string(),
+            line,
+            column,
+            message: one_line(&message.into()),
+        }
     }
 }
 
@@ -158,7 +164,11 @@ pub(crate) fn read(src: &Source) -> Result<RawManifest, ManifestError> {
                 }
             }
             other => {
-                return Err(src.field_error(other, &key.span(), format!("unknown key; expected one of {}", TOP_LEVEL_KEYS.join(", "))));
+                return Err(src.field_error(
+                    other,
+                    &key.span(),
+                    format!("unknown key; expected one of {}", TOP_LEVEL_KEYS.join(", ")),
+                ));
             }
         }
     }
@@ -176,7 +186,11 @@ pub(crate) fn read(src: &Source) -> Result<RawManifest, ManifestError> {
 }
 
 /// Deserializes a strict table with serde; errors keep their spans.
-fn typed<'de, T: Deserialize<'de>>(src: &Source, prefix: &str, value: &Spanned<DeValue<'de>>) -> Result<T, ManifestError> {
+fn typed<'de, T: Deserialize<'de>>(
+    src: &Source,
+    prefix: &str,
+    value: &Spanned<DeValue<'de>>,
+) -> Result<T, ManifestError> {
     serde_path_to_error::deserialize(ValueDeserializer::from(value.clone())).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
@@ -202,10 +216,18 @@ fn check_name(src: &Source, name: &str, span: &Span) -> Result<(), ManifestError
     }
     // It names the report directory `report-<name>`, within a file name's 255 bytes.
     if name.len() > MAX_NAME_LEN {
-        return Err(src.field_error("campaign.name", span, format!("is {} characters long; at most {MAX_NAME_LEN} (it becomes a directory name)", name.len())));
+        return Err(src.field_error(
+            "campaign.name",
+            span,
+            format!("is {} characters long; at most {MAX_NAME_LEN} (it becomes a directory name)", name.len()),
+        ));
     }
     if let Some(c) = name.chars().find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '-'))) {
-        return Err(src.field_error("campaign.name", span, format!("{c:?} is not allowed: use letters, digits, `_`, `.` and `-` (got {name:?})")));
+        return Err(src.field_error(
+            "campaign.name",
+            span,
+            format!("{c:?} is not allowed: use letters, digits, `_`, `.` and `-` (got {name:?})"),
+        ));
     }
     Ok(())
 }
@@ -214,36 +236,51 @@ fn check_name(src: &Source, name: &str, span: &Span) -> Result<(), ManifestError
 fn check_policy(src: &Source, value: &Spanned<DeValue>, p: &CheckpointPolicy) -> Result<(), ManifestError> {
     let at = |key: &str| value.get_ref().as_table().and_then(|t| t.get(key)).map_or(value.span(), |v| v.span());
     if !(p.every_secs.is_finite() && p.every_secs >= 0.0) {
-        return Err(src.field_error("checkpoint.every_secs", &at("every_secs"), format!("must be zero or positive (got {})", p.every_secs)));
+        return Err(src.field_error(
+            "checkpoint.every_secs",
+            &at("every_secs"),
+            format!("must be zero or positive (got {})", p.every_secs),
+        ));
     }
     if p.keep < 2 {
         return Err(src.field_error("checkpoint.keep", &at("keep"), format!("must be at least 2 (got {})", p.keep)));
     }
     if !(1..=19).contains(&p.zstd_level) {
-        return Err(src.field_error("checkpoint.zstd_level", &at("zstd_level"), format!("must be in [1, 19] (got {})", p.zstd_level)));
+        return Err(src.field_error(
+            "checkpoint.zstd_level",
+            &at("zstd_level"),
+            format!("must be in [1, 19] (got {})", p.zstd_level),
+        ));
     }
     Ok(())
 }
 
 fn table<'a, 'i>(src: &Source, field: &str, value: &'a Spanned<DeValue<'i>>) -> Result<&'a DeTable<'i>, ManifestError> {
-    value.get_ref().as_table().ok_or_else(|| src.field_error(field, &value.span(), format!("expected a table, got {}", value.get_ref().type_str())))
+    value.get_ref().as_table().ok_or_else(|| {
+        src.field_error(field, &value.span(), format!("expected a table, got {}", value.get_ref().type_str()))
+    })
 }
 
 /// `[[name]]`: an array of tables.
-fn array_of_tables<'a, 'i>(src: &Source, field: &str, value: &'a Spanned<DeValue<'i>>) -> Result<Vec<(&'a DeTable<'i>, Span)>, ManifestError> {
+fn array_of_tables<'a, 'i>(
+    src: &Source,
+    field: &str,
+    value: &'a Spanned<DeValue<'i>>,
+) -> Result<Vec<(&'a DeTable<'i>, Span)>, ManifestError> {
     let Some(items) = value.get_ref().as_array() else {
-        return Err(src.field_error(field, &value.span(), format!("expected an array of tables [[{field}]], got {}", value.get_ref().type_str())));
+        return Err(src.field_error(
+            field,
+            &value.span(),
+            format!("expected an array of tables [[{field}]], got {}", value.get_ref().type_str()),
+        ));
     };
-    items
-        .iter()
-        .enumerate()
-        .map(|(k, item)| Ok((table(src, &format!("{field}.{k}"), item)?, item.span())))
-        .collect()
+    items.iter().enumerate().map(|(k, item)| Ok((table(src, &format!("{field}.{k}"), item)?, item.span()))).collect()
 }
 
 /// A TOML value as an owned `toml::Value`.
 fn owned(src: &Source, field: &str, value: &Spanned<DeValue>) -> Result<toml::Value, ManifestError> {
-    toml::Value::deserialize(ValueDeserializer::from(value.clone())).map_err(|e| src.field_error(field, &value.span(), e.message()))
+    toml::Value::deserialize(ValueDeserializer::from(value.clone()))
+        .map_err(|e| src.field_error(field, &value.span(), e.message()))
 }
 
 /// Flattens a table of single values to dotted paths: a table nests, anything
@@ -280,7 +317,11 @@ fn lists(src: &Source, prefix: &str, path: &str, t: &DeTable) -> Result<Vec<(Key
                 if items.is_empty() {
                     return Err(src.field_error(&field, &k.span(), "empty list: a swept key needs at least one value"));
                 }
-                let values = items.iter().map(|item| Ok((owned(src, &field, item)?, item.span()))).collect::<Result<Vec<_>, ManifestError>>()?;
+                let values = items.iter().map(|item| Ok((owned(src, &field, item)?, item.span()))).collect::<Result<
+                    Vec<_>,
+                    ManifestError,
+                >>(
+                )?;
                 out.push((Key { path, field, span: k.span() }, values));
             }
             other => {
@@ -297,7 +338,9 @@ fn label(src: &Source, field: &str, value: &Spanned<DeValue>) -> Result<String, 
     match value.get_ref().as_str() {
         Some(s) if !s.trim().is_empty() => Ok(s.to_string()),
         Some(_) => Err(src.field_error(field, &value.span(), "must not be empty")),
-        None => Err(src.field_error(field, &value.span(), format!("expected a string, got {}", value.get_ref().type_str()))),
+        None => {
+            Err(src.field_error(field, &value.span(), format!("expected a string, got {}", value.get_ref().type_str())))
+        }
     }
 }
 
@@ -331,7 +374,11 @@ fn sweep(src: &Source, prefix: &str, (t, span): (&DeTable, Span)) -> Result<RawS
     let mut seen: Vec<&Key> = Vec::new();
     for key in factors.iter().flat_map(|f| &f.keys) {
         if let Some(first) = seen.iter().find(|s| s.path == key.path) {
-            return Err(src.field_error(&key.field, &key.span, format!("`{}` is already swept as `{}`", key.path, first.field)));
+            return Err(src.field_error(
+                &key.field,
+                &key.span,
+                format!("`{}` is already swept as `{}`", key.path, first.field),
+            ));
         }
         seen.push(key);
     }
@@ -374,7 +421,11 @@ fn case(src: &Source, prefix: &str, (t, span): (&DeTable, Span)) -> Result<RawCa
 pub(crate) fn check_unique(src: &Source, params: &[Param]) -> Result<(), ManifestError> {
     for (k, p) in params.iter().enumerate() {
         if let Some(first) = params[..k].iter().find(|q| q.key.path == p.key.path) {
-            return Err(src.field_error(&p.key.field, &p.key.span, format!("`{}` is already set as `{}`", p.key.path, first.key.field)));
+            return Err(src.field_error(
+                &p.key.field,
+                &p.key.span,
+                format!("`{}` is already set as `{}`", p.key.path, first.key.field),
+            ));
         }
     }
     Ok(())

@@ -175,13 +175,27 @@ pub fn reencode(c: &Checkpoint, level: i32) -> Vec<u8> {
 /// Encodes a 1D model's state (flags = [`FLAG_ONE_D`]): the header as for
 /// particles with no particles, then the sections `oned` (the state as one
 /// f64 array, `oned::State::to_flat`) and `series`.
-pub fn encode_oned(state: &crate::oned::State, run: &RunPosition, series: &[f64], case_id: &str, level: i32) -> Vec<u8> {
+pub fn encode_oned(
+    state: &crate::oned::State,
+    run: &RunPosition,
+    series: &[f64],
+    case_id: &str,
+    level: i32,
+) -> Vec<u8> {
     encode_oned_as(state, run, series, case_id, level, (env!("CARGO_PKG_VERSION"), env!("MPSDF_GIT_COMMIT")))
 }
 
-fn encode_oned_as(state: &crate::oned::State, run: &RunPosition, series: &[f64], case_id: &str, level: i32, provenance: (&str, &str)) -> Vec<u8> {
+fn encode_oned_as(
+    state: &crate::oned::State,
+    run: &RunPosition,
+    series: &[f64],
+    case_id: &str,
+    level: i32,
+    provenance: (&str, &str),
+) -> Vec<u8> {
     let empty = empty_state(state.time, state.step);
-    let arrays: Vec<(&str, u8, Vec<u8>)> = vec![("oned", 8, f64_bytes(&state.to_flat())), ("series", 8, f64_bytes(series))];
+    let arrays: Vec<(&str, u8, Vec<u8>)> =
+        vec![("oned", 8, f64_bytes(&state.to_flat())), ("series", 8, f64_bytes(series))];
     container(&empty, arrays, FLAG_ONE_D, run, case_id, level, provenance)
 }
 
@@ -200,7 +214,14 @@ fn empty_state(time: f64, step: u64) -> State {
     }
 }
 
-fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, level: i32, (version, commit): (&str, &str)) -> Vec<u8> {
+fn encode_as(
+    state: &State,
+    run: &RunPosition,
+    series: &[f64],
+    case_id: &str,
+    level: i32,
+    (version, commit): (&str, &str),
+) -> Vec<u8> {
     let p = &state.particles;
     let arrays: Vec<(&str, u8, Vec<u8>)> = vec![
         ("kind", 1, p.kind.iter().map(|k| k.code()).collect()),
@@ -216,13 +237,22 @@ fn encode_as(state: &State, run: &RunPosition, series: &[f64], case_id: &str, le
 }
 
 /// Compresses `arrays` into sections and frames them with the header of `state`.
-fn container(state: &State, arrays: Vec<(&str, u8, Vec<u8>)>, flags: u16, run: &RunPosition, case_id: &str, level: i32, (version, commit): (&str, &str)) -> Vec<u8> {
+fn container(
+    state: &State,
+    arrays: Vec<(&str, u8, Vec<u8>)>,
+    flags: u16,
+    run: &RunPosition,
+    case_id: &str,
+    level: i32,
+    (version, commit): (&str, &str),
+) -> Vec<u8> {
     let p = &state.particles;
     let mut sections = Vec::new();
     let mut payload = Vec::new();
     for (name, width, raw) in &arrays {
         // zstd into a Vec cannot fail short of memory exhaustion.
-        let stored = zstd::bulk::compress(&shuffle(raw, *width as usize), level.clamp(1, 19)).unwrap_or_else(|e| panic!("zstd: {e}"));
+        let stored = zstd::bulk::compress(&shuffle(raw, *width as usize), level.clamp(1, 19))
+            .unwrap_or_else(|e| panic!("zstd: {e}"));
         sections.push(Section {
             name: name.to_string(),
             width: *width,
@@ -248,7 +278,8 @@ fn container(state: &State, arrays: Vec<(&str, u8, Vec<u8>)>, flags: u16, run: &
         run: run.clone(),
         sections,
     };
-    let header_bytes = bincode::serde::encode_to_vec(&header, bincode::config::standard()).unwrap_or_else(|e| panic!("bincode: {e}"));
+    let header_bytes =
+        bincode::serde::encode_to_vec(&header, bincode::config::standard()).unwrap_or_else(|e| panic!("bincode: {e}"));
     let mut out = Vec::with_capacity(payload.len() + header_bytes.len() + 40);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -269,14 +300,22 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
     let path_buf = || path.to_path_buf();
     let len = bytes.len();
     if len < 8 || &bytes[..8] != MAGIC {
-        return Err(if len < 8 { CheckpointError::Truncated { path: path_buf(), len } } else { CheckpointError::BadMagic { path: path_buf() } });
+        return Err(if len < 8 {
+            CheckpointError::Truncated { path: path_buf(), len }
+        } else {
+            CheckpointError::BadMagic { path: path_buf() }
+        });
     }
     if len < 16 + 20 {
         return Err(CheckpointError::Truncated { path: path_buf(), len });
     }
     let version = u16::from_le_bytes([bytes[8], bytes[9]]);
     if version != FORMAT_VERSION {
-        return Err(CheckpointError::UnsupportedVersion { path: path_buf(), found: version, supported: FORMAT_VERSION });
+        return Err(CheckpointError::UnsupportedVersion {
+            path: path_buf(),
+            found: version,
+            supported: FORMAT_VERSION,
+        });
     }
     let trailer = &bytes[len - 20..];
     let total = u64::from_le_bytes(trailer[4..12].try_into().unwrap_or([0; 8]));
@@ -291,17 +330,20 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
     let header_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap_or([0; 4])) as usize;
     let decode_err = |message: String| CheckpointError::Decode { path: path_buf(), message };
     let header_bytes = bytes.get(16..16 + header_len).ok_or_else(|| decode_err("header runs past the end".into()))?;
-    let (header, _): (Header, usize) =
-        bincode::serde::decode_from_slice(header_bytes, bincode::config::standard()).map_err(|e| decode_err(e.to_string()))?;
+    let (header, _): (Header, usize) = bincode::serde::decode_from_slice(header_bytes, bincode::config::standard())
+        .map_err(|e| decode_err(e.to_string()))?;
     let mut offset = 16 + header_len;
     let n = header.particles as usize;
     let mut raw = std::collections::HashMap::new();
     for s in &header.sections {
-        let stored = bytes.get(offset..offset + s.stored_len as usize).ok_or_else(|| decode_err(format!("section {} runs past the end", s.name)))?;
+        let stored = bytes
+            .get(offset..offset + s.stored_len as usize)
+            .ok_or_else(|| decode_err(format!("section {} runs past the end", s.name)))?;
         if crc32fast::hash(stored) != s.crc32 {
             return Err(CheckpointError::ChecksumMismatch { path: path_buf(), section: Some(s.name.clone()) });
         }
-        let shuffled = zstd::bulk::decompress(stored, s.raw_len as usize).map_err(|e| decode_err(format!("section {}: {e}", s.name)))?;
+        let shuffled = zstd::bulk::decompress(stored, s.raw_len as usize)
+            .map_err(|e| decode_err(format!("section {}: {e}", s.name)))?;
         let expected = match s.name.as_str() {
             "series" => header.run.samples * header.run.columns as u64 * 8,
             // Self-describing: its first value is the cell count, checked by from_flat.
@@ -319,7 +361,8 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
         Ok(get(name)?.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect())
     };
     if flags & FLAG_ONE_D != 0 {
-        let oned = crate::oned::State::from_flat(&f64s("oned")?).ok_or_else(|| decode_err("section oned does not hold a 1D state".into()))?;
+        let oned = crate::oned::State::from_flat(&f64s("oned")?)
+            .ok_or_else(|| decode_err("section oned does not hold a 1D state".into()))?;
         let state = empty_state(header.time, header.step);
         let series = f64s("series")?;
         return Ok(Checkpoint { header, state, oned: Some(oned), series });
@@ -347,7 +390,16 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> 
         next_id: header.next_id,
     };
     let erosion = header.erosion.iter().copied().collect();
-    let state = State { particles, time: header.time, step: header.step, accel_max: header.accel_max, erosion, outflow: header.outflow, inflow: header.inflow, exchange: header.exchange };
+    let state = State {
+        particles,
+        time: header.time,
+        step: header.step,
+        accel_max: header.accel_max,
+        erosion,
+        outflow: header.outflow,
+        inflow: header.inflow,
+        exchange: header.exchange,
+    };
     let series = f64s("series")?;
     Ok(Checkpoint { header, state, oned: None, series })
 }
@@ -393,17 +445,37 @@ mod tests {
 
     fn bits(s: &State) -> Vec<u64> {
         let p = &s.particles;
-        let mut v: Vec<u64> = [&p.x, &p.y, &p.vx, &p.vy, &p.c].iter().flat_map(|a| a.iter().map(|x| x.to_bits())).collect();
+        let mut v: Vec<u64> =
+            [&p.x, &p.y, &p.vx, &p.vy, &p.c].iter().flat_map(|a| a.iter().map(|x| x.to_bits())).collect();
         v.extend(&p.id);
         v.extend([s.time.to_bits(), s.step, s.accel_max.to_bits(), p.next_id]);
         v.extend(p.kind.iter().map(|&k| k.code() as u64));
         v.extend(s.erosion.iter().flat_map(|(&k, &d)| [k as u64, d.to_bits()]));
         let o = &s.outflow;
-        v.extend([o.particles, o.volume.to_bits(), o.sediment.to_bits(), o.mass.to_bits(), o.momentum[0].to_bits(), o.momentum[1].to_bits()]);
+        v.extend([
+            o.particles,
+            o.volume.to_bits(),
+            o.sediment.to_bits(),
+            o.mass.to_bits(),
+            o.momentum[0].to_bits(),
+            o.momentum[1].to_bits(),
+        ]);
         let f = &s.inflow;
         let t = &f.totals;
-        v.extend([f.accumulator.to_bits(), f.first_buffer_id, t.particles, t.volume.to_bits(), t.sediment.to_bits(), t.mass.to_bits()]);
-        v.extend([t.momentum[0].to_bits(), t.momentum[1].to_bits(), s.exchange.deposited.to_bits(), s.exchange.eroded.to_bits()]);
+        v.extend([
+            f.accumulator.to_bits(),
+            f.first_buffer_id,
+            t.particles,
+            t.volume.to_bits(),
+            t.sediment.to_bits(),
+            t.mass.to_bits(),
+        ]);
+        v.extend([
+            t.momentum[0].to_bits(),
+            t.momentum[1].to_bits(),
+            s.exchange.deposited.to_bits(),
+            s.exchange.eroded.to_bits(),
+        ]);
         v
     }
 
@@ -413,14 +485,24 @@ mod tests {
         for _ in 0..50 {
             sim.step().unwrap();
         }
-        let run = RunPosition { params: "{}".into(), samples: 2, columns: 3, limit_counts: vec![4, 0, 1], last_step: Some([1e-4, 0.0, 2.5]), ..Default::default() };
+        let run = RunPosition {
+            params: "{}".into(),
+            samples: 2,
+            columns: 3,
+            limit_counts: vec![4, 0, 1],
+            last_step: Some([1e-4, 0.0, 2.5]),
+            ..Default::default()
+        };
         let series = [1.0, 2.0, f64::NAN, -0.0, 5.0, 6.0];
         let bytes = encode(&sim.state, &run, &series, "abc123", 3);
         let c = decode(&bytes, Path::new("mem")).unwrap();
         assert_eq!(c.header.case_id, "abc123");
         assert_eq!(c.header.step, 50);
         assert_eq!(c.header.run, run);
-        assert_eq!(c.series.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), series.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            c.series.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            series.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
         assert_eq!(bits(&c.state), bits(&sim.state));
         assert_eq!(c.state.particles.kind, sim.state.particles.kind);
     }
@@ -456,7 +538,12 @@ mod tests {
     #[test]
     fn resume_during_erosion_matches_the_uninterrupted_run() {
         let text = include_str!("../../campaigns/uniform-flow-erodible-18.toml");
-        let c = Case::from_text(text, "uniform-flow-erodible-18.toml", &[("scene.fluid.1.concentration".into(), "0.01".into())]).unwrap();
+        let c = Case::from_text(
+            text,
+            "uniform-flow-erodible-18.toml",
+            &[("scene.fluid.1.concentration".into(), "0.01".into())],
+        )
+        .unwrap();
         let (split, total) = (700, 1400);
         let mut straight = c.simulation(SearchMethod::Cells);
         for _ in 0..total {

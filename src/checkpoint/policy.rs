@@ -46,7 +46,12 @@ impl CheckpointPolicy {
 
 impl Default for CheckpointPolicy {
     fn default() -> Self {
-        CheckpointPolicy { every_steps: default_every_steps(), every_secs: default_every_secs(), keep: default_keep(), zstd_level: default_level() }
+        CheckpointPolicy {
+            every_steps: default_every_steps(),
+            every_secs: default_every_secs(),
+            keep: default_keep(),
+            zstd_level: default_level(),
+        }
     }
 }
 

@@ -68,11 +68,20 @@ fn project(a: &BenchArgs) -> anyhow::Result<u8> {
         println!("{}", serde_json::to_string(&r)?);
         return Ok(0);
     }
-    println!("iwata-2013-entrainment at l0 = {:.2} cm, {} threads: cost per step measured at", r.spacing * 100.0, r.threads);
+    println!(
+        "iwata-2013-entrainment at l0 = {:.2} cm, {} threads: cost per step measured at",
+        r.spacing * 100.0,
+        r.threads
+    );
     for s in &r.states {
         println!(
             "  {:28} {:7} mobile / {:7} in all ({:6.0} deep): {:8.3} ms per step, {:.3} M mobile particle-steps/s",
-            s.label, s.mobile, s.total, s.deep_per_step, s.ms_per_step, s.mobile_particle_steps_per_second / 1e6
+            s.label,
+            s.mobile,
+            s.total,
+            s.deep_per_step,
+            s.ms_per_step,
+            s.mobile_particle_steps_per_second / 1e6
         );
     }
     println!("  fit: {:.3} ms + {:.4} µs per mobile particle per step", r.a_ms, r.b_us);
@@ -100,21 +109,13 @@ fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
     // From the checkpoint (or t = 0) on to T, when T is later.
     let to = a.window_from.unwrap_or(0.0);
     if sim.state.time < to {
-        let threads = if a.solver.threads == 0 {
-            rayon::current_num_threads()
-        } else {
-            a.solver.threads
-        };
+        let threads = if a.solver.threads == 0 { rayon::current_num_threads() } else { a.solver.threads };
         let (out, _) = with_threads(threads, || {
             let mut bar = crate::cli::progress::CaseBar::new(None, "to the window", to);
             while sim.state.time < to {
                 sim.step().map_err(|d| anyhow::anyhow!("{d}"))?;
                 if sim.state.step.is_multiple_of(100) {
-                    bar.update(crate::engine::Progress {
-                        time: sim.state.time,
-                        end_time: to,
-                        steps: sim.state.step,
-                    });
+                    bar.update(crate::engine::Progress { time: sim.state.time, end_time: to, steps: sim.state.step });
                 }
             }
             bar.finish();
@@ -122,16 +123,10 @@ fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
         })?;
         out?;
     }
-    let configs = [
-        (SearchMethod::Cells, 1),
-        (SearchMethod::Cells, 2),
-        (SearchMethod::Brute, 1),
-        (SearchMethod::Brute, 2),
-    ];
-    let r = bench::window(case, &sim, a.window_span, &configs).map_err(|m| super::Exit {
-        code: super::EXIT_DIVERGED,
-        message: format!("window benchmark: {m}"),
-    })?;
+    let configs =
+        [(SearchMethod::Cells, 1), (SearchMethod::Cells, 2), (SearchMethod::Brute, 1), (SearchMethod::Brute, 2)];
+    let r = bench::window(case, &sim, a.window_span, &configs)
+        .map_err(|m| super::Exit { code: super::EXIT_DIVERGED, message: format!("window benchmark: {m}") })?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
         return Ok(0);
@@ -156,10 +151,7 @@ fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
         );
     }
     let t = |s: &str, n: usize| {
-        r.runs
-            .iter()
-            .find(|w| w.neighbor_search == s && w.threads == n)
-            .map_or(f64::NAN, |w| w.seconds)
+        r.runs.iter().find(|w| w.neighbor_search == s && w.threads == n).map_or(f64::NAN, |w| w.seconds)
     };
     println!(
         "  brute / cells: {:.1} (1 thread), {:.1} (2 threads); 1 / 2 threads: {:.2} (cells)",
@@ -180,28 +172,19 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
     }
     if let Some(n) = a.particles {
         let mut set = a.solver.set.clone();
-        set.push((
-            "scene.spacing".into(),
-            format!("{:e}", bench::spacing_for(&case, n)),
-        ));
+        set.push(("scene.spacing".into(), format!("{:e}", bench::spacing_for(&case, n))));
         case = load_scene(&a.scene, &set)?;
     }
     let (report, _) = with_threads(a.solver.threads, || {
         bench::bench(
             &case,
             a.steps,
-            bench::Warmup {
-                time: a.warmup_time,
-                steps: a.warmup,
-            },
+            bench::Warmup { time: a.warmup_time, steps: a.warmup },
             a.solver.neighbor_search.into(),
             &a.checkpoint_levels,
         )
     })?;
-    let r = report.map_err(|d| super::Exit {
-        code: super::EXIT_DIVERGED,
-        message: format!("benchmark scene {d}"),
-    })?;
+    let r = report.map_err(|d| super::Exit { code: super::EXIT_DIVERGED, message: format!("benchmark scene {d}") })?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
         return Ok(0);
@@ -214,10 +197,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
         r.scene, r.particles, r.static_particles, r.total_particles, r.spacing, r.steps, r.threads, r.neighbor_search
     );
     if r.active_set {
-        println!(
-            "  active set: {:.0} deep STATIC particles skipped per step",
-            r.deep_per_step
-        );
+        println!("  active set: {:.0} deep STATIC particles skipped per step", r.deep_per_step);
     }
     println!("  {:.3} M (fluid + static) particle-steps/s ({:.3} s), {:.1} neighbours per particle, {:.2} list builds per step", r.particle_steps_per_second / 1e6, r.seconds, r.neighbors_per_particle, r.list_builds_per_step);
     println!(

@@ -30,13 +30,22 @@ impl Target {
         let id = self.file.display().to_string();
         let looks_like_id = !id.is_empty() && id.chars().all(|c| c.is_ascii_hexdigit());
         if !(looks_like_id && db.is_file()) {
-            return Err(super::invalid(format!("no results file at {} (and not a case id in {})", self.file.display(), db.display())));
+            return Err(super::invalid(format!(
+                "no results file at {} (and not a case id in {})",
+                self.file.display(),
+                db.display()
+            )));
         }
         let queue = crate::queue::Queue::open_read_only(&db).map_err(|e| super::invalid(e.to_string()))?;
         let case = queue.resolve(&id).map_err(|e| super::invalid(e.to_string()))?;
         let path = case.results_path();
         if !path.is_file() {
-            return Err(super::invalid(format!("case {} ({}) has no results yet: {}", case.case_id, case.state, path.display())));
+            return Err(super::invalid(format!(
+                "case {} ({}) has no results yet: {}",
+                case.case_id,
+                case.state,
+                path.display()
+            )));
         }
         eprintln!("case {} ({}): {}", case.case_id, case.label, path.display());
         Ok(path)
@@ -151,8 +160,11 @@ pub fn export(a: ExportArgs) -> anyhow::Result<u8> {
     let text = if a.json {
         let run = attrs_json(run_attributes(&path).unwrap_or_default());
         let metrics = attrs_json(metrics);
-        let series: serde_json::Map<String, serde_json::Value> = all.iter().map(|(n, v)| (n.clone(), v.iter().map(|&x| json_number(x)).collect())).collect();
-        serde_json::json!({ "file": path.display().to_string(), "run": run, "metrics": metrics, "series": series }).to_string() + "\n"
+        let series: serde_json::Map<String, serde_json::Value> =
+            all.iter().map(|(n, v)| (n.clone(), v.iter().map(|&x| json_number(x)).collect())).collect();
+        serde_json::json!({ "file": path.display().to_string(), "run": run, "metrics": metrics, "series": series })
+            .to_string()
+            + "\n"
     } else if a.metrics {
         let quote = csv_field;
         let mut s = String::from("name,value\n");

@@ -129,7 +129,10 @@ pub struct CheckpointArgs {
 
 impl CheckpointArgs {
     /// `base` (the manifest's policy) with the command-line overrides.
-    pub fn policy(&self, base: &crate::checkpoint::policy::CheckpointPolicy) -> anyhow::Result<crate::checkpoint::policy::CheckpointPolicy> {
+    pub fn policy(
+        &self,
+        base: &crate::checkpoint::policy::CheckpointPolicy,
+    ) -> anyhow::Result<crate::checkpoint::policy::CheckpointPolicy> {
         base.overridden(self.checkpoint_every_steps, self.checkpoint_every_secs).map_err(invalid)
     }
 }
@@ -184,7 +187,9 @@ pub const BUILTIN_SCENES: [(&str, &str); 3] = [
 /// Loads a scene by built-in name or path.
 pub(crate) fn load_scene(name_or_path: &str, overrides: &[(String, String)]) -> anyhow::Result<Case> {
     let loaded = match BUILTIN_SCENES.iter().find(|(n, _)| *n == name_or_path) {
-        Some((n, text)) if !std::path::Path::new(name_or_path).exists() => Case::from_text(text, &format!("{n} (built in)"), overrides),
+        Some((n, text)) if !std::path::Path::new(name_or_path).exists() => {
+            Case::from_text(text, &format!("{n} (built in)"), overrides)
+        }
         _ => Case::load(&PathBuf::from(name_or_path), overrides),
     };
     loaded.map_err(|e| invalid(e.to_string()))
@@ -196,7 +201,10 @@ pub(crate) fn printable(s: &str) -> std::borrow::Cow<'_, str> {
     if !s.chars().any(char::is_control) {
         return s.into();
     }
-    s.chars().map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() }).collect::<String>().into()
+    s.chars()
+        .map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() })
+        .collect::<String>()
+        .into()
 }
 
 /// Cores of this machine.
@@ -209,7 +217,9 @@ pub(crate) fn cores() -> usize {
 pub(crate) fn check_threads(flag: &str, n: usize, force: bool) -> anyhow::Result<()> {
     let cores = cores();
     if n > 4 * cores && !force {
-        return Err(invalid(format!("{flag} {n} is more than 4 per core ({cores} cores here); 0 means one per core, --force uses {n} anyway")));
+        return Err(invalid(format!(
+            "{flag} {n} is more than 4 per core ({cores} cores here); 0 means one per core, --force uses {n} anyway"
+        )));
     }
     Ok(())
 }
@@ -224,7 +234,8 @@ pub(crate) fn with_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let filter = tracing_subscriber::EnvFilter::try_new(&cli.log).unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let filter =
+        tracing_subscriber::EnvFilter::try_new(&cli.log).unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
     let result = match cli.command {
         Command::Run(a) => run_cmd::run(a),

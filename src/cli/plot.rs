@@ -84,14 +84,13 @@ pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
         }
         return Ok(0);
     };
-    let others: Vec<(String, PathBuf)> = a
-        .vs
-        .iter()
-        .map(|v| {
-            let target = Target { file: v.clone(), db: a.target.db.clone() };
-            Ok((label_for(v), target.resolve()?))
-        })
-        .collect::<anyhow::Result<_>>()?;
+    let others: Vec<(String, PathBuf)> =
+        a.vs.iter()
+            .map(|v| {
+                let target = Target { file: v.clone(), db: a.target.db.clone() };
+                Ok((label_for(v), target.resolve()?))
+            })
+            .collect::<anyhow::Result<_>>()?;
     let data = match &a.vs_data {
         Some(p) => Some((file_label(p), read_vs_data(p).map_err(super::invalid)?)),
         None => None,
@@ -107,8 +106,14 @@ pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
                 Err(e) => eprintln!("warning: {label}: no series {name:?} ({e}); not drawn"),
             }
         }
-        let reference = read_reference(&file, name).map(|(source, t, y)| Curve { label: if source.is_empty() { "reference".into() } else { source }, t, y });
-        let measured = data.as_ref().and_then(|(label, csv)| csv.column(name).map(|y| Curve { label: label.clone(), t: csv.t.clone(), y: y.to_vec() }));
+        let reference = read_reference(&file, name).map(|(source, t, y)| Curve {
+            label: if source.is_empty() { "reference".into() } else { source },
+            t,
+            y,
+        });
+        let measured = data.as_ref().and_then(|(label, csv)| {
+            csv.column(name).map(|y| Curve { label: label.clone(), t: csv.t.clone(), y: y.to_vec() })
+        });
         charts.push(series_chart(name, &units, &main, &vs, reference.as_ref(), measured.as_ref()));
     }
     let size = a.size.unwrap_or((1000, 380 * charts.len() as u32));
@@ -142,7 +147,14 @@ pub fn axis_label(name: &str, units: &str) -> String {
 
 /// One series panel: the case as a line, each `vs` case as a line, the
 /// reference curve dashed and measured data as markers, against t (s).
-pub fn series_chart(name: &str, units: &str, main: &Curve, vs: &[Curve], reference: Option<&Curve>, data: Option<&Curve>) -> Chart {
+pub fn series_chart(
+    name: &str,
+    units: &str,
+    main: &Curve,
+    vs: &[Curve],
+    reference: Option<&Curve>,
+    data: Option<&Curve>,
+) -> Chart {
     let layer = |c: &Curve, style| Layer { label: c.label.clone(), points: c.points(), style, emphasis: false };
     let mut layers = vec![layer(main, Style::Line)];
     layers.extend(vs.iter().map(|c| layer(c, Style::Line)));
@@ -152,7 +164,12 @@ pub fn series_chart(name: &str, units: &str, main: &Curve, vs: &[Curve], referen
     if layers.len() == 1 {
         layers[0].label.clear();
     }
-    Chart { title: name.to_string(), x: Axis { label: "t (s)".into(), log: false }, y: Axis { label: axis_label(name, units), log: false }, layers }
+    Chart {
+        title: name.to_string(),
+        x: Axis { label: "t (s)".into(), log: false },
+        y: Axis { label: axis_label(name, units), log: false },
+        layers,
+    }
 }
 
 /// The charts of `/profiles/<name>`: one chart of every deposit profile
@@ -168,9 +185,17 @@ pub fn profile_charts(name: &str, stored: &[StoredProfile]) -> Result<Vec<Chart>
                 title: title.to_string(),
                 x: Axis { label: x_label.into(), log: false },
                 y: Axis { label: "z (m)".into(), log: false },
-                layers: vec![Layer { label: String::new(), points: v.iter().copied().zip(z.iter().copied()).collect(), style: Style::LineMarkers, emphasis: false }],
+                layers: vec![Layer {
+                    label: String::new(),
+                    points: v.iter().copied().zip(z.iter().copied()).collect(),
+                    style: Style::LineMarkers,
+                    emphasis: false,
+                }],
             };
-            return Ok(vec![panel(&format!("{name}: velocity profile"), "u (m/s)", u), panel(&format!("{name}: concentration profile"), "c (1)", c)]);
+            return Ok(vec![
+                panel(&format!("{name}: velocity profile"), "u (m/s)", u),
+                panel(&format!("{name}: concentration profile"), "c (1)", c),
+            ]);
         }
     }
     let mut layers = Vec::new();
@@ -182,9 +207,19 @@ pub fn profile_charts(name: &str, stored: &[StoredProfile]) -> Result<Vec<Chart>
             Some(dt) => format!("t_a + {} s", crate::plot::scale::tick_label(dt)),
             None => p.name.clone(),
         };
-        layers.push(Layer { label, points: x.iter().copied().zip(z.iter().copied()).collect(), style: Style::Line, emphasis: false });
+        layers.push(Layer {
+            label,
+            points: x.iter().copied().zip(z.iter().copied()).collect(),
+            style: Style::Line,
+            emphasis: false,
+        });
     }
-    Ok(vec![Chart { title: format!("deposit profiles: {name}"), x: Axis { label: "X (m)".into(), log: false }, y: Axis { label: "Z (m)".into(), log: false }, layers }])
+    Ok(vec![Chart {
+        title: format!("deposit profiles: {name}"),
+        x: Axis { label: "X (m)".into(), log: false },
+        y: Axis { label: "Z (m)".into(), log: false },
+        layers,
+    }])
 }
 
 /// A `--vs-data` CSV: the first column is t (s), the others named series.
@@ -246,7 +281,8 @@ fn label_for(arg: &Path) -> String {
 
 /// Renders y(t) as text with labelled axes.
 pub fn ascii_plot(t: &[f64], y: &[f64], name: &str, width: usize, height: usize) -> String {
-    let pts: Vec<(f64, f64)> = t.iter().zip(y).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
+    let pts: Vec<(f64, f64)> =
+        t.iter().zip(y).filter(|(a, b)| a.is_finite() && b.is_finite()).map(|(a, b)| (*a, *b)).collect();
     if pts.is_empty() {
         return format!("{name}: no finite samples\n");
     }
@@ -299,7 +335,15 @@ mod tests {
         assert_eq!(c.x.label, "t (s)");
         assert_eq!(c.y.label, "front_x (m)");
         let summary: Vec<(&str, Style)> = c.layers.iter().map(|l| (l.label.as_str(), l.style)).collect();
-        assert_eq!(summary, [("run-a", Style::Line), ("0123abcd", Style::Line), ("Martin & Moyce (1952)", Style::Dashed), ("front.csv", Style::Markers)]);
+        assert_eq!(
+            summary,
+            [
+                ("run-a", Style::Line),
+                ("0123abcd", Style::Line),
+                ("Martin & Moyce (1952)", Style::Dashed),
+                ("front.csv", Style::Markers)
+            ]
+        );
         assert_eq!(c.layers[1].points, vec![(0.0, 2.0), (1.0, 2.5)]);
         assert_eq!(c.layers[2].points, vec![(0.0, 1.5), (2.0, 2.0)]);
         assert_eq!(c.layers[3].points, vec![(0.5, 1.7)]);
@@ -329,7 +373,11 @@ mod tests {
     fn deposit_profiles_are_labelled_by_their_time_after_arrival() {
         let x: &[f64] = &[0.0, 0.1, 0.2];
         let profiles = [
-            stored("downstream/0", &[("after_arrival", 0.5), ("time", 3.2)], &[("X", x), ("Z", &[0.01, f64::NAN, 0.02])]),
+            stored(
+                "downstream/0",
+                &[("after_arrival", 0.5), ("time", 3.2)],
+                &[("X", x), ("Z", &[0.01, f64::NAN, 0.02])],
+            ),
             stored("downstream/1", &[("after_arrival", 2.0), ("time", 4.7)], &[("X", x), ("Z", &[0.03, 0.02, 0.01])]),
         ];
         let charts = profile_charts("downstream", &profiles).unwrap();
@@ -344,16 +392,21 @@ mod tests {
 
     #[test]
     fn a_steady_profile_is_two_panels_against_z() {
-        let steady = stored("steady", &[("depth", 0.1)], &[("z", &[0.01, 0.03]), ("u", &[0.2, 0.4]), ("c", &[0.4, 0.3])]);
+        let steady =
+            stored("steady", &[("depth", 0.1)], &[("z", &[0.01, 0.03]), ("u", &[0.2, 0.4]), ("c", &[0.4, 0.3])]);
         let charts = profile_charts("steady", &[steady]).unwrap();
-        assert_eq!(charts.iter().map(|c| (c.x.label.as_str(), c.y.label.as_str())).collect::<Vec<_>>(), [("u (m/s)", "z (m)"), ("c (1)", "z (m)")]);
+        assert_eq!(
+            charts.iter().map(|c| (c.x.label.as_str(), c.y.label.as_str())).collect::<Vec<_>>(),
+            [("u (m/s)", "z (m)"), ("c (1)", "z (m)")]
+        );
         assert_eq!(charts[0].layers[0].points, vec![(0.2, 0.01), (0.4, 0.03)]);
         assert_eq!(charts[1].layers[0].points, vec![(0.4, 0.01), (0.3, 0.03)]);
     }
 
     #[test]
     fn vs_data_csv_skips_comments_and_matches_columns_by_name() {
-        let d = parse_vs_data("# measured\nt,front_x (m),u_max\n\n0.0,0.1,1\n# mid comment\n0.5,,2\n1.0,0.3\n").unwrap();
+        let d =
+            parse_vs_data("# measured\nt,front_x (m),u_max\n\n0.0,0.1,1\n# mid comment\n0.5,,2\n1.0,0.3\n").unwrap();
         assert_eq!(d.t, vec![0.0, 0.5, 1.0]);
         let front = d.column("front_x").unwrap();
         assert_eq!(front[0], 0.1);

@@ -41,7 +41,15 @@ impl CaseBar {
         self.bar.set_position((p.time * 1e6) as u64);
         self.bar.set_message(format!("t = {:.4}/{:.4} s, {:.0} steps/s", p.time, p.end_time, rate));
         if self.bar.is_hidden() && self.last_log.elapsed() > Duration::from_secs(10) {
-            tracing::info!("{}: t = {:.4}/{:.4} s, {} steps, {:.0} steps/s, eta {:.0} s", self.label, p.time, p.end_time, p.steps, rate, eta);
+            tracing::info!(
+                "{}: t = {:.4}/{:.4} s, {} steps, {:.0} steps/s, eta {:.0} s",
+                self.label,
+                p.time,
+                p.end_time,
+                p.steps,
+                rate,
+                eta
+            );
             self.last_log = Instant::now();
         }
     }

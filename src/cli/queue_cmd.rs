@@ -15,7 +15,7 @@ use crate::checkpoint::store::Store;
 use crate::engine::job::checkpoint_dir;
 use crate::engine::{Control, Progress};
 use crate::queue::worker::{self, Observer, WorkOptions};
-use crate::queue::{db::now, CaseRow, CaseState, CaseStatus, Cancelled, End, Queue, QueueError};
+use crate::queue::{db::now, Cancelled, CaseRow, CaseState, CaseStatus, End, Queue, QueueError};
 
 /// Database file name `submit` creates beside the manifest.
 pub const DB_NAME: &str = "mpsdf.db";
@@ -63,10 +63,22 @@ pub fn submit(a: SubmitArgs) -> anyhow::Result<u8> {
         return Ok(0);
     }
     let added = submitted.iter().filter(|s| s.added).count();
-    println!("campaign {}: {} cases ({added} new, {} already in the database) -> {}", campaign.name, submitted.len(), submitted.len() - added, db.display());
+    println!(
+        "campaign {}: {} cases ({added} new, {} already in the database) -> {}",
+        campaign.name,
+        submitted.len(),
+        submitted.len() - added,
+        db.display()
+    );
     let rows: Vec<Vec<String>> = submitted
         .iter()
-        .map(|s| vec![s.case_id.clone(), s.label.clone(), if s.added { "queued (new)".into() } else { format!("{} (already submitted)", s.state) }])
+        .map(|s| {
+            vec![
+                s.case_id.clone(),
+                s.label.clone(),
+                if s.added { "queued (new)".into() } else { format!("{} (already submitted)", s.state) },
+            ]
+        })
         .collect();
     print_table(&["case id", "label", "state"], &rows);
     println!("work them with: mpsdf work --db {}", db.display());
@@ -139,7 +151,9 @@ impl Observer for Bars {
 }
 
 pub fn work(a: WorkArgs) -> anyhow::Result<u8> {
-    crate::checkpoint::policy::CheckpointPolicy::default().overridden(a.checkpoint_every_steps, a.checkpoint_every_secs).map_err(invalid)?;
+    crate::checkpoint::policy::CheckpointPolicy::default()
+        .overridden(a.checkpoint_every_steps, a.checkpoint_every_secs)
+        .map_err(invalid)?;
     let workers = a.workers.max(1);
     check_threads("--workers", workers, a.force)?;
     check_threads("--threads-per-worker", a.threads_per_worker, a.force)?;
@@ -260,7 +274,11 @@ pub fn status(a: StatusArgs) -> anyhow::Result<u8> {
     let counts = queue.counts().map_err(queue_error)?;
     let total: i64 = counts.iter().map(|c| c.1).sum();
     let summary: Vec<String> = counts.iter().map(|(s, n)| format!("{n} {s}")).collect();
-    println!("{}: {total} cases: {}", a.db.path().display(), if summary.is_empty() { "none".into() } else { summary.join(", ") });
+    println!(
+        "{}: {total} cases: {}",
+        a.db.path().display(),
+        if summary.is_empty() { "none".into() } else { summary.join(", ") }
+    );
     let limit = if a.all { None } else { Some(a.limit.unwrap_or(STATUS_ROWS)) };
     let mut rows: Vec<Vec<String>> = Vec::new();
     queue
@@ -324,10 +342,19 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
     }
     println!("case {} ({}), campaign {}", c.case_id, printable(&c.label), c.campaign);
     println!("state     {}{}", c.state, c.reason.as_ref().map(|r| format!(": {}", printable(r))).unwrap_or_default());
-    println!("progress  t = {:.6} of {:.6} s, {} steps, wall {}", c.sim_time, c.end_time, c.steps, fmt_secs(c.status().wall_so_far(now())));
+    println!(
+        "progress  t = {:.6} of {:.6} s, {} steps, wall {}",
+        c.sim_time,
+        c.end_time,
+        c.steps,
+        fmt_secs(c.status().wall_so_far(now()))
+    );
     println!("attempts  {} ({} lost to dead workers)", c.attempts, c.crashes);
     if let Some(j) = &slurm {
-        println!("slurm     job {} {}, {} start(s) of this submission, logs {}/{}.log", j.job, j.scheduler_state, j.starts, j.submission_dir, j.job);
+        println!(
+            "slurm     job {} {}, {} start(s) of this submission, logs {}/{}.log",
+            j.job, j.scheduler_state, j.starts, j.submission_dir, j.job
+        );
     }
     println!("scene     {}", c.scene_path);
     let set: Vec<String> = c.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
@@ -352,7 +379,13 @@ pub fn show(a: ShowArgs) -> anyhow::Result<u8> {
     }
     println!("history:");
     for e in &events {
-        println!("  {}  attempt {}  {}{}", fmt_time(e.at), e.attempt, e.kind, if e.detail.is_empty() { String::new() } else { format!(": {}", printable(&e.detail)) });
+        println!(
+            "  {}  attempt {}  {}{}",
+            fmt_time(e.at),
+            e.attempt,
+            e.kind,
+            if e.detail.is_empty() { String::new() } else { format!(": {}", printable(&e.detail)) }
+        );
     }
     println!("parameters:");
     if let serde_json::Value::Object(p) = &c.params {
@@ -406,7 +439,12 @@ pub fn retry(a: RetryArgs) -> anyhow::Result<u8> {
     };
     for c in &targets {
         queue.retry_case(c, a.fresh).map_err(queue_error)?;
-        println!("{} {}: queued{}", c.case_id, printable(&c.label), if a.fresh { " (checkpoints discarded)" } else { "" });
+        println!(
+            "{} {}: queued{}",
+            c.case_id,
+            printable(&c.label),
+            if a.fresh { " (checkpoints discarded)" } else { "" }
+        );
     }
     if targets.is_empty() {
         println!("no failed cases");
@@ -427,7 +465,11 @@ pub fn cancel(a: CancelArgs) -> anyhow::Result<u8> {
     let c = queue.resolve(&a.case).map_err(queue_error)?;
     let state = queue.cancel(&c).map_err(queue_error)?;
     match state {
-        Cancelled::Requested => println!("{} {}: running; its worker will checkpoint and stop at the next heartbeat", c.case_id, printable(&c.label)),
+        Cancelled::Requested => println!(
+            "{} {}: running; its worker will checkpoint and stop at the next heartbeat",
+            c.case_id,
+            printable(&c.label)
+        ),
         Cancelled::AtOnce => println!("{} {}: cancelled", c.case_id, printable(&c.label)),
     }
     Ok(0)

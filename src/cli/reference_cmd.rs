@@ -84,7 +84,10 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
     let m0 = Mixture::seed_defaults(a.sigma, a.diameter.unwrap_or(DEFAULT_D));
     let phi_deg = m0.tan_phi.atan().to_degrees();
     if !(a.slope > 0.0 && a.slope < phi_deg) {
-        return Err(invalid(format!("--slope {} is outside (0, {phi_deg:.1}) degrees (φs, the internal friction angle)", a.slope)));
+        return Err(invalid(format!(
+            "--slope {} is outside (0, {phi_deg:.1}) degrees (φs, the internal friction angle)",
+            a.slope
+        )));
     }
     if !(a.rho.is_finite() && a.rho > 0.0) {
         return Err(invalid(format!("--rho {} must be a positive density (kg/m³)", a.rho)));
@@ -110,7 +113,8 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
         if !(c > 0.0 && c <= m.c_star) {
             return Err(invalid(format!("--c {c} is outside (0, c* = {}]", m.c_star)));
         }
-        let r = reference::rigid_bed(&m, theta, c, &zeta).map_err(|e| invalid(format!("--slope {} --c {c}: {e}", a.slope)))?;
+        let r = reference::rigid_bed(&m, theta, c, &zeta)
+            .map_err(|e| invalid(format!("--slope {} --c {c}: {e}", a.slope)))?;
         Profile {
             c: vec![c; zeta.len()],
             zeta,
@@ -125,7 +129,8 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
         if a.c.is_some() {
             return Err(invalid("--c applies only with --rigid (the erodible bed sets its own concentration)"));
         }
-        let e = reference::erodible_bed(&m, theta, ODE_STEPS).map_err(|e| invalid(format!("--slope {}: {e}", a.slope)))?;
+        let e =
+            reference::erodible_bed(&m, theta, ODE_STEPS).map_err(|e| invalid(format!("--slope {}: {e}", a.slope)))?;
         Profile {
             c: zeta.iter().map(|z| e.c_at(*z)).collect(),
             u_star: zeta.iter().map(|z| e.u_star_at(*z)).collect(),
@@ -165,7 +170,11 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
         return Ok(0);
     }
 
-    let bed = if a.rigid { "rigid bed, uniform c (closed form, MODEL.md §5.5)" } else { "erodible bed in equilibrium (ODE, MODEL.md §5.5)" };
+    let bed = if a.rigid {
+        "rigid bed, uniform c (closed form, MODEL.md §5.5)"
+    } else {
+        "erodible bed in equilibrium (ODE, MODEL.md §5.5)"
+    };
     println!("uniform flow, {bed}");
     println!("  slope {}°, σ = {} kg/m³, ρ = {} kg/m³, σ/ρ = {:.4}", a.slope, a.sigma, a.rho, a.sigma / a.rho);
     println!("  c_mean {:.4}, c_t {:.4}, ∫u* dζ {:.4}, u*_surf {:.4}", p.c_mean, p.c_t, p.int_u_star, p.u_star_surf);
@@ -173,7 +182,11 @@ fn uniform_flow(a: UniformFlowArgs) -> anyhow::Result<u8> {
         println!("  U* {u_mean_star:.5}, K' {k_prime:.6}, f {f:.6}, α {alpha:.6}");
     }
     if let Some((h, d, _, q)) = &dimensional {
-        println!("  h = {h} m, d = {d} m: q = {q:.6} m²/s, U = {:.4} m/s, u_surf = {:.4} m/s", q / h, p.u_star_surf * velocity_scale(*h, *d, GRAVITY));
+        println!(
+            "  h = {h} m, d = {d} m: q = {q:.6} m²/s, U = {:.4} m/s, u_surf = {:.4} m/s",
+            q / h,
+            p.u_star_surf * velocity_scale(*h, *d, GRAVITY)
+        );
     }
     println!("  u* = u/(√(gh) h/d), ζ = z/h");
     match &dimensional {

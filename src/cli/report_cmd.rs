@@ -58,7 +58,11 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
     let (db, campaign, ids) = if is_manifest {
         let c = crate::campaign::load(&a.target, true).map_err(|e| invalid(e.to_string()))?;
         let ids: Vec<String> = c.cases.iter().map(|p| p.case_id.clone()).collect();
-        (a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DB_NAME)), Some(c.name), Some(ids))
+        (
+            a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DB_NAME)),
+            Some(c.name),
+            Some(ids),
+        )
     } else {
         (a.db.clone().unwrap_or_else(|| a.target.clone()), a.campaign.clone(), None)
     };
@@ -67,13 +71,20 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
     }
     let queue = Queue::open(&db, false).map_err(|e| invalid(e.to_string()))?;
     super::slurm_cmd::fold_quietly(&queue);
-    let rows: Vec<CaseRow> = queue.cases()?.into_iter().filter(|r| match &ids {
+    let rows: Vec<CaseRow> = queue
+        .cases()?
+        .into_iter()
+        .filter(|r| match &ids {
             Some(ids) => ids.contains(&r.case_id),
             None => campaign.as_ref().is_none_or(|c| &r.campaign == c),
         })
         .collect();
     if rows.is_empty() {
-        return Err(invalid(format!("{}: no cases{}", db.display(), campaign.as_ref().map(|c| format!(" of campaign {c}")).unwrap_or_default())));
+        return Err(invalid(format!(
+            "{}: no cases{}",
+            db.display(),
+            campaign.as_ref().map(|c| format!(" of campaign {c}")).unwrap_or_default()
+        )));
     }
     let mut cases: Vec<CaseSummary> = rows.iter().map(|r| summarise(&queue, r)).collect::<anyhow::Result<_>>()?;
     let reference = pick_reference(&a.reference, &rows, &cases)?;
@@ -81,14 +92,22 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
         compare_with_reference(&queue, &rows, &mut cases, k);
     }
     let source = reference_source(&rows);
-    let report = report::build(cases, a.error.map(|e| match e {
-        ErrorArg::Reference => ErrorKind::Reference,
-        ErrorArg::VsCase => ErrorKind::VsCase,
-    }), a.budget, &source);
-    let out = a.out.clone().unwrap_or_else(|| db.parent().unwrap_or(Path::new(".")).join(format!("report-{}", campaign.as_deref().unwrap_or("all"))));
+    let report = report::build(
+        cases,
+        a.error.map(|e| match e {
+            ErrorArg::Reference => ErrorKind::Reference,
+            ErrorArg::VsCase => ErrorKind::VsCase,
+        }),
+        a.budget,
+        &source,
+    );
+    let out = a.out.clone().unwrap_or_else(|| {
+        db.parent().unwrap_or(Path::new(".")).join(format!("report-{}", campaign.as_deref().unwrap_or("all")))
+    });
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", out.display()))?;
     write_csv(&out.join("report.csv"), &report)?;
-    std::fs::write(out.join("report.json"), serde_json::to_string_pretty(&report)?).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", out.join("report.json").display()))?;
+    std::fs::write(out.join("report.json"), serde_json::to_string_pretty(&report)?)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", out.join("report.json").display()))?;
     let mut written = Vec::new();
     for (stem, chart) in &report.charts {
         let path = out.join(format!("{stem}.png"));
@@ -103,20 +122,36 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
         return Ok(0);
     }
     print_report(&report, reference.map(|k| &rows[k]));
-    println!("\nwritten: {} {}", out.join("report.csv").display(), written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" "));
+    println!(
+        "\nwritten: {} {}",
+        out.join("report.csv").display(),
+        written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" ")
+    );
     Ok(0)
 }
 
 /// The case's parameters and `run` metrics; a finished case without
 /// metrics (ended before this program measured cases) is measured now.
 fn summarise(queue: &Queue, r: &CaseRow) -> anyhow::Result<CaseSummary> {
-    let params: BTreeMap<String, f64> = r.params.as_object().map(|m| m.iter().filter_map(|(k, v)| Some((k.clone(), v.as_f64()?))).collect()).unwrap_or_default();
+    let params: BTreeMap<String, f64> = r
+        .params
+        .as_object()
+        .map(|m| m.iter().filter_map(|(k, v)| Some((k.clone(), v.as_f64()?))).collect())
+        .unwrap_or_default();
     // Everything but the study parameters and the run's length and cadence.
     // The model and its settings, and the inflow's column count (round(h_u / l0),
     // set with l0), are how a scene is computed, not another scene: a 1D case
     // is compared with the particle case of the same scene.
-    let how = |k: &str| matches!(k, SPACING | COURANT | RELAXATION | "scene.model" | "scene.inflow.columns") || k.starts_with("solver.") || k.starts_with("scene.one_d.");
-    let scene_key = r.params.as_object().map(|m| m.iter().filter(|(k, _)| !how(k)).map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join("\n")).unwrap_or_default();
+    let how = |k: &str| {
+        matches!(k, SPACING | COURANT | RELAXATION | "scene.model" | "scene.inflow.columns")
+            || k.starts_with("solver.")
+            || k.starts_with("scene.one_d.")
+    };
+    let scene_key = r
+        .params
+        .as_object()
+        .map(|m| m.iter().filter(|(k, _)| !how(k)).map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join("\n"))
+        .unwrap_or_default();
     let mut stored = queue.metrics(r.row)?;
     let ended = r.state.ran_to_an_end();
     if ended && !stored.iter().any(|m| m.scope == "run") && r.results_path().exists() {
@@ -161,8 +196,13 @@ fn pick_reference(choice: &str, rows: &[CaseRow], cases: &[CaseSummary]) -> anyh
             });
             match k {
                 Some(k) if cases[k].verdict == "done" => Ok(Some(k)),
-                Some(k) => Err(invalid(format!("--reference {name}: case {} is {}, not done", rows[k].case_id, cases[k].verdict))),
-                None => Err(invalid(format!("--reference {name}: no case has this label or a unique id starting with it"))),
+                Some(k) => Err(invalid(format!(
+                    "--reference {name}: case {} is {}, not done",
+                    rows[k].case_id, cases[k].verdict
+                ))),
+                None => {
+                    Err(invalid(format!("--reference {name}: no case has this label or a unique id starting with it")))
+                }
             }
         }
     }
@@ -171,7 +211,8 @@ fn pick_reference(choice: &str, rows: &[CaseRow], cases: &[CaseSummary]) -> anyh
 /// Errors of every finished case against the reference case: stored in
 /// the database (scope `vs_case`) and in the case's `/metrics`.
 fn compare_with_reference(queue: &Queue, rows: &[CaseRow], cases: &mut [CaseSummary], reference: usize) {
-    let read = |r: &CaseRow| Results::read(&r.results_path()).map_err(|e| tracing::warn!("case {}: {e}", r.case_id)).ok();
+    let read =
+        |r: &CaseRow| Results::read(&r.results_path()).map_err(|e| tracing::warn!("case {}: {e}", r.case_id)).ok();
     let Some(base) = read(&rows[reference]) else { return };
     let source = format!("case {} ({})", rows[reference].case_id, rows[reference].label);
     for (k, r) in rows.iter().enumerate() {
@@ -186,7 +227,15 @@ fn compare_with_reference(queue: &Queue, rows: &[CaseRow], cases: &mut [CaseSumm
         let Some(this) = read(r) else { continue };
         let errors = compare_runs(&this, &base, &source);
         cases[k].vs_case = headline_series(&errors).map(|e| (e.series.clone(), e.deviation.l2));
-        let values: Vec<(String, f64)> = errors.iter().flat_map(|e| [(format!("vs_case.{}.l2", e.series), e.deviation.l2), (format!("vs_case.{}.max", e.series), e.deviation.max)]).collect();
+        let values: Vec<(String, f64)> = errors
+            .iter()
+            .flat_map(|e| {
+                [
+                    (format!("vs_case.{}.l2", e.series), e.deviation.l2),
+                    (format!("vs_case.{}.max", e.series), e.deviation.max),
+                ]
+            })
+            .collect();
         let texts = [("reference_case".to_string(), rows[reference].case_id.clone())];
         if let Err(e) = queue.set_metrics(r.row, "vs_case", &values, &texts) {
             tracing::warn!("case {}: {e}", r.case_id);
@@ -250,13 +299,32 @@ fn print_report(r: &Report, reference: Option<&CaseRow>) {
             ]
         })
         .collect();
-    print_table(&["case id", "label", "l0 (m)", "C_u", "K", "verdict", "wall (s)", "particles", "error (ref)", "error (vs case)"], &rows);
+    print_table(
+        &[
+            "case id",
+            "label",
+            "l0 (m)",
+            "C_u",
+            "K",
+            "verdict",
+            "wall (s)",
+            "particles",
+            "error (ref)",
+            "error (vs case)",
+        ],
+        &rows,
+    );
     println!("\n* on the Pareto front of (wall time, error). error: {}", r.error_name);
     if let Some(ref_row) = reference {
         println!("reference case: {} ({})", ref_row.case_id, ref_row.label);
     }
-    for (name, fits) in [("order in l0", &r.order_in_spacing), ("order in C_u", &r.order_in_courant), ("wall time ~ particles^p", &r.cost_growth)] {
-        let parts: Vec<String> = fits.iter().map(|f| format!("{}: {:.2} ({} cases)", f.group, f.exponent, f.points)).collect();
+    for (name, fits) in [
+        ("order in l0", &r.order_in_spacing),
+        ("order in C_u", &r.order_in_courant),
+        ("wall time ~ particles^p", &r.cost_growth),
+    ] {
+        let parts: Vec<String> =
+            fits.iter().map(|f| format!("{}: {:.2} ({} cases)", f.group, f.exponent, f.points)).collect();
         if !parts.is_empty() {
             println!("{name}: {}", parts.join("; "));
         }
@@ -286,7 +354,9 @@ fn write_csv(path: &Path, r: &Report) -> anyhow::Result<()> {
     names.sort();
     names.dedup();
     let quote = super::export_cmd::csv_field;
-    let mut out = String::from("case_id,label,state,verdict,verdict_check,l0_m,courant,relaxation_k,error,vs_case_series,vs_case_l2,pareto");
+    let mut out = String::from(
+        "case_id,label,state,verdict,verdict_check,l0_m,courant,relaxation_k,error,vs_case_series,vs_case_l2,pareto",
+    );
     for n in &names {
         out.push(',');
         out.push_str(&quote(n));

@@ -36,7 +36,10 @@ pub struct RunArgs {
 fn kill_hook() -> anyhow::Result<Option<u64>> {
     match std::env::var("MPSDF_TEST_KILL_AT_STEP") {
         Err(_) => Ok(None),
-        Ok(v) => v.parse().map(Some).map_err(|_| invalid(format!("MPSDF_TEST_KILL_AT_STEP must be a step count (got {v:?})"))),
+        Ok(v) => v
+            .parse()
+            .map(Some)
+            .map_err(|_| invalid(format!("MPSDF_TEST_KILL_AT_STEP must be a step count (got {v:?})"))),
     }
 }
 
@@ -83,9 +86,15 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     let summary = match executed {
         Executed::AlreadyEnded { results, step, time, end } => {
             if a.json {
-                println!("{}", serde_json::json!({ "status": "already-ended", "end": end, "results": results, "steps": step, "time": time }));
+                println!(
+                    "{}",
+                    serde_json::json!({ "status": "already-ended", "end": end, "results": results, "steps": step, "time": time })
+                );
             } else {
-                println!("already ended ({end}) at step {step}, t = {time:.6} s -> {}; pass --fresh to run again", results.display());
+                println!(
+                    "already ended ({end}) at step {step}, t = {time:.6} s -> {}; pass --fresh to run again",
+                    results.display()
+                );
             }
             return Ok(0);
         }
@@ -143,7 +152,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     match summary.outcome {
         Outcome::Completed => Ok(0),
         Outcome::Stopped(_) => {
-            eprintln!("interrupted at step {}, t = {:.6} s: checkpoint written; run the same command to resume", summary.steps, summary.time);
+            eprintln!(
+                "interrupted at step {}, t = {:.6} s: checkpoint written; run the same command to resume",
+                summary.steps, summary.time
+            );
             Ok(EXIT_INTERRUPTED)
         }
         Outcome::Diverged(d) => {

@@ -99,9 +99,15 @@ pub fn run(a: SlurmArgs) -> anyhow::Result<u8> {
 /// Exit 2 for what the user can fix (setup, options, case ids), else 1.
 fn slurm_error(e: SlurmError) -> anyhow::Error {
     match e {
-        SlurmError::NotInstalled { .. } | SlurmError::Down { .. } | SlurmError::Invalid { .. } => invalid(e.to_string()),
-        SlurmError::Command { ref command, .. } if command.starts_with("sbatch") => invalid(format!("{e}; nothing submitted")),
-        SlurmError::Queue(q @ (QueueError::NoSuchCase { .. } | QueueError::Ambiguous { .. } | QueueError::NoDatabase { .. })) => invalid(q.to_string()),
+        SlurmError::NotInstalled { .. } | SlurmError::Down { .. } | SlurmError::Invalid { .. } => {
+            invalid(e.to_string())
+        }
+        SlurmError::Command { ref command, .. } if command.starts_with("sbatch") => {
+            invalid(format!("{e}; nothing submitted"))
+        }
+        SlurmError::Queue(
+            q @ (QueueError::NoSuchCase { .. } | QueueError::Ambiguous { .. } | QueueError::NoDatabase { .. }),
+        ) => invalid(q.to_string()),
         other => other.into(),
     }
 }
@@ -115,12 +121,15 @@ pub(crate) fn fold_quietly(queue: &Queue) {
 }
 
 /// Each case's newest SLURM job, by case id (for `status` and `show`).
-pub(crate) fn jobs_by_case(queue: &Queue) -> Result<std::collections::HashMap<String, crate::queue::slurm::SlurmJob>, QueueError> {
+pub(crate) fn jobs_by_case(
+    queue: &Queue,
+) -> Result<std::collections::HashMap<String, crate::queue::slurm::SlurmJob>, QueueError> {
     Ok(queue.slurm_jobs()?.into_iter().map(|j| (j.case_id.clone(), j)).collect())
 }
 
 fn is_database(path: &Path) -> bool {
-    path.extension().is_some_and(|e| e == "db") || std::fs::read(path).map(|b| b.starts_with(b"SQLite format 3\0")).unwrap_or(false)
+    path.extension().is_some_and(|e| e == "db")
+        || std::fs::read(path).map(|b| b.starts_with(b"SQLite format 3\0")).unwrap_or(false)
 }
 
 fn submit_cmd(a: SubmitArgs) -> anyhow::Result<u8> {
@@ -208,7 +217,12 @@ fn submit_with(
         s.dir.join("array.sh").display(),
         s.dir.display()
     );
-    let rows: Vec<Vec<String>> = s.cases.iter().enumerate().map(|(k, (id, label))| vec![format!("{job}_{k}"), id.clone(), label.clone()]).collect();
+    let rows: Vec<Vec<String>> = s
+        .cases
+        .iter()
+        .enumerate()
+        .map(|(k, (id, label))| vec![format!("{job}_{k}"), id.clone(), label.clone()])
+        .collect();
     print_table(&["slurm job", "case id", "label"], &rows);
     println!("follow with: mpsdf status --db {}", queue.path().display());
     Ok(0)

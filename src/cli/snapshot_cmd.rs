@@ -121,7 +121,10 @@ fn files(target: &Target) -> anyhow::Result<(PathBuf, PathBuf)> {
 }
 
 fn no_frames(frames: &Path) -> anyhow::Error {
-    super::invalid(format!("no particle frames in {}: set solver.snapshot_interval (s) in the scene or with --set, and run the case", frames.display()))
+    super::invalid(format!(
+        "no particle frames in {}: set solver.snapshot_interval (s) in the scene or with --set, and run the case",
+        frames.display()
+    ))
 }
 
 pub fn run(a: SnapshotArgs) -> anyhow::Result<u8> {
@@ -141,17 +144,29 @@ pub fn run(a: SnapshotArgs) -> anyhow::Result<u8> {
         return Ok(0);
     }
     let requested = a.time.expect("clap requires --time without --list");
-    let k = nearest_frame(&times, requested).ok_or_else(|| super::invalid(format!("--time {requested} is not a time")))?;
+    let k =
+        nearest_frame(&times, requested).ok_or_else(|| super::invalid(format!("--time {requested} is not a time")))?;
     let frame = read_frame(&frames, k)?;
     // The results file gives c* and the scene name; without it, fall back.
-    let packed = if results.is_file() { case_real(&results, "scene.material.packed_concentration").ok().flatten() } else { None };
+    let packed = if results.is_file() {
+        case_real(&results, "scene.material.packed_concentration").ok().flatten()
+    } else {
+        None
+    };
     let mut field = snapshot_field(&frame, a.color, packed);
     if let Some(name) = results.is_file().then(|| case_text(&results, "scene.name").ok().flatten()).flatten() {
         field.title = format!("{name}: {}", field.title);
     }
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("snapshot-{k:06}-{}.png", a.color.name())));
-    render_particles(&field, &out, (a.width.max(16), a.height.max(16))).map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", out.display()))?;
-    println!("frame {k} at t = {} s (nearest to {} s), coloured by {} -> {}", number(frame.time), number(requested), a.color.name(), out.display());
+    render_particles(&field, &out, (a.width.max(16), a.height.max(16)))
+        .map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", out.display()))?;
+    println!(
+        "frame {k} at t = {} s (nearest to {} s), coloured by {} -> {}",
+        number(frame.time),
+        number(requested),
+        a.color.name(),
+        out.display()
+    );
     Ok(0)
 }
 

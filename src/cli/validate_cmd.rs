@@ -42,7 +42,9 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
         Which::StillWater => {
             let (r, _) = with_threads(a.solver.threads, || validate::still_water::run(&case, search))?;
             let r = r.map_err(|e| match e {
-                validate::still_water::StillWaterError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("still water {d}") }.into(),
+                validate::still_water::StillWaterError::Diverged(d) => {
+                    super::Exit { code: super::EXIT_DIVERGED, message: format!("still water {d}") }.into()
+                }
                 other => invalid(other.to_string()),
             })?;
             let text = format!(
@@ -56,8 +58,11 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
         Which::DamBreak => {
             let (r, _) = with_threads(a.solver.threads, || validate::dam_break::run(&case, search))?;
             let r = r.map_err(|e| match e {
-                validate::dam_break::DamBreakError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("dam break {d}") }.into(),
-                e @ (validate::dam_break::DamBreakError::NoFluidBlock | validate::dam_break::DamBreakError::NoFrontGauge) => invalid(e.to_string()),
+                validate::dam_break::DamBreakError::Diverged(d) => {
+                    super::Exit { code: super::EXIT_DIVERGED, message: format!("dam break {d}") }.into()
+                }
+                e @ (validate::dam_break::DamBreakError::NoFluidBlock
+                | validate::dam_break::DamBreakError::NoFrontGauge) => invalid(e.to_string()),
                 other => anyhow::Error::from(other),
             })?;
             let m = &r.metrics;
@@ -76,7 +81,9 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<u8> {
         Which::UniformFlow => {
             let (r, _) = with_threads(a.solver.threads, || validate::uniform_flow::run(&case, search))?;
             let r = r.map_err(|e| match e {
-                validate::uniform_flow::UniformFlowError::Diverged(d) => super::Exit { code: super::EXIT_DIVERGED, message: format!("uniform flow {d}") }.into(),
+                validate::uniform_flow::UniformFlowError::Diverged(d) => {
+                    super::Exit { code: super::EXIT_DIVERGED, message: format!("uniform flow {d}") }.into()
+                }
                 e @ validate::uniform_flow::UniformFlowError::NotUniformFlow(_) => invalid(e.to_string()),
                 other => anyhow::Error::from(other),
             })?;

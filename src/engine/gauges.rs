@@ -74,7 +74,11 @@ impl Deposit {
                     ("origin".to_string(), AttrValue::Reals(g.origin.to_vec())),
                     ("angle_deg".to_string(), AttrValue::Real(g.angle_deg)),
                 ];
-                (format!("{}/{k}", g.name), attrs, vec![("X".to_string(), "m", bin_centres(g, l0)), ("Z".to_string(), "m", z)])
+                (
+                    format!("{}/{k}", g.name),
+                    attrs,
+                    vec![("X".to_string(), "m", bin_centres(g, l0)), ("Z".to_string(), "m", z)],
+                )
             })
             .collect()
     }
@@ -142,10 +146,26 @@ impl Gauges {
         let mut c = Vec::new();
         for w in &f.scene.gauges.window {
             let n = &w.name;
-            c.push(Column::real(&format!("{n}/q"), "m^2/s", "discharge per unit width through the window, averaged over the output interval"));
-            c.push(Column::real(&format!("{n}/q_s"), "m^2/s", "sediment discharge per unit width through the window, averaged over the output interval"));
-            c.push(Column::real(&format!("{n}/c_t"), "1", "transport concentration q_s / q over the interval (NaN while q <= 0)"));
-            c.push(Column::real(&format!("{n}/c_v"), "1", "volume concentration of the mobile particles in the window over the interval (NaN while empty)"));
+            c.push(Column::real(
+                &format!("{n}/q"),
+                "m^2/s",
+                "discharge per unit width through the window, averaged over the output interval",
+            ));
+            c.push(Column::real(
+                &format!("{n}/q_s"),
+                "m^2/s",
+                "sediment discharge per unit width through the window, averaged over the output interval",
+            ));
+            c.push(Column::real(
+                &format!("{n}/c_t"),
+                "1",
+                "transport concentration q_s / q over the interval (NaN while q <= 0)",
+            ));
+            c.push(Column::real(
+                &format!("{n}/c_v"),
+                "1",
+                "volume concentration of the mobile particles in the window over the interval (NaN while empty)",
+            ));
         }
         if has_budget(f) {
             for (name, long) in [
@@ -158,7 +178,11 @@ impl Gauges {
             ] {
                 c.push(Column::real(&format!("budget/{name}"), "m^2", long));
             }
-            c.push(Column::real("budget/closure", "1", "(mobile + static + outflow - inflow - initial) / (initial + inflow)"));
+            c.push(Column::real(
+                "budget/closure",
+                "1",
+                "(mobile + static + outflow - inflow - initial) / (initial + inflow)",
+            ));
         }
         c
     }
@@ -227,7 +251,8 @@ impl Gauges {
 
     /// `/run` attributes: the arrival time at every window (s, NaN: never).
     pub fn run_attributes(&self) -> Vec<(String, AttrValue)> {
-        let mut a: Vec<(String, AttrValue)> = self.windows.iter().map(|w| (format!("arrival.{}", w.name), AttrValue::Real(w.arrival))).collect();
+        let mut a: Vec<(String, AttrValue)> =
+            self.windows.iter().map(|w| (format!("arrival.{}", w.name), AttrValue::Real(w.arrival))).collect();
         a.extend(self.deposits.iter().map(|d| (format!("arrival.{}", d.gauge.name), AttrValue::Real(d.arrival))));
         a
     }

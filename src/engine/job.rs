@@ -34,7 +34,12 @@ pub struct Job<'a> {
 pub enum Executed {
     Ran(RunSummary),
     /// The newest checkpoint says the run had already ended.
-    AlreadyEnded { results: PathBuf, step: u64, time: f64, end: String },
+    AlreadyEnded {
+        results: PathBuf,
+        step: u64,
+        time: f64,
+        end: String,
+    },
 }
 
 pub fn results_path(dir: &Path) -> PathBuf {
@@ -48,7 +53,8 @@ pub fn checkpoint_dir(dir: &Path) -> PathBuf {
 /// Runs or resumes the job. Nothing is written before the start point is
 /// settled, so a refused resume leaves the directory as it was.
 pub fn execute(job: &Job, progress: &mut dyn FnMut(Progress)) -> Result<Executed, EngineError> {
-    std::fs::create_dir_all(&job.dir).map_err(|cause| crate::checkpoint::CheckpointError::Io { path: job.dir.clone(), cause })?;
+    std::fs::create_dir_all(&job.dir)
+        .map_err(|cause| crate::checkpoint::CheckpointError::Io { path: job.dir.clone(), cause })?;
     let store = Store::open(&checkpoint_dir(&job.dir))?;
     if job.fresh {
         // Check first, delete last: the checkpoints are the only copy of the
@@ -61,7 +67,8 @@ pub fn execute(job: &Job, progress: &mut dyn FnMut(Progress)) -> Result<Executed
             .map_err(|cause| crate::checkpoint::CheckpointError::Io { path: results.clone(), cause })?;
         store.clear()?;
     }
-    let checkpointing = Checkpointing { store, policy: job.policy.clone(), case_id: job.case_id.clone(), params: job.params.clone() };
+    let checkpointing =
+        Checkpointing { store, policy: job.policy.clone(), case_id: job.case_id.clone(), params: job.params.clone() };
     let start = start_point(&checkpointing, job.force)?;
     let results = results_path(&job.dir);
     if let Start::Finished { checkpoint, .. } = &start {
@@ -74,7 +81,12 @@ pub fn execute(job: &Job, progress: &mut dyn FnMut(Progress)) -> Result<Executed
     // run was killed after its final checkpoint but before the file was
     // finished): rebuild the file from it.
     let mut sink = Hdf5Sink::create(&results)?;
-    let options = RunOptions { search: job.search, threads: job.threads, checkpoints: Some(checkpointing), control: job.control.clone() };
+    let options = RunOptions {
+        search: job.search,
+        threads: job.threads,
+        checkpoints: Some(checkpointing),
+        control: job.control.clone(),
+    };
     let summary = run(job.case, start, &options, &mut sink, progress)?;
     drop(sink);
     Ok(Executed::Ran(summary))

@@ -29,7 +29,19 @@ pub struct Recorder {
 impl Recorder {
     pub fn new(case: &Case) -> Self {
         let ph = &case.file.scene.physics;
-        Recorder { front: case.file.scene.gauges.front.clone(), rheology: ph.rheology, sediment: ph.rheology || ph.transfer, deposition: ph.deposition_erosion, outflow: case.file.scene.outflow.is_some(), cap: (0, 0), profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }), last: None, last_saved: None, limit_counts: [0; Limit::ALL.len()], gauges: super::gauges::Gauges::new(&case.file) }
+        Recorder {
+            front: case.file.scene.gauges.front.clone(),
+            rheology: ph.rheology,
+            sediment: ph.rheology || ph.transfer,
+            deposition: ph.deposition_erosion,
+            outflow: case.file.scene.outflow.is_some(),
+            cap: (0, 0),
+            profile: case.file.scene.gauges.profile.clone().map(|g| Profile { gauge: g, bins: Vec::new(), samples: 0 }),
+            last: None,
+            last_saved: None,
+            limit_counts: [0; Limit::ALL.len()],
+            gauges: super::gauges::Gauges::new(&case.file),
+        }
     }
 
     /// The accumulators a checkpoint must carry: steps per limit since the

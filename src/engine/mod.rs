@@ -15,8 +15,8 @@
 //! the state, so they change no bit of the run; on resume the sink keeps
 //! the frames up to the checkpoint's step and the run writes the rest again.
 
-pub mod job;
 pub mod gauges;
+pub mod job;
 pub mod measure;
 pub mod one_d;
 
@@ -160,9 +160,15 @@ pub struct RunOptions {
 pub enum Start {
     Fresh,
     /// From a periodic checkpoint.
-    Resume { path: PathBuf, checkpoint: Box<Checkpoint> },
+    Resume {
+        path: PathBuf,
+        checkpoint: Box<Checkpoint>,
+    },
     /// The newest checkpoint marks the run as ended: nothing to do.
-    Finished { path: PathBuf, checkpoint: Box<Checkpoint> },
+    Finished {
+        path: PathBuf,
+        checkpoint: Box<Checkpoint>,
+    },
 }
 
 /// Picks the start of a run from its checkpoint directory: the newest valid
@@ -178,17 +184,27 @@ pub fn start_point(c: &Checkpointing, force: bool) -> Result<Start, EngineError>
     if !force {
         if h.case_id != c.case_id || h.run.params != c.params {
             let what = describe_param_change(&h.run.params, &c.params);
-            return Err(EngineError::Mismatch { path, what: format!("written for case {} with other parameters ({what})", h.case_id) });
+            return Err(EngineError::Mismatch {
+                path,
+                what: format!("written for case {} with other parameters ({what})", h.case_id),
+            });
         }
         if h.program_version != VERSION || h.git_commit != GIT_COMMIT {
             return Err(EngineError::Mismatch {
                 path,
-                what: format!("written by mpsdf {} ({}), this is {VERSION} ({GIT_COMMIT})", h.program_version, h.git_commit),
+                what: format!(
+                    "written by mpsdf {} ({}), this is {VERSION} ({GIT_COMMIT})",
+                    h.program_version, h.git_commit
+                ),
             });
         }
     }
     let checkpoint = Box::new(checkpoint);
-    Ok(if checkpoint.header.run.finished { Start::Finished { path, checkpoint } } else { Start::Resume { path, checkpoint } })
+    Ok(if checkpoint.header.run.finished {
+        Start::Finished { path, checkpoint }
+    } else {
+        Start::Resume { path, checkpoint }
+    })
 }
 
 /// "solver.courant: 0.05 → 0.1, …" between two canonical parameter objects.
@@ -222,7 +238,10 @@ pub fn columns(case: &Case) -> Vec<Column> {
         Column::real("t", "s", "simulated time"),
         Column::count("step", "time steps taken"),
         Column::real("dt", "s", "time step of the last step"),
-        Column::count("dt_limit", "limit that bound the last step: 0 advective, 1 acoustic, 2 viscous, 3 body force, 4 ceiling"),
+        Column::count(
+            "dt_limit",
+            "limit that bound the last step: 0 advective, 1 acoustic, 2 viscous, 3 body force, 4 ceiling",
+        ),
         Column::real("sound_speed", "m/s", "virtual sound speed c_s of the last step"),
         Column::real("u_max", "m/s", "largest fluid particle speed"),
         Column::count("n_particles", "number of fluid particles"),
@@ -233,27 +252,58 @@ pub fn columns(case: &Case) -> Vec<Column> {
         Column::real("p_max", "Pa", "largest fluid pressure"),
     ];
     for l in Limit::ALL {
-        c.push(Column::count(&format!("steps_{}", l.name()), &format!("steps since the previous sample bound by the {} limit", l.name())));
+        c.push(Column::count(
+            &format!("steps_{}", l.name()),
+            &format!("steps since the previous sample bound by the {} limit", l.name()),
+        ));
     }
     let physics = &case.file.scene.physics;
     if physics.rheology {
-        c.push(Column::real("viscosity_cap_fraction", "1", "share of debris particles (c > 0) whose viscosity hit the cap in the last step"));
+        c.push(Column::real(
+            "viscosity_cap_fraction",
+            "1",
+            "share of debris particles (c > 0) whose viscosity hit the cap in the last step",
+        ));
     }
     if physics.rheology || physics.transfer {
-        c.push(Column::real("sediment_volume", "m^2", "sediment volume per unit width, sum of c l0^2 over mobile and static particles"));
+        c.push(Column::real(
+            "sediment_volume",
+            "m^2",
+            "sediment volume per unit width, sum of c l0^2 over mobile and static particles",
+        ));
         c.push(Column::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in mobile particles"));
         c.push(Column::real("c_max", "1", "largest particle concentration"));
     }
     if physics.deposition_erosion {
-        c.push(Column::real("static_volume", "m^2", "volume per unit width of STATIC (deposited or bed) particles, count x l0^2"));
+        c.push(Column::real(
+            "static_volume",
+            "m^2",
+            "volume per unit width of STATIC (deposited or bed) particles, count x l0^2",
+        ));
     }
     if case.file.scene.outflow.is_some() {
         c.push(Column::count("outflow_particles", "particles removed at the outflow so far (cumulative)"));
-        c.push(Column::real("outflow_volume", "m^2", "volume per unit width removed at the outflow so far, particles x l0^2"));
-        c.push(Column::real("outflow_sediment_volume", "m^2", "sediment volume per unit width removed at the outflow so far, sum of c l0^2"));
+        c.push(Column::real(
+            "outflow_volume",
+            "m^2",
+            "volume per unit width removed at the outflow so far, particles x l0^2",
+        ));
+        c.push(Column::real(
+            "outflow_sediment_volume",
+            "m^2",
+            "sediment volume per unit width removed at the outflow so far, sum of c l0^2",
+        ));
         c.push(Column::real("outflow_mass", "kg/m", "mass per unit width removed at the outflow so far"));
-        c.push(Column::real("outflow_momentum_x", "kg/s", "x momentum per unit width carried out at the outflow so far"));
-        c.push(Column::real("outflow_momentum_y", "kg/s", "y momentum per unit width carried out at the outflow so far"));
+        c.push(Column::real(
+            "outflow_momentum_x",
+            "kg/s",
+            "x momentum per unit width carried out at the outflow so far",
+        ));
+        c.push(Column::real(
+            "outflow_momentum_y",
+            "kg/s",
+            "y momentum per unit width carried out at the outflow so far",
+        ));
     }
     if case.file.scene.gauges.front.is_some() {
         c.push(Column::real("front_x", "m", "surge front: leading edge distance from the upstream inner wall"));
@@ -263,7 +313,11 @@ pub fn columns(case: &Case) -> Vec<Column> {
     }
     if case.file.scene.inflow.is_some() {
         c.push(Column::count("inflow_particles", "particles added at the inflow so far (cumulative)"));
-        c.push(Column::real("inflow_volume", "m^2", "volume per unit width added at the inflow so far, particles x l0^2"));
+        c.push(Column::real(
+            "inflow_volume",
+            "m^2",
+            "volume per unit width added at the inflow so far, particles x l0^2",
+        ));
         c.push(Column::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"));
     }
     c.extend(gauges::Gauges::columns(&case.file));
@@ -272,7 +326,8 @@ pub fn columns(case: &Case) -> Vec<Column> {
 
 /// `/case` attributes: every resolved parameter, the scene text, provenance.
 pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
-    let mut a: Vec<(String, AttrValue)> = case.flat_parameters().iter().map(|(k, v)| (k.clone(), AttrValue::from_toml(v))).collect();
+    let mut a: Vec<(String, AttrValue)> =
+        case.flat_parameters().iter().map(|(k, v)| (k.clone(), AttrValue::from_toml(v))).collect();
     a.push(("scene_file".into(), AttrValue::Text(case.source_path.clone())));
     a.push(("scene_toml".into(), AttrValue::Text(case.source_text.clone())));
     let set: Vec<String> = case.overrides.iter().map(|(k, v)| format!("{k}={v}")).collect();
@@ -294,7 +349,13 @@ pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
 /// Runs `case` from `start` to its end time (or divergence, or a stop
 /// request), writing to `sink`. On resume the sink is rebuilt from the
 /// checkpoint's rows, so rows written after that checkpoint are dropped.
-pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink, progress: &mut dyn FnMut(Progress)) -> Result<RunSummary, EngineError> {
+pub fn run(
+    case: &Case,
+    start: Start,
+    options: &RunOptions,
+    sink: &mut dyn Sink,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunSummary, EngineError> {
     if case.file.scene.model == crate::scene::config::Model::OneD {
         return one_d::run(case, start, options, sink, progress);
     }
@@ -302,7 +363,8 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     let mut sim = case.simulation(options.search);
     let h_ref = crate::scene::build::reference_depth(&case.file);
     // STATIC blocks (beds) do not flow, so they are not compressed by their own motion.
-    let tallest = case.file.scene.fluid.iter().filter(|b| !b.is_static).map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
+    let tallest =
+        case.file.scene.fluid.iter().filter(|b| !b.is_static).map(|b| b.max[1] - b.min[1]).fold(0.0, f64::max);
     if tallest > h_ref * (1.0 + 1e-9) {
         // MODEL.md §2.4: the sound-speed floor no longer bounds their compression.
         tracing::warn!("fluid {tallest} m deep lies deeper than solver.reference_depth = {h_ref} m: compression there exceeds 1/50");
@@ -356,10 +418,16 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
             let finished = checkpoint.header.run.finished;
             let Checkpoint { header, state, oned, series } = *checkpoint;
             if oned.is_some() {
-                return Err(EngineError::Mismatch { path, what: "holds a 1D model state, this case runs the particle model".into() });
+                return Err(EngineError::Mismatch {
+                    path,
+                    what: "holds a 1D model state, this case runs the particle model".into(),
+                });
             }
             if header.run.columns as usize != columns.len() {
-                return Err(EngineError::Mismatch { path, what: format!("holds {} series, this case writes {}", header.run.columns, columns.len()) });
+                return Err(EngineError::Mismatch {
+                    path,
+                    what: format!("holds {} series, this case writes {}", header.run.columns, columns.len()),
+                });
             }
             tracing::info!("resuming from {} (step {}, t = {} s)", path.display(), header.step, header.time);
             for row in series.chunks_exact(columns.len()) {
@@ -382,7 +450,12 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     let mut next_frame = first_frame_after(sim.state.time);
     let mut checkpoints = Vec::new();
     let mut last_checkpoint = (Instant::now(), sim.state.step);
-    let save = |sim: &crate::sim::Simulation, recorder: &measure::Recorder, rows: &[f64], next_output: f64, end: Option<&Outcome>| -> Result<Option<Written>, EngineError> {
+    let save = |sim: &crate::sim::Simulation,
+                recorder: &measure::Recorder,
+                rows: &[f64],
+                next_output: f64,
+                end: Option<&Outcome>|
+     -> Result<Option<Written>, EngineError> {
         let Some(c) = &options.checkpoints else { return Ok(None) };
         let t0 = Instant::now();
         let (limit_counts, last_step, accumulators) = recorder.save();
@@ -476,7 +549,16 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
             sink.finish(&run, &sim.state.particles)?;
         }
         let samples = rows.len() / columns.len();
-        return Ok(RunSummary { outcome, steps: sim.state.step, time: sim.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints });
+        return Ok(RunSummary {
+            outcome,
+            steps: sim.state.step,
+            time: sim.state.time,
+            wall_seconds,
+            total_wall_seconds: wall_before + wall_seconds,
+            samples,
+            resumed_from,
+            checkpoints,
+        });
     }
     if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 && resumed_from != Some(sim.state.step) {
         // The failed state as a last row, so the series show how it went.
@@ -489,7 +571,13 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     checkpoints.extend(save(&sim, &recorder, &rows, next_output, Some(&outcome))?);
     let wall_seconds = started.elapsed().as_secs_f64();
     let mut run = vec![
-        ("status".to_string(), AttrValue::Text(match &outcome { Outcome::Diverged(_) => "diverged".into(), _ => "completed".into() })),
+        (
+            "status".to_string(),
+            AttrValue::Text(match &outcome {
+                Outcome::Diverged(_) => "diverged".into(),
+                _ => "completed".into(),
+            }),
+        ),
         ("steps".into(), AttrValue::Int(sim.state.step as i64)),
         ("time".into(), AttrValue::Real(sim.state.time)),
         ("wall_seconds".into(), AttrValue::Real(wall_before + wall_seconds)),
@@ -514,7 +602,16 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     run.extend(recorder.gauges().run_attributes());
     sink.finish(&run, &sim.state.particles)?;
     let samples = rows.len() / columns.len();
-    Ok(RunSummary { outcome, steps: sim.state.step, time: sim.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints })
+    Ok(RunSummary {
+        outcome,
+        steps: sim.state.step,
+        time: sim.state.time,
+        wall_seconds,
+        total_wall_seconds: wall_before + wall_seconds,
+        samples,
+        resumed_from,
+        checkpoints,
+    })
 }
 
 #[cfg(test)]
@@ -604,7 +701,8 @@ mod tests {
         frames
             .iter()
             .map(|(t, step, p)| {
-                let mut b: Vec<u64> = [&p.x, &p.y, &p.vx, &p.vy, &p.c].iter().flat_map(|v| v.iter().map(|x| x.to_bits())).collect();
+                let mut b: Vec<u64> =
+                    [&p.x, &p.y, &p.vx, &p.vy, &p.c].iter().flat_map(|v| v.iter().map(|x| x.to_bits())).collect();
                 b.extend(p.id.iter().copied());
                 b.extend(p.kind.iter().map(|k| k.code() as u64));
                 (t.to_bits(), *step, b)
@@ -614,7 +712,8 @@ mod tests {
 
     #[test]
     fn frames_come_at_the_multiples_of_the_interval_and_a_resume_rewrites_the_lost_ones() {
-        let c = case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05"), ("solver.snapshot_interval", "0.0125")]);
+        let c =
+            case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05"), ("solver.snapshot_interval", "0.0125")]);
         let mut straight = MemorySink::default();
         run(&c, Start::Fresh, &RunOptions::default(), &mut straight, &mut |_| {}).unwrap();
         let times: Vec<f64> = straight.frames.iter().map(|f| f.0).collect();
@@ -626,7 +725,14 @@ mod tests {
         }
         // Frames read the state only: the series are those of a run without them.
         let mut plain = MemorySink::default();
-        run(&case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05")]), Start::Fresh, &RunOptions::default(), &mut plain, &mut |_| {}).unwrap();
+        run(
+            &case(&[("scene.spacing", "0.0146"), ("solver.end_time", "0.05")]),
+            Start::Fresh,
+            &RunOptions::default(),
+            &mut plain,
+            &mut |_| {},
+        )
+        .unwrap();
         assert_eq!(plain.rows, straight.rows);
         assert!(plain.frames.is_empty());
 

@@ -14,11 +14,13 @@
 
 use std::time::Instant;
 
-use super::{case_attributes, Checkpointing, EngineError, Outcome, Progress, RunOptions, RunSummary, Start, StopReason};
+use super::gauges::Deposit;
+use super::{
+    case_attributes, Checkpointing, EngineError, Outcome, Progress, RunOptions, RunSummary, Start, StopReason,
+};
 use crate::checkpoint::{self, Checkpoint, RunPosition};
 use crate::oned::OneD;
 use crate::output::{AttrValue, Column, Sink};
-use super::gauges::Deposit;
 use crate::scene::config::{DepositGauge, SceneFile};
 use crate::scene::Case;
 
@@ -54,7 +56,11 @@ pub fn columns(f: &SceneFile) -> Vec<Column> {
         Column::real("front_position", "m", "frame x of the downstream face of the last cell deeper than h_dry"),
         Column::real("eroded_volume", "m^2", "bulk bed volume per unit width eroded so far (eta lost)"),
         Column::real("deposited_volume", "m^2", "bulk volume per unit width deposited so far (eta gained)"),
-        Column::real("sediment_volume", "m^2", "sediment volume per unit width in the flow and the bed, sum of (c h + c* eta) dx"),
+        Column::real(
+            "sediment_volume",
+            "m^2",
+            "sediment volume per unit width in the flow and the bed, sum of (c h + c* eta) dx",
+        ),
         Column::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in the flow, sum of c h dx"),
         Column::real("c_max", "1", "largest depth-averaged concentration"),
         Column::count("clips", "round-off corrections so far (MODEL.md §9.5; by kind in /run)"),
@@ -63,19 +69,47 @@ pub fn columns(f: &SceneFile) -> Vec<Column> {
         c.push(Column::real("front_x", "m", "surge front: front_position from the upstream inner wall"));
     }
     if s.outflow.is_some() {
-        c.push(Column::real("outflow_volume", "m^2", "mixture volume per unit width out through the downstream end so far"));
-        c.push(Column::real("outflow_sediment_volume", "m^2", "sediment volume per unit width out through the downstream end so far"));
+        c.push(Column::real(
+            "outflow_volume",
+            "m^2",
+            "mixture volume per unit width out through the downstream end so far",
+        ));
+        c.push(Column::real(
+            "outflow_sediment_volume",
+            "m^2",
+            "sediment volume per unit width out through the downstream end so far",
+        ));
     }
     if s.inflow.is_some() {
-        c.push(Column::real("inflow_volume", "m^2", "mixture volume per unit width in through the upstream end so far"));
+        c.push(Column::real(
+            "inflow_volume",
+            "m^2",
+            "mixture volume per unit width in through the upstream end so far",
+        ));
         c.push(Column::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"));
     }
     for w in &s.gauges.window {
         let n = &w.name;
-        c.push(Column::real(&format!("{n}/q"), "m^2/s", "discharge per unit width at the window's cells, averaged over the output interval"));
-        c.push(Column::real(&format!("{n}/q_s"), "m^2/s", "sediment discharge per unit width at the window's cells, averaged over the output interval"));
-        c.push(Column::real(&format!("{n}/c_t"), "1", "transport concentration q_s / q over the interval (NaN while q <= 0)"));
-        c.push(Column::real(&format!("{n}/c_v"), "1", "volume concentration sum(c h) / sum(h) of the window's cells over the interval (NaN while dry)"));
+        c.push(Column::real(
+            &format!("{n}/q"),
+            "m^2/s",
+            "discharge per unit width at the window's cells, averaged over the output interval",
+        ));
+        c.push(Column::real(
+            &format!("{n}/q_s"),
+            "m^2/s",
+            "sediment discharge per unit width at the window's cells, averaged over the output interval",
+        ));
+        c.push(Column::real(
+            &format!("{n}/c_t"),
+            "1",
+            "transport concentration q_s / q over the interval (NaN while q <= 0)",
+        ));
+        c.push(Column::real(
+            &format!("{n}/c_v"),
+            "1",
+            "volume concentration sum(c h) / sum(h) of the window's cells over the interval (NaN while dry)",
+        ));
     }
     for (name, long) in [
         ("inflow", "sediment volume per unit width that has entered through the inflow"),
@@ -117,7 +151,14 @@ impl Recorder {
             })
             .collect();
         let deposits = s.gauges.deposit.iter().map(Deposit::new).collect();
-        Recorder { windows, deposits, initial: f64::NAN, front_origin: s.gauges.front.as_ref().map(|g| g.origin_x), l0: s.spacing, last_dt: 0.0 }
+        Recorder {
+            windows,
+            deposits,
+            initial: f64::NAN,
+            front_origin: s.gauges.front.as_ref().map(|g| g.origin_x),
+            l0: s.spacing,
+            last_dt: 0.0,
+        }
     }
 
     fn note_step(&mut self, m: &OneD, dt: f64) {
@@ -153,7 +194,20 @@ impl Recorder {
         let c_max = (0..p.cells()).map(|i| m.c_bar(i)).fold(0.0, f64::max);
         let clips = s.clips.depth + s.clips.sediment + s.clips.concentration;
         let front = m.front();
-        let mut row = vec![s.time, s.step as f64, self.last_dt, m.u_max(), m.volume(), front, t.eroded * p.dx, t.deposited * p.dx, mobile + bed, mobile, c_max, clips as f64];
+        let mut row = vec![
+            s.time,
+            s.step as f64,
+            self.last_dt,
+            m.u_max(),
+            m.volume(),
+            front,
+            t.eroded * p.dx,
+            t.deposited * p.dx,
+            mobile + bed,
+            mobile,
+            c_max,
+            clips as f64,
+        ];
         if let Some(o) = self.front_origin {
             row.push(front - o);
         }
@@ -214,7 +268,8 @@ impl Recorder {
     }
 
     fn run_attributes(&self) -> Vec<(String, AttrValue)> {
-        let mut a: Vec<(String, AttrValue)> = self.windows.iter().map(|w| (format!("arrival.{}", w.name), AttrValue::Real(w.arrival))).collect();
+        let mut a: Vec<(String, AttrValue)> =
+            self.windows.iter().map(|w| (format!("arrival.{}", w.name), AttrValue::Real(w.arrival))).collect();
         a.extend(self.deposits.iter().map(|d| (format!("arrival.{}", d.gauge.name), AttrValue::Real(d.arrival))));
         a
     }
@@ -226,7 +281,6 @@ impl Recorder {
         Ok(())
     }
 }
-
 
 /// The deposit surface in the gauge's frame (X along the reach from its
 /// origin, Z normal to it, m): per X bin of l0, the highest surface point
@@ -254,7 +308,11 @@ pub fn deposit_surface(m: &OneD, g: &DepositGauge, l0: f64) -> Vec<f64> {
 fn final_profile(m: &OneD) -> (Vec<(String, AttrValue)>, Vec<crate::output::ProfileColumn>) {
     let p = &m.params;
     let n = p.cells();
-    let attrs = vec![("time".to_string(), AttrValue::Real(m.state.time)), ("dx".to_string(), AttrValue::Real(p.dx)), ("theta0_deg".to_string(), AttrValue::Real(p.theta0.to_degrees()))];
+    let attrs = vec![
+        ("time".to_string(), AttrValue::Real(m.state.time)),
+        ("dx".to_string(), AttrValue::Real(p.dx)),
+        ("theta0_deg".to_string(), AttrValue::Real(p.theta0.to_degrees())),
+    ];
     let data = vec![
         ("x".to_string(), "m", (0..n).map(|i| p.centre(i)).collect()),
         ("b".to_string(), "m", p.bed.clone()),
@@ -268,12 +326,19 @@ fn final_profile(m: &OneD) -> (Vec<(String, AttrValue)>, Vec<crate::output::Prof
 
 /// The 1D model of a case (validated at load, so the mapping succeeds).
 pub fn model(case: &Case) -> Result<OneD, EngineError> {
-    let (params, state) = crate::scene::one_d::build(&case.file).map_err(|(field, message)| EngineError::Unmappable { file: case.source_path.clone(), field, message })?;
+    let (params, state) = crate::scene::one_d::build(&case.file)
+        .map_err(|(field, message)| EngineError::Unmappable { file: case.source_path.clone(), field, message })?;
     Ok(OneD::new(params, state))
 }
 
 /// [`super::run`] for a 1D case.
-pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink, progress: &mut dyn FnMut(Progress)) -> Result<RunSummary, EngineError> {
+pub fn run(
+    case: &Case,
+    start: Start,
+    options: &RunOptions,
+    sink: &mut dyn Sink,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunSummary, EngineError> {
     let started = Instant::now();
     let mut m = model(case)?;
     let end_time = case.file.solver.end_time;
@@ -301,12 +366,21 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
         Start::Resume { path, checkpoint } | Start::Finished { path, checkpoint } => {
             let Checkpoint { header, oned, series, .. } = *checkpoint;
             let Some(state) = oned else {
-                return Err(EngineError::Mismatch { path, what: "holds a particle state, this case runs the 1D model".into() });
+                return Err(EngineError::Mismatch {
+                    path,
+                    what: "holds a particle state, this case runs the 1D model".into(),
+                });
             };
             if header.run.columns as usize != columns.len() || state.h.len() != m.params.cells() {
                 return Err(EngineError::Mismatch {
                     path,
-                    what: format!("holds {} series over {} cells, this case writes {} over {}", header.run.columns, state.h.len(), columns.len(), m.params.cells()),
+                    what: format!(
+                        "holds {} series over {} cells, this case writes {} over {}",
+                        header.run.columns,
+                        state.h.len(),
+                        columns.len(),
+                        m.params.cells()
+                    ),
                 });
             }
             tracing::info!("resuming from {} (step {}, t = {} s)", path.display(), header.step, header.time);
@@ -323,7 +397,12 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     }
     let mut checkpoints = Vec::new();
     let mut last_checkpoint = (Instant::now(), m.state.step);
-    let save = |m: &OneD, recorder: &Recorder, rows: &[f64], next_output: f64, end: Option<&Outcome>| -> Result<Option<crate::checkpoint::store::Written>, EngineError> {
+    let save = |m: &OneD,
+                recorder: &Recorder,
+                rows: &[f64],
+                next_output: f64,
+                end: Option<&Outcome>|
+     -> Result<Option<crate::checkpoint::store::Written>, EngineError> {
         let Some(c): Option<&Checkpointing> = options.checkpoints.as_ref() else {
             return Ok(None);
         };
@@ -388,11 +467,24 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     if let Outcome::Stopped(reason) = outcome {
         let wall_seconds = started.elapsed().as_secs_f64();
         if reason != StopReason::LeaseLost {
-            let run = vec![("status".to_string(), AttrValue::Text("interrupted".into())), ("steps".into(), AttrValue::Int(m.state.step as i64)), ("time".into(), AttrValue::Real(m.state.time))];
+            let run = vec![
+                ("status".to_string(), AttrValue::Text("interrupted".into())),
+                ("steps".into(), AttrValue::Int(m.state.step as i64)),
+                ("time".into(), AttrValue::Real(m.state.time)),
+            ];
             sink.finish(&run, &empty)?;
         }
         let samples = rows.len() / columns.len();
-        return Ok(RunSummary { outcome, steps: m.state.step, time: m.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints });
+        return Ok(RunSummary {
+            outcome,
+            steps: m.state.step,
+            time: m.state.time,
+            wall_seconds,
+            total_wall_seconds: wall_before + wall_seconds,
+            samples,
+            resumed_from,
+            checkpoints,
+        });
     }
     if matches!(outcome, Outcome::DivergedCell(_)) && m.state.step > 0 {
         // The failed state as a last row, so the series show how it went.
@@ -431,7 +523,12 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
         run.push(("diverged_x".into(), AttrValue::Real(d.x)));
     }
     if clips.depth + clips.sediment + clips.concentration > 0 {
-        tracing::info!("1D clips of round-off: {} depth, {} sediment, {} concentration", clips.depth, clips.sediment, clips.concentration);
+        tracing::info!(
+            "1D clips of round-off: {} depth, {} sediment, {} concentration",
+            clips.depth,
+            clips.sediment,
+            clips.concentration
+        );
     }
     let (attrs, data) = final_profile(&m);
     sink.profile("one_d", &attrs, &data)?;
@@ -439,5 +536,14 @@ pub fn run(case: &Case, start: Start, options: &RunOptions, sink: &mut dyn Sink,
     run.extend(recorder.run_attributes());
     sink.finish(&run, &empty)?;
     let samples = rows.len() / columns.len();
-    Ok(RunSummary { outcome, steps: m.state.step, time: m.state.time, wall_seconds, total_wall_seconds: wall_before + wall_seconds, samples, resumed_from, checkpoints })
+    Ok(RunSummary {
+        outcome,
+        steps: m.state.step,
+        time: m.state.time,
+        wall_seconds,
+        total_wall_seconds: wall_before + wall_seconds,
+        samples,
+        resumed_from,
+        checkpoints,
+    })
 }

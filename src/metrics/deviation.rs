@@ -25,7 +25,8 @@ pub fn interpolate(x: &[f64], y: &[f64], at: f64) -> Option<f64> {
         return None;
     }
     let k = x[..n].partition_point(|&v| v < at);
-    let v = if x[k] == at || k == 0 { y[k] } else { y[k - 1] + (y[k] - y[k - 1]) * (at - x[k - 1]) / (x[k] - x[k - 1]) };
+    let v =
+        if x[k] == at || k == 0 { y[k] } else { y[k - 1] + (y[k] - y[k - 1]) * (at - x[k - 1]) / (x[k] - x[k - 1]) };
     v.is_finite().then_some(v)
 }
 
@@ -53,7 +54,12 @@ pub fn deviation(x: &[f64], y: &[f64], rx: &[f64], ry: &[f64]) -> Option<Deviati
 /// of error ∝ hᵖ, with the prefactor. Needs two or more distinct positive h
 /// with positive finite errors.
 pub fn observed_order(h: &[f64], error: &[f64]) -> Option<(f64, f64)> {
-    let pts: Vec<(f64, f64)> = h.iter().zip(error).filter(|(h, e)| **h > 0.0 && **e > 0.0 && h.is_finite() && e.is_finite()).map(|(h, e)| (h.ln(), e.ln())).collect();
+    let pts: Vec<(f64, f64)> = h
+        .iter()
+        .zip(error)
+        .filter(|(h, e)| **h > 0.0 && **e > 0.0 && h.is_finite() && e.is_finite())
+        .map(|(h, e)| (h.ln(), e.ln()))
+        .collect();
     let n = pts.len() as f64;
     let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
     let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
@@ -68,7 +74,8 @@ pub fn observed_order(h: &[f64], error: &[f64]) -> Option<(f64, f64)> {
 /// at least as cheap and at least as accurate and better in one. Sorted by
 /// cost. Non-finite points are never on the front.
 pub fn pareto_front(cost: &[f64], error: &[f64]) -> Vec<usize> {
-    let mut idx: Vec<usize> = (0..cost.len().min(error.len())).filter(|&k| cost[k].is_finite() && error[k].is_finite()).collect();
+    let mut idx: Vec<usize> =
+        (0..cost.len().min(error.len())).filter(|&k| cost[k].is_finite() && error[k].is_finite()).collect();
     idx.sort_by(|&a, &b| cost[a].total_cmp(&cost[b]).then(error[a].total_cmp(&error[b])).then(a.cmp(&b)));
     let mut front = Vec::new();
     let mut best = f64::INFINITY;

@@ -133,7 +133,14 @@ pub fn evaluate(case: &Case, r: &Results) -> Metrics {
     let mixture = crate::scene::build::solver_params(&case.file, crate::sim::neighbors::SearchMethod::Cells).mixture;
     let l0 = case.file.scene.spacing;
     let verdict = classify(r, mixture.c_star, l0);
-    let mut m = Metrics { verdict, cost: cost(r, l0), errors: Vec::new(), scalars: Vec::new(), references: Vec::new(), notes: Vec::new() };
+    let mut m = Metrics {
+        verdict,
+        cost: cost(r, l0),
+        errors: Vec::new(),
+        scalars: Vec::new(),
+        references: Vec::new(),
+        notes: Vec::new(),
+    };
     if case.file.scene.gauges.front.is_some() {
         dam_break_reference(case, r, &mut m);
     }
@@ -162,7 +169,13 @@ pub fn summary_line(m: &Metrics) -> String {
         line.push_str(&format!(" ({})", m.verdict.check()));
     }
     for e in &m.errors {
-        line.push_str(&format!("; {} vs {}: L2 {:.2} %, max {:.2} %", e.series, e.source, 100.0 * e.deviation.l2, 100.0 * e.deviation.max));
+        line.push_str(&format!(
+            "; {} vs {}: L2 {:.2} %, max {:.2} %",
+            e.series,
+            e.source,
+            100.0 * e.deviation.l2,
+            100.0 * e.deviation.max
+        ));
     }
     line
 }
@@ -171,7 +184,9 @@ fn cost(r: &Results, l0: f64) -> Cost {
     let series = |name: &str| r.series(name).unwrap_or(&[]);
     let (step, mobile, statics) = (series("step"), series("n_particles"), series("static_volume"));
     let fixed = (r.final_kinds[1] + r.final_kinds[2]) as f64;
-    let all = |k: usize| mobile.get(k).copied().unwrap_or(0.0) + statics.get(k).map_or(0.0, |v| (v / (l0 * l0)).round()) + fixed;
+    let all = |k: usize| {
+        mobile.get(k).copied().unwrap_or(0.0) + statics.get(k).map_or(0.0, |v| (v / (l0 * l0)).round()) + fixed
+    };
     let particle_steps = (1..step.len()).map(|k| all(k) * (step[k] - step[k - 1])).sum();
     let steps = r.run_real("steps").unwrap_or_else(|| step.last().copied().unwrap_or(0.0)) as u64;
     let sim_time = r.run_real("time").unwrap_or_else(|| series("t").last().copied().unwrap_or(0.0));
@@ -183,7 +198,10 @@ fn cost(r: &Results, l0: f64) -> Cost {
         particle_steps,
         mobile_max: mobile.iter().copied().fold(0.0, f64::max),
         particles_max: (0..mobile.len()).map(all).fold(0.0, f64::max),
-        limit_steps: Limit::ALL.iter().map(|l| (l.name(), series(&format!("steps_{}", l.name())).iter().sum::<f64>() as u64)).collect(),
+        limit_steps: Limit::ALL
+            .iter()
+            .map(|l| (l.name(), series(&format!("steps_{}", l.name())).iter().sum::<f64>() as u64))
+            .collect(),
     }
 }
 
@@ -198,7 +216,8 @@ fn dam_break_reference(case: &Case, r: &Results, m: &mut Metrics) {
     let Some(block) = s.fluid.first() else { return };
     let width = block.max[0] - block.min[0];
     let rate = (2.0 * s.gravity[0].hypot(s.gravity[1]) / width).sqrt();
-    let data: Vec<(f64, f64)> = dam_break::reference(MARTIN_MOYCE_CSV, Some("a=2.25in")).into_iter().filter(|p| p.0 <= 3.0).collect();
+    let data: Vec<(f64, f64)> =
+        dam_break::reference(MARTIN_MOYCE_CSV, Some("a=2.25in")).into_iter().filter(|p| p.0 <= 3.0).collect();
     let (rx, ry): (Vec<f64>, Vec<f64>) = data.iter().map(|&(tt, z)| (tt / rate, z * width)).unzip();
     let source = "Martin & Moyce (1952), a = 2.25 in, T <= 3".to_string();
     if let Some(d) = deviation(t, front, &rx, &ry) {
@@ -210,25 +229,57 @@ fn dam_break_reference(case: &Case, r: &Results, m: &mut Metrics) {
     m.scalars.push(("error.front_x.max_shifted".into(), a.shifted_max_rel_error));
     m.scalars.push(("error.front_x.best_shift".into(), a.best_shift));
     m.scalars.push(("error.front_speed.rel".into(), a.front_speed_rel_error));
-    m.references.push(ReferenceCurve { series: "front_x".into(), source, abscissa: ("t", "s"), units: "m".into(), x: rx, y: ry });
+    m.references.push(ReferenceCurve {
+        series: "front_x".into(),
+        source,
+        abscissa: ("t", "s"),
+        units: "m".into(),
+        x: rx,
+        y: ry,
+    });
 }
 
 fn uniform_flow_reference(rep: &uniform_flow::UniformFlowReport, m: &mut Metrics) {
-    let source = format!("{} profile of MODEL.md §5.5 ({}° slope)", if rep.bed == "erodible" { "equilibrium ODE" } else { "closed-form rigid-bed" }, rep.slope_deg);
-    let bins: Vec<&uniform_flow::Bin> = rep.bins.iter().filter(|b| (rep.window.0..=rep.window.1).contains(&b.zeta) && b.u.is_finite() && b.c.is_finite()).collect();
+    let source = format!(
+        "{} profile of MODEL.md §5.5 ({}° slope)",
+        if rep.bed == "erodible" { "equilibrium ODE" } else { "closed-form rigid-bed" },
+        rep.slope_deg
+    );
+    let bins: Vec<&uniform_flow::Bin> = rep
+        .bins
+        .iter()
+        .filter(|b| (rep.window.0..=rep.window.1).contains(&b.zeta) && b.u.is_finite() && b.c.is_finite())
+        .collect();
     let z: Vec<f64> = bins.iter().map(|b| b.zeta * rep.depth).collect();
-    for (name, units, sim, reference) in [("profile/u", "m/s", bins.iter().map(|b| b.u).collect::<Vec<_>>(), bins.iter().map(|b| b.u_ref).collect::<Vec<_>>()), ("profile/c", "1", bins.iter().map(|b| b.c).collect(), bins.iter().map(|b| b.c_ref).collect())] {
+    for (name, units, sim, reference) in [
+        (
+            "profile/u",
+            "m/s",
+            bins.iter().map(|b| b.u).collect::<Vec<_>>(),
+            bins.iter().map(|b| b.u_ref).collect::<Vec<_>>(),
+        ),
+        ("profile/c", "1", bins.iter().map(|b| b.c).collect(), bins.iter().map(|b| b.c_ref).collect()),
+    ] {
         if let Some(d) = deviation(&z, &sim, &z, &reference) {
             m.errors.push(SeriesError { series: name.into(), source: source.clone(), deviation: d });
         }
-        m.references.push(ReferenceCurve { series: name.into(), source: source.clone(), abscissa: ("z", "m"), units: units.into(), x: z.clone(), y: reference });
+        m.references.push(ReferenceCurve {
+            series: name.into(),
+            source: source.clone(),
+            abscissa: ("z", "m"),
+            units: units.into(),
+            x: z.clone(),
+            y: reference,
+        });
     }
     m.scalars.push(("error.mean_velocity.rel".into(), rep.u_mean_error.abs()));
 }
 
 /// Series a case-against-case comparison skips: bookkeeping, not physics.
 fn bookkeeping(name: &str) -> bool {
-    matches!(name, "t" | "step" | "dt" | "dt_limit" | "sound_speed" | "inflow_discharge") || name.starts_with("steps_") || name.starts_with("budget/closure")
+    matches!(name, "t" | "step" | "dt" | "dt_limit" | "sound_speed" | "inflow_discharge")
+        || name.starts_with("steps_")
+        || name.starts_with("budget/closure")
 }
 
 /// Compares every physical series the two runs share, each interpolated at

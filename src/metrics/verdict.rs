@@ -20,9 +20,15 @@ pub enum Verdict {
     Done,
     /// Stopped by a divergence check: its code (`non_finite`, `speed_limit`,
     /// `out_of_domain`) and message.
-    Diverged { check: String, detail: String },
+    Diverged {
+        check: String,
+        detail: String,
+    },
     /// The first law or bound it broke.
-    Unphysical { check: String, detail: String },
+    Unphysical {
+        check: String,
+        detail: String,
+    },
     /// No `/run` outcome yet.
     Unfinished,
 }
@@ -79,7 +85,10 @@ pub fn classify(r: &Results, c_star: f64, l0: f64) -> Verdict {
     }
     if let Some((k, e)) = worst(r.series("budget/closure"), |e| e.abs()) {
         if e > BUDGET_TOLERANCE {
-            return unphysical("sediment_budget", format!("sediment budget closure {e:.3e} > {BUDGET_TOLERANCE:.0e} at t = {:.6} s", at(k)));
+            return unphysical(
+                "sediment_budget",
+                format!("sediment budget closure {e:.3e} > {BUDGET_TOLERANCE:.0e} at t = {:.6} s", at(k)),
+            );
         }
     }
     if let Some((k, c)) = worst(r.series("c_max"), |c| c) {
@@ -88,7 +97,13 @@ pub fn classify(r: &Results, c_star: f64, l0: f64) -> Verdict {
         }
     }
     if let Some((k, lost)) = particle_balance(r, l0) {
-        return unphysical("particle_count", format!("{lost} particles unaccounted for at t = {:.6} s (mobile + static + outflow − inflow changed)", at(k)));
+        return unphysical(
+            "particle_count",
+            format!(
+                "{lost} particles unaccounted for at t = {:.6} s (mobile + static + outflow − inflow changed)",
+                at(k)
+            ),
+        );
     }
     Verdict::Done
 }
@@ -110,7 +125,11 @@ fn worst(v: Option<&[f64]>, key: impl Fn(f64) -> f64) -> Option<(usize, f64)> {
 fn particle_balance(r: &Results, l0: f64) -> Option<(usize, i64)> {
     let n = r.series("n_particles")?;
     let get = |name: &str, k: usize| r.series(name).and_then(|v| v.get(k).copied()).unwrap_or(0.0);
-    let total = |k: usize| (n[k] + (get("static_volume", k) / (l0 * l0)).round() + get("outflow_particles", k) - get("inflow_particles", k)).round() as i64;
+    let total = |k: usize| {
+        (n[k] + (get("static_volume", k) / (l0 * l0)).round() + get("outflow_particles", k)
+            - get("inflow_particles", k))
+        .round() as i64
+    };
     let start = total(0);
     (0..n.len()).map(|k| (k, total(k) - start)).find(|&(_, d)| d != 0)
 }
@@ -131,7 +150,13 @@ mod tests {
 
     #[test]
     fn a_clean_run_is_done_and_each_breach_is_named() {
-        let base = vec![("t", vec![0.0, 0.1, 0.2]), ("n_particles", vec![10.0, 10.0, 9.0]), ("outflow_particles", vec![0.0, 0.0, 1.0]), ("budget/closure", vec![0.0, 1e-14, -2e-13]), ("c_max", vec![0.3, 0.5, 0.6])];
+        let base = vec![
+            ("t", vec![0.0, 0.1, 0.2]),
+            ("n_particles", vec![10.0, 10.0, 9.0]),
+            ("outflow_particles", vec![0.0, 0.0, 1.0]),
+            ("budget/closure", vec![0.0, 1e-14, -2e-13]),
+            ("c_max", vec![0.3, 0.5, 0.6]),
+        ];
         assert_eq!(classify(&results("completed", &base), 0.6, 0.01), Verdict::Done);
 
         let mut leak = base.clone();
@@ -160,7 +185,10 @@ mod tests {
         let mut r = results("diverged", &[]);
         r.run.push(("diverged_check".into(), AttrValue::Text("speed_limit".into())));
         r.run.push(("message".into(), AttrValue::Text("diverged at step 3".into())));
-        assert_eq!(classify(&r, 0.6, 0.01), Verdict::Diverged { check: "speed_limit".into(), detail: "diverged at step 3".into() });
+        assert_eq!(
+            classify(&r, 0.6, 0.01),
+            Verdict::Diverged { check: "speed_limit".into(), detail: "diverged at step 3".into() }
+        );
         r.run[1].1 = AttrValue::Text("through_wall".into());
         assert_eq!(classify(&r, 0.6, 0.01).class(), "unphysical");
         assert_eq!(classify(&Results::default(), 0.6, 0.01), Verdict::Unfinished);
@@ -170,7 +198,10 @@ mod tests {
     fn static_particles_count_in_the_balance() {
         // Two particles stop: mobile 10 → 8, static volume 0 → 2 l0².
         let l0: f64 = 0.01;
-        let r = results("completed", &[("t", vec![0.0, 1.0]), ("n_particles", vec![10.0, 8.0]), ("static_volume", vec![0.0, 2.0 * l0 * l0])]);
+        let r = results(
+            "completed",
+            &[("t", vec![0.0, 1.0]), ("n_particles", vec![10.0, 8.0]), ("static_volume", vec![0.0, 2.0 * l0 * l0])],
+        );
         assert_eq!(classify(&r, 0.6, l0), Verdict::Done);
     }
 }

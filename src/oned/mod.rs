@@ -201,7 +201,16 @@ impl OneD {
     pub fn new(params: Params, state: State) -> Self {
         let n = params.cells();
         let two_layer = closure::TwoLayer::new(&params.mixture);
-        OneD { params, state, rate: vec![0.0; n], ct: vec![0.0; n], old_h: vec![0.0; n], u_old: vec![0.0; n + 1], u_new: vec![0.0; n + 1], two_layer }
+        OneD {
+            params,
+            state,
+            rate: vec![0.0; n],
+            ct: vec![0.0; n],
+            old_h: vec![0.0; n],
+            u_old: vec![0.0; n + 1],
+            u_new: vec![0.0; n + 1],
+            two_layer,
+        }
     }
 
     /// Depth-averaged concentration of cell i (0 where dry).
@@ -440,10 +449,25 @@ impl OneD {
     fn check(&mut self) -> Result<(), Divergence> {
         let n = self.params.cells();
         let c_star = self.params.mixture.c_star;
-        let fail = |s: &State, i: usize, check: Check| Divergence { step: s.step, time: s.time, cell: i, check, x: self.params.centre(i), h: s.h[i], ch: s.ch[i], eta: s.eta[i], u: s.u[i] };
+        let fail = |s: &State, i: usize, check: Check| Divergence {
+            step: s.step,
+            time: s.time,
+            cell: i,
+            check,
+            x: self.params.centre(i),
+            h: s.h[i],
+            ch: s.ch[i],
+            eta: s.eta[i],
+            u: s.u[i],
+        };
         let s = &mut self.state;
         for i in 0..n {
-            if !(s.h[i].is_finite() && s.ch[i].is_finite() && s.eta[i].is_finite() && s.u[i].is_finite() && s.u[i + 1].is_finite()) {
+            if !(s.h[i].is_finite()
+                && s.ch[i].is_finite()
+                && s.eta[i].is_finite()
+                && s.u[i].is_finite()
+                && s.u[i + 1].is_finite())
+            {
                 return Err(fail(s, i, Check::NonFinite));
             }
             if s.h[i] < 0.0 {
@@ -539,7 +563,14 @@ impl State {
             qs: arr(faces + 2 * (n + 1), n + 1),
             time: v[1],
             step: v[2] as u64,
-            totals: Totals { inflow_volume: v[3], inflow_sediment: v[4], outflow_volume: v[5], outflow_sediment: v[6], eroded: v[7], deposited: v[8] },
+            totals: Totals {
+                inflow_volume: v[3],
+                inflow_sediment: v[4],
+                outflow_volume: v[5],
+                outflow_sediment: v[6],
+                eroded: v[7],
+                deposited: v[8],
+            },
             clips: Clips { depth: v[9] as u64, sediment: v[10] as u64, concentration: v[11] as u64 },
         })
     }
@@ -579,7 +610,10 @@ mod tests {
 
     #[test]
     fn flat_state_round_trips_bit_for_bit() {
-        let mut m = OneD::new(water(50, 0.01), State::at_rest((0..50).map(|i| if i < 20 { 0.1 } else { 0.0 }).collect(), vec![0.0; 50], vec![0.0; 50]));
+        let mut m = OneD::new(
+            water(50, 0.01),
+            State::at_rest((0..50).map(|i| if i < 20 { 0.1 } else { 0.0 }).collect(), vec![0.0; 50], vec![0.0; 50]),
+        );
         for _ in 0..30 {
             m.step().unwrap();
         }

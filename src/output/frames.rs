@@ -23,7 +23,6 @@ use crate::sim::particles::{Kind, Particles};
 /// Name of the frames file in a case directory.
 pub const FILE_NAME: &str = "frames.h5";
 
-
 /// The frames file that belongs to a results file (same directory).
 pub fn frames_path(results: &Path) -> PathBuf {
     results.with_file_name(FILE_NAME)
@@ -52,7 +51,17 @@ pub struct Frame {
 impl Frame {
     /// The frame of a particle state.
     pub fn of(time: f64, step: u64, p: &Particles) -> Frame {
-        Frame { time, step, x: p.x.clone(), y: p.y.clone(), vx: p.vx.clone(), vy: p.vy.clone(), c: p.c.clone(), kind: p.kind.clone(), id: p.id.clone() }
+        Frame {
+            time,
+            step,
+            x: p.x.clone(),
+            y: p.y.clone(),
+            vx: p.vx.clone(),
+            vy: p.vy.clone(),
+            c: p.c.clone(),
+            kind: p.kind.clone(),
+            id: p.id.clone(),
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -146,7 +155,10 @@ pub fn read_frame(path: &Path, k: usize) -> Result<Frame, OutputError> {
     let file = File::open(path).map_err(err)?;
     let frames = catalogue(&file).map_err(err)?;
     if !frames.iter().any(|e| e.0 == k) {
-        return Err(OutputError::Content { path: path.to_path_buf(), what: format!("no frame {k} (the file holds {})", frames.len()) });
+        return Err(OutputError::Content {
+            path: path.to_path_buf(),
+            what: format!("no frame {k} (the file holds {})", frames.len()),
+        });
     }
     read_group(&file, k).map_err(err)
 }
@@ -191,7 +203,9 @@ impl FrameWriter {
         self.file = None;
         self.count = 0;
         match std::fs::remove_file(&self.path) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(OutputError::Io { path: self.path.clone(), cause: e }),
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(OutputError::Io { path: self.path.clone(), cause: e })
+            }
             _ => Ok(()),
         }
     }
@@ -221,7 +235,10 @@ impl FrameWriter {
         let (all, kept) = match File::open(&self.path).and_then(|f| listed(&f)) {
             Ok((n, frames)) => (n, frames.into_iter().filter(|e| e.2 <= step).collect::<Vec<_>>()),
             Err(e) => {
-                tracing::warn!("{}: unreadable ({e}); its frames are lost and it is written anew from this checkpoint on", self.path.display());
+                tracing::warn!(
+                    "{}: unreadable ({e}); its frames are lost and it is written anew from this checkpoint on",
+                    self.path.display()
+                );
                 return self.discard();
             }
         };

@@ -34,8 +34,15 @@ impl Hdf5Sink {
     /// `frames.h5` in the same directory.
     pub fn create(path: &Path) -> Result<Self, OutputError> {
         // Strong close: a worker that runs the case again in this process can create the file anew.
-        let file = super::frames::open_for_writing(path, true).map_err(|source| OutputError::Hdf5 { path: path.to_path_buf(), cause: source })?;
-        Ok(Hdf5Sink { path: path.to_path_buf(), file: Some(file), series: Vec::new(), len: 0, frames: FrameWriter::new(&frames_path(path)) })
+        let file = super::frames::open_for_writing(path, true)
+            .map_err(|source| OutputError::Hdf5 { path: path.to_path_buf(), cause: source })?;
+        Ok(Hdf5Sink {
+            path: path.to_path_buf(),
+            file: Some(file),
+            series: Vec::new(),
+            len: 0,
+            frames: FrameWriter::new(&frames_path(path)),
+        })
     }
 
     fn err(&self) -> impl Fn(hdf5::Error) -> OutputError {
@@ -87,7 +94,11 @@ const ARRAY_CHUNK: usize = 65536;
 pub(super) fn array<T: hdf5::H5Type>(group: &Group, name: &str, units: &str, data: &[T]) -> hdf5::Result<Dataset> {
     let b = group.new_dataset_builder();
     // A chunk may not be empty, and an empty dataset needs no filter.
-    let ds = if data.is_empty() { b.with_data(data).create(name)? } else { b.chunk(data.len().min(ARRAY_CHUNK)).shuffle().deflate(4).with_data(data).create(name)? };
+    let ds = if data.is_empty() {
+        b.with_data(data).create(name)?
+    } else {
+        b.chunk(data.len().min(ARRAY_CHUNK)).shuffle().deflate(4).with_data(data).create(name)?
+    };
     write_attr(&ds, "units", &AttrValue::Text(units.into()))?;
     Ok(ds)
 }
@@ -208,7 +219,12 @@ impl Sink for Hdf5Sink {
         Ok(())
     }
 
-    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError> {
+    fn profile(
+        &mut self,
+        name: &str,
+        attrs: &[(String, AttrValue)],
+        data: &[ProfileColumn],
+    ) -> Result<(), OutputError> {
         let err = self.err();
         let file = self.file();
         let g = group_at(file, &format!("profiles/{name}")).map_err(&err)?;
@@ -342,7 +358,10 @@ pub struct StoredProfile {
 
 impl StoredProfile {
     pub fn real(&self, name: &str) -> Option<f64> {
-        self.attributes.iter().find(|a| a.0 == name).and_then(|a| if let AttrValue::Real(v) = a.1 { Some(v) } else { None })
+        self.attributes
+            .iter()
+            .find(|a| a.0 == name)
+            .and_then(|a| if let AttrValue::Real(v) = a.1 { Some(v) } else { None })
     }
 
     pub fn dataset(&self, name: &str) -> Option<&[f64]> {
@@ -436,10 +455,24 @@ mod tests {
         sink.begin(&[Column::real("t", "s", "time"), Column::real("u_max", "m/s", "largest speed")], &[]).unwrap();
         sink.sample(&[0.0, 1.0]).unwrap();
         for k in [1, 0, 10] {
-            let attrs = [("time".to_string(), AttrValue::Real(2.0 + k as f64)), ("after_arrival".to_string(), AttrValue::Real(0.5 * k as f64)), ("origin".to_string(), AttrValue::Reals(vec![1.0, 2.0]))];
-            sink.profile(&format!("deposit/{k}"), &attrs, &[("X".into(), "m", vec![0.0, 1.0]), ("Z".into(), "m", vec![k as f64, f64::NAN])]).unwrap();
+            let attrs = [
+                ("time".to_string(), AttrValue::Real(2.0 + k as f64)),
+                ("after_arrival".to_string(), AttrValue::Real(0.5 * k as f64)),
+                ("origin".to_string(), AttrValue::Reals(vec![1.0, 2.0])),
+            ];
+            sink.profile(
+                &format!("deposit/{k}"),
+                &attrs,
+                &[("X".into(), "m", vec![0.0, 1.0]), ("Z".into(), "m", vec![k as f64, f64::NAN])],
+            )
+            .unwrap();
         }
-        sink.profile("steady", &[("depth".to_string(), AttrValue::Real(0.1))], &[("z".into(), "m", vec![0.01]), ("u".into(), "m/s", vec![0.5]), ("c".into(), "1", vec![0.3])]).unwrap();
+        sink.profile(
+            "steady",
+            &[("depth".to_string(), AttrValue::Real(0.1))],
+            &[("z".into(), "m", vec![0.01]), ("u".into(), "m/s", vec![0.5]), ("c".into(), "1", vec![0.3])],
+        )
+        .unwrap();
         let g = sink.file().create_group("reference").unwrap().create_group("u_max").unwrap();
         g.new_dataset_builder().with_data(&[0.0, 1.0]).create("t").unwrap();
         g.new_dataset_builder().with_data(&[2.0, 3.0]).create("y").unwrap();
@@ -454,11 +487,17 @@ mod tests {
         let path = sample_file(dir.path());
         assert_eq!(read_series_units(&path, "u_max").unwrap(), "m/s");
         assert!(read_series_units(&path, "nope").is_err());
-        assert_eq!(read_reference(&path, "u_max"), Some(("Shige-eda & Akiyama (2003)".to_string(), vec![0.0, 1.0], vec![2.0, 3.0])));
+        assert_eq!(
+            read_reference(&path, "u_max"),
+            Some(("Shige-eda & Akiyama (2003)".to_string(), vec![0.0, 1.0], vec![2.0, 3.0]))
+        );
         assert_eq!(read_reference(&path, "t"), None);
 
         let deposit = read_profiles(&path, "deposit").unwrap();
-        assert_eq!(deposit.iter().map(|p| p.name.as_str()).collect::<Vec<_>>(), ["deposit/0", "deposit/1", "deposit/10"]);
+        assert_eq!(
+            deposit.iter().map(|p| p.name.as_str()).collect::<Vec<_>>(),
+            ["deposit/0", "deposit/1", "deposit/10"]
+        );
         assert_eq!(deposit[1].real("after_arrival"), Some(0.5));
         assert_eq!(deposit[1].dataset("X"), Some(&[0.0, 1.0][..]));
         assert!(deposit[1].attributes.iter().any(|a| a == &("origin".to_string(), AttrValue::Reals(vec![1.0, 2.0]))));

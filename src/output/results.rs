@@ -64,11 +64,25 @@ impl Results {
 
     /// The same data from an in-memory run.
     pub fn from_memory(sink: &MemorySink) -> Results {
-        let series = sink.columns.iter().enumerate().map(|(k, c)| (c.name.clone(), sink.rows.iter().map(|r| r[k]).collect())).collect();
+        let series = sink
+            .columns
+            .iter()
+            .enumerate()
+            .map(|(k, c)| (c.name.clone(), sink.rows.iter().map(|r| r[k]).collect()))
+            .collect();
         let profiles = sink
             .profiles
             .iter()
-            .map(|(name, attrs, data)| (name.clone(), StoredProfile { name: name.clone(), attributes: attrs.clone(), datasets: data.iter().map(|(k, _, v)| (k.clone(), v.clone())).collect() }))
+            .map(|(name, attrs, data)| {
+                (
+                    name.clone(),
+                    StoredProfile {
+                        name: name.clone(),
+                        attributes: attrs.clone(),
+                        datasets: data.iter().map(|(k, _, v)| (k.clone(), v.clone())).collect(),
+                    },
+                )
+            })
             .collect();
         let mut final_kinds = [0; 4];
         for k in sink.last.iter().flat_map(|p| &p.kind) {
@@ -112,7 +126,11 @@ impl Results {
 /// datasets `t` or `z`, and `y`; attributes `source`, `units`) in a
 /// finished results file. Written after the run, so rewriting them never
 /// touches what the run computed.
-pub fn write_metrics(path: &Path, metrics: &[(String, AttrValue)], references: &[ReferenceCurve]) -> Result<(), OutputError> {
+pub fn write_metrics(
+    path: &Path,
+    metrics: &[(String, AttrValue)],
+    references: &[ReferenceCurve],
+) -> Result<(), OutputError> {
     let err = |cause| OutputError::Hdf5 { path: path.to_path_buf(), cause };
     let file = File::append(path).map_err(err)?;
     for name in ["metrics", "reference"] {
@@ -169,12 +187,27 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("r.h5");
         File::create(&path).unwrap();
-        let curve = ReferenceCurve { series: "front_x".into(), source: "data".into(), abscissa: ("t", "s"), units: "m".into(), x: vec![0.0, 1.0], y: vec![2.0, 3.0] };
-        write_metrics(&path, &[("a".into(), AttrValue::Real(1.5)), ("verdict".into(), AttrValue::Text("done".into()))], std::slice::from_ref(&curve)).unwrap();
+        let curve = ReferenceCurve {
+            series: "front_x".into(),
+            source: "data".into(),
+            abscissa: ("t", "s"),
+            units: "m".into(),
+            x: vec![0.0, 1.0],
+            y: vec![2.0, 3.0],
+        };
+        write_metrics(
+            &path,
+            &[("a".into(), AttrValue::Real(1.5)), ("verdict".into(), AttrValue::Text("done".into()))],
+            std::slice::from_ref(&curve),
+        )
+        .unwrap();
         write_metrics(&path, &[("a".into(), AttrValue::Real(2.5))], &[curve]).unwrap();
         assert_eq!(read_metrics(&path).unwrap(), vec![("a".to_string(), AttrValue::Real(2.5))]);
         add_metrics(&path, &[("a".into(), AttrValue::Real(3.5)), ("b".into(), AttrValue::Int(1))]).unwrap();
-        assert_eq!(read_metrics(&path).unwrap(), vec![("a".to_string(), AttrValue::Real(3.5)), ("b".to_string(), AttrValue::Int(1))]);
+        assert_eq!(
+            read_metrics(&path).unwrap(),
+            vec![("a".to_string(), AttrValue::Real(3.5)), ("b".to_string(), AttrValue::Int(1))]
+        );
         let f = File::open(&path).unwrap();
         assert_eq!(f.dataset("reference/front_x/y").unwrap().read_raw::<f64>().unwrap(), vec![2.0, 3.0]);
         assert_eq!(f.dataset("reference/front_x/t").unwrap().read_raw::<f64>().unwrap(), vec![0.0, 1.0]);

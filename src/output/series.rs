@@ -46,7 +46,9 @@ impl AttrValue {
             toml::Value::String(s) => AttrValue::Text(s.clone()),
             toml::Value::Boolean(b) => AttrValue::Text(b.to_string()),
             toml::Value::Array(a) if !a.is_empty() && a.iter().all(|x| x.is_float() || x.is_integer()) => {
-                AttrValue::Reals(a.iter().map(|x| x.as_float().unwrap_or_else(|| x.as_integer().unwrap_or(0) as f64)).collect())
+                AttrValue::Reals(
+                    a.iter().map(|x| x.as_float().unwrap_or_else(|| x.as_integer().unwrap_or(0) as f64)).collect(),
+                )
             }
             other => AttrValue::Text(other.to_string()),
         }
@@ -65,7 +67,8 @@ pub trait Sink {
     fn sample(&mut self, values: &[f64]) -> Result<(), OutputError>;
     /// A named profile (group `/profiles/<name>`): attributes and 1-D datasets
     /// (name, units, values). Called before `finish`.
-    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError>;
+    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn])
+        -> Result<(), OutputError>;
     /// Called once at the end (also after a divergence): run metadata and the last particle state.
     fn finish(&mut self, run: &[(String, AttrValue)], particles: &Particles) -> Result<(), OutputError>;
     /// Called once per run before any frame: `None` on a fresh start (drop
@@ -111,7 +114,12 @@ impl Sink for MemorySink {
         Ok(())
     }
 
-    fn profile(&mut self, name: &str, attrs: &[(String, AttrValue)], data: &[ProfileColumn]) -> Result<(), OutputError> {
+    fn profile(
+        &mut self,
+        name: &str,
+        attrs: &[(String, AttrValue)],
+        data: &[ProfileColumn],
+    ) -> Result<(), OutputError> {
         self.profiles.push((name.to_string(), attrs.to_vec(), data.to_vec()));
         Ok(())
     }

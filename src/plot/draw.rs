@@ -6,7 +6,10 @@ use std::path::Path;
 
 use plotters::coord::Shift;
 use plotters::element::{Circle, EmptyElement, PathElement, Rectangle, Text};
-use plotters::prelude::{BitMapBackend, ChartBuilder, DashedLineSeries, DrawingArea, DrawingBackend, IntoDrawingArea, LineSeries, SeriesLabelPosition};
+use plotters::prelude::{
+    BitMapBackend, ChartBuilder, DashedLineSeries, DrawingArea, DrawingBackend, IntoDrawingArea, LineSeries,
+    SeriesLabelPosition,
+};
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{Color, FontTransform, IntoFont, RGBColor, ShapeStyle, TextStyle, BLACK, TRANSPARENT, WHITE};
 
@@ -26,7 +29,12 @@ fn fail<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
-pub(super) fn panels(charts: &[Chart], prepared: &[Result<PreparedChart, PlotError>], path: &Path, size: (u32, u32)) -> Result<(), String> {
+pub(super) fn panels(
+    charts: &[Chart],
+    prepared: &[Result<PreparedChart, PlotError>],
+    path: &Path,
+    size: (u32, u32),
+) -> Result<(), String> {
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(fail)?;
     let areas = root.split_evenly((charts.len().max(1), 1));
@@ -39,7 +47,11 @@ pub(super) fn panels(charts: &[Chart], prepared: &[Result<PreparedChart, PlotErr
     root.present().map_err(fail)
 }
 
-fn empty_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, title: &str, message: &str) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
+fn empty_on<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    message: &str,
+) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
     let (w, h) = area.dim_in_pixel();
     let centre = |px: f64| text(px).pos(Pos::new(HPos::Center, VPos::Center));
     area.draw(&Text::new(title.to_string(), (w as i32 / 2, 16), centre(TITLE_PX)))?;
@@ -52,7 +64,11 @@ fn y_label_width(y: &AxisRange) -> u32 {
     (longest as f64 * TICK_PX * 0.62) as u32 + 36
 }
 
-fn chart_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, chart: &Chart, p: &PreparedChart) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
+fn chart_on<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    chart: &Chart,
+    p: &PreparedChart,
+) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
     let mut c = ChartBuilder::on(area)
         .caption(&chart.title, text(TITLE_PX))
         .margin(12)
@@ -88,7 +104,11 @@ fn chart_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, chart: &Chart, p:
         if p.legend && !l.label.is_empty() {
             let (style, dashed) = (l.style, l.style == Style::Dashed);
             let stroke = if style == Style::Markers { ShapeStyle::from(&TRANSPARENT) } else { line };
-            let dot = if matches!(style, Style::Markers | Style::LineMarkers) { colour.filled() } else { ShapeStyle::from(&TRANSPARENT) };
+            let dot = if matches!(style, Style::Markers | Style::LineMarkers) {
+                colour.filled()
+            } else {
+                ShapeStyle::from(&TRANSPARENT)
+            };
             let gap = if dashed { 3 } else { 0 };
             anno.label(&l.label).legend(move |(x, y)| {
                 EmptyElement::at((x, y))
@@ -114,7 +134,12 @@ fn chart_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, chart: &Chart, p:
 /// Width of the colour-bar strip on the right, in pixels.
 const BAR_STRIP: u32 = 130;
 
-pub(super) fn particles(field: &ParticleField, p: &PreparedParticles, path: &Path, size: (u32, u32)) -> Result<(), String> {
+pub(super) fn particles(
+    field: &ParticleField,
+    p: &PreparedParticles,
+    path: &Path,
+    size: (u32, u32),
+) -> Result<(), String> {
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(fail)?;
     let body = root.titled(&field.title, text(TITLE_PX)).map_err(fail)?;
@@ -148,11 +173,19 @@ pub(super) fn equal_aspect(x: (f64, f64), y: (f64, f64), plot_px: (u32, u32)) ->
     (widen(x, pw), widen(y, ph))
 }
 
-fn field_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, field: &ParticleField, p: &PreparedParticles) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
+fn field_on<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    field: &ParticleField,
+    p: &PreparedParticles,
+) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
     let (w, h) = area.dim_in_pixel();
     let plot_px = (w.saturating_sub(2 * MARGIN_PX + Y_AREA), h.saturating_sub(2 * MARGIN_PX + X_AREA));
     let (xr, yr) = equal_aspect(p.x, p.y, plot_px);
-    let mut c = ChartBuilder::on(area).margin(MARGIN_PX).x_label_area_size(X_AREA).y_label_area_size(Y_AREA).build_cartesian_2d(Coord(xr), Coord(yr))?;
+    let mut c = ChartBuilder::on(area)
+        .margin(MARGIN_PX)
+        .x_label_area_size(X_AREA)
+        .y_label_area_size(Y_AREA)
+        .build_cartesian_2d(Coord(xr), Coord(yr))?;
     c.configure_mesh()
         .x_desc("x (m)")
         .y_desc("y (m)")
@@ -178,7 +211,11 @@ fn field_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, field: &ParticleF
 /// The colour bar, drawn by hand (a chart of its own leaves the bar a
 /// sliver): the gradient beside the plotting area, tick labels to its
 /// right, the value label rotated beyond them.
-fn colour_bar_on<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, field: &ParticleField, p: &PreparedParticles) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
+fn colour_bar_on<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    field: &ParticleField,
+    p: &PreparedParticles,
+) -> Result<(), plotters::drawing::DrawingAreaErrorKind<DB::ErrorType>> {
     let (_, h) = area.dim_in_pixel();
     let bar = AxisRange { lo: p.range.0, hi: p.range.1, log: false };
     let (x0, x1) = (8, 30);

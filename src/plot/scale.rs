@@ -25,7 +25,8 @@ impl AxisRange {
     /// linear with `MARGIN` on each side (a degenerate span widened to
     /// ±5 % of the value, or ±1 at 0), log padded out to whole decades.
     pub fn fit(values: impl IntoIterator<Item = f64>, log: bool) -> Option<AxisRange> {
-        let (lo, hi) = values.into_iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        let (lo, hi) =
+            values.into_iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
         if !(lo.is_finite() && hi.is_finite()) {
             return None;
         }
@@ -197,7 +198,8 @@ pub fn prepare_chart(chart: &Chart) -> Result<PreparedChart, PlotError> {
         .collect();
     layers.sort_by_key(|l| l.emphasis);
     let all = || layers.iter().flat_map(|l| l.points.iter());
-    let (Some(x), Some(y)) = (AxisRange::fit(all().map(|p| p.0), x_log), AxisRange::fit(all().map(|p| p.1), y_log)) else {
+    let (Some(x), Some(y)) = (AxisRange::fit(all().map(|p| p.0), x_log), AxisRange::fit(all().map(|p| p.1), y_log))
+    else {
         return Err(PlotError::Empty(if chart.title.is_empty() { chart.y.label.clone() } else { chart.title.clone() }));
     };
     let legend = chart.layers.len() > 1 || chart.layers.iter().any(|l| !l.label.is_empty());
@@ -221,14 +223,22 @@ pub struct PreparedParticles {
 /// fractions and the bounding box.
 pub fn prepare_particles(field: &ParticleField) -> Result<PreparedParticles, PlotError> {
     if field.x.len() != field.y.len() || field.x.len() != field.value.len() {
-        let what = format!("{} x, {} y and {} values differ in length", field.x.len(), field.y.len(), field.value.len());
+        let what =
+            format!("{} x, {} y and {} values differ in length", field.x.len(), field.y.len(), field.value.len());
         return Err(PlotError::Mismatch { title: field.title.clone(), what });
     }
-    let finite: Vec<(f64, f64, f64)> =
-        (0..field.x.len()).map(|i| (field.x[i], field.y[i], field.value[i])).filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite()).collect();
+    let finite: Vec<(f64, f64, f64)> = (0..field.x.len())
+        .map(|i| (field.x[i], field.y[i], field.value[i]))
+        .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
+        .collect();
     let fixed: Vec<(f64, f64)> = field.fixed.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
     let bbox = |f: &dyn Fn(&(f64, f64)) -> f64| {
-        finite.iter().map(|p| (p.0, p.1)).chain(fixed.iter().copied()).map(|p| f(&p)).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
+        finite
+            .iter()
+            .map(|p| (p.0, p.1))
+            .chain(fixed.iter().copied())
+            .map(|p| f(&p))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
     };
     let (x, y) = (bbox(&|p| p.0), bbox(&|p| p.1));
     if !x.0.is_finite() {
@@ -246,7 +256,8 @@ pub fn prepare_particles(field: &ParticleField) -> Result<PreparedParticles, Plo
         let half = if range.0 == 0.0 { 0.5 } else { 0.05 * range.0.abs() };
         (range.0 - half, range.1 + half)
     };
-    let dots = finite.into_iter().map(|(px, py, v)| (px, py, ((v - range.0) / (range.1 - range.0)).clamp(0.0, 1.0))).collect();
+    let dots =
+        finite.into_iter().map(|(px, py, v)| (px, py, ((v - range.0) / (range.1 - range.0)).clamp(0.0, 1.0))).collect();
     Ok(PreparedParticles { dots, fixed, range, x, y })
 }
 

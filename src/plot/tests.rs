@@ -22,7 +22,11 @@ fn the_embedded_font_parses() {
 
 #[test]
 fn non_finite_points_are_dropped_and_the_range_has_a_margin() {
-    let c = chart(vec![layer("", vec![(0.0, 1.0), (f64::NAN, 2.0), (1.0, f64::INFINITY), (2.0, 3.0)], Style::Line)], false, false);
+    let c = chart(
+        vec![layer("", vec![(0.0, 1.0), (f64::NAN, 2.0), (1.0, f64::INFINITY), (2.0, 3.0)], Style::Line)],
+        false,
+        false,
+    );
     let p = scale::prepare_chart(&c).unwrap();
     assert_eq!(p.layers[0].points, vec![(0.0, 1.0), (2.0, 3.0)]);
     assert_eq!(p.x, AxisRange { lo: -0.1, hi: 2.1, log: false });
@@ -32,7 +36,11 @@ fn non_finite_points_are_dropped_and_the_range_has_a_margin() {
 
 #[test]
 fn log_axes_drop_non_positive_values_and_span_whole_decades() {
-    let c = chart(vec![layer("a", vec![(0.0, 1.0), (1.0, 0.002), (2.0, -1.0), (3.0, 0.5), (-1.0, 3.0)], Style::Markers)], true, true);
+    let c = chart(
+        vec![layer("a", vec![(0.0, 1.0), (1.0, 0.002), (2.0, -1.0), (3.0, 0.5), (-1.0, 3.0)], Style::Markers)],
+        true,
+        true,
+    );
     let p = scale::prepare_chart(&c).unwrap();
     assert_eq!(p.layers[0].points, vec![(1.0, 0.002), (3.0, 0.5)]);
     assert_eq!(p.y, AxisRange { lo: 1e-3, hi: 1.0, log: true });
@@ -55,7 +63,11 @@ fn nothing_drawable_is_empty() {
 fn layers_get_distinct_colours_and_emphasis_is_drawn_last() {
     let mut front = layer("front", vec![(0.0, 0.0)], Style::LineMarkers);
     front.emphasis = true;
-    let c = chart(vec![front, layer("b", vec![(1.0, 1.0)], Style::Line), layer("c", vec![(2.0, 2.0)], Style::Dashed)], false, false);
+    let c = chart(
+        vec![front, layer("b", vec![(1.0, 1.0)], Style::Line), layer("c", vec![(2.0, 2.0)], Style::Dashed)],
+        false,
+        false,
+    );
     let p = scale::prepare_chart(&c).unwrap();
     assert_eq!(p.layers.iter().map(|l| l.index).collect::<Vec<_>>(), vec![1, 2, 0]);
     let mut colours: Vec<_> = p.layers.iter().map(|l| l.colour).collect();
@@ -75,7 +87,10 @@ fn degenerate_spans_widen() {
 fn linear_ticks_are_round_and_labels_have_no_float_noise() {
     let r = AxisRange { lo: -0.13, hi: 1.07, log: false };
     assert_eq!(r.ticks(8), vec![0.0, 0.2, 0.4, 0.6000000000000001, 0.8, 1.0]);
-    assert_eq!(r.ticks(8).iter().map(|v| scale::tick_label(*v)).collect::<Vec<_>>(), ["0", "0.2", "0.4", "0.6", "0.8", "1"]);
+    assert_eq!(
+        r.ticks(8).iter().map(|v| scale::tick_label(*v)).collect::<Vec<_>>(),
+        ["0", "0.2", "0.4", "0.6", "0.8", "1"]
+    );
     assert_eq!(scale::tick_label(0.30000000000000004), "0.3");
     assert_eq!(scale::tick_label(2.5e-5), "2.5e-5");
     assert_eq!(scale::tick_label(120000.0), "1.2e5");
@@ -106,7 +121,16 @@ fn field() -> ParticleField {
     y.push(0.0);
     value.push(1.0);
     let fixed = (0..45).map(|i| (0.01 * i as f64 - 0.02, 0.0)).collect();
-    ParticleField { title: "dam".into(), x, y, value, value_label: "|u| (m/s)".into(), range: None, fixed, marker_px: 0 }
+    ParticleField {
+        title: "dam".into(),
+        x,
+        y,
+        value,
+        value_label: "|u| (m/s)".into(),
+        range: None,
+        fixed,
+        marker_px: 0,
+    }
 }
 
 #[test]
@@ -142,11 +166,19 @@ fn is_png(path: &std::path::Path) -> bool {
 fn renders_pngs() {
     let dir = tempfile::tempdir().unwrap();
     let sine: Vec<(f64, f64)> = (0..200).map(|k| (k as f64 * 0.01, (k as f64 * 0.05).sin())).collect();
-    let c = chart(vec![layer("this run", sine.clone(), Style::Line), layer("reference", sine.iter().map(|p| (p.0, 0.8 * p.1)).collect(), Style::Dashed)], false, false);
+    let c = chart(
+        vec![
+            layer("this run", sine.clone(), Style::Line),
+            layer("reference", sine.iter().map(|p| (p.0, 0.8 * p.1)).collect(), Style::Dashed),
+        ],
+        false,
+        false,
+    );
     let one = dir.path().join("one.png");
     render_chart(&c, &one, (800, 500)).unwrap();
     assert!(is_png(&one));
-    let log = chart(vec![layer("", sine.iter().map(|p| (p.0, p.1.abs() + 1e-3)).collect(), Style::Markers)], false, true);
+    let log =
+        chart(vec![layer("", sine.iter().map(|p| (p.0, p.1.abs() + 1e-3)).collect(), Style::Markers)], false, true);
     let empty = chart(vec![layer("", vec![(f64::NAN, 1.0)], Style::Line)], false, false);
     let panels = dir.path().join("panels.png");
     render_panels(&[c, log, empty], &panels, (800, 900)).unwrap();

@@ -13,7 +13,8 @@ use super::QueueError;
 pub const SCHEMA_VERSION: i64 = 3;
 
 /// Migrations in order; entry k takes the schema from version k to k + 1.
-const MIGRATIONS: &[&str] = &[r#"
+const MIGRATIONS: &[&str] = &[
+    r#"
 CREATE TABLE campaigns(
   id INTEGER PRIMARY KEY,
   name TEXT NOT NULL,
@@ -68,7 +69,8 @@ CREATE TABLE events(
   detail TEXT NOT NULL DEFAULT ''
 );
 CREATE INDEX events_case ON events(case_row, id);
-"#, r#"
+"#,
+    r#"
 CREATE TABLE metrics(
   case_row INTEGER NOT NULL REFERENCES cases(id),
   scope TEXT NOT NULL,
@@ -77,7 +79,8 @@ CREATE TABLE metrics(
   text TEXT,
   PRIMARY KEY(case_row, scope, name)
 );
-"#, r#"
+"#,
+    r#"
 CREATE TABLE slurm_jobs(
   case_row INTEGER PRIMARY KEY REFERENCES cases(id),
   job TEXT NOT NULL,
@@ -90,7 +93,8 @@ CREATE TABLE slurm_jobs(
   scheduler_state TEXT NOT NULL DEFAULT 'SUBMITTED',
   checked_at REAL
 );
-"#];
+"#,
+];
 
 /// The schema as the migrations create it.
 #[cfg(test)]
@@ -167,7 +171,10 @@ pub fn open(path: &Path, create: bool) -> Result<Connection, QueueError> {
     // WAL lets `status` read while workers write; it needs a local file system.
     let mode: String = retry_busy(|| conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0)).map_err(&err))?;
     if !mode.eq_ignore_ascii_case("wal") {
-        tracing::warn!("{}: journal mode is {mode}, not WAL (network file system?); keep the database on a local disk", path.display());
+        tracing::warn!(
+            "{}: journal mode is {mode}, not WAL (network file system?); keep the database on a local disk",
+            path.display()
+        );
     }
     conn.execute_batch("PRAGMA synchronous = NORMAL; PRAGMA foreign_keys = ON;").map_err(&err)?;
     retry_busy(|| migrate(&conn, path))?;
@@ -228,7 +235,11 @@ fn migrate(conn: &Connection, path: &Path) -> Result<(), QueueError> {
     let result = (|| {
         let version: i64 = conn.query_row("PRAGMA user_version", [], |r| r.get(0)).map_err(&err)?;
         if version > SCHEMA_VERSION {
-            return Err(QueueError::NewerSchema { path: path.to_path_buf(), found: version, supported: SCHEMA_VERSION });
+            return Err(QueueError::NewerSchema {
+                path: path.to_path_buf(),
+                found: version,
+                supported: SCHEMA_VERSION,
+            });
         }
         for (k, sql) in MIGRATIONS.iter().enumerate().skip(version as usize) {
             conn.execute_batch(sql).map_err(&err)?;
@@ -248,7 +259,11 @@ fn migrate(conn: &Connection, path: &Path) -> Result<(), QueueError> {
 /// Runs `f` inside `BEGIN IMMEDIATE … COMMIT` (rolled back on error). Every
 /// write goes through here: a deferred transaction that reads then writes
 /// gets SQLITE_BUSY that no busy timeout can help (ENGINEERING.md §2.1).
-pub fn write_tx<T>(conn: &Connection, path: &Path, f: impl FnOnce(&Connection) -> Result<T, QueueError>) -> Result<T, QueueError> {
+pub fn write_tx<T>(
+    conn: &Connection,
+    path: &Path,
+    f: impl FnOnce(&Connection) -> Result<T, QueueError>,
+) -> Result<T, QueueError> {
     let err = db_err(path);
     conn.execute_batch("BEGIN IMMEDIATE").map_err(&err)?;
     match f(conn) {

@@ -22,7 +22,7 @@ use serde::Serialize;
 use crate::campaign::Campaign;
 use crate::checkpoint::policy::CheckpointPolicy;
 use db::{now, write_tx};
-pub use state::{CaseState, Cancelled, End};
+pub use state::{Cancelled, CaseState, End};
 
 /// Why a queue operation failed.
 #[derive(Debug, thiserror::Error)]
@@ -262,7 +262,11 @@ fn raw_case(r: &Row) -> rusqlite::Result<Raw> {
 impl Raw {
     fn parse(self) -> Result<CaseRow, QueueError> {
         let mut row = self.row;
-        let corrupt = |field: &str, e: serde_json::Error| QueueError::Corrupt { case_id: row.case_id.clone(), field: field.into(), message: e.to_string() };
+        let corrupt = |field: &str, e: serde_json::Error| QueueError::Corrupt {
+            case_id: row.case_id.clone(),
+            field: field.into(),
+            message: e.to_string(),
+        };
         row.params = serde_json::from_str(&self.params_json).map_err(|e| corrupt("params_json", e))?;
         row.overrides = serde_json::from_str(&self.overrides_json).map_err(|e| corrupt("overrides_json", e))?;
         row.checkpoint = serde_json::from_str(&self.checkpoint_json).map_err(|e| corrupt("checkpoint_json", e))?;
@@ -594,7 +598,8 @@ impl Queue {
     }
 
     fn case_by_row(&self, c: &Connection, row: i64) -> Result<CaseRow, QueueError> {
-        let sql = format!("SELECT {CASE_COLUMNS} FROM cases c JOIN campaigns g ON g.id = c.campaign_id WHERE c.id = ?1");
+        let sql =
+            format!("SELECT {CASE_COLUMNS} FROM cases c JOIN campaigns g ON g.id = c.campaign_id WHERE c.id = ?1");
         c.query_row(&sql, [row], raw_case).map_err(self.err())?.parse()
     }
 
@@ -609,7 +614,10 @@ impl Queue {
     /// Calls `f` with each case in submission order, at most `limit` of them,
     /// streaming the rows (nothing but the listed fields is read).
     pub fn each_status(&self, limit: Option<usize>, mut f: impl FnMut(CaseStatus)) -> Result<(), QueueError> {
-        let sql = format!("SELECT {} FROM cases c JOIN campaigns g ON g.id = c.campaign_id ORDER BY c.id LIMIT ?1", CaseStatus::COLUMNS);
+        let sql = format!(
+            "SELECT {} FROM cases c JOIN campaigns g ON g.id = c.campaign_id ORDER BY c.id LIMIT ?1",
+            CaseStatus::COLUMNS
+        );
         let limit = limit.map_or(-1, |n| i64::try_from(n).unwrap_or(i64::MAX));
         let mut stmt = self.conn.prepare(&sql).map_err(self.err())?;
         let rows = stmt.query_map([limit], CaseStatus::from_row).map_err(self.err())?;
@@ -639,7 +647,12 @@ impl Queue {
     pub fn events(&self, row: i64) -> Result<Vec<Event>, QueueError> {
         self.conn
             .prepare("SELECT attempt, at, kind, detail FROM events WHERE case_row = ?1 ORDER BY id")
-            .and_then(|mut s| s.query_map([row], |r| Ok(Event { attempt: r.get(0)?, at: r.get(1)?, kind: r.get(2)?, detail: r.get(3)? }))?.collect())
+            .and_then(|mut s| {
+                s.query_map([row], |r| {
+                    Ok(Event { attempt: r.get(0)?, at: r.get(1)?, kind: r.get(2)?, detail: r.get(3)? })
+                })?
+                .collect()
+            })
             .map_err(self.err())
     }
 
@@ -721,13 +734,22 @@ impl Queue {
     /// Replaces a case's metrics of one scope: `run` (measured when the case
     /// ended) or `vs_case` (against a campaign's reference case, by
     /// `mpsdf report`). Numbers go to `value` (NaN as NULL), words to `text`.
-    pub fn set_metrics(&self, row: i64, scope: &str, values: &[(String, f64)], texts: &[(String, String)]) -> Result<(), QueueError> {
+    pub fn set_metrics(
+        &self,
+        row: i64,
+        scope: &str,
+        values: &[(String, f64)],
+        texts: &[(String, String)],
+    ) -> Result<(), QueueError> {
         let err = self.err();
         self.tx(|c| {
             c.execute("DELETE FROM metrics WHERE case_row = ?1 AND scope = ?2", params![row, scope]).map_err(&err)?;
-            let mut ins = c.prepare("INSERT INTO metrics(case_row, scope, name, value, text) VALUES (?1, ?2, ?3, ?4, ?5)").map_err(&err)?;
+            let mut ins = c
+                .prepare("INSERT INTO metrics(case_row, scope, name, value, text) VALUES (?1, ?2, ?3, ?4, ?5)")
+                .map_err(&err)?;
             for (name, v) in values {
-                ins.execute(params![row, scope, name, v.is_finite().then_some(*v), Option::<String>::None]).map_err(&err)?;
+                ins.execute(params![row, scope, name, v.is_finite().then_some(*v), Option::<String>::None])
+                    .map_err(&err)?;
             }
             for (name, t) in texts {
                 ins.execute(params![row, scope, name, Option::<f64>::None, t]).map_err(&err)?;
@@ -740,7 +762,12 @@ impl Queue {
     pub fn metrics(&self, row: i64) -> Result<Vec<Metric>, QueueError> {
         self.conn
             .prepare("SELECT scope, name, value, text FROM metrics WHERE case_row = ?1 ORDER BY scope, name")
-            .and_then(|mut s| s.query_map([row], |r| Ok(Metric { scope: r.get(0)?, name: r.get(1)?, value: r.get(2)?, text: r.get(3)? }))?.collect())
+            .and_then(|mut s| {
+                s.query_map([row], |r| {
+                    Ok(Metric { scope: r.get(0)?, name: r.get(1)?, value: r.get(2)?, text: r.get(3)? })
+                })?
+                .collect()
+            })
             .map_err(self.err())
     }
 
@@ -754,10 +781,18 @@ impl Queue {
 }
 
 fn current_state(c: &Connection, path: &Path, row: i64) -> Result<CaseState, QueueError> {
-    c.query_row("SELECT state FROM cases WHERE id = ?1", [row], |r| r.get(0)).map_err(|cause| QueueError::Db { path: path.to_path_buf(), cause })
+    c.query_row("SELECT state FROM cases WHERE id = ?1", [row], |r| r.get(0))
+        .map_err(|cause| QueueError::Db { path: path.to_path_buf(), cause })
 }
 
-fn insert_event(c: &Connection, path: &Path, row: i64, attempt: i64, kind: &str, detail: &str) -> Result<(), QueueError> {
+fn insert_event(
+    c: &Connection,
+    path: &Path,
+    row: i64,
+    attempt: i64,
+    kind: &str,
+    detail: &str,
+) -> Result<(), QueueError> {
     c.prepare_cached("INSERT INTO events(case_row, attempt, at, kind, detail) VALUES (?1, ?2, ?3, ?4, ?5)")
         .and_then(|mut s| s.execute(params![row, attempt, now(), kind, detail]))
         .map(|_| ())

@@ -76,8 +76,11 @@ impl Queue {
         let at = now();
         write_tx(&self.conn, &self.path, |c| {
             for &row in rows {
-                c.execute("UPDATE cases SET state = 'queued', worker = NULL, updated_at = ?1 WHERE id = ?2 AND worker = ?3", params![at, row, SUBMITTING])
-                    .map_err(&err)?;
+                c.execute(
+                    "UPDATE cases SET state = 'queued', worker = NULL, updated_at = ?1 WHERE id = ?2 AND worker = ?3",
+                    params![at, row, SUBMITTING],
+                )
+                .map_err(&err)?;
             }
             Ok(())
         })
@@ -85,7 +88,12 @@ impl Queue {
 
     /// Records the array job that runs the reserved cases: `entries` is
     /// (case row, array index).
-    pub fn record_slurm_submission(&self, array_job: &str, entries: &[(i64, i64)], submission_dir: &str) -> Result<(), QueueError> {
+    pub fn record_slurm_submission(
+        &self,
+        array_job: &str,
+        entries: &[(i64, i64)],
+        submission_dir: &str,
+    ) -> Result<(), QueueError> {
         let err = self.err();
         let at = now();
         write_tx(&self.conn, &self.path, |c| {
@@ -146,7 +154,9 @@ impl Queue {
         let mut out = Vec::new();
         for j in jobs {
             let row = self.case_by_row(&self.conn, j.case_row)?;
-            if row.state == crate::queue::CaseState::Running && row.worker.as_deref() == Some(slurm_worker(&j.job).as_str()) {
+            if row.state == crate::queue::CaseState::Running
+                && row.worker.as_deref() == Some(slurm_worker(&j.job).as_str())
+            {
                 out.push((row, j));
             }
         }
@@ -171,7 +181,11 @@ impl Queue {
         let at = now();
         write_tx(&self.conn, &self.path, |c| {
             let old_starts: Option<i64> = c
-                .query_row("SELECT starts FROM slurm_jobs WHERE case_row = ?1 AND job = ?2", params![job.case_row, job.job], |r| r.get(0))
+                .query_row(
+                    "SELECT starts FROM slurm_jobs WHERE case_row = ?1 AND job = ?2",
+                    params![job.case_row, job.job],
+                    |r| r.get(0),
+                )
                 .optional()
                 .map_err(&err)?;
             let Some(old_starts) = old_starts else {
@@ -202,10 +216,15 @@ impl Queue {
                 .map_err(&err)?;
             }
             if let Some((t, steps)) = sim_time {
-                c.execute("UPDATE cases SET sim_time = ?1, steps = ?2 WHERE id = ?3 AND worker = ?4", params![t, steps, job.case_row, worker]).map_err(&err)?;
+                c.execute(
+                    "UPDATE cases SET sim_time = ?1, steps = ?2 WHERE id = ?3 AND worker = ?4",
+                    params![t, steps, job.case_row, worker],
+                )
+                .map_err(&err)?;
             }
             for k in old_starts..starts {
-                let detail = if k == 0 { format!("job {}", job.job) } else { format!("job {}, requeued start {}", job.job, k) };
+                let detail =
+                    if k == 0 { format!("job {}", job.job) } else { format!("job {}, requeued start {}", job.job, k) };
                 insert_event(c, &self.path, job.case_row, job.attempts_before + k + 1, "slurm-started", &detail)?;
             }
             Ok(Some(self.case_by_row(c, job.case_row)?))
@@ -215,7 +234,8 @@ impl Queue {
     /// Records the end a task reported (fenced by the job, like a worker's
     /// [`Queue::finish`]); false when the case is no longer this job's.
     pub fn slurm_finish(&self, case: &CaseRow, job: &SlurmJob, f: &Finish) -> Result<bool, QueueError> {
-        let claim = Claim { case: case.clone(), worker: slurm_worker(&job.job), attempt: case.attempts, reclaimed_from: None };
+        let claim =
+            Claim { case: case.clone(), worker: slurm_worker(&job.job), attempt: case.attempts, reclaimed_from: None };
         self.finish(&claim, f)
     }
 
@@ -239,7 +259,11 @@ impl Queue {
             let Some((attempts, state)) = changed else {
                 return Ok(None);
             };
-            c.execute("UPDATE slurm_jobs SET scheduler_state = 'GONE', checked_at = ?1 WHERE case_row = ?2", params![at, job.case_row]).map_err(&err)?;
+            c.execute(
+                "UPDATE slurm_jobs SET scheduler_state = 'GONE', checked_at = ?1 WHERE case_row = ?2",
+                params![at, job.case_row],
+            )
+            .map_err(&err)?;
             let kind = if state == "failed" { "failed" } else { "slurm-lost" };
             insert_event(c, &self.path, job.case_row, attempts, kind, detail)?;
             Ok(Some(if state == "failed" { "failed" } else { "queued" }))
@@ -264,7 +288,11 @@ impl Queue {
             let Some(attempts) = attempts else {
                 return Ok(false);
             };
-            c.execute("UPDATE slurm_jobs SET scheduler_state = 'CANCELLED', checked_at = ?1 WHERE case_row = ?2", params![at, job.case_row]).map_err(&err)?;
+            c.execute(
+                "UPDATE slurm_jobs SET scheduler_state = 'CANCELLED', checked_at = ?1 WHERE case_row = ?2",
+                params![at, job.case_row],
+            )
+            .map_err(&err)?;
             insert_event(c, &self.path, job.case_row, attempts, "cancelled", &format!("scancel {}", job.job))?;
             Ok(true)
         })
@@ -319,6 +347,10 @@ mod tests {
         assert!(q.slurm_cancelled(other).unwrap());
         assert_eq!(q.slurm_jobs().unwrap()[1].scheduler_state, "CANCELLED");
         q.release_slurm_reservation(&rows).unwrap();
-        assert_eq!(q.resolve(&row.case_id).unwrap().state, crate::queue::CaseState::Queued, "release touches only reserved cases");
+        assert_eq!(
+            q.resolve(&row.case_id).unwrap().state,
+            crate::queue::CaseState::Queued,
+            "release touches only reserved cases"
+        );
     }
 }

@@ -50,7 +50,9 @@ pub const MAX_SECS: f64 = 1e6;
 impl WorkOptions {
     /// Refuses durations out of range, naming the option.
     pub fn validate(&self) -> Result<(), QueueError> {
-        let bad = |flag: &str, v: f64, least: &str| QueueError::Invalid(format!("{flag} must be {least} and at most {MAX_SECS} s (got {v})"));
+        let bad = |flag: &str, v: f64, least: &str| {
+            QueueError::Invalid(format!("{flag} must be {least} and at most {MAX_SECS} s (got {v})"))
+        };
         if !(self.lease_secs > 0.0 && self.lease_secs <= MAX_SECS) {
             return Err(bad("--lease-secs", self.lease_secs, "positive"));
         }
@@ -95,7 +97,8 @@ impl WorkReport {
 }
 
 fn worker_name(k: usize) -> String {
-    let host = std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "localhost".into());
+    let host =
+        std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "localhost".into());
     format!("{host}:{}:{k}", std::process::id())
 }
 
@@ -106,7 +109,10 @@ pub fn work(opts: &WorkOptions, observer: &dyn Observer) -> Result<WorkReport, Q
     Queue::open(&opts.db, false)?;
     let results: Vec<Result<WorkReport, QueueError>> = thread::scope(|s| {
         let handles: Vec<_> = (0..opts.workers.max(1)).map(|k| s.spawn(move || work_loop(opts, k, observer))).collect();
-        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Ok(WorkReport { failed: 1, ..Default::default() }))).collect()
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|_| Ok(WorkReport { failed: 1, ..Default::default() })))
+            .collect()
     });
     let mut total = WorkReport::default();
     for r in results {
@@ -132,7 +138,10 @@ fn work_loop(opts: &WorkOptions, k: usize, observer: &dyn Observer) -> Result<Wo
             }
             if !waiting_noted && k == 0 {
                 let until = running.iter().map(|r| r.1).fold(0.0, f64::max) - super::db::now();
-                tracing::info!("waiting for {} case(s) running elsewhere (lease ends within {until:.0} s unless renewed)", running.len());
+                tracing::info!(
+                    "waiting for {} case(s) running elsewhere (lease ends within {until:.0} s unless renewed)",
+                    running.len()
+                );
                 waiting_noted = true;
             }
             thread::sleep(Duration::from_secs_f64((opts.lease_secs / 4.0).clamp(0.05, 1.0)));
@@ -195,7 +204,11 @@ impl Drop for SetOnDrop<'_> {
 }
 
 fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
-    panic.downcast_ref::<String>().cloned().or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string())).unwrap_or_default()
+    panic
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_default()
 }
 
 /// Renews the lease every `lease/3` until `shared.stop`; turns a lost lease
@@ -253,7 +266,10 @@ pub(crate) fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File
             Ok(()) => return Ok(Some(file)),
             Err(TryLockError::WouldBlock) => {
                 if !warned {
-                    tracing::warn!("{} is locked by another process (a previous attempt still alive?); waiting", dir.display());
+                    tracing::warn!(
+                        "{} is locked by another process (a previous attempt still alive?); waiting",
+                        dir.display()
+                    );
                     warned = true;
                 }
                 if control.requested().is_some() {
@@ -268,7 +284,13 @@ pub(crate) fn lock_case_dir(dir: &Path, control: &Control) -> Result<Option<File
 
 /// Runs one claimed attempt and records its end. Returns the recorded end
 /// (None when the lease was lost and nothing was recorded).
-fn run_claim(queue: &Queue, claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, observer: &dyn Observer) -> Result<Option<End>, QueueError> {
+fn run_claim(
+    queue: &Queue,
+    claim: &Claim,
+    opts: &WorkOptions,
+    pool: &rayon::ThreadPool,
+    observer: &dyn Observer,
+) -> Result<Option<End>, QueueError> {
     let row = &claim.case;
     let control = Control::with_interrupt(opts.interrupt.clone());
     let shared = Shared { time_bits: AtomicU64::new(row.sim_time.to_bits()), ..Default::default() };
@@ -326,10 +348,24 @@ fn record_metrics(queue: &Queue, claim: &Claim) {
 }
 
 /// Runs the attempt; None when the lease was lost (nothing is to be recorded).
-fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control: &Control, shared: &Shared, observer: &dyn Observer, note: &str) -> Option<Finish> {
+fn attempt(
+    claim: &Claim,
+    opts: &WorkOptions,
+    pool: &rayon::ThreadPool,
+    control: &Control,
+    shared: &Shared,
+    observer: &dyn Observer,
+    note: &str,
+) -> Option<Finish> {
     let row = &claim.case;
     // An end that did not advance the case: its progress stays as stored.
-    let unchanged = |end: End, reason: String| Finish { end, reason: Some(reason), sim_time: row.sim_time, steps: row.steps, wall_seconds: row.wall_seconds };
+    let unchanged = |end: End, reason: String| Finish {
+        end,
+        reason: Some(reason),
+        sim_time: row.sim_time,
+        steps: row.steps,
+        wall_seconds: row.wall_seconds,
+    };
     let failed = |reason: String| Some(unchanged(End::Failed, reason));
     let case = match Case::from_text(&row.scene_text, &row.scene_path, &row.overrides) {
         Ok(c) => c,
@@ -340,11 +376,16 @@ fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control:
     }
     let id = crate::campaign::case_id(&case.file);
     if id != row.case_id {
-        return failed(format!("the parameters now resolve to case id {id} (program defaults changed?); resubmit the manifest"));
+        return failed(format!(
+            "the parameters now resolve to case id {id} (program defaults changed?); resubmit the manifest"
+        ));
     }
     let _lock = match lock_case_dir(&row.out_dir, control) {
         Ok(Some(f)) => f,
-        Ok(None) => return control_end(control).map(|end| unchanged(end, "stopped while waiting for the case directory lock".into())),
+        Ok(None) => {
+            return control_end(control)
+                .map(|end| unchanged(end, "stopped while waiting for the case directory lock".into()))
+        }
         Err(e) => return failed(format!("cannot lock {}: {e}", row.out_dir.display())),
     };
     let job = Job {
@@ -370,20 +411,34 @@ fn attempt(claim: &Claim, opts: &WorkOptions, pool: &rayon::ThreadPool, control:
     drop(display);
     match result {
         Err(panic) => failed(format!("the solver panicked: {}", panic_message(&*panic))),
-        Ok(Err(e @ EngineError::Mismatch { .. })) => failed(format!("{e} (mpsdf work --force, or mpsdf retry --fresh)")),
+        Ok(Err(e @ EngineError::Mismatch { .. })) => {
+            failed(format!("{e} (mpsdf work --force, or mpsdf retry --fresh)"))
+        }
         Ok(Err(e)) => failed(e.to_string()),
         Ok(Ok(Executed::AlreadyEnded { step, time, end, .. })) => {
             let completed = end == "completed";
             let end_kind = if completed { End::Done } else { End::Diverged };
-            Some(Finish { end: end_kind, reason: (!completed).then_some(end), sim_time: time, steps: step as i64, wall_seconds: row.wall_seconds })
+            Some(Finish {
+                end: end_kind,
+                reason: (!completed).then_some(end),
+                sim_time: time,
+                steps: step as i64,
+                wall_seconds: row.wall_seconds,
+            })
         }
         Ok(Ok(Executed::Ran(s))) => {
             let (end, reason) = match &s.outcome {
                 Outcome::Completed => (End::Done, None),
                 Outcome::Diverged(d) => (End::Diverged, Some(d.to_string())),
                 Outcome::DivergedCell(d) => (End::Diverged, Some(d.to_string())),
-                Outcome::Stopped(StopReason::Interrupt) => (End::Interrupted, Some(format!("interrupted at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
-                Outcome::Stopped(StopReason::Cancel) => (End::Cancelled, Some(format!("cancelled at step {}, t = {:.6} s; checkpoint written", s.steps, s.time))),
+                Outcome::Stopped(StopReason::Interrupt) => (
+                    End::Interrupted,
+                    Some(format!("interrupted at step {}, t = {:.6} s; checkpoint written", s.steps, s.time)),
+                ),
+                Outcome::Stopped(StopReason::Cancel) => (
+                    End::Cancelled,
+                    Some(format!("cancelled at step {}, t = {:.6} s; checkpoint written", s.steps, s.time)),
+                ),
                 Outcome::Stopped(StopReason::LeaseLost) => return None,
             };
             Some(Finish { end, reason, sim_time: s.time, steps: s.steps as i64, wall_seconds: s.total_wall_seconds })
@@ -434,7 +489,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let db = dir.path().join("q.db");
         let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/dam-break.toml");
-        let text = format!("[campaign]\nname = \"p\"\nscene = {:?}\n[base]\nscene.spacing = 0.0146\nsolver.end_time = 0.02\n", scene.display().to_string());
+        let text = format!(
+            "[campaign]\nname = \"p\"\nscene = {:?}\n[base]\nscene.spacing = 0.0146\nsolver.end_time = 0.02\n",
+            scene.display().to_string()
+        );
         let q = Queue::open(&db, true).unwrap();
         q.submit(&crate::campaign::parse(&text, Path::new("p.toml"), false).unwrap()).unwrap();
         let report = work(&options(&db, 60.0), &PanickingDisplay).unwrap();

@@ -7,4 +7,6 @@
 
 pub mod uniform_flow;
 
-pub use uniform_flow::{discharge, erodible_bed, interpolate, rigid_bed, velocity_scale, ErodibleProfile, ReferenceError, RigidProfile};
+pub use uniform_flow::{
+    discharge, erodible_bed, interpolate, rigid_bed, velocity_scale, ErodibleProfile, ReferenceError, RigidProfile,
+};

@@ -80,14 +80,25 @@ pub fn rigid_bed(m: &Mixture, theta_rad: f64, c: f64, zeta: &[f64]) -> Result<Ri
         return Err(ReferenceError::Invalid(format!("slope {theta_deg}° is not a number")));
     }
     let alpha = m.alpha(c);
-    let k_prime = m.mixture_density(c) / m.rho * theta_rad.sin() - alpha * (m.sigma - m.rho) / m.rho * c * theta_rad.cos() * m.tan_phi;
+    let k_prime = m.mixture_density(c) / m.rho * theta_rad.sin()
+        - alpha * (m.sigma - m.rho) / m.rho * c * theta_rad.cos() * m.tan_phi;
     if k_prime.is_nan() || k_prime <= 0.0 {
         return Err(ReferenceError::NoFlow { k_prime, theta_deg, c });
     }
     let f = m.f(c);
     let s = (k_prime / f).sqrt();
     let u_star = zeta.iter().map(|z| 2.0 / 3.0 * s * (1.0 - (1.0 - z).powf(1.5))).collect();
-    Ok(RigidProfile { c, alpha, k_prime, f, sqrt_k_over_f: s, u_mean_star: 0.4 * s, u_surf_star: 2.0 / 3.0 * s, zeta: zeta.to_vec(), u_star })
+    Ok(RigidProfile {
+        c,
+        alpha,
+        k_prime,
+        f,
+        sqrt_k_over_f: s,
+        u_mean_star: 0.4 * s,
+        u_surf_star: 2.0 / 3.0 * s,
+        zeta: zeta.to_vec(),
+        u_star,
+    })
 }
 
 /// Erodible bed in equilibrium: the ODE profile of §5.5 on a uniform ζ grid.
@@ -152,7 +163,9 @@ pub fn erodible_bed(m: &Mixture, theta_rad: f64, steps: usize) -> Result<Erodibl
     let theta_deg = theta_rad.to_degrees();
     let none = |reason: String| ReferenceError::NoEquilibrium { theta_deg, reason };
     if steps < 100 {
-        return Err(ReferenceError::Invalid(format!("{steps} steps are too few for the profile (at least 100; MODEL.md §5.5 uses ≥ 20000)")));
+        return Err(ReferenceError::Invalid(format!(
+            "{steps} steps are too few for the profile (at least 100; MODEL.md §5.5 uses ≥ 20000)"
+        )));
     }
     let phi_deg = m.tan_phi.atan().to_degrees();
     if !(theta_rad > 0.0 && theta_rad < m.tan_phi.atan()) {
@@ -161,11 +174,18 @@ pub fn erodible_bed(m: &Mixture, theta_rad: f64, steps: usize) -> Result<Erodibl
     let c_bar = m.c_bar_equilibrium(theta_rad);
     if !(c_bar > 0.0 && c_bar < m.c_star) {
         let limit = m.tan_theta_equilibrium(m.c_star).atan().to_degrees();
-        return Err(none(format!("c̄_e = {c_bar:.5} is not below c* = {} (a packed bed fails above {limit:.2}°)", m.c_star)));
+        return Err(none(format!(
+            "c̄_e = {c_bar:.5} is not below c* = {} (a packed bed fails above {limit:.2}°)",
+            m.c_star
+        )));
     }
     // F⁻¹ by bisection needs F decreasing on (0, c*] (true for e = 0.78, §4.2).
     if let Some(k) = (1..=1000).find(|k| m.big_f_prime(*k as f64 * m.c_star / 1000.0) >= 0.0) {
-        return Err(none(format!("F(c) is not decreasing on (0, c*] (F' ≥ 0 at c = {:.4}; e = {})", k as f64 * m.c_star / 1000.0, m.e)));
+        return Err(none(format!(
+            "F(c) is not decreasing on (0, c*] (F' ≥ 0 at c = {:.4}; e = {})",
+            k as f64 * m.c_star / 1000.0,
+            m.e
+        )));
     }
 
     let s1 = m.sigma / m.rho - 1.0;
@@ -380,7 +400,12 @@ mod tests {
             let n = p.zeta.len() - 1;
             assert_eq!((p.zeta[n], p.c[n], p.m_s[n]), (p.zeta_end, 0.0, 0.0));
             assert!([p.c.len(), p.u_star.len(), p.m_s.len(), p.m_t.len()].iter().all(|l| *l == n + 1));
-            assert!((p.m_t[n] - (1.0 - p.zeta_end)).abs() < 1e-5, "{t}°: film weight {} vs thickness {}", p.m_t[n], 1.0 - p.zeta_end);
+            assert!(
+                (p.m_t[n] - (1.0 - p.zeta_end)).abs() < 1e-5,
+                "{t}°: film weight {} vs thickness {}",
+                p.m_t[n],
+                1.0 - p.zeta_end
+            );
             assert_eq!((p.c_at(1.0), p.u_star_at(1.0)), (0.0, p.u_star_surf));
             let int_c = trapezoid(1.0 / STEPS as f64, p.c.iter().copied());
             assert!((int_c - p.c_mean).abs() < 1e-6, "{t}°: ∫c = {int_c}, c̄ = {}", p.c_mean);

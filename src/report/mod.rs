@@ -54,7 +54,9 @@ impl CaseSummary {
     /// The error against the scene's own reference: the first of the
     /// front (dam break) and the velocity profile (uniform flow).
     pub fn reference_error(&self) -> Option<(&'static str, f64)> {
-        ["front_x", "profile/u"].into_iter().find_map(|s| self.metrics.get(&format!("error.{s}.l2")).filter(|v| v.is_finite()).map(|&v| (s, v)))
+        ["front_x", "profile/u"]
+            .into_iter()
+            .find_map(|s| self.metrics.get(&format!("error.{s}.l2")).filter(|v| v.is_finite()).map(|&v| (s, v)))
     }
 }
 
@@ -104,7 +106,11 @@ pub struct Report {
 /// Builds the report. `error_kind` None picks the scene reference when any
 /// case has one, else the reference case.
 pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64, reference_name: &str) -> Report {
-    let kind = error_kind.unwrap_or(if cases.iter().any(|c| c.reference_error().is_some()) { ErrorKind::Reference } else { ErrorKind::VsCase });
+    let kind = error_kind.unwrap_or(if cases.iter().any(|c| c.reference_error().is_some()) {
+        ErrorKind::Reference
+    } else {
+        ErrorKind::VsCase
+    });
     let finished = |c: &CaseSummary| c.verdict == "done";
     let error: Vec<f64> = cases
         .iter()
@@ -119,7 +125,8 @@ pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64
             format!("{series} relative L2 error vs {reference_name}")
         }
         ErrorKind::VsCase => {
-            let series = cases.iter().find_map(|c| c.vs_case.as_ref().map(|v| v.0.clone())).unwrap_or_else(|| "?".into());
+            let series =
+                cases.iter().find_map(|c| c.vs_case.as_ref().map(|v| v.0.clone())).unwrap_or_else(|| "?".into());
             format!("{series} relative L2 error vs the reference case")
         }
     };
@@ -129,7 +136,11 @@ pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64
         let (cost, err): (Vec<f64>, Vec<f64>) = ok.iter().map(|&k| (wall[k], error[k])).unzip();
         pareto_front(&cost, &err).into_iter().map(|j| ok[j]).collect()
     };
-    let budget_pick = ok.iter().copied().filter(|&k| error[k] <= budget && wall[k].is_finite()).min_by(|&a, &b| wall[a].total_cmp(&wall[b]));
+    let budget_pick = ok
+        .iter()
+        .copied()
+        .filter(|&k| error[k] <= budget && wall[k].is_finite())
+        .min_by(|&a, &b| wall[a].total_cmp(&wall[b]));
     let order_in_spacing = fits(&cases, &ok, SPACING, SPACING, &|k| error[k]);
     let order_in_courant = fits(&cases, &ok, COURANT, COURANT, &|k| error[k]);
     // Cost needs no error: every finished case counts, the reference case too.
@@ -139,20 +150,94 @@ pub fn build(cases: Vec<CaseSummary>, error_kind: Option<ErrorKind>, budget: f64
     let mut charts = Vec::new();
     let err_axis = Axis { label: format!("{error_name} (1)"), log: true };
     let wall_axis = Axis { label: "wall time (s)".into(), log: true };
-    let mut pareto_layers = vec![Layer { label: "cases".into(), points: ok.iter().map(|&k| (wall[k], error[k])).collect(), style: Style::Markers, emphasis: false }];
-    pareto_layers.push(Layer { label: "Pareto front".into(), points: front.iter().map(|&k| (wall[k], error[k])).collect(), style: Style::LineMarkers, emphasis: true });
+    let mut pareto_layers = vec![Layer {
+        label: "cases".into(),
+        points: ok.iter().map(|&k| (wall[k], error[k])).collect(),
+        style: Style::Markers,
+        emphasis: false,
+    }];
+    pareto_layers.push(Layer {
+        label: "Pareto front".into(),
+        points: front.iter().map(|&k| (wall[k], error[k])).collect(),
+        style: Style::LineMarkers,
+        emphasis: true,
+    });
     if budget.is_finite() && !ok.is_empty() {
         let (lo, hi) = ok.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &k| (lo.min(wall[k]), hi.max(wall[k])));
-        pareto_layers.push(Layer { label: format!("budget {:.0} %", 100.0 * budget), points: vec![(lo, budget), (hi, budget)], style: Style::Dashed, emphasis: false });
+        pareto_layers.push(Layer {
+            label: format!("budget {:.0} %", 100.0 * budget),
+            points: vec![(lo, budget), (hi, budget)],
+            style: Style::Dashed,
+            emphasis: false,
+        });
     }
-    charts.push(("error_vs_wall".to_string(), Chart { title: "Error against cost (Pareto front marked)".into(), x: wall_axis.clone(), y: err_axis.clone(), layers: pareto_layers }));
-    charts.push(("error_vs_spacing".into(), fit_chart("Error against particle spacing", Axis { label: "l0 (m)".into(), log: true }, err_axis.clone(), &cases, &ok, SPACING, SPACING, &order_in_spacing, &|k| error[k])));
-    charts.push(("error_vs_courant".into(), fit_chart("Error against Courant number", Axis { label: "C_u (1)".into(), log: true }, err_axis, &cases, &ok, COURANT, COURANT, &order_in_courant, &|k| error[k])));
-    charts.push(("wall_vs_particles".into(), fit_chart("Cost growth", Axis { label: "particles (1)".into(), log: true }, wall_axis, &cases, &timed, "particles_max", SPACING, &cost_growth, &|k| wall[k])));
+    charts.push((
+        "error_vs_wall".to_string(),
+        Chart {
+            title: "Error against cost (Pareto front marked)".into(),
+            x: wall_axis.clone(),
+            y: err_axis.clone(),
+            layers: pareto_layers,
+        },
+    ));
+    charts.push((
+        "error_vs_spacing".into(),
+        fit_chart(
+            "Error against particle spacing",
+            Axis { label: "l0 (m)".into(), log: true },
+            err_axis.clone(),
+            &cases,
+            &ok,
+            SPACING,
+            SPACING,
+            &order_in_spacing,
+            &|k| error[k],
+        ),
+    ));
+    charts.push((
+        "error_vs_courant".into(),
+        fit_chart(
+            "Error against Courant number",
+            Axis { label: "C_u (1)".into(), log: true },
+            err_axis,
+            &cases,
+            &ok,
+            COURANT,
+            COURANT,
+            &order_in_courant,
+            &|k| error[k],
+        ),
+    ));
+    charts.push((
+        "wall_vs_particles".into(),
+        fit_chart(
+            "Cost growth",
+            Axis { label: "particles (1)".into(), log: true },
+            wall_axis,
+            &cases,
+            &timed,
+            "particles_max",
+            SPACING,
+            &cost_growth,
+            &|k| wall[k],
+        ),
+    ));
     if let Some(chart) = stability_chart(&cases) {
         charts.push(("stability".into(), chart));
     }
-    Report { error_kind: kind, error_name, cases, error, pareto: front, budget, budget_pick, order_in_spacing, order_in_courant, cost_growth, charts }
+    Report {
+        error_kind: kind,
+        error_name,
+        cases,
+        error,
+        pareto: front,
+        budget,
+        budget_pick,
+        order_in_spacing,
+        order_in_courant,
+        cost_growth,
+        charts,
+    }
 }
 
 /// A parameter, or a metric when it is not a parameter (`particles_max`).
@@ -195,10 +280,22 @@ fn groups(cases: &[CaseSummary], ok: &[usize], free: &str) -> Vec<(String, Vec<u
             None => out.push((g, scene, vec![k])),
         }
     }
-    out.sort_by(|a, b| (a.1 != common).cmp(&(b.1 != common)).then_with(|| a.0.iter().zip(&b.0).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)));
+    out.sort_by(|a, b| {
+        (a.1 != common).cmp(&(b.1 != common)).then_with(|| {
+            a.0.iter().zip(&b.0).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)
+        })
+    });
     out.into_iter()
         .map(|(g, scene, members)| {
-            let mut label = if held.is_empty() { "all".to_string() } else { held.iter().zip(&g).map(|((_, name), v)| format!("{name} = {}", short(*v))).collect::<Vec<_>>().join(", ") };
+            let mut label = if held.is_empty() {
+                "all".to_string()
+            } else {
+                held.iter()
+                    .zip(&g)
+                    .map(|((_, name), v)| format!("{name} = {}", short(*v)))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
             if scene != common {
                 label = format!("{label} ({})", cases[members[0]].label);
             }
@@ -226,7 +323,17 @@ fn short(v: f64) -> String {
 }
 
 #[allow(clippy::too_many_arguments)]
-fn fit_chart(title: &str, x_axis: Axis, y_axis: Axis, cases: &[CaseSummary], ok: &[usize], x: &str, free: &str, fitted: &[Fit], y: &dyn Fn(usize) -> f64) -> Chart {
+fn fit_chart(
+    title: &str,
+    x_axis: Axis,
+    y_axis: Axis,
+    cases: &[CaseSummary],
+    ok: &[usize],
+    x: &str,
+    free: &str,
+    fitted: &[Fit],
+    y: &dyn Fn(usize) -> f64,
+) -> Chart {
     let mut layers = Vec::new();
     for (label, members) in groups(cases, ok, free) {
         let mut points: Vec<(f64, f64)> = members.iter().map(|&k| (value(&cases[k], x), y(k))).collect();
@@ -255,15 +362,27 @@ pub fn stability_chart(cases: &[CaseSummary]) -> Option<Chart> {
     }
     let mut layers = Vec::new();
     for class in ["done", "diverged", "unphysical"] {
-        let points: Vec<(f64, f64)> = cases.iter().filter(|c| c.verdict == class).map(|c| (c.param(COURANT), c.param(RELAXATION))).collect();
+        let points: Vec<(f64, f64)> =
+            cases.iter().filter(|c| c.verdict == class).map(|c| (c.param(COURANT), c.param(RELAXATION))).collect();
         if !points.is_empty() {
             layers.push(Layer { label: class.into(), points, style: Style::Markers, emphasis: class != "done" });
         }
     }
     let (lo, hi) = (cu[0], cu[cu.len() - 1]);
-    let bound: Vec<(f64, f64)> = (0..=20).map(|j| lo * (hi / lo).powf(j as f64 / 20.0)).map(|c| (c, 1.0 / (2.0 * c))).collect();
-    layers.push(Layer { label: "seed bound K = 1/(2 C_u)".into(), points: bound, style: Style::Dashed, emphasis: false });
-    Some(Chart { title: "Stability in (C_u, K)".into(), x: Axis { label: "C_u (1)".into(), log: true }, y: Axis { label: "K (1)".into(), log: true }, layers })
+    let bound: Vec<(f64, f64)> =
+        (0..=20).map(|j| lo * (hi / lo).powf(j as f64 / 20.0)).map(|c| (c, 1.0 / (2.0 * c))).collect();
+    layers.push(Layer {
+        label: "seed bound K = 1/(2 C_u)".into(),
+        points: bound,
+        style: Style::Dashed,
+        emphasis: false,
+    });
+    Some(Chart {
+        title: "Stability in (C_u, K)".into(),
+        x: Axis { label: "C_u (1)".into(), log: true },
+        y: Axis { label: "K (1)".into(), log: true },
+        layers,
+    })
 }
 
 /// The cases that were not done, each with its verdict or state.
@@ -280,8 +399,16 @@ mod tests {
             case_id: id.into(),
             label: id.into(),
             state: "done".into(),
-            params: [(SPACING.to_string(), l0), (COURANT.to_string(), cu), (RELAXATION.to_string(), k)].into_iter().collect(),
-            metrics: [("wall_seconds".to_string(), wall), ("error.front_x.l2".to_string(), error), ("particles_max".to_string(), 1.0 / (l0 * l0))].into_iter().collect(),
+            params: [(SPACING.to_string(), l0), (COURANT.to_string(), cu), (RELAXATION.to_string(), k)]
+                .into_iter()
+                .collect(),
+            metrics: [
+                ("wall_seconds".to_string(), wall),
+                ("error.front_x.l2".to_string(), error),
+                ("particles_max".to_string(), 1.0 / (l0 * l0)),
+            ]
+            .into_iter()
+            .collect(),
             verdict: verdict.into(),
             check: String::new(),
             vs_case: None,
@@ -337,12 +464,18 @@ mod tests {
         assert_eq!(r.charts[0].1.layers[0].points.len(), 11);
         assert!(r.charts[1].1.layers.iter().any(|l| l.label == "C_u = 0.05, K = 5 (water)"));
         let stab = &r.charts[4].1;
-        assert_eq!(stab.layers.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["done", "diverged", "seed bound K = 1/(2 C_u)"]);
+        assert_eq!(
+            stab.layers.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(),
+            ["done", "diverged", "seed bound K = 1/(2 C_u)"]
+        );
         assert_eq!(stab.layers[1].points, vec![(0.4, 50.0)]);
         let bound = &stab.layers[2].points;
         assert!((bound[0].1 - 10.0).abs() < 1e-12 && (bound[20].1 - 1.25).abs() < 1e-12);
         assert_eq!(unstable(&r).len(), 1);
-        assert_eq!(r.charts[1].1.layers.iter().map(|l| l.label.as_str()).filter(|l| l.contains("K = 20")).collect::<Vec<_>>(), ["C_u = 0.05, K = 20"]);
+        assert_eq!(
+            r.charts[1].1.layers.iter().map(|l| l.label.as_str()).filter(|l| l.contains("K = 20")).collect::<Vec<_>>(),
+            ["C_u = 0.05, K = 20"]
+        );
     }
 
     #[test]

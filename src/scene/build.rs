@@ -30,9 +30,7 @@ pub fn walls(file: &SceneFile) -> Vec<Polyline> {
 pub fn reference_depth(file: &SceneFile) -> f64 {
     let s = &file.scene;
     let inflow = s.inflow.as_ref().map_or(0.0, |i| i.columns as f64 * s.spacing);
-    file.solver
-        .reference_depth
-        .unwrap_or_else(|| s.fluid.iter().map(|b| b.max[1] - b.min[1]).fold(inflow, f64::max))
+    file.solver.reference_depth.unwrap_or_else(|| s.fluid.iter().map(|b| b.max[1] - b.min[1]).fold(inflow, f64::max))
 }
 
 /// The scene's material as the constitutive law's [`Mixture`].
@@ -205,7 +203,9 @@ pub fn estimate(file: &SceneFile) -> SizeEstimate {
     let s = &file.scene;
     let l0 = s.spacing;
     let [ox, oy] = s.lattice_origin;
-    let block = |b: &crate::scene::config::FluidBlock| lattice_count(b.min[0], b.max[0], ox, l0) * lattice_count(b.min[1], b.max[1], oy, l0);
+    let block = |b: &crate::scene::config::FluidBlock| {
+        lattice_count(b.min[0], b.max[0], ox, l0) * lattice_count(b.min[1], b.max[1], oy, l0)
+    };
     let reach = (s.dummy_layers as f64 + 1.0) * l0;
     let solid = s
         .walls
@@ -315,7 +315,9 @@ output_interval = 0.01
     fn tank_lattice_has_full_wall_and_dummy_layers_without_corner_holes() {
         let file = crate::scene::load::parse(TANK, "tank", &[]).unwrap();
         let p = particles(&file);
-        let at = |x: f64, y: f64| (0..p.len()).find(|&i| (p.x[i] - x).abs() < 1e-9 && (p.y[i] - y).abs() < 1e-9).map(|i| p.kind[i]);
+        let at = |x: f64, y: f64| {
+            (0..p.len()).find(|&i| (p.x[i] - x).abs() < 1e-9 && (p.y[i] - y).abs() < 1e-9).map(|i| p.kind[i])
+        };
         assert_eq!(p.count(Kind::Fluid), 20 * 10);
         // Floor: wall layer at y = −l0/2, dummies at −3/2 l0 and −5/2 l0.
         assert_eq!(at(0.105, -0.005), Some(Kind::Wall));
@@ -324,7 +326,9 @@ output_interval = 0.01
         assert_eq!(at(0.105, -0.035), None);
         // The outer corner block behind (0, 0) is filled: one wall particle, the rest dummies.
         assert_eq!(at(-0.005, -0.005), Some(Kind::Wall));
-        for (x, y) in [(-0.015, -0.005), (-0.005, -0.015), (-0.015, -0.015), (-0.025, -0.025), (-0.025, -0.005), (-0.005, -0.025)] {
+        for (x, y) in
+            [(-0.015, -0.005), (-0.005, -0.015), (-0.015, -0.015), (-0.025, -0.025), (-0.025, -0.005), (-0.005, -0.025)]
+        {
             assert_eq!(at(x, y), Some(Kind::Dummy), "({x}, {y})");
         }
         // No two particles closer than l0/2.

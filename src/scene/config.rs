@@ -142,7 +142,6 @@ pub enum ErosionSlope {
     Surface,
 }
 
-
 /// Inflow through a buffer (MODEL.md §8.1): columns of `columns` particles
 /// enter at the buffer's upstream face at U_in = q / (n_col l0) along the
 /// bed, move rigidly through a buffer of `buffer_length` l0, and are free
@@ -499,8 +498,9 @@ fn exact_pairs<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<[f64; 2]>, 
     v.iter()
         .enumerate()
         .map(|(k, p)| {
-            <[f64; 2]>::try_from(p.as_slice())
-                .map_err(|_| serde::de::Error::custom(format!("point {k}: expected two numbers [x, y], got {}", p.len())))
+            <[f64; 2]>::try_from(p.as_slice()).map_err(|_| {
+                serde::de::Error::custom(format!("point {k}: expected two numbers [x, y], got {}", p.len()))
+            })
         })
         .collect()
 }

@@ -56,9 +56,11 @@ pub fn parse(text: &str, file: &str, overrides: &[(String, String)]) -> Result<S
     let scene = if overrides.is_empty() {
         scene
     } else {
-        let mut value = toml::Value::try_from(&scene).map_err(|e| SceneError::Override { key: String::new(), message: e.to_string() })?;
+        let mut value = toml::Value::try_from(&scene)
+            .map_err(|e| SceneError::Override { key: String::new(), message: e.to_string() })?;
         for (key, raw) in overrides {
-            set_path(&mut value, key, parse_value(raw)).map_err(|message| SceneError::Override { key: key.clone(), message })?;
+            set_path(&mut value, key, parse_value(raw))
+                .map_err(|message| SceneError::Override { key: key.clone(), message })?;
         }
         serde_path_to_error::deserialize(value).map_err(|e| {
             let field = e.path().to_string();
@@ -86,7 +88,13 @@ fn blame(overrides: &[(String, String)], field: &str) -> String {
     let touching: Vec<&str> = overrides
         .iter()
         .map(|(k, _)| k.as_str())
-        .filter(|k| *k == field || field.starts_with(&format!("{k}.")) || k.starts_with(&format!("{field}.")) || field.is_empty() || *field == **k)
+        .filter(|k| {
+            *k == field
+                || field.starts_with(&format!("{k}."))
+                || k.starts_with(&format!("{field}."))
+                || field.is_empty()
+                || *field == **k
+        })
         .collect();
     if touching.is_empty() {
         overrides.iter().map(|(k, _)| k.as_str()).collect::<Vec<_>>().join(", ")
@@ -191,7 +199,10 @@ mod tests {
         assert!(e.contains("scene.slope_deg"), "{e}");
         let e = err(&[("scene.domain.max", "[0.101, 0.1]")]);
         assert!(e.contains("scene.periodic") && e.contains("multiples"), "{e}");
-        assert!(parse(text, "uf.toml", &[("solver.relaxation_k".into(), "1.5".into())]).is_ok(), "K is only checked with transfer on");
+        assert!(
+            parse(text, "uf.toml", &[("solver.relaxation_k".into(), "1.5".into())]).is_ok(),
+            "K is only checked with transfer on"
+        );
     }
 
     #[test]

@@ -40,7 +40,11 @@ impl Case {
 
     /// The initial simulation.
     pub fn simulation(&self, search: SearchMethod) -> Simulation {
-        Simulation::new(build::solver_params(&self.file, search), build::walls(&self.file), build::particles(&self.file))
+        Simulation::new(
+            build::solver_params(&self.file, search),
+            build::walls(&self.file),
+            build::particles(&self.file),
+        )
     }
 
     /// Refuses the scene when its particles would not fit in this machine's

@@ -62,11 +62,18 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
     let s = &f.scene;
     let err = |field: &str, message: String| Err((field.to_string(), message));
     if s.periodic {
-        return err("scene.periodic", "the 1D model has no periodic frame; use an inflow and an outflow instead".into());
+        return err(
+            "scene.periodic",
+            "the 1D model has no periodic frame; use an inflow and an outflow instead".into(),
+        );
     }
     let g = s.gravity[0].hypot(s.gravity[1]);
     if s.slope_deg.is_none() && s.gravity[0].abs() > 1e-12 * g {
-        return err("scene.gravity", "the 1D model needs gravity along −y in a vertical frame (or scene.slope_deg for a slope-aligned one)".into());
+        return err(
+            "scene.gravity",
+            "the 1D model needs gravity along −y in a vertical frame (or scene.slope_deg for a slope-aligned one)"
+                .into(),
+        );
     }
     let theta0 = s.slope_deg.unwrap_or(0.0).to_radians();
     let one_d = s.one_d.clone().unwrap_or_default();
@@ -100,13 +107,22 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
     for i in 0..n {
         let x = centre(i);
         let Some(b) = segments.iter().find(|b| x >= b.x[0] - tol && x <= b.x[1] + tol) else {
-            return err("scene.walls", format!("no bed under x = {x} m (cell {i}); the bed must run from the upstream end to the outflow"));
+            return err(
+                "scene.walls",
+                format!("no bed under x = {x} m (cell {i}); the bed must run from the upstream end to the outflow"),
+            );
         };
         bed.push(b.y[0] + (b.y[1] - b.y[0]) * (x - b.x[0]) / (b.x[1] - b.x[0]));
     }
     if let Some(i) = &s.inflow {
         if (i.start[0] - x_start).abs() > dx {
-            return err("scene.inflow.start", format!("the 1D inflow enters at the upstream end of the bed, x = {x_start} m; start is at x = {} m", i.start[0]));
+            return err(
+                "scene.inflow.start",
+                format!(
+                    "the 1D inflow enters at the upstream end of the bed, x = {x_start} m; start is at x = {} m",
+                    i.start[0]
+                ),
+            );
         }
     }
 
@@ -115,7 +131,14 @@ pub fn build(f: &SceneFile) -> Result<(Params, State), Unmappable> {
     for (k, b) in s.fluid.iter().enumerate().filter(|(_, b)| b.is_static) {
         for i in (0..n).filter(|&i| covers(b, centre(i))) {
             if b.min[1] > bed[i] + eta[i] + 1e-9 {
-                return err(&format!("scene.fluid.{k}.min"), format!("the static block floats {} m above the bed at x = {} m", b.min[1] - bed[i] - eta[i], centre(i)));
+                return err(
+                    &format!("scene.fluid.{k}.min"),
+                    format!(
+                        "the static block floats {} m above the bed at x = {} m",
+                        b.min[1] - bed[i] - eta[i],
+                        centre(i)
+                    ),
+                );
             }
             eta[i] += (b.max[1] - (bed[i] + eta[i])).max(0.0);
         }
@@ -181,10 +204,16 @@ pub fn validate(f: &SceneFile) -> Result<(), Unmappable> {
     }
     build(f)?;
     if f.solver.snapshot_interval.is_some() {
-        return Err(("solver.snapshot_interval".into(), "particle frames need scene.model = \"mps\"; the 1D model writes /profiles/one_d".into()));
+        return Err((
+            "solver.snapshot_interval".into(),
+            "particle frames need scene.model = \"mps\"; the 1D model writes /profiles/one_d".into(),
+        ));
     }
     if f.scene.gauges.profile.is_some() {
-        return Err(("scene.gauges.profile".into(), "the steady profile across the flow needs scene.model = \"mps\"".into()));
+        return Err((
+            "scene.gauges.profile".into(),
+            "the steady profile across the flow needs scene.model = \"mps\"".into(),
+        ));
     }
     Ok(())
 }

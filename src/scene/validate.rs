@@ -76,7 +76,10 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
     if s.dummy_layers < needed || s.dummy_layers > 8 {
         return Err((
             "scene.dummy_layers".into(),
-            format!("must be in [{needed}, 8] for solver.radius_laplacian = {} (got {})", f.solver.radius_laplacian, s.dummy_layers),
+            format!(
+                "must be in [{needed}, 8] for solver.radius_laplacian = {} (got {})",
+                f.solver.radius_laplacian, s.dummy_layers
+            ),
         ));
     }
     for (k, w) in s.walls.iter().enumerate() {
@@ -108,7 +111,10 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
     let size = super::build::estimate(f);
     if s.inflow.is_none() && !(size.mobile >= 1.0) {
         let field = if s.fluid.iter().any(|b| !b.is_static) { "scene.spacing" } else { "scene.fluid" };
-        return Err((field.into(), format!("l0 = {} m puts no mobile particle in any fluid block, and there is no inflow", s.spacing)));
+        return Err((
+            field.into(),
+            format!("l0 = {} m puts no mobile particle in any fluid block, and there is no inflow", s.spacing),
+        ));
     }
     if let Some(g) = &s.gauges.front {
         finite("scene.gauges.front.origin_x", &[g.origin_x])?;
@@ -137,16 +143,25 @@ pub fn validate(f: &SceneFile) -> Result<(), Invalid> {
     }
     non_negative("solver.artificial_viscosity", v.artificial_viscosity)?;
     if !(v.radius_density >= 1.0 && v.radius_density <= v.radius_laplacian) {
-        return Err(("solver.radius_density".into(), format!("must be at least 1 and at most solver.radius_laplacian (got {})", v.radius_density)));
+        return Err((
+            "solver.radius_density".into(),
+            format!("must be at least 1 and at most solver.radius_laplacian (got {})", v.radius_density),
+        ));
     }
     if v.radius_laplacian > 8.0 {
         return Err(("solver.radius_laplacian".into(), format!("must be at most 8 (got {})", v.radius_laplacian)));
     }
     if !(v.collision_distance > 0.0 && v.collision_distance <= v.radius_density) {
-        return Err(("solver.collision_distance".into(), format!("must be in (0, solver.radius_density] (got {})", v.collision_distance)));
+        return Err((
+            "solver.collision_distance".into(),
+            format!("must be in (0, solver.radius_density] (got {})", v.collision_distance),
+        ));
     }
     if !(0.0..=1.0).contains(&v.collision_restitution) {
-        return Err(("solver.collision_restitution".into(), format!("must be in [0, 1] (got {})", v.collision_restitution)));
+        return Err((
+            "solver.collision_restitution".into(),
+            format!("must be in [0, 1] (got {})", v.collision_restitution),
+        ));
     }
     non_negative("solver.neighbor_skin", v.neighbor_skin)?;
     if v.neighbor_skin > 2.0 {
@@ -172,13 +187,22 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
     let m = &s.material;
     positive("scene.material.sediment_density", m.sediment_density)?;
     if m.sediment_density <= m.density {
-        return Err(("scene.material.sediment_density".into(), format!("must exceed the water density {} (got {})", m.density, m.sediment_density)));
+        return Err((
+            "scene.material.sediment_density".into(),
+            format!("must exceed the water density {} (got {})", m.density, m.sediment_density),
+        ));
     }
     if !(m.friction_angle > 0.0 && m.friction_angle < 90.0) {
-        return Err(("scene.material.friction_angle".into(), format!("must be in (0, 90) degrees (got {})", m.friction_angle)));
+        return Err((
+            "scene.material.friction_angle".into(),
+            format!("must be in (0, 90) degrees (got {})", m.friction_angle),
+        ));
     }
     if !(m.packed_concentration > 0.0 && m.packed_concentration < 1.0) {
-        return Err(("scene.material.packed_concentration".into(), format!("must be in (0, 1) (got {})", m.packed_concentration)));
+        return Err((
+            "scene.material.packed_concentration".into(),
+            format!("must be in (0, 1) (got {})", m.packed_concentration),
+        ));
     }
     if !(m.restitution > 0.0 && m.restitution < 1.0) {
         return Err(("scene.material.restitution".into(), format!("must be in (0, 1) (got {})", m.restitution)));
@@ -187,11 +211,17 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
     positive("scene.material.collision_coefficient", m.collision_coefficient)?;
     non_negative("scene.material.turbulence_coefficient", m.turbulence_coefficient)?;
     if !(m.min_concentration > 0.0 && m.min_concentration < m.packed_concentration) {
-        return Err(("scene.material.min_concentration".into(), format!("must be in (0, packed_concentration) (got {})", m.min_concentration)));
+        return Err((
+            "scene.material.min_concentration".into(),
+            format!("must be in (0, packed_concentration) (got {})", m.min_concentration),
+        ));
     }
     for (k, b) in s.fluid.iter().enumerate() {
         if !(0.0..=m.packed_concentration).contains(&b.concentration) {
-            return Err((format!("scene.fluid.{k}.concentration"), format!("must be in [0, {}] (got {})", m.packed_concentration, b.concentration)));
+            return Err((
+                format!("scene.fluid.{k}.concentration"),
+                format!("must be in [0, {}] (got {})", m.packed_concentration, b.concentration),
+            ));
         }
     }
     if let Some(theta) = s.slope_deg {
@@ -203,24 +233,40 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
         let width = s.domain.max[0] - s.domain.min[0];
         let reach = 2.0 * (f.solver.radius_laplacian + f.solver.neighbor_skin) * s.spacing;
         if width <= reach {
-            return Err(("scene.periodic".into(), format!("the domain is {width} m wide; a periodic domain must be wider than {reach} m (2 (r_e^L + skin))")));
+            return Err((
+                "scene.periodic".into(),
+                format!(
+                    "the domain is {width} m wide; a periodic domain must be wider than {reach} m (2 (r_e^L + skin))"
+                ),
+            ));
         }
         let cells = width / s.spacing;
         let offset = (s.domain.min[0] - s.lattice_origin[0]) / s.spacing;
         if (cells - cells.round()).abs() > 1e-9 || (offset - offset.round()).abs() > 1e-9 {
-            return Err(("scene.periodic".into(), "domain.min[0] and the domain width must be whole multiples of scene.spacing from the lattice origin".into()));
+            return Err((
+                "scene.periodic".into(),
+                "domain.min[0] and the domain width must be whole multiples of scene.spacing from the lattice origin"
+                    .into(),
+            ));
         }
     }
     // K < 2 is unstable (MODEL.md §6.2: rows flip between 0 and c*).
     if f.scene.physics.transfer && !(f.solver.relaxation_k >= 2.0 && f.solver.relaxation_k.is_finite()) {
-        return Err(("solver.relaxation_k".into(), format!("must be a finite number of at least 2 (got {})", f.solver.relaxation_k)));
+        return Err((
+            "solver.relaxation_k".into(),
+            format!("must be a finite number of at least 2 (got {})", f.solver.relaxation_k),
+        ));
     }
     if let Some(nu) = f.solver.max_viscosity {
         positive("solver.max_viscosity", nu)?;
     }
     // Stopping compares the yield stress with the capped viscosity (MODEL.md §7.2).
     if f.scene.physics.deposition_erosion && !f.scene.physics.rheology {
-        return Err(("scene.physics.deposition_erosion".into(), "needs scene.physics.rheology = true (the stopping rule uses the yield stress and the viscosity cap)".into()));
+        return Err((
+            "scene.physics.deposition_erosion".into(),
+            "needs scene.physics.rheology = true (the stopping rule uses the yield stress and the viscosity cap)"
+                .into(),
+        ));
     }
     if let Some(o) = &f.scene.outflow {
         // Particles must be removed before they leave the domain (which stops the run).
@@ -229,10 +275,20 @@ fn debris(f: &SceneFile) -> Result<(), Invalid> {
             return Err(("scene.outflow".into(), "x_end and bed_y must be finite".into()));
         }
         if o.x_end + 3.0 * l0 >= d.max[0] {
-            return Err(("scene.outflow.x_end".into(), format!("x_end + 3 l0 = {} m must lie inside scene.domain.max[0] = {} m", o.x_end + 3.0 * l0, d.max[0])));
+            return Err((
+                "scene.outflow.x_end".into(),
+                format!("x_end + 3 l0 = {} m must lie inside scene.domain.max[0] = {} m", o.x_end + 3.0 * l0, d.max[0]),
+            ));
         }
         if o.bed_y - 10.0 * l0 <= d.min[1] {
-            return Err(("scene.outflow.bed_y".into(), format!("bed_y − 10 l0 = {} m must lie above scene.domain.min[1] = {} m", o.bed_y - 10.0 * l0, d.min[1])));
+            return Err((
+                "scene.outflow.bed_y".into(),
+                format!(
+                    "bed_y − 10 l0 = {} m must lie above scene.domain.min[1] = {} m",
+                    o.bed_y - 10.0 * l0,
+                    d.min[1]
+                ),
+            ));
         }
         if s.periodic {
             return Err(("scene.outflow".into(), "a periodic scene has no downstream end".into()));
@@ -271,15 +327,26 @@ fn inflow(i: &crate::scene::config::Inflow, s: &crate::scene::config::Scene) -> 
             for (k, w) in i.hydrograph.iter().enumerate() {
                 non_negative(&format!("scene.inflow.hydrograph.{k}"), w[1])?;
                 if k > 0 && w[0].partial_cmp(&i.hydrograph[k - 1][0]) != Some(std::cmp::Ordering::Greater) {
-                    return Err((format!("scene.inflow.hydrograph.{k}"), format!("times must increase: {} s after {} s", w[0], i.hydrograph[k - 1][0])));
+                    return Err((
+                        format!("scene.inflow.hydrograph.{k}"),
+                        format!("times must increase: {} s after {} s", w[0], i.hydrograph[k - 1][0]),
+                    ));
                 }
             }
         }
-        _ => return Err(("scene.inflow".into(), "give exactly one of discharge (m²/s) and hydrograph ([t s, q m²/s] pairs)".into())),
+        _ => {
+            return Err((
+                "scene.inflow".into(),
+                "give exactly one of discharge (m²/s) and hydrograph ([t s, q m²/s] pairs)".into(),
+            ))
+        }
     }
     let c_star = s.material.packed_concentration;
     if !(0.0..=c_star).contains(&i.concentration) {
-        return Err(("scene.inflow.concentration".into(), format!("must lie in [0, c* = {c_star}], got {}", i.concentration)));
+        return Err((
+            "scene.inflow.concentration".into(),
+            format!("must lie in [0, c* = {c_star}], got {}", i.concentration),
+        ));
     }
     if i.columns == 0 {
         return Err(("scene.inflow.columns".into(), "needs at least one particle per column".into()));
@@ -309,7 +376,12 @@ fn gauges(s: &crate::scene::config::Scene) -> Result<(), (String, String)> {
         match (w.x_end, &s.outflow) {
             (Some(x), _) if x.is_finite() => {}
             (None, Some(_)) => {}
-            _ => return Err((format!("scene.gauges.window.{k}.x_end"), "needs a finite x_end (m), or a scene.outflow whose end it defaults to".into())),
+            _ => {
+                return Err((
+                    format!("scene.gauges.window.{k}.x_end"),
+                    "needs a finite x_end (m), or a scene.outflow whose end it defaults to".into(),
+                ))
+            }
         }
         if let Some(len) = w.length {
             if !(len > 0.0 && len.is_finite()) {
@@ -322,8 +394,13 @@ fn gauges(s: &crate::scene::config::Scene) -> Result<(), (String, String)> {
         if let Some((j, t)) = d.times.iter().enumerate().find(|(_, t)| !(**t >= 0.0 && t.is_finite())) {
             return Err((format!("scene.gauges.deposit.{k}.times.{j}"), format!("must be a time ≥ 0 s, got {t}")));
         }
-        if d.x_range[1].partial_cmp(&d.x_range[0]) != Some(std::cmp::Ordering::Greater) || !(d.x_range[1] - d.x_range[0]).is_finite() {
-            return Err((format!("scene.gauges.deposit.{k}.x_range"), format!("must be [lo, hi] with lo < hi (m), got {:?}", d.x_range)));
+        if d.x_range[1].partial_cmp(&d.x_range[0]) != Some(std::cmp::Ordering::Greater)
+            || !(d.x_range[1] - d.x_range[0]).is_finite()
+        {
+            return Err((
+                format!("scene.gauges.deposit.{k}.x_range"),
+                format!("must be [lo, hi] with lo < hi (m), got {:?}", d.x_range),
+            ));
         }
     }
     Ok(())

@@ -59,7 +59,13 @@ pub struct Divergence {
 /// Checks every fluid particle for non-finite values, leaving the domain and
 /// exceeding the speed limit; with `walls` also for being behind a wall
 /// (more than l0/2 beyond the wall surface, i.e. past the wall particles).
-pub fn check(params: &SolverParams, p: &Particles, walls: Option<&[Polyline]>, step: u64, time: f64) -> Result<(), Divergence> {
+pub fn check(
+    params: &SolverParams,
+    p: &Particles,
+    walls: Option<&[Polyline]>,
+    step: u64,
+    time: f64,
+) -> Result<(), Divergence> {
     let max2 = params.max_speed * params.max_speed;
     let behind = -0.5 * params.l0;
     let failed = |i: usize| -> Option<Check> {
@@ -70,7 +76,8 @@ pub fn check(params: &SolverParams, p: &Particles, walls: Option<&[Polyline]>, s
         if !(x.is_finite() && y.is_finite() && u.is_finite() && v.is_finite()) {
             return Some(Check::NonFinite);
         }
-        if x < params.domain_min[0] || x > params.domain_max[0] || y < params.domain_min[1] || y > params.domain_max[1] {
+        if x < params.domain_min[0] || x > params.domain_max[0] || y < params.domain_min[1] || y > params.domain_max[1]
+        {
             return Some(Check::OutOfDomain);
         }
         if u * u + v * v > max2 {
@@ -87,7 +94,9 @@ pub fn check(params: &SolverParams, p: &Particles, walls: Option<&[Polyline]>, s
     // first in it (a per-item parallel search paid its bookkeeping on every
     // particle, walls and bed included).
     const CHUNK: usize = 4096;
-    let first = (0..p.len().div_ceil(CHUNK)).into_par_iter().find_map_first(|c| (c * CHUNK..((c + 1) * CHUNK).min(p.len())).find(|&i| failed(i).is_some()));
+    let first = (0..p.len().div_ceil(CHUNK))
+        .into_par_iter()
+        .find_map_first(|c| (c * CHUNK..((c + 1) * CHUNK).min(p.len())).find(|&i| failed(i).is_some()));
     match first {
         None => Ok(()),
         Some(i) => Err(Divergence {

@@ -43,7 +43,17 @@ impl Mixture {
     /// c* = 0.6, e = 0.78, k_g = 0.0828, k_f = 0.16, c_min = 0.01, with the
     /// scene's grain density `sigma` (kg/m³) and diameter `d` (m).
     pub fn seed_defaults(sigma: f64, d: f64) -> Mixture {
-        Mixture { rho: 1000.0, sigma, tan_phi: 38.5f64.to_radians().tan(), c_star: 0.6, e: 0.78, d, k_g: 0.0828, k_f: 0.16, c_min: 0.01 }
+        Mixture {
+            rho: 1000.0,
+            sigma,
+            tan_phi: 38.5f64.to_radians().tan(),
+            c_star: 0.6,
+            e: 0.78,
+            d,
+            k_g: 0.0828,
+            k_f: 0.16,
+            c_min: 0.01,
+        }
     }
 
     /// c_eff = clamp(c, c_min, c*) (§4.7): the constitutive law diverges at
@@ -275,7 +285,9 @@ mod tests {
     /// MODEL.md §4.2, §5.2: with e = 0.78, F' < 0 on (0, c*]; with e = 0.85 it is not.
     #[test]
     fn f_is_strictly_decreasing_with_e_078_and_not_with_e_085() {
-        let grid = |m: &Mixture| (1..=6000).map(move |k| k as f64 * 1e-4).map(|c| m.big_f_prime(c)).fold(f64::NEG_INFINITY, f64::max);
+        let grid = |m: &Mixture| {
+            (1..=6000).map(move |k| k as f64 * 1e-4).map(|c| m.big_f_prime(c)).fold(f64::NEG_INFINITY, f64::max)
+        };
         for sigma in [2650.0, 2640.0] {
             let m = Mixture::seed_defaults(sigma, 0.00342);
             let worst = grid(&m);
@@ -306,7 +318,11 @@ mod tests {
             let dc = 1e-6 * c;
             let fd_f = (m.big_f(c + dc) - m.big_f(c - dc)) / (2.0 * dc);
             let fd_h = (m.h(c + dc) - m.h(c - dc)) / (2.0 * dc);
-            assert!((fd_f - m.big_f_prime(c)).abs() <= 1e-6 * m.big_f_prime(c).abs(), "F'({c}): {fd_f} vs {}", m.big_f_prime(c));
+            assert!(
+                (fd_f - m.big_f_prime(c)).abs() <= 1e-6 * m.big_f_prime(c).abs(),
+                "F'({c}): {fd_f} vs {}",
+                m.big_f_prime(c)
+            );
             assert!((fd_h - m.h_prime(c)).abs() <= 1e-6 * m.h_prime(c).abs(), "H'({c}): {fd_h} vs {}", m.h_prime(c));
         }
     }
@@ -341,10 +357,14 @@ mod tests {
         // e = 0.85: where F' > 0 (as G > 0) the raw gradient is positive → 0;
         // where |F'| < 1e-3 the floor −1e-3 is used.
         let m85 = Mixture { e: 0.85, ..m };
-        let c_pos = (1..6000).map(|k| k as f64 * 1e-4).find(|&c| m85.big_f_prime(c) > F_PRIME_MIN).expect("F' > 0 somewhere");
+        let c_pos =
+            (1..6000).map(|k| k as f64 * 1e-4).find(|&c| m85.big_f_prime(c) > F_PRIME_MIN).expect("F' > 0 somewhere");
         assert!(m85.big_g(c_pos, deg(4.0)) > 0.0);
         assert_eq!(m85.gce(c_pos, 100.0, deg(4.0), G, l0), 0.0);
-        let c_flat = (1..60000).map(|k| k as f64 * 1e-5).find(|&c| m85.big_f_prime(c).abs() < F_PRIME_MIN).expect("F' crosses 0");
+        let c_flat = (1..60000)
+            .map(|k| k as f64 * 1e-5)
+            .find(|&c| m85.big_f_prime(c).abs() < F_PRIME_MIN)
+            .expect("F' crosses 0");
         let want = (m.sigma - m.rho) * c_flat * m85.big_g(c_flat, deg(4.0)) * G * deg(4.0).cos() / (-F_PRIME_MIN * 1e6);
         assert!(want > -cap && want < 0.0);
         assert!((m85.gce(c_flat, 1e6, deg(4.0), G, l0) - want).abs() <= 1e-12 * want.abs());

@@ -226,14 +226,18 @@ mod tests {
         let t4 = 4f64.to_radians().tan();
         let y1 = -t18;
         let y2 = y1 - t4;
-        let bed = vec![Polyline { points: vec![[0.0, 0.0], [1.0, y1], [2.0, y2], [2.0, y2 + 0.1], [3.0, y2 + 0.1]], fluid_side: Side::Left }];
+        let bed = vec![Polyline {
+            points: vec![[0.0, 0.0], [1.0, y1], [2.0, y2], [2.0, y2 + 0.1], [3.0, y2 + 0.1]],
+            fluid_side: Side::Left,
+        }];
         let b = BedProfile::new(&bed);
         assert!((b.angle_below(0.5, 0.0) - 18f64.to_radians()).abs() < 1e-12);
         assert!((b.angle_below(1.5, 0.0) - 4f64.to_radians()).abs() < 1e-12);
         assert_eq!(b.angle_below(2.5, y2 + 0.2), 0.0);
         // A steep face (79°) is not a bed: above it, but below the raised
         // bed's level, there is no bed segment.
-        let steep = vec![Polyline { points: vec![[0.0, 0.0], [1.0, 0.0], [1.02, 0.1], [2.0, 0.1]], fluid_side: Side::Left }];
+        let steep =
+            vec![Polyline { points: vec![[0.0, 0.0], [1.0, 0.0], [1.02, 0.1], [2.0, 0.1]], fluid_side: Side::Left }];
         let s = BedProfile::new(&steep);
         assert_eq!(s.angle_below(1.01, 0.09), 0.0);
         assert_eq!(s.segments.len(), 2);

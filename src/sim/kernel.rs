@@ -49,105 +49,7 @@ pub fn lattice_constants(re: f64, l0: f64) -> LatticeConstants {
             }
         }
     }
-    LatticeConstants {
-        n0,
-        lambda: wr2 / n0,
-        n0_z,
-        neighbours,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn floor_and_round_match_the_library_bit_for_bit() {
-        let mut cases = vec![
-            0.0,
-            -0.0,
-            0.5,
-            -0.5,
-            1.5,
-            -1.5,
-            2.5,
-            -2.5,
-            0.49999999999999994,
-            -0.49999999999999994,
-            1e-300,
-            -1e-300,
-        ];
-        cases.extend([
-            4503599627370495.5,
-            -4503599627370495.5,
-            4503599627370496.0,
-            1e300,
-            -1e300,
-            f64::MAX,
-            f64::MIN,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NAN,
-        ]);
-        cases.extend([
-            f64::EPSILON,
-            1.0 - f64::EPSILON,
-            -1.0 + f64::EPSILON,
-            9.2233720368547758e18,
-            -9.2233720368547758e18,
-            -9.3e18,
-        ]);
-        let mut s = 12345u64;
-        for _ in 0..100_000 {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
-            cases.push((u - 0.5) * 10f64.powi((s % 40) as i32 - 20));
-            cases.push(((s >> 3) % 2001) as f64 * 0.5 - 500.0);
-        }
-        for v in cases {
-            assert_eq!(floor_i64(v), v.floor() as i64, "floor of {v:e}");
-            assert_eq!(round(v).to_bits(), v.round().to_bits(), "round of {v:e}");
-        }
-    }
-
-    fn rel(a: f64, b: f64) -> f64 {
-        ((a - b) / b).abs()
-    }
-
-    #[test]
-    fn weight_vanishes_outside_support_and_decreases_inside() {
-        let re = 2.1;
-        assert_eq!(weight(0.0, re), 0.0);
-        assert_eq!(weight(re, re), 0.0);
-        assert_eq!(weight(3.0, re), 0.0);
-        assert_eq!(weight(-1.0, re), 0.0);
-        let mut last = f64::INFINITY;
-        for k in 1..200 {
-            let w = weight(k as f64 * re / 200.0, re);
-            assert!(w > 0.0 && w < last);
-            last = w;
-        }
-    }
-
-    #[test]
-    fn lattice_constants_match_model_table() {
-        // MODEL.md §1.2 table; the spacing must not matter once λ is scaled by l0².
-        for l0 in [1.0, 0.0025, 0.00365] {
-            for (re, n0, lam, count, n0_z) in [
-                (2.1, 6.539697, 1.388351, 12, 3.269848),
-                (3.1, 18.976417, 2.448472, 28, 9.488208),
-                (4.0, 35.609223, 3.707100, 44, 17.804611),
-            ] {
-                let c = lattice_constants(re * l0, l0);
-                assert!(rel(c.n0, n0) < 1e-6, "n0 {} vs {}", c.n0, n0);
-                assert!(rel(c.lambda / (l0 * l0), lam) < 1e-6, "λ {}", c.lambda);
-                assert!(rel(c.n0_z, n0_z) < 1e-6);
-                assert_eq!(c.neighbours, count);
-            }
-        }
-    }
+    LatticeConstants { n0, lambda: wr2 / n0, n0_z, neighbours }
 }
 
 /// Neighbours are processed in blocks of this many, so that the square roots
@@ -200,11 +102,7 @@ pub fn round(q: f64) -> f64 {
         return q.round();
     }
     let t = q as i64 as f64; // toward zero, exact here
-    let r = if (q - t).abs() >= 0.5 {
-        t + q.signum()
-    } else {
-        t
-    };
+    let r = if (q - t).abs() >= 0.5 { t + q.signum() } else { t };
     // -0.3 rounds to -0.0, as f64::round does.
     r.copysign(q)
 }
@@ -212,15 +110,7 @@ pub fn round(q: f64) -> f64 {
 /// Fills a [`PairBlock`] for particle at (xi, yi) and neighbours `js`
 /// (at most [`LANES`]); positions in m, `re` and `period` in m.
 #[inline(always)]
-pub fn pair_block(
-    xi: f64,
-    yi: f64,
-    js: &[u32],
-    x: &[f64],
-    y: &[f64],
-    re: f64,
-    period: f64,
-) -> PairBlock {
+pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, period: f64) -> PairBlock {
     let re2 = re * re;
     let mut b = PairBlock {
         len: js.len(),
@@ -245,4 +135,95 @@ pub fn pair_block(
         b.inv_r2[k] = inv_r * inv_r;
     }
     b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floor_and_round_match_the_library_bit_for_bit() {
+        let mut cases = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            1e-300,
+            -1e-300,
+        ];
+        cases.extend([
+            4503599627370495.5,
+            -4503599627370495.5,
+            4503599627370496.0,
+            1e300,
+            -1e300,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ]);
+        cases.extend([
+            f64::EPSILON,
+            1.0 - f64::EPSILON,
+            -1.0 + f64::EPSILON,
+            i64::MAX as f64,
+            i64::MIN as f64,
+            -9.3e18,
+        ]);
+        let mut s = 12345u64;
+        for _ in 0..100_000 {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
+            cases.push((u - 0.5) * 10f64.powi((s % 40) as i32 - 20));
+            cases.push(((s >> 3) % 2001) as f64 * 0.5 - 500.0);
+        }
+        for v in cases {
+            assert_eq!(floor_i64(v), v.floor() as i64, "floor of {v:e}");
+            assert_eq!(round(v).to_bits(), v.round().to_bits(), "round of {v:e}");
+        }
+    }
+
+    fn rel(a: f64, b: f64) -> f64 {
+        ((a - b) / b).abs()
+    }
+
+    #[test]
+    fn weight_vanishes_outside_support_and_decreases_inside() {
+        let re = 2.1;
+        assert_eq!(weight(0.0, re), 0.0);
+        assert_eq!(weight(re, re), 0.0);
+        assert_eq!(weight(3.0, re), 0.0);
+        assert_eq!(weight(-1.0, re), 0.0);
+        let mut last = f64::INFINITY;
+        for k in 1..200 {
+            let w = weight(k as f64 * re / 200.0, re);
+            assert!(w > 0.0 && w < last);
+            last = w;
+        }
+    }
+
+    #[test]
+    fn lattice_constants_match_model_table() {
+        // MODEL.md §1.2 table; the spacing must not matter once λ is scaled by l0².
+        for l0 in [1.0, 0.0025, 0.00365] {
+            for (re, n0, lam, count, n0_z) in [
+                (2.1, 6.539697, 1.388351, 12, 3.269848),
+                (3.1, 18.976417, 2.448472, 28, 9.488208),
+                (4.0, 35.609223, 3.707100, 44, 17.804611),
+            ] {
+                let c = lattice_constants(re * l0, l0);
+                assert!(rel(c.n0, n0) < 1e-6, "n0 {} vs {}", c.n0, n0);
+                assert!(rel(c.lambda / (l0 * l0), lam) < 1e-6, "λ {}", c.lambda);
+                assert!(rel(c.n0_z, n0_z) < 1e-6);
+                assert_eq!(c.neighbours, count);
+            }
+        }
+    }
 }

@@ -79,13 +79,7 @@ pub struct StageTimes {
 
 impl StageTimes {
     pub fn total(&self) -> Duration {
-        self.neighbours
-            + self.density
-            + self.pressure
-            + self.forces
-            + self.integrate
-            + self.bed
-            + self.checks
+        self.neighbours + self.density + self.pressure + self.forces + self.integrate + self.bed + self.checks
     }
 }
 
@@ -248,11 +242,7 @@ fn guard_active_set(
             skip: None,
         };
         let cols = stages::column::columns(&input);
-        let frame = stages::column::Frame {
-            gravity: params.gravity,
-            slope: params.slope,
-            bed: &work.bed,
-        };
+        let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
         let out = stages::column::LocalStresses {
             theta: &mut work.theta,
             normal: &mut work.normal,
@@ -272,29 +262,15 @@ fn guard_active_set(
 
 impl Simulation {
     pub fn new(params: SolverParams, walls: Vec<Polyline>, particles: Particles) -> Self {
-        assert!(
-            particles.is_consistent(),
-            "particle fields differ in length"
-        );
+        assert!(particles.is_consistent(), "particle fields differ in length");
         let g = params.gravity[0].hypot(params.gravity[1]);
-        let mut lists = NeighborLists::new(
-            params.re_lap,
-            params.re_n.max(params.collision_distance),
-            params.skin,
-        );
+        let mut lists = NeighborLists::new(params.re_lap, params.re_n.max(params.collision_distance), params.skin);
         if params.period > 0.0 {
             lists.set_period(params.domain_min[0], params.period);
         }
-        let work = Workspace {
-            lists,
-            bed: BedProfile::new(&walls),
-            ..Default::default()
-        };
+        let work = Workspace { lists, bed: BedProfile::new(&walls), ..Default::default() };
         // Every particle present at the start is older than the inflow buffer.
-        let inflow = stages::inflow::InflowState {
-            first_buffer_id: particles.next_id,
-            ..Default::default()
-        };
+        let inflow = stages::inflow::InflowState { first_buffer_id: particles.next_id, ..Default::default() };
         let state = State {
             particles,
             time: 0.0,
@@ -305,12 +281,7 @@ impl Simulation {
             inflow,
             exchange: Default::default(),
         };
-        Simulation {
-            params,
-            walls,
-            state,
-            work,
-        }
+        Simulation { params, walls, state, work }
     }
 
     pub fn stage_times(&self) -> StageTimes {
@@ -367,10 +338,7 @@ impl Simulation {
         // 1. Δt and c_s from state n.
         let (u_max, size) = timed(&mut times.integrate, || {
             let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
-            (
-                u_max,
-                stages::timestep::choose(params, u_max, state.accel_max),
-            )
+            (u_max, stages::timestep::choose(params, u_max, state.accel_max))
         });
         let dt = size.dt;
 
@@ -389,15 +357,11 @@ impl Simulation {
         // the erosion clock's strips (STATIC particles do not move in a step).
         // With it, the no-slip distances of the fixed particles and the bed's column keys:
         // all unchanged while no particle stops or starts (`static_bed`).
-        let needs = static_bed::Needs {
-            depth: params.rheology,
-            columns: params.rheology || params.transfer,
-        };
-        let fixed =
-            (params.rheology || params.deposition_erosion).then(|| match work.static_bed.take() {
-                Some(cached) if cached.matches(&p.kind) => cached,
-                _ => static_bed::StaticBed::build(p, &self.walls, params.l0, needs),
-            });
+        let needs = static_bed::Needs { depth: params.rheology, columns: params.rheology || params.transfer };
+        let fixed = (params.rheology || params.deposition_erosion).then(|| match work.static_bed.take() {
+            Some(cached) if cached.matches(&p.kind) => cached,
+            _ => static_bed::StaticBed::build(p, &self.walls, params.l0, needs),
+        });
         let bed_top = fixed.as_ref().map(|f| &f.tops);
 
         // The active set (stages::active): deep STATIC particles, decided
@@ -407,13 +371,7 @@ impl Simulation {
         let mut deep: Option<Vec<bool>> = None;
         if params.active_set {
             timed(&mut times.neighbours, || {
-                let mut mask = stages::active::deep_static(
-                    &p.kind,
-                    &p.x,
-                    &p.y,
-                    stages::active::radius(params),
-                    period,
-                );
+                let mut mask = stages::active::deep_static(&p.kind, &p.x, &p.y, stages::active::radius(params), period);
                 // The mobilisation reads a strip's top even with no mobile particle near.
                 if let (true, Some(tops)) = (params.deposition_erosion, &bed_top) {
                     stages::active::keep_strip_tops(&mut mask, &p.x, &p.y, tops);
@@ -425,22 +383,15 @@ impl Simulation {
                 }
             });
         }
-        let deep_count = deep
-            .as_ref()
-            .map_or(0, |d| d.iter().filter(|&&d| d).count());
+        let deep_count = deep.as_ref().map_or(0, |d| d.iter().filter(|&&d| d).count());
 
-        let rebuilt = timed(&mut times.neighbours, || {
-            work.lists
-                .ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref())
-        });
+        let rebuilt =
+            timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
 
         // Column analysis at r^n: grain overburden P_e per fluid particle (MODEL.md §4.5).
         // Mobile and static particles make up the columns and exchange sediment.
         let member: Vec<bool> = if params.rheology || params.transfer {
-            p.kind
-                .iter()
-                .map(|&k| matches!(k, Kind::Fluid | Kind::Static))
-                .collect()
+            p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect()
         } else {
             Vec::new()
         };
@@ -464,26 +415,14 @@ impl Simulation {
                 // Only the mobile members need sorting: the bed's keys are cached in column order.
                 let cols = match &fixed {
                     Some(f) => {
-                        work.mobile_keys = stages::column::sort_members(
-                            &p.x,
-                            &p.y,
-                            |i| p.kind[i] == Kind::Fluid,
-                            params.l0,
-                        );
-                        stages::column::merge_members(
-                            &f.static_keys,
-                            &work.mobile_keys,
-                            &mut work.column_order,
-                        );
+                        work.mobile_keys =
+                            stages::column::sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Fluid, params.l0);
+                        stages::column::merge_members(&f.static_keys, &work.mobile_keys, &mut work.column_order);
                         stages::column::columns_sorted(&input, &work.column_order)
                     }
                     None => stages::column::columns(&input),
                 };
-                let frame = stages::column::Frame {
-                    gravity: params.gravity,
-                    slope: params.slope,
-                    bed: &work.bed,
-                };
+                let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
                 let out = stages::column::LocalStresses {
                     theta: &mut work.theta,
                     normal: &mut work.normal,
@@ -501,20 +440,12 @@ impl Simulation {
             });
         }
         // The viscosity cap slaved to this step (MODEL.md §4.6), or the fixed one.
-        let nu_max = params
-            .nu_max
-            .unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
+        let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
 
         // 3. Viscous acceleration at r^n.
         let (mut at_cap, mut debris) = (0usize, 0usize);
         timed(&mut times.forces, || {
-            let cloud = Cloud {
-                kind: &p.kind,
-                x: &p.x,
-                y: &p.y,
-                lists: &work.lists,
-                period: params.period,
-            };
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             if params.rheology {
                 // Distances from the no-slip line (the wall surfaces) for the ghost velocities.
                 // Over a STATIC bed the no-slip line is the top static particle of
@@ -531,14 +462,7 @@ impl Simulation {
                     deep.as_deref(),
                     &mut work.wall_depth,
                 );
-                stages::rheology::strain_rate(
-                    params,
-                    cloud,
-                    &p.vx,
-                    &p.vy,
-                    Some(&work.wall_depth),
-                    &mut work.gamma,
-                );
+                stages::rheology::strain_rate(params, cloud, &p.vx, &p.vy, Some(&work.wall_depth), &mut work.gamma);
                 let input = stages::rheology::ViscosityInput {
                     kind: &p.kind,
                     c: &p.c,
@@ -554,8 +478,7 @@ impl Simulation {
                     eta_face: &mut work.eta_face,
                     eta_cap: &mut work.eta_cap,
                 };
-                (debris, at_cap) =
-                    stages::rheology::effective_viscosity(params, size.viscosity, nu_max, input, out);
+                (debris, at_cap) = stages::rheology::effective_viscosity(params, size.viscosity, nu_max, input, out);
                 let visc = stages::rheology::Viscosity {
                     eta: &work.eta,
                     eta_face: &work.eta_face,
@@ -586,35 +509,18 @@ impl Simulation {
 
         // 4. Predictor: u*, r*.
         timed(&mut times.integrate, || {
-            let m = Motion {
-                kind: &p.kind,
-                x: &mut p.x,
-                y: &mut p.y,
-                vx: &mut p.vx,
-                vy: &mut p.vy,
-            };
+            let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
             stages::integrate::predict(m, dt, params.gravity, &work.visc_x, &work.visc_y);
         });
         // The pressure at r* must not read a deep particle: check the motion.
-        timed(&mut times.neighbours, || {
-            guard_active_set(&mut deep, params, p, &member, work)
-        });
+        timed(&mut times.neighbours, || guard_active_set(&mut deep, params, p, &member, work));
         let rebuilt = rebuilt
-            | timed(&mut times.neighbours, || {
-                work.lists
-                    .ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref())
-            });
+            | timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
 
         // 5. Collisions on u*.
         if params.collision {
             timed(&mut times.forces, || {
-                let cloud = Cloud {
-                    kind: &p.kind,
-                    x: &p.x,
-                    y: &p.y,
-                    lists: &work.lists,
-                    period: params.period,
-                };
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
                 stages::collision::collision_impulses(
                     params,
                     cloud,
@@ -624,43 +530,21 @@ impl Simulation {
                     &mut work.dvx,
                     &mut work.dvy,
                 );
-                stages::integrate::add_velocity(
-                    &p.kind, &mut p.vx, &mut p.vy, &work.dvx, &work.dvy,
-                );
+                stages::integrate::add_velocity(&p.kind, &mut p.vx, &mut p.vy, &work.dvx, &work.dvy);
             });
         }
 
         // 6. Number density and pressure at r*.
         timed(&mut times.density, || {
-            let cloud = Cloud {
-                kind: &p.kind,
-                x: &p.x,
-                y: &p.y,
-                lists: &work.lists,
-                period: params.period,
-            };
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             stages::density::number_density(params.re_n, cloud, deep.as_deref(), &mut p.n);
         });
         timed(&mut times.pressure, || {
-            let cloud = Cloud {
-                kind: &p.kind,
-                x: &p.x,
-                y: &p.y,
-                lists: &work.lists,
-                period: params.period,
-            };
+            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
             // Deep particles keep their (stale) n and P: no mobile particle
             // is within r_e^n of them at r*, so nobody reads their P, and
             // refresh_pressure recomputes both for every output.
-            stages::pressure::pressure(
-                params,
-                size.sound_speed,
-                cloud,
-                deep.as_deref(),
-                &p.n,
-                &work.rho,
-                &mut p.p,
-            );
+            stages::pressure::pressure(params, size.sound_speed, cloud, deep.as_deref(), &p.n, &work.rho, &mut p.p);
             stages::gradient::pressure_acceleration(
                 params,
                 GradientForm::Cmps,
@@ -673,30 +557,15 @@ impl Simulation {
         });
 
         // 7. Corrector.
-        let damping = if state.time < params.settle_time {
-            params.settle_damping
-        } else {
-            1.0
-        };
+        let damping = if state.time < params.settle_time { params.settle_damping } else { 1.0 };
         timed(&mut times.integrate, || {
-            let m = Motion {
-                kind: &p.kind,
-                x: &mut p.x,
-                y: &mut p.y,
-                vx: &mut p.vx,
-                vy: &mut p.vy,
-            };
+            let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
             stages::integrate::correct(m, dt, &work.press_x, &work.press_y, damping);
             if let Some((rule, _, idx, from, u)) = &buffer {
                 stages::inflow::drive(p, idx, from, rule, *u, dt);
             }
             if params.period > 0.0 {
-                stages::integrate::wrap_periodic(
-                    &p.kind,
-                    &mut p.x,
-                    params.domain_min[0],
-                    params.period,
-                );
+                stages::integrate::wrap_periodic(&p.kind, &mut p.x, params.domain_min[0], params.period);
             }
             state.accel_max = stages::integrate::max_acceleration(
                 &p.kind,
@@ -707,22 +576,17 @@ impl Simulation {
         });
 
         // The transfer and the bed rules at r^{n+1} must not read a deep particle either.
-        timed(&mut times.neighbours, || {
-            guard_active_set(&mut deep, params, p, &member, work)
-        });
+        timed(&mut times.neighbours, || guard_active_set(&mut deep, params, p, &member, work));
 
         // Concentration transfer toward the equilibrium gradient (MODEL.md §6), at r^{n+1}.
         if params.transfer {
             timed(&mut times.forces, || {
-                work.lists
-                    .ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
                 let m = &params.mixture;
                 let g = params.gravity[0].hypot(params.gravity[1]);
                 // Buffer particles keep c_in: they are columns for the overburden but exchange nothing.
                 let exchanging: std::borrow::Cow<[bool]> = match &buffer {
-                    Some((_, mask, ..)) => {
-                        member.iter().zip(mask).map(|(&m, &b)| m && !b).collect()
-                    }
+                    Some((_, mask, ..)) => member.iter().zip(mask).map(|(&m, &b)| m && !b).collect(),
                     None => std::borrow::Cow::Borrowed(&member),
                 };
                 let member = &*exchanging;
@@ -750,20 +614,10 @@ impl Simulation {
                     c_star: m.c_star,
                     re: params.re_n,
                 };
-                let cloud = Cloud {
-                    kind: &p.kind,
-                    x: &p.x,
-                    y: &p.y,
-                    lists: &work.lists,
-                    period: params.period,
-                };
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
                 stages::transfer::transfer(cloud, &input, &mut work.flux, &mut work.c_next);
                 std::mem::swap(&mut p.c, &mut work.c_next);
-                debug_assert!(
-                    p.c.iter()
-                        .all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)),
-                    "0 ≤ c ≤ c*"
-                );
+                debug_assert!(p.c.iter().all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)), "0 ≤ c ≤ c*");
             });
         }
 
@@ -771,8 +625,7 @@ impl Simulation {
         let (mut stopped, mut mobilised) = (0, 0);
         if params.deposition_erosion {
             timed(&mut times.bed, || {
-                work.lists
-                    .ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
+                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
                 let input = stages::bed::BedInput {
                     vx: &p.vx,
                     vy: &p.vy,
@@ -793,25 +646,15 @@ impl Simulation {
                     exposure_radius: params.re_n,
                     clock: params.erosion_clock,
                 };
-                let cloud = Cloud {
-                    kind: &p.kind,
-                    x: &p.x,
-                    y: &p.y,
-                    lists: &work.lists,
-                    period: params.period,
-                };
+                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
                 // Mobilisation first: a particle freed this step supports nothing.
                 let tops = bed_top.expect("computed with deposition and erosion");
-                let freed =
-                    stages::bed::mobilisation(cloud, &input, &rules, tops, dt, &mut state.erosion);
+                let freed = stages::bed::mobilisation(cloud, &input, &rules, tops, dt, &mut state.erosion);
                 let mut stopping = stages::bed::stopping(cloud, &input, &rules, &freed);
                 if let Some((_, mask, ..)) = &buffer {
                     stopping.retain(|&i| !mask[i]); // the buffer is driven, it never rests
                 }
-                let t = stages::bed::Transitions {
-                    stopped: stopping,
-                    mobilised: freed,
-                };
+                let t = stages::bed::Transitions { stopped: stopping, mobilised: freed };
                 (stopped, mobilised) = (t.stopped.len(), t.mobilised.len());
                 state.exchange.add(&t, &p.c, params.l0 * params.l0);
                 stages::bed::apply(&t, &mut p.kind, &mut p.vx, &mut p.vy);
@@ -825,14 +668,9 @@ impl Simulation {
         // Free overfall (MODEL.md §8.2): particles past the end leave, with their totals.
         if let Some(rule) = &params.outflow {
             timed(&mut times.integrate, || {
-                if let Some(keep) = stages::outflow::leaving(
-                    p,
-                    rule,
-                    params.l0,
-                    params.rho,
-                    params.rho_sediment,
-                    &mut state.outflow,
-                ) {
+                if let Some(keep) =
+                    stages::outflow::leaving(p, rule, params.l0, params.rho, params.rho_sediment, &mut state.outflow)
+                {
                     p.retain(&keep);
                     work.invalidate();
                 }
@@ -843,11 +681,9 @@ impl Simulation {
         if let Some((rule, .., u)) = &buffer {
             timed(&mut times.integrate, || {
                 stages::inflow::release(p, rule, &mut state.inflow);
-                let mass = (params.rho + (params.rho_sediment - params.rho) * rule.concentration)
-                    * params.l0
-                    * params.l0;
-                if stages::inflow::generate(p, rule, &mut state.inflow, *u, dt, params.l0, mass) > 0
-                {
+                let mass =
+                    (params.rho + (params.rho_sediment - params.rho) * rule.concentration) * params.l0 * params.l0;
+                if stages::inflow::generate(p, rule, &mut state.inflow, *u, dt, params.l0, mass) > 0 {
                     work.invalidate();
                 }
             });
@@ -861,10 +697,7 @@ impl Simulation {
         // the step that reports a divergence is deterministic).
         let _ = rebuilt;
         let result = timed(&mut times.checks, || {
-            let walls = if state
-                .step
-                .is_multiple_of(wall_check_interval(params.courant))
-            {
+            let walls = if state.step.is_multiple_of(wall_check_interval(params.courant)) {
                 Some(self.walls.as_slice())
             } else {
                 None
@@ -873,15 +706,7 @@ impl Simulation {
         });
         work.times = times;
         let deep = if deep.is_some() { deep_count } else { 0 };
-        result.map(|()| StepReport {
-            size,
-            u_max,
-            at_cap,
-            debris,
-            stopped,
-            mobilised,
-            deep,
-        })
+        result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised, deep })
     }
 
     /// Forces the neighbour lists to be rebuilt at the next use.
@@ -898,13 +723,7 @@ impl Simulation {
 
     /// Full divergence check at the current state, walls included.
     pub fn check(&self) -> Result<(), Divergence> {
-        diagnostics::check(
-            &self.params,
-            &self.state.particles,
-            Some(&self.walls),
-            self.state.step,
-            self.state.time,
-        )
+        diagnostics::check(&self.params, &self.state.particles, Some(&self.walls), self.state.step, self.state.time)
     }
 
     /// Recomputes number density and pressure at the current positions for
@@ -920,23 +739,9 @@ impl Simulation {
         // Every particle, deep ones included (the step leaves theirs stale):
         // this needs a list for each, so it rebuilds lists built with the active set.
         work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
-        let cloud = Cloud {
-            kind: &p.kind,
-            x: &p.x,
-            y: &p.y,
-            lists: &work.lists,
-            period: params.period,
-        };
+        let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
         stages::density::number_density(params.re_n, cloud, None, &mut p.n);
-        stages::pressure::pressure(
-            params,
-            size.sound_speed,
-            cloud,
-            None,
-            &p.n,
-            &work.rho,
-            &mut p.p,
-        );
+        stages::pressure::pressure(params, size.sound_speed, cloud, None, &p.n, &work.rho, &mut p.p);
     }
 
     /// Counts fluid neighbours of particle `i` within r_e^n at the current
@@ -1007,15 +812,7 @@ mod tests {
             sim.step().unwrap();
         }
         let keep: Vec<bool> = (0..sim.state.particles.len()).map(|i| i % 3 != 0).collect();
-        let ids: Vec<u64> = sim
-            .state
-            .particles
-            .id
-            .iter()
-            .zip(&keep)
-            .filter(|(_, k)| **k)
-            .map(|(id, _)| *id)
-            .collect();
+        let ids: Vec<u64> = sim.state.particles.id.iter().zip(&keep).filter(|(_, k)| **k).map(|(id, _)| *id).collect();
         sim.remove(&keep);
         assert_eq!(sim.state.particles.len(), 96);
         assert_eq!(sim.state.particles.id, ids);
@@ -1059,10 +856,8 @@ mod tests {
             let deep = sim.step().expect("the step completes").deep;
             sim.refresh_pressure();
             let q = &sim.state.particles;
-            let lowest = (0..q.len())
-                .filter(|&i| q.kind[i] == Kind::Fluid)
-                .map(|i| q.y[i])
-                .fold(f64::INFINITY, f64::min);
+            let lowest =
+                (0..q.len()).filter(|&i| q.kind[i] == Kind::Fluid).map(|i| q.y[i]).fold(f64::INFINITY, f64::min);
             let mut bits: Vec<u64> = q.kind.iter().map(|&k| k.code() as u64).collect();
             for v in [&q.x, &q.y, &q.vx, &q.vy, &q.c, &q.n, &q.p] {
                 bits.extend(v.iter().map(|x| x.to_bits()));
@@ -1071,11 +866,7 @@ mod tests {
         };
         let (off, _, _, lowest) = run(false);
         let (on, deep, fallbacks, _) = run(true);
-        assert!(
-            lowest < 20.0 * l0,
-            "the water fell into the bed (lowest at {:.1} l0)",
-            lowest / l0
-        );
+        assert!(lowest < 20.0 * l0, "the water fell into the bed (lowest at {:.1} l0)", lowest / l0);
         assert!(fallbacks >= 1, "the guard fired");
         assert_eq!(deep, 0, "the step that fell back reports no deep particles");
         assert!(on == off, "the guarded step changed some bits");
@@ -1089,9 +880,7 @@ mod tests {
     fn random_patch(l0: f64, seed: u64, debris: bool) -> Particles {
         let mut s = seed;
         let mut u = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut p = Particles::default();
@@ -1133,10 +922,7 @@ mod tests {
         }
         let (mx, my, _) = momentum(&sim.state.particles);
         let drift = (mx - mx0).hypot(my - my0);
-        assert!(
-            drift <= 1e-12 * scale,
-            "momentum drift {drift:e} of {scale:e}"
-        );
+        assert!(drift <= 1e-12 * scale, "momentum drift {drift:e} of {scale:e}");
         assert!(sim.list_builds() > 1, "lists were never rebuilt");
     }
 
@@ -1172,13 +958,7 @@ mod tests {
         assert!(debris > 0, "the Egashira viscosity ran");
         let (mx, my, _) = momentum(&sim.state.particles);
         let drift = (mx - mx0).hypot(my - my0);
-        assert!(
-            drift <= 1e-12 * scale,
-            "momentum drift {drift:e} of {scale:e}"
-        );
-        assert!(
-            sim.state.particles.kind.iter().all(|&k| k == Kind::Fluid),
-            "nothing to rest on, nothing stops"
-        );
+        assert!(drift <= 1e-12 * scale, "momentum drift {drift:e} of {scale:e}");
+        assert!(sim.state.particles.kind.iter().all(|&k| k == Kind::Fluid), "nothing to rest on, nothing stops");
     }
 }

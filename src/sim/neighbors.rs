@@ -79,12 +79,7 @@ impl NeighborLists {
     /// be reused while particles move less than skin/2.
     pub fn new(radius: f64, short_radius: f64, skin: f64) -> Self {
         assert!(short_radius <= radius && skin >= 0.0);
-        NeighborLists {
-            radius,
-            short_radius,
-            skin,
-            ..Default::default()
-        }
+        NeighborLists { radius, short_radius, skin, ..Default::default() }
     }
 
     /// Makes x periodic with `period` (m) from `origin` (m): distances take
@@ -134,19 +129,8 @@ impl NeighborLists {
     /// last build, the particle set changed, or a particle that gathers and
     /// is not in `skip` has no list. Returns true if it rebuilt. `skip`
     /// (optional, one entry per particle): particles that need no list now.
-    pub fn ensure(
-        &mut self,
-        method: SearchMethod,
-        kind: &[Kind],
-        x: &[f64],
-        y: &[f64],
-        skip: Option<&[bool]>,
-    ) -> bool {
-        if self.valid
-            && self.built_x.len() == x.len()
-            && !self.missing(kind, skip)
-            && !self.moved_too_far(x, y)
-        {
+    pub fn ensure(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64], skip: Option<&[bool]>) -> bool {
+        if self.valid && self.built_x.len() == x.len() && !self.missing(kind, skip) && !self.moved_too_far(x, y) {
             return false;
         }
         self.build_with(method, kind, x, y, skip);
@@ -176,20 +160,17 @@ impl NeighborLists {
         fn at(v: &[f64]) -> rayon::slice::Chunks<'_, f64> {
             v.par_chunks(4096)
         }
-        at(x)
-            .zip(at(y))
-            .zip(at(&self.built_x).zip(at(&self.built_y)))
-            .any(|((x, y), (bx, by))| {
-                let mut far = false;
-                for k in 0..x.len().min(y.len()).min(bx.len()).min(by.len()) {
-                    // Wrapping across a periodic end is no displacement.
-                    let dx = super::kernel::min_image(x[k] - bx[k], period);
-                    let dy = y[k] - by[k];
-                    // A NaN displacement also forces a rebuild (the checks then stop the run).
-                    far |= !(dx * dx + dy * dy <= limit);
-                }
-                far
-            })
+        at(x).zip(at(y)).zip(at(&self.built_x).zip(at(&self.built_y))).any(|((x, y), (bx, by))| {
+            let mut far = false;
+            for k in 0..x.len().min(y.len()).min(bx.len()).min(by.len()) {
+                // Wrapping across a periodic end is no displacement.
+                let dx = super::kernel::min_image(x[k] - bx[k], period);
+                let dy = y[k] - by[k];
+                // A NaN displacement also forces a rebuild (the checks then stop the run).
+                far |= !(dx * dx + dy * dy <= limit);
+            }
+            far
+        })
     }
 
     /// Builds the lists from scratch at the given positions, for every particle that gathers.
@@ -199,14 +180,7 @@ impl NeighborLists {
 
     /// Builds the lists from scratch for the particles that gather and are
     /// not in `skip`; the others get empty lists (but appear in the lists of the rest).
-    pub fn build_with(
-        &mut self,
-        method: SearchMethod,
-        kind: &[Kind],
-        x: &[f64],
-        y: &[f64],
-        skip: Option<&[bool]>,
-    ) {
+    pub fn build_with(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64], skip: Option<&[bool]>) {
         let n = x.len();
         let wants = |i: usize| gathers(kind[i]) && !skip.is_some_and(|s| s[i]);
         let r_all = self.radius + self.skin;
@@ -265,10 +239,7 @@ impl NeighborLists {
                     c.all.extend(near.iter().map(|e| e.0));
                     let short_begin = c.short.len();
                     c.short.extend(near.iter().filter(|e| e.1).map(|e| e.0));
-                    c.lens.push((
-                        (c.all.len() - begin) as u32,
-                        (c.short.len() - short_begin) as u32,
-                    ));
+                    c.lens.push(((c.all.len() - begin) as u32, (c.short.len() - short_begin) as u32));
                 }
                 c
             })
@@ -283,10 +254,8 @@ impl NeighborLists {
         self.short_idx.clear();
         for c in &chunks {
             for &(len, short_len) in &c.lens {
-                self.start
-                    .push(self.start[self.start.len() - 1] + len as usize);
-                self.short_start
-                    .push(self.short_start[self.short_start.len() - 1] + short_len as usize);
+                self.start.push(self.start[self.start.len() - 1] + len as usize);
+                self.short_start.push(self.short_start[self.short_start.len() - 1] + short_len as usize);
             }
             self.idx.extend_from_slice(&c.all);
             self.short_idx.extend_from_slice(&c.short);
@@ -359,14 +328,10 @@ impl CellGrid {
         let budget = (4 * x.len() + 64) as f64;
         // Counted in f64: a diverging step can put particles 1e300 m apart,
         // where a usize count would overflow.
-        let cells =
-            |size: f64| (((x1 - x0) / size).floor() + 1.0) * (((y1 - y0) / size).floor() + 1.0);
+        let cells = |size: f64| (((x1 - x0) / size).floor() + 1.0) * (((y1 - y0) / size).floor() + 1.0);
         // NaN (an infinite span over an infinite size) counts as too many.
         let fits = |size: f64| {
-            matches!(
-                cells(size).partial_cmp(&budget),
-                Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
-            )
+            matches!(cells(size).partial_cmp(&budget), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal))
         };
         while !fits(size) && size.is_finite() {
             size *= 2.0;
@@ -376,35 +341,17 @@ impl CellGrid {
             // the grid by which the particles are kept in spatial order, so the
             // candidates of a particle arrive nearly in index order.
             let inv_size = 1.0 / size;
-            let (x0, y0) = (
-                (x0 * inv_size).floor() * size,
-                (y0 * inv_size).floor() * size,
-            );
-            (
-                x0,
-                y0,
-                inv_size,
-                ((x1 - x0) * inv_size) as usize + 1,
-                ((y1 - y0) * inv_size) as usize + 1,
-            )
+            let (x0, y0) = ((x0 * inv_size).floor() * size, (y0 * inv_size).floor() * size);
+            (x0, y0, inv_size, ((x1 - x0) * inv_size) as usize + 1, ((y1 - y0) * inv_size) as usize + 1)
         } else {
             // No finite cell size fits (positions spread over an infinite
             // range): one cell holds everything. Correct, only slow, and the
             // step's checks then report the divergence.
             (0.0, 0.0, 0.0, 1, 1)
         };
-        let mut grid = CellGrid {
-            x0,
-            y0,
-            inv_size,
-            nx,
-            ny,
-            cell_start: vec![0; nx * ny + 1],
-            sorted: vec![0; x.len()],
-        };
-        let cells: Vec<u32> = (0..x.len())
-            .map(|i| grid.cell_of(x[i], y[i]) as u32)
-            .collect();
+        let mut grid =
+            CellGrid { x0, y0, inv_size, nx, ny, cell_start: vec![0; nx * ny + 1], sorted: vec![0; x.len()] };
+        let cells: Vec<u32> = (0..x.len()).map(|i| grid.cell_of(x[i], y[i]) as u32).collect();
         for &c in &cells {
             grid.cell_start[c as usize + 1] += 1;
         }
@@ -441,10 +388,7 @@ impl CellGrid {
             let first = row + cx.saturating_sub(1);
             let last = row + (cx + 1).min(self.nx - 1);
             // Cells of one row are contiguous in `sorted`.
-            let (a, b) = (
-                self.cell_start[first] as usize,
-                self.cell_start[last + 1] as usize,
-            );
+            let (a, b) = (self.cell_start[first] as usize, self.cell_start[last + 1] as usize);
             for &j in &self.sorted[a..b] {
                 visit(j as usize);
             }
@@ -460,9 +404,7 @@ mod tests {
     fn cloud(n: usize, seed: u64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
         let mut s = seed;
         let mut next = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let (mut kind, mut x, mut y) = (vec![], vec![], vec![]);
@@ -518,9 +460,8 @@ mod tests {
             // The oracle itself: every listed pair is within the radius and none is missed.
             for i in (0..n).filter(|&i| gathers(kind[i])) {
                 let listed: Vec<usize> = b.all(i).iter().map(|&j| j as usize).collect();
-                let expect: Vec<usize> = (0..n)
-                    .filter(|&j| j != i && (x[j] - x[i]).hypot(y[j] - y[i]) < 0.022 * (1.0 - 1e-12))
-                    .collect();
+                let expect: Vec<usize> =
+                    (0..n).filter(|&j| j != i && (x[j] - x[i]).hypot(y[j] - y[i]) < 0.022 * (1.0 - 1e-12)).collect();
                 for j in &expect {
                     assert!(listed.contains(j));
                 }
@@ -561,9 +502,7 @@ mod tests {
                 }
             }
             assert!(
-                skip.iter()
-                    .enumerate()
-                    .any(|(j, &s)| s && masked.all(0).contains(&(j as u32))),
+                skip.iter().enumerate().any(|(j, &s)| s && masked.all(0).contains(&(j as u32))),
                 "skipped particles are still neighbours"
             );
         }
@@ -581,10 +520,7 @@ mod tests {
             lists.ensure(SearchMethod::Cells, &kind, &x, &y, None),
             "no mask: every particle that gathers needs a list"
         );
-        assert!(
-            !lists.ensure(SearchMethod::Cells, &kind, &x, &y, Some(&skip)),
-            "complete lists serve any mask"
-        );
+        assert!(!lists.ensure(SearchMethod::Cells, &kind, &x, &y, Some(&skip)), "complete lists serve any mask");
     }
 
     #[test]
@@ -621,25 +557,18 @@ mod tests {
                 let expect: Vec<u32> = (0..n)
                     .filter(|&j| {
                         j != i
-                            && [-period, 0.0, period].iter().any(|s| {
-                                (x[j] + s - x[i]).hypot(y[j] - y[i]) < 0.022 * (1.0 - 1e-12)
-                            })
+                            && [-period, 0.0, period]
+                                .iter()
+                                .any(|s| (x[j] + s - x[i]).hypot(y[j] - y[i]) < 0.022 * (1.0 - 1e-12))
                     })
                     .map(|j| j as u32)
                     .collect();
                 for j in &expect {
                     assert!(a.all(i).contains(j), "{i} misses {j}");
                 }
-                across += a
-                    .all(i)
-                    .iter()
-                    .filter(|&&j| (x[j as usize] - x[i]).abs() > 0.15)
-                    .count();
+                across += a.all(i).iter().filter(|&&j| (x[j as usize] - x[i]).abs() > 0.15).count();
             }
-            assert!(
-                across > 0,
-                "some pairs are neighbours only across the periodic ends"
-            );
+            assert!(across > 0, "some pairs are neighbours only across the periodic ends");
         }
     }
 }

@@ -80,7 +80,8 @@ impl Particles {
     /// True when every field has the same length.
     pub fn is_consistent(&self) -> bool {
         let n = self.kind.len();
-        [&self.x, &self.y, &self.vx, &self.vy, &self.p, &self.n, &self.c].iter().all(|v| v.len() == n) && self.id.len() == n
+        [&self.x, &self.y, &self.vx, &self.vy, &self.p, &self.n, &self.c].iter().all(|v| v.len() == n)
+            && self.id.len() == n
     }
 
     pub fn count(&self, kind: Kind) -> usize {
@@ -132,7 +133,11 @@ impl Particles {
             let c = |v: f64, o: f64| {
                 let k = ((v - o) / cell).floor() + 2147483648.0;
                 // NaN sorts last; positions that far away stop the run anyway.
-                if k.is_nan() { u32::MAX as u64 } else { k.clamp(0.0, (u32::MAX - 1) as f64) as u64 }
+                if k.is_nan() {
+                    u32::MAX as u64
+                } else {
+                    k.clamp(0.0, (u32::MAX - 1) as f64) as u64
+                }
             };
             (c(self.y[i], origin[1]) << 32) | c(self.x[i], origin[0])
         };

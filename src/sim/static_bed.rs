@@ -52,27 +52,15 @@ impl StaticBed {
         let mut fixed_depth = Vec::new();
         if needs.depth {
             fixed_depth = vec![0.0; p.len()];
-            fixed_depth
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(MIN_LEN)
-                .for_each(|(i, d)| {
-                    if p.kind[i] != Kind::Fluid {
-                        *d = no_slip_depth(p.kind[i], p.x[i], p.y[i], &tops, walls, l0);
-                    }
-                });
+            fixed_depth.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, d)| {
+                if p.kind[i] != Kind::Fluid {
+                    *d = no_slip_depth(p.kind[i], p.x[i], p.y[i], &tops, walls, l0);
+                }
+            });
         }
-        let static_keys = if needs.columns {
-            sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Static, l0)
-        } else {
-            Vec::new()
-        };
-        StaticBed {
-            kinds: p.kind.clone(),
-            tops,
-            fixed_depth,
-            static_keys,
-        }
+        let static_keys =
+            if needs.columns { sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Static, l0) } else { Vec::new() };
+        StaticBed { kinds: p.kind.clone(), tops, fixed_depth, static_keys }
     }
 
     /// True while it still describes these particles' fixed set.

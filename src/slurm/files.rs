@@ -107,7 +107,8 @@ pub fn ended_path(case_dir: &Path, job: &str) -> PathBuf {
 pub fn write_atomic<T: Serialize>(path: &Path, value: &T) -> std::io::Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)?;
-    let tmp = dir.join(format!(".{}.tmp{}", path.file_name().and_then(|n| n.to_str()).unwrap_or("file"), std::process::id()));
+    let tmp =
+        dir.join(format!(".{}.tmp{}", path.file_name().and_then(|n| n.to_str()).unwrap_or("file"), std::process::id()));
     let text = serde_json::to_vec_pretty(value).map_err(std::io::Error::other)?;
     {
         let mut f = std::fs::File::create(&tmp)?;
@@ -154,7 +155,11 @@ pub fn read_reports(case_dir: &Path, job: &str) -> Reports {
             None
         })
     }
-    Reports { started: quiet(started_path(case_dir, job)), progress: quiet(progress_path(case_dir, job)), ended: quiet(ended_path(case_dir, job)) }
+    Reports {
+        started: quiet(started_path(case_dir, job)),
+        progress: quiet(progress_path(case_dir, job)),
+        ended: quiet(ended_path(case_dir, job)),
+    }
 }
 
 #[cfg(test)]
@@ -182,7 +187,8 @@ mod tests {
         assert_eq!(r.ended, Some(e));
         assert_eq!(r.started, None);
         assert_eq!(read_reports(dir.path(), "7_2"), Reports::default(), "another job's files are not read");
-        let leftovers: Vec<_> = std::fs::read_dir(job_dir(dir.path(), "7_1")).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let leftovers: Vec<_> =
+            std::fs::read_dir(job_dir(dir.path(), "7_1")).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(leftovers, ["ended.json"], "no temporary file is left behind");
         std::fs::write(started_path(dir.path(), "7_1"), r#"{"format": 2}"#).unwrap();
         assert!(read::<Started>(&started_path(dir.path(), "7_1")).unwrap_err().contains("format 2"));

@@ -37,17 +37,23 @@ pub fn decide(job: &str, reports: &Reports, state: Option<&TaskState>, now: f64)
     // task again, which removes that file: so `queued` waits for a final
     // scheduler state.
     match &reports.ended {
-        Some(e) if e.outcome != "queued" || state.is_some_and(TaskState::is_final) => return Decision::Ended(e.clone()),
+        Some(e) if e.outcome != "queued" || state.is_some_and(TaskState::is_final) => {
+            return Decision::Ended(e.clone())
+        }
         _ => {}
     }
     let starts = reports.started.as_ref().map_or(0, |s| i64::from(s.restart_count) + 1);
     let started_at = reports.started.as_ref().map(|s| s.at);
     let progress = reports.progress.as_ref().map(|p| (p.sim_time, p.steps as i64));
-    let just_requeued = reports.progress.as_ref().is_some_and(|p| p.stopped.as_deref() == Some("requeued") && now - p.at < REQUEUE_GRACE_SECS);
+    let just_requeued = reports
+        .progress
+        .as_ref()
+        .is_some_and(|p| p.stopped.as_deref() == Some("requeued") && now - p.at < REQUEUE_GRACE_SECS);
     match state {
-        Some(s) if s.is_final() && !just_requeued => {
-            Decision::Lost(format!("SLURM job {job} is {} but its task reported no end (killed, or its node lost); back in the queue", s.name()))
-        }
+        Some(s) if s.is_final() && !just_requeued => Decision::Lost(format!(
+            "SLURM job {job} is {} but its task reported no end (killed, or its node lost); back in the queue",
+            s.name()
+        )),
         _ => Decision::Running { starts, started_at, progress },
     }
 }
@@ -100,7 +106,9 @@ pub fn fold(queue: &Queue) -> Result<FoldReport, SlurmError> {
             Decision::Ended(e) => {
                 let starts = i64::from(e.restart_count) + 1;
                 let started_at = reports.started.as_ref().map(|s| s.at);
-                let Some(row) = queue.slurm_progress(job, starts, started_at, Some((e.sim_time, e.steps as i64)), &state_name)? else {
+                let Some(row) =
+                    queue.slurm_progress(job, starts, started_at, Some((e.sim_time, e.steps as i64)), &state_name)?
+                else {
                     continue;
                 };
                 if record_end(queue, &row, job, &e)? {
@@ -123,7 +131,13 @@ pub fn fold(queue: &Queue) -> Result<FoldReport, SlurmError> {
 }
 
 fn record_end(queue: &Queue, row: &CaseRow, job: &SlurmJob, e: &Ended) -> Result<bool, SlurmError> {
-    let f = Finish { end: finish_end(&e.outcome), reason: e.reason.clone(), sim_time: e.sim_time, steps: e.steps as i64, wall_seconds: e.wall_seconds };
+    let f = Finish {
+        end: finish_end(&e.outcome),
+        reason: e.reason.clone(),
+        sim_time: e.sim_time,
+        steps: e.steps as i64,
+        wall_seconds: e.wall_seconds,
+    };
     if !queue.slurm_finish(row, job, &f)? {
         return Ok(false);
     }
@@ -153,20 +167,44 @@ mod tests {
     fn an_end_wins_a_final_state_without_one_is_lost_and_requeue_states_are_not_final() {
         let none = Reports::default();
         let running = TaskState::Known("RUNNING".into());
-        assert_eq!(decide("9_0", &none, Some(&running), 0.0), Decision::Running { starts: 0, started_at: None, progress: None });
+        assert_eq!(
+            decide("9_0", &none, Some(&running), 0.0),
+            Decision::Running { starts: 0, started_at: None, progress: None }
+        );
         let r = Reports { started: Some(started(2)), ..Default::default() };
-        assert_eq!(decide("9_0", &r, Some(&TaskState::Known("PENDING".into())), 0.0), Decision::Running { starts: 3, started_at: Some(0.0), progress: None });
+        assert_eq!(
+            decide("9_0", &r, Some(&TaskState::Known("PENDING".into())), 0.0),
+            Decision::Running { starts: 3, started_at: Some(0.0), progress: None }
+        );
         for s in ["PREEMPTED", "REQUEUED"] {
-            assert!(matches!(decide("9_0", &r, Some(&TaskState::Known(s.into())), 0.0), Decision::Running { .. }), "{s}");
+            assert!(
+                matches!(decide("9_0", &r, Some(&TaskState::Known(s.into())), 0.0), Decision::Running { .. }),
+                "{s}"
+            );
         }
         assert!(matches!(decide("9_0", &r, Some(&TaskState::Gone), 0.0), Decision::Lost(_)));
-        assert!(matches!(decide("9_0", &r, Some(&TaskState::Known("FAILED".into())), 0.0), Decision::Lost(d) if d.contains("9_0 is FAILED")));
-        assert!(matches!(decide("9_0", &r, None, 0.0), Decision::Running { .. }), "no answer from the scheduler concludes nothing");
+        assert!(
+            matches!(decide("9_0", &r, Some(&TaskState::Known("FAILED".into())), 0.0), Decision::Lost(d) if d.contains("9_0 is FAILED"))
+        );
+        assert!(
+            matches!(decide("9_0", &r, None, 0.0), Decision::Running { .. }),
+            "no answer from the scheduler concludes nothing"
+        );
 
-        let requeued = Progress { format: FORMAT, job: "9_0".into(), restart_count: 2, at: 100.0, sim_time: 0.1, steps: 5, stopped: Some("requeued".into()) };
+        let requeued = Progress {
+            format: FORMAT,
+            job: "9_0".into(),
+            restart_count: 2,
+            at: 100.0,
+            sim_time: 0.1,
+            steps: 5,
+            stopped: Some("requeued".into()),
+        };
         let r = Reports { started: Some(started(2)), progress: Some(requeued), ended: None };
         let completed = TaskState::Known("COMPLETED".into());
-        assert!(matches!(decide("9_0", &r, Some(&completed), 150.0), Decision::Running { progress: Some((t, 5)), .. } if t == 0.1));
+        assert!(
+            matches!(decide("9_0", &r, Some(&completed), 150.0), Decision::Running { progress: Some((t, 5)), .. } if t == 0.1)
+        );
         assert!(matches!(decide("9_0", &r, Some(&completed), 100.0 + REQUEUE_GRACE_SECS + 1.0), Decision::Lost(_)));
 
         let ended = Ended {

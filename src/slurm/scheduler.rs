@@ -19,14 +19,16 @@ fn run(program: &str, args: &[&str]) -> Result<String, SlurmError> {
     // Its own process group: with proctrack/pgid, `scontrol requeue` run by
     // a task makes SLURM kill the task's group, and scontrol with it before
     // it reports success (seen on the test cluster).
-    let out = Command::new(program)
-        .args(args)
-        .process_group(0)
-        .output()
-        .map_err(|e| SlurmError::Command { command: format!("{program} {}", args.join(" ")), message: e.to_string() })?;
+    let out = Command::new(program).args(args).process_group(0).output().map_err(|e| SlurmError::Command {
+        command: format!("{program} {}", args.join(" ")),
+        message: e.to_string(),
+    })?;
     if !out.status.success() {
         let stderr = String::from_utf8_lossy(&out.stderr).trim().replace('\n', "; ");
-        return Err(SlurmError::Command { command: format!("{program} {}", args.join(" ")), message: format!("exit {:?}: {stderr}", out.status.code()) });
+        return Err(SlurmError::Command {
+            command: format!("{program} {}", args.join(" ")),
+            message: format!("exit {:?}: {stderr}", out.status.code()),
+        });
     }
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
@@ -39,10 +41,14 @@ pub fn check_reachable() -> Result<(), SlurmError> {
             return Err(SlurmError::NotInstalled { program: p.into() });
         }
     }
-    let out = Command::new("scontrol").arg("ping").output().map_err(|e| SlurmError::Command { command: "scontrol ping".into(), message: e.to_string() })?;
+    let out = Command::new("scontrol")
+        .arg("ping")
+        .output()
+        .map_err(|e| SlurmError::Command { command: "scontrol ping".into(), message: e.to_string() })?;
     let text = String::from_utf8_lossy(&out.stdout);
     if !out.status.success() || !text.contains("is UP") {
-        let detail = format!("{} {}", text.trim(), String::from_utf8_lossy(&out.stderr).trim()).trim().replace('\n', "; ");
+        let detail =
+            format!("{} {}", text.trim(), String::from_utf8_lossy(&out.stderr).trim()).trim().replace('\n', "; ");
         return Err(SlurmError::Down { detail });
     }
     Ok(())
@@ -54,7 +60,10 @@ pub fn sbatch(script: &Path) -> Result<String, SlurmError> {
     // `--parsable` prints `jobid` or `jobid;cluster`.
     let id = out.trim().split(';').next().unwrap_or("").to_string();
     if id.is_empty() || !id.bytes().all(|b| b.is_ascii_digit()) {
-        return Err(SlurmError::Command { command: "sbatch --parsable".into(), message: format!("unexpected output `{}`", out.trim()) });
+        return Err(SlurmError::Command {
+            command: "sbatch --parsable".into(),
+            message: format!("unexpected output `{}`", out.trim()),
+        });
     }
     Ok(id)
 }
@@ -94,7 +103,17 @@ impl TaskState {
         match self {
             TaskState::Gone => true,
             TaskState::Known(s) => {
-                matches!(s.as_str(), "COMPLETED" | "FAILED" | "CANCELLED" | "TIMEOUT" | "NODE_FAIL" | "OUT_OF_MEMORY" | "BOOT_FAIL" | "DEADLINE")
+                matches!(
+                    s.as_str(),
+                    "COMPLETED"
+                        | "FAILED"
+                        | "CANCELLED"
+                        | "TIMEOUT"
+                        | "NODE_FAIL"
+                        | "OUT_OF_MEMORY"
+                        | "BOOT_FAIL"
+                        | "DEADLINE"
+                )
             }
         }
     }
@@ -225,7 +244,10 @@ mod tests {
             assert!(TaskState::Known(s.into()).is_final(), "{s}");
         }
         assert!(TaskState::Gone.is_final());
-        assert_eq!(scontrol_state("JobId=5 ArrayJobId=4\n   JobState=PENDING Reason=BeginTime"), Some("PENDING".into()));
+        assert_eq!(
+            scontrol_state("JobId=5 ArrayJobId=4\n   JobState=PENDING Reason=BeginTime"),
+            Some("PENDING".into())
+        );
         assert_eq!(sacct_time(86_400.0 * 2.0 + 3661.0), "1970-01-02T01:01:01");
     }
 }

@@ -47,7 +47,13 @@ pub fn parse_time(s: &str) -> Result<u64, String> {
     let parts: Vec<&str> = rest.split(':').collect();
     let nums: Vec<u64> = parts
         .iter()
-        .map(|p| if p.is_empty() || !p.bytes().all(|b| b.is_ascii_digit()) { Err(bad()) } else { p.parse().map_err(|_| bad()) })
+        .map(|p| {
+            if p.is_empty() || !p.bytes().all(|b| b.is_ascii_digit()) {
+                Err(bad())
+            } else {
+                p.parse().map_err(|_| bad())
+            }
+        })
         .collect::<Result<_, _>>()?;
     let secs = match (s.contains('-'), nums.as_slice()) {
         (false, [m]) => m * 60,
@@ -78,7 +84,8 @@ pub fn check_name(option: &str, s: &str) -> Result<(), String> {
 /// An `--sbatch-arg`: one long option (`--mem=2G`), one line, and not one
 /// the script sets itself (those would silently change how requeue works).
 pub fn check_sbatch_arg(s: &str) -> Result<(), String> {
-    const OWN: [&str; 8] = ["--array", "--requeue", "--no-requeue", "--open-mode", "--signal", "--output", "--error", "--job-name"];
+    const OWN: [&str; 8] =
+        ["--array", "--requeue", "--no-requeue", "--open-mode", "--signal", "--output", "--error", "--job-name"];
     if !s.starts_with("--") || s.len() < 3 || s.contains(['\n', '\r']) {
         return Err(format!("--sbatch-arg `{}`: expected one long sbatch option such as --mem=2G", s.escape_debug()));
     }
@@ -148,7 +155,12 @@ pub fn render(opts: &ArrayOptions, input: &ScriptInput) -> String {
          # through files in its case directory (schemas/slurm.md), never the database.\n",
         opts.max_requeues
     ));
-    s.push_str(&format!("exec {} slurm task --map {} --max-requeues {}\n", sh_quote(input.program), sh_quote(input.map_file), opts.max_requeues));
+    s.push_str(&format!(
+        "exec {} slurm task --map {} --max-requeues {}\n",
+        sh_quote(input.program),
+        sh_quote(input.map_file),
+        opts.max_requeues
+    ));
     s
 }
 
@@ -190,7 +202,14 @@ mod tests {
         let log = PathBuf::from("/runs/slurm/sub-1");
         let map = log.join("array.map");
         let program = PathBuf::from("/opt/mp sdf/mpsdf");
-        let input = ScriptInput { job_name: "mpsdf-demo", n_tasks: 4, log_dir: &log, map_file: &map, program: &program, signal_secs: 45 };
+        let input = ScriptInput {
+            job_name: "mpsdf-demo",
+            n_tasks: 4,
+            log_dir: &log,
+            map_file: &map,
+            program: &program,
+            signal_secs: 45,
+        };
         let s = render(&opts(), &input);
         let directives: Vec<&str> = s.lines().filter_map(|l| l.strip_prefix("#SBATCH ")).collect();
         assert_eq!(
@@ -209,9 +228,17 @@ mod tests {
             ]
         );
         assert!(s.starts_with("#!/bin/bash\n"));
-        assert_eq!(s.lines().last().unwrap(), "exec '/opt/mp sdf/mpsdf' slurm task --map '/runs/slurm/sub-1/array.map' --max-requeues 5");
-        let unthrottled = render(&ArrayOptions { max_parallel: None, time_limit_secs: None, partition: None, ..opts() }, &input);
-        assert!(unthrottled.contains("#SBATCH --array=0-3\n") && !unthrottled.contains("--time") && !unthrottled.contains("--partition"));
+        assert_eq!(
+            s.lines().last().unwrap(),
+            "exec '/opt/mp sdf/mpsdf' slurm task --map '/runs/slurm/sub-1/array.map' --max-requeues 5"
+        );
+        let unthrottled =
+            render(&ArrayOptions { max_parallel: None, time_limit_secs: None, partition: None, ..opts() }, &input);
+        assert!(
+            unthrottled.contains("#SBATCH --array=0-3\n")
+                && !unthrottled.contains("--time")
+                && !unthrottled.contains("--partition")
+        );
     }
 
     #[test]
@@ -249,7 +276,8 @@ mod tests {
 
     #[test]
     fn the_map_round_trips() {
-        let cases = vec![("aa11".to_string(), PathBuf::from("/r/aa11")), ("bb22".to_string(), PathBuf::from("/r/b b22"))];
+        let cases =
+            vec![("aa11".to_string(), PathBuf::from("/r/aa11")), ("bb22".to_string(), PathBuf::from("/r/b b22"))];
         let text = render_map(&cases);
         assert_eq!(lookup_map(&text, 1), Some(("bb22".into(), PathBuf::from("/r/b b22"))));
         assert_eq!(lookup_map(&text, 0).unwrap().0, "aa11");

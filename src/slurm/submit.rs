@@ -40,7 +40,8 @@ struct Planned<'a> {
 /// Largest newest checkpoint of the cases, else an estimate from the
 /// particle counts of the first few cases' scenes.
 fn checkpoint_bytes(cases: &[&CaseRow]) -> u64 {
-    let written = cases.iter().filter_map(|c| Store::at(&checkpoint_dir(&c.out_dir)).list().last().map(|e| e.bytes)).max();
+    let written =
+        cases.iter().filter_map(|c| Store::at(&checkpoint_dir(&c.out_dir)).list().last().map(|e| e.bytes)).max();
     if let Some(b) = written {
         return b;
     }
@@ -48,7 +49,10 @@ fn checkpoint_bytes(cases: &[&CaseRow]) -> u64 {
         .iter()
         .take(CASES_SIZED)
         .filter_map(|c| crate::scene::Case::from_text(&c.scene_text, &c.scene_path, &c.overrides).ok())
-        .map(|case| case.simulation(crate::sim::neighbors::SearchMethod::Cells).state.particles.len() as u64 * CHECKPOINT_BYTES_PER_PARTICLE)
+        .map(|case| {
+            case.simulation(crate::sim::neighbors::SearchMethod::Cells).state.particles.len() as u64
+                * CHECKPOINT_BYTES_PER_PARTICLE
+        })
         .max()
         .unwrap_or(0)
 }
@@ -71,16 +75,33 @@ pub fn submit(
     runs_dir: Option<&Path>,
 ) -> Result<Submission, SlurmError> {
     let all = queue.cases()?;
-    let queued: Vec<&CaseRow> = all.iter().filter(|c| c.state == crate::queue::state::CaseState::Queued && !c.cancel_requested && rows.is_none_or(|r| r.contains(&c.row))).collect();
-    let signal_secs = opts.signal_secs.unwrap_or_else(|| script::signal_lead_secs(checkpoint_bytes(&queued), opts.time_limit_secs));
+    let queued: Vec<&CaseRow> = all
+        .iter()
+        .filter(|c| {
+            c.state == crate::queue::state::CaseState::Queued
+                && !c.cancel_requested
+                && rows.is_none_or(|r| r.contains(&c.row))
+        })
+        .collect();
+    let signal_secs =
+        opts.signal_secs.unwrap_or_else(|| script::signal_lead_secs(checkpoint_bytes(&queued), opts.time_limit_secs));
     if let Some(limit) = opts.time_limit_secs {
         if signal_secs >= limit {
-            return Err(SlurmError::Invalid { message: format!("--signal-secs {signal_secs} is not less than --time ({limit} s)") });
+            return Err(SlurmError::Invalid {
+                message: format!("--signal-secs {signal_secs} is not less than --time ({limit} s)"),
+            });
         }
     }
     let runs = runs_dir.map_or_else(|| queue.runs_dir(), Path::to_path_buf);
     let dir = runs.join("slurm").join(format!("sub-{}", (crate::queue::db::now() * 1000.0) as u64));
-    let empty = |script: String, map: String| Submission { array_job: None, cases: Vec::new(), dir: dir.clone(), script, map, signal_secs };
+    let empty = |script: String, map: String| Submission {
+        array_job: None,
+        cases: Vec::new(),
+        dir: dir.clone(),
+        script,
+        map,
+        signal_secs,
+    };
     if queued.is_empty() {
         return Ok(empty(String::new(), String::new()));
     }
@@ -106,8 +127,10 @@ pub fn submit(
             c.out_dir.clone()
         }
     };
-    let map = script::render_map(&reserved.iter().map(|p| (p.row.case_id.clone(), case_dir(p.row))).collect::<Vec<_>>());
-    let input = ScriptInput { job_name, n_tasks: reserved.len(), log_dir: &dir, map_file: &map_file, program, signal_secs };
+    let map =
+        script::render_map(&reserved.iter().map(|p| (p.row.case_id.clone(), case_dir(p.row))).collect::<Vec<_>>());
+    let input =
+        ScriptInput { job_name, n_tasks: reserved.len(), log_dir: &dir, map_file: &map_file, program, signal_secs };
     let text = script::render(opts, &input);
     let cases: Vec<(String, String)> = reserved.iter().map(|p| (p.row.case_id.clone(), p.row.label.clone())).collect();
     if dry_run {
@@ -127,7 +150,14 @@ pub fn submit(
     Ok(Submission { array_job: Some(job), cases, dir, script: text, map, signal_secs })
 }
 
-fn write_submission(cases: &[Planned], dir: &Path, map_file: &Path, map: &str, script_file: &Path, text: &str) -> Result<(), SlurmError> {
+fn write_submission(
+    cases: &[Planned],
+    dir: &Path,
+    map_file: &Path,
+    map: &str,
+    script_file: &Path,
+    text: &str,
+) -> Result<(), SlurmError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |cause: std::io::Error| SlurmError::Io { path, cause }

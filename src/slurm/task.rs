@@ -38,9 +38,14 @@ pub struct TaskEnv {
 impl TaskEnv {
     /// Reads the `SLURM_*` variables; names the missing or malformed one.
     pub fn from_env(get: impl Fn(&str) -> Option<String>) -> Result<TaskEnv, SlurmError> {
-        let need =
-            |name: &str| get(name).ok_or_else(|| SlurmError::Task { message: format!("{name} is not set: `mpsdf slurm task` runs inside a SLURM array job") });
-        let number = |name: &str, v: String| v.trim().parse::<u64>().map_err(|_| SlurmError::Task { message: format!("{name} = `{v}` is not a number") });
+        let need = |name: &str| {
+            get(name).ok_or_else(|| SlurmError::Task {
+                message: format!("{name} is not set: `mpsdf slurm task` runs inside a SLURM array job"),
+            })
+        };
+        let number = |name: &str, v: String| {
+            v.trim().parse::<u64>().map_err(|_| SlurmError::Task { message: format!("{name} = `{v}` is not a number") })
+        };
         let array_job = need("SLURM_ARRAY_JOB_ID")?;
         number("SLURM_ARRAY_JOB_ID", array_job.clone())?;
         let index = number("SLURM_ARRAY_TASK_ID", need("SLURM_ARRAY_TASK_ID")?)? as usize;
@@ -76,13 +81,21 @@ fn task_err(message: String) -> SlurmError {
 
 /// Runs the task of `env` from the map file `map`. `warned` is set by
 /// SIGUSR1: a stop then requeues the task.
-pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warned: &AtomicBool) -> Result<TaskExit, SlurmError> {
+pub fn run(
+    map: &Path,
+    max_requeues: u32,
+    env: &TaskEnv,
+    control: &Control,
+    warned: &AtomicBool,
+) -> Result<TaskExit, SlurmError> {
     let map_text = std::fs::read_to_string(map).map_err(|e| task_err(format!("map file {}: {e}", map.display())))?;
     let (case_id, dir) = super::script::lookup_map(&map_text, env.index)
         .ok_or_else(|| task_err(format!("map file {}: no line for array index {}", map.display(), env.index)))?;
     let job_name = env.job();
     let spec_path = files::spec_path(&dir);
-    let spec: TaskSpec = files::read(&spec_path).map_err(task_err)?.ok_or_else(|| task_err(format!("{} is missing", spec_path.display())))?;
+    let spec: TaskSpec = files::read(&spec_path)
+        .map_err(task_err)?
+        .ok_or_else(|| task_err(format!("{} is missing", spec_path.display())))?;
     let end = |outcome: &str,
                reason: Option<String>,
                sim_time: f64,
@@ -109,7 +122,14 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warn
         Ok(TaskExit::Ended(outcome.into()))
     };
     if spec.case_id != case_id {
-        return end("failed", Some(format!("{} is case {}, the map says {case_id}", spec_path.display(), spec.case_id)), 0.0, 0, 0.0, None);
+        return end(
+            "failed",
+            Some(format!("{} is case {}, the map says {case_id}", spec_path.display(), spec.case_id)),
+            0.0,
+            0,
+            0.0,
+            None,
+        );
     }
     let case = match Case::from_text(&spec.scene_text, &spec.scene_path, &spec.overrides) {
         Ok(c) => c,
@@ -119,7 +139,9 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warn
     if id != case_id {
         return end(
             "failed",
-            Some(format!("the parameters now resolve to case id {id} (program defaults changed?); resubmit the manifest")),
+            Some(format!(
+                "the parameters now resolve to case id {id} (program defaults changed?); resubmit the manifest"
+            )),
             0.0,
             0,
             0.0,
@@ -132,9 +154,16 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warn
         Ok(None) => return stopped(&dir, &job_name, env, max_requeues, warned, 0.0, 0, &end),
         Err(e) => return end("failed", Some(format!("cannot lock {}: {e}", dir.display())), 0.0, 0, 0.0, None),
     };
-    let host = std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "localhost".into());
-    let started =
-        Started { format: FORMAT, job: job_name.clone(), restart_count: env.restart_count, host, pid: std::process::id(), at: crate::queue::db::now() };
+    let host =
+        std::fs::read_to_string("/etc/hostname").map(|s| s.trim().to_string()).unwrap_or_else(|_| "localhost".into());
+    let started = Started {
+        format: FORMAT,
+        job: job_name.clone(),
+        restart_count: env.restart_count,
+        host,
+        pid: std::process::id(),
+        at: crate::queue::db::now(),
+    };
     let started_path = files::started_path(&dir, &job_name);
     // A start after SLURM requeued the job itself (node failure, preemption)
     // supersedes what the stopped run reported.
@@ -153,7 +182,10 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warn
         fresh: false,
         control: control.clone(),
     };
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(env.threads).build().map_err(|e| task_err(format!("thread pool: {e}")))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(env.threads)
+        .build()
+        .map_err(|e| task_err(format!("thread pool: {e}")))?;
     let mut last = Instant::now();
     let mut reached = (0.0, 0u64);
     let mut progress = |p: Progress| {
@@ -165,7 +197,11 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warn
     };
     let result = pool.install(|| job::execute(&job, &mut progress));
     let results = job::results_path(&dir);
-    let measure = || crate::metrics::measure_file(&case, &results).map_err(|e| tracing::warn!("case {case_id}: metrics not measured: {e}")).ok();
+    let measure = || {
+        crate::metrics::measure_file(&case, &results)
+            .map_err(|e| tracing::warn!("case {case_id}: metrics not measured: {e}"))
+            .ok()
+    };
     match result {
         Err(e) => end("failed", Some(e.to_string()), reached.0, reached.1, 0.0, None),
         Ok(Executed::AlreadyEnded { step, time, end: how, .. }) => {
@@ -174,25 +210,48 @@ pub fn run(map: &Path, max_requeues: u32, env: &TaskEnv, control: &Control, warn
         }
         Ok(Executed::Ran(s)) => match &s.outcome {
             Outcome::Completed => end("done", None, s.time, s.steps, s.total_wall_seconds, measure()),
-            Outcome::Diverged(d) => end("diverged", Some(d.to_string()), s.time, s.steps, s.total_wall_seconds, measure()),
-            Outcome::DivergedCell(d) => end("diverged", Some(d.to_string()), s.time, s.steps, s.total_wall_seconds, measure()),
-            Outcome::Stopped(StopReason::Interrupt) => stopped(&dir, &job_name, env, max_requeues, warned, s.time, s.steps, &end),
-            Outcome::Stopped(other) => {
-                end("queued", Some(format!("stopped ({other:?}) at t = {:.6} s; checkpoint written", s.time)), s.time, s.steps, s.total_wall_seconds, None)
+            Outcome::Diverged(d) => {
+                end("diverged", Some(d.to_string()), s.time, s.steps, s.total_wall_seconds, measure())
             }
+            Outcome::DivergedCell(d) => {
+                end("diverged", Some(d.to_string()), s.time, s.steps, s.total_wall_seconds, measure())
+            }
+            Outcome::Stopped(StopReason::Interrupt) => {
+                stopped(&dir, &job_name, env, max_requeues, warned, s.time, s.steps, &end)
+            }
+            Outcome::Stopped(other) => end(
+                "queued",
+                Some(format!("stopped ({other:?}) at t = {:.6} s; checkpoint written", s.time)),
+                s.time,
+                s.steps,
+                s.total_wall_seconds,
+                None,
+            ),
         },
     }
 }
 
-type EndFn<'a> = dyn Fn(&str, Option<String>, f64, u64, f64, Option<crate::metrics::Metrics>) -> Result<TaskExit, SlurmError> + 'a;
+type EndFn<'a> =
+    dyn Fn(&str, Option<String>, f64, u64, f64, Option<crate::metrics::Metrics>) -> Result<TaskExit, SlurmError> + 'a;
 
 /// After a signal. SIGTERM alone: report `queued` (checkpoint written).
 /// SIGUSR1: requeue (progress file first, so the fold knows), unless the
 /// cap is reached or scontrol refuses.
 #[allow(clippy::too_many_arguments)]
-fn stopped(dir: &Path, job: &str, env: &TaskEnv, max_requeues: u32, warned: &AtomicBool, time: f64, steps: u64, end: &EndFn) -> Result<TaskExit, SlurmError> {
+fn stopped(
+    dir: &Path,
+    job: &str,
+    env: &TaskEnv,
+    max_requeues: u32,
+    warned: &AtomicBool,
+    time: f64,
+    steps: u64,
+    end: &EndFn,
+) -> Result<TaskExit, SlurmError> {
     if !warned.load(Ordering::SeqCst) {
-        let reason = format!("SIGTERM (scancel, preemption or the time limit) at t = {time:.6} s; checkpoint written, not requeued");
+        let reason = format!(
+            "SIGTERM (scancel, preemption or the time limit) at t = {time:.6} s; checkpoint written, not requeued"
+        );
         return end("queued", Some(reason), time, steps, 0.0, None);
     }
     if env.restart_count >= max_requeues {
@@ -203,7 +262,14 @@ fn stopped(dir: &Path, job: &str, env: &TaskEnv, max_requeues: u32, warned: &Ato
     write_progress(dir, job, env.restart_count, time, steps, Some("requeued"));
     match scheduler::requeue(job) {
         Ok(()) => Ok(TaskExit::Requeued),
-        Err(e) => end("queued", Some(format!("signalled at t = {time:.6} s, checkpoint written; not requeued: {e}")), time, steps, 0.0, None),
+        Err(e) => end(
+            "queued",
+            Some(format!("signalled at t = {time:.6} s, checkpoint written; not requeued: {e}")),
+            time,
+            steps,
+            0.0,
+            None,
+        ),
     }
 }
 
@@ -231,16 +297,29 @@ mod tests {
 
     #[test]
     fn the_environment_is_read_and_a_missing_variable_is_named() {
-        let vars: HashMap<&str, &str> =
-            [("SLURM_ARRAY_JOB_ID", "41"), ("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_RESTART_COUNT", "2"), ("SLURM_CPUS_PER_TASK", "4")].into();
+        let vars: HashMap<&str, &str> = [
+            ("SLURM_ARRAY_JOB_ID", "41"),
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_RESTART_COUNT", "2"),
+            ("SLURM_CPUS_PER_TASK", "4"),
+        ]
+        .into();
         let env = TaskEnv::from_env(|k| vars.get(k).map(|v| v.to_string())).unwrap();
         assert_eq!(env, TaskEnv { array_job: "41".into(), index: 3, restart_count: 2, threads: 4 });
         assert_eq!(env.job(), "41_3");
         let first = TaskEnv::from_env(|k| vars.get(k).filter(|_| k.contains("ARRAY")).map(|v| v.to_string())).unwrap();
         assert_eq!((first.restart_count, first.threads), (0, 1));
-        let err = TaskEnv::from_env(|k| vars.get(k).filter(|_| k != "SLURM_ARRAY_TASK_ID").map(|v| v.to_string())).unwrap_err();
+        let err = TaskEnv::from_env(|k| vars.get(k).filter(|_| k != "SLURM_ARRAY_TASK_ID").map(|v| v.to_string()))
+            .unwrap_err();
         assert!(err.to_string().contains("SLURM_ARRAY_TASK_ID"), "{err}");
-        let bad = TaskEnv::from_env(|k| if k == "SLURM_ARRAY_TASK_ID" { Some("x".into()) } else { vars.get(k).map(|v| v.to_string()) }).unwrap_err();
+        let bad = TaskEnv::from_env(|k| {
+            if k == "SLURM_ARRAY_TASK_ID" {
+                Some("x".into())
+            } else {
+                vars.get(k).map(|v| v.to_string())
+            }
+        })
+        .unwrap_err();
         assert!(bad.to_string().contains("`x`"), "{bad}");
     }
 }

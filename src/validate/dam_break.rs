@@ -77,12 +77,19 @@ pub struct FrontMetrics {
 }
 
 fn max_rel_error(t: &[f64], z: &[f64], data: &[(f64, f64)], shift: f64) -> f64 {
-    data.iter().map(|&(tk, zk)| ((interpolate(t, z, tk + shift) - zk) / zk).abs()).fold(0.0, |a, e| if e.is_nan() { f64::INFINITY } else { a.max(e) })
+    data.iter().map(|&(tk, zk)| ((interpolate(t, z, tk + shift) - zk) / zk).abs()).fold(0.0, |a, e| {
+        if e.is_nan() {
+            f64::INFINITY
+        } else {
+            a.max(e)
+        }
+    })
 }
 
 /// Analyses a dimensionless front series (T ascending).
 pub fn analyse(t: &[f64], z: &[f64]) -> FrontMetrics {
-    let data: Vec<(f64, f64)> = reference(MARTIN_MOYCE_CSV, Some("a=2.25in")).into_iter().filter(|p| p.0 <= 3.0).collect();
+    let data: Vec<(f64, f64)> =
+        reference(MARTIN_MOYCE_CSV, Some("a=2.25in")).into_iter().filter(|p| p.0 <= 3.0).collect();
     let raw = max_rel_error(t, z, &data, 0.0);
     let (mut best_shift, mut best) = (0.0, raw);
     for k in 0..=400 {
@@ -95,7 +102,8 @@ pub fn analyse(t: &[f64], z: &[f64]) -> FrontMetrics {
     let (t0, t1) = (1.219, 2.547);
     let secant = |shift: f64| (interpolate(t, z, t1 + shift) - interpolate(t, z, t0 + shift)) / (t1 - t0);
     let slope = secant(0.0);
-    let ko: Vec<(f64, f64)> = reference(KOSHIZUKA_OKA_CSV, None).into_iter().filter(|p| p.0 > 0.0 && p.0 <= 3.0).collect();
+    let ko: Vec<(f64, f64)> =
+        reference(KOSHIZUKA_OKA_CSV, None).into_iter().filter(|p| p.0 > 0.0 && p.0 <= 3.0).collect();
     FrontMetrics {
         raw_max_rel_error: raw,
         best_shift,

@@ -176,8 +176,12 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, StillW
     let p_mean: Vec<f64> = p_sum.iter().map(|s| s / ns).collect();
     let y_mean: Vec<f64> = y_sum.iter().map(|s| s / ns).collect();
     let deep: Vec<usize> = (0..n).filter(|&k| surface - y_mean[k] > 3.0 * l0).collect();
-    let (my, mp) = (deep.iter().map(|&k| y_mean[k]).sum::<f64>() / deep.len() as f64, deep.iter().map(|&k| p_mean[k]).sum::<f64>() / deep.len() as f64);
-    let slope = deep.iter().map(|&k| (y_mean[k] - my) * (p_mean[k] - mp)).sum::<f64>() / deep.iter().map(|&k| (y_mean[k] - my).powi(2)).sum::<f64>();
+    let (my, mp) = (
+        deep.iter().map(|&k| y_mean[k]).sum::<f64>() / deep.len() as f64,
+        deep.iter().map(|&k| p_mean[k]).sum::<f64>() / deep.len() as f64,
+    );
+    let slope = deep.iter().map(|&k| (y_mean[k] - my) * (p_mean[k] - mp)).sum::<f64>()
+        / deep.iter().map(|&k| (y_mean[k] - my).powi(2)).sum::<f64>();
     let zero_level = my - mp / slope;
     // Depth is measured from the top particle row, where the scheme imposes
     // P = 0 (free-surface particles), so "the top two layers" are rows 0 and 1.
@@ -200,7 +204,8 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, StillW
         row_p[row_of(k)] += p_mean[k];
         row_expect[row_of(k)] += rho * g * depth_of(k);
     }
-    let row_ratios: Vec<f64> = (0..=rows).map(|r| if r >= 2 && row_expect[r] > 0.0 { row_p[r] / row_expect[r] } else { f64::NAN }).collect();
+    let row_ratios: Vec<f64> =
+        (0..=rows).map(|r| if r >= 2 && row_expect[r] > 0.0 { row_p[r] / row_expect[r] } else { f64::NAN }).collect();
     let row_max_rel_error = row_ratios.iter().filter(|r| r.is_finite()).map(|r| (r - 1.0).abs()).fold(0.0, f64::max);
     let span = (window.1 - window.0) * 0.8;
     let drift_of = |k: usize| {

@@ -106,14 +106,22 @@ fn check_scene(case: &Case) -> Result<(), UniformFlowError> {
 
 /// Compares a finished run's steady profile (`/profiles/steady`) with the
 /// reference of §5.5.
-pub fn compare(case: &Case, results: &Results, steps: u64, wall_seconds: f64) -> Result<UniformFlowReport, UniformFlowError> {
+pub fn compare(
+    case: &Case,
+    results: &Results,
+    steps: u64,
+    wall_seconds: f64,
+) -> Result<UniformFlowReport, UniformFlowError> {
     check_scene(case)?;
     let not = |m: &str| UniformFlowError::NotUniformFlow(m.into());
     let s = &case.file.scene;
     let theta_deg = s.slope_deg.unwrap_or_default();
     let flowing = s.fluid.iter().find(|b| !b.is_static).ok_or_else(|| not("no mobile fluid block"))?;
     let erodible = s.fluid.iter().any(|b| b.is_static);
-    let profile = results.profiles.get("steady").ok_or_else(|| not("no steady profile was written (start_time after end_time?)"))?;
+    let profile = results
+        .profiles
+        .get("steady")
+        .ok_or_else(|| not("no steady profile was written (start_time after end_time?)"))?;
     let col = |k: &str| profile.dataset(k).map(<[f64]>::to_vec).unwrap_or_default();
     let attrs = &profile.attributes;
     let depth = attr(attrs, "depth").ok_or_else(|| not("profile without a depth"))?;
@@ -124,16 +132,24 @@ pub fn compare(case: &Case, results: &Results, steps: u64, wall_seconds: f64) ->
     let scale = velocity_scale(depth, m.d, g);
     let (z, c, u) = (col("z"), col("c"), col("u"));
     let zeta: Vec<f64> = z.iter().map(|z| z / depth).collect();
-    let (c_ref, u_ref, u_mean_ref, c_mean_ref, c_t_ref, window): (Vec<f64>, Vec<f64>, f64, f64, f64, (f64, f64)) = if erodible {
-        let r = erodible_bed(&m, theta, 20_000)?;
-        let c_ref = zeta.iter().map(|&x| interpolate(&r.zeta, &r.c, x)).collect();
-        let u_ref = zeta.iter().map(|&x| interpolate(&r.zeta, &r.u_star, x) * scale).collect();
-        (c_ref, u_ref, r.int_u_star * scale, r.c_mean, r.c_t, (0.1, 0.9))
-    } else {
-        let c0 = flowing.concentration;
-        let r = rigid_bed(&m, theta, c0, &zeta.iter().map(|x| x.clamp(0.0, 1.0)).collect::<Vec<_>>())?;
-        (vec![c0; zeta.len()], r.u_star.iter().map(|v| v * scale).collect(), r.u_mean_star * scale, c0, c0, (0.2, 0.9))
-    };
+    let (c_ref, u_ref, u_mean_ref, c_mean_ref, c_t_ref, window): (Vec<f64>, Vec<f64>, f64, f64, f64, (f64, f64)) =
+        if erodible {
+            let r = erodible_bed(&m, theta, 20_000)?;
+            let c_ref = zeta.iter().map(|&x| interpolate(&r.zeta, &r.c, x)).collect();
+            let u_ref = zeta.iter().map(|&x| interpolate(&r.zeta, &r.u_star, x) * scale).collect();
+            (c_ref, u_ref, r.int_u_star * scale, r.c_mean, r.c_t, (0.1, 0.9))
+        } else {
+            let c0 = flowing.concentration;
+            let r = rigid_bed(&m, theta, c0, &zeta.iter().map(|x| x.clamp(0.0, 1.0)).collect::<Vec<_>>())?;
+            (
+                vec![c0; zeta.len()],
+                r.u_star.iter().map(|v| v * scale).collect(),
+                r.u_mean_star * scale,
+                c0,
+                c0,
+                (0.2, 0.9),
+            )
+        };
     let inside = |x: f64| (window.0..=window.1).contains(&x);
     let mut u_max_error: f64 = 0.0;
     let mut c_max_error: f64 = 0.0;
@@ -142,11 +158,13 @@ pub fn compare(case: &Case, results: &Results, steps: u64, wall_seconds: f64) ->
         c_max_error = c_max_error.max((c[k] - c_ref[k]).abs());
     }
     // Depth averages over the bins inside the layer (bins are equal in z).
-    let layer: Vec<usize> = (0..zeta.len()).filter(|&k| (0.0..=1.0).contains(&zeta[k]) && c[k].is_finite() && u[k].is_finite()).collect();
+    let layer: Vec<usize> =
+        (0..zeta.len()).filter(|&k| (0.0..=1.0).contains(&zeta[k]) && c[k].is_finite() && u[k].is_finite()).collect();
     let c_mean = layer.iter().map(|&k| c[k]).sum::<f64>() / layer.len().max(1) as f64;
     let c_t = layer.iter().map(|&k| c[k] * u[k]).sum::<f64>() / layer.iter().map(|&k| u[k]).sum::<f64>();
     let series = |k: &str| results.series(k).map(<[f64]>::to_vec).unwrap_or_default();
-    let (mobile_sed, all_sed, count) = (series("mobile_sediment_volume"), series("sediment_volume"), series("n_particles"));
+    let (mobile_sed, all_sed, count) =
+        (series("mobile_sediment_volume"), series("sediment_volume"), series("n_particles"));
     let first_last = |v: &[f64]| (v.first().copied().unwrap_or(f64::NAN), v.last().copied().unwrap_or(f64::NAN));
     let (inventory_start, inventory_end) = first_last(&mobile_sed);
     let (all_start, all_end) = first_last(&all_sed);
@@ -175,6 +193,8 @@ pub fn compare(case: &Case, results: &Results, steps: u64, wall_seconds: f64) ->
         sediment_change: (all_end - all_start) / all_start,
         mobile_start,
         mobile_end,
-        bins: (0..zeta.len()).map(|k| Bin { zeta: zeta[k], c: c[k], c_ref: c_ref[k], u: u[k], u_ref: u_ref[k] }).collect(),
+        bins: (0..zeta.len())
+            .map(|k| Bin { zeta: zeta[k], c: c[k], c_ref: c_ref[k], u: u[k], u_ref: u_ref[k] })
+            .collect(),
     })
 }

@@ -57,7 +57,14 @@ fn state_bits(sim: &Simulation) -> Vec<u64> {
         bits.extend([*k as u64, d.to_bits()]);
     }
     let o = &s.outflow;
-    bits.extend([o.particles, o.volume.to_bits(), o.sediment.to_bits(), o.mass.to_bits(), o.momentum[0].to_bits(), o.momentum[1].to_bits()]);
+    bits.extend([
+        o.particles,
+        o.volume.to_bits(),
+        o.sediment.to_bits(),
+        o.mass.to_bits(),
+        o.momentum[0].to_bits(),
+        o.momentum[1].to_bits(),
+    ]);
     bits
 }
 
@@ -99,7 +106,14 @@ fn step_through_with(case: &Case, threads: usize, search: SearchMethod, drop_cac
         sim.refresh_pressure();
         let mut bits = particle_bits(&sim.state.particles);
         bits.extend(state_bits(&sim));
-        Stepped { bits, deep, mobilised, static_start, static_end: sim.state.particles.count(Kind::Static), fallbacks: sim.active_fallbacks() }
+        Stepped {
+            bits,
+            deep,
+            mobilised,
+            static_start,
+            static_end: sim.state.particles.count(Kind::Static),
+            fallbacks: sim.active_fallbacks(),
+        }
     })
 }
 
@@ -115,7 +129,12 @@ fn the_active_set_skips_the_deep_bed_and_changes_no_bit_while_the_bed_erodes() {
     let (first, last) = (on.deep[0], on.deep[on.deep.len() - 1]);
     assert!(first > 1000, "{first} of 1600 bed particles deep at the start");
     assert!(on.mobilised > 0 && on.static_end < on.static_start, "the bed must erode for this test to mean anything");
-    assert!(last < first, "the deep region shrinks as the bed erodes ({first} → {last}; bed {} → {})", on.static_start, on.static_end);
+    assert!(
+        last < first,
+        "the deep region shrinks as the bed erodes ({first} → {last}; bed {} → {})",
+        on.static_start,
+        on.static_end
+    );
     assert_eq!(on.mobilised, off.mobilised);
     assert_eq!(on.bits.len(), off.bits.len());
     assert!(on.bits == off.bits, "the active set changed some bits");
@@ -136,18 +155,27 @@ fn a_run_with_the_active_set_writes_the_same_series_and_final_state() {
     let run = |active: bool| {
         let mut sink = MemorySink::default();
         let c = deep_bed(active, &[("solver.end_time", "0.08")]);
-        engine::run(&c, engine::Start::Fresh, &RunOptions { threads: 2, ..Default::default() }, &mut sink, &mut |_| {}).unwrap();
+        engine::run(&c, engine::Start::Fresh, &RunOptions { threads: 2, ..Default::default() }, &mut sink, &mut |_| {})
+            .unwrap();
         sink
     };
     let (off, on) = (run(false), run(true));
     let rows = |s: &MemorySink| s.rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<u64>>();
     assert!(off.rows.len() >= 8);
     assert!(rows(&on) == rows(&off), "series differ");
-    assert!(particle_bits(on.last.as_ref().unwrap()) == particle_bits(off.last.as_ref().unwrap()), "final particles differ");
+    assert!(
+        particle_bits(on.last.as_ref().unwrap()) == particle_bits(off.last.as_ref().unwrap()),
+        "final particles differ"
+    );
     // The flag is a resolved parameter, so it shows in /case (and in the case id) when set.
-    assert!(on.case.iter().any(|(k, _)| k == "solver.active_set") && off.case.iter().any(|(k, _)| k == "solver.active_set"));
+    assert!(
+        on.case.iter().any(|(k, _)| k == "solver.active_set") && off.case.iter().any(|(k, _)| k == "solver.active_set")
+    );
     let unset = Case::from_text(ERODIBLE_18, "uniform-flow-erodible-18.toml", &[]).unwrap();
-    assert!(!unset.flat_parameters().iter().any(|(k, _)| k == "solver.active_set"), "unset stays out of /case and the case id");
+    assert!(
+        !unset.flat_parameters().iter().any(|(k, _)| k == "solver.active_set"),
+        "unset stays out of /case and the case id"
+    );
     assert!(unset.simulation(SearchMethod::Cells).params.active_set, "unset is on in a scene with a static block");
 }
 

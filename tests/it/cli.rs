@@ -46,11 +46,17 @@ fn text(o: &[u8]) -> String {
 }
 
 fn attr_f64(loc: &hdf5::Location, name: &str) -> f64 {
-    loc.attr(name).unwrap_or_else(|e| panic!("attribute {name}: {e}")).read_scalar::<f64>().unwrap_or_else(|e| panic!("attribute {name} as f64: {e}"))
+    loc.attr(name)
+        .unwrap_or_else(|e| panic!("attribute {name}: {e}"))
+        .read_scalar::<f64>()
+        .unwrap_or_else(|e| panic!("attribute {name} as f64: {e}"))
 }
 
 fn attr_i64(loc: &hdf5::Location, name: &str) -> i64 {
-    loc.attr(name).unwrap_or_else(|e| panic!("attribute {name}: {e}")).read_scalar::<i64>().unwrap_or_else(|e| panic!("attribute {name} as i64: {e}"))
+    loc.attr(name)
+        .unwrap_or_else(|e| panic!("attribute {name}: {e}"))
+        .read_scalar::<i64>()
+        .unwrap_or_else(|e| panic!("attribute {name} as i64: {e}"))
 }
 
 fn attr_text(loc: &hdf5::Location, name: &str) -> String {
@@ -75,7 +81,14 @@ fn run_writes_results_with_series_case_and_run_metadata() {
 
     let f = hdf5::File::open(&path).expect("results.h5 opens");
     let series = f.group("series").expect("/series exists");
-    let expected_units = [("t", "s"), ("dt", "s"), ("u_max", "m/s"), ("n_particles", "1"), ("total_fluid_volume", "m^2"), ("front_x", "m")];
+    let expected_units = [
+        ("t", "s"),
+        ("dt", "s"),
+        ("u_max", "m/s"),
+        ("n_particles", "1"),
+        ("total_fluid_volume", "m^2"),
+        ("front_x", "m"),
+    ];
     let n = read_series(&path, "t").expect("/series/t reads").len();
     assert!(n >= 2, "expected the t = 0 sample and at least one more, got {n}");
     for (name, units) in expected_units {
@@ -121,7 +134,8 @@ fn run_json_prints_status_and_results_path() {
     let o = c.output().unwrap();
     assert_eq!(o.status.code(), Some(0), "stderr: {}", text(&o.stderr));
     let stdout = text(&o.stdout);
-    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("stdout is not one JSON value ({e}): {stdout}"));
+    let v: serde_json::Value =
+        serde_json::from_str(stdout.trim()).unwrap_or_else(|e| panic!("stdout is not one JSON value ({e}): {stdout}"));
     assert!(v.is_object(), "{v}");
     assert_eq!(v["status"], "completed", "{v}");
     let results = v["results"].as_str().unwrap_or_else(|| panic!("no `results` string in {v}"));
@@ -144,7 +158,12 @@ fn set_overrides_are_recorded_and_change_the_run() {
         let f = hdf5::File::open(dir.join("results.h5")).unwrap();
         let case = f.group("case").unwrap();
         let run = f.group("run").unwrap();
-        (attr_f64(&case, "solver.courant"), attr_f64(&case, "scene.spacing"), attr_text(&case, "overrides"), attr_i64(&run, "steps"))
+        (
+            attr_f64(&case, "solver.courant"),
+            attr_f64(&case, "scene.spacing"),
+            attr_text(&case, "overrides"),
+            attr_i64(&run, "steps"),
+        )
     };
     let (c0, l0, _, n0) = steps(&base);
     let (c1, l1, ov1, n1) = steps(&fine);
@@ -270,7 +289,9 @@ fn diverged_run_json_reports_diverged() {
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("out");
     let mut c = mpsdf();
-    c.args(["run", "dam-break", "--json", "--set", SHORT, "--set", COARSE, "--set", "solver.max_speed=0.01"]).arg("--out").arg(&out);
+    c.args(["run", "dam-break", "--json", "--set", SHORT, "--set", COARSE, "--set", "solver.max_speed=0.01"])
+        .arg("--out")
+        .arg(&out);
     let o = c.output().unwrap();
     assert_eq!(o.status.code(), Some(4), "stderr: {}", text(&o.stderr));
     let v: serde_json::Value = serde_json::from_str(text(&o.stdout).trim()).expect("stdout is one JSON object");
@@ -313,7 +334,20 @@ fn plot_lists_and_draws_series() {
 
 fn bench_json(search: &str) {
     let o = mpsdf()
-        .args(["bench", "--particles", "2000", "--steps", "5", "--warmup", "2", "--json", "--threads", "1", "--neighbor-search", search])
+        .args([
+            "bench",
+            "--particles",
+            "2000",
+            "--steps",
+            "5",
+            "--warmup",
+            "2",
+            "--json",
+            "--threads",
+            "1",
+            "--neighbor-search",
+            search,
+        ])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(0), "stderr: {}", text(&o.stderr));
@@ -322,7 +356,15 @@ fn bench_json(search: &str) {
     assert_eq!(lines.len(), 1, "bench --json prints one line: {stdout}");
     let v: serde_json::Value = serde_json::from_str(lines[0]).unwrap_or_else(|e| panic!("not JSON ({e}): {stdout}"));
     assert!(v.is_object(), "{v}");
-    for k in ["particles", "steps", "threads", "neighbor_search", "particle_steps_per_second", "neighbors_per_particle", "stage_seconds"] {
+    for k in [
+        "particles",
+        "steps",
+        "threads",
+        "neighbor_search",
+        "particle_steps_per_second",
+        "neighbors_per_particle",
+        "stage_seconds",
+    ] {
         assert!(v.get(k).is_some(), "bench JSON lacks `{k}`: {v}");
     }
     let particles = v["particles"].as_u64().expect("particles is an integer") as f64;
@@ -352,7 +394,11 @@ fn bench_json_brute() {
 fn help_of_every_subcommand_exits_0() {
     mpsdf().arg("--help").assert().code(0).stdout(predicate::str::contains("Usage"));
     for sub in ["run", "bench", "validate", "plot"] {
-        mpsdf().args([sub, "--help"]).assert().code(0).stdout(predicate::str::contains("Usage").and(predicate::str::contains(sub)));
+        mpsdf()
+            .args([sub, "--help"])
+            .assert()
+            .code(0)
+            .stdout(predicate::str::contains("Usage").and(predicate::str::contains(sub)));
     }
 }
 

@@ -41,7 +41,11 @@ fn run_until(sim: &mut Simulation, end: f64) {
 /// STATIC state (§7.2), row by row from the bed up.
 #[test]
 fn a_saturated_bed_on_15_degrees_stays_at_rest_for_2_s() {
-    let c = case(&[("scene.slope_deg", "15.0"), ("scene.fluid.1.concentration", "0.6"), ("scene.physics.deposition_erosion", "true")]);
+    let c = case(&[
+        ("scene.slope_deg", "15.0"),
+        ("scene.fluid.1.concentration", "0.6"),
+        ("scene.physics.deposition_erosion", "true"),
+    ]);
     let mut sim = c.simulation(SearchMethod::Cells);
     let l0 = sim.params.l0;
     let start = positions_by_id(&sim.state.particles);
@@ -87,7 +91,11 @@ fn clear_water_erodes_the_bed_at_a_finite_rate() {
             *rows.entry((p.x[i] / l0).floor() as i64).or_insert(0usize) += 1;
         }
         let worst = (0..40).map(|k| 10 - rows.get(&k).copied().unwrap_or(0)).max().unwrap();
-        assert!(worst as f64 <= bound / l0 + 1.0, "c = {c_water}: a strip lost {worst} rows, the rate allows {:.2}", bound / l0 + 1.0);
+        assert!(
+            worst as f64 <= bound / l0 + 1.0,
+            "c = {c_water}: a strip lost {worst} rows, the rate allows {:.2}",
+            bound / l0 + 1.0
+        );
         let s1 = sediment(p);
         assert!((s1 - s0).abs() <= 1e-12 * s0, "c = {c_water}: sediment {s0} → {s1}");
         // The limiter keeps c in bounds up to round-off (the debug-build assertion
@@ -102,7 +110,11 @@ fn clear_water_erodes_the_bed_at_a_finite_rate() {
 #[test]
 fn relaxation_k_at_2_and_past_the_seed_bound_stays_physical() {
     for k in ["2.0", "10.5"] {
-        let c = case(&[("solver.relaxation_k", k), ("solver.end_time", "0.5"), ("scene.physics.deposition_erosion", "true")]);
+        let c = case(&[
+            ("solver.relaxation_k", k),
+            ("solver.end_time", "0.5"),
+            ("scene.physics.deposition_erosion", "true"),
+        ]);
         let mut sink = MemorySink::default();
         let s = engine::run(&c, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
         assert_eq!(s.outcome, Outcome::Completed, "K = {k}");

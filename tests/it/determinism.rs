@@ -13,7 +13,8 @@ const DAM_BREAK: &str = include_str!("../../campaigns/dam-break.toml");
 /// The shipped dam break at L/40 (3 200 fluid particles, enough for rayon
 /// to split every stage across threads), cut to `end` seconds.
 fn case(end: f64, extra: &[(&str, &str)]) -> Case {
-    let mut set = vec![("solver.end_time".to_string(), end.to_string()), ("solver.output_interval".into(), "0.002".into())];
+    let mut set =
+        vec![("solver.end_time".to_string(), end.to_string()), ("solver.output_interval".into(), "0.002".into())];
     set.extend(extra.iter().map(|(k, v)| (k.to_string(), v.to_string())));
     Case::from_text(DAM_BREAK, "dam-break.toml", &set).unwrap()
 }
@@ -21,7 +22,16 @@ fn case(end: f64, extra: &[(&str, &str)]) -> Case {
 fn run(case: &Case, threads: usize, search: SearchMethod) -> MemorySink {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     let mut sink = MemorySink::default();
-    pool.install(|| engine::run(case, engine::Start::Fresh, &RunOptions { search, threads, ..Default::default() }, &mut sink, &mut |_| {})).unwrap();
+    pool.install(|| {
+        engine::run(
+            case,
+            engine::Start::Fresh,
+            &RunOptions { search, threads, ..Default::default() },
+            &mut sink,
+            &mut |_| {},
+        )
+    })
+    .unwrap();
     sink
 }
 
@@ -68,7 +78,16 @@ fn results_files_have_identical_series_on_1_and_2_threads() {
         let path = dir.path().join(format!("t{threads}.h5"));
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         let mut sink = Hdf5Sink::create(&path).unwrap();
-        pool.install(|| engine::run(&c, engine::Start::Fresh, &RunOptions { search: SearchMethod::Cells, threads, ..Default::default() }, &mut sink, &mut |_| {})).unwrap();
+        pool.install(|| {
+            engine::run(
+                &c,
+                engine::Start::Fresh,
+                &RunOptions { search: SearchMethod::Cells, threads, ..Default::default() },
+                &mut sink,
+                &mut |_| {},
+            )
+        })
+        .unwrap();
         drop(sink);
         names.push(path);
     }
@@ -77,6 +96,10 @@ fn results_files_have_identical_series_on_1_and_2_threads() {
     for s in series {
         let a = mpsdf::output::hdf5::read_series(&names[0], &s).unwrap();
         let b = mpsdf::output::hdf5::read_series(&names[1], &s).unwrap();
-        assert_eq!(a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), b.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), "series {s}");
+        assert_eq!(
+            a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            b.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            "series {s}"
+        );
     }
 }

@@ -10,7 +10,8 @@ fn read(name: &str) -> String {
 #[test]
 fn readme_starts_with_the_demo_and_test_commands_and_its_links_resolve() {
     let readme = read("README.md");
-    let first_block: Vec<&str> = readme.split("```").nth(1).expect("a code block").lines().filter(|l| !l.trim().is_empty()).collect();
+    let first_block: Vec<&str> =
+        readme.split("```").nth(1).expect("a code block").lines().filter(|l| !l.trim().is_empty()).collect();
     assert!(first_block.get(1).is_some_and(|l| l.starts_with("scripts/demo")), "{first_block:?}");
     assert!(first_block.get(2).is_some_and(|l| l.starts_with("scripts/test")), "{first_block:?}");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));

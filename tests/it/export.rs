@@ -37,7 +37,18 @@ fn csv_and_json_exports_read_back_to_the_hdf5_series() {
     let out = dir.path().join("run");
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns").join("takahama-2002-deposition.toml");
     // A short inflow run: gauge and budget subgroups, NaN (c_t before arrival), counts.
-    mpsdf(&["run", scene.to_str().unwrap(), "--out", out.to_str().unwrap(), "--set", "scene.spacing=0.01", "--set", "scene.inflow.columns=2", "--set", "solver.end_time=0.3"]);
+    mpsdf(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "scene.spacing=0.01",
+        "--set",
+        "scene.inflow.columns=2",
+        "--set",
+        "solver.end_time=0.3",
+    ]);
     let h5 = out.join("results.h5");
     let series = hdf5_series(&h5);
     assert!(series.iter().any(|(n, _)| n == "downstream/c_t") && series.iter().any(|(n, _)| n == "budget/closure"));
@@ -69,7 +80,10 @@ fn csv_and_json_exports_read_back_to_the_hdf5_series() {
     let text = String::from_utf8(o.stdout).unwrap();
     assert_eq!(text.lines().next(), Some("name,value"));
     for (k, a) in &stored {
-        let row = text.lines().find(|l| l.split(',').next() == Some(k.as_str())).unwrap_or_else(|| panic!("{k} missing from the metrics CSV"));
+        let row = text
+            .lines()
+            .find(|l| l.split(',').next() == Some(k.as_str()))
+            .unwrap_or_else(|| panic!("{k} missing from the metrics CSV"));
         let value = row.split_once(',').unwrap().1;
         match a {
             mpsdf::output::AttrValue::Real(x) => {

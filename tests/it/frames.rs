@@ -83,7 +83,14 @@ fn a_run_writes_frames_at_the_interval_and_snapshot_lists_and_draws_them() {
     assert!(text(&o.stdout).contains("frame 2 at t = "), "{}", text(&o.stdout));
     assert!(png.is_file());
     let png = dir.path().join("u.png");
-    let o = mpsdf().arg("snapshot").arg(&frames).args(["--time", "1", "--color", "speed"]).arg("--out").arg(&png).output().unwrap();
+    let o = mpsdf()
+        .arg("snapshot")
+        .arg(&frames)
+        .args(["--time", "1", "--color", "speed"])
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(text(&o.stdout).contains("frame 4 at t = ") && text(&o.stdout).contains("speed"), "{}", text(&o.stdout));
     assert!(png.is_file());
@@ -144,7 +151,10 @@ fn frame_bits(path: &Path) -> Vec<Vec<u64>> {
 #[test]
 fn a_job_stopped_after_a_checkpoint_and_run_again_has_the_frames_of_an_uninterrupted_run() {
     let sets: Vec<(String, String)> =
-        [("scene.spacing", "0.0146"), ("solver.end_time", "0.05"), ("solver.snapshot_interval", "0.0125")].iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        [("scene.spacing", "0.0146"), ("solver.end_time", "0.05"), ("solver.snapshot_interval", "0.0125")]
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
     let case = Case::load(&scene(), &sets).unwrap();
     let dir = TempDir::new().unwrap();
 
@@ -171,7 +181,10 @@ fn a_job_stopped_after_a_checkpoint_and_run_again_has_the_frames_of_an_uninterru
     assert_eq!(partial.len(), 3, "frames at 0, 0.0125 and 0.025 s");
 
     let again = job::execute(&job(&case, &stopped, Control::default()), &mut |_| {}).unwrap();
-    assert!(matches!(again, Executed::Ran(ref s) if s.resumed_from.is_some_and(|step| step < partial[2][1])), "resumed before frame 2's step");
+    assert!(
+        matches!(again, Executed::Ran(ref s) if s.resumed_from.is_some_and(|step| step < partial[2][1])),
+        "resumed before frame 2's step"
+    );
     let resumed = frame_bits(&stopped.join("frames.h5"));
     assert_eq!(resumed.len(), reference.len());
     for (k, (a, b)) in resumed.iter().zip(&reference).enumerate() {

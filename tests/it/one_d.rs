@@ -20,7 +20,11 @@ const G: f64 = 9.81;
 /// A frictionless water dam break on a horizontal floor from x = 0 to 4 m:
 /// depth h0 for x < 1 m, `h_right` beyond (0: a dry bed).
 fn dam_break(h0: f64, h_right: f64, dx: f64, end: f64) -> Case {
-    let right = if h_right > 0.0 { format!("[[scene.fluid]]\nmin = [1.0, 0.0]\nmax = [4.0, {h_right}]\n") } else { String::new() };
+    let right = if h_right > 0.0 {
+        format!("[[scene.fluid]]\nmin = [1.0, 0.0]\nmax = [4.0, {h_right}]\n")
+    } else {
+        String::new()
+    };
     let text = format!(
         r#"
 [scene]
@@ -126,7 +130,10 @@ fn ritter_dam_break_front_profile_and_observed_order() {
         let front = *sink.series("front_position").unwrap().last().unwrap();
         let exact = 1.0 + 2.0 * c0 * t;
         let lag = (exact - front) / (exact - 1.0);
-        println!("Ritter dx = {dx}: L1 {e:.4}, front {front:.4} m vs 2√(gh0)t: {exact:.4} m (lag {:.1} % of the run-out)", 100.0 * lag);
+        println!(
+            "Ritter dx = {dx}: L1 {e:.4}, front {front:.4} m vs 2√(gh0)t: {exact:.4} m (lag {:.1} % of the run-out)",
+            100.0 * lag
+        );
         errors.push(e);
         lags.push(lag);
     }
@@ -213,9 +220,14 @@ output_interval = 1.0
 }
 
 fn iwata(sets: &[(&str, &str)]) -> Case {
-    let mut all: Vec<(String, String)> = vec![("scene.model".into(), "1d".into()), ("scene.one_d.dx".into(), "0.02".into()), ("solver.end_time".into(), "4.0".into())];
+    let mut all: Vec<(String, String)> = vec![
+        ("scene.model".into(), "1d".into()),
+        ("scene.one_d.dx".into(), "0.02".into()),
+        ("solver.end_time".into(), "4.0".into()),
+    ];
     all.extend(sets.iter().map(|(k, v)| (k.to_string(), v.to_string())));
-    Case::from_text(include_str!("../../campaigns/iwata-2013-entrainment.toml"), "iwata-2013-entrainment.toml", &all).unwrap()
+    Case::from_text(include_str!("../../campaigns/iwata-2013-entrainment.toml"), "iwata-2013-entrainment.toml", &all)
+        .unwrap()
 }
 
 fn bits(rows: &[Vec<f64>]) -> Vec<u64> {
@@ -229,11 +241,24 @@ fn the_entrainment_scene_maps_and_resumes_bit_for_bit_through_the_engine() {
     let s = engine::run(&case, Start::Fresh, &RunOptions::default(), &mut straight, &mut |_| {}).unwrap();
     assert_eq!(s.outcome, Outcome::Completed);
     // The same gauges as the particle model, and a closed budget.
-    for name in ["downstream/q", "downstream/q_s", "downstream/c_t", "downstream/c_v", "x2m/q", "budget/closure", "front_position", "eroded_volume"] {
+    for name in [
+        "downstream/q",
+        "downstream/q_s",
+        "downstream/c_t",
+        "downstream/c_v",
+        "x2m/q",
+        "budget/closure",
+        "front_position",
+        "eroded_volume",
+    ] {
         assert!(straight.series(name).is_some(), "series {name}");
     }
     let closure = straight.series("budget/closure").unwrap();
-    assert!(closure.iter().all(|c| c.abs() < 1e-12), "budget closure {:?}", closure.iter().fold(0.0f64, |m, c| m.max(c.abs())));
+    assert!(
+        closure.iter().all(|c| c.abs() < 1e-12),
+        "budget closure {:?}",
+        closure.iter().fold(0.0f64, |m, c| m.max(c.abs()))
+    );
     assert!(straight.series("eroded_volume").unwrap().last().unwrap() > &0.0, "the bed erodes");
     let arrival = |sink: &MemorySink, k: &str| sink.run.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone());
     assert!(matches!(arrival(&straight, "arrival.x2m"), Some(AttrValue::Real(t)) if t > 0.0 && t < 4.0));
@@ -261,7 +286,14 @@ fn the_entrainment_scene_maps_and_resumes_bit_for_bit_through_the_engine() {
     let start = engine::start_point(&ck, false).unwrap();
     assert!(matches!(start, Start::Resume { .. }));
     let mut resumed = MemorySink::default();
-    let s = engine::run(&case, start, &RunOptions { checkpoints: Some(ck.clone()), ..Default::default() }, &mut resumed, &mut |_| {}).unwrap();
+    let s = engine::run(
+        &case,
+        start,
+        &RunOptions { checkpoints: Some(ck.clone()), ..Default::default() },
+        &mut resumed,
+        &mut |_| {},
+    )
+    .unwrap();
     assert!(s.resumed_from.is_some());
     assert_eq!(bits(&resumed.rows), bits(&straight.rows), "every series value, bit for bit");
     assert_eq!(resumed.profiles, straight.profiles, "the final profiles");
@@ -298,7 +330,13 @@ fn unmappable_scenes_are_refused_naming_the_field() {
     let e = err(include_str!("../../campaigns/uniform-flow-rigid-18.toml"), &[]);
     assert!(e.contains("scene.periodic"), "{e}");
     // A bed that folds back: an S-shaped wall with two bed surfaces over x = 0.3–0.5 m.
-    let e = err(include_str!("../../campaigns/dam-break.toml"), &[("scene.walls.0.points", "[[0.0, 0.6], [0.0, 0.0], [0.5, 0.0], [0.5, 0.1], [0.3, 0.1], [0.3, 0.2], [0.584, 0.2]]")]);
+    let e = err(
+        include_str!("../../campaigns/dam-break.toml"),
+        &[(
+            "scene.walls.0.points",
+            "[[0.0, 0.6], [0.0, 0.0], [0.5, 0.0], [0.5, 0.1], [0.3, 0.1], [0.3, 0.2], [0.584, 0.2]]",
+        )],
+    );
     assert!(e.contains("scene.walls.0.points") && e.contains("folds back"), "{e}");
     let e = err(include_str!("../../campaigns/dam-break.toml"), &[("scene.one_d.dx", "-1")]);
     assert!(e.contains("scene.one_d.dx"), "{e}");
@@ -308,7 +346,12 @@ fn unmappable_scenes_are_refused_naming_the_field() {
 
 #[test]
 fn a_diverging_1d_run_names_the_cell() {
-    let case = Case::from_text(include_str!("../../campaigns/dam-break.toml"), "dam-break.toml", &[("scene.model".into(), "1d".into()), ("solver.max_speed".into(), "0.5".into())]).unwrap();
+    let case = Case::from_text(
+        include_str!("../../campaigns/dam-break.toml"),
+        "dam-break.toml",
+        &[("scene.model".into(), "1d".into()), ("solver.max_speed".into(), "0.5".into())],
+    )
+    .unwrap();
     let mut sink = MemorySink::default();
     let s = engine::run(&case, Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
     let Outcome::DivergedCell(d) = s.outcome else { panic!("diverged: {:?}", s.outcome) };
@@ -339,6 +382,7 @@ fn mpsdf_run_writes_a_1d_case_with_the_same_layout() {
     for name in ["x", "h", "U", "c_bar", "eta", "b"] {
         assert!(f.dataset(&format!("profiles/one_d/{name}")).is_ok(), "/profiles/one_d/{name}");
     }
-    let units: hdf5::types::VarLenUnicode = f.dataset("series/x2m/q").unwrap().attr("units").unwrap().read_scalar().unwrap();
+    let units: hdf5::types::VarLenUnicode =
+        f.dataset("series/x2m/q").unwrap().attr("units").unwrap().read_scalar().unwrap();
     assert_eq!(units.as_str(), "m^2/s");
 }

@@ -52,7 +52,10 @@ fn outflow_removes_particles_past_the_edge_and_closes_the_budgets() {
     assert!(((m1 * v0 + o.mass) - m0 * v0).abs() <= 1e-12 * m0 * v0, "mass budget");
     assert!(o.momentum[0] > 0.0 && o.momentum[1] < 0.0, "the outflow carries momentum out and down: {:?}", o.momentum);
     let p = &sim.state.particles;
-    assert!((0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).all(|i| p.x[i] <= 0.3 + 3.0 * l0 + 0.1 * l0), "nobody past the edge");
+    assert!(
+        (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).all(|i| p.x[i] <= 0.3 + 3.0 * l0 + 0.1 * l0),
+        "nobody past the edge"
+    );
 }
 
 #[test]

@@ -31,7 +31,13 @@ pub fn manifest(dir: &Path, name: &str, body: &str) -> PathBuf {
 pub const SIX: &str = "[base]\nscene.spacing = 0.0146\nsolver.end_time = 0.02\n\n[[sweep]]\nsolver.courant = [0.03, 0.05, 0.08]\nsolver.artificial_viscosity = [0.0, 0.01]\n";
 
 pub fn ok(o: &std::process::Output) -> String {
-    assert!(o.status.success(), "exit {:?}\nstdout: {}\nstderr: {}", o.status.code(), String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "exit {:?}\nstdout: {}\nstderr: {}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
@@ -112,7 +118,16 @@ fn two_worker_processes_run_each_case_exactly_once() {
     let m = manifest(dir.path(), "six", SIX);
     ok(&mpsdf().arg("submit").arg(&m).output().unwrap());
     let db = dir.path().join("mpsdf.db");
-    let spawn = || mpsdf().args(["work", "--threads-per-worker", "1"]).arg("--db").arg(&db).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let spawn = || {
+        mpsdf()
+            .args(["work", "--threads-per-worker", "1"])
+            .arg("--db")
+            .arg(&db)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
     let (a, b) = (spawn(), spawn());
     let (oa, ob) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     ok(&oa);
@@ -160,11 +175,17 @@ fn a_killed_workers_case_is_reclaimed_resumed_and_matches_a_straight_run() {
     assert_eq!(status(&db)[0]["state"], "running", "the dead worker still holds the lease");
 
     // A second worker waits out the lease, takes the case over and finishes it.
-    ok(&mpsdf().args(["work", "--lease-secs", "1", "--threads-per-worker", "2"]).arg("--db").arg(&db).output().unwrap());
+    ok(&mpsdf()
+        .args(["work", "--lease-secs", "1", "--threads-per-worker", "2"])
+        .arg("--db")
+        .arg(&db)
+        .output()
+        .unwrap());
     let s = show(&db, &id);
     assert_eq!(s["state"], "done", "{s}");
     assert_eq!(s["attempts"], 2);
-    let events: Vec<String> = s["events"].as_array().unwrap().iter().map(|e| format!("{} {}", e["kind"], e["detail"])).collect();
+    let events: Vec<String> =
+        s["events"].as_array().unwrap().iter().map(|e| format!("{} {}", e["kind"], e["detail"])).collect();
     assert!(events.iter().any(|e| e.contains("reclaimed from")), "{events:?}");
 
     // Same bits as the case run straight through with `mpsdf run`.
@@ -188,7 +209,14 @@ fn sigterm_requeues_the_running_case_with_a_checkpoint() {
     ok(&mpsdf().arg("submit").arg(&m).output().unwrap());
     let db = dir.path().join("mpsdf.db");
     let id = status(&db)[0]["case_id"].as_str().unwrap().to_string();
-    let w = mpsdf().args(["work", "--lease-secs", "2", "--checkpoint-every-secs", "0"]).arg("--db").arg(&db).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let w = mpsdf()
+        .args(["work", "--lease-secs", "2", "--checkpoint-every-secs", "0"])
+        .arg("--db")
+        .arg(&db)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     wait_until("the case to run", Duration::from_secs(60), || {
         let s = show(&db, &id);
         s["state"] == "running" && s["sim_time"].as_f64().unwrap_or(0.0) > 0.0

@@ -46,16 +46,23 @@ solver.max_speed = 0.5            # m/s: the surge passes it, so the speed check
     let db = dir.path().join("mpsdf.db");
     let db_s = db.to_str().unwrap();
     mpsdf(&["submit", manifest.to_str().unwrap()]);
-    let work = std::process::Command::cargo_bin("mpsdf").unwrap().args(["work", "--db", db_s, "--workers", "1", "--threads-per-worker", "2"]).output().unwrap();
+    let work = std::process::Command::cargo_bin("mpsdf")
+        .unwrap()
+        .args(["work", "--db", db_s, "--workers", "1", "--threads-per-worker", "2"])
+        .output()
+        .unwrap();
     // One case diverges on purpose: `work` reports it by its exit code.
     assert!(work.status.code().is_some(), "{}", String::from_utf8_lossy(&work.stderr));
 
     // The worker measured each case as it ended (before any report): `show` lists the figures.
     let status: serde_json::Value = serde_json::from_slice(&mpsdf(&["status", "--db", db_s, "--json"]).stdout).unwrap();
     for c in status.as_array().unwrap() {
-        let shown: serde_json::Value = serde_json::from_slice(&mpsdf(&["show", c["case_id"].as_str().unwrap(), "--db", db_s, "--json"]).stdout).unwrap();
+        let shown: serde_json::Value =
+            serde_json::from_slice(&mpsdf(&["show", c["case_id"].as_str().unwrap(), "--db", db_s, "--json"]).stdout)
+                .unwrap();
         let metrics = shown["metrics"].as_array().unwrap();
-        let verdict = metrics.iter().find(|m| m["name"] == "verdict").unwrap_or_else(|| panic!("no verdict recorded: {shown}"));
+        let verdict =
+            metrics.iter().find(|m| m["name"] == "verdict").unwrap_or_else(|| panic!("no verdict recorded: {shown}"));
         let expected = if c["label"] == "speed-capped" { "diverged" } else { "done" };
         assert_eq!(verdict["text"], expected, "{}", c["label"]);
         assert!(metrics.iter().any(|m| m["name"] == "particle_steps" && m["value"].as_f64().unwrap() > 0.0));
@@ -74,11 +81,22 @@ solver.max_speed = 0.5            # m/s: the surge passes it, so the speed check
     for c in cases.iter().filter(|c| c["label"] != "speed-capped") {
         assert_eq!(c["verdict"], "done", "{c}");
         let m = &c["metrics"];
-        for key in ["wall_seconds", "steps", "particle_steps", "mean_dt", "steps_bound.advective", "error.front_x.l2", "error.front_x.max"] {
+        for key in [
+            "wall_seconds",
+            "steps",
+            "particle_steps",
+            "mean_dt",
+            "steps_bound.advective",
+            "error.front_x.l2",
+            "error.front_x.max",
+        ] {
             assert!(m[key].as_f64().is_some_and(f64::is_finite), "{key}: {m}");
         }
         // Every step is bound by exactly one limit.
-        let bound: f64 = ["advective", "acoustic", "viscous", "body_force", "ceiling"].iter().map(|l| m[format!("steps_bound.{l}")].as_f64().unwrap()).sum();
+        let bound: f64 = ["advective", "acoustic", "viscous", "body_force", "ceiling"]
+            .iter()
+            .map(|l| m[format!("steps_bound.{l}")].as_f64().unwrap())
+            .sum();
         assert_eq!(bound, m["steps"].as_f64().unwrap());
         let e = m["error.front_x.l2"].as_f64().unwrap();
         assert!(e > 0.0 && e < 0.5, "front error {e}");

@@ -48,7 +48,9 @@ pub fn datasets(path: &Path) -> Vec<(String, Vec<u64>)> {
             let ds = g.dataset(&name).unwrap();
             let bits: Vec<u64> = match ds.dtype().unwrap().size() {
                 1 => ds.read_raw::<u8>().unwrap().into_iter().map(u64::from).collect(),
-                _ if ds.dtype().unwrap().is::<i64>() => ds.read_raw::<i64>().unwrap().into_iter().map(|v| v as u64).collect(),
+                _ if ds.dtype().unwrap().is::<i64>() => {
+                    ds.read_raw::<i64>().unwrap().into_iter().map(|v| v as u64).collect()
+                }
                 _ if ds.dtype().unwrap().is::<u64>() => ds.read_raw::<u64>().unwrap(),
                 _ => ds.read_raw::<f64>().unwrap().into_iter().map(f64::to_bits).collect(),
             };
@@ -68,7 +70,11 @@ pub fn datasets(path: &Path) -> Vec<(String, Vec<u64>)> {
 
 pub fn assert_same_results(a: &Path, b: &Path) {
     let (da, db) = (datasets(a), datasets(b));
-    assert_eq!(da.iter().map(|d| &d.0).collect::<Vec<_>>(), db.iter().map(|d| &d.0).collect::<Vec<_>>(), "same datasets");
+    assert_eq!(
+        da.iter().map(|d| &d.0).collect::<Vec<_>>(),
+        db.iter().map(|d| &d.0).collect::<Vec<_>>(),
+        "same datasets"
+    );
     for ((name, x), (_, y)) in da.iter().zip(&db) {
         assert_eq!(x.len(), y.len(), "{name}: length");
         if let Some(k) = x.iter().zip(y).position(|(p, q)| p != q) {
@@ -120,9 +126,18 @@ fn killed_at_random_points_and_resumed_gives_identical_results() {
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("killed");
     for &k in &points {
-        let o = command(&out, &["--checkpoint-every-steps", "37", "--json"]).env("MPSDF_TEST_KILL_AT_STEP", k.to_string()).output().unwrap();
+        let o = command(&out, &["--checkpoint-every-steps", "37", "--json"])
+            .env("MPSDF_TEST_KILL_AT_STEP", k.to_string())
+            .output()
+            .unwrap();
         use std::os::unix::process::ExitStatusExt;
-        assert_eq!(o.status.signal(), Some(9), "killed at step {k} of {total}: {:?} {}", o.status, String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            o.status.signal(),
+            Some(9),
+            "killed at step {k} of {total}: {:?} {}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr)
+        );
         // The sample at or after k comes before its own step's checkpoint, so
         // only a kill past step 37 has one to resume from.
         assert!(k <= 37 || !checkpoints(&out).is_empty(), "killed at step {k}: a checkpoint to resume from");
@@ -162,7 +177,8 @@ fn sigterm_checkpoints_and_exits_3_then_resume_is_exact() {
     let (_ref_dir, reference) = reference();
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("run");
-    let child = command(&out, &["--checkpoint-every-secs", "0"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let child =
+        command(&out, &["--checkpoint-every-secs", "0"]).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     // Wait for the first sample to be on disk, then ask it to stop.
     let t0 = Instant::now();
     while !out.join("results.h5").exists() && t0.elapsed() < Duration::from_secs(30) {
@@ -197,7 +213,8 @@ fn damaged_checkpoints_are_skipped_and_other_parameters_refused() {
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("run");
     // Checkpoints every 40 steps; stop it part way with SIGKILL once three exist.
-    let mut child = command(&out, &["--checkpoint-every-steps", "40"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let mut child =
+        command(&out, &["--checkpoint-every-steps", "40"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let t0 = Instant::now();
     while checkpoints(&out).len() < 3 && t0.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(2));
@@ -227,7 +244,10 @@ fn damaged_checkpoints_are_skipped_and_other_parameters_refused() {
     let o = command(&out, &[]).env("MPSDF_LOG", "warn").output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
-    assert!(stderr.contains("skipping damaged checkpoint") && stderr.contains("truncated") && stderr.contains("checksum"), "{stderr}");
+    assert!(
+        stderr.contains("skipping damaged checkpoint") && stderr.contains("truncated") && stderr.contains("checksum"),
+        "{stderr}"
+    );
     assert_same_results(&reference, &out.join("results.h5"));
 }
 
@@ -236,7 +256,8 @@ fn a_second_signal_exits_at_once_and_the_checkpoints_stay_valid() {
     let (_ref_dir, reference) = reference();
     let dir = TempDir::new().unwrap();
     let out = dir.path().join("run");
-    let child = command(&out, &["--checkpoint-every-steps", "20"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let child =
+        command(&out, &["--checkpoint-every-steps", "20"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     let t0 = Instant::now();
     while checkpoints(&out).len() < 2 && t0.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(2));
@@ -246,7 +267,10 @@ fn a_second_signal_exits_at_once_and_the_checkpoints_stay_valid() {
     // second usually lands before the graceful
     // stop finishes (exit 130), sometimes after it (exit 3); either way every
     // checkpoint left behind must be complete.
-    let status = std::process::Command::new("sh").args(["-c", &format!("kill -TERM {pid}; sleep 0.001; kill -TERM {pid}")]).status().unwrap();
+    let status = std::process::Command::new("sh")
+        .args(["-c", &format!("kill -TERM {pid}; sleep 0.001; kill -TERM {pid}")])
+        .status()
+        .unwrap();
     assert!(status.success());
     let o = child.wait_with_output().unwrap();
     assert!(matches!(o.status.code(), Some(130) | Some(3)), "exit {:?}", o.status.code());

@@ -52,7 +52,12 @@ fn attr(f: &hdf5::File, group: &str, name: &str) -> f64 {
 fn check_window(q: &[f64], qs: &[f64], ct: &[f64], cv: &[f64], name: &str) {
     const FLOOR: f64 = -1e-12;
     for k in 0..q.len() {
-        assert!(q[k].is_finite() && q[k] >= 0.0 && qs[k].is_finite() && qs[k] >= FLOOR, "{name} sample {k}: q {} q_s {}", q[k], qs[k]);
+        assert!(
+            q[k].is_finite() && q[k] >= 0.0 && qs[k].is_finite() && qs[k] >= FLOOR,
+            "{name} sample {k}: q {} q_s {}",
+            q[k],
+            qs[k]
+        );
         if q[k] > 0.0 {
             assert!(ct[k].is_finite() && (FLOOR..=0.6).contains(&ct[k]), "{name} sample {k}: c_t {}", ct[k]);
         }
@@ -64,7 +69,12 @@ fn check_window(q: &[f64], qs: &[f64], ct: &[f64], cv: &[f64], name: &str) {
 fn takahama_tiny_feeds_q_deposits_at_the_break_and_resumes_exactly() {
     let dir = TempDir::new().unwrap();
     let straight = dir.path().join("straight");
-    run_bin(&scene("takahama-2002-deposition.toml"), &straight, &TAKAHAMA_TINY, &["--checkpoint-every-steps", "3000", "--checkpoint-every-secs", "0"]);
+    run_bin(
+        &scene("takahama-2002-deposition.toml"),
+        &straight,
+        &TAKAHAMA_TINY,
+        &["--checkpoint-every-steps", "3000", "--checkpoint-every-secs", "0"],
+    );
     let path = straight.join("results.h5");
     let f = hdf5::File::open(&path).unwrap();
     let t = series(&f, "t");
@@ -94,7 +104,10 @@ fn takahama_tiny_feeds_q_deposits_at_the_break_and_resumes_exactly() {
     }
     let stat = series(&f, "budget/static");
     assert!(*stat.last().unwrap() > 0.0, "debris deposits at the break");
-    assert!(*series(&f, "budget/deposited").last().unwrap() > 0.0, "particles stopped (the transfer also moves sediment across the deposit surface)");
+    assert!(
+        *series(&f, "budget/deposited").last().unwrap() > 0.0,
+        "particles stopped (the transfer also moves sediment across the deposit surface)"
+    );
 
     // Deposit profiles at the two requested times after arrival, with a surface somewhere.
     for k in 0..2 {
@@ -113,12 +126,18 @@ fn takahama_tiny_feeds_q_deposits_at_the_break_and_resumes_exactly() {
     // profile and final particle array is the same.
     let resumed = dir.path().join("resumed");
     std::fs::create_dir_all(resumed.join("checkpoints")).unwrap();
-    let mut ckpts: Vec<PathBuf> = std::fs::read_dir(straight.join("checkpoints")).unwrap().flatten().map(|e| e.path()).collect();
+    let mut ckpts: Vec<PathBuf> =
+        std::fs::read_dir(straight.join("checkpoints")).unwrap().flatten().map(|e| e.path()).collect();
     ckpts.sort();
     assert!(ckpts.len() >= 2, "{ckpts:?}");
     let mid = &ckpts[ckpts.len() - 2];
     std::fs::copy(mid, resumed.join("checkpoints").join(mid.file_name().unwrap())).unwrap();
-    run_bin(&scene("takahama-2002-deposition.toml"), &resumed, &TAKAHAMA_TINY, &["--checkpoint-every-steps", "3000", "--checkpoint-every-secs", "0"]);
+    run_bin(
+        &scene("takahama-2002-deposition.toml"),
+        &resumed,
+        &TAKAHAMA_TINY,
+        &["--checkpoint-every-steps", "3000", "--checkpoint-every-secs", "0"],
+    );
     crate::resume::assert_same_results(&path, &resumed.join("results.h5"));
 }
 
@@ -133,7 +152,10 @@ fn iwata_tiny() -> Case {
     let text = std::fs::read_to_string(scene("iwata-2013-entrainment.toml")).unwrap();
     let set: Vec<(String, String)> = [
         ("scene.spacing", "0.00625"),
-        ("scene.walls.0.points", "[[0.0, 0.3], [0.0, 0.05], [0.1125, 0.05], [0.1125, 0.0], [1.0, 0.0], [1.0, 0.05], [2.0, 0.05]]"),
+        (
+            "scene.walls.0.points",
+            "[[0.0, 0.3], [0.0, 0.05], [0.1125, 0.05], [0.1125, 0.0], [1.0, 0.0], [1.0, 0.05], [2.0, 0.05]]",
+        ),
         ("scene.fluid.0.max", "[1.0, 0.05]"),
         ("scene.inflow.start", "[0.0, 0.05]"),
         ("scene.inflow.columns", "2"),
@@ -158,15 +180,25 @@ fn iwata_tiny_entrains_the_bed_and_gauges_see_the_front_in_order() {
     // surface only (1 + 2 layers per unit of wall length), not a filled block.
     let p = case.simulation(mpsdf::sim::neighbors::SearchMethod::Cells).state.particles;
     let solid = p.count(mpsdf::sim::particles::Kind::Wall) + p.count(mpsdf::sim::particles::Kind::Dummy);
-    let length: f64 = case.file.scene.walls[0].points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
+    let length: f64 =
+        case.file.scene.walls[0].points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
     let layers = solid as f64 / (length / 0.00625);
-    assert!((2.5..3.5).contains(&layers), "{solid} wall and dummy particles = {layers:.2} layers along {length} m of wall");
+    assert!(
+        (2.5..3.5).contains(&layers),
+        "{solid} wall and dummy particles = {layers:.2} layers along {length} m of wall"
+    );
     let mut sink = MemorySink::default();
     let s = engine::run(&case, engine::Start::Fresh, &RunOptions::default(), &mut sink, &mut |_| {}).unwrap();
     assert_eq!(s.outcome, Outcome::Completed, "{:?}", s.outcome);
     let get = |n: &str| sink.series(n).unwrap_or_else(|| panic!("series {n}"));
     for g in ["x2m", "x4m", "x7m", "downstream"] {
-        check_window(&get(&format!("{g}/q")), &get(&format!("{g}/q_s")), &get(&format!("{g}/c_t")), &get(&format!("{g}/c_v")), g);
+        check_window(
+            &get(&format!("{g}/q")),
+            &get(&format!("{g}/q_s")),
+            &get(&format!("{g}/c_t")),
+            &get(&format!("{g}/c_v")),
+            g,
+        );
     }
     let arrival = |g: &str| match sink.run.iter().find(|(k, _)| k == &format!("arrival.{g}")) {
         Some((_, AttrValue::Real(t))) => *t,
@@ -188,7 +220,11 @@ fn iwata_tiny_entrains_the_bed_and_gauges_see_the_front_in_order() {
     let last = n.len() - 1;
     let static0 = get("static_volume")[0] / (0.00625 * 0.00625);
     let static1 = get("static_volume")[last] / (0.00625 * 0.00625);
-    assert_eq!((n[last] + static1 + out[last]).round(), (n[0] + static0 + inflow[last]).round(), "particle count closes");
+    assert_eq!(
+        (n[last] + static1 + out[last]).round(),
+        (n[0] + static0 + inflow[last]).round(),
+        "particle count closes"
+    );
 }
 
 /// A hydrograph q(t) rising linearly from 0 to 0.02 m²/s over 0.4 s into a

@@ -23,7 +23,13 @@ fn mpsdf() -> Command {
 }
 
 fn ok(o: &std::process::Output) -> String {
-    assert!(o.status.success(), "exit {:?}\nstdout: {}\nstderr: {}", o.status.code(), String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "exit {:?}\nstdout: {}\nstderr: {}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
@@ -88,7 +94,10 @@ fn local_results(manifest_body: &str, name: &str) -> (TempDir, Vec<(String, Path
     ok(&mpsdf().arg("submit").arg(&m).output().unwrap());
     let db = dir.path().join("mpsdf.db");
     ok(&mpsdf().args(["work", "--no-wait", "--threads-per-worker", "1"]).arg("--db").arg(&db).output().unwrap());
-    let out = status(&db).iter().map(|c| (c["case_id"].as_str().unwrap().to_string(), PathBuf::from(c["results"].as_str().unwrap()))).collect();
+    let out = status(&db)
+        .iter()
+        .map(|c| (c["case_id"].as_str().unwrap().to_string(), PathBuf::from(c["results"].as_str().unwrap())))
+        .collect();
     (dir, out)
 }
 
@@ -103,7 +112,12 @@ fn assert_same_as_local(db: &Path, body: &str, name: &str) {
 }
 
 fn events(db: &Path, case: &str) -> Vec<String> {
-    show(db, case)["events"].as_array().unwrap().iter().map(|e| format!("{} {}", e["kind"].as_str().unwrap(), e["detail"].as_str().unwrap())).collect()
+    show(db, case)["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| format!("{} {}", e["kind"].as_str().unwrap(), e["detail"].as_str().unwrap()))
+        .collect()
 }
 
 /// The demo campaign (shortened to 0.1 s) as one array of 4 tasks, 2 at a time.
@@ -118,7 +132,10 @@ fn slurm_demo_array_runs_every_case_like_local_work_and_a_second_submit_adds_not
 
     // A dry run prints the script and writes nothing, not even the database.
     let dry = ok(&mpsdf().args(["slurm", "submit", "--dry-run", "--max-parallel", "2"]).arg(&m).output().unwrap());
-    assert!(dry.contains("#SBATCH --array=0-3%2") && dry.contains("#SBATCH --requeue") && dry.contains("exec "), "{dry}");
+    assert!(
+        dry.contains("#SBATCH --array=0-3%2") && dry.contains("#SBATCH --requeue") && dry.contains("exec "),
+        "{dry}"
+    );
     assert!(!db.exists() && !dir.path().join("runs").exists(), "a dry run writes nothing");
 
     let s = submit(&m, &["--max-parallel", "2", "--time", "00:10:00"]);
@@ -154,7 +171,8 @@ fn slurm_demo_array_runs_every_case_like_local_work_and_a_second_submit_adds_not
 
 /// One case of about 40–60 s of wall clock on one CPU: longer than the
 /// minute the preemption test gives it.
-const LONG: &str = "[base]\nscene.spacing = 0.00365\nsolver.end_time = 0.5\n\n[checkpoint]\nevery_secs = 20.0\nkeep = 2\n";
+const LONG: &str =
+    "[base]\nscene.spacing = 0.00365\nsolver.end_time = 0.5\n\n[checkpoint]\nevery_secs = 20.0\nkeep = 2\n";
 
 #[test]
 #[ignore = "needs a SLURM cluster: scripts/slurm-test-cluster start"]
@@ -178,7 +196,8 @@ fn slurm_time_limit_signal_checkpoints_requeues_and_finishes_bit_identical() {
 }
 
 /// About 15–25 s on one CPU.
-const MEDIUM: &str = "[base]\nscene.spacing = 0.00365\nsolver.end_time = 0.15\n\n[checkpoint]\nevery_secs = 60.0\nkeep = 2\n";
+const MEDIUM: &str =
+    "[base]\nscene.spacing = 0.00365\nsolver.end_time = 0.15\n\n[checkpoint]\nevery_secs = 60.0\nkeep = 2\n";
 
 /// Waits until the case's task has started and its progress file shows
 /// simulated time, and returns the case's status.
@@ -221,7 +240,8 @@ fn slurm_task_killed_is_detected_requeued_and_a_resubmission_finishes_it() {
     ok(&Command::new("kill").args(["-KILL", &pid.to_string()]).output().unwrap());
 
     // The job leaves the queue without an ended file: the next status puts the case back.
-    let st = wait_status(&db, "the killed case queued again", Duration::from_secs(300), |st| st[0]["state"] == "queued");
+    let st =
+        wait_status(&db, "the killed case queued again", Duration::from_secs(300), |st| st[0]["state"] == "queued");
     assert!(st[0]["reason"].as_str().unwrap().contains("reported no end"), "{:#?}", st[0]);
     assert_eq!(show(&db, &id)["crashes"], 1);
     // Folding again changes nothing (idempotent).
@@ -252,7 +272,13 @@ fn slurm_cancel_scancels_the_task_and_records_it() {
     assert_eq!(st[0]["slurm"]["scheduler_state"], "CANCELLED");
     // The scheduler agrees, and nothing is left to cancel.
     let q = ok(&Command::new("squeue")
-        .args(["--states=all", "--array", "--noheader", "--format=%i %T", &format!("--jobs={}", job.split('_').next().unwrap())])
+        .args([
+            "--states=all",
+            "--array",
+            "--noheader",
+            "--format=%i %T",
+            &format!("--jobs={}", job.split('_').next().unwrap()),
+        ])
         .output()
         .unwrap());
     assert!(q.contains(&format!("{job} CANCELLED")) || q.contains(&format!("{job} COMPLETING")), "{q}");

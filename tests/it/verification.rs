@@ -28,13 +28,20 @@ fn still_water_is_hydrostatic_and_at_rest() {
     assert!(r.surface_drop.abs() < 0.03, "surface drop {}", r.surface_drop);
     assert!(r.max_displacement_l0 < 3.0, "a particle moved {} l0", r.max_displacement_l0);
     assert_eq!(r.max_behind_wall, 0, "fluid particles behind a wall");
-    assert!(r.rms_speed_last_fifth < 1.5 * r.rms_speed_first_fifth + 1e-3, "rms speed grows: {} → {}", r.rms_speed_first_fifth, r.rms_speed_last_fifth);
+    assert!(
+        r.rms_speed_last_fifth < 1.5 * r.rms_speed_first_fifth + 1e-3,
+        "rms speed grows: {} → {}",
+        r.rms_speed_first_fifth,
+        r.rms_speed_last_fifth
+    );
 }
 
 #[test]
 fn dam_break_front_follows_martin_and_moyce() {
     // L/20: 800 fluid particles, to T ≈ 3.5.
-    let case = Case::from_text(DAM_BREAK, "dam-break.toml", &set(&[("scene.spacing", "0.0073"), ("solver.end_time", "0.3")])).unwrap();
+    let case =
+        Case::from_text(DAM_BREAK, "dam-break.toml", &set(&[("scene.spacing", "0.0073"), ("solver.end_time", "0.3")]))
+            .unwrap();
     let r = validate::dam_break::run(&case, SearchMethod::Cells).unwrap();
     let m = &r.metrics;
     assert!(m.shifted_max_rel_error < 0.05, "shifted error {}", m.shifted_max_rel_error);
@@ -46,9 +53,18 @@ fn dam_break_front_follows_martin_and_moyce() {
 
 #[test]
 fn volume_and_particle_count_are_conserved_exactly() {
-    let case = Case::from_text(DAM_BREAK, "dam-break.toml", &set(&[("scene.spacing", "0.0073"), ("solver.end_time", "0.1")])).unwrap();
+    let case =
+        Case::from_text(DAM_BREAK, "dam-break.toml", &set(&[("scene.spacing", "0.0073"), ("solver.end_time", "0.1")]))
+            .unwrap();
     let mut sink = MemorySink::default();
-    let s = engine::run(&case, engine::Start::Fresh, &RunOptions { search: SearchMethod::Cells, threads: 0, ..Default::default() }, &mut sink, &mut |_| {}).unwrap();
+    let s = engine::run(
+        &case,
+        engine::Start::Fresh,
+        &RunOptions { search: SearchMethod::Cells, threads: 0, ..Default::default() },
+        &mut sink,
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!(s.outcome, Outcome::Completed);
     let n = sink.series("n_particles").unwrap();
     let v = sink.series("total_fluid_volume").unwrap();
@@ -83,10 +99,16 @@ fn rigid_bed_uniform_flow_matches_the_closed_form() {
 #[test]
 fn transfer_conserves_sediment_over_ten_thousand_steps() {
     let text = include_str!("../../campaigns/uniform-flow-rigid-18.toml");
-    let sets = set(&[("scene.physics.transfer", "true"), ("scene.domain.max", "[0.05, 0.1]"), ("scene.fluid.0.max", "[0.05, 0.02]")]);
+    let sets = set(&[
+        ("scene.physics.transfer", "true"),
+        ("scene.domain.max", "[0.05, 0.1]"),
+        ("scene.fluid.0.max", "[0.05, 0.02]"),
+    ]);
     let case = Case::from_text(text, "uniform-flow-rigid-18.toml", &sets).unwrap();
     let mut sim = case.simulation(SearchMethod::Cells);
-    let fluid: Vec<usize> = (0..sim.state.particles.len()).filter(|&i| sim.state.particles.kind[i] == mpsdf::sim::particles::Kind::Fluid).collect();
+    let fluid: Vec<usize> = (0..sim.state.particles.len())
+        .filter(|&i| sim.state.particles.kind[i] == mpsdf::sim::particles::Kind::Fluid)
+        .collect();
     let total = |s: &mpsdf::sim::Simulation| fluid.iter().map(|&i| s.state.particles.c[i]).sum::<f64>();
     let ids0: Vec<u64> = fluid.iter().map(|&i| sim.state.particles.id[i]).collect();
     let c0 = total(&sim);

@@ -81,27 +81,20 @@ pub fn deep_static(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, period: Per
     let n = kind.len();
     let inv = 1.0 / radius;
     let mobile = |i: usize| kind[i] == Kind::Fluid;
-    if (0..n)
-        .into_par_iter()
-        .any(|i| mobile(i) && !(x[i].is_finite() && y[i].is_finite()))
-    {
+    if (0..n).into_par_iter().any(|i| mobile(i) && !(x[i].is_finite() && y[i].is_finite())) {
         return vec![false; n];
     }
     // The cells next to (or holding) a mobile particle, sorted and unique:
     // the occupied cells grown by one in each direction, so a particle needs
     // one binary search (sparse, so a stray particle costs one cell, not a grid).
-    let mut cells: Vec<(i64, i64)> = (0..n)
-        .filter(|&i| mobile(i))
-        .map(|i| (cell(x[i], inv), cell(y[i], inv)))
-        .collect();
+    let mut cells: Vec<(i64, i64)> =
+        (0..n).filter(|&i| mobile(i)).map(|i| (cell(x[i], inv), cell(y[i], inv))).collect();
     cells.par_sort_unstable();
     cells.dedup();
     let mut near: Vec<(i64, i64)> = cells
         .iter()
         .flat_map(|&(cx, cy)| {
-            (-1i64..=1).flat_map(move |dx| {
-                (-1i64..=1).map(move |dy| (cx.saturating_add(dx), cy.saturating_add(dy)))
-            })
+            (-1i64..=1).flat_map(move |dx| (-1i64..=1).map(move |dy| (cx.saturating_add(dx), cy.saturating_add(dy))))
         })
         .collect();
     near.par_sort_unstable();
@@ -122,8 +115,7 @@ pub fn deep_static(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, period: Per
                 Some((origin, length)) if length > 0.0 => {
                     // As in the neighbour search: near an end, the images across it.
                     let near_low = x[i] - origin < radius && occupied_near(x[i] + length, y[i]);
-                    let near_high =
-                        origin + length - x[i] < radius && occupied_near(x[i] - length, y[i]);
+                    let near_high = origin + length - x[i] < radius && occupied_near(x[i] - length, y[i]);
                     !(near_low || near_high)
                 }
                 _ => true,
@@ -136,32 +128,17 @@ pub fn deep_static(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, period: Per
 /// (a lookup per particle costs an index, not a binary search), else the
 /// sorted list itself (a stray particle far away would make the box huge).
 enum CellSet<'a> {
-    Dense {
-        x0: i64,
-        y0: i64,
-        width: i64,
-        height: i64,
-        bits: Vec<bool>,
-    },
+    Dense { x0: i64, y0: i64, width: i64, height: i64, bits: Vec<bool> },
     Sorted(&'a [(i64, i64)]),
 }
 
 impl<'a> CellSet<'a> {
     fn new(cells: &'a [(i64, i64)]) -> Self {
-        let (Some(x0), Some(x1)) = (
-            cells.iter().map(|c| c.0).min(),
-            cells.iter().map(|c| c.0).max(),
-        ) else {
+        let (Some(x0), Some(x1)) = (cells.iter().map(|c| c.0).min(), cells.iter().map(|c| c.0).max()) else {
             return CellSet::Sorted(cells);
         };
-        let (y0, y1) = (
-            cells.iter().map(|c| c.1).min().unwrap_or(0),
-            cells.iter().map(|c| c.1).max().unwrap_or(0),
-        );
-        let (width, height) = (
-            x1.saturating_sub(x0).saturating_add(1),
-            y1.saturating_sub(y0).saturating_add(1),
-        );
+        let (y0, y1) = (cells.iter().map(|c| c.1).min().unwrap_or(0), cells.iter().map(|c| c.1).max().unwrap_or(0));
+        let (width, height) = (x1.saturating_sub(x0).saturating_add(1), y1.saturating_sub(y0).saturating_add(1));
         if width.saturating_mul(height) > (1 << 22).max(64 * cells.len() as i64) {
             return CellSet::Sorted(cells);
         }
@@ -169,29 +146,15 @@ impl<'a> CellSet<'a> {
         for &(cx, cy) in cells {
             bits[((cy - y0) * width + (cx - x0)) as usize] = true;
         }
-        CellSet::Dense {
-            x0,
-            y0,
-            width,
-            height,
-            bits,
-        }
+        CellSet::Dense { x0, y0, width, height, bits }
     }
 
     #[inline]
     fn contains(&self, cx: i64, cy: i64) -> bool {
         match self {
-            CellSet::Dense {
-                x0,
-                y0,
-                width,
-                height,
-                bits,
-            } => {
+            CellSet::Dense { x0, y0, width, height, bits } => {
                 let (dx, dy) = (cx.wrapping_sub(*x0), cy.wrapping_sub(*y0));
-                (0..*width).contains(&dx)
-                    && (0..*height).contains(&dy)
-                    && bits[(dy * width + dx) as usize]
+                (0..*width).contains(&dx) && (0..*height).contains(&dy) && bits[(dy * width + dx) as usize]
             }
             CellSet::Sorted(cells) => cells.binary_search(&(cx, cy)).is_ok(),
         }
@@ -206,35 +169,20 @@ impl<'a> CellSet<'a> {
 /// column" to that rule. Every other STATIC particle has one above it, so it
 /// can be freed only when exposed by a mobile neighbour within r_e^n, which a
 /// deep particle does not have.
-pub fn keep_strip_tops(
-    deep: &mut [bool],
-    x: &[f64],
-    y: &[f64],
-    tops: &Strips<Option<(f64, usize)>>,
-) {
-    deep.par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, d)| {
-            if *d {
-                let top = tops.get(tops.key(x[i])).copied().flatten();
-                // A deep particle is STATIC, so its strip has a top; otherwise keep it active.
-                *d = top.is_some_and(|(top_y, _)| y[i] < top_y);
-            }
-        });
+pub fn keep_strip_tops(deep: &mut [bool], x: &[f64], y: &[f64], tops: &Strips<Option<(f64, usize)>>) {
+    deep.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, d)| {
+        if *d {
+            let top = tops.get(tops.key(x[i])).copied().flatten();
+            // A deep particle is STATIC, so its strip has a top; otherwise keep it active.
+            *d = top.is_some_and(|(top_y, _)| y[i] < top_y);
+        }
+    });
 }
 
 /// The largest displacement (m) of a mobile particle from (x0, y0) to (x, y),
 /// by the nearest image in a periodic domain. NaN positions count as
 /// infinitely far. A maximum, so exact in any order.
-pub fn max_fluid_displacement(
-    kind: &[Kind],
-    x: &[f64],
-    y: &[f64],
-    x0: &[f64],
-    y0: &[f64],
-    period: Period,
-) -> f64 {
+pub fn max_fluid_displacement(kind: &[Kind], x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], period: Period) -> f64 {
     let length = period.map_or(0.0, |p| p.1);
     (0..kind.len())
         .into_par_iter()
@@ -257,9 +205,7 @@ mod tests {
 
     /// The oracle: STATIC and no mobile particle within `r` (nearest image).
     fn within(kind: &[Kind], x: &[f64], y: &[f64], i: usize, r: f64, length: f64) -> bool {
-        (0..kind.len()).any(|j| {
-            kind[j] == Kind::Fluid && min_image(x[j] - x[i], length).hypot(y[j] - y[i]) <= r
-        })
+        (0..kind.len()).any(|j| kind[j] == Kind::Fluid && min_image(x[j] - x[i], length).hypot(y[j] - y[i]) <= r)
     }
 
     /// A bed of `rows` STATIC rows under `flow` mobile rows, `cols` wide, on a
@@ -277,8 +223,7 @@ mod tests {
     }
 
     #[test]
-    fn deep_particles_have_no_mobile_particle_within_the_radius_and_the_test_is_tight_to_two_cells()
-    {
+    fn deep_particles_have_no_mobile_particle_within_the_radius_and_the_test_is_tight_to_two_cells() {
         let l0 = 0.01;
         let r = 6.5 * l0;
         let (mut k, x, y) = bed(30, 40, 6, l0);
@@ -292,10 +237,7 @@ mod tests {
             if deep[i] {
                 count += 1;
                 assert_eq!(k[i], Kind::Static);
-                assert!(
-                    !within(&k, &x, &y, i, r, 0.0),
-                    "deep particle {i} has a mobile particle within R_a"
-                );
+                assert!(!within(&k, &x, &y, i, r, 0.0), "deep particle {i} has a mobile particle within R_a");
             } else if k[i] == Kind::Static {
                 // Conservative, but by at most the 3×3 block: a mobile particle within 2 cells.
                 assert!(
@@ -324,10 +266,7 @@ mod tests {
         for (m, &i) in idx.iter().enumerate() {
             assert_eq!(a[i], b[m]);
         }
-        let one = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
+        let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
         assert_eq!(one.install(|| deep_static(&k, &x, &y, 6.5 * l0, None)), a);
     }
 
@@ -391,13 +330,8 @@ mod tests {
         let y = [0.004, 0.0, 0.0, 0.0];
         // Not periodic: particle 2 moved 0.985 m; periodic with length 1: 0.015 m.
         assert!((max_fluid_displacement(&k, &x, &y, &x0, &y0, None) - 0.985).abs() < 1e-12);
-        assert!(
-            (max_fluid_displacement(&k, &x, &y, &x0, &y0, Some((0.0, 1.0))) - 0.015).abs() < 1e-12
-        );
+        assert!((max_fluid_displacement(&k, &x, &y, &x0, &y0, Some((0.0, 1.0))) - 0.015).abs() < 1e-12);
         let xn = [f64::NAN, 0.0, 0.99, 0.0];
-        assert_eq!(
-            max_fluid_displacement(&k, &xn, &y, &x0, &y0, None),
-            f64::INFINITY
-        );
+        assert_eq!(max_fluid_displacement(&k, &xn, &y, &x0, &y0, None), f64::INFINITY);
     }
 }

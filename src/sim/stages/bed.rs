@@ -158,7 +158,14 @@ struct StripFlow {
 /// a strip whose accumulated erosion depth has reached l0. `tops` is
 /// [`static_tops`] of this step; `erosion` maps strip index → depth (m) and
 /// is part of the simulation state.
-pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, tops: &Strips<Option<(f64, usize)>>, dt: f64, erosion: &mut BTreeMap<i64, f64>) -> Vec<usize> {
+pub fn mobilisation(
+    cloud: Cloud,
+    b: &BedInput,
+    r: &Rules,
+    tops: &Strips<Option<(f64, usize)>>,
+    dt: f64,
+    erosion: &mut BTreeMap<i64, f64>,
+) -> Vec<usize> {
     let m = r.mixture;
     let n = cloud.kind.len();
     let kind = cloud.kind;
@@ -203,7 +210,11 @@ pub fn mobilisation(cloud: Cloud, b: &BedInput, r: &Rules, tops: &Strips<Option<
         }
     }
     let candidates: Vec<usize> = if r.clock {
-        strips.iter().filter(|(k, _)| erosion.get(k).is_some_and(|&d| d >= r.l0)).filter_map(|(_, (_, s))| s.top.map(|(_, i)| i)).collect()
+        strips
+            .iter()
+            .filter(|(k, _)| erosion.get(k).is_some_and(|&d| d >= r.l0))
+            .filter_map(|(_, (_, s))| s.top.map(|(_, i)| i))
+            .collect()
     } else {
         (0..n).filter(|&i| kind[i] == Kind::Static).collect()
     };
@@ -314,11 +325,28 @@ mod tests {
     }
 
     fn input<'a>(f: &'a Fields, zero: &'a [f64]) -> BedInput<'a> {
-        BedInput { vx: &f.v, vy: zero, c: &f.c, gamma: &f.gamma, pe: &f.pe, tau_drive: &f.tau, eta_cap: &f.cap, normal: &f.normal, theta: &f.theta }
+        BedInput {
+            vx: &f.v,
+            vy: zero,
+            c: &f.c,
+            gamma: &f.gamma,
+            pe: &f.pe,
+            tau_drive: &f.tau,
+            eta_cap: &f.cap,
+            normal: &f.normal,
+            theta: &f.theta,
+        }
     }
 
     fn rules(m: &Mixture, clock: bool) -> Rules<'_> {
-        Rules { mixture: m, l0: L0, stop_speed: 0.1 * (9.81 * L0).sqrt(), hysteresis: 0.02, exposure_radius: 2.1 * L0, clock }
+        Rules {
+            mixture: m,
+            l0: L0,
+            stop_speed: 0.1 * (9.81 * L0).sqrt(),
+            hysteresis: 0.02,
+            exposure_radius: 2.1 * L0,
+            clock,
+        }
     }
 
     fn cloud(s: &Scene) -> Cloud<'_> {
@@ -361,11 +389,19 @@ mod tests {
         let zero = vec![0.0; s.kind.len()];
         assert!(stopping(cloud(&s), &input(&f, &zero), &rules(&m, true), &[]).is_empty(), "a fast flow does not stop");
         let r = rules(&m, true);
-        let rate = 0.5 * (theta.tan() - m.tan_theta_equilibrium(0.1)) / (1.0 + theta.tan() * m.tan_theta_equilibrium(0.1));
+        let rate =
+            0.5 * (theta.tan() - m.tan_theta_equilibrium(0.1)) / (1.0 + theta.tan() * m.tan_theta_equilibrium(0.1));
         let steps_to_fill = (L0 / (rate * 1e-4)).ceil() as usize;
         let mut erosion = BTreeMap::new();
         for step in 1..=steps_to_fill + 1 {
-            let mob = mobilisation(cloud(&s), &input(&f, &zero), &r, &static_tops(&s.kind, &s.x, &s.y, L0), 1e-4, &mut erosion);
+            let mob = mobilisation(
+                cloud(&s),
+                &input(&f, &zero),
+                &r,
+                &static_tops(&s.kind, &s.x, &s.y, L0),
+                1e-4,
+                &mut erosion,
+            );
             if step < steps_to_fill - 1 {
                 assert!(mob.is_empty(), "step {step}: eroded before the clock filled");
             }

@@ -122,16 +122,8 @@ impl<T: Clone> Strips<T> {
                 hi = hi.max(k);
             }
         }
-        let len = if lo <= hi && hi.saturating_sub(lo) < 1 << 24 {
-            (hi - lo + 1) as usize
-        } else {
-            0
-        };
-        Strips {
-            first: if len > 0 { lo } else { 0 },
-            l0,
-            values: vec![init; len],
-        }
+        let len = if lo <= hi && hi.saturating_sub(lo) < 1 << 24 { (hi - lo + 1) as usize } else { 0 };
+        Strips { first: if len > 0 { lo } else { 0 }, l0, values: vec![init; len] }
     }
 
     /// The strip index of `x`.
@@ -154,19 +146,12 @@ impl<T: Clone> Strips<T> {
 
     /// The same strips with values `f(value)`.
     pub fn map<U>(&self, f: impl Fn(&T) -> U) -> Strips<U> {
-        Strips {
-            first: self.first,
-            l0: self.l0,
-            values: self.values.iter().map(f).collect(),
-        }
+        Strips { first: self.first, l0: self.l0, values: self.values.iter().map(f).collect() }
     }
 
     /// (strip index, value) in ascending strip order.
     pub fn iter(&self) -> impl Iterator<Item = (i64, &T)> {
-        self.values
-            .iter()
-            .enumerate()
-            .map(|(k, v)| (self.first + k as i64, v))
+        self.values.iter().enumerate().map(|(k, v)| (self.first + k as i64, v))
     }
 }
 
@@ -205,11 +190,8 @@ pub fn local_stresses(
     out: LocalStresses,
 ) {
     let (x, y, member, l0) = (input.along, input.height, input.member, input.l0);
-    (out.theta, out.normal, out.pe, out.tau_drive)
-        .into_par_iter()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, (theta, normal, pe, tau))| {
+    (out.theta, out.normal, out.pe, out.tau_drive).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(
+        |(i, (theta, normal, pe, tau))| {
             if skip.is_some_and(|s| s[i]) {
                 return;
             }
@@ -223,7 +205,8 @@ pub fn local_stresses(
             *normal = f.normal;
             *pe = cols.overburden(i, sigma_minus_rho, f.k_n, l0);
             *tau = cols.driving_stress(i, f.k_t, l0);
-        });
+        },
+    );
 }
 
 /// A node of a strip profile: a particle's height, its running sums and its own values.
@@ -262,10 +245,7 @@ impl Strip {
         let first = n[0];
         if z <= first.z {
             let extra = (first.z - z) / l0;
-            return (
-                first.c_above + extra * first.c,
-                first.rho_above + extra * first.rho_m,
-            );
+            return (first.c_above + extra * first.c, first.rho_above + extra * first.rho_m);
         }
         // Callers ask at ascending heights: advance the cursor to the first
         // node above z (the same index a binary search would find).
@@ -278,10 +258,7 @@ impl Strip {
         let k = *cursor;
         let (lo, hi) = (n[k - 1], n[k]);
         let s = (z - lo.z) / (hi.z - lo.z);
-        (
-            lo.c_above + s * (hi.c_above - lo.c_above),
-            lo.rho_above + s * (hi.rho_above - lo.rho_above),
-        )
+        (lo.c_above + s * (hi.c_above - lo.c_above), lo.rho_above + s * (hi.rho_above - lo.rho_above))
     }
 }
 
@@ -295,12 +272,7 @@ fn key_order(a: &SortKey, b: &SortKey) -> std::cmp::Ordering {
 /// The sort keys of the particles where `include` holds, in column order
 /// (strip, then height, then index: a total order, so any two sorted parts
 /// merge into exactly the order of sorting the whole).
-pub fn sort_members(
-    along: &[f64],
-    height: &[f64],
-    include: impl Fn(usize) -> bool + Sync,
-    l0: f64,
-) -> Vec<SortKey> {
+pub fn sort_members(along: &[f64], height: &[f64], include: impl Fn(usize) -> bool + Sync, l0: f64) -> Vec<SortKey> {
     let mut order: Vec<SortKey> = (0..along.len())
         .into_par_iter()
         .with_min_len(MIN_LEN)
@@ -334,11 +306,7 @@ pub fn merge_members(a: &[SortKey], b: &[SortKey], out: &mut Vec<SortKey>) {
 /// member; with them, one pass over the particles in index order (a deep
 /// bed sits at the bottom of its strips, so scanning strips from the
 /// bottom would walk through all of it).
-fn lowest_wanted(
-    input: &ColumnInput,
-    order: &[SortKey],
-    ranges: &[(i64, usize, usize)],
-) -> Vec<f64> {
+fn lowest_wanted(input: &ColumnInput, order: &[SortKey], ranges: &[(i64, usize, usize)]) -> Vec<f64> {
     let Some(skip) = input.skip else {
         return ranges.iter().map(|&(_, a, _)| order[a].1).collect();
     };
@@ -349,25 +317,17 @@ fn lowest_wanted(
     if !(0..1 << 24).contains(&span) {
         return ranges
             .iter()
-            .map(|&(_, a, b)| {
-                order[a..b]
-                    .iter()
-                    .find(|e| !skip[e.2])
-                    .map_or(f64::INFINITY, |e| e.1)
-            })
+            .map(|&(_, a, b)| order[a..b].iter().find(|e| !skip[e.2]).map_or(f64::INFINITY, |e| e.1))
             .collect();
     }
     let mut low = vec![f64::INFINITY; span as usize + 1];
-    for i in 0..input.along.len() {
-        if input.member[i] && !skip[i] {
-            let k = (floor_i64(input.along[i] / input.l0) - first.0) as usize;
-            low[k] = low[k].min(input.height[i]);
+    for (((&along, &height), &member), &skipped) in input.along.iter().zip(input.height).zip(input.member).zip(skip) {
+        if member && !skipped {
+            let k = (floor_i64(along / input.l0) - first.0) as usize;
+            low[k] = low[k].min(height);
         }
     }
-    ranges
-        .iter()
-        .map(|&(key, ..)| low[(key - first.0) as usize])
-        .collect()
+    ranges.iter().map(|&(key, ..)| low[(key - first.0) as usize]).collect()
 }
 
 /// Runs the column analysis.
@@ -406,11 +366,7 @@ pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
             .filter(|&t| ranges[t].0.abs_diff(key) as usize <= input.smoothing)
             .map(|t| lowest[t])
             .fold(f64::INFINITY, f64::min);
-        let need = if need.is_nan() {
-            f64::NEG_INFINITY
-        } else {
-            need
-        };
+        let need = if need.is_nan() { f64::NEG_INFINITY } else { need };
         let mut nodes = Vec::new();
         let (mut sum_c, mut sum_r) = (0.0, 0.0);
         let mut bracket: Option<f64> = None;
@@ -434,30 +390,15 @@ pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
                 _ => {}
             }
             let (c, rho_m) = (input.c[i], input.rho_m[i]);
-            nodes.push(Node {
-                z,
-                c_above: sum_c + 0.5 * c,
-                rho_above: sum_r + 0.5 * rho_m,
-                c,
-                rho_m,
-                index: i,
-            });
+            nodes.push(Node { z, c_above: sum_c + 0.5 * c, rho_above: sum_r + 0.5 * rho_m, c, rho_m, index: i });
             sum_c += c;
             sum_r += rho_m;
         }
         nodes.reverse();
-        strips.push(Strip {
-            key,
-            top: members[members.len() - 1].1,
-            nodes,
-        });
+        strips.push(Strip { key, top: members[members.len() - 1].1, nodes });
     }
 
-    let mut out = Columns {
-        c_above: vec![0.0; n],
-        rho_above: vec![0.0; n],
-        surface: vec![0.0; n],
-    };
+    let mut out = Columns { c_above: vec![0.0; n], rho_above: vec![0.0; n], surface: vec![0.0; n] };
     let weight = |d: usize| 1.0 - d as f64 / (input.smoothing as f64 + 1.0);
     // Gather per strip: each particle reads the strips around its own.
     let results: Vec<Vec<(usize, f64, f64, f64)>> = (0..strips.len())
@@ -478,8 +419,7 @@ pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
                 // The cursors find the same node from any start, so skipping some changes no value.
                 .filter(|node| !input.skip.is_some_and(|s| s[node.index]))
                 .map(|node| {
-                    let (mut wc, mut wr, mut ws, mut wsum) =
-                        (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
+                    let (mut wc, mut wr, mut ws, mut wsum) = (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
                     for ((other, w), cursor) in near.iter().zip(cursors.iter_mut()) {
                         let (c, r) = other.at(node.z, l0, cursor);
                         wc += w * c;
@@ -523,16 +463,7 @@ mod tests {
     fn run(x: &[f64], y: &[f64], c: &[f64], l0: f64, smoothing: usize) -> Columns {
         let member = vec![true; x.len()];
         let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        columns(&ColumnInput {
-            along: x,
-            height: y,
-            member: &member,
-            c,
-            rho_m: &rho_m,
-            l0,
-            smoothing,
-            skip: None,
-        })
+        columns(&ColumnInput { along: x, height: y, member: &member, c, rho_m: &rho_m, l0, smoothing, skip: None })
     }
 
     #[test]
@@ -541,21 +472,17 @@ mod tests {
         let (x, y, c) = layer(l0, &[8; 12], 0.4);
         for smoothing in [0, 2] {
             let col = run(&x, &y, &c, l0, smoothing);
-            for i in 0..x.len() {
-                let depth_rows = (8.0 * l0 - y[i]) / l0; // rows above the centre, + ½ for itself
+            for (i, &yi) in y.iter().enumerate() {
+                let depth_rows = (8.0 * l0 - yi) / l0; // rows above the centre, + ½ for itself
                 let expect = 0.4 * depth_rows;
-                assert!(
-                    (col.c_above[i] - expect).abs() < 1e-12,
-                    "particle {i}: {} vs {expect}",
-                    col.c_above[i]
-                );
+                assert!((col.c_above[i] - expect).abs() < 1e-12, "particle {i}: {} vs {expect}", col.c_above[i]);
                 assert!((col.rho_above[i] - (1000.0 + 1650.0 * 0.4) * depth_rows).abs() < 1e-9);
                 assert!((col.surface[i] - 8.0 * l0).abs() < 1e-15);
                 // P_e = (σ−ρ) g cos²θ ∫ c dz over the depth above the particle centre.
                 let theta = 18f64.to_radians();
                 let k_n = 9.81 * theta.cos().powi(2);
                 let pe = col.overburden(i, 1650.0, k_n, l0);
-                assert!((pe - 1650.0 * k_n * 0.4 * (8.0 * l0 - y[i])).abs() < 1e-9 * pe.max(1.0));
+                assert!((pe - 1650.0 * k_n * 0.4 * (8.0 * l0 - yi)).abs() < 1e-9 * pe.max(1.0));
             }
         }
     }
@@ -571,10 +498,7 @@ mod tests {
         for i in 0..x.len() {
             let strip = (x[i] / l0).floor() as usize;
             if (2..rows.len() - 2).contains(&strip) && y[i] < 3.0 * l0 {
-                assert!(
-                    (smooth.c_above[i] - raw.c_above[i]).abs() < 1e-12,
-                    "interior of a linear layer is unchanged"
-                );
+                assert!((smooth.c_above[i] - raw.c_above[i]).abs() < 1e-12, "interior of a linear layer is unchanged");
                 assert!((smooth.surface[i] - raw.surface[i]).abs() < 1e-12);
             }
         }
@@ -585,9 +509,7 @@ mod tests {
         let raw = run(&x, &y, &c, l0, 0);
         let smooth = run(&x, &y, &c, l0, 2);
         let bottom = |col: &Columns, strip: usize| {
-            let i = (0..x.len())
-                .find(|&i| (x[i] / l0).floor() as usize == strip && y[i] < l0)
-                .unwrap();
+            let i = (0..x.len()).find(|&i| (x[i] / l0).floor() as usize == strip && y[i] < l0).unwrap();
             col.c_above[i]
         };
         assert!((bottom(&raw, 4) - bottom(&raw, 3) - 0.3).abs() < 1e-12);
@@ -624,19 +546,15 @@ mod tests {
         use crate::sim::geometry::{Polyline, Side};
         let (l0, g, theta, c) = (0.0025, 9.81, 18f64.to_radians(), 0.4);
         let t = theta.tan();
-        let bed = BedProfile::new(&[Polyline {
-            points: vec![[-0.1, 0.1 * t], [0.2, -0.2 * t]],
-            fluid_side: Side::Left,
-        }]);
+        let bed =
+            BedProfile::new(&[Polyline { points: vec![[-0.1, 0.1 * t], [0.2, -0.2 * t]], fluid_side: Side::Left }]);
         // Lattice points between the bed and a parallel surface 8 l0 above it (vertically).
         let (mut x, mut y, mut top) = (Vec::new(), Vec::new(), Vec::new());
         for col in 0..40 {
             let xc = (col as f64 + 0.5) * l0;
             let floor = -xc * t;
-            let rows: Vec<f64> = (-200..200)
-                .map(|r| (r as f64 + 0.5) * l0)
-                .filter(|&yc| yc > floor && yc < floor + 8.0 * l0)
-                .collect();
+            let rows: Vec<f64> =
+                (-200..200).map(|r| (r as f64 + 0.5) * l0).filter(|&yc| yc > floor && yc < floor + 8.0 * l0).collect();
             let surface = rows.iter().cloned().fold(f64::NEG_INFINITY, f64::max) + 0.5 * l0;
             for yc in rows {
                 x.push(xc);
@@ -647,60 +565,33 @@ mod tests {
         let n = x.len();
         let (member, cs) = (vec![true; n], vec![c; n]);
         let rho_m: Vec<f64> = cs.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        let input = ColumnInput {
-            along: &x,
-            height: &y,
-            member: &member,
-            c: &cs,
-            rho_m: &rho_m,
-            l0,
-            smoothing: 0,
-            skip: None,
-        };
+        let input =
+            ColumnInput { along: &x, height: &y, member: &member, c: &cs, rho_m: &rho_m, l0, smoothing: 0, skip: None };
         let cols = columns(&input);
-        let (mut th, mut nrm, mut pe, mut tau) =
-            (vec![0.0; n], vec![[0.0; 2]; n], vec![0.0; n], vec![0.0; n]);
-        let frame = Frame {
-            gravity: [0.0, -g],
-            slope: 0.0,
-            bed: &bed,
-        };
+        let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; n], vec![[0.0; 2]; n], vec![0.0; n], vec![0.0; n]);
+        let frame = Frame { gravity: [0.0, -g], slope: 0.0, bed: &bed };
         local_stresses(
             &cols,
             &input,
             &frame,
             1650.0,
             None,
-            LocalStresses {
-                theta: &mut th,
-                normal: &mut nrm,
-                pe: &mut pe,
-                tau_drive: &mut tau,
-            },
+            LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau },
         );
         for i in 0..n {
             let dv = top[i] - y[i];
             assert!((th[i] - theta).abs() < 1e-12);
-            assert!(
-                (nrm[i][0] - theta.sin()).abs() < 1e-12 && (nrm[i][1] - theta.cos()).abs() < 1e-12
-            );
+            assert!((nrm[i][0] - theta.sin()).abs() < 1e-12 && (nrm[i][1] - theta.cos()).abs() < 1e-12);
             let pe_ref = 1650.0 * g * theta.cos().powi(2) * c * dv;
             let tau_ref = g * theta.sin() * theta.cos() * rho_m[i] * dv;
-            assert!(
-                (pe[i] - pe_ref).abs() < 1e-9 * pe_ref,
-                "P_e {} vs {pe_ref}",
-                pe[i]
-            );
+            assert!((pe[i] - pe_ref).abs() < 1e-9 * pe_ref, "P_e {} vs {pe_ref}", pe[i]);
             assert!((tau[i] - tau_ref).abs() < 1e-9 * tau_ref);
         }
         // The same layer in a slope-aligned frame: a flat bed, gravity rotated,
         // 8 rows of normal thickness l0 cos θ... i.e. the lattice is the frame's,
         // so row k sits at normal depth D_n = (8 − k − ½) l0. At the same
         // normal depth the vertical frame's D_v = D_n / cos θ gives equal stresses.
-        let flat = BedProfile::new(&[Polyline {
-            points: vec![[-0.1, 0.0], [0.2, 0.0]],
-            fluid_side: Side::Left,
-        }]);
+        let flat = BedProfile::new(&[Polyline { points: vec![[-0.1, 0.0], [0.2, 0.0]], fluid_side: Side::Left }]);
         let (mut xa, mut ya) = (Vec::new(), Vec::new());
         for col in 0..40 {
             for row in 0..8 {
@@ -722,29 +613,15 @@ mod tests {
             skip: None,
         };
         let cols = columns(&input);
-        let (mut th, mut nrm, mut pe, mut tau) = (
-            vec![0.0; na],
-            vec![[0.0; 2]; na],
-            vec![0.0; na],
-            vec![0.0; na],
-        );
-        let frame = Frame {
-            gravity: [g * theta.sin(), -g * theta.cos()],
-            slope: theta,
-            bed: &flat,
-        };
+        let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; na], vec![[0.0; 2]; na], vec![0.0; na], vec![0.0; na]);
+        let frame = Frame { gravity: [g * theta.sin(), -g * theta.cos()], slope: theta, bed: &flat };
         local_stresses(
             &cols,
             &input,
             &frame,
             1650.0,
             None,
-            LocalStresses {
-                theta: &mut th,
-                normal: &mut nrm,
-                pe: &mut pe,
-                tau_drive: &mut tau,
-            },
+            LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau },
         );
         for i in 0..na {
             let dn = 8.0 * l0 - ya[i];
@@ -753,11 +630,7 @@ mod tests {
             assert_eq!(nrm[i], [0.0, 1.0]);
             let pe_vertical = 1650.0 * g * theta.cos().powi(2) * c * dv;
             let tau_vertical = g * theta.sin() * theta.cos() * rho_a[i] * dv;
-            assert!(
-                (pe[i] - pe_vertical).abs() < 1e-9 * pe_vertical,
-                "P_e {} vs {pe_vertical}",
-                pe[i]
-            );
+            assert!((pe[i] - pe_vertical).abs() < 1e-9 * pe_vertical, "P_e {} vs {pe_vertical}", pe[i]);
             assert!((tau[i] - tau_vertical).abs() < 1e-9 * tau_vertical);
         }
     }
@@ -786,38 +659,18 @@ mod tests {
         let member = vec![true; x.len()];
         let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
         // Skip the lowest rows, deeper in some strips than in others.
-        let skip: Vec<bool> = (0..x.len())
-            .map(|i| y[i] < l0 * (2.0 + (x[i] / l0).floor() % 3.0))
-            .collect();
-        let input = ColumnInput {
-            along: &x,
-            height: &y,
-            member: &member,
-            c: &c,
-            rho_m: &rho_m,
-            l0,
-            smoothing: 2,
-            skip: None,
-        };
+        let skip: Vec<bool> = (0..x.len()).map(|i| y[i] < l0 * (2.0 + (x[i] / l0).floor() % 3.0)).collect();
+        let input =
+            ColumnInput { along: &x, height: &y, member: &member, c: &c, rho_m: &rho_m, l0, smoothing: 2, skip: None };
         let all = columns(&input);
-        let some = columns(&ColumnInput {
-            skip: Some(&skip),
-            ..input
-        });
+        let some = columns(&ColumnInput { skip: Some(&skip), ..input });
         assert!(skip.iter().any(|&s| s) && skip.iter().any(|&s| !s));
         for (i, &skipped) in skip.iter().enumerate() {
             if skipped {
-                assert_eq!(
-                    (some.c_above[i], some.rho_above[i], some.surface[i]),
-                    (0.0, 0.0, 0.0)
-                );
+                assert_eq!((some.c_above[i], some.rho_above[i], some.surface[i]), (0.0, 0.0, 0.0));
             } else {
                 assert_eq!(some.c_above[i].to_bits(), all.c_above[i].to_bits(), "{i}");
-                assert_eq!(
-                    some.rho_above[i].to_bits(),
-                    all.rho_above[i].to_bits(),
-                    "{i}"
-                );
+                assert_eq!(some.rho_above[i].to_bits(), all.rho_above[i].to_bits(), "{i}");
                 assert_eq!(some.surface[i].to_bits(), all.surface[i].to_bits(), "{i}");
             }
         }

@@ -90,7 +90,15 @@ pub fn release(p: &Particles, rule: &InflowRule, state: &mut InflowState) {
 /// (their centres at (l0/2 + s − l0) t̂ + (k − ½) l0 n̂ from the face), adding
 /// them to the inflow totals; `m` (kg/m) is the mass of one entering
 /// particle. Returns the number of particles added.
-pub fn generate(p: &mut Particles, rule: &InflowRule, state: &mut InflowState, u: f64, dt: f64, l0: f64, m: f64) -> usize {
+pub fn generate(
+    p: &mut Particles,
+    rule: &InflowRule,
+    state: &mut InflowState,
+    u: f64,
+    dt: f64,
+    l0: f64,
+    m: f64,
+) -> usize {
     state.accumulator += u * dt;
     let before = p.len();
     let (t, n) = (rule.tangent, rule.normal);
@@ -152,7 +160,10 @@ mod tests {
         }
         let expected = r.discharge(0.0) * steps as f64 * dt;
         let f = &s.totals;
-        assert!((f.volume + s.accumulator * 8.0 * l0 - expected).abs() < 1e-12 * expected, "volume is exact with the accumulator");
+        assert!(
+            (f.volume + s.accumulator * 8.0 * l0 - expected).abs() < 1e-12 * expected,
+            "volume is exact with the accumulator"
+        );
         assert!((f.volume - expected).abs() <= 8.0 * l0 * l0, "within one column");
         assert_eq!(f.particles as usize, p.len());
         assert!((f.sediment - 0.349 * f.volume).abs() < 1e-15);
@@ -161,7 +172,10 @@ mod tests {
         let n = &r.normal;
         let height = |i: usize| (p.x[i] - r.start[0]) * n[0] + (p.y[i] - r.start[1]) * n[1];
         assert!((height(0) - 0.5 * l0).abs() < 1e-15 && (height(7) - 7.5 * l0).abs() < 1e-15);
-        assert!(along.iter().all(|&a| (0.5 * l0..1.5 * l0).contains(&a)), "each column enters within one spacing of the face");
+        assert!(
+            along.iter().all(|&a| (0.5 * l0..1.5 * l0).contains(&a)),
+            "each column enters within one spacing of the face"
+        );
     }
 
     #[test]

@@ -8,7 +8,14 @@ use crate::sim::particles::{Kind, Particles};
 
 /// The keep-mask of one step (false: the particle leaves) and adds the
 /// leavers to `totals`, in index order. `None` when nobody leaves.
-pub fn leaving(p: &Particles, rule: &OutflowRule, l0: f64, rho: f64, rho_sediment: f64, totals: &mut Carried) -> Option<Vec<bool>> {
+pub fn leaving(
+    p: &Particles,
+    rule: &OutflowRule,
+    l0: f64,
+    rho: f64,
+    rho_sediment: f64,
+    totals: &mut Carried,
+) -> Option<Vec<bool>> {
     let (x_max, y_min) = (rule.x_end + 3.0 * l0, rule.bed_y - 10.0 * l0);
     // The drop test applies past the edge only: upstream, the bed itself may
     // lie below the end's level (a bed that rises in the frame, e.g. the
@@ -34,7 +41,9 @@ mod tests {
     fn particles_past_the_edge_or_below_the_drop_leave_and_are_counted() {
         let l0 = 0.01;
         let mut p = Particles::default();
-        for (k, (x, y)) in [(0.5, 0.05), (1.02, 0.05), (1.04, 0.05), (1.01, -0.2), (1.2, 0.0), (0.9, -0.2)].into_iter().enumerate() {
+        for (k, (x, y)) in
+            [(0.5, 0.05), (1.02, 0.05), (1.04, 0.05), (1.01, -0.2), (1.2, 0.0), (0.9, -0.2)].into_iter().enumerate()
+        {
             p.push(if k == 4 { Kind::Wall } else { Kind::Fluid }, x, y);
             p.vx[k] = 1.0;
             p.c[k] = 0.5;

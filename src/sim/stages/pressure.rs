@@ -14,7 +14,15 @@ use crate::sim::particles::Kind;
 /// (kg/m³) and the sound speed `sound_speed` (m/s). Particles in `skip` (the
 /// active set's deep particles) keep their P.
 #[allow(clippy::too_many_arguments)]
-pub fn pressure(params: &SolverParams, sound_speed: f64, cloud: Cloud, skip: Option<&[bool]>, n: &[f64], rho: &[f64], p: &mut [f64]) {
+pub fn pressure(
+    params: &SolverParams,
+    sound_speed: f64,
+    cloud: Cloud,
+    skip: Option<&[bool]>,
+    n: &[f64],
+    rho: &[f64],
+    p: &mut [f64],
+) {
     let n0 = params.n0();
     let stiffness = sound_speed * sound_speed / n0;
     let surface = params.beta * n0;

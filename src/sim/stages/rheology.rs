@@ -48,7 +48,18 @@ pub fn no_slip_depth(
 /// `no_slip_depth` of every particle not in `skip` (deep particles are read
 /// by nobody): computed for the fluid, taken from `fixed_depth` (the
 /// `StaticBed` cache, the same function) for walls, dummies and the bed.
-pub fn no_slip_depths(kind: &[Kind], x: &[f64], y: &[f64], tops: &Strips<Option<(f64, usize)>>, fixed_depth: &[f64], walls: &[Polyline], l0: f64, skip: Option<&[bool]>, out: &mut [f64]) {
+#[expect(clippy::too_many_arguments, reason = "plain slices in, one slice out, like every stage")]
+pub fn no_slip_depths(
+    kind: &[Kind],
+    x: &[f64],
+    y: &[f64],
+    tops: &Strips<Option<(f64, usize)>>,
+    fixed_depth: &[f64],
+    walls: &[Polyline],
+    l0: f64,
+    skip: Option<&[bool]>,
+    out: &mut [f64],
+) {
     out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, d)| {
         if skip.is_some_and(|s| s[i]) {
             return;
@@ -80,13 +91,19 @@ pub struct ViscosityOutput<'a> {
     pub eta_cap: &'a mut [f64],
 }
 
-/// The per-particle viscosity of MODEL.md §4.3–4.6: η_eff = α P_e tan φs / γ̇
-/// + ρ f d² γ̇ for debris (c > 0), clamped to [ρ ν, η_max] with
+/// The per-particle viscosity of MODEL.md §4.3–4.6: η_eff = α P_e tan φs / γ̇ +
+/// ρ f d² γ̇ for debris (c > 0), clamped to [ρ ν, η_max] with
 /// η_max = max(ρ ν_max, ρ ν); at the bed face the overburden grows by the
 /// extra depth d_i down to the no-slip line. Water and fixed particles get
 /// the floor ρ ν (Newtonian, §4.7). `nu` is this step's ν = ν_w + α c_s l0
 /// and `nu_max` the cap (m²/s). Returns (debris particles, those at the cap).
-pub fn effective_viscosity(params: &SolverParams, nu: f64, nu_max: f64, v: ViscosityInput, out: ViscosityOutput) -> (usize, usize) {
+pub fn effective_viscosity(
+    params: &SolverParams,
+    nu: f64,
+    nu_max: f64,
+    v: ViscosityInput,
+    out: ViscosityOutput,
+) -> (usize, usize) {
     let m = &params.mixture;
     (out.eta, out.eta_face, out.eta_cap)
         .into_par_iter()
@@ -132,40 +149,37 @@ pub fn strain_rate(
 ) {
     let re = params.re_n;
     let coef = 2.0 / params.n0();
-    out.par_iter_mut()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, o)| {
-            *o = 0.0;
-            if cloud.kind[i] != Kind::Fluid {
-                return;
-            }
-            let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
-            let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
-            for js in cloud.lists.short(i).chunks(LANES) {
-                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-                for (k, &j) in js.iter().enumerate() {
-                    let (j, w) = (j as usize, b.w[k]);
-                    if w == 0.0 {
-                        continue;
-                    }
-                    let (du, dv) = if cloud.kind[j] == Kind::Fluid {
-                        (vx[j] - ui, vy[j] - vi)
-                    } else {
-                        let s = 1.0 + ghost_ratio(ghost, i, j);
-                        (-s * ui, -s * vi)
-                    };
-                    let (dx, dy, f) = (b.dx[k], b.dy[k], w * b.inv_r2[k]);
-                    uxx += du * dx * f;
-                    uxy += du * dy * f;
-                    uyx += dv * dx * f;
-                    uyy += dv * dy * f;
+    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
+        *o = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
+        let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
+        for js in cloud.lists.short(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            for (k, &j) in js.iter().enumerate() {
+                let (j, w) = (j as usize, b.w[k]);
+                if w == 0.0 {
+                    continue;
                 }
+                let (du, dv) = if cloud.kind[j] == Kind::Fluid {
+                    (vx[j] - ui, vy[j] - vi)
+                } else {
+                    let s = 1.0 + ghost_ratio(ghost, i, j);
+                    (-s * ui, -s * vi)
+                };
+                let (dx, dy, f) = (b.dx[k], b.dy[k], w * b.inv_r2[k]);
+                uxx += du * dx * f;
+                uxy += du * dy * f;
+                uyx += dv * dx * f;
+                uyy += dv * dy * f;
             }
-            let (uxx, uxy, uyx, uyy) = (coef * uxx, coef * uxy, coef * uyx, coef * uyy);
-            let shear = uxy + uyx;
-            *o = (2.0 * uxx * uxx + 2.0 * uyy * uyy + shear * shear).sqrt();
-        });
+        }
+        let (uxx, uxy, uyx, uyy) = (coef * uxx, coef * uxy, coef * uyx, coef * uyy);
+        let shear = uxy + uyx;
+        *o = (2.0 * uxx * uxx + 2.0 * uyy * uyy + shear * shear).sqrt();
+    });
 }
 
 /// d_j/d_i of the ghost velocity, capped at 1.5 (0 without distances).
@@ -204,39 +218,35 @@ pub fn variable_viscous_acceleration(
     let eta = visc.eta;
     let re = params.re_lap;
     let coef = params.laplacian_coefficient();
-    ax.par_iter_mut()
-        .zip(ay.par_iter_mut())
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .for_each(|(i, (ax_i, ay_i))| {
-            *ax_i = 0.0;
-            *ay_i = 0.0;
-            if cloud.kind[i] != Kind::Fluid {
-                return;
-            }
-            let (xi, yi, ui, vi, ei) = (cloud.x[i], cloud.y[i], vx[i], vy[i], eta[i]);
-            let (mut sx, mut sy) = (0.0, 0.0);
-            for js in cloud.lists.all(i).chunks(LANES) {
-                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-                for (k, &j) in js.iter().enumerate() {
-                    let (j, w) = (j as usize, b.w[k]);
-                    if w == 0.0 {
-                        continue;
-                    }
-                    let (eij, du, dv) = if cloud.kind[j] == Kind::Fluid {
-                        let ej = eta[j];
-                        (2.0 * ei * ej / (ei + ej), vx[j] - ui, vy[j] - vi)
-                    } else {
-                        let s = 1.0 + ghost_ratio(visc.ghost, i, j);
-                        (visc.eta_face[i], -s * ui, -s * vi)
-                    };
-                    sx += eij * du * w;
-                    sy += eij * dv * w;
+    ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
+        *ax_i = 0.0;
+        *ay_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (xi, yi, ui, vi, ei) = (cloud.x[i], cloud.y[i], vx[i], vy[i], eta[i]);
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for js in cloud.lists.all(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            for (k, &j) in js.iter().enumerate() {
+                let (j, w) = (j as usize, b.w[k]);
+                if w == 0.0 {
+                    continue;
                 }
+                let (eij, du, dv) = if cloud.kind[j] == Kind::Fluid {
+                    let ej = eta[j];
+                    (2.0 * ei * ej / (ei + ej), vx[j] - ui, vy[j] - vi)
+                } else {
+                    let s = 1.0 + ghost_ratio(visc.ghost, i, j);
+                    (visc.eta_face[i], -s * ui, -s * vi)
+                };
+                sx += eij * du * w;
+                sy += eij * dv * w;
             }
-            *ax_i = coef * sx / rho[i];
-            *ay_i = coef * sy / rho[i];
-        });
+        }
+        *ax_i = coef * sx / rho[i];
+        *ay_i = coef * sy / rho[i];
+    });
 }
 
 #[cfg(test)]
@@ -250,9 +260,7 @@ mod tests {
     fn lattice(m: i64, jitter: f64, seed: u64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
         let mut s = seed;
         let mut rnd = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         let (mut k, mut x, mut y) = (vec![], vec![], vec![]);
@@ -277,17 +285,9 @@ mod tests {
         let p = SolverParams::water(L0, 0.1);
         let (k, x, y) = lattice(6, 0.0, 1);
         let l = lists(&p, &k, &x, &y);
-        let cloud = Cloud {
-            kind: &k,
-            x: &x,
-            y: &y,
-            lists: &l,
-            period: 0.0,
-        };
+        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
         let mut g = vec![0.0; x.len()];
-        let interior: Vec<usize> = (0..x.len())
-            .filter(|&i| x[i].abs() < 3.5 * L0 && y[i].abs() < 3.5 * L0)
-            .collect();
+        let interior: Vec<usize> = (0..x.len()).filter(|&i| x[i].abs() < 3.5 * L0 && y[i].abs() < 3.5 * L0).collect();
         // u = (a y, 0): γ̇ = |a|.
         let a = 37.0;
         let vx: Vec<f64> = y.iter().map(|y| a * y).collect();
@@ -317,46 +317,26 @@ mod tests {
         let p = SolverParams::water(L0, 0.1);
         let (k, x, y) = lattice(5, 0.2, 7);
         let l = lists(&p, &k, &x, &y);
-        let cloud = Cloud {
-            kind: &k,
-            x: &x,
-            y: &y,
-            lists: &l,
-            period: 0.0,
-        };
-        let vx: Vec<f64> = x
-            .iter()
-            .zip(&y)
-            .map(|(x, y)| (30.0 * x).sin() + y * y * 40.0)
-            .collect();
+        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
+        let vx: Vec<f64> = x.iter().zip(&y).map(|(x, y)| (30.0 * x).sin() + y * y * 40.0).collect();
         let vy: Vec<f64> = x.iter().map(|x| (20.0 * x).cos()).collect();
         let (eta, rho) = (0.8, 1600.0);
         let n = x.len();
-        let (mut ax, mut ay, mut bx, mut by) =
-            (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let (mut ax, mut ay, mut bx, mut by) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let etas = vec![eta; n];
         variable_viscous_acceleration(
             &p,
             cloud,
             &vx,
             &vy,
-            Viscosity {
-                eta: &etas,
-                eta_face: &etas,
-                ghost: None,
-            },
+            Viscosity { eta: &etas, eta_face: &etas, ghost: None },
             &vec![rho; n],
             &mut ax,
             &mut ay,
         );
         viscous_acceleration(&p, eta / rho, cloud, &vx, &vy, &mut bx, &mut by);
         for i in 0..n {
-            assert!(
-                (ax[i] - bx[i]).abs() <= 1e-12 * bx[i].abs().max(1.0),
-                "{} vs {}",
-                ax[i],
-                bx[i]
-            );
+            assert!((ax[i] - bx[i]).abs() <= 1e-12 * bx[i].abs().max(1.0), "{} vs {}", ax[i], bx[i]);
             assert!((ay[i] - by[i]).abs() <= 1e-12 * by[i].abs().max(1.0));
         }
     }
@@ -366,19 +346,11 @@ mod tests {
         let p = SolverParams::water(L0, 0.1);
         let (k, x, y) = lattice(8, 0.3, 11);
         let l = lists(&p, &k, &x, &y);
-        let cloud = Cloud {
-            kind: &k,
-            x: &x,
-            y: &y,
-            lists: &l,
-            period: 0.0,
-        };
+        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
         let n = x.len();
         let mut s = 99u64;
         let mut rnd = move || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let vx: Vec<f64> = (0..n).map(|_| rnd() - 0.5).collect();
@@ -391,11 +363,7 @@ mod tests {
             cloud,
             &vx,
             &vy,
-            Viscosity {
-                eta: &eta,
-                eta_face: &eta,
-                ghost: None,
-            },
+            Viscosity { eta: &eta, eta_face: &eta, ghost: None },
             &rho,
             &mut ax,
             &mut ay,
@@ -407,9 +375,6 @@ mod tests {
             fy += rho[i] * ay[i];
             scale += rho[i] * ax[i].hypot(ay[i]);
         }
-        assert!(
-            fx.abs() < 1e-12 * scale && fy.abs() < 1e-12 * scale,
-            "net force ({fx}, {fy}) vs {scale}"
-        );
+        assert!(fx.abs() < 1e-12 * scale && fy.abs() < 1e-12 * scale, "net force ({fx}, {fy}) vs {scale}");
     }
 }

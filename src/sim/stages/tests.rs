@@ -81,7 +81,15 @@ fn cmps_gradient_of_a_hydrostatic_field_is_exact_on_a_lattice() {
     let pr: Vec<f64> = y.iter().map(|y| p.rho * g * (0.2 - y)).collect();
     let rho = vec![p.rho; x.len()];
     let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    pressure_acceleration(&p, GradientForm::Cmps, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &pr, &rho, &mut ax, &mut ay);
+    pressure_acceleration(
+        &p,
+        GradientForm::Cmps,
+        Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
+        &pr,
+        &rho,
+        &mut ax,
+        &mut ay,
+    );
     for i in interior(&x, &y, 6, p.re_n) {
         assert!(ax[i].abs() < 1e-9 && (ay[i] - g).abs() < 1e-9, "({}, {})", ax[i], ay[i]);
     }
@@ -141,7 +149,15 @@ fn pressure_force_sums(form: GradientForm, seed: u64) -> (f64, f64, f64, f64) {
     let mut u = uniform(seed + 1);
     let rho: Vec<f64> = (0..x.len()).map(|_| 1000.0 + 1650.0 * 0.6 * u()).collect();
     let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    pressure_acceleration(&p, form, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &pr, &rho, &mut ax, &mut ay);
+    pressure_acceleration(
+        &p,
+        form,
+        Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
+        &pr,
+        &rho,
+        &mut ax,
+        &mut ay,
+    );
     let v0 = L0 * L0;
     let (cx, cy) = (x.iter().sum::<f64>() / x.len() as f64, y.iter().sum::<f64>() / y.len() as f64);
     let (mut fx, mut fy, mut fabs, mut tq, mut tabs) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -188,10 +204,12 @@ fn collisions_and_viscosity_conserve_momentum() {
     collision_impulses(&p, cloud, &vx, &vy, &rho, &mut dx, &mut dy);
     let hits = dx.iter().filter(|v| **v != 0.0).count();
     assert!(hits > 50, "only {hits} particles collided");
-    let (sx, sy, sabs) = (dx.iter().sum::<f64>(), dy.iter().sum::<f64>(), dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>());
+    let (sx, sy, sabs) =
+        (dx.iter().sum::<f64>(), dy.iter().sum::<f64>(), dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>());
     assert!(sx.hypot(sy) < 1e-13 * sabs);
     viscous_acceleration(&p, 1e-3, cloud, &vx, &vy, &mut dx, &mut dy);
-    let (sx, sy, sabs) = (dx.iter().sum::<f64>(), dy.iter().sum::<f64>(), dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>());
+    let (sx, sy, sabs) =
+        (dx.iter().sum::<f64>(), dy.iter().sum::<f64>(), dx.iter().zip(&dy).map(|(a, b)| a.hypot(*b)).sum::<f64>());
     assert!(sx.hypot(sy) < 1e-13 * sabs);
 }
 
@@ -232,14 +250,30 @@ fn a_head_on_collision_leaves_the_restitution_fraction_of_the_closing_speed() {
     // Unequal masses: momentum and the restitution law both hold.
     let rho = vec![1000.0, 2000.0];
     let (mut dvx, mut dvy) = (vec![0.0; 2], vec![0.0; 2]);
-    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &vx, &vy, &rho, &mut dvx, &mut dvy);
+    collision_impulses(
+        &p,
+        Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
+        &vx,
+        &vy,
+        &rho,
+        &mut dvx,
+        &mut dvy,
+    );
     let (u0, u1) = (vx[0] + dvx[0], vx[1] + dvx[1]);
     assert!(((u1 - u0) - 0.2 * (vx[0] - vx[1])).abs() < 1e-15, "separation speed {}", u1 - u0);
     assert!((1000.0 * dvx[0] + 2000.0 * dvx[1]).abs() < 1e-12);
     assert_eq!(dvy, vec![0.0, 0.0], "no tangential impulse");
     // Moving apart: no impulse.
     let (vx, mut dvx2) = (vec![-0.3, 0.1], vec![0.0; 2]);
-    collision_impulses(&p, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, &vx, &vy, &rho, &mut dvx2, &mut dvy);
+    collision_impulses(
+        &p,
+        Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
+        &vx,
+        &vy,
+        &rho,
+        &mut dvx2,
+        &mut dvy,
+    );
     assert_eq!(dvx2, vec![0.0, 0.0]);
 }
 

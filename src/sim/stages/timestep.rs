@@ -61,13 +61,19 @@ pub fn choose(params: &SolverParams, u_max: f64, a_max: f64) -> StepSize {
         // cap slaved to the step never binds it (MODEL.md §4.6).
         (Limit::Viscous, {
             let nu = if params.rheology { viscosity.max(params.nu_max.unwrap_or(0.0)) } else { viscosity };
-            if nu > 0.0 { params.viscous_number * l0 * l0 / nu } else { f64::INFINITY }
+            if nu > 0.0 {
+                params.viscous_number * l0 * l0 / nu
+            } else {
+                f64::INFINITY
+            }
         }),
         (Limit::BodyForce, if a_max > 0.0 { params.body_force_number * (l0 / a_max).sqrt() } else { f64::INFINITY }),
         (Limit::Ceiling, params.dt_max),
     ];
     // First minimum wins, so ties resolve in the table's order.
-    let (limit, dt) = candidates.iter().fold((Limit::Advective, f64::INFINITY), |best, &(l, v)| if v < best.1 { (l, v) } else { best });
+    let (limit, dt) = candidates
+        .iter()
+        .fold((Limit::Advective, f64::INFINITY), |best, &(l, v)| if v < best.1 { (l, v) } else { best });
     StepSize { dt, sound_speed, viscosity, limit }
 }
 

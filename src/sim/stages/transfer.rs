@@ -83,7 +83,18 @@ fn pair_active(t: &TransferInput, i: usize, j: usize) -> bool {
 /// particle (MODEL.md §5.2; 0 for others), from its c, P_e (Pa) and bed
 /// angle θ (rad); `g` is |gravity| (m/s²), `l0` (m). Skipped particles (the
 /// active set's deep ones) are read by no pair that exchanges.
-pub fn equilibrium_gradients(m: &crate::sim::egashira::Mixture, member: &[bool], c: &[f64], pe: &[f64], theta: &[f64], g: f64, l0: f64, skip: Option<&[bool]>, out: &mut [f64]) {
+#[expect(clippy::too_many_arguments, reason = "plain slices in, one slice out, like every stage")]
+pub fn equilibrium_gradients(
+    m: &crate::sim::egashira::Mixture,
+    member: &[bool],
+    c: &[f64],
+    pe: &[f64],
+    theta: &[f64],
+    g: f64,
+    l0: f64,
+    skip: Option<&[bool]>,
+    out: &mut [f64],
+) {
     out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, gce)| {
         if skip.is_some_and(|s| s[i]) {
             return;
@@ -123,7 +134,11 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut 
                 let b = pair_block(xi, yi, js, cloud.x, cloud.y, t.re, cloud.period);
                 for (k, (slot, &j)) in slots.iter_mut().zip(js).enumerate() {
                     let j = j as usize;
-                    let f = if pair_active(t, i, j) { raw_flux(t, i, j, (b.dx[k], b.dy[k], b.w[k], b.inv_r2[k]), scale) } else { 0.0 };
+                    let f = if pair_active(t, i, j) {
+                        raw_flux(t, i, j, (b.dx[k], b.dy[k], b.w[k], b.inv_r2[k]), scale)
+                    } else {
+                        0.0
+                    };
                     *slot = f;
                     if f > 0.0 {
                         gain += f;
@@ -198,8 +213,26 @@ mod tests {
         Column { kind, x, y, lists }
     }
 
-    fn input<'a>(member: &'a [bool], fixed: &'a [bool], c: &'a [f64], gce: &'a [f64], normal: &'a [[f64; 2]], k: f64) -> TransferInput<'a> {
-        TransferInput { member, fixed, c, gce, normal, skip: None, k, n0_z: lattice_constants(2.1 * L0, L0).n0_z, c_star: 0.6, re: 2.1 * L0 }
+    fn input<'a>(
+        member: &'a [bool],
+        fixed: &'a [bool],
+        c: &'a [f64],
+        gce: &'a [f64],
+        normal: &'a [[f64; 2]],
+        k: f64,
+    ) -> TransferInput<'a> {
+        TransferInput {
+            member,
+            fixed,
+            c,
+            gce,
+            normal,
+            skip: None,
+            k,
+            n0_z: lattice_constants(2.1 * L0, L0).n0_z,
+            c_star: 0.6,
+            re: 2.1 * L0,
+        }
     }
 
     #[test]
@@ -259,7 +292,8 @@ mod tests {
         let n = col.x.len();
         let c: Vec<f64> = (0..n).map(|i| 0.1 + 0.4 * ((i * 7919) % 13) as f64 / 13.0).collect();
         let gce: Vec<f64> = (0..n).map(|i| -3.0 - (i % 5) as f64).collect();
-        let theta: Vec<[f64; 2]> = (0..n).map(|i| (4.0 + (i % 3) as f64 * 7.0f64).to_radians()).map(|a| [a.sin(), a.cos()]).collect();
+        let theta: Vec<[f64; 2]> =
+            (0..n).map(|i| (4.0 + (i % 3) as f64 * 7.0f64).to_radians()).map(|a| [a.sin(), a.cos()]).collect();
         let member = vec![true; n];
         let fixed = vec![false; n];
         let t = input(&member, &fixed, &c, &gce, &theta, 3.0);
