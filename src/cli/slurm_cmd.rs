@@ -157,8 +157,10 @@ fn submit_cmd(a: SubmitArgs) -> anyhow::Result<u8> {
         let scratch = std::env::temp_dir().join(format!("mpsdf-dry-run-{}", std::process::id()));
         let dir = db.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         let runs = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf()).join("runs");
-        let result = Queue::open(&scratch.join(DB_NAME), true)
-            .map_err(|e| invalid(e.to_string()))
+        // The queue creates only the database file, never its directory.
+        let result = std::fs::create_dir_all(&scratch)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", scratch.display()))
+            .and_then(|()| Queue::open(&scratch.join(DB_NAME), true).map_err(|e| invalid(e.to_string())))
             .and_then(|q| submit_with(&q, campaign.as_ref(), &opts, &program, &a, Some(&runs)));
         let _ = std::fs::remove_dir_all(&scratch);
         return result;
