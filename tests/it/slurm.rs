@@ -169,10 +169,10 @@ fn slurm_demo_array_runs_every_case_like_local_work_and_a_second_submit_adds_not
     assert_same_as_local(&db, DEMO, "demo");
 }
 
-/// One case of about 40–60 s of wall clock on one CPU: longer than the
-/// minute the preemption test gives it.
+/// One case longer than the minute the preemption test gives it, on an idle
+/// machine too (at t_end = 0.5 s a quiet machine finished it in one attempt).
 const LONG: &str =
-    "[base]\nscene.spacing = 0.00365\nsolver.end_time = 0.5\n\n[checkpoint]\nevery_secs = 20.0\nkeep = 2\n";
+    "[base]\nscene.spacing = 0.00365\nsolver.end_time = 1.5\n\n[checkpoint]\nevery_secs = 20.0\nkeep = 2\n";
 
 #[test]
 #[ignore = "needs a SLURM cluster: scripts/slurm-test-cluster start"]
