@@ -524,7 +524,7 @@ mod tests {
         drop(first);
         let state = read(&path).unwrap().state;
         let mut resumed = c.simulation(SearchMethod::Brute);
-        resumed.state = state;
+        resumed.set_state(state);
         resumed.params.search = SearchMethod::Cells;
         for _ in 157..400 {
             resumed.step().unwrap();
@@ -559,7 +559,7 @@ mod tests {
         let state = decode(&bytes, Path::new("mem")).unwrap().state;
         assert!(bits(&state) == bits(&first.state), "the decoded state differs");
         let mut resumed = c.simulation(SearchMethod::Cells);
-        resumed.state = state;
+        resumed.set_state(state);
         for _ in split..total {
             resumed.step().unwrap();
         }

@@ -104,7 +104,7 @@ fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
     let mut sim = case.simulation(SearchMethod::Cells);
     if let Some(path) = &a.from_checkpoint {
         let c = crate::checkpoint::read(path)?;
-        sim.state = c.state;
+        sim.set_state(c.state);
     }
     // From the checkpoint (or t = 0) on to T, when T is later.
     let to = a.window_from.unwrap_or(0.0);

@@ -92,7 +92,7 @@ impl Recorder {
         let (mut count, mut ke, mut mx, mut my, mut p_max) = (0usize, 0.0, 0.0, 0.0, 0.0f64);
         for i in 0..p.len() {
             if p.kind[i] == Kind::Fluid {
-                let m = (prm.rho + (prm.rho_sediment - prm.rho) * p.c[i]) * v0;
+                let m = prm.mixture.mixture_density(p.c[i]) * v0;
                 count += 1;
                 ke += 0.5 * m * (p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i]);
                 mx += m * p.vx[i];

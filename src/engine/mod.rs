@@ -340,7 +340,7 @@ pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
     a.push(("resolved.n0".into(), AttrValue::Real(p.lattice_n.n0)));
     a.push(("resolved.n0_laplacian".into(), AttrValue::Real(p.lattice_lap.n0)));
     a.push(("resolved.lambda".into(), AttrValue::Real(p.lattice_lap.lambda)));
-    a.push(("resolved.rho_sediment".into(), AttrValue::Real(p.rho_sediment)));
+    a.push(("resolved.rho_sediment".into(), AttrValue::Real(p.mixture.sigma)));
     a.push(("program_version".into(), AttrValue::Text(VERSION.into())));
     a.push(("git_commit".into(), AttrValue::Text(GIT_COMMIT.into())));
     a
@@ -439,7 +439,7 @@ pub fn run(
             wall_before = header.run.wall_seconds;
             resumed_from = Some(header.step);
             sink.keep_frames(Some(header.step))?;
-            sim.state = state;
+            sim.set_state(state);
             if finished {
                 // Checkpoints do not hold n and P; the ended run wrote them
                 // as of its last sample, and the rebuilt file must match.

@@ -84,7 +84,7 @@ impl StageTimes {
 }
 
 /// Scratch space: never part of the state, rebuilt freely.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 struct Workspace {
     lists: NeighborLists,
     visc_x: Vec<f64>,
@@ -98,7 +98,6 @@ struct Workspace {
     /// updated concentrations, column membership.
     gamma: Vec<f64>,
     eta: Vec<f64>,
-    pe: Vec<f64>,
     c_next: Vec<f64>,
     gce: Vec<f64>,
     eta_face: Vec<f64>,
@@ -108,12 +107,8 @@ struct Workspace {
     wall_depth: Vec<f64>,
     /// Viscosity cap η_max = max(ρ_i ν_max, ρ_i ν) of the step (Pa s).
     eta_cap: Vec<f64>,
-    /// Local bed frame per column member (MODEL.md §4.5): the full bed angle
-    /// θ_i (rad), the bed normal (sin β_i, cos β_i) in frame coordinates (β_i
-    /// the bed's angle in the frame), and the driving shear τ_drive (Pa).
-    theta: Vec<f64>,
-    normal: Vec<[f64; 2]>,
-    tau_drive: Vec<f64>,
+    /// Local bed frame and column stresses per column member (MODEL.md §4.5).
+    stresses: BedStresses,
     /// The wall segments that are beds, for β_i.
     bed: BedProfile,
     /// What depends only on the fixed particles, kept while they do not change.
@@ -149,19 +144,84 @@ impl Workspace {
             &mut self.rho,
             &mut self.gamma,
             &mut self.eta,
-            &mut self.pe,
+            &mut self.stresses.pe,
             &mut self.c_next,
             &mut self.gce,
             &mut self.eta_face,
             &mut self.wall_depth,
             &mut self.eta_cap,
-            &mut self.theta,
-            &mut self.tau_drive,
+            &mut self.stresses.theta,
+            &mut self.stresses.tau_drive,
         ] {
             v.resize(n, 0.0);
         }
-        self.normal.resize(n, [0.0, 1.0]);
+        self.stresses.normal.resize(n, [0.0, 1.0]);
     }
+}
+
+/// A clone starts with empty scratch: lists, caches and buffers are rebuilt
+/// at their next use, which changes no bit, so cloning a `Simulation` copies
+/// its state and parameters, not megabytes of lists.
+impl Clone for Workspace {
+    fn clone(&self) -> Self {
+        Workspace {
+            lists: self.lists.empty_like(),
+            bed: self.bed.clone(),
+            active_fallbacks: self.active_fallbacks,
+            times: self.times,
+            ..Default::default()
+        }
+    }
+}
+
+/// The local bed frame per column member: the full bed angle θ_i (rad), the
+/// bed normal (sin β_i, cos β_i) in frame coordinates (β_i the bed's angle in
+/// the frame), the grain overburden P_e (Pa) and the driving shear τ_drive (Pa).
+#[derive(Debug, Default)]
+struct BedStresses {
+    theta: Vec<f64>,
+    normal: Vec<[f64; 2]>,
+    pe: Vec<f64>,
+    tau_drive: Vec<f64>,
+}
+
+/// The column analysis's input at positions (`along`, `height`) (m), for
+/// every member not in `skip`.
+fn column_input<'a>(
+    params: &SolverParams,
+    along: &'a [f64],
+    height: &'a [f64],
+    member: &'a [bool],
+    c: &'a [f64],
+    rho_m: &'a [f64],
+    skip: Option<&'a [bool]>,
+) -> stages::column::ColumnInput<'a> {
+    stages::column::ColumnInput { along, height, member, c, rho_m, l0: params.l0, smoothing: 2, skip }
+}
+
+/// The column analysis and, from it, the local bed frame and stresses
+/// (MODEL.md §4.5) of every member `input` does not skip. `order`: the
+/// members already in column order (the cached bed merged with this step's
+/// mobile keys); without it they are sorted here.
+fn column_stresses(
+    params: &SolverParams,
+    input: &stages::column::ColumnInput,
+    order: Option<&[stages::column::SortKey]>,
+    bed: &BedProfile,
+    out: &mut BedStresses,
+) {
+    let cols = match order {
+        Some(order) => stages::column::columns_sorted(input, order),
+        None => stages::column::columns(input),
+    };
+    let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed };
+    let out = stages::column::LocalStresses {
+        theta: &mut out.theta,
+        normal: &mut out.normal,
+        pe: &mut out.pe,
+        tau_drive: &mut out.tau_drive,
+    };
+    stages::column::local_stresses(&cols, input, &frame, params.mixture.sigma - params.mixture.rho, input.skip, out);
 }
 
 /// Summary of one step.
@@ -229,34 +289,11 @@ fn guard_active_set(
     }
     work.active_fallbacks += 1;
     // The column stage ran iff there are members.
+    // Skipping the others changes no value of the deep ones (`stages::column`).
     if !member.is_empty() {
         let only_deep: Vec<bool> = mask.iter().map(|&d| !d).collect();
-        let input = stages::column::ColumnInput {
-            along: &work.x0,
-            height: &work.y0,
-            member,
-            c: &p.c,
-            rho_m: &work.rho,
-            l0: params.l0,
-            smoothing: 2,
-            skip: None,
-        };
-        let cols = stages::column::columns(&input);
-        let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
-        let out = stages::column::LocalStresses {
-            theta: &mut work.theta,
-            normal: &mut work.normal,
-            pe: &mut work.pe,
-            tau_drive: &mut work.tau_drive,
-        };
-        stages::column::local_stresses(
-            &cols,
-            &input,
-            &frame,
-            params.mixture.sigma - params.mixture.rho,
-            Some(&only_deep),
-            out,
-        );
+        let input = column_input(params, &work.x0, &work.y0, member, &p.c, &work.rho, Some(&only_deep));
+        column_stresses(params, &input, None, &work.bed, &mut work.stresses);
     }
 }
 
@@ -351,7 +388,7 @@ impl Simulation {
         });
 
         // Mixture density ρ_i = ρ + (σ − ρ) c_i (ρ for water).
-        stages::density::mixture_density(params.rho, params.rho_sediment, &p.c, &mut work.rho);
+        stages::density::mixture_density(&params.mixture, &p.c, &mut work.rho);
 
         // The top STATIC particle per strip: the no-slip line over a bed, and
         // the erosion clock's strips (STATIC particles do not move in a step).
@@ -401,42 +438,15 @@ impl Simulation {
         // higher); only their own results are skipped.
         if params.rheology || params.transfer {
             timed(&mut times.forces, || {
-                let skip = deep.as_deref();
-                let input = stages::column::ColumnInput {
-                    along: &p.x,
-                    height: &p.y,
-                    member: &member,
-                    c: &p.c,
-                    rho_m: &work.rho,
-                    l0: params.l0,
-                    smoothing: 2,
-                    skip,
-                };
+                let input = column_input(params, &p.x, &p.y, &member, &p.c, &work.rho, deep.as_deref());
                 // Only the mobile members need sorting: the bed's keys are cached in column order.
-                let cols = match &fixed {
-                    Some(f) => {
-                        work.mobile_keys =
-                            stages::column::sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Fluid, params.l0);
-                        stages::column::merge_members(&f.static_keys, &work.mobile_keys, &mut work.column_order);
-                        stages::column::columns_sorted(&input, &work.column_order)
-                    }
-                    None => stages::column::columns(&input),
-                };
-                let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed: &work.bed };
-                let out = stages::column::LocalStresses {
-                    theta: &mut work.theta,
-                    normal: &mut work.normal,
-                    pe: &mut work.pe,
-                    tau_drive: &mut work.tau_drive,
-                };
-                stages::column::local_stresses(
-                    &cols,
-                    &input,
-                    &frame,
-                    params.mixture.sigma - params.mixture.rho,
-                    skip,
-                    out,
-                );
+                let order = fixed.as_ref().map(|f| {
+                    work.mobile_keys =
+                        stages::column::sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Fluid, params.l0);
+                    stages::column::merge_members(&f.static_keys, &work.mobile_keys, &mut work.column_order);
+                    work.column_order.as_slice()
+                });
+                column_stresses(params, &input, order, &work.bed, &mut work.stresses);
             });
         }
         // The viscosity cap slaved to this step (MODEL.md §4.6), or the fixed one.
@@ -467,10 +477,10 @@ impl Simulation {
                     kind: &p.kind,
                     c: &p.c,
                     gamma: &work.gamma,
-                    pe: &work.pe,
+                    pe: &work.stresses.pe,
                     rho: &work.rho,
                     depth: &work.wall_depth,
-                    normal: &work.normal,
+                    normal: &work.stresses.normal,
                     skip: deep.as_deref(),
                 };
                 let out = stages::rheology::ViscosityOutput {
@@ -594,8 +604,8 @@ impl Simulation {
                     m,
                     member,
                     &p.c,
-                    &work.pe,
-                    &work.theta,
+                    &work.stresses.pe,
+                    &work.stresses.theta,
                     g,
                     params.l0,
                     deep.as_deref(),
@@ -607,7 +617,7 @@ impl Simulation {
                     fixed: &fixed,
                     c: &p.c,
                     gce: &work.gce,
-                    normal: &work.normal,
+                    normal: &work.stresses.normal,
                     skip: deep.as_deref(),
                     k: params.relaxation_k,
                     n0_z: params.lattice_n.n0_z,
@@ -631,12 +641,12 @@ impl Simulation {
                     vy: &p.vy,
                     c: &p.c,
                     gamma: &work.gamma,
-                    pe: &work.pe,
-                    tau_drive: &work.tau_drive,
+                    pe: &work.stresses.pe,
+                    tau_drive: &work.stresses.tau_drive,
                     // The rheology stage set the caps (deposition needs it: scene validation).
                     eta_cap: &work.eta_cap,
-                    normal: &work.normal,
-                    theta: &work.theta,
+                    normal: &work.stresses.normal,
+                    theta: &work.stresses.theta,
                 };
                 let rules = stages::bed::Rules {
                     mixture: &params.mixture,
@@ -668,9 +678,7 @@ impl Simulation {
         // Free overfall (MODEL.md §8.2): particles past the end leave, with their totals.
         if let Some(rule) = &params.outflow {
             timed(&mut times.integrate, || {
-                if let Some(keep) =
-                    stages::outflow::leaving(p, rule, params.l0, params.rho, params.rho_sediment, &mut state.outflow)
-                {
+                if let Some(keep) = stages::outflow::leaving(p, rule, params.l0, &params.mixture, &mut state.outflow) {
                     p.retain(&keep);
                     work.invalidate();
                 }
@@ -681,8 +689,7 @@ impl Simulation {
         if let Some((rule, .., u)) = &buffer {
             timed(&mut times.integrate, || {
                 stages::inflow::release(p, rule, &mut state.inflow);
-                let mass =
-                    (params.rho + (params.rho_sediment - params.rho) * rule.concentration) * params.l0 * params.l0;
+                let mass = params.mixture.mixture_density(rule.concentration) * params.l0 * params.l0;
                 if stages::inflow::generate(p, rule, &mut state.inflow, *u, dt, params.l0, mass) > 0 {
                     work.invalidate();
                 }
@@ -707,6 +714,13 @@ impl Simulation {
         work.times = times;
         let deep = if deep.is_some() { deep_count } else { 0 };
         result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised, deep })
+    }
+
+    /// Replaces the state (a resumed checkpoint, a prepared bench state):
+    /// lists and caches built for the old one go with it.
+    pub fn set_state(&mut self, state: State) {
+        self.state = state;
+        self.work.invalidate();
     }
 
     /// Forces the neighbour lists to be rebuilt at the next use.
@@ -735,7 +749,7 @@ impl Simulation {
         work.resize(p.len());
         let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
         let size = stages::timestep::choose(params, u_max, self.state.accel_max);
-        stages::density::mixture_density(params.rho, params.rho_sediment, &p.c, &mut work.rho);
+        stages::density::mixture_density(&params.mixture, &p.c, &mut work.rho);
         // Every particle, deep ones included (the step leaves theirs stale):
         // this needs a list for each, so it rebuilds lists built with the active set.
         work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
@@ -820,6 +834,75 @@ mod tests {
             sim.step().unwrap();
         }
         assert!(sim.state.particles.is_consistent());
+    }
+
+    fn state_bits(sim: &Simulation) -> Vec<u64> {
+        let q = &sim.state.particles;
+        let mut bits: Vec<u64> = q.kind.iter().map(|&k| k.code() as u64).collect();
+        for v in [&q.x, &q.y, &q.vx, &q.vy, &q.c] {
+            bits.extend(v.iter().map(|x| x.to_bits()));
+        }
+        bits.push(sim.state.time.to_bits());
+        bits
+    }
+
+    /// A falling water block whose lists must follow the motion.
+    fn falling_block() -> Simulation {
+        let l0 = 0.01;
+        let mut p = Particles::default();
+        for j in 0..14 {
+            for i in 0..10 {
+                p.push(Kind::Fluid, i as f64 * l0, (j as f64 + 3.0) * l0);
+            }
+        }
+        let mut params = SolverParams::water(l0, 0.14);
+        params.max_speed = f64::INFINITY;
+        Simulation::new(params, vec![], p)
+    }
+
+    /// A clone carries state and parameters but no lists, and steps on to
+    /// the same bits as the original.
+    #[test]
+    fn a_clone_starts_with_empty_scratch_and_steps_to_the_same_bits() {
+        let mut sim = falling_block();
+        for _ in 0..20 {
+            sim.step().unwrap();
+        }
+        assert!(sim.list_entries() > 0);
+        let mut twin = sim.clone();
+        assert_eq!(twin.list_entries(), 0, "the clone has no lists");
+        for _ in 0..40 {
+            sim.step().unwrap();
+            twin.step().unwrap();
+        }
+        assert!(state_bits(&sim) == state_bits(&twin), "the clone diverged");
+    }
+
+    /// `set_state` to an earlier state drops the lists built for the later
+    /// one: stepping on repeats the first run's bits. (Assigning the state
+    /// without it kept lists whose rows no longer matched the particles.)
+    #[test]
+    fn set_state_invalidates_what_was_built_for_the_old_state() {
+        let mut sim = falling_block();
+        for _ in 0..10 {
+            sim.step().unwrap();
+        }
+        let early = sim.state.clone();
+        for _ in 0..30 {
+            sim.step().unwrap();
+        }
+        let want = state_bits(&sim);
+        // Even a state equal to the current one gets fresh lists: the new
+        // state's rows cannot be told from the old ones by looking.
+        let builds = sim.list_builds();
+        sim.set_state(sim.state.clone());
+        sim.refresh_pressure();
+        assert_eq!(sim.list_builds(), builds + 1, "set_state left the old lists valid");
+        sim.set_state(early);
+        for _ in 0..30 {
+            sim.step().unwrap();
+        }
+        assert!(state_bits(&sim) == want, "stepping from the restored state gave other bits");
     }
 
     /// The active set's guard (`stages::active`): a step that moves mobile
@@ -909,7 +992,7 @@ mod tests {
         let mut params = SolverParams::water(l0, 0.3);
         params.gravity = [0.0, 0.0];
         let momentum = |p: &Particles| {
-            let m = params.rho * l0 * l0;
+            let m = params.mixture.rho * l0 * l0;
             let mx: f64 = p.vx.iter().map(|v| m * v).sum();
             let my: f64 = p.vy.iter().map(|v| m * v).sum();
             let scale: f64 = p.vx.iter().zip(&p.vy).map(|(a, b)| m * a.hypot(*b)).sum();
@@ -942,7 +1025,7 @@ mod tests {
         let momentum = |p: &Particles| {
             let (mut mx, mut my, mut scale) = (0.0, 0.0, 0.0);
             for i in 0..p.len() {
-                let m = (params.rho + (params.rho_sediment - params.rho) * p.c[i]) * l0 * l0;
+                let m = params.mixture.mixture_density(p.c[i]) * l0 * l0;
                 mx += m * p.vx[i];
                 my += m * p.vy[i];
                 scale += m * p.vx[i].hypot(p.vy[i]);

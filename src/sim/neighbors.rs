@@ -82,6 +82,16 @@ impl NeighborLists {
         NeighborLists { radius, short_radius, skin, ..Default::default() }
     }
 
+    /// The same search (radii, skin, period) with no list built yet.
+    pub fn empty_like(&self) -> Self {
+        NeighborLists {
+            period_origin: self.period_origin,
+            period: self.period,
+            builds: self.builds,
+            ..Self::new(self.radius, self.short_radius, self.skin)
+        }
+    }
+
     /// Makes x periodic with `period` (m) from `origin` (m): distances take
     /// the nearest image. The period must exceed twice `radius + skin`, so
     /// that image is unique.
@@ -120,7 +130,7 @@ impl NeighborLists {
         self.valid = false;
     }
 
-    /// Mean list length over gathering particles (diagnostics only).
+    /// List entries summed over all gathering particles (diagnostics only).
     pub fn total_entries(&self) -> usize {
         self.idx.len()
     }

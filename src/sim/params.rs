@@ -45,10 +45,6 @@ pub struct SolverParams {
     pub lattice_lap: LatticeConstants,
     /// Gravity (m/s²).
     pub gravity: [f64; 2],
-    /// Water density ρ (kg/m³).
-    pub rho: f64,
-    /// Sediment grain density σ (kg/m³); mixture density ρ + (σ − ρ) c.
-    pub rho_sediment: f64,
     /// Kinematic viscosity of water ν_w (m²/s).
     pub nu: f64,
     /// Courant number C_u = u_max Δt / l0 (seed eq. S2).
@@ -149,8 +145,6 @@ impl SolverParams {
             lattice_n: lattice_constants(re_n, l0),
             lattice_lap: lattice_constants(re_lap, l0),
             gravity: [0.0, -g],
-            rho: 1000.0,
-            rho_sediment: 2650.0,
             nu: 1.0e-6,
             courant: 0.05,
             mach: 0.2,

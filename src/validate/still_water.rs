@@ -96,7 +96,7 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, StillW
     let settle = case.file.solver.settle_time;
     let end = case.file.solver.end_time;
     let l0 = sim.params.l0;
-    let rho = sim.params.rho;
+    let rho = sim.params.mixture.rho;
     let g = sim.params.gravity[0].hypot(sim.params.gravity[1]);
     let depth = block.max[1] - block.min[1];
     let floor_y = block.min[1];

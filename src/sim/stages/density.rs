@@ -5,6 +5,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
+use crate::sim::egashira::Mixture;
 use crate::sim::kernel::{pair_block, LANES};
 use crate::sim::neighbors::gathers;
 
@@ -31,8 +32,7 @@ pub fn number_density(re: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64
     });
 }
 
-/// Mixture density ρ_i = ρ + (σ − ρ) c_i (kg/m³; ρ for water), from the
-/// water density `rho` and the grain density `sigma` (kg/m³).
-pub fn mixture_density(rho: f64, sigma: f64, c: &[f64], out: &mut [f64]) {
-    c.par_iter().zip(out.par_iter_mut()).for_each(|(c, r)| *r = rho + (sigma - rho) * c);
+/// Mixture density ρ_i (kg/m³; ρ for water) of every particle, by `Mixture::mixture_density`.
+pub fn mixture_density(m: &Mixture, c: &[f64], out: &mut [f64]) {
+    c.par_iter().zip(out.par_iter_mut()).for_each(|(&c, r)| *r = m.mixture_density(c));
 }

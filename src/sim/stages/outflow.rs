@@ -3,6 +3,7 @@
 //! they carried is added to the outflow totals (for the budgets, §10.6).
 
 use super::Carried;
+use crate::sim::egashira::Mixture;
 use crate::sim::params::OutflowRule;
 use crate::sim::particles::{Kind, Particles};
 
@@ -12,8 +13,7 @@ pub fn leaving(
     p: &Particles,
     rule: &OutflowRule,
     l0: f64,
-    rho: f64,
-    rho_sediment: f64,
+    mixture: &Mixture,
     totals: &mut Carried,
 ) -> Option<Vec<bool>> {
     let (x_max, y_min) = (rule.x_end + 3.0 * l0, rule.bed_y - 10.0 * l0);
@@ -27,7 +27,7 @@ pub fn leaving(
     let v0 = l0 * l0;
     let keep: Vec<bool> = (0..p.len()).map(|i| !gone(i)).collect();
     for i in (0..p.len()).filter(|&i| !keep[i]) {
-        let m = (rho + (rho_sediment - rho) * p.c[i]) * v0;
+        let m = mixture.mixture_density(p.c[i]) * v0;
         totals.add(v0, p.c[i], m, [p.vx[i], p.vy[i]]);
     }
     Some(keep)
@@ -50,7 +50,7 @@ mod tests {
         }
         let rule = OutflowRule { x_end: 1.0, bed_y: 0.0 };
         let mut t = Carried::default();
-        let keep = leaving(&p, &rule, l0, 1000.0, 2650.0, &mut t).unwrap();
+        let keep = leaving(&p, &rule, l0, &Mixture::seed_defaults(2650.0, 0.00342), &mut t).unwrap();
         // 1.02 < x_end + 3 l0 stays; 1.04 is past it; y = −0.2 past the edge is
         // below bed − 10 l0; walls never leave; upstream of the edge a low y stays.
         assert_eq!(keep, vec![true, true, false, false, true, true]);
@@ -59,6 +59,13 @@ mod tests {
         assert!((t.sediment - 1e-4).abs() < 1e-18);
         let m = 1825.0 * 1e-4;
         assert!((t.mass - 2.0 * m).abs() < 1e-12 && (t.momentum[0] - 2.0 * m).abs() < 1e-12 && t.momentum[1] == 0.0);
-        assert!(leaving(&p, &OutflowRule { x_end: 2.0, bed_y: -1.0 }, l0, 1000.0, 2650.0, &mut t).is_none());
+        assert!(leaving(
+            &p,
+            &OutflowRule { x_end: 2.0, bed_y: -1.0 },
+            l0,
+            &Mixture::seed_defaults(2650.0, 0.00342),
+            &mut t
+        )
+        .is_none());
     }
 }

@@ -49,7 +49,7 @@ pub fn pressure(
                     }
                 }
                 if count == 0 {
-                    params.rho
+                    params.mixture.rho
                 } else {
                     sum / count as f64
                 }

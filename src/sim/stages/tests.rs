@@ -78,8 +78,8 @@ fn cmps_gradient_of_a_hydrostatic_field_is_exact_on_a_lattice() {
     let (k, x, y) = lattice(6);
     let l = lists(&p, &k, &x, &y);
     let g = 9.81;
-    let pr: Vec<f64> = y.iter().map(|y| p.rho * g * (0.2 - y)).collect();
-    let rho = vec![p.rho; x.len()];
+    let pr: Vec<f64> = y.iter().map(|y| p.mixture.rho * g * (0.2 - y)).collect();
+    let rho = vec![p.mixture.rho; x.len()];
     let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
     pressure_acceleration(
         &p,
@@ -198,7 +198,7 @@ fn collisions_and_viscosity_conserve_momentum() {
     let mut u = uniform(9);
     let vx: Vec<f64> = (0..x.len()).map(|_| 0.1 * (2.0 * u() - 1.0)).collect();
     let vy: Vec<f64> = (0..x.len()).map(|_| 0.1 * (2.0 * u() - 1.0)).collect();
-    let rho = vec![p.rho; x.len()];
+    let rho = vec![p.mixture.rho; x.len()];
     let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let (mut dx, mut dy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
     collision_impulses(&p, cloud, &vx, &vy, &rho, &mut dx, &mut dy);
@@ -225,13 +225,13 @@ fn pressure_follows_the_equation_of_state_with_clamp_and_free_surface() {
     let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let mut n = vec![0.0; x.len()];
     number_density(p.re_n, cloud, None, &mut n);
-    let rho = vec![p.rho; x.len()];
+    let rho = vec![p.mixture.rho; x.len()];
     let mut pr = vec![0.0; x.len()];
     let cs = 10.0;
     pressure(&p, cs, cloud, None, &n, &rho, &mut pr);
     let n0 = p.n0();
     for i in 0..x.len() {
-        let expect = if n[i] < p.beta * n0 { 0.0 } else { (cs * cs * p.rho / n0 * (n[i] - n0)).max(0.0) };
+        let expect = if n[i] < p.beta * n0 { 0.0 } else { (cs * cs * p.mixture.rho / n0 * (n[i] - n0)).max(0.0) };
         assert_eq!(pr[i], expect);
     }
     let inner = interior(&x, &y, 6, p.re_n + 0.1 * L0);
