@@ -6,6 +6,7 @@
 //! diverged (its output is kept), 130 a second signal (immediate exit).
 
 mod bench_cmd;
+mod deposits_cmd;
 mod export_cmd;
 mod plot;
 mod progress;
@@ -64,6 +65,8 @@ enum Command {
     Validate(validate_cmd::ValidateArgs),
     /// Plot series of a results file in the terminal or to a PNG (or list them); deposit and steady profiles.
     Plot(plot::PlotArgs),
+    /// Where the deposit lies along a deposit gauge at each time after arrival, and runs compared (e.g. 1D vs particles).
+    Deposits(deposits_cmd::DepositsArgs),
     /// Draw the particle frame nearest a time (coloured by concentration or speed), or list the frames.
     Snapshot(snapshot_cmd::SnapshotArgs),
     /// Speed–accuracy report of a campaign: table, CSV and PNG charts (Pareto front, convergence orders, cost, stability).
@@ -248,6 +251,7 @@ pub fn main() -> ExitCode {
         Command::Bench(a) => bench_cmd::run(a),
         Command::Validate(a) => validate_cmd::run(a),
         Command::Plot(a) => plot::run(a),
+        Command::Deposits(a) => deposits_cmd::run(a),
         Command::Schema(a) => schema_cmd::run(a),
         Command::Reference(a) => reference_cmd::run(a),
         Command::Snapshot(a) => snapshot_cmd::run(a),

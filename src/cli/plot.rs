@@ -35,7 +35,8 @@ pub struct PlotArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Draw the profiles /profiles/NAME (deposit profiles, or `steady`) instead of series (with --out).
-    #[arg(long, requires = "out", conflicts_with_all = ["series", "series_flag", "vs", "vs_data"])]
+    /// With --vs, the other runs' profiles of the same name are drawn on the same chart.
+    #[arg(long, requires = "out", conflicts_with_all = ["series", "series_flag", "vs_data"])]
     profiles: Option<String>,
     /// PNG size in pixels, WIDTHxHEIGHT (default 1000 wide, 380 per panel).
     #[arg(long, value_parser = parse_size)]
@@ -60,7 +61,12 @@ pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
     if let Some(profile) = &a.profiles {
         let out = a.out.as_deref().expect("clap requires --out with --profiles");
         let stored = read_profiles(&file, profile)?;
-        let charts = profile_charts(profile, &stored).map_err(super::invalid)?;
+        let mut others = Vec::new();
+        for v in &a.vs {
+            let other = Target { file: v.clone(), db: a.target.db.clone() }.resolve()?;
+            others.push((label_for(v), read_profiles(&other, profile)?));
+        }
+        let charts = profile_charts(profile, &stored, &others).map_err(super::invalid)?;
         let size = a.size.unwrap_or((1000, 420 * charts.len() as u32));
         render_panels(&charts, out, size)?;
         eprintln!("wrote {}", out.display());
@@ -173,9 +179,14 @@ pub fn series_chart(
 }
 
 /// The charts of `/profiles/<name>`: one chart of every deposit profile
-/// Z(X) labelled by its time after arrival, or for a steady profile (z, u,
-/// c datasets) the two panels u(z) and c(z).
-pub fn profile_charts(name: &str, stored: &[StoredProfile]) -> Result<Vec<Chart>, String> {
+/// Z(X) labelled by its time after arrival, those of `others` (label,
+/// profiles) dashed beside them, or for a steady profile (z, u, c datasets)
+/// the two panels u(z) and c(z).
+pub fn profile_charts(
+    name: &str,
+    stored: &[StoredProfile],
+    others: &[(String, Vec<StoredProfile>)],
+) -> Result<Vec<Chart>, String> {
     if stored.is_empty() {
         return Err(format!("no profiles /profiles/{name} in this file"));
     }
@@ -199,20 +210,23 @@ pub fn profile_charts(name: &str, stored: &[StoredProfile]) -> Result<Vec<Chart>
         }
     }
     let mut layers = Vec::new();
-    for p in stored {
-        let (Some(x), Some(z)) = (p.dataset("X"), p.dataset("Z")) else {
-            return Err(format!("/profiles/{} has no X and Z datasets", p.name));
-        };
-        let label = match p.real("after_arrival") {
-            Some(dt) => format!("t_a + {} s", crate::plot::scale::tick_label(dt)),
-            None => p.name.clone(),
-        };
-        layers.push(Layer {
-            label,
-            points: x.iter().copied().zip(z.iter().copied()).collect(),
-            style: Style::Line,
-            emphasis: false,
-        });
+    let runs = std::iter::once((None, stored)).chain(others.iter().map(|(l, s)| (Some(l.as_str()), s.as_slice())));
+    for (run, profiles) in runs {
+        for p in profiles {
+            let (Some(x), Some(z)) = (p.dataset("X"), p.dataset("Z")) else {
+                return Err(format!("/profiles/{} has no X and Z datasets", p.name));
+            };
+            let time = match p.real("after_arrival") {
+                Some(dt) => format!("t_a + {} s", crate::plot::scale::tick_label(dt)),
+                None => p.name.clone(),
+            };
+            layers.push(Layer {
+                label: run.map_or(time.clone(), |r| format!("{r}: {time}")),
+                points: x.iter().copied().zip(z.iter().copied()).collect(),
+                style: if run.is_some() { Style::Dashed } else { Style::Line },
+                emphasis: false,
+            });
+        }
     }
     Ok(vec![Chart {
         title: format!("deposit profiles: {name}"),
@@ -380,21 +394,26 @@ mod tests {
             ),
             stored("downstream/1", &[("after_arrival", 2.0), ("time", 4.7)], &[("X", x), ("Z", &[0.03, 0.02, 0.01])]),
         ];
-        let charts = profile_charts("downstream", &profiles).unwrap();
+        let charts = profile_charts("downstream", &profiles, &[]).unwrap();
         assert_eq!(charts.len(), 1);
         let c = &charts[0];
         assert_eq!((c.x.label.as_str(), c.y.label.as_str()), ("X (m)", "Z (m)"));
         assert_eq!(c.layers.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["t_a + 0.5 s", "t_a + 2 s"]);
         assert_eq!(scale::prepare_chart(c).unwrap().layers[0].points, vec![(0.0, 0.01), (0.2, 0.02)]);
-        assert!(profile_charts("downstream", &[]).is_err());
-        assert!(profile_charts("x", &[stored("x/0", &[], &[("X", x)])]).is_err());
+        assert!(profile_charts("downstream", &[], &[]).is_err());
+        assert!(profile_charts("x", &[stored("x/0", &[], &[("X", x)])], &[]).is_err());
+        // Another run's profiles join the chart dashed, labelled by the run.
+        let other = vec![("1d".to_string(), profiles[..1].to_vec())];
+        let both = profile_charts("downstream", &profiles, &other).unwrap();
+        let last = both[0].layers.last().unwrap();
+        assert_eq!((both[0].layers.len(), last.label.as_str(), last.style), (3, "1d: t_a + 0.5 s", Style::Dashed));
     }
 
     #[test]
     fn a_steady_profile_is_two_panels_against_z() {
         let steady =
             stored("steady", &[("depth", 0.1)], &[("z", &[0.01, 0.03]), ("u", &[0.2, 0.4]), ("c", &[0.4, 0.3])]);
-        let charts = profile_charts("steady", &[steady]).unwrap();
+        let charts = profile_charts("steady", &[steady], &[]).unwrap();
         assert_eq!(
             charts.iter().map(|c| (c.x.label.as_str(), c.y.label.as_str())).collect::<Vec<_>>(),
             [("u (m/s)", "z (m)"), ("c (1)", "z (m)")]

@@ -6,6 +6,8 @@
 //! and PNGs; everything here is a pure function of the case summaries, so
 //! the numbers behind each plot are tested directly.
 
+pub mod deposit;
+
 use std::collections::BTreeMap;
 
 use serde::Serialize;

@@ -386,3 +386,69 @@ fn mpsdf_run_writes_a_1d_case_with_the_same_layout() {
         f.dataset("series/x2m/q").unwrap().attr("units").unwrap().read_scalar().unwrap();
     assert_eq!(units.as_str(), "m^2/s");
 }
+
+/// Issue 14 item 4 from the command line: the deposition scene's deposit
+/// gauge in two 1D runs (Δx = 2 cm and 1 cm, to 4 s), compared by
+/// `mpsdf deposits` and drawn together by `mpsdf plot --profiles --vs`.
+#[test]
+fn deposits_of_two_runs_are_located_compared_and_drawn_together() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/takahama-2002-deposition.toml");
+    let mpsdf = || {
+        let mut c = Command::cargo_bin("mpsdf").unwrap();
+        c.env("HDF5_USE_FILE_LOCKING", "FALSE");
+        c
+    };
+    let mut files = Vec::new();
+    for dx in ["0.02", "0.01"] {
+        let out = dir.path().join(format!("dx{dx}"));
+        mpsdf()
+            .arg("run")
+            .arg(&scene)
+            .arg("--out")
+            .arg(&out)
+            .args(["--set", "scene.model=1d", "--set", "scene.spacing=0.01", "--set", "scene.inflow.columns=2"])
+            .args(["--set", &format!("scene.one_d.dx={dx}"), "--set", "solver.end_time=4"])
+            .assert()
+            .success();
+        files.push(out.join("results.h5"));
+    }
+    let json = mpsdf().arg("deposits").arg(&files[0]).arg("--vs").arg(&files[1]).arg("--json").output().unwrap();
+    assert!(json.status.success(), "{}", String::from_utf8_lossy(&json.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    let runs = v["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    // The gauge's times 0.5, 1 and 2.18 s after arrival fall before 4 s (arrival ≈ 1.5 s).
+    for run in runs {
+        let e = run["extents"].as_array().unwrap();
+        assert_eq!(e.iter().map(|e| e["after_arrival"].as_f64().unwrap()).collect::<Vec<_>>(), [0.5, 1.0, 2.18]);
+        for e in e {
+            let (a, b) = (e["x_start"].as_f64().unwrap(), e["x_end"].as_f64().unwrap());
+            assert!(a < 0.0 && 0.0 < b, "the deposit forms about the break (X = 0): {a} … {b} m");
+            assert!(e["length"].as_f64().unwrap() > 0.1, "{e}");
+        }
+        let lengths: Vec<f64> = e.iter().map(|e| e["length"].as_f64().unwrap()).collect();
+        assert!(lengths.windows(2).all(|w| w[1] > w[0]), "the deposit grows: {lengths:?}");
+    }
+    let d = v["differences"][0].as_array().unwrap();
+    assert_eq!(d.len(), 3);
+    for d in d {
+        let r = d["length_ratio"].as_f64().unwrap();
+        assert!((0.8..1.25).contains(&r), "halving Δx changes the deposit length by less than 25 %: {r}");
+    }
+    let png = dir.path().join("deposits.png");
+    mpsdf()
+        .arg("plot")
+        .arg(&files[0])
+        .args(["--profiles", "deposit", "--vs"])
+        .arg(&files[1])
+        .arg("--out")
+        .arg(&png)
+        .assert()
+        .success();
+    assert!(std::fs::metadata(&png).unwrap().len() > 1000);
+    // A file without the gauge: a one-line input error naming it.
+    let bad = mpsdf().arg("deposits").arg(&files[0]).args(["--gauge", "nope"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("/profiles/nope"));
+}
