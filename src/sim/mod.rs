@@ -635,7 +635,10 @@ impl Simulation {
         let (mut stopped, mut mobilised) = (0, 0);
         if params.deposition_erosion {
             timed(&mut times.bed, || {
-                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
+                // The transfer changed no position or kind: its lists serve.
+                if !params.transfer {
+                    work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
+                }
                 let input = stages::bed::BedInput {
                     vx: &p.vx,
                     vy: &p.vy,

@@ -152,10 +152,25 @@ impl NeighborLists {
         if self.listed.is_empty() {
             return false;
         }
-        (0..kind.len())
-            .into_par_iter()
-            .with_min_len(4096)
-            .any(|i| gathers(kind[i]) && !skip.is_some_and(|s| s[i]) && !self.listed[i])
+        // Whole chunks without an early exit, so the test vectorises.
+        let chunks = kind.par_chunks(4096).zip(self.listed.par_chunks(4096)).enumerate();
+        chunks.any(|(c, (kind, listed))| {
+            let skip = skip.map(|s| &s[c * 4096..(c * 4096 + kind.len()).min(s.len())]);
+            let mut missing = false;
+            match skip {
+                Some(skip) => {
+                    for ((&k, &l), &s) in kind.iter().zip(listed).zip(skip) {
+                        missing |= gathers(k) && !s && !l;
+                    }
+                }
+                None => {
+                    for (&k, &l) in kind.iter().zip(listed) {
+                        missing |= gathers(k) && !l;
+                    }
+                }
+            }
+            missing
+        })
     }
 
     /// Whether particle i got a list at the last build.
