@@ -60,13 +60,12 @@ pub fn run(a: PlotArgs) -> anyhow::Result<u8> {
     names.extend(a.series_flag.iter().cloned());
     if let Some(profile) = &a.profiles {
         let out = a.out.as_deref().expect("clap requires --out with --profiles");
-        let stored = read_profiles(&file, profile)?;
-        let mut others = Vec::new();
+        let mut runs = vec![(label_for(&a.target.file), read_profiles(&file, profile)?)];
         for v in &a.vs {
             let other = Target { file: v.clone(), db: a.target.db.clone() }.resolve()?;
-            others.push((label_for(v), read_profiles(&other, profile)?));
+            runs.push((label_for(v), read_profiles(&other, profile)?));
         }
-        let charts = profile_charts(profile, &stored, &others).map_err(super::invalid)?;
+        let charts = profile_charts(profile, &runs).map_err(super::invalid)?;
         let size = a.size.unwrap_or((1000, 420 * charts.len() as u32));
         render_panels(&charts, out, size)?;
         eprintln!("wrote {}", out.display());
@@ -178,15 +177,13 @@ pub fn series_chart(
     }
 }
 
-/// The charts of `/profiles/<name>`: one chart of every deposit profile
-/// Z(X) labelled by its time after arrival, those of `others` (label,
-/// profiles) dashed beside them, or for a steady profile (z, u, c datasets)
+/// The charts of `/profiles/<name>` of `runs` (label, profiles; the first is
+/// the file plotted, the rest `--vs`): one chart of every deposit profile
+/// Z(X) labelled by its time after arrival (and by its run when there are
+/// several, the others dashed), or for a steady profile (z, u, c datasets)
 /// the two panels u(z) and c(z).
-pub fn profile_charts(
-    name: &str,
-    stored: &[StoredProfile],
-    others: &[(String, Vec<StoredProfile>)],
-) -> Result<Vec<Chart>, String> {
+pub fn profile_charts(name: &str, runs: &[(String, Vec<StoredProfile>)]) -> Result<Vec<Chart>, String> {
+    let stored = runs.first().map_or(&[][..], |r| r.1.as_slice());
     if stored.is_empty() {
         return Err(format!("no profiles /profiles/{name} in this file"));
     }
@@ -210,8 +207,7 @@ pub fn profile_charts(
         }
     }
     let mut layers = Vec::new();
-    let runs = std::iter::once((None, stored)).chain(others.iter().map(|(l, s)| (Some(l.as_str()), s.as_slice())));
-    for (run, profiles) in runs {
+    for (k, (run, profiles)) in runs.iter().enumerate() {
         for p in profiles {
             let (Some(x), Some(z)) = (p.dataset("X"), p.dataset("Z")) else {
                 return Err(format!("/profiles/{} has no X and Z datasets", p.name));
@@ -221,9 +217,9 @@ pub fn profile_charts(
                 None => p.name.clone(),
             };
             layers.push(Layer {
-                label: run.map_or(time.clone(), |r| format!("{r}: {time}")),
+                label: if runs.len() > 1 { format!("{run}: {time}") } else { time },
                 points: x.iter().copied().zip(z.iter().copied()).collect(),
-                style: if run.is_some() { Style::Dashed } else { Style::Line },
+                style: if k > 0 { Style::Dashed } else { Style::Line },
                 emphasis: false,
             });
         }
@@ -394,26 +390,29 @@ mod tests {
             ),
             stored("downstream/1", &[("after_arrival", 2.0), ("time", 4.7)], &[("X", x), ("Z", &[0.03, 0.02, 0.01])]),
         ];
-        let charts = profile_charts("downstream", &profiles, &[]).unwrap();
+        let one = |p: &[StoredProfile]| vec![("case".to_string(), p.to_vec())];
+        let charts = profile_charts("downstream", &one(&profiles)).unwrap();
         assert_eq!(charts.len(), 1);
         let c = &charts[0];
         assert_eq!((c.x.label.as_str(), c.y.label.as_str()), ("X (m)", "Z (m)"));
         assert_eq!(c.layers.iter().map(|l| l.label.as_str()).collect::<Vec<_>>(), ["t_a + 0.5 s", "t_a + 2 s"]);
         assert_eq!(scale::prepare_chart(c).unwrap().layers[0].points, vec![(0.0, 0.01), (0.2, 0.02)]);
-        assert!(profile_charts("downstream", &[], &[]).is_err());
-        assert!(profile_charts("x", &[stored("x/0", &[], &[("X", x)])], &[]).is_err());
-        // Another run's profiles join the chart dashed, labelled by the run.
-        let other = vec![("1d".to_string(), profiles[..1].to_vec())];
-        let both = profile_charts("downstream", &profiles, &other).unwrap();
-        let last = both[0].layers.last().unwrap();
-        assert_eq!((both[0].layers.len(), last.label.as_str(), last.style), (3, "1d: t_a + 0.5 s", Style::Dashed));
+        assert!(profile_charts("downstream", &one(&[])).is_err());
+        assert!(profile_charts("x", &one(&[stored("x/0", &[], &[("X", x)])])).is_err());
+        // Another run's profiles join the chart dashed; every layer names its run.
+        let mut both = one(&profiles);
+        both.push(("1d".to_string(), profiles[..1].to_vec()));
+        let chart = &profile_charts("downstream", &both).unwrap()[0];
+        let (first, last) = (&chart.layers[0], chart.layers.last().unwrap());
+        assert_eq!((first.label.as_str(), first.style), ("case: t_a + 0.5 s", Style::Line));
+        assert_eq!((chart.layers.len(), last.label.as_str(), last.style), (3, "1d: t_a + 0.5 s", Style::Dashed));
     }
 
     #[test]
     fn a_steady_profile_is_two_panels_against_z() {
         let steady =
             stored("steady", &[("depth", 0.1)], &[("z", &[0.01, 0.03]), ("u", &[0.2, 0.4]), ("c", &[0.4, 0.3])]);
-        let charts = profile_charts("steady", &[steady], &[]).unwrap();
+        let charts = profile_charts("steady", &[("case".to_string(), vec![steady])]).unwrap();
         assert_eq!(
             charts.iter().map(|c| (c.x.label.as_str(), c.y.label.as_str())).collect::<Vec<_>>(),
             [("u (m/s)", "z (m)"), ("c (1)", "z (m)")]
