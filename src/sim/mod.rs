@@ -113,6 +113,9 @@ struct Workspace {
     bed: BedProfile,
     /// What depends only on the fixed particles, kept while they do not change.
     static_bed: Option<static_bed::StaticBed>,
+    /// Column members (MOBILE or STATIC) and STATIC flags of this step.
+    member: Vec<bool>,
+    fixed: Vec<bool>,
     /// Column sort keys: the mobile members of this step, and all members merged.
     mobile_keys: Vec<stages::column::SortKey>,
     column_order: Vec<stages::column::SortKey>,
@@ -427,11 +430,12 @@ impl Simulation {
 
         // Column analysis at r^n: grain overburden P_e per fluid particle (MODEL.md §4.5).
         // Mobile and static particles make up the columns and exchange sediment.
-        let member: Vec<bool> = if params.rheology || params.transfer {
-            p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)).collect()
-        } else {
-            Vec::new()
-        };
+        // (Buffers of the workspace, taken for the step: no allocation once sized.)
+        let mut member = std::mem::take(&mut work.member);
+        member.clear();
+        if params.rheology || params.transfer {
+            member.extend(p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)));
+        }
         // Deep particles stay members: they count in the overburden of any
         // particle above them in their strip, and in the strip profiles the
         // smoothing interpolates (a neighbouring strip's deep region can start
@@ -611,10 +615,11 @@ impl Simulation {
                     deep.as_deref(),
                     &mut work.gce,
                 );
-                let fixed: Vec<bool> = p.kind.iter().map(|&k| k == Kind::Static).collect();
+                work.fixed.clear();
+                work.fixed.extend(p.kind.iter().map(|&k| k == Kind::Static));
                 let input = stages::transfer::TransferInput {
                     member,
-                    fixed: &fixed,
+                    fixed: &work.fixed,
                     c: &p.c,
                     gce: &work.gce,
                     normal: &work.stresses.normal,
@@ -715,6 +720,7 @@ impl Simulation {
             diagnostics::check(params, p, walls, state.step, state.time)
         });
         work.times = times;
+        work.member = member;
         let deep = if deep.is_some() { deep_count } else { 0 };
         result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised, deep })
     }
