@@ -397,7 +397,11 @@ impl Simulation {
         // the erosion clock's strips (STATIC particles do not move in a step).
         // With it, the no-slip distances of the fixed particles and the bed's column keys:
         // all unchanged while no particle stops or starts (`static_bed`).
-        let needs = static_bed::Needs { depth: params.rheology, columns: params.rheology || params.transfer };
+        let needs = static_bed::Needs {
+            depth: params.rheology,
+            columns: params.rheology || params.transfer,
+            deep: params.active_set.then(|| (stages::active::radius(params), params.deposition_erosion)),
+        };
         let fixed = (params.rheology || params.deposition_erosion).then(|| match work.static_bed.take() {
             Some(cached) if cached.matches(&p.kind) => cached,
             _ => static_bed::StaticBed::build(p, &self.walls, params.l0, needs),
@@ -411,11 +415,20 @@ impl Simulation {
         let mut deep: Option<Vec<bool>> = None;
         if params.active_set {
             timed(&mut times.neighbours, || {
-                let mut mask = stages::active::deep_static(&p.kind, &p.x, &p.y, stages::active::radius(params), period);
-                // The mobilisation reads a strip's top even with no mobile particle near.
-                if let (true, Some(tops)) = (params.deposition_erosion, &bed_top) {
-                    stages::active::keep_strip_tops(&mut mask, &p.x, &p.y, tops);
-                }
+                // The mobilisation reads a strip's top even with no mobile particle near:
+                // the cached cells know which particles are tops (`keep_strip_tops`).
+                let cached = fixed.as_ref().and_then(|f| f.deep_cells.as_ref());
+                let mask = match cached {
+                    Some(cells) => stages::active::deep_static_cached(&p.kind, &p.x, &p.y, cells, period),
+                    None => {
+                        let mut mask =
+                            stages::active::deep_static(&p.kind, &p.x, &p.y, stages::active::radius(params), period);
+                        if let (true, Some(tops)) = (params.deposition_erosion, &bed_top) {
+                            stages::active::keep_strip_tops(&mut mask, &p.x, &p.y, tops);
+                        }
+                        mask
+                    }
+                };
                 if mask.contains(&true) {
                     work.x0.clone_from(&p.x);
                     work.y0.clone_from(&p.y);

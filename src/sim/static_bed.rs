@@ -19,6 +19,7 @@ use rayon::prelude::*;
 
 use super::geometry::Polyline;
 use super::particles::{Kind, Particles};
+use super::stages::active::FixedCells;
 use super::stages::bed::static_tops;
 use super::stages::column::{sort_members, SortKey, Strips};
 use super::stages::rheology::no_slip_depth;
@@ -37,6 +38,9 @@ pub struct StaticBed {
     /// Column sort keys of the STATIC particles, in column order; empty
     /// without a column analysis.
     pub static_keys: Vec<SortKey>,
+    /// The active set's per-particle inputs (`stages::active::FixedCells`);
+    /// None without the active set.
+    pub deep_cells: Option<FixedCells>,
 }
 
 /// Which parts a scene's stages read.
@@ -44,6 +48,8 @@ pub struct StaticBed {
 pub struct Needs {
     pub depth: bool,
     pub columns: bool,
+    /// The active set's cell size R_a (m), and whether strip tops stay active.
+    pub deep: Option<(f64, bool)>,
 }
 
 impl StaticBed {
@@ -60,7 +66,10 @@ impl StaticBed {
         }
         let static_keys =
             if needs.columns { sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Static, l0) } else { Vec::new() };
-        StaticBed { kinds: p.kind.clone(), tops, fixed_depth, static_keys }
+        let deep_cells = needs
+            .deep
+            .map(|(radius, keep_tops)| FixedCells::new(&p.kind, &p.x, &p.y, radius, keep_tops.then_some(&tops)));
+        StaticBed { kinds: p.kind.clone(), tops, fixed_depth, static_keys, deep_cells }
     }
 
     /// True while it still describes these particles' fixed set.

@@ -78,17 +78,67 @@ fn cell(v: f64, inv: f64) -> i64 {
 /// period, the images x ± period of particles near either end are tested
 /// too. If any mobile position is not finite (a diverged state), nothing is deep.
 pub fn deep_static(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, period: Period) -> Vec<bool> {
-    let n = kind.len();
     let inv = 1.0 / radius;
-    let mobile = |i: usize| kind[i] == Kind::Fluid;
-    if (0..n).into_par_iter().any(|i| mobile(i) && !(x[i].is_finite() && y[i].is_finite())) {
-        return vec![false; n];
+    let Some(near) = cells_near_mobile(kind, x, y, inv) else { return vec![false; kind.len()] };
+    let grid = CellSet::new(&near);
+    let free = |i: usize| {
+        !grid.contains(cell(x[i], inv), cell(y[i], inv)) && !near_across_ends(&grid, x[i], y[i], radius, period)
+    };
+    (0..kind.len()).into_par_iter().with_min_len(MIN_LEN).map(|i| kind[i] == Kind::Static && free(i)).collect()
+}
+
+/// What the deep test reads of the fixed particles, unchanged while they are
+/// (kept by `sim::static_bed`): whether each particle may be deep at all
+/// (STATIC and, given strip tops, below its strip's top: [`keep_strip_tops`]'s
+/// rule), and its cell of size R_a.
+#[derive(Clone, Debug, Default)]
+pub struct FixedCells {
+    radius: f64,
+    candidate: Vec<bool>,
+    cells: Vec<(i64, i64)>,
+}
+
+impl FixedCells {
+    pub fn new(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, tops: Option<&Strips<Option<(f64, usize)>>>) -> Self {
+        let mut candidate: Vec<bool> = kind.iter().map(|&k| k == Kind::Static).collect();
+        if let Some(tops) = tops {
+            keep_strip_tops(&mut candidate, x, y, tops);
+        }
+        let inv = 1.0 / radius;
+        let cells = (0..kind.len())
+            .into_par_iter()
+            .with_min_len(MIN_LEN)
+            .map(|i| if candidate[i] { (cell(x[i], inv), cell(y[i], inv)) } else { (0, 0) })
+            .collect();
+        FixedCells { radius, candidate, cells }
     }
-    // The cells next to (or holding) a mobile particle, sorted and unique:
-    // the occupied cells grown by one in each direction, so a particle needs
-    // one binary search (sparse, so a stray particle costs one cell, not a grid).
+}
+
+/// [`deep_static`] followed by [`keep_strip_tops`] (when `fixed` was built
+/// with tops), from the cached cells of the fixed particles: the same mask,
+/// without a cell computation or a strip lookup per bed particle.
+pub fn deep_static_cached(kind: &[Kind], x: &[f64], y: &[f64], fixed: &FixedCells, period: Period) -> Vec<bool> {
+    let (radius, inv) = (fixed.radius, 1.0 / fixed.radius);
+    let Some(near) = cells_near_mobile(kind, x, y, inv) else { return vec![false; kind.len()] };
+    let grid = CellSet::new(&near);
+    (fixed.candidate.par_iter().zip(&fixed.cells).enumerate())
+        .with_min_len(MIN_LEN)
+        .map(|(i, (&candidate, &(cx, cy)))| {
+            candidate && !grid.contains(cx, cy) && !near_across_ends(&grid, x[i], y[i], radius, period)
+        })
+        .collect()
+}
+
+/// The cells next to (or holding) a mobile particle, sorted and unique: the
+/// occupied cells grown by one in each direction. None when a mobile
+/// position is not finite.
+fn cells_near_mobile(kind: &[Kind], x: &[f64], y: &[f64], inv: f64) -> Option<Vec<(i64, i64)>> {
+    let mobile = |i: usize| kind[i] == Kind::Fluid;
+    if (0..kind.len()).into_par_iter().any(|i| mobile(i) && !(x[i].is_finite() && y[i].is_finite())) {
+        return None;
+    }
     let mut cells: Vec<(i64, i64)> =
-        (0..n).filter(|&i| mobile(i)).map(|i| (cell(x[i], inv), cell(y[i], inv))).collect();
+        (0..kind.len()).filter(|&i| mobile(i)).map(|i| (cell(x[i], inv), cell(y[i], inv))).collect();
     cells.par_sort_unstable();
     cells.dedup();
     let mut near: Vec<(i64, i64)> = cells
@@ -99,29 +149,22 @@ pub fn deep_static(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, period: Per
         .collect();
     near.par_sort_unstable();
     near.dedup();
-    let grid = CellSet::new(&near);
-    let occupied_near = |px: f64, py: f64| grid.contains(cell(px, inv), cell(py, inv));
-    (0..n)
-        .into_par_iter()
-        .with_min_len(MIN_LEN)
-        .map(|i| {
-            if kind[i] != Kind::Static {
-                return false;
-            }
-            if occupied_near(x[i], y[i]) {
-                return false;
-            }
-            match period {
-                Some((origin, length)) if length > 0.0 => {
-                    // As in the neighbour search: near an end, the images across it.
-                    let near_low = x[i] - origin < radius && occupied_near(x[i] + length, y[i]);
-                    let near_high = origin + length - x[i] < radius && occupied_near(x[i] - length, y[i]);
-                    !(near_low || near_high)
-                }
-                _ => true,
-            }
-        })
-        .collect()
+    Some(near)
+}
+
+/// As in the neighbour search: near an end of a periodic domain, the images
+/// across it.
+#[inline]
+fn near_across_ends(grid: &CellSet, x: f64, y: f64, radius: f64, period: Period) -> bool {
+    match period {
+        Some((origin, length)) if length > 0.0 => {
+            let inv = 1.0 / radius;
+            let occupied_near = |px: f64, py: f64| grid.contains(cell(px, inv), cell(py, inv));
+            (x - origin < radius && occupied_near(x + length, y))
+                || (origin + length - x < radius && occupied_near(x - length, y))
+        }
+        _ => false,
+    }
 }
 
 /// A set of cells: a bitmap over their bounding box where that is small
@@ -305,6 +348,49 @@ mod tests {
         let last = x.len() - 1;
         x[last] = f64::NAN;
         assert!(deep_static(&k, &x, &y, 6.5 * l0, None).iter().all(|&d| !d));
+    }
+
+    /// The cached form gives the mask of `deep_static` + `keep_strip_tops`
+    /// bit for bit, on a ragged bed with mobile particles scattered over it
+    /// and near the ends of a periodic domain, with and without tops.
+    #[test]
+    fn the_cached_deep_test_gives_the_same_mask() {
+        let l0 = 0.01;
+        let (mut k, mut x, mut y) = bed(60, 40, 0, l0);
+        // A ragged top: some columns lose their upper rows; a wall row.
+        for i in 0..k.len() {
+            let (c, r) = (i % 60, i / 60);
+            if r >= 34 + (c * 7) % 6 {
+                k[i] = Kind::Dummy;
+            }
+            if r == 0 {
+                k[i] = Kind::Wall;
+            }
+        }
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..8 {
+            k.push(Kind::Fluid);
+            x.push(next() * 0.6);
+            y.push(0.36 + next() * 0.1);
+        }
+        let tops = super::super::bed::static_tops(&k, &x, &y, l0);
+        for period in [None, Some((0.0, 0.6))] {
+            for with_tops in [false, true] {
+                let r = 6.5 * l0;
+                let mut want = deep_static(&k, &x, &y, r, period);
+                if with_tops {
+                    keep_strip_tops(&mut want, &x, &y, &tops);
+                }
+                let cells = FixedCells::new(&k, &x, &y, r, with_tops.then_some(&tops));
+                let got = deep_static_cached(&k, &x, &y, &cells, period);
+                assert!(want.contains(&true) && want.contains(&false));
+                assert!(got == want, "period {period:?}, tops {with_tops}");
+            }
+        }
     }
 
     #[test]
