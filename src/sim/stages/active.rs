@@ -358,13 +358,13 @@ mod tests {
         let l0 = 0.01;
         let (mut k, mut x, mut y) = bed(60, 40, 0, l0);
         // A ragged top: some columns lose their upper rows; a wall row.
-        for i in 0..k.len() {
+        for (i, k) in k.iter_mut().enumerate() {
             let (c, r) = (i % 60, i / 60);
             if r >= 34 + (c * 7) % 6 {
-                k[i] = Kind::Dummy;
+                *k = Kind::Dummy;
             }
             if r == 0 {
-                k[i] = Kind::Wall;
+                *k = Kind::Wall;
             }
         }
         let mut seed = 7u64;
