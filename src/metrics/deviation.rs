@@ -20,14 +20,7 @@ pub struct Deviation {
 /// Linear interpolation of (x ascending, y) at `at`; None outside [x₀, x_last]
 /// or where a bracketing value is not finite.
 pub fn interpolate(x: &[f64], y: &[f64], at: f64) -> Option<f64> {
-    let n = x.len().min(y.len());
-    if n == 0 || !(x[0]..=x[n - 1]).contains(&at) {
-        return None;
-    }
-    let k = x[..n].partition_point(|&v| v < at);
-    let v =
-        if x[k] == at || k == 0 { y[k] } else { y[k - 1] + (y[k] - y[k - 1]) * (at - x[k - 1]) / (x[k] - x[k - 1]) };
-    v.is_finite().then_some(v)
+    crate::reference::interp::linear(x, y, at).filter(|v| v.is_finite())
 }
 
 /// Compares the computed curve (x, y), interpolated linearly at the

@@ -5,8 +5,9 @@
 //! Pure computation on top of [`crate::sim::egashira`]; the command line
 //! prints them (`mpsdf reference uniform-flow`).
 
+pub mod interp;
 pub mod uniform_flow;
 
 pub use uniform_flow::{
-    discharge, erodible_bed, interpolate, rigid_bed, velocity_scale, ErodibleProfile, ReferenceError, RigidProfile,
+    discharge, erodible_bed, rigid_bed, velocity_scale, ErodibleProfile, ReferenceError, RigidProfile,
 };

@@ -5,6 +5,7 @@
 //! h the flow depth) and u* = u/(√(gh) h/d). Their shape does not depend on
 //! h, d or g; [`velocity_scale`] and [`discharge`] turn them into m/s and m²/s.
 
+use super::interp::linear_held;
 use crate::sim::egashira::Mixture;
 
 /// Why no reference profile exists for the inputs.
@@ -136,17 +137,17 @@ pub struct ErodibleProfile {
 impl ErodibleProfile {
     /// c at `zeta` (linear interpolation).
     pub fn c_at(&self, zeta: f64) -> f64 {
-        interpolate(&self.zeta, &self.c, zeta)
+        linear_held(&self.zeta, &self.c, zeta)
     }
 
     /// u* at `zeta` (linear interpolation).
     pub fn u_star_at(&self, zeta: f64) -> f64 {
-        interpolate(&self.zeta, &self.u_star, zeta)
+        linear_held(&self.zeta, &self.u_star, zeta)
     }
 
     /// m_s at `zeta` (linear interpolation).
     pub fn m_s_at(&self, zeta: f64) -> f64 {
-        interpolate(&self.zeta, &self.m_s, zeta)
+        linear_held(&self.zeta, &self.m_s, zeta)
     }
 }
 
@@ -272,25 +273,6 @@ fn check_zeta(zeta: &[f64]) -> Result<(), ReferenceError> {
         Some(z) => Err(ReferenceError::Invalid(format!("ζ = {z} is outside [0, 1]"))),
         None => Ok(()),
     }
-}
-
-/// Linear interpolation of (xs, ys) at `x`; `xs` ascending, values beyond
-/// the ends are held constant. Empty input gives NaN.
-pub fn interpolate(xs: &[f64], ys: &[f64], x: f64) -> f64 {
-    let n = xs.len().min(ys.len());
-    if n == 0 {
-        return f64::NAN;
-    }
-    let k = xs[..n].partition_point(|v| *v <= x);
-    if k == 0 {
-        return ys[0];
-    }
-    if k == n {
-        return ys[n - 1];
-    }
-    let (x0, x1) = (xs[k - 1], xs[k]);
-    let t = (x - x0) / (x1 - x0);
-    ys[k - 1] + t * (ys[k] - ys[k - 1])
 }
 
 /// Velocity scale √(gh) h/d (m/s) that turns u* into u, for depth `h` (m),
@@ -503,16 +485,5 @@ mod tests {
         assert!(matches!(erodible_bed(&m, deg(18.0), 10), Err(ReferenceError::Invalid(_))));
         let msg = rigid_bed(&m, deg(10.0), 0.6, &z).unwrap_err().to_string();
         assert!(msg.contains("K'"), "{msg}");
-    }
-
-    #[test]
-    fn interpolation_is_linear_and_held_at_the_ends() {
-        let (x, y) = ([0.0, 1.0, 3.0], [1.0, 3.0, 7.0]);
-        assert_eq!(interpolate(&x, &y, 0.5), 2.0);
-        assert_eq!(interpolate(&x, &y, 2.0), 5.0);
-        assert_eq!(interpolate(&x, &y, 1.0), 3.0);
-        assert_eq!(interpolate(&x, &y, -1.0), 1.0);
-        assert_eq!(interpolate(&x, &y, 9.0), 7.0);
-        assert!(interpolate(&[], &[], 0.0).is_nan());
     }
 }

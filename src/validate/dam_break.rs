@@ -42,16 +42,8 @@ pub fn reference(csv: &str, series: Option<&str>) -> Vec<(f64, f64)> {
 }
 
 /// Linear interpolation of samples (x ascending); NaN outside their range.
-pub fn interpolate(x: &[f64], y: &[f64], at: f64) -> f64 {
-    let k = x.partition_point(|&v| v < at);
-    if k == 0 {
-        return if x.first() == Some(&at) { y[0] } else { f64::NAN };
-    }
-    if k == x.len() {
-        return f64::NAN;
-    }
-    let (x0, x1, y0, y1) = (x[k - 1], x[k], y[k - 1], y[k]);
-    y0 + (y1 - y0) * (at - x0) / (x1 - x0)
+fn interpolate(x: &[f64], y: &[f64], at: f64) -> f64 {
+    crate::reference::interp::linear(x, y, at).unwrap_or(f64::NAN)
 }
 
 /// Figures of one dam-break run.

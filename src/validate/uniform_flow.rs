@@ -7,7 +7,8 @@ use serde::Serialize;
 
 use crate::engine::{self, Outcome, RunOptions};
 use crate::output::{AttrValue, MemorySink, Results};
-use crate::reference::uniform_flow::{erodible_bed, interpolate, rigid_bed, velocity_scale, ReferenceError};
+use crate::reference::interp::linear_held;
+use crate::reference::uniform_flow::{erodible_bed, rigid_bed, velocity_scale, ReferenceError};
 use crate::scene::Case;
 use crate::sim::diagnostics::Divergence;
 use crate::sim::neighbors::SearchMethod;
@@ -135,8 +136,8 @@ pub fn compare(
     let (c_ref, u_ref, u_mean_ref, c_mean_ref, c_t_ref, window): (Vec<f64>, Vec<f64>, f64, f64, f64, (f64, f64)) =
         if erodible {
             let r = erodible_bed(&m, theta, 20_000)?;
-            let c_ref = zeta.iter().map(|&x| interpolate(&r.zeta, &r.c, x)).collect();
-            let u_ref = zeta.iter().map(|&x| interpolate(&r.zeta, &r.u_star, x) * scale).collect();
+            let c_ref = zeta.iter().map(|&x| linear_held(&r.zeta, &r.c, x)).collect();
+            let u_ref = zeta.iter().map(|&x| linear_held(&r.zeta, &r.u_star, x) * scale).collect();
             (c_ref, u_ref, r.int_u_star * scale, r.c_mean, r.c_t, (0.1, 0.9))
         } else {
             let c0 = flowing.concentration;
