@@ -10,6 +10,26 @@
 //! speed–accuracy report); `queue` (the SQLite case queue and workers);
 //! `slurm` (campaigns as SLURM job arrays, reporting through files); `bench`; and `cli` (the command line). See ARCHITECTURE.md.
 
+/// The version and build commit, read from the build environment here only:
+/// `--version`, the `/case` provenance attributes and checkpoint headers
+/// all use these (a resume compares them).
+macro_rules! version {
+    () => {
+        env!("CARGO_PKG_VERSION")
+    };
+}
+macro_rules! git_commit {
+    () => {
+        env!("MPSDF_GIT_COMMIT")
+    };
+}
+/// This program's version (Cargo.toml).
+pub const VERSION: &str = version!();
+/// The git commit it was built from (build.rs).
+pub const GIT_COMMIT: &str = git_commit!();
+/// `mpsdf --version`: "VERSION (GIT_COMMIT)"; clap takes a constant.
+pub const VERSION_LINE: &str = concat!(version!(), " (", git_commit!(), ")");
+
 pub mod bench;
 pub mod campaign;
 pub mod checkpoint;

@@ -158,7 +158,7 @@ fn u64_bytes(v: &[u64]) -> Vec<u8> {
 
 /// Encodes a run's state into checkpoint bytes (zstd `level`, 1–19).
 pub fn encode(state: &State, run: &RunPosition, series: &[f64], case_id: &str, level: i32) -> Vec<u8> {
-    encode_as(state, run, series, case_id, level, (env!("CARGO_PKG_VERSION"), env!("MPSDF_GIT_COMMIT")))
+    encode_as(state, run, series, case_id, level, (crate::VERSION, crate::GIT_COMMIT))
 }
 
 /// Re-encodes a decoded checkpoint unchanged, keeping the program version and
@@ -182,7 +182,7 @@ pub fn encode_oned(
     case_id: &str,
     level: i32,
 ) -> Vec<u8> {
-    encode_oned_as(state, run, series, case_id, level, (env!("CARGO_PKG_VERSION"), env!("MPSDF_GIT_COMMIT")))
+    encode_oned_as(state, run, series, case_id, level, (crate::VERSION, crate::GIT_COMMIT))
 }
 
 fn encode_oned_as(

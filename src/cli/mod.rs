@@ -33,7 +33,7 @@ pub const EXIT_DIVERGED: u8 = 4;
 pub const EXIT_INVALID: u8 = 2;
 
 #[derive(Parser, Debug)]
-#[command(name = "mpsdf", version = concat!(env!("CARGO_PKG_VERSION"), " (", env!("MPSDF_GIT_COMMIT"), ")"), about = "MPS-DF debris-flow particle simulations")]
+#[command(name = "mpsdf", version = crate::VERSION_LINE, about = "MPS-DF debris-flow particle simulations")]
 pub struct Cli {
     /// Log filter (error, warn, info, debug), also from MPSDF_LOG.
     #[arg(long, global = true, env = "MPSDF_LOG", default_value = "warn")]

@@ -34,9 +34,7 @@ use crate::sim::diagnostics::Divergence;
 use crate::sim::neighbors::SearchMethod;
 use crate::sim::stages::timestep::Limit;
 
-/// Program version and the git commit it was built from.
-pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-pub const GIT_COMMIT: &str = env!("MPSDF_GIT_COMMIT");
+pub use crate::{GIT_COMMIT, VERSION};
 
 /// How the run ended.
 #[derive(Clone, Debug, PartialEq)]

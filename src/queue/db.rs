@@ -107,21 +107,15 @@ pub fn now() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
 }
 
-/// `YYYY-MM-DD<sep>HH:MM:SS` in UTC for Unix time `unix` (s), without a
-/// date-time crate: days since the epoch → civil date.
+/// `YYYY-MM-DD<sep>HH:MM:SS` in UTC for Unix time `unix` (s): times
+/// before the epoch read as the epoch, and past year 9999 (the `time`
+/// crate's range) as its last second.
 pub fn utc_text(unix: f64, sep: char) -> String {
-    let secs = unix.max(0.0) as i64;
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}-{m:02}-{d:02}{sep}{:02}:{:02}:{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+    let last = time::PrimitiveDateTime::MAX.assume_utc().unix_timestamp();
+    let secs = (unix.max(0.0) as i64).min(last);
+    let t = time::OffsetDateTime::from_unix_timestamp(secs).unwrap_or(time::OffsetDateTime::UNIX_EPOCH);
+    let (y, m, d) = (t.year(), u8::from(t.month()), t.day());
+    format!("{y:04}-{m:02}-{d:02}{sep}{:02}:{:02}:{:02}", t.hour(), t.minute(), t.second())
 }
 
 fn db_err(path: &Path) -> impl Fn(rusqlite::Error) -> QueueError + '_ {
@@ -275,5 +269,23 @@ pub fn write_tx<T>(
             let _ = conn.execute_batch("ROLLBACK");
             Err(e)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::utc_text;
+
+    /// Against Python's `datetime.fromtimestamp(t, timezone.utc)`; before the
+    /// epoch and past the crate's range, the clamps.
+    #[test]
+    fn utc_text_gives_the_civil_date_and_time() {
+        assert_eq!(utc_text(0.0, ' '), "1970-01-01 00:00:00");
+        assert_eq!(utc_text(-5.0, ' '), "1970-01-01 00:00:00");
+        assert_eq!(utc_text(951_786_123.0, 'T'), "2000-02-29T01:02:03");
+        assert_eq!(utc_text(1_797_500_000.9, ' '), "2026-12-17 09:33:20");
+        assert_eq!(utc_text(4_102_444_799.0, ' '), "2099-12-31 23:59:59");
+        assert_eq!(utc_text(253_402_300_799.0, ' '), "9999-12-31 23:59:59");
+        assert_eq!(utc_text(1e300, ' '), "9999-12-31 23:59:59");
     }
 }
