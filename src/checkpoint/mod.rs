@@ -29,7 +29,7 @@ use crate::sim::State;
 const MAGIC: &[u8; 8] = b"MPSDFCKP";
 const END_MAGIC: &[u8; 8] = b"MPSDFEND";
 /// Version of the container; a reader refuses any other major version.
-pub const FORMAT_VERSION: u16 = 5;
+pub const FORMAT_VERSION: u16 = 6;
 /// Preamble flag: the checkpoint holds a 1D model state (section `oned`)
 /// instead of particles. Particle checkpoints keep flags = 0 and are
 /// byte-for-byte what they were before the 1D model existed.
@@ -42,7 +42,11 @@ pub enum CheckpointError {
     Io { path: PathBuf, cause: std::io::Error },
     #[error("checkpoint {}: not a checkpoint (bad magic)", path.display())]
     BadMagic { path: PathBuf },
-    #[error("checkpoint {}: format version {found}, this program reads {supported}", path.display())]
+    #[error(
+        "checkpoint {}: format version {found}, this program reads {supported}: it was written by another \
+         mpsdf; resume it with that one, or start over with --fresh",
+        path.display()
+    )]
     UnsupportedVersion { path: PathBuf, found: u16, supported: u16 },
     #[error("checkpoint {}: truncated ({len} bytes)", path.display())]
     Truncated { path: PathBuf, len: usize },
@@ -104,14 +108,81 @@ pub struct RunPosition {
     pub limit_counts: Vec<u64>,
     /// Δt (s), limit code and sound speed (m/s) of the last step, if any.
     pub last_step: Option<[f64; 3]>,
-    /// Observer sums (the profile gauge's bins), opaque to the container.
-    pub accumulators: Vec<f64>,
+    /// What the observers have accumulated (gauges, budget).
+    pub accumulators: Accumulators,
     /// Wall-clock seconds spent on the run before this point, all attempts.
     pub wall_seconds: f64,
     /// The run had ended (completed or diverged) when this was written.
     pub finished: bool,
     /// How it ended: "completed", or the divergence message.
     pub end: String,
+}
+
+/// What the run's observers carry from one step to the next: without it a
+/// resumed run would write other numbers. Missing parts (a scene without
+/// that gauge) are empty.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Accumulators {
+    /// The profile gauge (`/profiles/steady`), if the scene has one.
+    pub profile: Option<ProfileSums>,
+    /// One per window gauge, in scene order.
+    pub windows: Vec<WindowSums>,
+    /// One per deposit gauge, in scene order.
+    pub deposits: Vec<DepositSums>,
+    /// The sediment budget's initial inventory (m² per unit width; NaN
+    /// before the first sample); None for a scene without a budget.
+    pub budget_initial: Option<f64>,
+}
+
+/// The profile gauge's sums per height bin of `bin` l0 above the bed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProfileSums {
+    /// Samples added.
+    pub samples: u64,
+    /// Per bin, over the samples: Σ c (1), Σ u_x (m/s), particle count.
+    pub bins: Vec<[f64; 3]>,
+}
+
+/// A window gauge since the last sample.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WindowSums {
+    /// ∫ dt of the discharge sum (m³/s · s: Σ A u_x, or Σ q over 1D cells),
+    /// of the sediment discharge sum (same units), of the sediment sum
+    /// Σ A c (m²·s) and of the size Σ A (m²·s; Σ h for 1D cells), and ∫ dt (s).
+    pub sums: [f64; 5],
+    /// First sample time with q > 0 (s); NaN until then.
+    pub arrival: f64,
+}
+
+impl Default for WindowSums {
+    fn default() -> Self {
+        WindowSums { sums: [0.0; 5], arrival: f64::NAN }
+    }
+}
+
+/// A deposit gauge: when the flow reached its section, and the profiles taken.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DepositSums {
+    /// Arrival time at `arrival_x` (s); NaN until then.
+    pub arrival: f64,
+    pub taken: Vec<TakenProfile>,
+}
+
+impl Default for DepositSums {
+    fn default() -> Self {
+        DepositSums { arrival: f64::NAN, taken: Vec::new() }
+    }
+}
+
+/// One deposit profile taken.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TakenProfile {
+    /// Index into the gauge's `times`.
+    pub index: u64,
+    /// Simulated time it was taken (s).
+    pub time: f64,
+    /// Deposit surface Z per X bin (m; NaN where no deposit).
+    pub z: Vec<f64>,
 }
 
 /// A decoded checkpoint.
@@ -579,6 +650,10 @@ mod tests {
         let mut other = bytes.clone();
         other[8] = 9;
         assert!(matches!(decode(&other, p), Err(CheckpointError::UnsupportedVersion { found: 9, .. })));
+        // Format 5 kept the accumulators as a flat list: refused with what to do.
+        other[8] = 5;
+        let refusal = decode(&other, p).unwrap_err().to_string();
+        assert!(refusal.contains("format version 5, this program reads 6") && refusal.contains("--fresh"), "{refusal}");
         let mut magic = bytes.clone();
         magic[0] = b'X';
         assert!(matches!(decode(&magic, p), Err(CheckpointError::BadMagic { .. })));

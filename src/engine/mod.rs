@@ -19,6 +19,7 @@ pub mod gauges;
 pub mod job;
 pub mod measure;
 pub mod one_d;
+pub mod series;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
@@ -32,7 +33,6 @@ use crate::output::{AttrValue, Column, OutputError, Sink};
 use crate::scene::Case;
 use crate::sim::diagnostics::Divergence;
 use crate::sim::neighbors::SearchMethod;
-use crate::sim::stages::timestep::Limit;
 
 pub use crate::{GIT_COMMIT, VERSION};
 
@@ -227,99 +227,12 @@ pub fn describe_param_change(old: &str, new: &str) -> String {
     }
 }
 
-/// The series every run writes, then the scene's gauges.
+/// The series a case writes, in row order (the model's table in [`series`]).
 pub fn columns(case: &Case) -> Vec<Column> {
     if case.file.scene.model == crate::scene::config::Model::OneD {
-        return one_d::columns(&case.file);
+        return one_d::plan(&case.file).columns().to_vec();
     }
-    let mut c = vec![
-        Column::real("t", "s", "simulated time"),
-        Column::count("step", "time steps taken"),
-        Column::real("dt", "s", "time step of the last step"),
-        Column::count(
-            "dt_limit",
-            "limit that bound the last step: 0 advective, 1 acoustic, 2 viscous, 3 body force, 4 ceiling",
-        ),
-        Column::real("sound_speed", "m/s", "virtual sound speed c_s of the last step"),
-        Column::real("u_max", "m/s", "largest fluid particle speed"),
-        Column::count("n_particles", "number of fluid particles"),
-        Column::real("total_fluid_volume", "m^2", "fluid volume per unit width (n_particles l0^2)"),
-        Column::real("kinetic_energy", "J/m", "fluid kinetic energy per unit width"),
-        Column::real("momentum_x", "kg/s", "fluid x momentum per unit width"),
-        Column::real("momentum_y", "kg/s", "fluid y momentum per unit width"),
-        Column::real("p_max", "Pa", "largest fluid pressure"),
-    ];
-    for l in Limit::ALL {
-        c.push(Column::count(
-            &format!("steps_{}", l.name()),
-            &format!("steps since the previous sample bound by the {} limit", l.name()),
-        ));
-    }
-    let physics = &case.file.scene.physics;
-    if physics.rheology {
-        c.push(Column::real(
-            "viscosity_cap_fraction",
-            "1",
-            "share of debris particles (c > 0) whose viscosity hit the cap in the last step",
-        ));
-    }
-    if physics.rheology || physics.transfer {
-        c.push(Column::real(
-            "sediment_volume",
-            "m^2",
-            "sediment volume per unit width, sum of c l0^2 over mobile and static particles",
-        ));
-        c.push(Column::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in mobile particles"));
-        c.push(Column::real("c_max", "1", "largest particle concentration"));
-    }
-    if physics.deposition_erosion {
-        c.push(Column::real(
-            "static_volume",
-            "m^2",
-            "volume per unit width of STATIC (deposited or bed) particles, count x l0^2",
-        ));
-    }
-    if case.file.scene.outflow.is_some() {
-        c.push(Column::count("outflow_particles", "particles removed at the outflow so far (cumulative)"));
-        c.push(Column::real(
-            "outflow_volume",
-            "m^2",
-            "volume per unit width removed at the outflow so far, particles x l0^2",
-        ));
-        c.push(Column::real(
-            "outflow_sediment_volume",
-            "m^2",
-            "sediment volume per unit width removed at the outflow so far, sum of c l0^2",
-        ));
-        c.push(Column::real("outflow_mass", "kg/m", "mass per unit width removed at the outflow so far"));
-        c.push(Column::real(
-            "outflow_momentum_x",
-            "kg/s",
-            "x momentum per unit width carried out at the outflow so far",
-        ));
-        c.push(Column::real(
-            "outflow_momentum_y",
-            "kg/s",
-            "y momentum per unit width carried out at the outflow so far",
-        ));
-    }
-    if case.file.scene.gauges.front.is_some() {
-        c.push(Column::real("front_x", "m", "surge front: leading edge distance from the upstream inner wall"));
-    }
-    if case.file.scene.gauges.profile.is_some() {
-        c.push(Column::real("mean_velocity", "m/s", "mean x velocity of the fluid particles (layer-mean U)"));
-    }
-    if case.file.scene.inflow.is_some() {
-        c.push(Column::count("inflow_particles", "particles added at the inflow so far (cumulative)"));
-        c.push(Column::real(
-            "inflow_volume",
-            "m^2",
-            "volume per unit width added at the inflow so far, particles x l0^2",
-        ));
-        c.push(Column::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"));
-    }
-    c.extend(gauges::Gauges::columns(&case.file));
-    c
+    measure::plan(case).columns().to_vec()
 }
 
 /// `/case` attributes: every resolved parameter, the scene text, provenance.
@@ -338,7 +251,7 @@ pub fn case_attributes(case: &Case) -> Vec<(String, AttrValue)> {
     a.push(("resolved.n0".into(), AttrValue::Real(p.lattice_n.n0)));
     a.push(("resolved.n0_laplacian".into(), AttrValue::Real(p.lattice_lap.n0)));
     a.push(("resolved.lambda".into(), AttrValue::Real(p.lattice_lap.lambda)));
-    a.push(("resolved.rho_sediment".into(), AttrValue::Real(p.rho_sediment)));
+    a.push(("resolved.rho_sediment".into(), AttrValue::Real(p.mixture.sigma)));
     a.push(("program_version".into(), AttrValue::Text(VERSION.into())));
     a.push(("git_commit".into(), AttrValue::Text(GIT_COMMIT.into())));
     a
@@ -374,8 +287,9 @@ pub fn run(
     }
     let end_time = case.file.solver.end_time;
     let interval = case.file.solver.output_interval;
-    let columns = columns(case);
-    sink.begin(&columns, &case_attributes(case))?;
+    let plan = measure::plan(case);
+    let columns = plan.columns();
+    sink.begin(columns, &case_attributes(case))?;
     // Frames are due at the multiples k·Δ of the snapshot interval, within
     // the same relative tolerance as samples.
     let snapshot = case.file.solver.snapshot_interval;
@@ -404,7 +318,7 @@ pub fn run(
                 outcome = Outcome::Diverged(d);
             } else {
                 sim.refresh_pressure();
-                let row = recorder.sample(&sim);
+                let row = plan.sample(&mut recorder, &sim);
                 sink.sample(&row)?;
                 rows.extend(row);
                 if frame_due(sim.state.time, 0) {
@@ -503,7 +417,7 @@ pub fn run(
                 break;
             }
             sim.refresh_pressure();
-            let row = recorder.sample(&sim);
+            let row = plan.sample(&mut recorder, &sim);
             sink.sample(&row)?;
             rows.extend(row);
             while due(t, next_output) {
@@ -561,7 +475,7 @@ pub fn run(
     if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 && resumed_from != Some(sim.state.step) {
         // The failed state as a last row, so the series show how it went.
         sim.refresh_pressure();
-        let row = recorder.sample(&sim);
+        let row = plan.sample(&mut recorder, &sim);
         sink.sample(&row)?;
         rows.extend(row);
     }
@@ -692,6 +606,44 @@ mod tests {
         let bits = |rows: &[Vec<f64>]| rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(resumed.rows.len(), straight.rows.len());
         assert_eq!(bits(&resumed.rows), bits(&straight.rows));
+    }
+
+    /// The profile gauge's bins and sample count travel in the checkpoint's
+    /// typed accumulators: a run stopped while the profile is averaging
+    /// resumes to the same rows and the same `/profiles/steady`.
+    #[test]
+    fn a_resume_while_the_profile_gauge_averages_gives_the_same_profile() {
+        let sets: Vec<(String, String)> = [
+            ("solver.end_time", "0.06"),
+            ("solver.output_interval", "0.01"),
+            ("scene.gauges.profile.start_time", "0.015"),
+        ]
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+        let text = include_str!("../../campaigns/uniform-flow-rigid-18.toml");
+        let c = Case::from_text(text, "uniform-flow-rigid-18.toml", &sets).unwrap();
+        let mut straight = MemorySink::default();
+        run(&c, Start::Fresh, &RunOptions::default(), &mut straight, &mut |_| {}).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let ck = checkpointing(dir.path(), &c, 7);
+        // Stopped at the fourth sample (t = 0.03 s): two samples are in the profile.
+        let (s, _) = stop_after_samples(&c, &ck, 4, StopReason::Interrupt);
+        assert_eq!(s.outcome, Outcome::Stopped(StopReason::Interrupt));
+        let start = start_point(&ck, false).unwrap();
+        let Start::Resume { checkpoint, .. } = &start else { panic!("a checkpoint to resume from") };
+        let saved = checkpoint.header.run.accumulators.profile.as_ref().expect("the profile's sums are saved");
+        assert!(saved.samples > 0 && !saved.bins.is_empty(), "{saved:?}");
+        let mut resumed = MemorySink::default();
+        run(&c, start, &RunOptions { checkpoints: Some(ck), ..Default::default() }, &mut resumed, &mut |_| {}).unwrap();
+        let bits = |rows: &[Vec<f64>]| rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&resumed.rows), bits(&straight.rows));
+        let profile = |sink: &MemorySink| {
+            let (_, attrs, data) = sink.profiles.iter().find(|p| p.0 == "steady").expect("/profiles/steady").clone();
+            let data: Vec<Vec<u64>> = data.iter().map(|d| d.2.iter().map(|v| v.to_bits()).collect()).collect();
+            (format!("{attrs:?}"), data)
+        };
+        assert_eq!(profile(&resumed), profile(&straight));
     }
 
     /// Every field of every frame, as bits.

@@ -14,28 +14,28 @@
 
 use std::time::Instant;
 
-use super::gauges::Deposit;
+use super::gauges::{self, Deposit};
+use super::series::{always, Group, Names, Plan, Series};
 use super::{
     case_attributes, Checkpointing, EngineError, Outcome, Progress, RunOptions, RunSummary, Start, StopReason,
 };
-use crate::checkpoint::{self, Checkpoint, RunPosition};
+use crate::checkpoint::{self, Accumulators, Checkpoint, RunPosition, WindowSums};
 use crate::oned::OneD;
-use crate::output::{AttrValue, Column, Sink};
+use crate::output::{AttrValue, Sink};
 use crate::scene::config::{DepositGauge, SceneFile};
 use crate::scene::Case;
 
-/// A window gauge over cells: [first, last] cell, and since the last
-/// sample ∫ dt of Σ q, Σ q_s, Σ c̄h, Σ h over them, and ∫ dt.
+/// A window gauge over cells: [first, last] cell and its sums since the
+/// last sample (of Σ q, Σ q_s, Σ c̄h, Σ h over the cells).
 #[derive(Clone, Debug)]
 struct Window {
     name: String,
     cells: (usize, usize),
-    sums: [f64; 5],
-    arrival: f64,
+    acc: WindowSums,
 }
 
 /// The 1D model's observers: gauges, the budget's initial inventory.
-struct Recorder {
+pub struct Recorder {
     windows: Vec<Window>,
     deposits: Vec<Deposit>,
     initial: f64,
@@ -44,101 +44,129 @@ struct Recorder {
     last_dt: f64,
 }
 
-/// The series of a 1D case, in the order [`Recorder::sample`] fills them.
-pub fn columns(f: &SceneFile) -> Vec<Column> {
-    let s = &f.scene;
-    let mut c = vec![
-        Column::real("t", "s", "simulated time"),
-        Column::count("step", "time steps taken"),
-        Column::real("dt", "s", "time step of the last step"),
-        Column::real("u_max", "m/s", "largest face velocity |U|"),
-        Column::real("total_fluid_volume", "m^2", "mixture volume per unit width in the domain, sum of h dx"),
-        Column::real("front_position", "m", "frame x of the downstream face of the last cell deeper than h_dry"),
-        Column::real("eroded_volume", "m^2", "bulk bed volume per unit width eroded so far (eta lost)"),
-        Column::real("deposited_volume", "m^2", "bulk volume per unit width deposited so far (eta gained)"),
-        Column::real(
-            "sediment_volume",
-            "m^2",
-            "sediment volume per unit width in the flow and the bed, sum of (c h + c* eta) dx",
-        ),
-        Column::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in the flow, sum of c h dx"),
-        Column::real("c_max", "1", "largest depth-averaged concentration"),
-        Column::count("clips", "round-off corrections so far (MODEL.md §9.5; by kind in /run)"),
-    ];
-    if s.gauges.front.is_some() {
-        c.push(Column::real("front_x", "m", "surge front: front_position from the upstream inner wall"));
-    }
-    if s.outflow.is_some() {
-        c.push(Column::real(
-            "outflow_volume",
-            "m^2",
-            "mixture volume per unit width out through the downstream end so far",
-        ));
-        c.push(Column::real(
-            "outflow_sediment_volume",
-            "m^2",
-            "sediment volume per unit width out through the downstream end so far",
-        ));
-    }
-    if s.inflow.is_some() {
-        c.push(Column::real(
-            "inflow_volume",
-            "m^2",
-            "mixture volume per unit width in through the upstream end so far",
-        ));
-        c.push(Column::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"));
-    }
-    for w in &s.gauges.window {
-        let n = &w.name;
-        c.push(Column::real(
-            &format!("{n}/q"),
-            "m^2/s",
-            "discharge per unit width at the window's cells, averaged over the output interval",
-        ));
-        c.push(Column::real(
-            &format!("{n}/q_s"),
-            "m^2/s",
-            "sediment discharge per unit width at the window's cells, averaged over the output interval",
-        ));
-        c.push(Column::real(
-            &format!("{n}/c_t"),
-            "1",
-            "transport concentration q_s / q over the interval (NaN while q <= 0)",
-        ));
-        c.push(Column::real(
-            &format!("{n}/c_v"),
-            "1",
-            "volume concentration sum(c h) / sum(h) of the window's cells over the interval (NaN while dry)",
-        ));
-    }
-    for (name, long) in [
-        ("inflow", "sediment volume per unit width that has entered through the inflow"),
-        ("outflow", "sediment volume per unit width that has left through the outflow"),
-        ("mobile", "sediment volume per unit width in the flow"),
-        ("static", "sediment volume per unit width in the bed and deposits, c* eta"),
-        ("deposited", "sediment volume per unit width deposited into the bed so far"),
-        ("eroded", "sediment volume per unit width eroded from the bed so far"),
-    ] {
-        c.push(Column::real(&format!("budget/{name}"), "m^2", long));
-    }
-    c.push(Column::real("budget/closure", "1", "(mobile + static + outflow - inflow - initial) / (initial + inflow)"));
-    c
+type G = Group<Recorder, OneD>;
+
+/// The 1D model's `/series`, in row order: when each group is present,
+/// its series, and how they are measured.
+pub static SERIES: &[G] = &[
+    G {
+        present: always,
+        names: Names::Fixed(&[
+            Series::real("t", "s", "simulated time"),
+            Series::count("step", "time steps taken"),
+            Series::real("dt", "s", "time step of the last step"),
+            Series::real("u_max", "m/s", "largest face velocity |U|"),
+            Series::real("total_fluid_volume", "m^2", "mixture volume per unit width in the domain, sum of h dx"),
+            Series::real("front_position", "m", "frame x of the downstream face of the last cell deeper than h_dry"),
+            Series::real("eroded_volume", "m^2", "bulk bed volume per unit width eroded so far (eta lost)"),
+            Series::real("deposited_volume", "m^2", "bulk volume per unit width deposited so far (eta gained)"),
+            Series::real(
+                "sediment_volume",
+                "m^2",
+                "sediment volume per unit width in the flow and the bed, sum of (c h + c* eta) dx",
+            ),
+            Series::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in the flow, sum of c h dx"),
+            Series::real("c_max", "1", "largest depth-averaged concentration"),
+            Series::count("clips", "round-off corrections so far (MODEL.md §9.5; by kind in /run)"),
+        ]),
+        measure: |r, m, row| {
+            let (p, s) = (&m.params, &m.state);
+            let t = &s.totals;
+            let (mobile, bed) = (m.mobile_sediment(), m.bed_sediment());
+            let c_max = (0..p.cells()).map(|i| m.c_bar(i)).fold(0.0, f64::max);
+            let clips = s.clips.depth + s.clips.sediment + s.clips.concentration;
+            row.extend([
+                s.time,
+                s.step as f64,
+                r.last_dt,
+                m.u_max(),
+                m.volume(),
+                m.front(),
+                t.eroded * p.dx,
+                t.deposited * p.dx,
+                mobile + bed,
+                mobile,
+                c_max,
+                clips as f64,
+            ]);
+        },
+    },
+    G {
+        present: |f| f.scene.gauges.front.is_some(),
+        names: Names::Fixed(&[Series::real(
+            "front_x",
+            "m",
+            "surge front: front_position from the upstream inner wall",
+        )]),
+        measure: |r, m, row| row.push(r.front_origin.map_or(f64::NAN, |o| m.front() - o)),
+    },
+    G {
+        present: |f| f.scene.outflow.is_some(),
+        names: Names::Fixed(&[
+            Series::real(
+                "outflow_volume",
+                "m^2",
+                "mixture volume per unit width out through the downstream end so far",
+            ),
+            Series::real(
+                "outflow_sediment_volume",
+                "m^2",
+                "sediment volume per unit width out through the downstream end so far",
+            ),
+        ]),
+        measure: |_, m, row| row.extend([m.state.totals.outflow_volume, m.state.totals.outflow_sediment]),
+    },
+    G {
+        present: |f| f.scene.inflow.is_some(),
+        names: Names::Fixed(&[
+            Series::real("inflow_volume", "m^2", "mixture volume per unit width in through the upstream end so far"),
+            Series::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"),
+        ]),
+        measure: |_, m, row| {
+            let q = m.params.inflow.as_ref().map_or(f64::NAN, |rule| rule.discharge(m.state.time));
+            row.extend([m.state.totals.inflow_volume, q]);
+        },
+    },
+    G {
+        present: always,
+        // q and q_s are the cell-centre means of the face fluxes over the window's cells.
+        names: Names::PerWindow(gauges::WINDOW),
+        measure: |r, m, row| {
+            for w in &mut r.windows {
+                let cells = (w.cells.1 - w.cells.0 + 1) as f64;
+                row.extend(gauges::window_sample(&mut w.acc, cells, m.state.time));
+            }
+        },
+    },
+    G {
+        present: always,
+        names: Names::Fixed(gauges::BUDGET),
+        measure: |r, m, row| {
+            let (p, t) = (&m.params, &m.state.totals);
+            let c_star = p.mixture.c_star;
+            let volumes = [t.inflow_sediment, t.outflow_sediment, m.mobile_sediment(), m.bed_sediment()];
+            let exchange = [c_star * t.deposited * p.dx, c_star * t.eroded * p.dx];
+            row.extend(gauges::budget_sample(&mut r.initial, volumes, exchange));
+        },
+    },
+];
+
+/// The series a 1D case writes.
+pub fn plan(f: &SceneFile) -> Plan<Recorder, OneD> {
+    Plan::new(SERIES, f)
 }
 
 impl Recorder {
     fn new(f: &SceneFile, m: &OneD) -> Self {
         let s = &f.scene;
         let p = &m.params;
-        let cos = s.slope_deg.map_or(1.0, |a| a.to_radians().cos());
         let n = p.cells();
         let windows = s
             .gauges
             .window
             .iter()
             .map(|w| {
-                // Validation guarantees an end: its own or the outflow's.
-                let x1 = w.x_end.or(s.outflow.as_ref().map(|o| o.x_end)).unwrap_or(f64::NAN);
-                let x0 = x1 - w.length.unwrap_or(super::gauges::DEFAULT_WINDOW / cos);
+                let (x0, x1) = gauges::window_span(w, f);
                 let inside: Vec<usize> = (0..n).filter(|&i| p.centre(i) >= x0 && p.centre(i) <= x1).collect();
                 let cells = match (inside.first(), inside.last()) {
                     (Some(&a), Some(&b)) => (a, b),
@@ -147,7 +175,7 @@ impl Recorder {
                         (k, k)
                     }
                 };
-                Window { name: w.name.clone(), cells, sums: [0.0; 5], arrival: f64::NAN }
+                Window { name: w.name.clone(), cells, acc: WindowSums::default() }
             })
             .collect();
         let deposits = s.gauges.deposit.iter().map(Deposit::new).collect();
@@ -171,107 +199,42 @@ impl Recorder {
                 v[2] += s.ch[i];
                 v[3] += s.h[i];
             }
-            for (sum, x) in w.sums.iter_mut().zip(v) {
-                *sum += x * dt;
-            }
-            w.sums[4] += dt;
+            gauges::window_add(&mut w.acc, v, dt);
         }
         let p = &m.params;
         for d in &mut self.deposits {
-            if d.arrival.is_nan() && (0..p.cells()).any(|i| p.centre(i) >= d.gauge.arrival_x && s.h[i] >= p.dry_depth) {
-                d.arrival = s.time;
-            }
-            d.take_due(s.time, |g| deposit_surface(m, g, self.l0));
+            let reached = |x| (0..p.cells()).any(|i| p.centre(i) >= x && s.h[i] >= p.dry_depth);
+            d.note(s.time, reached, |g| deposit_surface(m, g, self.l0));
         }
         self.last_dt = dt;
     }
 
-    fn sample(&mut self, m: &OneD) -> Vec<f64> {
-        let (p, s) = (&m.params, &m.state);
-        let t = &s.totals;
-        let c_star = p.mixture.c_star;
-        let (mobile, bed) = (m.mobile_sediment(), m.bed_sediment());
-        let c_max = (0..p.cells()).map(|i| m.c_bar(i)).fold(0.0, f64::max);
-        let clips = s.clips.depth + s.clips.sediment + s.clips.concentration;
-        let front = m.front();
-        let mut row = vec![
-            s.time,
-            s.step as f64,
-            self.last_dt,
-            m.u_max(),
-            m.volume(),
-            front,
-            t.eroded * p.dx,
-            t.deposited * p.dx,
-            mobile + bed,
-            mobile,
-            c_max,
-            clips as f64,
-        ];
-        if let Some(o) = self.front_origin {
-            row.push(front - o);
+    /// What a checkpoint carries besides Δt of the last step (in
+    /// `RunPosition::last_step`): the budget's initial inventory, the
+    /// windows' integrals and arrivals, the deposits.
+    fn save(&self) -> Accumulators {
+        Accumulators {
+            profile: None,
+            windows: self.windows.iter().map(|w| w.acc).collect(),
+            deposits: self.deposits.iter().map(|d| d.acc.clone()).collect(),
+            budget_initial: Some(self.initial),
         }
-        if p.outflow {
-            row.extend([t.outflow_volume, t.outflow_sediment]);
-        }
-        if let Some(r) = &p.inflow {
-            row.extend([t.inflow_volume, r.discharge(s.time)]);
-        }
-        for w in &mut self.windows {
-            let [qa, qsa, ca, ha, time] = w.sums;
-            let cells = (w.cells.1 - w.cells.0 + 1) as f64;
-            let (q, qs) = if time > 0.0 { (qa / (cells * time), qsa / (cells * time)) } else { (0.0, 0.0) };
-            row.extend([q, qs, if qa > 0.0 { qsa / qa } else { f64::NAN }, if ha > 0.0 { ca / ha } else { f64::NAN }]);
-            if q > 0.0 && w.arrival.is_nan() {
-                w.arrival = s.time;
-            }
-            w.sums = [0.0; 5];
-        }
-        let (inflow, outflow) = (t.inflow_sediment, t.outflow_sediment);
-        if self.initial.is_nan() {
-            self.initial = mobile + bed + outflow - inflow;
-        }
-        let scale = self.initial + inflow;
-        let closure = if scale > 0.0 { (mobile + bed + outflow - inflow - self.initial) / scale } else { 0.0 };
-        row.extend([inflow, outflow, mobile, bed, c_star * t.deposited * p.dx, c_star * t.eroded * p.dx, closure]);
-        row
     }
 
-    /// What a checkpoint carries: Δt of the last step, the budget's initial
-    /// inventory, the windows' integrals and arrivals, the deposits.
-    fn save(&self) -> Vec<f64> {
-        let mut v = vec![self.last_dt, self.initial];
-        for w in &self.windows {
-            v.extend(w.sums);
-            v.push(w.arrival);
+    fn restore(&mut self, last_step: Option<[f64; 3]>, a: &Accumulators) {
+        self.last_dt = last_step.map_or(0.0, |s| s[0]);
+        self.initial = a.budget_initial.unwrap_or(f64::NAN);
+        // In scene order; a part the checkpoint lacks (only under --force) stays fresh.
+        for (w, saved) in self.windows.iter_mut().zip(&a.windows) {
+            w.acc = *saved;
         }
-        for d in &self.deposits {
-            d.save(&mut v);
-        }
-        v
-    }
-
-    fn restore(&mut self, v: &[f64]) {
-        let mut it = v.iter().copied();
-        let mut next = || it.next().unwrap_or(f64::NAN);
-        self.last_dt = next();
-        self.initial = next();
-        for w in &mut self.windows {
-            for s in &mut w.sums {
-                *s = next();
-            }
-            w.arrival = next();
-        }
-        for d in &mut self.deposits {
-            d.restore(&mut next);
+        for (d, saved) in self.deposits.iter_mut().zip(&a.deposits) {
+            d.acc = saved.clone();
         }
     }
 
     fn run_attributes(&self) -> Vec<(String, AttrValue)> {
-        let mut a: Vec<(String, AttrValue)> =
-            self.windows.iter().map(|w| (format!("arrival.{}", w.name), AttrValue::Real(w.arrival))).collect();
-        a.extend(self.deposits.iter().map(|d| (format!("arrival.{}", d.gauge.name), AttrValue::Real(d.arrival))));
-        a
+        gauges::arrival_attributes(self.windows.iter().map(|w| (w.name.as_str(), &w.acc)), &self.deposits)
     }
 
     fn profiles(&self, sink: &mut dyn Sink) -> Result<(), EngineError> {
@@ -343,13 +306,14 @@ pub fn run(
     let mut m = model(case)?;
     let end_time = case.file.solver.end_time;
     let interval = case.file.solver.output_interval;
-    let columns = columns(&case.file);
+    let plan = plan(&case.file);
+    let columns = plan.columns();
     let mut attrs = case_attributes(case);
     attrs.push(("resolved.one_d.dx".into(), AttrValue::Real(m.params.dx)));
     attrs.push(("resolved.one_d.cells".into(), AttrValue::Int(m.params.cells() as i64)));
     attrs.push(("resolved.one_d.courant".into(), AttrValue::Real(m.params.courant)));
     attrs.push(("resolved.one_d.dry_depth".into(), AttrValue::Real(m.params.dry_depth)));
-    sink.begin(&columns, &attrs)?;
+    sink.begin(columns, &attrs)?;
     let mut recorder = Recorder::new(&case.file, &m);
     let mut rows: Vec<f64> = Vec::new();
     let mut next_output = interval;
@@ -359,7 +323,7 @@ pub fn run(
     sink.keep_frames(None)?;
     match start {
         Start::Fresh => {
-            let row = recorder.sample(&m);
+            let row = plan.sample(&mut recorder, &m);
             sink.sample(&row)?;
             rows.extend(row);
         }
@@ -388,7 +352,7 @@ pub fn run(
                 sink.sample(row)?;
             }
             rows = series;
-            recorder.restore(&header.run.accumulators);
+            recorder.restore(header.run.last_step, &header.run.accumulators);
             next_output = header.run.next_output;
             wall_before = header.run.wall_seconds;
             resumed_from = Some(header.step);
@@ -439,7 +403,7 @@ pub fn run(
         }
         let t = m.state.time;
         if due(t, next_output) || due(t, end_time) {
-            let row = recorder.sample(&m);
+            let row = plan.sample(&mut recorder, &m);
             sink.sample(&row)?;
             rows.extend(row);
             while due(t, next_output) {
@@ -488,7 +452,7 @@ pub fn run(
     }
     if matches!(outcome, Outcome::DivergedCell(_)) && m.state.step > 0 {
         // The failed state as a last row, so the series show how it went.
-        let row = recorder.sample(&m);
+        let row = plan.sample(&mut recorder, &m);
         sink.sample(&row)?;
         rows.extend(row);
     }
