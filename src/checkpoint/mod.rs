@@ -482,11 +482,15 @@ pub fn write_bytes(dir: &Path, step: u64, bytes: &[u8]) -> Result<PathBuf, Check
     let path = dir.join(file_name(step));
     let tmp = dir.join(format!("ckpt-{step:012}.tmp"));
     let io = |cause| CheckpointError::Io { path: path.clone(), cause };
-    let mut f = File::create(&tmp).map_err(io)?;
-    f.write_all(bytes).map_err(io)?;
-    f.sync_all().map_err(io)?;
-    drop(f);
-    fs::rename(&tmp, &path).map_err(io)?;
+    let written = File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_all()
+    });
+    if let Err(cause) = written.and_then(|()| fs::rename(&tmp, &path)) {
+        // A full disk: leave no partial file behind, only the checkpoints before it.
+        let _ = fs::remove_file(&tmp);
+        return Err(io(cause));
+    }
     File::open(dir).and_then(|d| d.sync_all()).map_err(io)?;
     Ok(path)
 }

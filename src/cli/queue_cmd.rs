@@ -142,7 +142,9 @@ impl Observer for Bars {
         let state = end.map_or("lost", End::event_kind);
         let detail = if detail.is_empty() { String::new() } else { format!(": {}", printable(detail)) };
         let line = format!("{} {:<28} {state}{detail}", case.case_id, printable(&case.label));
-        if self.quiet {
+        // Without a terminal the bars are hidden and so is their println:
+        // the line (a failed case's reason) must still reach stderr.
+        if self.quiet || self.multi.is_hidden() {
             eprintln!("{line}");
         } else {
             let _ = self.multi.println(line);

@@ -55,6 +55,17 @@ impl Hdf5Sink {
     }
 }
 
+impl Drop for Hdf5Sink {
+    /// Datasets first, then the file. The file's strong close also closes
+    /// the datasets still open; after a failed write (a full disk) libhdf5
+    /// then crashed (SIGSEGV in `H5D_close`) when their handles were
+    /// dropped after it, ending the whole worker.
+    fn drop(&mut self) {
+        self.series.clear();
+        self.file.take();
+    }
+}
+
 fn text(s: &str) -> VarLenUnicode {
     // Interior NULs cannot be stored in an HDF5 string; nothing we write has them.
     VarLenUnicode::from_str(&s.replace('\0', " ")).unwrap_or_default()

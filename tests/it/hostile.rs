@@ -2,7 +2,8 @@
 //! line naming the field, argument or file, exit 2, and nothing written or
 //! lost; a database removed under a running worker stops it with an error
 //! while its results and checkpoints stay; concurrent first submissions
-//! all succeed; control characters in labels are escaped on output.
+//! all succeed; control characters in labels are escaped on output; a full
+//! disk fails the case it hit with the reason and the worker goes on.
 
 use std::path::{Path, PathBuf};
 use std::process::{Output, Stdio};
@@ -284,4 +285,65 @@ fn status_summarises_a_large_sweep_with_a_bounded_table() {
     let text = ok(&mpsdf().args(["status", "--limit", "5"]).arg("--db").arg(&db).output().unwrap());
     assert_eq!(text.lines().filter(|l| l.contains("queued") && !l.contains("cases:")).count(), 5, "{text}");
     assert_eq!(status(&db).len(), 1200, "--json lists every case");
+}
+
+/// Defect 7, a full disk: the worker runs under a file-size limit
+/// (RLIMIT_FSIZE with SIGXFSZ ignored, so a write past it fails with EFBIG
+/// as a write to a full disk fails with ENOSPC). The database (created
+/// before) and the two coarse cases' files fit under it; the `large` case's
+/// `results.h5` outgrows it while it samples. Before the fix libhdf5
+/// crashed (SIGSEGV in `H5D_close`) as the sink was dropped after the failed
+/// write: the worker died, `large` stayed `running` for a later worker to
+/// count as a crash, and `last` was never run. Now `large` ends `failed`
+/// with the reason naming its file, and the worker goes on to `last`.
+#[test]
+fn a_full_disk_fails_that_case_with_the_reason_and_the_worker_goes_on() {
+    use std::os::unix::process::CommandExt;
+    // Bytes: a coarse case writes 108 kB; the crash came with the limit anywhere in 45-125 kB.
+    const LIMIT: u64 = 120_000;
+    let dir = TempDir::new().unwrap();
+    let db = submitted(
+        dir.path(),
+        "disk",
+        "[[case]]\nlabel = \"first\"\nscene.spacing = 0.05\nsolver.end_time = 0.02\n\n\
+         [[case]]\nlabel = \"large\"\nscene.spacing = 0.0146\nsolver.end_time = 0.4\nsolver.output_interval = 0.0001\n\n\
+         [[case]]\nlabel = \"last\"\nscene.spacing = 0.05\nsolver.end_time = 0.03\n",
+    );
+    let mut work = mpsdf();
+    work.args(["work", "--threads-per-worker", "1", "--no-wait"]).arg("--db").arg(&db);
+    // SAFETY: only async-signal-safe calls (setrlimit, signal) between fork and exec.
+    unsafe {
+        work.pre_exec(|| {
+            let limit = libc::rlimit { rlim_cur: LIMIT, rlim_max: LIMIT };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &limit) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let o = work.output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "one case failed, no crash; stderr: {stderr}");
+    let cases = status(&db);
+    let case = |label: &str| {
+        let id = cases.iter().find(|c| c["label"] == label).unwrap_or_else(|| panic!("{cases:?}"))["case_id"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        (show(&db, &id), db.parent().unwrap().join("runs").join(&id).join("results.h5"))
+    };
+    let (large, large_results) = case("large");
+    assert_eq!((large["state"].as_str(), large["crashes"].as_i64()), (Some("failed"), Some(0)), "{large}");
+    let reason = large["reason"].as_str().unwrap_or_default();
+    let file = large_results.display().to_string();
+    assert_eq!(reason, format!("cannot write {file}: File too large (os error 27)"), "one line naming the file");
+    assert!(stderr.lines().any(|l| l.contains(&file) && l.contains("File too large")), "{stderr}");
+    // The worker went on, and what the other cases wrote is whole.
+    for (label, end) in [("first", 0.02), ("last", 0.03)] {
+        let (c, results) = case(label);
+        assert_eq!(c["state"], "done", "{c}");
+        let t = hdf5::File::open(&results).unwrap().dataset("series/t").unwrap().read_raw::<f64>().unwrap();
+        assert!(t.last().is_some_and(|&t| t >= end - 1e-9), "{label}: {t:?}");
+    }
 }
