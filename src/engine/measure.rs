@@ -2,7 +2,7 @@
 //! how often each stability limit bound the step since the last sample.
 
 use super::gauges::{self, Gauges};
-use super::series::{always, Group, Names, Plan, Series};
+use super::series::{always, Group, Names, Plan, Series, CLOCK};
 use crate::checkpoint::{Accumulators, ProfileSums};
 use crate::output::{AttrValue, ProfileColumn};
 use crate::scene::config::{FrontGauge, ProfileGauge};
@@ -18,10 +18,12 @@ type G = Group<Recorder, Simulation>;
 pub static SERIES: &[G] = &[
     G {
         present: always,
+        names: Names::Fixed(CLOCK),
+        measure: |r, sim, row| row.extend([sim.state.time, sim.state.step as f64, r.last_head().map_or(0.0, |h| h[0])]),
+    },
+    G {
+        present: always,
         names: Names::Fixed(&[
-            Series::real("t", "s", "simulated time"),
-            Series::count("step", "time steps taken"),
-            Series::real("dt", "s", "time step of the last step"),
             Series::count(
                 "dt_limit",
                 "limit that bound the last step: 0 advective, 1 acoustic, 2 viscous, 3 body force, 4 ceiling",
@@ -226,7 +228,7 @@ impl Recorder {
         self.last = Some(*r);
     }
 
-    /// The first group: time, step, the last step's size, and sums over the fluid particles.
+    /// After the clock: the last step's limit and sound speed, and sums over the fluid particles.
     fn fluid(&mut self, sim: &Simulation, row: &mut Vec<f64>) {
         let p = &sim.state.particles;
         let prm = &sim.params;
@@ -242,14 +244,11 @@ impl Recorder {
                 p_max = p_max.max(p.p[i]);
             }
         }
-        let (dt, limit, cs) = match self.last_head() {
-            Some([dt, limit, cs]) => (dt, limit, cs),
-            None => (0.0, f64::NAN, prm.u_floor / prm.mach),
+        let (limit, cs) = match self.last_head() {
+            Some([_, limit, cs]) => (limit, cs),
+            None => (f64::NAN, prm.u_floor / prm.mach),
         };
         row.extend([
-            sim.state.time,
-            sim.state.step as f64,
-            dt,
             if limit.is_nan() { -1.0 } else { limit },
             cs,
             sim.u_max(),

@@ -15,11 +15,14 @@
 //! the state, so they change no bit of the run; on resume the sink keeps
 //! the frames up to the checkpoint's step and the run writes the rest again.
 
+mod course;
 pub mod gauges;
 pub mod job;
 pub mod measure;
 pub mod one_d;
 pub mod series;
+
+use course::Course;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
@@ -28,7 +31,7 @@ use std::time::Instant;
 
 use crate::checkpoint::policy::CheckpointPolicy;
 use crate::checkpoint::store::{Store, Written};
-use crate::checkpoint::{self, Checkpoint, CheckpointError, RunPosition};
+use crate::checkpoint::{self, Checkpoint, CheckpointError};
 use crate::output::{AttrValue, Column, OutputError, Sink};
 use crate::scene::Case;
 use crate::sim::diagnostics::Divergence;
@@ -285,8 +288,6 @@ pub fn run(
         // Seed eq. S6: the local-equilibrium assumption needs T = K Δt below l0 / (2 u_max).
         tracing::warn!("solver.relaxation_k = {k} ≥ 1/(2 C_u) = {}: the relaxation time exceeds the seed's local-equilibrium bound", 1.0 / (2.0 * cu));
     }
-    let end_time = case.file.solver.end_time;
-    let interval = case.file.solver.output_interval;
     let plan = measure::plan(case);
     let columns = plan.columns();
     sink.begin(columns, &case_attributes(case))?;
@@ -306,10 +307,8 @@ pub fn run(
     };
 
     let mut recorder = measure::Recorder::new(case);
-    let mut rows: Vec<f64> = Vec::new();
-    let mut next_output = interval;
-    let mut wall_before = 0.0;
-    let mut resumed_from = None;
+    let mut course = Course::new(case, options, columns.len(), started);
+    let end_time = course.end_time();
     let mut outcome = Outcome::Completed;
     match start {
         Start::Fresh => {
@@ -318,9 +317,7 @@ pub fn run(
                 outcome = Outcome::Diverged(d);
             } else {
                 sim.refresh_pressure();
-                let row = plan.sample(&mut recorder, &sim);
-                sink.sample(&row)?;
-                rows.extend(row);
+                course.write(sink, plan.sample(&mut recorder, &sim))?;
                 if frame_due(sim.state.time, 0) {
                     sink.frame(sim.state.time, sim.state.step, &sim.state.particles)?;
                 }
@@ -342,14 +339,8 @@ pub fn run(
                 });
             }
             tracing::info!("resuming from {} (step {}, t = {} s)", path.display(), header.step, header.time);
-            for row in series.chunks_exact(columns.len()) {
-                sink.sample(row)?;
-            }
-            rows = series;
+            course.resume(sink, &header, series)?;
             recorder.restore(&header.run.limit_counts, header.run.last_step, &header.run.accumulators);
-            next_output = header.run.next_output;
-            wall_before = header.run.wall_seconds;
-            resumed_from = Some(header.step);
             sink.keep_frames(Some(header.step))?;
             sim.state = state;
             if finished {
@@ -360,46 +351,25 @@ pub fn run(
         }
     }
     let mut next_frame = first_frame_after(sim.state.time);
-    let mut checkpoints = Vec::new();
-    let mut last_checkpoint = (Instant::now(), sim.state.step);
     let save = |sim: &crate::sim::Simulation,
                 recorder: &measure::Recorder,
-                rows: &[f64],
-                next_output: f64,
+                course: &Course,
                 end: Option<&Outcome>|
      -> Result<Option<Written>, EngineError> {
         let Some(c) = &options.checkpoints else { return Ok(None) };
         let t0 = Instant::now();
-        let (limit_counts, last_step, accumulators) = recorder.save();
-        let position = RunPosition {
-            params: c.params.clone(),
-            next_output,
-            samples: (rows.len() / columns.len()) as u64,
-            columns: columns.len() as u32,
-            limit_counts,
-            last_step,
-            accumulators,
-            wall_seconds: wall_before + started.elapsed().as_secs_f64(),
-            finished: end.is_some(),
-            end: match end {
-                None => String::new(),
-                Some(Outcome::Diverged(d)) => d.to_string(),
-                Some(_) => "completed".into(),
-            },
-        };
-        let bytes = checkpoint::encode(&sim.state, &position, rows, &c.case_id, c.policy.zstd_level);
+        let end = end.map(|o| match o {
+            Outcome::Diverged(d) => d.to_string(),
+            _ => "completed".into(),
+        });
+        let position = course.position(c, recorder.save(), end);
+        let bytes = checkpoint::encode(&sim.state, &position, &course.rows, &c.case_id, c.policy.zstd_level);
         let written = c.store.write(sim.state.step, &bytes, c.policy.keep, t0)?;
         tracing::debug!("checkpoint {} ({} bytes, {:.3} s)", written.path.display(), written.bytes, written.seconds);
         Ok(Some(written))
     };
 
-    // A sample is due when t reaches the next multiple of the interval; the
-    // tolerance keeps float round-off from skipping or doubling a sample. It
-    // scales with the shorter of interval and run, so an interval longer than
-    // the run (first and last sample only) does not end the run early.
-    let tolerance = 1e-9 * interval.min(end_time);
-    let due = |t: f64, at: f64| t >= at - tolerance;
-    while outcome == Outcome::Completed && !due(sim.state.time, end_time) {
+    while outcome == Outcome::Completed && !course.at_end(sim.state.time) {
         match sim.step() {
             Ok(report) => recorder.note_step(&report, &sim),
             Err(d) => {
@@ -409,7 +379,7 @@ pub fn run(
             }
         }
         let t = sim.state.time;
-        if due(t, next_output) || due(t, end_time) {
+        if course.sample_due(t) {
             // Every sampled state passes every check, walls included.
             if let Err(d) = sim.check() {
                 tracing::info!("{d}");
@@ -417,12 +387,7 @@ pub fn run(
                 break;
             }
             sim.refresh_pressure();
-            let row = plan.sample(&mut recorder, &sim);
-            sink.sample(&row)?;
-            rows.extend(row);
-            while due(t, next_output) {
-                next_output += interval;
-            }
+            course.sampled(sink, plan.sample(&mut recorder, &sim), t)?;
             progress(Progress { time: t, end_time, steps: sim.state.step });
         }
         // Before any checkpoint of this step, so a checkpoint's frames are on disk.
@@ -432,71 +397,38 @@ pub fn run(
         }
         if let Some(reason) = options.control.requested() {
             if reason != StopReason::LeaseLost {
-                checkpoints.extend(save(&sim, &recorder, &rows, next_output, None)?);
+                let written = save(&sim, &recorder, &course, None)?;
+                course.checkpointed(written, sim.state.step, false);
             }
             outcome = Outcome::Stopped(reason);
             break;
         }
-        if let Some(c) = &options.checkpoints {
-            let by_steps = c.policy.every_steps > 0 && sim.state.step - last_checkpoint.1 >= c.policy.every_steps;
-            let by_time = c.policy.every_secs > 0.0 && last_checkpoint.0.elapsed().as_secs_f64() >= c.policy.every_secs;
-            if (by_steps || by_time) && !due(t, end_time) {
-                checkpoints.extend(save(&sim, &recorder, &rows, next_output, None)?);
-                last_checkpoint = (Instant::now(), sim.state.step);
-            }
+        if course.checkpoint_due(sim.state.step, t) {
+            let written = save(&sim, &recorder, &course, None)?;
+            course.checkpointed(written, sim.state.step, true);
         }
     }
 
     if let Outcome::Stopped(reason) = outcome {
-        let wall_seconds = started.elapsed().as_secs_f64();
         if reason != StopReason::LeaseLost {
             // n and P as every output has them (MODEL.md §2.2 item 11): the
             // step leaves them at r*, and the active set leaves deep ones stale.
             sim.refresh_pressure();
-            let run = vec![
-                ("status".to_string(), AttrValue::Text("interrupted".into())),
-                ("steps".into(), AttrValue::Int(sim.state.step as i64)),
-                ("time".into(), AttrValue::Real(sim.state.time)),
-            ];
-            sink.finish(&run, &sim.state.particles)?;
+            sink.finish(&Course::interrupted(sim.state.step, sim.state.time), &sim.state.particles)?;
         }
-        let samples = rows.len() / columns.len();
-        return Ok(RunSummary {
-            outcome,
-            steps: sim.state.step,
-            time: sim.state.time,
-            wall_seconds,
-            total_wall_seconds: wall_before + wall_seconds,
-            samples,
-            resumed_from,
-            checkpoints,
-        });
+        return Ok(course.summary(outcome, sim.state.step, sim.state.time));
     }
-    if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 && resumed_from != Some(sim.state.step) {
+    if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 && course.resumed_from != Some(sim.state.step) {
         // The failed state as a last row, so the series show how it went.
         sim.refresh_pressure();
-        let row = plan.sample(&mut recorder, &sim);
-        sink.sample(&row)?;
-        rows.extend(row);
+        course.write(sink, plan.sample(&mut recorder, &sim))?;
     }
     // The ended run, so that running it again finds nothing to do.
-    checkpoints.extend(save(&sim, &recorder, &rows, next_output, Some(&outcome))?);
-    let wall_seconds = started.elapsed().as_secs_f64();
-    let mut run = vec![
-        (
-            "status".to_string(),
-            AttrValue::Text(match &outcome {
-                Outcome::Diverged(_) => "diverged".into(),
-                _ => "completed".into(),
-            }),
-        ),
-        ("steps".into(), AttrValue::Int(sim.state.step as i64)),
-        ("time".into(), AttrValue::Real(sim.state.time)),
-        ("wall_seconds".into(), AttrValue::Real(wall_before + wall_seconds)),
-        ("threads".into(), AttrValue::Int(options.threads as i64)),
-        ("neighbor_search".into(), AttrValue::Text(options.search.name().into())),
-        ("resumed".into(), AttrValue::Int(resumed_from.is_some() as i64)),
-    ];
+    let written = save(&sim, &recorder, &course, Some(&outcome))?;
+    course.checkpointed(written, sim.state.step, false);
+    let mut run = course.ended(matches!(outcome, Outcome::Diverged(_)), sim.state.step, sim.state.time);
+    run.push(("neighbor_search".into(), AttrValue::Text(options.search.name().into())));
+    run.push(("resumed".into(), AttrValue::Int(course.resumed_from.is_some() as i64)));
     if let Outcome::Diverged(d) = &outcome {
         run.push(("message".into(), AttrValue::Text(d.to_string())));
         run.push(("diverged_check".into(), AttrValue::Text(d.check.code().into())));
@@ -513,17 +445,7 @@ pub fn run(
     }
     run.extend(recorder.gauges().run_attributes());
     sink.finish(&run, &sim.state.particles)?;
-    let samples = rows.len() / columns.len();
-    Ok(RunSummary {
-        outcome,
-        steps: sim.state.step,
-        time: sim.state.time,
-        wall_seconds,
-        total_wall_seconds: wall_before + wall_seconds,
-        samples,
-        resumed_from,
-        checkpoints,
-    })
+    Ok(course.summary(outcome, sim.state.step, sim.state.time))
 }
 
 #[cfg(test)]
@@ -603,7 +525,6 @@ mod tests {
         let options = RunOptions { checkpoints: Some(ck), ..Default::default() };
         let s = run(&c, start, &options, &mut resumed, &mut |_| {}).unwrap();
         assert!(s.resumed_from.is_some());
-        let bits = |rows: &[Vec<f64>]| rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(resumed.rows.len(), straight.rows.len());
         assert_eq!(bits(&resumed.rows), bits(&straight.rows));
     }
@@ -636,7 +557,6 @@ mod tests {
         assert!(saved.samples > 0 && !saved.bins.is_empty(), "{saved:?}");
         let mut resumed = MemorySink::default();
         run(&c, start, &RunOptions { checkpoints: Some(ck), ..Default::default() }, &mut resumed, &mut |_| {}).unwrap();
-        let bits = |rows: &[Vec<f64>]| rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&resumed.rows), bits(&straight.rows));
         let profile = |sink: &MemorySink| {
             let (_, attrs, data) = sink.profiles.iter().find(|p| p.0 == "steady").expect("/profiles/steady").clone();
@@ -644,6 +564,11 @@ mod tests {
             (format!("{attrs:?}"), data)
         };
         assert_eq!(profile(&resumed), profile(&straight));
+    }
+
+    /// Every value of every row, as bits.
+    fn bits(rows: &[Vec<f64>]) -> Vec<u64> {
+        rows.iter().flatten().map(|v| v.to_bits()).collect()
     }
 
     /// Every field of every frame, as bits.

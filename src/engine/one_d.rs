@@ -14,12 +14,13 @@
 
 use std::time::Instant;
 
+use super::course::Course;
 use super::gauges::{self, Deposit};
-use super::series::{always, Group, Names, Plan, Series};
+use super::series::{always, Group, Names, Plan, Series, CLOCK};
 use super::{
     case_attributes, Checkpointing, EngineError, Outcome, Progress, RunOptions, RunSummary, Start, StopReason,
 };
-use crate::checkpoint::{self, Accumulators, Checkpoint, RunPosition, WindowSums};
+use crate::checkpoint::{self, Accumulators, Checkpoint, WindowSums};
 use crate::oned::OneD;
 use crate::output::{AttrValue, Sink};
 use crate::scene::config::{DepositGauge, SceneFile};
@@ -51,10 +52,12 @@ type G = Group<Recorder, OneD>;
 pub static SERIES: &[G] = &[
     G {
         present: always,
+        names: Names::Fixed(CLOCK),
+        measure: |r, m, row| row.extend([m.state.time, m.state.step as f64, r.last_dt]),
+    },
+    G {
+        present: always,
         names: Names::Fixed(&[
-            Series::real("t", "s", "simulated time"),
-            Series::count("step", "time steps taken"),
-            Series::real("dt", "s", "time step of the last step"),
             Series::real("u_max", "m/s", "largest face velocity |U|"),
             Series::real("total_fluid_volume", "m^2", "mixture volume per unit width in the domain, sum of h dx"),
             Series::real("front_position", "m", "frame x of the downstream face of the last cell deeper than h_dry"),
@@ -69,16 +72,13 @@ pub static SERIES: &[G] = &[
             Series::real("c_max", "1", "largest depth-averaged concentration"),
             Series::count("clips", "round-off corrections so far (MODEL.md §9.5; by kind in /run)"),
         ]),
-        measure: |r, m, row| {
+        measure: |_, m, row| {
             let (p, s) = (&m.params, &m.state);
             let t = &s.totals;
             let (mobile, bed) = (m.mobile_sediment(), m.bed_sediment());
             let c_max = (0..p.cells()).map(|i| m.c_bar(i)).fold(0.0, f64::max);
             let clips = s.clips.depth + s.clips.sediment + s.clips.concentration;
             row.extend([
-                s.time,
-                s.step as f64,
-                r.last_dt,
                 m.u_max(),
                 m.volume(),
                 m.front(),
@@ -304,8 +304,6 @@ pub fn run(
 ) -> Result<RunSummary, EngineError> {
     let started = Instant::now();
     let mut m = model(case)?;
-    let end_time = case.file.solver.end_time;
-    let interval = case.file.solver.output_interval;
     let plan = plan(&case.file);
     let columns = plan.columns();
     let mut attrs = case_attributes(case);
@@ -315,18 +313,12 @@ pub fn run(
     attrs.push(("resolved.one_d.dry_depth".into(), AttrValue::Real(m.params.dry_depth)));
     sink.begin(columns, &attrs)?;
     let mut recorder = Recorder::new(&case.file, &m);
-    let mut rows: Vec<f64> = Vec::new();
-    let mut next_output = interval;
-    let mut wall_before = 0.0;
-    let mut resumed_from = None;
+    let mut course = Course::new(case, options, columns.len(), started);
+    let end_time = course.end_time();
     let mut outcome = Outcome::Completed;
     sink.keep_frames(None)?;
     match start {
-        Start::Fresh => {
-            let row = plan.sample(&mut recorder, &m);
-            sink.sample(&row)?;
-            rows.extend(row);
-        }
+        Start::Fresh => course.write(sink, plan.sample(&mut recorder, &m))?,
         Start::Resume { path, checkpoint } | Start::Finished { path, checkpoint } => {
             let Checkpoint { header, oned, series, .. } = *checkpoint;
             let Some(state) = oned else {
@@ -348,51 +340,26 @@ pub fn run(
                 });
             }
             tracing::info!("resuming from {} (step {}, t = {} s)", path.display(), header.step, header.time);
-            for row in series.chunks_exact(columns.len()) {
-                sink.sample(row)?;
-            }
-            rows = series;
+            course.resume(sink, &header, series)?;
             recorder.restore(header.run.last_step, &header.run.accumulators);
-            next_output = header.run.next_output;
-            wall_before = header.run.wall_seconds;
-            resumed_from = Some(header.step);
             m.state = state;
         }
     }
-    let mut checkpoints = Vec::new();
-    let mut last_checkpoint = (Instant::now(), m.state.step);
-    let save = |m: &OneD,
-                recorder: &Recorder,
-                rows: &[f64],
-                next_output: f64,
-                end: Option<&Outcome>|
-     -> Result<Option<crate::checkpoint::store::Written>, EngineError> {
+    let save = |m: &OneD, recorder: &Recorder, course: &Course, end: Option<&Outcome>| -> Result<_, EngineError> {
         let Some(c): Option<&Checkpointing> = options.checkpoints.as_ref() else {
             return Ok(None);
         };
         let t0 = Instant::now();
-        let position = RunPosition {
-            params: c.params.clone(),
-            next_output,
-            samples: (rows.len() / columns.len()) as u64,
-            columns: columns.len() as u32,
-            limit_counts: Vec::new(),
-            last_step: Some([recorder.last_dt, 0.0, 0.0]),
-            accumulators: recorder.save(),
-            wall_seconds: wall_before + started.elapsed().as_secs_f64(),
-            finished: end.is_some(),
-            end: match end {
-                None => String::new(),
-                Some(Outcome::DivergedCell(d)) => d.to_string(),
-                Some(_) => "completed".into(),
-            },
-        };
-        let bytes = checkpoint::encode_oned(&m.state, &position, rows, &c.case_id, c.policy.zstd_level);
+        let end = end.map(|o| match o {
+            Outcome::DivergedCell(d) => d.to_string(),
+            _ => "completed".into(),
+        });
+        let position = course.position(c, (Vec::new(), Some([recorder.last_dt, 0.0, 0.0]), recorder.save()), end);
+        let bytes = checkpoint::encode_oned(&m.state, &position, &course.rows, &c.case_id, c.policy.zstd_level);
         Ok(Some(c.store.write(m.state.step, &bytes, c.policy.keep, t0)?))
     };
 
-    let due = |t: f64, at: f64| t >= at - 1e-9 * interval;
-    while outcome == Outcome::Completed && !due(m.state.time, end_time) {
+    while outcome == Outcome::Completed && !course.at_end(m.state.time) {
         match m.step() {
             Ok(r) => recorder.note_step(&m, r.dt),
             Err(d) => {
@@ -402,82 +369,46 @@ pub fn run(
             }
         }
         let t = m.state.time;
-        if due(t, next_output) || due(t, end_time) {
-            let row = plan.sample(&mut recorder, &m);
-            sink.sample(&row)?;
-            rows.extend(row);
-            while due(t, next_output) {
-                next_output += interval;
-            }
+        if course.sample_due(t) {
+            course.sampled(sink, plan.sample(&mut recorder, &m), t)?;
             progress(Progress { time: t, end_time, steps: m.state.step });
         }
         if let Some(reason) = options.control.requested() {
             if reason != StopReason::LeaseLost {
-                checkpoints.extend(save(&m, &recorder, &rows, next_output, None)?);
+                let written = save(&m, &recorder, &course, None)?;
+                course.checkpointed(written, m.state.step, false);
             }
             outcome = Outcome::Stopped(reason);
             break;
         }
-        if let Some(c) = &options.checkpoints {
-            let by_steps = c.policy.every_steps > 0 && m.state.step - last_checkpoint.1 >= c.policy.every_steps;
-            let by_time = c.policy.every_secs > 0.0 && last_checkpoint.0.elapsed().as_secs_f64() >= c.policy.every_secs;
-            if (by_steps || by_time) && !due(t, end_time) {
-                checkpoints.extend(save(&m, &recorder, &rows, next_output, None)?);
-                last_checkpoint = (Instant::now(), m.state.step);
-            }
+        if course.checkpoint_due(m.state.step, t) {
+            let written = save(&m, &recorder, &course, None)?;
+            course.checkpointed(written, m.state.step, true);
         }
     }
     let empty = crate::sim::particles::Particles::default();
     if let Outcome::Stopped(reason) = outcome {
-        let wall_seconds = started.elapsed().as_secs_f64();
         if reason != StopReason::LeaseLost {
-            let run = vec![
-                ("status".to_string(), AttrValue::Text("interrupted".into())),
-                ("steps".into(), AttrValue::Int(m.state.step as i64)),
-                ("time".into(), AttrValue::Real(m.state.time)),
-            ];
-            sink.finish(&run, &empty)?;
+            sink.finish(&Course::interrupted(m.state.step, m.state.time), &empty)?;
         }
-        let samples = rows.len() / columns.len();
-        return Ok(RunSummary {
-            outcome,
-            steps: m.state.step,
-            time: m.state.time,
-            wall_seconds,
-            total_wall_seconds: wall_before + wall_seconds,
-            samples,
-            resumed_from,
-            checkpoints,
-        });
+        return Ok(course.summary(outcome, m.state.step, m.state.time));
     }
     if matches!(outcome, Outcome::DivergedCell(_)) && m.state.step > 0 {
         // The failed state as a last row, so the series show how it went.
-        let row = plan.sample(&mut recorder, &m);
-        sink.sample(&row)?;
-        rows.extend(row);
+        course.write(sink, plan.sample(&mut recorder, &m))?;
     }
-    checkpoints.extend(save(&m, &recorder, &rows, next_output, Some(&outcome))?);
-    let wall_seconds = started.elapsed().as_secs_f64();
+    let written = save(&m, &recorder, &course, Some(&outcome))?;
+    course.checkpointed(written, m.state.step, false);
     let clips = m.state.clips;
-    let mut run = vec![
-        (
-            "status".to_string(),
-            AttrValue::Text(match &outcome {
-                Outcome::DivergedCell(_) => "diverged".into(),
-                _ => "completed".into(),
-            }),
-        ),
-        ("steps".into(), AttrValue::Int(m.state.step as i64)),
-        ("time".into(), AttrValue::Real(m.state.time)),
-        ("wall_seconds".into(), AttrValue::Real(wall_before + wall_seconds)),
-        ("threads".into(), AttrValue::Int(options.threads as i64)),
+    let mut run = course.ended(matches!(outcome, Outcome::DivergedCell(_)), m.state.step, m.state.time);
+    run.extend([
         ("model".into(), AttrValue::Text("1d".into())),
         ("cells".into(), AttrValue::Int(m.params.cells() as i64)),
-        ("resumed".into(), AttrValue::Int(resumed_from.is_some() as i64)),
+        ("resumed".into(), AttrValue::Int(course.resumed_from.is_some() as i64)),
         ("clips_depth".into(), AttrValue::Int(clips.depth as i64)),
         ("clips_sediment".into(), AttrValue::Int(clips.sediment as i64)),
         ("clips_concentration".into(), AttrValue::Int(clips.concentration as i64)),
-    ];
+    ]);
     if let Outcome::DivergedCell(d) = &outcome {
         run.push(("message".into(), AttrValue::Text(d.to_string())));
         run.push(("diverged_check".into(), AttrValue::Text(d.check.code().into())));
@@ -499,15 +430,5 @@ pub fn run(
     recorder.profiles(sink)?;
     run.extend(recorder.run_attributes());
     sink.finish(&run, &empty)?;
-    let samples = rows.len() / columns.len();
-    Ok(RunSummary {
-        outcome,
-        steps: m.state.step,
-        time: m.state.time,
-        wall_seconds,
-        total_wall_seconds: wall_before + wall_seconds,
-        samples,
-        resumed_from,
-        checkpoints,
-    })
+    Ok(course.summary(outcome, m.state.step, m.state.time))
 }

@@ -63,6 +63,13 @@ pub struct Group<R: 'static, M: 'static> {
     pub measure: fn(&mut R, &M, &mut Vec<f64>),
 }
 
+/// Where every run's rows start, both models: the clock.
+pub const CLOCK: &[Series] = &[
+    Series::real("t", "s", "simulated time"),
+    Series::count("step", "time steps taken"),
+    Series::real("dt", "s", "time step of the last step"),
+];
+
 /// A scene is always given these.
 pub fn always(_: &SceneFile) -> bool {
     true
