@@ -140,6 +140,14 @@ fn an_output_interval_longer_than_the_run_samples_the_start_and_the_end() {
         assert_eq!(t.len(), 2, "interval {interval}: first and last sample: {t:?}");
         assert!(t[1] >= 0.02 * (1.0 - 1e-9), "interval {interval}: the run reached its end time: {t:?}");
     }
+    // The 1D model's loop had its own tolerance, still scaled by the interval:
+    // 1e10 ran 0 steps and reported completed.
+    let dir = TempDir::new().unwrap();
+    let iwata = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/iwata-2013-entrainment.toml");
+    let sets = ["scene.model=1d", "solver.end_time=0.05", "solver.output_interval=1e10"];
+    ok(&run_scene(&iwata, dir.path(), &sets, &[]));
+    let t = mpsdf::output::hdf5::read_series(&dir.path().join("results.h5"), "t").unwrap();
+    assert!(t.len() == 2 && t[1] >= 0.05 * (1.0 - 1e-9), "1D: first and last sample: {t:?}");
 }
 
 /// Defect 5: degenerate sizes are refused by field, with nothing written.
