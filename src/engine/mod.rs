@@ -15,10 +15,14 @@
 //! the state, so they change no bit of the run; on resume the sink keeps
 //! the frames up to the checkpoint's step and the run writes the rest again.
 
+mod course;
 pub mod gauges;
 pub mod job;
 pub mod measure;
 pub mod one_d;
+pub mod series;
+
+use course::Course;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
@@ -27,16 +31,13 @@ use std::time::Instant;
 
 use crate::checkpoint::policy::CheckpointPolicy;
 use crate::checkpoint::store::{Store, Written};
-use crate::checkpoint::{self, Checkpoint, CheckpointError, RunPosition};
+use crate::checkpoint::{self, Checkpoint, CheckpointError};
 use crate::output::{AttrValue, Column, OutputError, Sink};
 use crate::scene::Case;
 use crate::sim::diagnostics::Divergence;
 use crate::sim::neighbors::SearchMethod;
-use crate::sim::stages::timestep::Limit;
 
-/// Program version and the git commit it was built from.
-pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-pub const GIT_COMMIT: &str = env!("MPSDF_GIT_COMMIT");
+pub use crate::{GIT_COMMIT, VERSION};
 
 /// How the run ended.
 #[derive(Clone, Debug, PartialEq)]
@@ -229,99 +230,12 @@ pub fn describe_param_change(old: &str, new: &str) -> String {
     }
 }
 
-/// The series every run writes, then the scene's gauges.
+/// The series a case writes, in row order (the model's table in [`series`]).
 pub fn columns(case: &Case) -> Vec<Column> {
     if case.file.scene.model == crate::scene::config::Model::OneD {
-        return one_d::columns(&case.file);
+        return one_d::plan(&case.file).columns().to_vec();
     }
-    let mut c = vec![
-        Column::real("t", "s", "simulated time"),
-        Column::count("step", "time steps taken"),
-        Column::real("dt", "s", "time step of the last step"),
-        Column::count(
-            "dt_limit",
-            "limit that bound the last step: 0 advective, 1 acoustic, 2 viscous, 3 body force, 4 ceiling",
-        ),
-        Column::real("sound_speed", "m/s", "virtual sound speed c_s of the last step"),
-        Column::real("u_max", "m/s", "largest fluid particle speed"),
-        Column::count("n_particles", "number of fluid particles"),
-        Column::real("total_fluid_volume", "m^2", "fluid volume per unit width (n_particles l0^2)"),
-        Column::real("kinetic_energy", "J/m", "fluid kinetic energy per unit width"),
-        Column::real("momentum_x", "kg/s", "fluid x momentum per unit width"),
-        Column::real("momentum_y", "kg/s", "fluid y momentum per unit width"),
-        Column::real("p_max", "Pa", "largest fluid pressure"),
-    ];
-    for l in Limit::ALL {
-        c.push(Column::count(
-            &format!("steps_{}", l.name()),
-            &format!("steps since the previous sample bound by the {} limit", l.name()),
-        ));
-    }
-    let physics = &case.file.scene.physics;
-    if physics.rheology {
-        c.push(Column::real(
-            "viscosity_cap_fraction",
-            "1",
-            "share of debris particles (c > 0) whose viscosity hit the cap in the last step",
-        ));
-    }
-    if physics.rheology || physics.transfer {
-        c.push(Column::real(
-            "sediment_volume",
-            "m^2",
-            "sediment volume per unit width, sum of c l0^2 over mobile and static particles",
-        ));
-        c.push(Column::real("mobile_sediment_volume", "m^2", "sediment volume per unit width in mobile particles"));
-        c.push(Column::real("c_max", "1", "largest particle concentration"));
-    }
-    if physics.deposition_erosion {
-        c.push(Column::real(
-            "static_volume",
-            "m^2",
-            "volume per unit width of STATIC (deposited or bed) particles, count x l0^2",
-        ));
-    }
-    if case.file.scene.outflow.is_some() {
-        c.push(Column::count("outflow_particles", "particles removed at the outflow so far (cumulative)"));
-        c.push(Column::real(
-            "outflow_volume",
-            "m^2",
-            "volume per unit width removed at the outflow so far, particles x l0^2",
-        ));
-        c.push(Column::real(
-            "outflow_sediment_volume",
-            "m^2",
-            "sediment volume per unit width removed at the outflow so far, sum of c l0^2",
-        ));
-        c.push(Column::real("outflow_mass", "kg/m", "mass per unit width removed at the outflow so far"));
-        c.push(Column::real(
-            "outflow_momentum_x",
-            "kg/s",
-            "x momentum per unit width carried out at the outflow so far",
-        ));
-        c.push(Column::real(
-            "outflow_momentum_y",
-            "kg/s",
-            "y momentum per unit width carried out at the outflow so far",
-        ));
-    }
-    if case.file.scene.gauges.front.is_some() {
-        c.push(Column::real("front_x", "m", "surge front: leading edge distance from the upstream inner wall"));
-    }
-    if case.file.scene.gauges.profile.is_some() {
-        c.push(Column::real("mean_velocity", "m/s", "mean x velocity of the fluid particles (layer-mean U)"));
-    }
-    if case.file.scene.inflow.is_some() {
-        c.push(Column::count("inflow_particles", "particles added at the inflow so far (cumulative)"));
-        c.push(Column::real(
-            "inflow_volume",
-            "m^2",
-            "volume per unit width added at the inflow so far, particles x l0^2",
-        ));
-        c.push(Column::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"));
-    }
-    c.extend(gauges::Gauges::columns(&case.file));
-    c
+    measure::plan(case).columns().to_vec()
 }
 
 /// `/case` attributes: every resolved parameter, the scene text, provenance.
@@ -374,10 +288,9 @@ pub fn run(
         // Seed eq. S6: the local-equilibrium assumption needs T = K Δt below l0 / (2 u_max).
         tracing::warn!("solver.relaxation_k = {k} ≥ 1/(2 C_u) = {}: the relaxation time exceeds the seed's local-equilibrium bound", 1.0 / (2.0 * cu));
     }
-    let end_time = case.file.solver.end_time;
-    let interval = case.file.solver.output_interval;
-    let columns = columns(case);
-    sink.begin(&columns, &case_attributes(case))?;
+    let plan = measure::plan(case);
+    let columns = plan.columns();
+    sink.begin(columns, &case_attributes(case))?;
     // Frames are due at the multiples k·Δ of the snapshot interval, within
     // the same relative tolerance as samples.
     let snapshot = case.file.solver.snapshot_interval;
@@ -394,10 +307,8 @@ pub fn run(
     };
 
     let mut recorder = measure::Recorder::new(case);
-    let mut rows: Vec<f64> = Vec::new();
-    let mut next_output = interval;
-    let mut wall_before = 0.0;
-    let mut resumed_from = None;
+    let mut course = Course::new(case, options, columns.len(), started);
+    let end_time = course.end_time();
     let mut outcome = Outcome::Completed;
     match start {
         Start::Fresh => {
@@ -406,9 +317,7 @@ pub fn run(
                 outcome = Outcome::Diverged(d);
             } else {
                 sim.refresh_pressure();
-                let row = recorder.sample(&sim);
-                sink.sample(&row)?;
-                rows.extend(row);
+                course.write(sink, plan.sample(&mut recorder, &sim))?;
                 if frame_due(sim.state.time, 0) {
                     sink.frame(sim.state.time, sim.state.step, &sim.state.particles)?;
                 }
@@ -430,14 +339,8 @@ pub fn run(
                 });
             }
             tracing::info!("resuming from {} (step {}, t = {} s)", path.display(), header.step, header.time);
-            for row in series.chunks_exact(columns.len()) {
-                sink.sample(row)?;
-            }
-            rows = series;
+            course.resume(sink, &header, series)?;
             recorder.restore(&header.run.limit_counts, header.run.last_step, &header.run.accumulators);
-            next_output = header.run.next_output;
-            wall_before = header.run.wall_seconds;
-            resumed_from = Some(header.step);
             sink.keep_frames(Some(header.step))?;
             sim.set_state(state);
             if finished {
@@ -448,46 +351,25 @@ pub fn run(
         }
     }
     let mut next_frame = first_frame_after(sim.state.time);
-    let mut checkpoints = Vec::new();
-    let mut last_checkpoint = (Instant::now(), sim.state.step);
     let save = |sim: &crate::sim::Simulation,
                 recorder: &measure::Recorder,
-                rows: &[f64],
-                next_output: f64,
+                course: &Course,
                 end: Option<&Outcome>|
      -> Result<Option<Written>, EngineError> {
         let Some(c) = &options.checkpoints else { return Ok(None) };
         let t0 = Instant::now();
-        let (limit_counts, last_step, accumulators) = recorder.save();
-        let position = RunPosition {
-            params: c.params.clone(),
-            next_output,
-            samples: (rows.len() / columns.len()) as u64,
-            columns: columns.len() as u32,
-            limit_counts,
-            last_step,
-            accumulators,
-            wall_seconds: wall_before + started.elapsed().as_secs_f64(),
-            finished: end.is_some(),
-            end: match end {
-                None => String::new(),
-                Some(Outcome::Diverged(d)) => d.to_string(),
-                Some(_) => "completed".into(),
-            },
-        };
-        let bytes = checkpoint::encode(&sim.state, &position, rows, &c.case_id, c.policy.zstd_level);
+        let end = end.map(|o| match o {
+            Outcome::Diverged(d) => d.to_string(),
+            _ => "completed".into(),
+        });
+        let position = course.position(c, recorder.save(), end);
+        let bytes = checkpoint::encode(&sim.state, &position, &course.rows, &c.case_id, c.policy.zstd_level);
         let written = c.store.write(sim.state.step, &bytes, c.policy.keep, t0)?;
         tracing::debug!("checkpoint {} ({} bytes, {:.3} s)", written.path.display(), written.bytes, written.seconds);
         Ok(Some(written))
     };
 
-    // A sample is due when t reaches the next multiple of the interval; the
-    // tolerance keeps float round-off from skipping or doubling a sample. It
-    // scales with the shorter of interval and run, so an interval longer than
-    // the run (first and last sample only) does not end the run early.
-    let tolerance = 1e-9 * interval.min(end_time);
-    let due = |t: f64, at: f64| t >= at - tolerance;
-    while outcome == Outcome::Completed && !due(sim.state.time, end_time) {
+    while outcome == Outcome::Completed && !course.at_end(sim.state.time) {
         match sim.step() {
             Ok(report) => recorder.note_step(&report, &sim),
             Err(d) => {
@@ -497,7 +379,7 @@ pub fn run(
             }
         }
         let t = sim.state.time;
-        if due(t, next_output) || due(t, end_time) {
+        if course.sample_due(t) {
             // Every sampled state passes every check, walls included.
             if let Err(d) = sim.check() {
                 tracing::info!("{d}");
@@ -505,12 +387,7 @@ pub fn run(
                 break;
             }
             sim.refresh_pressure();
-            let row = recorder.sample(&sim);
-            sink.sample(&row)?;
-            rows.extend(row);
-            while due(t, next_output) {
-                next_output += interval;
-            }
+            course.sampled(sink, plan.sample(&mut recorder, &sim), t)?;
             progress(Progress { time: t, end_time, steps: sim.state.step });
         }
         // Before any checkpoint of this step, so a checkpoint's frames are on disk.
@@ -520,71 +397,38 @@ pub fn run(
         }
         if let Some(reason) = options.control.requested() {
             if reason != StopReason::LeaseLost {
-                checkpoints.extend(save(&sim, &recorder, &rows, next_output, None)?);
+                let written = save(&sim, &recorder, &course, None)?;
+                course.checkpointed(written, sim.state.step, false);
             }
             outcome = Outcome::Stopped(reason);
             break;
         }
-        if let Some(c) = &options.checkpoints {
-            let by_steps = c.policy.every_steps > 0 && sim.state.step - last_checkpoint.1 >= c.policy.every_steps;
-            let by_time = c.policy.every_secs > 0.0 && last_checkpoint.0.elapsed().as_secs_f64() >= c.policy.every_secs;
-            if (by_steps || by_time) && !due(t, end_time) {
-                checkpoints.extend(save(&sim, &recorder, &rows, next_output, None)?);
-                last_checkpoint = (Instant::now(), sim.state.step);
-            }
+        if course.checkpoint_due(sim.state.step, t) {
+            let written = save(&sim, &recorder, &course, None)?;
+            course.checkpointed(written, sim.state.step, true);
         }
     }
 
     if let Outcome::Stopped(reason) = outcome {
-        let wall_seconds = started.elapsed().as_secs_f64();
         if reason != StopReason::LeaseLost {
             // n and P as every output has them (MODEL.md §2.2 item 11): the
             // step leaves them at r*, and the active set leaves deep ones stale.
             sim.refresh_pressure();
-            let run = vec![
-                ("status".to_string(), AttrValue::Text("interrupted".into())),
-                ("steps".into(), AttrValue::Int(sim.state.step as i64)),
-                ("time".into(), AttrValue::Real(sim.state.time)),
-            ];
-            sink.finish(&run, &sim.state.particles)?;
+            sink.finish(&Course::interrupted(sim.state.step, sim.state.time), &sim.state.particles)?;
         }
-        let samples = rows.len() / columns.len();
-        return Ok(RunSummary {
-            outcome,
-            steps: sim.state.step,
-            time: sim.state.time,
-            wall_seconds,
-            total_wall_seconds: wall_before + wall_seconds,
-            samples,
-            resumed_from,
-            checkpoints,
-        });
+        return Ok(course.summary(outcome, sim.state.step, sim.state.time));
     }
-    if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 && resumed_from != Some(sim.state.step) {
+    if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 && course.resumed_from != Some(sim.state.step) {
         // The failed state as a last row, so the series show how it went.
         sim.refresh_pressure();
-        let row = recorder.sample(&sim);
-        sink.sample(&row)?;
-        rows.extend(row);
+        course.write(sink, plan.sample(&mut recorder, &sim))?;
     }
     // The ended run, so that running it again finds nothing to do.
-    checkpoints.extend(save(&sim, &recorder, &rows, next_output, Some(&outcome))?);
-    let wall_seconds = started.elapsed().as_secs_f64();
-    let mut run = vec![
-        (
-            "status".to_string(),
-            AttrValue::Text(match &outcome {
-                Outcome::Diverged(_) => "diverged".into(),
-                _ => "completed".into(),
-            }),
-        ),
-        ("steps".into(), AttrValue::Int(sim.state.step as i64)),
-        ("time".into(), AttrValue::Real(sim.state.time)),
-        ("wall_seconds".into(), AttrValue::Real(wall_before + wall_seconds)),
-        ("threads".into(), AttrValue::Int(options.threads as i64)),
-        ("neighbor_search".into(), AttrValue::Text(options.search.name().into())),
-        ("resumed".into(), AttrValue::Int(resumed_from.is_some() as i64)),
-    ];
+    let written = save(&sim, &recorder, &course, Some(&outcome))?;
+    course.checkpointed(written, sim.state.step, false);
+    let mut run = course.ended(matches!(outcome, Outcome::Diverged(_)), sim.state.step, sim.state.time);
+    run.push(("neighbor_search".into(), AttrValue::Text(options.search.name().into())));
+    run.push(("resumed".into(), AttrValue::Int(course.resumed_from.is_some() as i64)));
     if let Outcome::Diverged(d) = &outcome {
         run.push(("message".into(), AttrValue::Text(d.to_string())));
         run.push(("diverged_check".into(), AttrValue::Text(d.check.code().into())));
@@ -601,17 +445,7 @@ pub fn run(
     }
     run.extend(recorder.gauges().run_attributes());
     sink.finish(&run, &sim.state.particles)?;
-    let samples = rows.len() / columns.len();
-    Ok(RunSummary {
-        outcome,
-        steps: sim.state.step,
-        time: sim.state.time,
-        wall_seconds,
-        total_wall_seconds: wall_before + wall_seconds,
-        samples,
-        resumed_from,
-        checkpoints,
-    })
+    Ok(course.summary(outcome, sim.state.step, sim.state.time))
 }
 
 #[cfg(test)]
@@ -691,9 +525,50 @@ mod tests {
         let options = RunOptions { checkpoints: Some(ck), ..Default::default() };
         let s = run(&c, start, &options, &mut resumed, &mut |_| {}).unwrap();
         assert!(s.resumed_from.is_some());
-        let bits = |rows: &[Vec<f64>]| rows.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_eq!(resumed.rows.len(), straight.rows.len());
         assert_eq!(bits(&resumed.rows), bits(&straight.rows));
+    }
+
+    /// The profile gauge's bins and sample count travel in the checkpoint's
+    /// typed accumulators: a run stopped while the profile is averaging
+    /// resumes to the same rows and the same `/profiles/steady`.
+    #[test]
+    fn a_resume_while_the_profile_gauge_averages_gives_the_same_profile() {
+        let sets: Vec<(String, String)> = [
+            ("solver.end_time", "0.06"),
+            ("solver.output_interval", "0.01"),
+            ("scene.gauges.profile.start_time", "0.015"),
+        ]
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+        let text = include_str!("../../campaigns/uniform-flow-rigid-18.toml");
+        let c = Case::from_text(text, "uniform-flow-rigid-18.toml", &sets).unwrap();
+        let mut straight = MemorySink::default();
+        run(&c, Start::Fresh, &RunOptions::default(), &mut straight, &mut |_| {}).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let ck = checkpointing(dir.path(), &c, 7);
+        // Stopped at the fourth sample (t = 0.03 s): two samples are in the profile.
+        let (s, _) = stop_after_samples(&c, &ck, 4, StopReason::Interrupt);
+        assert_eq!(s.outcome, Outcome::Stopped(StopReason::Interrupt));
+        let start = start_point(&ck, false).unwrap();
+        let Start::Resume { checkpoint, .. } = &start else { panic!("a checkpoint to resume from") };
+        let saved = checkpoint.header.run.accumulators.profile.as_ref().expect("the profile's sums are saved");
+        assert!(saved.samples > 0 && !saved.bins.is_empty(), "{saved:?}");
+        let mut resumed = MemorySink::default();
+        run(&c, start, &RunOptions { checkpoints: Some(ck), ..Default::default() }, &mut resumed, &mut |_| {}).unwrap();
+        assert_eq!(bits(&resumed.rows), bits(&straight.rows));
+        let profile = |sink: &MemorySink| {
+            let (_, attrs, data) = sink.profiles.iter().find(|p| p.0 == "steady").expect("/profiles/steady").clone();
+            let data: Vec<Vec<u64>> = data.iter().map(|d| d.2.iter().map(|v| v.to_bits()).collect()).collect();
+            (format!("{attrs:?}"), data)
+        };
+        assert_eq!(profile(&resumed), profile(&straight));
+    }
+
+    /// Every value of every row, as bits.
+    fn bits(rows: &[Vec<f64>]) -> Vec<u64> {
+        rows.iter().flatten().map(|v| v.to_bits()).collect()
     }
 
     /// Every field of every frame, as bits.
