@@ -130,13 +130,13 @@ pub fn bench(
     checkpoint_levels: &[i32],
 ) -> Result<BenchReport, crate::sim::diagnostics::Divergence> {
     let mut sim = case.simulation(SearchMethod::Cells);
-    while sim.state.time < warmup.time {
+    while sim.state().time < warmup.time {
         sim.step()?;
     }
     for _ in 0..warmup.steps {
         sim.step()?;
     }
-    let warmup_steps = sim.state.step;
+    let warmup_steps = sim.state().step;
     sim.params.search = search;
     sim.invalidate_lists();
     sim.reset_stage_times();
@@ -146,13 +146,13 @@ pub fn bench(
     let cpu0 = process_cpu_seconds();
     let t0 = Instant::now();
     for _ in 0..steps {
-        mobile += sim.state.particles.count(Kind::Fluid);
+        mobile += sim.state().particles.count(Kind::Fluid);
         deep += sim.step()?.deep;
     }
     let seconds = t0.elapsed().as_secs_f64();
     let cpu_seconds = process_cpu_seconds() - cpu0;
     let times = sim.stage_times();
-    let p = &sim.state.particles;
+    let p = &sim.state().particles;
     let fluid = p.count(Kind::Fluid);
     let fixed = p.count(Kind::Static);
     Ok(BenchReport {
@@ -183,8 +183,8 @@ pub fn bench(
             bed: times.bed.as_secs_f64(),
             checks: times.checks.as_secs_f64(),
         },
-        simulated_time: sim.state.time,
-        checkpoints: checkpoint_costs(&sim.state, checkpoint_levels).unwrap_or_else(|e| {
+        simulated_time: sim.state().time,
+        checkpoints: checkpoint_costs(sim.state(), checkpoint_levels).unwrap_or_else(|e| {
             tracing::warn!("checkpoint timing failed: {e}");
             Vec::new()
         }),
@@ -242,8 +242,8 @@ pub fn window(
     span: f64,
     configs: &[(SearchMethod, usize)],
 ) -> Result<WindowReport, String> {
-    let p = &start.state.particles;
-    let from = start.state.time;
+    let p = &start.state().particles;
+    let from = start.state().time;
     let mut runs = Vec::new();
     for &(search, threads) in configs {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
@@ -253,7 +253,7 @@ pub fn window(
         let (steps, seconds) = pool.install(|| {
             let t0 = Instant::now();
             let mut steps = 0;
-            while sim.state.time < from + span {
+            while sim.state().time < from + span {
                 sim.step().map_err(|d| d.to_string())?;
                 steps += 1;
             }

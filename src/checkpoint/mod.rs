@@ -569,7 +569,7 @@ mod tests {
             ..Default::default()
         };
         let series = [1.0, 2.0, f64::NAN, -0.0, 5.0, 6.0];
-        let bytes = encode(&sim.state, &run, &series, "abc123", 3);
+        let bytes = encode(sim.state(), &run, &series, "abc123", 3);
         let c = decode(&bytes, Path::new("mem")).unwrap();
         assert_eq!(c.header.case_id, "abc123");
         assert_eq!(c.header.step, 50);
@@ -578,8 +578,8 @@ mod tests {
             c.series.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
             series.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
         );
-        assert_eq!(bits(&c.state), bits(&sim.state));
-        assert_eq!(c.state.particles.kind, sim.state.particles.kind);
+        assert_eq!(bits(&c.state), bits(sim.state()));
+        assert_eq!(c.state.particles.kind, sim.state().particles.kind);
     }
 
     #[test]
@@ -594,8 +594,8 @@ mod tests {
         for _ in 0..157 {
             first.step().unwrap();
         }
-        let bytes = encode(&first.state, &RunPosition::default(), &[], "case", 1);
-        let path = write_bytes(dir.path(), first.state.step, &bytes).unwrap();
+        let bytes = encode(first.state(), &RunPosition::default(), &[], "case", 1);
+        let path = write_bytes(dir.path(), first.state().step, &bytes).unwrap();
         drop(first);
         let state = read(&path).unwrap().state;
         let mut resumed = c.simulation(SearchMethod::Brute);
@@ -604,7 +604,7 @@ mod tests {
         for _ in 157..400 {
             resumed.step().unwrap();
         }
-        assert_eq!(bits(&resumed.state), bits(&straight.state));
+        assert_eq!(bits(resumed.state()), bits(straight.state()));
     }
 
     /// Deposition and erosion carry state between steps (the erosion clock
@@ -624,27 +624,27 @@ mod tests {
         for _ in 0..total {
             straight.step().unwrap();
         }
-        assert!(straight.state.particles.count(Kind::Static) < 400, "the bed eroded");
+        assert!(straight.state().particles.count(Kind::Static) < 400, "the bed eroded");
         let mut first = c.simulation(SearchMethod::Cells);
         for _ in 0..split {
             first.step().unwrap();
         }
-        assert!(first.state.erosion.values().any(|&d| d > 0.0), "clocks are running at the checkpoint");
-        let bytes = encode(&first.state, &RunPosition::default(), &[], "case", 3);
+        assert!(first.state().erosion.values().any(|&d| d > 0.0), "clocks are running at the checkpoint");
+        let bytes = encode(first.state(), &RunPosition::default(), &[], "case", 3);
         let state = decode(&bytes, Path::new("mem")).unwrap().state;
-        assert!(bits(&state) == bits(&first.state), "the decoded state differs");
+        assert!(bits(&state) == bits(first.state()), "the decoded state differs");
         let mut resumed = c.simulation(SearchMethod::Cells);
         resumed.set_state(state);
         for _ in split..total {
             resumed.step().unwrap();
         }
-        assert_eq!(bits(&resumed.state), bits(&straight.state));
+        assert_eq!(bits(resumed.state()), bits(straight.state()));
     }
 
     #[test]
     fn damaged_files_are_rejected_with_the_reason() {
         let sim = case().simulation(SearchMethod::Cells);
-        let bytes = encode(&sim.state, &RunPosition::default(), &[], "x", 3);
+        let bytes = encode(sim.state(), &RunPosition::default(), &[], "x", 3);
         let p = Path::new("f");
         assert!(matches!(decode(&bytes[..bytes.len() - 7], p), Err(CheckpointError::Truncated { .. })));
         assert!(matches!(decode(&bytes[..3], p), Err(CheckpointError::Truncated { .. })));

@@ -145,8 +145,8 @@ mod tests {
         assert!(!dir.path().join("ckpt-000000000099.tmp").exists(), "the owner removes stale temporaries");
         for _ in 0..4 {
             sim.step().unwrap();
-            let bytes = encode(&sim.state, &RunPosition::default(), &[], "id", 1);
-            store.write(sim.state.step, &bytes, 3, Instant::now()).unwrap();
+            let bytes = encode(sim.state(), &RunPosition::default(), &[], "id", 1);
+            store.write(sim.state().step, &bytes, 3, Instant::now()).unwrap();
         }
         let steps: Vec<u64> = store.list().iter().map(|e| e.step).collect();
         assert_eq!(steps, vec![2, 3, 4]);

@@ -108,14 +108,18 @@ fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
     }
     // From the checkpoint (or t = 0) on to T, when T is later.
     let to = a.window_from.unwrap_or(0.0);
-    if sim.state.time < to {
+    if sim.state().time < to {
         let threads = if a.solver.threads == 0 { rayon::current_num_threads() } else { a.solver.threads };
         let (out, _) = with_threads(threads, || {
             let mut bar = crate::cli::progress::CaseBar::new(None, "to the window", to);
-            while sim.state.time < to {
+            while sim.state().time < to {
                 sim.step().map_err(|d| anyhow::anyhow!("{d}"))?;
-                if sim.state.step.is_multiple_of(100) {
-                    bar.update(crate::engine::Progress { time: sim.state.time, end_time: to, steps: sim.state.step });
+                if sim.state().step.is_multiple_of(100) {
+                    bar.update(crate::engine::Progress {
+                        time: sim.state().time,
+                        end_time: to,
+                        steps: sim.state().step,
+                    });
                 }
             }
             bar.finish();

@@ -209,7 +209,7 @@ impl Gauges {
     /// After every step: the window integrals, arrivals at the deposit
     /// sections and the profiles that are due.
     pub fn note_step(&mut self, sim: &Simulation, dt: f64) {
-        let p = &sim.state.particles;
+        let p = &sim.state().particles;
         let a = sim.params.l0 * sim.params.l0;
         for w in &mut self.windows {
             let mut s = [0.0; 4];
@@ -221,7 +221,7 @@ impl Gauges {
             }
             window_add(&mut w.acc, s, dt);
         }
-        let t = sim.state.time;
+        let t = sim.state().time;
         for d in &mut self.deposits {
             let reached = |x| (0..p.len()).any(|i| p.kind[i] == Kind::Fluid && p.x[i] >= x);
             d.note(t, reached, |g| deposit_surface(sim, g));
@@ -231,14 +231,14 @@ impl Gauges {
     /// This sample's [`WINDOW`] values of every window; starts their next interval.
     pub fn sample_windows(&mut self, sim: &Simulation, row: &mut Vec<f64>) {
         for w in &mut self.windows {
-            row.extend(window_sample(&mut w.acc, w.x1 - w.x0, sim.state.time));
+            row.extend(window_sample(&mut w.acc, w.x1 - w.x0, sim.state().time));
         }
     }
 
     /// This sample's [`BUDGET`] row (a scene with a budget only).
     pub fn sample_budget(&mut self, sim: &Simulation, row: &mut Vec<f64>) {
         let Some(initial) = &mut self.budget else { return };
-        let p = &sim.state.particles;
+        let p = &sim.state().particles;
         let v0 = self.l0 * self.l0;
         let (mut mobile, mut fixed) = (0.0, 0.0);
         for i in 0..p.len() {
@@ -248,8 +248,8 @@ impl Gauges {
                 _ => {}
             }
         }
-        let (inflow, outflow) = (sim.state.inflow.totals.sediment, sim.state.outflow.sediment);
-        let e = &sim.state.exchange;
+        let (inflow, outflow) = (sim.state().inflow.totals.sediment, sim.state().outflow.sediment);
+        let e = &sim.state().exchange;
         row.extend(budget_sample(initial, [inflow, outflow, mobile, fixed], [e.deposited, e.eroded]));
     }
 
@@ -301,7 +301,7 @@ fn bin_centres(g: &DepositGauge, l0: f64) -> Vec<f64> {
 /// origin, Z normal to it, both m): per X bin of width l0, the highest
 /// STATIC particle centre + l0/2, NaN where the bin has none.
 pub fn deposit_surface(sim: &Simulation, g: &DepositGauge) -> Vec<f64> {
-    let p = &sim.state.particles;
+    let p = &sim.state().particles;
     let l0 = sim.params.l0;
     let a = g.angle_deg.to_radians();
     let (t, n) = ([a.cos(), -a.sin()], [a.sin(), a.cos()]);

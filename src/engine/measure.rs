@@ -19,7 +19,9 @@ pub static SERIES: &[G] = &[
     G {
         present: always,
         names: Names::Fixed(CLOCK),
-        measure: |r, sim, row| row.extend([sim.state.time, sim.state.step as f64, r.last_head().map_or(0.0, |h| h[0])]),
+        measure: |r, sim, row| {
+            row.extend([sim.state().time, sim.state().step as f64, r.last_head().map_or(0.0, |h| h[0])])
+        },
     },
     G {
         present: always,
@@ -74,7 +76,7 @@ pub static SERIES: &[G] = &[
         )]),
         measure: |_, sim, row| {
             let v0 = sim.params.l0 * sim.params.l0;
-            row.push(sim.state.particles.count(Kind::Static) as f64 * v0);
+            row.push(sim.state().particles.count(Kind::Static) as f64 * v0);
         },
     },
     G {
@@ -96,7 +98,7 @@ pub static SERIES: &[G] = &[
             Series::real("outflow_momentum_y", "kg/s", "y momentum per unit width carried out at the outflow so far"),
         ]),
         measure: |_, sim, row| {
-            let o = &sim.state.outflow;
+            let o = &sim.state().outflow;
             row.extend([o.particles as f64, o.volume, o.sediment, o.mass, o.momentum[0], o.momentum[1]]);
         },
     },
@@ -126,8 +128,8 @@ pub static SERIES: &[G] = &[
             Series::real("inflow_discharge", "m^2/s", "inflow discharge per unit width q(t) at this time"),
         ]),
         measure: |_, sim, row| {
-            let f = &sim.state.inflow.totals;
-            let q = sim.params.inflow.as_ref().map_or(f64::NAN, |rule| rule.discharge(sim.state.time));
+            let f = &sim.state().inflow.totals;
+            let q = sim.params.inflow.as_ref().map_or(f64::NAN, |rule| rule.discharge(sim.state().time));
             row.extend([f.particles as f64, f.volume, q]);
         },
     },
@@ -151,7 +153,7 @@ pub fn plan(case: &Case) -> Plan<Recorder, Simulation> {
 /// Sediment volume per unit width over mobile and static particles and in
 /// mobile ones (m²), and the largest concentration.
 fn sediment(sim: &Simulation) -> [f64; 3] {
-    let p = &sim.state.particles;
+    let p = &sim.state().particles;
     let v0 = sim.params.l0 * sim.params.l0;
     let (mut sum, mut mobile, mut c_max) = (0.0, 0.0, 0.0f64);
     for i in 0..p.len() {
@@ -230,7 +232,7 @@ impl Recorder {
 
     /// After the clock: the last step's limit and sound speed, and sums over the fluid particles.
     fn fluid(&mut self, sim: &Simulation, row: &mut Vec<f64>) {
-        let p = &sim.state.particles;
+        let p = &sim.state().particles;
         let prm = &sim.params;
         let v0 = prm.l0 * prm.l0;
         let (mut count, mut ke, mut mx, mut my, mut p_max) = (0usize, 0.0, 0.0, 0.0, 0.0f64);
@@ -271,7 +273,7 @@ impl Recorder {
     fn profile(&mut self, sim: &Simulation, row: &mut Vec<f64>) {
         row.push(mean_velocity(sim));
         if let Some(prof) = &mut self.profile {
-            if sim.state.time >= prof.gauge.start_time - 1e-12 {
+            if sim.state().time >= prof.gauge.start_time - 1e-12 {
                 prof.add(sim);
             }
         }
@@ -291,7 +293,7 @@ impl Recorder {
 /// Mean x velocity of the fluid particles (m/s): the layer-mean U of a
 /// periodic uniform flow.
 pub fn mean_velocity(sim: &Simulation) -> f64 {
-    let p = &sim.state.particles;
+    let p = &sim.state().particles;
     let (mut sum, mut n) = (0.0, 0usize);
     for i in 0..p.len() {
         if p.kind[i] == Kind::Fluid {
@@ -318,7 +320,7 @@ pub type ProfileOutput = (Vec<(String, AttrValue)>, Vec<ProfileColumn>);
 
 impl Profile {
     fn add(&mut self, sim: &Simulation) {
-        let p = &sim.state.particles;
+        let p = &sim.state().particles;
         let h = self.gauge.bin * sim.params.l0;
         for i in 0..p.len() {
             if p.kind[i] != Kind::Fluid {
@@ -349,7 +351,7 @@ impl Profile {
         let count: Vec<f64> = bins.iter().map(|(_, b)| b[2] / self.sums.samples as f64).collect();
         // Depth = fluid volume per unit length of bed: (mobile rows) × l0 on a lattice.
         let width = if prm.period > 0.0 { prm.period } else { prm.domain_max[0] - prm.domain_min[0] };
-        let fluid = sim.state.particles.count(Kind::Fluid) as f64;
+        let fluid = sim.state().particles.count(Kind::Fluid) as f64;
         let depth = fluid * prm.l0 * prm.l0 / width;
         let total: f64 = self.sums.bins.iter().map(|b| b[2]).sum();
         let mean_u = self.sums.bins.iter().map(|b| b[1]).sum::<f64>() / total.max(1.0);
@@ -374,7 +376,7 @@ impl Profile {
 /// particle (its centre) within the floor band that has enough fluid
 /// neighbours within r_e^n (splashes do not count).
 pub fn front_position(sim: &Simulation, g: &FrontGauge) -> f64 {
-    let p = &sim.state.particles;
+    let p = &sim.state().particles;
     let l0 = sim.params.l0;
     let mut near_floor: Vec<usize> =
         (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid && p.y[i] - g.floor_y < g.band * l0).collect();

@@ -318,8 +318,8 @@ pub fn run(
             } else {
                 sim.refresh_pressure();
                 course.write(sink, plan.sample(&mut recorder, &sim))?;
-                if frame_due(sim.state.time, 0) {
-                    sink.frame(sim.state.time, sim.state.step, &sim.state.particles)?;
+                if frame_due(sim.state().time, 0) {
+                    sink.frame(sim.state().time, sim.state().step, &sim.state().particles)?;
                 }
             }
         }
@@ -350,7 +350,7 @@ pub fn run(
             }
         }
     }
-    let mut next_frame = first_frame_after(sim.state.time);
+    let mut next_frame = first_frame_after(sim.state().time);
     let save = |sim: &crate::sim::Simulation,
                 recorder: &measure::Recorder,
                 course: &Course,
@@ -363,13 +363,13 @@ pub fn run(
             _ => "completed".into(),
         });
         let position = course.position(c, recorder.save(), end);
-        let bytes = checkpoint::encode(&sim.state, &position, &course.rows, &c.case_id, c.policy.zstd_level);
-        let written = c.store.write(sim.state.step, &bytes, c.policy.keep, t0)?;
+        let bytes = checkpoint::encode(sim.state(), &position, &course.rows, &c.case_id, c.policy.zstd_level);
+        let written = c.store.write(sim.state().step, &bytes, c.policy.keep, t0)?;
         tracing::debug!("checkpoint {} ({} bytes, {:.3} s)", written.path.display(), written.bytes, written.seconds);
         Ok(Some(written))
     };
 
-    while outcome == Outcome::Completed && !course.at_end(sim.state.time) {
+    while outcome == Outcome::Completed && !course.at_end(sim.state().time) {
         match sim.step() {
             Ok(report) => recorder.note_step(&report, &sim),
             Err(d) => {
@@ -378,7 +378,7 @@ pub fn run(
                 break;
             }
         }
-        let t = sim.state.time;
+        let t = sim.state().time;
         if course.sample_due(t) {
             // Every sampled state passes every check, walls included.
             if let Err(d) = sim.check() {
@@ -388,24 +388,24 @@ pub fn run(
             }
             sim.refresh_pressure();
             course.sampled(sink, plan.sample(&mut recorder, &sim), t)?;
-            progress(Progress { time: t, end_time, steps: sim.state.step });
+            progress(Progress { time: t, end_time, steps: sim.state().step });
         }
         // Before any checkpoint of this step, so a checkpoint's frames are on disk.
         if frame_due(t, next_frame) {
-            sink.frame(t, sim.state.step, &sim.state.particles)?;
+            sink.frame(t, sim.state().step, &sim.state().particles)?;
             next_frame = first_frame_after(t);
         }
         if let Some(reason) = options.control.requested() {
             if reason != StopReason::LeaseLost {
                 let written = save(&sim, &recorder, &course, None)?;
-                course.checkpointed(written, sim.state.step, false);
+                course.checkpointed(written, sim.state().step, false);
             }
             outcome = Outcome::Stopped(reason);
             break;
         }
-        if course.checkpoint_due(sim.state.step, t) {
+        if course.checkpoint_due(sim.state().step, t) {
             let written = save(&sim, &recorder, &course, None)?;
-            course.checkpointed(written, sim.state.step, true);
+            course.checkpointed(written, sim.state().step, true);
         }
     }
 
@@ -414,19 +414,20 @@ pub fn run(
             // n and P as every output has them (MODEL.md §2.2 item 11): the
             // step leaves them at r*, and the active set leaves deep ones stale.
             sim.refresh_pressure();
-            sink.finish(&Course::interrupted(sim.state.step, sim.state.time), &sim.state.particles)?;
+            sink.finish(&Course::interrupted(sim.state().step, sim.state().time), &sim.state().particles)?;
         }
-        return Ok(course.summary(outcome, sim.state.step, sim.state.time));
+        return Ok(course.summary(outcome, sim.state().step, sim.state().time));
     }
-    if matches!(outcome, Outcome::Diverged(_)) && sim.state.step > 0 && course.resumed_from != Some(sim.state.step) {
+    if matches!(outcome, Outcome::Diverged(_)) && sim.state().step > 0 && course.resumed_from != Some(sim.state().step)
+    {
         // The failed state as a last row, so the series show how it went.
         sim.refresh_pressure();
         course.write(sink, plan.sample(&mut recorder, &sim))?;
     }
     // The ended run, so that running it again finds nothing to do.
     let written = save(&sim, &recorder, &course, Some(&outcome))?;
-    course.checkpointed(written, sim.state.step, false);
-    let mut run = course.ended(matches!(outcome, Outcome::Diverged(_)), sim.state.step, sim.state.time);
+    course.checkpointed(written, sim.state().step, false);
+    let mut run = course.ended(matches!(outcome, Outcome::Diverged(_)), sim.state().step, sim.state().time);
     run.push(("neighbor_search".into(), AttrValue::Text(options.search.name().into())));
     run.push(("resumed".into(), AttrValue::Int(course.resumed_from.is_some() as i64)));
     if let Outcome::Diverged(d) = &outcome {
@@ -444,8 +445,8 @@ pub fn run(
         sink.profile(&name, &attrs, &data)?;
     }
     run.extend(recorder.gauges().run_attributes());
-    sink.finish(&run, &sim.state.particles)?;
-    Ok(course.summary(outcome, sim.state.step, sim.state.time))
+    sink.finish(&run, &sim.state().particles)?;
+    Ok(course.summary(outcome, sim.state().step, sim.state().time))
 }
 
 #[cfg(test)]

@@ -250,7 +250,9 @@ pub struct StepReport {
 pub struct Simulation {
     pub params: SolverParams,
     pub walls: Vec<Polyline>,
-    pub state: State,
+    /// Read with [`Simulation::state`], replaced with [`Simulation::set_state`]
+    /// (which drops what was built for the old one).
+    state: State,
     work: Workspace,
 }
 
@@ -736,6 +738,11 @@ impl Simulation {
         work.member = member;
         let deep = if deep.is_some() { deep_count } else { 0 };
         result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised, deep })
+    }
+
+    /// The state: particles, time, step and the running totals.
+    pub fn state(&self) -> &State {
+        &self.state
     }
 
     /// Replaces the state (a resumed checkpoint, a prepared bench state):

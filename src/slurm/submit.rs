@@ -50,7 +50,7 @@ fn checkpoint_bytes(cases: &[&CaseRow]) -> u64 {
         .take(CASES_SIZED)
         .filter_map(|c| crate::scene::Case::from_text(&c.scene_text, &c.scene_path, &c.overrides).ok())
         .map(|case| {
-            case.simulation(crate::sim::neighbors::SearchMethod::Cells).state.particles.len() as u64
+            case.simulation(crate::sim::neighbors::SearchMethod::Cells).state().particles.len() as u64
                 * CHECKPOINT_BYTES_PER_PARTICLE
         })
         .max()

@@ -58,7 +58,7 @@ pub struct StillWaterReport {
 /// particles with y below `floor_y`: minus the sum of the CMPS pair forces on
 /// the fluid from those wall particles.
 pub fn floor_force(sim: &Simulation, floor_y: f64) -> f64 {
-    let p = &sim.state.particles;
+    let p = &sim.state().particles;
     let prm = &sim.params;
     let v0 = prm.l0 * prm.l0;
     let coef = prm.gradient_coefficient();
@@ -100,12 +100,12 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, StillW
     let g = sim.params.gravity[0].hypot(sim.params.gravity[1]);
     let depth = block.max[1] - block.min[1];
     let floor_y = block.min[1];
-    while sim.state.time < settle {
+    while sim.state().time < settle {
         sim.step()?;
     }
     // Track particles by id: the solver reorders its arrays for locality.
     let fluid_ids: Vec<u64> = {
-        let p = &sim.state.particles;
+        let p = &sim.state().particles;
         (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).map(|i| p.id[i]).collect()
     };
     let slots = |p: &crate::sim::particles::Particles| -> Vec<usize> {
@@ -115,9 +115,10 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, StillW
         }
         fluid_ids.iter().map(|id| index[id]).collect()
     };
-    let mut fluid = slots(&sim.state.particles);
+    let mut fluid = slots(&sim.state().particles);
     let n = fluid.len();
-    let start: Vec<(f64, f64)> = fluid.iter().map(|&i| (sim.state.particles.x[i], sim.state.particles.y[i])).collect();
+    let start: Vec<(f64, f64)> =
+        fluid.iter().map(|&i| (sim.state().particles.x[i], sim.state().particles.y[i])).collect();
     let (mut p_sum, mut y_sum) = (vec![0.0; n], vec![0.0; n]);
     let fifth = (end - settle) / 5.0;
     let (mut early, mut late) = (vec![(0.0, 0.0); n], vec![(0.0, 0.0); n]);
@@ -125,14 +126,14 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, StillW
     let (mut samples, mut speed2, mut surface_sum, mut force_sum, mut force_samples) = (0usize, 0.0, 0.0, 0.0, 0usize);
     let mut max_disp: f64 = 0.0;
     let (mut speed2_early, mut speed2_late, mut max_behind_wall) = (0.0, 0.0, 0usize);
-    let t0 = sim.state.time;
-    while sim.state.time < end {
+    let t0 = sim.state().time;
+    while sim.state().time < end {
         sim.step()?;
-        if fluid.iter().zip(&fluid_ids).any(|(&i, &id)| sim.state.particles.id[i] != id) {
-            fluid = slots(&sim.state.particles);
+        if fluid.iter().zip(&fluid_ids).any(|(&i, &id)| sim.state().particles.id[i] != id) {
+            fluid = slots(&sim.state().particles);
         }
-        let t = sim.state.time;
-        let p = &sim.state.particles;
+        let t = sim.state().time;
+        let p = &sim.state().particles;
         let mut top = f64::MIN;
         for (k, &i) in fluid.iter().enumerate() {
             p_sum[k] += p.p[i];
@@ -163,14 +164,14 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, StillW
         max_behind_wall = max_behind_wall.max(behind);
         surface_sum += top + 0.5 * l0;
         samples += 1;
-        if sim.state.step.is_multiple_of(10) {
+        if sim.state().step.is_multiple_of(10) {
             // Pressure at the current positions (output-only recomputation).
             sim.refresh_pressure();
             force_sum += floor_force(&sim, floor_y);
             force_samples += 1;
         }
     }
-    let window = (t0, sim.state.time);
+    let window = (t0, sim.state().time);
     let ns = samples as f64;
     let surface = surface_sum / ns;
     let p_mean: Vec<f64> = p_sum.iter().map(|s| s / ns).collect();
@@ -237,6 +238,6 @@ pub fn run(case: &Case, search: SearchMethod) -> Result<StillWaterReport, StillW
         max_displacement_l0: max_disp / l0,
         floor_force_ratio: force_sum / force_samples.max(1) as f64 / weight,
         window,
-        steps: sim.state.step,
+        steps: sim.state().step,
     })
 }

@@ -51,7 +51,7 @@ fn particle_bits(p: &Particles) -> Vec<u64> {
 
 /// The evolving state besides the particles, bit for bit.
 fn state_bits(sim: &Simulation) -> Vec<u64> {
-    let s = &sim.state;
+    let s = &sim.state();
     let mut bits = vec![s.time.to_bits(), s.step, s.accel_max.to_bits()];
     for (k, d) in &s.erosion {
         bits.extend([*k as u64, d.to_bits()]);
@@ -88,10 +88,10 @@ fn step_through_with(case: &Case, threads: usize, search: SearchMethod, drop_cac
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
         let mut sim = case.simulation(search);
-        let static_start = sim.state.particles.count(Kind::Static);
+        let static_start = sim.state().particles.count(Kind::Static);
         let (mut deep, mut mobilised) = (Vec::new(), 0);
-        while sim.state.time < case.file.solver.end_time {
-            let step = sim.state.step;
+        while sim.state().time < case.file.solver.end_time {
+            let step = sim.state().step;
             if drop_caches {
                 sim.invalidate_lists();
             }
@@ -104,14 +104,14 @@ fn step_through_with(case: &Case, threads: usize, search: SearchMethod, drop_cac
             }
         }
         sim.refresh_pressure();
-        let mut bits = particle_bits(&sim.state.particles);
+        let mut bits = particle_bits(&sim.state().particles);
         bits.extend(state_bits(&sim));
         Stepped {
             bits,
             deep,
             mobilised,
             static_start,
-            static_end: sim.state.particles.count(Kind::Static),
+            static_end: sim.state().particles.count(Kind::Static),
             fallbacks: sim.active_fallbacks(),
         }
     })

@@ -24,7 +24,7 @@ fn steps(case: &Case, n: usize, what: &str) {
     for _ in 0..n {
         sim.step().unwrap_or_else(|d| panic!("{what}: {d}"));
     }
-    assert!(sim.state.time > 0.0);
+    assert!(sim.state().time > 0.0);
 }
 
 #[test]

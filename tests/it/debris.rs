@@ -29,8 +29,8 @@ fn positions_by_id(p: &Particles) -> std::collections::BTreeMap<u64, (f64, f64)>
 }
 
 fn run_until(sim: &mut Simulation, end: f64) {
-    while sim.state.time < end {
-        let step = sim.state.step;
+    while sim.state().time < end {
+        let step = sim.state().step;
         sim.step().unwrap_or_else(|d| panic!("step {step}: {d}"));
     }
 }
@@ -48,11 +48,11 @@ fn a_saturated_bed_on_15_degrees_stays_at_rest_for_2_s() {
     ]);
     let mut sim = c.simulation(SearchMethod::Cells);
     let l0 = sim.params.l0;
-    let start = positions_by_id(&sim.state.particles);
-    let mobile = count(&sim.state.particles, Kind::Fluid);
+    let start = positions_by_id(&sim.state().particles);
+    let mobile = count(&sim.state().particles, Kind::Fluid);
     assert_eq!(mobile, 320);
     run_until(&mut sim, 2.0);
-    let p = &sim.state.particles;
+    let p = &sim.state().particles;
     assert_eq!(count(p, Kind::Fluid), 0, "every saturated particle has stopped");
     let mut worst: f64 = 0.0;
     for (id, (x, y)) in positions_by_id(p) {
@@ -73,15 +73,15 @@ fn clear_water_erodes_the_bed_at_a_finite_rate() {
     for c_water in ["0.0", "0.01"] {
         let c = case(&[("scene.fluid.1.concentration", c_water), ("scene.physics.deposition_erosion", "true")]);
         let mut sim = c.simulation(SearchMethod::Cells);
-        let (bed0, s0) = (count(&sim.state.particles, Kind::Static), sediment(&sim.state.particles));
+        let (bed0, s0) = (count(&sim.state().particles, Kind::Static), sediment(&sim.state().particles));
         let l0 = sim.params.l0;
         let (mut bound, mut t_prev) = (0.0, 0.0);
-        while sim.state.time < 0.1 {
-            bound += sim.u_max() * 18f64.to_radians().tan() * (sim.state.time - t_prev);
-            t_prev = sim.state.time;
+        while sim.state().time < 0.1 {
+            bound += sim.u_max() * 18f64.to_radians().tan() * (sim.state().time - t_prev);
+            t_prev = sim.state().time;
             sim.step().unwrap_or_else(|d| panic!("c = {c_water}: {d}"));
         }
-        let p = &sim.state.particles;
+        let p = &sim.state().particles;
         let eroded = bed0 - count(p, Kind::Static);
         assert!(eroded > 0, "c = {c_water}: nothing eroded in 0.1 s");
         assert!(eroded < bed0, "c = {c_water}: the whole bed went at once");
@@ -140,12 +140,12 @@ fn erosion_is_deterministic_across_threads_and_search_methods() {
         pool.install(|| {
             let mut sim = c.simulation(search);
             run_until(&mut sim, 0.15);
-            let p = &sim.state.particles;
+            let p = &sim.state().particles;
             let mut bits: Vec<u64> = p.kind.iter().map(|&k| k.code() as u64).collect();
             for v in [&p.x, &p.y, &p.vx, &p.vy, &p.c] {
                 bits.extend(v.iter().map(|x| x.to_bits()));
             }
-            bits.extend(sim.state.erosion.values().map(|d| d.to_bits()));
+            bits.extend(sim.state().erosion.values().map(|d| d.to_bits()));
             (bits, count(p, Kind::Static))
         })
     };

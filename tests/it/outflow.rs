@@ -37,13 +37,13 @@ fn outflow_removes_particles_past_the_edge_and_closes_the_budgets() {
     let c = case("0.35");
     let mut sim = c.simulation(SearchMethod::Cells);
     let l0 = sim.params.l0;
-    let (n0, c0, m0) = fluid(&sim.state.particles);
-    while sim.state.time < 0.35 {
-        let step = sim.state.step;
+    let (n0, c0, m0) = fluid(&sim.state().particles);
+    while sim.state().time < 0.35 {
+        let step = sim.state().step;
         sim.step().unwrap_or_else(|d| panic!("step {step}: {d}"));
     }
-    let o = sim.state.outflow;
-    let (n1, c1, m1) = fluid(&sim.state.particles);
+    let o = sim.state().outflow;
+    let (n1, c1, m1) = fluid(&sim.state().particles);
     assert!(o.particles > 20, "only {} particles left through the outflow", o.particles);
     assert_eq!(n1 + o.particles as usize, n0, "particle count closes exactly");
     assert!((o.volume - o.particles as f64 * l0 * l0).abs() < 1e-15);
@@ -51,7 +51,7 @@ fn outflow_removes_particles_past_the_edge_and_closes_the_budgets() {
     assert!(((c1 * v0 + o.sediment) - c0 * v0).abs() <= 1e-12 * c0 * v0, "sediment budget");
     assert!(((m1 * v0 + o.mass) - m0 * v0).abs() <= 1e-12 * m0 * v0, "mass budget");
     assert!(o.momentum[0] > 0.0 && o.momentum[1] < 0.0, "the outflow carries momentum out and down: {:?}", o.momentum);
-    let p = &sim.state.particles;
+    let p = &sim.state().particles;
     assert!(
         (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).all(|i| p.x[i] <= 0.3 + 3.0 * l0 + 0.1 * l0),
         "nobody past the edge"
@@ -73,20 +73,20 @@ fn outflow_series_are_cumulative_and_survive_a_resume() {
     // A checkpoint in the middle of the outflow resumes bit for bit.
     let mut straight = c.simulation(SearchMethod::Cells);
     let mut first = c.simulation(SearchMethod::Cells);
-    while first.state.outflow.particles < 10 {
+    while first.state().outflow.particles < 10 {
         first.step().unwrap();
     }
-    let split = first.state.step;
-    let bytes = mpsdf::checkpoint::encode(&first.state, &Default::default(), &[], "case", 3);
+    let split = first.state().step;
+    let bytes = mpsdf::checkpoint::encode(first.state(), &Default::default(), &[], "case", 3);
     let mut resumed = c.simulation(SearchMethod::Cells);
-    resumed.state = mpsdf::checkpoint::decode(&bytes, std::path::Path::new("mem")).unwrap().state;
+    resumed.set_state(mpsdf::checkpoint::decode(&bytes, std::path::Path::new("mem")).unwrap().state);
     for _ in 0..200 {
         resumed.step().unwrap();
     }
     for _ in 0..split + 200 {
         straight.step().unwrap();
     }
-    assert_eq!(resumed.state.outflow, straight.state.outflow);
+    assert_eq!(resumed.state().outflow, straight.state().outflow);
     let bits = |p: &Particles| p.x.iter().chain(&p.y).chain(&p.vx).map(|v| v.to_bits()).collect::<Vec<_>>();
-    assert!(bits(&resumed.state.particles) == bits(&straight.state.particles));
+    assert!(bits(&resumed.state().particles) == bits(&straight.state().particles));
 }

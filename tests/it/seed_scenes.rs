@@ -178,7 +178,7 @@ fn iwata_tiny_entrains_the_bed_and_gauges_see_the_front_in_order() {
     let case = iwata_tiny();
     // Issue 5 (b): the raised fixed bed is wall + dummy particles along its
     // surface only (1 + 2 layers per unit of wall length), not a filled block.
-    let p = case.simulation(mpsdf::sim::neighbors::SearchMethod::Cells).state.particles;
+    let p = case.simulation(mpsdf::sim::neighbors::SearchMethod::Cells).state().particles.clone();
     let solid = p.count(mpsdf::sim::particles::Kind::Wall) + p.count(mpsdf::sim::particles::Kind::Dummy);
     let length: f64 =
         case.file.scene.walls[0].points.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
@@ -257,21 +257,21 @@ reference_depth = 0.02
     let l0 = sim.params.l0;
     let mut integral = 0.0;
     let mut checked = 0;
-    while sim.state.time < 0.4 {
-        let (t, first) = (sim.state.time, sim.state.inflow.first_buffer_id);
+    while sim.state().time < 0.4 {
+        let (t, first) = (sim.state().time, sim.state().inflow.first_buffer_id);
         let u = rule.speed(t, l0);
         let r = sim.step().unwrap();
         integral += rule.discharge(t) * r.size.dt;
         // Everything that was in the buffer at the start of the step (ids ≥
         // first) was driven at u t̂, and the columns it added entered at u t̂.
-        let p = &sim.state.particles;
+        let p = &sim.state().particles;
         for i in (0..p.len()).filter(|&i| p.id[i] >= first) {
             assert_eq!((p.vx[i], p.vy[i]), (u, 0.0), "buffer particle id {} at t = {t} s", p.id[i]);
             checked += 1;
         }
     }
     assert!(checked > 100, "buffer particles seen: {checked}");
-    let volume = sim.state.inflow.totals.volume;
+    let volume = sim.state().inflow.totals.volume;
     assert!((volume - integral).abs() <= 4.0 * l0 * l0 + 1e-12, "volume {volume} m², ∫q dt = {integral} m²");
     assert!((integral - 0.004).abs() < 2e-4, "∫q dt over 0.4 s ≈ 0.004 m²: {integral}");
 }

@@ -106,20 +106,20 @@ fn transfer_conserves_sediment_over_ten_thousand_steps() {
     ]);
     let case = Case::from_text(text, "uniform-flow-rigid-18.toml", &sets).unwrap();
     let mut sim = case.simulation(SearchMethod::Cells);
-    let fluid: Vec<usize> = (0..sim.state.particles.len())
-        .filter(|&i| sim.state.particles.kind[i] == mpsdf::sim::particles::Kind::Fluid)
+    let fluid: Vec<usize> = (0..sim.state().particles.len())
+        .filter(|&i| sim.state().particles.kind[i] == mpsdf::sim::particles::Kind::Fluid)
         .collect();
-    let total = |s: &mpsdf::sim::Simulation| fluid.iter().map(|&i| s.state.particles.c[i]).sum::<f64>();
-    let ids0: Vec<u64> = fluid.iter().map(|&i| sim.state.particles.id[i]).collect();
+    let total = |s: &mpsdf::sim::Simulation| fluid.iter().map(|&i| s.state().particles.c[i]).sum::<f64>();
+    let ids0: Vec<u64> = fluid.iter().map(|&i| sim.state().particles.id[i]).collect();
     let c0 = total(&sim);
     for step in 0..10_000 {
         sim.step().unwrap_or_else(|d| panic!("step {step}: {d}"));
         if step % 1000 == 999 {
-            let p = &sim.state.particles;
+            let p = &sim.state().particles;
             assert!(p.c.iter().all(|&c| (0.0..=0.6 + 1e-12).contains(&c)), "bounds at step {step}");
         }
     }
-    let p = &sim.state.particles;
+    let p = &sim.state().particles;
     // Reordering permutes the arrays: find the fluid particles again.
     let fluid_now: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i] == mpsdf::sim::particles::Kind::Fluid).collect();
     assert_eq!(fluid_now.len(), ids0.len());
