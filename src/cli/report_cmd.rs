@@ -1,22 +1,17 @@
 //! `mpsdf report CAMPAIGN_OR_DB [--out DIR]`: the speed–accuracy report of
-//! a campaign. Gathers every case's metrics from the database (measuring a
-//! finished case that has none), compares each case with the reference
-//! case (by default the finest finished one: smallest l0, then C_u),
-//! stores those errors (database scope `vs_case`, `/metrics` attributes
-//! `vs_case.*`), then prints the table and writes `report.csv`,
-//! `report.json` and the PNG charts of `report::build` into DIR.
+//! a campaign (`queue::report::campaign_report`: the cases, the reference
+//! case and the errors against it), printed as a table and written as
+//! `report.csv`, `report.json` and the PNG charts into DIR.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 
 use super::invalid;
 use super::queue_cmd::{print_table, DB_NAME};
-use crate::metrics::{compare_runs, headline_series};
-use crate::output::{AttrValue, Results};
-use crate::queue::{CaseRow, CaseState, Queue};
-use crate::report::{self, CaseSummary, ErrorKind, Report, COURANT, RELAXATION, SPACING};
+use crate::queue::report::{campaign_report, CampaignReport, ReportError, Selection};
+use crate::queue::{CaseRow, Queue};
+use crate::report::{ErrorKind, Report, COURANT, RELAXATION, SPACING};
 
 #[derive(Args, Debug)]
 pub struct ReportArgs {
@@ -71,36 +66,16 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
     }
     let queue = Queue::open(&db, false).map_err(|e| invalid(e.to_string()))?;
     super::slurm_cmd::fold_quietly(&queue);
-    let rows: Vec<CaseRow> = queue
-        .cases()?
-        .into_iter()
-        .filter(|r| match &ids {
-            Some(ids) => ids.contains(&r.case_id),
-            None => campaign.as_ref().is_none_or(|c| &r.campaign == c),
-        })
-        .collect();
-    if rows.is_empty() {
-        return Err(invalid(format!(
-            "{}: no cases{}",
-            db.display(),
-            campaign.as_ref().map(|c| format!(" of campaign {c}")).unwrap_or_default()
-        )));
-    }
-    let mut cases: Vec<CaseSummary> = rows.iter().map(|r| summarise(&queue, r)).collect::<anyhow::Result<_>>()?;
-    let reference = pick_reference(&a.reference, &rows, &cases)?;
-    if let Some(k) = reference {
-        compare_with_reference(&queue, &rows, &mut cases, k);
-    }
-    let source = reference_source(&rows);
-    let report = report::build(
-        cases,
-        a.error.map(|e| match e {
-            ErrorArg::Reference => ErrorKind::Reference,
-            ErrorArg::VsCase => ErrorKind::VsCase,
-        }),
-        a.budget,
-        &source,
-    );
+    let selection = Selection { ids, campaign: campaign.clone() };
+    let error = a.error.map(|e| match e {
+        ErrorArg::Reference => ErrorKind::Reference,
+        ErrorArg::VsCase => ErrorKind::VsCase,
+    });
+    let CampaignReport { report, reference } = campaign_report(&queue, &selection, &a.reference, error, a.budget)
+        .map_err(|e| match e {
+            ReportError::Input(m) => invalid(format!("{}: {m}", db.display())),
+            e => anyhow::anyhow!("{}: {e}", db.display()),
+        })?;
     let out = a.out.clone().unwrap_or_else(|| {
         db.parent().unwrap_or(Path::new(".")).join(format!("report-{}", campaign.as_deref().unwrap_or("all")))
     });
@@ -121,144 +96,13 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
         println!("{}", serde_json::to_string(&report)?);
         return Ok(0);
     }
-    print_report(&report, reference.map(|k| &rows[k]));
+    print_report(&report, reference.as_ref());
     println!(
         "\nwritten: {} {}",
         out.join("report.csv").display(),
         written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(" ")
     );
     Ok(0)
-}
-
-/// The case's parameters and `run` metrics; a finished case without
-/// metrics (ended before this program measured cases) is measured now.
-fn summarise(queue: &Queue, r: &CaseRow) -> anyhow::Result<CaseSummary> {
-    let params: BTreeMap<String, f64> = r
-        .params
-        .as_object()
-        .map(|m| m.iter().filter_map(|(k, v)| Some((k.clone(), v.as_f64()?))).collect())
-        .unwrap_or_default();
-    // Everything but the study parameters and the run's length and cadence.
-    // The model and its settings, and the inflow's column count (round(h_u / l0),
-    // set with l0), are how a scene is computed, not another scene: a 1D case
-    // is compared with the particle case of the same scene.
-    let how = |k: &str| {
-        matches!(k, SPACING | COURANT | RELAXATION | "scene.model" | "scene.inflow.columns")
-            || k.starts_with("solver.")
-            || k.starts_with("scene.one_d.")
-    };
-    let scene_key = r
-        .params
-        .as_object()
-        .map(|m| m.iter().filter(|(k, _)| !how(k)).map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join("\n"))
-        .unwrap_or_default();
-    let mut stored = queue.metrics(r.row)?;
-    let ended = r.state.ran_to_an_end();
-    if ended && !stored.iter().any(|m| m.scope == "run") && r.results_path().exists() {
-        match crate::queue::worker::measure_case(queue, r) {
-            Ok(_) => stored = queue.metrics(r.row)?,
-            Err(e) => tracing::warn!("case {}: cannot measure: {e}", r.case_id),
-        }
-    }
-    let run: Vec<_> = stored.iter().filter(|m| m.scope == "run").collect();
-    let text = |name: &str| run.iter().find(|m| m.name == name).and_then(|m| m.text.clone()).unwrap_or_default();
-    let verdict = match text("verdict") {
-        v if !v.is_empty() => v,
-        _ if r.state == CaseState::Diverged => "diverged".into(),
-        _ => "unfinished".into(),
-    };
-    Ok(CaseSummary {
-        case_id: r.case_id.clone(),
-        label: r.label.clone(),
-        state: r.state.to_string(),
-        params,
-        metrics: run.iter().map(|m| (m.name.clone(), m.value.unwrap_or(f64::NAN))).collect(),
-        verdict,
-        check: text("verdict_check"),
-        vs_case: None,
-        scene_key,
-    })
-}
-
-fn pick_reference(choice: &str, rows: &[CaseRow], cases: &[CaseSummary]) -> anyhow::Result<Option<usize>> {
-    let done: Vec<usize> = (0..cases.len()).filter(|&k| cases[k].verdict == "done").collect();
-    match choice {
-        "none" => Ok(None),
-        "finest" => Ok(done.iter().copied().min_by(|&a, &b| {
-            let key = |k: usize| (cases[k].param(SPACING), cases[k].param(COURANT));
-            let (ka, kb) = (key(a), key(b));
-            ka.0.total_cmp(&kb.0).then(ka.1.total_cmp(&kb.1)).then(a.cmp(&b))
-        })),
-        name => {
-            let k = rows.iter().position(|r| r.label == name).or_else(|| {
-                let m: Vec<usize> = (0..rows.len()).filter(|&k| rows[k].case_id.starts_with(name)).collect();
-                (m.len() == 1).then(|| m[0])
-            });
-            match k {
-                Some(k) if cases[k].verdict == "done" => Ok(Some(k)),
-                Some(k) => Err(invalid(format!(
-                    "--reference {name}: case {} is {}, not done",
-                    rows[k].case_id, cases[k].verdict
-                ))),
-                None => {
-                    Err(invalid(format!("--reference {name}: no case has this label or a unique id starting with it")))
-                }
-            }
-        }
-    }
-}
-
-/// Errors of every finished case against the reference case: stored in
-/// the database (scope `vs_case`) and in the case's `/metrics`.
-fn compare_with_reference(queue: &Queue, rows: &[CaseRow], cases: &mut [CaseSummary], reference: usize) {
-    let read =
-        |r: &CaseRow| Results::read(&r.results_path()).map_err(|e| tracing::warn!("case {}: {e}", r.case_id)).ok();
-    let Some(base) = read(&rows[reference]) else { return };
-    let source = format!("case {} ({})", rows[reference].case_id, rows[reference].label);
-    for (k, r) in rows.iter().enumerate() {
-        // Only runs of the same scene are comparable series by series.
-        if k == reference || cases[k].verdict != "done" || cases[k].scene_key != cases[reference].scene_key {
-            // No comparison: drop what an earlier report stored.
-            if let Err(e) = queue.set_metrics(r.row, "vs_case", &[], &[]) {
-                tracing::warn!("case {}: {e}", r.case_id);
-            }
-            continue;
-        }
-        let Some(this) = read(r) else { continue };
-        let errors = compare_runs(&this, &base, &source);
-        cases[k].vs_case = headline_series(&errors).map(|e| (e.series.clone(), e.deviation.l2));
-        let values: Vec<(String, f64)> = errors
-            .iter()
-            .flat_map(|e| {
-                [
-                    (format!("vs_case.{}.l2", e.series), e.deviation.l2),
-                    (format!("vs_case.{}.max", e.series), e.deviation.max),
-                ]
-            })
-            .collect();
-        let texts = [("reference_case".to_string(), rows[reference].case_id.clone())];
-        if let Err(e) = queue.set_metrics(r.row, "vs_case", &values, &texts) {
-            tracing::warn!("case {}: {e}", r.case_id);
-        }
-        let mut attrs: Vec<(String, AttrValue)> = values.into_iter().map(|(k, v)| (k, AttrValue::Real(v))).collect();
-        attrs.push(("vs_case.reference".into(), AttrValue::Text(source.clone())));
-        if let Err(e) = crate::output::results::add_metrics(&r.results_path(), &attrs) {
-            tracing::warn!("case {}: {e}", r.case_id);
-        }
-    }
-}
-
-/// The scene reference's name, from the first case whose metrics say.
-fn reference_source(rows: &[CaseRow]) -> String {
-    rows.iter()
-        .filter(|r| r.results_path().exists())
-        .find_map(|r| {
-            crate::output::results::read_metrics(&r.results_path()).ok()?.into_iter().find_map(|(k, v)| match v {
-                AttrValue::Text(s) if k.starts_with("error.") && k.ends_with(".source") => Some(s),
-                _ => None,
-            })
-        })
-        .unwrap_or_else(|| "the scene's reference".into())
 }
 
 fn fmt(v: f64, prec: usize) -> String {

@@ -10,6 +10,7 @@
 //! cancelled; `retry` puts failed, diverged and cancelled cases back in the queue.
 
 pub mod db;
+pub mod report;
 pub mod slurm;
 pub mod state;
 pub mod worker;
