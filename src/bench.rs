@@ -233,6 +233,42 @@ pub struct WindowReport {
     pub runs: Vec<WindowRun>,
 }
 
+/// The configurations the seed's Table 2 compares: both search methods on 1 and 2 threads.
+pub const WINDOW_CONFIGS: [(SearchMethod, usize); 4] =
+    [(SearchMethod::Cells, 1), (SearchMethod::Cells, 2), (SearchMethod::Brute, 1), (SearchMethod::Brute, 2)];
+
+/// The seed's Table 2 measure (`mpsdf bench --window-from T`): from `state`
+/// (a checkpoint's) or the scene at t = 0, advanced on `threads` threads to
+/// `to` (s) when that is later (`progress` sees each 100th step), then
+/// [`window`] over `span` (s) in every [`WINDOW_CONFIGS`] configuration.
+pub fn window_from(
+    case: &Case,
+    state: Option<crate::sim::State>,
+    to: f64,
+    span: f64,
+    threads: usize,
+    progress: &mut (dyn FnMut(crate::engine::Progress) + Send),
+) -> Result<WindowReport, String> {
+    let mut sim = case.simulation(SearchMethod::Cells);
+    if let Some(state) = state {
+        sim.set_state(state);
+    }
+    if sim.state().time < to {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| e.to_string())?;
+        pool.install(|| {
+            while sim.state().time < to {
+                sim.step().map_err(|d| format!("on the way to the window: {d}"))?;
+                let s = sim.state();
+                if s.step.is_multiple_of(100) {
+                    progress(crate::engine::Progress { time: s.time, end_time: to, steps: s.step });
+                }
+            }
+            Ok::<_, String>(())
+        })?;
+    }
+    window(case, &sim, span, &WINDOW_CONFIGS)
+}
+
 /// Times `span` simulated seconds from the state `start` once per
 /// (search, threads) configuration; every run starts from a clone of the
 /// same state, so they do the same work (and give the same bits).

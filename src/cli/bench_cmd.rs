@@ -98,39 +98,18 @@ fn project(a: &BenchArgs) -> anyhow::Result<u8> {
     Ok(0)
 }
 
-/// `--window-from`: the seed's Table 2 measure.
+/// `--window-from`: the seed's Table 2 measure (`bench::window_from`).
 fn window(a: &BenchArgs, case: &crate::scene::Case) -> anyhow::Result<u8> {
-    use crate::sim::neighbors::SearchMethod;
-    let mut sim = case.simulation(SearchMethod::Cells);
-    if let Some(path) = &a.from_checkpoint {
-        let c = crate::checkpoint::read(path)?;
-        sim.set_state(c.state);
-    }
-    // From the checkpoint (or t = 0) on to T, when T is later.
+    let state = match &a.from_checkpoint {
+        Some(path) => Some(crate::checkpoint::read(path)?.state),
+        None => None,
+    };
     let to = a.window_from.unwrap_or(0.0);
-    if sim.state().time < to {
-        let threads = if a.solver.threads == 0 { rayon::current_num_threads() } else { a.solver.threads };
-        let (out, _) = with_threads(threads, || {
-            let mut bar = crate::cli::progress::CaseBar::new(None, "to the window", to);
-            while sim.state().time < to {
-                sim.step().map_err(|d| anyhow::anyhow!("{d}"))?;
-                if sim.state().step.is_multiple_of(100) {
-                    bar.update(crate::engine::Progress {
-                        time: sim.state().time,
-                        end_time: to,
-                        steps: sim.state().step,
-                    });
-                }
-            }
-            bar.finish();
-            Ok::<_, anyhow::Error>(())
-        })?;
-        out?;
-    }
-    let configs =
-        [(SearchMethod::Cells, 1), (SearchMethod::Cells, 2), (SearchMethod::Brute, 1), (SearchMethod::Brute, 2)];
-    let r = bench::window(case, &sim, a.window_span, &configs)
+    let threads = if a.solver.threads == 0 { rayon::current_num_threads() } else { a.solver.threads };
+    let mut bar = crate::cli::progress::CaseBar::new(None, "to the window", to);
+    let r = bench::window_from(case, state, to, a.window_span, threads, &mut |p| bar.update(p))
         .map_err(|m| super::Exit { code: super::EXIT_DIVERGED, message: format!("window benchmark: {m}") })?;
+    bar.finish();
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
         return Ok(0);

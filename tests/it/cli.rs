@@ -437,3 +437,29 @@ fn bench_project_refuses_a_missing_or_bad_history() {
     assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
     assert!(text(&o.stderr).contains("not-results.h5"), "{}", text(&o.stderr));
 }
+
+/// `bench --window-from T`: the scene run to T, then the same simulated
+/// span timed with both search methods on 1 and 2 threads, each run doing
+/// the same steps from the same state.
+#[test]
+fn bench_window_times_the_same_span_in_every_configuration() {
+    let out = mpsdf()
+        .arg("bench")
+        .arg("--scene")
+        .arg(campaign("dam-break.toml"))
+        .args(["--set", "scene.spacing=0.02"])
+        .args(["--window-from", "0.02", "--window-span", "0.01", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["from"].as_f64().unwrap() >= 0.02);
+    let runs = v["runs"].as_array().unwrap();
+    let configs: Vec<(String, u64)> = runs
+        .iter()
+        .map(|r| (r["neighbor_search"].as_str().unwrap().to_string(), r["threads"].as_u64().unwrap()))
+        .collect();
+    assert_eq!(configs.len(), 4, "{configs:?}");
+    let steps: Vec<u64> = runs.iter().map(|r| r["steps"].as_u64().unwrap()).collect();
+    assert!(steps[0] > 0 && steps.iter().all(|&s| s == steps[0]), "the same work in every configuration: {steps:?}");
+}
