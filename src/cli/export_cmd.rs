@@ -26,7 +26,7 @@ impl Target {
         if self.file.is_file() {
             return Ok(self.file.clone());
         }
-        let db = self.db.clone().unwrap_or_else(|| PathBuf::from(super::queue_cmd::DB_NAME));
+        let db = self.db.clone().unwrap_or_else(|| PathBuf::from(crate::queue::DEFAULT_DB));
         let id = self.file.display().to_string();
         let looks_like_id = !id.is_empty() && id.chars().all(|c| c.is_ascii_hexdigit());
         if !(looks_like_id && db.is_file()) {
@@ -90,15 +90,6 @@ pub fn number(v: f64) -> String {
         format!("{v}")
     } else {
         format!("{v:e}")
-    }
-}
-
-/// A CSV field: quoted (quotes doubled) when it holds a comma, quote or newline.
-pub(super) fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
     }
 }
 
@@ -166,7 +157,7 @@ pub fn export(a: ExportArgs) -> anyhow::Result<u8> {
             .to_string()
             + "\n"
     } else if a.metrics {
-        let quote = csv_field;
+        let quote = super::table::csv_field;
         let mut s = String::from("name,value\n");
         for (k, v) in metrics {
             let v = match v {

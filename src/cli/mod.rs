@@ -18,6 +18,7 @@ mod schema_cmd;
 mod signals;
 mod slurm_cmd;
 mod snapshot_cmd;
+mod table;
 mod validate_cmd;
 
 use std::path::PathBuf;

@@ -10,16 +10,16 @@ use indicatif::MultiProgress;
 
 use super::progress::CaseBar;
 use super::signals::{self, EXIT_INTERRUPTED};
+use super::table::print_table;
 use super::{check_threads, invalid, printable, SearchArg, EXIT_DIVERGED};
 use crate::checkpoint::store::Store;
 use crate::engine::job::checkpoint_dir;
 use crate::engine::{Control, Progress};
 use crate::queue::worker::{self, Observer, WorkOptions};
+use crate::queue::DEFAULT_DB;
 use crate::queue::{db::now, Cancelled, CaseRow, CaseState, CaseStatus, End, Queue, QueueError};
 
 /// Database file name `submit` creates beside the manifest.
-pub const DB_NAME: &str = "mpsdf.db";
-
 #[derive(Args, Debug, Clone)]
 pub struct DbArg {
     /// Queue database (default: $MPSDF_DB, else ./mpsdf.db).
@@ -29,7 +29,7 @@ pub struct DbArg {
 
 impl DbArg {
     fn path(&self) -> PathBuf {
-        self.db.clone().unwrap_or_else(|| PathBuf::from(DB_NAME))
+        self.db.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_DB))
     }
 }
 
@@ -55,7 +55,7 @@ pub struct SubmitArgs {
 pub fn submit(a: SubmitArgs) -> anyhow::Result<u8> {
     // Expand and resolve every case before the database is touched.
     let campaign = crate::campaign::load(&a.manifest, a.force).map_err(|e| invalid(e.to_string()))?;
-    let db = a.db.clone().unwrap_or_else(|| a.manifest.parent().unwrap_or(Path::new(".")).join(DB_NAME));
+    let db = a.db.clone().unwrap_or_else(|| a.manifest.parent().unwrap_or(Path::new(".")).join(DEFAULT_DB));
     let queue = Queue::open(&db, true).map_err(queue_error)?;
     let submitted = queue.submit(&campaign).map_err(queue_error)?;
     if a.json {
@@ -475,25 +475,4 @@ pub fn cancel(a: CancelArgs) -> anyhow::Result<u8> {
         Cancelled::AtOnce => println!("{} {}: cancelled", c.case_id, printable(&c.label)),
     }
     Ok(0)
-}
-
-/// Prints a left-aligned text table; control characters are escaped.
-pub fn print_table(head: &[&str], rows: &[Vec<String>]) {
-    let rows: Vec<Vec<String>> = rows.iter().map(|r| r.iter().map(|c| printable(c).into_owned()).collect()).collect();
-    let rows = &rows;
-    let mut widths: Vec<usize> = head.iter().map(|h| h.chars().count()).collect();
-    for r in rows {
-        for (w, cell) in widths.iter_mut().zip(r) {
-            *w = (*w).max(cell.chars().count());
-        }
-    }
-    let line = |cells: Vec<String>| {
-        let parts: Vec<String> = cells.iter().zip(&widths).map(|(c, w)| format!("{c:<w$}")).collect();
-        println!("{}", parts.join("  ").trim_end());
-    };
-    line(head.iter().map(|s| s.to_string()).collect());
-    line(widths.iter().map(|w| "-".repeat(*w)).collect());
-    for r in rows {
-        line(r.clone());
-    }
 }

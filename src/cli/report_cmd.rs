@@ -8,8 +8,9 @@ use std::path::{Path, PathBuf};
 use clap::{Args, ValueEnum};
 
 use super::invalid;
-use super::queue_cmd::{print_table, DB_NAME};
+use super::table::print_table;
 use crate::queue::report::{campaign_report, CampaignReport, ReportError, Selection};
+use crate::queue::DEFAULT_DB;
 use crate::queue::{CaseRow, Queue};
 use crate::report::{ErrorKind, Report, COURANT, RELAXATION, SPACING};
 
@@ -54,7 +55,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
         let c = crate::campaign::load(&a.target, true).map_err(|e| invalid(e.to_string()))?;
         let ids: Vec<String> = c.cases.iter().map(|p| p.case_id.clone()).collect();
         (
-            a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DB_NAME)),
+            a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DEFAULT_DB)),
             Some(c.name),
             Some(ids),
         )
@@ -197,7 +198,7 @@ fn write_csv(path: &Path, r: &Report) -> anyhow::Result<()> {
     let mut names: Vec<&String> = r.cases.iter().flat_map(|c| c.metrics.keys()).collect();
     names.sort();
     names.dedup();
-    let quote = super::export_cmd::csv_field;
+    let quote = super::table::csv_field;
     let mut out = String::from(
         "case_id,label,state,verdict,verdict_check,l0_m,courant,relaxation_k,error,vs_case_series,vs_case_l2,pareto",
     );

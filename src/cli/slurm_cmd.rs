@@ -9,8 +9,9 @@ use std::sync::Arc;
 use clap::{Args, Subcommand};
 
 use super::invalid;
-use super::queue_cmd::{print_table, DB_NAME};
+use super::table::print_table;
 use crate::engine::Control;
+use crate::queue::DEFAULT_DB;
 use crate::queue::{Queue, QueueError};
 use crate::slurm::script::{self, ArrayOptions};
 use crate::slurm::task::{TaskEnv, TaskExit};
@@ -149,7 +150,7 @@ fn submit_cmd(a: SubmitArgs) -> anyhow::Result<u8> {
     } else {
         // No memory check against this machine: the cases run on compute nodes.
         let c = crate::campaign::load(&a.target, true).map_err(|e| invalid(e.to_string()))?;
-        (a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DB_NAME)), Some(c))
+        (a.db.clone().unwrap_or_else(|| a.target.parent().unwrap_or(Path::new(".")).join(DEFAULT_DB)), Some(c))
     };
     if a.dry_run && campaign.is_some() && !db.exists() {
         // Nothing may be written, not even the database: plan in a scratch
@@ -160,7 +161,7 @@ fn submit_cmd(a: SubmitArgs) -> anyhow::Result<u8> {
         // The queue creates only the database file, never its directory.
         let result = std::fs::create_dir_all(&scratch)
             .map_err(|e| anyhow::anyhow!("{}: {e}", scratch.display()))
-            .and_then(|()| Queue::open(&scratch.join(DB_NAME), true).map_err(|e| invalid(e.to_string())))
+            .and_then(|()| Queue::open(&scratch.join(DEFAULT_DB), true).map_err(|e| invalid(e.to_string())))
             .and_then(|q| submit_with(&q, campaign.as_ref(), &opts, &program, &a, Some(&runs)));
         let _ = std::fs::remove_dir_all(&scratch);
         return result;
@@ -261,7 +262,7 @@ fn task_cmd(a: TaskArgs) -> anyhow::Result<u8> {
 }
 
 fn cancel_cmd(a: CancelArgs) -> anyhow::Result<u8> {
-    let db = a.db.clone().unwrap_or_else(|| PathBuf::from(DB_NAME));
+    let db = a.db.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_DB));
     let queue = Queue::open(&db, false).map_err(|e| invalid(e.to_string()))?;
     fold_quietly(&queue);
     let cancelled = submit::cancel(&queue, &a.target).map_err(slurm_error)?;

@@ -9,6 +9,10 @@
 //! (interrupted, or reclaimed after the lease expired), queued | running →
 //! cancelled; `retry` puts failed, diverged and cancelled cases back in the queue.
 
+/// The queue database a command uses when none is named (in the working directory,
+/// or beside a manifest).
+pub const DEFAULT_DB: &str = "mpsdf.db";
+
 pub mod db;
 pub mod report;
 pub mod slurm;
