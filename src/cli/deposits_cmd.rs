@@ -56,15 +56,15 @@ fn table(c: &Comparison) -> String {
             run.label
         ));
         for e in &run.extents {
-            let edge = |clipped: bool| if clipped { "≤" } else { " " };
+            let edge = |clipped: bool, mark: &'static str| if clipped { mark } else { " " };
             out.push_str(&format!(
                 "  {:7.2}  {:6.2}  {}{}  {}{} {}  {}\n",
                 e.after_arrival,
                 e.time,
-                edge(e.clipped_upstream),
+                edge(e.clipped_upstream, "≤"),
                 cm(e.x_start),
                 cm(e.x_end),
-                if e.clipped_downstream { "≥" } else { " " },
+                edge(e.clipped_downstream, "≥"),
                 cm(e.length),
                 cm(e.top),
             ));

@@ -456,8 +456,9 @@ mod tests {
     /// A MODEL.md number this implementation does not reproduce (reported,
     /// not loosened): §5.5 √(K'/f) = 0.66334, while α, K' and f, which all
     /// match, give 0.663351 (and U* = 0.26534, u*_surf = 0.44223 match too).
-    /// FIXME(MODEL.md): the spec's 0.66334 is a rounding slip; this pins the
-    /// value its own α, K', f, U* and u*_surf imply, so the test says which.
+    /// The spec's 0.66334 is a rounding slip in MODEL.md (reported in the
+    /// closing note of 2026-12-17); this pins the value its own α, K', f, U*
+    /// and u*_surf imply, so the test says which.
     #[test]
     fn model_md_sqrt_k_over_f_is_0_663351_not_0_66334() {
         let m = Mixture::seed_defaults(2650.0, 0.00342);
