@@ -231,7 +231,10 @@ fn slurm_scancel_usr1_checkpoints_requeues_and_finishes_bit_identical() {
 #[ignore = "needs a SLURM cluster: scripts/slurm-test-cluster start"]
 fn slurm_task_killed_is_detected_requeued_and_a_resubmission_finishes_it() {
     let dir = TempDir::new().unwrap();
-    let m = campaign(dir.path(), "kill", MEDIUM);
+    // Long enough that the task is still running when it is killed (MEDIUM
+    // once finished between `running` and the kill on an idle machine).
+    let body = MEDIUM.replace("end_time = 0.15", "end_time = 0.6");
+    let m = campaign(dir.path(), "kill", &body);
     let db = dir.path().join("mpsdf.db");
     submit(&m, &[]);
     let c = wait_running(&db);
@@ -253,7 +256,7 @@ fn slurm_task_killed_is_detected_requeued_and_a_resubmission_finishes_it() {
     assert_eq!(s["cases"].as_array().unwrap().len(), 1, "the lost case is submitted again: {s}");
     let st = wait_status(&db, "the resubmitted case done", Duration::from_secs(600), all_done);
     assert_eq!(st[0]["attempts"], 2, "{:#?}", st[0]);
-    assert_same_as_local(&db, MEDIUM, "kill");
+    assert_same_as_local(&db, &body, "kill");
 }
 
 #[test]
