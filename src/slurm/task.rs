@@ -33,6 +33,11 @@ pub struct TaskEnv {
     pub restart_count: u32,
     /// Solver threads: `SLURM_CPUS_PER_TASK`, else 1.
     pub threads: usize,
+    /// Test hook (tests/it/slurm.rs), `MPSDF_TEST_HOLD_FILE`: on its first
+    /// start the task waits at each sample after step 0 while this file
+    /// exists (progress written, signals still answered), so a test signals
+    /// or kills a task that is certainly running, however fast the machine.
+    pub hold: Option<PathBuf>,
 }
 
 impl TaskEnv {
@@ -57,7 +62,8 @@ impl TaskEnv {
             Some(v) => number("SLURM_CPUS_PER_TASK", v)?.max(1) as usize,
             None => 1,
         };
-        Ok(TaskEnv { array_job: array_job.trim().to_string(), index, restart_count, threads })
+        let hold = get("MPSDF_TEST_HOLD_FILE").filter(|v| !v.is_empty()).map(PathBuf::from);
+        Ok(TaskEnv { array_job: array_job.trim().to_string(), index, restart_count, threads, hold })
     }
 
     /// `<array job>_<index>`, as scontrol and squeue name the task.
@@ -194,6 +200,12 @@ pub fn run(
             last = Instant::now();
             write_progress(&dir, &job_name, env.restart_count, p.time, p.steps, None);
         }
+        if let Some(hold) = env.hold.as_ref().filter(|h| env.restart_count == 0 && p.steps > 0 && h.exists()) {
+            write_progress(&dir, &job_name, env.restart_count, p.time, p.steps, None);
+            while hold.exists() && control.requested().is_none() {
+                std::thread::sleep(std::time::Duration::from_millis(100));
+            }
+        }
     };
     let result = pool.install(|| job::execute(&job, &mut progress));
     let results = job::results_path(&dir);
@@ -305,7 +317,7 @@ mod tests {
         ]
         .into();
         let env = TaskEnv::from_env(|k| vars.get(k).map(|v| v.to_string())).unwrap();
-        assert_eq!(env, TaskEnv { array_job: "41".into(), index: 3, restart_count: 2, threads: 4 });
+        assert_eq!(env, TaskEnv { array_job: "41".into(), index: 3, restart_count: 2, threads: 4, hold: None });
         assert_eq!(env.job(), "41_3");
         let first = TaskEnv::from_env(|k| vars.get(k).filter(|_| k.contains("ARRAY")).map(|v| v.to_string())).unwrap();
         assert_eq!((first.restart_count, first.threads), (0, 1));

@@ -61,6 +61,26 @@ fn submit(manifest: &Path, args: &[&str]) -> Value {
     json(&mpsdf().args(["slurm", "submit"]).arg(manifest).args(args).arg("--json").output().unwrap())
 }
 
+/// Submits with the task hold hook (`MPSDF_TEST_HOLD_FILE`, exported to the
+/// task by sbatch): the first start waits at its first sample after step 0
+/// until the returned file is removed or a signal arrives, so the test acts
+/// on a task that is certainly running, however fast the machine.
+fn submit_held(dir: &Path, manifest: &Path, args: &[&str]) -> PathBuf {
+    let hold = dir.join("hold");
+    std::fs::write(&hold, "").unwrap();
+    json(
+        &mpsdf()
+            .args(["slurm", "submit"])
+            .arg(manifest)
+            .args(args)
+            .arg("--json")
+            .env("MPSDF_TEST_HOLD_FILE", &hold)
+            .output()
+            .unwrap(),
+    );
+    hold
+}
+
 /// Polls `status` (which folds the tasks' files and the scheduler) every
 /// 2 s until `f` holds; panics with the last status after `timeout`.
 fn wait_status(db: &Path, what: &str, timeout: Duration, f: impl Fn(&[Value]) -> bool) -> Vec<Value> {
@@ -169,18 +189,20 @@ fn slurm_demo_array_runs_every_case_like_local_work_and_a_second_submit_adds_not
     assert_same_as_local(&db, DEMO, "demo");
 }
 
-/// One case longer than the minute the preemption test gives it, on an idle
-/// machine too (at t_end = 0.5 s a quiet machine finished it in one attempt).
-const LONG: &str =
-    "[base]\nscene.spacing = 0.00365\nsolver.end_time = 1.5\n\n[checkpoint]\nevery_secs = 20.0\nkeep = 2\n";
+/// About 15–25 s on one CPU here (a few seconds on a fast machine: the
+/// tests that act on a running task hold it, see `submit_held`).
+const MEDIUM: &str =
+    "[base]\nscene.spacing = 0.00365\nsolver.end_time = 0.15\n\n[checkpoint]\nevery_secs = 60.0\nkeep = 2\n";
 
 #[test]
 #[ignore = "needs a SLURM cluster: scripts/slurm-test-cluster start"]
 fn slurm_time_limit_signal_checkpoints_requeues_and_finishes_bit_identical() {
     let dir = TempDir::new().unwrap();
-    let m = campaign(dir.path(), "long", LONG);
+    let m = campaign(dir.path(), "long", MEDIUM);
     let db = dir.path().join("mpsdf.db");
-    submit(&m, &["--time", "00:01:00", "--signal-secs", "20"]);
+    // Held, the first start outlasts its minute on any machine: the
+    // limit's warning signal checkpoints and requeues it.
+    let _hold = submit_held(dir.path(), &m, &["--time", "00:01:00", "--signal-secs", "20"]);
     let st = wait_status(&db, "the long case done after requeues", Duration::from_secs(900), all_done);
     let c = &st[0];
     let id = c["case_id"].as_str().unwrap();
@@ -192,12 +214,8 @@ fn slurm_time_limit_signal_checkpoints_requeues_and_finishes_bit_identical() {
     let s = show(&db, id);
     assert_eq!(s["attempts"].as_i64(), Some(starts));
     assert!(s["summary"]["resumed"].as_i64().unwrap() >= 1, "{s}");
-    assert_same_as_local(&db, LONG, "long");
+    assert_same_as_local(&db, MEDIUM, "long");
 }
-
-/// About 15–25 s on one CPU.
-const MEDIUM: &str =
-    "[base]\nscene.spacing = 0.00365\nsolver.end_time = 0.15\n\n[checkpoint]\nevery_secs = 60.0\nkeep = 2\n";
 
 /// Waits until the case's task has started and its progress file shows
 /// simulated time, and returns the case's status.
@@ -214,11 +232,12 @@ fn slurm_scancel_usr1_checkpoints_requeues_and_finishes_bit_identical() {
     let dir = TempDir::new().unwrap();
     let m = campaign(dir.path(), "usr1", MEDIUM);
     let db = dir.path().join("mpsdf.db");
-    submit(&m, &[]);
+    let hold = submit_held(dir.path(), &m, &[]);
     let c = wait_running(&db);
     let job = c["slurm"]["job"].as_str().unwrap();
     // --batch: the signal goes to the batch step, which is mpsdf itself (exec).
     ok(&Command::new("scancel").args(["--batch", "--signal=USR1", job]).output().unwrap());
+    std::fs::remove_file(&hold).unwrap();
     let st = wait_status(&db, "the signalled case done", Duration::from_secs(600), all_done);
     let c = &st[0];
     assert_eq!(c["slurm"]["starts"], 2, "one requeue: {c}");
@@ -231,16 +250,14 @@ fn slurm_scancel_usr1_checkpoints_requeues_and_finishes_bit_identical() {
 #[ignore = "needs a SLURM cluster: scripts/slurm-test-cluster start"]
 fn slurm_task_killed_is_detected_requeued_and_a_resubmission_finishes_it() {
     let dir = TempDir::new().unwrap();
-    // Long enough that the task is still running when it is killed (MEDIUM
-    // once finished between `running` and the kill on an idle machine).
-    let body = MEDIUM.replace("end_time = 0.15", "end_time = 0.6");
-    let m = campaign(dir.path(), "kill", &body);
+    let m = campaign(dir.path(), "kill", MEDIUM);
     let db = dir.path().join("mpsdf.db");
-    submit(&m, &[]);
+    let hold = submit_held(dir.path(), &m, &[]);
     let c = wait_running(&db);
     let id = c["case_id"].as_str().unwrap().to_string();
     let pid = task_file(&c, "started.json").unwrap()["pid"].as_i64().unwrap();
     ok(&Command::new("kill").args(["-KILL", &pid.to_string()]).output().unwrap());
+    std::fs::remove_file(&hold).unwrap();
 
     // The job leaves the queue without an ended file: the next status puts the case back.
     let st =
@@ -256,7 +273,7 @@ fn slurm_task_killed_is_detected_requeued_and_a_resubmission_finishes_it() {
     assert_eq!(s["cases"].as_array().unwrap().len(), 1, "the lost case is submitted again: {s}");
     let st = wait_status(&db, "the resubmitted case done", Duration::from_secs(600), all_done);
     assert_eq!(st[0]["attempts"], 2, "{:#?}", st[0]);
-    assert_same_as_local(&db, &body, "kill");
+    assert_same_as_local(&db, MEDIUM, "kill");
 }
 
 #[test]
@@ -265,7 +282,7 @@ fn slurm_cancel_scancels_the_task_and_records_it() {
     let dir = TempDir::new().unwrap();
     let m = campaign(dir.path(), "cancel", MEDIUM);
     let db = dir.path().join("mpsdf.db");
-    submit(&m, &[]);
+    let _hold = submit_held(dir.path(), &m, &[]);
     let c = wait_running(&db);
     let job = c["slurm"]["job"].as_str().unwrap().to_string();
     let out = ok(&mpsdf().args(["slurm", "cancel", "cancel"]).arg("--db").arg(&db).output().unwrap());
