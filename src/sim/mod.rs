@@ -17,6 +17,7 @@ pub mod particles;
 pub mod reduce;
 pub mod stages;
 pub mod static_bed;
+mod step;
 
 use std::time::{Duration, Instant};
 
@@ -27,8 +28,6 @@ use geometry::{BedProfile, Polyline};
 use neighbors::NeighborLists;
 use params::SolverParams;
 use particles::{Kind, Particles};
-use stages::gradient::GradientForm;
-use stages::integrate::Motion;
 use stages::timestep::{Limit, StepSize};
 use stages::viscosity::Cloud;
 
@@ -188,45 +187,6 @@ struct BedStresses {
     tau_drive: Vec<f64>,
 }
 
-/// The column analysis's input at positions (`along`, `height`) (m), for
-/// every member not in `skip`.
-fn column_input<'a>(
-    params: &SolverParams,
-    along: &'a [f64],
-    height: &'a [f64],
-    member: &'a [bool],
-    c: &'a [f64],
-    rho_m: &'a [f64],
-    skip: Option<&'a [bool]>,
-) -> stages::column::ColumnInput<'a> {
-    stages::column::ColumnInput { along, height, member, c, rho_m, l0: params.l0, smoothing: 2, skip }
-}
-
-/// The column analysis and, from it, the local bed frame and stresses
-/// (MODEL.md §4.5) of every member `input` does not skip. `order`: the
-/// members already in column order (the cached bed merged with this step's
-/// mobile keys); without it they are sorted here.
-fn column_stresses(
-    params: &SolverParams,
-    input: &stages::column::ColumnInput,
-    order: Option<&[stages::column::SortKey]>,
-    bed: &BedProfile,
-    out: &mut BedStresses,
-) {
-    let cols = match order {
-        Some(order) => stages::column::columns_sorted(input, order),
-        None => stages::column::columns(input),
-    };
-    let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed };
-    let out = stages::column::LocalStresses {
-        theta: &mut out.theta,
-        normal: &mut out.normal,
-        pe: &mut out.pe,
-        tau_drive: &mut out.tau_drive,
-    };
-    stages::column::local_stresses(&cols, input, &frame, params.mixture.sigma - params.mixture.rho, input.skip, out);
-}
-
 /// Summary of one step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepReport {
@@ -261,45 +221,6 @@ fn timed<T>(slot: &mut Duration, f: impl FnOnce() -> T) -> T {
     let out = f();
     *slot += t0.elapsed();
     out
-}
-
-/// Keeps the active set for the rest of the step only while no mobile
-/// particle has moved more than `stages::active::margin` from where the
-/// mask was decided (then no deep particle can be within r_e^n of one, see
-/// `stages::active`). Otherwise drops it: the remaining stages compute every
-/// particle, the lists gain the missing rows at the next `ensure`, and the
-/// bed frame and column stresses skipped at r^n are filled in for the
-/// particles that were deep, by the column analysis again at the positions
-/// of r^n (c and ρ_m have not changed yet this step), which gives every
-/// other particle the values it already has.
-fn guard_active_set(
-    deep: &mut Option<Vec<bool>>,
-    params: &SolverParams,
-    p: &Particles,
-    member: &[bool],
-    work: &mut Workspace,
-) {
-    let Some(mask) = deep.take() else { return };
-    let moved = stages::active::max_fluid_displacement(
-        &p.kind,
-        &p.x,
-        &p.y,
-        &work.x0,
-        &work.y0,
-        (params.period > 0.0).then_some((params.domain_min[0], params.period)),
-    );
-    if moved <= stages::active::margin(params) {
-        *deep = Some(mask);
-        return;
-    }
-    work.active_fallbacks += 1;
-    // The column stage ran iff there are members.
-    // Skipping the others changes no value of the deep ones (`stages::column`).
-    if !member.is_empty() {
-        let only_deep: Vec<bool> = mask.iter().map(|&d| !d).collect();
-        let input = column_input(params, &work.x0, &work.y0, member, &p.c, &work.rho, Some(&only_deep));
-        column_stresses(params, &input, None, &work.bed, &mut work.stresses);
-    }
 }
 
 impl Simulation {
@@ -356,383 +277,82 @@ impl Simulation {
         reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy)
     }
 
-    /// Advances one time step (MODEL.md §2.2 steps 1, 3–7 for water).
+    /// Advances one time step: the stage list of MODEL.md §2.2 (steps 1,
+    /// 3–7 for water; the column analysis, Egashira's viscosity, the transfer
+    /// and the bed rules for debris). The stages are in [`step`].
     pub fn step(&mut self) -> Result<StepReport, Divergence> {
-        let params = &self.params;
-        let state = &mut self.state;
-        let work = &mut self.work;
-        let p = &mut state.particles;
-        work.resize(p.len());
+        let Simulation { params, walls, state, work } = self;
+        let params = &*params;
+        work.resize(state.particles.len());
         let mut times = work.times;
-
-        // Keep neighbours close in memory. On a fixed step schedule and from
-        // positions alone (cells of r_e^L on a global grid), so the order never
-        // depends on the search method, the thread count, the Verlet skin or
-        // when lists were rebuilt.
-        if params.reorder_interval > 0 && state.step.is_multiple_of(params.reorder_interval) {
-            timed(&mut times.neighbours, || {
-                let order = p.spatial_order([0.0, 0.0], params.re_lap);
-                p.permute(&order);
-                work.invalidate();
-            });
-        }
+        timed(&mut times.neighbours, || step::keep_neighbours_close(params, state, work));
 
         // 1. Δt and c_s from state n.
-        let (u_max, size) = timed(&mut times.integrate, || {
-            let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
-            (u_max, stages::timestep::choose(params, u_max, state.accel_max))
-        });
+        let (u_max, size) = timed(&mut times.integrate, || step::step_size(params, state));
         let dt = size.dt;
-
-        // The inflow buffer moves rigidly from r^n (MODEL.md §8.1), whatever the forces do.
-        let buffer = params.inflow.as_ref().map(|rule| {
-            let mask = stages::inflow::buffer_mask(p, &state.inflow);
-            let idx: Vec<usize> = (0..p.len()).filter(|&i| mask[i]).collect();
-            let from: Vec<[f64; 2]> = idx.iter().map(|&i| [p.x[i], p.y[i]]).collect();
-            (rule, mask, idx, from, rule.speed(state.time, params.l0))
-        });
-
+        let buffer = step::inflow_buffer(params, state);
         // Mixture density ρ_i = ρ + (σ − ρ) c_i (ρ for water).
-        stages::density::mixture_density(&params.mixture, &p.c, &mut work.rho);
-
-        // The top STATIC particle per strip: the no-slip line over a bed, and
-        // the erosion clock's strips (STATIC particles do not move in a step).
-        // With it, the no-slip distances of the fixed particles and the bed's column keys:
-        // all unchanged while no particle stops or starts (`static_bed`).
-        let needs = static_bed::Needs {
-            depth: params.rheology,
-            columns: params.rheology || params.transfer,
-            deep: params.active_set.then(|| (stages::active::radius(params), params.deposition_erosion)),
-        };
-        let fixed = (params.rheology || params.deposition_erosion).then(|| match work.static_bed.take() {
-            Some(cached) if cached.matches(&p.kind) => cached,
-            _ => static_bed::StaticBed::build(p, &self.walls, params.l0, needs),
-        });
-        let bed_top = fixed.as_ref().map(|f| &f.tops);
-
-        // The active set (stages::active): deep STATIC particles, decided
-        // once here at r^n from kinds and positions, get no list of their own
-        // and no per-particle work this step; they stay neighbours of the rest.
-        let period = (params.period > 0.0).then_some((params.domain_min[0], params.period));
-        let mut deep: Option<Vec<bool>> = None;
-        if params.active_set {
-            timed(&mut times.neighbours, || {
-                // The mobilisation reads a strip's top even with no mobile particle near:
-                // the cached cells know which particles are tops (`keep_strip_tops`).
-                let cached = fixed.as_ref().and_then(|f| f.deep_cells.as_ref());
-                let mask = match cached {
-                    Some(cells) => stages::active::deep_static_cached(&p.kind, &p.x, &p.y, cells, period),
-                    None => {
-                        let mut mask =
-                            stages::active::deep_static(&p.kind, &p.x, &p.y, stages::active::radius(params), period);
-                        if let (true, Some(tops)) = (params.deposition_erosion, &bed_top) {
-                            stages::active::keep_strip_tops(&mut mask, &p.x, &p.y, tops);
-                        }
-                        mask
-                    }
-                };
-                if mask.contains(&true) {
-                    work.x0.clone_from(&p.x);
-                    work.y0.clone_from(&p.y);
-                    deep = Some(mask);
-                }
-            });
-        }
+        stages::density::mixture_density(&params.mixture, &state.particles.c, &mut work.rho);
+        // What depends only on the fixed particles, and the particles this step skips.
+        let fixed = step::fixed_bed(params, walls, &state.particles, work);
+        let mut deep =
+            timed(&mut times.neighbours, || step::active_set(params, &state.particles, fixed.as_ref(), work));
         let deep_count = deep.as_ref().map_or(0, |d| d.iter().filter(|&&d| d).count());
+        let p = &state.particles;
+        timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
 
-        let rebuilt =
-            timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
+        // 2. Column analysis and local bed frame at r^n; 3. viscous acceleration at r^n.
+        let member = timed(&mut times.forces, || step::bed_frame(params, p, fixed.as_ref(), deep.as_deref(), work));
+        let (debris, at_cap) =
+            timed(&mut times.forces, || step::viscous(params, walls, p, fixed.as_ref(), deep.as_deref(), &size, work));
 
-        // Column analysis at r^n: grain overburden P_e per fluid particle (MODEL.md §4.5).
-        // Mobile and static particles make up the columns and exchange sediment.
-        // (Buffers of the workspace, taken for the step: no allocation once sized.)
-        let mut member = std::mem::take(&mut work.member);
-        member.clear();
-        if params.rheology || params.transfer {
-            member.extend(p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)));
-        }
-        // Deep particles stay members: they count in the overburden of any
-        // particle above them in their strip, and in the strip profiles the
-        // smoothing interpolates (a neighbouring strip's deep region can start
-        // higher); only their own results are skipped.
-        if params.rheology || params.transfer {
-            timed(&mut times.forces, || {
-                let input = column_input(params, &p.x, &p.y, &member, &p.c, &work.rho, deep.as_deref());
-                // Only the mobile members need sorting: the bed's keys are cached in column order.
-                let order = fixed.as_ref().map(|f| {
-                    work.mobile_keys =
-                        stages::column::sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Fluid, params.l0);
-                    stages::column::merge_members(&f.static_keys, &work.mobile_keys, &mut work.column_order);
-                    work.column_order.as_slice()
-                });
-                column_stresses(params, &input, order, &work.bed, &mut work.stresses);
-            });
-        }
-        // The viscosity cap slaved to this step (MODEL.md §4.6), or the fixed one.
-        let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / dt);
-
-        // 3. Viscous acceleration at r^n.
-        let (mut at_cap, mut debris) = (0usize, 0usize);
-        timed(&mut times.forces, || {
-            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-            if params.rheology {
-                // Distances from the no-slip line (the wall surfaces) for the ghost velocities.
-                // Over a STATIC bed the no-slip line is the top static particle of
-                // the strip + l0/2 (MODEL.md §4.4), else the wall surface.
-                let fixed = fixed.as_ref().expect("computed with the rheology");
-                stages::rheology::no_slip_depths(
-                    &p.kind,
-                    &p.x,
-                    &p.y,
-                    &fixed.tops,
-                    &fixed.fixed_depth,
-                    &self.walls,
-                    params.l0,
-                    deep.as_deref(),
-                    &mut work.wall_depth,
-                );
-                stages::rheology::strain_rate(params, cloud, &p.vx, &p.vy, Some(&work.wall_depth), &mut work.gamma);
-                let input = stages::rheology::ViscosityInput {
-                    kind: &p.kind,
-                    c: &p.c,
-                    gamma: &work.gamma,
-                    pe: &work.stresses.pe,
-                    rho: &work.rho,
-                    depth: &work.wall_depth,
-                    normal: &work.stresses.normal,
-                    skip: deep.as_deref(),
-                };
-                let out = stages::rheology::ViscosityOutput {
-                    eta: &mut work.eta,
-                    eta_face: &mut work.eta_face,
-                    eta_cap: &mut work.eta_cap,
-                };
-                (debris, at_cap) = stages::rheology::effective_viscosity(params, size.viscosity, nu_max, input, out);
-                let visc = stages::rheology::Viscosity {
-                    eta: &work.eta,
-                    eta_face: &work.eta_face,
-                    ghost: Some(&work.wall_depth),
-                };
-                stages::rheology::variable_viscous_acceleration(
-                    params,
-                    cloud,
-                    &p.vx,
-                    &p.vy,
-                    visc,
-                    &work.rho,
-                    &mut work.visc_x,
-                    &mut work.visc_y,
-                );
-            } else {
-                stages::viscosity::viscous_acceleration(
-                    params,
-                    size.viscosity,
-                    cloud,
-                    &p.vx,
-                    &p.vy,
-                    &mut work.visc_x,
-                    &mut work.visc_y,
-                );
-            }
+        // 4. Predictor u*, r*; the pressure at r* must not read a deep particle.
+        let p = &mut state.particles;
+        timed(&mut times.integrate, || step::predict(params, p, dt, work));
+        timed(&mut times.neighbours, || {
+            step::guard_active_set(&mut deep, params, p, &member, work);
+            work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref())
         });
-
-        // 4. Predictor: u*, r*.
-        timed(&mut times.integrate, || {
-            let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
-            stages::integrate::predict(m, dt, params.gravity, &work.visc_x, &work.visc_y);
-        });
-        // The pressure at r* must not read a deep particle: check the motion.
-        timed(&mut times.neighbours, || guard_active_set(&mut deep, params, p, &member, work));
-        let rebuilt = rebuilt
-            | timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
-
         // 5. Collisions on u*.
         if params.collision {
-            timed(&mut times.forces, || {
-                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-                stages::collision::collision_impulses(
-                    params,
-                    cloud,
-                    &p.vx,
-                    &p.vy,
-                    &work.rho,
-                    &mut work.dvx,
-                    &mut work.dvy,
-                );
-                stages::integrate::add_velocity(&p.kind, &mut p.vx, &mut p.vy, &work.dvx, &work.dvy);
-            });
+            timed(&mut times.forces, || step::collisions(params, p, work));
         }
-
-        // 6. Number density and pressure at r*.
-        timed(&mut times.density, || {
-            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-            stages::density::number_density(params.re_n, cloud, deep.as_deref(), &mut p.n);
-        });
-        timed(&mut times.pressure, || {
-            let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-            // Deep particles keep their (stale) n and P: no mobile particle
-            // is within r_e^n of them at r*, so nobody reads their P, and
-            // refresh_pressure recomputes both for every output.
-            stages::pressure::pressure(params, size.sound_speed, cloud, deep.as_deref(), &p.n, &work.rho, &mut p.p);
-            stages::gradient::pressure_acceleration(
-                params,
-                GradientForm::Cmps,
-                cloud,
-                &p.p,
-                &work.rho,
-                &mut work.press_x,
-                &mut work.press_y,
-            );
-        });
-
-        // 7. Corrector.
-        let damping = if state.time < params.settle_time { params.settle_damping } else { 1.0 };
-        timed(&mut times.integrate, || {
-            let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
-            stages::integrate::correct(m, dt, &work.press_x, &work.press_y, damping);
-            if let Some((rule, _, idx, from, u)) = &buffer {
-                stages::inflow::drive(p, idx, from, rule, *u, dt);
-            }
-            if params.period > 0.0 {
-                stages::integrate::wrap_periodic(&p.kind, &mut p.x, params.domain_min[0], params.period);
-            }
-            state.accel_max = stages::integrate::max_acceleration(
-                &p.kind,
-                params.gravity,
-                (&work.visc_x, &work.visc_y),
-                (&work.press_x, &work.press_y),
-            );
-        });
+        // 6. Number density and pressure at r*; 7. CMPS gradient and corrector.
+        timed(&mut times.density, || step::number_density(params, p, deep.as_deref(), work));
+        timed(&mut times.pressure, || step::pressure(params, &size, p, deep.as_deref(), work));
+        timed(&mut times.integrate, || step::correct(params, state, buffer.as_ref(), dt, work));
 
         // The transfer and the bed rules at r^{n+1} must not read a deep particle either.
-        timed(&mut times.neighbours, || guard_active_set(&mut deep, params, p, &member, work));
-
-        // Concentration transfer toward the equilibrium gradient (MODEL.md §6), at r^{n+1}.
+        timed(&mut times.neighbours, || step::guard_active_set(&mut deep, params, &state.particles, &member, work));
+        // 8. Concentration transfer; 9. MOBILE ↔ STATIC.
         if params.transfer {
-            timed(&mut times.forces, || {
-                work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
-                let m = &params.mixture;
-                let g = params.gravity[0].hypot(params.gravity[1]);
-                // Buffer particles keep c_in: they are columns for the overburden but exchange nothing.
-                let exchanging: std::borrow::Cow<[bool]> = match &buffer {
-                    Some((_, mask, ..)) => member.iter().zip(mask).map(|(&m, &b)| m && !b).collect(),
-                    None => std::borrow::Cow::Borrowed(&member),
-                };
-                let member = &*exchanging;
-                stages::transfer::equilibrium_gradients(
-                    m,
-                    member,
-                    &p.c,
-                    &work.stresses.pe,
-                    &work.stresses.theta,
-                    g,
-                    params.l0,
-                    deep.as_deref(),
-                    &mut work.gce,
-                );
-                work.fixed.clear();
-                work.fixed.extend(p.kind.iter().map(|&k| k == Kind::Static));
-                let input = stages::transfer::TransferInput {
-                    member,
-                    fixed: &work.fixed,
-                    c: &p.c,
-                    gce: &work.gce,
-                    normal: &work.stresses.normal,
-                    skip: deep.as_deref(),
-                    k: params.relaxation_k,
-                    n0_z: params.lattice_n.n0_z,
-                    c_star: m.c_star,
-                    re: params.re_n,
-                };
-                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-                stages::transfer::transfer(cloud, &input, &mut work.flux, &mut work.c_next);
-                std::mem::swap(&mut p.c, &mut work.c_next);
-                debug_assert!(p.c.iter().all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)), "0 ≤ c ≤ c*");
-            });
+            let p = &mut state.particles;
+            timed(&mut times.forces, || step::transfer(params, p, buffer.as_ref(), &member, deep.as_deref(), work));
         }
-
-        // Deposition and erosion (MODEL.md §7) at r^{n+1}, from this step's stresses.
         let (mut stopped, mut mobilised) = (0, 0);
         if params.deposition_erosion {
-            timed(&mut times.bed, || {
-                // The transfer changed no position or kind: its lists serve.
-                if !params.transfer {
-                    work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref());
-                }
-                let input = stages::bed::BedInput {
-                    vx: &p.vx,
-                    vy: &p.vy,
-                    c: &p.c,
-                    gamma: &work.gamma,
-                    pe: &work.stresses.pe,
-                    tau_drive: &work.stresses.tau_drive,
-                    // The rheology stage set the caps (deposition needs it: scene validation).
-                    eta_cap: &work.eta_cap,
-                    normal: &work.stresses.normal,
-                    theta: &work.stresses.theta,
-                };
-                let rules = stages::bed::Rules {
-                    mixture: &params.mixture,
-                    l0: params.l0,
-                    stop_speed: params.stop_speed,
-                    hysteresis: params.erosion_hysteresis,
-                    exposure_radius: params.re_n,
-                    clock: params.erosion_clock,
-                };
-                let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-                // Mobilisation first: a particle freed this step supports nothing.
-                let tops = bed_top.expect("computed with deposition and erosion");
-                let freed = stages::bed::mobilisation(cloud, &input, &rules, tops, dt, &mut state.erosion);
-                let mut stopping = stages::bed::stopping(cloud, &input, &rules, &freed);
-                if let Some((_, mask, ..)) = &buffer {
-                    stopping.retain(|&i| !mask[i]); // the buffer is driven, it never rests
-                }
-                let t = stages::bed::Transitions { stopped: stopping, mobilised: freed };
-                (stopped, mobilised) = (t.stopped.len(), t.mobilised.len());
-                state.exchange.add(&t, &p.c, params.l0 * params.l0);
-                stages::bed::apply(&t, &mut p.kind, &mut p.vx, &mut p.vy);
+            (stopped, mobilised) = timed(&mut times.bed, || {
+                step::bed_transitions(params, state, fixed.as_ref(), buffer.as_ref(), deep.as_deref(), dt, work)
             });
         }
         // The fixed set changed: the cache goes with it.
         if stopped == 0 && mobilised == 0 {
             work.static_bed = fixed;
         }
-
-        // Free overfall (MODEL.md §8.2): particles past the end leave, with their totals.
-        if let Some(rule) = &params.outflow {
-            timed(&mut times.integrate, || {
-                if let Some(keep) = stages::outflow::leaving(p, rule, params.l0, &params.mixture, &mut state.outflow) {
-                    p.retain(&keep);
-                    work.invalidate();
-                }
-            });
-        }
-
-        // Inflow: release what has crossed the buffer's face, then add the columns that are due.
-        if let Some((rule, .., u)) = &buffer {
-            timed(&mut times.integrate, || {
-                stages::inflow::release(p, rule, &mut state.inflow);
-                let mass = params.mixture.mixture_density(rule.concentration) * params.l0 * params.l0;
-                if stages::inflow::generate(p, rule, &mut state.inflow, *u, dt, params.l0, mass) > 0 {
-                    work.invalidate();
-                }
-            });
+        // 10. Outflow, inflow.
+        timed(&mut times.integrate, || step::outflow(params, state, work));
+        if let Some(b) = &buffer {
+            timed(&mut times.integrate, || step::inflow(params, state, b, dt, work));
         }
 
         state.time += dt;
         state.step += 1;
-
         // Through-wall tests cost a distance to every wall segment, so they run
         // on a fixed schedule of step numbers (never tied to list rebuilds, so
         // the step that reports a divergence is deterministic).
-        let _ = rebuilt;
         let result = timed(&mut times.checks, || {
-            let walls = if state.step.is_multiple_of(wall_check_interval(params.courant)) {
-                Some(self.walls.as_slice())
-            } else {
-                None
-            };
-            diagnostics::check(params, p, walls, state.step, state.time)
+            let walls = state.step.is_multiple_of(wall_check_interval(params.courant)).then_some(walls.as_slice());
+            diagnostics::check(params, &state.particles, walls, state.step, state.time)
         });
         work.times = times;
         work.member = member;

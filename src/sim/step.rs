@@ -1,0 +1,451 @@
+//! The stages of one step as [`super::Simulation::step`] calls them, in
+//! the order of MODEL.md §2.2: each gathers its inputs from the state and
+//! the workspace, calls the physics in `stages::` and stores its outputs.
+//! The physics lives in `stages`; this file owns only the wiring (which
+//! buffer feeds which stage, what the active set skips, what is cached).
+
+use super::geometry::{BedProfile, Polyline};
+use super::params::{InflowRule, SolverParams};
+use super::particles::{Kind, Particles};
+use super::stages;
+use super::stages::gradient::GradientForm;
+use super::stages::integrate::Motion;
+use super::stages::timestep::StepSize;
+use super::stages::viscosity::Cloud;
+use super::static_bed::{self, StaticBed};
+use super::{reduce, BedStresses, State, Workspace};
+
+/// Keeps neighbours close in memory. On a fixed step schedule and from
+/// positions alone (cells of r_e^L on a global grid), so the order never
+/// depends on the search method, the thread count, the Verlet skin or when
+/// lists were rebuilt.
+pub(super) fn keep_neighbours_close(params: &SolverParams, state: &mut State, work: &mut Workspace) {
+    if params.reorder_interval > 0 && state.step.is_multiple_of(params.reorder_interval) {
+        let p = &mut state.particles;
+        let order = p.spatial_order([0.0, 0.0], params.re_lap);
+        p.permute(&order);
+        work.invalidate();
+    }
+}
+
+/// Step 1: Δt and c_s from state n; with the largest fluid speed (m/s).
+pub(super) fn step_size(params: &SolverParams, state: &State) -> (f64, StepSize) {
+    let p = &state.particles;
+    let u_max = reduce::fluid_max_norm(&p.kind, &p.vx, &p.vy);
+    (u_max, stages::timestep::choose(params, u_max, state.accel_max))
+}
+
+/// The inflow buffer of this step: it moves rigidly from r^n at the inlet
+/// speed (MODEL.md §8.1), whatever the forces do.
+pub(super) struct Buffer<'a> {
+    pub rule: &'a InflowRule,
+    /// Buffer particles, as a mask and as indices with their positions at r^n (m).
+    pub mask: Vec<bool>,
+    pub idx: Vec<usize>,
+    pub from: Vec<[f64; 2]>,
+    /// Inlet speed U_in (m/s).
+    pub speed: f64,
+}
+
+pub(super) fn inflow_buffer<'a>(params: &'a SolverParams, state: &State) -> Option<Buffer<'a>> {
+    let p = &state.particles;
+    params.inflow.as_ref().map(|rule| {
+        let mask = stages::inflow::buffer_mask(p, &state.inflow);
+        let idx: Vec<usize> = (0..p.len()).filter(|&i| mask[i]).collect();
+        let from = idx.iter().map(|&i| [p.x[i], p.y[i]]).collect();
+        Buffer { rule, mask, idx, from, speed: rule.speed(state.time, params.l0) }
+    })
+}
+
+/// What depends only on the fixed particles (strip tops, the fixed
+/// particles' no-slip distances, the bed's column keys, the deep test's
+/// cells): the cached one while no particle has stopped or started, else
+/// built again (STATIC particles do not move in a step).
+pub(super) fn fixed_bed(
+    params: &SolverParams,
+    walls: &[Polyline],
+    p: &Particles,
+    work: &mut Workspace,
+) -> Option<StaticBed> {
+    let needs = static_bed::Needs {
+        depth: params.rheology,
+        columns: params.rheology || params.transfer,
+        deep: params.active_set.then(|| (stages::active::radius(params), params.deposition_erosion)),
+    };
+    (params.rheology || params.deposition_erosion).then(|| match work.static_bed.take() {
+        Some(cached) if cached.matches(&p.kind) => cached,
+        _ => StaticBed::build(p, walls, params.l0, needs),
+    })
+}
+
+fn period_of(params: &SolverParams) -> Option<(f64, f64)> {
+    (params.period > 0.0).then_some((params.domain_min[0], params.period))
+}
+
+/// The active set (`stages::active`): deep STATIC particles, decided once
+/// at r^n from kinds and positions, get no list of their own and no
+/// per-particle work this step; they stay neighbours of the rest. `None`
+/// when it is off or nothing is deep.
+pub(super) fn active_set(
+    params: &SolverParams,
+    p: &Particles,
+    fixed: Option<&StaticBed>,
+    work: &mut Workspace,
+) -> Option<Vec<bool>> {
+    if !params.active_set {
+        return None;
+    }
+    let period = period_of(params);
+    // The mobilisation reads a strip's top even with no mobile particle near:
+    // the cached cells know which particles are tops (`keep_strip_tops`).
+    let mask = match fixed.and_then(|f| f.deep_cells.as_ref()) {
+        Some(cells) => stages::active::deep_static_cached(&p.kind, &p.x, &p.y, cells, period),
+        None => {
+            let mut mask = stages::active::deep_static(&p.kind, &p.x, &p.y, stages::active::radius(params), period);
+            if let (true, Some(f)) = (params.deposition_erosion, fixed) {
+                stages::active::keep_strip_tops(&mut mask, &p.x, &p.y, &f.tops);
+            }
+            mask
+        }
+    };
+    if !mask.contains(&true) {
+        return None;
+    }
+    work.x0.clone_from(&p.x);
+    work.y0.clone_from(&p.y);
+    Some(mask)
+}
+
+/// Keeps the active set for the rest of the step only while no mobile
+/// particle has moved more than `stages::active::margin` from where the
+/// mask was decided (then no deep particle can be within r_e^n of one, see
+/// `stages::active`). Otherwise drops it: the remaining stages compute every
+/// particle, the lists gain the missing rows at the next `ensure`, and the
+/// bed frame and column stresses skipped at r^n are filled in for the
+/// particles that were deep, by the column analysis again at the positions
+/// of r^n (c and ρ_m have not changed yet this step), which gives every
+/// other particle the values it already has.
+pub(super) fn guard_active_set(
+    deep: &mut Option<Vec<bool>>,
+    params: &SolverParams,
+    p: &Particles,
+    member: &[bool],
+    work: &mut Workspace,
+) {
+    let Some(mask) = deep.take() else { return };
+    let moved = stages::active::max_fluid_displacement(&p.kind, &p.x, &p.y, &work.x0, &work.y0, period_of(params));
+    if moved <= stages::active::margin(params) {
+        *deep = Some(mask);
+        return;
+    }
+    work.active_fallbacks += 1;
+    // The column stage ran iff there are members.
+    // Skipping the others changes no value of the deep ones (`stages::column`).
+    if !member.is_empty() {
+        let only_deep: Vec<bool> = mask.iter().map(|&d| !d).collect();
+        let input = column_input(params, &work.x0, &work.y0, member, &p.c, &work.rho, Some(&only_deep));
+        column_stresses(params, &input, None, &work.bed, &mut work.stresses);
+    }
+}
+
+/// The column analysis's input at positions (`along`, `height`) (m), for
+/// every member not in `skip`.
+fn column_input<'a>(
+    params: &SolverParams,
+    along: &'a [f64],
+    height: &'a [f64],
+    member: &'a [bool],
+    c: &'a [f64],
+    rho_m: &'a [f64],
+    skip: Option<&'a [bool]>,
+) -> stages::column::ColumnInput<'a> {
+    stages::column::ColumnInput { along, height, member, c, rho_m, l0: params.l0, smoothing: 2, skip }
+}
+
+/// The column analysis and, from it, the local bed frame and stresses
+/// (MODEL.md §4.5) of every member `input` does not skip. `order`: the
+/// members already in column order (the cached bed merged with this step's
+/// mobile keys); without it they are sorted here.
+fn column_stresses(
+    params: &SolverParams,
+    input: &stages::column::ColumnInput,
+    order: Option<&[stages::column::SortKey]>,
+    bed: &BedProfile,
+    out: &mut BedStresses,
+) {
+    let cols = match order {
+        Some(order) => stages::column::columns_sorted(input, order),
+        None => stages::column::columns(input),
+    };
+    let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed };
+    let out = stages::column::LocalStresses {
+        theta: &mut out.theta,
+        normal: &mut out.normal,
+        pe: &mut out.pe,
+        tau_drive: &mut out.tau_drive,
+    };
+    stages::column::local_stresses(&cols, input, &frame, params.mixture.sigma - params.mixture.rho, input.skip, out);
+}
+
+/// Column analysis at r^n (MODEL.md §4.5): the grain overburden P_e and the
+/// local bed frame of every column member (MOBILE or STATIC: they make up
+/// the columns and exchange sediment) into `work.stresses`. Returns the
+/// membership mask (the workspace's buffer, handed back at the end of the
+/// step; empty without the debris stages).
+pub(super) fn bed_frame(
+    params: &SolverParams,
+    p: &Particles,
+    fixed: Option<&StaticBed>,
+    deep: Option<&[bool]>,
+    work: &mut Workspace,
+) -> Vec<bool> {
+    let mut member = std::mem::take(&mut work.member);
+    member.clear();
+    if !(params.rheology || params.transfer) {
+        return member;
+    }
+    member.extend(p.kind.iter().map(|&k| matches!(k, Kind::Fluid | Kind::Static)));
+    // Deep particles stay members: they count in the overburden of any
+    // particle above them in their strip, and in the strip profiles the
+    // smoothing interpolates (a neighbouring strip's deep region can start
+    // higher); only their own results are skipped.
+    let input = column_input(params, &p.x, &p.y, &member, &p.c, &work.rho, deep);
+    // Only the mobile members need sorting: the bed's keys are cached in column order.
+    let order = fixed.map(|f| {
+        work.mobile_keys = stages::column::sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Fluid, params.l0);
+        stages::column::merge_members(&f.static_keys, &work.mobile_keys, &mut work.column_order);
+        work.column_order.as_slice()
+    });
+    column_stresses(params, &input, order, &work.bed, &mut work.stresses);
+    member
+}
+
+/// Step 3: the viscous acceleration at r^n into `work.visc_{x,y}`: with the
+/// rheology, Egashira's viscosity (MODEL.md §4) with ghost velocities behind
+/// the no-slip line, else the constant one. Returns the debris particles at
+/// the viscosity cap and all debris particles (both 0 without the rheology).
+pub(super) fn viscous(
+    params: &SolverParams,
+    walls: &[Polyline],
+    p: &Particles,
+    fixed: Option<&StaticBed>,
+    deep: Option<&[bool]>,
+    size: &StepSize,
+    work: &mut Workspace,
+) -> (usize, usize) {
+    let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
+    if !params.rheology {
+        let (vx, vy) = (&mut work.visc_x, &mut work.visc_y);
+        stages::viscosity::viscous_acceleration(params, size.viscosity, cloud, &p.vx, &p.vy, vx, vy);
+        return (0, 0);
+    }
+    // The viscosity cap slaved to this step (MODEL.md §4.6), or the fixed one.
+    let nu_max = params.nu_max.unwrap_or(params.viscous_number * params.l0 * params.l0 / size.dt);
+    // Distances from the no-slip line for the ghost velocities: over a
+    // STATIC bed the top static particle of the strip + l0/2 (MODEL.md
+    // §4.4), else the wall surface.
+    let fixed = fixed.expect("built with the rheology");
+    stages::rheology::no_slip_depths(
+        &p.kind,
+        &p.x,
+        &p.y,
+        &fixed.tops,
+        &fixed.fixed_depth,
+        walls,
+        params.l0,
+        deep,
+        &mut work.wall_depth,
+    );
+    stages::rheology::strain_rate(params, cloud, &p.vx, &p.vy, Some(&work.wall_depth), &mut work.gamma);
+    let input = stages::rheology::ViscosityInput {
+        kind: &p.kind,
+        c: &p.c,
+        gamma: &work.gamma,
+        pe: &work.stresses.pe,
+        rho: &work.rho,
+        depth: &work.wall_depth,
+        normal: &work.stresses.normal,
+        skip: deep,
+    };
+    let out = stages::rheology::ViscosityOutput {
+        eta: &mut work.eta,
+        eta_face: &mut work.eta_face,
+        eta_cap: &mut work.eta_cap,
+    };
+    let counts = stages::rheology::effective_viscosity(params, size.viscosity, nu_max, input, out);
+    let visc = stages::rheology::Viscosity { eta: &work.eta, eta_face: &work.eta_face, ghost: Some(&work.wall_depth) };
+    let (vx, vy) = (&mut work.visc_x, &mut work.visc_y);
+    stages::rheology::variable_viscous_acceleration(params, cloud, &p.vx, &p.vy, visc, &work.rho, vx, vy);
+    counts
+}
+
+/// Step 4: the predictor u*, r*.
+pub(super) fn predict(params: &SolverParams, p: &mut Particles, dt: f64, work: &Workspace) {
+    let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
+    stages::integrate::predict(m, dt, params.gravity, &work.visc_x, &work.visc_y);
+}
+
+/// Step 5: collision impulses on u*.
+pub(super) fn collisions(params: &SolverParams, p: &mut Particles, work: &mut Workspace) {
+    let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
+    stages::collision::collision_impulses(params, cloud, &p.vx, &p.vy, &work.rho, &mut work.dvx, &mut work.dvy);
+    stages::integrate::add_velocity(&p.kind, &mut p.vx, &mut p.vy, &work.dvx, &work.dvy);
+}
+
+/// Step 6a: the particle number density at r*.
+pub(super) fn number_density(params: &SolverParams, p: &mut Particles, deep: Option<&[bool]>, work: &Workspace) {
+    let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
+    stages::density::number_density(params.re_n, cloud, deep, &mut p.n);
+}
+
+/// Steps 6b–7a: the pressure at r* and its CMPS gradient. Deep particles keep
+/// their (stale) n and P: no mobile particle is within r_e^n of them at r*,
+/// so nobody reads their P, and `refresh_pressure` recomputes both for
+/// every output.
+pub(super) fn pressure(
+    params: &SolverParams,
+    size: &StepSize,
+    p: &mut Particles,
+    deep: Option<&[bool]>,
+    work: &mut Workspace,
+) {
+    let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
+    stages::pressure::pressure(params, size.sound_speed, cloud, deep, &p.n, &work.rho, &mut p.p);
+    let (ax, ay) = (&mut work.press_x, &mut work.press_y);
+    stages::gradient::pressure_acceleration(params, GradientForm::Cmps, cloud, &p.p, &work.rho, ax, ay);
+}
+
+/// Step 7: the corrector (with the settling damping), the inflow buffer
+/// driven rigidly, the periodic wrap; records the largest acceleration for
+/// the next step's body-force limit.
+pub(super) fn correct(params: &SolverParams, state: &mut State, buffer: Option<&Buffer>, dt: f64, work: &Workspace) {
+    let damping = if state.time < params.settle_time { params.settle_damping } else { 1.0 };
+    let p = &mut state.particles;
+    let m = Motion { kind: &p.kind, x: &mut p.x, y: &mut p.y, vx: &mut p.vx, vy: &mut p.vy };
+    stages::integrate::correct(m, dt, &work.press_x, &work.press_y, damping);
+    if let Some(b) = buffer {
+        stages::inflow::drive(p, &b.idx, &b.from, b.rule, b.speed, dt);
+    }
+    if params.period > 0.0 {
+        stages::integrate::wrap_periodic(&p.kind, &mut p.x, params.domain_min[0], params.period);
+    }
+    state.accel_max = stages::integrate::max_acceleration(
+        &p.kind,
+        params.gravity,
+        (&work.visc_x, &work.visc_y),
+        (&work.press_x, &work.press_y),
+    );
+}
+
+/// Concentration transfer toward the equilibrium gradient (MODEL.md §6) at
+/// r^{n+1}, between column members; buffer particles keep c_in (they are
+/// columns for the overburden but exchange nothing).
+pub(super) fn transfer(
+    params: &SolverParams,
+    p: &mut Particles,
+    buffer: Option<&Buffer>,
+    member: &[bool],
+    deep: Option<&[bool]>,
+    work: &mut Workspace,
+) {
+    work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep);
+    let m = &params.mixture;
+    let g = params.gravity[0].hypot(params.gravity[1]);
+    let exchanging: std::borrow::Cow<[bool]> = match buffer {
+        Some(b) => member.iter().zip(&b.mask).map(|(&m, &b)| m && !b).collect(),
+        None => std::borrow::Cow::Borrowed(member),
+    };
+    let member = &*exchanging;
+    let (pe, theta) = (&work.stresses.pe, &work.stresses.theta);
+    stages::transfer::equilibrium_gradients(m, member, &p.c, pe, theta, g, params.l0, deep, &mut work.gce);
+    work.fixed.clear();
+    work.fixed.extend(p.kind.iter().map(|&k| k == Kind::Static));
+    let input = stages::transfer::TransferInput {
+        member,
+        fixed: &work.fixed,
+        c: &p.c,
+        gce: &work.gce,
+        normal: &work.stresses.normal,
+        skip: deep,
+        k: params.relaxation_k,
+        n0_z: params.lattice_n.n0_z,
+        c_star: m.c_star,
+        re: params.re_n,
+    };
+    let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
+    stages::transfer::transfer(cloud, &input, &mut work.flux, &mut work.c_next);
+    std::mem::swap(&mut p.c, &mut work.c_next);
+    debug_assert!(p.c.iter().all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)), "0 ≤ c ≤ c*");
+}
+
+/// Deposition and erosion (MODEL.md §7) at r^{n+1}, from this step's
+/// stresses: mobilisation first (a particle freed this step supports
+/// nothing), then stopping; the exchanged sediment is booked. Returns the
+/// numbers stopped and mobilised.
+pub(super) fn bed_transitions(
+    params: &SolverParams,
+    state: &mut State,
+    fixed: Option<&StaticBed>,
+    buffer: Option<&Buffer>,
+    deep: Option<&[bool]>,
+    dt: f64,
+    work: &mut Workspace,
+) -> (usize, usize) {
+    let p = &mut state.particles;
+    // The transfer changed no position or kind: its lists serve.
+    if !params.transfer {
+        work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep);
+    }
+    let input = stages::bed::BedInput {
+        vx: &p.vx,
+        vy: &p.vy,
+        c: &p.c,
+        gamma: &work.gamma,
+        pe: &work.stresses.pe,
+        tau_drive: &work.stresses.tau_drive,
+        // The rheology stage set the caps (deposition needs it: scene validation).
+        eta_cap: &work.eta_cap,
+        normal: &work.stresses.normal,
+        theta: &work.stresses.theta,
+    };
+    let rules = stages::bed::Rules {
+        mixture: &params.mixture,
+        l0: params.l0,
+        stop_speed: params.stop_speed,
+        hysteresis: params.erosion_hysteresis,
+        exposure_radius: params.re_n,
+        clock: params.erosion_clock,
+    };
+    let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
+    let tops = &fixed.expect("built with deposition and erosion").tops;
+    let freed = stages::bed::mobilisation(cloud, &input, &rules, tops, dt, &mut state.erosion);
+    let mut stopping = stages::bed::stopping(cloud, &input, &rules, &freed);
+    if let Some(b) = buffer {
+        stopping.retain(|&i| !b.mask[i]); // the buffer is driven, it never rests
+    }
+    let t = stages::bed::Transitions { stopped: stopping, mobilised: freed };
+    state.exchange.add(&t, &p.c, params.l0 * params.l0);
+    stages::bed::apply(&t, &mut p.kind, &mut p.vx, &mut p.vy);
+    (t.stopped.len(), t.mobilised.len())
+}
+
+/// Free overfall (MODEL.md §8.2): particles past the end leave, with their totals.
+pub(super) fn outflow(params: &SolverParams, state: &mut State, work: &mut Workspace) {
+    let Some(rule) = &params.outflow else { return };
+    let p = &mut state.particles;
+    if let Some(keep) = stages::outflow::leaving(p, rule, params.l0, &params.mixture, &mut state.outflow) {
+        p.retain(&keep);
+        work.invalidate();
+    }
+}
+
+/// Inflow (MODEL.md §8.1): release what has crossed the buffer's face, then
+/// add the columns that are due.
+pub(super) fn inflow(params: &SolverParams, state: &mut State, buffer: &Buffer, dt: f64, work: &mut Workspace) {
+    let p = &mut state.particles;
+    stages::inflow::release(p, buffer.rule, &mut state.inflow);
+    let mass = params.mixture.mixture_density(buffer.rule.concentration) * params.l0 * params.l0;
+    if stages::inflow::generate(p, buffer.rule, &mut state.inflow, buffer.speed, dt, params.l0, mass) > 0 {
+        work.invalidate();
+    }
+}
