@@ -14,7 +14,7 @@ use mpsdf::sim::stages::column::{columns, ColumnInput};
 use mpsdf::sim::stages::density::number_density;
 use mpsdf::sim::stages::gradient::{pressure_acceleration, GradientForm};
 use mpsdf::sim::stages::rheology::{strain_rate, variable_viscous_acceleration, Viscosity};
-use mpsdf::sim::stages::transfer::{transfer, TransferInput};
+use mpsdf::sim::stages::transfer::{transfer, TransferInput, TransferScratch};
 use mpsdf::sim::stages::viscosity::{viscous_acceleration, Cloud};
 
 fn time(name: &str, reps: usize, per: f64, unit: &str, mut f: impl FnMut()) {
@@ -134,6 +134,6 @@ fn main() {
         c_star: 0.6,
         re: params.re_n,
     };
-    let (mut flux, mut c_next) = (Vec::new(), vec![0.0; n]);
-    time("transfer", 20, short as f64, "entry", || transfer(cloud, &t, &mut flux, &mut c_next));
+    let (mut scratch, mut c_next) = (TransferScratch::default(), vec![0.0; n]);
+    time("transfer", 20, short as f64, "entry", || transfer(cloud, &t, &mut scratch, &mut c_next));
 }

@@ -100,8 +100,8 @@ struct Workspace {
     c_next: Vec<f64>,
     gce: Vec<f64>,
     eta_face: Vec<f64>,
-    /// Per short-list entry: the raw transfer flux of the pair.
-    flux: Vec<f64>,
+    /// The transfer's pair fluxes and limiter factors.
+    transfer: stages::transfer::TransferScratch,
     /// Distance (m) from the no-slip line: fluid side for fluid particles, behind it for walls.
     wall_depth: Vec<f64>,
     /// Viscosity cap η_max = max(ρ_i ν_max, ρ_i ν) of the step (Pa s).
@@ -118,10 +118,10 @@ struct Workspace {
     /// Column sort keys: the mobile members of this step, and all members merged.
     mobile_keys: Vec<stages::column::SortKey>,
     column_order: Vec<stages::column::SortKey>,
-    /// Positions (m) at the start of the step, where the active set was
-    /// decided (only with `params.active_set`).
-    x0: Vec<f64>,
-    y0: Vec<f64>,
+    /// The mobile particles and their positions (m) at the start of the
+    /// step, where the active set was decided (only with `params.active_set`):
+    /// nothing else moves in a step.
+    mobile_start: Vec<(u32, f64, f64)>,
     /// Steps whose motion exceeded the active set's margin, so that the rest
     /// of the step ran without it (diagnostics only).
     active_fallbacks: u64,
@@ -181,6 +181,8 @@ impl Clone for Workspace {
 /// the frame), the grain overburden P_e (Pa) and the driving shear τ_drive (Pa).
 #[derive(Debug, Default)]
 struct BedStresses {
+    /// The column analysis behind them (scratch, reused).
+    columns: stages::column::Columns,
     theta: Vec<f64>,
     normal: Vec<[f64; 2]>,
     pe: Vec<f64>,

@@ -111,8 +111,7 @@ pub(super) fn active_set(
     if !mask.contains(&true) {
         return None;
     }
-    work.x0.clone_from(&p.x);
-    work.y0.clone_from(&p.y);
+    stages::active::mobile_positions(&p.kind, &p.x, &p.y, &mut work.mobile_start);
     Some(mask)
 }
 
@@ -133,7 +132,7 @@ pub(super) fn guard_active_set(
     work: &mut Workspace,
 ) {
     let Some(mask) = deep.take() else { return };
-    let moved = stages::active::max_fluid_displacement(&p.kind, &p.x, &p.y, &work.x0, &work.y0, period_of(params));
+    let moved = stages::active::max_fluid_displacement(&work.mobile_start, &p.x, &p.y, period_of(params));
     if moved <= stages::active::margin(params) {
         *deep = Some(mask);
         return;
@@ -143,7 +142,12 @@ pub(super) fn guard_active_set(
     // Skipping the others changes no value of the deep ones (`stages::column`).
     if !member.is_empty() {
         let only_deep: Vec<bool> = mask.iter().map(|&d| !d).collect();
-        let input = column_input(params, &work.x0, &work.y0, member, &p.c, &work.rho, Some(&only_deep));
+        // r^n: the mobile particles back where they were, the rest never moved.
+        let (mut x0, mut y0) = (p.x.clone(), p.y.clone());
+        for &(i, x, y) in &work.mobile_start {
+            (x0[i as usize], y0[i as usize]) = (x, y);
+        }
+        let input = column_input(params, &x0, &y0, member, &p.c, &work.rho, Some(&only_deep));
         column_stresses(params, &input, None, &work.bed, &mut work.stresses);
     }
 }
@@ -173,18 +177,20 @@ fn column_stresses(
     bed: &BedProfile,
     out: &mut BedStresses,
 ) {
-    let cols = match order {
-        Some(order) => stages::column::columns_sorted(input, order),
-        None => stages::column::columns(input),
-    };
+    let cols = &mut out.columns;
+    match order {
+        Some(order) => stages::column::columns_sorted_into(input, order, cols),
+        None => *cols = stages::column::columns(input),
+    }
     let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed };
+    let cols = &out.columns;
     let out = stages::column::LocalStresses {
         theta: &mut out.theta,
         normal: &mut out.normal,
         pe: &mut out.pe,
         tau_drive: &mut out.tau_drive,
     };
-    stages::column::local_stresses(&cols, input, &frame, params.mixture.sigma - params.mixture.rho, input.skip, out);
+    stages::column::local_stresses(cols, input, &frame, params.mixture.sigma - params.mixture.rho, input.skip, out);
 }
 
 /// Column analysis at r^n (MODEL.md §4.5): the grain overburden P_e and the
@@ -373,7 +379,7 @@ pub(super) fn transfer(
         re: params.re_n,
     };
     let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-    stages::transfer::transfer(cloud, &input, &mut work.flux, &mut work.c_next);
+    stages::transfer::transfer(cloud, &input, &mut work.transfer, &mut work.c_next);
     std::mem::swap(&mut p.c, &mut work.c_next);
     debug_assert!(p.c.iter().all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)), "0 ≤ c ≤ c*");
 }

@@ -222,17 +222,26 @@ pub fn keep_strip_tops(deep: &mut [bool], x: &[f64], y: &[f64], tops: &Strips<Op
     });
 }
 
-/// The largest displacement (m) of a mobile particle from (x0, y0) to (x, y),
-/// by the nearest image in a periodic domain. NaN positions count as
-/// infinitely far. A maximum, so exact in any order.
-pub fn max_fluid_displacement(kind: &[Kind], x: &[f64], y: &[f64], x0: &[f64], y0: &[f64], period: Period) -> f64 {
+/// The mobile particles (index, x, y in m) where they are now: only they
+/// move within a step (the predictor, corrector, inflow drive and periodic
+/// wrap touch kind Fluid alone), so this is all of r^n that can change.
+pub fn mobile_positions(kind: &[Kind], x: &[f64], y: &[f64], out: &mut Vec<(u32, f64, f64)>) {
+    out.clear();
+    out.extend((0..kind.len()).filter(|&i| kind[i] == Kind::Fluid).map(|i| (i as u32, x[i], y[i])));
+}
+
+/// The largest displacement (m) of a mobile particle from where `start`
+/// ([`mobile_positions`]) saw it to (x, y), by the nearest image in a
+/// periodic domain. NaN positions count as infinitely far. A maximum, so
+/// exact in any order.
+pub fn max_fluid_displacement(start: &[(u32, f64, f64)], x: &[f64], y: &[f64], period: Period) -> f64 {
     let length = period.map_or(0.0, |p| p.1);
-    (0..kind.len())
-        .into_par_iter()
+    start
+        .par_iter()
         .with_min_len(4096)
-        .filter(|&i| kind[i] == Kind::Fluid)
-        .map(|i| {
-            let d = min_image(x[i] - x0[i], length).hypot(y[i] - y0[i]);
+        .map(|&(i, x0, y0)| {
+            let i = i as usize;
+            let d = min_image(x[i] - x0, length).hypot(y[i] - y0);
             if d.is_nan() {
                 f64::INFINITY
             } else {
@@ -414,10 +423,13 @@ mod tests {
         let y0 = [0.0; 4];
         let x = [0.003, 5.0, 0.005, 7.0];
         let y = [0.004, 0.0, 0.0, 0.0];
+        let mut start = Vec::new();
+        mobile_positions(&k, &x0, &y0, &mut start);
+        assert_eq!(start, [(0, 0.0, 0.0), (2, 0.99, 0.0)], "the mobile ones only");
         // Not periodic: particle 2 moved 0.985 m; periodic with length 1: 0.015 m.
-        assert!((max_fluid_displacement(&k, &x, &y, &x0, &y0, None) - 0.985).abs() < 1e-12);
-        assert!((max_fluid_displacement(&k, &x, &y, &x0, &y0, Some((0.0, 1.0))) - 0.015).abs() < 1e-12);
+        assert!((max_fluid_displacement(&start, &x, &y, None) - 0.985).abs() < 1e-12);
+        assert!((max_fluid_displacement(&start, &x, &y, Some((0.0, 1.0))) - 0.015).abs() < 1e-12);
         let xn = [f64::NAN, 0.0, 0.99, 0.0];
-        assert_eq!(max_fluid_displacement(&k, &xn, &y, &x0, &y0, None), f64::INFINITY);
+        assert_eq!(max_fluid_displacement(&start, &xn, &y, None), f64::INFINITY);
     }
 }

@@ -176,8 +176,13 @@ pub fn mobilisation(
     // Per strip with a STATIC particle: the column top, then the mobile
     // flow above the top STATIC particle; in index order, so the sums do not
     // depend on the thread count.
-    let mut strips = tops.map(|&top| (f64::NEG_INFINITY, StripFlow { top, ..Default::default() }));
-    for i in (0..n).filter(|&i| matches!(kind[i], Kind::Fluid | Kind::Static)) {
+    // The highest STATIC particle of a strip is its top: only the mobile
+    // ones need a look (the bed is most of the particles).
+    let mut strips = tops.map(|&top| {
+        let column_top = top.map_or(f64::NEG_INFINITY, |(y, _)| y);
+        (column_top, StripFlow { top, ..Default::default() })
+    });
+    for i in (0..n).filter(|&i| kind[i] == Kind::Fluid) {
         if let Some((column_top, _)) = strips.get_mut(strips.key(cloud.x[i])) {
             *column_top = column_top.max(cloud.y[i]);
         }

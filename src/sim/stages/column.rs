@@ -330,6 +330,22 @@ fn lowest_wanted(input: &ColumnInput, order: &[SortKey], ranges: &[(i64, usize, 
     ranges.iter().map(|&(key, ..)| low[(key - first.0) as usize]).collect()
 }
 
+/// The end of the run of strip key `order[start].0` that starts at
+/// `start`. A gallop from `start`: a strip is a few dozen members of an
+/// order of 10⁵, and a binary search over the whole rest cost a cache miss
+/// per halving for every strip (80 % of the column analysis at the seed's
+/// t = 0 state).
+fn run_end(order: &[SortKey], start: usize) -> usize {
+    let key = order[start].0;
+    let (mut last, mut stride) = (start, 1);
+    while last + stride < order.len() && order[last + stride].0 == key {
+        last += stride;
+        stride *= 2;
+    }
+    let bound = (last + stride).min(order.len());
+    last + 1 + order[last + 1..bound].partition_point(|e| e.0 == key)
+}
+
 /// Runs the column analysis.
 pub fn columns(input: &ColumnInput) -> Columns {
     let order = sort_members(input.along, input.height, |i| input.member[i], input.l0);
@@ -339,6 +355,14 @@ pub fn columns(input: &ColumnInput) -> Columns {
 /// The column analysis over members already in column order (`order`, from
 /// [`sort_members`] or [`merge_members`]: exactly the members of `input`).
 pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
+    let mut out = Columns::default();
+    columns_sorted_into(input, order, &mut out);
+    out
+}
+
+/// [`columns_sorted`] into `out`'s buffers (a step reuses them: no
+/// allocation, no fresh pages to fault in).
+pub fn columns_sorted_into(input: &ColumnInput, order: &[SortKey], out: &mut Columns) {
     let n = input.along.len();
     let l0 = input.l0;
     // Strips as ranges of `order`, and the lowest member of each whose own
@@ -347,7 +371,7 @@ pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
     let mut start = 0;
     while start < order.len() {
         let key = order[start].0;
-        let end = start + order[start..].partition_point(|e| e.0 == key);
+        let end = run_end(order, start);
         ranges.push((key, start, end));
         start = end;
     }
@@ -398,7 +422,10 @@ pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
         strips.push(Strip { key, top: members[members.len() - 1].1, nodes });
     }
 
-    let mut out = Columns { c_above: vec![0.0; n], rho_above: vec![0.0; n], surface: vec![0.0; n] };
+    for v in [&mut out.c_above, &mut out.rho_above, &mut out.surface] {
+        v.clear();
+        v.resize(n, 0.0);
+    }
     let weight = |d: usize| 1.0 - d as f64 / (input.smoothing as f64 + 1.0);
     // Gather per strip: each particle reads the strips around its own.
     let results: Vec<Vec<(usize, f64, f64, f64)>> = (0..strips.len())
@@ -439,12 +466,33 @@ pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
             out.surface[i] = s;
         }
     }
-    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The gallop finds every run's end where a binary search over the rest does.
+    #[test]
+    fn run_end_is_the_end_of_each_strip_run() {
+        for lengths in [vec![1], vec![1, 1, 1], vec![3, 1, 7, 64, 2, 1, 33, 128, 5], vec![1000]] {
+            let order: Vec<SortKey> = lengths
+                .iter()
+                .enumerate()
+                .flat_map(|(k, &len)| (0..len).map(move |j| (k as i64 * 3 - 7, j as f64, j)))
+                .collect();
+            let mut start = 0;
+            let mut ends = Vec::new();
+            while start < order.len() {
+                let end = run_end(&order, start);
+                let key = order[start].0;
+                assert_eq!(end, start + order[start..].partition_point(|e| e.0 == key));
+                ends.push(end - start);
+                start = end;
+            }
+            assert_eq!(ends, lengths);
+        }
+    }
 
     /// A lattice layer: columns × rows, bottom row at y = l0/2, surface
     /// heights given per column.

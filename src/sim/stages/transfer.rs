@@ -103,55 +103,70 @@ pub fn equilibrium_gradients(
     });
 }
 
+/// The transfer's scratch, kept between steps: per short-list entry the raw
+/// pair flux, per particle the limiter factors (R⁺, R⁻).
+#[derive(Debug, Default)]
+pub struct TransferScratch {
+    flux: Vec<f64>,
+    factors: Vec<(f64, f64)>,
+}
+
 /// Writes the updated concentrations into `out` (non-members keep theirs).
-/// `flux` is scratch, resized to the total short-list length.
-pub fn transfer(cloud: Cloud, t: &TransferInput, flux: &mut Vec<f64>, out: &mut [f64]) {
+pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, out: &mut [f64]) {
     let n = t.c.len();
     let lists = cloud.lists;
+    let TransferScratch { flux, factors } = scratch;
     flux.resize(lists.short_offset(n), 0.0);
+    factors.resize(n, (1.0, 1.0));
     let scale = 1.0 / (t.k * t.n0_z);
     // Pass 1: the raw pair fluxes (kept for pass 2), then gains and losses →
-    // limiter factors R⁺ (room to c*) and R⁻ (what there is to give).
-    let mut rows: Vec<&mut [f64]> = Vec::with_capacity(n);
-    let mut rest = flux.as_mut_slice();
-    for i in 0..n {
-        let (row, tail) = rest.split_at_mut(lists.short(i).len());
-        rows.push(row);
-        rest = tail;
-    }
-    let factors: Vec<(f64, f64)> = rows
-        .into_par_iter()
-        .enumerate()
-        .with_min_len(MIN_LEN)
-        .map(|(i, row)| {
-            // A skipped particle has no flux, so no limit; nobody reads its row.
-            if !t.member[i] || t.skip.is_some_and(|s| s[i]) {
-                return (1.0, 1.0);
-            }
-            let (mut gain, mut loss) = (0.0, 0.0);
-            let (xi, yi) = (cloud.x[i], cloud.y[i]);
-            for (slots, js) in row.chunks_mut(LANES).zip(lists.short(i).chunks(LANES)) {
-                let b = pair_block(xi, yi, js, cloud.x, cloud.y, t.re, cloud.period);
-                for (k, (slot, &j)) in slots.iter_mut().zip(js).enumerate() {
-                    let j = j as usize;
-                    let f = if pair_active(t, i, j) {
-                        raw_flux(t, i, j, (b.dx[k], b.dy[k], b.w[k], b.inv_r2[k]), scale)
-                    } else {
-                        0.0
-                    };
-                    *slot = f;
-                    if f > 0.0 {
-                        gain += f;
-                    } else {
-                        loss -= f;
-                    }
+    // limiter factors R⁺ (room to c*) and R⁻ (what there is to give). In
+    // blocks of particles, each with its own stretch of `flux`.
+    let limits = |i: usize, row: &mut [f64]| {
+        // A skipped particle has no flux, so no limit; nobody reads its row.
+        if !t.member[i] || t.skip.is_some_and(|s| s[i]) {
+            return (1.0, 1.0);
+        }
+        let (mut gain, mut loss) = (0.0, 0.0);
+        let (xi, yi) = (cloud.x[i], cloud.y[i]);
+        for (slots, js) in row.chunks_mut(LANES).zip(lists.short(i).chunks(LANES)) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, t.re, cloud.period);
+            for (k, (slot, &j)) in slots.iter_mut().zip(js).enumerate() {
+                let j = j as usize;
+                let f = if pair_active(t, i, j) {
+                    raw_flux(t, i, j, (b.dx[k], b.dy[k], b.w[k], b.inv_r2[k]), scale)
+                } else {
+                    0.0
+                };
+                *slot = f;
+                if f > 0.0 {
+                    gain += f;
+                } else {
+                    loss -= f;
                 }
             }
-            let up = if gain > 0.0 { ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
-            let down = if loss > 0.0 { (t.c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
-            (up, down)
-        })
-        .collect();
+        }
+        let up = if gain > 0.0 { ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
+        let down = if loss > 0.0 { (t.c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
+        (up, down)
+    };
+    let mut blocks = Vec::with_capacity(n.div_ceil(MIN_LEN));
+    let (mut rows, mut fs) = (flux.as_mut_slice(), factors.as_mut_slice());
+    for start in (0..n).step_by(MIN_LEN) {
+        let end = (start + MIN_LEN).min(n);
+        let (block_rows, rest) = rows.split_at_mut(lists.short_offset(end) - lists.short_offset(start));
+        let (block_fs, rest_fs) = fs.split_at_mut(end - start);
+        (rows, fs) = (rest, rest_fs);
+        blocks.push((start, block_rows, block_fs));
+    }
+    blocks.into_par_iter().for_each(|(start, mut rows, fs)| {
+        for (k, f) in fs.iter_mut().enumerate() {
+            let (row, rest) = std::mem::take(&mut rows).split_at_mut(lists.short(start + k).len());
+            rows = rest;
+            *f = limits(start + k, row);
+        }
+    });
+    let factors = &*factors;
     // Pass 2: limited fluxes, each pair scaled by the factor both ends agree on.
     let flux = &*flux;
     out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
@@ -254,7 +269,7 @@ mod tests {
         let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         let mut next = vec![0.0; n];
         for _ in 0..10_000 {
-            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 2.0), &mut Vec::new(), &mut next);
+            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 2.0), &mut TransferScratch::default(), &mut next);
             std::mem::swap(&mut c, &mut next);
             assert!(c.iter().all(|&v| (-1e-15..=0.6 + 1e-15).contains(&v)), "bounds");
         }
@@ -275,7 +290,7 @@ mod tests {
         let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
         let mut next = vec![0.0; n];
         for _ in 0..20_000 {
-            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 5.0), &mut Vec::new(), &mut next);
+            transfer(cloud, &input(&member, &fixed, &c, &gce, &theta, 5.0), &mut TransferScratch::default(), &mut next);
             std::mem::swap(&mut c, &mut next);
         }
         // Central column, rows away from the top and bottom (kernel truncation there).
