@@ -112,8 +112,10 @@ struct Workspace {
     bed: BedProfile,
     /// What depends only on the fixed particles, kept while they do not change.
     static_bed: Option<static_bed::StaticBed>,
-    /// Column members (MOBILE or STATIC) and STATIC flags of this step.
+    /// Column members (MOBILE or STATIC), the members that exchange
+    /// sediment (not the inflow buffer) and the STATIC flags of this step.
     member: Vec<bool>,
+    exchanging: Vec<bool>,
     fixed: Vec<bool>,
     /// Column sort keys: the mobile members of this step, and all members merged.
     mobile_keys: Vec<stages::column::SortKey>,

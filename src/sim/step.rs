@@ -357,11 +357,14 @@ pub(super) fn transfer(
     work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep);
     let m = &params.mixture;
     let g = params.gravity[0].hypot(params.gravity[1]);
-    let exchanging: std::borrow::Cow<[bool]> = match buffer {
-        Some(b) => member.iter().zip(&b.mask).map(|(&m, &b)| m && !b).collect(),
-        None => std::borrow::Cow::Borrowed(member),
+    let member: &[bool] = match buffer {
+        Some(b) => {
+            work.exchanging.clear();
+            work.exchanging.extend(member.iter().zip(&b.mask).map(|(&m, &b)| m && !b));
+            &work.exchanging
+        }
+        None => member,
     };
-    let member = &*exchanging;
     let (pe, theta) = (&work.stresses.pe, &work.stresses.theta);
     stages::transfer::equilibrium_gradients(m, member, &p.c, pe, theta, g, params.l0, deep, &mut work.gce);
     work.fixed.clear();
