@@ -37,7 +37,7 @@ pub struct BenchReport {
     pub mobile_particle_steps_per_second: f64,
     /// STATIC particles at the end (deposits and beds; 0 in water scenes).
     pub static_particles: usize,
-    /// `solver.active_set`, and the mean number of deep STATIC particles it
+    /// `solver.active_set`, and the mean number of deep fixed particles it
     /// skipped per timed step (0 with it off).
     pub active_set: bool,
     pub deep_per_step: f64,

@@ -301,29 +301,31 @@ impl Simulation {
         let fixed = step::fixed_bed(params, walls, &state.particles, work);
         let mut deep =
             timed(&mut times.neighbours, || step::active_set(params, &state.particles, fixed.as_ref(), work));
-        let deep_count = deep.as_ref().map_or(0, |d| d.iter().filter(|&&d| d).count());
+        let deep_count = deep.as_ref().map_or(0, |d| d.count);
         let p = &state.particles;
-        timed(&mut times.neighbours, || work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref()));
+        timed(&mut times.neighbours, || step::ensure_lists(params, p, fixed.as_ref(), step::pairs(&deep), work));
 
         // 2. Column analysis and local bed frame at r^n; 3. viscous acceleration at r^n.
-        let member = timed(&mut times.forces, || step::bed_frame(params, p, fixed.as_ref(), deep.as_deref(), work));
-        let (debris, at_cap) =
-            timed(&mut times.forces, || step::viscous(params, walls, p, fixed.as_ref(), deep.as_deref(), &size, work));
+        let member =
+            timed(&mut times.forces, || step::bed_frame(params, p, fixed.as_ref(), step::columns(&deep), work));
+        let (debris, at_cap) = timed(&mut times.forces, || {
+            step::viscous(params, walls, p, fixed.as_ref(), step::pairs(&deep), &size, work)
+        });
 
         // 4. Predictor u*, r*; the pressure at r* must not read a deep particle.
         let p = &mut state.particles;
         timed(&mut times.integrate, || step::predict(params, p, dt, work));
         timed(&mut times.neighbours, || {
             step::guard_active_set(&mut deep, params, p, &member, work);
-            work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep.as_deref())
+            step::ensure_lists(params, p, fixed.as_ref(), step::pairs(&deep), work)
         });
         // 5. Collisions on u*.
         if params.collision {
             timed(&mut times.forces, || step::collisions(params, p, work));
         }
         // 6. Number density and pressure at r*; 7. CMPS gradient and corrector.
-        timed(&mut times.density, || step::number_density(params, p, deep.as_deref(), work));
-        timed(&mut times.pressure, || step::pressure(params, &size, p, deep.as_deref(), work));
+        timed(&mut times.density, || step::number_density(params, p, step::pairs(&deep), work));
+        timed(&mut times.pressure, || step::pressure(params, &size, p, step::pairs(&deep), work));
         timed(&mut times.integrate, || step::correct(params, state, buffer.as_ref(), dt, work));
 
         // The transfer and the bed rules at r^{n+1} must not read a deep particle either.
@@ -331,12 +333,14 @@ impl Simulation {
         // 8. Concentration transfer; 9. MOBILE ↔ STATIC.
         if params.transfer {
             let p = &mut state.particles;
-            timed(&mut times.forces, || step::transfer(params, p, buffer.as_ref(), &member, deep.as_deref(), work));
+            timed(&mut times.forces, || {
+                step::transfer(params, p, fixed.as_ref(), buffer.as_ref(), &member, step::pairs(&deep), work)
+            });
         }
         let (mut stopped, mut mobilised) = (0, 0);
         if params.deposition_erosion {
             (stopped, mobilised) = timed(&mut times.bed, || {
-                step::bed_transitions(params, state, fixed.as_ref(), buffer.as_ref(), deep.as_deref(), dt, work)
+                step::bed_transitions(params, state, fixed.as_ref(), buffer.as_ref(), step::pairs(&deep), dt, work)
             });
         }
         // The fixed set changed: the cache goes with it.

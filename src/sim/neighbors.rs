@@ -13,9 +13,11 @@
 //! when the lists were rebuilt, or on the thread count.
 //!
 //! A gather mask (`skip`) leaves chosen particles without a list of their
-//! own (the active set: deep STATIC particles, `stages::active`); they still
+//! own (the active set: deep fixed particles, `stages::active`); they still
 //! appear in everyone else's lists. A later `ensure` rebuilds whenever a
 //! particle that gathers and is not skipped now had no list at the last build.
+//! `ensure_moved` tests only the particles its caller names as movers (a
+//! step's mobile ones) for displacement, with the same answer.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -67,6 +69,10 @@ pub struct NeighborLists {
     /// Which particles got a list at the last build; empty when every
     /// particle that gathers got one.
     listed: Vec<bool>,
+    /// The particles callers of [`NeighborLists::ensure_moved`] named as
+    /// movers since the last build, once each (`noted` marks them).
+    moved: Vec<u32>,
+    noted: Vec<bool>,
     /// Number of builds so far (diagnostics only).
     pub builds: u64,
 }
@@ -145,6 +151,47 @@ impl NeighborLists {
         }
         self.build_with(method, kind, x, y, skip);
         true
+    }
+
+    /// [`NeighborLists::ensure`] when the caller knows which particles can
+    /// have moved since the previous `ensure` or `ensure_moved`: `movers`
+    /// (any order, repeats allowed). Only they and the movers named since
+    /// the last build are tested for displacement; every other particle has
+    /// not moved since it was last tested or built, so the answer is the
+    /// full test's. A step whose motion touches only its mobile particles
+    /// tests O(mobile) positions instead of all of them.
+    pub fn ensure_moved(
+        &mut self,
+        method: SearchMethod,
+        kind: &[Kind],
+        x: &[f64],
+        y: &[f64],
+        skip: Option<&[bool]>,
+        movers: &[u32],
+    ) -> bool {
+        if self.valid && self.built_x.len() == x.len() && !self.missing(kind, skip) {
+            for &i in movers {
+                if !std::mem::replace(&mut self.noted[i as usize], true) {
+                    self.moved.push(i);
+                }
+            }
+            if !self.moved_too_far_of(&self.moved, x, y) {
+                return false;
+            }
+        }
+        self.build_with(method, kind, x, y, skip);
+        true
+    }
+
+    /// Whether one of `who` moved more than skin/2 since the build.
+    fn moved_too_far_of(&self, who: &[u32], x: &[f64], y: &[f64]) -> bool {
+        let limit = 0.25 * self.skin * self.skin;
+        who.iter().any(|&i| {
+            let i = i as usize;
+            let dx = super::kernel::min_image(x[i] - self.built_x[i], self.period);
+            let dy = y[i] - self.built_y[i];
+            !(dx * dx + dy * dy <= limit)
+        })
     }
 
     /// True when some particle that gathers and is not skipped has no list.
@@ -291,6 +338,9 @@ impl NeighborLists {
         self.built_x.extend_from_slice(x);
         self.built_y.clear();
         self.built_y.extend_from_slice(y);
+        self.moved.clear();
+        self.noted.clear();
+        self.noted.resize(n, false);
         self.listed.clear();
         if skip.is_some_and(|s| (0..n).any(|i| s[i] && gathers(kind[i]))) {
             self.listed.extend((0..n).map(wants));
@@ -506,6 +556,40 @@ mod tests {
         assert!(!lists.ensure(SearchMethod::Cells, &kind, &x, &y, None));
         x[5] += 0.0002;
         assert!(lists.ensure(SearchMethod::Cells, &kind, &x, &y, None));
+    }
+
+    /// Told which particles moved since the previous call, the lists rebuild
+    /// exactly when the full test would, over a run of moves of changing
+    /// subsets, a move between calls that later stops, and a full `ensure`
+    /// in between.
+    #[test]
+    fn named_movers_rebuild_exactly_when_the_full_test_does() {
+        let (kind, mut x, mut y) = cloud(400, 4);
+        let mut full = NeighborLists::new(0.02, 0.01, 0.004);
+        let mut named = full.clone();
+        let mut seed = 11u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut rebuilds = 0;
+        for call in 0..400 {
+            // A changing subset moves: some particles move for a while and then rest.
+            let movers: Vec<u32> = (0..x.len() as u32).filter(|&i| (i as usize + call / 20) % 7 == 0).collect();
+            for &i in &movers {
+                x[i as usize] += 6e-4 * (next() - 0.3);
+                y[i as usize] += 6e-4 * (next() - 0.5);
+            }
+            let a = full.ensure(SearchMethod::Cells, &kind, &x, &y, None);
+            let b = if call % 37 == 5 {
+                named.ensure(SearchMethod::Cells, &kind, &x, &y, None)
+            } else {
+                named.ensure_moved(SearchMethod::Cells, &kind, &x, &y, None, &movers)
+            };
+            assert_eq!(a, b, "call {call}");
+            rebuilds += a as usize;
+        }
+        assert!(rebuilds > 5, "{rebuilds} rebuilds: the test must exercise them");
     }
 
     #[test]

@@ -109,8 +109,9 @@ pub struct SolverParams {
     /// Bed angle θ (rad) of the frame for the column analysis and the
     /// equilibrium gradient: the slope of a slope-aligned frame, 0 otherwise.
     pub slope: f64,
-    /// The active set (`stages::active`): deep STATIC particles get no
-    /// neighbour list and are skipped by the per-particle stages. Speed only:
+    /// The active set (`stages::active`): deep fixed particles (walls,
+    /// dummies, STATIC bed far from the flow) get no neighbour list and are
+    /// skipped by the per-particle stages. Speed only:
     /// the results are the same bits either way.
     pub active_set: bool,
 }

@@ -19,7 +19,7 @@ use rayon::prelude::*;
 
 use super::geometry::Polyline;
 use super::particles::{Kind, Particles};
-use super::stages::active::FixedCells;
+use super::stages::active::{self, FixedCells, Period};
 use super::stages::bed::static_tops;
 use super::stages::column::{sort_members, SortKey, Strips};
 use super::stages::rheology::no_slip_depth;
@@ -41,6 +41,8 @@ pub struct StaticBed {
     /// The active set's per-particle inputs (`stages::active::FixedCells`);
     /// None without the active set.
     pub deep_cells: Option<FixedCells>,
+    /// The mobile particles (kind Fluid), ascending: the complement of the fixed set.
+    pub mobile: Vec<u32>,
 }
 
 /// Which parts a scene's stages read.
@@ -48,8 +50,9 @@ pub struct StaticBed {
 pub struct Needs {
     pub depth: bool,
     pub columns: bool,
-    /// The active set's cell size R_a (m), and whether strip tops stay active.
-    pub deep: Option<(f64, bool)>,
+    /// The active set's cell size R_a (m), the periodic x axis, and whether
+    /// strip tops keep their column results.
+    pub deep: Option<(f64, Period, bool)>,
 }
 
 impl StaticBed {
@@ -66,10 +69,11 @@ impl StaticBed {
         }
         let static_keys =
             if needs.columns { sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Static, l0) } else { Vec::new() };
-        let deep_cells = needs
-            .deep
-            .map(|(radius, keep_tops)| FixedCells::new(&p.kind, &p.x, &p.y, radius, keep_tops.then_some(&tops)));
-        StaticBed { kinds: p.kind.clone(), tops, fixed_depth, static_keys, deep_cells }
+        let deep_cells = needs.deep.map(|(radius, period, keep_tops)| {
+            FixedCells::new(&p.kind, &p.x, &p.y, radius, period, keep_tops.then_some(&tops))
+        });
+        let mobile = active::mobile_indices(&p.kind);
+        StaticBed { kinds: p.kind.clone(), tops, fixed_depth, static_keys, deep_cells, mobile }
     }
 
     /// True while it still describes these particles' fixed set.

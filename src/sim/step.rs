@@ -8,6 +8,7 @@ use super::geometry::{BedProfile, Polyline};
 use super::params::{InflowRule, SolverParams};
 use super::particles::{Kind, Particles};
 use super::stages;
+use super::stages::active::Deep;
 use super::stages::gradient::GradientForm;
 use super::stages::integrate::Motion;
 use super::stages::timestep::StepSize;
@@ -70,7 +71,7 @@ pub(super) fn fixed_bed(
     let needs = static_bed::Needs {
         depth: params.rheology,
         columns: params.rheology || params.transfer,
-        deep: params.active_set.then(|| (stages::active::radius(params), params.deposition_erosion)),
+        deep: params.active_set.then(|| (stages::active::radius(params), period_of(params), params.deposition_erosion)),
     };
     (params.rheology || params.deposition_erosion).then(|| match work.static_bed.take() {
         Some(cached) if cached.matches(&p.kind) => cached,
@@ -78,41 +79,68 @@ pub(super) fn fixed_bed(
     })
 }
 
+/// Brings the neighbour lists up to date at the current positions for the
+/// particles `deep` does not skip. With a fixed bed, only its mobile
+/// particles are tested for displacement: they are kind Fluid at the start
+/// of the step, and only those move, within a step and between steps (every
+/// other change of positions invalidates the lists). Kinds change only in
+/// the bed transitions at the end of a step, which run only with the
+/// transfer or the bed rules, and both ensure the lists at r^{n+1}, after the
+/// step's last motion: so the particles a next step calls mobile include
+/// every particle that moved since then.
+pub(super) fn ensure_lists(
+    params: &SolverParams,
+    p: &Particles,
+    fixed: Option<&StaticBed>,
+    deep: Option<&[bool]>,
+    work: &mut Workspace,
+) {
+    match fixed {
+        Some(f) => work.lists.ensure_moved(params.search, &p.kind, &p.x, &p.y, deep, &f.mobile),
+        None => work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep),
+    };
+}
+
 fn period_of(params: &SolverParams) -> Option<(f64, f64)> {
     (params.period > 0.0).then_some((params.domain_min[0], params.period))
 }
 
-/// The active set (`stages::active`): deep STATIC particles, decided once
-/// at r^n from kinds and positions, get no list of their own and no
-/// per-particle work this step; they stay neighbours of the rest. `None`
-/// when it is off or nothing is deep.
+/// The active set (`stages::active`): deep fixed particles, decided once
+/// at r^n from kinds and positions, get no list of their own and no pair
+/// work this step (those below their strip's top no column results either);
+/// they stay neighbours of the rest. `None` when it is off or nothing is deep.
 pub(super) fn active_set(
     params: &SolverParams,
     p: &Particles,
     fixed: Option<&StaticBed>,
     work: &mut Workspace,
-) -> Option<Vec<bool>> {
+) -> Option<Deep> {
     if !params.active_set {
         return None;
     }
-    let period = period_of(params);
-    // The mobilisation reads a strip's top even with no mobile particle near:
-    // the cached cells know which particles are tops (`keep_strip_tops`).
-    let mask = match fixed.and_then(|f| f.deep_cells.as_ref()) {
-        Some(cells) => stages::active::deep_static_cached(&p.kind, &p.x, &p.y, cells, period),
-        None => {
-            let mut mask = stages::active::deep_static(&p.kind, &p.x, &p.y, stages::active::radius(params), period);
-            if let (true, Some(f)) = (params.deposition_erosion, fixed) {
-                stages::active::keep_strip_tops(&mut mask, &p.x, &p.y, &f.tops);
-            }
-            mask
+    match fixed {
+        Some(f) => {
+            let cells = f.deep_cells.as_ref().expect("built with the active set");
+            stages::active::mobile_positions(&f.mobile, &p.x, &p.y, &mut work.mobile_start);
+            cells.deep(&f.mobile, &p.x, &p.y)
         }
-    };
-    if !mask.contains(&true) {
-        return None;
+        None => {
+            let mobile = stages::active::mobile_indices(&p.kind);
+            stages::active::mobile_positions(&mobile, &p.x, &p.y, &mut work.mobile_start);
+            // No fixed bed: no mobilisation, whose strip tops would keep their column results.
+            stages::active::deep_set(&p.kind, &p.x, &p.y, stages::active::radius(params), period_of(params), None)
+        }
     }
-    stages::active::mobile_positions(&p.kind, &p.x, &p.y, &mut work.mobile_start);
-    Some(mask)
+}
+
+/// The pair mask of the active set.
+pub(super) fn pairs(deep: &Option<Deep>) -> Option<&[bool]> {
+    deep.as_ref().map(|d| d.pairs.as_slice())
+}
+
+/// The column mask of the active set.
+pub(super) fn columns(deep: &Option<Deep>) -> Option<&[bool]> {
+    deep.as_ref().map(|d| d.columns.as_slice())
 }
 
 /// Keeps the active set for the rest of the step only while no mobile
@@ -125,23 +153,23 @@ pub(super) fn active_set(
 /// of r^n (c and ρ_m have not changed yet this step), which gives every
 /// other particle the values it already has.
 pub(super) fn guard_active_set(
-    deep: &mut Option<Vec<bool>>,
+    deep: &mut Option<Deep>,
     params: &SolverParams,
     p: &Particles,
     member: &[bool],
     work: &mut Workspace,
 ) {
-    let Some(mask) = deep.take() else { return };
+    let Some(set) = deep.take() else { return };
     let moved = stages::active::max_fluid_displacement(&work.mobile_start, &p.x, &p.y, period_of(params));
     if moved <= stages::active::margin(params) {
-        *deep = Some(mask);
+        *deep = Some(set);
         return;
     }
     work.active_fallbacks += 1;
     // The column stage ran iff there are members.
     // Skipping the others changes no value of the deep ones (`stages::column`).
     if !member.is_empty() {
-        let only_deep: Vec<bool> = mask.iter().map(|&d| !d).collect();
+        let only_deep: Vec<bool> = set.columns.iter().map(|&d| !d).collect();
         // r^n: the mobile particles back where they were, the rest never moved.
         let (mut x0, mut y0) = (p.x.clone(), p.y.clone());
         for &(i, x, y) in &work.mobile_start {
@@ -349,12 +377,13 @@ pub(super) fn correct(params: &SolverParams, state: &mut State, buffer: Option<&
 pub(super) fn transfer(
     params: &SolverParams,
     p: &mut Particles,
+    fixed: Option<&StaticBed>,
     buffer: Option<&Buffer>,
     member: &[bool],
     deep: Option<&[bool]>,
     work: &mut Workspace,
 ) {
-    work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep);
+    ensure_lists(params, p, fixed, deep, work);
     let m = &params.mixture;
     let g = params.gravity[0].hypot(params.gravity[1]);
     let member: &[bool] = match buffer {
@@ -403,7 +432,7 @@ pub(super) fn bed_transitions(
     let p = &mut state.particles;
     // The transfer changed no position or kind: its lists serve.
     if !params.transfer {
-        work.lists.ensure(params.search, &p.kind, &p.x, &p.y, deep);
+        ensure_lists(params, p, fixed, deep, work);
     }
     let input = stages::bed::BedInput {
         vx: &p.vx,

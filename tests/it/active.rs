@@ -1,5 +1,5 @@
-//! The active set (`sim::stages::active`, `solver.active_set`): deep STATIC
-//! particles of an erodible bed get no neighbour list and no per-particle
+//! The active set (`sim::stages::active`, `solver.active_set`): deep fixed
+//! particles (an erodible bed, its walls) get no neighbour list and no per-particle
 //! work, and the run gives the same bits as with it off, while clear water
 //! erodes the bed and bed particles that were deep become active.
 

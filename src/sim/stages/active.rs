@@ -1,12 +1,18 @@
-//! The active set: which STATIC particles lie so deep below the flow that
-//! no stage of this step needs anything they would compute, so they get no
-//! neighbour list of their own and the per-particle stages skip them.
+//! The active set: which fixed particles (walls, dummies, STATIC bed) lie so
+//! far from the flow that no stage of this step needs anything they would
+//! compute, so they get no neighbour list of their own and the per-particle
+//! stages skip them.
 //!
-//! A particle is deep when it is STATIC and no mobile (`Kind::Fluid`)
+//! A particle is deep when it is fixed (not `Kind::Fluid`) and no mobile
 //! particle lies in its own or any of the 8 adjacent cells of a grid of cell
 //! size R_a anchored at (0, 0): every point within R_a of the particle lies in
 //! that 3×3 block, so at the start of the step every mobile particle is more
-//! than R_a away from it (in a periodic domain, by the nearest image).
+//! than R_a away from it (in a periodic domain, by the nearest image). The
+//! set has two levels ([`Deep`]): every deep particle skips the pair work
+//! (lists, n, P, viscosity, the transfer); the column results (bed frame,
+//! P_e, τ_drive) are skipped only for STATIC particles below their strip's
+//! top, because the mobilisation reads a top's even with no mobile particle
+//! near (see [`keep_strip_tops`]).
 //!
 //! Why that is enough for bit-identical results (the proof obligation of
 //! `Simulation::step`, which relies on it):
@@ -35,9 +41,15 @@
 //!   farther than r_e^L + skin from it. The mask is recomputed at the start
 //!   of every step, after the freed particles have become mobile, so that
 //!   case needs no margin; the margin serves the step's own motion.)
+//!   Walls and dummies are read the same way: a wall's n and P by the
+//!   pressure gradient of a mobile neighbour within r_e^n, its ghost distance
+//!   and η within r_e^L; a dummy's n and P are 0 and stay 0.
 //! - The top STATIC particle of each strip is the erosion clock's candidate
-//!   and the place its rate is read; `Simulation::step` keeps it (and
-//!   anything level with it) active, see [`keep_strip_tops`].
+//!   and the place its rate is read: it needs its column results (the column
+//!   analysis, not a pair loop) and its exposure, which with no mobile
+//!   particle within r_e^n is "nothing above it in its strip" alone, also a
+//!   column fact. So [`Deep::columns`] keeps it (and anything level with it);
+//!   its pair work is skipped like any other deep particle's.
 //!
 //! Deterministic: a pure function of kinds and positions, sorted cell keys,
 //! one boolean per particle in gather form, so independent of the thread count.
@@ -73,72 +85,180 @@ fn cell(v: f64, inv: f64) -> i64 {
     crate::sim::kernel::floor_i64(v * inv)
 }
 
-/// `deep[i]`: particle i is STATIC and no mobile particle lies in the 3×3
-/// block of cells of size `radius` (m) around it (module docs). With a
-/// period, the images x ± period of particles near either end are tested
-/// too. If any mobile position is not finite (a diverged state), nothing is deep.
-pub fn deep_static(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, period: Period) -> Vec<bool> {
+/// The active set of one step, as two masks over the particles.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Deep {
+    /// Fixed particles (wall, dummy, STATIC) with no mobile particle in their
+    /// 3×3 block (module docs): no list of their own and no pair work this step.
+    pub pairs: Vec<bool>,
+    /// Those of them whose column results nobody reads either: STATIC and
+    /// below their strip's top ([`keep_strip_tops`]).
+    pub columns: Vec<bool>,
+    /// How many are in `pairs`.
+    pub count: usize,
+}
+
+impl Deep {
+    /// From the pair mask and the column rule's candidates (STATIC, and below
+    /// the strip top where tops are kept); None when nothing is deep.
+    fn new(pairs: Vec<bool>, column_candidate: &[bool]) -> Option<Self> {
+        let count = pairs.iter().filter(|&&d| d).count();
+        let columns = pairs.iter().zip(column_candidate).map(|(&d, &c)| d && c).collect();
+        (count > 0).then_some(Deep { pairs, columns, count })
+    }
+}
+
+/// `deep[i]`: particle i is fixed (not `Kind::Fluid`) and no mobile particle
+/// lies in the 3×3 block of cells of size `radius` (m) around it (module
+/// docs). With a period, the images x ± period of particles near either end
+/// are tested too. If any mobile position is not finite (a diverged state),
+/// nothing is deep.
+pub fn deep_fixed(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, period: Period) -> Vec<bool> {
     let inv = 1.0 / radius;
-    let Some(near) = cells_near_mobile(kind, x, y, inv) else { return vec![false; kind.len()] };
+    let Some(near) = cells_near_mobile(&mobile_indices(kind), x, y, inv) else { return vec![false; kind.len()] };
     let grid = CellSet::new(&near);
     let free = |i: usize| {
         !grid.contains(cell(x[i], inv), cell(y[i], inv)) && !near_across_ends(&grid, x[i], y[i], radius, period)
     };
-    (0..kind.len()).into_par_iter().with_min_len(MIN_LEN).map(|i| kind[i] == Kind::Static && free(i)).collect()
+    (0..kind.len()).into_par_iter().with_min_len(MIN_LEN).map(|i| kind[i] != Kind::Fluid && free(i)).collect()
+}
+
+/// The column rule's candidates: STATIC particles, below their strip's top
+/// when `tops` are given ([`keep_strip_tops`]).
+pub fn column_candidates(
+    kind: &[Kind],
+    x: &[f64],
+    y: &[f64],
+    tops: Option<&Strips<Option<(f64, usize)>>>,
+) -> Vec<bool> {
+    let mut candidate: Vec<bool> = kind.iter().map(|&k| k == Kind::Static).collect();
+    if let Some(tops) = tops {
+        keep_strip_tops(&mut candidate, x, y, tops);
+    }
+    candidate
+}
+
+/// [`deep_fixed`] and [`column_candidates`] as one [`Deep`]; None when nothing is deep.
+pub fn deep_set(
+    kind: &[Kind],
+    x: &[f64],
+    y: &[f64],
+    radius: f64,
+    period: Period,
+    tops: Option<&Strips<Option<(f64, usize)>>>,
+) -> Option<Deep> {
+    Deep::new(deep_fixed(kind, x, y, radius, period), &column_candidates(kind, x, y, tops))
 }
 
 /// What the deep test reads of the fixed particles, unchanged while they are
-/// (kept by `sim::static_bed`): whether each particle may be deep at all
-/// (STATIC and, given strip tops, below its strip's top: [`keep_strip_tops`]'s
-/// rule), and its cell of size R_a.
+/// (kept by `sim::static_bed`): the fixed particles grouped by their cell of
+/// size R_a, those near a periodic end, and the column rule's candidates.
 #[derive(Clone, Debug, Default)]
 pub struct FixedCells {
     radius: f64,
-    candidate: Vec<bool>,
+    period: Period,
+    /// `kind != Fluid`, and how many.
+    fixed: Vec<bool>,
+    fixed_count: usize,
+    column_candidate: Vec<bool>,
+    /// The occupied cells, sorted; the fixed particles of `cells[k]` are
+    /// `members[start[k]..start[k + 1]]`.
     cells: Vec<(i64, i64)>,
+    start: Vec<u32>,
+    members: Vec<u32>,
+    /// Fixed particles within R_a of a periodic end (their images are tested).
+    edge: Vec<u32>,
 }
 
 impl FixedCells {
-    pub fn new(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, tops: Option<&Strips<Option<(f64, usize)>>>) -> Self {
-        let mut candidate: Vec<bool> = kind.iter().map(|&k| k == Kind::Static).collect();
-        if let Some(tops) = tops {
-            keep_strip_tops(&mut candidate, x, y, tops);
-        }
+    pub fn new(
+        kind: &[Kind],
+        x: &[f64],
+        y: &[f64],
+        radius: f64,
+        period: Period,
+        tops: Option<&Strips<Option<(f64, usize)>>>,
+    ) -> Self {
         let inv = 1.0 / radius;
-        let cells = (0..kind.len())
+        let fixed: Vec<bool> = kind.iter().map(|&k| k != Kind::Fluid).collect();
+        let mut keyed: Vec<((i64, i64), u32)> = (0..kind.len())
             .into_par_iter()
             .with_min_len(MIN_LEN)
-            .map(|i| if candidate[i] { (cell(x[i], inv), cell(y[i], inv)) } else { (0, 0) })
+            .filter(|&i| fixed[i])
+            .map(|i| ((cell(x[i], inv), cell(y[i], inv)), i as u32))
             .collect();
-        FixedCells { radius, candidate, cells }
+        keyed.par_sort_unstable();
+        let (mut cells, mut start) = (Vec::new(), Vec::new());
+        for (k, &(c, _)) in keyed.iter().enumerate() {
+            if cells.last() != Some(&c) {
+                cells.push(c);
+                start.push(k as u32);
+            }
+        }
+        start.push(keyed.len() as u32);
+        let edge = match period {
+            Some((origin, length)) if length > 0.0 => (0..kind.len() as u32)
+                .filter(|&i| {
+                    let xi = x[i as usize];
+                    fixed[i as usize] && (xi - origin < radius || origin + length - xi < radius)
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        FixedCells {
+            radius,
+            period,
+            fixed_count: keyed.len(),
+            fixed,
+            column_candidate: column_candidates(kind, x, y, tops),
+            cells,
+            start,
+            members: keyed.into_iter().map(|(_, i)| i).collect(),
+            edge,
+        }
     }
-}
 
-/// [`deep_static`] followed by [`keep_strip_tops`] (when `fixed` was built
-/// with tops), from the cached cells of the fixed particles: the same mask,
-/// without a cell computation or a strip lookup per bed particle.
-pub fn deep_static_cached(kind: &[Kind], x: &[f64], y: &[f64], fixed: &FixedCells, period: Period) -> Vec<bool> {
-    let (radius, inv) = (fixed.radius, 1.0 / fixed.radius);
-    let Some(near) = cells_near_mobile(kind, x, y, inv) else { return vec![false; kind.len()] };
-    let grid = CellSet::new(&near);
-    (fixed.candidate.par_iter().zip(&fixed.cells).enumerate())
-        .with_min_len(MIN_LEN)
-        .map(|(i, (&candidate, &(cx, cy)))| {
-            candidate && !grid.contains(cx, cy) && !near_across_ends(&grid, x[i], y[i], radius, period)
-        })
-        .collect()
+    /// [`deep_set`] from the cached cells, given the mobile particles
+    /// (ascending indices): the same masks, with work per mobile cell and a
+    /// copy of the candidates instead of a cell test per fixed particle.
+    pub fn deep(&self, mobile: &[u32], x: &[f64], y: &[f64]) -> Option<Deep> {
+        let (radius, inv) = (self.radius, 1.0 / self.radius);
+        let near = cells_near_mobile(mobile, x, y, inv)?;
+        let mut pairs = self.fixed.clone();
+        let mut count = self.fixed_count;
+        for c in &near {
+            if let Ok(k) = self.cells.binary_search(c) {
+                let members = &self.members[self.start[k] as usize..self.start[k + 1] as usize];
+                for &i in members {
+                    pairs[i as usize] = false;
+                }
+                count -= members.len();
+            }
+        }
+        if !self.edge.is_empty() {
+            let grid = CellSet::new(&near);
+            for &i in &self.edge {
+                let i = i as usize;
+                if pairs[i] && near_across_ends(&grid, x[i], y[i], radius, self.period) {
+                    pairs[i] = false;
+                    count -= 1;
+                }
+            }
+        }
+        let columns = pairs.iter().zip(&self.column_candidate).map(|(&d, &c)| d && c).collect();
+        (count > 0).then_some(Deep { pairs, columns, count })
+    }
 }
 
 /// The cells next to (or holding) a mobile particle, sorted and unique: the
 /// occupied cells grown by one in each direction. None when a mobile
 /// position is not finite.
-fn cells_near_mobile(kind: &[Kind], x: &[f64], y: &[f64], inv: f64) -> Option<Vec<(i64, i64)>> {
-    let mobile = |i: usize| kind[i] == Kind::Fluid;
-    if (0..kind.len()).into_par_iter().any(|i| mobile(i) && !(x[i].is_finite() && y[i].is_finite())) {
+fn cells_near_mobile(mobile: &[u32], x: &[f64], y: &[f64], inv: f64) -> Option<Vec<(i64, i64)>> {
+    let at = |i: u32| (x[i as usize], y[i as usize]);
+    if mobile.iter().any(|&i| !(at(i).0.is_finite() && at(i).1.is_finite())) {
         return None;
     }
-    let mut cells: Vec<(i64, i64)> =
-        (0..kind.len()).filter(|&i| mobile(i)).map(|i| (cell(x[i], inv), cell(y[i], inv))).collect();
+    let mut cells: Vec<(i64, i64)> = mobile.iter().map(|&i| (cell(at(i).0, inv), cell(at(i).1, inv))).collect();
     cells.par_sort_unstable();
     cells.dedup();
     let mut near: Vec<(i64, i64)> = cells
@@ -216,18 +336,24 @@ pub fn keep_strip_tops(deep: &mut [bool], x: &[f64], y: &[f64], tops: &Strips<Op
     deep.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, d)| {
         if *d {
             let top = tops.get(tops.key(x[i])).copied().flatten();
-            // A deep particle is STATIC, so its strip has a top; otherwise keep it active.
+            // A candidate is STATIC, so its strip has a top; otherwise keep it active.
             *d = top.is_some_and(|(top_y, _)| y[i] < top_y);
         }
     });
 }
 
-/// The mobile particles (index, x, y in m) where they are now: only they
-/// move within a step (the predictor, corrector, inflow drive and periodic
-/// wrap touch kind Fluid alone), so this is all of r^n that can change.
-pub fn mobile_positions(kind: &[Kind], x: &[f64], y: &[f64], out: &mut Vec<(u32, f64, f64)>) {
+/// The mobile particles `mobile` (ascending indices) with their positions
+/// (m) now: only they move within a step (the predictor, corrector, inflow
+/// drive and periodic wrap touch kind Fluid alone), so this is all of r^n
+/// that can change.
+pub fn mobile_positions(mobile: &[u32], x: &[f64], y: &[f64], out: &mut Vec<(u32, f64, f64)>) {
     out.clear();
-    out.extend((0..kind.len()).filter(|&i| kind[i] == Kind::Fluid).map(|i| (i as u32, x[i], y[i])));
+    out.extend(mobile.iter().map(|&i| (i, x[i as usize], y[i as usize])));
+}
+
+/// The mobile (`Kind::Fluid`) particles, ascending.
+pub fn mobile_indices(kind: &[Kind]) -> Vec<u32> {
+    (0..kind.len() as u32).filter(|&i| kind[i as usize] == Kind::Fluid).collect()
 }
 
 /// The largest displacement (m) of a mobile particle from where `start`
@@ -279,18 +405,18 @@ mod tests {
         let l0 = 0.01;
         let r = 6.5 * l0;
         let (mut k, x, y) = bed(30, 40, 6, l0);
-        // A wall and a dummy row are never deep.
+        // Walls and dummies far from the flow are deep like the bed.
         k[0] = Kind::Wall;
         k[1] = Kind::Dummy;
-        let deep = deep_static(&k, &x, &y, r, None);
+        let deep = deep_fixed(&k, &x, &y, r, None);
         let top_bed = y[39 * 30];
         let mut count = 0;
         for i in 0..k.len() {
             if deep[i] {
                 count += 1;
-                assert_eq!(k[i], Kind::Static);
+                assert_ne!(k[i], Kind::Fluid);
                 assert!(!within(&k, &x, &y, i, r, 0.0), "deep particle {i} has a mobile particle within R_a");
-            } else if k[i] == Kind::Static {
+            } else if k[i] != Kind::Fluid {
                 // Conservative, but by at most the 3×3 block: a mobile particle within 2 cells.
                 assert!(
                     within(&k, &x, &y, i, 2.0 * r * 2f64.sqrt(), 0.0),
@@ -300,26 +426,26 @@ mod tests {
             }
         }
         assert!(count > 20 * 30, "{count} deep particles");
-        assert!(!deep[0] && !deep[1]);
+        assert!(deep[0] && deep[1], "the wall and the dummy at the bottom are deep");
     }
 
     #[test]
     fn the_mask_depends_on_positions_not_on_the_order_or_the_thread_count() {
         let l0 = 0.01;
         let (k, x, y) = bed(25, 30, 5, l0);
-        let a = deep_static(&k, &x, &y, 6.5 * l0, None);
+        let a = deep_fixed(&k, &x, &y, 6.5 * l0, None);
         let idx: Vec<usize> = (0..k.len()).rev().collect();
         let (kr, xr, yr): (Vec<Kind>, Vec<f64>, Vec<f64>) = (
             idx.iter().map(|&i| k[i]).collect(),
             idx.iter().map(|&i| x[i]).collect(),
             idx.iter().map(|&i| y[i]).collect(),
         );
-        let b = deep_static(&kr, &xr, &yr, 6.5 * l0, None);
+        let b = deep_fixed(&kr, &xr, &yr, 6.5 * l0, None);
         for (m, &i) in idx.iter().enumerate() {
             assert_eq!(a[i], b[m]);
         }
         let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        assert_eq!(one.install(|| deep_static(&k, &x, &y, 6.5 * l0, None)), a);
+        assert_eq!(one.install(|| deep_fixed(&k, &x, &y, 6.5 * l0, None)), a);
     }
 
     #[test]
@@ -334,8 +460,8 @@ mod tests {
         k.push(Kind::Fluid);
         x.push(origin + length - 0.2 * l0);
         y.push(15.0 * l0);
-        let open = deep_static(&k, &x, &y, r, None);
-        let wrapped = deep_static(&k, &x, &y, r, Some((origin, length)));
+        let open = deep_fixed(&k, &x, &y, r, None);
+        let wrapped = deep_fixed(&k, &x, &y, r, Some((origin, length)));
         let mut changed = 0;
         for i in 0..k.len() {
             if wrapped[i] {
@@ -353,17 +479,20 @@ mod tests {
     fn a_diverged_mobile_particle_turns_the_active_set_off() {
         let l0 = 0.01;
         let (k, mut x, y) = bed(10, 20, 1, l0);
-        assert!(deep_static(&k, &x, &y, 6.5 * l0, None).iter().any(|&d| d));
+        assert!(deep_fixed(&k, &x, &y, 6.5 * l0, None).iter().any(|&d| d));
         let last = x.len() - 1;
+        let cells = FixedCells::new(&k, &x, &y, 6.5 * l0, None, None);
+        assert!(cells.deep(&mobile_indices(&k), &x, &y).is_some());
         x[last] = f64::NAN;
-        assert!(deep_static(&k, &x, &y, 6.5 * l0, None).iter().all(|&d| !d));
+        assert!(deep_fixed(&k, &x, &y, 6.5 * l0, None).iter().all(|&d| !d));
+        assert!(cells.deep(&mobile_indices(&k), &x, &y).is_none());
     }
 
-    /// The cached form gives the mask of `deep_static` + `keep_strip_tops`
-    /// bit for bit, on a ragged bed with mobile particles scattered over it
-    /// and near the ends of a periodic domain, with and without tops.
+    /// The cached form gives the masks of `deep_set` bit for bit, on a
+    /// ragged bed with mobile particles scattered over it and near the ends
+    /// of a periodic domain, with and without tops.
     #[test]
-    fn the_cached_deep_test_gives_the_same_mask() {
+    fn the_cached_deep_test_gives_the_same_masks() {
         let l0 = 0.01;
         let (mut k, mut x, mut y) = bed(60, 40, 0, l0);
         // A ragged top: some columns lose their upper rows; a wall row.
@@ -387,33 +516,36 @@ mod tests {
             y.push(0.36 + next() * 0.1);
         }
         let tops = super::super::bed::static_tops(&k, &x, &y, l0);
+        let mobile = mobile_indices(&k);
         for period in [None, Some((0.0, 0.6))] {
             for with_tops in [false, true] {
                 let r = 6.5 * l0;
-                let mut want = deep_static(&k, &x, &y, r, period);
-                if with_tops {
-                    keep_strip_tops(&mut want, &x, &y, &tops);
-                }
-                let cells = FixedCells::new(&k, &x, &y, r, with_tops.then_some(&tops));
-                let got = deep_static_cached(&k, &x, &y, &cells, period);
-                assert!(want.contains(&true) && want.contains(&false));
+                let tops = with_tops.then_some(&tops);
+                let want = deep_set(&k, &x, &y, r, period, tops).expect("some are deep");
+                let cells = FixedCells::new(&k, &x, &y, r, period, tops);
+                let got = cells.deep(&mobile, &x, &y).expect("some are deep");
+                assert!(want.pairs.contains(&false) && want.columns.contains(&false));
+                assert_eq!(want.count, want.pairs.iter().filter(|&&d| d).count());
                 assert!(got == want, "period {period:?}, tops {with_tops}");
             }
         }
     }
 
     #[test]
-    fn strip_tops_stay_active() {
+    fn strip_tops_skip_the_pair_work_and_keep_their_column_results() {
         let l0 = 0.01;
-        // No mobile particle at all: every STATIC particle is deep but the top row.
+        // No mobile particle at all: every STATIC particle is deep, but the
+        // top row keeps its column results.
         let (k, x, y) = bed(8, 12, 0, l0);
-        let mut deep = deep_static(&k, &x, &y, 6.5 * l0, None);
-        assert!(deep.iter().all(|&d| d));
         let tops = super::super::bed::static_tops(&k, &x, &y, l0);
-        keep_strip_tops(&mut deep, &x, &y, &tops);
-        for (i, &d) in deep.iter().enumerate() {
+        let deep = deep_set(&k, &x, &y, 6.5 * l0, None, Some(&tops)).expect("all deep");
+        assert!(deep.pairs.iter().all(|&d| d));
+        assert_eq!(deep.count, 8 * 12);
+        for (i, &d) in deep.columns.iter().enumerate() {
             assert_eq!(d, i < 11 * 8, "{i}");
         }
+        // Without tops (no mobilisation), the column mask is the pair mask.
+        assert!(deep_set(&k, &x, &y, 6.5 * l0, None, None).is_some_and(|d| d.columns == d.pairs));
     }
 
     #[test]
@@ -424,7 +556,7 @@ mod tests {
         let x = [0.003, 5.0, 0.005, 7.0];
         let y = [0.004, 0.0, 0.0, 0.0];
         let mut start = Vec::new();
-        mobile_positions(&k, &x0, &y0, &mut start);
+        mobile_positions(&mobile_indices(&k), &x0, &y0, &mut start);
         assert_eq!(start, [(0, 0.0, 0.0), (2, 0.99, 0.0)], "the mobile ones only");
         // Not periodic: particle 2 moved 0.985 m; periodic with length 1: 0.015 m.
         assert!((max_fluid_displacement(&start, &x, &y, None) - 0.985).abs() < 1e-12);
