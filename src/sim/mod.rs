@@ -137,6 +137,15 @@ impl Workspace {
         self.static_bed = None;
     }
 
+    /// Particles were appended: the lists go; the fixed set's cache stays
+    /// when they are all mobile (`StaticBed::append`).
+    fn appended(&mut self, kind: &[Kind]) {
+        self.lists.invalidate();
+        if !self.static_bed.as_mut().is_some_and(|bed| bed.append(kind)) {
+            self.static_bed = None;
+        }
+    }
+
     fn resize(&mut self, n: usize) {
         for v in [
             &mut self.visc_x,

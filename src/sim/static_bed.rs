@@ -26,7 +26,7 @@ use super::stages::rheology::no_slip_depth;
 use super::stages::MIN_LEN;
 
 /// The cached facts of one fixed set.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct StaticBed {
     /// The kinds it was built from (its validity key, with the length).
     kinds: Vec<Kind>,
@@ -76,8 +76,70 @@ impl StaticBed {
         StaticBed { kinds: p.kind.clone(), tops, fixed_depth, static_keys, deep_cells, mobile }
     }
 
+    /// Particles were appended (`kind` is the whole new kind array): when all
+    /// of them are mobile, the fixed set and every fact of it are unchanged
+    /// (indices of the old particles too), and the cache gains their
+    /// mobile slots; returns false (the cache no longer describes them) otherwise.
+    pub fn append(&mut self, kind: &[Kind]) -> bool {
+        let old = self.kinds.len();
+        if kind.len() < old || kind[..old] != self.kinds[..] || kind[old..].iter().any(|&k| k != Kind::Fluid) {
+            return false;
+        }
+        let added = kind.len() - old;
+        self.kinds.extend_from_slice(&kind[old..]);
+        if !self.fixed_depth.is_empty() {
+            self.fixed_depth.resize(kind.len(), 0.0);
+        }
+        if let Some(cells) = &mut self.deep_cells {
+            cells.append_mobile(added);
+        }
+        self.mobile.extend(old as u32..kind.len() as u32);
+        true
+    }
+
     /// True while it still describes these particles' fixed set.
     pub fn matches(&self, kind: &[Kind]) -> bool {
         self.kinds == kind
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A wall row, a ragged STATIC bed and a few mobile particles; `extra`
+    /// more mobile particles appended.
+    fn scene(extra: usize) -> Particles {
+        let l0 = 0.01;
+        let mut p = Particles::default();
+        for c in 0..30 {
+            let x = (c as f64 + 0.5) * l0;
+            p.push(Kind::Wall, x, -0.5 * l0);
+            for r in 0..(8 + c % 3) {
+                p.push(Kind::Static, x, (r as f64 + 0.5) * l0);
+            }
+        }
+        for k in 0..5 + extra {
+            p.push(Kind::Fluid, (k as f64 * 2.3 + 0.4) * l0, 0.12 + 0.01 * (k % 2) as f64);
+        }
+        p
+    }
+
+    /// Appending mobile particles keeps the cache equal to one built from
+    /// scratch; anything else appended is refused.
+    #[test]
+    fn appending_mobile_particles_keeps_the_cache_a_fresh_build_gives() {
+        let l0 = 0.01;
+        for period in [None, Some((0.0, 0.3))] {
+            let needs = Needs { depth: true, columns: true, deep: Some((0.065, period, true)) };
+            let mut bed = StaticBed::build(&scene(0), &[], l0, needs);
+            let grown = scene(7);
+            assert!(bed.append(&grown.kind));
+            assert_eq!(bed, StaticBed::build(&grown, &[], l0, needs), "period {period:?}");
+            let mut more = grown.clone();
+            more.push(Kind::Static, 0.05, 0.3);
+            assert!(!bed.clone().append(&more.kind), "a fixed particle changes the fixed set");
+            assert!(!bed.append(&scene(3).kind), "fewer particles are no append");
+        }
     }
 }

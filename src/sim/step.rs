@@ -246,7 +246,7 @@ pub(super) fn bed_frame(
     let input = column_input(params, &p.x, &p.y, &member, &p.c, &work.rho, deep);
     // Only the mobile members need sorting: the bed's keys are cached in column order.
     let order = fixed.map(|f| {
-        work.mobile_keys = stages::column::sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Fluid, params.l0);
+        work.mobile_keys = stages::column::sort_listed(&p.x, &p.y, &f.mobile, params.l0);
         stages::column::merge_members(&f.static_keys, &work.mobile_keys, &mut work.column_order);
         work.column_order.as_slice()
     });
@@ -434,7 +434,9 @@ pub(super) fn bed_transitions(
     if !params.transfer {
         ensure_lists(params, p, fixed, deep, work);
     }
+    let fixed = fixed.expect("built with deposition and erosion");
     let input = stages::bed::BedInput {
+        mobile: &fixed.mobile,
         vx: &p.vx,
         vy: &p.vy,
         c: &p.c,
@@ -455,7 +457,7 @@ pub(super) fn bed_transitions(
         clock: params.erosion_clock,
     };
     let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-    let tops = &fixed.expect("built with deposition and erosion").tops;
+    let tops = &fixed.tops;
     let freed = stages::bed::mobilisation(cloud, &input, &rules, tops, dt, &mut state.erosion);
     let mut stopping = stages::bed::stopping(cloud, &input, &rules, &freed);
     if let Some(b) = buffer {
@@ -484,6 +486,6 @@ pub(super) fn inflow(params: &SolverParams, state: &mut State, buffer: &Buffer, 
     stages::inflow::release(p, buffer.rule, &mut state.inflow);
     let mass = params.mixture.mixture_density(buffer.rule.concentration) * params.l0 * params.l0;
     if stages::inflow::generate(p, buffer.rule, &mut state.inflow, buffer.speed, dt, params.l0, mass) > 0 {
-        work.invalidate();
+        work.appended(&p.kind);
     }
 }

@@ -153,7 +153,7 @@ pub fn deep_set(
 /// What the deep test reads of the fixed particles, unchanged while they are
 /// (kept by `sim::static_bed`): the fixed particles grouped by their cell of
 /// size R_a, those near a periodic end, and the column rule's candidates.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct FixedCells {
     radius: f64,
     period: Period,
@@ -216,6 +216,12 @@ impl FixedCells {
             members: keyed.into_iter().map(|(_, i)| i).collect(),
             edge,
         }
+    }
+
+    /// The same facts after `count` mobile particles were appended.
+    pub fn append_mobile(&mut self, count: usize) {
+        self.fixed.resize(self.fixed.len() + count, false);
+        self.column_candidate.resize(self.column_candidate.len() + count, false);
     }
 
     /// [`deep_set`] from the cached cells, given the mobile particles

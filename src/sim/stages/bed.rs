@@ -48,6 +48,9 @@ pub struct Rules<'a> {
 /// Per-particle inputs at the end of the step.
 #[derive(Clone, Copy, Debug)]
 pub struct BedInput<'a> {
+    /// The mobile (kind Fluid) particles, ascending: the only ones that can
+    /// stop, and the flow the erosion clock reads.
+    pub mobile: &'a [u32],
     pub vx: &'a [f64],
     pub vy: &'a [f64],
     pub c: &'a [f64],
@@ -98,11 +101,13 @@ fn resisting(m: &Mixture, c: f64, pe: f64) -> f64 {
 pub fn stopping(cloud: Cloud, b: &BedInput, r: &Rules, freed: &[usize]) -> Vec<usize> {
     let m = r.mixture;
     let support2 = (1.5 * r.l0) * (1.5 * r.l0);
-    (0..cloud.kind.len())
-        .into_par_iter()
+    b.mobile
+        .par_iter()
         .with_min_len(MIN_LEN)
+        .map(|&i| i as usize)
         .filter(|&i| {
-            if cloud.kind[i] != Kind::Fluid || !(b.c[i] > 0.0) {
+            debug_assert_eq!(cloud.kind[i], Kind::Fluid);
+            if !(b.c[i] > 0.0) {
                 return false;
             }
             if b.tau_drive[i] > resisting(m, b.c[i], b.pe[i]) {
@@ -182,13 +187,13 @@ pub fn mobilisation(
         let column_top = top.map_or(f64::NEG_INFINITY, |(y, _)| y);
         (column_top, StripFlow { top, ..Default::default() })
     });
-    for i in (0..n).filter(|&i| kind[i] == Kind::Fluid) {
+    for i in b.mobile.iter().map(|&i| i as usize) {
         if let Some((column_top, _)) = strips.get_mut(strips.key(cloud.x[i])) {
             *column_top = column_top.max(cloud.y[i]);
         }
     }
     if r.clock {
-        for i in (0..n).filter(|&i| kind[i] == Kind::Fluid) {
+        for i in b.mobile.iter().map(|&i| i as usize) {
             let Some((_, s)) = strips.get_mut(strips.key(cloud.x[i])) else { continue };
             if let Some((top_y, top)) = s.top {
                 if cloud.y[i] > top_y {
@@ -200,12 +205,19 @@ pub fn mobilisation(
                 }
             }
         }
-        // Strips whose bed is gone keep no clock.
+        // Strips whose bed is gone keep no clock; each strip with a top has
+        // one (after the retain the keys are a subset of those strips, so
+        // equal counts mean equal sets: a resting bed adds none).
         erosion.retain(|&k, _| strips.get(k).is_some_and(|(_, s)| s.top.is_some()));
+        if erosion.len() != strips.iter().filter(|(_, (_, s))| s.top.is_some()).count() {
+            for (key, _) in strips.iter().filter(|(_, (_, s))| s.top.is_some()) {
+                erosion.entry(key).or_insert(0.0);
+            }
+        }
         for (key, (_, s)) in strips.iter() {
             let Some((_, top)) = s.top else { continue };
-            let depth = erosion.entry(key).or_insert(0.0);
             if s.count > 0 {
+                let depth = erosion.get_mut(&key).expect("every strip with a top has a clock");
                 // U_c = |U| (MODEL.md §9.3): backflow erodes like forward flow.
                 let (u, c_bar) = ((s.speed / s.count as f64).abs(), s.c / s.count as f64);
                 let (t, te) = (b.theta[top].tan(), m.tan_theta_equilibrium(c_bar));
@@ -215,10 +227,11 @@ pub fn mobilisation(
         }
     }
     let candidates: Vec<usize> = if r.clock {
-        strips
+        // The clocks are exactly the strips with a top, in the same ascending order.
+        erosion
             .iter()
-            .filter(|(k, _)| erosion.get(k).is_some_and(|&d| d >= r.l0))
-            .filter_map(|(_, (_, s))| s.top.map(|(_, i)| i))
+            .filter(|&(_, &d)| d >= r.l0)
+            .filter_map(|(&k, _)| strips.get(k).and_then(|(_, s)| s.top.map(|(_, i)| i)))
             .collect()
     } else {
         (0..n).filter(|&i| kind[i] == Kind::Static).collect()
@@ -300,6 +313,7 @@ mod tests {
     }
 
     struct Fields {
+        mobile: Vec<u32>,
         v: Vec<f64>,
         c: Vec<f64>,
         gamma: Vec<f64>,
@@ -318,6 +332,7 @@ mod tests {
         let rho_m = m.mixture_density(c);
         let depth: Vec<f64> = s.y.iter().map(|y| top - y).collect();
         Fields {
+            mobile: (0..n as u32).filter(|&i| s.kind[i as usize] == Kind::Fluid).collect(),
             v: (0..n).map(|i| if s.kind[i] == Kind::Fluid { speed } else { 0.0 }).collect(),
             c: vec![c; n],
             gamma: vec![0.0; n],
@@ -331,6 +346,7 @@ mod tests {
 
     fn input<'a>(f: &'a Fields, zero: &'a [f64]) -> BedInput<'a> {
         BedInput {
+            mobile: &f.mobile,
             vx: &f.v,
             vy: zero,
             c: &f.c,

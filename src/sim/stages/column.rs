@@ -273,12 +273,16 @@ fn key_order(a: &SortKey, b: &SortKey) -> std::cmp::Ordering {
 /// (strip, then height, then index: a total order, so any two sorted parts
 /// merge into exactly the order of sorting the whole).
 pub fn sort_members(along: &[f64], height: &[f64], include: impl Fn(usize) -> bool + Sync, l0: f64) -> Vec<SortKey> {
-    let mut order: Vec<SortKey> = (0..along.len())
-        .into_par_iter()
-        .with_min_len(MIN_LEN)
-        .filter(|&i| include(i))
-        .map(|i| (floor_i64(along[i] / l0), height[i], i))
-        .collect();
+    let idx: Vec<u32> =
+        (0..along.len()).into_par_iter().with_min_len(MIN_LEN).filter(|&i| include(i)).map(|i| i as u32).collect();
+    sort_listed(along, height, &idx, l0)
+}
+
+/// [`sort_members`] of the particles `idx` (any order): the same keys in
+/// the same total order, without a pass over the rest.
+pub fn sort_listed(along: &[f64], height: &[f64], idx: &[u32], l0: f64) -> Vec<SortKey> {
+    let mut order: Vec<SortKey> =
+        idx.iter().map(|&i| i as usize).map(|i| (floor_i64(along[i] / l0), height[i], i)).collect();
     order.par_sort_unstable_by(key_order);
     order
 }
