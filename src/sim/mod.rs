@@ -117,9 +117,8 @@ struct Workspace {
     member: Vec<bool>,
     exchanging: Vec<bool>,
     fixed: Vec<bool>,
-    /// Column sort keys: the mobile members of this step, and all members merged.
+    /// Column sort keys of this step's mobile members.
     mobile_keys: Vec<stages::column::SortKey>,
-    column_order: Vec<stages::column::SortKey>,
     /// The mobile particles and their positions (m) at the start of the
     /// step, where the active set was decided (only with `params.active_set`):
     /// nothing else moves in a step.
@@ -315,8 +314,7 @@ impl Simulation {
         timed(&mut times.neighbours, || step::ensure_lists(params, p, fixed.as_ref(), step::pairs(&deep), work));
 
         // 2. Column analysis and local bed frame at r^n; 3. viscous acceleration at r^n.
-        let member =
-            timed(&mut times.forces, || step::bed_frame(params, p, fixed.as_ref(), step::columns(&deep), work));
+        let member = timed(&mut times.forces, || step::bed_frame(params, p, fixed.as_ref(), deep.as_ref(), work));
         let (debris, at_cap) = timed(&mut times.forces, || {
             step::viscous(params, walls, p, fixed.as_ref(), step::pairs(&deep), &size, work)
         });

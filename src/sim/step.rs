@@ -138,11 +138,6 @@ pub(super) fn pairs(deep: &Option<Deep>) -> Option<&[bool]> {
     deep.as_ref().map(|d| d.pairs.as_slice())
 }
 
-/// The column mask of the active set.
-pub(super) fn columns(deep: &Option<Deep>) -> Option<&[bool]> {
-    deep.as_ref().map(|d| d.columns.as_slice())
-}
-
 /// Keeps the active set for the rest of the step only while no mobile
 /// particle has moved more than `stages::active::margin` from where the
 /// mask was decided (then no deep particle can be within r_e^n of one, see
@@ -175,7 +170,7 @@ pub(super) fn guard_active_set(
         for &(i, x, y) in &work.mobile_start {
             (x0[i as usize], y0[i as usize]) = (x, y);
         }
-        let input = column_input(params, &x0, &y0, member, &p.c, &work.rho, Some(&only_deep));
+        let input = column_input(params, &x0, &y0, member, &p.c, &work.rho, Some(&only_deep), None);
         column_stresses(params, &input, None, &work.bed, &mut work.stresses);
     }
 }
@@ -190,18 +185,19 @@ fn column_input<'a>(
     c: &'a [f64],
     rho_m: &'a [f64],
     skip: Option<&'a [bool]>,
+    wanted: Option<&'a [u32]>,
 ) -> stages::column::ColumnInput<'a> {
-    stages::column::ColumnInput { along, height, member, c, rho_m, l0: params.l0, smoothing: 2, skip }
+    stages::column::ColumnInput { along, height, member, c, rho_m, l0: params.l0, smoothing: 2, skip, wanted }
 }
 
 /// The column analysis and, from it, the local bed frame and stresses
 /// (MODEL.md §4.5) of every member `input` does not skip. `order`: the
-/// members already in column order (the cached bed merged with this step's
-/// mobile keys); without it they are sorted here.
+/// members already in column order (the cached bed's keys and this step's
+/// mobile keys, read as one); without it they are sorted here.
 fn column_stresses(
     params: &SolverParams,
     input: &stages::column::ColumnInput,
-    order: Option<&[stages::column::SortKey]>,
+    order: Option<stages::column::Merged>,
     bed: &BedProfile,
     out: &mut BedStresses,
 ) {
@@ -230,7 +226,7 @@ pub(super) fn bed_frame(
     params: &SolverParams,
     p: &Particles,
     fixed: Option<&StaticBed>,
-    deep: Option<&[bool]>,
+    deep: Option<&Deep>,
     work: &mut Workspace,
 ) -> Vec<bool> {
     let mut member = std::mem::take(&mut work.member);
@@ -243,13 +239,14 @@ pub(super) fn bed_frame(
     // particle above them in their strip, and in the strip profiles the
     // smoothing interpolates (a neighbouring strip's deep region can start
     // higher); only their own results are skipped.
-    let input = column_input(params, &p.x, &p.y, &member, &p.c, &work.rho, deep);
-    // Only the mobile members need sorting: the bed's keys are cached in column order.
-    let order = fixed.map(|f| {
+    let (skip, wanted) = (deep.map(|d| d.columns.as_slice()), deep.map(|d| d.wanted.as_slice()));
+    let input = column_input(params, &p.x, &p.y, &member, &p.c, &work.rho, skip, wanted);
+    // Only the mobile members need sorting: the bed's keys are cached in
+    // column order, and the two are read as one.
+    if let Some(f) = fixed {
         work.mobile_keys = stages::column::sort_listed(&p.x, &p.y, &f.mobile, params.l0);
-        stages::column::merge_members(&f.static_keys, &work.mobile_keys, &mut work.column_order);
-        work.column_order.as_slice()
-    });
+    }
+    let order = fixed.map(|f| stages::column::Merged { a: &f.static_keys, b: &work.mobile_keys });
     column_stresses(params, &input, order, &work.bed, &mut work.stresses);
     member
 }

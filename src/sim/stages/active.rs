@@ -96,15 +96,20 @@ pub struct Deep {
     pub columns: Vec<bool>,
     /// How many are in `pairs`.
     pub count: usize,
+    /// The column members (mobile and STATIC) `columns` does not skip.
+    pub wanted: Vec<u32>,
 }
 
 impl Deep {
     /// From the pair mask and the column rule's candidates (STATIC, and below
     /// the strip top where tops are kept); None when nothing is deep.
-    fn new(pairs: Vec<bool>, column_candidate: &[bool]) -> Option<Self> {
+    fn new(kind: &[Kind], pairs: Vec<bool>, column_candidate: &[bool]) -> Option<Self> {
         let count = pairs.iter().filter(|&&d| d).count();
-        let columns = pairs.iter().zip(column_candidate).map(|(&d, &c)| d && c).collect();
-        (count > 0).then_some(Deep { pairs, columns, count })
+        let columns: Vec<bool> = pairs.iter().zip(column_candidate).map(|(&d, &c)| d && c).collect();
+        let wanted = (0..kind.len() as u32)
+            .filter(|&i| matches!(kind[i as usize], Kind::Fluid | Kind::Static) && !columns[i as usize])
+            .collect();
+        (count > 0).then_some(Deep { pairs, columns, count, wanted })
     }
 }
 
@@ -147,7 +152,7 @@ pub fn deep_set(
     period: Period,
     tops: Option<&Strips<Option<(f64, usize)>>>,
 ) -> Option<Deep> {
-    Deep::new(deep_fixed(kind, x, y, radius, period), &column_candidates(kind, x, y, tops))
+    Deep::new(kind, deep_fixed(kind, x, y, radius, period), &column_candidates(kind, x, y, tops))
 }
 
 /// What the deep test reads of the fixed particles, unchanged while they are
@@ -161,6 +166,8 @@ pub struct FixedCells {
     fixed: Vec<bool>,
     fixed_count: usize,
     column_candidate: Vec<bool>,
+    /// STATIC particles that are no column candidates (strip tops).
+    kept: Vec<u32>,
     /// The occupied cells, sorted; the fixed particles of `cells[k]` are
     /// `members[start[k]..start[k + 1]]`.
     cells: Vec<(i64, i64)>,
@@ -205,12 +212,17 @@ impl FixedCells {
                 .collect(),
             _ => Vec::new(),
         };
+        let column_candidate = column_candidates(kind, x, y, tops);
+        let kept = (0..kind.len() as u32)
+            .filter(|&i| kind[i as usize] == Kind::Static && !column_candidate[i as usize])
+            .collect();
         FixedCells {
             radius,
             period,
             fixed_count: keyed.len(),
             fixed,
-            column_candidate: column_candidates(kind, x, y, tops),
+            column_candidate,
+            kept,
             cells,
             start,
             members: keyed.into_iter().map(|(_, i)| i).collect(),
@@ -220,6 +232,7 @@ impl FixedCells {
 
     /// The same facts after `count` mobile particles were appended.
     pub fn append_mobile(&mut self, count: usize) {
+        // The appended are no fixed particles: no cell, no edge, not kept.
         self.fixed.resize(self.fixed.len() + count, false);
         self.column_candidate.resize(self.column_candidate.len() + count, false);
     }
@@ -232,27 +245,35 @@ impl FixedCells {
         let near = cells_near_mobile(mobile, x, y, inv)?;
         let mut pairs = self.fixed.clone();
         let mut count = self.fixed_count;
+        // The column members kept: the mobile ones, the strip tops, and the
+        // column candidates near the flow, found as they are cleared.
+        let mut wanted: Vec<u32> = mobile.iter().chain(&self.kept).copied().collect();
         for c in &near {
             if let Ok(k) = self.cells.binary_search(c) {
                 let members = &self.members[self.start[k] as usize..self.start[k + 1] as usize];
                 for &i in members {
                     pairs[i as usize] = false;
                 }
+                wanted.extend(members.iter().filter(|&&i| self.column_candidate[i as usize]));
                 count -= members.len();
             }
         }
         if !self.edge.is_empty() {
             let grid = CellSet::new(&near);
             for &i in &self.edge {
-                let i = i as usize;
-                if pairs[i] && near_across_ends(&grid, x[i], y[i], radius, self.period) {
-                    pairs[i] = false;
+                let k = i as usize;
+                if pairs[k] && near_across_ends(&grid, x[k], y[k], radius, self.period) {
+                    pairs[k] = false;
                     count -= 1;
+                    if self.column_candidate[k] {
+                        wanted.push(i);
+                    }
                 }
             }
         }
         let columns = pairs.iter().zip(&self.column_candidate).map(|(&d, &c)| d && c).collect();
-        (count > 0).then_some(Deep { pairs, columns, count })
+        wanted.sort_unstable();
+        (count > 0).then_some(Deep { pairs, columns, count, wanted })
     }
 }
 

@@ -42,6 +42,10 @@ pub struct ColumnInput<'a> {
     /// particles): they still count in every sum and strip profile, but get
     /// zeros instead of their smoothed sums.
     pub skip: Option<&'a [bool]>,
+    /// With `skip`: the members it does not skip (any order, each once),
+    /// when the caller has them listed; the lowest wanted height of each
+    /// strip then comes from them instead of a pass over every particle.
+    pub wanted: Option<&'a [u32]>,
 }
 
 /// Per-particle results, indexed like the input (non-members get zeros).
@@ -180,7 +184,8 @@ pub struct LocalStresses<'a> {
 /// (in frame coordinates), and P_e, τ_drive follow from the strip sums
 /// with [`SlopeFactors`]. Non-members get the frame's slope and zeros.
 /// `sigma_minus_rho` is σ − ρ (kg/m³). Particles in `skip` (the active set's
-/// deep particles, still members of the strips above) keep their outputs.
+/// deep particles, still members of the strips above) keep their outputs;
+/// with `skip` and `input.wanted`, so do non-members.
 pub fn local_stresses(
     cols: &Columns,
     input: &ColumnInput,
@@ -190,21 +195,34 @@ pub fn local_stresses(
     out: LocalStresses,
 ) {
     let (x, y, member, l0) = (input.along, input.height, input.member, input.l0);
+    let value = |i: usize| {
+        if !member[i] {
+            return (frame.slope, [0.0, 1.0], 0.0, 0.0);
+        }
+        let bed = frame.bed.below(x[i], y[i]);
+        let f = SlopeFactors::from_normal(frame.gravity, bed.normal);
+        (
+            frame.slope + bed.angle,
+            f.normal,
+            cols.overburden(i, sigma_minus_rho, f.k_n, l0),
+            cols.driving_stress(i, f.k_t, l0),
+        )
+    };
+    // With the skipped members' complement listed, only those are visited
+    // (non-members are not read by anyone and keep what they hold).
+    if let (Some(_), Some(wanted)) = (skip, input.wanted) {
+        let values: Vec<_> = wanted.par_iter().with_min_len(MIN_LEN).map(|&i| value(i as usize)).collect();
+        for (&i, v) in wanted.iter().zip(values) {
+            let i = i as usize;
+            (out.theta[i], out.normal[i], out.pe[i], out.tau_drive[i]) = v;
+        }
+        return;
+    }
     (out.theta, out.normal, out.pe, out.tau_drive).into_par_iter().enumerate().with_min_len(MIN_LEN).for_each(
         |(i, (theta, normal, pe, tau))| {
-            if skip.is_some_and(|s| s[i]) {
-                return;
+            if !skip.is_some_and(|s| s[i]) {
+                (*theta, *normal, *pe, *tau) = value(i);
             }
-            if !member[i] {
-                (*theta, *normal, *pe, *tau) = (frame.slope, [0.0, 1.0], 0.0, 0.0);
-                return;
-            }
-            let bed = frame.bed.below(x[i], y[i]);
-            let f = SlopeFactors::from_normal(frame.gravity, bed.normal);
-            *theta = frame.slope + bed.angle;
-            *normal = f.normal;
-            *pe = cols.overburden(i, sigma_minus_rho, f.k_n, l0);
-            *tau = cols.driving_stress(i, f.k_t, l0);
         },
     );
 }
@@ -220,19 +238,20 @@ struct Node {
     index: usize,
 }
 
-/// One strip's profile, ascending height.
-struct Strip {
+/// One strip's profile, ascending height: its nodes are a range of the
+/// step's node arena (one allocation for all strips, not one each).
+struct Strip<'a> {
     key: i64,
-    nodes: Vec<Node>,
+    nodes: &'a [Node],
     top: f64,
 }
 
-impl Strip {
+impl Strip<'_> {
     /// Running sums at height `z`: linear between nodes, zero at the surface
     /// (top + l0/2) and above it, and growing below the lowest node at the
     /// lowest particle's rate (one particle per l0 of height).
     fn at(&self, z: f64, l0: f64, cursor: &mut usize) -> (f64, f64) {
-        let n = &self.nodes;
+        let n = self.nodes;
         let surface = self.top + 0.5 * l0;
         if z >= surface {
             return (0.0, 0.0);
@@ -287,22 +306,64 @@ pub fn sort_listed(along: &[f64], height: &[f64], idx: &[u32], l0: f64) -> Vec<S
     order
 }
 
-/// Merges two lists in column order into one (`out` is overwritten).
-pub fn merge_members(a: &[SortKey], b: &[SortKey], out: &mut Vec<SortKey>) {
-    out.clear();
-    out.reserve(a.len() + b.len());
-    let (mut i, mut j) = (0, 0);
-    while i < a.len() && j < b.len() {
-        if key_order(&a[i], &b[j]).is_le() {
-            out.push(a[i]);
-            i += 1;
-        } else {
-            out.push(b[j]);
-            j += 1;
-        }
+/// The members in column order as two sorted parts (the cached bed's keys
+/// and the step's mobile keys) read as one: the order of sorting them
+/// together (keys are a total order), without copying the whole bed every step.
+#[derive(Clone, Copy, Debug)]
+pub struct Merged<'a> {
+    pub a: &'a [SortKey],
+    pub b: &'a [SortKey],
+}
+
+/// One strip's members: `a[a.0..a.1]` and `b[b.0..b.1]`.
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    key: i64,
+    a: (usize, usize),
+    b: (usize, usize),
+}
+
+impl<'a> Merged<'a> {
+    /// One sorted list.
+    pub fn one(order: &'a [SortKey]) -> Self {
+        Merged { a: order, b: &[] }
     }
-    out.extend_from_slice(&a[i..]);
-    out.extend_from_slice(&b[j..]);
+
+    /// The strips in ascending key order.
+    fn runs(&self) -> Vec<Run> {
+        let (a, b) = (self.a, self.b);
+        let (mut i, mut j) = (0, 0);
+        let mut runs = Vec::new();
+        while i < a.len() || j < b.len() {
+            let key = match (a.get(i), b.get(j)) {
+                (Some(x), Some(y)) => x.0.min(y.0),
+                (Some(x), None) => x.0,
+                (None, Some(y)) => y.0,
+                (None, None) => break,
+            };
+            let end_a = if a.get(i).is_some_and(|e| e.0 == key) { run_end(a, i) } else { i };
+            let end_b = if b.get(j).is_some_and(|e| e.0 == key) { run_end(b, j) } else { j };
+            runs.push(Run { key, a: (i, end_a), b: (j, end_b) });
+            (i, j) = (end_a, end_b);
+        }
+        runs
+    }
+
+    /// A strip's members, ascending (`up`) or descending in column order.
+    fn members(&self, run: Run, up: bool) -> impl Iterator<Item = &'a SortKey> {
+        let (mut a, mut b) = (&self.a[run.a.0..run.a.1], &self.b[run.b.0..run.b.1]);
+        std::iter::from_fn(move || {
+            let take_a = match (up, a.first(), b.first(), a.last(), b.last()) {
+                (true, Some(x), Some(y), ..) => key_order(x, y).is_le(),
+                (false, .., Some(x), Some(y)) => key_order(x, y).is_gt(),
+                _ => !a.is_empty(),
+            };
+            let side = if take_a { &mut a } else { &mut b };
+            let (item, rest) = if up { side.split_first()? } else { side.split_last()? };
+            *side = rest;
+            Some(item)
+        })
+    }
 }
 
 /// Per strip range of `order`: the lowest height of a member whose own
@@ -310,28 +371,34 @@ pub fn merge_members(a: &[SortKey], b: &[SortKey], out: &mut Vec<SortKey>) {
 /// member; with them, one pass over the particles in index order (a deep
 /// bed sits at the bottom of its strips, so scanning strips from the
 /// bottom would walk through all of it).
-fn lowest_wanted(input: &ColumnInput, order: &[SortKey], ranges: &[(i64, usize, usize)]) -> Vec<f64> {
+fn lowest_wanted(input: &ColumnInput, order: &Merged, ranges: &[Run]) -> Vec<f64> {
+    let lowest = |run: Run| order.members(run, true).next().map_or(f64::INFINITY, |e| e.1);
     let Some(skip) = input.skip else {
-        return ranges.iter().map(|&(_, a, _)| order[a].1).collect();
+        return ranges.iter().map(|&run| lowest(run)).collect();
+    };
+    let wanted = |low: &mut [f64], first: i64| {
+        let mut lower = |i: usize| {
+            let k = (floor_i64(input.along[i] / input.l0) - first) as usize;
+            low[k] = low[k].min(input.height[i]);
+        };
+        match input.wanted {
+            Some(list) => list.iter().for_each(|&i| lower(i as usize)),
+            None => (0..input.along.len()).filter(|&i| input.member[i] && !skip[i]).for_each(lower),
+        }
     };
     let (Some(first), Some(last)) = (ranges.first(), ranges.last()) else {
         return Vec::new();
     };
-    let span = last.0.saturating_sub(first.0);
+    let span = last.key.saturating_sub(first.key);
     if !(0..1 << 24).contains(&span) {
         return ranges
             .iter()
-            .map(|&(_, a, b)| order[a..b].iter().find(|e| !skip[e.2]).map_or(f64::INFINITY, |e| e.1))
+            .map(|&run| order.members(run, true).find(|e| !skip[e.2]).map_or(f64::INFINITY, |e| e.1))
             .collect();
     }
     let mut low = vec![f64::INFINITY; span as usize + 1];
-    for (((&along, &height), &member), &skipped) in input.along.iter().zip(input.height).zip(input.member).zip(skip) {
-        if member && !skipped {
-            let k = (floor_i64(along / input.l0) - first.0) as usize;
-            low[k] = low[k].min(height);
-        }
-    }
-    ranges.iter().map(|&(key, ..)| low[(key - first.0) as usize]).collect()
+    wanted(&mut low, first.key);
+    ranges.iter().map(|run| low[(run.key - first.key) as usize]).collect()
 }
 
 /// The end of the run of strip key `order[start].0` that starts at
@@ -357,32 +424,30 @@ pub fn columns(input: &ColumnInput) -> Columns {
 }
 
 /// The column analysis over members already in column order (`order`, from
-/// [`sort_members`] or [`merge_members`]: exactly the members of `input`).
+/// [`sort_members`]: exactly the members of `input`).
 pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
     let mut out = Columns::default();
-    columns_sorted_into(input, order, &mut out);
+    columns_sorted_into(input, Merged::one(order), &mut out);
     out
 }
 
 /// [`columns_sorted`] into `out`'s buffers (a step reuses them: no
-/// allocation, no fresh pages to fault in).
-pub fn columns_sorted_into(input: &ColumnInput, order: &[SortKey], out: &mut Columns) {
+/// allocation, no fresh pages to fault in). With `input.skip`, the entries
+/// of skipped members and of non-members keep what they held (nobody reads
+/// them: `local_stresses` skips the same particles); without it they are zeros.
+pub fn columns_sorted_into(input: &ColumnInput, order: Merged, out: &mut Columns) {
     let n = input.along.len();
     let l0 = input.l0;
-    // Strips as ranges of `order`, and the lowest member of each whose own
+    // Strips as runs of `order`, and the lowest member of each whose own
     // results are wanted (not skipped).
-    let mut ranges: Vec<(i64, usize, usize)> = Vec::new();
-    let mut start = 0;
-    while start < order.len() {
-        let key = order[start].0;
-        let end = run_end(order, start);
-        ranges.push((key, start, end));
-        start = end;
-    }
-    let lowest = lowest_wanted(input, order, &ranges);
-    let mut strips: Vec<Strip> = Vec::with_capacity(ranges.len());
-    for (s, &(key, a, b)) in ranges.iter().enumerate() {
-        let members = &order[a..b];
+    let ranges = order.runs();
+    let lowest = lowest_wanted(input, &order, &ranges);
+    // Each strip's nodes, top down, into one arena (reversed per strip below).
+    let mut arena: Vec<Node> = Vec::new();
+    let mut spans: Vec<(usize, usize)> = Vec::with_capacity(ranges.len());
+    let mut tops = Vec::with_capacity(ranges.len());
+    for (s, &run) in ranges.iter().enumerate() {
+        let key = run.key;
         // Heights below `need` are asked of this strip by nobody: not by its
         // own wanted members, not by the smoothing of the strips around. The
         // profile there is never read, so building it can stop once the node
@@ -391,50 +456,50 @@ pub fn columns_sorted_into(input: &ColumnInput, order: &[SortKey], out: &mut Col
         // (running sums from the top, the same bracketing node; deep beds
         // cost nothing here).
         let need = (s.saturating_sub(input.smoothing)..(s + input.smoothing + 1).min(ranges.len()))
-            .filter(|&t| ranges[t].0.abs_diff(key) as usize <= input.smoothing)
+            .filter(|&t| ranges[t].key.abs_diff(key) as usize <= input.smoothing)
             .map(|t| lowest[t])
             .fold(f64::INFINITY, f64::min);
         let need = if need.is_nan() { f64::NEG_INFINITY } else { need };
-        let mut nodes = Vec::new();
+        let first = arena.len();
         let (mut sum_c, mut sum_r) = (0.0, 0.0);
         let mut bracket: Option<f64> = None;
         // Running sums from the top, in a fixed (height) order.
-        for &(_, z, i) in members.iter().rev() {
+        let mut members = order.members(run, false).peekable();
+        tops.push(members.peek().map_or(f64::NEG_INFINITY, |e| e.1));
+        for &(_, z, i) in members {
+            let (c, rho_m) = (input.c[i], input.rho_m[i]);
+            let node = Node { z, c_above: sum_c + 0.5 * c, rho_above: sum_r + 0.5 * rho_m, c, rho_m, index: i };
             match bracket {
                 None if !(z > need) => bracket = Some(z),
                 Some(zb) if z != zb => {
                     // One node below the bracket, then stop.
-                    let (c, rho_m) = (input.c[i], input.rho_m[i]);
-                    nodes.push(Node {
-                        z,
-                        c_above: sum_c + 0.5 * c,
-                        rho_above: sum_r + 0.5 * rho_m,
-                        c,
-                        rho_m,
-                        index: i,
-                    });
+                    arena.push(node);
                     break;
                 }
                 _ => {}
             }
-            let (c, rho_m) = (input.c[i], input.rho_m[i]);
-            nodes.push(Node { z, c_above: sum_c + 0.5 * c, rho_above: sum_r + 0.5 * rho_m, c, rho_m, index: i });
+            arena.push(node);
             sum_c += c;
             sum_r += rho_m;
         }
-        nodes.reverse();
-        strips.push(Strip { key, top: members[members.len() - 1].1, nodes });
+        arena[first..].reverse();
+        spans.push((first, arena.len()));
     }
+    let strips: Vec<Strip> = (ranges.iter().zip(&spans).zip(tops))
+        .map(|((run, &(s, e)), top)| Strip { key: run.key, top, nodes: &arena[s..e] })
+        .collect();
 
     for v in [&mut out.c_above, &mut out.rho_above, &mut out.surface] {
-        v.clear();
+        if input.skip.is_none() {
+            v.clear();
+        }
         v.resize(n, 0.0);
     }
     let weight = |d: usize| 1.0 - d as f64 / (input.smoothing as f64 + 1.0);
     // Gather per strip: each particle reads the strips around its own.
-    let results: Vec<Vec<(usize, f64, f64, f64)>> = (0..strips.len())
+    let results: Vec<(usize, f64, f64, f64)> = (0..strips.len())
         .into_par_iter()
-        .map(|s| {
+        .flat_map_iter(|s| {
             let strip = &strips[s];
             let near: Vec<(&Strip, f64)> = (s.saturating_sub(input.smoothing)
                 ..(s + input.smoothing + 1).min(strips.len()))
@@ -449,7 +514,7 @@ pub fn columns_sorted_into(input: &ColumnInput, order: &[SortKey], out: &mut Col
                 .iter()
                 // The cursors find the same node from any start, so skipping some changes no value.
                 .filter(|node| !input.skip.is_some_and(|s| s[node.index]))
-                .map(|node| {
+                .map(move |node| {
                     let (mut wc, mut wr, mut ws, mut wsum) = (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
                     for ((other, w), cursor) in near.iter().zip(cursors.iter_mut()) {
                         let (c, r) = other.at(node.z, l0, cursor);
@@ -460,15 +525,12 @@ pub fn columns_sorted_into(input: &ColumnInput, order: &[SortKey], out: &mut Col
                     }
                     (node.index, wc / wsum, wr / wsum, ws / wsum)
                 })
-                .collect()
         })
         .collect();
-    for strip in results {
-        for (i, c, r, s) in strip {
-            out.c_above[i] = c;
-            out.rho_above[i] = r;
-            out.surface[i] = s;
-        }
+    for (i, c, r, s) in results {
+        out.c_above[i] = c;
+        out.rho_above[i] = r;
+        out.surface[i] = s;
     }
 }
 
@@ -515,7 +577,17 @@ mod tests {
     fn run(x: &[f64], y: &[f64], c: &[f64], l0: f64, smoothing: usize) -> Columns {
         let member = vec![true; x.len()];
         let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        columns(&ColumnInput { along: x, height: y, member: &member, c, rho_m: &rho_m, l0, smoothing, skip: None })
+        columns(&ColumnInput {
+            along: x,
+            height: y,
+            member: &member,
+            c,
+            rho_m: &rho_m,
+            l0,
+            smoothing,
+            skip: None,
+            wanted: None,
+        })
     }
 
     #[test]
@@ -617,8 +689,17 @@ mod tests {
         let n = x.len();
         let (member, cs) = (vec![true; n], vec![c; n]);
         let rho_m: Vec<f64> = cs.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        let input =
-            ColumnInput { along: &x, height: &y, member: &member, c: &cs, rho_m: &rho_m, l0, smoothing: 0, skip: None };
+        let input = ColumnInput {
+            along: &x,
+            height: &y,
+            member: &member,
+            c: &cs,
+            rho_m: &rho_m,
+            l0,
+            smoothing: 0,
+            skip: None,
+            wanted: None,
+        };
         let cols = columns(&input);
         let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; n], vec![[0.0; 2]; n], vec![0.0; n], vec![0.0; n]);
         let frame = Frame { gravity: [0.0, -g], slope: 0.0, bed: &bed };
@@ -663,6 +744,7 @@ mod tests {
             l0,
             smoothing: 2,
             skip: None,
+            wanted: None,
         };
         let cols = columns(&input);
         let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; na], vec![[0.0; 2]; na], vec![0.0; na], vec![0.0; na]);
@@ -702,6 +784,37 @@ mod tests {
         assert_eq!(far.get(far.key(f64::INFINITY)), None);
     }
 
+    /// Two sorted parts read as one give the bits of the one sorted list,
+    /// with parts that share strips, parts alone in a strip and an empty part.
+    #[test]
+    fn two_sorted_parts_give_the_columns_of_one_list() {
+        let l0 = 0.01;
+        let (x, y, c) = layer(l0, &[9, 12, 7, 10, 11, 8, 3], 0.35);
+        let member = vec![true; x.len()];
+        let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
+        let input = ColumnInput {
+            along: &x,
+            height: &y,
+            member: &member,
+            c: &c,
+            rho_m: &rho_m,
+            l0,
+            smoothing: 2,
+            skip: None,
+            wanted: None,
+        };
+        let whole = columns(&input);
+        for split in [|i: usize| i % 3 == 0, |i: usize| i < 20, |_: usize| true] {
+            let a = sort_members(&x, &y, split, l0);
+            let b = sort_members(&x, &y, |i| !split(i), l0);
+            for (a, b) in [(&a, &b), (&b, &a)] {
+                let mut got = Columns::default();
+                columns_sorted_into(&input, Merged { a, b }, &mut got);
+                assert_eq!(got, whole);
+            }
+        }
+    }
+
     /// The active set's skip: skipped members still count in every sum and
     /// profile, so the others' results are the same bits; theirs are zeros.
     #[test]
@@ -712,10 +825,22 @@ mod tests {
         let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
         // Skip the lowest rows, deeper in some strips than in others.
         let skip: Vec<bool> = (0..x.len()).map(|i| y[i] < l0 * (2.0 + (x[i] / l0).floor() % 3.0)).collect();
-        let input =
-            ColumnInput { along: &x, height: &y, member: &member, c: &c, rho_m: &rho_m, l0, smoothing: 2, skip: None };
+        let input = ColumnInput {
+            along: &x,
+            height: &y,
+            member: &member,
+            c: &c,
+            rho_m: &rho_m,
+            l0,
+            smoothing: 2,
+            skip: None,
+            wanted: None,
+        };
         let all = columns(&input);
         let some = columns(&ColumnInput { skip: Some(&skip), ..input });
+        // The wanted members listed (in reverse, any order serves) give the same bits.
+        let wanted: Vec<u32> = (0..x.len() as u32).rev().filter(|&i| !skip[i as usize]).collect();
+        assert_eq!(columns(&ColumnInput { skip: Some(&skip), wanted: Some(&wanted), ..input }), some);
         assert!(skip.iter().any(|&s| s) && skip.iter().any(|&s| !s));
         for (i, &skipped) in skip.iter().enumerate() {
             if skipped {
