@@ -74,6 +74,12 @@ pub struct PairBlock {
 #[inline(always)]
 pub fn min_image(dx: f64, period: f64) -> f64 {
     if period > 0.0 {
+        // Well inside half a period (every neighbour pair): dx/period rounds
+        // to ±0, so the formula gives dx − (±0) = dx + 0.0 exactly (−0.0
+        // becomes +0.0 there too), without its division per pair.
+        if dx.abs() < 0.25 * period {
+            return dx + 0.0;
+        }
         dx - period * round(dx / period)
     } else {
         dx
@@ -188,6 +194,26 @@ mod tests {
             assert_eq!(floor_i64(v), v.floor() as i64, "floor of {v:e}");
             assert_eq!(round(v).to_bits(), v.round().to_bits(), "round of {v:e}");
         }
+    }
+
+    /// The shortcut for offsets inside a quarter period gives the bits of
+    /// the rounding formula, signed zeros and the edges of the shortcut included.
+    #[test]
+    fn min_image_is_the_rounding_formula_bit_for_bit() {
+        let formula = |dx: f64, p: f64| dx - p * round(dx / p);
+        for p in [0.3f64, 1.0, 5.0, 7.123e-3] {
+            let q = 0.25 * p;
+            let mut cases = vec![0.0, -0.0, 1e-300, -1e-300, q, -q, 0.5 * p, -0.5 * p, 0.75 * p, 3.3 * p, -2.7 * p];
+            cases.extend([q.next_down(), (-q).next_up(), q.next_up(), 1e-3 * p, -0.2 * p]);
+            for k in 0..1000 {
+                cases.push((k as f64 / 500.0 - 1.0) * 0.6 * p);
+            }
+            for dx in cases {
+                assert_eq!(min_image(dx, p).to_bits(), formula(dx, p).to_bits(), "dx {dx:e}, period {p}");
+            }
+            assert!(min_image(f64::NAN, p).is_nan());
+        }
+        assert_eq!(min_image(-0.0, 0.0).to_bits(), (-0.0f64).to_bits(), "not periodic: dx itself");
     }
 
     fn rel(a: f64, b: f64) -> f64 {
