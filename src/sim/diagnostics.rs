@@ -66,6 +66,20 @@ pub fn check(
     step: u64,
     time: f64,
 ) -> Result<(), Divergence> {
+    check_mobile(params, p, walls, step, time, None)
+}
+
+/// [`check`], given the mobile (kind Fluid) particles in ascending order
+/// when the caller has them: only they can fail, so the lowest failing index
+/// is the same.
+pub fn check_mobile(
+    params: &SolverParams,
+    p: &Particles,
+    walls: Option<&[Polyline]>,
+    step: u64,
+    time: f64,
+    mobile: Option<&[u32]>,
+) -> Result<(), Divergence> {
     let max2 = params.max_speed * params.max_speed;
     let behind = -0.5 * params.l0;
     let failed = |i: usize| -> Option<Check> {
@@ -94,9 +108,14 @@ pub fn check(
     // first in it (a per-item parallel search paid its bookkeeping on every
     // particle, walls and bed included).
     const CHUNK: usize = 4096;
-    let first = (0..p.len().div_ceil(CHUNK))
-        .into_par_iter()
-        .find_map_first(|c| (c * CHUNK..((c + 1) * CHUNK).min(p.len())).find(|&i| failed(i).is_some()));
+    let first = match mobile {
+        Some(list) => {
+            list.par_chunks(CHUNK).find_map_first(|c| c.iter().map(|&i| i as usize).find(|&i| failed(i).is_some()))
+        }
+        None => (0..p.len().div_ceil(CHUNK))
+            .into_par_iter()
+            .find_map_first(|c| (c * CHUNK..((c + 1) * CHUNK).min(p.len())).find(|&i| failed(i).is_some())),
+    };
     match first {
         None => Ok(()),
         Some(i) => Err(Divergence {

@@ -302,11 +302,11 @@ impl Simulation {
         // 1. Δt and c_s from state n.
         let (u_max, size) = timed(&mut times.integrate, || step::step_size(params, state));
         let dt = size.dt;
-        let buffer = step::inflow_buffer(params, state);
         // Mixture density ρ_i = ρ + (σ − ρ) c_i (ρ for water).
         stages::density::mixture_density(&params.mixture, &state.particles.c, &mut work.rho);
-        // What depends only on the fixed particles, and the particles this step skips.
+        // What depends only on the fixed particles, the inflow buffer, and the particles this step skips.
         let fixed = step::fixed_bed(params, walls, &state.particles, work);
+        let buffer = step::inflow_buffer(params, state, fixed.as_ref());
         let mut deep =
             timed(&mut times.neighbours, || step::active_set(params, &state.particles, fixed.as_ref(), work));
         let deep_count = deep.as_ref().map_or(0, |d| d.count);
@@ -367,7 +367,9 @@ impl Simulation {
         // the step that reports a divergence is deterministic).
         let result = timed(&mut times.checks, || {
             let walls = state.step.is_multiple_of(wall_check_interval(params.courant)).then_some(walls.as_slice());
-            diagnostics::check(params, &state.particles, walls, state.step, state.time)
+            // The fixed set's cache, where it survived the step, lists the mobile particles now.
+            let mobile = work.static_bed.as_ref().map(|b| b.mobile.as_slice());
+            diagnostics::check_mobile(params, &state.particles, walls, state.step, state.time, mobile)
         });
         work.times = times;
         work.member = member;

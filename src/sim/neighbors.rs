@@ -69,6 +69,8 @@ pub struct NeighborLists {
     /// Which particles got a list at the last build; empty when every
     /// particle that gathers got one.
     listed: Vec<bool>,
+    /// The gather mask of the last build (empty without one).
+    built_skip: Vec<bool>,
     /// The particles callers of [`NeighborLists::ensure_moved`] named as
     /// movers since the last build, once each (`noted` marks them).
     moved: Vec<u32>,
@@ -197,6 +199,10 @@ impl NeighborLists {
     /// True when some particle that gathers and is not skipped has no list.
     fn missing(&self, kind: &[Kind], skip: Option<&[bool]>) -> bool {
         if self.listed.is_empty() {
+            return false;
+        }
+        // The mask of the build again (a step's later calls): nobody new wants a list.
+        if skip.is_some_and(|s| s == self.built_skip.as_slice()) {
             return false;
         }
         // Whole chunks without an early exit, so the test vectorises.
@@ -341,6 +347,8 @@ impl NeighborLists {
         self.moved.clear();
         self.noted.clear();
         self.noted.resize(n, false);
+        self.built_skip.clear();
+        self.built_skip.extend_from_slice(skip.unwrap_or(&[]));
         self.listed.clear();
         if skip.is_some_and(|s| (0..n).any(|i| s[i] && gathers(kind[i]))) {
             self.listed.extend((0..n).map(wants));

@@ -21,7 +21,7 @@ use super::geometry::Polyline;
 use super::particles::{Kind, Particles};
 use super::stages::active::{self, FixedCells, Period};
 use super::stages::bed::static_tops;
-use super::stages::column::{sort_members, SortKey, Strips};
+use super::stages::column::{sort_members, strip_runs, SortKey, StripRun, Strips};
 use super::stages::rheology::no_slip_depth;
 use super::stages::MIN_LEN;
 
@@ -38,6 +38,8 @@ pub struct StaticBed {
     /// Column sort keys of the STATIC particles, in column order; empty
     /// without a column analysis.
     pub static_keys: Vec<SortKey>,
+    /// Their strip runs (`column::strip_runs`).
+    pub static_runs: Vec<StripRun>,
     /// The active set's per-particle inputs (`stages::active::FixedCells`);
     /// None without the active set.
     pub deep_cells: Option<FixedCells>,
@@ -73,7 +75,8 @@ impl StaticBed {
             FixedCells::new(&p.kind, &p.x, &p.y, radius, period, keep_tops.then_some(&tops))
         });
         let mobile = active::mobile_indices(&p.kind);
-        StaticBed { kinds: p.kind.clone(), tops, fixed_depth, static_keys, deep_cells, mobile }
+        let static_runs = strip_runs(&static_keys);
+        StaticBed { kinds: p.kind.clone(), tops, fixed_depth, static_keys, static_runs, deep_cells, mobile }
     }
 
     /// Particles were appended (`kind` is the whole new kind array): when all

@@ -48,11 +48,22 @@ pub(super) struct Buffer<'a> {
     pub speed: f64,
 }
 
-pub(super) fn inflow_buffer<'a>(params: &'a SolverParams, state: &State) -> Option<Buffer<'a>> {
+pub(super) fn inflow_buffer<'a>(
+    params: &'a SolverParams,
+    state: &State,
+    fixed: Option<&StaticBed>,
+) -> Option<Buffer<'a>> {
     let p = &state.particles;
     params.inflow.as_ref().map(|rule| {
-        let mask = stages::inflow::buffer_mask(p, &state.inflow);
-        let idx: Vec<usize> = (0..p.len()).filter(|&i| mask[i]).collect();
+        // Buffer particles are mobile: with the fixed set cached, only the mobile ones are looked at.
+        let (mask, idx) = match fixed {
+            Some(f) => stages::inflow::buffer_of(p, &state.inflow, &f.mobile),
+            None => {
+                let mask = stages::inflow::buffer_mask(p, &state.inflow);
+                let idx: Vec<usize> = (0..p.len()).filter(|&i| mask[i]).collect();
+                (mask, idx)
+            }
+        };
         let from = idx.iter().map(|&i| [p.x[i], p.y[i]]).collect();
         Buffer { rule, mask, idx, from, speed: rule.speed(state.time, params.l0) }
     })
@@ -246,7 +257,8 @@ pub(super) fn bed_frame(
     if let Some(f) = fixed {
         work.mobile_keys = stages::column::sort_listed(&p.x, &p.y, &f.mobile, params.l0);
     }
-    let order = fixed.map(|f| stages::column::Merged { a: &f.static_keys, b: &work.mobile_keys });
+    let order =
+        fixed.map(|f| stages::column::Merged { a: &f.static_keys, a_runs: Some(&f.static_runs), b: &work.mobile_keys });
     column_stresses(params, &input, order, &work.bed, &mut work.stresses);
     member
 }

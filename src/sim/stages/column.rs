@@ -312,7 +312,24 @@ pub fn sort_listed(along: &[f64], height: &[f64], idx: &[u32], l0: f64) -> Vec<S
 #[derive(Clone, Copy, Debug)]
 pub struct Merged<'a> {
     pub a: &'a [SortKey],
+    /// `a`'s strips as [`strip_runs`] gives them, when cached.
+    pub a_runs: Option<&'a [StripRun]>,
     pub b: &'a [SortKey],
+}
+
+/// A strip's run of a sorted list: (strip key, start, end).
+pub type StripRun = (i64, usize, usize);
+
+/// The strip runs of a list in column order, ascending.
+pub fn strip_runs(order: &[SortKey]) -> Vec<StripRun> {
+    let mut runs = Vec::new();
+    let mut start = 0;
+    while start < order.len() {
+        let end = run_end(order, start);
+        runs.push((order[start].0, start, end));
+        start = end;
+    }
+    runs
 }
 
 /// One strip's members: `a[a.0..a.1]` and `b[b.0..b.1]`.
@@ -326,25 +343,41 @@ struct Run {
 impl<'a> Merged<'a> {
     /// One sorted list.
     pub fn one(order: &'a [SortKey]) -> Self {
-        Merged { a: order, b: &[] }
+        Merged { a: order, a_runs: None, b: &[] }
     }
 
     /// The strips in ascending key order.
     fn runs(&self) -> Vec<Run> {
-        let (a, b) = (self.a, self.b);
-        let (mut i, mut j) = (0, 0);
-        let mut runs = Vec::new();
-        while i < a.len() || j < b.len() {
-            let key = match (a.get(i), b.get(j)) {
+        let computed;
+        let a_runs = match self.a_runs {
+            Some(r) => r,
+            None => {
+                computed = strip_runs(self.a);
+                &computed
+            }
+        };
+        let b = self.b;
+        let (mut k, mut j) = (0, 0);
+        let mut runs = Vec::with_capacity(a_runs.len());
+        while k < a_runs.len() || j < b.len() {
+            let key = match (a_runs.get(k), b.get(j)) {
                 (Some(x), Some(y)) => x.0.min(y.0),
                 (Some(x), None) => x.0,
                 (None, Some(y)) => y.0,
                 (None, None) => break,
             };
-            let end_a = if a.get(i).is_some_and(|e| e.0 == key) { run_end(a, i) } else { i };
+            // Where `a` stands: the start of its next run, or its end.
+            let at = a_runs.get(k).map_or(self.a.len(), |r| r.1);
+            let a = match a_runs.get(k) {
+                Some(&(ka, s, e)) if ka == key => {
+                    k += 1;
+                    (s, e)
+                }
+                _ => (at, at),
+            };
             let end_b = if b.get(j).is_some_and(|e| e.0 == key) { run_end(b, j) } else { j };
-            runs.push(Run { key, a: (i, end_a), b: (j, end_b) });
-            (i, j) = (end_a, end_b);
+            runs.push(Run { key, a, b: (j, end_b) });
+            j = end_b;
         }
         runs
     }
@@ -809,8 +842,11 @@ mod tests {
             let b = sort_members(&x, &y, |i| !split(i), l0);
             for (a, b) in [(&a, &b), (&b, &a)] {
                 let mut got = Columns::default();
-                columns_sorted_into(&input, Merged { a, b }, &mut got);
+                columns_sorted_into(&input, Merged { a, a_runs: None, b }, &mut got);
                 assert_eq!(got, whole);
+                let runs = strip_runs(a);
+                columns_sorted_into(&input, Merged { a, a_runs: Some(&runs), b }, &mut got);
+                assert_eq!(got, whole, "with the runs of a cached");
             }
         }
     }

@@ -62,6 +62,17 @@ pub fn buffer_mask(p: &Particles, state: &InflowState) -> Vec<bool> {
     (0..p.len()).map(|i| p.kind[i] == Kind::Fluid && p.id[i] >= state.first_buffer_id).collect()
 }
 
+/// [`buffer_mask`] and the buffer's indices (ascending), looking only at the
+/// mobile particles `mobile` (ascending: every kind-Fluid particle).
+pub fn buffer_of(p: &Particles, state: &InflowState, mobile: &[u32]) -> (Vec<bool>, Vec<usize>) {
+    let idx: Vec<usize> = mobile.iter().map(|&i| i as usize).filter(|&i| p.id[i] >= state.first_buffer_id).collect();
+    let mut mask = vec![false; p.len()];
+    for &i in &idx {
+        mask[i] = true;
+    }
+    (mask, idx)
+}
+
 /// Rigid motion of the buffer over one step of `dt` (s) from the positions
 /// `from` (x, y per buffer particle, in `buffer` order) at speed `u` (m/s):
 /// overrides whatever the momentum stages did to them.
@@ -196,6 +207,12 @@ mod tests {
             generate(&mut p, &r, &mut s, u, dt, l0, 1575.85 * l0 * l0);
         }
         let mask = buffer_mask(&p, &s);
+        // From the mobile list alone (with a STATIC particle among them): the same buffer.
+        p.push(Kind::Static, 0.5, 0.5);
+        let mobile: Vec<u32> = (0..p.len() as u32).filter(|&i| p.kind[i as usize] == Kind::Fluid).collect();
+        let (listed, idx) = buffer_of(&p, &s, &mobile);
+        assert_eq!(listed, buffer_mask(&p, &s));
+        assert_eq!(idx, (0..p.len()).filter(|&i| listed[i]).collect::<Vec<_>>());
         assert!(!mask[0]);
         for (i, &m) in mask.iter().enumerate().skip(1) {
             assert_eq!(m, r.along(p.x[i], p.y[i]) < r.buffer_length + 1e-12, "particle {i}");
