@@ -583,7 +583,8 @@ mod tests {
         let mut rebuilds = 0;
         for call in 0..400 {
             // A changing subset moves: some particles move for a while and then rest.
-            let movers: Vec<u32> = (0..x.len() as u32).filter(|&i| (i as usize + call / 20) % 7 == 0).collect();
+            let movers: Vec<u32> =
+                (0..x.len() as u32).filter(|&i| (i as usize + call / 20).is_multiple_of(7)).collect();
             for &i in &movers {
                 x[i as usize] += 6e-4 * (next() - 0.3);
                 y[i as usize] += 6e-4 * (next() - 0.5);

@@ -181,7 +181,7 @@ pub(super) fn guard_active_set(
         for &(i, x, y) in &work.mobile_start {
             (x0[i as usize], y0[i as usize]) = (x, y);
         }
-        let input = column_input(params, &x0, &y0, member, &p.c, &work.rho, Some(&only_deep), None);
+        let input = column_input(params, &x0, &y0, member, &p.c, &work.rho, Some(&only_deep));
         column_stresses(params, &input, None, &work.bed, &mut work.stresses);
     }
 }
@@ -196,9 +196,8 @@ fn column_input<'a>(
     c: &'a [f64],
     rho_m: &'a [f64],
     skip: Option<&'a [bool]>,
-    wanted: Option<&'a [u32]>,
 ) -> stages::column::ColumnInput<'a> {
-    stages::column::ColumnInput { along, height, member, c, rho_m, l0: params.l0, smoothing: 2, skip, wanted }
+    stages::column::ColumnInput { along, height, member, c, rho_m, l0: params.l0, smoothing: 2, skip, wanted: None }
 }
 
 /// The column analysis and, from it, the local bed frame and stresses
@@ -251,7 +250,8 @@ pub(super) fn bed_frame(
     // smoothing interpolates (a neighbouring strip's deep region can start
     // higher); only their own results are skipped.
     let (skip, wanted) = (deep.map(|d| d.columns.as_slice()), deep.map(|d| d.wanted.as_slice()));
-    let input = column_input(params, &p.x, &p.y, &member, &p.c, &work.rho, skip, wanted);
+    let input =
+        stages::column::ColumnInput { wanted, ..column_input(params, &p.x, &p.y, &member, &p.c, &work.rho, skip) };
     // Only the mobile members need sorting: the bed's keys are cached in
     // column order, and the two are read as one.
     if let Some(f) = fixed {

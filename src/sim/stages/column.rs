@@ -837,7 +837,7 @@ mod tests {
             wanted: None,
         };
         let whole = columns(&input);
-        for split in [|i: usize| i % 3 == 0, |i: usize| i < 20, |_: usize| true] {
+        for split in [|i: usize| i.is_multiple_of(3), |i: usize| i < 20, |_: usize| true] {
             let a = sort_members(&x, &y, split, l0);
             let b = sort_members(&x, &y, |i| !split(i), l0);
             for (a, b) in [(&a, &b), (&b, &a)] {
