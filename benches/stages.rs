@@ -94,17 +94,7 @@ fn main() {
     let rho_m: Vec<f64> = c.iter().map(|&c| m.mixture_density(c)).collect();
     let vx: Vec<f64> = p.y.iter().map(|y| 2.0 * y).collect();
     let member = vec![true; n];
-    let input = ColumnInput {
-        along: &p.x,
-        height: &p.y,
-        member: &member,
-        c: &c,
-        rho_m: &rho_m,
-        l0,
-        smoothing: 2,
-        skip: None,
-        wanted: None,
-    };
+    let input = ColumnInput::new(&p.x, &p.y, &member, &c, &rho_m, l0, 2);
     let mut cols = columns(&input);
     time("columns", 10, n as f64, "particle", || cols = columns(&input));
     let pe: Vec<f64> = (0..n).map(|i| cols.overburden(i, 1650.0, 9.81, l0)).collect();

@@ -188,12 +188,9 @@ impl NeighborLists {
     /// Whether one of `who` moved more than skin/2 since the build.
     fn moved_too_far_of(&self, who: &[u32], x: &[f64], y: &[f64]) -> bool {
         let limit = 0.25 * self.skin * self.skin;
-        who.iter().any(|&i| {
-            let i = i as usize;
-            let dx = super::kernel::min_image(x[i] - self.built_x[i], self.period);
-            let dy = y[i] - self.built_y[i];
-            !(dx * dx + dy * dy <= limit)
-        })
+        who.iter()
+            .map(|&i| i as usize)
+            .any(|i| too_far(x[i] - self.built_x[i], y[i] - self.built_y[i], self.period, limit))
     }
 
     /// True when some particle that gathers and is not skipped has no list.
@@ -241,11 +238,7 @@ impl NeighborLists {
         at(x).zip(at(y)).zip(at(&self.built_x).zip(at(&self.built_y))).any(|((x, y), (bx, by))| {
             let mut far = false;
             for k in 0..x.len().min(y.len()).min(bx.len()).min(by.len()) {
-                // Wrapping across a periodic end is no displacement.
-                let dx = super::kernel::min_image(x[k] - bx[k], period);
-                let dy = y[k] - by[k];
-                // A NaN displacement also forces a rebuild (the checks then stop the run).
-                far |= !(dx * dx + dy * dy <= limit);
+                far |= too_far(x[k] - bx[k], y[k] - by[k], period, limit);
             }
             far
         })
@@ -356,6 +349,15 @@ impl NeighborLists {
         self.valid = true;
         self.builds += 1;
     }
+}
+
+/// Whether a displacement (dx, dy) since the build (m) exceeds √`limit`:
+/// wrapping across a periodic end is no displacement, and a NaN one counts
+/// as too far (it forces a rebuild; the checks then stop the run).
+#[inline(always)]
+fn too_far(dx: f64, dy: f64, period: f64, limit: f64) -> bool {
+    let dx = super::kernel::min_image(dx, period);
+    !(dx * dx + dy * dy <= limit)
 }
 
 fn insertion_sort(v: &mut [(u32, bool)]) {

@@ -139,7 +139,8 @@ pub(super) fn active_set(
             let mobile = stages::active::mobile_indices(&p.kind);
             stages::active::mobile_positions(&mobile, &p.x, &p.y, &mut work.mobile_start);
             // No fixed bed: no mobilisation, whose strip tops would keep their column results.
-            stages::active::deep_set(&p.kind, &p.x, &p.y, stages::active::radius(params), period_of(params), None)
+            let radius = stages::active::radius(params);
+            stages::active::deep_set(&p.kind, &mobile, &p.x, &p.y, radius, period_of(params), None)
         }
     }
 }
@@ -197,7 +198,10 @@ fn column_input<'a>(
     rho_m: &'a [f64],
     skip: Option<&'a [bool]>,
 ) -> stages::column::ColumnInput<'a> {
-    stages::column::ColumnInput { along, height, member, c, rho_m, l0: params.l0, smoothing: 2, skip, wanted: None }
+    stages::column::ColumnInput {
+        skip,
+        ..stages::column::ColumnInput::new(along, height, member, c, rho_m, params.l0, 2)
+    }
 }
 
 /// The column analysis and, from it, the local bed frame and stresses

@@ -96,19 +96,17 @@ pub struct Deep {
     pub columns: Vec<bool>,
     /// How many are in `pairs`.
     pub count: usize,
-    /// The column members (mobile and STATIC) `columns` does not skip.
+    /// The column members (mobile and STATIC) `columns` does not skip, in no
+    /// particular order (its readers take minima and scatter).
     pub wanted: Vec<u32>,
 }
 
 impl Deep {
-    /// From the pair mask and the column rule's candidates (STATIC, and below
-    /// the strip top where tops are kept); None when nothing is deep.
-    fn new(kind: &[Kind], pairs: Vec<bool>, column_candidate: &[bool]) -> Option<Self> {
-        let count = pairs.iter().filter(|&&d| d).count();
-        let columns: Vec<bool> = pairs.iter().zip(column_candidate).map(|(&d, &c)| d && c).collect();
-        let wanted = (0..kind.len() as u32)
-            .filter(|&i| matches!(kind[i as usize], Kind::Fluid | Kind::Static) && !columns[i as usize])
-            .collect();
+    /// From the pair mask with its count, the column rule's candidates
+    /// (STATIC, and below the strip top where tops are kept) and the wanted
+    /// members; None when nothing is deep.
+    fn assemble(pairs: Vec<bool>, count: usize, column_candidate: &[bool], wanted: Vec<u32>) -> Option<Self> {
+        let columns = pairs.iter().zip(column_candidate).map(|(&d, &c)| d && c).collect();
         (count > 0).then_some(Deep { pairs, columns, count, wanted })
     }
 }
@@ -119,8 +117,13 @@ impl Deep {
 /// are tested too. If any mobile position is not finite (a diverged state),
 /// nothing is deep.
 pub fn deep_fixed(kind: &[Kind], x: &[f64], y: &[f64], radius: f64, period: Period) -> Vec<bool> {
+    deep_fixed_of(kind, &mobile_indices(kind), x, y, radius, period)
+}
+
+/// [`deep_fixed`] given the mobile particles (ascending).
+fn deep_fixed_of(kind: &[Kind], mobile: &[u32], x: &[f64], y: &[f64], radius: f64, period: Period) -> Vec<bool> {
     let inv = 1.0 / radius;
-    let Some(near) = cells_near_mobile(&mobile_indices(kind), x, y, inv) else { return vec![false; kind.len()] };
+    let Some(near) = cells_near_mobile(mobile, x, y, inv) else { return vec![false; kind.len()] };
     let grid = CellSet::new(&near);
     let free = |i: usize| {
         !grid.contains(cell(x[i], inv), cell(y[i], inv)) && !near_across_ends(&grid, x[i], y[i], radius, period)
@@ -143,16 +146,25 @@ pub fn column_candidates(
     candidate
 }
 
-/// [`deep_fixed`] and [`column_candidates`] as one [`Deep`]; None when nothing is deep.
+/// [`deep_fixed`] and [`column_candidates`] as one [`Deep`], given the
+/// mobile particles (ascending, [`mobile_indices`]); None when nothing is deep.
 pub fn deep_set(
     kind: &[Kind],
+    mobile: &[u32],
     x: &[f64],
     y: &[f64],
     radius: f64,
     period: Period,
     tops: Option<&Strips<Option<(f64, usize)>>>,
 ) -> Option<Deep> {
-    Deep::new(kind, deep_fixed(kind, x, y, radius, period), &column_candidates(kind, x, y, tops))
+    let pairs = deep_fixed_of(kind, mobile, x, y, radius, period);
+    let count = pairs.iter().filter(|&&d| d).count();
+    let candidate = column_candidates(kind, x, y, tops);
+    let member = |i: usize| matches!(kind[i], Kind::Fluid | Kind::Static);
+    let wanted = (0..kind.len() as u32)
+        .filter(|&i| member(i as usize) && !(pairs[i as usize] && candidate[i as usize]))
+        .collect();
+    Deep::assemble(pairs, count, &candidate, wanted)
 }
 
 /// What the deep test reads of the fixed particles, unchanged while they are
@@ -271,9 +283,7 @@ impl FixedCells {
                 }
             }
         }
-        let columns = pairs.iter().zip(&self.column_candidate).map(|(&d, &c)| d && c).collect();
-        wanted.sort_unstable();
-        (count > 0).then_some(Deep { pairs, columns, count, wanted })
+        Deep::assemble(pairs, count, &self.column_candidate, wanted)
     }
 }
 
@@ -548,9 +558,10 @@ mod tests {
             for with_tops in [false, true] {
                 let r = 6.5 * l0;
                 let tops = with_tops.then_some(&tops);
-                let want = deep_set(&k, &x, &y, r, period, tops).expect("some are deep");
+                let want = deep_set(&k, &mobile, &x, &y, r, period, tops).expect("some are deep");
                 let cells = FixedCells::new(&k, &x, &y, r, period, tops);
-                let got = cells.deep(&mobile, &x, &y).expect("some are deep");
+                let mut got = cells.deep(&mobile, &x, &y).expect("some are deep");
+                got.wanted.sort_unstable(); // in no particular order
                 assert!(want.pairs.contains(&false) && want.columns.contains(&false));
                 assert_eq!(want.count, want.pairs.iter().filter(|&&d| d).count());
                 assert!(got == want, "period {period:?}, tops {with_tops}");
@@ -565,14 +576,14 @@ mod tests {
         // top row keeps its column results.
         let (k, x, y) = bed(8, 12, 0, l0);
         let tops = super::super::bed::static_tops(&k, &x, &y, l0);
-        let deep = deep_set(&k, &x, &y, 6.5 * l0, None, Some(&tops)).expect("all deep");
+        let deep = deep_set(&k, &[], &x, &y, 6.5 * l0, None, Some(&tops)).expect("all deep");
         assert!(deep.pairs.iter().all(|&d| d));
         assert_eq!(deep.count, 8 * 12);
         for (i, &d) in deep.columns.iter().enumerate() {
             assert_eq!(d, i < 11 * 8, "{i}");
         }
         // Without tops (no mobilisation), the column mask is the pair mask.
-        assert!(deep_set(&k, &x, &y, 6.5 * l0, None, None).is_some_and(|d| d.columns == d.pairs));
+        assert!(deep_set(&k, &[], &x, &y, 6.5 * l0, None, None).is_some_and(|d| d.columns == d.pairs));
     }
 
     #[test]

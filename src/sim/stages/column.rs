@@ -48,6 +48,21 @@ pub struct ColumnInput<'a> {
     pub wanted: Option<&'a [u32]>,
 }
 
+impl<'a> ColumnInput<'a> {
+    /// Every member's results wanted (no `skip`, no `wanted` list).
+    pub fn new(
+        along: &'a [f64],
+        height: &'a [f64],
+        member: &'a [bool],
+        c: &'a [f64],
+        rho_m: &'a [f64],
+        l0: f64,
+        smoothing: usize,
+    ) -> Self {
+        ColumnInput { along, height, member, c, rho_m, l0, smoothing, skip: None, wanted: None }
+    }
+}
+
 /// Per-particle results, indexed like the input (non-members get zeros).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Columns {
@@ -610,17 +625,7 @@ mod tests {
     fn run(x: &[f64], y: &[f64], c: &[f64], l0: f64, smoothing: usize) -> Columns {
         let member = vec![true; x.len()];
         let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        columns(&ColumnInput {
-            along: x,
-            height: y,
-            member: &member,
-            c,
-            rho_m: &rho_m,
-            l0,
-            smoothing,
-            skip: None,
-            wanted: None,
-        })
+        columns(&ColumnInput::new(x, y, &member, c, &rho_m, l0, smoothing))
     }
 
     #[test]
@@ -722,17 +727,7 @@ mod tests {
         let n = x.len();
         let (member, cs) = (vec![true; n], vec![c; n]);
         let rho_m: Vec<f64> = cs.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        let input = ColumnInput {
-            along: &x,
-            height: &y,
-            member: &member,
-            c: &cs,
-            rho_m: &rho_m,
-            l0,
-            smoothing: 0,
-            skip: None,
-            wanted: None,
-        };
+        let input = ColumnInput::new(&x, &y, &member, &cs, &rho_m, l0, 0);
         let cols = columns(&input);
         let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; n], vec![[0.0; 2]; n], vec![0.0; n], vec![0.0; n]);
         let frame = Frame { gravity: [0.0, -g], slope: 0.0, bed: &bed };
@@ -768,17 +763,7 @@ mod tests {
         let na = xa.len();
         let (member, cs) = (vec![true; na], vec![c; na]);
         let rho_a: Vec<f64> = cs.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        let input = ColumnInput {
-            along: &xa,
-            height: &ya,
-            member: &member,
-            c: &cs,
-            rho_m: &rho_a,
-            l0,
-            smoothing: 2,
-            skip: None,
-            wanted: None,
-        };
+        let input = ColumnInput::new(&xa, &ya, &member, &cs, &rho_a, l0, 2);
         let cols = columns(&input);
         let (mut th, mut nrm, mut pe, mut tau) = (vec![0.0; na], vec![[0.0; 2]; na], vec![0.0; na], vec![0.0; na]);
         let frame = Frame { gravity: [g * theta.sin(), -g * theta.cos()], slope: theta, bed: &flat };
@@ -825,17 +810,7 @@ mod tests {
         let (x, y, c) = layer(l0, &[9, 12, 7, 10, 11, 8, 3], 0.35);
         let member = vec![true; x.len()];
         let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
-        let input = ColumnInput {
-            along: &x,
-            height: &y,
-            member: &member,
-            c: &c,
-            rho_m: &rho_m,
-            l0,
-            smoothing: 2,
-            skip: None,
-            wanted: None,
-        };
+        let input = ColumnInput::new(&x, &y, &member, &c, &rho_m, l0, 2);
         let whole = columns(&input);
         for split in [|i: usize| i.is_multiple_of(3), |i: usize| i < 20, |_: usize| true] {
             let a = sort_members(&x, &y, split, l0);
@@ -861,17 +836,7 @@ mod tests {
         let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
         // Skip the lowest rows, deeper in some strips than in others.
         let skip: Vec<bool> = (0..x.len()).map(|i| y[i] < l0 * (2.0 + (x[i] / l0).floor() % 3.0)).collect();
-        let input = ColumnInput {
-            along: &x,
-            height: &y,
-            member: &member,
-            c: &c,
-            rho_m: &rho_m,
-            l0,
-            smoothing: 2,
-            skip: None,
-            wanted: None,
-        };
+        let input = ColumnInput::new(&x, &y, &member, &c, &rho_m, l0, 2);
         let all = columns(&input);
         let some = columns(&ColumnInput { skip: Some(&skip), ..input });
         // The wanted members listed (in reverse, any order serves) give the same bits.
