@@ -133,14 +133,53 @@ pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, p
         b.dy[k] = dy;
         b.r2[k] = dx * dx + dy * dy;
     }
-    // One square root and one division per pair.
-    for k in 0..LANES {
-        let inv_r = 1.0 / b.r2[k].sqrt();
-        let inside = b.r2[k] > 0.0 && b.r2[k] < re2;
-        b.w[k] = if inside { re * inv_r - 1.0 } else { 0.0 };
-        b.inv_r2[k] = inv_r * inv_r;
-    }
+    weights(&b.r2, re, &mut b.w, &mut b.inv_r2);
     b
+}
+
+/// w = re/r − 1 inside (0, re) and 0 elsewhere, with 1/r² beside it, from r²:
+/// one square root and one division per pair, as `re * (1/√r²) − 1`. Two
+/// lanes per instruction where SSE2 is there (every x86-64): left to
+/// itself the compiler turned the lanes into scalar square roots and
+/// divisions, and those were most of a pair's cost. The same IEEE
+/// operations in the same order either way, so the same bits (test:
+/// `packed_weights_are_the_scalar_formula_bit_for_bit`).
+#[inline(always)]
+fn weights(r2: &[f64; LANES], re: f64, w: &mut [f64; LANES], inv_r2: &mut [f64; LANES]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of the x86-64 baseline, and k + 1 < LANES
+        // keeps both lanes of each store inside the arrays.
+        unsafe {
+            let (one, re_v, re2_v, zero) = (_mm_set1_pd(1.0), _mm_set1_pd(re), _mm_set1_pd(re * re), _mm_setzero_pd());
+            for k in (0..LANES).step_by(2) {
+                let r2_v = _mm_set_pd(r2[k + 1], r2[k]);
+                let inv_r = _mm_div_pd(one, _mm_sqrt_pd(r2_v));
+                let inside = _mm_and_pd(_mm_cmpgt_pd(r2_v, zero), _mm_cmplt_pd(r2_v, re2_v));
+                // The mask gives +0.0 outside, as the scalar branch does.
+                let w_v = _mm_and_pd(inside, _mm_sub_pd(_mm_mul_pd(re_v, inv_r), one));
+                let inv_r2_v = _mm_mul_pd(inv_r, inv_r);
+                _mm_storeu_pd(w.as_mut_ptr().add(k), w_v);
+                _mm_storeu_pd(inv_r2.as_mut_ptr().add(k), inv_r2_v);
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    weights_scalar(r2, re, w, inv_r2);
+}
+
+/// The formula of [`weights`], one lane at a time.
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[inline(always)]
+fn weights_scalar(r2: &[f64; LANES], re: f64, w: &mut [f64; LANES], inv_r2: &mut [f64; LANES]) {
+    let re2 = re * re;
+    for k in 0..LANES {
+        let inv_r = 1.0 / r2[k].sqrt();
+        let inside = r2[k] > 0.0 && r2[k] < re2;
+        w[k] = if inside { re * inv_r - 1.0 } else { 0.0 };
+        inv_r2[k] = inv_r * inv_r;
+    }
 }
 
 #[cfg(test)]
@@ -214,6 +253,31 @@ mod tests {
             assert!(min_image(f64::NAN, p).is_nan());
         }
         assert_eq!(min_image(-0.0, 0.0).to_bits(), (-0.0f64).to_bits(), "not periodic: dx itself");
+    }
+
+    #[test]
+    fn packed_weights_are_the_scalar_formula_bit_for_bit() {
+        let re: f64 = 3.1e-3;
+        let re2 = re * re;
+        let mut r2s = vec![0.0, -0.0, re2, re2.next_down(), re2.next_up(), 4.0 * re2, 1e-300, f64::MIN_POSITIVE / 4.0];
+        r2s.extend([f64::INFINITY, f64::NAN, -1e-9, f64::MAX]);
+        let mut s = 7u64;
+        for _ in 0..10_000 {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            r2s.push((s >> 11) as f64 / (1u64 << 53) as f64 * 1.5 * re2);
+        }
+        for block in r2s.chunks(LANES) {
+            let mut r2 = [4.0 * re2; LANES];
+            r2[..block.len()].copy_from_slice(block);
+            let (mut w, mut inv) = ([1.0; LANES], [1.0; LANES]);
+            let (mut w_ref, mut inv_ref) = ([2.0; LANES], [2.0; LANES]);
+            weights(&r2, re, &mut w, &mut inv);
+            weights_scalar(&r2, re, &mut w_ref, &mut inv_ref);
+            for k in 0..LANES {
+                assert_eq!(w[k].to_bits(), w_ref[k].to_bits(), "w at r² = {:e}", r2[k]);
+                assert!(inv[k].to_bits() == inv_ref[k].to_bits() || inv[k].is_nan() && inv_ref[k].is_nan());
+            }
+        }
     }
 
     fn rel(a: f64, b: f64) -> f64 {

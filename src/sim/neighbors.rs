@@ -273,27 +273,17 @@ impl NeighborLists {
                     near.clear();
                     let begin = c.all.len();
                     if wants(i) {
-                        let mut visit = |j: usize| {
-                            if j == i {
-                                return;
-                            }
-                            let dx = super::kernel::min_image(x[j] - x[i], period);
-                            let dy = y[j] - y[i];
-                            let r2 = dx * dx + dy * dy;
-                            if r2 < r2_all {
-                                near.push((j as u32, r2 < r2_short));
-                            }
-                        };
+                        let radii = Radii { all: r2_all, short: r2_short, period };
                         match &grid {
                             Some(g) => {
-                                g.for_each_candidate(x[i], y[i], &mut visit);
+                                g.near(i, x[i], x[i], y[i], radii, &mut near);
                                 if period > 0.0 {
                                     // Images across the periodic ends.
                                     if x[i] - x_lo < r_all {
-                                        g.for_each_candidate(x[i] + period, y[i], &mut visit);
+                                        g.near(i, x[i] + period, x[i], y[i], radii, &mut near);
                                     }
                                     if x_lo + period - x[i] < r_all {
-                                        g.for_each_candidate(x[i] - period, y[i], &mut visit);
+                                        g.near(i, x[i] - period, x[i], y[i], radii, &mut near);
                                     }
                                 }
                                 // Particles are kept in spatial order, so the
@@ -304,7 +294,16 @@ impl NeighborLists {
                                     near.dedup_by_key(|e| e.0);
                                 }
                             }
-                            None => (0..n).for_each(visit),
+                            None => {
+                                for j in 0..n {
+                                    if j == i {
+                                        continue;
+                                    }
+                                    if let Some(short) = radii.within(x[j] - x[i], y[j] - y[i]) {
+                                        near.push((j as u32, short));
+                                    }
+                                }
+                            }
                         }
                     }
                     c.all.extend(near.iter().map(|e| e.0));
@@ -360,6 +359,30 @@ fn too_far(dx: f64, dy: f64, period: f64, limit: f64) -> bool {
     !(dx * dx + dy * dy <= limit)
 }
 
+/// The squared search radii (m²) and the period of x (m, 0: none) of a build.
+#[derive(Clone, Copy)]
+struct Radii {
+    all: f64,
+    short: f64,
+    period: f64,
+}
+
+impl Radii {
+    /// For an offset (dx, dy) (m) to a candidate: `Some(in the short list)`
+    /// when it belongs in the lists, else `None`.
+    #[inline(always)]
+    fn within(self, dx: f64, dy: f64) -> Option<bool> {
+        let r2 = self.r2(dx, dy);
+        (r2 < self.all).then_some(r2 < self.short)
+    }
+
+    #[inline(always)]
+    fn r2(self, dx: f64, dy: f64) -> f64 {
+        let dx = super::kernel::min_image(dx, self.period);
+        dx * dx + dy * dy
+    }
+}
+
 fn insertion_sort(v: &mut [(u32, bool)]) {
     for k in 1..v.len() {
         let item = v[k];
@@ -390,6 +413,10 @@ struct CellGrid {
     ny: usize,
     cell_start: Vec<u32>,
     sorted: Vec<u32>,
+    /// The positions (m) in `sorted` order: a row of cells is one
+    /// contiguous run, read without an indirection per candidate.
+    xs: Vec<f64>,
+    ys: Vec<f64>,
 }
 
 impl CellGrid {
@@ -434,8 +461,17 @@ impl CellGrid {
             // step's checks then report the divergence.
             (0.0, 0.0, 0.0, 1, 1)
         };
-        let mut grid =
-            CellGrid { x0, y0, inv_size, nx, ny, cell_start: vec![0; nx * ny + 1], sorted: vec![0; x.len()] };
+        let mut grid = CellGrid {
+            x0,
+            y0,
+            inv_size,
+            nx,
+            ny,
+            cell_start: vec![0; nx * ny + 1],
+            sorted: vec![0; x.len()],
+            xs: Vec::new(),
+            ys: Vec::new(),
+        };
         let cells: Vec<u32> = (0..x.len()).map(|i| grid.cell_of(x[i], y[i]) as u32).collect();
         for &c in &cells {
             grid.cell_start[c as usize + 1] += 1;
@@ -448,6 +484,8 @@ impl CellGrid {
             grid.sorted[fill[c as usize] as usize] = i as u32;
             fill[c as usize] += 1;
         }
+        grid.xs = grid.sorted.iter().map(|&i| x[i as usize]).collect();
+        grid.ys = grid.sorted.iter().map(|&i| y[i as usize]).collect();
         grid
     }
 
@@ -465,18 +503,30 @@ impl CellGrid {
         cy * self.nx + cx
     }
 
+    /// Appends to `near` every particle other than `i` in the 3×3 cells
+    /// around (`cx`, `y`) (m) within the radii of (`xi`, `y`), with whether it
+    /// is in the short list, in cell order. `cx` is `xi` or its periodic image.
     #[inline]
-    fn for_each_candidate(&self, x: f64, y: f64, visit: &mut impl FnMut(usize)) {
-        let (cx, cy) = self.coords(x, y);
+    fn near(&self, i: usize, cx: f64, xi: f64, y: f64, radii: Radii, near: &mut Vec<(u32, bool)>) {
+        let (cx, cy) = self.coords(cx, y);
         for gy in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
             let row = gy * self.nx;
             let first = row + cx.saturating_sub(1);
             let last = row + (cx + 1).min(self.nx - 1);
             // Cells of one row are contiguous in `sorted`.
             let (a, b) = (self.cell_start[first] as usize, self.cell_start[last + 1] as usize);
-            for &j in &self.sorted[a..b] {
-                visit(j as usize);
+            let (js, xs, ys) = (&self.sorted[a..b], &self.xs[a..b], &self.ys[a..b]);
+            // Every candidate written, the kept ones counted: no branch per candidate.
+            let base = near.len();
+            near.resize(base + js.len(), (0, false));
+            let out = &mut near[base..];
+            let mut kept = 0;
+            for k in 0..js.len().min(xs.len()).min(ys.len()) {
+                let r2 = radii.r2(xs[k] - xi, ys[k] - y);
+                out[kept] = (js[k], r2 < radii.short);
+                kept += usize::from(r2 < radii.all && js[k] as usize != i);
             }
+            near.truncate(base + kept);
         }
     }
 }
