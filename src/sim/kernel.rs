@@ -140,8 +140,8 @@ pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, p
 /// w = re/r − 1 inside (0, re) and 0 elsewhere, with 1/r² beside it, from r²:
 /// one square root and one division per pair, as `re * (1/√r²) − 1`. Two
 /// lanes per instruction where SSE2 is there (every x86-64): left to
-/// itself the compiler turned the lanes into scalar square roots and
-/// divisions, and those were most of a pair's cost. The same IEEE
+/// itself the compiler made every lane's square root and division scalar
+/// (`sqrtsd`, `divsd` in the profile of the viscous loop). The same IEEE
 /// operations in the same order either way, so the same bits (test:
 /// `packed_weights_are_the_scalar_formula_bit_for_bit`).
 #[inline(always)]

@@ -503,12 +503,12 @@ impl CellGrid {
         cy * self.nx + cx
     }
 
-    /// Appends to `near` every particle other than `i` in the 3×3 cells
-    /// around (`cx`, `y`) (m) within the radii of (`xi`, `y`), with whether it
-    /// is in the short list, in cell order. `cx` is `xi` or its periodic image.
+    /// Appends to `found` every particle other than `i` in the 3×3 cells
+    /// around (`at_x`, `y`) (m) within the radii of (`xi`, `y`), with whether
+    /// it is in the short list, in cell order. `at_x` is `xi` or its periodic image.
     #[inline]
-    fn near(&self, i: usize, cx: f64, xi: f64, y: f64, radii: Radii, near: &mut Vec<(u32, bool)>) {
-        let (cx, cy) = self.coords(cx, y);
+    fn near(&self, i: usize, at_x: f64, xi: f64, y: f64, radii: Radii, found: &mut Vec<(u32, bool)>) {
+        let (cx, cy) = self.coords(at_x, y);
         for gy in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
             let row = gy * self.nx;
             let first = row + cx.saturating_sub(1);
@@ -517,16 +517,16 @@ impl CellGrid {
             let (a, b) = (self.cell_start[first] as usize, self.cell_start[last + 1] as usize);
             let (js, xs, ys) = (&self.sorted[a..b], &self.xs[a..b], &self.ys[a..b]);
             // Every candidate written, the kept ones counted: no branch per candidate.
-            let base = near.len();
-            near.resize(base + js.len(), (0, false));
-            let out = &mut near[base..];
+            let base = found.len();
+            found.resize(base + js.len(), (0, false));
+            let out = &mut found[base..];
             let mut kept = 0;
             for k in 0..js.len().min(xs.len()).min(ys.len()) {
                 let r2 = radii.r2(xs[k] - xi, ys[k] - y);
                 out[kept] = (js[k], r2 < radii.short);
                 kept += usize::from(r2 < radii.all && js[k] as usize != i);
             }
-            near.truncate(base + kept);
+            found.truncate(base + kept);
         }
     }
 }
