@@ -355,8 +355,14 @@ impl NeighborLists {
 /// as too far (it forces a rebuild; the checks then stop the run).
 #[inline(always)]
 fn too_far(dx: f64, dy: f64, period: f64, limit: f64) -> bool {
+    !(squared_offset(dx, dy, period) <= limit)
+}
+
+/// |(dx, dy)|² (m²) with dx taken to its nearest periodic image (`period` m, 0: none).
+#[inline(always)]
+fn squared_offset(dx: f64, dy: f64, period: f64) -> f64 {
     let dx = super::kernel::min_image(dx, period);
-    !(dx * dx + dy * dy <= limit)
+    dx * dx + dy * dy
 }
 
 /// The squared search radii (m²) and the period of x (m, 0: none) of a build.
@@ -378,8 +384,7 @@ impl Radii {
 
     #[inline(always)]
     fn r2(self, dx: f64, dy: f64) -> f64 {
-        let dx = super::kernel::min_image(dx, self.period);
-        dx * dx + dy * dy
+        squared_offset(dx, dy, self.period)
     }
 }
 
