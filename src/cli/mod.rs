@@ -6,6 +6,7 @@
 //! diverged (its output is kept), 130 a second signal (immediate exit).
 
 mod bench_cmd;
+mod compare_cmd;
 mod deposits_cmd;
 mod export_cmd;
 mod plot;
@@ -68,6 +69,8 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Where the deposit lies along a deposit gauge at each time after arrival, and runs compared (e.g. 1D vs particles).
     Deposits(deposits_cmd::DepositsArgs),
+    /// Runs of one scene compared at a discharge gauge: arrival difference, errors of q, q_s, c_t, c_v after arrival.
+    Compare(compare_cmd::CompareArgs),
     /// Draw the particle frame nearest a time (coloured by concentration or speed), or list the frames.
     Snapshot(snapshot_cmd::SnapshotArgs),
     /// Speed–accuracy report of a campaign: table, CSV and PNG charts (Pareto front, convergence orders, cost, stability).
@@ -253,6 +256,7 @@ pub fn main() -> ExitCode {
         Command::Validate(a) => validate_cmd::run(a),
         Command::Plot(a) => plot::run(a),
         Command::Deposits(a) => deposits_cmd::run(a),
+        Command::Compare(a) => compare_cmd::run(a),
         Command::Schema(a) => schema_cmd::run(a),
         Command::Reference(a) => reference_cmd::run(a),
         Command::Snapshot(a) => snapshot_cmd::run(a),

@@ -7,6 +7,7 @@
 //! the numbers behind each plot are tested directly.
 
 pub mod deposit;
+pub mod gauge;
 
 use std::collections::BTreeMap;
 

@@ -452,3 +452,75 @@ fn deposits_of_two_runs_are_located_compared_and_drawn_together() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("/profiles/nope"));
 }
+
+/// Issue 12 item 5's measure from the command line: two 1D runs of the
+/// entrainment scene (Δx = 5 cm and 10 cm, to 3 s) compared at the x = 2 m
+/// window by `mpsdf compare`: the arrival difference and the errors of q,
+/// q_s, c_t, c_v over the second after the first run's arrival.
+#[test]
+fn two_runs_are_compared_at_a_gauge_after_arrival() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/iwata-2013-entrainment.toml");
+    let mpsdf = || {
+        let mut c = Command::cargo_bin("mpsdf").unwrap();
+        c.env("HDF5_USE_FILE_LOCKING", "FALSE");
+        c
+    };
+    let mut files = Vec::new();
+    for dx in ["0.05", "0.1"] {
+        let out = dir.path().join(format!("dx{dx}"));
+        mpsdf()
+            .arg("run")
+            .arg(&scene)
+            .arg("--out")
+            .arg(&out)
+            .args(["--set", "scene.model=1d", "--set", &format!("scene.one_d.dx={dx}"), "--set", "solver.end_time=3"])
+            .assert()
+            .success();
+        files.push(out.join("results.h5"));
+    }
+    let compare = |vs: &Path, gauge: &str| {
+        mpsdf()
+            .arg("compare")
+            .arg(&files[0])
+            .arg("--vs")
+            .arg(vs)
+            .args(["--gauge", gauge, "--span", "1", "--json"])
+            .output()
+            .unwrap()
+    };
+    let out = compare(&files[1], "x2m");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let base_arrival = v["base_arrival"].as_f64().unwrap();
+    assert!((1.0..2.5).contains(&base_arrival), "the front reaches x = 2 m at {base_arrival} s");
+    let run = &v["runs"][0];
+    let lag = run["arrival_difference"].as_f64().unwrap();
+    assert!(lag.abs() < 0.3, "halving Δx moves the arrival by {lag} s");
+    let window = run["window"].as_array().unwrap();
+    assert_eq!(window[0].as_f64().unwrap(), base_arrival);
+    assert!((window[1].as_f64().unwrap() - (base_arrival + 1.0)).abs() < 1e-9);
+    let names: Vec<&str> = run["quantities"].as_array().unwrap().iter().map(|q| q["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["q", "q_s", "c_t", "c_v"]);
+    for q in run["quantities"].as_array().unwrap() {
+        for key in ["same_time", "after_arrival"] {
+            let l2 = q[key]["l2"].as_f64().unwrap_or_else(|| panic!("{q}"));
+            assert!(l2.is_finite() && l2 > 0.0 && l2 < 1.0, "{}: {key} L2 {l2}", q["name"]);
+        }
+    }
+    // A run against itself: no lag, no error.
+    let same: serde_json::Value = serde_json::from_slice(&compare(&files[0], "x2m").stdout).unwrap();
+    assert_eq!(same["runs"][0]["arrival_difference"].as_f64(), Some(0.0));
+    assert!(same["runs"][0]["quantities"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|q| q["same_time"]["l2"].as_f64() == Some(0.0)));
+    // The table says the same; a missing gauge is an input error that names it.
+    let table =
+        mpsdf().arg("compare").arg(&files[0]).arg("--vs").arg(&files[1]).args(["--gauge", "x2m"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&table.stdout).contains("L2 after arrival"));
+    let bad = compare(&files[1], "nope");
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("/series/nope/"), "{}", String::from_utf8_lossy(&bad.stderr));
+}
