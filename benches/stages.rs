@@ -19,11 +19,14 @@ use mpsdf::sim::stages::viscosity::{viscous_acceleration, Cloud};
 
 fn time(name: &str, reps: usize, per: f64, unit: &str, mut f: impl FnMut()) {
     f();
-    let t = Instant::now();
-    for _ in 0..reps {
-        f();
-    }
-    let s = t.elapsed().as_secs_f64() / reps as f64;
+    // The fastest repetition: on a shared machine the others carry the neighbours' noise.
+    let s = (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min);
     println!("{name:<22} {:>9.3} ms  {:>7.2} ns/{unit}", s * 1e3, s * 1e9 / per);
 }
 
@@ -135,4 +138,28 @@ fn main() {
     };
     let (mut scratch, mut c_next) = (TransferScratch::default(), vec![0.0; n]);
     time("transfer", 20, short as f64, "entry", || transfer(cloud, &t, &mut scratch, &mut c_next));
+
+    // The same debris over a STATIC bed (the lower 40 % of the rows): the
+    // loops near the bed meet fluid and fixed partners in one list.
+    let top = 0.4 * side as f64 * l0;
+    let mut kind = p.kind.clone();
+    for (k, &y) in kind.iter_mut().zip(&p.y) {
+        if y < top {
+            *k = Kind::Static;
+        }
+    }
+    let fixed: Vec<bool> = kind.iter().map(|&k| k == Kind::Static).collect();
+    let depth: Vec<f64> = p.y.iter().map(|&y| (y - top).abs()).collect();
+    let fluid_entries = |list: &dyn Fn(usize) -> usize| (0..n).filter(|&i| !fixed[i]).map(list).sum::<usize>() as f64;
+    let (bed_all, bed_short) = (fluid_entries(&|i| lists.all(i).len()), fluid_entries(&|i| lists.short(i).len()));
+    let cloud = Cloud { kind: &kind, ..cloud };
+    time("strain rate, bed", 20, bed_short, "fluid entry", || {
+        strain_rate(&params, cloud, &vx, &p.vy, Some(&depth), &mut gamma)
+    });
+    let visc = Viscosity { eta: &eta, eta_face: &eta, ghost: Some(&depth) };
+    time("variable visc., bed", 20, bed_all, "fluid entry", || {
+        variable_viscous_acceleration(&params, cloud, &vx, &p.vy, visc, &rho_m, &mut ax, &mut ay)
+    });
+    let t = TransferInput { fixed: &fixed, ..t };
+    time("transfer, bed", 20, short as f64, "entry", || transfer(cloud, &t, &mut scratch, &mut c_next));
 }
