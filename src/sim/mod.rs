@@ -117,8 +117,10 @@ struct Workspace {
     member: Vec<bool>,
     exchanging: Vec<bool>,
     fixed: Vec<bool>,
-    /// Column sort keys of this step's mobile members.
+    /// Column sort keys of this step's mobile members (the next step sorts from them).
     mobile_keys: Vec<stages::column::SortKey>,
+    /// All false between uses: `stages::column::same_particles`'s marks.
+    mobile_marks: Vec<bool>,
     /// The mobile particles and their positions (m) at the start of the
     /// step, where the active set was decided (only with `params.active_set`):
     /// nothing else moves in a step.

@@ -315,10 +315,60 @@ pub fn sort_members(along: &[f64], height: &[f64], include: impl Fn(usize) -> bo
 /// [`sort_members`] of the particles `idx` (any order): the same keys in
 /// the same total order, without a pass over the rest.
 pub fn sort_listed(along: &[f64], height: &[f64], idx: &[u32], l0: f64) -> Vec<SortKey> {
-    let mut order: Vec<SortKey> =
-        idx.iter().map(|&i| i as usize).map(|i| (floor_i64(along[i] / l0), height[i], i)).collect();
+    let mut order: Vec<SortKey> = idx.iter().map(|&i| sort_key(along, height, i as usize, l0)).collect();
     order.par_sort_unstable_by(key_order);
     order
+}
+
+fn sort_key(along: &[f64], height: &[f64], i: usize, l0: f64) -> SortKey {
+    (floor_i64(along[i] / l0), height[i], i)
+}
+
+/// [`sort_listed`] of the particles of `previous` (an earlier order of
+/// them), at their positions now. Particles move a small part of l0 in a
+/// step, so the old order is nearly the new one and an insertion sort ends
+/// in about one pass; past a budget of moves it hands over to the full
+/// sort. Keys are a total order, so the result is `sort_listed`'s exactly.
+pub fn resort(along: &[f64], height: &[f64], previous: &[SortKey], l0: f64) -> Vec<SortKey> {
+    let mut order: Vec<SortKey> = previous.iter().map(|&(_, _, i)| sort_key(along, height, i, l0)).collect();
+    let budget = 8 * order.len() + 64;
+    if !insertion_sort_within(&mut order, budget) {
+        order.par_sort_unstable_by(key_order);
+    }
+    order
+}
+
+/// Insertion sort by [`key_order`] that gives up (false; `v` is then still
+/// a permutation of itself) once it has moved `budget` elements.
+fn insertion_sort_within(v: &mut [SortKey], mut budget: usize) -> bool {
+    for k in 1..v.len() {
+        let mut j = k;
+        while j > 0 && key_order(&v[j - 1], &v[j]).is_gt() {
+            if budget == 0 {
+                return false;
+            }
+            budget -= 1;
+            v.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+    true
+}
+
+/// Whether `keys` hold exactly the particles `idx` (distinct indices below
+/// `marks.len()`), with `marks` all false before and after.
+pub fn same_particles(keys: &[SortKey], idx: &[u32], marks: &mut [bool]) -> bool {
+    if keys.len() != idx.len() || idx.iter().any(|&i| i as usize >= marks.len()) {
+        return false;
+    }
+    for &i in idx {
+        marks[i as usize] = true;
+    }
+    let same = keys.iter().all(|&(_, _, i)| marks.get(i).copied().unwrap_or(false));
+    for &i in idx {
+        marks[i as usize] = false;
+    }
+    same
 }
 
 /// The members in column order as two sorted parts (the cached bed's keys
@@ -587,6 +637,46 @@ mod tests {
     use super::*;
 
     /// The gallop finds every run's end where a binary search over the rest does.
+    /// Sorting from an earlier order of the same particles, after small and
+    /// after large moves (past the insertion budget), gives the full sort's
+    /// keys exactly; `same_particles` tells the same set from another.
+    #[test]
+    fn resorting_from_an_old_order_is_the_full_sort() {
+        let mut s = 3u64;
+        let mut rnd = move || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let l0 = 0.01;
+        let n = 3000;
+        let mut x: Vec<f64> = (0..n).map(|_| rnd()).collect();
+        let mut y: Vec<f64> = (0..n).map(|_| 0.2 * rnd()).collect();
+        y[7] = f64::NAN;
+        y[8] = y[9]; // ties in height fall back on the index
+        x[8] = x[9];
+        let idx: Vec<u32> = (0..n as u32).filter(|i| i % 3 != 0).collect();
+        let mut old = sort_listed(&x, &y, &idx, l0);
+        for step in [0.001, 0.3, 0.0, 5.0] {
+            for k in 0..n {
+                x[k] += step * l0 * (rnd() - 0.5);
+                y[k] += step * l0 * (rnd() - 0.5);
+            }
+            let fresh = sort_listed(&x, &y, &idx, l0);
+            let again = resort(&x, &y, &old, l0);
+            assert_eq!(format!("{again:?}"), format!("{fresh:?}"), "moves of {step} l0");
+            old = again;
+        }
+        let mut marks = vec![false; n];
+        assert!(same_particles(&old, &idx, &mut marks));
+        assert!(marks.iter().all(|&m| !m));
+        let mut other = idx.clone();
+        other[5] = 0;
+        assert!(!same_particles(&old, &other, &mut marks));
+        assert!(!same_particles(&old, &idx[1..], &mut marks));
+        assert!(!same_particles(&old, &[n as u32 + 4], &mut marks[..1]));
+        assert!(marks.iter().all(|&m| !m));
+    }
+
     #[test]
     fn run_end_is_the_end_of_each_strip_run() {
         for lengths in [vec![1], vec![1, 1, 1], vec![3, 1, 7, 64, 2, 1, 33, 128, 5], vec![1000]] {
