@@ -296,6 +296,8 @@ fn cells_near_mobile(mobile: &[u32], x: &[f64], y: &[f64], inv: f64) -> Option<V
         return None;
     }
     let mut cells: Vec<(i64, i64)> = mobile.iter().map(|&i| (cell(at(i).0, inv), cell(at(i).1, inv))).collect();
+    // Particles are kept in cell order, so runs share a cell: fewer to sort.
+    cells.dedup();
     cells.par_sort_unstable();
     cells.dedup();
     let mut near: Vec<(i64, i64)> = cells
