@@ -31,10 +31,8 @@ pub struct CompareArgs {
 }
 
 pub fn run(a: CompareArgs) -> anyhow::Result<u8> {
-    let mut targets = vec![a.target.clone()];
-    targets.extend(a.vs.iter().map(|v| Target { file: v.clone(), db: a.target.db.clone() }));
     let mut runs = Vec::new();
-    for t in &targets {
+    for t in &a.target.with_others(&a.vs) {
         let file = t.resolve()?;
         runs.push((t.file.display().to_string(), Results::read(&file)?));
     }

@@ -27,10 +27,8 @@ pub struct DepositsArgs {
 }
 
 pub fn run(a: DepositsArgs) -> anyhow::Result<u8> {
-    let mut targets = vec![a.target.clone()];
-    targets.extend(a.vs.iter().map(|v| Target { file: v.clone(), db: a.target.db.clone() }));
     let mut runs = Vec::new();
-    for t in &targets {
+    for t in &a.target.with_others(&a.vs) {
         let file = t.resolve()?;
         let stored = read_profiles(&file, &a.gauge)?;
         if stored.is_empty() {

@@ -21,6 +21,13 @@ pub struct Target {
 }
 
 impl Target {
+    /// This target, then each of `others` looked up in the same database.
+    pub fn with_others(&self, others: &[PathBuf]) -> Vec<Target> {
+        let mut all = vec![self.clone()];
+        all.extend(others.iter().map(|f| Target { file: f.clone(), db: self.db.clone() }));
+        all
+    }
+
     /// The results file; for a case id, looked up in the database (and said on stderr).
     pub fn resolve(&self) -> anyhow::Result<PathBuf> {
         if self.file.is_file() {

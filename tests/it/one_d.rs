@@ -19,6 +19,13 @@ const G: f64 = 9.81;
 
 /// A frictionless water dam break on a horizontal floor from x = 0 to 4 m:
 /// depth h0 for x < 1 m, `h_right` beyond (0: a dry bed).
+/// The binary, with HDF5 file locking off (tests share a temporary directory).
+fn mpsdf() -> Command {
+    let mut c = Command::cargo_bin("mpsdf").unwrap();
+    c.env("HDF5_USE_FILE_LOCKING", "FALSE");
+    c
+}
+
 fn dam_break(h0: f64, h_right: f64, dx: f64, end: f64) -> Case {
     let right = if h_right > 0.0 {
         format!("[[scene.fluid]]\nmin = [1.0, 0.0]\nmax = [4.0, {h_right}]\n")
@@ -394,11 +401,6 @@ fn mpsdf_run_writes_a_1d_case_with_the_same_layout() {
 fn deposits_of_two_runs_are_located_compared_and_drawn_together() {
     let dir = tempfile::tempdir().unwrap();
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/takahama-2002-deposition.toml");
-    let mpsdf = || {
-        let mut c = Command::cargo_bin("mpsdf").unwrap();
-        c.env("HDF5_USE_FILE_LOCKING", "FALSE");
-        c
-    };
     let mut files = Vec::new();
     for dx in ["0.02", "0.01"] {
         let out = dir.path().join(format!("dx{dx}"));
@@ -461,11 +463,6 @@ fn deposits_of_two_runs_are_located_compared_and_drawn_together() {
 fn two_runs_are_compared_at_a_gauge_after_arrival() {
     let dir = tempfile::tempdir().unwrap();
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/iwata-2013-entrainment.toml");
-    let mpsdf = || {
-        let mut c = Command::cargo_bin("mpsdf").unwrap();
-        c.env("HDF5_USE_FILE_LOCKING", "FALSE");
-        c
-    };
     let mut files = Vec::new();
     for dx in ["0.05", "0.1"] {
         let out = dir.path().join(format!("dx{dx}"));
