@@ -17,8 +17,6 @@ use mpsdf::sim::egashira::Mixture;
 
 const G: f64 = 9.81;
 
-/// A frictionless water dam break on a horizontal floor from x = 0 to 4 m:
-/// depth h0 for x < 1 m, `h_right` beyond (0: a dry bed).
 /// The binary, with HDF5 file locking off (tests share a temporary directory).
 fn mpsdf() -> Command {
     let mut c = Command::cargo_bin("mpsdf").unwrap();
@@ -26,6 +24,19 @@ fn mpsdf() -> Command {
     c
 }
 
+/// `mpsdf run SCENE --out OUT --set S...` (each of `sets` a `key=value`), which must succeed; returns OUT/results.h5.
+fn run_with(scene: &Path, out: &Path, sets: &[&str]) -> std::path::PathBuf {
+    let mut cmd = mpsdf();
+    cmd.arg("run").arg(scene).arg("--out").arg(out);
+    for s in sets {
+        cmd.args(["--set", s]);
+    }
+    cmd.assert().success();
+    out.join("results.h5")
+}
+
+/// A frictionless water dam break on a horizontal floor from x = 0 to 4 m:
+/// depth h0 for x < 1 m, `h_right` beyond (0: a dry bed).
 fn dam_break(h0: f64, h_right: f64, dx: f64, end: f64) -> Case {
     let right = if h_right > 0.0 {
         format!("[[scene.fluid]]\nmin = [1.0, 0.0]\nmax = [4.0, {h_right}]\n")
@@ -372,17 +383,7 @@ fn mpsdf_run_writes_a_1d_case_with_the_same_layout() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("iw");
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/iwata-2013-entrainment.toml");
-    Command::cargo_bin("mpsdf")
-        .unwrap()
-        .env("HDF5_USE_FILE_LOCKING", "FALSE")
-        .arg("run")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&out)
-        .args(["--set", "scene.model=1d", "--set", "scene.one_d.dx=0.05", "--set", "solver.end_time=3"])
-        .assert()
-        .success();
-    let results = out.join("results.h5");
+    let results = run_with(&scene, &out, &["scene.model=1d", "scene.one_d.dx=0.05", "solver.end_time=3"]);
     let q = read_series(&results, "x2m/q").unwrap();
     assert!(q.iter().any(|&q| q > 0.0), "the flow reaches x = 2 m");
     let f = hdf5::File::open(&results).unwrap();
@@ -401,20 +402,14 @@ fn mpsdf_run_writes_a_1d_case_with_the_same_layout() {
 fn deposits_of_two_runs_are_located_compared_and_drawn_together() {
     let dir = tempfile::tempdir().unwrap();
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/takahama-2002-deposition.toml");
-    let mut files = Vec::new();
-    for dx in ["0.02", "0.01"] {
-        let out = dir.path().join(format!("dx{dx}"));
-        mpsdf()
-            .arg("run")
-            .arg(&scene)
-            .arg("--out")
-            .arg(&out)
-            .args(["--set", "scene.model=1d", "--set", "scene.spacing=0.01", "--set", "scene.inflow.columns=2"])
-            .args(["--set", &format!("scene.one_d.dx={dx}"), "--set", "solver.end_time=4"])
-            .assert()
-            .success();
-        files.push(out.join("results.h5"));
-    }
+    let files: Vec<_> = ["0.02", "0.01"]
+        .iter()
+        .map(|dx| {
+            let (model, grid) = ("scene.model=1d", format!("scene.one_d.dx={dx}"));
+            let sets = [model, &grid, "scene.spacing=0.01", "scene.inflow.columns=2", "solver.end_time=4"];
+            run_with(&scene, &dir.path().join(format!("dx{dx}")), &sets)
+        })
+        .collect();
     let json = mpsdf().arg("deposits").arg(&files[0]).arg("--vs").arg(&files[1]).arg("--json").output().unwrap();
     assert!(json.status.success(), "{}", String::from_utf8_lossy(&json.stderr));
     let v: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
@@ -463,19 +458,13 @@ fn deposits_of_two_runs_are_located_compared_and_drawn_together() {
 fn two_runs_are_compared_at_a_gauge_after_arrival() {
     let dir = tempfile::tempdir().unwrap();
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns/iwata-2013-entrainment.toml");
-    let mut files = Vec::new();
-    for dx in ["0.05", "0.1"] {
-        let out = dir.path().join(format!("dx{dx}"));
-        mpsdf()
-            .arg("run")
-            .arg(&scene)
-            .arg("--out")
-            .arg(&out)
-            .args(["--set", "scene.model=1d", "--set", &format!("scene.one_d.dx={dx}"), "--set", "solver.end_time=3"])
-            .assert()
-            .success();
-        files.push(out.join("results.h5"));
-    }
+    let files: Vec<_> = ["0.05", "0.1"]
+        .iter()
+        .map(|dx| {
+            let grid = format!("scene.one_d.dx={dx}");
+            run_with(&scene, &dir.path().join(format!("dx{dx}")), &["scene.model=1d", &grid, "solver.end_time=3"])
+        })
+        .collect();
     let compare = |vs: &Path, gauge: &str| {
         mpsdf()
             .arg("compare")
