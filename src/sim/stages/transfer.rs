@@ -139,11 +139,11 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
                     0.0
                 };
                 *slot = f;
-                if f > 0.0 {
-                    gain += f;
-                } else {
-                    loss -= f;
-                }
+                // Selects, not branches: the sign of a flux is data, so a branch
+                // mispredicts. Adding +0.0 leaves both sums' bits unchanged (they
+                // start at +0.0 and are never −0.0).
+                gain += if f > 0.0 { f } else { 0.0 };
+                loss -= if f > 0.0 { 0.0 } else { f };
             }
         }
         let up = if gain > 0.0 { ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
@@ -180,11 +180,11 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
         if !t.skip.is_some_and(|s| s[i]) {
             let row = &flux[lists.short_offset(i)..lists.short_offset(i + 1)];
             for (&f, &j) in row.iter().zip(lists.short(i)) {
-                if f != 0.0 {
-                    let j = j as usize;
-                    let limit = if f > 0.0 { factors[i].0.min(factors[j].1) } else { factors[i].1.min(factors[j].0) };
-                    sum += f * limit;
-                }
+                // Selects again (the sign is data); a zero flux adds +0.0, which
+                // leaves the sum's bits unchanged, and reads no factor into it.
+                let (fi, fj) = (factors[i], factors[j as usize]);
+                let limit = if f > 0.0 { fi.0.min(fj.1) } else { fi.1.min(fj.0) };
+                sum += if f != 0.0 { f * limit } else { 0.0 };
             }
         }
         *o = t.c[i] + sum;
