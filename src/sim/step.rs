@@ -261,11 +261,11 @@ pub(super) fn bed_frame(
     // From the last step's order when it holds the same particles (nearly sorted).
     if let Some(f) = fixed {
         work.mobile_marks.resize(p.len(), false);
-        work.mobile_keys = if stages::column::same_particles(&work.mobile_keys, &f.mobile, &mut work.mobile_marks) {
-            stages::column::resort(&p.x, &p.y, &work.mobile_keys, params.l0)
+        if stages::column::same_particles(&work.mobile_keys, &f.mobile, &mut work.mobile_marks) {
+            stages::column::resort(&p.x, &p.y, &mut work.mobile_keys, params.l0);
         } else {
-            stages::column::sort_listed(&p.x, &p.y, &f.mobile, params.l0)
-        };
+            work.mobile_keys = stages::column::sort_listed(&p.x, &p.y, &f.mobile, params.l0);
+        }
     }
     let order =
         fixed.map(|f| stages::column::Merged { a: &f.static_keys, a_runs: Some(&f.static_runs), b: &work.mobile_keys });

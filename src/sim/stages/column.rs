@@ -324,18 +324,19 @@ fn sort_key(along: &[f64], height: &[f64], i: usize, l0: f64) -> SortKey {
     (floor_i64(along[i] / l0), height[i], i)
 }
 
-/// [`sort_listed`] of the particles of `previous` (an earlier order of
-/// them), at their positions now. Particles move a small part of l0 in a
-/// step, so the old order is nearly the new one and an insertion sort ends
-/// in about one pass; past a budget of moves it hands over to the full
+/// [`sort_listed`] of the particles of `order` (an earlier order of them),
+/// at their positions now, in place. Particles move a small part of l0 in
+/// a step, so the old order is nearly the new one and an insertion sort
+/// ends in about one pass; past a budget of moves it hands over to the full
 /// sort. Keys are a total order, so the result is `sort_listed`'s exactly.
-pub fn resort(along: &[f64], height: &[f64], previous: &[SortKey], l0: f64) -> Vec<SortKey> {
-    let mut order: Vec<SortKey> = previous.iter().map(|&(_, _, i)| sort_key(along, height, i, l0)).collect();
+pub fn resort(along: &[f64], height: &[f64], order: &mut [SortKey], l0: f64) {
+    for key in order.iter_mut() {
+        *key = sort_key(along, height, key.2, l0);
+    }
     let budget = 8 * order.len() + 64;
-    if !insertion_sort_within(&mut order, budget) {
+    if !insertion_sort_within(order, budget) {
         order.par_sort_unstable_by(key_order);
     }
-    order
 }
 
 /// Insertion sort by [`key_order`] that gives up (false; `v` is then still
@@ -636,7 +637,6 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, out: &mut Columns
 mod tests {
     use super::*;
 
-    /// The gallop finds every run's end where a binary search over the rest does.
     /// Sorting from an earlier order of the same particles, after small and
     /// after large moves (past the insertion budget), gives the full sort's
     /// keys exactly; `same_particles` tells the same set from another.
@@ -662,7 +662,8 @@ mod tests {
                 y[k] += step * l0 * (rnd() - 0.5);
             }
             let fresh = sort_listed(&x, &y, &idx, l0);
-            let again = resort(&x, &y, &old, l0);
+            let mut again = old.clone();
+            resort(&x, &y, &mut again, l0);
             assert_eq!(format!("{again:?}"), format!("{fresh:?}"), "moves of {step} l0");
             old = again;
         }
@@ -677,6 +678,7 @@ mod tests {
         assert!(marks.iter().all(|&m| !m));
     }
 
+    /// The gallop finds every run's end where a binary search over the rest does.
     #[test]
     fn run_end_is_the_end_of_each_strip_run() {
         for lengths in [vec![1], vec![1, 1, 1], vec![3, 1, 7, 64, 2, 1, 33, 128, 5], vec![1000]] {
