@@ -138,6 +138,38 @@ impl NeighborLists {
         self.valid = false;
     }
 
+    /// Calls `f(i, row, out_i)` for every particle i in parallel, with `row`
+    /// its stretch of `rows` (one slot per short-list entry, `rows.len()` =
+    /// `short_offset(n)`) and `out_i` its entry of `out` (n long): per-entry
+    /// scratch written where the particle's own outputs are. Blocks of
+    /// `min_len` consecutive particles go to one task.
+    pub fn par_short_rows<T: Send, R: Send>(
+        &self,
+        rows: &mut [T],
+        out: &mut [R],
+        min_len: usize,
+        f: impl Fn(usize, &mut [T], &mut R) + Sync,
+    ) {
+        let n = out.len();
+        assert_eq!(rows.len(), self.short_offset(n), "one slot per short-list entry");
+        let mut blocks = Vec::with_capacity(n.div_ceil(min_len));
+        let (mut rows, mut out) = (rows, out);
+        for start in (0..n).step_by(min_len) {
+            let end = (start + min_len).min(n);
+            let (block_rows, rest) = rows.split_at_mut(self.short_offset(end) - self.short_offset(start));
+            let (block_out, rest_out) = out.split_at_mut(end - start);
+            (rows, out) = (rest, rest_out);
+            blocks.push((start, block_rows, block_out));
+        }
+        blocks.into_par_iter().for_each(|(start, mut rows, out)| {
+            for (k, o) in out.iter_mut().enumerate() {
+                let (row, rest) = std::mem::take(&mut rows).split_at_mut(self.short(start + k).len());
+                rows = rest;
+                f(start + k, row, o);
+            }
+        });
+    }
+
     /// List entries summed over all gathering particles (diagnostics only).
     pub fn total_entries(&self) -> usize {
         self.idx.len()

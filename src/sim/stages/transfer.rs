@@ -122,10 +122,11 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
     // Pass 1: the raw pair fluxes (kept for pass 2), then gains and losses →
     // limiter factors R⁺ (room to c*) and R⁻ (what there is to give). In
     // blocks of particles, each with its own stretch of `flux`.
-    let limits = |i: usize, row: &mut [f64]| {
+    let limits = |i: usize, row: &mut [f64], factor: &mut (f64, f64)| {
         // A skipped particle has no flux, so no limit; nobody reads its row.
         if !t.member[i] || t.skip.is_some_and(|s| s[i]) {
-            return (1.0, 1.0);
+            *factor = (1.0, 1.0);
+            return;
         }
         let (mut gain, mut loss) = (0.0, 0.0);
         let (xi, yi) = (cloud.x[i], cloud.y[i]);
@@ -148,24 +149,9 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
         }
         let up = if gain > 0.0 { ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
         let down = if loss > 0.0 { (t.c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
-        (up, down)
+        *factor = (up, down);
     };
-    let mut blocks = Vec::with_capacity(n.div_ceil(MIN_LEN));
-    let (mut rows, mut fs) = (flux.as_mut_slice(), factors.as_mut_slice());
-    for start in (0..n).step_by(MIN_LEN) {
-        let end = (start + MIN_LEN).min(n);
-        let (block_rows, rest) = rows.split_at_mut(lists.short_offset(end) - lists.short_offset(start));
-        let (block_fs, rest_fs) = fs.split_at_mut(end - start);
-        (rows, fs) = (rest, rest_fs);
-        blocks.push((start, block_rows, block_fs));
-    }
-    blocks.into_par_iter().for_each(|(start, mut rows, fs)| {
-        for (k, f) in fs.iter_mut().enumerate() {
-            let (row, rest) = std::mem::take(&mut rows).split_at_mut(lists.short(start + k).len());
-            rows = rest;
-            *f = limits(start + k, row);
-        }
-    });
+    lists.par_short_rows(flux, factors, MIN_LEN, limits);
     let factors = &*factors;
     // Pass 2: limited fluxes, each pair scaled by the factor both ends agree on.
     let flux = &*flux;
