@@ -35,6 +35,22 @@ pub fn pressure_acceleration(
     ax: &mut [f64],
     ay: &mut [f64],
 ) {
+    // One loop per form, so the form is not read back and tested per pair.
+    match form {
+        GradientForm::Cmps => cmps_or_standard::<true>(params, cloud, p, rho, ax, ay),
+        GradientForm::Standard => cmps_or_standard::<false>(params, cloud, p, rho, ax, ay),
+    }
+}
+
+/// [`pressure_acceleration`] with pair factor P_i + P_j (`CMPS`) or P_j − P_i.
+fn cmps_or_standard<const CMPS: bool>(
+    params: &SolverParams,
+    cloud: Cloud,
+    p: &[f64],
+    rho: &[f64],
+    ax: &mut [f64],
+    ay: &mut [f64],
+) {
     let re = params.re_n;
     let coef = params.gradient_coefficient();
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
@@ -47,19 +63,21 @@ pub fn pressure_acceleration(
         let (mut gx, mut gy) = (0.0, 0.0);
         for js in cloud.lists.short(i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            // The block's terms, then their sums in list order (see `PairBlock`).
+            // Dummies carry no pressure and entries outside r_e have w = 0:
+            // both add +0.0.
+            let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
             for (k, &j) in js.iter().enumerate() {
                 let j = j as usize;
-                // Dummies carry no pressure; entries outside r_e have w = 0.
-                if cloud.kind[j] == Kind::Dummy || b.w[k] == 0.0 {
-                    continue;
-                }
-                let pair = match form {
-                    GradientForm::Cmps => pi + p[j],
-                    GradientForm::Standard => p[j] - pi,
-                };
+                let pair = if CMPS { pi + p[j] } else { p[j] - pi };
                 let f = pair * b.w[k] * b.inv_r2[k];
-                gx += f * b.dx[k];
-                gy += f * b.dy[k];
+                let counts = cloud.kind[j] != Kind::Dummy && b.w[k] != 0.0;
+                tx[k] = if counts { f * b.dx[k] } else { 0.0 };
+                ty[k] = if counts { f * b.dy[k] } else { 0.0 };
+            }
+            for k in 0..b.len {
+                gx += tx[k];
+                gy += ty[k];
             }
         }
         let scale = -coef / rho[i];

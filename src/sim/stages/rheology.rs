@@ -158,6 +158,8 @@ pub fn strain_rate(
         let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
         for js in cloud.lists.short(i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            // The block's terms, then their sums in list order (see `PairBlock`).
+            let mut t = [[0.0; 4]; LANES];
             for (k, &j) in js.iter().enumerate() {
                 let (j, w) = (j as usize, b.w[k]);
                 if w == 0.0 {
@@ -170,10 +172,13 @@ pub fn strain_rate(
                     (-s * ui, -s * vi)
                 };
                 let (dx, dy, f) = (b.dx[k], b.dy[k], w * b.inv_r2[k]);
-                uxx += du * dx * f;
-                uxy += du * dy * f;
-                uyx += dv * dx * f;
-                uyy += dv * dy * f;
+                t[k] = [du * dx * f, du * dy * f, dv * dx * f, dv * dy * f];
+            }
+            for &[xx, xy, yx, yy] in &t[..b.len] {
+                uxx += xx;
+                uxy += xy;
+                uyx += yx;
+                uyy += yy;
             }
         }
         let (uxx, uxy, uyx, uyy) = (coef * uxx, coef * uxy, coef * uyx, coef * uyy);
@@ -228,6 +233,8 @@ pub fn variable_viscous_acceleration(
         let (mut sx, mut sy) = (0.0, 0.0);
         for js in cloud.lists.all(i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            // The block's terms, then their sums in list order (see `PairBlock`).
+            let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
             for (k, &j) in js.iter().enumerate() {
                 let (j, w) = (j as usize, b.w[k]);
                 if w == 0.0 {
@@ -240,8 +247,12 @@ pub fn variable_viscous_acceleration(
                     let s = 1.0 + ghost_ratio(visc.ghost, i, j);
                     (visc.eta_face[i], -s * ui, -s * vi)
                 };
-                sx += eij * du * w;
-                sy += eij * dv * w;
+                tx[k] = eij * du * w;
+                ty[k] = eij * dv * w;
+            }
+            for k in 0..b.len {
+                sx += tx[k];
+                sy += ty[k];
             }
         }
         *ax_i = coef * sx / rho[i];
