@@ -59,6 +59,13 @@ pub const LANES: usize = 8;
 /// Offsets, squared distances and weights of up to [`LANES`] neighbours of
 /// one particle. Entries at or beyond `re` (and padding) have weight exactly 0,
 /// so adding their terms leaves a sum's bits unchanged.
+///
+/// Loops that do more per pair than add a weight write the block's terms
+/// into arrays first and then add them to the sums in list order (+0.0 for
+/// entries that do not count, which leaves a sum that starts at +0.0 bit for
+/// bit unchanged): summed inline, the sums were kept on the stack and every
+/// pair waited for a store and a load (the gradient, viscosity and strain
+/// rate loops in the profile).
 pub struct PairBlock {
     pub len: usize,
     pub dx: [f64; LANES],
@@ -138,35 +145,71 @@ pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, p
 }
 
 /// w = re/r − 1 inside (0, re) and 0 elsewhere, with 1/r² beside it, from r²:
-/// one square root and one division per pair, as `re * (1/√r²) − 1`. Two
-/// lanes per instruction where SSE2 is there (every x86-64): left to
-/// itself the compiler made every lane's square root and division scalar
-/// (`sqrtsd`, `divsd` in the profile of the viscous loop). The same IEEE
-/// operations in the same order either way, so the same bits (test:
+/// one square root and one division per pair, as `re * (1/√r²) − 1`. Four
+/// lanes per instruction where the CPU has AVX, else two (SSE2, every
+/// x86-64): left to itself the compiler made every lane's square root and
+/// division scalar (`sqrtsd`, `divsd` in the profile of the viscous loop),
+/// and these two operations bind the pair loops. The same IEEE operations in
+/// the same order either way, so the same bits (test:
 /// `packed_weights_are_the_scalar_formula_bit_for_bit`).
 #[inline(always)]
 fn weights(r2: &[f64; LANES], re: f64, w: &mut [f64; LANES], inv_r2: &mut [f64; LANES]) {
     #[cfg(target_arch = "x86_64")]
     {
-        use std::arch::x86_64::*;
-        // SAFETY: SSE2 is part of the x86-64 baseline, and k + 1 < LANES
-        // keeps both lanes of each store inside the arrays.
-        unsafe {
-            let (one, re_v, re2_v, zero) = (_mm_set1_pd(1.0), _mm_set1_pd(re), _mm_set1_pd(re * re), _mm_setzero_pd());
-            for k in (0..LANES).step_by(2) {
-                let r2_v = _mm_set_pd(r2[k + 1], r2[k]);
-                let inv_r = _mm_div_pd(one, _mm_sqrt_pd(r2_v));
-                let inside = _mm_and_pd(_mm_cmpgt_pd(r2_v, zero), _mm_cmplt_pd(r2_v, re2_v));
-                // The mask gives +0.0 outside, as the scalar branch does.
-                let w_v = _mm_and_pd(inside, _mm_sub_pd(_mm_mul_pd(re_v, inv_r), one));
-                let inv_r2_v = _mm_mul_pd(inv_r, inv_r);
-                _mm_storeu_pd(w.as_mut_ptr().add(k), w_v);
-                _mm_storeu_pd(inv_r2.as_mut_ptr().add(k), inv_r2_v);
-            }
-        }
+        #[cfg(target_feature = "avx")]
+        weights_avx(r2, re, w, inv_r2);
+        #[cfg(not(target_feature = "avx"))]
+        weights_sse2(r2, re, w, inv_r2);
     }
     #[cfg(not(target_arch = "x86_64"))]
     weights_scalar(r2, re, w, inv_r2);
+}
+
+/// [`weights`] two lanes at a time (kept in AVX builds for its test).
+#[cfg(target_arch = "x86_64")]
+#[cfg_attr(target_feature = "avx", allow(dead_code))]
+#[inline(always)]
+fn weights_sse2(r2: &[f64; LANES], re: f64, w: &mut [f64; LANES], inv_r2: &mut [f64; LANES]) {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is part of the x86-64 baseline, and k + 1 < LANES
+    // keeps both lanes of each store inside the arrays.
+    unsafe {
+        let (one, re_v, re2_v, zero) = (_mm_set1_pd(1.0), _mm_set1_pd(re), _mm_set1_pd(re * re), _mm_setzero_pd());
+        for k in (0..LANES).step_by(2) {
+            let r2_v = _mm_set_pd(r2[k + 1], r2[k]);
+            let inv_r = _mm_div_pd(one, _mm_sqrt_pd(r2_v));
+            let inside = _mm_and_pd(_mm_cmpgt_pd(r2_v, zero), _mm_cmplt_pd(r2_v, re2_v));
+            // The mask gives +0.0 outside, as the scalar branch does.
+            let w_v = _mm_and_pd(inside, _mm_sub_pd(_mm_mul_pd(re_v, inv_r), one));
+            let inv_r2_v = _mm_mul_pd(inv_r, inv_r);
+            _mm_storeu_pd(w.as_mut_ptr().add(k), w_v);
+            _mm_storeu_pd(inv_r2.as_mut_ptr().add(k), inv_r2_v);
+        }
+    }
+}
+
+/// [`weights`] four lanes at a time, in a build for CPUs with AVX.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+#[inline(always)]
+fn weights_avx(r2: &[f64; LANES], re: f64, w: &mut [f64; LANES], inv_r2: &mut [f64; LANES]) {
+    use std::arch::x86_64::*;
+    // SAFETY: the build enables AVX (this function exists only then), and
+    // k + 3 < LANES keeps the four lanes of each load and store inside the arrays.
+    unsafe {
+        let (one, re_v, re2_v, zero) =
+            (_mm256_set1_pd(1.0), _mm256_set1_pd(re), _mm256_set1_pd(re * re), _mm256_setzero_pd());
+        for k in (0..LANES).step_by(4) {
+            let r2_v = _mm256_loadu_pd(r2.as_ptr().add(k));
+            let inv_r = _mm256_div_pd(one, _mm256_sqrt_pd(r2_v));
+            // Ordered, quiet compares: false for NaN, as SSE2's cmpgt/cmplt and the scalar tests.
+            let inside =
+                _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(r2_v, zero), _mm256_cmp_pd::<_CMP_LT_OQ>(r2_v, re2_v));
+            let w_v = _mm256_and_pd(inside, _mm256_sub_pd(_mm256_mul_pd(re_v, inv_r), one));
+            let inv_r2_v = _mm256_mul_pd(inv_r, inv_r);
+            _mm256_storeu_pd(w.as_mut_ptr().add(k), w_v);
+            _mm256_storeu_pd(inv_r2.as_mut_ptr().add(k), inv_r2_v);
+        }
+    }
 }
 
 /// The formula of [`weights`], one lane at a time.
@@ -269,13 +312,22 @@ mod tests {
         for block in r2s.chunks(LANES) {
             let mut r2 = [4.0 * re2; LANES];
             r2[..block.len()].copy_from_slice(block);
-            let (mut w, mut inv) = ([1.0; LANES], [1.0; LANES]);
             let (mut w_ref, mut inv_ref) = ([2.0; LANES], [2.0; LANES]);
-            weights(&r2, re, &mut w, &mut inv);
             weights_scalar(&r2, re, &mut w_ref, &mut inv_ref);
-            for k in 0..LANES {
-                assert_eq!(w[k].to_bits(), w_ref[k].to_bits(), "w at r² = {:e}", r2[k]);
-                assert!(inv[k].to_bits() == inv_ref[k].to_bits() || inv[k].is_nan() && inv_ref[k].is_nan());
+            // The build's path, and on x86-64 both packed paths it may take.
+            type Path = fn(&[f64; LANES], f64, &mut [f64; LANES], &mut [f64; LANES]);
+            let mut paths: Vec<Path> = vec![weights];
+            #[cfg(target_arch = "x86_64")]
+            paths.push(weights_sse2);
+            #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+            paths.push(weights_avx);
+            for path in paths {
+                let (mut w, mut inv) = ([1.0; LANES], [1.0; LANES]);
+                path(&r2, re, &mut w, &mut inv);
+                for k in 0..LANES {
+                    assert_eq!(w[k].to_bits(), w_ref[k].to_bits(), "w at r² = {:e}", r2[k]);
+                    assert!(inv[k].to_bits() == inv_ref[k].to_bits() || inv[k].is_nan() && inv_ref[k].is_nan());
+                }
             }
         }
     }
