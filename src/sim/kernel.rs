@@ -56,6 +56,31 @@ pub fn lattice_constants(re: f64, l0: f64) -> LatticeConstants {
 /// and divisions of a block run as SIMD instructions.
 pub const LANES: usize = 8;
 
+/// Runs `body` for every lane `k` of a block of neighbour indices `js` (at
+/// most [`LANES`]), with `j` the neighbour's index as `usize`: a full block
+/// as a loop of fixed length, which compiles to straight code with no test
+/// per lane, and the last block of a list as it comes. A macro, not a
+/// closure: bodies update their loop's sums and blocks in place, and a
+/// closure that captured the block by `&mut` kept it in memory (the
+/// dam-break step ran 1.7× slower with the gather written that way).
+macro_rules! for_lanes {
+    ($js:expr, |$k:ident, $j:ident| $body:block) => {{
+        let js: &[u32] = $js;
+        if let Ok(full) = <&[u32; $crate::sim::kernel::LANES]>::try_from(js) {
+            for $k in 0..$crate::sim::kernel::LANES {
+                let $j = full[$k] as usize;
+                $body
+            }
+        } else {
+            for ($k, &$j) in js.iter().enumerate() {
+                let $j = $j as usize;
+                $body
+            }
+        }
+    }};
+}
+pub(crate) use for_lanes;
+
 /// Offsets, squared distances and weights of up to [`LANES`] neighbours of
 /// one particle. Entries at or beyond `re` (and padding) have weight exactly 0,
 /// so adding their terms leaves a sum's bits unchanged.
@@ -133,15 +158,26 @@ pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, p
         inv_r2: [0.0; LANES],
         w: [0.0; LANES],
     };
-    for (k, &j) in js.iter().enumerate() {
-        let dx = min_image(x[j as usize] - xi, period);
-        let dy = y[j as usize] - yi;
-        b.dx[k] = dx;
-        b.dy[k] = dy;
-        b.r2[k] = dx * dx + dy * dy;
+    // One length for both, so one bounds check serves both loads of a lane.
+    let y = &y[..x.len()];
+    // The period is tested once per block, not per lane: an offset is
+    // `min_image(dx, period)` either way, and that is dx without a period.
+    if period > 0.0 {
+        gather(&mut b, xi, yi, js, x, y, |dx| min_image(dx, period));
+    } else {
+        gather(&mut b, xi, yi, js, x, y, |dx| dx);
     }
     weights(&b.r2, re, &mut b.w, &mut b.inv_r2);
     b
+}
+
+/// The offsets and squared distances of a block.
+#[inline(always)]
+fn gather(b: &mut PairBlock, xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], image: impl Fn(f64) -> f64) {
+    for_lanes!(js, |k, j| {
+        let (dx, dy) = (image(x[j] - xi), y[j] - yi);
+        (b.dx[k], b.dy[k], b.r2[k]) = (dx, dy, dx * dx + dy * dy);
+    });
 }
 
 /// w = re/r − 1 inside (0, re) and 0 elsewhere, with 1/r² beside it, from r²:

@@ -24,7 +24,8 @@ pub fn number_density(re: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64
         let mut sum = 0.0;
         for js in cloud.lists.short(i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-            for w in &b.w[..b.len] {
+            // Padding lanes have w = +0.0, which leaves the sum's bits unchanged.
+            for w in b.w {
                 sum += w;
             }
         }

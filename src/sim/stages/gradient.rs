@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
-use crate::sim::kernel::{pair_block, LANES};
+use crate::sim::kernel::{for_lanes, pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -53,6 +53,9 @@ fn cmps_or_standard<const CMPS: bool>(
 ) {
     let re = params.re_n;
     let coef = params.gradient_coefficient();
+    // One length for every per-particle slice, so that one bounds check per lane serves them all.
+    let n = cloud.x.len();
+    let (kind, p) = (&cloud.kind[..n], &p[..n]);
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
         *ax_i = 0.0;
         *ay_i = 0.0;
@@ -67,15 +70,14 @@ fn cmps_or_standard<const CMPS: bool>(
             // Dummies carry no pressure and entries outside r_e have w = 0:
             // both add +0.0.
             let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
-            for (k, &j) in js.iter().enumerate() {
-                let j = j as usize;
+            for_lanes!(js, |k, j| {
                 let pair = if CMPS { pi + p[j] } else { p[j] - pi };
                 let f = pair * b.w[k] * b.inv_r2[k];
-                let counts = cloud.kind[j] != Kind::Dummy && b.w[k] != 0.0;
+                let counts = kind[j] != Kind::Dummy && b.w[k] != 0.0;
                 tx[k] = if counts { f * b.dx[k] } else { 0.0 };
                 ty[k] = if counts { f * b.dy[k] } else { 0.0 };
-            }
-            for k in 0..b.len {
+            });
+            for k in 0..LANES {
                 gx += tx[k];
                 gy += ty[k];
             }

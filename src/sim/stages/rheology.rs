@@ -16,7 +16,7 @@ use super::column::Strips;
 use super::viscosity::Cloud;
 use super::MIN_LEN;
 use crate::sim::geometry::{signed_distance, Polyline};
-use crate::sim::kernel::{pair_block, LANES};
+use crate::sim::kernel::{for_lanes, pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -149,6 +149,9 @@ pub fn strain_rate(
 ) {
     let re = params.re_n;
     let coef = 2.0 / params.n0();
+    // One length for every per-particle slice, so that one bounds check per lane serves them all.
+    let n = cloud.x.len();
+    let (kind, vx, vy) = (&cloud.kind[..n], &vx[..n], &vy[..n]);
     out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
         *o = 0.0;
         if cloud.kind[i] != Kind::Fluid {
@@ -160,12 +163,12 @@ pub fn strain_rate(
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             // The block's terms, then their sums in list order (see `PairBlock`).
             let mut t = [[0.0; 4]; LANES];
-            for (k, &j) in js.iter().enumerate() {
-                let (j, w) = (j as usize, b.w[k]);
+            for_lanes!(js, |k, j| {
+                let w = b.w[k];
                 if w == 0.0 {
                     continue;
                 }
-                let (du, dv) = if cloud.kind[j] == Kind::Fluid {
+                let (du, dv) = if kind[j] == Kind::Fluid {
                     (vx[j] - ui, vy[j] - vi)
                 } else {
                     let s = 1.0 + ghost_ratio(ghost, i, j);
@@ -173,8 +176,8 @@ pub fn strain_rate(
                 };
                 let (dx, dy, f) = (b.dx[k], b.dy[k], w * b.inv_r2[k]);
                 t[k] = [du * dx * f, du * dy * f, dv * dx * f, dv * dy * f];
-            }
-            for &[xx, xy, yx, yy] in &t[..b.len] {
+            });
+            for [xx, xy, yx, yy] in t {
                 uxx += xx;
                 uxy += xy;
                 uyx += yx;
@@ -220,9 +223,11 @@ pub fn variable_viscous_acceleration(
     ax: &mut [f64],
     ay: &mut [f64],
 ) {
-    let eta = visc.eta;
     let re = params.re_lap;
     let coef = params.laplacian_coefficient();
+    // One length for every per-particle slice, so that one bounds check per lane serves them all.
+    let n = cloud.x.len();
+    let (kind, vx, vy, eta) = (&cloud.kind[..n], &vx[..n], &vy[..n], &visc.eta[..n]);
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
         *ax_i = 0.0;
         *ay_i = 0.0;
@@ -235,12 +240,12 @@ pub fn variable_viscous_acceleration(
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             // The block's terms, then their sums in list order (see `PairBlock`).
             let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
-            for (k, &j) in js.iter().enumerate() {
-                let (j, w) = (j as usize, b.w[k]);
+            for_lanes!(js, |k, j| {
+                let w = b.w[k];
                 if w == 0.0 {
                     continue;
                 }
-                let (eij, du, dv) = if cloud.kind[j] == Kind::Fluid {
+                let (eij, du, dv) = if kind[j] == Kind::Fluid {
                     let ej = eta[j];
                     (2.0 * ei * ej / (ei + ej), vx[j] - ui, vy[j] - vi)
                 } else {
@@ -249,8 +254,8 @@ pub fn variable_viscous_acceleration(
                 };
                 tx[k] = eij * du * w;
                 ty[k] = eij * dv * w;
-            }
-            for k in 0..b.len {
+            });
+            for k in 0..LANES {
                 sx += tx[k];
                 sy += ty[k];
             }

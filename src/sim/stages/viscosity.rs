@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 
 use super::MIN_LEN;
-use crate::sim::kernel::{min_image, pair_block, weight, LANES};
+use crate::sim::kernel::{for_lanes, min_image, pair_block, weight, LANES};
 use crate::sim::neighbors::NeighborLists;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
@@ -56,6 +56,9 @@ pub fn viscous_acceleration(
 ) {
     let re = params.re_lap;
     let coef = nu * params.laplacian_coefficient();
+    // One length for every per-particle slice, so that one bounds check per lane serves them all.
+    let n = cloud.x.len();
+    let (vx, vy) = (&vx[..n], &vy[..n]);
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
         *ax_i = 0.0;
         *ay_i = 0.0;
@@ -66,11 +69,10 @@ pub fn viscous_acceleration(
         let (mut sx, mut sy) = (0.0, 0.0);
         for js in cloud.lists.all(i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-            for (k, &j) in js.iter().enumerate() {
-                let j = j as usize;
+            for_lanes!(js, |k, j| {
                 sx += (vx[j] - ui) * b.w[k];
                 sy += (vy[j] - vi) * b.w[k];
-            }
+            });
         }
         *ax_i = coef * sx;
         *ay_i = coef * sy;
