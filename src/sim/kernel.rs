@@ -158,7 +158,7 @@ pub fn pair_block(xi: f64, yi: f64, js: &[u32], x: &[f64], y: &[f64], re: f64, p
         inv_r2: [0.0; LANES],
         w: [0.0; LANES],
     };
-    // One length for both, so one bounds check serves both loads of a lane.
+    // One length for both, so that the compiler may share their bounds checks.
     let y = &y[..x.len()];
     // The period is tested once per block, not per lane: an offset is
     // `min_image(dx, period)` either way, and that is dx without a period.

@@ -53,7 +53,7 @@ fn cmps_or_standard<const CMPS: bool>(
 ) {
     let re = params.re_n;
     let coef = params.gradient_coefficient();
-    // One length for every per-particle slice, so that one bounds check per lane serves them all.
+    // Every per-particle slice at one length, so that the compiler may share their bounds checks.
     let n = cloud.x.len();
     let (kind, p) = (&cloud.kind[..n], &p[..n]);
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {

@@ -149,7 +149,7 @@ pub fn strain_rate(
 ) {
     let re = params.re_n;
     let coef = 2.0 / params.n0();
-    // One length for every per-particle slice, so that one bounds check per lane serves them all.
+    // Every per-particle slice at one length, so that the compiler may share their bounds checks.
     let n = cloud.x.len();
     let (kind, vx, vy) = (&cloud.kind[..n], &vx[..n], &vy[..n]);
     out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
@@ -225,7 +225,7 @@ pub fn variable_viscous_acceleration(
 ) {
     let re = params.re_lap;
     let coef = params.laplacian_coefficient();
-    // One length for every per-particle slice, so that one bounds check per lane serves them all.
+    // Every per-particle slice at one length, so that the compiler may share their bounds checks.
     let n = cloud.x.len();
     let (kind, vx, vy, eta) = (&cloud.kind[..n], &vx[..n], &vy[..n], &visc.eta[..n]);
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {

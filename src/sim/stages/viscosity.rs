@@ -56,7 +56,7 @@ pub fn viscous_acceleration(
 ) {
     let re = params.re_lap;
     let coef = nu * params.laplacian_coefficient();
-    // One length for every per-particle slice, so that one bounds check per lane serves them all.
+    // Every per-particle slice at one length, so that the compiler may share their bounds checks.
     let n = cloud.x.len();
     let (vx, vy) = (&vx[..n], &vy[..n]);
     ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
