@@ -238,22 +238,32 @@ pub fn variable_viscous_acceleration(
         let (mut sx, mut sy) = (0.0, 0.0);
         for js in cloud.lists.all(i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-            // The block's terms, then their sums in list order (see `PairBlock`).
+            // Fluid partners first, without a branch: the lanes' harmonic
+            // means go through the divider together (divided one pair at a
+            // time, each waited for its own division). Terms are +0.0 outside
+            // r_e, for padding and, for now, for wall and dummy partners.
+            let (mut fluid, mut ej, mut du, mut dv) = ([false; LANES], [ei; LANES], [0.0; LANES], [0.0; LANES]);
+            for_lanes!(js, |k, j| {
+                (fluid[k], ej[k], du[k], dv[k]) = (kind[j] == Kind::Fluid, eta[j], vx[j] - ui, vy[j] - vi);
+            });
             let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
+            for k in 0..LANES {
+                let (w, ej) = (b.w[k], ej[k]);
+                let eij = 2.0 * ei * ej / (ei + ej);
+                let counts = fluid[k] && w != 0.0;
+                tx[k] = if counts { eij * du[k] * w } else { 0.0 };
+                ty[k] = if counts { eij * dv[k] * w } else { 0.0 };
+            }
+            // Wall and dummy partners (rare away from the bed): the ghost
+            // velocity with i's viscosity at the bed face.
             for_lanes!(js, |k, j| {
                 let w = b.w[k];
-                if w == 0.0 {
-                    continue;
-                }
-                let (eij, du, dv) = if kind[j] == Kind::Fluid {
-                    let ej = eta[j];
-                    (2.0 * ei * ej / (ei + ej), vx[j] - ui, vy[j] - vi)
-                } else {
+                if !fluid[k] && w != 0.0 {
                     let s = 1.0 + ghost_ratio(visc.ghost, i, j);
-                    (visc.eta_face[i], -s * ui, -s * vi)
-                };
-                tx[k] = eij * du * w;
-                ty[k] = eij * dv * w;
+                    let eij = visc.eta_face[i];
+                    tx[k] = eij * (-s * ui) * w;
+                    ty[k] = eij * (-s * vi) * w;
+                }
             });
             for k in 0..LANES {
                 sx += tx[k];
