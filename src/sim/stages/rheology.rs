@@ -238,11 +238,10 @@ pub fn variable_viscous_acceleration(
         let (mut sx, mut sy) = (0.0, 0.0);
         for js in cloud.lists.all(i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-            // Fluid partners first, without a branch, so that the lanes'
-            // harmonic means take packed divisions (behind a branch per pair
-            // they compiled to one scalar division each). Terms are +0.0
-            // outside r_e, for padding and, until the next loop, for wall and
-            // dummy partners.
+            // Fluid partners first, without a branch per pair (a branch on
+            // the partner's kind and on w per pair cost 1.15–1.24× in the
+            // stage bench). Terms are +0.0 outside r_e, for padding and,
+            // until the next loop, for wall and dummy partners.
             let (mut fluid, mut ej, mut du, mut dv) = ([false; LANES], [ei; LANES], [0.0; LANES], [0.0; LANES]);
             for_lanes!(js, |k, j| {
                 (fluid[k], ej[k], du[k], dv[k]) = (kind[j] == Kind::Fluid, eta[j], vx[j] - ui, vy[j] - vi);
