@@ -141,8 +141,9 @@ impl NeighborLists {
     /// Calls `f(i, row, out_i)` for every particle i in parallel, with `row`
     /// its stretch of `rows` (one slot per short-list entry, `rows.len()` =
     /// `short_offset(n)`) and `out_i` its entry of `out` (n long): per-entry
-    /// scratch written where the particle's own outputs are. Blocks of
-    /// `min_len` consecutive particles go to one task.
+    /// scratch written where the particle's own outputs are. Runs of at
+    /// most `min_len` consecutive particles go to one task; the split is
+    /// by halves, so a step allocates nothing for it.
     pub fn par_short_rows<T: Send, R: Send>(
         &self,
         rows: &mut [T],
@@ -150,24 +151,35 @@ impl NeighborLists {
         min_len: usize,
         f: impl Fn(usize, &mut [T], &mut R) + Sync,
     ) {
-        let n = out.len();
-        assert_eq!(rows.len(), self.short_offset(n), "one slot per short-list entry");
-        let mut blocks = Vec::with_capacity(n.div_ceil(min_len));
-        let (mut rows, mut out) = (rows, out);
-        for start in (0..n).step_by(min_len) {
-            let end = (start + min_len).min(n);
-            let (block_rows, rest) = rows.split_at_mut(self.short_offset(end) - self.short_offset(start));
-            let (block_out, rest_out) = out.split_at_mut(end - start);
-            (rows, out) = (rest, rest_out);
-            blocks.push((start, block_rows, block_out));
-        }
-        blocks.into_par_iter().for_each(|(start, mut rows, out)| {
+        assert_eq!(rows.len(), self.short_offset(out.len()), "one slot per short-list entry");
+        self.short_rows_from(0, rows, out, min_len.max(1), &f);
+    }
+
+    /// [`NeighborLists::par_short_rows`] for particles `start..start + out.len()`.
+    fn short_rows_from<T: Send, R: Send>(
+        &self,
+        start: usize,
+        rows: &mut [T],
+        out: &mut [R],
+        min_len: usize,
+        f: &(impl Fn(usize, &mut [T], &mut R) + Sync),
+    ) {
+        if out.len() <= min_len {
+            let mut rows = rows;
             for (k, o) in out.iter_mut().enumerate() {
                 let (row, rest) = std::mem::take(&mut rows).split_at_mut(self.short(start + k).len());
                 rows = rest;
                 f(start + k, row, o);
             }
-        });
+            return;
+        }
+        let mid = out.len() / 2;
+        let (rows_a, rows_b) = rows.split_at_mut(self.short_offset(start + mid) - self.short_offset(start));
+        let (out_a, out_b) = out.split_at_mut(mid);
+        rayon::join(
+            || self.short_rows_from(start, rows_a, out_a, min_len, f),
+            || self.short_rows_from(start + mid, rows_b, out_b, min_len, f),
+        );
     }
 
     /// List entries summed over all gathering particles (diagnostics only).
@@ -610,6 +622,34 @@ mod tests {
             b.build(SearchMethod::Brute, &kind, &x, &y);
             for i in 0..x.len() {
                 assert_eq!(a.all(i), b.all(i), "far = {far:e}, particle {i}");
+            }
+        }
+    }
+
+    /// Every particle gets its own stretch of the per-entry rows and its own
+    /// output, whatever the split (runs of 1, 3, 64 and all particles).
+    #[test]
+    fn par_short_rows_hands_each_particle_its_own_row() {
+        let (kind, x, y) = cloud(400, 5);
+        let mut lists = NeighborLists::new(0.02, 0.0105, 0.002);
+        lists.build(SearchMethod::Cells, &kind, &x, &y);
+        let n = x.len();
+        let total = lists.short_offset(n);
+        assert!(total > n, "the cloud must have short-list entries");
+        for min_len in [1, 3, 64, n] {
+            let mut rows = vec![(usize::MAX, usize::MAX); total];
+            let mut out = vec![usize::MAX; n];
+            lists.par_short_rows(&mut rows, &mut out, min_len, |i, row, o| {
+                assert_eq!(row.len(), lists.short(i).len(), "particle {i}");
+                for (k, slot) in row.iter_mut().enumerate() {
+                    *slot = (i, k);
+                }
+                *o = i;
+            });
+            assert!(out.iter().enumerate().all(|(i, &o)| o == i), "min_len {min_len}: outputs");
+            for i in 0..n {
+                let row = &rows[lists.short_offset(i)..lists.short_offset(i + 1)];
+                assert!(row.iter().enumerate().all(|(k, &s)| s == (i, k)), "min_len {min_len}: row of {i}");
             }
         }
     }
