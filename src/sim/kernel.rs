@@ -261,6 +261,71 @@ fn weights_scalar(r2: &[f64; LANES], re: f64, w: &mut [f64; LANES], inv_r2: &mut
     }
 }
 
+/// The harmonic mean pair viscosity 2 a b_k / (a + b_k) of every lane, as
+/// `2.0 * a * b / (a + b)`: four lanes per division where the CPU has AVX,
+/// else two. The compiler kept this division scalar (`vdivsd`) in the
+/// variable-viscosity loop, whatever the loop's shape. Same IEEE operations
+/// in the same order as the scalar formula, so the same bits (test:
+/// `packed_harmonic_means_are_the_scalar_formula_bit_for_bit`).
+#[inline(always)]
+pub fn harmonic_means(a: f64, b: &[f64; LANES]) -> [f64; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[cfg(target_feature = "avx")]
+        return harmonic_means_avx(a, b);
+        #[cfg(not(target_feature = "avx"))]
+        return harmonic_means_sse2(a, b);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    harmonic_means_scalar(a, b)
+}
+
+/// [`harmonic_means`] two lanes at a time (kept in AVX builds for its test).
+#[cfg(target_arch = "x86_64")]
+#[cfg_attr(target_feature = "avx", allow(dead_code))]
+#[inline(always)]
+fn harmonic_means_sse2(a: f64, b: &[f64; LANES]) -> [f64; LANES] {
+    use std::arch::x86_64::*;
+    let mut out = [0.0; LANES];
+    // SAFETY: SSE2 is part of the x86-64 baseline, and k + 1 < LANES keeps
+    // both lanes of each load and store inside the arrays.
+    unsafe {
+        let (a_v, two_a) = (_mm_set1_pd(a), _mm_set1_pd(2.0 * a));
+        for k in (0..LANES).step_by(2) {
+            let b_v = _mm_loadu_pd(b.as_ptr().add(k));
+            let m = _mm_div_pd(_mm_mul_pd(two_a, b_v), _mm_add_pd(a_v, b_v));
+            _mm_storeu_pd(out.as_mut_ptr().add(k), m);
+        }
+    }
+    out
+}
+
+/// [`harmonic_means`] four lanes at a time, in a build for CPUs with AVX.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+#[inline(always)]
+fn harmonic_means_avx(a: f64, b: &[f64; LANES]) -> [f64; LANES] {
+    use std::arch::x86_64::*;
+    let mut out = [0.0; LANES];
+    // SAFETY: the build enables AVX (this function exists only then), and
+    // k + 3 < LANES keeps the four lanes of each load and store inside the arrays.
+    unsafe {
+        let (a_v, two_a) = (_mm256_set1_pd(a), _mm256_set1_pd(2.0 * a));
+        for k in (0..LANES).step_by(4) {
+            let b_v = _mm256_loadu_pd(b.as_ptr().add(k));
+            let m = _mm256_div_pd(_mm256_mul_pd(two_a, b_v), _mm256_add_pd(a_v, b_v));
+            _mm256_storeu_pd(out.as_mut_ptr().add(k), m);
+        }
+    }
+    out
+}
+
+/// The formula of [`harmonic_means`], one lane at a time.
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+#[inline(always)]
+fn harmonic_means_scalar(a: f64, b: &[f64; LANES]) -> [f64; LANES] {
+    b.map(|b| 2.0 * a * b / (a + b))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -366,6 +431,39 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn packed_harmonic_means_are_the_scalar_formula_bit_for_bit() {
+        let mut values = vec![1e-3, 1.0, 0.5, 1e300, f64::MAX, f64::MIN_POSITIVE, 1e-310, 0.0, -0.0, f64::INFINITY];
+        values.push(f64::NAN);
+        let mut s = 11u64;
+        for _ in 0..10_000 {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            values.push((s >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi((s % 12) as i32 - 6));
+        }
+        for (n, block) in values.chunks(LANES).enumerate() {
+            let mut b = [1.0; LANES];
+            b[..block.len()].copy_from_slice(block);
+            for a in [values[n % values.len()], 1e-3, 0.7] {
+                let want = harmonic_means_scalar(a, &b);
+                type Path = fn(f64, &[f64; LANES]) -> [f64; LANES];
+                let mut paths: Vec<Path> = vec![harmonic_means];
+                #[cfg(target_arch = "x86_64")]
+                paths.push(harmonic_means_sse2);
+                #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+                paths.push(harmonic_means_avx);
+                for path in paths {
+                    let got = path(a, &b);
+                    for k in 0..LANES {
+                        let same = got[k].to_bits() == want[k].to_bits() || got[k].is_nan() && want[k].is_nan();
+                        assert!(same, "2·{a:e}·{:e}/({a:e} + {:e}): {:e} against {:e}", b[k], b[k], got[k], want[k]);
+                    }
+                }
+            }
+        }
+        // A scalar formula in its own words, so the test cannot pass on a shared mistake.
+        assert_eq!(harmonic_means_scalar(1.0, &[3.0; LANES])[0], 1.5);
     }
 
     fn rel(a: f64, b: f64) -> f64 {

@@ -16,7 +16,7 @@ use super::column::Strips;
 use super::viscosity::Cloud;
 use super::MIN_LEN;
 use crate::sim::geometry::{signed_distance, Polyline};
-use crate::sim::kernel::{for_lanes, pair_block, LANES};
+use crate::sim::kernel::{for_lanes, harmonic_means, pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -246,13 +246,13 @@ pub fn variable_viscous_acceleration(
             for_lanes!(js, |k, j| {
                 (fluid[k], ej[k], du[k], dv[k]) = (kind[j] == Kind::Fluid, eta[j], vx[j] - ui, vy[j] - vi);
             });
+            let eij = harmonic_means(ei, &ej);
             let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
             for k in 0..LANES {
-                let (w, ej) = (b.w[k], ej[k]);
-                let eij = 2.0 * ei * ej / (ei + ej);
+                let w = b.w[k];
                 let counts = fluid[k] && w != 0.0;
-                tx[k] = if counts { eij * du[k] * w } else { 0.0 };
-                ty[k] = if counts { eij * dv[k] * w } else { 0.0 };
+                tx[k] = if counts { eij[k] * du[k] * w } else { 0.0 };
+                ty[k] = if counts { eij[k] * dv[k] * w } else { 0.0 };
             }
             // Wall and dummy partners (rare away from the bed): the ghost
             // velocity with i's viscosity at the bed face.
