@@ -54,6 +54,62 @@ pub struct BenchReport {
     pub simulated_time: f64,
     /// Cost of a checkpoint of the final state, per zstd level asked for.
     pub checkpoints: Vec<CheckpointCost>,
+    /// What a list build and a fixed-set refresh add to a step, measured after the timed steps.
+    pub overheads: StepOverheads,
+}
+
+/// What the two events of a step that the timed steps rarely see add to a
+/// step's wall time (ms): a neighbour-list build (a particle moved skin/2)
+/// and a refresh of the fixed set's cache (a particle stopped or was
+/// mobilised). Medians over `samples` rounds of a plain step, a step with a
+/// forced build and a step with a forced refresh, timed in turn so that a
+/// drift of the machine's speed falls on all three alike.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct StepOverheads {
+    pub samples: usize,
+    pub plain_ms: f64,
+    pub list_build_ms: f64,
+    /// 0 in a scene without a fixed bed.
+    pub bed_refresh_ms: f64,
+}
+
+/// Rounds of [`step_overheads`] that `bench` runs after its timed steps.
+pub const OVERHEAD_SAMPLES: usize = 5;
+
+/// Measures [`StepOverheads`] on `samples` × 3 further steps of `sim`.
+pub fn step_overheads(
+    sim: &mut crate::sim::Simulation,
+    samples: usize,
+) -> Result<StepOverheads, crate::sim::diagnostics::Divergence> {
+    type Prepare = fn(&mut crate::sim::Simulation);
+    let events: [Prepare; 3] =
+        [|_| (), crate::sim::Simulation::force_list_build, crate::sim::Simulation::force_bed_refresh];
+    let mut ms = [vec![], vec![], vec![]];
+    for _ in 0..samples {
+        for (prepare, out) in events.iter().zip(&mut ms) {
+            prepare(sim);
+            let t0 = Instant::now();
+            sim.step()?;
+            out.push(1e3 * t0.elapsed().as_secs_f64());
+        }
+    }
+    let [plain, build, refresh] = ms.map(median);
+    Ok(StepOverheads {
+        samples,
+        plain_ms: plain,
+        list_build_ms: (build - plain).max(0.0),
+        bed_refresh_ms: (refresh - plain).max(0.0),
+    })
+}
+
+/// The median of `v` (NaN when empty).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
 }
 
 /// Size and time of one checkpoint write (encode + write + fsync + rename).
@@ -152,13 +208,19 @@ pub fn bench(
     let seconds = t0.elapsed().as_secs_f64();
     let cpu_seconds = process_cpu_seconds() - cpu0;
     let times = sim.stage_times();
+    let builds = sim.list_builds() - builds0;
+    let (simulated_time, neighbors_per_particle) = (sim.state().time, sim.mean_fluid_neighbours(sim.params.re_lap));
+    let checkpoints = checkpoint_costs(sim.state(), checkpoint_levels).unwrap_or_else(|e| {
+        tracing::warn!("checkpoint timing failed: {e}");
+        Vec::new()
+    });
     let p = &sim.state().particles;
-    let fluid = p.count(Kind::Fluid);
-    let fixed = p.count(Kind::Static);
+    let (fluid, fixed, total) = (p.count(Kind::Fluid), p.count(Kind::Static), p.len());
+    let overheads = step_overheads(&mut sim, OVERHEAD_SAMPLES)?;
     Ok(BenchReport {
         scene: case.file.scene.name.clone(),
         particles: fluid,
-        total_particles: p.len(),
+        total_particles: total,
         spacing: sim.params.l0,
         steps,
         warmup_steps,
@@ -172,8 +234,8 @@ pub fn bench(
         active_set: sim.params.active_set,
         deep_per_step: deep as f64 / steps.max(1) as f64,
         particle_steps_per_second: (fluid + fixed) as f64 * steps as f64 / seconds.max(1e-12),
-        neighbors_per_particle: sim.mean_fluid_neighbours(sim.params.re_lap),
-        list_builds_per_step: (sim.list_builds() - builds0) as f64 / steps.max(1) as f64,
+        neighbors_per_particle,
+        list_builds_per_step: builds as f64 / steps.max(1) as f64,
         stage_seconds: StageSeconds {
             neighbours: times.neighbours.as_secs_f64(),
             density: times.density.as_secs_f64(),
@@ -183,11 +245,9 @@ pub fn bench(
             bed: times.bed.as_secs_f64(),
             checks: times.checks.as_secs_f64(),
         },
-        simulated_time: sim.state().time,
-        checkpoints: checkpoint_costs(sim.state(), checkpoint_levels).unwrap_or_else(|e| {
-            tracing::warn!("checkpoint timing failed: {e}");
-            Vec::new()
-        }),
+        simulated_time,
+        checkpoints,
+        overheads,
     })
 }
 

@@ -11,6 +11,16 @@
 //! the flow history of a run of the scene (u_max(t) and the mobile count,
 //! scaled by (l0_run / l0)² to full resolution): Δt = the solver's own
 //! `timestep::choose` at each output interval, at each Courant number asked.
+//!
+//! Two events add to a step, and the measured states, barely flowing, see
+//! them far less often than the run does; their costs are measured at the
+//! same states (`bench::StepOverheads`, each a line in m as well):
+//! - a neighbour-list build, once the fastest particle has moved skin/2:
+//!   u_max Δt / (skin/2) builds per step (at most 1);
+//! - a refresh of the fixed set's cache, in the step after a particle
+//!   stopped or was mobilised: at most one per such transition, counted from
+//!   the history's deposited and eroded sediment volumes as if each particle
+//!   carried c* l0² (an upper bound where several share a step).
 
 use serde::Serialize;
 
@@ -37,6 +47,9 @@ pub struct History {
     pub t: Vec<f64>,
     pub u_max: Vec<f64>,
     pub mobile: Vec<f64>,
+    /// Particles that stopped or were mobilised since the previous sample
+    /// (at the run's spacing; 0 at the first sample and without a bed).
+    pub transitions: Vec<f64>,
 }
 
 impl History {
@@ -55,7 +68,16 @@ impl History {
                 path.display()
             ));
         }
-        Ok(History { source: path.display().to_string(), spacing, t, u_max, mobile })
+        let c_star = case_real(path, "scene.material.packed_concentration").map_err(|e| e.to_string())?;
+        let transitions = match (series("budget/deposited"), series("budget/eroded"), c_star) {
+            (Ok(d), Ok(e), Some(c_star)) if d.len() == t.len() && e.len() == t.len() => {
+                let exchanged: Vec<f64> =
+                    d.iter().zip(&e).map(|(d, e)| (d + e) / (c_star * spacing * spacing)).collect();
+                std::iter::once(0.0).chain(exchanged.windows(2).map(|w| (w[1] - w[0]).max(0.0))).collect()
+            }
+            _ => vec![0.0; t.len()],
+        };
+        Ok(History { source: path.display().to_string(), spacing, t, u_max, mobile, transitions })
     }
 }
 
@@ -71,6 +93,9 @@ pub struct MeasuredState {
     /// Wall time per step (ms) and mobile particle-steps per second.
     pub ms_per_step: f64,
     pub mobile_particle_steps_per_second: f64,
+    /// What a list build and a fixed-set refresh add to a step (ms).
+    pub list_build_ms: f64,
+    pub bed_refresh_ms: f64,
 }
 
 /// The projection at one Courant number.
@@ -80,6 +105,30 @@ pub struct Projected {
     /// Steps for t = 0 to the history's end, and the projected wall time (h).
     pub steps: f64,
     pub hours: f64,
+    /// The parts of `hours` spent in list builds and (at most) in fixed-set refreshes.
+    pub hours_list_builds: f64,
+    pub hours_bed_refreshes: f64,
+}
+
+/// A cost in seconds per step, a + b·m for m mobile particles.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Line {
+    pub a: f64,
+    pub b: f64,
+}
+
+impl Line {
+    pub fn at(&self, m: f64) -> f64 {
+        self.a + self.b * m
+    }
+}
+
+/// The fitted costs (s) of a step, and what a list build and a refresh add to one.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Costs {
+    pub step: Line,
+    pub list_build: Line,
+    pub bed_refresh: Line,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -90,6 +139,8 @@ pub struct ProjectReport {
     /// Fitted cost per step: a (ms) + b (µs) per mobile particle.
     pub a_ms: f64,
     pub b_us: f64,
+    /// All fitted lines (s, s per mobile particle).
+    pub costs: Costs,
     pub history: History,
     /// Largest mobile count of the history at full resolution.
     pub peak_mobile: f64,
@@ -110,6 +161,8 @@ fn measure(label: &str, case: &Case, warmup: f64, steps: u64) -> Result<Measured
         steps: r.steps,
         ms_per_step: r.ms_per_step,
         mobile_particle_steps_per_second: r.mobile_particle_steps_per_second,
+        list_build_ms: r.overheads.list_build_ms,
+        bed_refresh_ms: r.overheads.bed_refresh_ms,
     })
 }
 
@@ -124,22 +177,41 @@ pub fn fit_line(points: &[(f64, f64)]) -> (f64, f64) {
     (my - b * mx, b)
 }
 
-/// Steps and wall time (s) over the history at one Courant number, for a
-/// cost per step of a + b·m seconds.
-pub fn project(iwata: &Case, history: &History, courant: f64, a: f64, b: f64) -> Projected {
+/// Steps and wall time over the history at one Courant number, for the
+/// costs `c` (see the module's cost model).
+pub fn project(iwata: &Case, history: &History, courant: f64, c: &Costs) -> Projected {
     let mut params = crate::scene::build::solver_params(&iwata.file, SearchMethod::Cells);
     params.courant = courant;
     let g = params.gravity[0].hypot(params.gravity[1]);
     let scale = (history.spacing / params.l0).powi(2);
-    let (mut steps, mut seconds) = (0.0, 0.0);
+    let (mut steps, mut seconds, mut builds_s, mut refresh_s) = (0.0, 0.0, 0.0, 0.0);
     for k in 1..history.t.len() {
         let span = history.t[k] - history.t[k - 1];
         let dt = timestep::choose(&params, history.u_max[k], g).dt;
         let n = span / dt;
+        let m = history.mobile[k] * scale;
+        let builds = if params.skin > 0.0 { (history.u_max[k] * dt / (0.5 * params.skin)).min(1.0) } else { 1.0 };
+        let refreshes = (history.transitions[k] * scale / n).min(1.0);
         steps += n;
-        seconds += n * (a + b * history.mobile[k] * scale);
+        builds_s += n * builds * c.list_build.at(m);
+        refresh_s += n * refreshes * c.bed_refresh.at(m);
+        seconds += n * c.step.at(m);
     }
-    Projected { courant, steps, hours: seconds / 3600.0 }
+    let h = 1.0 / 3600.0;
+    Projected {
+        courant,
+        steps,
+        hours: (seconds + builds_s + refresh_s) * h,
+        hours_list_builds: builds_s * h,
+        hours_bed_refreshes: refresh_s * h,
+    }
+}
+
+/// Least-squares [`Line`] through (mobile, cost in ms) points, in seconds.
+fn fit_ms(points: impl Iterator<Item = (usize, f64)>) -> Line {
+    let points: Vec<(f64, f64)> = points.map(|(m, ms)| (m as f64, ms * 1e-3)).collect();
+    let (a, b) = fit_line(&points);
+    Line { a, b }
 }
 
 /// Measures the states and projects the Iwata run at each Courant number.
@@ -157,17 +229,21 @@ pub fn project_iwata(history: History, courants: &[f64], steps: u64) -> Result<P
         let label = format!("entrainment, layer {:.0} cm", (top - 0.1) * 100.0);
         states.push(measure(&label, &case, 0.002, steps)?);
     }
-    let points: Vec<(f64, f64)> = states.iter().map(|s| (s.mobile as f64, s.ms_per_step * 1e-3)).collect();
-    let (a, b) = fit_line(&points);
+    let costs = Costs {
+        step: fit_ms(states.iter().map(|s| (s.mobile, s.ms_per_step))),
+        list_build: fit_ms(states.iter().map(|s| (s.mobile, s.list_build_ms))),
+        bed_refresh: fit_ms(states.iter().map(|s| (s.mobile, s.bed_refresh_ms))),
+    };
     let scale = (history.spacing / iwata.file.scene.spacing).powi(2);
     let peak_mobile = history.mobile.iter().fold(0.0f64, |m, &v| m.max(v * scale));
-    let projections = courants.iter().map(|&c| project(&iwata, &history, c, a, b)).collect();
+    let projections = courants.iter().map(|&c| project(&iwata, &history, c, &costs)).collect();
     Ok(ProjectReport {
         threads: rayon::current_num_threads(),
         spacing: iwata.file.scene.spacing,
         states,
-        a_ms: a * 1e3,
-        b_us: b * 1e6,
+        a_ms: costs.step.a * 1e3,
+        b_us: costs.step.b * 1e6,
+        costs,
         end_time: history.t.last().copied().unwrap_or(0.0),
         peak_mobile,
         history,
@@ -185,33 +261,97 @@ mod tests {
         assert!((a - 2.0).abs() < 1e-12 && (b - 0.5).abs() < 1e-12, "{a} {b}");
     }
 
-    /// A constant flow at the floor speed: steps = T / Δt with Δt = C_u l0 / u_floor,
+    fn iwata_params() -> (Case, crate::sim::params::SolverParams) {
+        let iwata = Case::from_text(IWATA_SCENE, "iwata", &[]).unwrap();
+        let mut params = crate::scene::build::solver_params(&iwata.file, SearchMethod::Cells);
+        params.courant = 0.01;
+        (iwata, params)
+    }
+
+    fn steady(spacing: f64, u_max: f64, mobile: f64, transitions: f64) -> History {
+        let t: Vec<f64> = (0..=20).map(|k| k as f64).collect();
+        let n = t.len();
+        let mut transitions = vec![transitions; n];
+        transitions[0] = 0.0;
+        History { source: "test".into(), spacing, u_max: vec![u_max; n], mobile: vec![mobile; n], transitions, t }
+    }
+
+    const COSTS: Costs = Costs {
+        step: Line { a: 1e-3, b: 1e-6 },
+        list_build: Line { a: 2e-3, b: 3e-6 },
+        bed_refresh: Line { a: 5e-3, b: 4e-6 },
+    };
+
+    /// A still flow at the floor speed: steps = T / Δt with Δt = C_u l0 / u_floor,
     /// and the time is steps × (a + b m) with m scaled to full resolution.
     #[test]
     fn a_steady_history_projects_steps_times_cost() {
-        let iwata = Case::from_text(IWATA_SCENE, "iwata", &[]).unwrap();
-        let params = crate::scene::build::solver_params(&iwata.file, SearchMethod::Cells);
-        let t: Vec<f64> = (0..=20).map(|k| k as f64).collect();
-        let history = History {
-            source: "test".into(),
-            spacing: 2.0 * params.l0,
-            u_max: vec![0.0; t.len()],
-            mobile: vec![100.0; t.len()],
-            t,
-        };
-        let p = project(&iwata, &history, 0.01, 1e-3, 1e-6);
-        let dt = timestep::choose(
-            &{
-                let mut q = params.clone();
-                q.courant = 0.01;
-                q
-            },
-            0.0,
-            9.81,
-        )
-        .dt;
+        let (iwata, params) = iwata_params();
+        let history = steady(2.0 * params.l0, 0.0, 100.0, 0.0);
+        let p = project(&iwata, &history, 0.01, &COSTS);
+        let dt = timestep::choose(&params, 0.0, 9.81).dt;
         assert!((p.steps - 20.0 / dt).abs() < 1e-6 * p.steps, "{} vs {}", p.steps, 20.0 / dt);
         let cost = 1e-3 + 1e-6 * 400.0;
         assert!((p.hours * 3600.0 - p.steps * cost).abs() < 1e-9 * p.hours * 3600.0);
+        assert_eq!((p.hours_list_builds, p.hours_bed_refreshes), (0.0, 0.0), "nothing moves, nothing stops");
+    }
+
+    /// Where the Courant limit binds, the fastest particle moves C_u l0 per
+    /// step, so with the scene's skin of 0.4 l0 a list is built every
+    /// 0.2 / 0.01 = 20 steps; and T transitions per sample (at the run's
+    /// spacing, 4 T at full resolution) cost at most 4 T refreshes.
+    #[test]
+    fn list_builds_follow_the_skin_and_refreshes_the_transitions() {
+        let (iwata, params) = iwata_params();
+        assert!((params.skin / params.l0 - 0.4).abs() < 1e-12, "the scene's skin is 0.4 l0");
+        let u = 2.0;
+        let dt = timestep::choose(&params, u, 9.81).dt;
+        assert!((u * dt - 0.01 * params.l0).abs() < 1e-9 * params.l0, "the Courant limit binds at {u} m/s");
+        let steps_per_sample = 1.0 / dt;
+        let transitions = 0.1 * steps_per_sample / 4.0;
+        let p = project(&iwata, &steady(2.0 * params.l0, u, 100.0, transitions), 0.01, &COSTS);
+        let m = 400.0;
+        let want_builds = p.steps / 20.0 * (2e-3 + 3e-6 * m) / 3600.0;
+        assert!(
+            (p.hours_list_builds - want_builds).abs() < 1e-9 * want_builds,
+            "{} vs {want_builds}",
+            p.hours_list_builds
+        );
+        let want_refresh = 0.1 * p.steps * (5e-3 + 4e-6 * m) / 3600.0;
+        assert!((p.hours_bed_refreshes - want_refresh).abs() < 1e-9 * want_refresh);
+        let plain = p.steps * (1e-3 + 1e-6 * m) / 3600.0;
+        assert!((p.hours - plain - want_builds - want_refresh).abs() < 1e-9 * p.hours);
+    }
+
+    /// The history counts a transition per c* l0² of sediment volume
+    /// deposited or eroded since the previous sample.
+    #[test]
+    fn the_history_counts_transitions_from_the_budget() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("results.h5");
+        let (l0, c_star) = (0.01, 0.6);
+        let v = c_star * l0 * l0;
+        {
+            let f = hdf5::File::create(&path).unwrap();
+            let case = f.create_group("case").unwrap();
+            for (name, value) in [("scene.spacing", l0), ("scene.material.packed_concentration", c_star)] {
+                case.new_attr::<f64>().create(name).unwrap().write_scalar(&value).unwrap();
+            }
+            f.create_group("series").unwrap().create_group("budget").unwrap();
+            for (name, values) in [
+                ("t", [0.0, 1.0, 2.0]),
+                ("u_max", [0.0, 1.0, 1.0]),
+                ("n_particles", [10.0, 10.0, 10.0]),
+                ("budget/deposited", [0.0, 2.0 * v, 2.0 * v]),
+                ("budget/eroded", [0.0, 3.0 * v, 10.0 * v]),
+            ] {
+                f.new_dataset_builder().with_data(&values).create(format!("series/{name}").as_str()).unwrap();
+            }
+        }
+        let h = History::read(&path).unwrap();
+        assert_eq!(h.transitions.len(), 3);
+        for (got, want) in h.transitions.iter().zip([0.0, 5.0, 7.0]) {
+            assert!((got - want).abs() < 1e-9, "{:?}", h.transitions);
+        }
     }
 }

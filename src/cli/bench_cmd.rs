@@ -75,16 +75,27 @@ fn project(a: &BenchArgs) -> anyhow::Result<u8> {
     );
     for s in &r.states {
         println!(
-            "  {:28} {:7} mobile / {:7} in all ({:6.0} deep): {:8.3} ms per step, {:.3} M mobile particle-steps/s",
+            "  {:28} {:7} mobile / {:7} in all ({:6.0} deep): {:8.3} ms per step, {:.3} M mobile particle-steps/s; +{:.3} ms with a list build, +{:.3} ms with a fixed-set refresh",
             s.label,
             s.mobile,
             s.total,
             s.deep_per_step,
             s.ms_per_step,
-            s.mobile_particle_steps_per_second / 1e6
+            s.mobile_particle_steps_per_second / 1e6,
+            s.list_build_ms,
+            s.bed_refresh_ms
         );
     }
-    println!("  fit: {:.3} ms + {:.4} µs per mobile particle per step", r.a_ms, r.b_us);
+    let c = &r.costs;
+    println!(
+        "  fit: {:.3} ms + {:.4} µs per mobile particle per step; a list build {:.3} ms + {:.4} µs, a refresh {:.3} ms + {:.4} µs",
+        r.a_ms,
+        r.b_us,
+        c.list_build.a * 1e3,
+        c.list_build.b * 1e6,
+        c.bed_refresh.a * 1e3,
+        c.bed_refresh.b * 1e6
+    );
     println!(
         "history: {} (l0 = {:.3} cm, to t = {:.2} s; up to {:.0} mobile particles at full resolution)",
         r.history.source,
@@ -93,7 +104,10 @@ fn project(a: &BenchArgs) -> anyhow::Result<u8> {
         r.peak_mobile
     );
     for p in &r.projections {
-        println!("  C_u = {:<5}: {:.3e} steps, projected {:.2} h", p.courant, p.steps, p.hours);
+        println!(
+            "  C_u = {:<5}: {:.3e} steps, projected {:.2} h (list builds {:.2} h of it, fixed-set refreshes at most {:.2} h)",
+            p.courant, p.steps, p.hours, p.hours_list_builds, p.hours_bed_refreshes
+        );
     }
     Ok(0)
 }
@@ -193,6 +207,11 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
     println!(
         "  stages: neighbours {:.1} %, density {:.1} %, pressure {:.1} %, forces {:.1} %, integrate {:.1} %, bed {:.1} %, checks {:.1} %",
         pct(s.neighbours), pct(s.density), pct(s.pressure), pct(s.forces), pct(s.integrate), pct(s.bed), pct(s.checks)
+    );
+    let o = &r.overheads;
+    println!(
+        "  a list build adds {:.3} ms to a step, a fixed-set refresh {:.3} ms (medians of {} rounds, against a {:.3} ms step)",
+        o.list_build_ms, o.bed_refresh_ms, o.samples, o.plain_ms
     );
     for c in &r.checkpoints {
         println!(

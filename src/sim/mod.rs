@@ -391,9 +391,21 @@ impl Simulation {
         self.work.invalidate();
     }
 
-    /// Forces the neighbour lists to be rebuilt at the next use.
+    /// Forces the neighbour lists and the fixed set's cache to be rebuilt at the next use.
     pub fn invalidate_lists(&mut self) {
         self.work.invalidate();
+    }
+
+    /// The next step builds the neighbour lists, as when a particle has
+    /// moved skin/2 since the last build (`bench` times what that adds).
+    pub fn force_list_build(&mut self) {
+        self.work.lists.invalidate();
+    }
+
+    /// The next step rebuilds the fixed set's cache, as after a step in
+    /// which a particle stopped or was mobilised (`bench` times what that adds).
+    pub fn force_bed_refresh(&mut self) {
+        self.work.static_bed = None;
     }
 
     /// Removes the particles whose `keep` entry is false; call it between

@@ -79,12 +79,16 @@ struct Stepped {
 }
 
 fn step_through(case: &Case, threads: usize, search: SearchMethod) -> Stepped {
-    step_through_with(case, threads, search, false)
+    step_through_with(case, threads, search, |_, _| ())
 }
 
-/// With `drop_caches`, the lists and the fixed-set cache (`sim::static_bed`)
-/// are dropped before every step, so every step builds them from scratch.
-fn step_through_with(case: &Case, threads: usize, search: SearchMethod, drop_caches: bool) -> Stepped {
+/// The lists and the fixed-set cache (`sim::static_bed`) dropped before every step.
+fn drop_caches(sim: &mut Simulation, _: u64) {
+    sim.invalidate_lists();
+}
+
+/// `before` runs before every step (with the step number): e.g. [`drop_caches`].
+fn step_through_with(case: &Case, threads: usize, search: SearchMethod, before: fn(&mut Simulation, u64)) -> Stepped {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     pool.install(|| {
         let mut sim = case.simulation(search);
@@ -92,9 +96,7 @@ fn step_through_with(case: &Case, threads: usize, search: SearchMethod, drop_cac
         let (mut deep, mut mobilised) = (Vec::new(), 0);
         while sim.state().time < case.file.solver.end_time {
             let step = sim.state().step;
-            if drop_caches {
-                sim.invalidate_lists();
-            }
+            before(&mut sim, step);
             let r = sim.step().unwrap_or_else(|d| panic!("step {step}: {d}"));
             deep.push(r.deep);
             mobilised += r.mobilised;
@@ -185,8 +187,34 @@ fn a_run_with_the_active_set_writes_the_same_series_and_final_state() {
 #[test]
 fn the_cached_bed_changes_no_bit_while_particles_start_and_stop() {
     let kept = step_through(&deep_bed(true, &[]), 2, SearchMethod::Cells);
-    let rebuilt = step_through_with(&deep_bed(true, &[]), 2, SearchMethod::Cells, true);
+    let rebuilt = step_through_with(&deep_bed(true, &[]), 2, SearchMethod::Cells, drop_caches);
     assert!(kept.mobilised > 0, "the bed must erode for this test to mean anything");
     assert_eq!(kept.deep, rebuilt.deep);
     assert!(kept.bits == rebuilt.bits, "the cache changed some bits");
+}
+
+/// `mpsdf bench` times a step with a forced list build and one with a
+/// forced fixed-set refresh: each does what it says, and neither changes a bit.
+#[test]
+fn forced_list_builds_and_bed_refreshes_change_no_bit() {
+    let case = deep_bed(true, &[]);
+    let kept = step_through(&case, 2, SearchMethod::Cells);
+    let forced = step_through_with(&case, 2, SearchMethod::Cells, |sim, step| {
+        if step % 2 == 0 {
+            sim.force_list_build();
+        } else {
+            sim.force_bed_refresh();
+        }
+    });
+    assert!(kept.mobilised > 0, "the bed must erode for this test to mean anything");
+    assert_eq!(kept.deep, forced.deep);
+    assert!(kept.bits == forced.bits, "a forced build or refresh changed some bits");
+    let mut sim = case.simulation(SearchMethod::Cells);
+    sim.step().unwrap();
+    let builds = sim.list_builds();
+    for _ in 0..10 {
+        sim.force_list_build();
+        sim.step().unwrap();
+    }
+    assert!(sim.list_builds() >= builds + 10, "each forced build builds the lists");
 }

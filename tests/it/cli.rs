@@ -376,6 +376,12 @@ fn bench_json(search: &str) {
     assert!(v["neighbors_per_particle"].as_f64().is_some_and(|x| x > 1.0), "{v}");
     let stages = v["stage_seconds"].as_object().unwrap_or_else(|| panic!("stage_seconds is not an object: {v}"));
     assert!(!stages.is_empty() && stages.values().all(|x| x.as_f64().is_some_and(|s| s >= 0.0)), "{v}");
+    let o = &v["overheads"];
+    assert_eq!(o["samples"], 5, "{v}");
+    assert!(o["plain_ms"].as_f64().is_some_and(|x| x > 0.0), "{v}");
+    for k in ["list_build_ms", "bed_refresh_ms"] {
+        assert!(o[k].as_f64().is_some_and(|x| x >= 0.0 && x.is_finite()), "overheads.{k}: {v}");
+    }
 }
 
 #[test]
