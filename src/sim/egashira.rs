@@ -132,16 +132,26 @@ impl Mixture {
     /// exists where G < 0, above about 19.2°). `pe` in Pa, `gravity` in m/s²,
     /// `l0` in m.
     pub fn gce(&self, c: f64, pe: f64, theta: f64, gravity: f64, l0: f64) -> f64 {
+        self.gce_memo(&mut GceMemo::default(), c, pe, theta, gravity, l0)
+    }
+
+    /// [`Mixture::gce`], with the library calls (a power, a cube root, a
+    /// tangent and a cosine) taken from `memo` when their argument is the
+    /// last one's: a loop over particles passes one memo along.
+    pub fn gce_memo(&self, memo: &mut GceMemo, c: f64, pe: f64, theta: f64, gravity: f64, l0: f64) -> f64 {
         let c = self.c_eff(c);
         // F, F′ and G from one α and one (H, H′): the same formulas as
         // `big_f`, `big_f_prime` and `big_g`, evaluated once per particle.
-        let a = self.alpha(c);
-        let (h, hp) = self.h_and_prime(c);
+        let (a, h, hp) = memo.of_c.get(c, |c| {
+            let (h, hp) = self.h_and_prime(c);
+            (self.alpha(c), h, hp)
+        });
+        let (tan, cos) = memo.of_theta.get(theta, |theta| (flat_tan(theta), theta.cos()));
         let f = a * self.tan_phi + (1.0 - a) * h;
         let fp = a / (5.0 * c) * (self.tan_phi - h) + (1.0 - a) * hp;
         let fp = if fp.abs() < F_PRIME_MIN { -F_PRIME_MIN } else { fp };
-        let g = f - flat_tan(theta) * (1.0 + self.rho / ((self.sigma - self.rho) * c));
-        let num = (self.sigma - self.rho) * c * g * gravity * theta.cos() / fp;
+        let g = f - tan * (1.0 + self.rho / ((self.sigma - self.rho) * c));
+        let num = (self.sigma - self.rho) * c * g * gravity * cos / fp;
         let cap = self.c_star / l0;
         // P_e ≤ 0: the limit P_e → 0⁺, which the cap bounds.
         let raw = if pe > 0.0 { num / pe } else { num.signum() * cap };
@@ -200,6 +210,39 @@ impl Mixture {
         let s1c = (self.sigma / self.rho - 1.0) * c_bar;
         s1c * self.tan_phi / (s1c + 1.0)
     }
+}
+
+/// The last argument of a function and its value, by the argument's bits.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Memo<T> {
+    last: Option<(u64, T)>,
+}
+
+impl<T: Copy> Memo<T> {
+    /// `f(x)`, computed only when `x` differs (in bits) from the last call's.
+    #[inline]
+    pub fn get(&mut self, x: f64, f: impl FnOnce(f64) -> T) -> T {
+        match self.last {
+            Some((bits, v)) if bits == x.to_bits() => v,
+            _ => {
+                let v = f(x);
+                self.last = Some((x.to_bits(), v));
+                v
+            }
+        }
+    }
+}
+
+/// What [`Mixture::gce_memo`] keeps between calls. In a loop over the
+/// particles, consecutive ones mostly share the bed angle (one bed segment
+/// under a reach) and the bed's own particles the concentration c*: the
+/// library calls then cost nothing, and the result is the same bits.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct GceMemo {
+    /// α, H and H′ at c_eff.
+    of_c: Memo<(f64, f64, f64)>,
+    /// tan θ (0 for θ ≤ 0) and cos θ.
+    of_theta: Memo<(f64, f64)>,
 }
 
 /// tan θ with θ ≤ 0 treated as flat (§5.2).
@@ -336,6 +379,29 @@ mod tests {
         assert_digits(m.gce(0.4, 100.0, deg(15.0), G, l0), "-12.5206", "gc_e(0.4, 15°)");
         assert_digits(m.gce(0.4, 100.0, deg(4.0), G, l0), "-43.7011", "gc_e(0.4, 4°)");
         assert_digits(m.gce(0.3, 100.0, deg(18.0), G, l0), "-1.30694", "gc_e(0.3, 18°)");
+    }
+
+    /// One memo carried along a run of calls whose c and θ repeat, change
+    /// and repeat again (and pass through the guards) gives each call's
+    /// fresh value bit for bit.
+    #[test]
+    fn the_memo_gives_the_fresh_gradient_bit_for_bit() {
+        let m = Mixture::seed_defaults(2650.0, 0.00342);
+        let l0 = 0.0025;
+        let mut memo = GceMemo::default();
+        let cs = [0.6, 0.6, 0.3, 0.3, 0.6, 0.005, 0.0, 0.7, 0.45];
+        let thetas = [18.0, 18.0, 18.0, 4.0, -3.0, 0.0, 18.0, 18.0, 30.0];
+        for (k, (&c, &t)) in cs.iter().zip(&thetas).cycle().take(40).enumerate() {
+            let pe = [120.0, 0.0, 3.5][k % 3];
+            let fresh = m.gce(c, pe, deg(t), G, l0);
+            let kept = m.gce_memo(&mut memo, c, pe, deg(t), G, l0);
+            assert_eq!(kept.to_bits(), fresh.to_bits(), "call {k}: c {c}, θ {t}°, P_e {pe}");
+        }
+        // The memo really keeps: a value it holds for the last c is returned as held.
+        let mut memo = Memo::default();
+        assert_eq!(memo.get(2.0, |x| x * 10.0), 20.0);
+        assert_eq!(memo.get(2.0, |_| -1.0), 20.0);
+        assert_eq!(memo.get(3.0, |_| -1.0), -1.0);
     }
 
     /// The §5.2 guards: cap, P_e → 0, flat and negative slopes, c_eff, sign clamp, |F'| floor.

@@ -14,6 +14,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
+use crate::sim::egashira::GceMemo;
 use crate::sim::kernel::{pair_block, LANES};
 
 /// Per-step inputs besides the geometry.
@@ -95,11 +96,12 @@ pub fn equilibrium_gradients(
     skip: Option<&[bool]>,
     out: &mut [f64],
 ) {
-    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, gce)| {
+    // One memo per task: neighbouring particles share θ, and the bed's c*.
+    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each_init(GceMemo::default, |memo, (i, gce)| {
         if skip.is_some_and(|s| s[i]) {
             return;
         }
-        *gce = if member[i] { m.gce(c[i], pe[i], theta[i], g, l0) } else { 0.0 };
+        *gce = if member[i] { m.gce_memo(memo, c[i], pe[i], theta[i], g, l0) } else { 0.0 };
     });
 }
 
