@@ -255,16 +255,19 @@ pub fn variable_viscous_acceleration(
                 ty[k] = if counts { eij[k] * dv[k] * w } else { 0.0 };
             }
             // Wall and dummy partners (rare away from the bed): the ghost
-            // velocity with i's viscosity at the bed face.
-            for_lanes!(js, |k, j| {
-                let w = b.w[k];
-                if !fluid[k] && w != 0.0 {
-                    let s = 1.0 + ghost_ratio(visc.ghost, i, j);
-                    let eij = visc.eta_face[i];
-                    tx[k] = eij * (-s * ui) * w;
-                    ty[k] = eij * (-s * vi) * w;
-                }
-            });
+            // velocity with i's viscosity at the bed face. Padding lanes
+            // count as fluid, so an all-fluid block skips the loop.
+            if !fluid[..js.len()].iter().all(|&f| f) {
+                for_lanes!(js, |k, j| {
+                    let w = b.w[k];
+                    if !fluid[k] && w != 0.0 {
+                        let s = 1.0 + ghost_ratio(visc.ghost, i, j);
+                        let eij = visc.eta_face[i];
+                        tx[k] = eij * (-s * ui) * w;
+                        ty[k] = eij * (-s * vi) * w;
+                    }
+                });
+            }
             for k in 0..LANES {
                 sx += tx[k];
                 sy += ty[k];
