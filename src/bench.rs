@@ -63,42 +63,45 @@ pub struct BenchReport {
 /// and a refresh of the fixed set's cache (a particle stopped or was
 /// mobilised). Medians over `samples` rounds of a plain step, a step with a
 /// forced build and a step with a forced refresh, timed in turn so that a
-/// drift of the machine's speed falls on all three alike.
+/// drift of the machine's speed falls on all three alike. Differences of
+/// medians, so a cost below the machine's noise can come out slightly negative.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct StepOverheads {
     pub samples: usize,
     pub plain_ms: f64,
     pub list_build_ms: f64,
-    /// 0 in a scene without a fixed bed.
+    /// Exactly 0 in a scene that keeps no fixed-set cache (not timed there).
     pub bed_refresh_ms: f64,
 }
 
 /// Rounds of [`step_overheads`] that `bench` runs after its timed steps.
 pub const OVERHEAD_SAMPLES: usize = 5;
 
-/// Measures [`StepOverheads`] on `samples` × 3 further steps of `sim`.
+/// Measures [`StepOverheads`] on `samples` × 3 further steps of `sim` (× 2
+/// without a fixed-set cache).
 pub fn step_overheads(
     sim: &mut crate::sim::Simulation,
     samples: usize,
 ) -> Result<StepOverheads, crate::sim::diagnostics::Divergence> {
     type Prepare = fn(&mut crate::sim::Simulation);
+    let refresh = sim.params.keeps_fixed_bed();
     let events: [Prepare; 3] =
         [|_| (), crate::sim::Simulation::force_list_build, crate::sim::Simulation::force_bed_refresh];
     let mut ms = [vec![], vec![], vec![]];
     for _ in 0..samples {
-        for (prepare, out) in events.iter().zip(&mut ms) {
+        for (prepare, out) in events.iter().zip(&mut ms).take(if refresh { 3 } else { 2 }) {
             prepare(sim);
             let t0 = Instant::now();
             sim.step()?;
             out.push(1e3 * t0.elapsed().as_secs_f64());
         }
     }
-    let [plain, build, refresh] = ms.map(median);
+    let [plain, build, refreshed] = ms.map(median);
     Ok(StepOverheads {
         samples,
         plain_ms: plain,
-        list_build_ms: (build - plain).max(0.0),
-        bed_refresh_ms: (refresh - plain).max(0.0),
+        list_build_ms: build - plain,
+        bed_refresh_ms: if refresh { refreshed - plain } else { 0.0 },
     })
 }
 

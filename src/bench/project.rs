@@ -14,13 +14,18 @@
 //!
 //! Two events add to a step, and the measured states, barely flowing, see
 //! them far less often than the run does; their costs are measured at the
-//! same states (`bench::StepOverheads`, each a line in m as well):
-//! - a neighbour-list build, once the fastest particle has moved skin/2:
-//!   u_max Δt / (skin/2) builds per step (at most 1);
-//! - a refresh of the fixed set's cache, in the step after a particle
-//!   stopped or was mobilised: at most one per such transition, counted from
-//!   the history's deposited and eroded sediment volumes as if each particle
-//!   carried c* l0² (an upper bound where several share a step).
+//! same states (`bench::StepOverheads`, each a line in m as well), and the
+//! builds the timed steps included are taken out of the step's own cost.
+//! Their rates are estimates from the history, each capped at one per step:
+//! - a neighbour-list build once the fastest particle has moved skin/2
+//!   (u_max Δt / (skin/2) per step), at each column the inflow appends
+//!   (inflow particles / `scene.inflow.columns`), and in each step that
+//!   removes particles at the outflow (at most one per particle removed);
+//! - a refresh of the fixed set's cache in the step after particles stopped
+//!   or were mobilised, one per such transition (counted from the
+//!   deposited and eroded sediment volumes as if each particle carried
+//!   c* l0²: more where several share a step, fewer where a particle stops
+//!   below c*), and in each step that removes particles.
 
 use serde::Serialize;
 
@@ -50,6 +55,15 @@ pub struct History {
     /// Particles that stopped or were mobilised since the previous sample
     /// (at the run's spacing; 0 at the first sample and without a bed).
     pub transitions: Vec<f64>,
+    /// Particles added at the inflow and removed at the outflow since the
+    /// previous sample (at the run's spacing; 0 at the first sample).
+    pub inflow: Vec<f64>,
+    pub outflow: Vec<f64>,
+}
+
+/// Per-sample increments of a cumulative series (0 at the first sample).
+fn increments(v: &[f64]) -> Vec<f64> {
+    std::iter::once(0.0).chain(v.windows(2).map(|w| (w[1] - w[0]).max(0.0))).collect()
 }
 
 impl History {
@@ -68,16 +82,28 @@ impl History {
                 path.display()
             ));
         }
-        let c_star = case_real(path, "scene.material.packed_concentration").map_err(|e| e.to_string())?;
-        let transitions = match (series("budget/deposited"), series("budget/eroded"), c_star) {
-            (Ok(d), Ok(e), Some(c_star)) if d.len() == t.len() && e.len() == t.len() => {
-                let exchanged: Vec<f64> =
-                    d.iter().zip(&e).map(|(d, e)| (d + e) / (c_star * spacing * spacing)).collect();
-                std::iter::once(0.0).chain(exchanged.windows(2).map(|w| (w[1] - w[0]).max(0.0))).collect()
+        // Series a run without a bed, an inflow or an outflow lacks count nothing.
+        let counts = |name: &str| match series(name) {
+            Ok(v) if v.len() == t.len() => increments(&v),
+            _ => {
+                tracing::warn!("{}: no series {name} as long as t; the projection counts none", path.display());
+                vec![0.0; t.len()]
             }
-            _ => vec![0.0; t.len()],
         };
-        Ok(History { source: path.display().to_string(), spacing, t, u_max, mobile, transitions })
+        let c_star = case_real(path, "scene.material.packed_concentration").map_err(|e| e.to_string())?;
+        let transitions = match c_star {
+            Some(c_star) => {
+                let per_particle = 1.0 / (c_star * spacing * spacing);
+                counts("budget/deposited")
+                    .iter()
+                    .zip(counts("budget/eroded"))
+                    .map(|(d, e)| (d + e) * per_particle)
+                    .collect()
+            }
+            None => vec![0.0; t.len()],
+        };
+        let (inflow, outflow) = (counts("inflow_particles"), counts("outflow_particles"));
+        Ok(History { source: path.display().to_string(), spacing, t, u_max, mobile, transitions, inflow, outflow })
     }
 }
 
@@ -93,6 +119,9 @@ pub struct MeasuredState {
     /// Wall time per step (ms) and mobile particle-steps per second.
     pub ms_per_step: f64,
     pub mobile_particle_steps_per_second: f64,
+    /// `ms_per_step` less the list builds and the one forced refresh that the
+    /// timed steps included: the cost of a step with neither (ms).
+    pub steady_ms: f64,
     /// What a list build and a fixed-set refresh add to a step (ms).
     pub list_build_ms: f64,
     pub bed_refresh_ms: f64,
@@ -105,7 +134,7 @@ pub struct Projected {
     /// Steps for t = 0 to the history's end, and the projected wall time (h).
     pub steps: f64,
     pub hours: f64,
-    /// The parts of `hours` spent in list builds and (at most) in fixed-set refreshes.
+    /// The parts of `hours` spent in list builds and in fixed-set refreshes (estimates).
     pub hours_list_builds: f64,
     pub hours_bed_refreshes: f64,
 }
@@ -118,8 +147,10 @@ pub struct Line {
 }
 
 impl Line {
+    /// The cost at m mobile particles; a line fitted to noisy overheads can
+    /// dip below 0 far from its points, and no event saves time.
     pub fn at(&self, m: f64) -> f64 {
-        self.a + self.b * m
+        (self.a + self.b * m).max(0.0)
     }
 }
 
@@ -152,6 +183,9 @@ pub struct ProjectReport {
 fn measure(label: &str, case: &Case, warmup: f64, steps: u64) -> Result<MeasuredState, String> {
     let r = bench(case, steps, Warmup { time: warmup, steps: 3 }, SearchMethod::Cells, &[])
         .map_err(|d| format!("{label}: {d}"))?;
+    let o = &r.overheads;
+    // The timed steps start from dropped lists and cache (`bench`).
+    let steady_ms = r.ms_per_step - r.list_builds_per_step * o.list_build_ms - o.bed_refresh_ms / r.steps.max(1) as f64;
     Ok(MeasuredState {
         label: label.to_string(),
         mobile: r.particles,
@@ -161,6 +195,7 @@ fn measure(label: &str, case: &Case, warmup: f64, steps: u64) -> Result<Measured
         steps: r.steps,
         ms_per_step: r.ms_per_step,
         mobile_particle_steps_per_second: r.mobile_particle_steps_per_second,
+        steady_ms,
         list_build_ms: r.overheads.list_build_ms,
         bed_refresh_ms: r.overheads.bed_refresh_ms,
     })
@@ -184,14 +219,18 @@ pub fn project(iwata: &Case, history: &History, courant: f64, c: &Costs) -> Proj
     params.courant = courant;
     let g = params.gravity[0].hypot(params.gravity[1]);
     let scale = (history.spacing / params.l0).powi(2);
+    // Particles per column the inflow appends, at full resolution.
+    let columns = iwata.file.scene.inflow.as_ref().map_or(1.0, |f| f.columns.max(1) as f64);
     let (mut steps, mut seconds, mut builds_s, mut refresh_s) = (0.0, 0.0, 0.0, 0.0);
     for k in 1..history.t.len() {
         let span = history.t[k] - history.t[k - 1];
         let dt = timestep::choose(&params, history.u_max[k], g).dt;
         let n = span / dt;
         let m = history.mobile[k] * scale;
-        let builds = if params.skin > 0.0 { (history.u_max[k] * dt / (0.5 * params.skin)).min(1.0) } else { 1.0 };
-        let refreshes = (history.transitions[k] * scale / n).min(1.0);
+        let moved = if params.skin > 0.0 { history.u_max[k] * dt / (0.5 * params.skin) } else { 1.0 };
+        let (inflow, outflow) = (history.inflow[k] * scale / columns, history.outflow[k] * scale);
+        let builds = (moved + (inflow + outflow) / n).min(1.0);
+        let refreshes = ((history.transitions[k] * scale + outflow) / n).min(1.0);
         steps += n;
         builds_s += n * builds * c.list_build.at(m);
         refresh_s += n * refreshes * c.bed_refresh.at(m);
@@ -230,7 +269,7 @@ pub fn project_iwata(history: History, courants: &[f64], steps: u64) -> Result<P
         states.push(measure(&label, &case, 0.002, steps)?);
     }
     let costs = Costs {
-        step: fit_ms(states.iter().map(|s| (s.mobile, s.ms_per_step))),
+        step: fit_ms(states.iter().map(|s| (s.mobile, s.steady_ms))),
         list_build: fit_ms(states.iter().map(|s| (s.mobile, s.list_build_ms))),
         bed_refresh: fit_ms(states.iter().map(|s| (s.mobile, s.bed_refresh_ms))),
     };
@@ -273,7 +312,17 @@ mod tests {
         let n = t.len();
         let mut transitions = vec![transitions; n];
         transitions[0] = 0.0;
-        History { source: "test".into(), spacing, u_max: vec![u_max; n], mobile: vec![mobile; n], transitions, t }
+        let none = vec![0.0; n];
+        History {
+            source: "test".into(),
+            spacing,
+            u_max: vec![u_max; n],
+            mobile: vec![mobile; n],
+            transitions,
+            inflow: none.clone(),
+            outflow: none,
+            t,
+        }
     }
 
     const COSTS: Costs = Costs {
@@ -323,6 +372,52 @@ mod tests {
         assert!((p.hours - plain - want_builds - want_refresh).abs() < 1e-9 * p.hours);
     }
 
+    /// Each inflow column (`scene.inflow.columns` particles at full
+    /// resolution) is a build; each particle removed at the outflow is at
+    /// most one build and one refresh; a zero skin builds every step; and no
+    /// rate exceeds one per step.
+    #[test]
+    fn inflow_and_outflow_add_builds_and_no_rate_exceeds_one_per_step() {
+        let (iwata, params) = iwata_params();
+        let columns = iwata.file.scene.inflow.as_ref().unwrap().columns as f64;
+        assert_eq!(columns, 4.0, "the shipped scene's inflow column");
+        let dt = timestep::choose(&params, 0.0, 9.81).dt;
+        let n = 1.0 / dt; // steps per 1 s sample
+        let mut h = steady(2.0 * params.l0, 0.0, 100.0, 0.0);
+        // 0.1 n columns in and 0.05 n particles out per sample, at full resolution (scale 4).
+        h.inflow = vec![0.1 * n * columns / 4.0; h.t.len()];
+        h.outflow = vec![0.05 * n / 4.0; h.t.len()];
+        let p = project(&iwata, &h, 0.01, &COSTS);
+        let m = 400.0;
+        let want_builds = 0.15 * p.steps * (2e-3 + 3e-6 * m) / 3600.0;
+        assert!(
+            (p.hours_list_builds - want_builds).abs() < 1e-9 * want_builds,
+            "{} vs {want_builds}",
+            p.hours_list_builds
+        );
+        let want_refresh = 0.05 * p.steps * (5e-3 + 4e-6 * m) / 3600.0;
+        assert!((p.hours_bed_refreshes - want_refresh).abs() < 1e-9 * want_refresh);
+        // Far more events than steps: one of each per step.
+        h.inflow = vec![10.0 * n; h.t.len()];
+        h.transitions = vec![10.0 * n; h.t.len()];
+        let p = project(&iwata, &h, 0.01, &COSTS);
+        let once = p.steps / 3600.0;
+        assert!((p.hours_list_builds - once * (2e-3 + 3e-6 * m)).abs() < 1e-9 * p.hours);
+        assert!((p.hours_bed_refreshes - once * (5e-3 + 4e-6 * m)).abs() < 1e-9 * p.hours);
+        // No skin: every step builds.
+        let mut iwata = iwata;
+        iwata.file.solver.neighbor_skin = 0.0;
+        let p = project(&iwata, &steady(2.0 * params.l0, 0.0, 100.0, 0.0), 0.01, &COSTS);
+        assert!((p.hours_list_builds - p.steps / 3600.0 * (2e-3 + 3e-6 * m)).abs() < 1e-9 * p.hours);
+    }
+
+    /// A fitted overhead line that dips below zero costs nothing there.
+    #[test]
+    fn a_negative_overhead_line_costs_nothing() {
+        assert_eq!(Line { a: -1e-3, b: 1e-9 }.at(100.0), 0.0);
+        assert_eq!(Line { a: 1e-3, b: 1e-6 }.at(1000.0), 2e-3);
+    }
+
     /// The history counts a transition per c* l0² of sediment volume
     /// deposited or eroded since the previous sample.
     #[test]
@@ -353,5 +448,7 @@ mod tests {
         for (got, want) in h.transitions.iter().zip([0.0, 5.0, 7.0]) {
             assert!((got - want).abs() < 1e-9, "{:?}", h.transitions);
         }
+        // No inflow or outflow series in this file: none counted.
+        assert_eq!((h.inflow, h.outflow), (vec![0.0; 3], vec![0.0; 3]));
     }
 }

@@ -105,7 +105,7 @@ fn project(a: &BenchArgs) -> anyhow::Result<u8> {
     );
     for p in &r.projections {
         println!(
-            "  C_u = {:<5}: {:.3e} steps, projected {:.2} h (list builds {:.2} h of it, fixed-set refreshes at most {:.2} h)",
+            "  C_u = {:<5}: {:.3e} steps, projected {:.2} h (of it, estimated: list builds {:.2} h, fixed-set refreshes {:.2} h)",
             p.courant, p.steps, p.hours, p.hours_list_builds, p.hours_bed_refreshes
         );
     }

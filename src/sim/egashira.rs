@@ -233,7 +233,8 @@ impl<T: Copy> Memo<T> {
     }
 }
 
-/// What [`Mixture::gce_memo`] keeps between calls. In a loop over the
+/// What [`Mixture::gce_memo`] keeps between calls, for one `Mixture`
+/// (its values depend on the mixture; a new one needs a new memo). In a loop over the
 /// particles, consecutive ones mostly share the bed angle (one bed segment
 /// under a reach) and the bed's own particles the concentration c*: the
 /// library calls then cost nothing, and the result is the same bits.
@@ -389,13 +390,14 @@ mod tests {
         let m = Mixture::seed_defaults(2650.0, 0.00342);
         let l0 = 0.0025;
         let mut memo = GceMemo::default();
-        let cs = [0.6, 0.6, 0.3, 0.3, 0.6, 0.005, 0.0, 0.7, 0.45];
-        let thetas = [18.0, 18.0, 18.0, 4.0, -3.0, 0.0, 18.0, 18.0, 30.0];
+        let cs = [0.6, 0.6, 0.3, 0.3, 0.6, 0.005, 0.0, -0.0, 0.7, 0.45, f64::NAN, f64::NAN];
+        let thetas = [18.0, 18.0, 18.0, 4.0, -3.0, 0.0, -0.0, 18.0, 18.0, 30.0, f64::NAN, 18.0];
         for (k, (&c, &t)) in cs.iter().zip(&thetas).cycle().take(40).enumerate() {
             let pe = [120.0, 0.0, 3.5][k % 3];
             let fresh = m.gce(c, pe, deg(t), G, l0);
             let kept = m.gce_memo(&mut memo, c, pe, deg(t), G, l0);
-            assert_eq!(kept.to_bits(), fresh.to_bits(), "call {k}: c {c}, θ {t}°, P_e {pe}");
+            let same = kept.to_bits() == fresh.to_bits() || kept.is_nan() && fresh.is_nan();
+            assert!(same, "call {k}: c {c}, θ {t}°, P_e {pe}: {kept} against {fresh}");
         }
         // The memo really keeps: a value it holds for the last c is returned as held.
         let mut memo = Memo::default();

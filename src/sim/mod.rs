@@ -128,6 +128,8 @@ struct Workspace {
     /// Steps whose motion exceeded the active set's margin, so that the rest
     /// of the step ran without it (diagnostics only).
     active_fallbacks: u64,
+    /// Builds of `static_bed` so far (diagnostics only).
+    fixed_bed_builds: u64,
     times: StageTimes,
 }
 
@@ -182,6 +184,7 @@ impl Clone for Workspace {
             lists: self.lists.empty_like(),
             bed: self.bed.clone(),
             active_fallbacks: self.active_fallbacks,
+            fixed_bed_builds: self.fixed_bed_builds,
             times: self.times,
             ..Default::default()
         }
@@ -272,6 +275,11 @@ impl Simulation {
     /// Neighbour-list builds so far.
     pub fn list_builds(&self) -> u64 {
         self.work.lists.builds
+    }
+
+    /// Builds of the fixed set's cache so far (0 in a scene that keeps none).
+    pub fn fixed_bed_builds(&self) -> u64 {
+        self.work.fixed_bed_builds
     }
 
     /// Steps so far in which a mobile particle moved farther than the active

@@ -117,6 +117,12 @@ pub struct SolverParams {
 }
 
 impl SolverParams {
+    /// Whether steps keep a cache of what depends only on the fixed particles
+    /// (`sim::static_bed`): with the rheology or with deposition and erosion.
+    pub fn keeps_fixed_bed(&self) -> bool {
+        self.rheology || self.deposition_erosion
+    }
+
     /// Reference number density n0 at r_e^n.
     pub fn n0(&self) -> f64 {
         self.lattice_n.n0

@@ -84,9 +84,12 @@ pub(super) fn fixed_bed(
         columns: params.rheology || params.transfer,
         deep: params.active_set.then(|| (stages::active::radius(params), period_of(params), params.deposition_erosion)),
     };
-    (params.rheology || params.deposition_erosion).then(|| match work.static_bed.take() {
+    params.keeps_fixed_bed().then(|| match work.static_bed.take() {
         Some(cached) if cached.matches(&p.kind) => cached,
-        _ => StaticBed::build(p, walls, params.l0, needs),
+        _ => {
+            work.fixed_bed_builds += 1;
+            StaticBed::build(p, walls, params.l0, needs)
+        }
     })
 }
 

@@ -209,12 +209,24 @@ fn forced_list_builds_and_bed_refreshes_change_no_bit() {
     assert!(kept.mobilised > 0, "the bed must erode for this test to mean anything");
     assert_eq!(kept.deep, forced.deep);
     assert!(kept.bits == forced.bits, "a forced build or refresh changed some bits");
-    let mut sim = case.simulation(SearchMethod::Cells);
-    sim.step().unwrap();
-    let builds = sim.list_builds();
-    for _ in 0..10 {
-        sim.force_list_build();
-        sim.step().unwrap();
-    }
-    assert!(sim.list_builds() >= builds + 10, "each forced build builds the lists");
+    // Ten steps from the same state, plain and with each event forced.
+    let mut start = case.simulation(SearchMethod::Cells);
+    start.step().unwrap();
+    let window = |force: fn(&mut Simulation)| {
+        let mut sim = start.clone();
+        let (builds, beds) = (sim.list_builds(), sim.fixed_bed_builds());
+        for _ in 0..10 {
+            force(&mut sim);
+            sim.step().unwrap();
+        }
+        (sim.list_builds() - builds, sim.fixed_bed_builds() - beds)
+    };
+    let (plain, built, refreshed) =
+        (window(|_| ()), window(Simulation::force_list_build), window(Simulation::force_bed_refresh));
+    assert!(
+        plain.0 < 10 && plain.1 < 10,
+        "the plain steps must not build every step for this to mean anything: {plain:?}"
+    );
+    assert!(built.0 >= 10, "each forced build builds the lists: {built:?}");
+    assert!(refreshed.1 >= 10, "each forced refresh rebuilds the fixed set's cache: {refreshed:?}");
 }

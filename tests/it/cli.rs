@@ -379,9 +379,8 @@ fn bench_json(search: &str) {
     let o = &v["overheads"];
     assert_eq!(o["samples"], 5, "{v}");
     assert!(o["plain_ms"].as_f64().is_some_and(|x| x > 0.0), "{v}");
-    for k in ["list_build_ms", "bed_refresh_ms"] {
-        assert!(o[k].as_f64().is_some_and(|x| x >= 0.0 && x.is_finite()), "overheads.{k}: {v}");
-    }
+    assert!(o["list_build_ms"].as_f64().is_some_and(f64::is_finite), "{v}");
+    assert_eq!(o["bed_refresh_ms"], 0.0, "water keeps no fixed-set cache, so none is timed: {v}");
 }
 
 #[test]

@@ -255,8 +255,9 @@ pub fn variable_viscous_acceleration(
                 ty[k] = if counts { eij[k] * dv[k] * w } else { 0.0 };
             }
             // Wall and dummy partners (rare away from the bed): the ghost
-            // velocity with i's viscosity at the bed face. Padding lanes
-            // count as fluid, so an all-fluid block skips the loop.
+            // velocity with i's viscosity at the bed face. A block whose
+            // partners are all fluid skips the loop (padding lanes are not
+            // looked at).
             if !fluid[..js.len()].iter().all(|&f| f) {
                 for_lanes!(js, |k, j| {
                     let w = b.w[k];
