@@ -134,17 +134,35 @@ struct Workspace {
 }
 
 impl Workspace {
-    /// After particles were reordered, added or removed: lists and the fixed-set cache go.
+    /// After particles were reordered or the state was replaced: lists and the fixed-set cache go.
     fn invalidate(&mut self) {
         self.lists.invalidate();
         self.static_bed = None;
     }
 
-    /// Particles were appended: the lists go; the fixed set's cache stays
-    /// when they are all mobile (`StaticBed::append`).
-    fn appended(&mut self, kind: &[Kind]) {
-        self.lists.invalidate();
-        if !self.static_bed.as_mut().is_some_and(|bed| bed.append(kind)) {
+    /// Particles were removed (`Particles::retain(keep)`, as at the
+    /// outflow): the lists and, when only mobile particles went, the fixed
+    /// set's cache are renumbered instead of rebuilt (neither changes a bit:
+    /// each is what a build would give); so are the last step's mobile
+    /// column keys, from which the next step sorts.
+    fn removed(&mut self, keep: &[bool]) {
+        self.lists.retain(keep);
+        if !self.static_bed.as_mut().is_some_and(|bed| bed.retain(keep)) {
+            self.static_bed = None;
+        }
+        let renumber = particles::renumbering(keep);
+        self.mobile_keys.retain(|key| keep.get(key.2).copied().unwrap_or(false));
+        for key in &mut self.mobile_keys {
+            key.2 = renumber[key.2] as usize;
+        }
+    }
+
+    /// Particles were appended (as at the inflow): the lists gain them
+    /// without a build (`NeighborLists::append`); the fixed set's cache
+    /// stays when they are all mobile (`StaticBed::append`).
+    fn appended(&mut self, p: &Particles) {
+        self.lists.append(&p.kind, &p.x, &p.y);
+        if !self.static_bed.as_mut().is_some_and(|bed| bed.append(&p.kind)) {
             self.static_bed = None;
         }
     }
@@ -420,7 +438,20 @@ impl Simulation {
     /// steps. (The outflow stage of `step` removes its particles the same way.)
     pub fn remove(&mut self, keep: &[bool]) {
         self.state.particles.retain(keep);
-        self.work.invalidate();
+        self.work.removed(keep);
+    }
+
+    /// Adds mobile particles at `at` (m) with velocity `v` (m/s) and
+    /// concentration `c`; call it between steps. (The inflow stage of
+    /// `step` adds its columns the same way.)
+    pub fn add_mobile(&mut self, at: &[[f64; 2]], v: [f64; 2], c: f64) {
+        let p = &mut self.state.particles;
+        for &[x, y] in at {
+            p.push(Kind::Fluid, x, y);
+            let i = p.len() - 1;
+            (p.vx[i], p.vy[i], p.c[i]) = (v[0], v[1], c);
+        }
+        self.work.appended(p);
     }
 
     /// Full divergence check at the current state, walls included.

@@ -22,7 +22,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::particles::Kind;
+use super::particles::{compact, renumbering, Kind};
 
 /// How neighbour lists are built.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -136,6 +136,123 @@ impl NeighborLists {
     /// were added or removed).
     pub fn invalidate(&mut self) {
         self.valid = false;
+    }
+
+    /// The same lists after `Particles::retain(keep)`, without a search:
+    /// the removed lose their rows and leave every other row, and the rest
+    /// are renumbered ([`renumbering`], increasing, so
+    /// rows stay in ascending order). That is exactly what a build at the
+    /// last build's positions would give the kept particles, and removing
+    /// particles moves none, so the lists stay valid as long as they were.
+    pub fn retain(&mut self, keep: &[bool]) {
+        if !self.valid || keep.len() != self.built_x.len() {
+            self.valid = false;
+            return;
+        }
+        if keep.iter().all(|&k| k) {
+            return;
+        }
+        let renumber = renumbering(keep);
+        compact_rows(&mut self.start, &mut self.idx, keep, &renumber);
+        compact_rows(&mut self.short_start, &mut self.short_idx, keep, &renumber);
+        for v in [&mut self.built_x, &mut self.built_y] {
+            compact(v, keep);
+        }
+        for v in [&mut self.listed, &mut self.built_skip, &mut self.noted] {
+            if !v.is_empty() {
+                compact(v, keep);
+            }
+        }
+        self.moved.retain(|&i| keep[i as usize]);
+        for i in &mut self.moved {
+            *i = renumber[*i as usize];
+        }
+    }
+
+    /// The same lists after particles were appended at the end of the
+    /// arrays (`kind`, `x`, `y`: all particles now, m), without a full
+    /// build: each new particle gets the list of everyone within
+    /// `radius + skin` of it (the others at their last-build positions),
+    /// and joins the list of each of them that has one. New indices are the
+    /// largest, so rows stay ascending. Valid as long as the lists were:
+    /// a pair apart by `radius + skin` or more from positions that each
+    /// moved less than skin/2 since is still apart by more than `radius`.
+    pub fn append(&mut self, kind: &[Kind], x: &[f64], y: &[f64]) {
+        let old = self.built_x.len();
+        if !self.valid || x.len() < old || kind.len() != x.len() || y.len() != x.len() {
+            self.valid = false;
+            return;
+        }
+        let n = x.len();
+        if n == old {
+            return;
+        }
+        let r_all = self.radius + self.skin;
+        let r_short = self.short_radius + self.skin;
+        let radii = Radii { all: r_all * r_all, short: r_short * r_short, period: self.period };
+        // The old particles near the new ones: inside their box widened by r_all (all of x when periodic).
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for j in old..n {
+            (lo[0], hi[0]) = (lo[0].min(x[j] - r_all), hi[0].max(x[j] + r_all));
+            (lo[1], hi[1]) = (lo[1].min(y[j] - r_all), hi[1].max(y[j] + r_all));
+        }
+        if self.period > 0.0 {
+            (lo[0], hi[0]) = (f64::NEG_INFINITY, f64::INFINITY);
+        }
+        let (bx, by) = (&self.built_x, &self.built_y);
+        let near: Vec<u32> = (0..old as u32)
+            .into_par_iter()
+            .with_min_len(4096)
+            .filter(|&i| {
+                let (px, py) = (bx[i as usize], by[i as usize]);
+                px >= lo[0] && px <= hi[0] && py >= lo[1] && py <= hi[1]
+            })
+            .collect();
+        // Each pair (old i, new j) is tested once, so both rows agree.
+        let pairs: Vec<(u32, u32, bool)> = near
+            .iter()
+            .flat_map(|&i| {
+                (old..n).filter_map(move |j| {
+                    radii.within(x[j] - bx[i as usize], y[j] - by[i as usize]).map(|short| (i, j as u32, short))
+                })
+            })
+            .collect();
+        let mut rows = Rows::with_capacity(n, self.idx.len() + 2 * pairs.len(), self.short_idx.len() + 2 * pairs.len());
+        let mut pair = pairs.iter().peekable();
+        for (i, &k) in kind[..old].iter().enumerate() {
+            rows.all.extend_from_slice(self.all(i));
+            rows.short.extend_from_slice(self.short(i));
+            let has_row = gathers(k) && self.has_list(i);
+            while let Some(&(_, j, short)) = pair.next_if(|e| e.0 as usize == i) {
+                if has_row {
+                    rows.push(j, short);
+                }
+            }
+            rows.end_row();
+        }
+        for j in old..n {
+            if gathers(kind[j]) {
+                for &(i, _, short) in pairs.iter().filter(|e| e.1 as usize == j) {
+                    rows.push(i, short);
+                }
+                for k in (old..n).filter(|&k| k != j) {
+                    if let Some(short) = radii.within(x[k] - x[j], y[k] - y[j]) {
+                        rows.push(k as u32, short);
+                    }
+                }
+            }
+            rows.end_row();
+        }
+        (self.start, self.idx, self.short_start, self.short_idx) = (rows.start, rows.all, rows.short_start, rows.short);
+        self.built_x.extend_from_slice(&x[old..]);
+        self.built_y.extend_from_slice(&y[old..]);
+        self.noted.resize(n, false);
+        if !self.listed.is_empty() {
+            self.listed.extend(kind[old..].iter().map(|&k| gathers(k)));
+        }
+        if !self.built_skip.is_empty() {
+            self.built_skip.resize(n, false);
+        }
     }
 
     /// Calls `f(i, row, out_i)` for every particle i in parallel, with `row`
@@ -394,6 +511,30 @@ impl NeighborLists {
     }
 }
 
+/// Compressed rows (`start`, `idx`) of the kept particles only, with the
+/// removed dropped from every row and the rest renumbered; in place, since
+/// nothing written is read again (each write lands at or before its read).
+fn compact_rows(start: &mut Vec<usize>, idx: &mut Vec<u32>, keep: &[bool], renumber: &[u32]) {
+    let (mut rows, mut written, mut begin) = (0, 0, 0);
+    for (i, &kept) in keep.iter().enumerate() {
+        let end = start[i + 1];
+        if kept {
+            for r in begin..end {
+                let j = renumber[idx[r] as usize];
+                if j != u32::MAX {
+                    idx[written] = j;
+                    written += 1;
+                }
+            }
+            rows += 1;
+            start[rows] = written;
+        }
+        begin = end;
+    }
+    start.truncate(rows + 1);
+    idx.truncate(written);
+}
+
 /// Whether a displacement (dx, dy) since the build (m) exceeds √`limit`:
 /// wrapping across a periodic end is no displacement, and a NaN one counts
 /// as too far (it forces a rebuild; the checks then stop the run).
@@ -441,6 +582,35 @@ fn insertion_sort(v: &mut [(u32, bool)]) {
             m -= 1;
         }
         v[m] = item;
+    }
+}
+
+/// Compressed rows being written one particle after another.
+struct Rows {
+    start: Vec<usize>,
+    all: Vec<u32>,
+    short_start: Vec<usize>,
+    short: Vec<u32>,
+}
+
+impl Rows {
+    fn with_capacity(rows: usize, all: usize, short: usize) -> Self {
+        let mut start = Vec::with_capacity(rows + 1);
+        start.push(0);
+        let short_start = start.clone();
+        Rows { start, all: Vec::with_capacity(all), short_start, short: Vec::with_capacity(short) }
+    }
+
+    fn push(&mut self, j: u32, short: bool) {
+        self.all.push(j);
+        if short {
+            self.short.push(j);
+        }
+    }
+
+    fn end_row(&mut self) {
+        self.start.push(self.all.len());
+        self.short_start.push(self.short.len());
     }
 }
 
@@ -679,6 +849,108 @@ mod tests {
                 }
                 for &j in b.short(i) {
                     assert!((x[j as usize] - x[i]).hypot(y[j as usize] - y[i]) < 0.0125 + 1e-12);
+                }
+            }
+        }
+    }
+
+    /// Removing particles renumbers the lists into exactly those a build at
+    /// the same positions gives the kept particles, with and without a
+    /// gather mask, and keeps the movers named since the build.
+    #[test]
+    fn removing_particles_gives_the_lists_a_build_would() {
+        let (kind, x, y) = cloud(700, 4);
+        let keep: Vec<bool> = (0..x.len()).map(|i| i % 5 != 2 && i != 0).collect();
+        let kept = |v: &[f64]| -> Vec<f64> { (0..v.len()).filter(|&i| keep[i]).map(|i| v[i]).collect() };
+        let kept_kind: Vec<Kind> = (0..x.len()).filter(|&i| keep[i]).map(|i| kind[i]).collect();
+        let skip: Vec<bool> = (0..x.len()).map(|i| i % 3 == 0).collect();
+        let kept_skip: Vec<bool> = (0..x.len()).filter(|&i| keep[i]).map(|i| skip[i]).collect();
+        for mask in [None, Some(&skip)] {
+            let mut lists = NeighborLists::new(0.02, 0.0105, 0.004);
+            lists.build_with(SearchMethod::Cells, &kind, &x, &y, mask.map(|m| m.as_slice()));
+            let mut moved_x = x.clone();
+            moved_x[3] += 0.0015;
+            let movers = [3u32, 5];
+            assert!(!lists.ensure_moved(SearchMethod::Cells, &kind, &moved_x, &y, mask.map(|m| m.as_slice()), &movers));
+            lists.retain(&keep);
+            let kept_mask = mask.map(|_| kept_skip.as_slice());
+            let mut fresh = NeighborLists::new(0.02, 0.0105, 0.004);
+            fresh.build_with(SearchMethod::Cells, &kept_kind, &kept(&x), &kept(&y), kept_mask);
+            assert_eq!(lists.start, fresh.start);
+            assert_eq!(lists.idx, fresh.idx);
+            assert_eq!(lists.short_start, fresh.short_start);
+            assert_eq!(lists.short_idx, fresh.short_idx);
+            assert_eq!((&lists.built_x, &lists.built_y), (&fresh.built_x, &fresh.built_y));
+            assert_eq!((&lists.listed, &lists.built_skip), (&fresh.listed, &fresh.built_skip));
+            // Particle 3 (now 1: 0 and 2 went) is still a named mover: moved past skin/2 it rebuilds.
+            assert_eq!(lists.moved, vec![1, 3]);
+            let mut far = kept(&moved_x);
+            far[1] += 0.001;
+            assert!(lists.ensure_moved(SearchMethod::Cells, &kept_kind, &far, &kept(&y), kept_mask, &[]));
+        }
+    }
+
+    /// Appending particles gives exactly the lists a build at the same
+    /// positions gives, with and without a gather mask and across a
+    /// periodic end; after the old particles moved (less than skin/2), the
+    /// lists still hold every pair within the radius.
+    #[test]
+    fn appending_particles_gives_the_lists_a_build_would() {
+        let (kind, x, y) = cloud(700, 6);
+        let skip: Vec<bool> = (0..x.len()).map(|i| i % 3 == 0).collect();
+        for (period, mask) in [(0.0, None), (0.0, Some(&skip)), (0.3, None)] {
+            let (mut all_kind, mut all_x, mut all_y) = (kind.clone(), x.clone(), y.clone());
+            // A column of four entering at the left end, and two more inside.
+            for (k, (px, py)) in [(-0.1, 0.01), (-0.1, 0.02), (-0.099, 0.03), (-0.1, 0.04), (0.05, 0.05), (0.051, 0.05)]
+                .into_iter()
+                .enumerate()
+            {
+                all_kind.push(if k == 5 { Kind::Dummy } else { Kind::Fluid });
+                all_x.push(px);
+                all_y.push(py);
+            }
+            let mut lists = NeighborLists::new(0.02, 0.0105, 0.004);
+            let mut fresh = lists.clone();
+            if period > 0.0 {
+                lists.set_period(-0.1, period);
+                fresh.set_period(-0.1, period);
+            }
+            lists.build_with(SearchMethod::Cells, &kind, &x, &y, mask.map(|m| m.as_slice()));
+            lists.append(&all_kind, &all_x, &all_y);
+            let all_skip: Vec<bool> = skip.iter().copied().chain([false; 6]).collect();
+            let all_mask = mask.map(|_| all_skip.as_slice());
+            fresh.build_with(SearchMethod::Cells, &all_kind, &all_x, &all_y, all_mask);
+            assert!(lists.valid, "period {period}");
+            assert!((x.len()..all_x.len() - 1).all(|j| !lists.all(j).is_empty()), "the new fluid particles have rows");
+            assert_eq!(lists.start, fresh.start, "period {period}, mask {}", mask.is_some());
+            assert_eq!(lists.idx, fresh.idx);
+            assert_eq!(lists.short_start, fresh.short_start);
+            assert_eq!(lists.short_idx, fresh.short_idx);
+            assert_eq!((&lists.built_x, &lists.built_y), (&fresh.built_x, &fresh.built_y));
+            assert_eq!((&lists.listed, &lists.built_skip), (&fresh.listed, &fresh.built_skip));
+            assert!(!lists.ensure(SearchMethod::Cells, &all_kind, &all_x, &all_y, all_mask), "no rebuild");
+        }
+        // Moved first: appended to the lists of the last build, every pair within the radius is still listed.
+        let mut lists = NeighborLists::new(0.02, 0.0105, 0.004);
+        lists.build(SearchMethod::Cells, &kind, &x, &y);
+        let (mut all_kind, mut all_x, mut all_y) = (kind.clone(), x.clone(), y.clone());
+        for (i, xi) in all_x.iter_mut().enumerate() {
+            *xi += 0.0019 * ((i % 5) as f64 - 2.0) / 2.0;
+        }
+        for k in 0..8 {
+            all_kind.push(Kind::Fluid);
+            all_x.push(0.02 * k as f64 - 0.05);
+            all_y.push(0.05);
+        }
+        assert!(!lists.ensure(SearchMethod::Cells, &kind, &all_x[..x.len()], &all_y[..x.len()], None));
+        lists.append(&all_kind, &all_x, &all_y);
+        assert!(!lists.ensure(SearchMethod::Cells, &all_kind, &all_x, &all_y, None), "still valid");
+        for i in (0..all_x.len()).filter(|&i| gathers(all_kind[i])) {
+            let row = lists.all(i);
+            assert!(row.windows(2).all(|w| w[0] < w[1]), "row {i} ascending");
+            for j in (0..all_x.len()).filter(|&j| j != i) {
+                if (all_x[j] - all_x[i]).hypot(all_y[j] - all_y[i]) < 0.02 {
+                    assert!(row.contains(&(j as u32)), "pair ({i}, {j}) within the radius is listed");
                 }
             }
         }

@@ -88,13 +88,10 @@ impl Particles {
         self.kind.iter().filter(|&&k| k == kind).count()
     }
 
-    /// Keeps the particles whose mask entry is true, preserving their order.
+    /// Keeps the particles whose mask entry is true, preserving their order
+    /// (old index i becomes `renumbering(keep)[i]`).
     pub fn retain(&mut self, keep: &[bool]) {
         assert_eq!(keep.len(), self.len(), "removal mask length");
-        fn compact<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
-            let mut k = keep.iter();
-            v.retain(|_| *k.next().unwrap_or(&false));
-        }
         compact(&mut self.kind, keep);
         compact(&mut self.x, keep);
         compact(&mut self.y, keep);
@@ -145,6 +142,27 @@ impl Particles {
         keyed.sort_unstable();
         keyed.into_iter().map(|(_, i)| i).collect()
     }
+}
+
+/// Keeps the entries of `v` whose `keep` entry is true, in order (one
+/// per-particle array of `Particles::retain`, or of a cache of them).
+pub fn compact<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
+    let mut k = keep.iter();
+    v.retain(|_| *k.next().unwrap_or(&false));
+}
+
+/// The new index of each particle after `Particles::retain(keep)`, and
+/// `u32::MAX` for the removed: the kept keep their order, so the map is
+/// increasing on them and anything sorted by index stays sorted.
+pub fn renumbering(keep: &[bool]) -> Vec<u32> {
+    let mut next = 0u32;
+    keep.iter()
+        .map(|&k| {
+            let i = if k { next } else { u32::MAX };
+            next += k as u32;
+            i
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -11,14 +11,15 @@
 //! used before, from the same inputs, so no bit changes.
 //!
 //! Validity: `Simulation` drops the cache wherever it invalidates the
-//! neighbour lists (reorder, removal, inflow, a new state) and after any
-//! bed transition; [`StaticBed::matches`] also compares the kinds, so a
+//! neighbour lists (reorder, a new state) and after any bed transition,
+//! and keeps it, renumbered or extended, where only mobile particles are
+//! removed (outflow) or appended (inflow); [`StaticBed::matches`] also compares the kinds, so a
 //! change of the fixed set that slipped past those points is caught.
 
 use rayon::prelude::*;
 
 use super::geometry::Polyline;
-use super::particles::{Kind, Particles};
+use super::particles::{compact, renumbering, Kind, Particles};
 use super::stages::active::{self, FixedCells, Period};
 use super::stages::bed::static_tops;
 use super::stages::column::{sort_members, strip_runs, SortKey, StripRun, Strips};
@@ -100,6 +101,37 @@ impl StaticBed {
         true
     }
 
+    /// Particles were removed (`Particles::retain(keep)`): when all of them
+    /// were mobile, the fixed set and every fact of it are unchanged but for
+    /// the renumbering of indices (increasing, so every order by index
+    /// holds), which is what a build after the removal would give; returns
+    /// false (the cache no longer describes them) otherwise.
+    pub fn retain(&mut self, keep: &[bool]) -> bool {
+        if keep.len() != self.kinds.len() || self.kinds.iter().zip(keep).any(|(&k, &kept)| !kept && k != Kind::Fluid) {
+            return false;
+        }
+        let renumber = renumbering(keep);
+        compact(&mut self.kinds, keep);
+        if !self.fixed_depth.is_empty() {
+            compact(&mut self.fixed_depth, keep);
+        }
+        for (_, i) in self.tops.values_mut().flatten() {
+            *i = renumber[*i] as usize;
+        }
+        // STATIC particles all stay: the keys keep their order and their runs.
+        for key in &mut self.static_keys {
+            key.2 = renumber[key.2] as usize;
+        }
+        if let Some(cells) = &mut self.deep_cells {
+            cells.retain_mobile(keep, &renumber);
+        }
+        self.mobile.retain(|&i| keep[i as usize]);
+        for i in &mut self.mobile {
+            *i = renumber[*i as usize];
+        }
+        true
+    }
+
     /// True while it still describes these particles' fixed set.
     pub fn matches(&self, kind: &[Kind]) -> bool {
         self.kinds == kind
@@ -143,6 +175,34 @@ mod tests {
             more.push(Kind::Static, 0.05, 0.3);
             assert!(!bed.clone().append(&more.kind), "a fixed particle changes the fixed set");
             assert!(!bed.append(&scene(3).kind), "fewer particles are no append");
+        }
+    }
+
+    /// Removing mobile particles keeps the cache equal to one built from
+    /// scratch, with fluid particles interleaved with the bed so that the
+    /// bed's indices are renumbered; removing a fixed particle is refused.
+    #[test]
+    fn removing_mobile_particles_keeps_the_cache_a_fresh_build_gives() {
+        let l0 = 0.01;
+        for period in [None, Some((0.0, 0.3))] {
+            let needs = Needs { depth: true, columns: true, deep: Some((0.065, period, true)) };
+            let mut p = scene(7);
+            // Reversed, the fluid particles come first and every index of the bed moves.
+            let order: Vec<usize> = (0..p.len()).rev().collect();
+            p.permute(&order);
+            let mut bed = StaticBed::build(&p, &[], l0, needs);
+            let fluid: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).collect();
+            let mut keep = vec![true; p.len()];
+            for &i in fluid.iter().step_by(2) {
+                keep[i] = false;
+            }
+            let mut fixed_gone = keep.clone();
+            fixed_gone[fluid.len() + 3] = false;
+            assert_ne!(p.kind[fluid.len() + 3], Kind::Fluid);
+            assert!(!bed.clone().retain(&fixed_gone), "a fixed particle changes the fixed set");
+            assert!(bed.retain(&keep));
+            p.retain(&keep);
+            assert_eq!(bed, StaticBed::build(&p, &[], l0, needs), "period {period:?}");
         }
     }
 }

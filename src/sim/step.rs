@@ -497,7 +497,7 @@ pub(super) fn outflow(params: &SolverParams, state: &mut State, work: &mut Works
     let p = &mut state.particles;
     if let Some(keep) = stages::outflow::leaving(p, rule, params.l0, &params.mixture, &mut state.outflow) {
         p.retain(&keep);
-        work.invalidate();
+        work.removed(&keep);
     }
 }
 
@@ -508,6 +508,6 @@ pub(super) fn inflow(params: &SolverParams, state: &mut State, buffer: &Buffer, 
     stages::inflow::release(p, buffer.rule, &mut state.inflow);
     let mass = params.mixture.mixture_density(buffer.rule.concentration) * params.l0 * params.l0;
     if stages::inflow::generate(p, buffer.rule, &mut state.inflow, buffer.speed, dt, params.l0, mass) > 0 {
-        work.appended(&p.kind);
+        work.appended(p);
     }
 }

@@ -11,6 +11,10 @@ use mpsdf::sim::particles::{Kind, Particles};
 const DAM_BREAK: &str = include_str!("../../campaigns/dam-break.toml");
 
 fn case(end: &str) -> Case {
+    case_with(end, &[])
+}
+
+fn case_with(end: &str, extra: &[(&str, &str)]) -> Case {
     let set: Vec<(String, String)> = [
         ("scene.spacing", "0.0073"),
         ("scene.walls.0.points", "[[0.0, 0.6], [0.0, 0.0], [0.3, 0.0]]"),
@@ -20,10 +24,29 @@ fn case(end: &str) -> Case {
         ("solver.end_time", end),
     ]
     .iter()
+    .chain(extra)
     .map(|(k, v)| (k.to_string(), v.to_string()))
     .collect();
     Case::from_text(DAM_BREAK, "dam-break.toml", &set).unwrap()
 }
+
+/// The debris stages on the same collapse, over an erodible bed on a 25°
+/// slope, so that a STATIC bed's cache is kept while particles leave.
+const DEBRIS: [(&str, &str); 9] = [
+    ("scene.physics", "{ rheology = true, transfer = true, deposition_erosion = true }"),
+    ("scene.material.sediment_density", "2650.0"),
+    ("scene.material.grain_diameter", "0.00342"),
+    ("scene.material.friction_angle", "38.5"),
+    ("scene.material.packed_concentration", "0.6"),
+    ("scene.material.restitution", "0.78"),
+    ("scene.gravity", "[4.146, -8.891]"),
+    (
+        "scene.fluid",
+        "[{ min = [0.0, 0.0], max = [0.146, 0.292], concentration = 0.2 }, \
+         { min = [0.146, 0.0], max = [0.3, 0.0219], concentration = 0.6, static = true }]",
+    ),
+    ("solver.reference_depth", "0.1"),
+];
 
 fn fluid(p: &Particles) -> (usize, f64, f64) {
     let idx: Vec<usize> = (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).collect();
@@ -89,4 +112,53 @@ fn outflow_series_are_cumulative_and_survive_a_resume() {
     assert_eq!(resumed.state().outflow, straight.state().outflow);
     let bits = |p: &Particles| p.x.iter().chain(&p.y).chain(&p.vx).map(|v| v.to_bits()).collect::<Vec<_>>();
     assert!(bits(&resumed.state().particles) == bits(&straight.state().particles));
+}
+
+/// Removing particles at the outflow renumbers the neighbour lists and the
+/// fixed set's cache instead of building them again, and changes no bit: the
+/// same run with both rebuilt after every removal (as before) ends identical,
+/// with fewer list builds and a single build of the cache.
+#[test]
+fn outflow_removal_renumbers_the_lists_and_changes_no_bit() {
+    let (water, debris) = (case("0.3"), case_with("0.3", &DEBRIS));
+    for (c, bed) in [(&water, false), (&debris, true)] {
+        let (kept, rebuilt) = (removal_run(c, 0.3, false), removal_run(c, 0.3, true));
+        let name = if bed { "debris" } else { "water" };
+        assert!(kept.1 > 10, "{name}: only {} steps removed particles", kept.1);
+        assert_eq!((kept.1, kept.4), (rebuilt.1, rebuilt.4));
+        assert!(kept.0 == rebuilt.0, "{name}: renumbering instead of rebuilding changed some bits");
+        assert!(rebuilt.2 >= kept.1 as u64, "{name}: a rebuild after each removing step");
+        assert!(kept.2 < rebuilt.2, "{name}: list builds: {} renumbered, {} rebuilt", kept.2, rebuilt.2);
+        if bed {
+            assert!(kept.5 > 0, "{name}: a STATIC bed must stay for the cache to mean anything");
+            assert!(kept.3 < rebuilt.3, "{name}: cache builds: {} renumbered, {} rebuilt", kept.3, rebuilt.3);
+            assert!(rebuilt.3 >= kept.1 as u64, "{name}: a cache build after each removing step");
+        } else {
+            assert_eq!((kept.3, rebuilt.3), (0, 0), "{name}: water keeps no fixed-set cache");
+        }
+    }
+}
+
+/// A run of `c` to its end: the particle bits, the steps that removed
+/// particles, list and cache builds, particles removed, and STATIC
+/// particles at the end; with `rebuild`, lists and cache are rebuilt after
+/// every removing step.
+fn removal_run(c: &Case, end: f64, rebuild: bool) -> (Vec<u64>, usize, u64, u64, u64, usize) {
+    let mut sim = c.simulation(SearchMethod::Cells);
+    let mut removing = 0;
+    while sim.state().time < end {
+        let before = sim.state().outflow.particles;
+        sim.step().unwrap();
+        if sim.state().outflow.particles > before {
+            removing += 1;
+            if rebuild {
+                sim.invalidate_lists();
+            }
+        }
+    }
+    let p = &sim.state().particles;
+    let bits: Vec<u64> =
+        [&p.x, &p.y, &p.vx, &p.vy, &p.p, &p.n, &p.c].iter().flat_map(|v| v.iter()).map(|v| v.to_bits()).collect();
+    let fixed = p.count(Kind::Static);
+    (bits, removing, sim.list_builds(), sim.fixed_bed_builds(), sim.state().outflow.particles, fixed)
 }

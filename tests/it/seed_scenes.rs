@@ -173,6 +173,41 @@ fn iwata_tiny() -> Case {
     Case::from_text(&text, "iwata-2013-entrainment.toml", &set).unwrap()
 }
 
+/// Columns entering at the inflow join the neighbour lists without a build
+/// (and keep the fixed set's cache), and that changes no bit: the tiny
+/// Iwata scene's first 0.3 s with the lists and cache rebuilt after every
+/// column, as before, end identical, with more builds.
+#[test]
+fn inflow_columns_join_the_lists_without_a_build_and_change_no_bit() {
+    use mpsdf::sim::neighbors::SearchMethod;
+    let case = iwata_tiny();
+    let run = |rebuild: bool| {
+        let mut sim = case.simulation(SearchMethod::Cells);
+        let mut columns = 0;
+        while sim.state().time < 0.3 {
+            let before = sim.state().particles.len();
+            sim.step().unwrap();
+            if sim.state().particles.len() > before {
+                columns += 1;
+                if rebuild {
+                    sim.invalidate_lists();
+                }
+            }
+        }
+        let p = &sim.state().particles;
+        let bits: Vec<u64> =
+            [&p.x, &p.y, &p.vx, &p.vy, &p.p, &p.n, &p.c].iter().flat_map(|v| v.iter()).map(|v| v.to_bits()).collect();
+        (bits, columns, sim.list_builds(), sim.fixed_bed_builds())
+    };
+    let (joined, rebuilt) = (run(false), run(true));
+    assert!(joined.1 > 20, "only {} steps appended a column", joined.1);
+    assert_eq!(joined.1, rebuilt.1);
+    assert!(joined.0 == rebuilt.0, "appending to the lists instead of rebuilding them changed some bits");
+    assert!(rebuilt.2 >= joined.1 as u64, "a build after each column");
+    assert!(joined.2 < rebuilt.2, "list builds: {} joined, {} rebuilt", joined.2, rebuilt.2);
+    assert!(joined.3 < rebuilt.3, "cache builds: {} joined, {} rebuilt", joined.3, rebuilt.3);
+}
+
 #[test]
 fn iwata_tiny_entrains_the_bed_and_gauges_see_the_front_in_order() {
     let case = iwata_tiny();

@@ -60,7 +60,7 @@ use super::column::Strips;
 use super::MIN_LEN;
 use crate::sim::kernel::min_image;
 use crate::sim::params::SolverParams;
-use crate::sim::particles::Kind;
+use crate::sim::particles::{compact, Kind};
 
 /// R_a (m): the cell size of the deep test (module docs).
 pub fn radius(params: &SolverParams) -> f64 {
@@ -247,6 +247,18 @@ impl FixedCells {
         // The appended are no fixed particles: no cell, no edge, not kept.
         self.fixed.resize(self.fixed.len() + count, false);
         self.column_candidate.resize(self.column_candidate.len() + count, false);
+    }
+
+    /// The same facts after `Particles::retain(keep)` removed only mobile
+    /// particles (`renumber`: `particles::renumbering(keep)`): no cell, edge
+    /// or kept entry goes, and each index is renumbered in place (the map
+    /// is increasing, so the cells' members stay in index order).
+    pub fn retain_mobile(&mut self, keep: &[bool], renumber: &[u32]) {
+        compact(&mut self.fixed, keep);
+        compact(&mut self.column_candidate, keep);
+        for i in self.kept.iter_mut().chain(&mut self.members).chain(&mut self.edge) {
+            *i = renumber[*i as usize];
+        }
     }
 
     /// [`deep_set`] from the cached cells, given the mobile particles

@@ -172,6 +172,11 @@ impl<T: Clone> Strips<T> {
     pub fn iter(&self) -> impl Iterator<Item = (i64, &T)> {
         self.values.iter().enumerate().map(|(k, v)| (self.first + k as i64, v))
     }
+
+    /// Every strip's value, in ascending strip order.
+    pub fn values_mut(&mut self) -> impl Iterator<Item = &mut T> {
+        self.values.iter_mut()
+    }
 }
 
 /// The frame the strips live in: its gravity (m/s²), its own slope (rad; 0
