@@ -58,13 +58,15 @@ pub struct BenchReport {
     pub overheads: StepOverheads,
 }
 
-/// What the two events of a step that the timed steps rarely see add to a
-/// step's wall time (ms): a neighbour-list build (a particle moved skin/2)
-/// and a refresh of the fixed set's cache (a particle stopped or was
-/// mobilised). Medians over `samples` rounds of a plain step, a step with a
-/// forced build and a step with a forced refresh, timed in turn so that a
-/// drift of the machine's speed falls on all three alike. Differences of
-/// medians, so a cost below the machine's noise can come out slightly negative.
+/// What the events of a step that the timed steps rarely see add to a
+/// step's wall time (ms): a neighbour-list build (a particle moved skin/2),
+/// a refresh of the fixed set's cache (a particle stopped or was
+/// mobilised), the removal of a particle (the outflow: the arrays
+/// compacted, the lists and the cache renumbered) and a column appended
+/// (the inflow: the lists and the cache extended). Medians over `samples`
+/// rounds of a plain step and a step with each event forced, timed in turn
+/// so that a drift of the machine's speed falls on all alike. Differences
+/// of medians, so a cost below the machine's noise can come out slightly negative.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct StepOverheads {
     pub samples: usize,
@@ -72,36 +74,72 @@ pub struct StepOverheads {
     pub list_build_ms: f64,
     /// Exactly 0 in a scene that keeps no fixed-set cache (not timed there).
     pub bed_refresh_ms: f64,
+    /// The removal of the most downstream mobile particle before the step, timed with it.
+    pub removal_ms: f64,
+    /// [`COLUMN`] mobile particles appended above the highest one before the step, timed with it.
+    pub column_ms: f64,
 }
+
+/// Particles in the column [`step_overheads`] appends: the Iwata scene's `scene.inflow.columns`.
+pub const COLUMN: usize = 4;
 
 /// Rounds of [`step_overheads`] that `bench` runs after its timed steps.
 pub const OVERHEAD_SAMPLES: usize = 5;
 
-/// Measures [`StepOverheads`] on `samples` × 3 further steps of `sim` (× 2
-/// without a fixed-set cache).
+/// Removes the mobile particle with the largest x, as the outflow would.
+fn remove_downstream(sim: &mut crate::sim::Simulation) {
+    use crate::sim::particles::Kind;
+    let p = &sim.state().particles;
+    let last = (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).max_by(|&a, &b| p.x[a].total_cmp(&p.x[b]));
+    if let Some(last) = last {
+        let keep: Vec<bool> = (0..p.len()).map(|i| i != last).collect();
+        sim.remove(&keep);
+    }
+}
+
+/// Appends [`COLUMN`] mobile particles at rest, one l0 apart, from l0 above
+/// the highest mobile particle up (free space: a column entering, without
+/// disturbing the flow much for one step).
+fn append_column(sim: &mut crate::sim::Simulation) {
+    use crate::sim::particles::Kind;
+    let (p, l0) = (&sim.state().particles, sim.params.l0);
+    let top = (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).max_by(|&a, &b| p.y[a].total_cmp(&p.y[b]));
+    if let Some(top) = top {
+        let (x, y) = (p.x[top], p.y[top]);
+        let at: Vec<[f64; 2]> = (1..=COLUMN).map(|k| [x, y + k as f64 * l0]).collect();
+        sim.add_mobile(&at, [0.0, 0.0], p.c[top]);
+    }
+}
+
+/// Measures [`StepOverheads`] on `samples` × 5 further steps of `sim` (× 4
+/// without a fixed-set cache); the removals take `samples` mobile particles
+/// and the columns add `COLUMN` × `samples`.
 pub fn step_overheads(
     sim: &mut crate::sim::Simulation,
     samples: usize,
 ) -> Result<StepOverheads, crate::sim::diagnostics::Divergence> {
-    type Prepare = fn(&mut crate::sim::Simulation);
+    use crate::sim::Simulation;
+    type Prepare = fn(&mut Simulation);
     let refresh = sim.params.keeps_fixed_bed();
-    let events: [Prepare; 3] =
-        [|_| (), crate::sim::Simulation::force_list_build, crate::sim::Simulation::force_bed_refresh];
-    let mut ms = [vec![], vec![], vec![]];
+    let events: [Prepare; 5] =
+        [|_| (), Simulation::force_list_build, remove_downstream, append_column, Simulation::force_bed_refresh];
+    let mut ms = [vec![], vec![], vec![], vec![], vec![]];
     for _ in 0..samples {
-        for (prepare, out) in events.iter().zip(&mut ms).take(if refresh { 3 } else { 2 }) {
-            prepare(sim);
+        for (prepare, out) in events.iter().zip(&mut ms).take(if refresh { 5 } else { 4 }) {
             let t0 = Instant::now();
+            prepare(sim);
             sim.step()?;
             out.push(1e3 * t0.elapsed().as_secs_f64());
         }
     }
-    let [plain, build, refreshed] = ms.map(median);
+    let [plain, build, removal, column, refreshed] = ms.map(median);
     Ok(StepOverheads {
         samples,
         plain_ms: plain,
         list_build_ms: build - plain,
         bed_refresh_ms: if refresh { refreshed - plain } else { 0.0 },
+        removal_ms: removal - plain,
+        column_ms: column - plain,
     })
 }
 

@@ -12,20 +12,22 @@
 //! scaled by (l0_run / l0)² to full resolution): Δt = the solver's own
 //! `timestep::choose` at each output interval, at each Courant number asked.
 //!
-//! Two events add to a step, and the measured states, barely flowing, see
+//! Four events add to a step, and the measured states, barely flowing, see
 //! them far less often than the run does; their costs are measured at the
 //! same states (`bench::StepOverheads`, each a line in m as well), and the
 //! builds the timed steps included are taken out of the step's own cost.
 //! Their rates are estimates from the history, each capped at one per step:
 //! - a neighbour-list build once the fastest particle has moved skin/2
-//!   (u_max Δt / (skin/2) per step), at each column the inflow appends
-//!   (inflow particles / `scene.inflow.columns`), and in each step that
-//!   removes particles at the outflow (at most one per particle removed);
+//!   (u_max Δt / (skin/2) per step);
 //! - a refresh of the fixed set's cache in the step after particles stopped
 //!   or were mobilised, one per such transition (counted from the
 //!   deposited and eroded sediment volumes as if each particle carried
 //!   c* l0²: more where several share a step, fewer where a particle stops
-//!   below c*), and in each step that removes particles.
+//!   below c*);
+//! - a removal at the outflow (arrays compacted, lists and cache
+//!   renumbered, no build), at most one per particle removed;
+//! - a column appended at the inflow (lists and cache extended, no build),
+//!   one per `scene.inflow.columns` particles that entered.
 
 use serde::Serialize;
 
@@ -122,9 +124,11 @@ pub struct MeasuredState {
     /// `ms_per_step` less the list builds and the one forced refresh that the
     /// timed steps included: the cost of a step with neither (ms).
     pub steady_ms: f64,
-    /// What a list build and a fixed-set refresh add to a step (ms).
+    /// What a list build, a fixed-set refresh, a removal and an appended column add to a step (ms).
     pub list_build_ms: f64,
     pub bed_refresh_ms: f64,
+    pub removal_ms: f64,
+    pub column_ms: f64,
 }
 
 /// The projection at one Courant number.
@@ -134,9 +138,12 @@ pub struct Projected {
     /// Steps for t = 0 to the history's end, and the projected wall time (h).
     pub steps: f64,
     pub hours: f64,
-    /// The parts of `hours` spent in list builds and in fixed-set refreshes (estimates).
+    /// The parts of `hours` spent in list builds, fixed-set refreshes,
+    /// outflow removals and inflow columns (estimates).
     pub hours_list_builds: f64,
     pub hours_bed_refreshes: f64,
+    pub hours_removals: f64,
+    pub hours_columns: f64,
 }
 
 /// A cost in seconds per step, a + b·m for m mobile particles.
@@ -154,12 +161,14 @@ impl Line {
     }
 }
 
-/// The fitted costs (s) of a step, and what a list build and a refresh add to one.
+/// The fitted costs (s) of a step, and what each event adds to one.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct Costs {
     pub step: Line,
     pub list_build: Line,
     pub bed_refresh: Line,
+    pub removal: Line,
+    pub column: Line,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -196,8 +205,10 @@ fn measure(label: &str, case: &Case, warmup: f64, steps: u64) -> Result<Measured
         ms_per_step: r.ms_per_step,
         mobile_particle_steps_per_second: r.mobile_particle_steps_per_second,
         steady_ms,
-        list_build_ms: r.overheads.list_build_ms,
-        bed_refresh_ms: r.overheads.bed_refresh_ms,
+        list_build_ms: o.list_build_ms,
+        bed_refresh_ms: o.bed_refresh_ms,
+        removal_ms: o.removal_ms,
+        column_ms: o.column_ms,
     })
 }
 
@@ -221,7 +232,8 @@ pub fn project(iwata: &Case, history: &History, courant: f64, c: &Costs) -> Proj
     let scale = (history.spacing / params.l0).powi(2);
     // Particles per column the inflow appends, at full resolution.
     let columns = iwata.file.scene.inflow.as_ref().map_or(1.0, |f| f.columns.max(1) as f64);
-    let (mut steps, mut seconds, mut builds_s, mut refresh_s) = (0.0, 0.0, 0.0, 0.0);
+    let (mut steps, mut seconds) = (0.0, 0.0);
+    let (mut builds_s, mut refresh_s, mut removal_s, mut column_s) = (0.0, 0.0, 0.0, 0.0);
     for k in 1..history.t.len() {
         let span = history.t[k] - history.t[k - 1];
         let dt = timestep::choose(&params, history.u_max[k], g).dt;
@@ -229,20 +241,25 @@ pub fn project(iwata: &Case, history: &History, courant: f64, c: &Costs) -> Proj
         let m = history.mobile[k] * scale;
         let moved = if params.skin > 0.0 { history.u_max[k] * dt / (0.5 * params.skin) } else { 1.0 };
         let (inflow, outflow) = (history.inflow[k] * scale / columns, history.outflow[k] * scale);
-        let builds = (moved + (inflow + outflow) / n).min(1.0);
-        let refreshes = ((history.transitions[k] * scale + outflow) / n).min(1.0);
+        let builds = moved.min(1.0);
+        let refreshes = (history.transitions[k] * scale / n).min(1.0);
+        let (removals, columns) = ((outflow / n).min(1.0), (inflow / n).min(1.0));
         steps += n;
         builds_s += n * builds * c.list_build.at(m);
         refresh_s += n * refreshes * c.bed_refresh.at(m);
+        removal_s += n * removals * c.removal.at(m);
+        column_s += n * columns * c.column.at(m);
         seconds += n * c.step.at(m);
     }
     let h = 1.0 / 3600.0;
     Projected {
         courant,
         steps,
-        hours: (seconds + builds_s + refresh_s) * h,
+        hours: (seconds + builds_s + refresh_s + removal_s + column_s) * h,
         hours_list_builds: builds_s * h,
         hours_bed_refreshes: refresh_s * h,
+        hours_removals: removal_s * h,
+        hours_columns: column_s * h,
     }
 }
 
@@ -272,6 +289,8 @@ pub fn project_iwata(history: History, courants: &[f64], steps: u64) -> Result<P
         step: fit_ms(states.iter().map(|s| (s.mobile, s.steady_ms))),
         list_build: fit_ms(states.iter().map(|s| (s.mobile, s.list_build_ms))),
         bed_refresh: fit_ms(states.iter().map(|s| (s.mobile, s.bed_refresh_ms))),
+        removal: fit_ms(states.iter().map(|s| (s.mobile, s.removal_ms))),
+        column: fit_ms(states.iter().map(|s| (s.mobile, s.column_ms))),
     };
     let scale = (history.spacing / iwata.file.scene.spacing).powi(2);
     let peak_mobile = history.mobile.iter().fold(0.0f64, |m, &v| m.max(v * scale));
@@ -329,6 +348,8 @@ mod tests {
         step: Line { a: 1e-3, b: 1e-6 },
         list_build: Line { a: 2e-3, b: 3e-6 },
         bed_refresh: Line { a: 5e-3, b: 4e-6 },
+        removal: Line { a: 7e-4, b: 2e-7 },
+        column: Line { a: 9e-4, b: 3e-7 },
     };
 
     /// A still flow at the floor speed: steps = T / Δt with Δt = C_u l0 / u_floor,
@@ -342,7 +363,8 @@ mod tests {
         assert!((p.steps - 20.0 / dt).abs() < 1e-6 * p.steps, "{} vs {}", p.steps, 20.0 / dt);
         let cost = 1e-3 + 1e-6 * 400.0;
         assert!((p.hours * 3600.0 - p.steps * cost).abs() < 1e-9 * p.hours * 3600.0);
-        assert_eq!((p.hours_list_builds, p.hours_bed_refreshes), (0.0, 0.0), "nothing moves, nothing stops");
+        let events = (p.hours_list_builds, p.hours_bed_refreshes, p.hours_removals, p.hours_columns);
+        assert_eq!(events, (0.0, 0.0, 0.0, 0.0), "nothing moves, stops, leaves or enters");
     }
 
     /// Where the Courant limit binds, the fastest particle moves C_u l0 per
@@ -373,11 +395,11 @@ mod tests {
     }
 
     /// Each inflow column (`scene.inflow.columns` particles at full
-    /// resolution) is a build; each particle removed at the outflow is at
-    /// most one build and one refresh; a zero skin builds every step; and no
-    /// rate exceeds one per step.
+    /// resolution) is one appended column and each particle removed at the
+    /// outflow at most one removal, and neither a build or a refresh; a
+    /// zero skin builds every step; and no rate exceeds one per step.
     #[test]
-    fn inflow_and_outflow_add_builds_and_no_rate_exceeds_one_per_step() {
+    fn inflow_columns_and_outflow_removals_are_counted_and_no_rate_exceeds_one_per_step() {
         let (iwata, params) = iwata_params();
         let columns = iwata.file.scene.inflow.as_ref().unwrap().columns as f64;
         assert_eq!(columns, 4.0, "the shipped scene's inflow column");
@@ -389,21 +411,26 @@ mod tests {
         h.outflow = vec![0.05 * n / 4.0; h.t.len()];
         let p = project(&iwata, &h, 0.01, &COSTS);
         let m = 400.0;
-        let want_builds = 0.15 * p.steps * (2e-3 + 3e-6 * m) / 3600.0;
-        assert!(
-            (p.hours_list_builds - want_builds).abs() < 1e-9 * want_builds,
-            "{} vs {want_builds}",
-            p.hours_list_builds
+        assert_eq!(
+            (p.hours_list_builds, p.hours_bed_refreshes),
+            (0.0, 0.0),
+            "lists and cache are extended and renumbered"
         );
-        let want_refresh = 0.05 * p.steps * (5e-3 + 4e-6 * m) / 3600.0;
-        assert!((p.hours_bed_refreshes - want_refresh).abs() < 1e-9 * want_refresh);
+        let want_columns = 0.1 * p.steps * (9e-4 + 3e-7 * m) / 3600.0;
+        assert!((p.hours_columns - want_columns).abs() < 1e-9 * want_columns, "{} vs {want_columns}", p.hours_columns);
+        let want_removals = 0.05 * p.steps * (7e-4 + 2e-7 * m) / 3600.0;
+        assert!((p.hours_removals - want_removals).abs() < 1e-9 * want_removals);
+        let plain = p.steps * (1e-3 + 1e-6 * m) / 3600.0;
+        assert!((p.hours - plain - want_columns - want_removals).abs() < 1e-9 * p.hours);
         // Far more events than steps: one of each per step.
         h.inflow = vec![10.0 * n; h.t.len()];
+        h.outflow = vec![10.0 * n; h.t.len()];
         h.transitions = vec![10.0 * n; h.t.len()];
         let p = project(&iwata, &h, 0.01, &COSTS);
         let once = p.steps / 3600.0;
-        assert!((p.hours_list_builds - once * (2e-3 + 3e-6 * m)).abs() < 1e-9 * p.hours);
+        assert!((p.hours_columns - once * (9e-4 + 3e-7 * m)).abs() < 1e-9 * p.hours);
         assert!((p.hours_bed_refreshes - once * (5e-3 + 4e-6 * m)).abs() < 1e-9 * p.hours);
+        assert!((p.hours_removals - once * (7e-4 + 2e-7 * m)).abs() < 1e-9 * p.hours);
         // No skin: every step builds.
         let mut iwata = iwata;
         iwata.file.solver.neighbor_skin = 0.0;

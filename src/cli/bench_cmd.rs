@@ -75,7 +75,7 @@ fn project(a: &BenchArgs) -> anyhow::Result<u8> {
     );
     for s in &r.states {
         println!(
-            "  {:28} {:7} mobile / {:7} in all ({:6.0} deep): {:8.3} ms per step, {:.3} M mobile particle-steps/s; +{:.3} ms with a list build, +{:.3} ms with a fixed-set refresh",
+            "  {:28} {:7} mobile / {:7} in all ({:6.0} deep): {:8.3} ms per step, {:.3} M mobile particle-steps/s; +{:.3} ms with a list build, +{:.3} ms with a fixed-set refresh, +{:.3} ms with a removal, +{:.3} ms with a column",
             s.label,
             s.mobile,
             s.total,
@@ -83,18 +83,24 @@ fn project(a: &BenchArgs) -> anyhow::Result<u8> {
             s.ms_per_step,
             s.mobile_particle_steps_per_second / 1e6,
             s.list_build_ms,
-            s.bed_refresh_ms
+            s.bed_refresh_ms,
+            s.removal_ms,
+            s.column_ms
         );
     }
     let c = &r.costs;
     println!(
-        "  fit: {:.3} ms + {:.4} µs per mobile particle per step; a list build {:.3} ms + {:.4} µs, a refresh {:.3} ms + {:.4} µs",
+        "  fit: {:.3} ms + {:.4} µs per mobile particle per step; a list build {:.3} ms + {:.4} µs, a refresh {:.3} ms + {:.4} µs, a removal {:.3} ms + {:.4} µs, a column {:.3} ms + {:.4} µs",
         r.a_ms,
         r.b_us,
         c.list_build.a * 1e3,
         c.list_build.b * 1e6,
         c.bed_refresh.a * 1e3,
-        c.bed_refresh.b * 1e6
+        c.bed_refresh.b * 1e6,
+        c.removal.a * 1e3,
+        c.removal.b * 1e6,
+        c.column.a * 1e3,
+        c.column.b * 1e6
     );
     println!(
         "history: {} (l0 = {:.3} cm, to t = {:.2} s; up to {:.0} mobile particles at full resolution)",
@@ -105,8 +111,8 @@ fn project(a: &BenchArgs) -> anyhow::Result<u8> {
     );
     for p in &r.projections {
         println!(
-            "  C_u = {:<5}: {:.3e} steps, projected {:.2} h (of it, estimated: list builds {:.2} h, fixed-set refreshes {:.2} h)",
-            p.courant, p.steps, p.hours, p.hours_list_builds, p.hours_bed_refreshes
+            "  C_u = {:<5}: {:.3e} steps, projected {:.2} h (of it, estimated: list builds {:.2} h, fixed-set refreshes {:.2} h, outflow removals {:.2} h, inflow columns {:.2} h)",
+            p.courant, p.steps, p.hours, p.hours_list_builds, p.hours_bed_refreshes, p.hours_removals, p.hours_columns
         );
     }
     Ok(0)
@@ -210,8 +216,8 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
     );
     let o = &r.overheads;
     println!(
-        "  a list build adds {:.3} ms to a step, a fixed-set refresh {:.3} ms (medians of {} rounds, against a {:.3} ms step)",
-        o.list_build_ms, o.bed_refresh_ms, o.samples, o.plain_ms
+        "  a list build adds {:.3} ms to a step, a fixed-set refresh {:.3} ms, a removal {:.3} ms, a column of {} {:.3} ms (medians of {} rounds, against a {:.3} ms step)",
+        o.list_build_ms, o.bed_refresh_ms, o.removal_ms, bench::COLUMN, o.column_ms, o.samples, o.plain_ms
     );
     for c in &r.checkpoints {
         println!(

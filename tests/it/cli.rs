@@ -380,6 +380,8 @@ fn bench_json(search: &str) {
     assert_eq!(o["samples"], 5, "{v}");
     assert!(o["plain_ms"].as_f64().is_some_and(|x| x > 0.0), "{v}");
     assert!(o["list_build_ms"].as_f64().is_some_and(f64::is_finite), "{v}");
+    assert!(o["removal_ms"].as_f64().is_some_and(f64::is_finite), "{v}");
+    assert!(o["column_ms"].as_f64().is_some_and(f64::is_finite), "{v}");
     assert_eq!(o["bed_refresh_ms"], 0.0, "water keeps no fixed-set cache, so none is timed: {v}");
 }
 
