@@ -86,12 +86,16 @@ pub const COLUMN: usize = 4;
 /// Rounds of [`step_overheads`] that `bench` runs after its timed steps.
 pub const OVERHEAD_SAMPLES: usize = 5;
 
+/// The mobile particle with the largest `coordinate` (x or y of `p`).
+fn furthest_mobile(p: &crate::sim::particles::Particles, coordinate: &[f64]) -> Option<usize> {
+    use crate::sim::particles::Kind;
+    (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).max_by(|&a, &b| coordinate[a].total_cmp(&coordinate[b]))
+}
+
 /// Removes the mobile particle with the largest x, as the outflow would.
 fn remove_downstream(sim: &mut crate::sim::Simulation) {
-    use crate::sim::particles::Kind;
     let p = &sim.state().particles;
-    let last = (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).max_by(|&a, &b| p.x[a].total_cmp(&p.x[b]));
-    if let Some(last) = last {
+    if let Some(last) = furthest_mobile(p, &p.x) {
         let keep: Vec<bool> = (0..p.len()).map(|i| i != last).collect();
         sim.remove(&keep);
     }
@@ -101,10 +105,8 @@ fn remove_downstream(sim: &mut crate::sim::Simulation) {
 /// the highest mobile particle up (free space: a column entering, without
 /// disturbing the flow much for one step).
 fn append_column(sim: &mut crate::sim::Simulation) {
-    use crate::sim::particles::Kind;
     let (p, l0) = (&sim.state().particles, sim.params.l0);
-    let top = (0..p.len()).filter(|&i| p.kind[i] == Kind::Fluid).max_by(|&a, &b| p.y[a].total_cmp(&p.y[b]));
-    if let Some(top) = top {
+    if let Some(top) = furthest_mobile(p, &p.y) {
         let (x, y) = (p.x[top], p.y[top]);
         let at: Vec<[f64; 2]> = (1..=COLUMN).map(|k| [x, y + k as f64 * l0]).collect();
         sim.add_mobile(&at, [0.0, 0.0], p.c[top]);

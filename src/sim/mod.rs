@@ -146,15 +146,22 @@ impl Workspace {
     /// each is what a build would give); so are the last step's mobile
     /// column keys, from which the next step sorts.
     fn removed(&mut self, keep: &[bool]) {
-        self.lists.retain(keep);
-        if !self.static_bed.as_mut().is_some_and(|bed| bed.retain(keep)) {
-            self.static_bed = None;
+        if keep.iter().all(|&k| k) {
+            return;
         }
         let renumber = particles::renumbering(keep);
-        self.mobile_keys.retain(|key| keep.get(key.2).copied().unwrap_or(false));
-        for key in &mut self.mobile_keys {
-            key.2 = renumber[key.2] as usize;
+        self.lists.retain(keep, &renumber);
+        if !self.static_bed.as_mut().is_some_and(|bed| bed.retain(keep, &renumber)) {
+            self.static_bed = None;
         }
+        // Keys of an older particle set may point past the end: they go too (the next sort sees a new set).
+        self.mobile_keys.retain_mut(|key| match renumber.get(key.2) {
+            Some(&i) if i != u32::MAX => {
+                key.2 = i as usize;
+                true
+            }
+            _ => false,
+        });
     }
 
     /// Particles were appended (as at the inflow): the lists gain them

@@ -22,7 +22,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::particles::{compact, renumbering, Kind};
+use super::particles::{compact, renumber_indices, Kind};
 
 /// How neighbour lists are built.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -140,21 +140,17 @@ impl NeighborLists {
 
     /// The same lists after `Particles::retain(keep)`, without a search:
     /// the removed lose their rows and leave every other row, and the rest
-    /// are renumbered ([`renumbering`], increasing, so
-    /// rows stay in ascending order). That is exactly what a build at the
+    /// are renumbered (`renumber`: `particles::renumbering(keep)`,
+    /// increasing, so rows stay in ascending order). That is exactly what a build at the
     /// last build's positions would give the kept particles, and removing
     /// particles moves none, so the lists stay valid as long as they were.
-    pub fn retain(&mut self, keep: &[bool]) {
+    pub fn retain(&mut self, keep: &[bool], renumber: &[u32]) {
         if !self.valid || keep.len() != self.built_x.len() {
             self.valid = false;
             return;
         }
-        if keep.iter().all(|&k| k) {
-            return;
-        }
-        let renumber = renumbering(keep);
-        compact_rows(&mut self.start, &mut self.idx, keep, &renumber);
-        compact_rows(&mut self.short_start, &mut self.short_idx, keep, &renumber);
+        compact_rows(&mut self.start, &mut self.idx, keep, renumber);
+        compact_rows(&mut self.short_start, &mut self.short_idx, keep, renumber);
         for v in [&mut self.built_x, &mut self.built_y] {
             compact(v, keep);
         }
@@ -163,10 +159,7 @@ impl NeighborLists {
                 compact(v, keep);
             }
         }
-        self.moved.retain(|&i| keep[i as usize]);
-        for i in &mut self.moved {
-            *i = renumber[*i as usize];
-        }
+        renumber_indices(&mut self.moved, renumber);
     }
 
     /// The same lists after particles were appended at the end of the
@@ -753,6 +746,7 @@ impl CellGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::particles::renumbering;
 
     /// A deterministic pseudo-random cloud (no dependency on an RNG crate).
     fn cloud(n: usize, seed: u64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
@@ -872,7 +866,7 @@ mod tests {
             moved_x[3] += 0.0015;
             let movers = [3u32, 5];
             assert!(!lists.ensure_moved(SearchMethod::Cells, &kind, &moved_x, &y, mask.map(|m| m.as_slice()), &movers));
-            lists.retain(&keep);
+            lists.retain(&keep, &renumbering(&keep));
             let kept_mask = mask.map(|_| kept_skip.as_slice());
             let mut fresh = NeighborLists::new(0.02, 0.0105, 0.004);
             fresh.build_with(SearchMethod::Cells, &kept_kind, &kept(&x), &kept(&y), kept_mask);

@@ -165,6 +165,15 @@ pub fn renumbering(keep: &[bool]) -> Vec<u32> {
         .collect()
 }
 
+/// Indices into the particles after `Particles::retain`: the removed ones
+/// go, the rest become their new index (`renumber`: [`renumbering`]), in order.
+pub fn renumber_indices(v: &mut Vec<u32>, renumber: &[u32]) {
+    v.retain_mut(|i| {
+        *i = renumber[*i as usize];
+        *i != u32::MAX
+    });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -19,7 +19,7 @@
 use rayon::prelude::*;
 
 use super::geometry::Polyline;
-use super::particles::{compact, renumbering, Kind, Particles};
+use super::particles::{compact, renumber_indices, Kind, Particles};
 use super::stages::active::{self, FixedCells, Period};
 use super::stages::bed::static_tops;
 use super::stages::column::{sort_members, strip_runs, SortKey, StripRun, Strips};
@@ -103,14 +103,14 @@ impl StaticBed {
 
     /// Particles were removed (`Particles::retain(keep)`): when all of them
     /// were mobile, the fixed set and every fact of it are unchanged but for
-    /// the renumbering of indices (increasing, so every order by index
-    /// holds), which is what a build after the removal would give; returns
-    /// false (the cache no longer describes them) otherwise.
-    pub fn retain(&mut self, keep: &[bool]) -> bool {
+    /// the renumbering of indices (`renumber`: `particles::renumbering(keep)`,
+    /// increasing, so every order by index holds), which is what a build
+    /// after the removal would give; returns false (the cache no longer
+    /// describes them) otherwise.
+    pub fn retain(&mut self, keep: &[bool], renumber: &[u32]) -> bool {
         if keep.len() != self.kinds.len() || self.kinds.iter().zip(keep).any(|(&k, &kept)| !kept && k != Kind::Fluid) {
             return false;
         }
-        let renumber = renumbering(keep);
         compact(&mut self.kinds, keep);
         if !self.fixed_depth.is_empty() {
             compact(&mut self.fixed_depth, keep);
@@ -123,12 +123,9 @@ impl StaticBed {
             key.2 = renumber[key.2] as usize;
         }
         if let Some(cells) = &mut self.deep_cells {
-            cells.retain_mobile(keep, &renumber);
+            cells.retain_mobile(keep, renumber);
         }
-        self.mobile.retain(|&i| keep[i as usize]);
-        for i in &mut self.mobile {
-            *i = renumber[*i as usize];
-        }
+        renumber_indices(&mut self.mobile, renumber);
         true
     }
 
@@ -141,6 +138,7 @@ impl StaticBed {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::particles::renumbering;
 
     /// A wall row, a ragged STATIC bed and a few mobile particles; `extra`
     /// more mobile particles appended.
@@ -199,8 +197,11 @@ mod tests {
             let mut fixed_gone = keep.clone();
             fixed_gone[fluid.len() + 3] = false;
             assert_ne!(p.kind[fluid.len() + 3], Kind::Fluid);
-            assert!(!bed.clone().retain(&fixed_gone), "a fixed particle changes the fixed set");
-            assert!(bed.retain(&keep));
+            assert!(
+                !bed.clone().retain(&fixed_gone, &renumbering(&fixed_gone)),
+                "a fixed particle changes the fixed set"
+            );
+            assert!(bed.retain(&keep, &renumbering(&keep)));
             p.retain(&keep);
             assert_eq!(bed, StaticBed::build(&p, &[], l0, needs), "period {period:?}");
         }

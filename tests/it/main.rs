@@ -6,6 +6,7 @@ mod cli;
 mod debris;
 mod determinism;
 mod docs;
+mod events;
 mod export;
 mod frames;
 mod hostile;

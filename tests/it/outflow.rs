@@ -8,6 +8,8 @@ use mpsdf::scene::Case;
 use mpsdf::sim::neighbors::SearchMethod;
 use mpsdf::sim::particles::{Kind, Particles};
 
+use crate::events::event_run;
+
 const DAM_BREAK: &str = include_str!("../../campaigns/dam-break.toml");
 
 fn case(end: &str) -> Case {
@@ -121,44 +123,25 @@ fn outflow_series_are_cumulative_and_survive_a_resume() {
 #[test]
 fn outflow_removal_renumbers_the_lists_and_changes_no_bit() {
     let (water, debris) = (case("0.3"), case_with("0.3", &DEBRIS));
+    let removed = |s: &mpsdf::sim::State| s.outflow.particles;
     for (c, bed) in [(&water, false), (&debris, true)] {
-        let (kept, rebuilt) = (removal_run(c, 0.3, false), removal_run(c, 0.3, true));
+        let (kept, rebuilt) = (event_run(c, 0.3, false, removed), event_run(c, 0.3, true, removed));
         let name = if bed { "debris" } else { "water" };
-        assert!(kept.1 > 10, "{name}: only {} steps removed particles", kept.1);
-        assert_eq!((kept.1, kept.4), (rebuilt.1, rebuilt.4));
-        assert!(kept.0 == rebuilt.0, "{name}: renumbering instead of rebuilding changed some bits");
-        assert!(rebuilt.2 >= kept.1 as u64, "{name}: a rebuild after each removing step");
-        assert!(kept.2 < rebuilt.2, "{name}: list builds: {} renumbered, {} rebuilt", kept.2, rebuilt.2);
+        assert!(kept.events > 10, "{name}: only {} steps removed particles", kept.events);
+        assert_eq!(kept.events, rebuilt.events);
+        assert_eq!(kept.sim.state().outflow, rebuilt.sim.state().outflow);
+        assert!(kept.bits == rebuilt.bits, "{name}: renumbering instead of rebuilding changed some bits");
+        assert!(rebuilt.list_builds >= kept.events as u64, "{name}: a rebuild after each removing step");
+        let builds = (kept.list_builds, rebuilt.list_builds);
+        assert!(builds.0 < builds.1, "{name}: list builds (renumbered, rebuilt): {builds:?}");
+        let beds = (kept.bed_builds, rebuilt.bed_builds);
         if bed {
-            assert!(kept.5 > 0, "{name}: a STATIC bed must stay for the cache to mean anything");
-            assert!(kept.3 < rebuilt.3, "{name}: cache builds: {} renumbered, {} rebuilt", kept.3, rebuilt.3);
-            assert!(rebuilt.3 >= kept.1 as u64, "{name}: a cache build after each removing step");
+            let fixed = kept.sim.state().particles.count(Kind::Static);
+            assert!(fixed > 0, "{name}: a STATIC bed must stay for the cache to mean anything");
+            assert!(beds.0 < beds.1, "{name}: cache builds (renumbered, rebuilt): {beds:?}");
+            assert!(beds.1 >= kept.events as u64, "{name}: a cache build after each removing step");
         } else {
-            assert_eq!((kept.3, rebuilt.3), (0, 0), "{name}: water keeps no fixed-set cache");
+            assert_eq!(beds, (0, 0), "{name}: water keeps no fixed-set cache");
         }
     }
-}
-
-/// A run of `c` to its end: the particle bits, the steps that removed
-/// particles, list and cache builds, particles removed, and STATIC
-/// particles at the end; with `rebuild`, lists and cache are rebuilt after
-/// every removing step.
-fn removal_run(c: &Case, end: f64, rebuild: bool) -> (Vec<u64>, usize, u64, u64, u64, usize) {
-    let mut sim = c.simulation(SearchMethod::Cells);
-    let mut removing = 0;
-    while sim.state().time < end {
-        let before = sim.state().outflow.particles;
-        sim.step().unwrap();
-        if sim.state().outflow.particles > before {
-            removing += 1;
-            if rebuild {
-                sim.invalidate_lists();
-            }
-        }
-    }
-    let p = &sim.state().particles;
-    let bits: Vec<u64> =
-        [&p.x, &p.y, &p.vx, &p.vy, &p.p, &p.n, &p.c].iter().flat_map(|v| v.iter()).map(|v| v.to_bits()).collect();
-    let fixed = p.count(Kind::Static);
-    (bits, removing, sim.list_builds(), sim.fixed_bed_builds(), sim.state().outflow.particles, fixed)
 }

@@ -12,6 +12,8 @@ use mpsdf::output::{AttrValue, MemorySink};
 use mpsdf::scene::Case;
 use tempfile::TempDir;
 
+use crate::events::event_run;
+
 fn scene(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns").join(name)
 }
@@ -179,33 +181,16 @@ fn iwata_tiny() -> Case {
 /// column, as before, end identical, with more builds.
 #[test]
 fn inflow_columns_join_the_lists_without_a_build_and_change_no_bit() {
-    use mpsdf::sim::neighbors::SearchMethod;
     let case = iwata_tiny();
-    let run = |rebuild: bool| {
-        let mut sim = case.simulation(SearchMethod::Cells);
-        let mut columns = 0;
-        while sim.state().time < 0.3 {
-            let before = sim.state().particles.len();
-            sim.step().unwrap();
-            if sim.state().particles.len() > before {
-                columns += 1;
-                if rebuild {
-                    sim.invalidate_lists();
-                }
-            }
-        }
-        let p = &sim.state().particles;
-        let bits: Vec<u64> =
-            [&p.x, &p.y, &p.vx, &p.vy, &p.p, &p.n, &p.c].iter().flat_map(|v| v.iter()).map(|v| v.to_bits()).collect();
-        (bits, columns, sim.list_builds(), sim.fixed_bed_builds())
-    };
-    let (joined, rebuilt) = (run(false), run(true));
-    assert!(joined.1 > 20, "only {} steps appended a column", joined.1);
-    assert_eq!(joined.1, rebuilt.1);
-    assert!(joined.0 == rebuilt.0, "appending to the lists instead of rebuilding them changed some bits");
-    assert!(rebuilt.2 >= joined.1 as u64, "a build after each column");
-    assert!(joined.2 < rebuilt.2, "list builds: {} joined, {} rebuilt", joined.2, rebuilt.2);
-    assert!(joined.3 < rebuilt.3, "cache builds: {} joined, {} rebuilt", joined.3, rebuilt.3);
+    let added = |s: &mpsdf::sim::State| s.inflow.totals.particles;
+    let (joined, rebuilt) = (event_run(&case, 0.3, false, added), event_run(&case, 0.3, true, added));
+    assert!(joined.events > 20, "only {} steps appended a column", joined.events);
+    assert_eq!(joined.events, rebuilt.events);
+    assert!(joined.bits == rebuilt.bits, "appending to the lists instead of rebuilding them changed some bits");
+    assert!(rebuilt.list_builds >= joined.events as u64, "a build after each column");
+    let (builds, beds) = ((joined.list_builds, rebuilt.list_builds), (joined.bed_builds, rebuilt.bed_builds));
+    assert!(builds.0 < builds.1, "list builds (joined, rebuilt): {builds:?}");
+    assert!(beds.0 < beds.1, "cache builds (joined, rebuilt): {beds:?}");
 }
 
 #[test]
