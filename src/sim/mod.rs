@@ -221,8 +221,9 @@ impl Clone for Workspace {
 /// the frame), the grain overburden P_e (Pa) and the driving shear τ_drive (Pa).
 #[derive(Debug, Default)]
 struct BedStresses {
-    /// The column analysis behind them (scratch, reused).
+    /// The column analysis behind them and its buffers (scratch, reused).
     columns: stages::column::Columns,
+    scratch: stages::column::ColumnScratch,
     theta: Vec<f64>,
     normal: Vec<[f64; 2]>,
     pe: Vec<f64>,

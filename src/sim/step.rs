@@ -218,20 +218,18 @@ fn column_stresses(
     bed: &BedProfile,
     out: &mut BedStresses,
 ) {
-    let cols = &mut out.columns;
+    let BedStresses { columns, scratch, theta, normal, pe, tau_drive } = out;
     match order {
-        Some(order) => stages::column::columns_sorted_into(input, order, cols),
-        None => *cols = stages::column::columns(input),
+        Some(order) => stages::column::columns_sorted_into(input, order, scratch, columns),
+        None => {
+            let order = stages::column::sort_members(input.along, input.height, |i| input.member[i], input.l0);
+            stages::column::columns_sorted_into(input, stages::column::Merged::one(&order), scratch, columns);
+        }
     }
     let frame = stages::column::Frame { gravity: params.gravity, slope: params.slope, bed };
-    let cols = &out.columns;
-    let out = stages::column::LocalStresses {
-        theta: &mut out.theta,
-        normal: &mut out.normal,
-        pe: &mut out.pe,
-        tau_drive: &mut out.tau_drive,
-    };
-    stages::column::local_stresses(cols, input, &frame, params.mixture.sigma - params.mixture.rho, input.skip, out);
+    let out = stages::column::LocalStresses { theta, normal, pe, tau_drive };
+    let sigma_minus_rho = params.mixture.sigma - params.mixture.rho;
+    stages::column::local_stresses(columns, input, &frame, sigma_minus_rho, input.skip, scratch, out);
 }
 
 /// Column analysis at r^n (MODEL.md §4.5): the grain overburden P_e and the

@@ -212,6 +212,7 @@ pub fn local_stresses(
     frame: &Frame,
     sigma_minus_rho: f64,
     skip: Option<&[bool]>,
+    scratch: &mut ColumnScratch,
     out: LocalStresses,
 ) {
     let (x, y, member, l0) = (input.along, input.height, input.member, input.l0);
@@ -231,8 +232,10 @@ pub fn local_stresses(
     // With the skipped members' complement listed, only those are visited
     // (non-members are not read by anyone and keep what they hold).
     if let (Some(_), Some(wanted)) = (skip, input.wanted) {
-        let values: Vec<_> = wanted.par_iter().with_min_len(MIN_LEN).map(|&i| value(i as usize)).collect();
-        for (&i, v) in wanted.iter().zip(values) {
+        let values = &mut scratch.stresses;
+        values.clear();
+        values.par_extend(wanted.par_iter().with_min_len(MIN_LEN).map(|&i| value(i as usize)));
+        for (&i, &v) in wanted.iter().zip(values.iter()) {
             let i = i as usize;
             (out.theta[i], out.normal[i], out.pe[i], out.tau_drive[i]) = v;
         }
@@ -248,7 +251,7 @@ pub fn local_stresses(
 }
 
 /// A node of a strip profile: a particle's height, its running sums and its own values.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct Node {
     z: f64,
     c_above: f64,
@@ -531,15 +534,32 @@ pub fn columns(input: &ColumnInput) -> Columns {
 /// [`sort_members`]: exactly the members of `input`).
 pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
     let mut out = Columns::default();
-    columns_sorted_into(input, Merged::one(order), &mut out);
+    columns_sorted_into(input, Merged::one(order), &mut ColumnScratch::default(), &mut out);
     out
 }
 
-/// [`columns_sorted`] into `out`'s buffers (a step reuses them: no
-/// allocation, no fresh pages to fault in). With `input.skip`, the entries
-/// of skipped members and of non-members keep what they held (nobody reads
-/// them: `local_stresses` skips the same particles); without it they are zeros.
-pub fn columns_sorted_into(input: &ColumnInput, order: Merged, out: &mut Columns) {
+/// The column analysis' buffers, kept between steps so that a step
+/// allocates none of its large arrays (a fresh one is fresh pages to fault
+/// in, and released, pages to unmap: a tenth of a debris step was that).
+#[derive(Debug, Default)]
+pub struct ColumnScratch {
+    /// Every strip's profile nodes, ascending height per strip, strip by strip.
+    arena: Vec<Node>,
+    /// Each strip's range of `arena`, and its top member's height (m).
+    spans: Vec<(usize, usize)>,
+    tops: Vec<f64>,
+    /// Per arena node, its smoothed (c_above, rho_above, surface).
+    smoothed: Vec<(f64, f64, f64)>,
+    /// [`local_stresses`]' per wanted member (θ, n̂, P_e, τ_drive).
+    stresses: Vec<(f64, [f64; 2], f64, f64)>,
+}
+
+/// [`columns_sorted`] into `out`'s buffers, with `scratch`'s (a step reuses
+/// both: no allocation, no fresh pages to fault in). With `input.skip`, the
+/// entries of skipped members and of non-members keep what they held
+/// (nobody reads them: `local_stresses` skips the same particles); without
+/// it they are zeros.
+pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut ColumnScratch, out: &mut Columns) {
     let n = input.along.len();
     let l0 = input.l0;
     // Strips as runs of `order`, and the lowest member of each whose own
@@ -547,9 +567,10 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, out: &mut Columns
     let ranges = order.runs();
     let lowest = lowest_wanted(input, &order, &ranges);
     // Each strip's nodes, top down, into one arena (reversed per strip below).
-    let mut arena: Vec<Node> = Vec::new();
-    let mut spans: Vec<(usize, usize)> = Vec::with_capacity(ranges.len());
-    let mut tops = Vec::with_capacity(ranges.len());
+    let ColumnScratch { arena, spans, tops, smoothed, .. } = scratch;
+    arena.clear();
+    spans.clear();
+    tops.clear();
     for (s, &run) in ranges.iter().enumerate() {
         let key = run.key;
         // Heights below `need` are asked of this strip by nobody: not by its
@@ -589,8 +610,8 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, out: &mut Columns
         arena[first..].reverse();
         spans.push((first, arena.len()));
     }
-    let strips: Vec<Strip> = (ranges.iter().zip(&spans).zip(tops))
-        .map(|((run, &(s, e)), top)| Strip { key: run.key, top, nodes: &arena[s..e] })
+    let strips: Vec<Strip> = (ranges.iter().zip(spans.iter()).zip(tops.iter()))
+        .map(|((run, &(s, e)), &top)| Strip { key: run.key, top, nodes: &arena[s..e] })
         .collect();
 
     for v in [&mut out.c_above, &mut out.rho_above, &mut out.surface] {
@@ -600,41 +621,44 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, out: &mut Columns
         v.resize(n, 0.0);
     }
     let weight = |d: usize| 1.0 - d as f64 / (input.smoothing as f64 + 1.0);
-    // Gather per strip: each particle reads the strips around its own.
-    let results: Vec<(usize, f64, f64, f64)> = (0..strips.len())
-        .into_par_iter()
-        .flat_map_iter(|s| {
-            let strip = &strips[s];
-            let near: Vec<(&Strip, f64)> = (s.saturating_sub(input.smoothing)
-                ..(s + input.smoothing + 1).min(strips.len()))
-                .filter_map(|t| {
-                    let d = strips[t].key.abs_diff(strip.key) as usize;
-                    (d <= input.smoothing && t != s).then(|| (&strips[t], weight(d)))
-                })
-                .collect();
-            let mut cursors = vec![0usize; near.len()];
-            strip
-                .nodes
-                .iter()
-                // The cursors find the same node from any start, so skipping some changes no value.
-                .filter(|node| !input.skip.is_some_and(|s| s[node.index]))
-                .map(move |node| {
-                    let (mut wc, mut wr, mut ws, mut wsum) = (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
-                    for ((other, w), cursor) in near.iter().zip(cursors.iter_mut()) {
-                        let (c, r) = other.at(node.z, l0, cursor);
-                        wc += w * c;
-                        wr += w * r;
-                        ws += w * (other.top + 0.5 * l0);
-                        wsum += w;
-                    }
-                    (node.index, wc / wsum, wr / wsum, ws / wsum)
-                })
-        })
-        .collect();
-    for (i, c, r, s) in results {
-        out.c_above[i] = c;
-        out.rho_above[i] = r;
-        out.surface[i] = s;
+    let skipped = |node: &Node| input.skip.is_some_and(|s| s[node.index]);
+    // Gather per strip, each into its own stretch of `smoothed` (the arena's
+    // order): each particle reads the strips around its own.
+    smoothed.clear();
+    smoothed.resize(arena.len(), (0.0, 0.0, 0.0));
+    let mut rest = smoothed.as_mut_slice();
+    let mut parts = Vec::with_capacity(strips.len());
+    for strip in &strips {
+        let (part, tail) = std::mem::take(&mut rest).split_at_mut(strip.nodes.len());
+        parts.push(part);
+        rest = tail;
+    }
+    parts.into_par_iter().enumerate().for_each(|(s, part)| {
+        let strip = &strips[s];
+        let near: Vec<(&Strip, f64)> = (s.saturating_sub(input.smoothing)..(s + input.smoothing + 1).min(strips.len()))
+            .filter_map(|t| {
+                let d = strips[t].key.abs_diff(strip.key) as usize;
+                (d <= input.smoothing && t != s).then(|| (&strips[t], weight(d)))
+            })
+            .collect();
+        let mut cursors = vec![0usize; near.len()];
+        // The cursors find the same node from any start, so skipping some changes no value.
+        for (node, slot) in strip.nodes.iter().zip(part.iter_mut()).filter(|(node, _)| !skipped(node)) {
+            let (mut wc, mut wr, mut ws, mut wsum) = (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
+            for ((other, w), cursor) in near.iter().zip(cursors.iter_mut()) {
+                let (c, r) = other.at(node.z, l0, cursor);
+                wc += w * c;
+                wr += w * r;
+                ws += w * (other.top + 0.5 * l0);
+                wsum += w;
+            }
+            *slot = (wc / wsum, wr / wsum, ws / wsum);
+        }
+    });
+    for (node, &(c, r, s)) in arena.iter().zip(smoothed.iter()).filter(|(node, _)| !skipped(node)) {
+        out.c_above[node.index] = c;
+        out.rho_above[node.index] = r;
+        out.surface[node.index] = s;
     }
 }
 
@@ -834,6 +858,7 @@ mod tests {
             &frame,
             1650.0,
             None,
+            &mut ColumnScratch::default(),
             LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau },
         );
         for i in 0..n {
@@ -870,6 +895,7 @@ mod tests {
             &frame,
             1650.0,
             None,
+            &mut ColumnScratch::default(),
             LocalStresses { theta: &mut th, normal: &mut nrm, pe: &mut pe, tau_drive: &mut tau },
         );
         for i in 0..na {
@@ -909,15 +935,17 @@ mod tests {
         let rho_m: Vec<f64> = c.iter().map(|c| 1000.0 + 1650.0 * c).collect();
         let input = ColumnInput::new(&x, &y, &member, &c, &rho_m, l0, 2);
         let whole = columns(&input);
+        // One scratch for every call: what an earlier call left in it changes no result.
+        let mut scratch = ColumnScratch::default();
         for split in [|i: usize| i.is_multiple_of(3), |i: usize| i < 20, |_: usize| true] {
             let a = sort_members(&x, &y, split, l0);
             let b = sort_members(&x, &y, |i| !split(i), l0);
             for (a, b) in [(&a, &b), (&b, &a)] {
                 let mut got = Columns::default();
-                columns_sorted_into(&input, Merged { a, a_runs: None, b }, &mut got);
+                columns_sorted_into(&input, Merged { a, a_runs: None, b }, &mut scratch, &mut got);
                 assert_eq!(got, whole);
                 let runs = strip_runs(a);
-                columns_sorted_into(&input, Merged { a, a_runs: Some(&runs), b }, &mut got);
+                columns_sorted_into(&input, Merged { a, a_runs: Some(&runs), b }, &mut scratch, &mut got);
                 assert_eq!(got, whole, "with the runs of a cached");
             }
         }
