@@ -251,7 +251,7 @@ pub fn local_stresses(
 }
 
 /// A node of a strip profile: a particle's height, its running sums and its own values.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 struct Node {
     z: f64,
     c_above: f64,
@@ -414,6 +414,13 @@ struct Run {
     b: (usize, usize),
 }
 
+impl Run {
+    /// How many members the strip has.
+    fn len(&self) -> usize {
+        (self.a.1 - self.a.0) + (self.b.1 - self.b.0)
+    }
+}
+
 impl<'a> Merged<'a> {
     /// One sorted list.
     pub fn one(order: &'a [SortKey]) -> Self {
@@ -538,17 +545,23 @@ pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
     out
 }
 
+/// Strips per parallel task of the column analysis: a strip's work is a
+/// few dozen nodes, too little to be a task of its own.
+const STRIPS_PER_TASK: usize = 32;
+
 /// The column analysis' buffers, kept between steps so that a step
 /// allocates none of its large arrays (a fresh one is fresh pages to fault
 /// in, and released, pages to unmap: a tenth of a debris step was that).
 #[derive(Debug, Default)]
 pub struct ColumnScratch {
-    /// Every strip's profile nodes, ascending height per strip, strip by strip.
+    /// Every strip's profile nodes, ascending height, each strip in a
+    /// stretch as long as its members (strip by strip; what a strip did not
+    /// fill is stale and never read).
     arena: Vec<Node>,
     /// Each strip's range of `arena`, and its top member's height (m).
     spans: Vec<(usize, usize)>,
     tops: Vec<f64>,
-    /// Per arena node, its smoothed (c_above, rho_above, surface).
+    /// Per arena node, its smoothed (c_above, rho_above, surface): the arena's stretches.
     smoothed: Vec<(f64, f64, f64)>,
     /// [`local_stresses`]' per wanted member (θ, n̂, P_e, τ_drive).
     stresses: Vec<(f64, [f64; 2], f64, f64)>,
@@ -566,49 +579,68 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
     // results are wanted (not skipped).
     let ranges = order.runs();
     let lowest = lowest_wanted(input, &order, &ranges);
-    // Each strip's nodes, top down, into one arena (reversed per strip below).
+    // Each strip's nodes, top down, into its own stretch of one arena, as
+    // long as its members (it may stop short; reversed in place below).
     let ColumnScratch { arena, spans, tops, smoothed, .. } = scratch;
-    arena.clear();
+    let total: usize = ranges.iter().map(Run::len).sum();
+    if arena.len() < total {
+        arena.resize(total, Node::default());
+    }
+    let mut parts = Vec::with_capacity(ranges.len());
+    let mut rest = &mut arena[..total];
+    for run in &ranges {
+        let (part, tail) = std::mem::take(&mut rest).split_at_mut(run.len());
+        parts.push(part);
+        rest = tail;
+    }
+    let built: Vec<(usize, f64)> = parts
+        .into_par_iter()
+        .enumerate()
+        .with_min_len(STRIPS_PER_TASK)
+        .map(|(s, part)| {
+            let run = ranges[s];
+            // Heights below `need` are asked of this strip by nobody: not by its
+            // own wanted members, not by the smoothing of the strips around. The
+            // profile there is never read, so building it can stop once the node
+            // that brackets `need` from below (and any tied with it) and one more
+            // are in: every value read is the one the whole strip would give
+            // (running sums from the top, the same bracketing node; deep beds
+            // cost nothing here).
+            let need = (s.saturating_sub(input.smoothing)..(s + input.smoothing + 1).min(ranges.len()))
+                .filter(|&t| ranges[t].key.abs_diff(run.key) as usize <= input.smoothing)
+                .map(|t| lowest[t])
+                .fold(f64::INFINITY, f64::min);
+            let need = if need.is_nan() { f64::NEG_INFINITY } else { need };
+            let (mut sum_c, mut sum_r) = (0.0, 0.0);
+            let mut bracket: Option<f64> = None;
+            let mut used = 0;
+            // Running sums from the top, in a fixed (height) order.
+            let mut members = order.members(run, false).peekable();
+            let top = members.peek().map_or(f64::NEG_INFINITY, |e| e.1);
+            for &(_, z, i) in members {
+                let (c, rho_m) = (input.c[i], input.rho_m[i]);
+                part[used] = Node { z, c_above: sum_c + 0.5 * c, rho_above: sum_r + 0.5 * rho_m, c, rho_m, index: i };
+                used += 1;
+                match bracket {
+                    None if !(z > need) => bracket = Some(z),
+                    // One node below the bracket, then stop.
+                    Some(zb) if z != zb => break,
+                    _ => {}
+                }
+                sum_c += c;
+                sum_r += rho_m;
+            }
+            part[..used].reverse();
+            (used, top)
+        })
+        .collect();
     spans.clear();
     tops.clear();
-    for (s, &run) in ranges.iter().enumerate() {
-        let key = run.key;
-        // Heights below `need` are asked of this strip by nobody: not by its
-        // own wanted members, not by the smoothing of the strips around. The
-        // profile there is never read, so building it can stop once the node
-        // that brackets `need` from below (and any tied with it) and one more
-        // are in: every value read is the one the whole strip would give
-        // (running sums from the top, the same bracketing node; deep beds
-        // cost nothing here).
-        let need = (s.saturating_sub(input.smoothing)..(s + input.smoothing + 1).min(ranges.len()))
-            .filter(|&t| ranges[t].key.abs_diff(key) as usize <= input.smoothing)
-            .map(|t| lowest[t])
-            .fold(f64::INFINITY, f64::min);
-        let need = if need.is_nan() { f64::NEG_INFINITY } else { need };
-        let first = arena.len();
-        let (mut sum_c, mut sum_r) = (0.0, 0.0);
-        let mut bracket: Option<f64> = None;
-        // Running sums from the top, in a fixed (height) order.
-        let mut members = order.members(run, false).peekable();
-        tops.push(members.peek().map_or(f64::NEG_INFINITY, |e| e.1));
-        for &(_, z, i) in members {
-            let (c, rho_m) = (input.c[i], input.rho_m[i]);
-            let node = Node { z, c_above: sum_c + 0.5 * c, rho_above: sum_r + 0.5 * rho_m, c, rho_m, index: i };
-            match bracket {
-                None if !(z > need) => bracket = Some(z),
-                Some(zb) if z != zb => {
-                    // One node below the bracket, then stop.
-                    arena.push(node);
-                    break;
-                }
-                _ => {}
-            }
-            arena.push(node);
-            sum_c += c;
-            sum_r += rho_m;
-        }
-        arena[first..].reverse();
-        spans.push((first, arena.len()));
+    let mut first = 0;
+    for (run, &(used, top)) in ranges.iter().zip(&built) {
+        spans.push((first, first + used));
+        tops.push(top);
+        first += run.len();
     }
     let strips: Vec<Strip> = (ranges.iter().zip(spans.iter()).zip(tops.iter()))
         .map(|((run, &(s, e)), &top)| Strip { key: run.key, top, nodes: &arena[s..e] })
@@ -624,16 +656,17 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
     let skipped = |node: &Node| input.skip.is_some_and(|s| s[node.index]);
     // Gather per strip, each into its own stretch of `smoothed` (the arena's
     // order): each particle reads the strips around its own.
-    smoothed.clear();
-    smoothed.resize(arena.len(), (0.0, 0.0, 0.0));
-    let mut rest = smoothed.as_mut_slice();
+    if smoothed.len() < total {
+        smoothed.resize(total, (0.0, 0.0, 0.0));
+    }
+    let mut rest = &mut smoothed[..total];
     let mut parts = Vec::with_capacity(strips.len());
-    for strip in &strips {
-        let (part, tail) = std::mem::take(&mut rest).split_at_mut(strip.nodes.len());
-        parts.push(part);
+    for (run, strip) in ranges.iter().zip(&strips) {
+        let (part, tail) = std::mem::take(&mut rest).split_at_mut(run.len());
+        parts.push(&mut part[..strip.nodes.len()]);
         rest = tail;
     }
-    parts.into_par_iter().enumerate().for_each(|(s, part)| {
+    parts.into_par_iter().enumerate().with_min_len(STRIPS_PER_TASK).for_each(|(s, part)| {
         let strip = &strips[s];
         let near: Vec<(&Strip, f64)> = (s.saturating_sub(input.smoothing)..(s + input.smoothing + 1).min(strips.len()))
             .filter_map(|t| {
@@ -655,10 +688,12 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
             *slot = (wc / wsum, wr / wsum, ws / wsum);
         }
     });
-    for (node, &(c, r, s)) in arena.iter().zip(smoothed.iter()).filter(|(node, _)| !skipped(node)) {
-        out.c_above[node.index] = c;
-        out.rho_above[node.index] = r;
-        out.surface[node.index] = s;
+    for &(s, e) in spans.iter() {
+        for (node, &(c, r, z)) in arena[s..e].iter().zip(&smoothed[s..e]).filter(|(node, _)| !skipped(node)) {
+            out.c_above[node.index] = c;
+            out.rho_above[node.index] = r;
+            out.surface[node.index] = z;
+        }
     }
 }
 
