@@ -77,6 +77,8 @@ pub struct NeighborLists {
     noted: Vec<bool>,
     /// Number of builds so far (diagnostics only).
     pub builds: u64,
+    /// The build's per-block buffers (scratch).
+    chunks: Chunks,
 }
 
 const CHUNK: usize = 256;
@@ -416,74 +418,62 @@ impl NeighborLists {
         };
         let (r2_all, r2_short) = (r_all * r_all, r_short * r_short);
         let (period, x_lo) = (self.period, self.period_origin);
-        let chunks: Vec<Chunk> = (0..n)
-            .into_par_iter()
-            .step_by(CHUNK)
-            .map(|first| {
-                let last = (first + CHUNK).min(n);
-                let mut c = Chunk::default();
-                let mut near = Vec::with_capacity(64);
-                for i in first..last {
-                    near.clear();
-                    let begin = c.all.len();
-                    if wants(i) {
-                        let radii = Radii { all: r2_all, short: r2_short, period };
-                        match &grid {
-                            Some(g) => {
-                                g.near(i, x[i], x[i], y[i], radii, &mut near);
-                                if period > 0.0 {
-                                    // Images across the periodic ends.
-                                    if x[i] - x_lo < r_all {
-                                        g.near(i, x[i] + period, x[i], y[i], radii, &mut near);
-                                    }
-                                    if x_lo + period - x[i] < r_all {
-                                        g.near(i, x[i] - period, x[i], y[i], radii, &mut near);
-                                    }
+        // Each block of CHUNK particles fills its own buffers, kept from the
+        // last build (no fresh pages to fault in), then every block copies
+        // into its place in the rows, in parallel too.
+        let mut chunks = std::mem::take(&mut self.chunks.0);
+        chunks.resize_with(n.div_ceil(CHUNK), Chunk::default);
+        chunks.par_iter_mut().enumerate().for_each(|(k, c)| {
+            let (first, last) = (k * CHUNK, ((k + 1) * CHUNK).min(n));
+            let Chunk { all, short, lens, near } = c;
+            all.clear();
+            short.clear();
+            lens.clear();
+            for i in first..last {
+                near.clear();
+                if wants(i) {
+                    let radii = Radii { all: r2_all, short: r2_short, period };
+                    match &grid {
+                        Some(g) => {
+                            g.near(i, x[i], x[i], y[i], radii, near);
+                            if period > 0.0 {
+                                // Images across the periodic ends.
+                                if x[i] - x_lo < r_all {
+                                    g.near(i, x[i] + period, x[i], y[i], radii, near);
                                 }
-                                // Particles are kept in spatial order, so the
-                                // candidates arrive nearly sorted: insertion sort is linear then.
-                                insertion_sort(&mut near);
-                                if period > 0.0 {
-                                    // A short period can reach a cell both directly and as an image.
-                                    near.dedup_by_key(|e| e.0);
+                                if x_lo + period - x[i] < r_all {
+                                    g.near(i, x[i] - period, x[i], y[i], radii, near);
                                 }
                             }
-                            None => {
-                                for j in 0..n {
-                                    if j == i {
-                                        continue;
-                                    }
-                                    if let Some(short) = radii.within(x[j] - x[i], y[j] - y[i]) {
-                                        near.push((j as u32, short));
-                                    }
+                            // Particles are kept in spatial order, so the
+                            // candidates arrive nearly sorted: insertion sort is linear then.
+                            insertion_sort(near);
+                            if period > 0.0 {
+                                // A short period can reach a cell both directly and as an image.
+                                near.dedup_by_key(|e| e.0);
+                            }
+                        }
+                        None => {
+                            for j in 0..n {
+                                if j == i {
+                                    continue;
+                                }
+                                if let Some(is_short) = radii.within(x[j] - x[i], y[j] - y[i]) {
+                                    near.push((j as u32, is_short));
                                 }
                             }
                         }
                     }
-                    c.all.extend(near.iter().map(|e| e.0));
-                    let short_begin = c.short.len();
-                    c.short.extend(near.iter().filter(|e| e.1).map(|e| e.0));
-                    c.lens.push(((c.all.len() - begin) as u32, (c.short.len() - short_begin) as u32));
                 }
-                c
-            })
-            .collect();
-
-        for v in [&mut self.start, &mut self.short_start] {
-            v.clear();
-            v.reserve(n + 1);
-            v.push(0);
-        }
-        self.idx.clear();
-        self.short_idx.clear();
-        for c in &chunks {
-            for &(len, short_len) in &c.lens {
-                self.start.push(self.start[self.start.len() - 1] + len as usize);
-                self.short_start.push(self.short_start[self.short_start.len() - 1] + short_len as usize);
+                let (begin, short_begin) = (all.len(), short.len());
+                all.extend(near.iter().map(|e| e.0));
+                short.extend(near.iter().filter(|e| e.1).map(|e| e.0));
+                lens.push(((all.len() - begin) as u32, (short.len() - short_begin) as u32));
             }
-            self.idx.extend_from_slice(&c.all);
-            self.short_idx.extend_from_slice(&c.short);
-        }
+        });
+        join_rows(&chunks, |c| (&c.all, |l: (u32, u32)| l.0), &mut self.start, &mut self.idx);
+        join_rows(&chunks, |c| (&c.short, |l: (u32, u32)| l.1), &mut self.short_start, &mut self.short_idx);
+        self.chunks.0 = chunks;
         debug_assert_eq!(self.start.len(), n + 1);
         debug_assert_eq!(*self.start.last().unwrap_or(&0), self.idx.len());
         self.built_x.clear();
@@ -613,6 +603,71 @@ struct Chunk {
     all: Vec<u32>,
     short: Vec<u32>,
     lens: Vec<(u32, u32)>,
+    /// One particle's candidates (index, within the short radius).
+    near: Vec<(u32, bool)>,
+}
+
+/// The blocks' buffers, kept between builds. Not part of the lists: a
+/// clone starts without them.
+#[derive(Default)]
+struct Chunks(Vec<Chunk>);
+
+impl Clone for Chunks {
+    fn clone(&self) -> Self {
+        Chunks::default()
+    }
+}
+
+impl std::fmt::Debug for Chunks {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Chunks({})", self.0.len())
+    }
+}
+
+/// Joins the blocks' rows into one compressed-row pair (`start`, `idx`):
+/// `part` picks a block's entries and each row's length. The offsets are a
+/// prefix sum over the blocks; the copies and row starts run in parallel,
+/// each block into its own stretch. Buffers keep their length where they
+/// can (no zeroing of what is overwritten anyway).
+fn join_rows<'c, P: Fn((u32, u32)) -> u32 + Sync>(
+    chunks: &'c [Chunk],
+    part: impl Fn(&'c Chunk) -> (&'c Vec<u32>, P) + Sync,
+    start: &mut Vec<usize>,
+    idx: &mut Vec<u32>,
+) {
+    let rows: usize = chunks.iter().map(|c| c.lens.len()).sum();
+    let total: usize = chunks.iter().map(|c| part(c).0.len()).sum();
+    set_len(start, rows + 1);
+    set_len(idx, total);
+    start[0] = 0;
+    let (mut starts, mut entries) = (&mut start[1..], &mut idx[..]);
+    let mut jobs = Vec::with_capacity(chunks.len());
+    let mut offset = 0;
+    for c in chunks {
+        let (s, s_rest) = std::mem::take(&mut starts).split_at_mut(c.lens.len());
+        let (e, e_rest) = std::mem::take(&mut entries).split_at_mut(part(c).0.len());
+        jobs.push((c, s, e, offset));
+        (starts, entries) = (s_rest, e_rest);
+        offset += part(c).0.len();
+    }
+    jobs.into_par_iter().for_each(|(c, s, e, offset)| {
+        let (values, len) = part(c);
+        e.copy_from_slice(values);
+        let mut end = offset;
+        for (slot, &l) in s.iter_mut().zip(&c.lens) {
+            end += len(l) as usize;
+            *slot = end;
+        }
+    });
+}
+
+/// Sets `v`'s length to `len`, writing zeros only past its old length.
+fn set_len<T: Copy + Default>(v: &mut Vec<T>, len: usize) {
+    if v.len() >= len {
+        v.truncate(len);
+    } else {
+        v.resize(len, T::default());
+    }
 }
 
 /// A uniform grid of square cells over the particles' bounding box, with
@@ -814,6 +869,28 @@ mod tests {
             for i in 0..n {
                 let row = &rows[lists.short_offset(i)..lists.short_offset(i + 1)];
                 assert!(row.iter().enumerate().all(|(k, &s)| s == (i, k)), "min_len {min_len}: row of {i}");
+            }
+        }
+    }
+
+    /// A build reuses the last build's buffers: one set of lists rebuilt
+    /// over clouds that grow and shrink holds, row for row and in its
+    /// totals, what a fresh build of each gives, with either method.
+    #[test]
+    fn rebuilding_over_other_clouds_gives_what_a_fresh_build_does() {
+        for method in [SearchMethod::Cells, SearchMethod::Brute] {
+            let mut reused = NeighborLists::new(0.02, 0.0105, 0.002);
+            for (n, seed) in [(700, 2), (2500, 3), (50, 1), (1200, 4), (1200, 5)] {
+                let (kind, x, y) = cloud(n, seed);
+                reused.build(method, &kind, &x, &y);
+                let mut fresh = NeighborLists::new(0.02, 0.0105, 0.002);
+                fresh.build(method, &kind, &x, &y);
+                assert_eq!(reused.total_entries(), fresh.total_entries(), "{n} particles");
+                assert_eq!(reused.short_offset(n), fresh.short_offset(n), "{n} particles");
+                for i in 0..n {
+                    assert_eq!(reused.all(i), fresh.all(i), "{n} particles, particle {i}");
+                    assert_eq!(reused.short(i), fresh.short(i), "{n} particles, particle {i}");
+                }
             }
         }
     }
