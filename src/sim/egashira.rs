@@ -70,19 +70,31 @@ impl Mixture {
 
     /// f_d = k_g (σ/ρ)(1 − e²) c^(1/3) (§4.1): inelastic collisions.
     pub fn f_d(&self, c: f64) -> f64 {
-        self.k_g * self.sigma / self.rho * (1.0 - self.e * self.e) * c.cbrt()
+        self.f_d_of_root(c.cbrt())
+    }
+
+    /// f_d from q = c^(1/3).
+    fn f_d_of_root(&self, q: f64) -> f64 {
+        self.k_g * self.sigma / self.rho * (1.0 - self.e * self.e) * q
     }
 
     /// f_f = k_f (1 − c)^(5/3) c^(−2/3) (§4.1): turbulence of the interstitial water.
     pub fn f_f(&self, c: f64) -> f64 {
-        // Cube roots instead of powf: this runs per particle and step.
-        let (r, q) = ((1.0 - c).cbrt(), c.cbrt());
+        self.f_f_of_root(c, c.cbrt())
+    }
+
+    /// f_f from c and q = c^(1/3). Cube roots instead of powf: this runs
+    /// per particle and step.
+    fn f_f_of_root(&self, c: f64, q: f64) -> f64 {
+        let r = (1.0 - c).cbrt();
         self.k_f * (1.0 - c) * r * r / (q * q)
     }
 
-    /// f = f_d + f_f (§4.1): the dynamic stress is ρ f d² u'².
+    /// f = f_d + f_f (§4.1): the dynamic stress is ρ f d² u'². One cube
+    /// root of c serves both terms (the same value each would take).
     pub fn f(&self, c: f64) -> f64 {
-        self.f_d(c) + self.f_f(c)
+        let q = c.cbrt();
+        self.f_d_of_root(q) + self.f_f_of_root(c, q)
     }
 
     /// H(c) = (1 − e²)/e² + (k_f/k_g)(ρ/σ)(1 − c)^(5/3)/(e² c) (§5.1): the
@@ -482,6 +494,17 @@ mod tests {
         }
         // §7.1: a saturated bed is stable below 21.6° (c̄_e reaches c* there).
         assert_digits(m.tan_theta_equilibrium(m.c_star).atan().to_degrees(), "21.6", "θ_e(c*)");
+    }
+
+    /// f shares one cube root of c between its two terms: the same bits as
+    /// adding f_d and f_f, each with its own.
+    #[test]
+    fn f_is_f_d_plus_f_f_bit_for_bit() {
+        let m = Mixture::seed_defaults(2650.0, 0.00342);
+        for k in 1..=7000 {
+            let c = k as f64 * 1e-4 + 1e-7 * (k % 7) as f64;
+            assert_eq!(m.f(c).to_bits(), (m.f_d(c) + m.f_f(c)).to_bits(), "c = {c}");
+        }
     }
 
     #[test]
