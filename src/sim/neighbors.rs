@@ -23,6 +23,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::particles::{compact, renumber_indices, Kind};
+use super::slices::{set_len, stretches_mut};
 
 /// How neighbour lists are built.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -425,10 +426,10 @@ impl NeighborLists {
         chunks.resize_with(n.div_ceil(CHUNK), Chunk::default);
         chunks.par_iter_mut().enumerate().for_each(|(k, c)| {
             let (first, last) = (k * CHUNK, ((k + 1) * CHUNK).min(n));
-            let Chunk { all, short, lens, near } = c;
-            all.clear();
-            short.clear();
-            lens.clear();
+            let Chunk { all, short, all_lens, short_lens, near } = c;
+            for v in [&mut *all, short, all_lens, short_lens] {
+                v.clear();
+            }
             for i in first..last {
                 near.clear();
                 if wants(i) {
@@ -468,11 +469,14 @@ impl NeighborLists {
                 let (begin, short_begin) = (all.len(), short.len());
                 all.extend(near.iter().map(|e| e.0));
                 short.extend(near.iter().filter(|e| e.1).map(|e| e.0));
-                lens.push(((all.len() - begin) as u32, (short.len() - short_begin) as u32));
+                all_lens.push((all.len() - begin) as u32);
+                short_lens.push((short.len() - short_begin) as u32);
             }
         });
-        join_rows(&chunks, |c| (&c.all, |l: (u32, u32)| l.0), &mut self.start, &mut self.idx);
-        join_rows(&chunks, |c| (&c.short, |l: (u32, u32)| l.1), &mut self.short_start, &mut self.short_idx);
+        let all: Vec<_> = chunks.iter().map(|c| (c.all.as_slice(), c.all_lens.as_slice())).collect();
+        join_rows(&all, &mut self.start, &mut self.idx);
+        let short: Vec<_> = chunks.iter().map(|c| (c.short.as_slice(), c.short_lens.as_slice())).collect();
+        join_rows(&short, &mut self.short_start, &mut self.short_idx);
         self.chunks.0 = chunks;
         debug_assert_eq!(self.start.len(), n + 1);
         debug_assert_eq!(*self.start.last().unwrap_or(&0), self.idx.len());
@@ -602,7 +606,9 @@ impl Rows {
 struct Chunk {
     all: Vec<u32>,
     short: Vec<u32>,
-    lens: Vec<(u32, u32)>,
+    /// Each particle's row lengths in `all` and in `short`.
+    all_lens: Vec<u32>,
+    short_lens: Vec<u32>,
     /// One particle's candidates (index, within the short radius).
     near: Vec<(u32, bool)>,
 }
@@ -624,50 +630,32 @@ impl std::fmt::Debug for Chunks {
     }
 }
 
-/// Joins the blocks' rows into one compressed-row pair (`start`, `idx`):
-/// `part` picks a block's entries and each row's length. The offsets are a
-/// prefix sum over the blocks; the copies and row starts run in parallel,
-/// each block into its own stretch. Buffers keep their length where they
-/// can (no zeroing of what is overwritten anyway).
-fn join_rows<'c, P: Fn((u32, u32)) -> u32 + Sync>(
-    chunks: &'c [Chunk],
-    part: impl Fn(&'c Chunk) -> (&'c Vec<u32>, P) + Sync,
-    start: &mut Vec<usize>,
-    idx: &mut Vec<u32>,
-) {
-    let rows: usize = chunks.iter().map(|c| c.lens.len()).sum();
-    let total: usize = chunks.iter().map(|c| part(c).0.len()).sum();
-    set_len(start, rows + 1);
-    set_len(idx, total);
+/// Joins the blocks' rows, each block's (entries, row lengths), into one
+/// compressed-row pair (`start`, `idx`): each block copies its entries and
+/// writes its row starts into its own stretch, in parallel, from its
+/// offset (a prefix sum over the blocks).
+fn join_rows(blocks: &[(&[u32], &[u32])], start: &mut Vec<usize>, idx: &mut Vec<u32>) {
+    set_len(start, blocks.iter().map(|b| b.1.len()).sum::<usize>() + 1);
+    set_len(idx, blocks.iter().map(|b| b.0.len()).sum());
     start[0] = 0;
-    let (mut starts, mut entries) = (&mut start[1..], &mut idx[..]);
-    let mut jobs = Vec::with_capacity(chunks.len());
-    let mut offset = 0;
-    for c in chunks {
-        let (s, s_rest) = std::mem::take(&mut starts).split_at_mut(c.lens.len());
-        let (e, e_rest) = std::mem::take(&mut entries).split_at_mut(part(c).0.len());
-        jobs.push((c, s, e, offset));
-        (starts, entries) = (s_rest, e_rest);
-        offset += part(c).0.len();
-    }
-    jobs.into_par_iter().for_each(|(c, s, e, offset)| {
-        let (values, len) = part(c);
-        e.copy_from_slice(values);
+    let offsets: Vec<usize> = blocks
+        .iter()
+        .scan(0, |next, b| {
+            let at = *next;
+            *next += b.0.len();
+            Some(at)
+        })
+        .collect();
+    let starts = stretches_mut(&mut start[1..], blocks.iter().map(|b| b.1.len()));
+    let entries = stretches_mut(idx, blocks.iter().map(|b| b.0.len()));
+    (starts, entries, blocks, offsets).into_par_iter().for_each(|(starts, entries, &(values, lens), offset)| {
+        entries.copy_from_slice(values);
         let mut end = offset;
-        for (slot, &l) in s.iter_mut().zip(&c.lens) {
-            end += len(l) as usize;
+        for (slot, &len) in starts.iter_mut().zip(lens) {
+            end += len as usize;
             *slot = end;
         }
     });
-}
-
-/// Sets `v`'s length to `len`, writing zeros only past its old length.
-fn set_len<T: Copy + Default>(v: &mut Vec<T>, len: usize) {
-    if v.len() >= len {
-        v.truncate(len);
-    } else {
-        v.resize(len, T::default());
-    }
 }
 
 /// A uniform grid of square cells over the particles' bounding box, with

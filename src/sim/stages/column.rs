@@ -20,6 +20,7 @@ use rayon::prelude::*;
 use super::MIN_LEN;
 use crate::sim::geometry::BedProfile;
 use crate::sim::kernel::floor_i64;
+use crate::sim::slices::{set_len, stretches_mut};
 
 /// Inputs of the column analysis for one step.
 #[derive(Clone, Copy, Debug)]
@@ -265,6 +266,8 @@ struct Node {
 /// step's node arena (one allocation for all strips, not one each).
 struct Strip<'a> {
     key: i64,
+    /// Where `nodes` starts in the arena (and in the smoothed values).
+    first: usize,
     nodes: &'a [Node],
     top: f64,
 }
@@ -550,17 +553,14 @@ pub fn columns_sorted(input: &ColumnInput, order: &[SortKey]) -> Columns {
 const STRIPS_PER_TASK: usize = 32;
 
 /// The column analysis' buffers, kept between steps so that a step
-/// allocates none of its large arrays (a fresh one is fresh pages to fault
-/// in, and released, pages to unmap: a tenth of a debris step was that).
+/// allocates none of its large arrays (grown by pushes or collected, they
+/// were reallocated, copied and, after a build or a refresh, faulted in).
 #[derive(Debug, Default)]
 pub struct ColumnScratch {
     /// Every strip's profile nodes, ascending height, each strip in a
     /// stretch as long as its members (strip by strip; what a strip did not
     /// fill is stale and never read).
     arena: Vec<Node>,
-    /// Each strip's range of `arena`, and its top member's height (m).
-    spans: Vec<(usize, usize)>,
-    tops: Vec<f64>,
     /// Per arena node, its smoothed (c_above, rho_above, surface): the arena's stretches.
     smoothed: Vec<(f64, f64, f64)>,
     /// [`local_stresses`]' per wanted member (θ, n̂, P_e, τ_drive).
@@ -581,18 +581,10 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
     let lowest = lowest_wanted(input, &order, &ranges);
     // Each strip's nodes, top down, into its own stretch of one arena, as
     // long as its members (it may stop short; reversed in place below).
-    let ColumnScratch { arena, spans, tops, smoothed, .. } = scratch;
+    let ColumnScratch { arena, smoothed, .. } = scratch;
     let total: usize = ranges.iter().map(Run::len).sum();
-    if arena.len() < total {
-        arena.resize(total, Node::default());
-    }
-    let mut parts = Vec::with_capacity(ranges.len());
-    let mut rest = &mut arena[..total];
-    for run in &ranges {
-        let (part, tail) = std::mem::take(&mut rest).split_at_mut(run.len());
-        parts.push(part);
-        rest = tail;
-    }
+    set_len(arena, total);
+    let parts = stretches_mut(arena, ranges.iter().map(Run::len));
     let built: Vec<(usize, f64)> = parts
         .into_par_iter()
         .enumerate()
@@ -634,16 +626,14 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
             (used, top)
         })
         .collect();
-    spans.clear();
-    tops.clear();
+    // A strip's nodes: the first `used` of its stretch.
     let mut first = 0;
-    for (run, &(used, top)) in ranges.iter().zip(&built) {
-        spans.push((first, first + used));
-        tops.push(top);
-        first += run.len();
-    }
-    let strips: Vec<Strip> = (ranges.iter().zip(spans.iter()).zip(tops.iter()))
-        .map(|((run, &(s, e)), &top)| Strip { key: run.key, top, nodes: &arena[s..e] })
+    let strips: Vec<Strip> = (ranges.iter().zip(&built))
+        .map(|(run, &(used, top))| {
+            let strip = Strip { key: run.key, top, first, nodes: &arena[first..first + used] };
+            first += run.len();
+            strip
+        })
         .collect();
 
     for v in [&mut out.c_above, &mut out.rho_above, &mut out.surface] {
@@ -656,16 +646,8 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
     let skipped = |node: &Node| input.skip.is_some_and(|s| s[node.index]);
     // Gather per strip, each into its own stretch of `smoothed` (the arena's
     // order): each particle reads the strips around its own.
-    if smoothed.len() < total {
-        smoothed.resize(total, (0.0, 0.0, 0.0));
-    }
-    let mut rest = &mut smoothed[..total];
-    let mut parts = Vec::with_capacity(strips.len());
-    for (run, strip) in ranges.iter().zip(&strips) {
-        let (part, tail) = std::mem::take(&mut rest).split_at_mut(run.len());
-        parts.push(&mut part[..strip.nodes.len()]);
-        rest = tail;
-    }
+    set_len(smoothed, total);
+    let parts = stretches_mut(smoothed, ranges.iter().map(Run::len));
     parts.into_par_iter().enumerate().with_min_len(STRIPS_PER_TASK).for_each(|(s, part)| {
         let strip = &strips[s];
         let near: Vec<(&Strip, f64)> = (s.saturating_sub(input.smoothing)..(s + input.smoothing + 1).min(strips.len()))
@@ -688,8 +670,8 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
             *slot = (wc / wsum, wr / wsum, ws / wsum);
         }
     });
-    for &(s, e) in spans.iter() {
-        for (node, &(c, r, z)) in arena[s..e].iter().zip(&smoothed[s..e]).filter(|(node, _)| !skipped(node)) {
+    for strip in &strips {
+        for (node, &(c, r, z)) in strip.nodes.iter().zip(&smoothed[strip.first..]).filter(|(node, _)| !skipped(node)) {
             out.c_above[node.index] = c;
             out.rho_above[node.index] = r;
             out.surface[node.index] = z;
