@@ -212,6 +212,13 @@ pub struct Viscosity<'a> {
 
 /// a_i = (1/ρ_i) · 2·dim/(λ n0_L) Σ_j η_ij (u_j − u_i) w(r_ij, r_e^L) (m/s²)
 /// for fluid particles; 0 elsewhere.
+///
+/// Every pair is evaluated from both ends. Evaluating each fluid–fluid pair
+/// once and negating its term at the other end keeps the bits (w and η_ij
+/// are symmetric bit for bit), but when tried it made the entrainment step
+/// 1.13–1.19× slower: only 28 % of the list entries there are such pairs (a
+/// quarter are bed partners), and finding the partner's term cost more than
+/// the square roots and divisions it saved.
 #[allow(clippy::too_many_arguments)]
 pub fn variable_viscous_acceleration(
     params: &SolverParams,
