@@ -217,8 +217,9 @@ pub struct Viscosity<'a> {
 /// once and negating its term at the other end keeps the bits (w and η_ij
 /// are symmetric bit for bit), but when tried it made the entrainment step
 /// 1.13–1.19× slower: only 28 % of the list entries there are such pairs (a
-/// quarter are bed partners), and finding the partner's term cost more than
-/// the square roots and divisions it saved.
+/// quarter are bed partners), and storing each term and finding the
+/// partner's cost more than the square roots and divisions it saved. The
+/// same scheme for the water Laplacian made the dam break 1.29× slower.
 #[allow(clippy::too_many_arguments)]
 pub fn variable_viscous_acceleration(
     params: &SolverParams,
