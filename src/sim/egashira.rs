@@ -86,7 +86,11 @@ impl Mixture {
     /// f_f from c and q = c^(1/3). Cube roots instead of powf: this runs
     /// per particle and step.
     fn f_f_of_root(&self, c: f64, q: f64) -> f64 {
-        let r = (1.0 - c).cbrt();
+        self.f_f_of_roots(c, q, (1.0 - c).cbrt())
+    }
+
+    /// f_f from c, q = c^(1/3) and r = (1 − c)^(1/3).
+    fn f_f_of_roots(&self, c: f64, q: f64, r: f64) -> f64 {
         self.k_f * (1.0 - c) * r * r / (q * q)
     }
 
@@ -106,9 +110,13 @@ impl Mixture {
     /// H(c) and H'(c) together, from one cube root of 1 − c ((1 − c)^(5/3) =
     /// (1 − c) r², (1 − c)^(2/3) = r²): these run per particle and step.
     fn h_and_prime(&self, c: f64) -> (f64, f64) {
+        self.h_and_prime_of_root(c, (1.0 - c).cbrt())
+    }
+
+    /// [`Mixture::h_and_prime`] given r = (1 − c)^(1/3).
+    fn h_and_prime_of_root(&self, c: f64, r: f64) -> (f64, f64) {
         let e2 = self.e * self.e;
         let k = self.k_f / self.k_g * self.rho / self.sigma / e2;
-        let r = (1.0 - c).cbrt();
         let r2 = r * r;
         ((1.0 - e2) / e2 + k * (1.0 - c) * r2 / c, -k * r2 * (1.0 + 2.0 * c / 3.0) / (c * c))
     }
@@ -151,13 +159,35 @@ impl Mixture {
     /// tangent and a cosine) taken from `memo` when their argument is the
     /// last one's: a loop over particles passes one memo along.
     pub fn gce_memo(&self, memo: &mut GceMemo, c: f64, pe: f64, theta: f64, gravity: f64, l0: f64) -> f64 {
+        self.gce_known(memo, None, c, pe, theta, gravity, l0)
+    }
+
+    /// [`Mixture::gce_memo`], with α and (1 − c)^(1/3) taken from `known`
+    /// when it is of this c_eff (the viscosity of the step computed them).
+    #[expect(clippy::too_many_arguments, reason = "the arguments of gce, a memo and what is known")]
+    pub fn gce_known(
+        &self,
+        memo: &mut GceMemo,
+        known: Option<&Shared>,
+        c: f64,
+        pe: f64,
+        theta: f64,
+        gravity: f64,
+        l0: f64,
+    ) -> f64 {
         let c = self.c_eff(c);
         // F, F′ and G from one α and one (H, H′): the same formulas as
         // `big_f`, `big_f_prime` and `big_g`, evaluated once per particle.
-        let (a, h, hp) = memo.of_c.get(c, |c| {
-            let (h, hp) = self.h_and_prime(c);
-            (self.alpha(c), h, hp)
-        });
+        let (a, h, hp) = match known {
+            Some(s) if s.c.to_bits() == c.to_bits() => {
+                let (h, hp) = self.h_and_prime_of_root(c, s.r);
+                (s.alpha, h, hp)
+            }
+            _ => memo.of_c.get(c, |c| {
+                let (h, hp) = self.h_and_prime(c);
+                (self.alpha(c), h, hp)
+            }),
+        };
         let (tan, cos) = memo.of_theta.get(theta, |theta| (flat_tan(theta), theta.cos()));
         let f = a * self.tan_phi + (1.0 - a) * h;
         let fp = a / (5.0 * c) * (self.tan_phi - h) + (1.0 - a) * hp;
@@ -185,8 +215,21 @@ impl Mixture {
     /// η_eff = α P_e tan φs / γ̇ + ρ f d² γ̇. Lets a caller evaluate η at
     /// several overburdens (the particle and its bed face) for one c.
     pub fn viscosity_factors(&self, c: f64) -> (f64, f64) {
+        self.viscosity_factors_of(&self.shared(c))
+    }
+
+    /// [`Mixture::viscosity_factors`] from what they share with gc_e.
+    pub fn viscosity_factors_of(&self, s: &Shared) -> (f64, f64) {
+        let q = s.c.cbrt();
+        let f = self.f_d_of_root(q) + self.f_f_of_roots(s.c, q, s.r);
+        (s.alpha, self.rho * f * self.d * self.d)
+    }
+
+    /// α and (1 − c)^(1/3) at c_eff: what the viscosity and the equilibrium
+    /// gradient of one particle share (a power and a cube root).
+    pub fn shared(&self, c: f64) -> Shared {
         let c = self.c_eff(c);
-        (self.alpha(c), self.rho * self.f(c) * self.d * self.d)
+        Shared { c, alpha: self.alpha(c), r: (1.0 - c).cbrt() }
     }
 
     /// Static (contact) normal stress p_s = (c_eff/c*)^(1/5) P_e (Pa) of §4.5;
@@ -242,6 +285,26 @@ impl<T: Copy> Memo<T> {
                 v
             }
         }
+    }
+}
+
+/// α = (c/c*)^(1/5) and r = (1 − c)^(1/3) at `c` (= c_eff): a pure
+/// function of `c`, so a value kept from any particle or step is right
+/// wherever its `c` matches in bits. `UNKNOWN` matches no concentration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shared {
+    pub c: f64,
+    pub alpha: f64,
+    pub r: f64,
+}
+
+impl Shared {
+    pub const UNKNOWN: Shared = Shared { c: f64::NAN, alpha: f64::NAN, r: f64::NAN };
+}
+
+impl Default for Shared {
+    fn default() -> Self {
+        Shared::UNKNOWN
     }
 }
 
@@ -504,6 +567,30 @@ mod tests {
         for k in 1..=7000 {
             let c = k as f64 * 1e-4 + 1e-7 * (k % 7) as f64;
             assert_eq!(m.f(c).to_bits(), (m.f_d(c) + m.f_f(c)).to_bits(), "c = {c}");
+        }
+    }
+
+    /// What the viscosity hands on to gc_e changes no bit: with its own
+    /// concentration's α and root, with another's (not used), or with none.
+    #[test]
+    fn gce_from_shared_factors_is_gce_bit_for_bit() {
+        let m = Mixture::seed_defaults(2650.0, 0.00342);
+        let mut memo = GceMemo::default();
+        for k in 0..=7000 {
+            let c = k as f64 * 1e-4 + 1e-7 * (k % 7) as f64;
+            let (pe, theta) = (10.0 + k as f64, deg(2.0 + (k % 15) as f64));
+            let want = m.gce(c, pe, theta, G, 0.01).to_bits();
+            let other = m.shared(c + 0.05);
+            for known in [Some(&m.shared(c)), Some(&other), Some(&Shared::UNKNOWN), None] {
+                assert_eq!(m.gce_known(&mut memo, known, c, pe, theta, G, 0.01).to_bits(), want, "c = {c}");
+            }
+            // The factors from the shared ones are α and ρ f d² as `f` gives them.
+            let ce = m.c_eff(c);
+            let (a, dynamic) = m.viscosity_factors_of(&m.shared(c));
+            assert_eq!(
+                (a.to_bits(), dynamic.to_bits()),
+                (m.alpha(ce).to_bits(), (m.rho * m.f(ce) * m.d * m.d).to_bits())
+            );
         }
     }
 

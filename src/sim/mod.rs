@@ -107,6 +107,9 @@ struct Workspace {
     wall_depth: Vec<f64>,
     /// Viscosity cap η_max = max(ρ_i ν_max, ρ_i ν) of the step (Pa s).
     eta_cap: Vec<f64>,
+    /// What a debris particle's viscosity and gc_e share (α, (1 − c)^(1/3)):
+    /// keyed by c for the simulation's one mixture, so a stale entry is never wrong.
+    shared: Vec<egashira::Shared>,
     /// Local bed frame and column stresses per column member (MODEL.md §4.5).
     stresses: BedStresses,
     /// The wall segments that are beds, for β_i.
@@ -198,6 +201,7 @@ impl Workspace {
             v.resize(n, 0.0);
         }
         self.stresses.normal.resize(n, [0.0, 1.0]);
+        self.shared.resize(n, egashira::Shared::UNKNOWN);
     }
 }
 

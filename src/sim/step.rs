@@ -325,6 +325,7 @@ pub(super) fn viscous(
         eta: &mut work.eta,
         eta_face: &mut work.eta_face,
         eta_cap: &mut work.eta_cap,
+        shared: &mut work.shared,
     };
     let counts = stages::rheology::effective_viscosity(params, size.viscosity, nu_max, input, out);
     let visc = stages::rheology::Viscosity { eta: &work.eta, eta_face: &work.eta_face, ghost: Some(&work.wall_depth) };
@@ -415,7 +416,8 @@ pub(super) fn transfer(
         None => member,
     };
     let (pe, theta) = (&work.stresses.pe, &work.stresses.theta);
-    stages::transfer::equilibrium_gradients(m, member, &p.c, pe, theta, g, params.l0, deep, &mut work.gce);
+    let known = Some(work.shared.as_slice());
+    stages::transfer::equilibrium_gradients(m, member, known, &p.c, pe, theta, g, params.l0, deep, &mut work.gce);
     work.fixed.clear();
     work.fixed.extend(p.kind.iter().map(|&k| k == Kind::Static));
     let input = stages::transfer::TransferInput {

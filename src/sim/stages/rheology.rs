@@ -15,6 +15,7 @@ use rayon::prelude::*;
 use super::column::Strips;
 use super::viscosity::Cloud;
 use super::MIN_LEN;
+use crate::sim::egashira::Shared;
 use crate::sim::geometry::{signed_distance, Polyline};
 use crate::sim::kernel::{for_lanes, harmonic_means, pair_block, LANES};
 use crate::sim::params::SolverParams;
@@ -89,6 +90,8 @@ pub struct ViscosityOutput<'a> {
     pub eta: &'a mut [f64],
     pub eta_face: &'a mut [f64],
     pub eta_cap: &'a mut [f64],
+    /// α and (1 − c)^(1/3) of each debris particle, for its gc_e (others keep theirs).
+    pub shared: &'a mut [Shared],
 }
 
 /// The per-particle viscosity of MODEL.md §4.3–4.6: η_eff = α P_e tan φs / γ̇ +
@@ -105,11 +108,11 @@ pub fn effective_viscosity(
     out: ViscosityOutput,
 ) -> (usize, usize) {
     let m = &params.mixture;
-    (out.eta, out.eta_face, out.eta_cap)
+    (out.eta, out.eta_face, out.eta_cap, out.shared)
         .into_par_iter()
         .enumerate()
         .with_min_len(MIN_LEN)
-        .map(|(i, (eta, face, eta_cap))| {
+        .map(|(i, (eta, face, eta_cap, shared))| {
             // STATIC: only their floor would be written, and only mobile particles read η.
             if v.skip.is_some_and(|s| s[i]) {
                 return (0, 0);
@@ -123,7 +126,8 @@ pub fn effective_viscosity(
                 return (0, 0);
             }
             // Factors shared by the particle and its bed face.
-            let (alpha, dynamic) = m.viscosity_factors(v.c[i]);
+            *shared = m.shared(v.c[i]);
+            let (alpha, dynamic) = m.viscosity_factors_of(shared);
             let g = v.gamma[i].max(crate::sim::egashira::GAMMA_DOT_EPS);
             let yield_per_pe = alpha * m.tan_phi / g;
             let raw = yield_per_pe * v.pe[i] + dynamic * g;

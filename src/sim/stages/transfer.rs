@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
-use crate::sim::egashira::GceMemo;
+use crate::sim::egashira::{GceMemo, Shared};
 use crate::sim::kernel::{pair_block, LANES};
 
 /// Per-step inputs besides the geometry.
@@ -83,11 +83,14 @@ fn pair_active(t: &TransferInput, i: usize, j: usize) -> bool {
 /// The equilibrium concentration gradient g c_e,i of every exchanging
 /// particle (MODEL.md §5.2; 0 for others), from its c, P_e (Pa) and bed
 /// angle θ (rad); `g` is |gravity| (m/s²), `l0` (m). Skipped particles (the
-/// active set's deep ones) are read by no pair that exchanges.
+/// active set's deep ones) are read by no pair that exchanges. `known`: per
+/// particle, α and (1 − c)^(1/3) where the viscosity computed them (used
+/// where their c matches).
 #[expect(clippy::too_many_arguments, reason = "plain slices in, one slice out, like every stage")]
 pub fn equilibrium_gradients(
     m: &crate::sim::egashira::Mixture,
     member: &[bool],
+    known: Option<&[Shared]>,
     c: &[f64],
     pe: &[f64],
     theta: &[f64],
@@ -101,7 +104,7 @@ pub fn equilibrium_gradients(
         if skip.is_some_and(|s| s[i]) {
             return;
         }
-        *gce = if member[i] { m.gce_memo(memo, c[i], pe[i], theta[i], g, l0) } else { 0.0 };
+        *gce = if member[i] { m.gce_known(memo, known.map(|k| &k[i]), c[i], pe[i], theta[i], g, l0) } else { 0.0 };
     });
 }
 
