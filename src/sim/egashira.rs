@@ -80,25 +80,24 @@ impl Mixture {
 
     /// f_f = k_f (1 − c)^(5/3) c^(−2/3) (§4.1): turbulence of the interstitial water.
     pub fn f_f(&self, c: f64) -> f64 {
-        self.f_f_of_root(c, c.cbrt())
+        self.f_f_of_roots(c, c.cbrt(), (1.0 - c).cbrt())
     }
 
-    /// f_f from c and q = c^(1/3). Cube roots instead of powf: this runs
-    /// per particle and step.
-    fn f_f_of_root(&self, c: f64, q: f64) -> f64 {
-        self.f_f_of_roots(c, q, (1.0 - c).cbrt())
-    }
-
-    /// f_f from c, q = c^(1/3) and r = (1 − c)^(1/3).
+    /// f_f from c, q = c^(1/3) and r = (1 − c)^(1/3). Cube roots instead of
+    /// powf: this runs per particle and step.
     fn f_f_of_roots(&self, c: f64, q: f64, r: f64) -> f64 {
         self.k_f * (1.0 - c) * r * r / (q * q)
     }
 
-    /// f = f_d + f_f (§4.1): the dynamic stress is ρ f d² u'². One cube
-    /// root of c serves both terms (the same value each would take).
+    /// f = f_d + f_f (§4.1): the dynamic stress is ρ f d² u'².
     pub fn f(&self, c: f64) -> f64 {
-        let q = c.cbrt();
-        self.f_d_of_root(q) + self.f_f_of_root(c, q)
+        self.f_of_roots(c, c.cbrt(), (1.0 - c).cbrt())
+    }
+
+    /// f from c and its roots q = c^(1/3), r = (1 − c)^(1/3): one cube root
+    /// of c serves both terms (the same value each would take).
+    fn f_of_roots(&self, c: f64, q: f64, r: f64) -> f64 {
+        self.f_d_of_root(q) + self.f_f_of_roots(c, q, r)
     }
 
     /// H(c) = (1 − e²)/e² + (k_f/k_g)(ρ/σ)(1 − c)^(5/3)/(e² c) (§5.1): the
@@ -152,23 +151,18 @@ impl Mixture {
     /// exists where G < 0, above about 19.2°). `pe` in Pa, `gravity` in m/s²,
     /// `l0` in m.
     pub fn gce(&self, c: f64, pe: f64, theta: f64, gravity: f64, l0: f64) -> f64 {
-        self.gce_memo(&mut GceMemo::default(), c, pe, theta, gravity, l0)
+        self.gce_memo(&mut GceMemo::default(), &Shared::UNKNOWN, c, pe, theta, gravity, l0)
     }
 
     /// [`Mixture::gce`], with the library calls (a power, a cube root, a
-    /// tangent and a cosine) taken from `memo` when their argument is the
-    /// last one's: a loop over particles passes one memo along.
-    pub fn gce_memo(&self, memo: &mut GceMemo, c: f64, pe: f64, theta: f64, gravity: f64, l0: f64) -> f64 {
-        self.gce_known(memo, None, c, pe, theta, gravity, l0)
-    }
-
-    /// [`Mixture::gce_memo`], with α and (1 − c)^(1/3) taken from `known`
-    /// when it is of this c_eff (the viscosity of the step computed them).
+    /// tangent and a cosine) taken from `known` when it is of this c_eff
+    /// (the step's viscosity computed them), else from `memo` when their
+    /// argument is the last one's: a loop over particles passes one memo along.
     #[expect(clippy::too_many_arguments, reason = "the arguments of gce, a memo and what is known")]
-    pub fn gce_known(
+    pub fn gce_memo(
         &self,
         memo: &mut GceMemo,
-        known: Option<&Shared>,
+        known: &Shared,
         c: f64,
         pe: f64,
         theta: f64,
@@ -178,15 +172,14 @@ impl Mixture {
         let c = self.c_eff(c);
         // F, F′ and G from one α and one (H, H′): the same formulas as
         // `big_f`, `big_f_prime` and `big_g`, evaluated once per particle.
-        let (a, h, hp) = match known {
-            Some(s) if s.c.to_bits() == c.to_bits() => {
-                let (h, hp) = self.h_and_prime_of_root(c, s.r);
-                (s.alpha, h, hp)
-            }
-            _ => memo.of_c.get(c, |c| {
+        let (a, h, hp) = if known.c.to_bits() == c.to_bits() {
+            let (h, hp) = self.h_and_prime_of_root(c, known.r);
+            (known.alpha, h, hp)
+        } else {
+            memo.of_c.get(c, |c| {
                 let (h, hp) = self.h_and_prime(c);
                 (self.alpha(c), h, hp)
-            }),
+            })
         };
         let (tan, cos) = memo.of_theta.get(theta, |theta| (flat_tan(theta), theta.cos()));
         let f = a * self.tan_phi + (1.0 - a) * h;
@@ -220,9 +213,7 @@ impl Mixture {
 
     /// [`Mixture::viscosity_factors`] from what they share with gc_e.
     pub fn viscosity_factors_of(&self, s: &Shared) -> (f64, f64) {
-        let q = s.c.cbrt();
-        let f = self.f_d_of_root(q) + self.f_f_of_roots(s.c, q, s.r);
-        (s.alpha, self.rho * f * self.d * self.d)
+        (s.alpha, self.rho * self.f_of_roots(s.c, s.c.cbrt(), s.r) * self.d * self.d)
     }
 
     /// α and (1 − c)^(1/3) at c_eff: what the viscosity and the equilibrium
@@ -470,7 +461,7 @@ mod tests {
         for (k, (&c, &t)) in cs.iter().zip(&thetas).cycle().take(40).enumerate() {
             let pe = [120.0, 0.0, 3.5][k % 3];
             let fresh = m.gce(c, pe, deg(t), G, l0);
-            let kept = m.gce_memo(&mut memo, c, pe, deg(t), G, l0);
+            let kept = m.gce_memo(&mut memo, &Shared::UNKNOWN, c, pe, deg(t), G, l0);
             let same = kept.to_bits() == fresh.to_bits() || kept.is_nan() && fresh.is_nan();
             assert!(same, "call {k}: c {c}, θ {t}°, P_e {pe}: {kept} against {fresh}");
         }
@@ -571,7 +562,7 @@ mod tests {
     }
 
     /// What the viscosity hands on to gc_e changes no bit: with its own
-    /// concentration's α and root, with another's (not used), or with none.
+    /// concentration's α and root, with another's (not used), or with `UNKNOWN`.
     #[test]
     fn gce_from_shared_factors_is_gce_bit_for_bit() {
         let m = Mixture::seed_defaults(2650.0, 0.00342);
@@ -581,8 +572,8 @@ mod tests {
             let (pe, theta) = (10.0 + k as f64, deg(2.0 + (k % 15) as f64));
             let want = m.gce(c, pe, theta, G, 0.01).to_bits();
             let other = m.shared(c + 0.05);
-            for known in [Some(&m.shared(c)), Some(&other), Some(&Shared::UNKNOWN), None] {
-                assert_eq!(m.gce_known(&mut memo, known, c, pe, theta, G, 0.01).to_bits(), want, "c = {c}");
+            for known in [&m.shared(c), &other, &Shared::UNKNOWN] {
+                assert_eq!(m.gce_memo(&mut memo, known, c, pe, theta, G, 0.01).to_bits(), want, "c = {c}");
             }
             // The factors from the shared ones are α and ρ f d² as `f` gives them.
             let ce = m.c_eff(c);

@@ -416,7 +416,7 @@ pub(super) fn transfer(
         None => member,
     };
     let (pe, theta) = (&work.stresses.pe, &work.stresses.theta);
-    let known = Some(work.shared.as_slice());
+    let known = &work.shared;
     stages::transfer::equilibrium_gradients(m, member, known, &p.c, pe, theta, g, params.l0, deep, &mut work.gce);
     work.fixed.clear();
     work.fixed.extend(p.kind.iter().map(|&k| k == Kind::Static));

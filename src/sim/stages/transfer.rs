@@ -90,7 +90,7 @@ fn pair_active(t: &TransferInput, i: usize, j: usize) -> bool {
 pub fn equilibrium_gradients(
     m: &crate::sim::egashira::Mixture,
     member: &[bool],
-    known: Option<&[Shared]>,
+    known: &[Shared],
     c: &[f64],
     pe: &[f64],
     theta: &[f64],
@@ -104,7 +104,7 @@ pub fn equilibrium_gradients(
         if skip.is_some_and(|s| s[i]) {
             return;
         }
-        *gce = if member[i] { m.gce_known(memo, known.map(|k| &k[i]), c[i], pe[i], theta[i], g, l0) } else { 0.0 };
+        *gce = if member[i] { m.gce_memo(memo, &known[i], c[i], pe[i], theta[i], g, l0) } else { 0.0 };
     });
 }
 
