@@ -270,20 +270,46 @@ fn fit_ms(points: impl Iterator<Item = (usize, f64)>) -> Line {
     Line { a, b }
 }
 
-/// Measures the states and projects the Iwata run at each Courant number.
-/// `steps` timed steps per state.
-pub fn project_iwata(history: History, courants: &[f64], steps: u64) -> Result<ProjectReport, String> {
-    let iwata = Case::from_text(IWATA_SCENE, "iwata-2013-entrainment (built in)", &[]).map_err(|e| e.to_string())?;
-    let mut states = vec![measure("iwata t = 0.01 s", &iwata, 0.01, steps)?];
+/// The scenes a projection measures: the Iwata scene itself and the
+/// entrainment state at each of [`LAYER_TOPS`], labelled, with `solver`
+/// overrides (`solver.*` fields only, e.g. the Verlet skin) applied to
+/// every one, so that a speed setting is judged on the whole run before a
+/// run uses it. The Courant number is not one of them: the projection
+/// takes its own (`--courants`).
+pub fn projection_cases(solver: &[(String, String)]) -> Result<(Case, Vec<(String, Case)>), String> {
+    if let Some((key, _)) = solver.iter().find(|(k, _)| !k.starts_with("solver.")) {
+        return Err(format!("--set {key}: a projection takes solver.* overrides only (its scenes are built in)"));
+    }
+    if solver.iter().any(|(k, _)| k == "solver.courant") {
+        return Err("--set solver.courant: a projection takes its Courant numbers from --courants".to_string());
+    }
+    let iwata = Case::from_text(IWATA_SCENE, "iwata-2013-entrainment (built in)", solver).map_err(|e| e.to_string())?;
+    let mut states = vec![];
     for top in LAYER_TOPS {
-        let set = vec![
+        let mut set = vec![
             ("scene.fluid.1.max.1".to_string(), format!("{top}")),
             ("solver.reference_depth".to_string(), format!("{top}")),
         ];
+        set.extend(solver.iter().cloned());
         let case =
             Case::from_text(ENTRAINMENT_SCENE, "bench-entrainment (built in)", &set).map_err(|e| e.to_string())?;
-        let label = format!("entrainment, layer {:.0} cm", (top - 0.1) * 100.0);
-        states.push(measure(&label, &case, 0.002, steps)?);
+        states.push((format!("entrainment, layer {:.0} cm", (top - 0.1) * 100.0), case));
+    }
+    Ok((iwata, states))
+}
+
+/// Measures the states of [`projection_cases`] (`cases`) and projects the
+/// Iwata run at each Courant number; `steps` timed steps per state.
+pub fn project_iwata(
+    history: History,
+    courants: &[f64],
+    steps: u64,
+    cases: (Case, Vec<(String, Case)>),
+) -> Result<ProjectReport, String> {
+    let (iwata, entrainment) = cases;
+    let mut states = vec![measure("iwata t = 0.01 s", &iwata, 0.01, steps)?];
+    for (label, case) in &entrainment {
+        states.push(measure(label, case, 0.002, steps)?);
     }
     let costs = Costs {
         step: fit_ms(states.iter().map(|s| (s.mobile, s.steady_ms))),
@@ -312,6 +338,27 @@ pub fn project_iwata(history: History, courants: &[f64], steps: u64) -> Result<P
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn solver_overrides_reach_every_measured_scene_and_others_are_refused() {
+        let set = [("solver.neighbor_skin".to_string(), "0.12".to_string())];
+        let (iwata, entrainment) = projection_cases(&set).unwrap();
+        assert_eq!(entrainment.len(), LAYER_TOPS.len());
+        for case in std::iter::once(&iwata).chain(entrainment.iter().map(|(_, c)| c)) {
+            assert_eq!(case.file.solver.neighbor_skin, 0.12);
+        }
+        // The layer tops stay the projection's own.
+        let depths: Vec<Option<f64>> = entrainment.iter().map(|(_, c)| c.file.solver.reference_depth).collect();
+        assert_eq!(depths, LAYER_TOPS.map(Some));
+        let (plain, _) = projection_cases(&[]).unwrap();
+        assert_eq!(plain.file.solver.neighbor_skin, 0.4);
+        for key in ["scene.spacing", "solver.courant"] {
+            let err = projection_cases(&[(key.to_string(), "0.01".to_string())]).unwrap_err();
+            assert!(err.contains(key), "{err}");
+        }
+        let err = projection_cases(&[("solver.neighbor_skin".to_string(), "-1".to_string())]).unwrap_err();
+        assert!(err.contains("solver.neighbor_skin"), "{err}");
+    }
 
     #[test]
     fn the_line_fit_recovers_a_line() {

@@ -42,6 +42,8 @@ pub struct BenchArgs {
     /// Instead: project the wall time of a seed scene at full resolution
     /// (`iwata`: l0 = 0.25 cm, t = 0–20 s) from costs per step measured now
     /// at representative states, along the flow history of a run of it.
+    /// `--set` takes solver.* fields here (e.g. solver.neighbor_skin=0.12),
+    /// applied to every measured state; the Courant numbers are --courants.
     #[arg(long, value_name = "SCENE", value_parser = ["iwata"])]
     project: Option<String>,
     /// With --project: the results.h5 of a run of the scene (any spacing)
@@ -61,8 +63,10 @@ fn project(a: &BenchArgs) -> anyhow::Result<u8> {
     let Some(path) = &a.history else {
         return Err(super::invalid("--project needs --history FILE: the results.h5 of a run of the scene (e.g. the coarse run in campaigns/README.md)"));
     };
+    let cases = bench::project::projection_cases(&a.solver.set).map_err(super::invalid)?;
     let history = bench::project::History::read(path).map_err(super::invalid)?;
-    let (report, _) = with_threads(a.solver.threads, || bench::project::project_iwata(history, &a.courants, a.steps))?;
+    let (report, _) =
+        with_threads(a.solver.threads, || bench::project::project_iwata(history, &a.courants, a.steps, cases))?;
     let r = report.map_err(|m| super::Exit { code: super::EXIT_DIVERGED, message: format!("projection: {m}") })?;
     if a.json {
         println!("{}", serde_json::to_string(&r)?);

@@ -430,8 +430,9 @@ fn h5dump_reads_results() {
     }
 }
 
-/// `bench --project` needs a history, and a history must be a results file:
-/// both refusals exit 2 and name what is missing, before anything is measured.
+/// `bench --project` needs a history, a history must be a results file, and
+/// `--set` may only change solver fields other than the Courant number:
+/// each refusal exits 2 and names what is wrong, before anything is measured.
 #[test]
 fn bench_project_refuses_a_missing_or_bad_history() {
     let o = mpsdf().args(["bench", "--project", "iwata"]).output().unwrap();
@@ -443,6 +444,14 @@ fn bench_project_refuses_a_missing_or_bad_history() {
     let o = mpsdf().args(["bench", "--project", "iwata", "--history"]).arg(&bad).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
     assert!(text(&o.stderr).contains("not-results.h5"), "{}", text(&o.stderr));
+    // Its scenes are built in: --set takes solver fields only, and no Courant number.
+    for set in ["scene.spacing=0.01", "solver.courant=0.02", "solver.neighbor_skin=-1"] {
+        let o =
+            mpsdf().args(["bench", "--project", "iwata", "--history"]).arg(&bad).args(["--set", set]).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{set}: {}", text(&o.stderr));
+        let key = set.split('=').next().unwrap();
+        assert!(text(&o.stderr).contains(key), "{set}: {}", text(&o.stderr));
+    }
 }
 
 /// `bench --window-from T`: the scene run to T, then the same simulated
