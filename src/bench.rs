@@ -41,6 +41,9 @@ pub struct BenchReport {
     /// skipped per timed step (0 with it off).
     pub active_set: bool,
     pub deep_per_step: f64,
+    /// The mean number of other fixed particles with no mobile particle in
+    /// their short list, whose pair stages were skipped too (0 with it off).
+    pub quiet_per_step: f64,
     /// (Fluid + STATIC) particles × steps / seconds: every particle the
     /// solver stages treat as material.
     pub particle_steps_per_second: f64,
@@ -240,13 +243,14 @@ pub fn bench(
     sim.invalidate_lists();
     sim.reset_stage_times();
     let builds0 = sim.list_builds();
-    let mut deep = 0usize;
+    let (mut deep, mut quiet) = (0usize, 0usize);
     let mut mobile = 0usize;
     let cpu0 = process_cpu_seconds();
     let t0 = Instant::now();
     for _ in 0..steps {
         mobile += sim.state().particles.count(Kind::Fluid);
-        deep += sim.step()?.deep;
+        let r = sim.step()?;
+        (deep, quiet) = (deep + r.deep, quiet + r.quiet);
     }
     let seconds = t0.elapsed().as_secs_f64();
     let cpu_seconds = process_cpu_seconds() - cpu0;
@@ -276,6 +280,7 @@ pub fn bench(
         static_particles: fixed,
         active_set: sim.params.active_set,
         deep_per_step: deep as f64 / steps.max(1) as f64,
+        quiet_per_step: quiet as f64 / steps.max(1) as f64,
         particle_steps_per_second: (fluid + fixed) as f64 * steps as f64 / seconds.max(1e-12),
         neighbors_per_particle,
         list_builds_per_step: builds as f64 / steps.max(1) as f64,

@@ -204,7 +204,10 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
         r.scene, r.particles, r.static_particles, r.total_particles, r.spacing, r.steps, r.threads, r.neighbor_search
     );
     if r.active_set {
-        println!("  active set: {:.0} deep fixed particles (walls, dummies, bed) skipped per step", r.deep_per_step);
+        println!(
+            "  active set: {:.0} deep fixed particles (walls, dummies, bed) skipped per step, and the pair stages of {:.0} more with no mobile particle near",
+            r.deep_per_step, r.quiet_per_step
+        );
     }
     println!("  {:.3} M (fluid + static) particle-steps/s ({:.3} s), {:.1} neighbours per particle, {:.2} list builds per step", r.particle_steps_per_second / 1e6, r.seconds, r.neighbors_per_particle, r.list_builds_per_step);
     println!(

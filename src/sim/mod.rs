@@ -129,6 +129,8 @@ struct Workspace {
     /// step, where the active set was decided (only with `params.active_set`):
     /// nothing else moves in a step.
     mobile_start: Vec<(u32, f64, f64)>,
+    /// The pair mask of the stages at one position set (`step::quiet`), kept between uses.
+    quiet: Vec<bool>,
     /// Steps whose motion exceeded the active set's margin, so that the rest
     /// of the step ran without it (diagnostics only).
     active_fallbacks: u64,
@@ -251,6 +253,10 @@ pub struct StepReport {
     /// Deep STATIC particles the active set skipped this step (0 with it off,
     /// or when the step had to fall back to computing everything).
     pub deep: usize,
+    /// Fixed particles besides the deep ones with no mobile particle in their
+    /// short list, whose pair stages at r* were skipped too
+    /// (`stages::active::quiet`; 0 where `deep` is).
+    pub quiet: usize,
 }
 
 /// A running simulation: parameters, wall geometry (for checks), state, scratch.
@@ -372,8 +378,14 @@ impl Simulation {
             timed(&mut times.forces, || step::collisions(params, p, work));
         }
         // 6. Number density and pressure at r*; 7. CMPS gradient and corrector.
-        timed(&mut times.density, || step::number_density(params, p, step::pairs(&deep), work));
-        timed(&mut times.pressure, || step::pressure(params, &size, p, step::pairs(&deep), work));
+        let quiet = timed(&mut times.neighbours, || step::quiet(step::pairs(&deep), &p.kind, work));
+        let quiet_count = quiet.as_ref().map_or(0, |(_, count)| count - deep_count);
+        let quiet = quiet.map(|(mask, _)| mask);
+        timed(&mut times.density, || step::number_density(params, p, quiet.as_deref(), work));
+        timed(&mut times.pressure, || step::pressure(params, &size, p, quiet.as_deref(), work));
+        if let Some(mask) = quiet {
+            work.quiet = mask;
+        }
         timed(&mut times.integrate, || step::correct(params, state, buffer.as_ref(), dt, work));
 
         // The transfer and the bed rules at r^{n+1} must not read a deep particle either.
@@ -415,7 +427,8 @@ impl Simulation {
         work.times = times;
         work.member = member;
         let deep = if deep.is_some() { deep_count } else { 0 };
-        result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised, deep })
+        let quiet = if deep > 0 { quiet_count } else { 0 };
+        result.map(|()| StepReport { size, u_max, at_cap, debris, stopped, mobilised, deep, quiet })
     }
 
     /// The state: particles, time, step and the running totals.

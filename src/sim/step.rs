@@ -153,6 +153,19 @@ pub(super) fn pairs(deep: &Option<Deep>) -> Option<&[bool]> {
     deep.as_ref().map(|d| d.pairs.as_slice())
 }
 
+/// The pair mask of the stages at the positions the lists were just
+/// ensured for (`stages::active::quiet`): the deep particles and the fixed
+/// ones no mobile particle is near. None while there is no active set
+/// (off, nothing deep, or dropped this step). Give the mask back to
+/// `work.quiet` after use, so a step allocates none. With the mask, how
+/// many particles are in it.
+pub(super) fn quiet(deep: Option<&[bool]>, kind: &[Kind], work: &mut Workspace) -> Option<(Vec<bool>, usize)> {
+    let deep = deep?;
+    let mut mask = std::mem::take(&mut work.quiet);
+    let count = stages::active::quiet(kind, &work.lists, deep, &mut mask);
+    Some((mask, count))
+}
+
 /// Keeps the active set for the rest of the step only while no mobile
 /// particle has moved more than `stages::active::margin` from where the
 /// mask was decided (then no deep particle can be within r_e^n of one, see
@@ -405,6 +418,8 @@ pub(super) fn transfer(
     work: &mut Workspace,
 ) {
     ensure_lists(params, p, fixed, deep, work);
+    let quiet = quiet(deep, &p.kind, work).map(|(mask, _)| mask);
+    let skip = quiet.as_deref();
     let m = &params.mixture;
     let g = params.gravity[0].hypot(params.gravity[1]);
     let member: &[bool] = match buffer {
@@ -417,7 +432,7 @@ pub(super) fn transfer(
     };
     let (pe, theta) = (&work.stresses.pe, &work.stresses.theta);
     let known = &work.shared;
-    stages::transfer::equilibrium_gradients(m, member, known, &p.c, pe, theta, g, params.l0, deep, &mut work.gce);
+    stages::transfer::equilibrium_gradients(m, member, known, &p.c, pe, theta, g, params.l0, skip, &mut work.gce);
     work.fixed.clear();
     work.fixed.extend(p.kind.iter().map(|&k| k == Kind::Static));
     let input = stages::transfer::TransferInput {
@@ -426,7 +441,7 @@ pub(super) fn transfer(
         c: &p.c,
         gce: &work.gce,
         normal: &work.stresses.normal,
-        skip: deep,
+        skip,
         k: params.relaxation_k,
         n0_z: params.lattice_n.n0_z,
         c_star: m.c_star,
@@ -435,6 +450,9 @@ pub(super) fn transfer(
     let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
     stages::transfer::transfer(cloud, &input, &mut work.transfer, &mut work.c_next);
     std::mem::swap(&mut p.c, &mut work.c_next);
+    if let Some(mask) = quiet {
+        work.quiet = mask;
+    }
     debug_assert!(p.c.iter().all(|&c| (-1e-12..=m.c_star + 1e-12).contains(&c)), "0 ≤ c ≤ c*");
 }
 

@@ -70,8 +70,9 @@ fn state_bits(sim: &Simulation) -> Vec<u64> {
 
 struct Stepped {
     bits: Vec<u64>,
-    /// Deep particles per step.
+    /// Deep particles per step, and the other quiet ones (`StepReport::quiet`).
     deep: Vec<usize>,
+    quiet: Vec<usize>,
     mobilised: usize,
     static_start: usize,
     static_end: usize,
@@ -93,12 +94,13 @@ fn step_through_with(case: &Case, threads: usize, search: SearchMethod, before: 
     pool.install(|| {
         let mut sim = case.simulation(search);
         let static_start = sim.state().particles.count(Kind::Static);
-        let (mut deep, mut mobilised) = (Vec::new(), 0);
+        let (mut deep, mut quiet, mut mobilised) = (Vec::new(), Vec::new(), 0);
         while sim.state().time < case.file.solver.end_time {
             let step = sim.state().step;
             before(&mut sim, step);
             let r = sim.step().unwrap_or_else(|d| panic!("step {step}: {d}"));
             deep.push(r.deep);
+            quiet.push(r.quiet);
             mobilised += r.mobilised;
             // Output samples refresh n and P of every particle in between.
             if step.is_multiple_of(97) {
@@ -111,6 +113,7 @@ fn step_through_with(case: &Case, threads: usize, search: SearchMethod, before: 
         Stepped {
             bits,
             deep,
+            quiet,
             mobilised,
             static_start,
             static_end: sim.state().particles.count(Kind::Static),
@@ -123,13 +126,15 @@ fn step_through_with(case: &Case, threads: usize, search: SearchMethod, before: 
 fn the_active_set_skips_the_deep_bed_and_changes_no_bit_while_the_bed_erodes() {
     let off = step_through(&deep_bed(false, &[]), 2, SearchMethod::Cells);
     let on = step_through(&deep_bed(true, &[]), 2, SearchMethod::Cells);
-    assert!(off.deep.iter().all(|&d| d == 0), "off means off");
+    assert!(off.deep.iter().all(|&d| d == 0) && off.quiet.iter().all(|&q| q == 0), "off means off");
     assert_eq!(on.fallbacks, 0, "a step of this flow never moves a particle 2 l0");
     // Not vacuous: most of the 40-row bed is skipped, the bed erodes, and the
     // deep region shrinks as it does, so bed particles that were deep became active.
     assert_eq!(on.static_start, 1600);
     let (first, last) = (on.deep[0], on.deep[on.deep.len() - 1]);
     assert!(first > 1000, "{first} of 1600 bed particles deep at the start");
+    // The bed rows the 3×3 cells keep active but no mobile particle is near skip their pair stages too.
+    assert!(on.quiet.iter().all(|&q| q > 100), "quiet per step: {:?}", &on.quiet[..5]);
     assert!(on.mobilised > 0 && on.static_end < on.static_start, "the bed must erode for this test to mean anything");
     assert!(
         last < first,
@@ -150,6 +155,20 @@ fn with_the_active_set_threads_and_search_methods_still_change_no_bit() {
     assert!(one.bits == off.bits, "1 thread with the active set");
     assert!(brute.bits == off.bits, "brute force with the active set");
     assert_eq!(one.deep, brute.deep, "the mask does not depend on threads or the search");
+}
+
+/// The skin sets the active set's cell size (R_a = r_e^L + r_e^n + skin) and
+/// how often lists are built: at 0.12 l0 (the Iwata scene's, just short of
+/// the bed lattice's √17 l0 and √5 l0 shells) the deep region and the
+/// builds differ from the default 0.4 l0, the bits do not.
+#[test]
+fn with_the_active_set_the_verlet_skin_still_changes_no_bit() {
+    let off = step_through(&deep_bed(false, &[]), 2, SearchMethod::Cells);
+    let wide = step_through(&deep_bed(true, &[]), 2, SearchMethod::Cells);
+    let thin = step_through(&deep_bed(true, &[("solver.neighbor_skin", "0.12")]), 2, SearchMethod::Cells);
+    assert_ne!(thin.deep, wide.deep, "another R_a must give another deep region for this test to mean anything");
+    assert!(thin.deep.iter().all(|&d| d > 0));
+    assert!(thin.bits == off.bits, "the active set with a skin of 0.12 l0 changed some bits");
 }
 
 #[test]

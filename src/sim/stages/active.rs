@@ -12,7 +12,11 @@
 //! (lists, n, P, viscosity, the transfer); the column results (bed frame,
 //! P_e, τ_drive) are skipped only for STATIC particles below their strip's
 //! top, because the mobilisation reads a top's even with no mobile particle
-//! near (see [`keep_strip_tops`]).
+//! near (see [`keep_strip_tops`]). A finer mask, [`quiet`], adds for the
+//! pair stages at r* and rⁿ⁺¹ (n, P, gc_e, the transfer) the walls and STATIC
+//! particles in the 3×3 band whose own short list holds no mobile particle:
+//! the cells keep a band of R_a to 2 R_a active under the flow, of which only
+//! the rows within r_e^n + skin of it have pairs that anyone reads.
 //!
 //! Why that is enough for bit-identical results (the proof obligation of
 //! `Simulation::step`, which relies on it):
@@ -59,6 +63,7 @@ use rayon::prelude::*;
 use super::column::Strips;
 use super::MIN_LEN;
 use crate::sim::kernel::min_image;
+use crate::sim::neighbors::NeighborLists;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::{compact, Kind};
 
@@ -402,6 +407,32 @@ pub fn mobile_positions(mobile: &[u32], x: &[f64], y: &[f64], out: &mut Vec<(u32
     out.extend(mobile.iter().map(|&i| (i, x[i as usize], y[i as usize])));
 }
 
+/// The pair mask of one position set: the deep particles (`deep`), and the
+/// walls and STATIC particles with a list of their own none of whose
+/// short-list partners is mobile. `lists` must be valid at the positions
+/// the mask serves (ensured there: no particle has moved skin/2 since the
+/// build). Then a mobile particle outside such a particle's short list was
+/// at least r_short + skin from it at the build and is still at least
+/// r_short ≥ r_e^n from it, so nothing such a particle computes from its
+/// pairs (n, P, gc_e, limiter factors) is read by anyone, exactly as for a
+/// deep particle (module docs); the bed band under the flow that the 3×3
+/// cells keep active costs no pair work beyond the rows that touch it.
+/// Returns how many are in the mask.
+pub fn quiet(kind: &[Kind], lists: &NeighborLists, deep: &[bool], out: &mut Vec<bool>) -> usize {
+    out.resize(kind.len(), false);
+    out.par_iter_mut()
+        .enumerate()
+        .with_min_len(MIN_LEN)
+        .map(|(i, q)| {
+            *q = deep[i]
+                || (matches!(kind[i], Kind::Wall | Kind::Static)
+                    && lists.has_list(i)
+                    && lists.short(i).iter().all(|&j| kind[j as usize] != Kind::Fluid));
+            usize::from(*q)
+        })
+        .sum()
+}
+
 /// The mobile (`Kind::Fluid`) particles, ascending.
 pub fn mobile_indices(kind: &[Kind]) -> Vec<u32> {
     (0..kind.len() as u32).filter(|&i| kind[i as usize] == Kind::Fluid).collect()
@@ -449,6 +480,42 @@ mod tests {
             }
         }
         (k, x, y)
+    }
+
+    /// Quiet: deep, or a wall or STATIC particle with a list and no mobile
+    /// particle within the short list's radius r_short + skin, by the
+    /// distance oracle; and with the particles moved up to skin/2 (the lists
+    /// still valid), none of them has a mobile particle within r_short.
+    #[test]
+    fn quiet_particles_are_the_deep_and_those_no_mobile_particle_is_within_the_short_radius_plus_skin_of() {
+        let (l0, re_l, re_n, skin) = (0.01, 0.04, 0.021, 0.004);
+        let (mut k, mut x, mut y) = bed(30, 20, 4, l0);
+        k[0] = Kind::Wall;
+        k[1] = Kind::Dummy;
+        let deep = deep_fixed(&k, &x, &y, re_l + re_n + skin, None);
+        let mut lists = NeighborLists::new(re_l, re_n, skin);
+        lists.build_with(crate::sim::neighbors::SearchMethod::Cells, &k, &x, &y, Some(&deep));
+        let mut quiet_mask = vec![];
+        let count = quiet(&k, &lists, &deep, &mut quiet_mask);
+        assert_eq!(count, quiet_mask.iter().filter(|&&q| q).count());
+        let near = |x: &[f64], y: &[f64], i: usize, r: f64| {
+            (0..k.len()).any(|j| k[j] == Kind::Fluid && (x[j] - x[i]).hypot(y[j] - y[i]) < r)
+        };
+        let mut band = 0;
+        for i in 0..k.len() {
+            let want = deep[i] || (matches!(k[i], Kind::Wall | Kind::Static) && !near(&x, &y, i, re_n + skin));
+            assert_eq!(quiet_mask[i], want, "particle {i} ({:?} at y = {})", k[i], y[i]);
+            band += usize::from(quiet_mask[i] && !deep[i]);
+        }
+        assert!(band >= 60, "not vacuous: {band} quiet particles in the band the cells keep active");
+        // The mobile particles move by just under skin/2, toward the bed.
+        for i in (0..k.len()).filter(|&i| k[i] == Kind::Fluid) {
+            (x[i], y[i]) = (x[i] + 0.3 * skin, y[i] - 0.39 * skin);
+        }
+        assert!(!lists.ensure(crate::sim::neighbors::SearchMethod::Cells, &k, &x, &y, Some(&deep)), "still valid");
+        for i in (0..k.len()).filter(|&i| quiet_mask[i]) {
+            assert!(!near(&x, &y, i, re_n), "quiet particle {i} has a mobile particle within r_e^n");
+        }
     }
 
     #[test]
