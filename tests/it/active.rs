@@ -158,9 +158,10 @@ fn with_the_active_set_threads_and_search_methods_still_change_no_bit() {
 }
 
 /// The skin sets the active set's cell size (R_a = r_e^L + r_e^n + skin) and
-/// how often lists are built: at 0.12 l0 (the Iwata scene's, just short of
-/// the bed lattice's √17 l0 and √5 l0 shells) the deep region and the
-/// builds differ from the default 0.4 l0, the bits do not.
+/// how often lists are built: at 0.12 l0 (just short of the bed lattice's
+/// √17 l0 and √5 l0 shells, so the bed's lists lose 12 of 60 and 8 of 20
+/// entries) the deep region and the builds differ from the default 0.4 l0,
+/// the bits do not.
 #[test]
 fn with_the_active_set_the_verlet_skin_still_changes_no_bit() {
     let off = step_through(&deep_bed(false, &[]), 2, SearchMethod::Cells);
