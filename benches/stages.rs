@@ -1,7 +1,7 @@
 //! `cargo bench`: per-stage timings on a jittered lattice of particles (no
 //! file I/O, no scene): ns per particle and per neighbour entry for each
 //! stage, water and debris, on the current rayon pool (RAYON_NUM_THREADS
-//! sets its size).
+//! sets its size; BUILD_ONLY=1 stops after the neighbour build).
 
 use std::time::Instant;
 
@@ -53,6 +53,10 @@ fn main() {
     let mut lists = NeighborLists::new(params.re_lap, params.re_n, params.skin);
     println!("{n} particles, {} threads", rayon::current_num_threads());
     time("neighbour build", 5, n as f64, "particle", || lists.build(SearchMethod::Cells, &p.kind, &p.x, &p.y));
+    // The build alone, e.g. under `valgrind --tool=callgrind`, whose counts do not move with the machine's load.
+    if std::env::var_os("BUILD_ONLY").is_some() {
+        return;
+    }
     let entries = lists.total_entries() as f64;
     let short: usize = (0..n).map(|i| lists.short(i).len()).sum();
     println!(
