@@ -6,7 +6,7 @@
 use std::time::Instant;
 
 use mpsdf::sim::egashira::Mixture;
-use mpsdf::sim::neighbors::{NeighborLists, SearchMethod};
+use mpsdf::sim::neighbors::{Near, NeighborLists, SearchMethod};
 use mpsdf::sim::params::SolverParams;
 use mpsdf::sim::particles::{Kind, Particles};
 use mpsdf::sim::stages::collision::collision_impulses;
@@ -87,12 +87,14 @@ fn main() {
             ax[i] = s;
         }
     });
-    time("number density", 20, short as f64, "entry", || number_density(params.re_n, cloud, None, &mut nd));
+    // Per entry of the short lists; the collisions and the gradient read the density's rows within r_e^n.
+    let mut near = Near::default();
+    time("number density", 20, short as f64, "entry", || number_density(params.re_n, cloud, None, &mut nd, &mut near));
     time("collisions", 20, short as f64, "entry", || {
-        collision_impulses(&params, cloud, &p.vx, &p.vy, &rho, &mut ax, &mut ay)
+        collision_impulses(&params, cloud, &near, &p.vx, &p.vy, &rho, &mut ax, &mut ay)
     });
     time("cmps gradient", 20, short as f64, "entry", || {
-        pressure_acceleration(&params, GradientForm::Cmps, cloud, &pr, &rho, &mut ax, &mut ay)
+        pressure_acceleration(&params, GradientForm::Cmps, cloud, &near, &pr, &rho, &mut ax, &mut ay)
     });
 
     // Debris stages on the same lattice as a c = 0.35 mixture with a shear flow.

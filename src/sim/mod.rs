@@ -26,7 +26,7 @@ use serde::Serialize;
 
 use diagnostics::Divergence;
 use geometry::{BedProfile, Polyline};
-use neighbors::NeighborLists;
+use neighbors::{Near, NeighborLists};
 use params::SolverParams;
 use particles::{Kind, Particles};
 use stages::timestep::{Limit, StepSize};
@@ -87,6 +87,8 @@ impl StageTimes {
 #[derive(Debug, Default)]
 struct Workspace {
     lists: NeighborLists,
+    /// The pairs within r_e^n at r*, as the number density found them.
+    near: Near,
     visc_x: Vec<f64>,
     visc_y: Vec<f64>,
     press_x: Vec<f64>,
@@ -373,15 +375,17 @@ impl Simulation {
             step::guard_active_set(&mut deep, params, p, &member, work);
             step::ensure_lists(params, p, fixed.as_ref(), step::pairs(&deep), work)
         });
-        // 5. Collisions on u*.
-        if params.collision {
-            timed(&mut times.forces, || step::collisions(params, p, work));
-        }
-        // 6. Number density and pressure at r*; 7. CMPS gradient and corrector.
+        // 6a. Number density at r*, ahead of 5: it reads no velocity, and the
+        // pairs it finds within r_e^n serve the collisions and the pressure.
         let quiet = timed(&mut times.neighbours, || step::quiet(step::pairs(&deep), &p.kind, work));
         let quiet_count = quiet.as_ref().map_or(0, |(_, count)| count - deep_count);
         let quiet = quiet.map(|(mask, _)| mask);
         timed(&mut times.density, || step::number_density(params, p, quiet.as_deref(), work));
+        // 5. Collisions on u*.
+        if params.collision {
+            timed(&mut times.forces, || step::collisions(params, p, work));
+        }
+        // 6b. Pressure at r*; 7. CMPS gradient and corrector.
         timed(&mut times.pressure, || step::pressure(params, &size, p, quiet.as_deref(), work));
         if let Some(mask) = quiet {
             work.quiet = mask;
@@ -499,8 +503,8 @@ impl Simulation {
         // this needs a list for each, so it rebuilds lists built with the active set.
         work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
         let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-        stages::density::number_density(params.re_n, cloud, None, &mut p.n);
-        stages::pressure::pressure(params, size.sound_speed, cloud, None, &p.n, &work.rho, &mut p.p);
+        stages::density::number_density(params.re_n, cloud, None, &mut p.n, &mut work.near);
+        stages::pressure::pressure(params, size.sound_speed, cloud, &work.near, None, &p.n, &work.rho, &mut p.p);
     }
 
     /// Counts fluid neighbours of particle `i` within r_e^n at the current

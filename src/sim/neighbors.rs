@@ -264,35 +264,72 @@ impl NeighborLists {
         min_len: usize,
         f: impl Fn(usize, &mut [T], &mut R) + Sync,
     ) {
-        assert_eq!(rows.len(), self.short_offset(out.len()), "one slot per short-list entry");
-        self.short_rows_from(0, rows, out, min_len.max(1), &f);
+        // A Vec of () never allocates.
+        let mut none = vec![(); out.len()];
+        self.par_short_rows_2(rows, out, &mut none, min_len, |i, row, o, _| f(i, row, o));
     }
 
-    /// [`NeighborLists::par_short_rows`] for particles `start..start + out.len()`.
-    fn short_rows_from<T: Send, R: Send>(
+    /// [`NeighborLists::par_short_rows`] with two outputs per particle.
+    fn par_short_rows_2<T: Send, R: Send, E: Send>(
+        &self,
+        rows: &mut [T],
+        out: &mut [R],
+        extra: &mut [E],
+        min_len: usize,
+        f: impl Fn(usize, &mut [T], &mut R, &mut E) + Sync,
+    ) {
+        assert_eq!(rows.len(), self.short_offset(out.len()), "one slot per short-list entry");
+        assert_eq!(out.len(), extra.len(), "one of each output per particle");
+        self.short_rows_from(0, rows, out, extra, min_len.max(1), &f);
+    }
+
+    /// [`NeighborLists::par_short_rows_2`] for particles `start..start + out.len()`.
+    fn short_rows_from<T: Send, R: Send, E: Send>(
         &self,
         start: usize,
         rows: &mut [T],
         out: &mut [R],
+        extra: &mut [E],
         min_len: usize,
-        f: &(impl Fn(usize, &mut [T], &mut R) + Sync),
+        f: &(impl Fn(usize, &mut [T], &mut R, &mut E) + Sync),
     ) {
         if out.len() <= min_len {
             let mut rows = rows;
-            for (k, o) in out.iter_mut().enumerate() {
+            for (k, (o, e)) in out.iter_mut().zip(extra.iter_mut()).enumerate() {
                 let (row, rest) = std::mem::take(&mut rows).split_at_mut(self.short(start + k).len());
                 rows = rest;
-                f(start + k, row, o);
+                f(start + k, row, o, e);
             }
             return;
         }
         let mid = out.len() / 2;
         let (rows_a, rows_b) = rows.split_at_mut(self.short_offset(start + mid) - self.short_offset(start));
         let (out_a, out_b) = out.split_at_mut(mid);
+        let (extra_a, extra_b) = extra.split_at_mut(mid);
         rayon::join(
-            || self.short_rows_from(start, rows_a, out_a, min_len, f),
-            || self.short_rows_from(start + mid, rows_b, out_b, min_len, f),
+            || self.short_rows_from(start, rows_a, out_a, extra_a, min_len, f),
+            || self.short_rows_from(start + mid, rows_b, out_b, extra_b, min_len, f),
         );
+    }
+
+    /// Fills `near` in parallel: `f(i, slots, out_i)` for every particle i
+    /// writes i's sub-list from the start of `slots` (room for its whole
+    /// short list) and returns its length; `out_i` is its entry of `out`
+    /// (n long). Runs as [`NeighborLists::par_short_rows`].
+    pub fn par_near_rows<R: Send>(
+        &self,
+        near: &mut Near,
+        out: &mut [R],
+        min_len: usize,
+        f: impl Fn(usize, &mut [u32], &mut R) -> usize + Sync,
+    ) {
+        near.idx.resize(self.short_offset(out.len()), 0);
+        near.len.resize(out.len(), 0);
+        self.par_short_rows_2(&mut near.idx, out, &mut near.len, min_len, |i, slots, o, len| {
+            let kept = f(i, slots, o);
+            assert!(kept <= slots.len(), "a sub-list fits its row");
+            *len = kept as u32;
+        });
     }
 
     /// List entries summed over all gathering particles (diagnostics only).
@@ -495,6 +532,28 @@ impl NeighborLists {
         }
         self.valid = true;
         self.builds += 1;
+    }
+}
+
+/// Each particle's short-list entries that one pair stage found inside a
+/// radius, in list order, at one set of positions: the stages after it at
+/// the same positions read these rows instead of the whole short lists (the
+/// skin's entries, about 40 % of a short list, add only +0.0 to their sums).
+/// Rows sit where the short lists' rows do, so a `Near` belongs to the lists
+/// and positions of its last fill: scratch, never state.
+#[derive(Clone, Debug, Default)]
+pub struct Near {
+    idx: Vec<u32>,
+    len: Vec<u32>,
+}
+
+impl Near {
+    /// Particle i's entries at the last fill, with `lists` the lists it was filled from.
+    #[inline]
+    pub fn row<'a>(&'a self, lists: &NeighborLists, i: usize) -> &'a [u32] {
+        debug_assert_eq!(self.idx.len(), lists.short_offset(self.len.len()), "filled from these lists");
+        let s = lists.short_offset(i);
+        &self.idx[s..s + self.len[i] as usize]
     }
 }
 

@@ -353,17 +353,20 @@ pub(super) fn predict(params: &SolverParams, p: &mut Particles, dt: f64, work: &
     stages::integrate::predict(m, dt, params.gravity, &work.visc_x, &work.visc_y);
 }
 
-/// Step 5: collision impulses on u*.
+/// Step 5: collision impulses on u*, from the pairs the number density
+/// found within r_e^n (it reads positions only, so it runs first).
 pub(super) fn collisions(params: &SolverParams, p: &mut Particles, work: &mut Workspace) {
     let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-    stages::collision::collision_impulses(params, cloud, &p.vx, &p.vy, &work.rho, &mut work.dvx, &mut work.dvy);
+    let (vx, vy, near) = (&p.vx, &p.vy, &work.near);
+    stages::collision::collision_impulses(params, cloud, near, vx, vy, &work.rho, &mut work.dvx, &mut work.dvy);
     stages::integrate::add_velocity(&p.kind, &mut p.vx, &mut p.vy, &work.dvx, &work.dvy);
 }
 
-/// Step 6a: the particle number density at r*.
-pub(super) fn number_density(params: &SolverParams, p: &mut Particles, deep: Option<&[bool]>, work: &Workspace) {
+/// Step 6a: the particle number density at r*, with the pairs within r_e^n
+/// that the collisions, the pressure and its gradient read at r*.
+pub(super) fn number_density(params: &SolverParams, p: &mut Particles, deep: Option<&[bool]>, work: &mut Workspace) {
     let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-    stages::density::number_density(params.re_n, cloud, deep, &mut p.n);
+    stages::density::number_density(params.re_n, cloud, deep, &mut p.n, &mut work.near);
 }
 
 /// Steps 6b–7a: the pressure at r* and its CMPS gradient. Deep particles keep
@@ -378,9 +381,10 @@ pub(super) fn pressure(
     work: &mut Workspace,
 ) {
     let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-    stages::pressure::pressure(params, size.sound_speed, cloud, deep, &p.n, &work.rho, &mut p.p);
+    let near = &work.near;
+    stages::pressure::pressure(params, size.sound_speed, cloud, near, deep, &p.n, &work.rho, &mut p.p);
     let (ax, ay) = (&mut work.press_x, &mut work.press_y);
-    stages::gradient::pressure_acceleration(params, GradientForm::Cmps, cloud, &p.p, &work.rho, ax, ay);
+    stages::gradient::pressure_acceleration(params, GradientForm::Cmps, cloud, near, &p.p, &work.rho, ax, ay);
 }
 
 /// Step 7: the corrector (with the settling damping), the inflow buffer

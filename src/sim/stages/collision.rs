@@ -11,15 +11,20 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
+use crate::sim::neighbors::Near;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
 /// Velocity changes (m/s) from collisions, given velocities `vx, vy` (m/s)
-/// and densities `rho` (kg/m³; mass m = ρ V0).
+/// and densities `rho` (kg/m³; mass m = ρ V0). The pairs come from `near`
+/// (the number density's rows within r_e^n at these positions) when the
+/// collision distance is within r_e^n, as scene validation requires, else
+/// from the short lists.
 #[allow(clippy::too_many_arguments)]
 pub fn collision_impulses(
     params: &SolverParams,
     cloud: Cloud,
+    near: &Near,
     vx: &[f64],
     vy: &[f64],
     rho: &[f64],
@@ -28,6 +33,8 @@ pub fn collision_impulses(
 ) {
     let d2 = params.collision_distance * params.collision_distance;
     let k = 1.0 + params.collision_restitution;
+    // r² < d² ≤ r_e^n² puts every colliding pair in `near`.
+    let in_near = d2 <= params.re_n * params.re_n;
     dvx.par_iter_mut().zip(dvy.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (dx_i, dy_i))| {
         *dx_i = 0.0;
         *dy_i = 0.0;
@@ -35,7 +42,8 @@ pub fn collision_impulses(
             return;
         }
         let (mut sx, mut sy) = (0.0, 0.0);
-        for &j in cloud.lists.short(i) {
+        let pairs = if in_near { near.row(cloud.lists, i) } else { cloud.lists.short(i) };
+        for &j in pairs {
             let j = j as usize;
             if cloud.kind[j] != Kind::Fluid {
                 continue;

@@ -7,29 +7,41 @@ use super::viscosity::Cloud;
 use super::MIN_LEN;
 use crate::sim::egashira::Mixture;
 use crate::sim::kernel::{pair_block, LANES};
-use crate::sim::neighbors::gathers;
+use crate::sim::neighbors::{gathers, Near};
 
 /// Writes n_i for fluid and wall particles, 0 for dummies. `re` in m.
 /// Particles in `skip` (the active set's deep particles) keep their n.
-pub fn number_density(re: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64]) {
-    n.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, n_i)| {
+/// Fills `near` with each particle's entries closer than `re` (r² < re²,
+/// the weight's own test, so every entry of nonzero weight), for the
+/// stages that follow at these positions; skipped particles and dummies
+/// get empty rows.
+pub fn number_density(re: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64], near: &mut Near) {
+    let re2 = re * re;
+    cloud.lists.par_near_rows(near, n, MIN_LEN, |i, row, n_i| {
         if skip.is_some_and(|s| s[i]) {
-            return;
+            return 0;
         }
         *n_i = 0.0;
         if !gathers(cloud.kind[i]) {
-            return;
+            return 0;
         }
         let (xi, yi) = (cloud.x[i], cloud.y[i]);
-        let mut sum = 0.0;
+        let (mut sum, mut kept) = (0.0, 0);
         for js in cloud.lists.short(i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             // Padding lanes have w = +0.0, which leaves the sum's bits unchanged.
             for w in b.w {
                 sum += w;
             }
+            // A store and an add, not a branch: whether a pair is inside is
+            // data. kept ≤ the entry's own place, so the store is in the row.
+            for (k, &j) in js.iter().enumerate() {
+                row[kept] = j;
+                kept += usize::from(b.r2[k] < re2);
+            }
         }
         *n_i = sum;
+        kept
     });
 }
 

@@ -11,6 +11,7 @@ use rayon::prelude::*;
 use super::viscosity::Cloud;
 use super::MIN_LEN;
 use crate::sim::kernel::{for_lanes, pair_block, LANES};
+use crate::sim::neighbors::Near;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -24,12 +25,14 @@ pub enum GradientForm {
 }
 
 /// Pressure acceleration a_i = −⟨∇P⟩_i / ρ_i (m/s²) of fluid particles, over
-/// fluid and wall neighbours within r_e^n (dummies have no pressure).
+/// fluid and wall neighbours within r_e^n (dummies have no pressure): those
+/// in `near`, as the number density filled it at these positions.
 #[allow(clippy::too_many_arguments)]
 pub fn pressure_acceleration(
     params: &SolverParams,
     form: GradientForm,
     cloud: Cloud,
+    near: &Near,
     p: &[f64],
     rho: &[f64],
     ax: &mut [f64],
@@ -37,8 +40,8 @@ pub fn pressure_acceleration(
 ) {
     // One loop per form, so the form is not read back and tested per pair.
     match form {
-        GradientForm::Cmps => cmps_or_standard::<true>(params, cloud, p, rho, ax, ay),
-        GradientForm::Standard => cmps_or_standard::<false>(params, cloud, p, rho, ax, ay),
+        GradientForm::Cmps => cmps_or_standard::<true>(params, cloud, near, p, rho, ax, ay),
+        GradientForm::Standard => cmps_or_standard::<false>(params, cloud, near, p, rho, ax, ay),
     }
 }
 
@@ -46,6 +49,7 @@ pub fn pressure_acceleration(
 fn cmps_or_standard<const CMPS: bool>(
     params: &SolverParams,
     cloud: Cloud,
+    near: &Near,
     p: &[f64],
     rho: &[f64],
     ax: &mut [f64],
@@ -64,10 +68,11 @@ fn cmps_or_standard<const CMPS: bool>(
         }
         let (xi, yi, pi) = (cloud.x[i], cloud.y[i], p[i]);
         let (mut gx, mut gy) = (0.0, 0.0);
-        for js in cloud.lists.short(i).chunks(LANES) {
+        // The short list's entries outside r_e would add only +0.0 (w = 0).
+        for js in near.row(cloud.lists, i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             // The block's terms, then their sums in list order (see `PairBlock`).
-            // Dummies carry no pressure and entries outside r_e have w = 0:
+            // Dummies carry no pressure and a coincident pair has w = 0:
             // both add +0.0.
             let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
             for_lanes!(js, |k, j| {

@@ -7,17 +7,20 @@ use rayon::prelude::*;
 
 use super::viscosity::Cloud;
 use super::MIN_LEN;
+use crate::sim::neighbors::Near;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
 /// Writes P (Pa) from the number density `n`, the particle densities `rho`
 /// (kg/m³) and the sound speed `sound_speed` (m/s). Particles in `skip` (the
-/// active set's deep particles) keep their P.
+/// active set's deep particles) keep their P. A wall's neighbours within
+/// r_e^n are its row of `near`, as the number density filled it with `skip`.
 #[allow(clippy::too_many_arguments)]
 pub fn pressure(
     params: &SolverParams,
     sound_speed: f64,
     cloud: Cloud,
+    near: &Near,
     skip: Option<&[bool]>,
     n: &[f64],
     rho: &[f64],
@@ -26,7 +29,6 @@ pub fn pressure(
     let n0 = params.n0();
     let stiffness = sound_speed * sound_speed / n0;
     let surface = params.beta * n0;
-    let re2 = params.re_n * params.re_n;
     p.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, p_i)| {
         if skip.is_some_and(|s| s[i]) {
             return;
@@ -37,15 +39,11 @@ pub fn pressure(
             Kind::Fluid | Kind::Static => rho[i],
             Kind::Wall => {
                 let (mut sum, mut count) = (0.0, 0u32);
-                for &j in cloud.lists.short(i) {
+                for &j in near.row(cloud.lists, i) {
                     let j = j as usize;
                     if cloud.kind[j] == Kind::Fluid {
-                        let dx = crate::sim::kernel::min_image(cloud.x[j] - cloud.x[i], cloud.period);
-                        let dy = cloud.y[j] - cloud.y[i];
-                        if dx * dx + dy * dy < re2 {
-                            sum += rho[j];
-                            count += 1;
-                        }
+                        sum += rho[j];
+                        count += 1;
                     }
                 }
                 if count == 0 {

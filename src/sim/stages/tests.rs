@@ -6,7 +6,7 @@ use super::collision::collision_impulses;
 use super::density::number_density;
 use super::gradient::{pressure_acceleration, scalar_gradient, GradientForm};
 use super::viscosity::{laplacian, viscous_acceleration, Cloud};
-use crate::sim::neighbors::{NeighborLists, SearchMethod};
+use crate::sim::neighbors::{Near, NeighborLists, SearchMethod};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -40,6 +40,14 @@ fn lists(params: &SolverParams, k: &[Kind], x: &[f64], y: &[f64]) -> NeighborLis
     l
 }
 
+/// The pairs within r_e^n that the number density finds, as a step hands
+/// them to the collisions, the pressure and its gradient.
+fn near(params: &SolverParams, cloud: Cloud) -> Near {
+    let (mut n, mut near) = (vec![0.0; cloud.x.len()], Near::default());
+    number_density(params.re_n, cloud, None, &mut n, &mut near);
+    near
+}
+
 /// Interior particles: at least `margin` from the lattice edge.
 fn interior(x: &[f64], y: &[f64], m: i64, margin: f64) -> Vec<usize> {
     let edge = m as f64 * L0 - margin;
@@ -52,7 +60,13 @@ fn number_density_on_a_lattice_is_n0() {
     let (k, x, y) = lattice(6);
     let l = lists(&p, &k, &x, &y);
     let mut n = vec![0.0; x.len()];
-    number_density(p.re_n, Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 }, None, &mut n);
+    number_density(
+        p.re_n,
+        Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
+        None,
+        &mut n,
+        &mut Near::default(),
+    );
     for i in interior(&x, &y, 6, p.re_n) {
         assert!((n[i] - p.n0()).abs() < 1e-12 * p.n0());
     }
@@ -81,15 +95,8 @@ fn cmps_gradient_of_a_hydrostatic_field_is_exact_on_a_lattice() {
     let pr: Vec<f64> = y.iter().map(|y| p.mixture.rho * g * (0.2 - y)).collect();
     let rho = vec![p.mixture.rho; x.len()];
     let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    pressure_acceleration(
-        &p,
-        GradientForm::Cmps,
-        Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
-        &pr,
-        &rho,
-        &mut ax,
-        &mut ay,
-    );
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
+    pressure_acceleration(&p, GradientForm::Cmps, cloud, &near(&p, cloud), &pr, &rho, &mut ax, &mut ay);
     for i in interior(&x, &y, 6, p.re_n) {
         assert!(ax[i].abs() < 1e-9 && (ay[i] - g).abs() < 1e-9, "({}, {})", ax[i], ay[i]);
     }
@@ -149,15 +156,8 @@ fn pressure_force_sums(form: GradientForm, seed: u64) -> (f64, f64, f64, f64) {
     let mut u = uniform(seed + 1);
     let rho: Vec<f64> = (0..x.len()).map(|_| 1000.0 + 1650.0 * 0.6 * u()).collect();
     let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    pressure_acceleration(
-        &p,
-        form,
-        Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
-        &pr,
-        &rho,
-        &mut ax,
-        &mut ay,
-    );
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
+    pressure_acceleration(&p, form, cloud, &near(&p, cloud), &pr, &rho, &mut ax, &mut ay);
     let v0 = L0 * L0;
     let (cx, cy) = (x.iter().sum::<f64>() / x.len() as f64, y.iter().sum::<f64>() / y.len() as f64);
     let (mut fx, mut fy, mut fabs, mut tq, mut tabs) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -201,7 +201,7 @@ fn collisions_and_viscosity_conserve_momentum() {
     let rho = vec![p.mixture.rho; x.len()];
     let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let (mut dx, mut dy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    collision_impulses(&p, cloud, &vx, &vy, &rho, &mut dx, &mut dy);
+    collision_impulses(&p, cloud, &near(&p, cloud), &vx, &vy, &rho, &mut dx, &mut dy);
     let hits = dx.iter().filter(|v| **v != 0.0).count();
     assert!(hits > 50, "only {hits} particles collided");
     let (sx, sy, sabs) =
@@ -223,12 +223,12 @@ fn pressure_follows_the_equation_of_state_with_clamp_and_free_surface() {
     y.iter_mut().for_each(|v| *v *= 0.99);
     let l = lists(&p, &k, &x, &y);
     let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
-    let mut n = vec![0.0; x.len()];
-    number_density(p.re_n, cloud, None, &mut n);
+    let (mut n, mut near) = (vec![0.0; x.len()], Near::default());
+    number_density(p.re_n, cloud, None, &mut n, &mut near);
     let rho = vec![p.mixture.rho; x.len()];
     let mut pr = vec![0.0; x.len()];
     let cs = 10.0;
-    pressure(&p, cs, cloud, None, &n, &rho, &mut pr);
+    pressure(&p, cs, cloud, &near, None, &n, &rho, &mut pr);
     let n0 = p.n0();
     for i in 0..x.len() {
         let expect = if n[i] < p.beta * n0 { 0.0 } else { (cs * cs * p.mixture.rho / n0 * (n[i] - n0)).max(0.0) };
@@ -250,30 +250,16 @@ fn a_head_on_collision_leaves_the_restitution_fraction_of_the_closing_speed() {
     // Unequal masses: momentum and the restitution law both hold.
     let rho = vec![1000.0, 2000.0];
     let (mut dvx, mut dvy) = (vec![0.0; 2], vec![0.0; 2]);
-    collision_impulses(
-        &p,
-        Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
-        &vx,
-        &vy,
-        &rho,
-        &mut dvx,
-        &mut dvy,
-    );
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
+    collision_impulses(&p, cloud, &near(&p, cloud), &vx, &vy, &rho, &mut dvx, &mut dvy);
     let (u0, u1) = (vx[0] + dvx[0], vx[1] + dvx[1]);
     assert!(((u1 - u0) - 0.2 * (vx[0] - vx[1])).abs() < 1e-15, "separation speed {}", u1 - u0);
     assert!((1000.0 * dvx[0] + 2000.0 * dvx[1]).abs() < 1e-12);
     assert_eq!(dvy, vec![0.0, 0.0], "no tangential impulse");
     // Moving apart: no impulse.
     let (vx, mut dvx2) = (vec![-0.3, 0.1], vec![0.0; 2]);
-    collision_impulses(
-        &p,
-        Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
-        &vx,
-        &vy,
-        &rho,
-        &mut dvx2,
-        &mut dvy,
-    );
+    let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
+    collision_impulses(&p, cloud, &near(&p, cloud), &vx, &vy, &rho, &mut dvx2, &mut dvy);
     assert_eq!(dvx2, vec![0.0, 0.0]);
 }
 
@@ -298,4 +284,76 @@ fn predictor_and_corrector_integrate_exactly() {
     assert_eq!(x[0], xs);
     // Walls never move.
     assert_eq!((x[1], y[1], vx[1], vy[1]), (5.0, 5.0, 0.0, 0.0));
+}
+
+/// The collisions and the CMPS gradient read only the pairs the number
+/// density found within r_e^n (`Near`), not the whole short lists with
+/// their skin: the same bits, since every pair they drop has w = 0 and lies
+/// beyond the collision distance. On a cloud of fluid, walls and dummies
+/// that moved up to skin/2 since the build (so entries cross r_e^n both
+/// ways), with a coincident pair, periodic and not.
+#[test]
+fn near_rows_give_the_short_lists_bits() {
+    let p = SolverParams::water(L0, 0.1);
+    for period in [0.0, 30.0 * L0] {
+        let (mut k, mut x, mut y, pr) = random_cloud(17);
+        for (i, kind) in k.iter_mut().enumerate() {
+            *kind = match i % 30 {
+                0 | 1 => Kind::Dummy,
+                2 | 3 => Kind::Wall,
+                _ => Kind::Fluid,
+            };
+        }
+        let mut l = NeighborLists::new(p.re_lap, p.re_n, p.skin);
+        if period > 0.0 {
+            l.set_period(0.0, period);
+        }
+        l.build(SearchMethod::Cells, &k, &x, &y);
+        let mut u = uniform(23);
+        for i in 0..x.len() {
+            let (a, r) = (std::f64::consts::TAU * u(), 0.49 * p.skin * u());
+            x[i] += r * a.cos();
+            y[i] += r * a.sin();
+        }
+        (x[500], y[500]) = (x[501], y[501]);
+        let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period };
+        let near = near(&p, cloud);
+        // Each row: the short list's entries with r² < r_e^n², in list order.
+        let (mut kept, mut dropped) = (0, 0);
+        for i in 0..x.len() {
+            let want: Vec<u32> = l
+                .short(i)
+                .iter()
+                .copied()
+                .filter(|&j| {
+                    let dx = crate::sim::kernel::min_image(x[j as usize] - x[i], period);
+                    let dy = y[j as usize] - y[i];
+                    dx * dx + dy * dy < p.re_n * p.re_n
+                })
+                .collect();
+            let expect: &[u32] = if k[i] == Kind::Dummy { &[] } else { &want };
+            assert_eq!(near.row(&l, i), expect, "particle {i}");
+            kept += expect.len();
+            dropped += l.short(i).len() - expect.len();
+        }
+        assert!(dropped > kept / 4, "the skin must hold entries beyond r_e^n: {kept} kept, {dropped} dropped");
+        // The whole short lists, as the stages read them before.
+        let mut whole = Near::default();
+        l.par_near_rows(&mut whole, &mut vec![(); x.len()], 7, |i, row, _| {
+            row.copy_from_slice(l.short(i));
+            row.len()
+        });
+        let rho: Vec<f64> = pr.iter().map(|p| 1000.0 + p).collect();
+        let bits = |v: &[f64]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let run = |rows: &Near| {
+            let (mut ax, mut ay) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+            pressure_acceleration(&p, GradientForm::Cmps, cloud, rows, &pr, &rho, &mut ax, &mut ay);
+            let vx: Vec<f64> = (0..x.len()).map(|i| (i as f64 * 0.37).sin()).collect();
+            let (mut dvx, mut dvy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+            collision_impulses(&p, cloud, rows, &vx, &ax, &rho, &mut dvx, &mut dvy);
+            assert!(dvx.iter().filter(|v| **v != 0.0).count() > 5, "some pairs collide");
+            (bits(&ax), bits(&ay), bits(&dvx), bits(&dvy))
+        };
+        assert!(run(&near) == run(&whole), "period {period}");
+    }
 }
