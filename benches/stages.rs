@@ -89,7 +89,9 @@ fn main() {
     });
     // Per entry of the short lists; the collisions and the gradient read the density's rows within r_e^n.
     let mut near = Near::default();
-    time("number density", 20, short as f64, "entry", || number_density(params.re_n, cloud, None, &mut nd, &mut near));
+    time("number density", 20, short as f64, "entry", || {
+        number_density(params.re_n, params.collision_distance, cloud, None, &mut nd, &mut near)
+    });
     time("collisions", 20, short as f64, "entry", || {
         collision_impulses(&params, cloud, &near, &p.vx, &p.vy, &rho, &mut ax, &mut ay)
     });

@@ -503,7 +503,7 @@ impl Simulation {
         // this needs a list for each, so it rebuilds lists built with the active set.
         work.lists.ensure(params.search, &p.kind, &p.x, &p.y, None);
         let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-        stages::density::number_density(params.re_n, cloud, None, &mut p.n, &mut work.near);
+        stages::density::number_density(params.re_n, params.collision_distance, cloud, None, &mut p.n, &mut work.near);
         stages::pressure::pressure(params, size.sound_speed, cloud, &work.near, None, &p.n, &work.rho, &mut p.p);
     }
 

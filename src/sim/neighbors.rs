@@ -314,21 +314,24 @@ impl NeighborLists {
 
     /// Fills `near` in parallel: `f(i, slots, out_i)` for every particle i
     /// writes i's sub-list from the start of `slots` (room for its whole
-    /// short list) and returns its length; `out_i` is its entry of `out`
-    /// (n long). Runs as [`NeighborLists::par_short_rows`].
+    /// short list) and returns its length and whether the row has an entry
+    /// closer than `contact` (m; see [`Near::touches`]); `out_i` is its
+    /// entry of `out` (n long). Runs as [`NeighborLists::par_short_rows`].
     pub fn par_near_rows<R: Send>(
         &self,
         near: &mut Near,
+        contact: f64,
         out: &mut [R],
         min_len: usize,
-        f: impl Fn(usize, &mut [u32], &mut R) -> usize + Sync,
+        f: impl Fn(usize, &mut [u32], &mut R) -> (usize, bool) + Sync,
     ) {
+        near.contact = contact;
         near.idx.resize(self.short_offset(out.len()), 0);
         near.len.resize(out.len(), 0);
         self.par_short_rows_2(&mut near.idx, out, &mut near.len, min_len, |i, slots, o, len| {
-            let kept = f(i, slots, o);
-            assert!(kept <= slots.len(), "a sub-list fits its row");
-            *len = kept as u32;
+            let (kept, touch) = f(i, slots, o);
+            assert!(kept <= slots.len() && kept < TOUCH as usize, "a sub-list fits its row");
+            *len = kept as u32 | if touch { TOUCH } else { 0 };
         });
     }
 
@@ -544,8 +547,14 @@ impl NeighborLists {
 #[derive(Clone, Debug, Default)]
 pub struct Near {
     idx: Vec<u32>,
+    /// Row lengths, with [`TOUCH`] set where the row touches.
     len: Vec<u32>,
+    /// The distance (m) the touch marks of the last fill refer to.
+    contact: f64,
 }
+
+/// The bit of a [`Near`] row's length that says it touches.
+const TOUCH: u32 = 1 << 31;
 
 impl Near {
     /// Particle i's entries at the last fill, with `lists` the lists it was filled from.
@@ -553,7 +562,17 @@ impl Near {
     pub fn row<'a>(&'a self, lists: &NeighborLists, i: usize) -> &'a [u32] {
         debug_assert_eq!(self.idx.len(), lists.short_offset(self.len.len()), "filled from these lists");
         let s = lists.short_offset(i);
-        &self.idx[s..s + self.len[i] as usize]
+        &self.idx[s..s + (self.len[i] & !TOUCH) as usize]
+    }
+
+    /// Whether particle i's row may have an entry closer than `d` (m): the
+    /// fill marked the rows with one closer than its contact distance (or
+    /// at a distance that is not a number); any row may, for a larger `d`.
+    /// The number density marks them at the collision distance, so that
+    /// the collisions pass over the rest (most rows) without a look.
+    #[inline]
+    pub fn touches(&self, i: usize, d: f64) -> bool {
+        d > self.contact || self.len[i] & TOUCH != 0
     }
 }
 

@@ -366,7 +366,7 @@ pub(super) fn collisions(params: &SolverParams, p: &mut Particles, work: &mut Wo
 /// that the collisions, the pressure and its gradient read at r*.
 pub(super) fn number_density(params: &SolverParams, p: &mut Particles, deep: Option<&[bool]>, work: &mut Workspace) {
     let cloud = Cloud { kind: &p.kind, x: &p.x, y: &p.y, lists: &work.lists, period: params.period };
-    stages::density::number_density(params.re_n, cloud, deep, &mut p.n, &mut work.near);
+    stages::density::number_density(params.re_n, params.collision_distance, cloud, deep, &mut p.n, &mut work.near);
 }
 
 /// Steps 6b–7a: the pressure at r* and its CMPS gradient. Deep particles keep

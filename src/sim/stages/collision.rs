@@ -17,9 +17,10 @@ use crate::sim::particles::Kind;
 
 /// Velocity changes (m/s) from collisions, given velocities `vx, vy` (m/s)
 /// and densities `rho` (kg/m³; mass m = ρ V0). The pairs come from `near`
-/// (the number density's rows within r_e^n at these positions) when the
-/// collision distance is within r_e^n, as scene validation requires, else
-/// from the short lists.
+/// (the number density's rows within r_e^n at these positions, filled with
+/// the collision distance as their contact distance) when the collision
+/// distance is within r_e^n, as scene validation requires, else from the
+/// short lists.
 #[allow(clippy::too_many_arguments)]
 pub fn collision_impulses(
     params: &SolverParams,
@@ -39,6 +40,11 @@ pub fn collision_impulses(
         *dx_i = 0.0;
         *dy_i = 0.0;
         if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        // An untouched row has no pair closer than the collision distance
+        // (the number density's r², these bits): no impulse.
+        if in_near && !near.touches(i, params.collision_distance) {
             return;
         }
         let (mut sx, mut sy) = (0.0, 0.0);

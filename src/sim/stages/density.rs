@@ -14,19 +14,21 @@ use crate::sim::neighbors::{gathers, Near};
 /// Fills `near` with each particle's entries closer than `re` (r² < re²,
 /// the weight's own test, so every entry of nonzero weight), for the
 /// stages that follow at these positions; skipped particles and dummies
-/// get empty rows.
-pub fn number_density(re: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64], near: &mut Near) {
-    let re2 = re * re;
-    cloud.lists.par_near_rows(near, n, MIN_LEN, |i, row, n_i| {
+/// get empty rows. A row touches ([`Near::touches`]) where an entry is
+/// closer than `contact` (m; the collision distance, ≤ `re`) or at a
+/// distance that is not a number: no other row has a colliding pair.
+pub fn number_density(re: f64, contact: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64], near: &mut Near) {
+    let (re2, contact2) = (re * re, contact * contact);
+    cloud.lists.par_near_rows(near, contact, n, MIN_LEN, |i, row, n_i| {
         if skip.is_some_and(|s| s[i]) {
-            return 0;
+            return (0, false);
         }
         *n_i = 0.0;
         if !gathers(cloud.kind[i]) {
-            return 0;
+            return (0, false);
         }
         let (xi, yi) = (cloud.x[i], cloud.y[i]);
-        let (mut sum, mut kept) = (0.0, 0);
+        let (mut sum, mut kept, mut touch) = (0.0, 0, false);
         for js in cloud.lists.short(i).chunks(LANES) {
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             // Padding lanes have w = +0.0, which leaves the sum's bits unchanged.
@@ -38,10 +40,11 @@ pub fn number_density(re: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64
             for (k, &j) in js.iter().enumerate() {
                 row[kept] = j;
                 kept += usize::from(b.r2[k] < re2);
+                touch |= !(b.r2[k] >= contact2);
             }
         }
         *n_i = sum;
-        kept
+        (kept, touch)
     });
 }
 

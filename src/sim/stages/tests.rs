@@ -44,7 +44,7 @@ fn lists(params: &SolverParams, k: &[Kind], x: &[f64], y: &[f64]) -> NeighborLis
 /// them to the collisions, the pressure and its gradient.
 fn near(params: &SolverParams, cloud: Cloud) -> Near {
     let (mut n, mut near) = (vec![0.0; cloud.x.len()], Near::default());
-    number_density(params.re_n, cloud, None, &mut n, &mut near);
+    number_density(params.re_n, params.collision_distance, cloud, None, &mut n, &mut near);
     near
 }
 
@@ -62,6 +62,7 @@ fn number_density_on_a_lattice_is_n0() {
     let mut n = vec![0.0; x.len()];
     number_density(
         p.re_n,
+        p.collision_distance,
         Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 },
         None,
         &mut n,
@@ -224,7 +225,7 @@ fn pressure_follows_the_equation_of_state_with_clamp_and_free_surface() {
     let l = lists(&p, &k, &x, &y);
     let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
     let (mut n, mut near) = (vec![0.0; x.len()], Near::default());
-    number_density(p.re_n, cloud, None, &mut n, &mut near);
+    number_density(p.re_n, p.collision_distance, cloud, None, &mut n, &mut near);
     let rho = vec![p.mixture.rho; x.len()];
     let mut pr = vec![0.0; x.len()];
     let cs = 10.0;
@@ -337,12 +338,19 @@ fn near_rows_give_the_short_lists_bits() {
             dropped += l.short(i).len() - expect.len();
         }
         assert!(dropped > kept / 4, "the skin must hold entries beyond r_e^n: {kept} kept, {dropped} dropped");
-        // The whole short lists, as the stages read them before.
+        // The collisions pass over the rows with no entry inside the collision
+        // distance: there must be such fluid rows, and rows with one.
+        let fluid: Vec<usize> = (0..x.len()).filter(|&i| k[i] == Kind::Fluid).collect();
+        let touched = fluid.iter().filter(|&&i| near.touches(i, p.collision_distance)).count();
+        assert!(touched > 5 && touched + 5 < fluid.len(), "{touched} of {} fluid rows touch", fluid.len());
+        // The whole short lists, as the stages read them before: no contact
+        // distance, so every row may touch.
         let mut whole = Near::default();
-        l.par_near_rows(&mut whole, &mut vec![(); x.len()], 7, |i, row, _| {
+        l.par_near_rows(&mut whole, 0.0, &mut vec![(); x.len()], 7, |i, row, _| {
             row.copy_from_slice(l.short(i));
-            row.len()
+            (row.len(), false)
         });
+        assert!(fluid.iter().all(|&i| whole.touches(i, p.collision_distance)));
         let rho: Vec<f64> = pr.iter().map(|p| 1000.0 + p).collect();
         let bits = |v: &[f64]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         let run = |rows: &Near| {
