@@ -29,7 +29,7 @@
 //! - a column appended at the inflow (lists and cache extended, no build),
 //!   one per `scene.inflow.columns` particles that entered.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{bench, Warmup};
 use crate::scene::Case;
@@ -43,8 +43,16 @@ pub const ENTRAINMENT_SCENE: &str = include_str!("../../campaigns/bench-entrainm
 /// Layer tops (m) of the entrainment states: 1, 2 and 4 cm over the 10 cm bed.
 const LAYER_TOPS: [f64; 3] = [0.11, 0.12, 0.14];
 
+/// The flow of a coarse run of the scene (`campaigns/README.md`), saved
+/// with `--save-history`: the projection's default, so that it takes
+/// minutes rather than the run's hours. The flow does not depend on the
+/// machine; the costs along it are measured on each.
+pub const IWATA_HISTORY: &str = include_str!("../../campaigns/iwata-coarse-history.json");
+pub const IWATA_HISTORY_NAME: &str = "campaigns/iwata-coarse-history.json (built in)";
+
 /// The flow of a run of the scene, one row per output sample.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct History {
     /// Where it came from (a results file).
     pub source: String,
@@ -69,9 +77,63 @@ fn increments(v: &[f64]) -> Vec<f64> {
 }
 
 impl History {
+    /// A history saved as JSON (`.json`, see [`History::to_json`]) or the
+    /// flow of a finished (or running) case from its `results.h5`.
+    pub fn read(path: &std::path::Path) -> Result<History, String> {
+        if path.extension().is_some_and(|e| e == "json") {
+            let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            return History::from_json(&text, &path.display().to_string());
+        }
+        History::read_results(path)
+    }
+
+    /// A history saved by [`History::to_json`]; `name` says where it came from in messages.
+    pub fn from_json(text: &str, name: &str) -> Result<History, String> {
+        let de = &mut serde_json::Deserializer::from_str(text);
+        let h: History =
+            serde_path_to_error::deserialize(de).map_err(|e| format!("{name}: {}: {}", e.path(), e.inner()))?;
+        h.check().map_err(|m| format!("{name}: {m}"))?;
+        Ok(History { source: format!("{name}, saved from {}", h.source), ..h })
+    }
+
+    /// The history as one JSON object, every f64 to the bit.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("plain numbers and a string") + "\n"
+    }
+
+    /// What the projection needs of a history: a positive spacing and at
+    /// least two samples of increasing, finite times, every series as long as t.
+    fn check(&self) -> Result<(), String> {
+        if !(self.spacing.is_finite() && self.spacing > 0.0) {
+            return Err(format!("spacing: {} m is not a positive length", self.spacing));
+        }
+        if self.t.len() < 2 {
+            return Err("t: the history needs at least two samples".to_string());
+        }
+        if let Some(k) = (1..self.t.len()).find(|&k| !(self.t[k].is_finite() && self.t[k] > self.t[k - 1])) {
+            return Err(format!("t: sample {k} ({} s) does not follow {} s", self.t[k], self.t[k - 1]));
+        }
+        let series = [
+            ("u_max", &self.u_max),
+            ("mobile", &self.mobile),
+            ("transitions", &self.transitions),
+            ("inflow", &self.inflow),
+            ("outflow", &self.outflow),
+        ];
+        for (name, v) in series {
+            if v.len() != self.t.len() {
+                return Err(format!("{name}: {} samples, t has {}", v.len(), self.t.len()));
+            }
+            if let Some(k) = v.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
+                return Err(format!("{name}: sample {k} ({}) is not a finite value ≥ 0", v[k]));
+            }
+        }
+        Ok(())
+    }
+
     /// The flow of a finished (or running) case from its `results.h5`:
     /// `/series/t`, `u_max`, `n_particles` and `/case` `scene.spacing`.
-    pub fn read(path: &std::path::Path) -> Result<History, String> {
+    fn read_results(path: &std::path::Path) -> Result<History, String> {
         use crate::output::hdf5::{case_real, read_series};
         let series = |name: &str| read_series(path, name).map_err(|e| e.to_string());
         let spacing = case_real(path, "scene.spacing")
@@ -105,7 +167,9 @@ impl History {
             None => vec![0.0; t.len()],
         };
         let (inflow, outflow) = (counts("inflow_particles"), counts("outflow_particles"));
-        Ok(History { source: path.display().to_string(), spacing, t, u_max, mobile, transitions, inflow, outflow })
+        let h = History { source: path.display().to_string(), spacing, t, u_max, mobile, transitions, inflow, outflow };
+        h.check().map_err(|m| format!("{}: {m}", path.display()))?;
+        Ok(h)
     }
 }
 
@@ -523,6 +587,60 @@ mod tests {
             assert!((got - want).abs() < 1e-9, "{:?}", h.transitions);
         }
         // No inflow or outflow series in this file: none counted.
-        assert_eq!((h.inflow, h.outflow), (vec![0.0; 3], vec![0.0; 3]));
+        assert_eq!((h.inflow.clone(), h.outflow.clone()), (vec![0.0; 3], vec![0.0; 3]));
+        // Saved and read back (`--save-history`, `--history FILE.json`): the same history, to the bit.
+        let saved = dir.path().join("history.json");
+        std::fs::write(&saved, h.to_json()).unwrap();
+        let back = History::read(&saved).unwrap();
+        assert_eq!(back.source, format!("{}, saved from {}", saved.display(), path.display()));
+        assert_eq!(History { source: h.source.clone(), ..back }, h);
+    }
+
+    /// A saved history that the projection cannot use is refused, naming the field.
+    #[test]
+    fn a_bad_saved_history_names_its_field() {
+        let good = steady(0.01, 1.0, 10.0, 0.0);
+        let with = |edit: &dyn Fn(&mut History)| {
+            let mut h = good.clone();
+            edit(&mut h);
+            History::from_json(&h.to_json(), "h.json").unwrap_err()
+        };
+        for (err, field) in [
+            (with(&|h| h.spacing = 0.0), "spacing"),
+            (with(&|h| h.t[3] = h.t[2]), "t: sample 3"),
+            (with(&|h| h.t.truncate(1)), "t:"),
+            (
+                with(&|h| {
+                    h.mobile.pop();
+                }),
+                "mobile",
+            ),
+            (with(&|h| h.outflow[2] = f64::NAN), "outflow[2]"),
+            (with(&|h| h.transitions[2] = -0.5), "transitions: sample 2"),
+            (with(&|h| h.u_max[1] = -1.0), "u_max: sample 1"),
+        ] {
+            assert!(err.starts_with("h.json: ") && err.contains(field), "{err} (want {field})");
+        }
+        let text = good.to_json().replace("\"inflow\"", "\"inflows\"");
+        let err = History::from_json(&text, "h.json").unwrap_err();
+        assert!(err.contains("inflows"), "{err}");
+        let err =
+            History::from_json(&good.to_json().replace("\"u_max\":[1.0", "\"u_max\":[\"fast\""), "h.json").unwrap_err();
+        assert!(err.contains("u_max"), "{err}");
+    }
+
+    /// The built-in history is the coarse run of the shipped scene to t = 20 s
+    /// (`campaigns/README.md`), and the projection along it is finite.
+    #[test]
+    fn the_built_in_history_is_the_coarse_run_to_20_s() {
+        let h = History::from_json(IWATA_HISTORY, IWATA_HISTORY_NAME).unwrap();
+        assert_eq!(h.spacing, 0.00625);
+        assert!(*h.t.last().unwrap() >= 19.99, "to t = {}", h.t.last().unwrap());
+        let peak = h.mobile.iter().fold(0.0f64, |m, &v| m.max(v));
+        assert!(peak > 1000.0 && h.inflow.iter().sum::<f64>() > 0.0 && h.outflow.iter().sum::<f64>() > 0.0);
+        assert!(h.transitions.iter().sum::<f64>() > 0.0, "the bed deposits and erodes");
+        let (iwata, _) = iwata_params();
+        let p = project(&iwata, &h, 0.01, &COSTS);
+        assert!(p.hours.is_finite() && p.hours > 0.0 && p.steps > 1e6, "{p:?}");
     }
 }

@@ -46,10 +46,16 @@ pub struct BenchArgs {
     /// applied to every measured state; the Courant numbers are --courants.
     #[arg(long, value_name = "SCENE", value_parser = ["iwata"])]
     project: Option<String>,
-    /// With --project: the results.h5 of a run of the scene (any spacing)
-    /// whose u_max(t) and mobile count set the steps and the particles.
+    /// With --project: the results.h5 of a run of the scene (any spacing),
+    /// or a history saved from one with --save-history (.json), whose
+    /// u_max(t) and mobile count set the steps and the particles. Default:
+    /// the built-in history of the coarse run in campaigns/README.md.
     #[arg(long, value_name = "FILE", requires = "project")]
     history: Option<std::path::PathBuf>,
+    /// With --project: also write the history used to this file (JSON),
+    /// before measuring, for a later --history.
+    #[arg(long, value_name = "FILE", requires = "project")]
+    save_history: Option<std::path::PathBuf>,
     /// With --project: the Courant numbers to project at.
     #[arg(long, value_delimiter = ',', default_values_t = [0.01, 0.05], requires = "project")]
     courants: Vec<f64>,
@@ -60,11 +66,16 @@ pub struct BenchArgs {
 
 /// `--project iwata`: measured costs per step, projected along a run's history.
 fn project(a: &BenchArgs) -> anyhow::Result<u8> {
-    let Some(path) = &a.history else {
-        return Err(super::invalid("--project needs --history FILE: the results.h5 of a run of the scene (e.g. the coarse run in campaigns/README.md)"));
-    };
+    use bench::project::{History, IWATA_HISTORY, IWATA_HISTORY_NAME};
     let cases = bench::project::projection_cases(&a.solver.set).map_err(super::invalid)?;
-    let history = bench::project::History::read(path).map_err(super::invalid)?;
+    let history = match &a.history {
+        Some(path) => History::read(path),
+        None => History::from_json(IWATA_HISTORY, IWATA_HISTORY_NAME),
+    }
+    .map_err(super::invalid)?;
+    if let Some(out) = &a.save_history {
+        std::fs::write(out, history.to_json()).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", out.display()))?;
+    }
     let (report, _) =
         with_threads(a.solver.threads, || bench::project::project_iwata(history, &a.courants, a.steps, cases))?;
     let r = report.map_err(|m| super::Exit { code: super::EXIT_DIVERGED, message: format!("projection: {m}") })?;

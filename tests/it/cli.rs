@@ -430,20 +430,29 @@ fn h5dump_reads_results() {
     }
 }
 
-/// `bench --project` needs a history, a history must be a results file, and
-/// `--set` may only change solver fields other than the Courant number:
-/// each refusal exits 2 and names what is wrong, before anything is measured.
+/// `bench --project` refuses a history that is neither a results file nor a
+/// saved history, a saved one with a bad field, and a `--save-history` it
+/// cannot write, and `--set` may only change solver fields other than the
+/// Courant number: each refusal names what is wrong, before anything is measured.
 #[test]
 fn bench_project_refuses_a_missing_or_bad_history() {
-    let o = mpsdf().args(["bench", "--project", "iwata"]).output().unwrap();
-    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
-    assert!(text(&o.stderr).contains("--history"), "{}", text(&o.stderr));
     let d = TempDir::new().unwrap();
     let bad = d.path().join("not-results.h5");
     std::fs::write(&bad, "not hdf5").unwrap();
     let o = mpsdf().args(["bench", "--project", "iwata", "--history"]).arg(&bad).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
     assert!(text(&o.stderr).contains("not-results.h5"), "{}", text(&o.stderr));
+    let saved = d.path().join("history.json");
+    let history = r#"{"source":"x","spacing":0.01,"t":[0.0,1.0],"u_max":[0.0,1.0],"mobile":[5.0],"transitions":[0.0,0.0],"inflow":[0.0,0.0],"outflow":[0.0,0.0]}"#;
+    std::fs::write(&saved, history).unwrap();
+    let o = mpsdf().args(["bench", "--project", "iwata", "--history"]).arg(&saved).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("history.json: mobile: 1 samples, t has 2"), "{}", text(&o.stderr));
+    // The built-in history, saved where no file can be written.
+    let nowhere = d.path().join("no-such-dir").join("h.json");
+    let o = mpsdf().args(["bench", "--project", "iwata", "--save-history"]).arg(&nowhere).output().unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o.stderr).contains("no-such-dir/h.json"), "{}", text(&o.stderr));
     // Its scenes are built in: --set takes solver fields only, and no Courant number.
     for set in ["scene.spacing=0.01", "solver.courant=0.02", "solver.neighbor_skin=-1"] {
         let o =
