@@ -139,13 +139,8 @@ impl History {
         let spacing = case_real(path, "scene.spacing")
             .map_err(|e| e.to_string())?
             .ok_or_else(|| format!("{}: no /case attribute scene.spacing", path.display()))?;
+        // `mobile` is the series n_particles; `check` below tests the lengths.
         let (t, u_max, mobile) = (series("t")?, series("u_max")?, series("n_particles")?);
-        if t.len() < 2 || u_max.len() != t.len() || mobile.len() != t.len() {
-            return Err(format!(
-                "{}: the history needs at least two samples of t, u_max and n_particles",
-                path.display()
-            ));
-        }
         // Series a run without a bed, an inflow or an outflow lacks count nothing.
         let counts = |name: &str| match series(name) {
             Ok(v) if v.len() == t.len() => increments(&v),
