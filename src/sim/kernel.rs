@@ -118,6 +118,26 @@ pub fn min_image(dx: f64, period: f64) -> f64 {
     }
 }
 
+/// All ones if `yes`, else 0: a lane mask for [`masked`].
+#[inline(always)]
+pub fn lane_mask(yes: bool) -> u64 {
+    u64::from(yes).wrapping_neg()
+}
+
+/// `if mask != 0 { v } else { 0.0 }` bit for bit, for a [`lane_mask`], as a
+/// bitwise and: the pair loops' selects on data (a partner's kind, a skin
+/// entry inside r_e or not) then cost no branch to mispredict and vectorise.
+#[inline(always)]
+pub fn masked(v: f64, mask: u64) -> f64 {
+    f64::from_bits(v.to_bits() & mask)
+}
+
+/// Whether every mask of `masks` is all ones (0 in one lane is enough to fail).
+#[inline(always)]
+pub fn all_set(masks: &[u64]) -> bool {
+    masks.iter().fold(u64::MAX, |a, &m| a & m) != 0
+}
+
 /// `v.floor() as i64`, bit for bit (saturating, NaN → 0), without the
 /// library call that `floor` compiles to on baseline x86-64 (no SSE4.1):
 /// it sat in every strip and cell lookup of a step.
@@ -431,6 +451,18 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn masked_lanes_are_the_select_bit_for_bit() {
+        for v in [1.5, -2.25e-300, 0.0, -0.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::MIN_POSITIVE / 4.0] {
+            for yes in [true, false] {
+                let select = if yes { v } else { 0.0 };
+                assert_eq!(masked(v, lane_mask(yes)).to_bits(), select.to_bits(), "{v:e} {yes}");
+            }
+        }
+        assert!(all_set(&[lane_mask(true); 3]) && all_set(&[]));
+        assert!(!all_set(&[lane_mask(true), lane_mask(false), lane_mask(true)]));
     }
 
     #[test]

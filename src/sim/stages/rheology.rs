@@ -17,7 +17,7 @@ use super::viscosity::Cloud;
 use super::MIN_LEN;
 use crate::sim::egashira::Shared;
 use crate::sim::geometry::{signed_distance, Polyline};
-use crate::sim::kernel::{for_lanes, harmonic_means, pair_block, LANES};
+use crate::sim::kernel::{all_set, for_lanes, harmonic_means, lane_mask, masked, pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -254,26 +254,26 @@ pub fn variable_viscous_acceleration(
             // the partner's kind and on w per pair cost 1.15–1.24× in the
             // stage bench). Terms are +0.0 outside r_e, for padding and,
             // until the next loop, for wall and dummy partners.
-            let (mut fluid, mut ej, mut du, mut dv) = ([false; LANES], [ei; LANES], [0.0; LANES], [0.0; LANES]);
+            let (mut fluid, mut ej, mut du, mut dv) = ([0u64; LANES], [ei; LANES], [0.0; LANES], [0.0; LANES]);
             for_lanes!(js, |k, j| {
-                (fluid[k], ej[k], du[k], dv[k]) = (kind[j] == Kind::Fluid, eta[j], vx[j] - ui, vy[j] - vi);
+                (fluid[k], ej[k], du[k], dv[k]) = (lane_mask(kind[j] == Kind::Fluid), eta[j], vx[j] - ui, vy[j] - vi);
             });
             let eij = harmonic_means(ei, &ej);
             let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
             for k in 0..LANES {
                 let w = b.w[k];
-                let counts = fluid[k] && w != 0.0;
-                tx[k] = if counts { eij[k] * du[k] * w } else { 0.0 };
-                ty[k] = if counts { eij[k] * dv[k] * w } else { 0.0 };
+                let counts = fluid[k] & lane_mask(w != 0.0);
+                tx[k] = masked(eij[k] * du[k] * w, counts);
+                ty[k] = masked(eij[k] * dv[k] * w, counts);
             }
             // Wall and dummy partners (rare away from the bed): the ghost
             // velocity with i's viscosity at the bed face. A block whose
             // partners are all fluid skips the loop (padding lanes are not
             // looked at).
-            if !fluid[..js.len()].iter().all(|&f| f) {
+            if !all_set(&fluid[..js.len()]) {
                 for_lanes!(js, |k, j| {
                     let w = b.w[k];
-                    if !fluid[k] && w != 0.0 {
+                    if fluid[k] == 0 && w != 0.0 {
                         let s = 1.0 + ghost_ratio(visc.ghost, i, j);
                         let eij = visc.eta_face[i];
                         tx[k] = eij * (-s * ui) * w;
