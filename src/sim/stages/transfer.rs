@@ -134,8 +134,15 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
             return;
         }
         let (mut gain, mut loss) = (0.0, 0.0);
-        let (xi, yi) = (cloud.x[i], cloud.y[i]);
+        let (xi, yi, fixed_i) = (cloud.x[i], cloud.y[i], t.fixed[i]);
         for (slots, js) in row.chunks_mut(LANES).zip(lists.short(i).chunks(LANES)) {
+            // A STATIC particle exchanges only with mobile members: a block with
+            // none has only zero fluxes, which leave both sums' bits unchanged.
+            // Most of a static row is the bed around it.
+            if fixed_i && !js.iter().any(|&j| t.member[j as usize] && !t.fixed[j as usize]) {
+                slots.fill(0.0);
+                continue;
+            }
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, t.re, cloud.period);
             for (k, (slot, &j)) in slots.iter_mut().zip(js).enumerate() {
                 let j = j as usize;
@@ -312,5 +319,52 @@ mod tests {
                 assert!(a == b, "{i} {j}: {a:e} vs {b:e}");
             }
         }
+    }
+
+    #[test]
+    fn static_rows_give_the_pair_by_pair_bits() {
+        // Six static rows under six mobile ones: the bottom rows see no mobile
+        // partner at all, the rows at the face a mix, so the pass skips whole
+        // blocks of a static row and evaluates the rest.
+        let col = block(10, 12, 0.3);
+        let n = col.x.len();
+        let c: Vec<f64> =
+            (0..n).map(|i| if i < 60 { 0.6 } else { 0.05 + 0.5 * ((i * 7919) % 17) as f64 / 17.0 }).collect();
+        let gce: Vec<f64> = (0..n).map(|i| -5.0 - (i % 3) as f64).collect();
+        let theta = vec![[10f64.to_radians().sin(), 10f64.to_radians().cos()]; n];
+        let member = vec![true; n];
+        let fixed: Vec<bool> = (0..n).map(|i| i < 60).collect();
+        let t = input(&member, &fixed, &c, &gce, &theta, 2.0);
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: 0.0 };
+        let mut next = vec![0.0; n];
+        transfer(cloud, &t, &mut TransferScratch::default(), &mut next);
+
+        // The same sums, one pair at a time in list order, with nothing skipped.
+        let flux = |i: usize, j: usize| if pair_active(&t, i, j) { pair_flux(&cloud, &t, i, j) } else { 0.0 };
+        let factor = |i: usize| {
+            let (mut gain, mut loss) = (0.0, 0.0);
+            for &j in col.lists.short(i) {
+                let f = flux(i, j as usize);
+                gain += if f > 0.0 { f } else { 0.0 };
+                loss -= if f > 0.0 { 0.0 } else { f };
+            }
+            let up = if gain > 0.0 { ((t.c_star - c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
+            let down = if loss > 0.0 { (c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
+            (up, down)
+        };
+        let factors: Vec<(f64, f64)> = (0..n).map(factor).collect();
+        let mut skipped_rows = 0;
+        for i in 0..n {
+            let mut sum = 0.0;
+            for &j in col.lists.short(i) {
+                let (f, j) = (flux(i, j as usize), j as usize);
+                let limit = if f > 0.0 { factors[i].0.min(factors[j].1) } else { factors[i].1.min(factors[j].0) };
+                sum += if f != 0.0 { f * limit } else { 0.0 };
+            }
+            assert_eq!((c[i] + sum).to_bits(), next[i].to_bits(), "particle {i}");
+            skipped_rows += usize::from(fixed[i] && col.lists.short(i).iter().all(|&j| fixed[j as usize]));
+        }
+        assert!(skipped_rows >= 10, "static rows with no mobile partner: {skipped_rows}");
+        assert!(next[..60].iter().zip(&c).any(|(a, b)| a != b), "the bed's face exchanges");
     }
 }
