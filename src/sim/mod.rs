@@ -133,6 +133,8 @@ struct Workspace {
     mobile_start: Vec<(u32, f64, f64)>,
     /// The pair mask of the stages at one position set (`step::quiet`), kept between uses.
     quiet: Vec<bool>,
+    /// What `quiet` was computed from, so that it is recomputed only when that changes.
+    quiet_of: step::QuietOf,
     /// Steps whose motion exceeded the active set's margin, so that the rest
     /// of the step ran without it (diagnostics only).
     active_fallbacks: u64,

@@ -19,6 +19,8 @@
 //! `ensure_moved` tests only the particles its caller names as movers (a
 //! step's mobile ones) for displacement, with the same answer.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -78,11 +80,20 @@ pub struct NeighborLists {
     noted: Vec<bool>,
     /// Number of builds so far (diagnostics only).
     pub builds: u64,
+    /// See [`NeighborLists::version`].
+    version: u64,
     /// The build's per-block buffers (scratch).
     chunks: Chunks,
 }
 
 const CHUNK: usize = 256;
+
+/// A version no list has had: unique across every `NeighborLists` of the
+/// process (a replaced or cloned list never repeats one), never 0.
+fn next_version() -> u64 {
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
+}
 
 impl NeighborLists {
     /// `radius` (m): the largest influence radius; `short_radius` (m): the
@@ -139,6 +150,15 @@ impl NeighborLists {
     /// were added or removed).
     pub fn invalidate(&mut self) {
         self.valid = false;
+        self.version = next_version();
+    }
+
+    /// Changes whenever the rows or who has one may have changed (a build, an
+    /// append, a retain, an invalidation): two reads of the same version saw
+    /// the same lists, so what is computed from the lists alone can be kept.
+    /// 0 for lists that never had a row.
+    pub fn version(&self) -> u64 {
+        self.version
     }
 
     /// The same lists after `Particles::retain(keep)`, without a search:
@@ -148,6 +168,7 @@ impl NeighborLists {
     /// last build's positions would give the kept particles, and removing
     /// particles moves none, so the lists stay valid as long as they were.
     pub fn retain(&mut self, keep: &[bool], renumber: &[u32]) {
+        self.version = next_version();
         if !self.valid || keep.len() != self.built_x.len() {
             self.valid = false;
             return;
@@ -174,6 +195,7 @@ impl NeighborLists {
     /// a pair apart by `radius + skin` or more from positions that each
     /// moved less than skin/2 since is still apart by more than `radius`.
     pub fn append(&mut self, kind: &[Kind], x: &[f64], y: &[f64]) {
+        self.version = next_version();
         let old = self.built_x.len();
         if !self.valid || x.len() < old || kind.len() != x.len() || y.len() != x.len() {
             self.valid = false;
@@ -449,6 +471,7 @@ impl NeighborLists {
     /// Builds the lists from scratch for the particles that gather and are
     /// not in `skip`; the others get empty lists (but appear in the lists of the rest).
     pub fn build_with(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64], skip: Option<&[bool]>) {
+        self.version = next_version();
         let n = x.len();
         let wants = |i: usize| gathers(kind[i]) && !skip.is_some_and(|s| s[i]);
         let r_all = self.radius + self.skin;
@@ -1031,6 +1054,37 @@ mod tests {
     /// positions gives, with and without a gather mask and across a
     /// periodic end; after the old particles moved (less than skin/2), the
     /// lists still hold every pair within the radius.
+    #[test]
+    fn every_change_of_the_rows_gives_a_new_version() {
+        let (kind, x, y) = cloud(300, 8);
+        let mut lists = NeighborLists::new(0.02, 0.0105, 0.004);
+        let mut seen = vec![lists.version()];
+        let mut changed = |lists: &NeighborLists, what: &str| {
+            assert!(!seen.contains(&lists.version()), "{what}: version {} again", lists.version());
+            seen.push(lists.version());
+        };
+        lists.build(SearchMethod::Cells, &kind, &x, &y);
+        changed(&lists, "build");
+        let copy = lists.clone();
+        assert_eq!(copy.version(), lists.version(), "a clone has the same rows");
+        assert!(!lists.ensure(SearchMethod::Cells, &kind, &x, &y, None));
+        assert_eq!(copy.version(), lists.version(), "an ensure that keeps the lists keeps the version");
+        let (mut more_kind, mut more_x, mut more_y) = (kind.clone(), x.clone(), y.clone());
+        more_kind.push(Kind::Fluid);
+        more_x.push(0.05);
+        more_y.push(0.05);
+        lists.append(&more_kind, &more_x, &more_y);
+        changed(&lists, "append");
+        let keep: Vec<bool> = (0..more_x.len()).map(|i| i % 5 != 0).collect();
+        lists.retain(&keep, &renumbering(&keep));
+        changed(&lists, "retain");
+        lists.invalidate();
+        changed(&lists, "invalidate");
+        let mut other = copy.empty_like();
+        other.build(SearchMethod::Cells, &kind, &x, &y);
+        changed(&other, "another list's build");
+    }
+
     #[test]
     fn appending_particles_gives_the_lists_a_build_would() {
         let (kind, x, y) = cloud(700, 6);

@@ -159,11 +159,32 @@ pub(super) fn pairs(deep: &Option<Deep>) -> Option<&[bool]> {
 /// (off, nothing deep, or dropped this step). Give the mask back to
 /// `work.quiet` after use, so a step allocates none. With the mask, how
 /// many particles are in it.
+///
+/// The mask is a function of the lists, the kinds and the deep mask alone,
+/// so it is kept while none of them changes: the step's two calls, and the
+/// steps between list builds and bed transitions, compute it once.
 pub(super) fn quiet(deep: Option<&[bool]>, kind: &[Kind], work: &mut Workspace) -> Option<(Vec<bool>, usize)> {
     let deep = deep?;
     let mut mask = std::mem::take(&mut work.quiet);
-    let count = stages::active::quiet(kind, &work.lists, deep, &mut mask);
-    Some((mask, count))
+    let of = &mut work.quiet_of;
+    if !(of.lists == work.lists.version() && mask.len() == kind.len() && of.kind == kind && of.deep == deep) {
+        of.count = stages::active::quiet(kind, &work.lists, deep, &mut mask);
+        of.lists = work.lists.version();
+        of.kind.clear();
+        of.kind.extend_from_slice(kind);
+        of.deep.clear();
+        of.deep.extend_from_slice(deep);
+    }
+    Some((mask, of.count))
+}
+
+/// The inputs of the kept `work.quiet` mask (`quiet`), and its count.
+#[derive(Debug, Default)]
+pub(super) struct QuietOf {
+    lists: u64,
+    kind: Vec<Kind>,
+    deep: Vec<bool>,
+    count: usize,
 }
 
 /// Keeps the active set for the rest of the step only while no mobile
