@@ -125,17 +125,12 @@ pub fn lane_mask(yes: bool) -> u64 {
 }
 
 /// `if mask != 0 { v } else { 0.0 }` bit for bit, for a [`lane_mask`], as a
-/// bitwise and: the pair loops' selects on data (a partner's kind, a skin
-/// entry inside r_e or not) then cost no branch to mispredict and vectorise.
+/// bitwise and, for the pair loops' selects on data (a partner's kind, an
+/// entry inside r_e): the variable viscosity measured faster with it; the
+/// strain rate, the transfer and the gradient did not.
 #[inline(always)]
 pub fn masked(v: f64, mask: u64) -> f64 {
     f64::from_bits(v.to_bits() & mask)
-}
-
-/// Whether every mask of `masks` is all ones (0 in one lane is enough to fail).
-#[inline(always)]
-pub fn all_set(masks: &[u64]) -> bool {
-    masks.iter().fold(u64::MAX, |a, &m| a & m) != 0
 }
 
 /// `v.floor() as i64`, bit for bit (saturating, NaN → 0), without the
@@ -461,8 +456,6 @@ mod tests {
                 assert_eq!(masked(v, lane_mask(yes)).to_bits(), select.to_bits(), "{v:e} {yes}");
             }
         }
-        assert!(all_set(&[lane_mask(true); 3]) && all_set(&[]));
-        assert!(!all_set(&[lane_mask(true), lane_mask(false), lane_mask(true)]));
     }
 
     #[test]

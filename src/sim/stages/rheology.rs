@@ -17,7 +17,7 @@ use super::viscosity::Cloud;
 use super::MIN_LEN;
 use crate::sim::egashira::Shared;
 use crate::sim::geometry::{signed_distance, Polyline};
-use crate::sim::kernel::{all_set, for_lanes, harmonic_means, lane_mask, masked, pair_block, LANES};
+use crate::sim::kernel::{for_lanes, harmonic_means, lane_mask, masked, pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 
@@ -270,7 +270,7 @@ pub fn variable_viscous_acceleration(
             // velocity with i's viscosity at the bed face. A block whose
             // partners are all fluid skips the loop (padding lanes are not
             // looked at).
-            if !all_set(&fluid[..js.len()]) {
+            if !fluid[..js.len()].iter().all(|&m| m != 0) {
                 for_lanes!(js, |k, j| {
                     let w = b.w[k];
                     if fluid[k] == 0 && w != 0.0 {

@@ -137,8 +137,8 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
         let (xi, yi, fixed_i) = (cloud.x[i], cloud.y[i], t.fixed[i]);
         for (slots, js) in row.chunks_mut(LANES).zip(lists.short(i).chunks(LANES)) {
             // A STATIC particle exchanges only with mobile members: a block with
-            // none has only zero fluxes, which leave both sums' bits unchanged.
-            // Most of a static row is the bed around it.
+            // none has only zero fluxes, which leave both sums' bits unchanged
+            // (whole blocks of bed partners, in the rows below the bed's face).
             if fixed_i && !js.iter().any(|&j| t.member[j as usize] && !t.fixed[j as usize]) {
                 slots.fill(0.0);
                 continue;
