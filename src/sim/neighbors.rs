@@ -53,6 +53,25 @@ pub fn gathers(kind: Kind) -> bool {
     matches!(kind, Kind::Fluid | Kind::Wall | Kind::Static)
 }
 
+/// The particles a row pass may leave out (`mask`, one entry per
+/// particle), and what stands for a whole run of them (`fill`, given the
+/// run's outputs).
+pub struct Skipped<'a, F> {
+    pub mask: Option<&'a [bool]>,
+    pub fill: F,
+}
+
+/// A row pass that leaves nobody out.
+pub fn none_skipped<R>() -> Skipped<'static, impl Fn(&mut [R]) + Sync> {
+    Skipped { mask: None, fill: |_: &mut [R]| {} }
+}
+
+/// Whether every entry is set: a fold, not a search, so that it runs as
+/// wide compares (a run of a few hundred entries).
+fn all_set(mask: &[bool]) -> bool {
+    mask.iter().fold(true, |all, &m| all & m)
+}
+
 /// Verlet neighbour lists in compressed rows.
 #[derive(Clone, Debug, Default)]
 pub struct NeighborLists {
@@ -279,16 +298,24 @@ impl NeighborLists {
     /// scratch written where the particle's own outputs are. Runs of at
     /// most `min_len` consecutive particles go to one task; the split is
     /// by halves, so a step allocates nothing for it.
+    ///
+    /// `skip` (optional, one entry per particle): where a task's whole run is
+    /// in it, `skipped(out_run)` stands for the run's calls, so it must write
+    /// what `f` writes for a skipped particle (the active set's deep bed is
+    /// most of the runs, and a call per deep particle cost a fifth of a step
+    /// with 32 mobile particles).
     pub fn par_short_rows<T: Send, R: Send>(
         &self,
         rows: &mut [T],
         out: &mut [R],
         min_len: usize,
+        skip: Skipped<'_, impl Fn(&mut [R]) + Sync>,
         f: impl Fn(usize, &mut [T], &mut R) + Sync,
     ) {
         // A Vec of () never allocates.
         let mut none = vec![(); out.len()];
-        self.par_short_rows_2(rows, out, &mut none, min_len, |i, row, o, _| f(i, row, o));
+        let skip = Skipped { mask: skip.mask, fill: |o: &mut [R], _: &mut [()]| (skip.fill)(o) };
+        self.par_short_rows_2(rows, out, &mut none, min_len, &skip, |i, row, o, _| f(i, row, o));
     }
 
     /// [`NeighborLists::par_short_rows`] with two outputs per particle.
@@ -298,14 +325,17 @@ impl NeighborLists {
         out: &mut [R],
         extra: &mut [E],
         min_len: usize,
+        skip: &Skipped<'_, impl Fn(&mut [R], &mut [E]) + Sync>,
         f: impl Fn(usize, &mut [T], &mut R, &mut E) + Sync,
     ) {
         assert_eq!(rows.len(), self.short_offset(out.len()), "one slot per short-list entry");
         assert_eq!(out.len(), extra.len(), "one of each output per particle");
-        self.short_rows_from(0, rows, out, extra, min_len.max(1), &f);
+        assert!(skip.mask.is_none_or(|m| m.len() == out.len()), "one skip entry per particle");
+        self.short_rows_from(0, rows, out, extra, min_len.max(1), skip, &f);
     }
 
     /// [`NeighborLists::par_short_rows_2`] for particles `start..start + out.len()`.
+    #[allow(clippy::too_many_arguments)]
     fn short_rows_from<T: Send, R: Send, E: Send>(
         &self,
         start: usize,
@@ -313,9 +343,14 @@ impl NeighborLists {
         out: &mut [R],
         extra: &mut [E],
         min_len: usize,
+        skip: &Skipped<'_, impl Fn(&mut [R], &mut [E]) + Sync>,
         f: &(impl Fn(usize, &mut [T], &mut R, &mut E) + Sync),
     ) {
         if out.len() <= min_len {
+            if skip.mask.is_some_and(|m| all_set(&m[start..start + out.len()])) {
+                (skip.fill)(out, extra);
+                return;
+            }
             let mut rows = rows;
             for (k, (o, e)) in out.iter_mut().zip(extra.iter_mut()).enumerate() {
                 let (row, rest) = std::mem::take(&mut rows).split_at_mut(self.short(start + k).len());
@@ -329,8 +364,8 @@ impl NeighborLists {
         let (out_a, out_b) = out.split_at_mut(mid);
         let (extra_a, extra_b) = extra.split_at_mut(mid);
         rayon::join(
-            || self.short_rows_from(start, rows_a, out_a, extra_a, min_len, f),
-            || self.short_rows_from(start + mid, rows_b, out_b, extra_b, min_len, f),
+            || self.short_rows_from(start, rows_a, out_a, extra_a, min_len, skip, f),
+            || self.short_rows_from(start + mid, rows_b, out_b, extra_b, min_len, skip, f),
         );
     }
 
@@ -338,19 +373,23 @@ impl NeighborLists {
     /// writes i's sub-list from the start of `slots` (room for its whole
     /// short list) and returns its length and whether the row has an entry
     /// closer than `contact` (m; see [`Near::touches`]); `out_i` is its
-    /// entry of `out` (n long). Runs as [`NeighborLists::par_short_rows`].
+    /// entry of `out` (n long). Runs as [`NeighborLists::par_short_rows`];
+    /// a particle in `skip` must get an empty row from `f` and leave its
+    /// `out_i` alone, as a whole run of them does.
     pub fn par_near_rows<R: Send>(
         &self,
         near: &mut Near,
         contact: f64,
         out: &mut [R],
         min_len: usize,
+        skip: Option<&[bool]>,
         f: impl Fn(usize, &mut [u32], &mut R) -> (usize, bool) + Sync,
     ) {
         near.contact = contact;
         near.idx.resize(self.short_offset(out.len()), 0);
         near.len.resize(out.len(), 0);
-        self.par_short_rows_2(&mut near.idx, out, &mut near.len, min_len, |i, slots, o, len| {
+        let skip = Skipped { mask: skip, fill: |_: &mut [R], len: &mut [u32]| len.fill(0) };
+        self.par_short_rows_2(&mut near.idx, out, &mut near.len, min_len, &skip, |i, slots, o, len| {
             let (kept, touch) = f(i, slots, o);
             assert!(kept <= slots.len() && kept < TOUCH as usize, "a sub-list fits its row");
             *len = kept as u32 | if touch { TOUCH } else { 0 };
@@ -947,7 +986,7 @@ mod tests {
         for min_len in [1, 3, 64, n] {
             let mut rows = vec![(usize::MAX, usize::MAX); total];
             let mut out = vec![usize::MAX; n];
-            lists.par_short_rows(&mut rows, &mut out, min_len, |i, row, o| {
+            lists.par_short_rows(&mut rows, &mut out, min_len, none_skipped(), |i, row, o| {
                 assert_eq!(row.len(), lists.short(i).len(), "particle {i}");
                 for (k, slot) in row.iter_mut().enumerate() {
                     *slot = (i, k);
@@ -959,6 +998,41 @@ mod tests {
                 let row = &rows[lists.short_offset(i)..lists.short_offset(i + 1)];
                 assert!(row.iter().enumerate().all(|(k, &s)| s == (i, k)), "min_len {min_len}: row of {i}");
             }
+        }
+    }
+
+    /// A skip mask leaves the calls out where a whole task's run is in it,
+    /// and only there: with `fill` writing what `f` writes for a skipped
+    /// particle, the outputs are those of the pass that calls `f` for all.
+    #[test]
+    fn par_short_rows_fills_the_runs_it_skips() {
+        use std::sync::atomic::AtomicUsize;
+        let (kind, x, y) = cloud(3000, 7);
+        let mut lists = NeighborLists::new(0.02, 0.0105, 0.002);
+        lists.build(SearchMethod::Cells, &kind, &x, &y);
+        let n = x.len();
+        // A deep block (most of the particles, in one stretch) and a few scattered.
+        let skip: Vec<bool> = (0..n).map(|i| (300..2600).contains(&i) && i != 1500 || i % 7 == 3).collect();
+        let f = |i: usize, row: &mut [usize], o: &mut (usize, usize)| {
+            *o = if skip[i] { (0, 1) } else { (i, row.len()) };
+            row.iter_mut().for_each(|slot| *slot = i);
+        };
+        let total = lists.short_offset(n);
+        let (mut rows_all, mut out_all) = (vec![usize::MAX; total], vec![(9, 9); n]);
+        lists.par_short_rows(&mut rows_all, &mut out_all, 64, none_skipped(), f);
+        let calls = AtomicUsize::new(0);
+        let (mut rows, mut out) = (vec![usize::MAX; total], vec![(9, 9); n]);
+        let skipped = Skipped { mask: Some(&skip), fill: |o: &mut [(usize, usize)]| o.fill((0, 1)) };
+        lists.par_short_rows(&mut rows, &mut out, 64, skipped, |i, row, o| {
+            calls.fetch_add(1, Ordering::Relaxed);
+            f(i, row, o);
+        });
+        assert_eq!(out, out_all, "the outputs of every particle");
+        let calls = calls.into_inner();
+        assert!(calls < n / 2 && calls > n - 2300, "the deep block's runs are left out, the rest not: {calls} calls");
+        for i in (0..n).filter(|&i| !skip[i]) {
+            let (a, b) = (lists.short_offset(i), lists.short_offset(i + 1));
+            assert_eq!(rows[a..b], rows_all[a..b], "the row of {i}");
         }
     }
 

@@ -19,7 +19,7 @@ use crate::sim::neighbors::{gathers, Near};
 /// distance that is not a number: no other row has a colliding pair.
 pub fn number_density(re: f64, contact: f64, cloud: Cloud, skip: Option<&[bool]>, n: &mut [f64], near: &mut Near) {
     let (re2, contact2) = (re * re, contact * contact);
-    cloud.lists.par_near_rows(near, contact, n, MIN_LEN, |i, row, n_i| {
+    cloud.lists.par_near_rows(near, contact, n, MIN_LEN, skip, |i, row, n_i| {
         if skip.is_some_and(|s| s[i]) {
             return (0, false);
         }

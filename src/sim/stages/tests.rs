@@ -346,7 +346,7 @@ fn near_rows_give_the_short_lists_bits() {
         // The whole short lists, as the stages read them before: no contact
         // distance, so every row may touch.
         let mut whole = Near::default();
-        l.par_near_rows(&mut whole, 0.0, &mut vec![(); x.len()], 7, |i, row, _| {
+        l.par_near_rows(&mut whole, 0.0, &mut vec![(); x.len()], 7, None, |i, row, _| {
             row.copy_from_slice(l.short(i));
             (row.len(), false)
         });

@@ -16,6 +16,7 @@ use super::viscosity::Cloud;
 use super::MIN_LEN;
 use crate::sim::egashira::{GceMemo, Shared};
 use crate::sim::kernel::{pair_block, LANES};
+use crate::sim::neighbors::Skipped;
 
 /// Per-step inputs besides the geometry.
 #[derive(Clone, Copy, Debug)]
@@ -163,7 +164,9 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
         let down = if loss > 0.0 { (t.c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
         *factor = (up, down);
     };
-    lists.par_short_rows(flux, factors, MIN_LEN, limits);
+    // A skipped particle's factors are (1, 1), as `limits` writes them.
+    let skipped = Skipped { mask: t.skip, fill: |f: &mut [(f64, f64)]| f.fill((1.0, 1.0)) };
+    lists.par_short_rows(flux, factors, MIN_LEN, skipped, limits);
     let factors = &*factors;
     // Pass 2: limited fluxes, each pair scaled by the factor both ends agree on.
     let flux = &*flux;
