@@ -648,28 +648,37 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
     // order): each particle reads the strips around its own.
     set_len(smoothed, total);
     let parts = stretches_mut(smoothed, ranges.iter().map(Run::len));
-    parts.into_par_iter().enumerate().with_min_len(STRIPS_PER_TASK).for_each(|(s, part)| {
-        let strip = &strips[s];
-        let near: Vec<(&Strip, f64)> = (s.saturating_sub(input.smoothing)..(s + input.smoothing + 1).min(strips.len()))
-            .filter_map(|t| {
-                let d = strips[t].key.abs_diff(strip.key) as usize;
-                (d <= input.smoothing && t != s).then(|| (&strips[t], weight(d)))
-            })
-            .collect();
-        let mut cursors = vec![0usize; near.len()];
-        // The cursors find the same node from any start, so skipping some changes no value.
-        for (node, slot) in strip.nodes.iter().zip(part.iter_mut()).filter(|(node, _)| !skipped(node)) {
-            let (mut wc, mut wr, mut ws, mut wsum) = (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
-            for ((other, w), cursor) in near.iter().zip(cursors.iter_mut()) {
-                let (c, r) = other.at(node.z, l0, cursor);
-                wc += w * c;
-                wr += w * r;
-                ws += w * (other.top + 0.5 * l0);
-                wsum += w;
+    // The strips around and their cursors go in buffers kept per task: a
+    // strip is a few nodes, and two allocations each were a tenth of the
+    // column analysis over a bed of 4000 strips.
+    let buffers = || (Vec::<(&Strip, f64)>::new(), Vec::<usize>::new());
+    parts.into_par_iter().enumerate().with_min_len(STRIPS_PER_TASK).for_each_init(
+        buffers,
+        |(near, cursors), (s, part)| {
+            let strip = &strips[s];
+            near.clear();
+            near.extend((s.saturating_sub(input.smoothing)..(s + input.smoothing + 1).min(strips.len())).filter_map(
+                |t| {
+                    let d = strips[t].key.abs_diff(strip.key) as usize;
+                    (d <= input.smoothing && t != s).then(|| (&strips[t], weight(d)))
+                },
+            ));
+            cursors.clear();
+            cursors.resize(near.len(), 0);
+            // The cursors find the same node from any start, so skipping some changes no value.
+            for (node, slot) in strip.nodes.iter().zip(part.iter_mut()).filter(|(node, _)| !skipped(node)) {
+                let (mut wc, mut wr, mut ws, mut wsum) = (node.c_above, node.rho_above, strip.top + 0.5 * l0, 1.0);
+                for ((other, w), cursor) in near.iter().zip(cursors.iter_mut()) {
+                    let (c, r) = other.at(node.z, l0, cursor);
+                    wc += w * c;
+                    wr += w * r;
+                    ws += w * (other.top + 0.5 * l0);
+                    wsum += w;
+                }
+                *slot = (wc / wsum, wr / wsum, ws / wsum);
             }
-            *slot = (wc / wsum, wr / wsum, ws / wsum);
-        }
-    });
+        },
+    );
     for strip in &strips {
         for (node, &(c, r, z)) in strip.nodes.iter().zip(&smoothed[strip.first..]).filter(|(node, _)| !skipped(node)) {
             out.c_above[node.index] = c;
