@@ -15,6 +15,7 @@ pub mod neighbors;
 pub mod params;
 pub mod particles;
 pub mod reduce;
+pub mod rows;
 pub mod slices;
 pub mod stages;
 pub mod static_bed;

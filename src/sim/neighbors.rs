@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::particles::{compact, renumber_indices, Kind};
+use super::rows::all_set;
 use super::slices::{set_len, stretches_mut};
 
 /// How neighbour lists are built.
@@ -64,12 +65,6 @@ pub struct Skipped<'a, F> {
 /// A row pass that leaves nobody out.
 pub fn none_skipped<R>() -> Skipped<'static, impl Fn(&mut [R]) + Sync> {
     Skipped { mask: None, fill: |_: &mut [R]| {} }
-}
-
-/// Whether every entry is set: a fold, not a search, so that it runs as
-/// wide compares (a run of a few hundred entries).
-fn all_set(mask: &[bool]) -> bool {
-    mask.iter().fold(true, |all, &m| all & m)
 }
 
 /// Verlet neighbour lists in compressed rows.
@@ -388,7 +383,13 @@ impl NeighborLists {
         near.contact = contact;
         near.idx.resize(self.short_offset(out.len()), 0);
         near.len.resize(out.len(), 0);
-        let skip = Skipped { mask: skip, fill: |_: &mut [R], len: &mut [u32]| len.fill(0) };
+        // The stores only where a row was not empty already (a read is cheaper).
+        let empty = |_: &mut [R], len: &mut [u32]| {
+            if len.iter().fold(0, |any, &l| any | l) != 0 {
+                len.fill(0);
+            }
+        };
+        let skip = Skipped { mask: skip, fill: empty };
         self.par_short_rows_2(&mut near.idx, out, &mut near.len, min_len, &skip, |i, slots, o, len| {
             let (kept, touch) = f(i, slots, o);
             assert!(kept <= slots.len() && kept < TOUCH as usize, "a sub-list fits its row");

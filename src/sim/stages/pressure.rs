@@ -3,13 +3,13 @@
 //! (n_i < β n0). Wall particles use the mean density of their fluid
 //! neighbours; dummies carry no pressure.
 
-use rayon::prelude::*;
-
 use super::viscosity::Cloud;
 use super::MIN_LEN;
 use crate::sim::neighbors::Near;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
+use crate::sim::rows::{all_set, keep, par_rows};
+use std::ops::Range;
 
 /// Writes P (Pa) from the number density `n`, the particle densities `rho`
 /// (kg/m³) and the sound speed `sound_speed` (m/s). Particles in `skip` (the
@@ -29,7 +29,8 @@ pub fn pressure(
     let n0 = params.n0();
     let stiffness = sound_speed * sound_speed / n0;
     let surface = params.beta * n0;
-    p.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, p_i)| {
+    let idle = |r: Range<usize>| skip.is_some_and(|s| all_set(&s[r]));
+    par_rows(p, MIN_LEN, idle, keep, |i, p_i| {
         if skip.is_some_and(|s| s[i]) {
             return;
         }

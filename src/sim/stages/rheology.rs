@@ -20,6 +20,8 @@ use crate::sim::geometry::{signed_distance, Polyline};
 use crate::sim::kernel::{for_lanes, harmonic_means, lane_mask, masked, pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
+use crate::sim::rows::{all_set, keep, none_fluid, par_rows, zeros, zeros2};
+use std::ops::Range;
 
 /// The distance d_i (m) of a particle from the no-slip line that its ghost
 /// velocities use (MODEL.md §4.4): over a STATIC bed the line is the top
@@ -61,7 +63,8 @@ pub fn no_slip_depths(
     skip: Option<&[bool]>,
     out: &mut [f64],
 ) {
-    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, d)| {
+    let idle = |r: Range<usize>| skip.is_some_and(|s| all_set(&s[r]));
+    par_rows(out, MIN_LEN, idle, keep, |i, d| {
         if skip.is_some_and(|s| s[i]) {
             return;
         }
@@ -156,42 +159,48 @@ pub fn strain_rate(
     // Every per-particle slice at one length, so that the compiler may share their bounds checks.
     let n = cloud.x.len();
     let (kind, vx, vy) = (&cloud.kind[..n], &vx[..n], &vy[..n]);
-    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
-        *o = 0.0;
-        if cloud.kind[i] != Kind::Fluid {
-            return;
-        }
-        let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
-        let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
-        for js in cloud.lists.short(i).chunks(LANES) {
-            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-            // The block's terms, then their sums in list order (see `PairBlock`).
-            let mut t = [[0.0; 4]; LANES];
-            for_lanes!(js, |k, j| {
-                let w = b.w[k];
-                if w == 0.0 {
-                    continue;
-                }
-                let (du, dv) = if kind[j] == Kind::Fluid {
-                    (vx[j] - ui, vy[j] - vi)
-                } else {
-                    let s = 1.0 + ghost_ratio(ghost, i, j);
-                    (-s * ui, -s * vi)
-                };
-                let (dx, dy, f) = (b.dx[k], b.dy[k], w * b.inv_r2[k]);
-                t[k] = [du * dx * f, du * dy * f, dv * dx * f, dv * dy * f];
-            });
-            for [xx, xy, yx, yy] in t {
-                uxx += xx;
-                uxy += xy;
-                uyx += yx;
-                uyy += yy;
+    par_rows(
+        out,
+        MIN_LEN,
+        |r| none_fluid(&cloud.kind[r]),
+        zeros,
+        |i, o| {
+            *o = 0.0;
+            if cloud.kind[i] != Kind::Fluid {
+                return;
             }
-        }
-        let (uxx, uxy, uyx, uyy) = (coef * uxx, coef * uxy, coef * uyx, coef * uyy);
-        let shear = uxy + uyx;
-        *o = (2.0 * uxx * uxx + 2.0 * uyy * uyy + shear * shear).sqrt();
-    });
+            let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
+            let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
+            for js in cloud.lists.short(i).chunks(LANES) {
+                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+                // The block's terms, then their sums in list order (see `PairBlock`).
+                let mut t = [[0.0; 4]; LANES];
+                for_lanes!(js, |k, j| {
+                    let w = b.w[k];
+                    if w == 0.0 {
+                        continue;
+                    }
+                    let (du, dv) = if kind[j] == Kind::Fluid {
+                        (vx[j] - ui, vy[j] - vi)
+                    } else {
+                        let s = 1.0 + ghost_ratio(ghost, i, j);
+                        (-s * ui, -s * vi)
+                    };
+                    let (dx, dy, f) = (b.dx[k], b.dy[k], w * b.inv_r2[k]);
+                    t[k] = [du * dx * f, du * dy * f, dv * dx * f, dv * dy * f];
+                });
+                for [xx, xy, yx, yy] in t {
+                    uxx += xx;
+                    uxy += xy;
+                    uyx += yx;
+                    uyy += yy;
+                }
+            }
+            let (uxx, uxy, uyx, uyy) = (coef * uxx, coef * uxy, coef * uyx, coef * uyy);
+            let shear = uxy + uyx;
+            *o = (2.0 * uxx * uxx + 2.0 * uyy * uyy + shear * shear).sqrt();
+        },
+    );
 }
 
 /// d_j/d_i of the ghost velocity, capped at 1.5 (0 without distances).
@@ -240,55 +249,62 @@ pub fn variable_viscous_acceleration(
     // Every per-particle slice at one length, so that the compiler may share their bounds checks.
     let n = cloud.x.len();
     let (kind, vx, vy, eta) = (&cloud.kind[..n], &vx[..n], &vy[..n], &visc.eta[..n]);
-    ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
-        *ax_i = 0.0;
-        *ay_i = 0.0;
-        if cloud.kind[i] != Kind::Fluid {
-            return;
-        }
-        let (xi, yi, ui, vi, ei) = (cloud.x[i], cloud.y[i], vx[i], vy[i], eta[i]);
-        let (mut sx, mut sy) = (0.0, 0.0);
-        for js in cloud.lists.all(i).chunks(LANES) {
-            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-            // Fluid partners first, without a branch per pair (a branch on
-            // the partner's kind and on w per pair cost 1.15–1.24× in the
-            // stage bench). Terms are +0.0 outside r_e, for padding and,
-            // until the next loop, for wall and dummy partners.
-            let (mut fluid, mut ej, mut du, mut dv) = ([0u64; LANES], [ei; LANES], [0.0; LANES], [0.0; LANES]);
-            for_lanes!(js, |k, j| {
-                (fluid[k], ej[k], du[k], dv[k]) = (lane_mask(kind[j] == Kind::Fluid), eta[j], vx[j] - ui, vy[j] - vi);
-            });
-            let eij = harmonic_means(ei, &ej);
-            let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
-            for k in 0..LANES {
-                let w = b.w[k];
-                let counts = fluid[k] & lane_mask(w != 0.0);
-                tx[k] = masked(eij[k] * du[k] * w, counts);
-                ty[k] = masked(eij[k] * dv[k] * w, counts);
+    par_rows(
+        (ax, ay),
+        MIN_LEN,
+        |r| none_fluid(&cloud.kind[r]),
+        zeros2,
+        |i, (ax_i, ay_i)| {
+            *ax_i = 0.0;
+            *ay_i = 0.0;
+            if cloud.kind[i] != Kind::Fluid {
+                return;
             }
-            // Wall and dummy partners (rare away from the bed): the ghost
-            // velocity with i's viscosity at the bed face. A block whose
-            // partners are all fluid skips the loop (padding lanes are not
-            // looked at).
-            if !fluid[..js.len()].iter().all(|&m| m != 0) {
+            let (xi, yi, ui, vi, ei) = (cloud.x[i], cloud.y[i], vx[i], vy[i], eta[i]);
+            let (mut sx, mut sy) = (0.0, 0.0);
+            for js in cloud.lists.all(i).chunks(LANES) {
+                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+                // Fluid partners first, without a branch per pair (a branch on
+                // the partner's kind and on w per pair cost 1.15–1.24× in the
+                // stage bench). Terms are +0.0 outside r_e, for padding and,
+                // until the next loop, for wall and dummy partners.
+                let (mut fluid, mut ej, mut du, mut dv) = ([0u64; LANES], [ei; LANES], [0.0; LANES], [0.0; LANES]);
                 for_lanes!(js, |k, j| {
-                    let w = b.w[k];
-                    if fluid[k] == 0 && w != 0.0 {
-                        let s = 1.0 + ghost_ratio(visc.ghost, i, j);
-                        let eij = visc.eta_face[i];
-                        tx[k] = eij * (-s * ui) * w;
-                        ty[k] = eij * (-s * vi) * w;
-                    }
+                    (fluid[k], ej[k], du[k], dv[k]) =
+                        (lane_mask(kind[j] == Kind::Fluid), eta[j], vx[j] - ui, vy[j] - vi);
                 });
+                let eij = harmonic_means(ei, &ej);
+                let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
+                for k in 0..LANES {
+                    let w = b.w[k];
+                    let counts = fluid[k] & lane_mask(w != 0.0);
+                    tx[k] = masked(eij[k] * du[k] * w, counts);
+                    ty[k] = masked(eij[k] * dv[k] * w, counts);
+                }
+                // Wall and dummy partners (rare away from the bed): the ghost
+                // velocity with i's viscosity at the bed face. A block whose
+                // partners are all fluid skips the loop (padding lanes are not
+                // looked at).
+                if !fluid[..js.len()].iter().all(|&m| m != 0) {
+                    for_lanes!(js, |k, j| {
+                        let w = b.w[k];
+                        if fluid[k] == 0 && w != 0.0 {
+                            let s = 1.0 + ghost_ratio(visc.ghost, i, j);
+                            let eij = visc.eta_face[i];
+                            tx[k] = eij * (-s * ui) * w;
+                            ty[k] = eij * (-s * vi) * w;
+                        }
+                    });
+                }
+                for k in 0..LANES {
+                    sx += tx[k];
+                    sy += ty[k];
+                }
             }
-            for k in 0..LANES {
-                sx += tx[k];
-                sy += ty[k];
-            }
-        }
-        *ax_i = coef * sx / rho[i];
-        *ay_i = coef * sy / rho[i];
-    });
+            *ax_i = coef * sx / rho[i];
+            *ay_i = coef * sy / rho[i];
+        },
+    );
 }
 
 #[cfg(test)]

@@ -164,8 +164,15 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
         let down = if loss > 0.0 { (t.c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
         *factor = (up, down);
     };
-    // A skipped particle's factors are (1, 1), as `limits` writes them.
-    let skipped = Skipped { mask: t.skip, fill: |f: &mut [(f64, f64)]| f.fill((1.0, 1.0)) };
+    // A skipped particle's factors are (1, 1), as `limits` writes them;
+    // stored only where they are not already (a read is cheaper).
+    let ones = |f: &mut [(f64, f64)]| {
+        let one = 1f64.to_bits();
+        if f.iter().fold(0, |d, (a, b)| d | (a.to_bits() ^ one) | (b.to_bits() ^ one)) != 0 {
+            f.fill((1.0, 1.0));
+        }
+    };
+    let skipped = Skipped { mask: t.skip, fill: ones };
     lists.par_short_rows(flux, factors, MIN_LEN, skipped, limits);
     let factors = &*factors;
     // Pass 2: limited fluxes, each pair scaled by the factor both ends agree on.

@@ -4,13 +4,12 @@
 //! Wall and dummy particles have zero velocity, so they enter the sum as a
 //! no-slip boundary.
 
-use rayon::prelude::*;
-
 use super::MIN_LEN;
 use crate::sim::kernel::{for_lanes, min_image, pair_block, weight, LANES};
 use crate::sim::neighbors::NeighborLists;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
+use crate::sim::rows::{none_fluid, par_rows, zeros, zeros2};
 
 /// Inputs common to the pair loops: kinds, positions (m), and the lists.
 #[derive(Clone, Copy)]
@@ -28,19 +27,25 @@ pub struct Cloud<'a> {
 pub fn laplacian(params: &SolverParams, cloud: Cloud, phi: &[f64], out: &mut [f64]) {
     let re = params.re_lap;
     let coef = params.laplacian_coefficient();
-    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
-        *o = 0.0;
-        if cloud.kind[i] != Kind::Fluid {
-            return;
-        }
-        let mut sum = 0.0;
-        for &j in cloud.lists.all(i) {
-            let j = j as usize;
-            let r = min_image(cloud.x[j] - cloud.x[i], cloud.period).hypot(cloud.y[j] - cloud.y[i]);
-            sum += (phi[j] - phi[i]) * weight(r, re);
-        }
-        *o = coef * sum;
-    });
+    par_rows(
+        out,
+        MIN_LEN,
+        |r| none_fluid(&cloud.kind[r]),
+        zeros,
+        |i, o| {
+            *o = 0.0;
+            if cloud.kind[i] != Kind::Fluid {
+                return;
+            }
+            let mut sum = 0.0;
+            for &j in cloud.lists.all(i) {
+                let j = j as usize;
+                let r = min_image(cloud.x[j] - cloud.x[i], cloud.period).hypot(cloud.y[j] - cloud.y[i]);
+                sum += (phi[j] - phi[i]) * weight(r, re);
+            }
+            *o = coef * sum;
+        },
+    );
 }
 
 /// Viscous acceleration a = ν ∇²u of fluid particles (m/s²), with `nu` the
@@ -59,22 +64,28 @@ pub fn viscous_acceleration(
     // Every per-particle slice at one length, so that the compiler may share their bounds checks.
     let n = cloud.x.len();
     let (vx, vy) = (&vx[..n], &vy[..n]);
-    ax.par_iter_mut().zip(ay.par_iter_mut()).enumerate().with_min_len(MIN_LEN).for_each(|(i, (ax_i, ay_i))| {
-        *ax_i = 0.0;
-        *ay_i = 0.0;
-        if cloud.kind[i] != Kind::Fluid {
-            return;
-        }
-        let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
-        let (mut sx, mut sy) = (0.0, 0.0);
-        for js in cloud.lists.all(i).chunks(LANES) {
-            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-            for_lanes!(js, |k, j| {
-                sx += (vx[j] - ui) * b.w[k];
-                sy += (vy[j] - vi) * b.w[k];
-            });
-        }
-        *ax_i = coef * sx;
-        *ay_i = coef * sy;
-    });
+    par_rows(
+        (ax, ay),
+        MIN_LEN,
+        |r| none_fluid(&cloud.kind[r]),
+        zeros2,
+        |i, (ax_i, ay_i)| {
+            *ax_i = 0.0;
+            *ay_i = 0.0;
+            if cloud.kind[i] != Kind::Fluid {
+                return;
+            }
+            let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
+            let (mut sx, mut sy) = (0.0, 0.0);
+            for js in cloud.lists.all(i).chunks(LANES) {
+                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+                for_lanes!(js, |k, j| {
+                    sx += (vx[j] - ui) * b.w[k];
+                    sy += (vy[j] - vi) * b.w[k];
+                });
+            }
+            *ax_i = coef * sx;
+            *ay_i = coef * sy;
+        },
+    );
 }

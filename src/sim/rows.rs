@@ -1,0 +1,198 @@
+//! Parallel passes over per-particle outputs that pass over the idle runs:
+//! the active set leaves most of a deep bed with nothing to do, and a
+//! closure called per particle only to return cost a few nanoseconds each,
+//! pass after pass (a third of a step with 32 mobile particles among 90,000).
+
+use std::ops::Range;
+
+use super::particles::Kind;
+
+/// Per-particle outputs of one pass, split like a slice: one slice, or a
+/// tuple of slices of one length, read in lockstep.
+pub trait Rows: Send + Sized {
+    /// Yields the outputs of one particle after another.
+    type Iter: Iterator;
+    /// How many particles.
+    fn particles(&self) -> usize;
+    fn split_at(self, mid: usize) -> (Self, Self);
+    fn into_iter(self) -> Self::Iter;
+}
+
+impl<'a, T: Send> Rows for &'a mut [T] {
+    type Iter = std::slice::IterMut<'a, T>;
+    fn particles(&self) -> usize {
+        self.len()
+    }
+    fn split_at(self, mid: usize) -> (Self, Self) {
+        self.split_at_mut(mid)
+    }
+    fn into_iter(self) -> Self::Iter {
+        self.iter_mut()
+    }
+}
+
+impl<A: Rows, B: Rows> Rows for (A, B) {
+    type Iter = std::iter::Zip<A::Iter, B::Iter>;
+    fn particles(&self) -> usize {
+        self.0.particles()
+    }
+    fn split_at(self, mid: usize) -> (Self, Self) {
+        let ((a0, a1), (b0, b1)) = (self.0.split_at(mid), self.1.split_at(mid));
+        ((a0, b0), (a1, b1))
+    }
+    fn into_iter(self) -> Self::Iter {
+        self.0.into_iter().zip(self.1.into_iter())
+    }
+}
+
+/// Calls `f(i, outputs_i)` for every particle i in parallel, in tasks of at
+/// most `min_len` consecutive particles split by halves (so the tasks, and
+/// each particle's writes, do not depend on the thread count). A task whose
+/// particles are all idle (`idle(range)`) gets `fill(its outputs)` instead
+/// of the calls, so `fill` must write what `f` writes for an idle particle.
+pub fn par_rows<O: Rows>(
+    out: O,
+    min_len: usize,
+    idle: impl Fn(Range<usize>) -> bool + Sync,
+    fill: impl Fn(O) + Sync,
+    f: impl Fn(usize, <O::Iter as Iterator>::Item) + Sync,
+) {
+    rows_from(0, out, min_len.max(1), &idle, &fill, &f);
+}
+
+fn rows_from<O: Rows>(
+    start: usize,
+    out: O,
+    min_len: usize,
+    idle: &(impl Fn(Range<usize>) -> bool + Sync),
+    fill: &(impl Fn(O) + Sync),
+    f: &(impl Fn(usize, <O::Iter as Iterator>::Item) + Sync),
+) {
+    let len = out.particles();
+    if len <= min_len {
+        if idle(start..start + len) {
+            fill(out);
+        } else {
+            out.into_iter().enumerate().for_each(|(k, o)| f(start + k, o));
+        }
+        return;
+    }
+    let (a, b) = out.split_at(len / 2);
+    rayon::join(
+        || rows_from(start, a, min_len, idle, fill, f),
+        || rows_from(start + len / 2, b, min_len, idle, fill, f),
+    );
+}
+
+/// The fill of a pass that writes nothing for an idle particle.
+pub fn keep<O>(_: O) {}
+
+/// The fill of a pass that writes +0.0 for an idle particle. A deep bed's
+/// entries hold +0.0 from the last step already, and a read costs less than
+/// a write: the stores alone were a tenth of the step these passes skip.
+pub fn zeros(o: &mut [f64]) {
+    fill_bits(o, 0.0);
+}
+
+/// Sets every entry to `v`, bit for bit (so −0.0 is not +0.0), storing only
+/// where some entry differs.
+pub fn fill_bits(o: &mut [f64], v: f64) {
+    if o.iter().fold(0, |d, x| d | (x.to_bits() ^ v.to_bits())) != 0 {
+        o.fill(v);
+    }
+}
+
+/// [`zeros`] for a pass with two outputs.
+pub fn zeros2((a, b): (&mut [f64], &mut [f64])) {
+    zeros(a);
+    zeros(b);
+}
+
+/// Whether every entry is set: a fold, not a search, so that it runs as
+/// wide compares over a task's few hundred entries.
+pub fn all_set(mask: &[bool]) -> bool {
+    mask.iter().fold(true, |all, &m| all & m)
+}
+
+/// Whether none of these particles is fluid (the same fold).
+pub fn none_fluid(kind: &[Kind]) -> bool {
+    kind.iter().fold(true, |none, &k| none & (k != Kind::Fluid))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// Idle runs get the fill and nothing else does: with a fill that
+    /// writes what `f` writes for an idle particle, every output is the one
+    /// a call per particle gives, for one slice and for two in lockstep,
+    /// and the calls left out are those of the idle block's tasks.
+    #[test]
+    fn idle_runs_are_filled_and_the_rest_called() {
+        let n = 5000;
+        let idle_at = |i: usize| (1000..4200).contains(&i) && i != 2500 || i % 11 == 4;
+        let write = |i: usize| if idle_at(i) { -1.0 } else { i as f64 * 0.5 };
+        let idle = |r: Range<usize>| r.clone().all(idle_at);
+        for min_len in [1, 7, 64, 512, n] {
+            let calls = AtomicUsize::new(0);
+            let mut a = vec![9.0; n];
+            par_rows(
+                a.as_mut_slice(),
+                min_len,
+                idle,
+                |o: &mut [f64]| o.fill(-1.0),
+                |i, o| {
+                    calls.fetch_add(1, Ordering::Relaxed);
+                    *o = write(i);
+                },
+            );
+            assert!(a.iter().enumerate().all(|(i, &v)| v == write(i)), "min_len {min_len}: one slice");
+            let calls = calls.into_inner();
+            // Of the idle block (3200 long), all but the tasks at its two ends and
+            // the one with its busy particle: at least 3200 − 3·512 left out.
+            if min_len <= 512 {
+                assert!(calls <= n - 1600, "min_len {min_len}: the idle block is left out ({calls} calls)");
+            }
+            assert!(
+                calls >= (0..n).filter(|&i| !idle_at(i)).count(),
+                "min_len {min_len}: every busy particle is called"
+            );
+            let (mut b, mut c) = (vec![9.0; n], vec![9u8; n]);
+            let fill = |(b, c): (&mut [f64], &mut [u8])| {
+                b.fill(-1.0);
+                c.fill(0);
+            };
+            par_rows((b.as_mut_slice(), c.as_mut_slice()), min_len, idle, fill, |i, (b, c)| {
+                *b = write(i);
+                *c = u8::from(!idle_at(i));
+            });
+            assert_eq!(a, b, "min_len {min_len}: two slices");
+            assert!(
+                c.iter().enumerate().all(|(i, &v)| v == u8::from(!idle_at(i))),
+                "min_len {min_len}: the second slice"
+            );
+        }
+    }
+
+    #[test]
+    fn fill_bits_sets_every_bit() {
+        for v in [0.0, -0.0, 1.0] {
+            for init in [vec![], vec![0.0; 5], vec![-0.0, 0.0], vec![1.0, 2.0, 0.0], vec![f64::NAN]] {
+                let mut o = init.clone();
+                fill_bits(&mut o, v);
+                assert!(o.len() == init.len() && o.iter().all(|x| x.to_bits() == v.to_bits()), "{init:?} to {v}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_folds_answer_as_their_searches() {
+        for mask in [vec![], vec![true; 9], vec![true, false, true], vec![false]] {
+            assert_eq!(all_set(&mask), mask.iter().all(|&m| m), "{mask:?}");
+        }
+        for kind in [vec![], vec![Kind::Wall, Kind::Static], vec![Kind::Dummy, Kind::Fluid]] {
+            assert_eq!(none_fluid(&kind), kind.iter().all(|&k| k != Kind::Fluid), "{kind:?}");
+        }
+    }
+}
