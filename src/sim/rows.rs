@@ -84,29 +84,19 @@ fn rows_from<O: Rows>(
     );
 }
 
+/// [`par_rows`] for a pass whose outputs only fluid particles' readers
+/// read (the accelerations, the collision impulses, the strain rate: the
+/// predictor, the corrector and the bed rules read them for fluid particles
+/// alone). `f` writes 0 or nothing for a non-fluid particle; a task with no fluid
+/// particle is passed over and its entries keep what they held, which spares
+/// the stores (or the reads that would show them unneeded) of a whole deep
+/// bed per pass. So a non-fluid entry is 0 or stale, never read.
+pub fn par_fluid_rows<O: Rows>(out: O, kind: &[Kind], f: impl Fn(usize, <O::Iter as Iterator>::Item) + Sync) {
+    par_rows(out, super::stages::MIN_LEN, |r| none_fluid(&kind[r]), keep, f);
+}
+
 /// The fill of a pass that writes nothing for an idle particle.
 pub fn keep<O>(_: O) {}
-
-/// The fill of a pass that writes +0.0 for an idle particle. A deep bed's
-/// entries hold +0.0 from the last step already, and a read costs less than
-/// a write: the stores alone were a tenth of the step these passes skip.
-pub fn zeros(o: &mut [f64]) {
-    fill_bits(o, 0.0);
-}
-
-/// Sets every entry to `v`, bit for bit (so −0.0 is not +0.0), storing only
-/// where some entry differs.
-pub fn fill_bits(o: &mut [f64], v: f64) {
-    if o.iter().fold(0, |d, x| d | (x.to_bits() ^ v.to_bits())) != 0 {
-        o.fill(v);
-    }
-}
-
-/// [`zeros`] for a pass with two outputs.
-pub fn zeros2((a, b): (&mut [f64], &mut [f64])) {
-    zeros(a);
-    zeros(b);
-}
 
 /// Whether every entry is set: a fold, not a search, so that it runs as
 /// wide compares over a task's few hundred entries.
@@ -175,15 +165,21 @@ mod tests {
         }
     }
 
+    /// A fluid pass computes every fluid particle and leaves the tasks with
+    /// none alone: their entries keep what they held (stale, never read).
     #[test]
-    fn fill_bits_sets_every_bit() {
-        for v in [0.0, -0.0, 1.0] {
-            for init in [vec![], vec![0.0; 5], vec![-0.0, 0.0], vec![1.0, 2.0, 0.0], vec![f64::NAN]] {
-                let mut o = init.clone();
-                fill_bits(&mut o, v);
-                assert!(o.len() == init.len() && o.iter().all(|x| x.to_bits() == v.to_bits()), "{init:?} to {v}");
-            }
-        }
+    fn fluid_rows_leave_runs_without_fluid_alone() {
+        let n = 4000;
+        let kind: Vec<Kind> =
+            (0..n).map(|i| if i < 1000 || (2500..2510).contains(&i) { Kind::Fluid } else { Kind::Static }).collect();
+        let mut out = vec![7.0; n];
+        par_fluid_rows(out.as_mut_slice(), &kind, |i, o| *o = if kind[i] == Kind::Fluid { 1.0 } else { 0.0 });
+        assert!((0..n).filter(|&i| kind[i] == Kind::Fluid).all(|i| out[i] == 1.0), "every fluid particle");
+        assert!(
+            out[1000..].iter().filter(|&&v| v == 7.0).count() > 2000,
+            "the runs with no fluid particle keep theirs"
+        );
+        assert!(out[..1000].iter().all(|&v| v == 1.0), "a fluid run");
     }
 
     #[test]

@@ -5,7 +5,7 @@ use rayon::prelude::*;
 
 use super::MIN_LEN;
 use crate::sim::particles::Kind;
-use crate::sim::rows::{keep, none_fluid, par_rows};
+use crate::sim::rows::par_fluid_rows;
 
 /// Mutable kinematic state: positions (m) and velocities (m/s).
 pub struct Motion<'a> {
@@ -34,36 +34,24 @@ pub fn max_acceleration(kind: &[Kind], gravity: [f64; 2], visc: (&[f64], &[f64])
 /// u* = u + Δt (a + g), r* = r + Δt u*.
 pub fn predict(m: Motion, dt: f64, gravity: [f64; 2], ax: &[f64], ay: &[f64]) {
     let kind = m.kind;
-    par_rows(
-        ((m.x, m.y), (m.vx, m.vy)),
-        MIN_LEN,
-        |r| none_fluid(&kind[r]),
-        keep,
-        |i, ((x, y), (vx, vy))| {
-            if kind[i] == Kind::Fluid {
-                *vx += dt * (ax[i] + gravity[0]);
-                *vy += dt * (ay[i] + gravity[1]);
-                *x += dt * *vx;
-                *y += dt * *vy;
-            }
-        },
-    );
+    par_fluid_rows(((m.x, m.y), (m.vx, m.vy)), kind, |i, ((x, y), (vx, vy))| {
+        if kind[i] == Kind::Fluid {
+            *vx += dt * (ax[i] + gravity[0]);
+            *vy += dt * (ay[i] + gravity[1]);
+            *x += dt * *vx;
+            *y += dt * *vy;
+        }
+    });
 }
 
 /// Adds velocity increments (m/s) to fluid particles.
 pub fn add_velocity(kind: &[Kind], vx: &mut [f64], vy: &mut [f64], dvx: &[f64], dvy: &[f64]) {
-    par_rows(
-        (vx, vy),
-        MIN_LEN,
-        |r| none_fluid(&kind[r]),
-        keep,
-        |i, (vx, vy)| {
-            if kind[i] == Kind::Fluid {
-                *vx += dvx[i];
-                *vy += dvy[i];
-            }
-        },
-    );
+    par_fluid_rows((vx, vy), kind, |i, (vx, vy)| {
+        if kind[i] == Kind::Fluid {
+            *vx += dvx[i];
+            *vy += dvy[i];
+        }
+    });
 }
 
 /// u = u* + Δt a, r = r* + Δt² a; then u ← damping·u. Returns nothing: the
@@ -71,24 +59,18 @@ pub fn add_velocity(kind: &[Kind], vx: &mut [f64], vy: &mut [f64], dvx: &[f64], 
 pub fn correct(m: Motion, dt: f64, ax: &[f64], ay: &[f64], damping: f64) {
     let kind = m.kind;
     let dt2 = dt * dt;
-    par_rows(
-        ((m.x, m.y), (m.vx, m.vy)),
-        MIN_LEN,
-        |r| none_fluid(&kind[r]),
-        keep,
-        |i, ((x, y), (vx, vy))| {
-            if kind[i] == Kind::Fluid {
-                *vx += dt * ax[i];
-                *vy += dt * ay[i];
-                *x += dt2 * ax[i];
-                *y += dt2 * ay[i];
-                if damping != 1.0 {
-                    *vx *= damping;
-                    *vy *= damping;
-                }
+    par_fluid_rows(((m.x, m.y), (m.vx, m.vy)), kind, |i, ((x, y), (vx, vy))| {
+        if kind[i] == Kind::Fluid {
+            *vx += dt * ax[i];
+            *vy += dt * ay[i];
+            *x += dt2 * ax[i];
+            *y += dt2 * ay[i];
+            if damping != 1.0 {
+                *vx *= damping;
+                *vy *= damping;
             }
-        },
-    );
+        }
+    });
 }
 
 /// Puts fluid particles that left a periodic domain [x0, x0 + period) back

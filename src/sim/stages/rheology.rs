@@ -20,7 +20,7 @@ use crate::sim::geometry::{signed_distance, Polyline};
 use crate::sim::kernel::{for_lanes, harmonic_means, lane_mask, masked, pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
-use crate::sim::rows::{all_set, keep, none_fluid, par_rows, zeros, zeros2};
+use crate::sim::rows::{all_set, keep, par_fluid_rows, par_rows};
 use std::ops::Range;
 
 /// The distance d_i (m) of a particle from the no-slip line that its ghost
@@ -144,8 +144,8 @@ pub fn effective_viscosity(
 }
 
 /// γ̇_i = √(2 D:D), D = ½(∇u + ∇uᵀ), from the MPS gradient over the short
-/// lists (r < r_e^n) (MODEL.md §1.3, §4.3), for fluid particles (1/s); 0
-/// elsewhere. In 2D, 2 D:D = 2(∂x u)² + 2(∂y v)² + (∂y u + ∂x v)².
+/// lists (r < r_e^n) (MODEL.md §1.3, §4.3), for fluid particles (1/s);
+/// elsewhere 0 or stale ([`par_fluid_rows`]). In 2D, 2 D:D = 2(∂x u)² + 2(∂y v)² + (∂y u + ∂x v)².
 pub fn strain_rate(
     params: &SolverParams,
     cloud: Cloud,
@@ -159,48 +159,42 @@ pub fn strain_rate(
     // Every per-particle slice at one length, so that the compiler may share their bounds checks.
     let n = cloud.x.len();
     let (kind, vx, vy) = (&cloud.kind[..n], &vx[..n], &vy[..n]);
-    par_rows(
-        out,
-        MIN_LEN,
-        |r| none_fluid(&cloud.kind[r]),
-        zeros,
-        |i, o| {
-            *o = 0.0;
-            if cloud.kind[i] != Kind::Fluid {
-                return;
-            }
-            let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
-            let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
-            for js in cloud.lists.short(i).chunks(LANES) {
-                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-                // The block's terms, then their sums in list order (see `PairBlock`).
-                let mut t = [[0.0; 4]; LANES];
-                for_lanes!(js, |k, j| {
-                    let w = b.w[k];
-                    if w == 0.0 {
-                        continue;
-                    }
-                    let (du, dv) = if kind[j] == Kind::Fluid {
-                        (vx[j] - ui, vy[j] - vi)
-                    } else {
-                        let s = 1.0 + ghost_ratio(ghost, i, j);
-                        (-s * ui, -s * vi)
-                    };
-                    let (dx, dy, f) = (b.dx[k], b.dy[k], w * b.inv_r2[k]);
-                    t[k] = [du * dx * f, du * dy * f, dv * dx * f, dv * dy * f];
-                });
-                for [xx, xy, yx, yy] in t {
-                    uxx += xx;
-                    uxy += xy;
-                    uyx += yx;
-                    uyy += yy;
+    par_fluid_rows(out, cloud.kind, |i, o| {
+        *o = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
+        let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
+        for js in cloud.lists.short(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            // The block's terms, then their sums in list order (see `PairBlock`).
+            let mut t = [[0.0; 4]; LANES];
+            for_lanes!(js, |k, j| {
+                let w = b.w[k];
+                if w == 0.0 {
+                    continue;
                 }
+                let (du, dv) = if kind[j] == Kind::Fluid {
+                    (vx[j] - ui, vy[j] - vi)
+                } else {
+                    let s = 1.0 + ghost_ratio(ghost, i, j);
+                    (-s * ui, -s * vi)
+                };
+                let (dx, dy, f) = (b.dx[k], b.dy[k], w * b.inv_r2[k]);
+                t[k] = [du * dx * f, du * dy * f, dv * dx * f, dv * dy * f];
+            });
+            for [xx, xy, yx, yy] in t {
+                uxx += xx;
+                uxy += xy;
+                uyx += yx;
+                uyy += yy;
             }
-            let (uxx, uxy, uyx, uyy) = (coef * uxx, coef * uxy, coef * uyx, coef * uyy);
-            let shear = uxy + uyx;
-            *o = (2.0 * uxx * uxx + 2.0 * uyy * uyy + shear * shear).sqrt();
-        },
-    );
+        }
+        let (uxx, uxy, uyx, uyy) = (coef * uxx, coef * uxy, coef * uyx, coef * uyy);
+        let shear = uxy + uyx;
+        *o = (2.0 * uxx * uxx + 2.0 * uyy * uyy + shear * shear).sqrt();
+    });
 }
 
 /// d_j/d_i of the ghost velocity, capped at 1.5 (0 without distances).
@@ -224,7 +218,7 @@ pub struct Viscosity<'a> {
 }
 
 /// a_i = (1/ρ_i) · 2·dim/(λ n0_L) Σ_j η_ij (u_j − u_i) w(r_ij, r_e^L) (m/s²)
-/// for fluid particles; 0 elsewhere.
+/// for fluid particles; elsewhere 0 or stale ([`par_fluid_rows`]).
 ///
 /// Every pair is evaluated from both ends. Evaluating each fluid–fluid pair
 /// once and negating its term at the other end keeps the bits (w and η_ij
@@ -249,62 +243,55 @@ pub fn variable_viscous_acceleration(
     // Every per-particle slice at one length, so that the compiler may share their bounds checks.
     let n = cloud.x.len();
     let (kind, vx, vy, eta) = (&cloud.kind[..n], &vx[..n], &vy[..n], &visc.eta[..n]);
-    par_rows(
-        (ax, ay),
-        MIN_LEN,
-        |r| none_fluid(&cloud.kind[r]),
-        zeros2,
-        |i, (ax_i, ay_i)| {
-            *ax_i = 0.0;
-            *ay_i = 0.0;
-            if cloud.kind[i] != Kind::Fluid {
-                return;
+    par_fluid_rows((ax, ay), cloud.kind, |i, (ax_i, ay_i)| {
+        *ax_i = 0.0;
+        *ay_i = 0.0;
+        if cloud.kind[i] != Kind::Fluid {
+            return;
+        }
+        let (xi, yi, ui, vi, ei) = (cloud.x[i], cloud.y[i], vx[i], vy[i], eta[i]);
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for js in cloud.lists.all(i).chunks(LANES) {
+            let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
+            // Fluid partners first, without a branch per pair (a branch on
+            // the partner's kind and on w per pair cost 1.15–1.24× in the
+            // stage bench). Terms are +0.0 outside r_e, for padding and,
+            // until the next loop, for wall and dummy partners.
+            let (mut fluid, mut ej, mut du, mut dv) = ([0u64; LANES], [ei; LANES], [0.0; LANES], [0.0; LANES]);
+            for_lanes!(js, |k, j| {
+                (fluid[k], ej[k], du[k], dv[k]) = (lane_mask(kind[j] == Kind::Fluid), eta[j], vx[j] - ui, vy[j] - vi);
+            });
+            let eij = harmonic_means(ei, &ej);
+            let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
+            for k in 0..LANES {
+                let w = b.w[k];
+                let counts = fluid[k] & lane_mask(w != 0.0);
+                tx[k] = masked(eij[k] * du[k] * w, counts);
+                ty[k] = masked(eij[k] * dv[k] * w, counts);
             }
-            let (xi, yi, ui, vi, ei) = (cloud.x[i], cloud.y[i], vx[i], vy[i], eta[i]);
-            let (mut sx, mut sy) = (0.0, 0.0);
-            for js in cloud.lists.all(i).chunks(LANES) {
-                let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
-                // Fluid partners first, without a branch per pair (a branch on
-                // the partner's kind and on w per pair cost 1.15–1.24× in the
-                // stage bench). Terms are +0.0 outside r_e, for padding and,
-                // until the next loop, for wall and dummy partners.
-                let (mut fluid, mut ej, mut du, mut dv) = ([0u64; LANES], [ei; LANES], [0.0; LANES], [0.0; LANES]);
+            // Wall and dummy partners (rare away from the bed): the ghost
+            // velocity with i's viscosity at the bed face. A block whose
+            // partners are all fluid skips the loop (padding lanes are not
+            // looked at).
+            if !fluid[..js.len()].iter().all(|&m| m != 0) {
                 for_lanes!(js, |k, j| {
-                    (fluid[k], ej[k], du[k], dv[k]) =
-                        (lane_mask(kind[j] == Kind::Fluid), eta[j], vx[j] - ui, vy[j] - vi);
-                });
-                let eij = harmonic_means(ei, &ej);
-                let (mut tx, mut ty) = ([0.0; LANES], [0.0; LANES]);
-                for k in 0..LANES {
                     let w = b.w[k];
-                    let counts = fluid[k] & lane_mask(w != 0.0);
-                    tx[k] = masked(eij[k] * du[k] * w, counts);
-                    ty[k] = masked(eij[k] * dv[k] * w, counts);
-                }
-                // Wall and dummy partners (rare away from the bed): the ghost
-                // velocity with i's viscosity at the bed face. A block whose
-                // partners are all fluid skips the loop (padding lanes are not
-                // looked at).
-                if !fluid[..js.len()].iter().all(|&m| m != 0) {
-                    for_lanes!(js, |k, j| {
-                        let w = b.w[k];
-                        if fluid[k] == 0 && w != 0.0 {
-                            let s = 1.0 + ghost_ratio(visc.ghost, i, j);
-                            let eij = visc.eta_face[i];
-                            tx[k] = eij * (-s * ui) * w;
-                            ty[k] = eij * (-s * vi) * w;
-                        }
-                    });
-                }
-                for k in 0..LANES {
-                    sx += tx[k];
-                    sy += ty[k];
-                }
+                    if fluid[k] == 0 && w != 0.0 {
+                        let s = 1.0 + ghost_ratio(visc.ghost, i, j);
+                        let eij = visc.eta_face[i];
+                        tx[k] = eij * (-s * ui) * w;
+                        ty[k] = eij * (-s * vi) * w;
+                    }
+                });
             }
-            *ax_i = coef * sx / rho[i];
-            *ay_i = coef * sy / rho[i];
-        },
-    );
+            for k in 0..LANES {
+                sx += tx[k];
+                sy += ty[k];
+            }
+        }
+        *ax_i = coef * sx / rho[i];
+        *ay_i = coef * sy / rho[i];
+    });
 }
 
 #[cfg(test)]
