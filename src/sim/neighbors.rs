@@ -295,7 +295,7 @@ impl NeighborLists {
     /// by halves, so a step allocates nothing for it.
     ///
     /// `skip` (optional, one entry per particle): where a task's whole run is
-    /// in it, `skipped(out_run)` stands for the run's calls, so it must write
+    /// in it, `skip.fill(out_run)` stands for the run's calls, so it must write
     /// what `f` writes for a skipped particle (the active set's deep bed is
     /// most of the runs, and a call per deep particle cost a fifth of a step
     /// with 32 mobile particles).

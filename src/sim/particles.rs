@@ -27,6 +27,13 @@ impl Kind {
         self as u8
     }
 
+    /// Whether two kind slices are equal: by their codes in a fold, which
+    /// runs as wide compares (a slice of an enum compares element by element,
+    /// and the step compares the whole particle set's kinds to its caches).
+    pub fn same(a: &[Kind], b: &[Kind]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).fold(true, |eq, (x, y)| eq & (x.code() == y.code()))
+    }
+
     /// The kind with this [`code`](Kind::code), if there is one.
     pub fn from_code(code: u8) -> Option<Kind> {
         [Kind::Fluid, Kind::Wall, Kind::Dummy, Kind::Static].into_iter().find(|k| k.code() == code)

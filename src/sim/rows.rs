@@ -57,31 +57,56 @@ pub fn par_rows<O: Rows>(
     fill: impl Fn(O) + Sync,
     f: impl Fn(usize, <O::Iter as Iterator>::Item) + Sync,
 ) {
-    rows_from(0, out, min_len.max(1), &idle, &fill, &f);
+    let task = Task { min_len: min_len.max(1), idle: &idle, fill: &fill, f: &f, zero: (), add: &|_, _| {} };
+    task.run(0, out);
 }
 
-fn rows_from<O: Rows>(
-    start: usize,
+/// [`par_rows`] whose calls each return a count, summed over the pass
+/// (an idle particle's is 0; integers, so the sum is exact in any order).
+pub fn par_rows_count<O: Rows>(
     out: O,
     min_len: usize,
-    idle: &(impl Fn(Range<usize>) -> bool + Sync),
-    fill: &(impl Fn(O) + Sync),
-    f: &(impl Fn(usize, <O::Iter as Iterator>::Item) + Sync),
-) {
-    let len = out.particles();
-    if len <= min_len {
-        if idle(start..start + len) {
-            fill(out);
-        } else {
-            out.into_iter().enumerate().for_each(|(k, o)| f(start + k, o));
+    idle: impl Fn(Range<usize>) -> bool + Sync,
+    f: impl Fn(usize, <O::Iter as Iterator>::Item) -> [usize; 2] + Sync,
+) -> [usize; 2] {
+    let add = |a: [usize; 2], b: [usize; 2]| [a[0] + b[0], a[1] + b[1]];
+    let task = Task { min_len: min_len.max(1), idle: &idle, fill: &keep, f: &f, zero: [0; 2], add: &add };
+    task.run(0, out)
+}
+
+/// One pass of [`par_rows`]: how to split, what to call, how to sum.
+struct Task<'a, I, F, G, R, A> {
+    min_len: usize,
+    idle: &'a I,
+    fill: &'a F,
+    f: &'a G,
+    zero: R,
+    add: &'a A,
+}
+
+impl<I, F, G, R, A> Task<'_, I, F, G, R, A>
+where
+    I: Fn(Range<usize>) -> bool + Sync,
+    R: Copy + Send + Sync,
+    A: Fn(R, R) -> R + Sync,
+{
+    fn run<O: Rows>(&self, start: usize, out: O) -> R
+    where
+        F: Fn(O) + Sync,
+        G: Fn(usize, <O::Iter as Iterator>::Item) -> R + Sync,
+    {
+        let len = out.particles();
+        if len <= self.min_len {
+            if (self.idle)(start..start + len) {
+                (self.fill)(out);
+                return self.zero;
+            }
+            return out.into_iter().enumerate().fold(self.zero, |sum, (k, o)| (self.add)(sum, (self.f)(start + k, o)));
         }
-        return;
+        let (a, b) = out.split_at(len / 2);
+        let (ra, rb) = rayon::join(|| self.run(start, a), || self.run(start + len / 2, b));
+        (self.add)(ra, rb)
     }
-    let (a, b) = out.split_at(len / 2);
-    rayon::join(
-        || rows_from(start, a, min_len, idle, fill, f),
-        || rows_from(start + len / 2, b, min_len, idle, fill, f),
-    );
 }
 
 /// [`par_rows`] for a pass whose outputs only fluid particles' readers
@@ -182,13 +207,40 @@ mod tests {
         assert!(out[..1000].iter().all(|&v| v == 1.0), "a fluid run");
     }
 
+    /// The counts of a pass are the sums over the particles called, with
+    /// the idle tasks' as 0, whatever the split.
+    #[test]
+    fn counts_are_summed_over_the_busy_particles() {
+        let n = 3000;
+        let idle_at = |i: usize| (500..2600).contains(&i);
+        let expect = [(0..n).filter(|&i| !idle_at(i)).count(), (0..n).filter(|&i| !idle_at(i) && i % 3 == 0).count()];
+        for min_len in [1, 100, 512, n] {
+            let mut out = vec![0u8; n];
+            let idle = |r: Range<usize>| r.clone().all(idle_at);
+            let counts = par_rows_count(out.as_mut_slice(), min_len, idle, |i, o| {
+                *o = 1;
+                if idle_at(i) {
+                    [0, 0]
+                } else {
+                    [1, usize::from(i % 3 == 0)]
+                }
+            });
+            assert_eq!(counts, expect, "min_len {min_len}");
+        }
+    }
+
     #[test]
     fn the_folds_answer_as_their_searches() {
         for mask in [vec![], vec![true; 9], vec![true, false, true], vec![false]] {
             assert_eq!(all_set(&mask), mask.iter().all(|&m| m), "{mask:?}");
         }
-        for kind in [vec![], vec![Kind::Wall, Kind::Static], vec![Kind::Dummy, Kind::Fluid]] {
-            assert_eq!(none_fluid(&kind), kind.iter().all(|&k| k != Kind::Fluid), "{kind:?}");
+        let kinds =
+            [vec![], vec![Kind::Wall, Kind::Static], vec![Kind::Dummy, Kind::Fluid], vec![Kind::Wall, Kind::Fluid]];
+        for kind in &kinds {
+            assert_eq!(none_fluid(kind), kind.iter().all(|&k| k != Kind::Fluid), "{kind:?}");
+            for other in &kinds {
+                assert_eq!(Kind::same(kind, other), kind == other, "{kind:?} {other:?}");
+            }
         }
     }
 }

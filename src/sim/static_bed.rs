@@ -131,7 +131,7 @@ impl StaticBed {
 
     /// True while it still describes these particles' fixed set.
     pub fn matches(&self, kind: &[Kind]) -> bool {
-        self.kinds == kind
+        Kind::same(&self.kinds, kind)
     }
 }
 

@@ -167,7 +167,8 @@ pub(super) fn quiet(deep: Option<&[bool]>, kind: &[Kind], work: &mut Workspace) 
     let deep = deep?;
     let mut mask = std::mem::take(&mut work.quiet);
     let of = &mut work.quiet_of;
-    if !(of.lists == work.lists.version() && mask.len() == kind.len() && of.kind == kind && of.deep == deep) {
+    if !(of.lists == work.lists.version() && mask.len() == kind.len() && Kind::same(&of.kind, kind) && of.deep == deep)
+    {
         of.count = stages::active::quiet(kind, &work.lists, deep, &mut mask);
         of.lists = work.lists.version();
         of.kind.clear();

@@ -649,8 +649,8 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
     set_len(smoothed, total);
     let parts = stretches_mut(smoothed, ranges.iter().map(Run::len));
     // The strips around and their cursors go in buffers kept per task: a
-    // strip is a few nodes, and two allocations each were a tenth of the
-    // column analysis over a bed of 4000 strips.
+    // strip is a few nodes, and two allocations each were 30 % of the column
+    // analysis' instructions over the seed's bed (4000 strips).
     let buffers = || (Vec::<(&Strip, f64)>::new(), Vec::<usize>::new());
     parts.into_par_iter().enumerate().with_min_len(STRIPS_PER_TASK).for_each_init(
         buffers,
