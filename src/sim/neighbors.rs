@@ -25,7 +25,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::particles::{compact, renumber_indices, Kind};
-use super::rows::all_set;
+use super::rows::skipped_by;
 use super::slices::{set_len, stretches_mut};
 
 /// How neighbour lists are built.
@@ -342,7 +342,7 @@ impl NeighborLists {
         f: &(impl Fn(usize, &mut [T], &mut R, &mut E) + Sync),
     ) {
         if out.len() <= min_len {
-            if skip.mask.is_some_and(|m| all_set(&m[start..start + out.len()])) {
+            if skipped_by(skip.mask)(start..start + out.len()) {
                 (skip.fill)(out, extra);
                 return;
             }

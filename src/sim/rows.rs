@@ -123,6 +123,12 @@ pub fn par_fluid_rows<O: Rows>(out: O, kind: &[Kind], f: impl Fn(usize, <O::Iter
 /// The fill of a pass that writes nothing for an idle particle.
 pub fn keep<O>(_: O) {}
 
+/// The `idle` of a pass that skips the particles in `skip` (none without it):
+/// a run is idle when all of it is in the mask.
+pub fn skipped_by(skip: Option<&[bool]>) -> impl Fn(Range<usize>) -> bool + Sync + '_ {
+    move |r| skip.is_some_and(|s| all_set(&s[r]))
+}
+
 /// Whether every entry is set: a fold, not a search, so that it runs as
 /// wide compares over a task's few hundred entries.
 pub fn all_set(mask: &[bool]) -> bool {

@@ -8,8 +8,7 @@ use super::MIN_LEN;
 use crate::sim::neighbors::Near;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
-use crate::sim::rows::{all_set, keep, par_rows};
-use std::ops::Range;
+use crate::sim::rows::{keep, par_rows, skipped_by};
 
 /// Writes P (Pa) from the number density `n`, the particle densities `rho`
 /// (kg/m³) and the sound speed `sound_speed` (m/s). Particles in `skip` (the
@@ -29,8 +28,7 @@ pub fn pressure(
     let n0 = params.n0();
     let stiffness = sound_speed * sound_speed / n0;
     let surface = params.beta * n0;
-    let idle = |r: Range<usize>| skip.is_some_and(|s| all_set(&s[r]));
-    par_rows(p, MIN_LEN, idle, keep, |i, p_i| {
+    par_rows(p, MIN_LEN, skipped_by(skip), keep, |i, p_i| {
         if skip.is_some_and(|s| s[i]) {
             return;
         }

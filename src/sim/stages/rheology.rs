@@ -18,8 +18,7 @@ use crate::sim::geometry::{signed_distance, Polyline};
 use crate::sim::kernel::{for_lanes, harmonic_means, lane_mask, masked, pair_block, LANES};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
-use crate::sim::rows::{all_set, keep, par_fluid_rows, par_rows, par_rows_count};
-use std::ops::Range;
+use crate::sim::rows::{keep, par_fluid_rows, par_rows, par_rows_count, skipped_by};
 
 /// The distance d_i (m) of a particle from the no-slip line that its ghost
 /// velocities use (MODEL.md §4.4): over a STATIC bed the line is the top
@@ -61,8 +60,7 @@ pub fn no_slip_depths(
     skip: Option<&[bool]>,
     out: &mut [f64],
 ) {
-    let idle = |r: Range<usize>| skip.is_some_and(|s| all_set(&s[r]));
-    par_rows(out, MIN_LEN, idle, keep, |i, d| {
+    par_rows(out, MIN_LEN, skipped_by(skip), keep, |i, d| {
         if skip.is_some_and(|s| s[i]) {
             return;
         }
@@ -110,32 +108,32 @@ pub fn effective_viscosity(
 ) -> (usize, usize) {
     let m = &params.mixture;
     let outputs = ((out.eta, out.eta_face), (out.eta_cap, out.shared));
-    let idle = |r: Range<usize>| v.skip.is_some_and(|s| all_set(&s[r]));
-    let [debris, at_cap] = par_rows_count(outputs, MIN_LEN, idle, |i, ((eta, face), (eta_cap, shared))| {
-        // STATIC: only their floor would be written, and only mobile particles read η.
-        if v.skip.is_some_and(|s| s[i]) {
-            return [0, 0];
-        }
-        let floor = v.rho[i] * nu;
-        let cap = (v.rho[i] * nu_max).max(floor);
-        *eta_cap = cap;
-        if v.kind[i] != Kind::Fluid || v.c[i] <= 0.0 {
-            *eta = floor;
-            *face = floor;
-            return [0, 0];
-        }
-        // Factors shared by the particle and its bed face.
-        *shared = m.shared(v.c[i]);
-        let (alpha, dynamic) = m.viscosity_factors_of(shared);
-        let g = v.gamma[i].max(crate::sim::egashira::GAMMA_DOT_EPS);
-        let yield_per_pe = alpha * m.tan_phi / g;
-        let raw = yield_per_pe * v.pe[i] + dynamic * g;
-        *eta = raw.clamp(floor, cap);
-        let k_n = super::column::SlopeFactors::from_normal(params.gravity, v.normal[i]).k_n;
-        let pe_face = v.pe[i] + (m.sigma - m.rho) * k_n * m.c_eff(v.c[i]) * v.depth[i].max(0.0);
-        *face = (yield_per_pe * pe_face + dynamic * g).clamp(floor, cap);
-        [1, usize::from(raw >= cap)]
-    });
+    let [debris, at_cap] =
+        par_rows_count(outputs, MIN_LEN, skipped_by(v.skip), |i, ((eta, face), (eta_cap, shared))| {
+            // STATIC: only their floor would be written, and only mobile particles read η.
+            if v.skip.is_some_and(|s| s[i]) {
+                return [0, 0];
+            }
+            let floor = v.rho[i] * nu;
+            let cap = (v.rho[i] * nu_max).max(floor);
+            *eta_cap = cap;
+            if v.kind[i] != Kind::Fluid || v.c[i] <= 0.0 {
+                *eta = floor;
+                *face = floor;
+                return [0, 0];
+            }
+            // Factors shared by the particle and its bed face.
+            *shared = m.shared(v.c[i]);
+            let (alpha, dynamic) = m.viscosity_factors_of(shared);
+            let g = v.gamma[i].max(crate::sim::egashira::GAMMA_DOT_EPS);
+            let yield_per_pe = alpha * m.tan_phi / g;
+            let raw = yield_per_pe * v.pe[i] + dynamic * g;
+            *eta = raw.clamp(floor, cap);
+            let k_n = super::column::SlopeFactors::from_normal(params.gravity, v.normal[i]).k_n;
+            let pe_face = v.pe[i] + (m.sigma - m.rho) * k_n * m.c_eff(v.c[i]) * v.depth[i].max(0.0);
+            *face = (yield_per_pe * pe_face + dynamic * g).clamp(floor, cap);
+            [1, usize::from(raw >= cap)]
+        });
     (debris, at_cap)
 }
 
