@@ -513,6 +513,7 @@ impl NeighborLists {
     pub fn build_with(&mut self, method: SearchMethod, kind: &[Kind], x: &[f64], y: &[f64], skip: Option<&[bool]>) {
         self.version = next_version();
         let n = x.len();
+        assert!(n <= MAX_PARTICLES, "{n} particles: a neighbour build indexes at most {MAX_PARTICLES}");
         let wants = |i: usize| gathers(kind[i]) && !skip.is_some_and(|s| s[i]);
         let r_all = self.radius + self.skin;
         let r_short = self.short_radius + self.skin;
@@ -553,8 +554,9 @@ impl NeighborLists {
                             // candidates arrive nearly sorted: insertion sort is linear then.
                             insertion_sort(near);
                             if period > 0.0 {
-                                // A short period can reach a cell both directly and as an image.
-                                near.dedup_by_key(|e| e.0);
+                                // A short period can reach a cell both directly and as an image
+                                // (at the same distance, so with the same key).
+                                near.dedup();
                             }
                         }
                         None => {
@@ -563,15 +565,15 @@ impl NeighborLists {
                                     continue;
                                 }
                                 if let Some(is_short) = radii.within(x[j] - x[i], y[j] - y[i]) {
-                                    near.push((j as u32, is_short));
+                                    near.push(Candidate::key(j as u32, is_short));
                                 }
                             }
                         }
                     }
                 }
                 let (begin, short_begin) = (all.len(), short.len());
-                all.extend(near.iter().map(|e| e.0));
-                short.extend(near.iter().filter(|e| e.1).map(|e| e.0));
+                all.extend(near.iter().map(|&key| Candidate::index(key)));
+                short.extend(near.iter().filter(|&&key| Candidate::is_short(key)).map(|&key| Candidate::index(key)));
                 all_lens.push((all.len() - begin) as u32);
                 short_lens.push((short.len() - short_begin) as u32);
             }
@@ -701,11 +703,36 @@ impl Radii {
     }
 }
 
-fn insertion_sort(v: &mut [(u32, bool)]) {
+/// A build's candidate as one `u32` key, `index << 1 | in the short list`:
+/// keys sort as their indices do (a row's indices are distinct), and half
+/// the bytes of an (index, flag) pair move through the sort.
+struct Candidate;
+
+impl Candidate {
+    #[inline(always)]
+    fn key(j: u32, short: bool) -> u32 {
+        (j << 1) | u32::from(short)
+    }
+
+    #[inline(always)]
+    fn index(key: u32) -> u32 {
+        key >> 1
+    }
+
+    #[inline(always)]
+    fn is_short(key: u32) -> bool {
+        key & 1 != 0
+    }
+}
+
+/// The largest particle count whose indices fit a [`Candidate`] key.
+const MAX_PARTICLES: usize = (u32::MAX >> 1) as usize;
+
+fn insertion_sort(v: &mut [u32]) {
     for k in 1..v.len() {
         let item = v[k];
         let mut m = k;
-        while m > 0 && v[m - 1].0 > item.0 {
+        while m > 0 && v[m - 1] > item {
             v[m] = v[m - 1];
             m -= 1;
         }
@@ -750,8 +777,8 @@ struct Chunk {
     /// Each particle's row lengths in `all` and in `short`.
     all_lens: Vec<u32>,
     short_lens: Vec<u32>,
-    /// One particle's candidates (index, within the short radius).
-    near: Vec<(u32, bool)>,
+    /// One particle's candidates as [`Candidate`] keys.
+    near: Vec<u32>,
 }
 
 /// The blocks' buffers, kept between builds. Not part of the lists: a
@@ -900,10 +927,10 @@ impl CellGrid {
     }
 
     /// Appends to `found` every particle other than `i` in the 3×3 cells
-    /// around (`at_x`, `y`) (m) within the radii of (`xi`, `y`), with whether
-    /// it is in the short list, in cell order. `at_x` is `xi` or its periodic image.
+    /// around (`at_x`, `y`) (m) within the radii of (`xi`, `y`), as
+    /// [`Candidate`] keys in cell order. `at_x` is `xi` or its periodic image.
     #[inline]
-    fn near(&self, i: usize, at_x: f64, xi: f64, y: f64, radii: Radii, found: &mut Vec<(u32, bool)>) {
+    fn near(&self, i: usize, at_x: f64, xi: f64, y: f64, radii: Radii, found: &mut Vec<u32>) {
         let (cx, cy) = self.coords(at_x, y);
         for gy in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
             let row = gy * self.nx;
@@ -911,21 +938,152 @@ impl CellGrid {
             let last = row + (cx + 1).min(self.nx - 1);
             // Cells of one row are contiguous in `sorted`.
             let (a, b) = (self.cell_start[first] as usize, self.cell_start[last + 1] as usize);
-            let (js, xs, ys) = (&self.sorted[a..b], &self.xs[a..b], &self.ys[a..b]);
-            // Every candidate written, the kept ones counted: no branch per candidate.
+            let segment = Segment { js: &self.sorted[a..b], xs: &self.xs[a..b], ys: &self.ys[a..b] };
+            // Every candidate written, the kept ones counted: no branch per
+            // candidate. Room for a whole last group of lanes past the end.
             let base = found.len();
-            found.resize(base + js.len(), (0, false));
-            let out = &mut found[base..];
-            let mut kept = 0;
-            for k in 0..js.len().min(xs.len()).min(ys.len()) {
-                let r2 = radii.r2(xs[k] - xi, ys[k] - y);
-                out[kept] = (js[k], r2 < radii.short);
-                kept += usize::from(r2 < radii.all && js[k] as usize != i);
-            }
+            found.resize(base + segment.js.len() + KEEP_LANES, 0);
+            let kept = keep_within(segment, i as u32, xi, y, radii, &mut found[base..]);
             found.truncate(base + kept);
         }
     }
 }
+
+/// One row of cells of a [`CellGrid`]: indices and positions (m) in cell order.
+#[derive(Clone, Copy)]
+struct Segment<'a> {
+    js: &'a [u32],
+    xs: &'a [f64],
+    ys: &'a [f64],
+}
+
+/// Candidates [`keep_within`] tests per group, and the room it needs past
+/// the kept ones in `out`.
+const KEEP_LANES: usize = 4;
+
+/// Writes to the front of `out` the [`Candidate`] keys of the segment's
+/// particles other than `i` within `radii.all` of (`xi`, `y`) (m), in
+/// order, and returns how many. `out` holds at least `KEEP_LANES` more
+/// than the segment. Four candidates per group where the CPU has AVX (the
+/// scalar loop, one candidate at a time, was 64 % of a build); the same
+/// IEEE operations either way, so the same lists (test:
+/// `packed_candidate_filter_keeps_what_the_scalar_one_keeps`).
+#[inline(always)]
+fn keep_within(seg: Segment, i: u32, xi: f64, y: f64, radii: Radii, out: &mut [u32]) -> usize {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    return keep_within_avx(seg, i, xi, y, radii, out);
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    keep_within_scalar(seg, i, xi, y, radii, out, 0, 0)
+}
+
+/// [`keep_within`] one candidate at a time, from candidate `from` on, with
+/// `kept` keys already at the front of `out`.
+#[cfg_attr(all(target_arch = "x86_64", target_feature = "avx"), allow(dead_code))]
+#[expect(clippy::too_many_arguments, reason = "the packed filter's state, handed on for its tail")]
+#[inline(always)]
+fn keep_within_scalar(
+    seg: Segment,
+    i: u32,
+    xi: f64,
+    y: f64,
+    radii: Radii,
+    out: &mut [u32],
+    from: usize,
+    mut kept: usize,
+) -> usize {
+    let n = seg.js.len().min(seg.xs.len()).min(seg.ys.len());
+    for k in from..n {
+        let r2 = radii.r2(seg.xs[k] - xi, seg.ys[k] - y);
+        out[kept] = Candidate::key(seg.js[k], r2 < radii.short);
+        kept += usize::from(r2 < radii.all && seg.js[k] != i);
+    }
+    kept
+}
+
+/// [`keep_within`] four candidates at a time, in a build for CPUs with AVX:
+/// a group's kept keys are moved to the front of its lanes by a byte
+/// shuffle from a table, stored together, and counted. A group with an
+/// offset of half a period or more (a periodic image) goes to the scalar
+/// loop, which takes the nearest image; inside a quarter period the
+/// image is the offset itself and its square the same bits.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+#[inline(always)]
+fn keep_within_avx(seg: Segment, i: u32, xi: f64, y: f64, radii: Radii, out: &mut [u32]) -> usize {
+    use std::arch::x86_64::*;
+    let n = seg.js.len().min(seg.xs.len()).min(seg.ys.len());
+    let groups = n / KEEP_LANES;
+    assert!(out.len() >= n + KEEP_LANES, "room for a whole group past the kept keys");
+    let quarter = if radii.period > 0.0 { 0.25 * radii.period } else { f64::INFINITY };
+    let mut kept = 0;
+    // SAFETY: the build enables AVX (this function exists only then; it
+    // implies SSSE3 and SSE4.1). Group g reads lanes 4g..4g+3 < n of `js`,
+    // `xs` and `ys`, and writes four keys at `kept` ≤ 4g, so below
+    // n + KEEP_LANES ≤ out.len() (asserted above).
+    unsafe {
+        let (xi_v, y_v) = (_mm256_set1_pd(xi), _mm256_set1_pd(y));
+        let (all_v, short_v, quarter_v) =
+            (_mm256_set1_pd(radii.all), _mm256_set1_pd(radii.short), _mm256_set1_pd(quarter));
+        let (i_v, one) = (_mm_set1_epi32(i as i32), _mm_set1_epi32(1));
+        let abs_mask = _mm256_castsi256_pd(_mm256_set1_epi64x(i64::MAX));
+        for g in 0..groups {
+            let k = g * KEEP_LANES;
+            let dx = _mm256_sub_pd(_mm256_loadu_pd(seg.xs.as_ptr().add(k)), xi_v);
+            let dy = _mm256_sub_pd(_mm256_loadu_pd(seg.ys.as_ptr().add(k)), y_v);
+            // Not a number compares false, so such a group goes the scalar way too.
+            let near_v = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_and_pd(dx, abs_mask), quarter_v);
+            if _mm256_movemask_pd(near_v) != 0b1111 {
+                return keep_within_scalar(seg, i, xi, y, radii, out, k, kept);
+            }
+            let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+            let inside = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, all_v)) as usize;
+            let short = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, short_v);
+            let js = _mm_loadu_si128(seg.js.as_ptr().add(k) as *const __m128i);
+            let itself = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(js, i_v))) as usize;
+            let keep = inside & !itself;
+            // The short compare's 64-bit lanes narrowed to 32-bit ones: 1 where short.
+            let short32 = _mm_and_si128(pack_lanes(short), one);
+            let keys = _mm_or_si128(_mm_slli_epi32::<1>(js), short32);
+            let packed = _mm_shuffle_epi8(keys, _mm_loadu_si128(COMPRESS[keep].as_ptr() as *const __m128i));
+            _mm_storeu_si128(out.as_mut_ptr().add(kept) as *mut __m128i, packed);
+            kept += keep.count_ones() as usize;
+        }
+    }
+    keep_within_scalar(seg, i, xi, y, radii, out, groups * KEEP_LANES, kept)
+}
+
+/// The low 32 bits of each 64-bit lane of a compare mask, as four 32-bit lanes.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+#[inline(always)]
+unsafe fn pack_lanes(m: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m128i {
+    use std::arch::x86_64::*;
+    let (lo, hi) = (_mm256_castpd256_pd128(m), _mm256_extractf128_pd::<1>(m));
+    _mm_castps_si128(_mm_shuffle_ps::<0b10_00_10_00>(_mm_castpd_ps(lo), _mm_castpd_ps(hi)))
+}
+
+/// Per 4-bit keep mask, the byte shuffle that moves the kept 32-bit lanes
+/// to the front in order (the rest of the lanes are don't-care).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+static COMPRESS: [[u8; 16]; 16] = {
+    let mut table = [[0x80u8; 16]; 16];
+    let mut mask = 0;
+    while mask < 16 {
+        let mut to = 0;
+        let mut lane = 0;
+        while lane < 4 {
+            if mask & (1 << lane) != 0 {
+                let mut b = 0;
+                while b < 4 {
+                    table[mask][4 * to + b] = (4 * lane + b) as u8;
+                    b += 1;
+                }
+                to += 1;
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    table
+};
 
 #[cfg(test)]
 mod tests {
@@ -1084,6 +1242,53 @@ mod tests {
                 }
                 for &j in b.short(i) {
                     assert!((x[j as usize] - x[i]).hypot(y[j as usize] - y[i]) < 0.0125 + 1e-12);
+                }
+            }
+        }
+    }
+
+    /// The packed candidate filter keeps exactly the keys, in the order, of
+    /// the scalar one: for segments of every length mod 4, candidates on the
+    /// radii to the bit (r² = all or short exactly), the particle itself,
+    /// offsets that are not numbers, and periodic images (a quarter period
+    /// or more away), which the packed filter hands to the scalar loop.
+    #[test]
+    fn packed_candidate_filter_keeps_what_the_scalar_one_keeps() {
+        let mut s = 7u64;
+        let mut unit = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (xi, y) = (0.5, 0.25);
+        // Candidates at r ≈ 0.03 and 0.02 along x, whose r² are the radii² below bit for bit.
+        let (on_all, on_short) = (xi + 0.03, xi + 0.02);
+        for period in [0.0, 0.4, 1.0] {
+            let (all, short) = ((on_all - xi) * (on_all - xi), (on_short - xi) * (on_short - xi));
+            let radii = Radii { all, short, period };
+            for len in 0..40 {
+                let js: Vec<u32> = (0..len as u32).map(|k| 3 * k + 1).collect();
+                let mut xs: Vec<f64> = (0..len).map(|_| xi + 0.08 * (unit() - 0.5)).collect();
+                let mut ys: Vec<f64> = (0..len).map(|_| y + 0.08 * (unit() - 0.5)).collect();
+                for (k, (xk, yk)) in xs.iter_mut().zip(&mut ys).enumerate() {
+                    match k % 11 {
+                        3 => (*xk, *yk) = (on_all, y),
+                        5 => (*xk, *yk) = (on_short, y),
+                        7 if period > 0.0 => *xk -= period,
+                        9 if len > 20 => *xk = f64::NAN,
+                        _ => {}
+                    }
+                }
+                let seg = Segment { js: &js, xs: &xs, ys: &ys };
+                let itself = js.last().copied().unwrap_or(0);
+                let (mut packed, mut scalar) = (vec![0; len + KEEP_LANES], vec![0; len + KEEP_LANES]);
+                let a = keep_within(seg, itself, xi, y, radii, &mut packed);
+                let b = keep_within_scalar(seg, itself, xi, y, radii, &mut scalar, 0, 0);
+                assert_eq!(packed[..a], scalar[..b], "period {period}, {len} candidates");
+                assert!(scalar[..b].iter().all(|&key| Candidate::index(key) != itself));
+                if len > 6 {
+                    // The one exactly on the outer radius is out, the one on the short radius is in but not short.
+                    assert!(!scalar[..b].iter().any(|&key| Candidate::index(key) == js[3]));
+                    assert!(scalar[..b].contains(&Candidate::key(js[5], false)));
                 }
             }
         }
