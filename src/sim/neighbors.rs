@@ -1002,10 +1002,10 @@ fn keep_within_scalar(
 
 /// [`keep_within`] four candidates at a time, in a build for CPUs with AVX:
 /// a group's kept keys are moved to the front of its lanes by a byte
-/// shuffle from a table, stored together, and counted. A group with an
-/// offset of half a period or more (a periodic image) goes to the scalar
-/// loop, which takes the nearest image; inside a quarter period the
-/// image is the offset itself and its square the same bits.
+/// shuffle from a table, stored together, and counted. From the first
+/// group with an x offset of a quarter period or more (a periodic image)
+/// or not a number on, the scalar loop takes over; inside a quarter
+/// period the nearest image is the offset itself, its square the same bits.
 #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
 #[inline(always)]
 fn keep_within_avx(seg: Segment, i: u32, xi: f64, y: f64, radii: Radii, out: &mut [u32]) -> usize {
