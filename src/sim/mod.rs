@@ -20,6 +20,8 @@ pub mod slices;
 pub mod stages;
 pub mod static_bed;
 mod step;
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+pub mod wide;
 
 use std::time::{Duration, Instant};
 

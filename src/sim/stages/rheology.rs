@@ -19,6 +19,8 @@ use crate::sim::kernel::{for_lanes, harmonic_means, lane_mask, masked, pair_bloc
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 use crate::sim::rows::{keep, par_fluid_rows, par_rows, par_rows_count, skipped_by};
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+use crate::sim::wide;
 
 /// The distance d_i (m) of a particle from the no-slip line that its ghost
 /// velocities use (MODEL.md §4.4): over a STATIC bed the line is the top
@@ -161,6 +163,23 @@ pub fn strain_rate(
         let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
         let (mut uxx, mut uxy, mut uyx, mut uyy) = (0.0, 0.0, 0.0, 0.0);
         for js in cloud.lists.short(i).chunks(LANES) {
+            // A full block of fluid partners in registers where the CPU has AVX2 (`sim::wide`).
+            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+            {
+                let full = &wide::padded(js, i);
+                let fields = [cloud.x, cloud.y, vx, vy];
+                if let Some([xx, xy, yx, yy]) =
+                    wide::strain_terms((xi, yi, ui, vi), full, kind, fields, re, cloud.period)
+                {
+                    for k in 0..LANES {
+                        uxx += xx[k];
+                        uxy += xy[k];
+                        uyx += yx[k];
+                        uyy += yy[k];
+                    }
+                    continue;
+                }
+            }
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             // The block's terms, then their sums in list order (see `PairBlock`).
             let mut t = [[0.0; 4]; LANES];
@@ -199,6 +218,16 @@ fn ghost_ratio(ghost: Option<&[f64]>, i: usize, j: usize) -> f64 {
         Some(_) => 1.5,
         None => 0.0,
     }
+}
+
+/// The term of fixed partner j (wall, dummy or bed) of fluid particle i
+/// with velocity (ui, vi) and weight w: the ghost velocity −(d_j/d_i) u_i
+/// with i's viscosity at the bed face.
+#[inline]
+fn ghost_term(visc: Viscosity, i: usize, j: usize, (ui, vi): (f64, f64), w: f64) -> (f64, f64) {
+    let s = 1.0 + ghost_ratio(visc.ghost, i, j);
+    let eij = visc.eta_face[i];
+    (eij * (-s * ui) * w, eij * (-s * vi) * w)
 }
 
 /// Viscosities of a step: per particle (Pa s), and per fluid particle its
@@ -246,6 +275,29 @@ pub fn variable_viscous_acceleration(
         let (xi, yi, ui, vi, ei) = (cloud.x[i], cloud.y[i], vx[i], vy[i], eta[i]);
         let (mut sx, mut sy) = (0.0, 0.0);
         for js in cloud.lists.all(i).chunks(LANES) {
+            // A full block in registers where the CPU has AVX (`sim::wide`),
+            // then the ghost terms of its fixed partners as below.
+            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+            {
+                let full = &wide::padded(js, i);
+                let fields = [cloud.x, cloud.y, vx, vy, eta];
+                let me = (xi, yi, ui, vi, ei);
+                if let Some(mut t) = wide::variable_viscosity_terms(me, full, kind, fields, re, cloud.period) {
+                    if t.fixed != 0 {
+                        for (k, &j) in full.iter().enumerate() {
+                            let w = t.w[k];
+                            if t.fixed & 1 << k != 0 && w != 0.0 {
+                                (t.x[k], t.y[k]) = ghost_term(visc, i, j as usize, (ui, vi), w);
+                            }
+                        }
+                    }
+                    for k in 0..LANES {
+                        sx += t.x[k];
+                        sy += t.y[k];
+                    }
+                    continue;
+                }
+            }
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             // Fluid partners first, without a branch per pair (a branch on
             // the partner's kind and on w per pair cost 1.15–1.24× in the
@@ -271,10 +323,7 @@ pub fn variable_viscous_acceleration(
                 for_lanes!(js, |k, j| {
                     let w = b.w[k];
                     if fluid[k] == 0 && w != 0.0 {
-                        let s = 1.0 + ghost_ratio(visc.ghost, i, j);
-                        let eij = visc.eta_face[i];
-                        tx[k] = eij * (-s * ui) * w;
-                        ty[k] = eij * (-s * vi) * w;
+                        (tx[k], ty[k]) = ghost_term(visc, i, j, (ui, vi), w);
                     }
                 });
             }
