@@ -1,14 +1,20 @@
-//! Full blocks of [`LANES`] pairs in AVX registers, for the viscous pair
-//! loops in builds for CPUs with AVX2.
+//! Full blocks of [`LANES`] pairs in AVX registers, for the debris pair
+//! loops (the variable viscosity and the strain rate) in builds for CPUs
+//! with AVX2.
 //!
 //! [`pair_block`](super::kernel::pair_block) writes a block's offsets,
 //! distances and weights into arrays, and the loops read them back lane by
-//! lane: the viscous Laplacian spent about 27 instructions per list entry
-//! that way, more than its square root and division cost. Here a block
-//! stays in registers from the partner loads to the terms, and only the
-//! terms are stored, for the sums that add them in list order. The same
-//! IEEE operations in the same order as the array path, so the same bits
-//! (tests: `wide_blocks_are_the_array_path_bit_for_bit` and the stages' own).
+//! lane, with a bounds check per load. Here a block stays in registers
+//! from the partner loads to the terms, and only the terms are stored, for
+//! the sums that add them in list order. The same IEEE operations in the
+//! same order as the array path, so the same bits (tests:
+//! `wide_blocks_are_the_array_path_bit_for_bit` and the stages' own).
+//!
+//! The water Laplacian and the CMPS gradient stay on the array path: their
+//! blocks written this way took 27 % and 26 % fewer instructions
+//! (callgrind), but the dam break ran 1.05–1.13× slower on the session's
+//! Zen 1 machine in every paired run. Their loops do little besides the
+//! square root and division, which bind them.
 
 use std::arch::x86_64::*;
 
@@ -110,87 +116,29 @@ pub unsafe fn quad(xi: f64, yi: f64, j: [usize; 4], x: &[f64], y: &[f64], re: f6
     }
 }
 
-/// All ones in the lanes whose partner is of kind `of`.
-///
-/// # Safety
-/// Every j[k] < kind.len().
-#[inline(always)]
-unsafe fn kind_is(kind: &[Kind], j: [usize; 4], of: Kind) -> __m256d {
-    // SAFETY: the build enables AVX, and the caller keeps j inside kind.
-    unsafe {
-        let m = |k: usize| -i64::from(*kind.get_unchecked(j[k]) == of);
-        _mm256_castsi256_pd(_mm256_set_epi64x(m(3), m(2), m(1), m(0)))
-    }
-}
-
 /// All ones in the lanes whose partner is fluid.
 ///
 /// # Safety
 /// Every j[k] < kind.len().
 #[inline(always)]
 unsafe fn fluid(kind: &[Kind], j: [usize; 4]) -> __m256d {
-    // SAFETY: the caller keeps j inside kind.
-    unsafe { kind_is(kind, j, Kind::Fluid) }
-}
-
-/// The pressure-gradient terms f dx, f dy of a full block, f = (P_i + P_j)
-/// w/r² (`CMPS`) or (P_j − P_i) w/r², +0.0 for dummy partners and where w
-/// is 0; `None` as for [`laplacian_terms`].
-#[inline(always)]
-pub fn gradient_terms<const CMPS: bool>(
-    (xi, yi, pi): (f64, f64, f64),
-    js: &[u32; LANES],
-    kind: &[Kind],
-    [x, y, p]: [&[f64]; 3],
-    re: f64,
-    period: f64,
-) -> Option<([f64; LANES], [f64; LANES])> {
-    if !in_bounds(js, kind.len().min(x.len()).min(y.len()).min(p.len())) {
-        return None;
-    }
-    // SAFETY: every index of the block is inside every slice.
-    let (lo, hi) = unsafe {
-        let lo = gradient_quad::<CMPS>((xi, yi, pi), quarter(js, 0), kind, [x, y, p], re, period)?;
-        (lo, gradient_quad::<CMPS>((xi, yi, pi), quarter(js, 1), kind, [x, y, p], re, period)?)
-    };
-    Some((lanes(lo.0, hi.0), lanes(lo.1, hi.1)))
-}
-
-/// [`gradient_terms`] of four lanes.
-///
-/// # Safety
-/// Every j[k] is below the lengths of `kind` and all three slices.
-#[inline(always)]
-unsafe fn gradient_quad<const CMPS: bool>(
-    (xi, yi, pi): (f64, f64, f64),
-    j: [usize; 4],
-    kind: &[Kind],
-    [x, y, p]: [&[f64]; 3],
-    re: f64,
-    period: f64,
-) -> Option<(__m256d, __m256d)> {
-    // SAFETY: the build enables AVX, and the caller keeps j inside every slice.
+    // SAFETY: the build enables AVX, and the caller keeps j inside kind.
     unsafe {
-        let b = quad(xi, yi, j, x, y, re, period)?;
-        let (pi, pj) = (_mm256_set1_pd(pi), load(p, j));
-        let pair = if CMPS { _mm256_add_pd(pi, pj) } else { _mm256_sub_pd(pj, pi) };
-        let f = _mm256_mul_pd(_mm256_mul_pd(pair, b.w), b.inv_r2);
-        let nonzero = _mm256_cmp_pd::<_CMP_NEQ_UQ>(b.w, _mm256_setzero_pd());
-        let counts = _mm256_andnot_pd(kind_is(kind, j, Kind::Dummy), nonzero);
-        Some((_mm256_and_pd(counts, _mm256_mul_pd(f, b.dx)), _mm256_and_pd(counts, _mm256_mul_pd(f, b.dy))))
+        let m = |k: usize| -i64::from(*kind.get_unchecked(j[k]) == Kind::Fluid);
+        _mm256_castsi256_pd(_mm256_set_epi64x(m(3), m(2), m(1), m(0)))
     }
 }
 
 /// Bit k set where lane k of `m` is set, for lanes 0–3.
 #[inline(always)]
-pub fn bits(m: __m256d) -> i32 {
+fn bits(m: __m256d) -> i32 {
     // SAFETY: the build enables AVX (this module exists only then).
     unsafe { _mm256_movemask_pd(m) }
 }
 
 /// The two halves of a block as its eight lanes, in order.
 #[inline(always)]
-pub fn lanes(lo: __m256d, hi: __m256d) -> [f64; LANES] {
+fn lanes(lo: __m256d, hi: __m256d) -> [f64; LANES] {
     let mut out = [0.0; LANES];
     // SAFETY: the build enables AVX, and each store writes 4 of the 8 lanes.
     unsafe {
@@ -200,59 +148,13 @@ pub fn lanes(lo: __m256d, hi: __m256d) -> [f64; LANES] {
     out
 }
 
-/// The Laplacian terms (φ_j − φ_i) w of a full block for two fields
-/// (u, v), lanes in list order; `None` where [`quad`] is, or where an
-/// index is out of bounds (the caller's array path then panics as it should).
-#[inline(always)]
-pub fn laplacian_terms(
-    (xi, yi, ui, vi): (f64, f64, f64, f64),
-    js: &[u32; LANES],
-    [x, y, u, v]: [&[f64]; 4],
-    re: f64,
-    period: f64,
-) -> Option<([f64; LANES], [f64; LANES])> {
-    if !in_bounds(js, x.len().min(y.len()).min(u.len()).min(v.len())) {
-        return None;
-    }
-    let (me, fields) = ((xi, yi, ui, vi), [x, y, u, v]);
-    // SAFETY: every index of the block is inside every slice.
-    let (lo, hi) = unsafe {
-        (
-            laplacian_quad(me, quarter(js, 0), fields, re, period)?,
-            laplacian_quad(me, quarter(js, 1), fields, re, period)?,
-        )
-    };
-    Some((lanes(lo.0, hi.0), lanes(lo.1, hi.1)))
-}
-
-/// [`laplacian_terms`] of four lanes (a function, not a closure: the
-/// closure was not inlined, and its calls cost more than the block).
-///
-/// # Safety
-/// Every j[k] is below the lengths of all four slices.
-#[inline(always)]
-unsafe fn laplacian_quad(
-    (xi, yi, ui, vi): (f64, f64, f64, f64),
-    j: [usize; 4],
-    [x, y, u, v]: [&[f64]; 4],
-    re: f64,
-    period: f64,
-) -> Option<(__m256d, __m256d)> {
-    // SAFETY: the build enables AVX, and the caller keeps j inside every slice.
-    unsafe {
-        let b = quad(xi, yi, j, x, y, re, period)?;
-        let tx = _mm256_mul_pd(_mm256_sub_pd(load(u, j), _mm256_set1_pd(ui)), b.w);
-        let ty = _mm256_mul_pd(_mm256_sub_pd(load(v, j), _mm256_set1_pd(vi)), b.w);
-        Some((tx, ty))
-    }
-}
-
 /// The harmonic-mean pair viscosity terms η_ij (u_j − u_i) w of the fluid
 /// partners of a full block, +0.0 elsewhere (and where w is 0), with the
 /// lanes whose partner is not fluid, for the ghost terms the caller writes
 /// over them. η_ij = 2η_i η_j / (η_i + η_j) as
 /// [`harmonic_means`](super::kernel::harmonic_means) computes it. `None`
-/// as for [`laplacian_terms`].
+/// where [`quad`] is, or where an index is out of bounds (the caller's
+/// array path then panics as it should).
 #[inline(always)]
 pub fn variable_viscosity_terms(
     (xi, yi, ui, vi, ei): (f64, f64, f64, f64, f64),
@@ -307,7 +209,7 @@ unsafe fn viscosity_quad(
 /// The velocity-gradient terms (du dx, du dy, dv dx, dv dy) w/r² of a full
 /// block of fluid partners, +0.0 where w is 0; `None` where a partner is
 /// not fluid (the caller's array path adds its ghost velocity) or as for
-/// [`laplacian_terms`].
+/// [`variable_viscosity_terms`].
 #[inline(always)]
 pub fn strain_terms(
     (xi, yi, ui, vi): (f64, f64, f64, f64),
@@ -404,7 +306,7 @@ mod tests {
         (kind, x, y, eta)
     }
 
-    /// Both wide blocks give the bits of the array path (`pair_block` and
+    /// The wide blocks give the bits of the array path (`pair_block` and
     /// the stages' lane loops), with and without a period, and decline the
     /// blocks where an offset may wrap (a period of 4 r_e here) or is not a number.
     #[test]
@@ -420,22 +322,15 @@ mod tests {
             for block in js.chunks(LANES) {
                 let block: &[u32; LANES] = block.try_into().expect("whole blocks");
                 let b = pair_block(xi, yi, block, &x, &y, re, period);
-                let lap = laplacian_terms((xi, yi, ui, vi), block, [&x, &y, &u, &v], re, period);
                 let var =
                     variable_viscosity_terms((xi, yi, ui, vi, ei), block, &kind, [&x, &y, &u, &v, &eta], re, period);
-                let declines = (lap.is_none(), var.is_none());
-                let (Some((tx, ty)), Some(t)) = (lap, var) else {
-                    assert_eq!(declines, (true, true), "both decline the same blocks");
+                let st = strain_terms((xi, yi, ui, vi), block, &kind, [&x, &y, &u, &v], re, period);
+                let Some(t) = var else {
+                    assert!(st.is_none(), "both decline the blocks that may wrap");
                     assert!(period > 0.0, "only a period makes a block decline");
                     declined += 1;
                     continue;
                 };
-                // The pressure gradient, with u as the pressure.
-                let grad = (
-                    gradient_terms::<true>((xi, yi, ui), block, &kind, [&x, &y, &u], re, period),
-                    gradient_terms::<false>((xi, yi, ui), block, &kind, [&x, &y, &u], re, period),
-                );
-                let st = strain_terms((xi, yi, ui, vi), block, &kind, [&x, &y, &u, &v], re, period);
                 let all_fluid = block.iter().all(|&j| kind[j as usize] == Kind::Fluid);
                 assert_eq!(st.is_some(), all_fluid, "strain terms for the blocks of fluid partners only");
                 let ej = block.map(|j| eta[j as usize]);
@@ -449,22 +344,12 @@ mod tests {
                             "{what}, period {period}, partner {j}: {a:e} against {b:e}"
                         )
                     };
-                    same(tx[k], (u[j] - ui) * b.w[k], "Laplacian x");
-                    same(ty[k], (v[j] - vi) * b.w[k], "Laplacian y");
                     let fluid = kind[j] == Kind::Fluid;
                     let counts = lane_mask(fluid) & lane_mask(b.w[k] != 0.0);
                     same(t.x[k], masked(eij[k] * (u[j] - ui) * b.w[k], counts), "viscosity x");
                     same(t.y[k], masked(eij[k] * (v[j] - vi) * b.w[k], counts), "viscosity y");
                     same(t.w[k], b.w[k], "weight");
                     assert_eq!(t.fixed & 1 << k != 0, !fluid, "fixed lane {k}");
-                    for (cmps, g) in [(true, &grad.0), (false, &grad.1)] {
-                        let pair = if cmps { u[0] + u[j] } else { u[j] - u[0] };
-                        let f = pair * b.w[k] * b.inv_r2[k];
-                        let counts = kind[j] != Kind::Dummy && b.w[k] != 0.0;
-                        let (gx, gy) = g.as_ref().expect("declines with the others");
-                        same(gx[k], if counts { f * b.dx[k] } else { 0.0 }, "gradient x");
-                        same(gy[k], if counts { f * b.dy[k] } else { 0.0 }, "gradient y");
-                    }
                     if let Some(st) = &st {
                         let (du, dv, f) = (u[j] - ui, v[j] - vi, b.w[k] * b.inv_r2[k]);
                         let expected = if b.w[k] == 0.0 {
@@ -501,11 +386,12 @@ mod tests {
         let i = 150;
         let me = (x[i], y[i], u[i], v[i]);
         let all: [u32; LANES] = std::array::from_fn(|k| 151 + k as u32);
-        let (ax, ay) = laplacian_terms(me, &all, [&x, &y, &u, &v], re, 0.0).expect("in bounds, no period");
+        let fields: [&[f64]; 5] = [&x, &y, &u, &v, &eta];
+        let t_all = variable_viscosity_terms((me.0, me.1, me.2, me.3, eta[i]), &all, &kind, fields, re, 0.0)
+            .expect("in bounds, no period");
         let st_all = strain_terms(me, &all, &kind, [&x, &y, &u, &v], re, 0.0);
         for len in 0..LANES {
             let block = padded(&all[..len], i);
-            let (tx, ty) = laplacian_terms(me, &block, [&x, &y, &u, &v], re, 0.0).expect("in bounds");
             let t = variable_viscosity_terms(
                 (me.0, me.1, me.2, me.3, eta[i]),
                 &block,
@@ -517,10 +403,14 @@ mod tests {
             .expect("in bounds");
             for k in 0..LANES {
                 if k < len {
-                    assert_eq!((tx[k].to_bits(), ty[k].to_bits()), (ax[k].to_bits(), ay[k].to_bits()), "lane {k}");
+                    assert_eq!(
+                        (t.x[k].to_bits(), t.y[k].to_bits()),
+                        (t_all.x[k].to_bits(), t_all.y[k].to_bits()),
+                        "lane {k}"
+                    );
                 } else {
                     let zero = 0f64.to_bits();
-                    assert_eq!([tx[k], ty[k], t.x[k], t.y[k], t.w[k]].map(f64::to_bits), [zero; 5], "padding lane {k}");
+                    assert_eq!([t.x[k], t.y[k], t.w[k]].map(f64::to_bits), [zero; 3], "padding lane {k}");
                     assert_eq!(t.fixed & 1 << k, 0, "a padding lane is fluid");
                 }
             }

@@ -12,8 +12,6 @@ use crate::sim::neighbors::Near;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 use crate::sim::rows::par_fluid_rows;
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-use crate::sim::wide;
 
 /// Pair factor of the pressure gradient.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -71,20 +69,6 @@ fn cmps_or_standard<const CMPS: bool>(
         let (mut gx, mut gy) = (0.0, 0.0);
         // The short list's entries outside r_e would add only +0.0 (w = 0).
         for js in near.row(cloud.lists, i).chunks(LANES) {
-            // A full block in registers where the CPU has AVX2 (`sim::wide`).
-            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-            {
-                let full = &wide::padded(js, i);
-                let fields = [cloud.x, cloud.y, p];
-                if let Some((tx, ty)) = wide::gradient_terms::<CMPS>((xi, yi, pi), full, kind, fields, re, cloud.period)
-                {
-                    for k in 0..LANES {
-                        gx += tx[k];
-                        gy += ty[k];
-                    }
-                    continue;
-                }
-            }
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             // The block's terms, then their sums in list order (see `PairBlock`).
             // Dummies carry no pressure and a coincident pair has w = 0:

@@ -9,8 +9,6 @@ use crate::sim::neighbors::NeighborLists;
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
 use crate::sim::rows::par_fluid_rows;
-#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-use crate::sim::wide;
 
 /// Inputs common to the pair loops: kinds, positions (m), and the lists.
 #[derive(Clone, Copy)]
@@ -68,19 +66,6 @@ pub fn viscous_acceleration(
         let (xi, yi, ui, vi) = (cloud.x[i], cloud.y[i], vx[i], vy[i]);
         let (mut sx, mut sy) = (0.0, 0.0);
         for js in cloud.lists.all(i).chunks(LANES) {
-            // A full block in registers where the CPU has AVX (`sim::wide`).
-            #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
-            // A short last block takes the array path: filled up (`wide::padded`), it cost more.
-            if let Ok(full) = <&[u32; LANES]>::try_from(js) {
-                let fields = [cloud.x, cloud.y, vx, vy];
-                if let Some((tx, ty)) = wide::laplacian_terms((xi, yi, ui, vi), full, fields, re, cloud.period) {
-                    for k in 0..LANES {
-                        sx += tx[k];
-                        sy += ty[k];
-                    }
-                    continue;
-                }
-            }
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, re, cloud.period);
             for_lanes!(js, |k, j| {
                 sx += (vx[j] - ui) * b.w[k];
