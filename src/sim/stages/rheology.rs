@@ -275,7 +275,7 @@ pub fn variable_viscous_acceleration(
         let (xi, yi, ui, vi, ei) = (cloud.x[i], cloud.y[i], vx[i], vy[i], eta[i]);
         let (mut sx, mut sy) = (0.0, 0.0);
         for js in cloud.lists.all(i).chunks(LANES) {
-            // A full block in registers where the CPU has AVX (`sim::wide`),
+            // A full block in registers where the CPU has AVX2 (`sim::wide`),
             // then the ghost terms of its fixed partners as below.
             #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
             {
