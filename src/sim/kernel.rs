@@ -247,19 +247,34 @@ fn weights_avx(r2: &[f64; LANES], re: f64, w: &mut [f64; LANES], inv_r2: &mut [f
     // SAFETY: the build enables AVX (this function exists only then), and
     // k + 3 < LANES keeps the four lanes of each load and store inside the arrays.
     unsafe {
-        let (one, re_v, re2_v, zero) =
-            (_mm256_set1_pd(1.0), _mm256_set1_pd(re), _mm256_set1_pd(re * re), _mm256_setzero_pd());
         for k in (0..LANES).step_by(4) {
-            let r2_v = _mm256_loadu_pd(r2.as_ptr().add(k));
-            let inv_r = _mm256_div_pd(one, _mm256_sqrt_pd(r2_v));
-            // Ordered, quiet compares: false for NaN, as SSE2's cmpgt/cmplt and the scalar tests.
-            let inside =
-                _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(r2_v, zero), _mm256_cmp_pd::<_CMP_LT_OQ>(r2_v, re2_v));
-            let w_v = _mm256_and_pd(inside, _mm256_sub_pd(_mm256_mul_pd(re_v, inv_r), one));
-            let inv_r2_v = _mm256_mul_pd(inv_r, inv_r);
+            let (w_v, inv_r2_v) = weight_lanes(_mm256_loadu_pd(r2.as_ptr().add(k)), re);
             _mm256_storeu_pd(w.as_mut_ptr().add(k), w_v);
             _mm256_storeu_pd(inv_r2.as_mut_ptr().add(k), inv_r2_v);
         }
+    }
+}
+
+/// w and 1/r² of four lanes of r², the formula of [`weights`] in AVX
+/// registers (also `sim::wide`'s, which keeps a block in registers).
+#[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+#[inline(always)]
+pub(crate) fn weight_lanes(
+    r2: std::arch::x86_64::__m256d,
+    re: f64,
+) -> (std::arch::x86_64::__m256d, std::arch::x86_64::__m256d) {
+    use std::arch::x86_64::*;
+    // SAFETY: the build enables AVX (this function exists only then).
+    unsafe {
+        let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
+        let inv_r = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
+        // Ordered, quiet compares: false for NaN, as SSE2's cmpgt/cmplt and the scalar tests.
+        let inside = _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_GT_OQ>(r2, zero),
+            _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_set1_pd(re * re)),
+        );
+        let w = _mm256_and_pd(inside, _mm256_sub_pd(_mm256_mul_pd(_mm256_set1_pd(re), inv_r), one));
+        (w, _mm256_mul_pd(inv_r, inv_r))
     }
 }
 

@@ -18,18 +18,18 @@
 
 use std::arch::x86_64::*;
 
-use super::kernel::LANES;
+use super::kernel::{weight_lanes, LANES};
 use super::particles::Kind;
 
 /// Four lanes of a block: offsets r_j − r_i (m), weight w(r, r_e) (+0.0 at
 /// and beyond r_e and for r² ≤ 0 or not a number) and 1/r² (1/m²), as
 /// [`pair_block`](super::kernel::pair_block) gives them.
 #[derive(Clone, Copy)]
-pub struct Quad {
-    pub dx: __m256d,
-    pub dy: __m256d,
-    pub w: __m256d,
-    pub inv_r2: __m256d,
+struct Quad {
+    dx: __m256d,
+    dy: __m256d,
+    w: __m256d,
+    inv_r2: __m256d,
 }
 
 /// `v[j[k]]` in lane k.
@@ -77,7 +77,7 @@ pub fn in_bounds(js: &[u32; LANES], n: usize) -> bool {
 
 /// Lanes 0–3 of a block's indices.
 #[inline(always)]
-pub fn quarter(js: &[u32; LANES], q: usize) -> [usize; 4] {
+fn quarter(js: &[u32; LANES], q: usize) -> [usize; 4] {
     [js[4 * q] as usize, js[4 * q + 1] as usize, js[4 * q + 2] as usize, js[4 * q + 3] as usize]
 }
 
@@ -90,7 +90,7 @@ pub fn quarter(js: &[u32; LANES], q: usize) -> [usize; 4] {
 /// # Safety
 /// Every j[k] is below the lengths of x and y.
 #[inline(always)]
-pub unsafe fn quad(xi: f64, yi: f64, j: [usize; 4], x: &[f64], y: &[f64], re: f64, period: f64) -> Option<Quad> {
+unsafe fn quad(xi: f64, yi: f64, j: [usize; 4], x: &[f64], y: &[f64], re: f64, period: f64) -> Option<Quad> {
     // SAFETY: the build enables AVX, and the caller keeps j inside x and y.
     unsafe {
         let zero = _mm256_setzero_pd();
@@ -104,15 +104,8 @@ pub unsafe fn quad(xi: f64, yi: f64, j: [usize; 4], x: &[f64], y: &[f64], re: f6
             dx = _mm256_add_pd(dx, zero);
         }
         let dy = _mm256_sub_pd(load(y, j), _mm256_set1_pd(yi));
-        let r2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
-        let one = _mm256_set1_pd(1.0);
-        let inv_r = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
-        let inside = _mm256_and_pd(
-            _mm256_cmp_pd::<_CMP_GT_OQ>(r2, zero),
-            _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_set1_pd(re * re)),
-        );
-        let w = _mm256_and_pd(inside, _mm256_sub_pd(_mm256_mul_pd(_mm256_set1_pd(re), inv_r), one));
-        Some(Quad { dx, dy, w, inv_r2: _mm256_mul_pd(inv_r, inv_r) })
+        let (w, inv_r2) = weight_lanes(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), re);
+        Some(Quad { dx, dy, w, inv_r2 })
     }
 }
 
