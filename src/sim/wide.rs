@@ -14,7 +14,9 @@
 //! blocks written this way took 27 % and 26 % fewer instructions
 //! (callgrind), but the dam break ran 1.05–1.13× slower on the session's
 //! Zen 1 machine in every paired run. Their loops do little besides the
-//! square root and division, which bind them.
+//! square root and division, which bind them. The transfer's raw fluxes
+//! written this way took 17 % fewer instructions in its first pass, and the
+//! same time (0.98× and 1.03× in the stage bench, paired runs).
 
 use std::arch::x86_64::*;
 
