@@ -381,21 +381,12 @@ mod tests {
         let i = 150;
         let me = (x[i], y[i], u[i], v[i]);
         let all: [u32; LANES] = std::array::from_fn(|k| 151 + k as u32);
-        let fields: [&[f64]; 5] = [&x, &y, &u, &v, &eta];
-        let t_all = variable_viscosity_terms((me.0, me.1, me.2, me.3, eta[i]), &all, &kind, fields, re, 0.0)
-            .expect("in bounds, no period");
+        let (me_eta, fields): (_, [&[f64]; 5]) = ((me.0, me.1, me.2, me.3, eta[i]), [&x, &y, &u, &v, &eta]);
+        let t_all = variable_viscosity_terms(me_eta, &all, &kind, fields, re, 0.0).expect("in bounds, no period");
         let st_all = strain_terms(me, &all, &kind, [&x, &y, &u, &v], re, 0.0);
         for len in 0..LANES {
             let block = padded(&all[..len], i);
-            let t = variable_viscosity_terms(
-                (me.0, me.1, me.2, me.3, eta[i]),
-                &block,
-                &kind,
-                [&x, &y, &u, &v, &eta],
-                re,
-                0.0,
-            )
-            .expect("in bounds");
+            let t = variable_viscosity_terms(me_eta, &block, &kind, fields, re, 0.0).expect("in bounds");
             for k in 0..LANES {
                 if k < len {
                     assert_eq!(
