@@ -118,6 +118,14 @@ pub struct TransferScratch {
 }
 
 /// Writes the updated concentrations into `out` (non-members keep theirs).
+///
+/// Every pair is evaluated from both ends. Evaluating each pair once, at its
+/// lower index, and reading it back negated at the other (through a per-entry
+/// index of the reverse entry, kept per lists version) keeps the bits, but
+/// when tried it was no faster: the stage bench's transfer 0.98× the time,
+/// its transfer with a bed 1.13× (Zen 1, 2026-12-24). The pass that reads the
+/// reverses back and the second flux array cost what the halved fluxes saved,
+/// and a STATIC row's blocks with no mobile partner are skipped anyway.
 pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, out: &mut [f64]) {
     let n = t.c.len();
     let lists = cloud.lists;
@@ -349,32 +357,88 @@ mod tests {
         let mut next = vec![0.0; n];
         transfer(cloud, &t, &mut TransferScratch::default(), &mut next);
 
-        // The same sums, one pair at a time in list order, with nothing skipped.
-        let flux = |i: usize, j: usize| if pair_active(&t, i, j) { pair_flux(&cloud, &t, i, j) } else { 0.0 };
+        assert_eq!(bits(&next), bits(&pair_by_pair(&cloud, &t)));
+        let skipped_rows =
+            (0..n).filter(|&i| fixed[i] && col.lists.short(i).iter().all(|&j| fixed[j as usize])).count();
+        assert!(skipped_rows >= 10, "static rows with no mobile partner: {skipped_rows}");
+        assert!(next[..60].iter().zip(&c).any(|(a, b)| a != b), "the bed's face exchanges");
+    }
+
+    fn bits(v: &[f64]) -> Vec<u64> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// The transfer's result evaluated one pair at a time from both ends, in
+    /// list order, with nothing skipped: the bits `transfer` must give.
+    fn pair_by_pair(cloud: &Cloud, t: &TransferInput) -> Vec<f64> {
+        let n = t.c.len();
+        let flux = |i: usize, j: usize| if pair_active(t, i, j) { pair_flux(cloud, t, i, j) } else { 0.0 };
         let factor = |i: usize| {
             let (mut gain, mut loss) = (0.0, 0.0);
-            for &j in col.lists.short(i) {
+            for &j in cloud.lists.short(i) {
                 let f = flux(i, j as usize);
                 gain += if f > 0.0 { f } else { 0.0 };
                 loss -= if f > 0.0 { 0.0 } else { f };
             }
-            let up = if gain > 0.0 { ((t.c_star - c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
-            let down = if loss > 0.0 { (c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
+            let up = if gain > 0.0 { ((t.c_star - t.c[i]) / gain).clamp(0.0, 1.0) } else { 1.0 };
+            let down = if loss > 0.0 { (t.c[i] / loss).clamp(0.0, 1.0) } else { 1.0 };
             (up, down)
         };
-        let factors: Vec<(f64, f64)> = (0..n).map(factor).collect();
-        let mut skipped_rows = 0;
-        for i in 0..n {
-            let mut sum = 0.0;
-            for &j in col.lists.short(i) {
-                let (f, j) = (flux(i, j as usize), j as usize);
-                let limit = if f > 0.0 { factors[i].0.min(factors[j].1) } else { factors[i].1.min(factors[j].0) };
-                sum += if f != 0.0 { f * limit } else { 0.0 };
-            }
-            assert_eq!((c[i] + sum).to_bits(), next[i].to_bits(), "particle {i}");
-            skipped_rows += usize::from(fixed[i] && col.lists.short(i).iter().all(|&j| fixed[j as usize]));
-        }
-        assert!(skipped_rows >= 10, "static rows with no mobile partner: {skipped_rows}");
-        assert!(next[..60].iter().zip(&c).any(|(a, b)| a != b), "the bed's face exchanges");
+        let factors: Vec<(f64, f64)> = (0..n).map(|i| if t.member[i] { factor(i) } else { (1.0, 1.0) }).collect();
+        (0..n)
+            .map(|i| {
+                if !t.member[i] {
+                    return t.c[i];
+                }
+                let mut sum = 0.0;
+                for &j in cloud.lists.short(i) {
+                    let (f, j) = (flux(i, j as usize), j as usize);
+                    let limit = if f > 0.0 { factors[i].0.min(factors[j].1) } else { factors[i].1.min(factors[j].0) };
+                    sum += if f != 0.0 { f * limit } else { 0.0 };
+                }
+                t.c[i] + sum
+            })
+            .collect()
+    }
+
+    #[test]
+    fn skipped_and_periodic_rows_give_the_pair_by_pair_bits() {
+        // A periodic block with mixed bed angles, a few non-members, and a
+        // static bed whose lowest rows are skipped (the active set's deep
+        // particles) and were built without rows of their own.
+        let (cols, rows) = (12, 12);
+        let mut col = block(cols, rows, 0.3);
+        let n = col.x.len();
+        let fixed: Vec<bool> = (0..n).map(|i| i < 5 * cols).collect();
+        // Deep: static rows that no mobile particle comes within the short lists' radius of.
+        let skip: Vec<bool> = (0..n).map(|i| i < 2 * cols).collect();
+        col.lists = NeighborLists::new(4.0 * L0, 2.1 * L0, 0.4 * L0);
+        col.lists.set_period(0.0, cols as f64 * L0);
+        col.lists.build_with(SearchMethod::Cells, &col.kind, &col.x, &col.y, Some(&skip));
+        let c: Vec<f64> =
+            (0..n).map(|i| if fixed[i] { 0.6 } else { 0.02 + 0.5 * ((i * 7919) % 23) as f64 / 23.0 }).collect();
+        let gce: Vec<f64> = (0..n).map(|i| -2.0 - (i % 7) as f64).collect();
+        let theta: Vec<[f64; 2]> =
+            (0..n).map(|i| (3.0 + ((i * 31) % 4) as f64 * 5.0f64).to_radians()).map(|a| [a.sin(), a.cos()]).collect();
+        let member: Vec<bool> = (0..n).map(|i| i % 17 != 5).collect();
+        let mut t = input(&member, &fixed, &c, &gce, &theta, 2.0);
+        t.skip = Some(&skip);
+        let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: cols as f64 * L0 };
+        let mut next = vec![0.0; n];
+        transfer(cloud, &t, &mut TransferScratch::default(), &mut next);
+        assert_eq!(bits(&next), bits(&pair_by_pair(&cloud, &t)));
+        // Non-members neither change nor exchange: the members' sediment is conserved.
+        let members = |v: &[f64]| (0..n).filter(|&i| member[i]).map(|i| v[i]).sum::<f64>();
+        assert!((members(&next) - members(&c)).abs() <= 1e-12 * members(&c), "members' sediment conserved");
+        assert!((0..n).filter(|&i| !member[i]).all(|i| next[i] == c[i]), "non-members keep their c");
+        // What the test covers: pairs across the period, skipped particles
+        // with no row in others' rows, and exchange.
+        let pairs = |keep: &dyn Fn(usize, usize) -> bool| {
+            (0..n).map(|i| col.lists.short(i).iter().filter(|&&j| keep(i, j as usize)).count()).sum::<usize>()
+        };
+        assert!(pairs(&|i, j| (col.x[j] - col.x[i]).abs() > 0.5 * cols as f64 * L0) > 0, "pairs across the period");
+        assert!(pairs(&|_, j| skip[j]) > 0, "skipped partners");
+        assert!((0..n).filter(|&i| skip[i]).all(|i| col.lists.short(i).is_empty()), "skipped rows not built");
+        assert!(next.iter().zip(&c).filter(|(a, b)| a != b).count() > n / 2, "most particles exchange");
     }
 }
