@@ -357,15 +357,19 @@ mod tests {
         let mut next = vec![0.0; n];
         transfer(cloud, &t, &mut TransferScratch::default(), &mut next);
 
-        assert_eq!(bits(&next), bits(&pair_by_pair(&cloud, &t)));
+        assert_same_bits(&next, &pair_by_pair(&cloud, &t));
         let skipped_rows =
             (0..n).filter(|&i| fixed[i] && col.lists.short(i).iter().all(|&j| fixed[j as usize])).count();
         assert!(skipped_rows >= 10, "static rows with no mobile partner: {skipped_rows}");
         assert!(next[..60].iter().zip(&c).any(|(a, b)| a != b), "the bed's face exchanges");
     }
 
-    fn bits(v: &[f64]) -> Vec<u64> {
-        v.iter().map(|x| x.to_bits()).collect()
+    /// Asserts that two results agree bit for bit, naming the first particle that does not.
+    fn assert_same_bits(got: &[f64], want: &[f64]) {
+        assert_eq!(got.len(), want.len());
+        if let Some(i) = (0..got.len()).find(|&i| got[i].to_bits() != want[i].to_bits()) {
+            panic!("particle {i}: {:e} against {:e}", got[i], want[i]);
+        }
     }
 
     /// The transfer's result evaluated one pair at a time from both ends, in
@@ -426,13 +430,13 @@ mod tests {
         let cloud = Cloud { kind: &col.kind, x: &col.x, y: &col.y, lists: &col.lists, period: cols as f64 * L0 };
         let mut next = vec![0.0; n];
         transfer(cloud, &t, &mut TransferScratch::default(), &mut next);
-        assert_eq!(bits(&next), bits(&pair_by_pair(&cloud, &t)));
+        assert_same_bits(&next, &pair_by_pair(&cloud, &t));
         // Non-members neither change nor exchange: the members' sediment is conserved.
         let members = |v: &[f64]| (0..n).filter(|&i| member[i]).map(|i| v[i]).sum::<f64>();
         assert!((members(&next) - members(&c)).abs() <= 1e-12 * members(&c), "members' sediment conserved");
         assert!((0..n).filter(|&i| !member[i]).all(|i| next[i] == c[i]), "non-members keep their c");
         // What the test covers: pairs across the period, skipped particles
-        // with no row in others' rows, and exchange.
+        // in others' rows though they have none of their own, and exchange.
         let pairs = |keep: &dyn Fn(usize, usize) -> bool| {
             (0..n).map(|i| col.lists.short(i).iter().filter(|&&j| keep(i, j as usize)).count()).sum::<usize>()
         };
