@@ -518,7 +518,7 @@ impl NeighborLists {
         let r_all = self.radius + self.skin;
         let r_short = self.short_radius + self.skin;
         let grid = match method {
-            SearchMethod::Cells => Some(CellGrid::new(x, y, r_all)),
+            SearchMethod::Cells => Some(CellGrid::new(x, y, self.radius, r_all)),
             SearchMethod::Brute => None,
         };
         let (r2_all, r2_short) = (r_all * r_all, r_short * r_short);
@@ -550,8 +550,9 @@ impl NeighborLists {
                                     g.near(i, x[i] - period, x[i], y[i], radii, near);
                                 }
                             }
-                            // Particles are kept in spatial order, so the
-                            // candidates arrive nearly sorted: insertion sort is linear then.
+                            // The cells are those of the particles' spatial
+                            // order, so the candidates arrive nearly sorted:
+                            // insertion sort is linear then.
                             insertion_sort(near);
                             if period > 0.0 {
                                 // A short period can reach a cell both directly and as an image
@@ -828,10 +829,21 @@ fn join_rows(blocks: &[(&[u32], &[u32])], start: &mut Vec<usize>, idx: &mut Vec<
 
 /// A uniform grid of square cells over the particles' bounding box, with
 /// particle indices sorted by cell (and by index within a cell).
+///
+/// The cells are r_e^L wide on the global grid, the cells by which
+/// `step::keep_neighbours_close` orders the particles (row, then column,
+/// then index): a particle's candidates, read cell row by cell row, then
+/// come in index order but for what moved since the last reorder. Cells of
+/// the search reach instead (r_e^L + skin, the 3×3 block around the
+/// particle) straddle those rows and columns, and sorting their candidates
+/// was 37 % of a dam-break build. The cells scanned are those the square of
+/// the reach around the particle touches: 3×3 most of the time, 3×4 or 4×4 near a cell's edge.
 struct CellGrid {
     x0: f64,
     y0: f64,
     inv_size: f64,
+    /// The search reach (m): every candidate within it lies in the cells scanned.
+    reach: f64,
     nx: usize,
     ny: usize,
     cell_start: Vec<u32>,
@@ -843,7 +855,8 @@ struct CellGrid {
 }
 
 impl CellGrid {
-    fn new(x: &[f64], y: &[f64], radius: f64) -> Self {
+    /// Cells at least `cell` (m) wide, for candidates within `reach` (m).
+    fn new(x: &[f64], y: &[f64], cell: f64, reach: f64) -> Self {
         let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
         for i in 0..x.len() {
             if x[i].is_finite() && y[i].is_finite() {
@@ -856,10 +869,9 @@ impl CellGrid {
         if x0 > x1 {
             (x0, y0, x1, y1) = (0.0, 0.0, 0.0, 0.0);
         }
-        // Cells at least one radius wide, so the 3×3 block around a particle
-        // holds every neighbour. Widen them if a stray particle would make the
-        // grid much larger than the particle count: still correct, only slower.
-        let mut size = radius;
+        // Widen the cells if a stray particle would make the grid much larger
+        // than the particle count: still correct, only slower.
+        let mut size = cell;
         let budget = (4 * x.len() + 64) as f64;
         // Counted in f64: a diverging step can put particles 1e300 m apart,
         // where a usize count would overflow.
@@ -888,6 +900,7 @@ impl CellGrid {
             x0,
             y0,
             inv_size,
+            reach,
             nx,
             ny,
             cell_start: vec![0; nx * ny + 1],
@@ -926,16 +939,21 @@ impl CellGrid {
         cy * self.nx + cx
     }
 
-    /// Appends to `found` every particle other than `i` in the 3×3 cells
-    /// around (`at_x`, `y`) (m) within the radii of (`xi`, `y`), as
-    /// [`Candidate`] keys in cell order. `at_x` is `xi` or its periodic image.
+    /// Appends to `found` every particle other than `i` in the cells within
+    /// the reach of (`at_x`, `y`) (m) that is within the radii of (`xi`,
+    /// `y`), as [`Candidate`] keys in cell order. `at_x` is `xi` or its periodic image.
     #[inline]
     fn near(&self, i: usize, at_x: f64, xi: f64, y: f64, radii: Radii, found: &mut Vec<u32>) {
-        let (cx, cy) = self.coords(at_x, y);
-        for gy in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
+        // A kept candidate is within the reach of the rounded offsets; the
+        // slack covers the rounding of the offsets and of the cell
+        // coordinates (ulps of the coordinates), so no cell holding one is missed.
+        let slack = |v: f64| self.reach + 1e-9 * (self.reach + v.abs());
+        let (sx, sy) = (slack(at_x), slack(y));
+        let (cx0, cy0) = self.coords(at_x - sx, y - sy);
+        let (cx1, cy1) = self.coords(at_x + sx, y + sy);
+        for gy in cy0..=cy1 {
             let row = gy * self.nx;
-            let first = row + cx.saturating_sub(1);
-            let last = row + (cx + 1).min(self.nx - 1);
+            let (first, last) = (row + cx0, row + cx1);
             // Cells of one row are contiguous in `sorted`.
             let (a, b) = (self.cell_start[first] as usize, self.cell_start[last + 1] as usize);
             let segment = Segment { js: &self.sorted[a..b], xs: &self.xs[a..b], ys: &self.ys[a..b] };
