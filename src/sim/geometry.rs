@@ -55,24 +55,53 @@ impl Polyline {
         (p[0] - a[0]) * n[0] + (p[1] - a[1]) * n[1]
     }
 
-    fn nearest(&self, p: [f64; 2]) -> Nearest {
+    /// The offset (m) from the nearest point of segment k to `p`, and where
+    /// that point is along the segment (0–1); `None` for a segment of no length.
+    #[inline(always)]
+    fn offset(&self, k: usize, p: [f64; 2]) -> Option<([f64; 2], f64)> {
+        let [ax, ay] = self.points[k];
+        let [bx, by] = self.points[k + 1];
+        let (dx, dy) = (bx - ax, by - ay);
+        let len2 = dx * dx + dy * dy;
+        if len2 == 0.0 {
+            return None;
+        }
+        let t = (((p[0] - ax) * dx + (p[1] - ay) * dy) / len2).clamp(0.0, 1.0);
+        Some(([p[0] - ax - t * dx, p[1] - ay - t * dy], t))
+    }
+
+    /// The distance (m) from `p` to the polyline, the first segment at that
+    /// distance and where its nearest point is along it (0–1); infinite
+    /// when no segment has a length.
+    fn nearest_segment(&self, p: [f64; 2]) -> (f64, usize, f64) {
         let segments = self.points.len() - 1;
+        // The nearest segment is the first with the least `hypot` of its
+        // offset. `hypot` is a libm call (half the cost of a wall distance),
+        // so it is taken only of the segments whose squared offset is within
+        // 1e-9 of the least one: `hypot` is within an ulp of the exact
+        // distance and the square within 3 ulps of its exact square, so any
+        // segment that could be first or tie is among them (the 1e-300
+        // covers squares that underflow). The same segment and the same
+        // bits as `hypot` of every segment.
+        let squared = |k| self.offset(k, p).map(|([ex, ey], _)| ex * ex + ey * ey);
+        let least = (0..segments).filter_map(squared).fold(f64::INFINITY, f64::min);
+        let within = least * (1.0 + 1e-9) + 1e-300;
         let mut best = (f64::INFINITY, 0usize, 0.0f64);
         for k in 0..segments {
-            let [ax, ay] = self.points[k];
-            let [bx, by] = self.points[k + 1];
-            let (dx, dy) = (bx - ax, by - ay);
-            let len2 = dx * dx + dy * dy;
-            if len2 == 0.0 {
-                continue;
-            }
-            let t = (((p[0] - ax) * dx + (p[1] - ay) * dy) / len2).clamp(0.0, 1.0);
-            let d = (p[0] - ax - t * dx).hypot(p[1] - ay - t * dy);
-            if d < best.0 {
-                best = (d, k, t);
+            let Some(([ex, ey], t)) = self.offset(k, p) else { continue };
+            if ex * ex + ey * ey <= within {
+                let d = ex.hypot(ey);
+                if d < best.0 {
+                    best = (d, k, t);
+                }
             }
         }
-        let (distance, k, t) = best;
+        best
+    }
+
+    fn nearest(&self, p: [f64; 2]) -> Nearest {
+        let segments = self.points.len() - 1;
+        let (distance, k, t) = self.nearest_segment(p);
         if !distance.is_finite() {
             return Nearest { distance, signed: None };
         }
@@ -243,6 +272,50 @@ mod tests {
         assert_eq!(s.segments.len(), 2);
         // Below the bed there is no bed segment under the point.
         assert_eq!(b.angle_below(0.5, -1.0), 0.0);
+    }
+
+    /// `nearest` takes `hypot` only of the segments near the least squared
+    /// offset: it must pick the segment, and give the bits, of `hypot` taken
+    /// of every segment (the first least wins), on ties too. Points on a
+    /// grid of 1/64 m put many exactly equidistant from two segments (the
+    /// tank's corners, the zigzag's bisectors), and far ones test the
+    /// rounding of large squares.
+    #[test]
+    fn nearest_is_the_first_least_hypot_of_all_segments() {
+        fn every_hypot(w: &Polyline, p: [f64; 2]) -> (f64, usize, f64) {
+            let mut best = (f64::INFINITY, 0usize, 0.0f64);
+            for k in 0..w.points.len() - 1 {
+                if let Some(([ex, ey], t)) = w.offset(k, p) {
+                    let d = ex.hypot(ey);
+                    if d < best.0 {
+                        best = (d, k, t);
+                    }
+                }
+            }
+            best
+        }
+        let zigzag: Vec<[f64; 2]> = (0..40).map(|k| [0.25 * k as f64, if k % 2 == 0 { 0.0 } else { 0.25 }]).collect();
+        let mut walls = tank();
+        walls.push(Polyline { points: zigzag, fluid_side: Side::Left });
+        walls.push(Polyline { points: vec![[0.0, 0.0], [1.0, 1.0], [1.0, 1.0], [0.0, 0.0]], fluid_side: Side::Right });
+        let (mut ties, mut points) = (0, 0);
+        for w in &walls {
+            for (gx, gy) in (-64..704).flat_map(|gx| (-64..128).map(move |gy| (gx, gy))) {
+                for scale in [1.0, 1e-160, 1e150] {
+                    let p = [scale * gx as f64 / 64.0, scale * gy as f64 / 64.0];
+                    let (d, k, t) = every_hypot(w, p);
+                    let (nd, nk, nt) = w.nearest_segment(p);
+                    assert_eq!((nd.to_bits(), nk, nt.to_bits()), (d.to_bits(), k, t.to_bits()), "{p:?}");
+                    let equal = (0..w.points.len() - 1)
+                        .filter_map(|j| w.offset(j, p))
+                        .filter(|&([ex, ey], _)| ex.hypot(ey) == d)
+                        .count();
+                    ties += usize::from(equal > 1);
+                    points += 1;
+                }
+            }
+        }
+        assert!(ties > 1000, "{ties} ties among {points} points: the test must see ties");
     }
 
     #[test]
