@@ -1235,6 +1235,40 @@ mod tests {
         }
     }
 
+    /// The grid's cells are those of the spatial order
+    /// (`Particles::spatial_order` with cells of the list radius, as
+    /// `step::keep_neighbours_close` orders the particles): on a cloud in
+    /// that order every particle's candidates arrive in index order, and the
+    /// build's insertion sort moves nothing. With cells of the reach
+    /// (r_e^L + skin) most rows arrive unsorted, which made the sort 37 % of
+    /// a dam-break build.
+    #[test]
+    fn candidates_of_a_cloud_in_spatial_order_arrive_sorted() {
+        use crate::sim::particles::Particles;
+        let (kind, x, y) = cloud(3000, 11);
+        let mut p = Particles::default();
+        for i in 0..x.len() {
+            p.push(kind[i], x[i], y[i]);
+        }
+        let (radius, reach) = (0.02, 0.022);
+        p.permute(&p.spatial_order([0.0, 0.0], radius));
+        let radii = Radii { all: reach * reach, short: 0.0125 * 0.0125, period: 0.0 };
+        let unsorted = |cell: f64| {
+            let grid = CellGrid::new(&p.x, &p.y, cell, reach);
+            let (mut unsorted, mut found, mut total) = (0, vec![], 0);
+            for i in 0..p.len() {
+                found.clear();
+                grid.near(i, p.x[i], p.x[i], p.y[i], radii, &mut found);
+                unsorted += usize::from(!found.is_sorted());
+                total += found.len();
+            }
+            assert!(total > 20 * p.len(), "the cloud must have candidates: {total}");
+            unsorted
+        };
+        assert_eq!(unsorted(radius), 0, "rows out of index order with the spatial order's cells");
+        assert!(unsorted(reach) > p.len() / 2, "cells of the reach straddle the order's cells");
+    }
+
     #[test]
     fn cells_match_brute_force_on_random_clouds() {
         for (n, seed) in [(50, 1), (700, 2), (2500, 3)] {
