@@ -78,18 +78,19 @@ impl Polyline {
         // The nearest segment is the first with the least `hypot` of its
         // offset. `hypot` is a libm call (half the cost of a wall distance),
         // so it is taken only of the segments whose squared offset is within
-        // 1e-9 of the least one: `hypot` is within an ulp of the exact
-        // distance and the square within 3 ulps of its exact square, so any
-        // segment that could be first or tie is among them (the 1e-300
-        // covers squares that underflow). The same segment and the same
-        // bits as `hypot` of every segment.
-        let squared = |k| self.offset(k, p).map(|([ex, ey], _)| ex * ex + ey * ey);
-        let least = (0..segments).filter_map(squared).fold(f64::INFINITY, f64::min);
-        let within = least * (1.0 + 1e-9) + 1e-300;
+        // 1e-9 of the least square so far: `hypot` is within an ulp of the
+        // exact distance and the square within 3 ulps of its exact square, so
+        // a segment past that bound is farther than one already seen, and
+        // every segment that could be first or tie gets its `hypot` (the
+        // 1e-300 covers squares that underflow). The same segment and the
+        // same bits as `hypot` of every segment, in one pass.
+        let mut least = f64::INFINITY;
         let mut best = (f64::INFINITY, 0usize, 0.0f64);
         for k in 0..segments {
             let Some(([ex, ey], t)) = self.offset(k, p) else { continue };
-            if ex * ex + ey * ey <= within {
+            let squared = ex * ex + ey * ey;
+            if squared <= least * (1.0 + 1e-9) + 1e-300 {
+                least = least.min(squared);
                 let d = ex.hypot(ey);
                 if d < best.0 {
                     best = (d, k, t);
