@@ -205,7 +205,9 @@ fn a_killed_workers_case_is_reclaimed_resumed_and_matches_a_straight_run() {
 #[test]
 fn sigterm_requeues_the_running_case_with_a_checkpoint() {
     let dir = TempDir::new().unwrap();
-    let m = manifest(dir.path(), "long", LONG);
+    // Four times LONG: LONG's whole run took 0.7 s on a fast machine, and
+    // once ended between the poll that saw it running and the signal.
+    let m = manifest(dir.path(), "long", "[base]\nscene.spacing = 0.0073\nsolver.end_time = 1.0\n");
     ok(&mpsdf().arg("submit").arg(&m).output().unwrap());
     let db = dir.path().join("mpsdf.db");
     let id = status(&db)[0]["case_id"].as_str().unwrap().to_string();
