@@ -19,8 +19,8 @@
 //! Their rates are estimates from the history, each capped at one per step:
 //! - a neighbour-list build once the fastest particle has moved skin/2
 //!   (u_max Δt / (skin/2) per step);
-//! - a refresh of the fixed set's cache in the step after particles stopped
-//!   or were mobilised, one per such transition (counted from the
+//! - a refresh of the fixed set's cache at the end of a step in which particles
+//!   stopped or were mobilised (`StaticBed::refreshed`), one per such transition (counted from the
 //!   deposited and eroded sediment volumes as if each particle carried
 //!   c* l0²: more where several share a step, fewer where a particle stops
 //!   below c*);

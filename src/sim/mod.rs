@@ -412,10 +412,10 @@ impl Simulation {
                 step::bed_transitions(params, state, fixed.as_ref(), buffer.as_ref(), step::pairs(&deep), dt, work)
             });
         }
-        // The fixed set changed: the cache goes with it.
-        if stopped == 0 && mobilised == 0 {
-            work.static_bed = fixed;
-        }
+        // Kinds changed, positions did not: the cache follows.
+        let changed = stopped + mobilised > 0;
+        work.static_bed =
+            timed(&mut times.bed, || step::refresh_fixed_bed(params, walls, &state.particles, fixed, changed, work));
         // 10. Outflow, inflow.
         timed(&mut times.integrate, || step::outflow(params, state, work));
         if let Some(b) = &buffer {
@@ -463,10 +463,12 @@ impl Simulation {
         self.work.lists.invalidate();
     }
 
-    /// The next step rebuilds the fixed set's cache, as after a step in
-    /// which a particle stopped or was mobilised (`bench` times what that adds).
+    /// Refreshes the fixed set's cache now, as a step in which a particle
+    /// stopped or was mobilised ends (`bench` times what that adds).
     pub fn force_bed_refresh(&mut self) {
-        self.work.static_bed = None;
+        let Simulation { params, walls, state, work } = self;
+        let fixed = work.static_bed.take();
+        work.static_bed = step::refresh_fixed_bed(params, walls, &state.particles, fixed, true, work);
     }
 
     /// Removes the particles whose `keep` entry is false; call it between

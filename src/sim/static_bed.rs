@@ -11,7 +11,8 @@
 //! used before, from the same inputs, so no bit changes.
 //!
 //! Validity: `Simulation` drops the cache wherever it invalidates the
-//! neighbour lists (reorder, a new state) and after any bed transition,
+//! neighbour lists (reorder, a new state); refreshes it after a step's bed
+//! transitions, which change kinds and move nothing ([`StaticBed::refreshed`]);
 //! and keeps it, renumbered or extended, where only mobile particles are
 //! removed (outflow) or appended (inflow); [`StaticBed::matches`] also compares the kinds, so a
 //! change of the fixed set that slipped past those points is caught.
@@ -22,7 +23,7 @@ use super::geometry::Polyline;
 use super::particles::{compact, renumber_indices, Kind, Particles};
 use super::stages::active::{self, FixedCells, Period};
 use super::stages::bed::static_tops;
-use super::stages::column::{sort_members, strip_runs, SortKey, StripRun, Strips};
+use super::stages::column::{sort_members, sort_members_after, strip_runs, SortKey, StripRun, Strips};
 use super::stages::rheology::no_slip_depth;
 use super::stages::MIN_LEN;
 
@@ -60,20 +61,47 @@ pub struct Needs {
 
 impl StaticBed {
     pub fn build(p: &Particles, walls: &[Polyline], l0: f64, needs: Needs) -> Self {
+        Self::build_after(None, p, walls, l0, needs)
+    }
+
+    /// What [`StaticBed::build`] gives for these particles right after bed
+    /// transitions changed some kinds (none moved, none was added or
+    /// removed since this cache was built): the sorts of the bed start from
+    /// this cache's orders, and only what joined the fixed set is sorted.
+    /// A refresh followed every step with a transition, one step in two or
+    /// three while a bed erodes, and its two sorts of the whole bed were
+    /// most of its 9–12 ms.
+    pub fn refreshed(&self, p: &Particles, walls: &[Polyline], l0: f64, needs: Needs) -> Self {
+        Self::build_after((self.kinds.len() == p.len()).then_some(self), p, walls, l0, needs)
+    }
+
+    fn build_after(earlier: Option<&StaticBed>, p: &Particles, walls: &[Polyline], l0: f64, needs: Needs) -> Self {
         let tops = static_tops(&p.kind, &p.x, &p.y, l0);
         let mut fixed_depth = Vec::new();
         if needs.depth {
             fixed_depth = vec![0.0; p.len()];
-            fixed_depth.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, d)| {
-                if p.kind[i] != Kind::Fluid {
-                    *d = no_slip_depth(p.kind[i], p.x[i], p.y[i], &tops, walls, l0);
-                }
+            // A wall's or dummy's distance is the wall's alone (not the
+            // strip tops'), and walls never change kind: kept from `earlier`.
+            let kept = earlier.map(|e| (&e.kinds, &e.fixed_depth)).filter(|(_, d)| !d.is_empty());
+            fixed_depth.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, d)| match (p.kind[i], kept) {
+                (Kind::Fluid, _) => {}
+                (k @ (Kind::Wall | Kind::Dummy), Some((kinds, depth))) if kinds[i] == k => *d = depth[i],
+                (k, _) => *d = no_slip_depth(k, p.x[i], p.y[i], &tops, walls, l0),
             });
         }
-        let static_keys =
-            if needs.columns { sort_members(&p.x, &p.y, |i| p.kind[i] == Kind::Static, l0) } else { Vec::new() };
+        let is_static = |i: usize| p.kind[i] == Kind::Static;
+        let static_keys = match earlier {
+            _ if !needs.columns => Vec::new(),
+            Some(e) if !e.static_keys.is_empty() || !e.kinds.contains(&Kind::Static) => {
+                let joined: Vec<u32> =
+                    (0..p.len()).filter(|&i| is_static(i) && e.kinds[i] != Kind::Static).map(|i| i as u32).collect();
+                sort_members_after(&e.static_keys, is_static, &joined, &p.x, &p.y, l0)
+            }
+            _ => sort_members(&p.x, &p.y, is_static, l0),
+        };
         let deep_cells = needs.deep.map(|(radius, period, keep_tops)| {
-            FixedCells::new(&p.kind, &p.x, &p.y, radius, period, keep_tops.then_some(&tops))
+            let earlier = earlier.and_then(|e| e.deep_cells.as_ref());
+            FixedCells::new_after(earlier, &p.kind, &p.x, &p.y, radius, period, keep_tops.then_some(&tops))
         });
         let mobile = active::mobile_indices(&p.kind);
         let static_runs = strip_runs(&static_keys);
@@ -138,6 +166,7 @@ impl StaticBed {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::geometry::Side;
     use crate::sim::particles::renumbering;
 
     /// A wall row, a ragged STATIC bed and a few mobile particles; `extra`
@@ -173,6 +202,41 @@ mod tests {
             more.push(Kind::Static, 0.05, 0.3);
             assert!(!bed.clone().append(&more.kind), "a fixed particle changes the fixed set");
             assert!(!bed.append(&scene(3).kind), "fewer particles are no append");
+        }
+    }
+
+    /// Bed transitions (STATIC ↔ mobile, nothing moved): the refreshed
+    /// cache is the one built from scratch, strip tops and orders included,
+    /// and a cache of other particles is built again.
+    #[test]
+    fn a_refresh_after_transitions_is_a_fresh_build() {
+        let l0 = 0.01;
+        for period in [None, Some((0.0, 0.3))] {
+            let needs = Needs { depth: true, columns: true, deep: Some((0.065, period, true)) };
+            let mut p = scene(9);
+            let order: Vec<usize> = (0..p.len()).rev().collect();
+            p.permute(&order);
+            // A sloping wall below the bed, so that walls have distances of their own.
+            let walls = [Polyline { points: vec![[-0.1, -0.004], [0.4, 0.001]], fluid_side: Side::Left }];
+            let mut bed = StaticBed::build(&p, &walls, l0, needs);
+            assert!(bed.fixed_depth.iter().zip(&p.kind).any(|(&d, &k)| k == Kind::Wall && d != 0.0));
+            let mut s = 5u64;
+            for round in 0..6 {
+                // Some STATIC particles mobilised (strip tops among them), some mobile ones stopped.
+                for i in 0..p.len() {
+                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    let roll = (s >> 33) % 100;
+                    match p.kind[i] {
+                        Kind::Static if roll < 8 => p.kind[i] = Kind::Fluid,
+                        Kind::Fluid if roll < 30 => p.kind[i] = Kind::Static,
+                        _ => {}
+                    }
+                }
+                bed = bed.refreshed(&p, &walls, l0, needs);
+                assert_eq!(bed, StaticBed::build(&p, &walls, l0, needs), "period {period:?}, round {round}");
+            }
+            let other = scene(2);
+            assert_eq!(bed.refreshed(&other, &walls, l0, needs), StaticBed::build(&other, &walls, l0, needs));
         }
     }
 

@@ -79,18 +79,41 @@ pub(super) fn fixed_bed(
     p: &Particles,
     work: &mut Workspace,
 ) -> Option<StaticBed> {
-    let needs = static_bed::Needs {
-        depth: params.rheology,
-        columns: params.rheology || params.transfer,
-        deep: params.active_set.then(|| (stages::active::radius(params), period_of(params), params.deposition_erosion)),
-    };
     params.keeps_fixed_bed().then(|| match work.static_bed.take() {
         Some(cached) if cached.matches(&p.kind) => cached,
         _ => {
             work.fixed_bed_builds += 1;
-            StaticBed::build(p, walls, params.l0, needs)
+            StaticBed::build(p, walls, params.l0, fixed_bed_needs(params))
         }
     })
+}
+
+/// The cache of the fixed set after this step's bed transitions changed
+/// kinds (`changed`; they move no particle): refreshed from the step's own.
+pub(super) fn refresh_fixed_bed(
+    params: &SolverParams,
+    walls: &[Polyline],
+    p: &Particles,
+    fixed: Option<StaticBed>,
+    changed: bool,
+    work: &mut Workspace,
+) -> Option<StaticBed> {
+    match fixed {
+        Some(f) if changed => {
+            work.fixed_bed_builds += 1;
+            Some(f.refreshed(p, walls, params.l0, fixed_bed_needs(params)))
+        }
+        other => other,
+    }
+}
+
+/// Which parts of the fixed set's cache this scene's stages read.
+fn fixed_bed_needs(params: &SolverParams) -> static_bed::Needs {
+    static_bed::Needs {
+        depth: params.rheology,
+        columns: params.rheology || params.transfer,
+        deep: params.active_set.then(|| (stages::active::radius(params), period_of(params), params.deposition_erosion)),
+    }
 }
 
 /// Brings the neighbour lists up to date at the current positions for the

@@ -203,23 +203,48 @@ impl FixedCells {
         period: Period,
         tops: Option<&Strips<Option<(f64, usize)>>>,
     ) -> Self {
+        Self::new_after(None, kind, x, y, radius, period, tops)
+    }
+
+    /// [`FixedCells::new`], from `earlier` where it is the cache of the same
+    /// particles (and radius and period) before some changed kind, no fixed
+    /// particle having moved: its cells' members that are still fixed keep
+    /// their order, and only the particles fixed since are sorted and merged
+    /// in. The same cells and members, without sorting the whole bed again.
+    pub fn new_after(
+        earlier: Option<&FixedCells>,
+        kind: &[Kind],
+        x: &[f64],
+        y: &[f64],
+        radius: f64,
+        period: Period,
+        tops: Option<&Strips<Option<(f64, usize)>>>,
+    ) -> Self {
         let inv = 1.0 / radius;
         let fixed: Vec<bool> = kind.iter().map(|&k| k != Kind::Fluid).collect();
-        let mut keyed: Vec<((i64, i64), u32)> = (0..kind.len())
-            .into_par_iter()
-            .with_min_len(MIN_LEN)
-            .filter(|&i| fixed[i])
-            .map(|i| ((cell(x[i], inv), cell(y[i], inv)), i as u32))
-            .collect();
-        keyed.par_sort_unstable();
-        let (mut cells, mut start) = (Vec::new(), Vec::new());
-        for (k, &(c, _)) in keyed.iter().enumerate() {
-            if cells.last() != Some(&c) {
-                cells.push(c);
-                start.push(k as u32);
+        let key = |i: usize| ((cell(x[i], inv), cell(y[i], inv)), i as u32);
+        let earlier = earlier.filter(|e| e.fixed.len() == kind.len() && e.radius == radius && e.period == period);
+        let (cells, start, members) = match earlier {
+            Some(e) => {
+                let mut joined: Vec<_> = (0..kind.len()).filter(|&i| fixed[i] && !e.fixed[i]).map(key).collect();
+                joined.sort_unstable();
+                e.merged(&fixed, &joined)
             }
-        }
-        start.push(keyed.len() as u32);
+            None => {
+                let mut keyed: Vec<_> =
+                    (0..kind.len()).into_par_iter().with_min_len(MIN_LEN).filter(|&i| fixed[i]).map(key).collect();
+                keyed.par_sort_unstable();
+                let (mut cells, mut start) = (Vec::new(), Vec::new());
+                for (k, &(c, _)) in keyed.iter().enumerate() {
+                    if cells.last() != Some(&c) {
+                        cells.push(c);
+                        start.push(k as u32);
+                    }
+                }
+                start.push(keyed.len() as u32);
+                (cells, start, keyed.into_iter().map(|(_, i)| i).collect())
+            }
+        };
         let edge = match period {
             Some((origin, length)) if length > 0.0 => (0..kind.len() as u32)
                 .filter(|&i| {
@@ -236,15 +261,64 @@ impl FixedCells {
         FixedCells {
             radius,
             period,
-            fixed_count: keyed.len(),
+            fixed_count: members.len(),
             fixed,
             column_candidate,
             kept,
             cells,
             start,
-            members: keyed.into_iter().map(|(_, i)| i).collect(),
+            members,
             edge,
         }
+    }
+
+    /// The cells and members of the particles `fixed` now: these cells'
+    /// members that are still fixed (no fixed particle moved), in their
+    /// order, and `joined` (sorted (cell, index) keys of the particles fixed
+    /// since) merged in, cell by cell: (cell, index) is a total order.
+    fn merged(&self, fixed: &[bool], joined: &[((i64, i64), u32)]) -> (Vec<(i64, i64)>, Vec<u32>, Vec<u32>) {
+        let (mut cells, mut start, mut members) = (
+            Vec::with_capacity(self.cells.len()),
+            Vec::with_capacity(self.start.len()),
+            Vec::with_capacity(self.members.len() + joined.len()),
+        );
+        let mut joined = joined.iter().peekable();
+        let open = |cells: &mut Vec<(i64, i64)>, start: &mut Vec<u32>, members: &Vec<u32>, c: (i64, i64)| {
+            if cells.last() != Some(&c) {
+                cells.push(c);
+                start.push(members.len() as u32);
+            }
+        };
+        for (k, &c) in self.cells.iter().enumerate() {
+            // Whole cells of the joined that come before this one.
+            while let Some(&&(jc, j)) = joined.peek().filter(|&&&(jc, _)| jc < c) {
+                open(&mut cells, &mut start, &members, jc);
+                members.push(j);
+                joined.next();
+            }
+            for &i in &self.members[self.start[k] as usize..self.start[k + 1] as usize] {
+                while let Some(&&(_, j)) = joined.peek().filter(|&&&(jc, j)| jc == c && j < i) {
+                    open(&mut cells, &mut start, &members, c);
+                    members.push(j);
+                    joined.next();
+                }
+                if fixed[i as usize] {
+                    open(&mut cells, &mut start, &members, c);
+                    members.push(i);
+                }
+            }
+            while let Some(&&(_, j)) = joined.peek().filter(|&&&(jc, _)| jc == c) {
+                open(&mut cells, &mut start, &members, c);
+                members.push(j);
+                joined.next();
+            }
+        }
+        for &(jc, j) in joined {
+            open(&mut cells, &mut start, &members, jc);
+            members.push(j);
+        }
+        start.push(members.len() as u32);
+        (cells, start, members)
     }
 
     /// The same facts after `count` mobile particles were appended.

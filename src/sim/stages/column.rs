@@ -331,6 +331,26 @@ pub fn sort_listed(along: &[f64], height: &[f64], idx: &[u32], l0: f64) -> Vec<S
     order
 }
 
+/// [`sort_members`] from an earlier sort of it, `earlier`: its particles
+/// for which `still` holds have not moved since, and `joined` (ascending)
+/// are the particles that hold `include` now but were not sorted then. The
+/// same keys in the same total order, from one merge: after a bed
+/// transition a handful of particles join or leave the 80 000 of a bed,
+/// and sorting them all again was most of a refresh of its cache.
+pub fn sort_members_after(
+    earlier: &[SortKey],
+    still: impl Fn(usize) -> bool,
+    joined: &[u32],
+    along: &[f64],
+    height: &[f64],
+    l0: f64,
+) -> Vec<SortKey> {
+    debug_assert!(earlier.iter().all(|k| !still(k.2) || *k == sort_key(along, height, k.2, l0)), "moved since");
+    let joined = sort_listed(along, height, joined, l0);
+    let less = |a: &SortKey, b: &SortKey| key_order(a, b).is_lt();
+    crate::sim::slices::merge_kept(earlier, |k| still(k.2), &joined, less)
+}
+
 fn sort_key(along: &[f64], height: &[f64], i: usize, l0: f64) -> SortKey {
     (floor_i64(along[i] / l0), height[i], i)
 }
