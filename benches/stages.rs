@@ -47,7 +47,8 @@ fn main() {
     }
     let n = p.len();
     let params0 = SolverParams::water(l0, 0.3);
-    let order = p.spatial_order([0.0, 0.0], params0.re_lap + params0.skin);
+    // The solver's own order (`step::keep_neighbours_close`: cells of r_e^L), in which a build's candidates arrive sorted.
+    let order = p.spatial_order([0.0, 0.0], params0.re_lap);
     p.permute(&order);
     let params = SolverParams::water(l0, 0.3);
     let mut lists = NeighborLists::new(params.re_lap, params.re_n, params.skin);

@@ -68,9 +68,9 @@ impl StaticBed {
     /// transitions changed some kinds (none moved, none was added or
     /// removed since this cache was built): the sorts of the bed start from
     /// this cache's orders, and only what joined the fixed set is sorted.
-    /// A refresh followed every step with a transition, one step in two or
-    /// three while a bed erodes, and its two sorts of the whole bed were
-    /// most of its 9–12 ms.
+    /// Every step with a transition refreshes (over the Iwata run, by the
+    /// projection's count, one step in ten at C_u = 0.01 and one in two at
+    /// 0.05), and a build's two sorts of the whole bed were most of its 9–12 ms.
     pub fn refreshed(&self, p: &Particles, walls: &[Polyline], l0: f64, needs: Needs) -> Self {
         Self::build_after((self.kinds.len() == p.len()).then_some(self), p, walls, l0, needs)
     }
