@@ -23,20 +23,19 @@ pub fn set_len<T: Clone + Default>(v: &mut Vec<T>, len: usize) {
     }
 }
 
-/// The elements of `a` that `keep` holds, and those of `b`, in one sorted
-/// run: `a` and `b` are sorted by `less`, a strict total order, so this is
-/// the sort of their union exactly, in one pass over `a` instead of a sort.
-pub fn merge_kept<T: Copy>(a: &[T], keep: impl Fn(&T) -> bool, b: &[T], less: impl Fn(&T, &T) -> bool) -> Vec<T> {
-    let mut out = Vec::with_capacity(a.len() + b.len());
-    let mut b = b.iter().peekable();
-    for x in a.iter().filter(|x| keep(x)) {
-        while let Some(y) = b.next_if(|y| less(y, x)) {
-            out.push(*y);
-        }
-        out.push(*x);
-    }
-    out.extend(b);
-    out
+/// `a` and `b`, each sorted by `less` (a strict total order), as one
+/// sorted run: the sort of their union exactly, in one pass over both.
+pub fn merged<T>(
+    a: impl IntoIterator<Item = T>,
+    b: impl IntoIterator<Item = T>,
+    less: impl Fn(&T, &T) -> bool,
+) -> impl Iterator<Item = T> {
+    let (mut a, mut b) = (a.into_iter().peekable(), b.into_iter().peekable());
+    std::iter::from_fn(move || match (a.peek(), b.peek()) {
+        (Some(x), Some(y)) if less(y, x) => b.next(),
+        (Some(_), _) => a.next(),
+        _ => b.next(),
+    })
 }
 
 #[cfg(test)]
@@ -44,7 +43,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn merging_kept_and_new_is_sorting_the_union() {
+    fn merging_two_sorted_runs_is_sorting_their_union() {
         let mut s = 3u64;
         let mut next = || {
             s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
@@ -60,7 +59,8 @@ mod tests {
             let keep = |v: &u32| !v.is_multiple_of(3);
             let mut want: Vec<u32> = a.iter().copied().filter(keep).chain(b.iter().copied()).collect();
             want.sort_unstable();
-            assert_eq!(merge_kept(&a, keep, &b, |x, y| x < y), want, "{na} and {nb}");
+            let got: Vec<u32> = merged(a.iter().copied().filter(keep), b.iter().copied(), |x, y| x < y).collect();
+            assert_eq!(got, want, "{na} and {nb}");
         }
     }
 

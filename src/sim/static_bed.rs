@@ -101,7 +101,7 @@ impl StaticBed {
         };
         let deep_cells = needs.deep.map(|(radius, period, keep_tops)| {
             let earlier = earlier.and_then(|e| e.deep_cells.as_ref());
-            FixedCells::new_after(earlier, &p.kind, &p.x, &p.y, radius, period, keep_tops.then_some(&tops))
+            FixedCells::new(earlier, &p.kind, &p.x, &p.y, radius, period, keep_tops.then_some(&tops))
         });
         let mobile = active::mobile_indices(&p.kind);
         let static_runs = strip_runs(&static_keys);

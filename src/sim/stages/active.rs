@@ -195,23 +195,13 @@ pub struct FixedCells {
 }
 
 impl FixedCells {
+    /// The cells of the fixed particles, from `earlier` where that is the
+    /// cache of the same particles (and radius and period) before some
+    /// changed kind, no fixed particle having moved: its members that are
+    /// still fixed keep their order, and only the particles fixed since are
+    /// sorted and merged in ((cell, index) is a total order, so these are
+    /// the cells a sort of all gives), without sorting the whole bed again.
     pub fn new(
-        kind: &[Kind],
-        x: &[f64],
-        y: &[f64],
-        radius: f64,
-        period: Period,
-        tops: Option<&Strips<Option<(f64, usize)>>>,
-    ) -> Self {
-        Self::new_after(None, kind, x, y, radius, period, tops)
-    }
-
-    /// [`FixedCells::new`], from `earlier` where it is the cache of the same
-    /// particles (and radius and period) before some changed kind, no fixed
-    /// particle having moved: its cells' members that are still fixed keep
-    /// their order, and only the particles fixed since are sorted and merged
-    /// in. The same cells and members, without sorting the whole bed again.
-    pub fn new_after(
         earlier: Option<&FixedCells>,
         kind: &[Kind],
         x: &[f64],
@@ -228,21 +218,20 @@ impl FixedCells {
             Some(e) => {
                 let mut joined: Vec<_> = (0..kind.len()).filter(|&i| fixed[i] && !e.fixed[i]).map(key).collect();
                 joined.sort_unstable();
-                e.merged(&fixed, &joined)
+                let kept = (0..e.cells.len())
+                    .flat_map(|k| {
+                        e.members[e.start[k] as usize..e.start[k + 1] as usize].iter().map(move |&i| (e.cells[k], i))
+                    })
+                    .filter(|&(_, i)| fixed[i as usize]);
+                debug_assert!(kept.clone().all(|(c, i)| (c, i) == key(i as usize)), "moved since");
+                grouped(crate::sim::slices::merged(kept, joined, |a, b| a < b), e.members.len())
             }
             None => {
                 let mut keyed: Vec<_> =
                     (0..kind.len()).into_par_iter().with_min_len(MIN_LEN).filter(|&i| fixed[i]).map(key).collect();
                 keyed.par_sort_unstable();
-                let (mut cells, mut start) = (Vec::new(), Vec::new());
-                for (k, &(c, _)) in keyed.iter().enumerate() {
-                    if cells.last() != Some(&c) {
-                        cells.push(c);
-                        start.push(k as u32);
-                    }
-                }
-                start.push(keyed.len() as u32);
-                (cells, start, keyed.into_iter().map(|(_, i)| i).collect())
+                let len = keyed.len();
+                grouped(keyed.into_iter(), len)
             }
         };
         let edge = match period {
@@ -270,55 +259,6 @@ impl FixedCells {
             members,
             edge,
         }
-    }
-
-    /// The cells and members of the particles `fixed` now: these cells'
-    /// members that are still fixed (no fixed particle moved), in their
-    /// order, and `joined` (sorted (cell, index) keys of the particles fixed
-    /// since) merged in, cell by cell: (cell, index) is a total order.
-    fn merged(&self, fixed: &[bool], joined: &[((i64, i64), u32)]) -> (Vec<(i64, i64)>, Vec<u32>, Vec<u32>) {
-        let (mut cells, mut start, mut members) = (
-            Vec::with_capacity(self.cells.len()),
-            Vec::with_capacity(self.start.len()),
-            Vec::with_capacity(self.members.len() + joined.len()),
-        );
-        let mut joined = joined.iter().peekable();
-        let open = |cells: &mut Vec<(i64, i64)>, start: &mut Vec<u32>, members: &Vec<u32>, c: (i64, i64)| {
-            if cells.last() != Some(&c) {
-                cells.push(c);
-                start.push(members.len() as u32);
-            }
-        };
-        for (k, &c) in self.cells.iter().enumerate() {
-            // Whole cells of the joined that come before this one.
-            while let Some(&&(jc, j)) = joined.peek().filter(|&&&(jc, _)| jc < c) {
-                open(&mut cells, &mut start, &members, jc);
-                members.push(j);
-                joined.next();
-            }
-            for &i in &self.members[self.start[k] as usize..self.start[k + 1] as usize] {
-                while let Some(&&(_, j)) = joined.peek().filter(|&&&(jc, j)| jc == c && j < i) {
-                    open(&mut cells, &mut start, &members, c);
-                    members.push(j);
-                    joined.next();
-                }
-                if fixed[i as usize] {
-                    open(&mut cells, &mut start, &members, c);
-                    members.push(i);
-                }
-            }
-            while let Some(&&(_, j)) = joined.peek().filter(|&&&(jc, _)| jc == c) {
-                open(&mut cells, &mut start, &members, c);
-                members.push(j);
-                joined.next();
-            }
-        }
-        for &(jc, j) in joined {
-            open(&mut cells, &mut start, &members, jc);
-            members.push(j);
-        }
-        start.push(members.len() as u32);
-        (cells, start, members)
     }
 
     /// The same facts after `count` mobile particles were appended.
@@ -376,6 +316,21 @@ impl FixedCells {
         }
         Deep::assemble(pairs, count, &self.column_candidate, wanted)
     }
+}
+
+/// Sorted (cell, index) keys as the occupied cells, each cell's first
+/// member in `start` (one more entry at the end), and the members.
+fn grouped(keyed: impl Iterator<Item = ((i64, i64), u32)>, len: usize) -> (Vec<(i64, i64)>, Vec<u32>, Vec<u32>) {
+    let (mut cells, mut start, mut members) = (Vec::new(), Vec::new(), Vec::with_capacity(len));
+    for (c, i) in keyed {
+        if cells.last() != Some(&c) {
+            cells.push(c);
+            start.push(members.len() as u32);
+        }
+        members.push(i);
+    }
+    start.push(members.len() as u32);
+    (cells, start, members)
 }
 
 /// The cells next to (or holding) a mobile particle, sorted and unique: the
@@ -673,7 +628,7 @@ mod tests {
         let (k, mut x, y) = bed(10, 20, 1, l0);
         assert!(deep_fixed(&k, &x, &y, 6.5 * l0, None).iter().any(|&d| d));
         let last = x.len() - 1;
-        let cells = FixedCells::new(&k, &x, &y, 6.5 * l0, None, None);
+        let cells = FixedCells::new(None, &k, &x, &y, 6.5 * l0, None, None);
         assert!(cells.deep(&mobile_indices(&k), &x, &y).is_some());
         x[last] = f64::NAN;
         assert!(deep_fixed(&k, &x, &y, 6.5 * l0, None).iter().all(|&d| !d));
@@ -714,7 +669,7 @@ mod tests {
                 let r = 6.5 * l0;
                 let tops = with_tops.then_some(&tops);
                 let want = deep_set(&k, &mobile, &x, &y, r, period, tops).expect("some are deep");
-                let cells = FixedCells::new(&k, &x, &y, r, period, tops);
+                let cells = FixedCells::new(None, &k, &x, &y, r, period, tops);
                 let mut got = cells.deep(&mobile, &x, &y).expect("some are deep");
                 got.wanted.sort_unstable(); // in no particular order
                 assert!(want.pairs.contains(&false) && want.columns.contains(&false));

@@ -347,8 +347,8 @@ pub fn sort_members_after(
 ) -> Vec<SortKey> {
     debug_assert!(earlier.iter().all(|k| !still(k.2) || *k == sort_key(along, height, k.2, l0)), "moved since");
     let joined = sort_listed(along, height, joined, l0);
-    let less = |a: &SortKey, b: &SortKey| key_order(a, b).is_lt();
-    crate::sim::slices::merge_kept(earlier, |k| still(k.2), &joined, less)
+    let kept = earlier.iter().copied().filter(|k| still(k.2));
+    crate::sim::slices::merged(kept, joined, |a, b| key_order(a, b).is_lt()).collect()
 }
 
 fn sort_key(along: &[f64], height: &[f64], i: usize, l0: f64) -> SortKey {
