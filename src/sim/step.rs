@@ -228,8 +228,8 @@ pub(super) fn guard_active_set(
     work: &mut Workspace,
 ) {
     let Some(set) = deep.take() else { return };
-    let moved = stages::active::max_fluid_displacement(&work.mobile_start, &p.x, &p.y, period_of(params));
-    if moved <= stages::active::margin(params) {
+    let margin = stages::active::margin(params);
+    if !stages::active::moved_beyond(&work.mobile_start, &p.x, &p.y, period_of(params), margin) {
         *deep = Some(set);
         return;
     }

@@ -37,7 +37,7 @@
 //!   none has moved more than [`margin`] = ½ (R_a − r_e^n) = ½ (r_e^L + skin),
 //!   about 2 l0 (a step moves a particle about C_u l0 ≈ 0.05 l0), every one
 //!   is still farther than r_e^n from every deep particle. The step checks
-//!   that bound with [`max_fluid_displacement`] after the predictor and after
+//!   that bound with [`moved_beyond`] after the predictor and after
 //!   the corrector, and if it ever fails it drops the active set for the rest
 //!   of the step (everything is then computed, as with the active set off).
 //!   (The design this follows argued from mobilisation: a particle freed
@@ -342,8 +342,40 @@ fn cells_near_mobile(mobile: &[u32], x: &[f64], y: &[f64], inv: f64) -> Option<V
         return None;
     }
     let mut cells: Vec<(i64, i64)> = mobile.iter().map(|&i| (cell(at(i).0, inv), cell(at(i).1, inv))).collect();
-    // Particles are kept in cell order, so runs share a cell: fewer to sort.
+    // Particles are kept in cell order, so runs share a cell: fewer to mark or sort.
     cells.dedup();
+    Some(grown_on_grid(&cells).unwrap_or_else(|| grown_by_sorting(cells)))
+}
+
+/// The cells grown by one in each direction, sorted and unique, marked on
+/// a grid over their bounding box (sorting them cost as much as the rest
+/// of the active set's test); None where that box is large (a stray
+/// particle far away), or its edges overflow.
+fn grown_on_grid(cells: &[(i64, i64)]) -> Option<Vec<(i64, i64)>> {
+    let (&(first, _), &(last, _)) = (cells.iter().min()?, cells.iter().max()?);
+    let (low, high) = cells.iter().fold((i64::MAX, i64::MIN), |(lo, hi), c| (lo.min(c.1), hi.max(c.1)));
+    let (x0, y0) = (first.checked_sub(1)?, low.checked_sub(1)?);
+    let width = usize::try_from(i128::from(last) - i128::from(x0) + 2).ok()?;
+    let height = usize::try_from(i128::from(high) - i128::from(y0) + 2).ok()?;
+    high.checked_add(1)?;
+    last.checked_add(1)?;
+    if width.checked_mul(height)? > (1 << 22).max(64 * cells.len()) {
+        return None;
+    }
+    // Column-major, so that reading it out gives (x, y) order.
+    let mut marked = vec![false; width * height];
+    for &(cx, cy) in cells {
+        let (a, b) = ((cx - x0) as usize, (cy - y0) as usize);
+        for column in a - 1..=a + 1 {
+            marked[column * height + b - 1..=column * height + b + 1].fill(true);
+        }
+    }
+    let at = |k: usize| (x0 + (k / height) as i64, y0 + (k % height) as i64);
+    Some(marked.iter().enumerate().filter(|(_, &m)| m).map(|(k, _)| at(k)).collect())
+}
+
+/// [`grown_on_grid`] by sorting, for cells spread too far for a grid.
+fn grown_by_sorting(mut cells: Vec<(i64, i64)>) -> Vec<(i64, i64)> {
     cells.par_sort_unstable();
     cells.dedup();
     let mut near: Vec<(i64, i64)> = cells
@@ -354,7 +386,7 @@ fn cells_near_mobile(mobile: &[u32], x: &[f64], y: &[f64], inv: f64) -> Option<V
         .collect();
     near.par_sort_unstable();
     near.dedup();
-    Some(near)
+    near
 }
 
 /// As in the neighbour search: near an end of a periodic domain, the images
@@ -467,25 +499,23 @@ pub fn mobile_indices(kind: &[Kind]) -> Vec<u32> {
     (0..kind.len() as u32).filter(|&i| kind[i as usize] == Kind::Fluid).collect()
 }
 
-/// The largest displacement (m) of a mobile particle from where `start`
-/// ([`mobile_positions`]) saw it to (x, y), by the nearest image in a
-/// periodic domain. NaN positions count as infinitely far. A maximum, so
-/// exact in any order.
-pub fn max_fluid_displacement(start: &[(u32, f64, f64)], x: &[f64], y: &[f64], period: Period) -> f64 {
+/// Whether a mobile particle moved farther than `limit` (m) from where
+/// `start` ([`mobile_positions`]) saw it to (x, y), by the nearest image in
+/// a periodic domain; a NaN position counts as infinitely far. Squared
+/// distances: a `hypot` per mobile particle was most of this test's cost,
+/// and which side of the limit a move falls changes no value of the step
+/// (past it, the step drops the active set, which gives the same bits).
+pub fn moved_beyond(start: &[(u32, f64, f64)], x: &[f64], y: &[f64], period: Period, limit: f64) -> bool {
     let length = period.map_or(0.0, |p| p.1);
-    start
-        .par_iter()
-        .with_min_len(4096)
-        .map(|&(i, x0, y0)| {
+    let limit2 = limit * limit;
+    // Whole chunks without an early exit, so the test vectorises.
+    start.par_chunks(4096).any(|chunk| {
+        chunk.iter().fold(false, |far, &(i, x0, y0)| {
             let i = i as usize;
-            let d = min_image(x[i] - x0, length).hypot(y[i] - y0);
-            if d.is_nan() {
-                f64::INFINITY
-            } else {
-                d
-            }
+            let (dx, dy) = (min_image(x[i] - x0, length), y[i] - y0);
+            far | !(dx * dx + dy * dy <= limit2)
         })
-        .reduce(|| 0.0, f64::max)
+    })
 }
 
 #[cfg(test)]
@@ -696,8 +726,31 @@ mod tests {
         assert!(deep_set(&k, &[], &x, &y, 6.5 * l0, None, None).is_some_and(|d| d.columns == d.pairs));
     }
 
+    /// The grid gives the sort's cells, and leaves far-spread or
+    /// overflowing cells to the sort.
     #[test]
-    fn displacement_is_the_largest_mobile_move_by_the_nearest_image() {
+    fn growing_cells_on_a_grid_is_growing_them_by_sorting() {
+        let mut s = 11u64;
+        let mut rnd = move |n: i64| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 33) % n as u64) as i64
+        };
+        for (count, spread) in [(1, 1), (5, 3), (200, 40), (3000, 400), (50, 2)] {
+            let mut cells: Vec<(i64, i64)> = (0..count).map(|_| (rnd(spread) - 7, rnd(spread / 2 + 1) - 3)).collect();
+            cells.dedup();
+            assert_eq!(grown_on_grid(&cells), Some(grown_by_sorting(cells.clone())), "{count} cells over {spread}");
+        }
+        let stray = vec![(0, 0), (1 << 40, 5)];
+        assert_eq!(grown_on_grid(&stray), None);
+        assert_eq!(grown_by_sorting(stray).len(), 18);
+        for edge in [vec![(i64::MAX, 0)], vec![(0, i64::MIN)], vec![(i64::MIN, 0), (i64::MIN + 1, 0)]] {
+            assert_eq!(grown_on_grid(&edge), None, "{edge:?}");
+        }
+        assert_eq!(grown_on_grid(&[]), None);
+    }
+
+    #[test]
+    fn a_move_beyond_the_limit_is_found_by_the_nearest_image() {
         let k = [Kind::Fluid, Kind::Static, Kind::Fluid, Kind::Wall];
         let x0 = [0.0, 0.0, 0.99, 0.0];
         let y0 = [0.0; 4];
@@ -707,9 +760,14 @@ mod tests {
         mobile_positions(&mobile_indices(&k), &x0, &y0, &mut start);
         assert_eq!(start, [(0, 0.0, 0.0), (2, 0.99, 0.0)], "the mobile ones only");
         // Not periodic: particle 2 moved 0.985 m; periodic with length 1: 0.015 m.
-        assert!((max_fluid_displacement(&start, &x, &y, None) - 0.985).abs() < 1e-12);
-        assert!((max_fluid_displacement(&start, &x, &y, Some((0.0, 1.0))) - 0.015).abs() < 1e-12);
+        assert!(moved_beyond(&start, &x, &y, None, 0.98) && !moved_beyond(&start, &x, &y, None, 0.99));
+        let period = Some((0.0, 1.0));
+        assert!(moved_beyond(&start, &x, &y, period, 0.0149) && !moved_beyond(&start, &x, &y, period, 0.0151));
+        // Particle 0 moved 0.625 m exactly (3-4-5, binary fractions): at the limit is not beyond it.
+        let (far_x, far_y) = ([0.375, 5.0, 0.99, 7.0], [0.5, 0.0, 0.0, 0.0]);
+        assert!(!moved_beyond(&start, &far_x, &far_y, None, 0.625));
+        assert!(moved_beyond(&start, &far_x, &far_y, None, 0.624));
         let xn = [f64::NAN, 0.0, 0.99, 0.0];
-        assert_eq!(max_fluid_displacement(&start, &xn, &y, None), f64::INFINITY);
+        assert!(moved_beyond(&start, &xn, &y, None, f64::MAX));
     }
 }
