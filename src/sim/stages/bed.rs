@@ -110,12 +110,19 @@ pub fn stopping(cloud: Cloud, b: &BedInput, r: &Rules, freed: &[usize]) -> Vec<u
             if !(b.c[i] > 0.0) {
                 return false;
             }
-            if b.tau_drive[i] > resisting(m, b.c[i], b.pe[i]) {
+            let (c, pe) = (b.c[i], b.pe[i]);
+            // τ_res ≤ P_e tan φs (α ≤ 1 and rounding is monotone): above that
+            // bound the column is above yield without the power (most of the flow).
+            if pe >= 0.0 && m.tan_phi >= 0.0 && b.tau_drive[i] > pe * m.tan_phi {
                 return false;
             }
-            let speed = b.vx[i].hypot(b.vy[i]);
-            let tau_y = m.p_s(b.c[i], b.pe[i]) * m.tan_phi;
-            if !(b.gamma[i] * b.eta_cap[i] <= tau_y || speed <= r.stop_speed) {
+            let tau_res = resisting(m, c, pe);
+            if b.tau_drive[i] > tau_res {
+                return false;
+            }
+            // τ_y = p_s tan φs is τ_res, bit for bit, where c_eff(c) = c (c ≥ c_min).
+            let tau_y = || if c >= m.c_min { tau_res } else { m.p_s(c, pe) * m.tan_phi };
+            if !(b.vx[i].hypot(b.vy[i]) <= r.stop_speed || b.gamma[i] * b.eta_cap[i] <= tau_y()) {
                 return false;
             }
             let n = b.normal[i];
@@ -438,6 +445,22 @@ mod tests {
     }
 
     /// Water (c = 0) has no yield stress and never stops, even at rest on a flat bed.
+    /// `stopping` skips the power where τ_drive > P_e tan φs: that bound
+    /// must hold for every c and P_e ≥ 0, and τ_y must be τ_res from c_min up.
+    #[test]
+    fn the_resisting_stress_never_exceeds_its_coulomb_bound() {
+        let m = Mixture::seed_defaults(2650.0, 0.00342);
+        for k in 0..=6000 {
+            let c = m.c_star * k as f64 / 6000.0 * 1.01;
+            for pe in [0.0, 1e-9, 0.37, 1.0, 12.5, 333.3, 1e4, 7.7e5] {
+                assert!(resisting(&m, c, pe) <= pe * m.tan_phi, "c = {c}, P_e = {pe}");
+                if c >= m.c_min {
+                    assert_eq!((m.p_s(c, pe) * m.tan_phi).to_bits(), resisting(&m, c, pe).to_bits(), "c = {c}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn water_never_stops() {
         let m = Mixture::seed_defaults(2650.0, 0.00342);
