@@ -46,12 +46,10 @@ pub struct TransferInput<'a> {
 }
 
 /// The raw flux F_ij of one pair from its block lane: offsets (dx, dy) = r_j − r_i,
-/// weight w and 1/r²; `scale` = 1/(K n0_z).
+/// weight w and 1/r²; `scale` = 1/(K n0_z). Meaningful inside r_e (w ≠ 0);
+/// elsewhere a value the caller discards (F_ij is 0 there).
 #[inline(always)]
 fn raw_flux(t: &TransferInput, i: usize, j: usize, (dx, dy, w, inv_r2): (f64, f64, f64, f64), scale: f64) -> f64 {
-    if w == 0.0 {
-        return 0.0;
-    }
     // The normal of ½(θ_i + θ_j): n_i itself when the angles agree, else the
     // normalised sum. Symmetric in (i, j) (the sum commutes exactly), and
     // negating (dx, dy) negates Δn exactly.
@@ -74,7 +72,12 @@ fn raw_flux(t: &TransferInput, i: usize, j: usize, (dx, dy, w, inv_r2): (f64, f6
 #[cfg(test)]
 fn pair_flux(cloud: &Cloud, t: &TransferInput, i: usize, j: usize) -> f64 {
     let b = pair_block(cloud.x[i], cloud.y[i], &[j as u32], cloud.x, cloud.y, t.re, cloud.period);
-    raw_flux(t, i, j, (b.dx[0], b.dy[0], b.w[0], b.inv_r2[0]), 1.0 / (t.k * t.n0_z))
+    let f = raw_flux(t, i, j, (b.dx[0], b.dy[0], b.w[0], b.inv_r2[0]), 1.0 / (t.k * t.n0_z));
+    if b.w[0] != 0.0 {
+        f
+    } else {
+        0.0
+    }
 }
 
 fn pair_active(t: &TransferInput, i: usize, j: usize) -> bool {
@@ -155,11 +158,10 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
             let b = pair_block(xi, yi, js, cloud.x, cloud.y, t.re, cloud.period);
             for (k, (slot, &j)) in slots.iter_mut().zip(js).enumerate() {
                 let j = j as usize;
-                let f = if pair_active(t, i, j) {
-                    raw_flux(t, i, j, (b.dx[k], b.dy[k], b.w[k], b.inv_r2[k]), scale)
-                } else {
-                    0.0
-                };
+                // A select, not a branch: which pairs are inside r_e is data (a
+                // third of a short list is not), and a branch on it mispredicts.
+                let f = raw_flux(t, i, j, (b.dx[k], b.dy[k], b.w[k], b.inv_r2[k]), scale);
+                let f = if pair_active(t, i, j) & (b.w[k] != 0.0) { f } else { 0.0 };
                 *slot = f;
                 // Selects, not branches: the sign of a flux is data, so a branch
                 // mispredicts. Adding +0.0 leaves both sums' bits unchanged (they
