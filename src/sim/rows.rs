@@ -31,6 +31,20 @@ impl<'a, T: Send> Rows for &'a mut [T] {
     }
 }
 
+/// Inputs read in lockstep with the outputs (a fill then sees which particles it fills).
+impl<'a, T: Sync> Rows for &'a [T] {
+    type Iter = std::slice::Iter<'a, T>;
+    fn particles(&self) -> usize {
+        self.len()
+    }
+    fn split_at(self, mid: usize) -> (Self, Self) {
+        <[T]>::split_at(self, mid)
+    }
+    fn into_iter(self) -> Self::Iter {
+        self.iter()
+    }
+}
+
 impl<A: Rows, B: Rows> Rows for (A, B) {
     type Iter = std::iter::Zip<A::Iter, B::Iter>;
     fn particles(&self) -> usize {

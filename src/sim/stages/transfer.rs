@@ -17,6 +17,7 @@ use super::MIN_LEN;
 use crate::sim::egashira::{GceMemo, Shared};
 use crate::sim::kernel::{pair_block, LANES};
 use crate::sim::neighbors::Skipped;
+use crate::sim::rows::{par_rows, skipped_by};
 
 /// Per-step inputs besides the geometry.
 #[derive(Clone, Copy, Debug)]
@@ -187,14 +188,21 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
     let factors = &*factors;
     // Pass 2: limited fluxes, each pair scaled by the factor both ends agree on.
     let flux = &*flux;
-    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each(|(i, o)| {
-        *o = t.c[i];
-        if !t.member[i] {
+    // A skipped particle's fluxes are all zero: a member's sum stays +0.0,
+    // and c + 0.0 is what the full loop gives (it also turns −0.0 into
+    // +0.0); a non-member keeps its c. Runs of them are filled so, without a
+    // call per particle (most of a deep bed's cost in this pass).
+    let fill = |(out, (c, member)): (&mut [f64], (&[f64], &[bool]))| {
+        for ((o, &c), &m) in out.iter_mut().zip(c).zip(member) {
+            *o = if m { c + 0.0 } else { c };
+        }
+    };
+    par_rows((out, (t.c, t.member)), MIN_LEN, skipped_by(t.skip), fill, |i, (o, (&c, &m))| {
+        *o = c;
+        if !m {
             return;
         }
         let mut sum = 0.0;
-        // A skipped particle's fluxes are all zero: its sum stays +0.0, and
-        // c + 0.0 is what the full loop gives (it also turns −0.0 into +0.0).
         if !t.skip.is_some_and(|s| s[i]) {
             let row = &flux[lists.short_offset(i)..lists.short_offset(i + 1)];
             for (&f, &j) in row.iter().zip(lists.short(i)) {
@@ -205,7 +213,7 @@ pub fn transfer(cloud: Cloud, t: &TransferInput, scratch: &mut TransferScratch, 
                 sum += if f != 0.0 { f * limit } else { 0.0 };
             }
         }
-        *o = t.c[i] + sum;
+        *o = c + sum;
     });
 }
 
