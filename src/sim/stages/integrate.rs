@@ -20,15 +20,7 @@ pub struct Motion<'a> {
 /// the next step's body-force limit (a maximum: exact in any order).
 pub fn max_acceleration(kind: &[Kind], gravity: [f64; 2], visc: (&[f64], &[f64]), press: (&[f64], &[f64])) -> f64 {
     let ((vx, vy), (px, py)) = (visc, press);
-    (0..kind.len())
-        .into_par_iter()
-        .with_min_len(4096)
-        .filter(|&i| kind[i] == Kind::Fluid)
-        .map(|i| {
-            let (ax, ay) = (vx[i] + gravity[0] + px[i], vy[i] + gravity[1] + py[i]);
-            (ax * ax + ay * ay).sqrt()
-        })
-        .reduce(|| 0.0, f64::max)
+    crate::sim::reduce::fluid_max_norm_by(kind, |i| (vx[i] + gravity[0] + px[i], vy[i] + gravity[1] + py[i]))
 }
 
 /// u* = u + Δt (a + g), r* = r + Δt u*.

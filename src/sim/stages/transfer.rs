@@ -105,11 +105,19 @@ pub fn equilibrium_gradients(
     out: &mut [f64],
 ) {
     // One memo per task: neighbouring particles share θ, and the bed's c*.
-    out.par_iter_mut().enumerate().with_min_len(MIN_LEN).for_each_init(GceMemo::default, |memo, (i, gce)| {
-        if skip.is_some_and(|s| s[i]) {
+    // Runs of skipped particles are passed over whole (a deep bed's), not
+    // one call each.
+    out.par_chunks_mut(MIN_LEN).enumerate().for_each_init(GceMemo::default, |memo, (k, chunk)| {
+        let first = k * MIN_LEN;
+        if skipped_by(skip)(first..first + chunk.len()) {
             return;
         }
-        *gce = if member[i] { m.gce_memo(memo, &known[i], c[i], pe[i], theta[i], g, l0) } else { 0.0 };
+        for (i, gce) in (first..).zip(chunk) {
+            if skip.is_some_and(|s| s[i]) {
+                continue;
+            }
+            *gce = if member[i] { m.gce_memo(memo, &known[i], c[i], pe[i], theta[i], g, l0) } else { 0.0 };
+        }
     });
 }
 
