@@ -562,7 +562,9 @@ pub(super) fn bed_transitions(
 pub(super) fn outflow(params: &SolverParams, state: &mut State, work: &mut Workspace) {
     let Some(rule) = &params.outflow else { return };
     let p = &mut state.particles;
-    if let Some(keep) = stages::outflow::leaving(p, rule, params.l0, &params.mixture, &mut state.outflow) {
+    // The fixed set's cache, where it survived the step, lists the mobile particles now.
+    let mobile = work.static_bed.as_ref().map(|b| b.mobile.as_slice());
+    if let Some(keep) = stages::outflow::leaving(p, rule, params.l0, &params.mixture, &mut state.outflow, mobile) {
         p.retain(&keep);
         work.removed(&keep);
     }

@@ -8,20 +8,29 @@ use crate::sim::params::OutflowRule;
 use crate::sim::particles::{Kind, Particles};
 
 /// The keep-mask of one step (false: the particle leaves) and adds the
-/// leavers to `totals`, in index order. `None` when nobody leaves.
+/// leavers to `totals`, in index order. `None` when nobody leaves. Only
+/// fluid particles leave: `mobile`, where known, lists them (ascending),
+/// and only they are looked at (a scan of every particle per step was 6 %
+/// of a step with 32 mobile particles among 90,000).
 pub fn leaving(
     p: &Particles,
     rule: &OutflowRule,
     l0: f64,
     mixture: &Mixture,
     totals: &mut Carried,
+    mobile: Option<&[u32]>,
 ) -> Option<Vec<bool>> {
     let (x_max, y_min) = (rule.x_end + 3.0 * l0, rule.bed_y - 10.0 * l0);
     // The drop test applies past the edge only: upstream, the bed itself may
     // lie below the end's level (a bed that rises in the frame, e.g. the
     // 4° reach of an 18°-aligned frame).
     let gone = |i: usize| p.kind[i] == Kind::Fluid && (p.x[i] > x_max || (p.x[i] > rule.x_end && p.y[i] < y_min));
-    if !(0..p.len()).any(gone) {
+    debug_assert!(mobile.is_none_or(|m| m.len() == p.kind.iter().filter(|&&k| k == Kind::Fluid).count()));
+    let anyone = match mobile {
+        Some(m) => m.iter().any(|&i| gone(i as usize)),
+        None => (0..p.len()).any(gone),
+    };
+    if !anyone {
         return None;
     }
     let v0 = l0 * l0;
@@ -50,7 +59,12 @@ mod tests {
         }
         let rule = OutflowRule { x_end: 1.0, bed_y: 0.0 };
         let mut t = Carried::default();
-        let keep = leaving(&p, &rule, l0, &Mixture::seed_defaults(2650.0, 0.00342), &mut t).unwrap();
+        let mixture = Mixture::seed_defaults(2650.0, 0.00342);
+        let keep = leaving(&p, &rule, l0, &mixture, &mut t, None).unwrap();
+        // Given the mobile particles, the same mask and the same totals.
+        let mut given = Carried::default();
+        assert_eq!(leaving(&p, &rule, l0, &mixture, &mut given, Some(&[0, 1, 2, 3, 5])), Some(keep.clone()));
+        assert_eq!(given, t);
         // 1.02 < x_end + 3 l0 stays; 1.04 is past it; y = −0.2 past the edge is
         // below bed − 10 l0; walls never leave; upstream of the edge a low y stays.
         assert_eq!(keep, vec![true, true, false, false, true, true]);
@@ -59,13 +73,6 @@ mod tests {
         assert!((t.sediment - 1e-4).abs() < 1e-18);
         let m = 1825.0 * 1e-4;
         assert!((t.mass - 2.0 * m).abs() < 1e-12 && (t.momentum[0] - 2.0 * m).abs() < 1e-12 && t.momentum[1] == 0.0);
-        assert!(leaving(
-            &p,
-            &OutflowRule { x_end: 2.0, bed_y: -1.0 },
-            l0,
-            &Mixture::seed_defaults(2650.0, 0.00342),
-            &mut t
-        )
-        .is_none());
+        assert!(leaving(&p, &OutflowRule { x_end: 2.0, bed_y: -1.0 }, l0, &mixture, &mut t, None).is_none());
     }
 }
