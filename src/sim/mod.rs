@@ -147,10 +147,26 @@ struct Workspace {
 }
 
 impl Workspace {
-    /// After particles were reordered or the state was replaced: lists and the fixed-set cache go.
+    /// After the state was replaced: lists and the fixed-set cache go.
     fn invalidate(&mut self) {
         self.lists.invalidate();
         self.static_bed = None;
+    }
+
+    /// The particles were reordered (`Particles::permute(order)`; `p` as
+    /// they are now): the lists are built again at their next use, while the
+    /// fixed set's cache and the last step's mobile column keys are
+    /// renumbered (each then is what a build after the reorder gives).
+    fn permuted(&mut self, order: &[usize], p: &Particles, l0: f64) {
+        self.lists.invalidate();
+        let renumber = particles::inverse(order);
+        if let Some(bed) = &mut self.static_bed {
+            bed.permute(order, &renumber, &p.x, &p.y, l0);
+        }
+        for key in &mut self.mobile_keys {
+            key.2 = renumber.get(key.2).map_or(usize::MAX, |&i| i as usize);
+        }
+        self.mobile_keys.retain(|key| key.2 != usize::MAX);
     }
 
     /// Particles were removed (`Particles::retain(keep)`, as at the

@@ -115,9 +115,6 @@ impl Particles {
     /// `order` must be a permutation of 0..len.
     pub fn permute(&mut self, order: &[usize]) {
         assert_eq!(order.len(), self.len(), "permutation length");
-        fn gather<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
-            *v = order.iter().map(|&k| v[k]).collect();
-        }
         gather(&mut self.kind, order);
         gather(&mut self.x, order);
         gather(&mut self.y, order);
@@ -156,6 +153,21 @@ impl Particles {
 pub fn compact<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
     let mut k = keep.iter();
     v.retain(|_| *k.next().unwrap_or(&false));
+}
+
+/// `v` reordered as `Particles::permute(order)` reorders the particles.
+pub fn gather<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+    *v = order.iter().map(|&k| v[k]).collect();
+}
+
+/// The new index of each particle after `Particles::permute(order)`: the
+/// inverse permutation.
+pub fn inverse(order: &[usize]) -> Vec<u32> {
+    let mut renumber = vec![u32::MAX; order.len()];
+    for (new, &old) in order.iter().enumerate() {
+        renumber[old] = new as u32;
+    }
+    renumber
 }
 
 /// The new index of each particle after `Particles::retain(keep)`, and

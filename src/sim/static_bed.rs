@@ -20,10 +20,10 @@
 use rayon::prelude::*;
 
 use super::geometry::Polyline;
-use super::particles::{compact, renumber_indices, Kind, Particles};
+use super::particles::{compact, gather, renumber_indices, Kind, Particles};
 use super::stages::active::{self, FixedCells, Period};
 use super::stages::bed::static_tops;
-use super::stages::column::{sort_members, sort_members_after, strip_runs, SortKey, StripRun, Strips};
+use super::stages::column::{resort, sort_members, sort_members_after, strip_runs, SortKey, StripRun, Strips};
 use super::stages::rheology::no_slip_depth;
 use super::stages::MIN_LEN;
 
@@ -157,6 +157,34 @@ impl StaticBed {
         true
     }
 
+    /// The particles were reordered (`Particles::permute(order)`, the
+    /// keeping of neighbours close; `renumber` is its inverse): nothing
+    /// moved and no kind changed, so every fact stays and only indices
+    /// change. Where an order breaks ties by index (the bed's column keys
+    /// among equal heights, the cells' members, the index lists) it is
+    /// restored, so this is what a build after the reorder gives, without
+    /// its two sorts of the whole bed (a full build every reorder was 16 %
+    /// of a step with 32 mobile particles among 90,000). `x` and `y` are the
+    /// reordered positions (m).
+    pub fn permute(&mut self, order: &[usize], renumber: &[u32], x: &[f64], y: &[f64], l0: f64) {
+        gather(&mut self.kinds, order);
+        if !self.fixed_depth.is_empty() {
+            gather(&mut self.fixed_depth, order);
+        }
+        // A strip's top is its first STATIC particle by index among the
+        // highest: with ties, the renumbering may pick another, so they are found again.
+        self.tops = static_tops(&self.kinds, x, y, l0);
+        for key in &mut self.static_keys {
+            key.2 = renumber[key.2] as usize;
+        }
+        // Only ties in height within a strip can be out of order: the runs stay.
+        resort(x, y, &mut self.static_keys, l0);
+        if let Some(cells) = &mut self.deep_cells {
+            cells.permute(order, renumber);
+        }
+        self.mobile = (0..self.kinds.len() as u32).filter(|&i| self.kinds[i as usize] == Kind::Fluid).collect();
+    }
+
     /// True while it still describes these particles' fixed set.
     pub fn matches(&self, kind: &[Kind]) -> bool {
         Kind::same(&self.kinds, kind)
@@ -237,6 +265,36 @@ mod tests {
             }
             let other = scene(2);
             assert_eq!(bed.refreshed(&other, &walls, l0, needs), StaticBed::build(&other, &walls, l0, needs));
+        }
+    }
+
+    /// Reordering the particles keeps the cache equal to one built from
+    /// scratch after the reorder: random permutations, with and without a
+    /// period, a sloping wall, and strips whose top is tied in height (so
+    /// that which tied particle is the top follows the new indices), and
+    /// STATIC particles tied in height within a strip (their column keys' order).
+    #[test]
+    fn reordering_keeps_the_cache_a_fresh_build_gives() {
+        let l0 = 0.01;
+        let walls = [Polyline { points: vec![[-0.1, -0.004], [0.4, 0.001]], fluid_side: Side::Left }];
+        for period in [None, Some((0.0, 0.3))] {
+            let needs = Needs { depth: true, columns: true, deep: Some((0.065, period, true)) };
+            let mut p = scene(9);
+            // Ties: a second particle level with a strip's top, and one level with a particle below it.
+            p.push(Kind::Static, 3.3 * l0, 7.5 * l0);
+            p.push(Kind::Static, 7.2 * l0, 2.5 * l0);
+            let mut bed = StaticBed::build(&p, &walls, l0, needs);
+            let mut s = 9u64;
+            for round in 0..5 {
+                let mut order: Vec<usize> = (0..p.len()).collect();
+                for k in (1..order.len()).rev() {
+                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    order.swap(k, (s >> 33) as usize % (k + 1));
+                }
+                p.permute(&order);
+                bed.permute(&order, &crate::sim::particles::inverse(&order), &p.x, &p.y, l0);
+                assert_eq!(bed, StaticBed::build(&p, &walls, l0, needs), "period {period:?}, round {round}");
+            }
         }
     }
 

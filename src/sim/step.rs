@@ -25,7 +25,7 @@ pub(super) fn keep_neighbours_close(params: &SolverParams, state: &mut State, wo
         let p = &mut state.particles;
         let order = p.spatial_order([0.0, 0.0], params.re_lap);
         p.permute(&order);
-        work.invalidate();
+        work.permuted(&order, p, params.l0);
     }
 }
 

@@ -65,7 +65,7 @@ use super::MIN_LEN;
 use crate::sim::kernel::min_image;
 use crate::sim::neighbors::NeighborLists;
 use crate::sim::params::SolverParams;
-use crate::sim::particles::{compact, Kind};
+use crate::sim::particles::{compact, gather, Kind};
 
 /// R_a (m): the cell size of the deep test (module docs).
 pub fn radius(params: &SolverParams) -> f64 {
@@ -277,6 +277,28 @@ impl FixedCells {
         compact(&mut self.column_candidate, keep);
         for i in self.kept.iter_mut().chain(&mut self.members).chain(&mut self.edge) {
             *i = renumber[*i as usize];
+        }
+    }
+
+    /// The same facts after `Particles::permute(order)` (new index k holds
+    /// old particle `order[k]`; `renumber` is its inverse): nothing moved,
+    /// so every cell keeps its particles, which are renumbered and put back
+    /// in index order, as are the kept and edge lists.
+    pub fn permute(&mut self, order: &[usize], renumber: &[u32]) {
+        gather(&mut self.fixed, order);
+        gather(&mut self.column_candidate, order);
+        for list in [&mut self.kept, &mut self.edge] {
+            for i in list.iter_mut() {
+                *i = renumber[*i as usize];
+            }
+            list.sort_unstable();
+        }
+        for k in 0..self.cells.len() {
+            let members = &mut self.members[self.start[k] as usize..self.start[k + 1] as usize];
+            for i in members.iter_mut() {
+                *i = renumber[*i as usize];
+            }
+            members.sort_unstable();
         }
     }
 
