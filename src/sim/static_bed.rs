@@ -10,12 +10,13 @@
 //! what moves. Every cached value is computed by the same function the step
 //! used before, from the same inputs, so no bit changes.
 //!
-//! Validity: `Simulation` drops the cache wherever it invalidates the
-//! neighbour lists (reorder, a new state); refreshes it after a step's bed
-//! transitions, which change kinds and move nothing ([`StaticBed::refreshed`]);
-//! and keeps it, renumbered or extended, where only mobile particles are
-//! removed (outflow) or appended (inflow); [`StaticBed::matches`] also compares the kinds, so a
-//! change of the fixed set that slipped past those points is caught.
+//! Validity: `Simulation` drops the cache with a new state; refreshes it
+//! after a step's bed transitions, which change kinds and move nothing
+//! ([`StaticBed::refreshed`]); renumbers it at a reorder, which moves
+//! nothing either ([`StaticBed::permute`]); and keeps it, renumbered or
+//! extended, where only mobile particles are removed (outflow) or appended
+//! (inflow); [`StaticBed::matches`] also compares the kinds, so a change of
+//! the fixed set that slipped past those points is caught.
 
 use rayon::prelude::*;
 
