@@ -341,11 +341,12 @@ impl NeighborLists {
         skip: &Skipped<'_, impl Fn(&mut [R], &mut [E]) + Sync>,
         f: &(impl Fn(usize, &mut [T], &mut R, &mut E) + Sync),
     ) {
+        // A wholly skipped range is filled at once, at any size (as `rows::par_rows`).
+        if skipped_by(skip.mask)(start..start + out.len()) {
+            (skip.fill)(out, extra);
+            return;
+        }
         if out.len() <= min_len {
-            if skipped_by(skip.mask)(start..start + out.len()) {
-                (skip.fill)(out, extra);
-                return;
-            }
             let mut rows = rows;
             for (k, (o, e)) in out.iter_mut().zip(extra.iter_mut()).enumerate() {
                 let (row, rest) = std::mem::take(&mut rows).split_at_mut(self.short(start + k).len());

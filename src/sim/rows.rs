@@ -110,11 +110,15 @@ where
         G: Fn(usize, <O::Iter as Iterator>::Item) -> R + Sync,
     {
         let len = out.particles();
+        // A wholly idle range is filled at once, at any size: a deep bed is
+        // then a few ranges, not a task (and a join) per `min_len` particles.
+        // It is idle exactly when every task it would split into is, so the
+        // same particles are filled and called.
+        if (self.idle)(start..start + len) {
+            (self.fill)(out);
+            return self.zero;
+        }
         if len <= self.min_len {
-            if (self.idle)(start..start + len) {
-                (self.fill)(out);
-                return self.zero;
-            }
             return out.into_iter().enumerate().fold(self.zero, |sum, (k, o)| (self.add)(sum, (self.f)(start + k, o)));
         }
         let (a, b) = out.split_at(len / 2);
@@ -143,15 +147,20 @@ pub fn skipped_by(skip: Option<&[bool]>) -> impl Fn(Range<usize>) -> bool + Sync
     move |r| skip.is_some_and(|s| all_set(&s[r]))
 }
 
-/// Whether every entry is set: a fold, not a search, so that it runs as
-/// wide compares over a task's few hundred entries.
+/// Entries per fold of [`all_set`] and [`none_fluid`]: wide compares within
+/// a block, an early exit between blocks (a range being tested before it is
+/// split, the first busy block ends the test of a busy one).
+const TEST_BLOCK: usize = 256;
+
+/// Whether every entry is set: folds, not a search, so that they run as
+/// wide compares.
 pub fn all_set(mask: &[bool]) -> bool {
-    mask.iter().fold(true, |all, &m| all & m)
+    mask.chunks(TEST_BLOCK).all(|block| block.iter().fold(true, |all, &m| all & m))
 }
 
-/// Whether none of these particles is fluid (the same fold).
+/// Whether none of these particles is fluid (the same folds).
 pub fn none_fluid(kind: &[Kind]) -> bool {
-    kind.iter().fold(true, |none, &k| none & (k != Kind::Fluid))
+    kind.chunks(TEST_BLOCK).all(|block| block.iter().fold(true, |none, &k| none & (k != Kind::Fluid)))
 }
 
 #[cfg(test)]
@@ -184,6 +193,20 @@ mod tests {
             );
             assert!(a.iter().enumerate().all(|(i, &v)| v == write(i)), "min_len {min_len}: one slice");
             let calls = calls.into_inner();
+            // Exactly the particles of the tasks of at most min_len (halves) that are not idle.
+            fn busy(start: usize, len: usize, min_len: usize, idle: &impl Fn(Range<usize>) -> bool) -> usize {
+                match len {
+                    _ if len <= min_len => {
+                        if idle(start..start + len) {
+                            0
+                        } else {
+                            len
+                        }
+                    }
+                    _ => busy(start, len / 2, min_len, idle) + busy(start + len / 2, len - len / 2, min_len, idle),
+                }
+            }
+            assert_eq!(calls, busy(0, n, min_len.max(1), &idle), "min_len {min_len}: the calls of the busy tasks");
             // Of the idle block (3200 long), all but the tasks at its two ends and
             // the one with its busy particle: at least 3200 − 3·512 left out.
             if min_len <= 512 {
