@@ -61,9 +61,10 @@ impl<A: Rows, B: Rows> Rows for (A, B) {
 
 /// Calls `f(i, outputs_i)` for every particle i in parallel, in tasks of at
 /// most `min_len` consecutive particles split by halves (so the tasks, and
-/// each particle's writes, do not depend on the thread count). A task whose
-/// particles are all idle (`idle(range)`) gets `fill(its outputs)` instead
-/// of the calls, so `fill` must write what `f` writes for an idle particle.
+/// each particle's writes, do not depend on the thread count). A range
+/// whose particles are all idle (`idle(range)`, asked before a range is
+/// split) gets `fill(its outputs)` instead of the calls, so `fill` must
+/// write what `f` writes for an idle particle.
 pub fn par_rows<O: Rows>(
     out: O,
     min_len: usize,
