@@ -163,10 +163,7 @@ impl Workspace {
         if let Some(bed) = &mut self.static_bed {
             bed.permute(order, &renumber, &p.x, &p.y, l0);
         }
-        for key in &mut self.mobile_keys {
-            key.2 = renumber.get(key.2).map_or(usize::MAX, |&i| i as usize);
-        }
-        self.mobile_keys.retain(|key| key.2 != usize::MAX);
+        self.renumber_mobile_keys(&renumber);
     }
 
     /// Particles were removed (`Particles::retain(keep)`, as at the
@@ -183,7 +180,14 @@ impl Workspace {
         if !self.static_bed.as_mut().is_some_and(|bed| bed.retain(keep, &renumber)) {
             self.static_bed = None;
         }
-        // Keys of an older particle set may point past the end: they go too (the next sort sees a new set).
+        self.renumber_mobile_keys(&renumber);
+    }
+
+    /// The last step's mobile column keys under `renumber` (new index per
+    /// old one, `u32::MAX` for a removed particle): the removed go, and so do
+    /// keys of an older particle set pointing past the end (the next sort
+    /// sees a new set then).
+    fn renumber_mobile_keys(&mut self, renumber: &[u32]) {
         self.mobile_keys.retain_mut(|key| match renumber.get(key.2) {
             Some(&i) if i != u32::MAX => {
                 key.2 = i as usize;

@@ -183,7 +183,7 @@ impl StaticBed {
         if let Some(cells) = &mut self.deep_cells {
             cells.permute(order, renumber);
         }
-        self.mobile = (0..self.kinds.len() as u32).filter(|&i| self.kinds[i as usize] == Kind::Fluid).collect();
+        self.mobile = active::mobile_indices(&self.kinds);
     }
 
     /// True while it still describes these particles' fixed set.

@@ -374,13 +374,14 @@ fn cells_near_mobile(mobile: &[u32], x: &[f64], y: &[f64], inv: f64) -> Option<V
 /// of the active set's test); None where that box is large (a stray
 /// particle far away), or its edges overflow.
 fn grown_on_grid(cells: &[(i64, i64)]) -> Option<Vec<(i64, i64)>> {
-    let (&(first, _), &(last, _)) = (cells.iter().min()?, cells.iter().max()?);
-    let (low, high) = cells.iter().fold((i64::MAX, i64::MIN), |(lo, hi), c| (lo.min(c.1), hi.max(c.1)));
-    let (x0, y0) = (first.checked_sub(1)?, low.checked_sub(1)?);
-    let width = usize::try_from(i128::from(last) - i128::from(x0) + 2).ok()?;
-    let height = usize::try_from(i128::from(high) - i128::from(y0) + 2).ok()?;
-    high.checked_add(1)?;
-    last.checked_add(1)?;
+    let (&first, rest) = cells.split_first()?;
+    let (lo, hi) = rest
+        .iter()
+        .fold((first, first), |(lo, hi), c| ((lo.0.min(c.0), lo.1.min(c.1)), (hi.0.max(c.0), hi.1.max(c.1))));
+    // The box grown by one each side (None where an edge would overflow).
+    let (x0, y0, x1, y1) = (lo.0.checked_sub(1)?, lo.1.checked_sub(1)?, hi.0.checked_add(1)?, hi.1.checked_add(1)?);
+    let width = usize::try_from(i128::from(x1) - i128::from(x0) + 1).ok()?;
+    let height = usize::try_from(i128::from(y1) - i128::from(y0) + 1).ok()?;
     if width.checked_mul(height)? > (1 << 22).max(64 * cells.len()) {
         return None;
     }
