@@ -644,25 +644,75 @@ impl Near {
 }
 
 /// Compressed rows (`start`, `idx`) of the kept particles only, with the
-/// removed dropped from every row and the rest renumbered; in place, since
-/// nothing written is read again (each write lands at or before its read).
+/// removed dropped from every row and the rest renumbered. The renumbering
+/// runs in parallel and in place (a removed partner becomes `u32::MAX`) on
+/// the entries at or above the first removed index, and finds the rows that lose an entry: the rows of a removed particle's
+/// partners, a few dozen per particle at the outflow. The rows between
+/// them move down as whole runs; each move lands at or before what it
+/// reads. One pass with a lookup and a branch per entry was most of what a
+/// removal at the outflow cost (about 4 ms over the 2.8 million entries of
+/// the entrainment state's lists).
 fn compact_rows(start: &mut Vec<usize>, idx: &mut Vec<u32>, keep: &[bool], renumber: &[u32]) {
+    const ROWS: usize = 1024;
+    let n = keep.len();
+    // Indices below the first removed particle keep their numbers. Rows are
+    // ascending, so only the tail of a row from the first at or above it
+    // changes: none of most rows of a bed below the outflow's flow (the
+    // spatial order numbers it first).
+    let first_gone = keep.iter().position(|&k| !k).unwrap_or(n);
+    // Per row, whether it keeps all its entries (a kept row that loses none).
+    let mut whole = vec![false; n];
+    let blocks = (0..n.div_ceil(ROWS)).map(|b| start[((b + 1) * ROWS).min(n)] - start[b * ROWS]);
+    let parts = stretches_mut(&mut idx[..start[n]], blocks);
+    (parts, whole.par_chunks_mut(ROWS)).into_par_iter().enumerate().for_each(|(b, (entries, whole))| {
+        let first = b * ROWS;
+        for (k, row_whole) in whole.iter_mut().enumerate() {
+            let i = first + k;
+            let row = &mut entries[start[i] - start[first]..start[i + 1] - start[first]];
+            let changed = row.partition_point(|&j| (j as usize) < first_gone);
+            let mut lost = 0;
+            for j in &mut row[changed..] {
+                *j = renumber[*j as usize];
+                lost += usize::from(*j == u32::MAX);
+            }
+            *row_whole = keep[i] && lost == 0;
+        }
+    });
+    // A pending run of whole rows (source range) and where it goes.
+    let (mut run, mut run_to) = (0..0, 0);
+    let flush = |idx: &mut Vec<u32>, run: &mut std::ops::Range<usize>, to: usize| {
+        if to != run.start {
+            idx.copy_within(run.clone(), to);
+        }
+        *run = 0..0;
+    };
     let (mut rows, mut written, mut begin) = (0, 0, 0);
-    for (i, &kept) in keep.iter().enumerate() {
+    for i in 0..n {
         let end = start[i + 1];
-        if kept {
-            for r in begin..end {
-                let j = renumber[idx[r] as usize];
-                if j != u32::MAX {
+        if whole[i] {
+            if run.is_empty() {
+                (run, run_to) = (begin..end, written);
+            } else {
+                run.end = end;
+            }
+            written += end - begin;
+        } else {
+            flush(idx, &mut run, run_to);
+            if keep[i] {
+                for r in begin..end {
+                    let j = idx[r];
                     idx[written] = j;
-                    written += 1;
+                    written += usize::from(j != u32::MAX);
                 }
             }
+        }
+        if keep[i] {
             rows += 1;
             start[rows] = written;
         }
         begin = end;
     }
+    flush(idx, &mut run, run_to);
     start.truncate(rows + 1);
     idx.truncate(written);
 }
@@ -1353,33 +1403,54 @@ mod tests {
     #[test]
     fn removing_particles_gives_the_lists_a_build_would() {
         let (kind, x, y) = cloud(700, 4);
-        let keep: Vec<bool> = (0..x.len()).map(|i| i % 5 != 2 && i != 0).collect();
+        let n = x.len();
+        // Many removed (the first among them), then as at the outflow: one
+        // in the middle, the last, a run, and all but one.
+        let masks: Vec<Vec<bool>> = vec![
+            (0..n).map(|i| i % 5 != 2 && i != 0).collect(),
+            (0..n).map(|i| i != n / 2).collect(),
+            (0..n).map(|i| i != n - 1).collect(),
+            (0..n).map(|i| !(300..340).contains(&i)).collect(),
+            (0..n).map(|i| i == 7).collect(),
+        ];
+        for (case, keep) in masks.iter().enumerate() {
+            removing_gives_a_build(&kind, &x, &y, keep, case == 0);
+        }
+    }
+
+    fn removing_gives_a_build(kind: &[Kind], x: &[f64], y: &[f64], keep: &[bool], named_movers: bool) {
         let kept = |v: &[f64]| -> Vec<f64> { (0..v.len()).filter(|&i| keep[i]).map(|i| v[i]).collect() };
         let kept_kind: Vec<Kind> = (0..x.len()).filter(|&i| keep[i]).map(|i| kind[i]).collect();
         let skip: Vec<bool> = (0..x.len()).map(|i| i % 3 == 0).collect();
         let kept_skip: Vec<bool> = (0..x.len()).filter(|&i| keep[i]).map(|i| skip[i]).collect();
         for mask in [None, Some(&skip)] {
             let mut lists = NeighborLists::new(0.02, 0.0105, 0.004);
-            lists.build_with(SearchMethod::Cells, &kind, &x, &y, mask.map(|m| m.as_slice()));
-            let mut moved_x = x.clone();
+            lists.build_with(SearchMethod::Cells, kind, x, y, mask.map(|m| m.as_slice()));
+            let mut moved_x = x.to_vec();
             moved_x[3] += 0.0015;
             let movers = [3u32, 5];
-            assert!(!lists.ensure_moved(SearchMethod::Cells, &kind, &moved_x, &y, mask.map(|m| m.as_slice()), &movers));
-            lists.retain(&keep, &renumbering(&keep));
+            assert!(!lists.ensure_moved(SearchMethod::Cells, kind, &moved_x, y, mask.map(|m| m.as_slice()), &movers));
+            lists.retain(keep, &renumbering(keep));
             let kept_mask = mask.map(|_| kept_skip.as_slice());
             let mut fresh = NeighborLists::new(0.02, 0.0105, 0.004);
-            fresh.build_with(SearchMethod::Cells, &kept_kind, &kept(&x), &kept(&y), kept_mask);
+            fresh.build_with(SearchMethod::Cells, &kept_kind, &kept(x), &kept(y), kept_mask);
             assert_eq!(lists.start, fresh.start);
             assert_eq!(lists.idx, fresh.idx);
             assert_eq!(lists.short_start, fresh.short_start);
             assert_eq!(lists.short_idx, fresh.short_idx);
             assert_eq!((&lists.built_x, &lists.built_y), (&fresh.built_x, &fresh.built_y));
-            assert_eq!((&lists.listed, &lists.built_skip), (&fresh.listed, &fresh.built_skip));
+            // `listed` may stay spelled out where a build leaves it empty (every
+            // particle listed); the same particles have lists either way.
+            let has = |l: &NeighborLists| (0..kept_kind.len()).map(|i| l.has_list(i)).collect::<Vec<_>>();
+            assert_eq!((has(&lists), &lists.built_skip), (has(&fresh), &fresh.built_skip));
+            if !named_movers {
+                continue;
+            }
             // Particle 3 (now 1: 0 and 2 went) is still a named mover: moved past skin/2 it rebuilds.
             assert_eq!(lists.moved, vec![1, 3]);
             let mut far = kept(&moved_x);
             far[1] += 0.001;
-            assert!(lists.ensure_moved(SearchMethod::Cells, &kept_kind, &far, &kept(&y), kept_mask, &[]));
+            assert!(lists.ensure_moved(SearchMethod::Cells, &kept_kind, &far, &kept(y), kept_mask, &[]));
         }
     }
 

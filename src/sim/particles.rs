@@ -151,8 +151,20 @@ impl Particles {
 /// Keeps the entries of `v` whose `keep` entry is true, in order (one
 /// per-particle array of `Particles::retain`, or of a cache of them).
 pub fn compact<T: Copy>(v: &mut Vec<T>, keep: &[bool]) {
-    let mut k = keep.iter();
-    v.retain(|_| *k.next().unwrap_or(&false));
+    // Entries past the end of `keep` go; so does the rest of a longer `keep`.
+    v.truncate(keep.len());
+    let keep = &keep[..v.len()];
+    // Runs of kept entries moved down whole: a removal at the outflow takes
+    // a few particles of 10⁵, and a test and a move per entry were most of
+    // what compacting the particle arrays cost.
+    let (mut written, mut read) = (0, 0);
+    while read < v.len() {
+        let end = keep[read..].iter().position(|&k| !k).map_or(v.len(), |p| read + p);
+        v.copy_within(read..end, written);
+        written += end - read;
+        read = keep[end..].iter().position(|&k| k).map_or(v.len(), |p| end + p);
+    }
+    v.truncate(written);
 }
 
 /// `v` reordered as `Particles::permute(order)` reorders the particles.
@@ -215,6 +227,34 @@ mod tests {
         assert_eq!(p.c[3], 0.5);
         p.push(Kind::Dummy, 9.0, 9.0);
         assert_eq!(p.id[4], 6, "ids are never reused");
+    }
+
+    /// Compacting by runs keeps what a filter keeps, for masks of single
+    /// removals, runs and random ones, and drops what a shorter mask does not name.
+    #[test]
+    fn compact_keeps_exactly_the_kept_entries_in_order() {
+        let mut s = 11u64;
+        let mut rnd = move || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s >> 33
+        };
+        let n = 200;
+        let mut masks: Vec<Vec<bool>> = vec![vec![true; n], vec![false; n]];
+        masks.extend([0, 1, n / 2, n - 1].map(|r| (0..n).map(|i| i != r).collect::<Vec<_>>()));
+        masks.push((0..n).map(|i| !(50..90).contains(&i)).collect());
+        masks.extend((0..20).map(|_| (0..n).map(|_| rnd() % 4 != 0).collect::<Vec<_>>()));
+        for keep in &masks {
+            let mut v: Vec<u64> = (0..n as u64).collect();
+            compact(&mut v, keep);
+            let want: Vec<u64> = (0..n as u64).filter(|&i| keep[i as usize]).collect();
+            assert_eq!(v, want);
+        }
+        let mut v: Vec<u64> = (0..10).collect();
+        compact(&mut v, &[true, false, true]);
+        assert_eq!(v, vec![0, 2], "entries past a shorter mask go");
+        let mut v: Vec<u64> = (0..3).collect();
+        compact(&mut v, &[false, true, true, false, true]);
+        assert_eq!(v, vec![1, 2], "a longer mask's rest names nothing");
     }
 
     #[test]
