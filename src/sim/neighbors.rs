@@ -249,33 +249,40 @@ impl NeighborLists {
                 })
             })
             .collect();
-        let mut rows = Rows::with_capacity(n, self.idx.len() + 2 * pairs.len(), self.short_idx.len() + 2 * pairs.len());
-        let mut pair = pairs.iter().peekable();
-        for (i, &k) in kind[..old].iter().enumerate() {
-            rows.all.extend_from_slice(self.all(i));
-            rows.short.extend_from_slice(self.short(i));
-            let has_row = gathers(k) && self.has_list(i);
-            while let Some(&(_, j, short)) = pair.next_if(|e| e.0 as usize == i) {
-                if has_row {
-                    rows.push(j, short);
+        // The old rows gain their new partners at their ends, in place: new
+        // indices are above every old one, so each row stays ascending. (A
+        // copy of every row into fresh vectors was most of what a column
+        // appended at the inflow cost: 5–18 ms at the entrainment state.)
+        let (mut gains, mut short_gains) = (Vec::new(), Vec::new());
+        for group in pairs.chunk_by(|a, b| a.0 == b.0) {
+            let i = group[0].0 as usize;
+            if gathers(kind[i]) && self.has_list(i) {
+                gains.push((i, group.iter().map(|e| e.1).collect::<Vec<_>>()));
+                let short: Vec<u32> = group.iter().filter(|e| e.2).map(|e| e.1).collect();
+                if !short.is_empty() {
+                    short_gains.push((i, short));
                 }
             }
-            rows.end_row();
         }
+        grow_rows(&mut self.start, &mut self.idx, &gains);
+        grow_rows(&mut self.short_start, &mut self.short_idx, &short_gains);
+        // The new particles' rows after them: old partners, then new ones.
         for j in old..n {
             if gathers(kind[j]) {
-                for &(i, _, short) in pairs.iter().filter(|e| e.1 as usize == j) {
-                    rows.push(i, short);
-                }
-                for k in (old..n).filter(|&k| k != j) {
-                    if let Some(short) = radii.within(x[k] - x[j], y[k] - y[j]) {
-                        rows.push(k as u32, short);
+                let old_partners = pairs.iter().filter(|e| e.1 as usize == j).map(|&(i, _, short)| (i, short));
+                let new_partners = (old..n)
+                    .filter(|&k| k != j)
+                    .filter_map(|k| radii.within(x[k] - x[j], y[k] - y[j]).map(|short| (k as u32, short)));
+                for (k, short) in old_partners.chain(new_partners) {
+                    self.idx.push(k);
+                    if short {
+                        self.short_idx.push(k);
                     }
                 }
             }
-            rows.end_row();
+            self.start.push(self.idx.len());
+            self.short_start.push(self.short_idx.len());
         }
-        (self.start, self.idx, self.short_start, self.short_idx) = (rows.start, rows.all, rows.short_start, rows.short);
         self.built_x.extend_from_slice(&x[old..]);
         self.built_y.extend_from_slice(&y[old..]);
         self.noted.resize(n, false);
@@ -643,6 +650,35 @@ impl Near {
     }
 }
 
+/// Compressed rows (`start`, `idx`) with `gains` (row, entries; ascending
+/// rows) appended to the ends of their rows, in place: the rows between two
+/// that gain move up as one run, from the last run down, so that each move
+/// reads what no earlier move wrote over.
+fn grow_rows(start: &mut [usize], idx: &mut Vec<u32>, gains: &[(usize, Vec<u32>)]) {
+    let total: usize = gains.iter().map(|g| g.1.len()).sum();
+    if total == 0 {
+        return;
+    }
+    let old_len = idx.len();
+    idx.resize(old_len + total, 0);
+    let (mut shift, mut end) = (total, old_len);
+    for (row, extra) in gains.iter().rev() {
+        let from = start[row + 1];
+        idx.copy_within(from..end, from + shift);
+        shift -= extra.len();
+        idx[from + shift..from + shift + extra.len()].copy_from_slice(extra);
+        end = from;
+    }
+    // Each row starts later by what the rows before it gained.
+    let (mut before, mut next) = (0, gains.iter().peekable());
+    for (i, s) in start.iter_mut().enumerate() {
+        *s += before;
+        if let Some((_, extra)) = next.next_if(|g| g.0 == i) {
+            before += extra.len();
+        }
+    }
+}
+
 /// Compressed rows (`start`, `idx`) of the kept particles only, with the
 /// removed dropped from every row and the rest renumbered. The renumbering
 /// runs in parallel and in place (a removed partner becomes `u32::MAX`) on
@@ -789,35 +825,6 @@ fn insertion_sort(v: &mut [u32]) {
             m -= 1;
         }
         v[m] = item;
-    }
-}
-
-/// Compressed rows being written one particle after another.
-struct Rows {
-    start: Vec<usize>,
-    all: Vec<u32>,
-    short_start: Vec<usize>,
-    short: Vec<u32>,
-}
-
-impl Rows {
-    fn with_capacity(rows: usize, all: usize, short: usize) -> Self {
-        let mut start = Vec::with_capacity(rows + 1);
-        start.push(0);
-        let short_start = start.clone();
-        Rows { start, all: Vec::with_capacity(all), short_start, short: Vec::with_capacity(short) }
-    }
-
-    fn push(&mut self, j: u32, short: bool) {
-        self.all.push(j);
-        if short {
-            self.short.push(j);
-        }
-    }
-
-    fn end_row(&mut self) {
-        self.start.push(self.all.len());
-        self.short_start.push(self.short.len());
     }
 }
 
