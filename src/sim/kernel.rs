@@ -359,6 +359,7 @@ fn harmonic_means_scalar(a: f64, b: &[f64; LANES]) -> [f64; LANES] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::testing::{lcg, unit};
 
     #[test]
     fn floor_and_round_match_the_library_bit_for_bit() {
@@ -398,8 +399,8 @@ mod tests {
         ]);
         let mut s = 12345u64;
         for _ in 0..100_000 {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
+            s = lcg(s);
+            let u = unit(s);
             cases.push((u - 0.5) * 10f64.powi((s % 40) as i32 - 20));
             cases.push(((s >> 3) % 2001) as f64 * 0.5 - 500.0);
         }
@@ -437,8 +438,8 @@ mod tests {
         r2s.extend([f64::INFINITY, f64::NAN, -1e-9, f64::MAX]);
         let mut s = 7u64;
         for _ in 0..10_000 {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            r2s.push((s >> 11) as f64 / (1u64 << 53) as f64 * 1.5 * re2);
+            s = lcg(s);
+            r2s.push(unit(s) * 1.5 * re2);
         }
         for block in r2s.chunks(LANES) {
             let mut r2 = [4.0 * re2; LANES];
@@ -479,8 +480,8 @@ mod tests {
         values.push(f64::NAN);
         let mut s = 11u64;
         for _ in 0..10_000 {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            values.push((s >> 11) as f64 / (1u64 << 53) as f64 * 10f64.powi((s % 12) as i32 - 6));
+            s = lcg(s);
+            values.push(unit(s) * 10f64.powi((s % 12) as i32 - 6));
         }
         for (n, block) in values.chunks(LANES).enumerate() {
             let mut b = [1.0; LANES];

@@ -20,6 +20,8 @@ pub mod slices;
 pub mod stages;
 pub mod static_bed;
 mod step;
+#[cfg(test)]
+pub(crate) mod testing;
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 pub mod wide;
 
@@ -587,6 +589,7 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::testing::uniform;
 
     #[test]
     fn removing_particles_between_steps_keeps_the_simulation_consistent() {
@@ -737,11 +740,7 @@ mod tests {
     /// A 30 × 30 patch at spacing `l0` with 2 % jitter, random velocities
     /// (|u| ≤ 0.1 m/s per component) and, with `debris`, random c in [0.05, 0.5].
     fn random_patch(l0: f64, seed: u64, debris: bool) -> Particles {
-        let mut s = seed;
-        let mut u = move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut u = uniform(seed);
         let mut p = Particles::default();
         for j in 0..30 {
             for i in 0..30 {

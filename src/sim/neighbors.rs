@@ -1165,14 +1165,11 @@ static COMPRESS: [[u8; 16]; 16] = {
 mod tests {
     use super::*;
     use crate::sim::particles::renumbering;
+    use crate::sim::testing::uniform;
 
     /// A deterministic pseudo-random cloud (no dependency on an RNG crate).
     fn cloud(n: usize, seed: u64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
-        let mut s = seed;
-        let mut next = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(seed);
         let (mut kind, mut x, mut y) = (vec![], vec![], vec![]);
         for i in 0..n {
             kind.push(match i % 7 {
@@ -1364,11 +1361,7 @@ mod tests {
     /// or more away), which the packed filter hands to the scalar loop.
     #[test]
     fn packed_candidate_filter_keeps_what_the_scalar_one_keeps() {
-        let mut s = 7u64;
-        let mut unit = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut unit = uniform(7u64);
         let (xi, y) = (0.5, 0.25);
         // Candidates at r ≈ 0.03 and 0.02 along x, whose r² are the radii² below bit for bit.
         let (on_all, on_short) = (xi + 0.03, xi + 0.02);
@@ -1578,11 +1571,7 @@ mod tests {
         let (kind, mut x, mut y) = cloud(400, 4);
         let mut full = NeighborLists::new(0.02, 0.01, 0.004);
         let mut named = full.clone();
-        let mut seed = 11u64;
-        let mut next = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(11u64);
         let mut rebuilds = 0;
         for call in 0..400 {
             // A changing subset moves: some particles move for a while and then rest.

@@ -208,6 +208,7 @@ pub fn renumber_indices(v: &mut Vec<u32>, renumber: &[u32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::testing::lcg;
 
     #[test]
     fn retain_compacts_every_field_in_order() {
@@ -235,7 +236,7 @@ mod tests {
     fn compact_keeps_exactly_the_kept_entries_in_order() {
         let mut s = 11u64;
         let mut rnd = move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = lcg(s);
             s >> 33
         };
         let n = 200;

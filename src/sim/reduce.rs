@@ -55,6 +55,7 @@ pub fn fluid_sum(kind: &[Kind], f: impl Fn(usize) -> f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::testing::{lcg, unit};
 
     /// The largest square's root is the largest root, bit for bit: over
     /// more than one chunk, with non-fluid particles faster than every
@@ -63,8 +64,8 @@ mod tests {
     fn the_largest_norm_is_the_root_of_the_largest_square() {
         let mut s = 5u64;
         let mut rnd = move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            s = lcg(s);
+            unit(s) - 0.5
         };
         let n = 10_000;
         let kind: Vec<Kind> = (0..n).map(|i| if i % 3 == 0 { Kind::Static } else { Kind::Fluid }).collect();

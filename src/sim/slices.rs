@@ -41,12 +41,13 @@ pub fn merged<T>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::testing::lcg;
 
     #[test]
     fn merging_two_sorted_runs_is_sorting_their_union() {
         let mut s = 3u64;
         let mut next = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = lcg(s);
             (s >> 40) as u32 % 500
         };
         for (na, nb) in [(0, 0), (0, 7), (9, 0), (300, 20), (40, 300)] {

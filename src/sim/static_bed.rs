@@ -197,6 +197,7 @@ mod tests {
     use super::*;
     use crate::sim::geometry::Side;
     use crate::sim::particles::renumbering;
+    use crate::sim::testing::lcg;
 
     /// A wall row, a ragged STATIC bed and a few mobile particles; `extra`
     /// more mobile particles appended.
@@ -253,7 +254,7 @@ mod tests {
             for round in 0..6 {
                 // Some STATIC particles mobilised (strip tops among them), some mobile ones stopped.
                 for i in 0..p.len() {
-                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    s = lcg(s);
                     let roll = (s >> 33) % 100;
                     match p.kind[i] {
                         Kind::Static if roll < 8 => p.kind[i] = Kind::Fluid,
@@ -289,7 +290,7 @@ mod tests {
             for round in 0..5 {
                 let mut order: Vec<usize> = (0..p.len()).collect();
                 for k in (1..order.len()).rev() {
-                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    s = lcg(s);
                     order.swap(k, (s >> 33) as usize % (k + 1));
                 }
                 p.permute(&order);

@@ -268,15 +268,12 @@ pub struct Terms {
 mod tests {
     use super::*;
     use crate::sim::kernel::{harmonic_means, lane_mask, masked, pair_block};
+    use crate::sim::testing::uniform;
 
     /// Partners of particle 0 at r² on either side of r_e² and of 0 to the
     /// bit, coincident, not a number, and at random; fluid or not.
     fn cloud(re: f64, seed: u64) -> (Vec<Kind>, Vec<f64>, Vec<f64>, Vec<f64>) {
-        let mut s = seed;
-        let mut rnd = move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(seed);
         let (mut x, mut y) = (vec![0.3], vec![-0.2]);
         for d in [re, re.next_down(), re.next_up(), 0.0, 1e-300, 4.0 * re] {
             x.push(0.3 + d);

@@ -544,6 +544,7 @@ pub fn moved_beyond(start: &[(u32, f64, f64)], x: &[f64], y: &[f64], period: Per
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::testing::{lcg, uniform};
 
     /// The oracle: STATIC and no mobile particle within `r` (nearest image).
     fn within(kind: &[Kind], x: &[f64], y: &[f64], i: usize, r: f64, length: f64) -> bool {
@@ -705,11 +706,7 @@ mod tests {
                 *k = Kind::Wall;
             }
         }
-        let mut seed = 7u64;
-        let mut next = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = uniform(7u64);
         for _ in 0..8 {
             k.push(Kind::Fluid);
             x.push(next() * 0.6);
@@ -755,7 +752,7 @@ mod tests {
     fn growing_cells_on_a_grid_is_growing_them_by_sorting() {
         let mut s = 11u64;
         let mut rnd = move |n: i64| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = lcg(s);
             ((s >> 33) % n as u64) as i64
         };
         for (count, spread) in [(1, 1), (5, 3), (200, 40), (3000, 400), (50, 2)] {

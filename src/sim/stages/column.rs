@@ -711,17 +711,14 @@ pub fn columns_sorted_into(input: &ColumnInput, order: Merged, scratch: &mut Col
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::testing::uniform;
 
     /// Sorting from an earlier order of the same particles, after small and
     /// after large moves (past the insertion budget), gives the full sort's
     /// keys exactly; `same_particles` tells the same set from another.
     #[test]
     fn resorting_from_an_old_order_is_the_full_sort() {
-        let mut s = 3u64;
-        let mut rnd = move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(3u64);
         let l0 = 0.01;
         let n = 3000;
         let mut x: Vec<f64> = (0..n).map(|_| rnd()).collect();

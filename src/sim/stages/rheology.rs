@@ -342,14 +342,15 @@ mod tests {
     use super::*;
     use crate::sim::neighbors::{NeighborLists, SearchMethod};
     use crate::sim::stages::viscosity::viscous_acceleration;
+    use crate::sim::testing::{lcg, uniform, unit};
 
     const L0: f64 = 0.01;
 
     fn lattice(m: i64, jitter: f64, seed: u64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
         let mut s = seed;
         let mut rnd = move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            s = lcg(s);
+            unit(s) - 0.5
         };
         let (mut k, mut x, mut y) = (vec![], vec![], vec![]);
         for j in -m..=m {
@@ -436,11 +437,7 @@ mod tests {
         let l = lists(&p, &k, &x, &y);
         let cloud = Cloud { kind: &k, x: &x, y: &y, lists: &l, period: 0.0 };
         let n = x.len();
-        let mut s = 99u64;
-        let mut rnd = move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(99u64);
         let vx: Vec<f64> = (0..n).map(|_| rnd() - 0.5).collect();
         let vy: Vec<f64> = (0..n).map(|_| rnd() - 0.5).collect();
         let eta: Vec<f64> = (0..n).map(|_| 1e-3 * 10f64.powf(4.0 * rnd())).collect(); // 1e-3 … 10 Pa s

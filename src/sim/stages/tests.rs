@@ -9,6 +9,7 @@ use super::viscosity::{laplacian, viscous_acceleration, Cloud};
 use crate::sim::neighbors::{Near, NeighborLists, SearchMethod};
 use crate::sim::params::SolverParams;
 use crate::sim::particles::Kind;
+use crate::sim::testing::uniform;
 
 const L0: f64 = 0.01;
 
@@ -23,15 +24,6 @@ fn lattice(m: i64) -> (Vec<Kind>, Vec<f64>, Vec<f64>) {
         }
     }
     (k, x, y)
-}
-
-/// Deterministic uniform numbers in [0, 1).
-fn uniform(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed;
-    move || {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    }
 }
 
 fn lists(params: &SolverParams, k: &[Kind], x: &[f64], y: &[f64]) -> NeighborLists {

@@ -231,6 +231,7 @@ mod tests {
     use crate::sim::kernel::lattice_constants;
     use crate::sim::neighbors::{NeighborLists, SearchMethod};
     use crate::sim::particles::Kind;
+    use crate::sim::testing::{lcg, unit};
 
     const L0: f64 = 0.01;
 
@@ -246,8 +247,8 @@ mod tests {
     fn block(cols: usize, rows: usize, jitter: f64) -> Column {
         let mut s = 3u64;
         let mut rnd = move || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            s = lcg(s);
+            unit(s) - 0.5
         };
         let (mut kind, mut x, mut y) = (vec![], vec![], vec![]);
         for r in 0..rows {
@@ -291,8 +292,8 @@ mod tests {
         let mut s = 17u64;
         let mut c: Vec<f64> = (0..n)
             .map(|_| {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                0.6 * ((s >> 11) as f64 / (1u64 << 53) as f64)
+                s = lcg(s);
+                0.6 * (unit(s))
             })
             .collect();
         let member = vec![true; n];
