@@ -682,10 +682,10 @@ fn grow_rows(start: &mut [usize], idx: &mut Vec<u32>, gains: &[(usize, Vec<u32>)
 /// Compressed rows (`start`, `idx`) of the kept particles only, with the
 /// removed dropped from every row and the rest renumbered. The renumbering
 /// runs in parallel and in place (a removed partner becomes `u32::MAX`) on
-/// the entries at or above the first removed index, and finds the rows that lose an entry: the rows of a removed particle's
-/// partners, a few dozen per particle at the outflow. The rows between
-/// them move down as whole runs; each move lands at or before what it
-/// reads. One pass with a lookup and a branch per entry was most of what a
+/// the entries at or above the first removed index, and finds the rows
+/// that lose an entry: those of a removed particle's partners, a few dozen
+/// per particle at the outflow. The rows between them move down as whole
+/// runs; each move lands at or before what it reads. One pass with a lookup and a branch per entry was most of what a
 /// removal at the outflow cost (about 4 ms over the 2.8 million entries of
 /// the entrainment state's lists).
 fn compact_rows(start: &mut Vec<usize>, idx: &mut Vec<u32>, keep: &[bool], renumber: &[u32]) {
