@@ -87,7 +87,10 @@ pub struct StepOverheads {
 pub const COLUMN: usize = 4;
 
 /// Rounds of [`step_overheads`] that `bench` runs after its timed steps.
-pub const OVERHEAD_SAMPLES: usize = 5;
+/// With 5, the projection's refreshes ranged 0.008–0.229 h across three
+/// runs of one binary; with 11, 0.084–0.113 h (2026-12-25). A round is 5
+/// steps, so this adds about a second at the Iwata entrainment states.
+pub const OVERHEAD_SAMPLES: usize = 11;
 
 /// The mobile particle with the largest `coordinate` (x or y of `p`).
 fn furthest_mobile(p: &crate::sim::particles::Particles, coordinate: &[f64]) -> Option<usize> {

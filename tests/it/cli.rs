@@ -377,7 +377,7 @@ fn bench_json(search: &str) {
     let stages = v["stage_seconds"].as_object().unwrap_or_else(|| panic!("stage_seconds is not an object: {v}"));
     assert!(!stages.is_empty() && stages.values().all(|x| x.as_f64().is_some_and(|s| s >= 0.0)), "{v}");
     let o = &v["overheads"];
-    assert_eq!(o["samples"], 5, "{v}");
+    assert_eq!(o["samples"], mpsdf::bench::OVERHEAD_SAMPLES, "{v}");
     assert!(o["plain_ms"].as_f64().is_some_and(|x| x > 0.0), "{v}");
     assert!(o["list_build_ms"].as_f64().is_some_and(f64::is_finite), "{v}");
     assert!(o["removal_ms"].as_f64().is_some_and(f64::is_finite), "{v}");
