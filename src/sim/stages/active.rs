@@ -65,7 +65,7 @@ use super::MIN_LEN;
 use crate::sim::kernel::min_image;
 use crate::sim::neighbors::NeighborLists;
 use crate::sim::params::SolverParams;
-use crate::sim::particles::{compact, gather, Kind};
+use crate::sim::particles::{compact, gather, renumber_indices, Kind};
 
 /// R_a (m): the cell size of the deep test (module docs).
 pub fn radius(params: &SolverParams) -> f64 {
@@ -288,9 +288,7 @@ impl FixedCells {
         gather(&mut self.fixed, order);
         gather(&mut self.column_candidate, order);
         for list in [&mut self.kept, &mut self.edge] {
-            for i in list.iter_mut() {
-                *i = renumber[*i as usize];
-            }
+            renumber_indices(list, renumber);
             list.sort_unstable();
         }
         for k in 0..self.cells.len() {
